@@ -1,0 +1,37 @@
+"""Build script of the stewart_ros ament_python package."""
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE_NAME = 'stewart_ros'
+
+# Every executable of the package, in one place.  colcon installs each of
+# them into lib/stewart_ros/ (see setup.cfg), where `ros2 run stewart_ros
+# <name>` looks.  Add new nodes here, e.g.
+#     'simulator = stewart_ros.ros.simulator_node:main',
+CONSOLE_SCRIPTS = [
+    'stewart-ros = stewart_ros.cli:main',
+]
+
+setup(
+    name=PACKAGE_NAME,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE_NAME]),
+        ('share/' + PACKAGE_NAME, ['package.xml']),
+        ('share/' + PACKAGE_NAME + '/config', sorted(glob('config/*.yaml'))),
+        ('share/' + PACKAGE_NAME + '/msg_docs', sorted(glob('msg_docs/*.md'))),
+    ],
+    install_requires=['numpy', 'scipy', 'pyyaml', 'matplotlib'],
+    # setuptools ignores tests_require; `pip install .[test]` uses this.
+    extras_require={'test': ['pytest', 'hypothesis', 'mujoco']},
+    zip_safe=True,
+    maintainer='Stewart ROS maintainers',
+    maintainer_email='maintainers@stewart-ros.org',
+    description='Simulation of a Stewart platform with ROS 2 nodes.',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': CONSOLE_SCRIPTS,
+    },
+)

@@ -1,0 +1,1 @@
+"""Stewart platform simulation with ROS 2 Jazzy interfaces."""
