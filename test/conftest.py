@@ -1,0 +1,43 @@
+"""Test-run isolation for stewart_ros.
+
+Set at import time (before any test module imports rclpy, and inherited by
+every subprocess a test starts):
+
+* ROS_DOMAIN_ID: a per-run value in 1..101, so concurrent test runs on one
+  machine do not see each other's nodes.  An explicit value in the
+  environment is kept.
+* ROS_LOG_DIR: inside the work tree (.test_artifacts/ros_log), not ~/.ros.
+* ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST: DDS discovery stays on loopback.
+"""
+import os
+import pathlib
+
+import pytest
+
+REPO_ROOT = pathlib.Path(__file__).resolve().parent.parent
+ARTIFACTS = REPO_ROOT / '.test_artifacts'
+
+if 'STEWART_ROS_TEST_DOMAIN_ID' in os.environ:
+    # Lets a caller pin the domain explicitly without touching ROS_DOMAIN_ID.
+    os.environ['ROS_DOMAIN_ID'] = os.environ['STEWART_ROS_TEST_DOMAIN_ID']
+else:
+    # 1..101: valid for any DDS implementation (0 is the default domain that
+    # everything else on the machine uses).
+    os.environ['ROS_DOMAIN_ID'] = str(1 + os.getpid() % 101)
+os.environ['ROS_LOG_DIR'] = str(ARTIFACTS / 'ros_log')
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+os.makedirs(os.environ['ROS_LOG_DIR'], exist_ok=True)
+
+
+@pytest.fixture(scope='session')
+def repo_root() -> pathlib.Path:
+    """Root of the source tree (the directory holding package.xml)."""
+    return REPO_ROOT
+
+
+@pytest.fixture
+def tmp_workspace(tmp_path: pathlib.Path) -> pathlib.Path:
+    """A fresh colcon workspace directory with an empty src/ in it."""
+    (tmp_path / 'src').mkdir()
+    return tmp_path
+

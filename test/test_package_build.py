@@ -1,0 +1,162 @@
+"""Build stewart_ros with colcon, as a ROS 2 user would, and check the result.
+
+This catches packaging mistakes that plain pytest on the source tree cannot:
+colcon treating the package as plain python (e.g. an invalid maintainer
+e-mail in package.xml), a missing ament index marker, data files not
+installed, or executables not where `ros2 run` looks for them.
+"""
+import os
+import pathlib
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+PACKAGE = 'stewart_ros'
+
+# Generated or heavy things that must not be copied into the workspace.
+_IGNORE = shutil.ignore_patterns(
+    '.git', '.venv', 'build', 'install', 'log', 'out', '.test_artifacts',
+    '.pytest_cache', '__pycache__', '*.egg-info', '*.pyc')
+
+
+def _colcon() -> list[str]:
+    """colcon from the same environment as the running interpreter."""
+    exe = pathlib.Path(sys.executable).parent / 'colcon'
+    if exe.exists():
+        return [str(exe)]
+    return [sys.executable, '-c',
+            'import sys; from colcon_core.command import main; sys.exit(main())']
+
+
+def _run(cmd, *, cwd, env, timeout=120) -> subprocess.CompletedProcess:
+    proc = subprocess.run([str(c) for c in cmd], cwd=cwd, env=env, text=True,
+                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                          timeout=timeout)
+    assert proc.returncode == 0, (
+        f'{" ".join(map(str, cmd))} exited {proc.returncode}:\n{proc.stdout}')
+    return proc
+
+
+def _clean_env(ws: pathlib.Path) -> dict:
+    """The test environment without anything that could leak a sourced ROS
+    workspace or a user's colcon configuration into the build."""
+    env = {k: v for k, v in os.environ.items()
+           if k not in ('AMENT_PREFIX_PATH', 'COLCON_PREFIX_PATH',
+                        'CMAKE_PREFIX_PATH', 'PYTHONPATH', 'COLCON_HOME')}
+    env['COLCON_HOME'] = str(ws / 'colcon_home')
+    env['COLCON_LOG_PATH'] = str(ws / 'log')
+    return env
+
+
+def _declared_console_scripts(src: pathlib.Path, env: dict) -> list[str]:
+    """Names of the console_scripts declared in setup.py, read the way
+    setuptools reads them (setup.py executed up to setup())."""
+    code = ('import setuptools, sys\n'
+            'from distutils.core import run_setup\n'
+            'dist = run_setup("setup.py", stop_after="init")\n'
+            'eps = (dist.entry_points or {}).get("console_scripts", [])\n'
+            'print("\\n".join(e.split("=")[0].strip() for e in eps))\n')
+    out = _run([sys.executable, '-c', code], cwd=src, env=env).stdout
+    return [line for line in out.splitlines() if line.strip()]
+
+
+@pytest.fixture(scope='module')
+def colcon_build(repo_root, tmp_path_factory):
+    ws = tmp_path_factory.mktemp('colcon_ws')
+    src = ws / 'src'
+    shutil.copytree(repo_root, src / PACKAGE, ignore=_IGNORE)
+    env = _clean_env(ws)
+    # `colcon list` lives in colcon-package-information, which is not
+    # installed; ask colcon's own package identification (what `colcon list`
+    # and `colcon build` use) for "<name> <type>" instead.
+    listing = _run([sys.executable, '-c',
+                    'from colcon_core.package_identification import '
+                    'get_package_identification_extensions, identify\n'
+                    f'd = identify(get_package_identification_extensions(), '
+                    f'{str(src / PACKAGE)!r})\n'
+                    'print(d.name, f"({d.type})")'],
+                   cwd=ws, env=env).stdout
+    build = _run(_colcon() + ['build', '--base-paths', src,
+                              '--build-base', ws / 'build',
+                              '--install-base', ws / 'install'],
+                 cwd=ws, env=env, timeout=300).stdout
+    return {
+        'ws': ws, 'src': src / PACKAGE, 'env': env,
+        'listing': listing, 'build': build,
+        # colcon's default (isolated) layout: one prefix per package.
+        'prefix': ws / 'install' / PACKAGE,
+    }
+
+
+def test_colcon_identifies_ament_python_package(colcon_build):
+    assert colcon_build['listing'].split() == [PACKAGE, '(ros.ament_python)'], (
+        'colcon does not see stewart_ros as ros.ament_python (an invalid '
+        'package.xml, e.g. a malformed maintainer e-mail, makes it fall back '
+        'to plain python):\n' + colcon_build['listing'])
+    assert f'Finished <<< {PACKAGE}' in colcon_build['build'], colcon_build['build']
+
+
+def test_install_layout(colcon_build):
+    prefix = colcon_build['prefix']
+    marker = prefix / 'share' / 'ament_index' / 'resource_index' / 'packages' / PACKAGE
+    assert marker.is_file(), f'ament index marker missing: {marker}'
+    share = prefix / 'share' / PACKAGE
+    assert (share / 'package.xml').is_file()
+    assert (share / 'config').is_dir()
+    for cfg in (colcon_build['src'] / 'config').glob('*.yaml'):
+        assert (share / 'config' / cfg.name).is_file(), f'{cfg.name} not installed'
+
+    scripts = _declared_console_scripts(colcon_build['src'], colcon_build['env'])
+    assert 'stewart-ros' in scripts, scripts
+    for name in scripts:
+        exe = prefix / 'lib' / PACKAGE / name
+        assert exe.is_file() and os.access(exe, os.X_OK), (
+            f'console script {name!r} not installed as {exe} (where ros2 run '
+            f'looks); check setup.cfg install_scripts')
+
+
+def _site_packages(prefix: pathlib.Path) -> pathlib.Path:
+    found = sorted(prefix.glob('lib/python3*/site-packages'))
+    assert found, f'no lib/python3*/site-packages under {prefix}'
+    return found[0]
+
+
+def test_executable_runs_like_ros2_run(colcon_build):
+    if not (colcon_build['src'] / PACKAGE / 'cli.py').exists():
+        pytest.skip('stewart_ros/cli.py does not exist yet')
+    ws, prefix = colcon_build['ws'], colcon_build['prefix']
+    env = dict(colcon_build['env'])
+    # What `source install/setup.bash` would set for this package.
+    env['AMENT_PREFIX_PATH'] = str(prefix)
+    env['PYTHONPATH'] = str(_site_packages(prefix))
+
+    # ros2 run resolves the package's prefix through the ament index.
+    found = _run([sys.executable, '-c',
+                  'from ament_index_python.packages import get_package_prefix;'
+                  f'print(get_package_prefix({PACKAGE!r}))'],
+                 cwd=ws, env=env).stdout.strip()
+    assert pathlib.Path(found) == prefix
+
+    # The installed copy, not the source tree or an editable install, is used.
+    imported = _run([sys.executable, '-c',
+                     f'import {PACKAGE}; print({PACKAGE}.__file__)'],
+                    cwd=ws, env=env).stdout.strip()
+    assert pathlib.Path(imported).is_relative_to(prefix), imported
+
+    exe = pathlib.Path(found) / 'lib' / PACKAGE / 'stewart-ros'
+    out = _run([exe, '--help'], cwd=ws, env=env, timeout=60).stdout
+    assert 'usage' in out.lower(), out
+
+
+def test_share_path_prefers_installed_data(colcon_build):
+    ws, prefix = colcon_build['ws'], colcon_build['prefix']
+    env = dict(colcon_build['env'])
+    env['AMENT_PREFIX_PATH'] = str(prefix)
+    env['PYTHONPATH'] = str(_site_packages(prefix))
+    out = _run([sys.executable, '-c',
+                'from stewart_ros.resources import share_path;'
+                'print(share_path("package.xml"))'],
+               cwd=ws, env=env).stdout.strip()
+    assert pathlib.Path(out) == prefix / 'share' / PACKAGE / 'package.xml'
