@@ -17,10 +17,13 @@ $(PY):
 	  "$$py" -m venv --clear $(VENV)
 
 # Reinstall only when a dependency declaration changes.
+# --no-build-isolation: build the editable install with the pinned
+# setuptools (<80, as colcon needs) instead of fetching the newest one.
+# This is a PEP 660 editable install, which puts console scripts in
+# .venv/bin: setup.cfg's [develop] script_dir only affects the legacy
+# `setup.py develop` (used by `colcon build --symlink-install`).
 $(STAMP): requirements.txt setup.py setup.cfg package.xml | $(PY)
 	$(PY) -m pip install -r requirements.txt
-	# --no-build-isolation: build with the pinned setuptools (<80 for colcon)
-	# instead of fetching the newest one into an isolated build env.
 	$(PY) -m pip install --no-deps --no-build-isolation -e .
 	touch $@
 
