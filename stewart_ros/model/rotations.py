@@ -1,0 +1,111 @@
+"""Rotations: matrices (the model's representation), unit quaternions, the paper's Euler angles and
+screw (axis-angle) coordinates.
+
+Conventions:
+
+* quaternions are ``(w, x, y, z)``, unit norm, ``w >= 0`` on output (ROS messages use x, y, z, w:
+  convert at the message boundary);
+* the paper's Euler angles (alpha, beta, gamma) are rotations about the fixed x, y and z axes in that
+  order, ``R = Rz(gamma) Ry(beta) Rx(alpha)`` (roll, pitch, yaw);
+* screw coordinates (paper eq. 21c) are an angle theta (rad) about a unit axis s: the rotation vector
+  ``theta * s``.
+
+Conversions that are not on the integration hot path use scipy's Rotation; ``skew``, ``exp_so3``
+and ``log_so3`` are written out because they run at every integrator stage.
+All functions accept leading batch dimensions.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+
+def skew(v: np.ndarray) -> np.ndarray:
+    """The cross-product matrix [v]x with [v]x @ u == v x u; shape (..., 3) -> (..., 3, 3)."""
+    v = np.asarray(v, dtype=float)
+    out = np.zeros(v.shape[:-1] + (3, 3))
+    out[..., 0, 1] = -v[..., 2]
+    out[..., 0, 2] = v[..., 1]
+    out[..., 1, 0] = v[..., 2]
+    out[..., 1, 2] = -v[..., 0]
+    out[..., 2, 0] = -v[..., 1]
+    out[..., 2, 1] = v[..., 0]
+    return out
+
+
+def exp_so3(rotation_vector: np.ndarray) -> np.ndarray:
+    """Rotation matrix of a rotation vector (rad), Rodrigues' formula, accurate near zero."""
+    phi = np.asarray(rotation_vector, dtype=float)
+    theta2 = np.sum(phi * phi, axis=-1)[..., None, None]
+    theta = np.sqrt(theta2)
+    small = theta2 < 1e-8
+    safe = np.where(small, 1.0, theta)
+    # Taylor series below 1e-4 rad keep full precision where sin(t)/t and (1-cos t)/t^2 cancel.
+    a = np.where(small, 1.0 - theta2 / 6.0 + theta2**2 / 120.0, np.sin(safe) / safe)
+    b = np.where(small, 0.5 - theta2 / 24.0 + theta2**2 / 720.0, (1.0 - np.cos(safe)) / (safe * safe))
+    k = skew(phi)
+    return np.eye(3) + a * k + b * (k @ k)
+
+
+def log_so3(rotation: np.ndarray) -> np.ndarray:
+    """Rotation vector (rad, angle in [0, pi]) of a rotation matrix."""
+    return Rotation.from_matrix(np.asarray(rotation, dtype=float)).as_rotvec()
+
+
+def quaternion_to_matrix(quaternion: np.ndarray) -> np.ndarray:
+    """(w, x, y, z) -> rotation matrix. The quaternion is normalised first."""
+    q = np.asarray(quaternion, dtype=float)
+    return Rotation.from_quat(q, scalar_first=True).as_matrix()
+
+
+def matrix_to_quaternion(rotation: np.ndarray) -> np.ndarray:
+    """Rotation matrix -> unit quaternion (w, x, y, z) with w >= 0."""
+    q = Rotation.from_matrix(np.asarray(rotation, dtype=float)).as_quat(canonical=True, scalar_first=True)
+    return q
+
+
+def euler_to_matrix(euler: np.ndarray) -> np.ndarray:
+    """The paper's Euler angles (alpha, beta, gamma), rad, -> R = Rz(gamma) Ry(beta) Rx(alpha)."""
+    return Rotation.from_euler("xyz", np.asarray(euler, dtype=float)).as_matrix()
+
+
+def matrix_to_euler(rotation: np.ndarray) -> np.ndarray:
+    """R -> the paper's Euler angles (alpha, beta, gamma), rad; beta in [-pi/2, pi/2]."""
+    return Rotation.from_matrix(np.asarray(rotation, dtype=float)).as_euler("xyz")
+
+
+def axis_angle_to_matrix(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """Screw coordinates (unit axis s, angle theta in rad; paper eq. 21c) -> rotation matrix."""
+    axis = np.asarray(axis, dtype=float)
+    axis = axis / np.linalg.norm(axis, axis=-1, keepdims=True)
+    return exp_so3(axis * np.asarray(angle, dtype=float)[..., None])
+
+
+def matrix_to_axis_angle(rotation: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rotation matrix -> (unit axis, angle in [0, pi]); the axis is x for the identity."""
+    phi = log_so3(rotation)
+    angle = np.linalg.norm(phi, axis=-1)
+    axis = np.where(angle[..., None] > 1e-12, phi / np.where(angle > 1e-12, angle, 1.0)[..., None], [1.0, 0.0, 0.0])
+    return axis, angle
+
+
+def euler_rates_to_angular_velocity(euler: np.ndarray, euler_rates: np.ndarray) -> np.ndarray:
+    """Angular velocity in the fixed frame (rad/s) of Euler angles (alpha, beta, gamma) changing at
+    the given rates; R = Rz(gamma) Ry(beta) Rx(alpha)."""
+    euler = np.asarray(euler, dtype=float)
+    rates = np.asarray(euler_rates, dtype=float)
+    beta, gamma = euler[..., 1], euler[..., 2]
+    cb, sb, cg, sg = np.cos(beta), np.sin(beta), np.cos(gamma), np.sin(gamma)
+    # omega = gamma' z + Rz(gamma) (beta' y + Ry(beta) alpha' x)
+    wx = cg * cb * rates[..., 0] - sg * rates[..., 1]
+    wy = sg * cb * rates[..., 0] + cg * rates[..., 1]
+    wz = -sb * rates[..., 0] + rates[..., 2]
+    return np.stack([wx, wy, wz], axis=-1)
+
+
+def rotation_angle_between(rotation_a: np.ndarray, rotation_b: np.ndarray) -> np.ndarray:
+    """Angle (rad, in [0, pi]) of the rotation that takes rotation_a to rotation_b."""
+    relative = np.swapaxes(rotation_a, -1, -2) @ rotation_b
+    # The norm of the log, not arccos((trace - 1) / 2): arccos loses half the digits near 0.
+    return np.linalg.norm(log_so3(relative), axis=-1)
