@@ -23,7 +23,7 @@ setup(
         ('share/' + PACKAGE_NAME + '/config', sorted(glob('config/*.yaml'))),
         ('share/' + PACKAGE_NAME + '/msg_docs', sorted(glob('msg_docs/*.md'))),
     ],
-    install_requires=['numpy', 'scipy', 'pyyaml', 'matplotlib'],
+    install_requires=['numpy', 'numba', 'scipy', 'pyyaml', 'matplotlib'],
     # setuptools ignores tests_require; `pip install .[test]` uses this.
     extras_require={'test': ['pytest', 'hypothesis', 'mujoco']},
     zip_safe=True,
