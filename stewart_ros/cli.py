@@ -1,0 +1,141 @@
+"""``stewart-ros``: the offline command line (no ROS needed).
+
+    stewart-ros inverse TRAJ.csv -o FORCES.csv [--params PLATFORM.yaml]
+    stewart-ros forward FORCES.csv -o TRAJ.csv [--params ...] [--initial-state TRAJ.csv]
+                        [--integrator rk4|semi-implicit|paper-euler] [--dt S] [--interp cubic|linear|zoh]
+    stewart-ros paper [-o DIR]
+
+Exit codes: 0 success, 2 bad input (the message names the file, line and column), 1 other failure.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from stewart_ros import csv_io
+from stewart_ros.model.dynamics import inverse_dynamics
+from stewart_ros.model.integrators import INTEGRATORS, INTERPOLATIONS, PlatformState, integrate, interpolated_forces
+from stewart_ros.model.kinematics import leg_lengths
+from stewart_ros.model.platform import PlatformError, default_platform_path, load_platform
+from stewart_ros.model.trajectories import TrajectorySample
+
+
+def _platform(args):
+    return load_platform(args.params or default_platform_path())
+
+
+def _with_lengths(columns: dict, platform, sample: TrajectorySample) -> dict:
+    lengths = leg_lengths(platform, sample.position, sample.rotation)
+    columns.update({name: lengths[:, k] for k, name in enumerate(csv_io.LENGTH_COLUMNS)})
+    return columns
+
+
+def command_inverse(args) -> int:
+    platform = _platform(args)
+    times, sample = csv_io.read_trajectory(args.trajectory)
+    forces = inverse_dynamics(platform, *sample)
+    if not np.all(np.isfinite(forces)):
+        bad = int(np.flatnonzero(~np.all(np.isfinite(forces), axis=1))[0])
+        raise csv_io.CsvError(f"{args.trajectory}: line {bad + 2}: singular pose, the leg forces are not finite")
+    csv_io.write_columns(args.output, _with_lengths(csv_io.force_columns(times, forces), platform, sample))
+    print(f"wrote {len(times)} rows of leg forces to {args.output}")
+    return 0
+
+
+def command_forward(args) -> int:
+    platform = _platform(args)
+    times, forces = csv_io.read_forces(args.forces)
+    if args.initial_state:
+        _, start = csv_io.read_trajectory(args.initial_state)
+        initial = PlatformState(start.position[0], start.rotation[0], start.velocity[0], start.angular_velocity[0])
+    else:
+        initial = PlatformState.at_rest(platform.home_position)
+    solution = integrate(
+        platform, initial, interpolated_forces(times, forces, args.interp), times, dt=args.dt, method=args.integrator
+    )
+    sample = TrajectorySample(*solution[1:])
+    if not all(np.all(np.isfinite(x)) for x in sample):
+        print("error: the integration diverged (non-finite state); try a smaller --dt", file=sys.stderr)
+        return 1
+    csv_io.write_columns(args.output, _with_lengths(csv_io.trajectory_columns(times, sample), platform, sample))
+    print(f"wrote {len(times)} rows of platform motion to {args.output} ({args.integrator}, dt = {args.dt} s)")
+    return 0
+
+
+def command_paper(args) -> int:
+    from stewart_ros import paper, paper_plots
+
+    platform = _platform(args)
+    out = Path(args.output)
+    results = paper.run_paper(platform, dt=args.dt)
+    print(paper.summary_table(results))
+    written = paper_plots.write_outputs(results, platform, out)
+    print(f"\nwrote {len(written)} files to {out}/:")
+    for path in written:
+        print(f"  {path.name}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="stewart-ros",
+        description="Offline tools of stewart_ros: inverse and forward dynamics of a Stewart platform on "
+        "CSV files (SI units), and the reproduction of Jing & Li (2022).",
+        epilog="CSV contract: trajectory columns " + ",".join(csv_io.TRAJECTORY_COLUMNS)
+        + "; force columns " + ",".join(csv_io.FORCE_COLUMNS) + ". Extra columns are allowed.",
+    )
+    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    params = argparse.ArgumentParser(add_help=False)
+    params.add_argument("--params", metavar="PLATFORM.yaml", help="platform file (default: the paper's platform)")
+
+    inverse = commands.add_parser("inverse", parents=[params], help="leg forces of a trajectory (eq. 22)",
+                                  description="Leg forces (N) that produce each row of a trajectory CSV, by "
+                                  "inverse dynamics (paper eq. 22). Writes t,f1..f6 and leg lengths l1..l6 (m).")
+    inverse.add_argument("trajectory", metavar="TRAJ.csv", help="trajectory CSV (pose, twist, accelerations)")
+    inverse.add_argument("-o", "--output", required=True, metavar="FORCES.csv", help="output force CSV")
+    inverse.set_defaults(run=command_inverse)
+
+    forward = commands.add_parser("forward", parents=[params], help="platform motion under leg forces (eq. 24)",
+                                  description="Integrate the platform's motion under the leg forces of a "
+                                  "force CSV; one output row per row of the force file.")
+    forward.add_argument("forces", metavar="FORCES.csv", help="force CSV (t,f1..f6)")
+    forward.add_argument("-o", "--output", required=True, metavar="TRAJ.csv", help="output trajectory CSV")
+    forward.add_argument("--initial-state", metavar="TRAJ.csv",
+                         help="start from the first row of this trajectory CSV (default: home, at rest)")
+    forward.add_argument("--integrator", choices=INTEGRATORS, default="rk4", help="default: %(default)s")
+    forward.add_argument("--dt", type=float, default=1e-3, metavar="SECONDS",
+                         help="integration step, s (default: %(default)s)")
+    forward.add_argument("--interp", choices=INTERPOLATIONS, default="cubic",
+                         help="forces between samples (default: %(default)s)")
+    forward.set_defaults(run=command_forward)
+
+    paper = commands.add_parser("paper", parents=[params], help="reproduce the paper's experiments",
+                                description="Reproduce Sections III and IV of Jing & Li (2022): prints a "
+                                "table and writes PNG plots and CSV files.")
+    paper.add_argument("-o", "--output", default="out/paper", metavar="DIR", help="output folder (default: %(default)s)")
+    paper.add_argument("--dt", type=float, default=1e-3, metavar="SECONDS",
+                       help="integration step of the forward runs, s (default: %(default)s)")
+    paper.set_defaults(run=command_paper)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if getattr(args, "dt", 1.0) <= 0 or not np.isfinite(getattr(args, "dt", 1.0)):
+        print(f"error: --dt must be a positive number of seconds, got {args.dt}", file=sys.stderr)
+        return 2
+    try:
+        return args.run(args)
+    except (csv_io.CsvError, PlatformError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
