@@ -4,7 +4,7 @@ Coordinates are twist coordinates: x' = [v; w], the velocity of the platform ori
 mass) and the platform's angular velocity, both in the base frame; x'' = [a; w'] their time
 derivatives. SI units throughout. The model follows the paper's Newton-Euler / Taghirad derivation
 (eqs. 9, 14-22, 24) with the appendix coefficients corrected; each correction is proved by the tests
-(kinetic energy of the 13 bodies, power balance, MuJoCo), and docs/deviations.md says why:
+(kinetic energy of the 13 bodies, power balance, MuJoCo), and the README says why:
 
 * m_ce = (m1 c1^2 + m2 (l - c2)^2) / l^2       (printed: 2/l^2 (m1 c1^2 + m2 c2^2))
 * m_co = m2 (l - c2) / l - I_xx / l^2 - m_ce     (printed with the printed m_ce)
