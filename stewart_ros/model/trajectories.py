@@ -107,3 +107,202 @@ class QuinticMove:
             )
 
         return _fixed_axis_motion(t, self.start_position, self.start_rotation, self.displacement, self.axis_angle, profile)
+
+
+def hold(position, rotation) -> "SampledTrajectory":
+    """A pose held at rest, forever."""
+    return SampledTrajectory(np.zeros(1), np.asarray(position, dtype=float)[None], np.asarray(rotation, dtype=float)[None])
+
+
+def _left_jacobian(r: np.ndarray) -> np.ndarray:
+    """J_l(r) of SO(3): d/dt exp(r) = [J_l(r) r']x exp(r), so w = J_l(r) r' (base frame)."""
+    theta2 = np.sum(r * r, axis=-1)[..., None, None]
+    small = theta2 < 1e-8
+    theta = np.sqrt(np.where(small, 1.0, theta2))
+    a = np.where(small, 0.5 - theta2 / 24.0, (1.0 - np.cos(theta)) / np.where(small, 1.0, theta2))
+    b = np.where(small, 1.0 / 6.0 - theta2 / 120.0, (theta - np.sin(theta)) / (theta * np.where(small, 1.0, theta2)))
+    k = _skew(r)
+    return np.eye(3) + a * k + b * (k @ k)
+
+
+def _angular_motion(r, dr, ddr):
+    """Angular velocity and acceleration (base frame) of R = exp(r) R0 with r, r', r'' given:
+    w = J_l(r) r', w' = J_l(r) r'' + (d/dt J_l(r)) r', the last term by a central difference along r'."""
+    jl = _left_jacobian(r)
+    h = 1e-6
+    djl = (_left_jacobian(r + h * dr) - _left_jacobian(r - h * dr)) / (2 * h)
+    return (jl @ dr[..., None])[..., 0], (jl @ ddr[..., None] + djl @ dr[..., None])[..., 0]
+
+
+def _skew(v):
+    from stewart_ros.model.rotations import skew
+
+    return skew(v)
+
+
+def _quintic_hermite(p0, v0, a0, p1, v1, a1, T, tau):
+    """Value, first and second derivative at tau in [0, T] of the quintic matching (p, v, a) at both
+    ends. All arrays broadcast; T and tau have a trailing axis of 1."""
+    d = p1 - p0 - v0 * T - 0.5 * a0 * T**2
+    e = v1 - v0 - a0 * T
+    f = a1 - a0
+    c3 = (10 * d - 4 * e * T + 0.5 * f * T**2) / T**3
+    c4 = (-15 * d + 7 * e * T - f * T**2) / T**4
+    c5 = (6 * d - 3 * e * T + 0.5 * f * T**2) / T**5
+    p = p0 + tau * (v0 + tau * (0.5 * a0 + tau * (c3 + tau * (c4 + tau * c5))))
+    v = v0 + tau * (a0 + tau * (3 * c3 + tau * (4 * c4 + tau * 5 * c5)))
+    a = a0 + tau * (6 * c3 + tau * (12 * c4 + tau * 20 * c5))
+    return p, v, a
+
+
+class SampledTrajectory:
+    """A trajectory through given poses at given times, interpolated smoothly.
+
+    Between two points the position follows the quintic that matches position, velocity and
+    acceleration at both ends. The orientation follows R(t) = exp(r(t)) R_k, with r(t) the quintic
+    rotation vector that matches the orientation, angular velocity and angular acceleration of both
+    ends (the end's acceleration mapped to first order). At a point's time the sample is that
+    point's values exactly. Velocities and accelerations not given are estimated: position
+    derivatives from a not-a-knot cubic spline, angular velocities by central differences on SO(3),
+    angular accelerations by differences of those. Before the first point and after the last the
+    end pose holds at rest.
+    """
+
+    def __init__(self, times, positions, rotations, velocities=None, angular_velocities=None,
+                 accelerations=None, angular_accelerations=None):  # fmt: skip
+        from scipy.interpolate import CubicSpline
+
+        from stewart_ros.model.rotations import log_so3
+
+        self.times = np.asarray(times, dtype=float)
+        n = self.times.size
+        self.positions = np.asarray(positions, dtype=float).reshape(n, 3)
+        self.rotations = np.asarray(rotations, dtype=float).reshape(n, 3, 3)
+        if n > 1 and np.any(np.diff(self.times) <= 0):
+            raise ValueError("trajectory times must strictly increase")
+        if n >= 2:
+            spline = CubicSpline(self.times, self.positions, axis=0, bc_type="not-a-knot" if n >= 4 else "natural")
+        zeros = np.zeros((n, 3))
+        self.velocities = (np.asarray(velocities, dtype=float).reshape(n, 3) if velocities is not None
+                           else spline(self.times, 1) if n >= 2 else zeros)  # fmt: skip
+        self.accelerations = (np.asarray(accelerations, dtype=float).reshape(n, 3) if accelerations is not None
+                              else spline(self.times, 2) if n >= 2 else zeros)  # fmt: skip
+        if n >= 2 and (angular_velocities is None or angular_accelerations is None):
+            # A not-a-knot spline through the rotation vectors relative to the first point (valid while
+            # the motion stays within pi of it): w = J_l(r) r', w' = J_l(r) r'' + (J_l(r))' r'.
+            r = log_so3(self.rotations @ self.rotations[0].T)
+            rotation_spline = CubicSpline(self.times, r, axis=0, bc_type="not-a-knot" if n >= 4 else "natural")
+            r, dr, ddr = (rotation_spline(self.times, order) for order in range(3))
+            estimated_w, estimated_dw = _angular_motion(r, dr, ddr)
+        self.angular_velocities = (np.asarray(angular_velocities, dtype=float).reshape(n, 3)
+                                   if angular_velocities is not None else estimated_w if n >= 2 else zeros)  # fmt: skip
+        self.angular_accelerations = (np.asarray(angular_accelerations, dtype=float).reshape(n, 3)
+                                      if angular_accelerations is not None else estimated_dw if n >= 2 else zeros)  # fmt: skip
+        # Per segment k (points k, k+1): the end rotation vector and its derivatives, r(0) = 0.
+        if n >= 2:
+            rho = log_so3(self.rotations[1:] @ np.swapaxes(self.rotations[:-1], -1, -2))
+            inverse = np.linalg.inv(_left_jacobian(rho))
+            self._rho = rho
+            self._rho_rate = (inverse @ self.angular_velocities[1:, :, None])[..., 0]
+            self._rho_acceleration = (inverse @ self.angular_accelerations[1:, :, None])[..., 0]
+
+    @property
+    def start_time(self) -> float:
+        return float(self.times[0])
+
+    @property
+    def end_time(self) -> float:
+        return float(self.times[-1])
+
+    def __call__(self, t) -> TrajectorySample:
+        t = np.asarray(t, dtype=float)
+        shape = t.shape
+        t = t.reshape(-1)
+        n = self.times.size
+        k = np.clip(np.searchsorted(self.times, t, side="right") - 1, 0, max(n - 2, 0))
+        before, after = t < self.times[0], t >= self.times[-1]
+        if n == 1:
+            k = np.zeros_like(k)
+        position = self.positions[k].copy()
+        rotation = self.rotations[k].copy()
+        velocity, angular_velocity = np.zeros((t.size, 3)), np.zeros((t.size, 3))
+        acceleration, angular_acceleration = np.zeros((t.size, 3)), np.zeros((t.size, 3))
+        inside = ~before & ~after
+        if n >= 2 and np.any(inside):
+            i = k[inside]
+            T = (self.times[i + 1] - self.times[i])[:, None]
+            tau = (t[inside] - self.times[i])[:, None]
+            position[inside], velocity[inside], acceleration[inside] = _quintic_hermite(
+                self.positions[i], self.velocities[i], self.accelerations[i],
+                self.positions[i + 1], self.velocities[i + 1], self.accelerations[i + 1], T, tau,
+            )  # fmt: skip
+            zero = np.zeros_like(self._rho[i])
+            r, dr, ddr = _quintic_hermite(
+                zero, self.angular_velocities[i], self.angular_accelerations[i],
+                self._rho[i], self._rho_rate[i], self._rho_acceleration[i], T, tau,
+            )  # fmt: skip
+            rotation[inside] = exp_so3(r) @ self.rotations[i]
+            angular_velocity[inside], angular_acceleration[inside] = _angular_motion(r, dr, ddr)
+        if np.any(after):
+            position[after], rotation[after] = self.positions[-1], self.rotations[-1]
+        if np.any(before):
+            position[before], rotation[before] = self.positions[0], self.rotations[0]
+        reshape = lambda a, tail: a.reshape(shape + tail)  # noqa: E731
+        return TrajectorySample(
+            reshape(position, (3,)), reshape(rotation, (3, 3)), reshape(velocity, (3,)),
+            reshape(angular_velocity, (3,)), reshape(acceleration, (3,)), reshape(angular_acceleration, (3,)),
+        )  # fmt: skip
+
+
+class SetpointEstimator:
+    """Desired motion from a stream of timed poses: velocity and acceleration estimated by a
+    least-squares quadratic through the last ``window`` poses (the rotation as rotation vectors
+    relative to the newest pose). Sampled up to ``horizon`` s past the newest pose it extrapolates,
+    further on it holds the newest pose at rest (the stream has stopped)."""
+
+    def __init__(self, window: int = 5, horizon: float = 0.1):
+        if window < 1:
+            raise ValueError("window must be at least 1")
+        self.window, self.horizon = int(window), float(horizon)
+        self.times: list[float] = []
+        self.positions: list[np.ndarray] = []
+        self.rotations: list[np.ndarray] = []
+
+    def add(self, t: float, position, rotation) -> None:
+        if self.times and t <= self.times[-1]:
+            raise ValueError(f"setpoint time {t} does not increase (last {self.times[-1]})")
+        self.times.append(float(t))
+        self.positions.append(np.asarray(position, dtype=float))
+        self.rotations.append(np.asarray(rotation, dtype=float))
+        del self.times[: -self.window], self.positions[: -self.window], self.rotations[: -self.window]
+
+    def clear(self) -> None:
+        self.times.clear(), self.positions.clear(), self.rotations.clear()
+
+    def __len__(self) -> int:
+        return len(self.times)
+
+    def __call__(self, t: float) -> TrajectorySample:
+        from stewart_ros.model.rotations import log_so3
+
+        if not self.times:
+            raise ValueError("no setpoint yet")
+        newest_t, newest_p, newest_R = self.times[-1], self.positions[-1], self.rotations[-1]
+        if len(self.times) == 1 or t - newest_t > self.horizon:
+            z = np.zeros(3)
+            return TrajectorySample(newest_p.copy(), newest_R.copy(), z, z.copy(), z.copy(), z.copy())
+        s = np.array(self.times) - newest_t
+        degree = min(2, len(s) - 1)
+        basis = np.vander(s, degree + 1, increasing=True)  # columns 1, s, s^2
+        relative = log_so3(np.array(self.rotations) @ newest_R.T)
+        coefficients, *_ = np.linalg.lstsq(basis, np.hstack([np.array(self.positions), relative]), rcond=None)
+        if degree == 1:
+            coefficients = np.vstack([coefficients, np.zeros(6)])
+        u = t - newest_t
+        value = coefficients[0] + coefficients[1] * u + coefficients[2] * u**2
+        rate = coefficients[1] + 2 * coefficients[2] * u
+        second = 2 * coefficients[2]
+        jl = _left_jacobian(value[3:])
+        return TrajectorySample(
+            value[:3], exp_so3(value[3:]) @ newest_R, rate[:3], jl @ rate[3:], second[:3], jl @ second[3:]
+        )
