@@ -133,6 +133,9 @@ def main(argv: list[str] | None = None) -> int:
     except (csv_io.CsvError, PlatformError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
+    except OSError as error:
+        print(f"error: {error.filename or ''}: {error.strerror or error}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         return 130
 

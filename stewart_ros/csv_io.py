@@ -42,8 +42,12 @@ def read_columns(path: str | Path, columns: Sequence[str]) -> dict[str, np.ndarr
     """Read the named columns of a CSV file as float arrays; time ``t`` must strictly increase."""
     path = Path(path)
     try:
-        with path.open(newline="") as handle:
+        # utf-8-sig: a byte-order mark (as spreadsheet programs write) is not part of the first name.
+        with path.open(newline="", encoding="utf-8-sig") as handle:
             rows = list(csv.reader(handle))
+        # Blank lines (an editor's trailing newline) carry no row.
+        while rows and not any(field.strip() for field in rows[-1]):
+            rows.pop()
     except OSError as error:
         raise CsvError(f"{path}: cannot read: {error.strerror}") from None
     except (UnicodeDecodeError, csv.Error) as error:
@@ -97,6 +101,10 @@ def write_columns(path: str | Path, columns: Mapping[str, np.ndarray]) -> None:
             writer.writerow(names)
             # repr() round-trips a float64 exactly.
             writer.writerows([[repr(float(value)) for value in row] for row in table])
+        # mkstemp creates the file private (0600); the output should get the permissions any new file gets.
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(temporary, 0o666 & ~umask)
         os.replace(temporary, path)
     except BaseException:
         os.unlink(temporary)

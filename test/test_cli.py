@@ -414,3 +414,18 @@ def test_paper(tmp_path):
     assert dt_ms == 1.0
     assert position_mm < 1e-4 and orientation_deg < 1e-4 and abs(final_z_mm) < 1e-4
     assert rows['paper-euler'][1] > 0.1
+
+
+def test_output_path_that_is_a_folder_is_a_clean_error(tmp_path, capsys):
+    from stewart_ros.model.platform import paper_platform
+    from stewart_ros.model.trajectories import PaperSectionIV
+
+    platform = paper_platform()
+    times = np.linspace(0.0, 0.1, 11)
+    trajectory = tmp_path / 'traj.csv'
+    csv_io.write_columns(trajectory, csv_io.trajectory_columns(times, PaperSectionIV(platform.home_position)(times)))
+    folder = tmp_path / 'out'
+    folder.mkdir()
+    assert cli.main(['inverse', str(trajectory), '-o', str(folder)]) == 1
+    assert 'error:' in capsys.readouterr().err
+    assert list(folder.iterdir()) == [] and not [p for p in tmp_path.iterdir() if p.name.endswith('.tmp')]

@@ -124,8 +124,6 @@ def test_failed_write_keeps_the_old_file_and_no_temporary(tmp_path, monkeypatch)
     assert _tmp_files(tmp_path) == []
 
 
-@pytest.mark.xfail(strict=True, reason='bug: write_columns renames a mkstemp file, so outputs are 0600 '
-                   'whatever the umask (a plain open() gives 0644 under umask 022)')
 def test_written_file_permissions_follow_the_umask(tmp_path):
     old = os.umask(0o022)
     try:
@@ -245,3 +243,17 @@ def test_interpolation_arguments_are_checked():
         interpolated_forces(TIMES, FORCES[:, :5])
     with pytest.raises(ValueError, match='strictly increase'):
         interpolated_forces(TIMES[::-1], FORCES)
+
+
+def test_trailing_blank_lines_are_not_rows(tmp_path):
+    path = tmp_path / 'forces.csv'
+    path.write_text('t,f1,f2,f3,f4,f5,f6\n0,1,1,1,1,1,1\n\n\n')
+    times, forces = csv_io.read_forces(path)
+    assert times.tolist() == [0.0] and forces.shape == (1, 6)
+
+
+def test_byte_order_mark_is_not_part_of_the_header(tmp_path):
+    path = tmp_path / 'forces.csv'
+    path.write_bytes(b'\xef\xbb\xbft,f1,f2,f3,f4,f5,f6\n0,1,2,3,4,5,6\n')
+    _, forces = csv_io.read_forces(path)
+    assert forces.tolist() == [[1, 2, 3, 4, 5, 6]]
