@@ -1,0 +1,1 @@
+"""Independent checks of the platform model against other physics engines (test/benchmark extras)."""
