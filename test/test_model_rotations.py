@@ -160,3 +160,24 @@ def test_rotation_angle_between():
     assert_allclose(rotation_angle_between(Ra, exp_so3([0, 0, 1e-9]) @ Ra), 1e-9, rtol=1e-6)
     assert rotation_angle_between(Ra, Ra) == 0
     assert_allclose(rotation_angle_between(np.eye(3), Rx(np.pi)), np.pi, atol=1e-15)
+
+
+def test_single_rotation_fast_paths_equal_the_batch_paths():
+    """One rotation takes closed-form code, a batch goes through scipy: both must agree everywhere,
+    including near 0 and near pi where the formulas are delicate."""
+    rng = np.random.default_rng(7)
+    axes = rng.normal(size=(40, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    angles = np.concatenate([rng.uniform(0, np.pi, 30), [0.0, 1e-9, 1e-5, np.pi - 1e-9, np.pi - 1e-5, np.pi,
+                                                          1e-3, 2.0, 3.0, 3.1]])  # fmt: skip
+    vectors = axes * angles[:, None]
+    batch_R = exp_so3(vectors)
+    for k, vector in enumerate(vectors):
+        R = exp_so3(vector)
+        np.testing.assert_allclose(R, batch_R[k], atol=1e-14)
+        np.testing.assert_allclose(matrix_to_quaternion(R), matrix_to_quaternion(R[None])[0], atol=1e-14)
+        np.testing.assert_allclose(quaternion_to_matrix(matrix_to_quaternion(R)), R, atol=1e-14)
+        # Near pi the rotation vector is only defined up to its sign: compare the rotations.
+        np.testing.assert_allclose(exp_so3(log_so3(R)), R, atol=1e-12)
+        if angles[k] < np.pi - 1e-6:
+            np.testing.assert_allclose(log_so3(R), log_so3(R[None])[0], atol=1e-12)

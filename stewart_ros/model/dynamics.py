@@ -158,14 +158,20 @@ def _dynamics_terms_batch(base_points, platform_points, inertia_body, gravity, s
 
 
 @njit(cache=True)
-def _inverse_dynamics_batch(base_points, platform_points, inertia_body, gravity, scalars, P, R, V, W, A, tau):
+def inverse_dynamics_kernel(base_points, platform_points, inertia_body, gravity, scalars, p, R, v, w, acc):
+    """tau = J^-T [M x'' + C x' + G] (eq. 22) for one state; compiled."""
     M = np.empty((6, 6))
     C = np.empty(6)
     G = np.empty(6)
     J = np.empty((6, 6))
+    _dynamics_terms_kernel(base_points, platform_points, inertia_body, gravity, scalars, p, R, v, w, M, C, G, J)
+    return np.linalg.solve(J.T.copy(), M @ acc + C + G)
+
+
+@njit(cache=True)
+def _inverse_dynamics_batch(base_points, platform_points, inertia_body, gravity, scalars, P, R, V, W, A, tau):
     for n in range(P.shape[0]):
-        _dynamics_terms_kernel(base_points, platform_points, inertia_body, gravity, scalars, P[n], R[n], V[n], W[n], M, C, G, J)
-        tau[n] = np.linalg.solve(J.T.copy(), M @ A[n] + C + G)  # eq. (22)
+        tau[n] = inverse_dynamics_kernel(base_points, platform_points, inertia_body, gravity, scalars, P[n], R[n], V[n], W[n], A[n])
 
 
 @njit(cache=True)
@@ -233,6 +239,12 @@ def inverse_dynamics(
 ) -> np.ndarray:
     """Leg forces tau (..., 6), N, + = extension, that produce the given motion (eq. 22):
     tau = J^-T [M x'' + C x' + G]. Accelerations in m/s^2 and rad/s^2, base frame."""
+    if np.ndim(position) == 1 and np.ndim(rotation) == 2:  # one state: skip the batch handling (~25 us)
+        return inverse_dynamics_kernel(
+            *kernel_constants(platform),
+            *(np.ascontiguousarray(x, dtype=float) for x in (position, rotation, velocity, angular_velocity)),
+            np.ascontiguousarray(np.concatenate([acceleration, angular_acceleration]), dtype=float),
+        )
     accelerations = np.concatenate(np.broadcast_arrays(acceleration, angular_acceleration), axis=-1)
     leading, (P, R, V, W, A) = _flatten(
         (position, (3,)), (rotation, (3, 3)), (velocity, (3,)), (angular_velocity, (3,)), (accelerations, (6,))
@@ -247,6 +259,12 @@ def forward_acceleration(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Linear and angular acceleration (m/s^2, rad/s^2, base frame) under leg forces tau (N), eq. (24):
     x'' = M^-1 [J^T tau - C x' - G]."""
+    if np.ndim(position) == 1 and np.ndim(rotation) == 2:  # one state: skip the batch handling
+        acc = forward_acceleration_kernel(
+            *kernel_constants(platform),
+            *(np.ascontiguousarray(x, dtype=float) for x in (position, rotation, velocity, angular_velocity, leg_forces)),
+        )
+        return acc[:3], acc[3:]
     leading, (P, R, V, W, T) = _flatten(
         (position, (3,)), (rotation, (3, 3)), (velocity, (3,)), (angular_velocity, (3,)), (leg_forces, (6,))
     )

@@ -17,6 +17,8 @@ All functions accept leading batch dimensions.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.spatial.transform import Rotation
 
@@ -37,6 +39,19 @@ def skew(v: np.ndarray) -> np.ndarray:
 def exp_so3(rotation_vector: np.ndarray) -> np.ndarray:
     """Rotation matrix of a rotation vector (rad), Rodrigues' formula, accurate near zero."""
     phi = np.asarray(rotation_vector, dtype=float)
+    if phi.ndim == 1:
+        x, y, z = phi.tolist()
+        t2 = x * x + y * y + z * z
+        if t2 < 1e-8:
+            a, b = 1.0 - t2 / 6.0 + t2 * t2 / 120.0, 0.5 - t2 / 24.0 + t2 * t2 / 720.0
+        else:
+            t = math.sqrt(t2)
+            a, b = math.sin(t) / t, (1.0 - math.cos(t)) / t2
+        return np.array([
+            [1 - b * (y * y + z * z), b * x * y - a * z, b * x * z + a * y],
+            [b * x * y + a * z, 1 - b * (x * x + z * z), b * y * z - a * x],
+            [b * x * z - a * y, b * y * z + a * x, 1 - b * (x * x + y * y)],
+        ])  # fmt: skip
     theta2 = np.sum(phi * phi, axis=-1)[..., None, None]
     theta = np.sqrt(theta2)
     small = theta2 < 1e-8
@@ -48,21 +63,65 @@ def exp_so3(rotation_vector: np.ndarray) -> np.ndarray:
     return np.eye(3) + a * k + b * (k @ k)
 
 
+# Single rotations take closed-form paths (a few microseconds; scipy's Rotation costs ~20-50 us per
+# object, too much at 1 kHz); batches go through scipy.
+
+
 def log_so3(rotation: np.ndarray) -> np.ndarray:
     """Rotation vector (rad, angle in [0, pi]) of a rotation matrix."""
-    return Rotation.from_matrix(np.asarray(rotation, dtype=float)).as_rotvec()
+    rotation = np.asarray(rotation, dtype=float)
+    if rotation.ndim == 2:
+        w, x, y, z = _matrix_to_quaternion_single(rotation)
+        vector_norm = math.sqrt(x * x + y * y + z * z)
+        if vector_norm < 1e-300:
+            return np.zeros(3)
+        # 2 atan2(|v|, w) is accurate at every angle (arccos of the trace is not near 0 and pi).
+        scale = 2.0 * math.atan2(vector_norm, w) / vector_norm
+        return np.array([x * scale, y * scale, z * scale])
+    return Rotation.from_matrix(rotation).as_rotvec()
 
 
 def quaternion_to_matrix(quaternion: np.ndarray) -> np.ndarray:
     """(w, x, y, z) -> rotation matrix. The quaternion is normalised first."""
     q = np.asarray(quaternion, dtype=float)
+    if q.ndim == 1:
+        n = math.sqrt(float(q @ q))
+        w, x, y, z = (float(v) / n for v in q)
+        return np.array([
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ])  # fmt: skip
     return Rotation.from_quat(q, scalar_first=True).as_matrix()
+
+
+def _matrix_to_quaternion_single(r: np.ndarray) -> tuple[float, float, float, float]:
+    """Shepperd's method: divide by the largest of the four candidates, so no precision is lost."""
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = r.tolist()
+    trace = m00 + m11 + m22
+    if trace >= max(m00, m11, m22):
+        s = 2.0 * math.sqrt(max(1.0 + trace, 0.0))
+        q = (0.25 * s, (m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s)
+    elif m00 >= m11 and m00 >= m22:
+        s = 2.0 * math.sqrt(max(1.0 + m00 - m11 - m22, 0.0))
+        q = ((m21 - m12) / s, 0.25 * s, (m01 + m10) / s, (m02 + m20) / s)
+    elif m11 >= m22:
+        s = 2.0 * math.sqrt(max(1.0 + m11 - m00 - m22, 0.0))
+        q = ((m02 - m20) / s, (m01 + m10) / s, 0.25 * s, (m12 + m21) / s)
+    else:
+        s = 2.0 * math.sqrt(max(1.0 + m22 - m00 - m11, 0.0))
+        q = ((m10 - m01) / s, (m02 + m20) / s, (m12 + m21) / s, 0.25 * s)
+    n = math.sqrt(sum(v * v for v in q))
+    sign = -1.0 if q[0] < 0 else 1.0
+    return tuple(sign * v / n for v in q)
 
 
 def matrix_to_quaternion(rotation: np.ndarray) -> np.ndarray:
     """Rotation matrix -> unit quaternion (w, x, y, z) with w >= 0."""
-    q = Rotation.from_matrix(np.asarray(rotation, dtype=float)).as_quat(canonical=True, scalar_first=True)
-    return q
+    rotation = np.asarray(rotation, dtype=float)
+    if rotation.ndim == 2:
+        return np.array(_matrix_to_quaternion_single(rotation))
+    return Rotation.from_matrix(rotation).as_quat(canonical=True, scalar_first=True)
 
 
 def euler_to_matrix(euler: np.ndarray) -> np.ndarray:

@@ -7,6 +7,8 @@ Before its start a trajectory holds its first pose, after its end its last one, 
 
 from __future__ import annotations
 
+import bisect
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -116,6 +118,19 @@ def hold(position, rotation) -> "SampledTrajectory":
 
 def _left_jacobian(r: np.ndarray) -> np.ndarray:
     """J_l(r) of SO(3): d/dt exp(r) = [J_l(r) r']x exp(r), so w = J_l(r) r' (base frame)."""
+    if r.ndim == 1:
+        x, y, z = r.tolist()
+        t2 = x * x + y * y + z * z
+        if t2 < 1e-8:
+            a, b = 0.5 - t2 / 24.0, 1.0 / 6.0 - t2 / 120.0
+        else:
+            t = math.sqrt(t2)
+            a, b = (1.0 - math.cos(t)) / t2, (t - math.sin(t)) / (t * t2)
+        return np.array([
+            [1 - b * (y * y + z * z), b * x * y - a * z, b * x * z + a * y],
+            [b * x * y + a * z, 1 - b * (x * x + z * z), b * y * z - a * x],
+            [b * x * z - a * y, b * y * z + a * x, 1 - b * (x * x + y * y)],
+        ])  # fmt: skip
     theta2 = np.sum(r * r, axis=-1)[..., None, None]
     small = theta2 < 1e-8
     theta = np.sqrt(np.where(small, 1.0, theta2))
@@ -140,19 +155,26 @@ def _skew(v):
     return skew(v)
 
 
-def _quintic_hermite(p0, v0, a0, p1, v1, a1, T, tau):
-    """Value, first and second derivative at tau in [0, T] of the quintic matching (p, v, a) at both
-    ends. All arrays broadcast; T and tau have a trailing axis of 1."""
+def _quintic_coefficients(p0, v0, a0, p1, v1, a1, T):
+    """Coefficients c_0..c_5 (stacked on axis -2) of the quintic on [0, T] matching value, first and
+    second derivative at both ends; T has a trailing axis of 1."""
     d = p1 - p0 - v0 * T - 0.5 * a0 * T**2
     e = v1 - v0 - a0 * T
     f = a1 - a0
     c3 = (10 * d - 4 * e * T + 0.5 * f * T**2) / T**3
     c4 = (-15 * d + 7 * e * T - f * T**2) / T**4
     c5 = (6 * d - 3 * e * T + 0.5 * f * T**2) / T**5
-    p = p0 + tau * (v0 + tau * (0.5 * a0 + tau * (c3 + tau * (c4 + tau * c5))))
-    v = v0 + tau * (a0 + tau * (3 * c3 + tau * (4 * c4 + tau * 5 * c5)))
-    a = a0 + tau * (6 * c3 + tau * (12 * c4 + tau * 20 * c5))
-    return p, v, a
+    return np.stack([p0, v0, 0.5 * a0, c3, c4, c5], axis=-2)
+
+
+def _polynomial(coefficients, tau):
+    """Value, first and second derivative of sum_j c_j tau^j; coefficients (..., 6, D), tau (...,)."""
+    tau = np.asarray(tau, dtype=float)[..., None, None]
+    j = np.arange(6.0)[:, None]
+    powers = tau ** np.maximum(j, 0)
+    first = j * tau ** np.maximum(j - 1, 0)
+    second = j * (j - 1) * tau ** np.maximum(j - 2, 0)
+    return tuple(np.sum(coefficients * w, axis=-2) for w in (powers, first, second))
 
 
 class SampledTrajectory:
@@ -202,9 +224,17 @@ class SampledTrajectory:
         if n >= 2:
             rho = log_so3(self.rotations[1:] @ np.swapaxes(self.rotations[:-1], -1, -2))
             inverse = np.linalg.inv(_left_jacobian(rho))
-            self._rho = rho
-            self._rho_rate = (inverse @ self.angular_velocities[1:, :, None])[..., 0]
-            self._rho_acceleration = (inverse @ self.angular_accelerations[1:, :, None])[..., 0]
+            rho_rate = (inverse @ self.angular_velocities[1:, :, None])[..., 0]
+            rho_acceleration = (inverse @ self.angular_accelerations[1:, :, None])[..., 0]
+            T = np.diff(self.times)[:, None]
+            # Per segment: 6 coefficients of the 3 position and the 3 rotation-vector components.
+            self._coefficients = np.concatenate([
+                _quintic_coefficients(self.positions[:-1], self.velocities[:-1], self.accelerations[:-1],
+                                      self.positions[1:], self.velocities[1:], self.accelerations[1:], T),
+                _quintic_coefficients(np.zeros_like(rho), self.angular_velocities[:-1], self.angular_accelerations[:-1],
+                                      rho, rho_rate, rho_acceleration, T),
+            ], axis=-1)  # fmt: skip
+        self._time_list = self.times.tolist()
 
     @property
     def start_time(self) -> float:
@@ -216,42 +246,46 @@ class SampledTrajectory:
 
     def __call__(self, t) -> TrajectorySample:
         t = np.asarray(t, dtype=float)
+        if t.ndim == 0:
+            return self._sample_one(float(t))
         shape = t.shape
         t = t.reshape(-1)
         n = self.times.size
         k = np.clip(np.searchsorted(self.times, t, side="right") - 1, 0, max(n - 2, 0))
-        before, after = t < self.times[0], t >= self.times[-1]
-        if n == 1:
-            k = np.zeros_like(k)
-        position = self.positions[k].copy()
-        rotation = self.rotations[k].copy()
+        position, rotation = self.positions[k].copy(), self.rotations[k].copy()
         velocity, angular_velocity = np.zeros((t.size, 3)), np.zeros((t.size, 3))
         acceleration, angular_acceleration = np.zeros((t.size, 3)), np.zeros((t.size, 3))
+        before, after = t < self.times[0], t >= self.times[-1]
         inside = ~before & ~after
         if n >= 2 and np.any(inside):
             i = k[inside]
-            T = (self.times[i + 1] - self.times[i])[:, None]
-            tau = (t[inside] - self.times[i])[:, None]
-            position[inside], velocity[inside], acceleration[inside] = _quintic_hermite(
-                self.positions[i], self.velocities[i], self.accelerations[i],
-                self.positions[i + 1], self.velocities[i + 1], self.accelerations[i + 1], T, tau,
-            )  # fmt: skip
-            zero = np.zeros_like(self._rho[i])
-            r, dr, ddr = _quintic_hermite(
-                zero, self.angular_velocities[i], self.angular_accelerations[i],
-                self._rho[i], self._rho_rate[i], self._rho_acceleration[i], T, tau,
-            )  # fmt: skip
-            rotation[inside] = exp_so3(r) @ self.rotations[i]
-            angular_velocity[inside], angular_acceleration[inside] = _angular_motion(r, dr, ddr)
+            value, rate, second = _polynomial(self._coefficients[i], t[inside] - self.times[i])
+            position[inside], velocity[inside], acceleration[inside] = value[:, :3], rate[:, :3], second[:, :3]
+            rotation[inside] = exp_so3(value[:, 3:]) @ self.rotations[i]
+            angular_velocity[inside], angular_acceleration[inside] = _angular_motion(value[:, 3:], rate[:, 3:], second[:, 3:])
         if np.any(after):
             position[after], rotation[after] = self.positions[-1], self.rotations[-1]
-        if np.any(before):
-            position[before], rotation[before] = self.positions[0], self.rotations[0]
         reshape = lambda a, tail: a.reshape(shape + tail)  # noqa: E731
         return TrajectorySample(
             reshape(position, (3,)), reshape(rotation, (3, 3)), reshape(velocity, (3,)),
             reshape(angular_velocity, (3,)), reshape(acceleration, (3,)), reshape(angular_acceleration, (3,)),
         )  # fmt: skip
+
+    def _sample_one(self, t: float) -> TrajectorySample:
+        """The same as the batch path for one time, without its masks (~10x faster; 1 kHz nodes)."""
+        z = np.zeros(3)
+        if t < self._time_list[0] or t >= self._time_list[-1] or len(self._time_list) == 1:
+            k = 0 if t < self._time_list[0] else -1
+            return TrajectorySample(self.positions[k].copy(), self.rotations[k].copy(), z, z.copy(), z.copy(), z.copy())
+        k = bisect.bisect_right(self._time_list, t) - 1
+        tau = t - self._time_list[k]
+        powers = np.array([1.0, tau, tau**2, tau**3, tau**4, tau**5])
+        first = np.array([0.0, 1.0, 2 * tau, 3 * tau**2, 4 * tau**3, 5 * tau**4])
+        second = np.array([0.0, 0.0, 2.0, 6 * tau, 12 * tau**2, 20 * tau**3])
+        c = self._coefficients[k]
+        value, rate, acceleration = powers @ c, first @ c, second @ c
+        w, dw = _angular_motion(value[3:], rate[3:], acceleration[3:])
+        return TrajectorySample(value[:3], exp_so3(value[3:]) @ self.rotations[k], rate[:3], w, acceleration[:3], dw)
 
 
 class SetpointEstimator:

@@ -1,0 +1,213 @@
+"""What every node shares: parameters declared from one table (which also makes ``--help``), time
+as integer nanoseconds, diagnostics, and a ``main`` that shuts down cleanly on SIGINT/SIGTERM."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import threading
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+from stewart_ros.model.platform import Platform, PlatformError, default_platform_path, load_platform
+
+STATE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+COMMAND_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+TRAJECTORY_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+CLOCK_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+
+
+class NodeExit(Exception):
+    """Raised from a callback to end the node normally (exit code 0)."""
+
+
+class ConfigError(ValueError):
+    """A parameter or parameter file that makes the node unable to start; the message names it."""
+
+
+@dataclass(frozen=True)
+class Param:
+    name: str
+    default: Any
+    description: str
+    choices: tuple = ()
+    minimum: float | None = None  # exclusive lower bound for numbers
+    length: int | None = None  # required length of an array (empty allowed when default is empty)
+
+
+def declare_parameters(node: Node, table: list[Param]) -> dict[str, Any]:
+    """Declare every parameter of the table and return their validated values."""
+    values = {}
+    for p in table:
+        # Dynamic typing: rclpy would refuse `kp: 2500` (an integer) for a double outright, with a
+        # traceback; check_parameter converts what is sensible and names what is not.
+        descriptor = ParameterDescriptor(description=p.description, dynamic_typing=True)
+        default = None if p.default == [] else p.default  # an empty list has no type of its own
+        value = node.declare_parameter(p.name, default, descriptor).value
+        values[p.name] = check_parameter(p, value)
+    return values
+
+
+def check_parameter(p: Param, value):
+    """The value, converted and checked against the table entry; ConfigError names what is wrong."""
+    if isinstance(p.default, bool):
+        if not isinstance(value, bool):
+            raise ConfigError(f"parameter {p.name}: expected true or false, got {value!r}")
+        return value
+    if isinstance(p.default, float):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
+            raise ConfigError(f"parameter {p.name}: expected a finite number, got {value!r}")
+        if p.minimum is not None and not value > p.minimum:
+            raise ConfigError(f"parameter {p.name}: must be greater than {p.minimum}, got {value!r}")
+        return float(value)
+    if isinstance(p.default, int):
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"parameter {p.name}: expected an integer, got {value!r}")
+        if p.minimum is not None and not value > p.minimum:
+            raise ConfigError(f"parameter {p.name}: must be greater than {p.minimum}, got {value!r}")
+        return value
+    if isinstance(p.default, str):
+        if not isinstance(value, str):
+            raise ConfigError(f"parameter {p.name}: expected a string, got {value!r}")
+        if p.choices and value not in p.choices:
+            raise ConfigError(f"parameter {p.name}: expected one of {', '.join(p.choices)}, got {value!r}")
+        return value
+    # Arrays: the default [] is declared as a double array by giving its type explicitly.
+    if value is not None and (isinstance(value, (str, bytes)) or not hasattr(value, "__len__")):
+        raise ConfigError(f"parameter {p.name}: expected a list of numbers, got {value!r}")
+    try:
+        array = np.asarray(list(value) if value is not None else [], dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigError(f"parameter {p.name}: expected a list of numbers, got {value!r}") from None
+    if array.size and (p.length is not None and array.size != p.length):
+        raise ConfigError(f"parameter {p.name}: expected {p.length} numbers, got {list(value)!r}")
+    if not np.all(np.isfinite(array)):
+        raise ConfigError(f"parameter {p.name}: every value must be finite, got {list(value)!r}")
+    return array
+
+
+def help_text(node_name: str, summary: str, table: list[Param]) -> str:
+    lines = [f"usage: ros2 run stewart_ros {node_name} [--help] [--ros-args ...]", "", summary, "", "parameters:"]
+    for p in table:
+        default = p.default if not isinstance(p.default, list) or p.default else "[]"
+        choices = f" (one of: {', '.join(p.choices)})" if p.choices else ""
+        lines.append(f"  {p.name} (default: {default!r}){choices}\n      {p.description}")
+    lines += ["", "Set them with --ros-args -p NAME:=VALUE or --params-file FILE.yaml.",
+              "Topics, frames and units: the installed msg_docs/README.md (share/stewart_ros/msg_docs)."]  # fmt: skip
+    return "\n".join(lines)
+
+
+def load_platform_parameter(path: str) -> Platform:
+    try:
+        return load_platform(path or default_platform_path())
+    except (PlatformError, FileNotFoundError) as error:
+        raise ConfigError(f"parameter platform_file: {error}") from None
+
+
+def stamp_to_ns(stamp) -> int:
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def ns_to_stamp(ns: int, stamp_type):
+    stamp = stamp_type()
+    stamp.sec, stamp.nanosec = divmod(int(ns), 1_000_000_000)
+    return stamp
+
+
+class Diagnostics:
+    """One DiagnosticStatus of a node, published at ~1 Hz and at once when its level changes."""
+
+    LEVELS = {"OK": DiagnosticStatus.OK, "WARN": DiagnosticStatus.WARN, "ERROR": DiagnosticStatus.ERROR}
+
+    def __init__(self, node: Node, name: str):
+        self.node = node
+        self.name = f"{node.get_name()}: {name}"
+        self.publisher = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.level = DiagnosticStatus.OK
+
+    def publish(self, level: str, message: str, values: dict[str, Any]) -> None:
+        status = DiagnosticStatus(level=self.LEVELS[level], name=self.name, message=message,
+                                  hardware_id=self.node.get_fully_qualified_name())  # fmt: skip
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.node.get_clock().now().to_msg()
+        self.publisher.publish(array)
+        self.level = status.level
+
+
+def reject_parameter_changes(node: Node, table: list[Param], apply: Callable[[dict], None] | None = None):
+    """Validate run-time parameter changes the same way as at start-up; refuse invalid ones."""
+    by_name = {p.name: p for p in table}
+
+    def callback(parameters):
+        changes = {}
+        for parameter in parameters:
+            entry = by_name.get(parameter.name)
+            if entry is None:
+                continue
+            try:
+                changes[parameter.name] = check_parameter(entry, parameter.value)
+            except ConfigError as error:
+                return SetParametersResult(successful=False, reason=str(error))
+        if apply is not None:
+            try:
+                apply(changes)
+            except ConfigError as error:
+                return SetParametersResult(successful=False, reason=str(error))
+        return SetParametersResult(successful=True)
+
+    node.add_on_set_parameters_callback(callback)
+
+
+def run(node_factory: Callable[[], Node], node_name: str, summary: str, table: list[Param], argv=None) -> int:
+    """Parse --help, start rclpy, spin the node until SIGINT/SIGTERM and shut down cleanly.
+
+    Returns 0 on a clean shutdown, 2 when the node cannot start (bad parameter or file)."""
+    argv = sys.argv if argv is None else argv
+    non_ros = rclpy.utilities.remove_ros_args(argv)[1:]
+    parser = argparse.ArgumentParser(prog=f"ros2 run stewart_ros {node_name}", add_help=False)
+    parser.add_argument("-h", "--help", action="store_true")
+    known, unknown = parser.parse_known_args(non_ros)
+    if known.help:
+        try:
+            print(help_text(node_name, summary, table))
+        except BrokenPipeError:  # `--help | head`
+            pass
+        return 0
+    if unknown:
+        print(f"{node_name}: unknown argument(s) {' '.join(unknown)}; see --help", file=sys.stderr)
+        return 2
+    rclpy.init(args=argv)
+    node = None
+    executor = SingleThreadedExecutor()
+    try:
+        node = node_factory()
+        executor.add_node(node)
+        executor.spin()
+    except ConfigError as error:
+        print(f"{node_name}: {error}", file=sys.stderr)
+        return 2
+    except (KeyboardInterrupt, ExternalShutdownException, NodeExit):
+        pass
+    finally:
+        if node is not None and hasattr(node, "stop"):
+            node.stop()  # joins the node's own threads before rclpy goes away
+        executor.shutdown(timeout_sec=1.0)
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return 0
+
+
+def join_quietly(thread: threading.Thread | None, timeout: float = 1.0) -> None:
+    if thread is not None and thread.is_alive() and thread is not threading.current_thread():
+        thread.join(timeout)

@@ -1,0 +1,196 @@
+"""Messages <-> numpy, with the checks that keep bad input out of the model.
+
+Quaternions in messages are (x, y, z, w); the model uses rotation matrices. A quaternion whose norm is
+within QUATERNION_TOLERANCE of 1 is normalised, one further off is refused.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from builtin_interfaces.msg import Duration, Time
+from geometry_msgs.msg import Pose, PoseStamped, Transform, Twist, TwistStamped
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
+
+from stewart_ros.model.rotations import matrix_to_quaternion, quaternion_to_matrix
+from stewart_ros.model.trajectories import TrajectorySample
+from stewart_ros.ros.common import ns_to_stamp, stamp_to_ns
+
+LEG_NAMES = [f"leg_{i}" for i in range(1, 7)]
+TRAJECTORY_JOINT = "platform"
+QUATERNION_TOLERANCE = 1e-3
+
+
+class MessageError(ValueError):
+    """A message that breaks the contract of msg_docs/README.md; the text says how."""
+
+
+def quaternion_xyzw_to_matrix(q, what: str = "orientation") -> np.ndarray:
+    q = np.asarray(q, dtype=float)
+    if not np.all(np.isfinite(q)):
+        raise MessageError(f"{what}: quaternion is not finite: {q.tolist()}")
+    norm = np.linalg.norm(q)
+    if abs(norm - 1.0) > QUATERNION_TOLERANCE:
+        raise MessageError(f"{what}: quaternion norm {norm:.6g} is not 1")
+    return quaternion_to_matrix(np.array([q[3], q[0], q[1], q[2]]) / norm)
+
+
+def matrix_to_quaternion_xyzw(rotation) -> np.ndarray:
+    w, x, y, z = matrix_to_quaternion(rotation)
+    return np.array([x, y, z, w])
+
+
+def _vector(v) -> np.ndarray:
+    return np.array([v.x, v.y, v.z], dtype=float)
+
+
+def _set_vector(target, values) -> None:
+    target.x, target.y, target.z = (float(v) for v in values)
+
+
+def pose_to_arrays(pose: Pose, what: str = "pose") -> tuple[np.ndarray, np.ndarray]:
+    position = np.array([pose.position.x, pose.position.y, pose.position.z], dtype=float)
+    if not np.all(np.isfinite(position)):
+        raise MessageError(f"{what}: position is not finite: {position.tolist()}")
+    o = pose.orientation
+    return position, quaternion_xyzw_to_matrix([o.x, o.y, o.z, o.w], what)
+
+
+def pose_stamped(position, rotation, stamp_ns: int, frame_id: str) -> PoseStamped:
+    message = PoseStamped()
+    message.header.stamp = ns_to_stamp(stamp_ns, Time)
+    message.header.frame_id = frame_id
+    _set_vector(message.pose.position, position)
+    o = message.pose.orientation
+    o.x, o.y, o.z, o.w = (float(v) for v in matrix_to_quaternion_xyzw(rotation))
+    return message
+
+
+def twist_to_arrays(twist: Twist, what: str = "twist") -> tuple[np.ndarray, np.ndarray]:
+    linear, angular = _vector(twist.linear), _vector(twist.angular)
+    if not (np.all(np.isfinite(linear)) and np.all(np.isfinite(angular))):
+        raise MessageError(f"{what}: not finite: {linear.tolist()} {angular.tolist()}")
+    return linear, angular
+
+
+def twist_stamped(linear, angular, stamp_ns: int, frame_id: str) -> TwistStamped:
+    message = TwistStamped()
+    message.header.stamp = ns_to_stamp(stamp_ns, Time)
+    message.header.frame_id = frame_id
+    _set_vector(message.twist.linear, linear)
+    _set_vector(message.twist.angular, angular)
+    return message
+
+
+def joint_state(lengths, rates, forces, stamp_ns: int) -> JointState:
+    message = JointState()
+    message.header.stamp = ns_to_stamp(stamp_ns, Time)
+    message.name = list(LEG_NAMES)
+    message.position = [float(v) for v in lengths]
+    message.velocity = [float(v) for v in rates]
+    message.effort = [float(v) for v in forces]
+    return message
+
+
+def leg_forces_to_array(message) -> np.ndarray:
+    """Six finite forces from a Float64MultiArray, or MessageError saying what is wrong."""
+    layout = message.layout
+    if layout.data_offset != 0:
+        raise MessageError(f"layout.data_offset is {layout.data_offset}, expected 0")
+    if len(layout.dim) > 1 or (layout.dim and layout.dim[0].size not in (0, 6)):
+        raise MessageError("layout must be empty or one dimension of size 6")
+    data = np.asarray(message.data, dtype=float)
+    if data.shape != (6,):
+        raise MessageError(f"expected 6 forces, got {data.size}")
+    if not np.all(np.isfinite(data)):
+        raise MessageError(f"forces must be finite, got {data.tolist()}")
+    return data
+
+
+def duration_to_ns(duration: Duration) -> int:
+    return int(duration.sec) * 1_000_000_000 + int(duration.nanosec)
+
+
+class ParsedTrajectory:
+    """A MultiDOFJointTrajectory as arrays: point times in ns relative to the stamp, poses and the
+    optional twists and their derivatives."""
+
+    def __init__(self, stamp_ns, times_ns, positions, rotations, velocities, angular_velocities,
+                 accelerations, angular_accelerations):  # fmt: skip
+        self.stamp_ns = stamp_ns
+        self.times_ns = times_ns
+        self.positions, self.rotations = positions, rotations
+        self.velocities, self.angular_velocities = velocities, angular_velocities
+        self.accelerations, self.angular_accelerations = accelerations, angular_accelerations
+
+    @property
+    def times(self) -> np.ndarray:
+        return self.times_ns * 1e-9
+
+
+def parse_trajectory(message: MultiDOFJointTrajectory) -> ParsedTrajectory:
+    """Check a trajectory message against the contract and convert it; MessageError says what is wrong."""
+    if list(message.joint_names) != [TRAJECTORY_JOINT]:
+        raise MessageError(f"joint_names must be ['{TRAJECTORY_JOINT}'], got {list(message.joint_names)}")
+    points = message.points
+    if not points:
+        raise MessageError("the trajectory has no points")
+    times = np.array([duration_to_ns(p.time_from_start) for p in points], dtype=np.int64)
+    if np.any(np.diff(times) <= 0):
+        k = int(np.flatnonzero(np.diff(times) <= 0)[0]) + 1
+        raise MessageError(f"point {k}: time_from_start does not increase")
+    if times[0] < 0:
+        raise MessageError("point 0: time_from_start is negative")
+    n = len(points)
+    positions, rotations = np.empty((n, 3)), np.empty((n, 3, 3))
+    with_velocities = [len(p.velocities) for p in points]
+    with_accelerations = [len(p.accelerations) for p in points]
+    for name, counts in (("velocities", with_velocities), ("accelerations", with_accelerations)):
+        if set(counts) - {0, 1} or len(set(counts)) > 1:
+            raise MessageError(f"{name}: every point must have none or exactly one (got counts {sorted(set(counts))})")
+    velocities = np.empty((n, 3)) if with_velocities[0] else None
+    angular_velocities = np.empty((n, 3)) if with_velocities[0] else None
+    accelerations = np.empty((n, 3)) if with_accelerations[0] else None
+    angular_accelerations = np.empty((n, 3)) if with_accelerations[0] else None
+    for k, point in enumerate(points):
+        if len(point.transforms) != 1:
+            raise MessageError(f"point {k}: expected one transform, got {len(point.transforms)}")
+        t = point.transforms[0]
+        positions[k] = _vector(t.translation)
+        if not np.all(np.isfinite(positions[k])):
+            raise MessageError(f"point {k}: translation is not finite")
+        r = t.rotation
+        rotations[k] = quaternion_xyzw_to_matrix([r.x, r.y, r.z, r.w], f"point {k}: rotation")
+        if velocities is not None:
+            velocities[k], angular_velocities[k] = twist_to_arrays(point.velocities[0], f"point {k}: velocity")
+        if accelerations is not None:
+            accelerations[k], angular_accelerations[k] = twist_to_arrays(point.accelerations[0], f"point {k}: acceleration")
+    return ParsedTrajectory(stamp_to_ns(message.header.stamp), times, positions, rotations, velocities,
+                            angular_velocities, accelerations, angular_accelerations)  # fmt: skip
+
+
+def trajectory_message(times_ns, sample: TrajectorySample, stamp_ns: int = 0, frame_id: str = "base",
+                       with_derivatives: bool = True) -> MultiDOFJointTrajectory:  # fmt: skip
+    """A MultiDOFJointTrajectory of sampled motion (times in ns from the stamp)."""
+    message = MultiDOFJointTrajectory()
+    message.header.stamp = ns_to_stamp(stamp_ns, Time)
+    message.header.frame_id = frame_id
+    message.joint_names = [TRAJECTORY_JOINT]
+    quaternions = matrix_to_quaternion(sample.rotation)  # w, x, y, z
+    for k, t in enumerate(times_ns):
+        point = MultiDOFJointTrajectoryPoint()
+        transform = Transform()
+        _set_vector(transform.translation, sample.position[k])
+        w, x, y, z = (float(v) for v in quaternions[k])
+        transform.rotation.x, transform.rotation.y, transform.rotation.z, transform.rotation.w = x, y, z, w
+        point.transforms = [transform]
+        if with_derivatives:
+            velocity, acceleration = Twist(), Twist()
+            _set_vector(velocity.linear, sample.velocity[k])
+            _set_vector(velocity.angular, sample.angular_velocity[k])
+            _set_vector(acceleration.linear, sample.acceleration[k])
+            _set_vector(acceleration.angular, sample.angular_acceleration[k])
+            point.velocities, point.accelerations = [velocity], [acceleration]
+        point.time_from_start = ns_to_stamp(int(t), Duration)
+        message.points.append(point)
+    return message

@@ -1,0 +1,258 @@
+"""``ros2 run stewart_ros inverse_dynamics``: leg forces for a desired motion by the paper's inverse
+dynamics (eq. 22), with computed-torque feedback (topics and parameters: msg_docs/README.md)."""
+
+from __future__ import annotations
+
+import numpy as np
+from geometry_msgs.msg import PoseStamped, TwistStamped
+from rclpy.node import Node
+from std_msgs.msg import Float64MultiArray
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from stewart_ros.model.control import computed_torque, pose_error
+from stewart_ros.model.integrators import PlatformState
+from stewart_ros.model.kinematics import inverse_kinematics, jacobian, jacobian_condition
+from stewart_ros.model.trajectories import SampledTrajectory, SetpointEstimator, hold
+from stewart_ros.ros import conversions
+from stewart_ros.ros.common import (
+    COMMAND_QOS,
+    STATE_QOS,
+    TRAJECTORY_QOS,
+    ConfigError,
+    Diagnostics,
+    Param,
+    declare_parameters,
+    load_platform_parameter,
+    run,
+    stamp_to_ns,
+)
+
+PARAMETERS = [
+    Param("platform_file", "", "platform YAML file; empty = the installed config/paper_platform.yaml"),
+    Param("trigger", "timer", "timer: publish at rate; state: once per new state stamp (lockstep)",
+          choices=("timer", "state")),
+    Param("rate", 1000.0, "Hz, command rate for trigger timer (node clock, sim time aware)", minimum=0.0),
+    Param("kp", 2500.0, "1/s^2, proportional gain of the computed-torque law (0 with kd 0: feed-forward only)"),
+    Param("kd", 100.0, "1/s, derivative gain"),
+    Param("hold_position", [], "m, pose held before the first trajectory; empty = home", length=3),
+    Param("hold_orientation", [0.0, 0.0, 0.0, 1.0], "quaternion x, y, z, w of the held pose", length=4),
+    Param("setpoint_window", 5, "pose_setpoint samples fitted to estimate velocity and acceleration", minimum=0),
+    Param("state_timeout", 0.1, "s: an older measured state is not used (feed-forward fallback)", minimum=0.0),
+    Param("wait_for_trajectory", False, "trigger state: answer no state until a trajectory or setpoint has arrived "
+          "(a lockstep simulation then starts with the motion, deterministically)"),
+    Param("max_jacobian_condition", 500.0, "trajectories through poses with cond(J) above this are rejected "
+          "(the paper's motions: 35-39; singular at a 90 deg turn about z)", minimum=1.0),
+    Param("base_frame", "base", "frame id of the published desired pose and twist"),
+]  # fmt: skip
+
+SUMMARY = "Leg forces by inverse dynamics (paper eq. 22) with computed-torque feedback: subscribes " \
+          "platform/trajectory, platform/pose_setpoint, platform/pose and platform/twist; publishes leg_forces."
+
+
+class InverseDynamicsNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__("inverse_dynamics", **kwargs)
+        p = self.params = declare_parameters(self, PARAMETERS)
+        if p["kp"] < 0 or p["kd"] < 0:
+            raise ConfigError(f"parameters kp, kd: must not be negative, got {p['kp']}, {p['kd']}")
+        self.platform = load_platform_parameter(p["platform_file"])
+        self.feedback = p["kp"] > 0 or p["kd"] > 0
+        position = p["hold_position"] if p["hold_position"].size else self.platform.home_position
+        try:
+            rotation = conversions.quaternion_xyzw_to_matrix(p["hold_orientation"], "hold_orientation")
+        except conversions.MessageError as error:
+            raise ConfigError(f"parameter {error}") from None
+        self.hold_pose = (np.asarray(position, dtype=float), rotation)
+        self.motion, self.motion_start_ns, self.mode = hold(*self.hold_pose), 0, "hold"
+        self.pending: tuple[SampledTrajectory, int] | None = None
+        self.setpoints = SetpointEstimator(window=p["setpoint_window"])
+        self.pose: tuple[int, np.ndarray, np.ndarray] | None = None
+        self.twist: tuple[int, np.ndarray, np.ndarray] | None = None
+        self.last_answered_ns = -1
+        self.last_time_ns = None
+        self.counts = dict(commands_published=0, trajectories_received=0, trajectories_rejected=0,
+                           setpoints_received=0, setpoints_rejected=0, states_rejected=0)  # fmt: skip
+        self.last_error = ""
+        self.errors = (0.0, 0.0)
+
+        self.force_publisher = self.create_publisher(Float64MultiArray, "leg_forces", COMMAND_QOS)
+        self.desired_pose_publisher = self.create_publisher(PoseStamped, "platform/desired_pose", STATE_QOS)
+        self.desired_twist_publisher = self.create_publisher(TwistStamped, "platform/desired_twist", STATE_QOS)
+        self.create_subscription(MultiDOFJointTrajectory, "platform/trajectory", self.on_trajectory, TRAJECTORY_QOS)
+        self.create_subscription(PoseStamped, "platform/pose_setpoint", self.on_setpoint, STATE_QOS)
+        if self.feedback or p["trigger"] == "state":
+            self.create_subscription(PoseStamped, "platform/pose", self.on_pose, STATE_QOS)
+            self.create_subscription(TwistStamped, "platform/twist", self.on_twist, STATE_QOS)
+        if p["trigger"] == "timer":
+            self.create_timer(1.0 / p["rate"], self.on_timer)
+        self.diagnostics = Diagnostics(self, "controller")
+        self.create_timer(1.0, self.publish_diagnostics)
+        self.get_logger().info(
+            f"trigger {p['trigger']}, " + (f"computed torque kp {p['kp']:g}, kd {p['kd']:g}" if self.feedback
+                                           else "feed-forward only (kp = kd = 0)")  # fmt: skip
+        )
+
+    def _now_ns(self) -> int:
+        return self.get_clock().now().nanoseconds
+
+    # -- desired motion ----------------------------------------------------------------------
+
+    def on_trajectory(self, message: MultiDOFJointTrajectory) -> None:
+        try:
+            parsed = conversions.parse_trajectory(message)
+            trajectory = SampledTrajectory(parsed.times, parsed.positions, parsed.rotations, parsed.velocities,
+                                           parsed.angular_velocities, parsed.accelerations,
+                                           parsed.angular_accelerations)  # fmt: skip
+            self._check_workspace(parsed)
+        except (conversions.MessageError, ValueError) as error:
+            self.counts["trajectories_rejected"] += 1
+            self.last_error = f"trajectory rejected: {error}"
+            self.get_logger().warning(self.last_error, throttle_duration_sec=1.0)
+            return
+        start_ns = parsed.stamp_ns or self._now_ns()
+        self.pending = (trajectory, start_ns)
+        self.counts["trajectories_received"] += 1
+        self.get_logger().info(f"trajectory of {len(parsed.times_ns)} points, {parsed.times[-1]:.3f} s, "
+                               f"starting at t = {start_ns * 1e-9:.3f} s")
+
+    def _check_workspace(self, parsed) -> None:
+        """Every point within the stroke limits and away from singularities, or ValueError naming it."""
+        legs = inverse_kinematics(self.platform, parsed.positions, parsed.rotations)
+        low = legs.lengths < self.platform.min_leg_length
+        high = legs.lengths > self.platform.max_leg_length
+        if np.any(low | high):
+            k, leg = np.argwhere(low | high)[0]
+            raise ValueError(f"point {k}: leg_{leg + 1} length {legs.lengths[k, leg]:.5f} m is outside the stroke "
+                             f"limits [{self.platform.min_leg_length}, {self.platform.max_leg_length}]")
+        condition = jacobian_condition(jacobian(legs))
+        worst = int(np.argmax(condition))
+        if not condition[worst] <= self.params["max_jacobian_condition"]:
+            raise ValueError(f"point {worst}: near a singularity, cond(J) = {condition[worst]:.4g} > "
+                             f"{self.params['max_jacobian_condition']:g}")
+
+    def on_setpoint(self, message: PoseStamped) -> None:
+        try:
+            position, rotation = conversions.pose_to_arrays(message.pose, "pose_setpoint")
+            legs = inverse_kinematics(self.platform, position, rotation)
+            if np.any(legs.lengths < self.platform.min_leg_length) or np.any(legs.lengths > self.platform.max_leg_length):
+                raise conversions.MessageError("the pose leaves the stroke limits")
+            if not jacobian_condition(jacobian(legs)) <= self.params["max_jacobian_condition"]:
+                raise conversions.MessageError("the pose is near a singularity")
+            stamp = stamp_to_ns(message.header.stamp) or self._now_ns()
+            self.setpoints.add(stamp * 1e-9, position, rotation)
+        except (conversions.MessageError, ValueError) as error:
+            self.counts["setpoints_rejected"] += 1
+            self.last_error = f"pose_setpoint rejected: {error}"
+            self.get_logger().warning(self.last_error, throttle_duration_sec=1.0)
+            return
+        self.counts["setpoints_received"] += 1
+        self.mode, self.pending = "setpoint", None
+
+    # -- measured state ----------------------------------------------------------------------
+
+    def on_pose(self, message: PoseStamped) -> None:
+        try:
+            self.pose = (stamp_to_ns(message.header.stamp), *conversions.pose_to_arrays(message.pose))
+        except conversions.MessageError as error:
+            self._reject_state(error)
+            return
+        self._answer_state()
+
+    def on_twist(self, message: TwistStamped) -> None:
+        try:
+            self.twist = (stamp_to_ns(message.header.stamp), *conversions.twist_to_arrays(message.twist))
+        except conversions.MessageError as error:
+            self._reject_state(error)
+            return
+        self._answer_state()
+
+    def _reject_state(self, error) -> None:
+        self.counts["states_rejected"] += 1
+        self.last_error = f"state rejected: {error}"
+        self.get_logger().warning(self.last_error, throttle_duration_sec=1.0)
+
+    def _answer_state(self) -> None:
+        """trigger state: one command per state stamp, once both its pose and its twist are here."""
+        if self.params["trigger"] != "state" or self.pose is None or self.twist is None:
+            return
+        stamp = self.pose[0]
+        if self.twist[0] != stamp or stamp == self.last_answered_ns:
+            return
+        if self.params["wait_for_trajectory"] and self.pending is None and self.mode == "hold":
+            return
+        self.last_answered_ns = stamp
+        self.publish_command(stamp)
+
+    def on_timer(self) -> None:
+        self.publish_command(self._now_ns())
+
+    # -- the command -------------------------------------------------------------------------
+
+    def _measured_state(self, t_ns: int) -> PlatformState | None:
+        if self.pose is None or self.twist is None or self.pose[0] != self.twist[0]:
+            return None
+        if t_ns - self.pose[0] > self.params["state_timeout"] * 1e9:
+            return None
+        return PlatformState(self.pose[1], self.pose[2], self.twist[1], self.twist[2])
+
+    def _time_jumped_back(self, t_ns: int) -> None:
+        self.get_logger().warning(f"time jumped back to {t_ns * 1e-9:.3f} s: holding the current desired pose, "
+                                  "forgetting setpoints and measurements")  # fmt: skip
+        sample = self.motion((self.last_time_ns - self.motion_start_ns) * 1e-9) if self.mode != "setpoint" else None
+        pose = (sample.position, sample.rotation) if sample is not None else self.hold_pose
+        self.motion, self.motion_start_ns, self.mode, self.pending = hold(*pose), 0, "hold", None
+        self.setpoints.clear()
+        self.pose = self.twist = None
+        self.last_answered_ns = -1
+
+    def desired_at(self, t_ns: int):
+        if self.pending is not None and t_ns >= self.pending[1]:
+            (self.motion, self.motion_start_ns), self.pending, self.mode = self.pending, None, "trajectory"
+        if self.mode == "setpoint" and len(self.setpoints):
+            return self.setpoints(t_ns * 1e-9)
+        return self.motion((t_ns - self.motion_start_ns) * 1e-9)
+
+    def publish_command(self, t_ns: int) -> None:
+        if self.last_time_ns is not None and t_ns < self.last_time_ns:
+            self._time_jumped_back(t_ns)
+        self.last_time_ns = t_ns
+        desired = self.desired_at(t_ns)
+        measured = self._measured_state(t_ns) if self.feedback else None
+        if self.feedback and measured is not None:
+            forces = computed_torque(self.platform, desired, measured, self.params["kp"], self.params["kd"])
+            error = pose_error(desired.position, desired.rotation, measured.position, measured.rotation)
+            self.errors = (float(np.linalg.norm(error[:3]) * 1e3), float(np.degrees(np.linalg.norm(error[3:]))))
+        else:
+            forces = computed_torque(self.platform, desired, None, 0.0, 0.0)
+        if not np.all(np.isfinite(forces)):
+            self.last_error = f"non-finite forces at t = {t_ns * 1e-9:.6f} s (singular pose?); nothing published"
+            self.get_logger().error(self.last_error, throttle_duration_sec=1.0)
+            return
+        self.force_publisher.publish(Float64MultiArray(data=forces.tolist()))
+        base = self.params["base_frame"]
+        # Monitoring topics only when someone listens (a message costs ~70 us in rclpy).
+        if self.desired_pose_publisher.get_subscription_count():
+            self.desired_pose_publisher.publish(conversions.pose_stamped(desired.position, desired.rotation, t_ns, base))
+        if self.desired_twist_publisher.get_subscription_count():
+            self.desired_twist_publisher.publish(
+                conversions.twist_stamped(desired.velocity, desired.angular_velocity, t_ns, base))
+        self.counts["commands_published"] += 1
+
+    def publish_diagnostics(self) -> None:
+        values = dict(self.counts, mode=self.mode, feedback=self.feedback, last_error=self.last_error,
+                      position_error_mm=f"{self.errors[0]:.6f}", orientation_error_deg=f"{self.errors[1]:.6f}")
+        fallback = self.feedback and self.mode != "hold" and self._measured_state(self._now_ns()) is None
+        if fallback:
+            self.diagnostics.publish("WARN", "no recent measured state: feed-forward only", values)
+        elif self.last_error and (self.counts["trajectories_rejected"] or self.counts["setpoints_rejected"]):
+            self.diagnostics.publish("WARN", self.last_error, values)
+        else:
+            self.diagnostics.publish("OK", f"{self.mode}", values)
+
+
+def main(args=None) -> int:
+    return run(InverseDynamicsNode, "inverse_dynamics", SUMMARY, PARAMETERS, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,125 @@
+"""``ros2 run stewart_ros trajectory_publisher``: publishes one desired motion on platform/trajectory
+(the paper's Section III or IV motion, a quintic move, or a YAML/CSV file)."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+from rclpy.node import Node
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from stewart_ros import csv_io
+from stewart_ros.model.trajectories import PaperSectionIV, PaperSinusoid, QuinticMove, SampledTrajectory
+from stewart_ros.ros import conversions
+from stewart_ros.ros.common import (
+    TRAJECTORY_QOS,
+    ConfigError,
+    NodeExit,
+    Param,
+    declare_parameters,
+    load_platform_parameter,
+    run,
+)
+
+PARAMETERS = [
+    Param("trajectory", "section4", "which motion", choices=("section3", "section4", "quintic", "file")),
+    Param("file", "", "for trajectory file: a CSV (the stewart-ros CSV contract) or YAML list of points"),
+    Param("platform_file", "", "platform YAML (its home pose starts the analytic motions); empty = the paper's"),
+    Param("sample_period", 0.001, "s between trajectory points of the analytic motions", minimum=0.0),
+    Param("duration", 1.0, "s, for quintic", minimum=0.0),
+    Param("target_position", [], "m, end of the quintic move; empty = home", length=3),
+    Param("target_orientation", [0.0, 0.0, 0.0, 1.0], "quaternion x, y, z, w at the end of the quintic move", length=4),
+    Param("stamp_zero", True, "zero header stamp (start on receipt); false: stamp = now + start_delay"),
+    Param("start_delay", 0.0, "s after now when stamp_zero is false", minimum=-1e-9),
+    Param("base_frame", "base", "frame id"),
+    Param("exit_after_publish", False, "exit once a subscriber has had the trajectory for 2 s"),
+]  # fmt: skip
+
+SUMMARY = "Publishes one desired platform motion on platform/trajectory (transient local)."
+
+
+def load_trajectory_file(path: str):
+    """(times, TrajectorySample) of a CSV or YAML trajectory file; ConfigError names the problem."""
+    if not path:
+        raise ConfigError("parameter file: required for trajectory file")
+    if path.endswith(".csv"):
+        try:
+            return csv_io.read_trajectory(path)
+        except csv_io.CsvError as error:
+            raise ConfigError(f"parameter file: {error}") from None
+    try:
+        points = yaml.safe_load(Path(path).read_text())
+    except (OSError, yaml.YAMLError) as error:
+        raise ConfigError(f"parameter file: {path}: {error}") from None
+    if not isinstance(points, list) or not points:
+        raise ConfigError(f"parameter file: {path}: expected a YAML list of points {{t, position, orientation}}")
+    try:
+        times = np.array([float(point["t"]) for point in points])
+        positions = np.array([point["position"] for point in points], dtype=float).reshape(-1, 3)
+        rotations = np.array([conversions.quaternion_xyzw_to_matrix(point["orientation"], f"point {k}")
+                              for k, point in enumerate(points)])  # fmt: skip
+        have = [("velocity" in point, "acceleration" in point) for point in points]
+        velocities = np.array([point["velocity"] for point in points], dtype=float) if all(v for v, _ in have) else None
+        accelerations = np.array([point["acceleration"] for point in points], dtype=float) if all(a for _, a in have) else None
+        trajectory = SampledTrajectory(
+            times, positions, rotations,
+            None if velocities is None else velocities[:, :3], None if velocities is None else velocities[:, 3:],
+            None if accelerations is None else accelerations[:, :3], None if accelerations is None else accelerations[:, 3:],
+        )  # fmt: skip
+    except (KeyError, TypeError, ValueError, conversions.MessageError) as error:
+        raise ConfigError(f"parameter file: {path}: bad point: {error}") from None
+    return times, trajectory(times)
+
+
+class TrajectoryPublisherNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__("trajectory_publisher", **kwargs)
+        p = self.params = declare_parameters(self, PARAMETERS)
+        platform = load_platform_parameter(p["platform_file"])
+        home = platform.home_position
+        kind = p["trajectory"]
+        if kind == "file":
+            times, sample = load_trajectory_file(p["file"])
+        else:
+            if kind == "quintic":
+                target = p["target_position"] if p["target_position"].size else home
+                try:
+                    rotation = conversions.quaternion_xyzw_to_matrix(p["target_orientation"], "target_orientation")
+                except conversions.MessageError as error:
+                    raise ConfigError(f"parameter {error}") from None
+                trajectory = QuinticMove(home, np.eye(3), target, rotation, p["duration"])
+                duration = p["duration"]
+            else:
+                trajectory = PaperSinusoid(home) if kind == "section3" else PaperSectionIV(home)
+                duration = trajectory.duration
+            count = int(round(duration / p["sample_period"]))
+            times = np.arange(count + 1) * (duration / count)
+            sample = trajectory(times)
+        times_ns = np.round((times - times[0]) * 1e9).astype(np.int64)
+        stamp_ns = 0 if p["stamp_zero"] else self.get_clock().now().nanoseconds + round(p["start_delay"] * 1e9)
+        self.message = conversions.trajectory_message(times_ns, sample, stamp_ns, p["base_frame"])
+        self.publisher = self.create_publisher(MultiDOFJointTrajectory, "platform/trajectory", TRAJECTORY_QOS)
+        self.publisher.publish(self.message)
+        self.get_logger().info(f"published {kind} trajectory: {len(times_ns)} points over {times_ns[-1] * 1e-9:.3f} s")
+        self._seen_subscriber_at = None
+        if p["exit_after_publish"]:
+            self.create_timer(0.1, self._maybe_exit)
+
+    def _maybe_exit(self) -> None:
+        if self.publisher.get_subscription_count() == 0:
+            return
+        if self._seen_subscriber_at is None:
+            self._seen_subscriber_at = time.monotonic()
+        elif time.monotonic() - self._seen_subscriber_at > 2.0:
+            raise NodeExit()
+
+
+def main(args=None) -> int:
+    return run(TrajectoryPublisherNode, "trajectory_publisher", SUMMARY, PARAMETERS, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
