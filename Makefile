@@ -30,8 +30,10 @@ $(STAMP): requirements.txt setup.py setup.cfg package.xml | $(PY)
 test: venv
 	ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST $(PY) -m pytest -q test
 
+# The main job: the paper's experiments offline, then its Section IV example over ROS 2.
 demo: venv
 	$(VENV)/bin/stewart-ros paper -o out/paper
+	ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST $(VENV)/bin/stewart-ros demo -o out/demo
 
 bench: venv
 	$(PY) bench/bench_model.py

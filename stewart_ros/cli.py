@@ -80,6 +80,16 @@ def command_paper(args) -> int:
     return 0
 
 
+def command_demo(args) -> int:
+    from stewart_ros import demo
+
+    platform = _platform(args)
+    results = demo.run_demo(platform, Path(args.output), args.kp, args.kd, feedforward=not args.no_feedforward)
+    print(demo.summary(results))
+    print(f"\nnode logs in {args.output}/")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="stewart-ros",
@@ -120,6 +130,16 @@ def build_parser() -> argparse.ArgumentParser:
     paper.add_argument("--dt", type=float, default=1e-3, metavar="SECONDS",
                        help="integration step of the forward runs, s (default: %(default)s)")
     paper.set_defaults(run=command_paper)
+
+    demo = commands.add_parser("demo", parents=[params], help="the paper's Section IV example over ROS 2",
+                               description="Start the simulator, inverse_dynamics and trajectory_publisher nodes "
+                               "as separate processes (lockstep, 1 ms), run the paper's Section IV example and "
+                               "print the tracking errors and leg forces; then the same with feed-forward only.")
+    demo.add_argument("-o", "--output", default="out/demo", metavar="DIR", help="logs (default: %(default)s)")
+    demo.add_argument("--kp", type=float, default=2500.0, help="1/s^2 (default: %(default)s)")
+    demo.add_argument("--kd", type=float, default=100.0, help="1/s (default: %(default)s)")
+    demo.add_argument("--no-feedforward", action="store_true", help="skip the feed-forward-only run")
+    demo.set_defaults(run=command_demo)
     return parser
 
 

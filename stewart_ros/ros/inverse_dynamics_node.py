@@ -93,6 +93,10 @@ class InverseDynamicsNode(Node):
         )
 
     def _now_ns(self) -> int:
+        """The node's time: with trigger state, the newest state stamp (the simulation's time, also
+        without use_sim_time); otherwise the node clock (sim time with use_sim_time)."""
+        if self.params["trigger"] == "state":
+            return self.pose[0] if self.pose is not None else 0
         return self.get_clock().now().nanoseconds
 
     # -- desired motion ----------------------------------------------------------------------
@@ -114,6 +118,7 @@ class InverseDynamicsNode(Node):
         self.counts["trajectories_received"] += 1
         self.get_logger().info(f"trajectory of {len(parsed.times_ns)} points, {parsed.times[-1]:.3f} s, "
                                f"starting at t = {start_ns * 1e-9:.3f} s")
+        self._answer_state()  # a lockstep simulation waiting on us (wait_for_trajectory) goes on now
 
     def _check_workspace(self, parsed) -> None:
         """Every point within the stroke limits and away from singularities, or ValueError naming it."""

@@ -1,0 +1,235 @@
+"""The paper's Section IV example end to end over ROS 2 (``stewart-ros demo``).
+
+Starts the simulator, the inverse-dynamics node and the trajectory publisher as separate processes
+over DDS, watches the run from a small monitor node in this process, stops everything and prints the
+tracking errors, the leg forces and their difference to the offline inverse dynamics.
+Children are started with a parent-death signal, so none outlives this process, whatever ends it.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from stewart_ros.model.dynamics import inverse_dynamics
+from stewart_ros.model.platform import Platform
+from stewart_ros.model.rotations import rotation_angle_between
+from stewart_ros.model.trajectories import PaperSectionIV
+
+NODE_MODULES = {
+    "simulator": "stewart_ros.ros.simulator_node",
+    "inverse_dynamics": "stewart_ros.ros.inverse_dynamics_node",
+    "trajectory_publisher": "stewart_ros.ros.trajectory_publisher_node",
+}
+
+
+def _die_with_parent() -> None:  # runs in the child between fork and exec
+    PR_SET_PDEATHSIG = 1
+    ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+
+
+def start_node(name: str, parameters: dict, log_path: Path, env: dict, extra_args=()) -> subprocess.Popen:
+    """Start a node as its own process (as `ros2 run stewart_ros NAME --ros-args -p ...` would)."""
+    command = [sys.executable, "-m", NODE_MODULES[name], *extra_args, "--ros-args"]
+    for key, value in parameters.items():
+        text = str(value).lower() if isinstance(value, bool) else str(value)
+        command += ["-p", f"{key}:={text}"]
+    log = open(log_path, "w")
+    return subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, env=env, preexec_fn=_die_with_parent)
+
+
+def stop_processes(processes: list[subprocess.Popen], timeout: float = 5.0) -> list[int]:
+    """SIGINT (a node's Ctrl-C), then SIGKILL what has not exited within the timeout."""
+    for process in processes:
+        if process.poll() is None:
+            process.send_signal(signal.SIGINT)
+    deadline = time.monotonic() + timeout
+    codes = []
+    for process in processes:
+        try:
+            codes.append(process.wait(max(deadline - time.monotonic(), 0.1)))
+        except subprocess.TimeoutExpired:
+            process.kill()
+            codes.append(process.wait())
+    return codes
+
+
+def ros_environment(log_dir: Path, domain_id: int | None = None) -> dict:
+    env = dict(os.environ)
+    env.setdefault("ROS_DOMAIN_ID", str(domain_id if domain_id is not None else random.randint(1, 101)))
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["ROS_LOG_DIR"] = str(log_dir)
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+@dataclass
+class Recording:
+    """What the monitor saw: platform poses by stamp and the forces applied over each step."""
+
+    pose_ns: list = field(default_factory=list)
+    positions: list = field(default_factory=list)
+    quaternions: list = field(default_factory=list)  # x, y, z, w
+    effort_ns: list = field(default_factory=list)
+    efforts: list = field(default_factory=list)
+
+
+class Monitor:
+    """A node in this process that records platform/pose and joint_states (it must be listening
+    before the motion starts, so it is created before the nodes it watches)."""
+
+    def __init__(self, env: dict):
+        os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR")})
+        import rclpy
+        from geometry_msgs.msg import PoseStamped
+        from rclpy.node import Node
+        from sensor_msgs.msg import JointState
+
+        from stewart_ros.ros.common import STATE_QOS
+
+        self.rclpy = rclpy
+        rclpy.init(args=[])
+        self.node = Node("demo_monitor")
+        self.recording = Recording()
+        self.walls: list[float] = []
+        self.node.create_subscription(PoseStamped, "platform/pose", self._on_pose, STATE_QOS)
+        self.node.create_subscription(JointState, "joint_states", self._on_joints, STATE_QOS)
+
+    def _on_pose(self, message) -> None:
+        from stewart_ros.ros.common import stamp_to_ns
+
+        self.recording.pose_ns.append(stamp_to_ns(message.header.stamp))
+        p, o = message.pose.position, message.pose.orientation
+        self.recording.positions.append((p.x, p.y, p.z))
+        self.recording.quaternions.append((o.x, o.y, o.z, o.w))
+        self.walls.append(time.monotonic())
+
+    def _on_joints(self, message) -> None:
+        from stewart_ros.ros.common import stamp_to_ns
+
+        self.recording.effort_ns.append(stamp_to_ns(message.header.stamp))
+        self.recording.efforts.append(tuple(message.effort))
+
+    def wait_for_publishers(self, timeout: float) -> bool:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            self.rclpy.spin_once(self.node, timeout_sec=0.05)
+            if self.node.count_publishers("platform/pose") and self.node.count_publishers("joint_states"):
+                # Discovery is symmetric but not simultaneous: give the publishers' side a moment too.
+                end = time.monotonic() + 0.5
+                while time.monotonic() < end:
+                    self.rclpy.spin_once(self.node, timeout_sec=0.05)
+                return True
+        return False
+
+    def spin_until(self, sim_seconds: float, timeout: float) -> None:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            self.rclpy.spin_once(self.node, timeout_sec=0.05)
+            if self.recording.pose_ns and self.recording.pose_ns[-1] >= sim_seconds * 1e9:
+                return
+
+    def wall_seconds(self) -> float:
+        """Wall time from the first state after the start of the motion to the last one."""
+        moving = [w for w, t in zip(self.walls, self.recording.pose_ns) if t > 0]
+        return moving[-1] - moving[0] if len(moving) > 1 else 0.0
+
+    def close(self) -> None:
+        self.node.destroy_node()
+        self.rclpy.shutdown()
+
+
+@dataclass
+class RunResult:
+    label: str
+    times: np.ndarray  # s of simulation time (relative to the trajectory start)
+    position_error: np.ndarray  # m
+    orientation_error: np.ndarray  # rad
+    force_times: np.ndarray
+    forces: np.ndarray  # (N, 6) N, applied over the step that ends at force_times
+    offline_forces: np.ndarray  # (N, 6) N, eq. (22) at the desired state at the step's start
+    speed: float  # simulated seconds per wall second
+    exit_codes: list
+
+
+def run_closed_loop(platform: Platform, out: Path, kp: float, kd: float, label: str, tag: str,
+                    hold_after: float = 0.2, domain_id: int | None = None) -> RunResult:  # fmt: skip
+    """One lockstep run of the Section IV example over DDS."""
+    from stewart_ros.ros.conversions import quaternion_xyzw_to_matrix
+
+    out.mkdir(parents=True, exist_ok=True)
+    env = ros_environment(out / "ros_log", domain_id)
+    env["ROS_DOMAIN_ID"] = str(domain_id if domain_id is not None else random.randint(1, 101))
+    trajectory = PaperSectionIV(platform.home_position)
+    duration = trajectory.duration + hold_after
+    processes = []
+    watcher = Monitor(env)
+    try:
+        processes.append(start_node("inverse_dynamics", {"trigger": "state", "kp": float(kp), "kd": float(kd),
+                                                          "wait_for_trajectory": True},
+                                    out / f"{tag}_inverse_dynamics.log", env))  # fmt: skip
+        processes.append(start_node("simulator", {"mode": "lockstep", "control_period": 0.001, "physics_step": 0.001},
+                                    out / f"{tag}_simulator.log", env))  # fmt: skip
+        if not watcher.wait_for_publishers(timeout=60.0):
+            raise RuntimeError(f"the simulator did not come up; see the logs in {out}")
+        # The inverse-dynamics node holds the lockstep simulation at t = 0 until the trajectory arrives.
+        processes.append(start_node("trajectory_publisher", {"trajectory": "section4"},
+                                    out / f"{tag}_trajectory_publisher.log", env))  # fmt: skip
+        watcher.spin_until(duration, timeout=300.0)
+        recording, wall = watcher.recording, watcher.wall_seconds()
+    finally:
+        codes = stop_processes(processes)
+        watcher.close()
+    t_ns = np.array(recording.pose_ns)
+    if t_ns.size < 10:
+        raise RuntimeError(f"the closed loop did not run (got {t_ns.size} states); see the logs in {out}")
+    keep = (t_ns <= duration * 1e9) & (np.r_[True, np.diff(t_ns) > 0])  # re-sent states once
+    times = t_ns[keep] * 1e-9
+    desired = trajectory(times)
+    rotations = np.array([quaternion_xyzw_to_matrix(q) for q in np.array(recording.quaternions)[keep]])
+    position_error = np.linalg.norm(np.array(recording.positions)[keep] - desired.position, axis=1)
+    orientation_error = rotation_angle_between(desired.rotation, rotations)
+    f_ns = np.array(recording.effort_ns)
+    f_keep = (f_ns > 0) & (f_ns <= duration * 1e9) & (np.r_[True, np.diff(f_ns) > 0])
+    force_times = f_ns[f_keep] * 1e-9
+    forces = np.array(recording.efforts)[f_keep]
+    offline = inverse_dynamics(platform, *trajectory(force_times - 1e-3))
+    speed = (times[-1] - times[0]) / wall if wall > 0 else float("nan")
+    return RunResult(label, times, position_error, orientation_error, force_times, forces, offline, speed, codes)
+
+
+def summary(results: list[RunResult]) -> str:
+    lines = ["Paper Section IV over ROS 2: simulator, inverse_dynamics and trajectory_publisher as separate "
+             "processes, lockstep, control period 1 ms"]  # fmt: skip
+    lines.append(f"  {'run':34s} {'max position error':>20s} {'max orientation error':>23s} {'speed':>8s}  exit codes")
+    for r in results:
+        lines.append(f"  {r.label:34s} {r.position_error.max() * 1e3:17.3e} mm {np.degrees(r.orientation_error.max()):19.3e} deg"
+                     f" {r.speed:6.2f}x  {r.exit_codes}")
+    for r in results:
+        lines.append(f"{r.label}: leg forces applied (N) and difference to the offline inverse dynamics of the desired motion")
+        lines.append("  leg      min       max   max |tau - tau_offline|")
+        for leg in range(6):
+            f = r.forces[:, leg]
+            lines.append(f"  {leg + 1:3d} {f.min():8.4f}  {f.max():8.4f}   {np.abs(f - r.offline_forces[:, leg]).max():12.3e}")
+        if "feed-forward" in r.label:
+            marks = [0.25, 0.5, 0.75, 1.0, r.times[-1]]
+            growth = ", ".join(f"{t:.2f} s: {np.interp(t, r.times, r.position_error) * 1e3:.3g} mm / "
+                               f"{np.degrees(np.interp(t, r.times, r.orientation_error)):.3g} deg" for t in marks)
+            lines.append(f"  error growth without feedback: {growth}")
+    return "\n".join(lines)
+
+
+def run_demo(platform: Platform, out: Path, kp: float, kd: float, feedforward: bool = True) -> list[RunResult]:
+    results = [run_closed_loop(platform, out, kp, kd, f"computed torque kp={kp:g} kd={kd:g}", "feedback")]
+    if feedforward:
+        results.append(run_closed_loop(platform, out, 0.0, 0.0, "feed-forward only (kp = kd = 0)", "feedforward"))
+    return results
