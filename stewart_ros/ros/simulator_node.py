@@ -238,7 +238,14 @@ class SimulatorNode(Node):
                 self._step(self.step_ns)
             steps += 1
             if steps % publish_every == 0:
-                self.publish_state()
+                try:
+                    self.publish_state()
+                except Exception:
+                    # On SIGINT/SIGTERM rclpy's handler shuts the context down before the node is told
+                    # to stop: a publish may then fail, and the loop just ends.
+                    if not self.context.ok():
+                        return
+                    raise
 
     def _lockstep_resend(self) -> None:
         if time.monotonic() - self._last_command_wall >= self.params["lockstep_resend_period"]:

@@ -1,0 +1,16 @@
+# Defaults of the inverse_dynamics node (ros2 run stewart_ros inverse_dynamics --ros-args --params-file config/inverse_dynamics.yaml).
+# Meaning, units and choices: msg_docs/README.md, or --help.
+inverse_dynamics:
+  ros__parameters:
+    platform_file: ""  # platform YAML file; empty = the installed config/paper_platform.yaml
+    trigger: "timer"  # timer: publish at rate; state: once per new state stamp (lockstep)
+    rate: 1000.0  # Hz, command rate for trigger timer (node clock, sim time aware)
+    kp: 2500.0  # 1/s^2, proportional gain of the computed-torque law (0 with kd 0: feed-forward only)
+    kd: 100.0  # 1/s, derivative gain
+    hold_position: []  # m, pose held before the first trajectory; empty = home
+    hold_orientation: [0.0, 0.0, 0.0, 1.0]  # quaternion x, y, z, w of the held pose
+    setpoint_window: 5  # pose_setpoint samples fitted to estimate velocity and acceleration
+    state_timeout: 0.1  # s: an older measured state is not used (feed-forward fallback)
+    wait_for_trajectory: false  # trigger state: answer no state until a trajectory or setpoint has arrived (a lockstep simulation then starts with the motion, deterministically)
+    max_jacobian_condition: 500.0  # trajectories through poses with cond(J) above this are rejected (the paper's motions: 35-39; singular at a 90 deg turn about z)
+    base_frame: "base"  # frame id of the published desired pose and twist
