@@ -6,7 +6,7 @@ VENV    := .venv
 PY      := $(VENV)/bin/python
 STAMP   := $(VENV)/.installed
 
-.PHONY: all venv test demo bench clean
+.PHONY: all venv browser test demo bench clean
 all: test
 
 venv: $(STAMP)
@@ -27,7 +27,14 @@ $(STAMP): requirements.txt setup.py setup.cfg package.xml | $(PY)
 	$(PY) -m pip install --no-deps --no-build-isolation -e .
 	touch $@
 
-test: venv
+# Headless Chromium (Debian's) and playwright-core for the Rerun web-viewer screenshot test.
+browser: tools/browser/node_modules/.installed
+tools/browser/node_modules/.installed: tools/browser/package.json tools/browser/package-lock.json
+	@command -v chromium >/dev/null || { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium; }
+	cd tools/browser && npm ci --no-audit --no-fund
+	touch $@
+
+test: venv browser
 	ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST $(PY) -m pytest -q test
 
 # The main job: the paper's experiments offline, then its Section IV example over ROS 2.
