@@ -14,6 +14,7 @@ CONSOLE_SCRIPTS = [
     'simulator = stewart_ros.ros.simulator_node:main',
     'inverse_dynamics = stewart_ros.ros.inverse_dynamics_node:main',
     'trajectory_publisher = stewart_ros.ros.trajectory_publisher_node:main',
+    'rerun_viz = stewart_ros.ros.rerun_viz_node:main',
 ]
 
 setup(

@@ -26,6 +26,7 @@ from stewart_ros.model.rotations import rotation_angle_between
 from stewart_ros.model.trajectories import PaperSectionIV
 
 NODE_MODULES = {
+    "rerun_viz": "stewart_ros.ros.rerun_viz_node",
     "simulator": "stewart_ros.ros.simulator_node",
     "inverse_dynamics": "stewart_ros.ros.inverse_dynamics_node",
     "trajectory_publisher": "stewart_ros.ros.trajectory_publisher_node",
@@ -119,11 +120,14 @@ class Monitor:
         self.recording.effort_ns.append(stamp_to_ns(message.header.stamp))
         self.recording.efforts.append(tuple(message.effort))
 
-    def wait_for_publishers(self, timeout: float) -> bool:
+    def wait_for_publishers(self, timeout: float, pose_subscribers: int = 2) -> bool:
+        """Wait until the simulator publishes and platform/pose has its subscribers (this monitor, the
+        inverse-dynamics node, a visualiser)."""
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             self.rclpy.spin_once(self.node, timeout_sec=0.05)
-            if self.node.count_publishers("platform/pose") and self.node.count_publishers("joint_states"):
+            if (self.node.count_publishers("platform/pose") and self.node.count_publishers("joint_states")
+                    and self.node.count_subscribers("platform/pose") >= pose_subscribers):
                 # Discovery is symmetric but not simultaneous: give the publishers' side a moment too.
                 end = time.monotonic() + 0.5
                 while time.monotonic() < end:
@@ -162,8 +166,8 @@ class RunResult:
 
 
 def run_closed_loop(platform: Platform, out: Path, kp: float, kd: float, label: str, tag: str,
-                    hold_after: float = 0.2, domain_id: int | None = None) -> RunResult:  # fmt: skip
-    """One lockstep run of the Section IV example over DDS."""
+                    hold_after: float = 0.2, domain_id: int | None = None, rrd: Path | None = None) -> RunResult:  # fmt: skip
+    """One lockstep run of the Section IV example over DDS; with rrd, rerun_viz records it to that file."""
     from stewart_ros.ros.conversions import quaternion_xyzw_to_matrix
 
     out.mkdir(parents=True, exist_ok=True)
@@ -179,7 +183,10 @@ def run_closed_loop(platform: Platform, out: Path, kp: float, kd: float, label: 
                                     out / f"{tag}_inverse_dynamics.log", env))  # fmt: skip
         processes.append(start_node("simulator", {"mode": "lockstep", "control_period": 0.001, "physics_step": 0.001},
                                     out / f"{tag}_simulator.log", env))  # fmt: skip
-        if not watcher.wait_for_publishers(timeout=60.0):
+        if rrd is not None:
+            processes.append(start_node("rerun_viz", {"output": "save", "rrd_path": str(rrd), "max_rate": 200.0},
+                                        out / f"{tag}_rerun_viz.log", env))  # fmt: skip
+        if not watcher.wait_for_publishers(timeout=60.0, pose_subscribers=3 if rrd is not None else 2):
             raise RuntimeError(f"the simulator did not come up; see the logs in {out}")
         # The inverse-dynamics node holds the lockstep simulation at t = 0 until the trajectory arrives.
         processes.append(start_node("trajectory_publisher", {"trajectory": "section4"},

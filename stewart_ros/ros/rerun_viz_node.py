@@ -1,0 +1,164 @@
+"""``ros2 run stewart_ros rerun_viz``: logs the platform's state, commands and desired motion to Rerun,
+on the timeline of the message stamps (simulation time), so a live run and its bag look the same."""
+
+from __future__ import annotations
+
+import subprocess
+import time
+
+import numpy as np
+import rerun as rr
+from geometry_msgs.msg import PoseStamped
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from stewart_ros import rerun_logging
+from stewart_ros.model.control import pose_error
+from stewart_ros.ros import conversions
+from stewart_ros.ros.common import STATE_QOS, ConfigError, Param, declare_parameters, load_platform_parameter, run, stamp_to_ns
+from stewart_ros.screenshot import _free_port, _wait_for_port, rerun_executable
+
+PARAMETERS = [
+    Param("output", "save", "spawn: a native viewer; save: an .rrd file; connect: a running viewer at url; "
+          "serve: a web viewer on 127.0.0.1 (web_port)", choices=("spawn", "save", "connect", "serve")),
+    Param("rrd_path", "stewart_ros.rrd", "file for output save"),
+    Param("url", "rerun+http://127.0.0.1:9876/proxy", "viewer for output connect"),
+    Param("web_port", 9090, "port of the web viewer for output serve (127.0.0.1)", minimum=0),
+    Param("platform_file", "", "platform YAML (hinge points, limits); empty = the installed paper platform"),
+    Param("max_rate", 100.0, "Hz of simulation time: states logged at most this often (0 < rate)", minimum=0.0),
+    Param("application_id", "stewart_ros", "Rerun application id"),
+]  # fmt: skip
+
+SUMMARY = "Logs platform/pose, joint_states and platform/desired_pose to Rerun (3D view and plots)."
+
+
+class RerunVizNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__("rerun_viz", **kwargs)
+        p = self.params = declare_parameters(self, PARAMETERS)
+        self.platform = load_platform_parameter(p["platform_file"])
+        self.min_interval_ns = round(1e9 / p["max_rate"])
+        self.recording = rr.RecordingStream(p["application_id"])
+        self._server = None
+        blueprint = rerun_logging.default_blueprint()
+        if p["output"] == "save":
+            self.recording.save(p["rrd_path"], default_blueprint=blueprint)
+        elif p["output"] == "spawn":
+            self.recording.spawn(default_blueprint=blueprint)
+        elif p["output"] == "connect":
+            self.recording.connect_grpc(p["url"], default_blueprint=blueprint)
+        else:  # serve: the rerun CLI binds the web viewer and its gRPC proxy to loopback only
+            grpc_port = _free_port()
+            self._server = subprocess.Popen(
+                [rerun_executable(), "--serve-web", "--bind", "127.0.0.1", "--web-viewer-port", str(p["web_port"]),
+                 "--port", str(grpc_port)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+            if not _wait_for_port(grpc_port, 30.0):
+                raise ConfigError("parameter output serve: rerun --serve-web did not start")
+            self.recording.connect_grpc(f"rerun+http://127.0.0.1:{grpc_port}/proxy", default_blueprint=blueprint)
+            self.get_logger().info(f"web viewer at http://127.0.0.1:{p['web_port']}/?url=rerun%2Bhttp%3A%2F%2F"
+                                   f"127.0.0.1%3A{grpc_port}%2Fproxy")
+        rerun_logging.log_static_scene(self.platform, recording=self.recording)
+        self.poses: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self.joints: dict[int, JointState] = {}
+        self.desired: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self.logged: set[int] = set()
+        self.joints_seen = -1e9
+        self.last_logged_ns = None
+        self.newest_ns: dict[str, int] = {}
+        self.create_subscription(PoseStamped, "platform/pose", self.on_pose, STATE_QOS)
+        self.create_subscription(JointState, "joint_states", self.on_joints, STATE_QOS)
+        self.create_subscription(PoseStamped, "platform/desired_pose", self.on_desired, STATE_QOS)
+        self.get_logger().info(f"logging to Rerun ({p['output']})")
+
+    def _check_time(self, topic: str, stamp: int) -> None:
+        """A stamp older than the newest seen on the same topic (topics are not ordered among each
+        other): time jumped back (a looped bag, a restarted simulator)."""
+        if stamp < self.newest_ns.get(topic, -1):
+            self.get_logger().warning(f"time jumped back to {stamp * 1e-9:.3f} s: starting over on the timeline")
+            self.poses.clear(), self.joints.clear(), self.desired.clear(), self.logged.clear()
+            self.last_logged_ns = None
+            self.newest_ns.clear()
+        self.newest_ns[topic] = stamp
+
+    def on_pose(self, message: PoseStamped) -> None:
+        stamp = stamp_to_ns(message.header.stamp)
+        try:
+            pose = conversions.pose_to_arrays(message.pose)
+        except conversions.MessageError as error:
+            self.get_logger().warning(f"platform/pose ignored: {error}", throttle_duration_sec=1.0)
+            return
+        self._check_time("pose", stamp)
+        self.poses[stamp] = pose
+        self._log_state(stamp)
+
+    def on_joints(self, message: JointState) -> None:
+        if len(message.position) != 6 or len(message.effort) not in (0, 6):
+            self.get_logger().warning("joint_states ignored: expected 6 legs", throttle_duration_sec=1.0)
+            return
+        stamp = stamp_to_ns(message.header.stamp)
+        self._check_time("joints", stamp)
+        self.joints[stamp] = message
+        self.joints_seen = time.monotonic()
+        self._log_state(stamp)
+
+    def on_desired(self, message: PoseStamped) -> None:
+        try:
+            pose = conversions.pose_to_arrays(message.pose)
+        except conversions.MessageError:
+            return
+        stamp = stamp_to_ns(message.header.stamp)
+        self.desired[stamp] = pose
+        self._log_error(stamp)
+
+    def _log_state(self, stamp: int) -> None:
+        """Log the state of one stamp once its pose, and its joint state while those flow, are here.
+        The simulator publishes the pose before the joint state, so waiting keeps the forces."""
+        joints_flowing = time.monotonic() - self.joints_seen < 1.0
+        if stamp not in self.poses or (joints_flowing and stamp not in self.joints) or stamp in self.logged:
+            return
+        if self.last_logged_ns is not None and 0 <= stamp - self.last_logged_ns < self.min_interval_ns:
+            return
+        position, rotation = self.poses[stamp]
+        joints = self.joints.get(stamp)
+        lengths = np.array(joints.position) if joints is not None else None
+        forces = np.array(joints.effort) if joints is not None and len(joints.effort) == 6 else None
+        rerun_logging.log_state(np.timedelta64(stamp, "ns"), position, rotation, lengths, forces,
+                                platform=self.platform, recording=self.recording)  # fmt: skip
+        self.last_logged_ns = stamp
+        self.logged.add(stamp)
+        self._log_error(stamp)
+        self._prune(stamp)
+
+    def _log_error(self, stamp: int) -> None:
+        """The desired pose and the tracking error at a logged stamp, once both poses are here."""
+        if stamp not in self.logged or stamp not in self.desired or stamp not in self.poses:
+            return
+        t = np.timedelta64(stamp, "ns")
+        (d_position, d_rotation), (position, rotation) = self.desired.pop(stamp), self.poses[stamp]
+        rerun_logging.log_desired(t, d_position, d_rotation, recording=self.recording)
+        error = pose_error(d_position, d_rotation, position, rotation)
+        rerun_logging.log_tracking_error(t, np.linalg.norm(error[:3]) * 1e3, np.degrees(np.linalg.norm(error[3:])),
+                                         recording=self.recording)  # fmt: skip
+
+    def _prune(self, stamp: int) -> None:
+        """Forget what is more than a second of simulation time older than the newest logged state."""
+        horizon = stamp - 1_000_000_000
+        for store in (self.poses, self.joints, self.desired):
+            for old in [s for s in store if s < horizon]:
+                del store[old]
+        self.logged = {s for s in self.logged if s >= horizon}
+
+    def stop(self) -> None:
+        self.recording.flush()
+        self.recording.disconnect()
+        if self._server is not None:
+            time.sleep(0.2)
+            self._server.terminate()
+
+
+def main(args=None) -> int:
+    return run(RerunVizNode, "rerun_viz", SUMMARY, PARAMETERS, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
