@@ -4,6 +4,7 @@ as integer nanoseconds, diagnostics, and a ``main`` that shuts down cleanly on S
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 import threading
 from dataclasses import dataclass
@@ -198,6 +199,10 @@ def run(node_factory: Callable[[], Node], node_name: str, summary: str, table: l
     except (KeyboardInterrupt, ExternalShutdownException, NodeExit):
         pass
     finally:
+        # rclpy passes SIGINT on to Python as well, so a KeyboardInterrupt may still arrive; cleanup must
+        # not be cut short by it (an interrupted native flush can crash the process).
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
         if node is not None and hasattr(node, "stop"):
             node.stop()  # joins the node's own threads before rclpy goes away
         executor.shutdown(timeout_sec=1.0)

@@ -39,6 +39,8 @@ class RerunVizNode(Node):
         self.platform = load_platform_parameter(p["platform_file"])
         self.min_interval_ns = round(1e9 / p["max_rate"])
         self.recording = rr.RecordingStream(p["application_id"])
+        # Only the stamps' timeline: a live run and its bag converted with `bag to-rrd` look the same.
+        rr.set_log_time_enabled(False, recording=self.recording)
         self._server = None
         blueprint = rerun_logging.default_blueprint()
         if p["output"] == "save":
@@ -149,7 +151,7 @@ class RerunVizNode(Node):
         self.logged = {s for s in self.logged if s >= horizon}
 
     def stop(self) -> None:
-        self.recording.flush()
+        self.recording.flush(timeout_sec=10.0)
         self.recording.disconnect()
         if self._server is not None:
             time.sleep(0.2)

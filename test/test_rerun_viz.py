@@ -1,0 +1,99 @@
+"""rerun_viz on a real closed-loop run: the .rrd holds what the run did, and a real browser shows it."""
+
+from __future__ import annotations
+
+import shutil
+
+import numpy as np
+import pyarrow as pa
+import pytest
+from PIL import Image
+
+from stewart_ros import demo, rerun_logging
+from stewart_ros.model.kinematics import leg_lengths
+from stewart_ros.model.platform import paper_platform
+from stewart_ros.model.rotations import quaternion_to_matrix
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("rerun_viz")
+    rrd = out / "run.rrd"
+    result = demo.run_closed_loop(paper_platform(), out, 2500.0, 100.0, "feedback", "feedback", rrd=rrd)
+    assert result.exit_codes == [0, 0, 0, 0]
+    return result, rrd
+
+
+def _columns(rrd):
+    """entity path -> (sim_time ns, values of its one data column) over all temporal chunks."""
+    from rerun.chunk import RrdReader
+
+    data, static = {}, set()
+    for chunk in RrdReader(rrd).stream():
+        if chunk.is_static:
+            static.add(chunk.entity_path)
+            continue
+        assert chunk.timeline_names == ["sim_time"], chunk.timeline_names  # stamps only, no wall clock
+        batch = chunk.to_record_batch()
+        times = batch.column("sim_time").cast(pa.int64()).to_pylist()
+        for name in batch.schema.names:
+            if ":" in name:
+                data.setdefault((chunk.entity_path, name), ([], []))
+                data[(chunk.entity_path, name)][0].extend(times)
+                data[(chunk.entity_path, name)][1].extend(batch.column(name).to_pylist())
+    return data, static
+
+
+def test_rrd_holds_the_run(run):
+    result, rrd = run
+    data, static = _columns(rrd)
+    assert {"/world/base/plate", "/world/base/hinges", "/world/platform/plate"} <= static
+    entities = {entity for entity, _ in data}
+    assert {"/world/platform", "/world/legs", "/world/legs/force", "/plots/leg_lengths", "/plots/leg_forces",
+            "/world/desired", "/plots/tracking_error/position"} <= entities  # fmt: skip
+    platform = paper_platform()
+    pose_t, translations = data[("/world/platform", "Transform3D:translation")]
+    _, quaternions = data[("/world/platform", "Transform3D:quaternion")]
+    length_t, lengths = data[("/plots/leg_lengths", "Scalars:scalars")]
+    # Time stamps are the messages' stamps: every logged time in the monitored window (the nodes run
+    # on a little while they are being stopped) is a state the monitor saw.
+    seen = np.round(result.times * 1e9).astype(np.int64)
+    window = [t for t in pose_t if t <= seen[-1]]
+    assert set(window) <= set(seen.tolist())
+    assert len(window) > 100
+    by_time = dict(zip(length_t, lengths))
+    positions = np.array([t[0] for t in translations], dtype=float)
+    xyzw = np.array([q[0] for q in quaternions], dtype=float)
+    rotations = quaternion_to_matrix(xyzw[:, [3, 0, 1, 2]])
+    logged = np.array([by_time[t] for t in pose_t])
+    # The logged leg lengths are the inverse kinematics of the logged poses (poses are stored as float32).
+    np.testing.assert_allclose(logged, leg_lengths(platform, positions, rotations), atol=2e-6)
+
+
+def _view_statistics(image: Image.Image, box) -> tuple[float, int]:
+    region = np.asarray(image.convert("RGB").crop(box), dtype=float)
+    colours = len(np.unique((region // 16).reshape(-1, 3), axis=0))
+    return float(region.std()), colours
+
+
+@pytest.mark.skipif(shutil.which("node") is None, reason="needs node (make browser)")
+def test_web_viewer_shows_the_mechanism(run, tmp_path):
+    from stewart_ros.screenshot import screenshot_rrd
+
+    _, rrd = run
+    png = screenshot_rrd(rrd, tmp_path / "viewer.png", wait_ms=15000)
+    image = Image.open(png)
+    width, height = image.size
+    # The default blueprint puts the 3D view on the left 3/5 of the viewport, below the top bar and
+    # above the time panel.
+    box = (int(0.02 * width), int(0.08 * height), int(0.55 * width), int(0.72 * height))
+    spread, colours = _view_statistics(image, box)
+    blank_spread, blank_colours = _view_statistics(Image.new("RGB", image.size, (255, 255, 255)), box)
+    assert blank_spread == 0 and blank_colours == 1  # the measure itself tells a blank view apart
+    assert spread > 10 and colours > 20, (spread, colours)
+    # The mechanism's grey legs and coloured hinges are there: a good share of the view is not background.
+    region = np.asarray(image.convert("RGB").crop(box), dtype=int)
+    background = np.median(region.reshape(-1, 3), axis=0)
+    drawn = np.mean(np.abs(region - background).sum(axis=-1) > 60)
+    assert drawn > 0.01, drawn
+    assert rerun_logging.ENTITIES["legs"] == "world/legs"
