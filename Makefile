@@ -38,7 +38,7 @@ test: venv browser
 	ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST $(PY) -m pytest -q test
 
 # The main job: the paper's experiments offline, then its Section IV example over ROS 2.
-demo: venv
+demo: venv browser
 	$(VENV)/bin/stewart-ros paper -o out/paper
 	ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST $(VENV)/bin/stewart-ros demo -o out/demo
 
