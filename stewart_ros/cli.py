@@ -140,6 +140,10 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--kd", type=float, default=100.0, help="1/s (default: %(default)s)")
     demo.add_argument("--no-feedforward", action="store_true", help="skip the feed-forward-only run")
     demo.set_defaults(run=command_demo)
+
+    from stewart_ros.bag_cli import add_bag_commands
+
+    add_bag_commands(commands)
     return parser
 
 
