@@ -84,9 +84,12 @@ def command_demo(args) -> int:
     from stewart_ros import demo
 
     platform = _platform(args)
-    results = demo.run_demo(platform, Path(args.output), args.kp, args.kd, feedforward=not args.no_feedforward)
+    results, files = demo.run_demo(platform, Path(args.output), args.kp, args.kd,
+                                   feedforward=not args.no_feedforward, record=not args.no_record)  # fmt: skip
     print(demo.summary(results))
-    print(f"\nnode logs in {args.output}/")
+    print()
+    print(demo.files_text(files))
+    print(f"node logs: {args.output}/*.log")
     return 0
 
 
@@ -139,6 +142,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--kp", type=float, default=2500.0, help="1/s^2 (default: %(default)s)")
     demo.add_argument("--kd", type=float, default=100.0, help="1/s (default: %(default)s)")
     demo.add_argument("--no-feedforward", action="store_true", help="skip the feed-forward-only run")
+    demo.add_argument("--no-record", action="store_true", help="no bag, .rrd or screenshot")
     demo.set_defaults(run=command_demo)
 
     from stewart_ros.bag_cli import add_bag_commands

@@ -11,6 +11,7 @@ from __future__ import annotations
 import ctypes
 import os
 import random
+import shutil
 import signal
 import subprocess
 import sys
@@ -44,8 +45,12 @@ def start_node(name: str, parameters: dict, log_path: Path, env: dict, extra_arg
     for key, value in parameters.items():
         text = str(value).lower() if isinstance(value, bool) else str(value)
         command += ["-p", f"{key}:={text}"]
-    log = open(log_path, "w")
-    return subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, env=env, preexec_fn=_die_with_parent)
+    return start_process(command, log_path, env)
+
+
+def start_process(command: list[str], log_path: Path, env: dict) -> subprocess.Popen:
+    with open(log_path, "w") as log:
+        return subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, env=env, preexec_fn=_die_with_parent)
 
 
 def stop_processes(processes: list[subprocess.Popen], timeout: float = 5.0) -> list[int]:
@@ -166,8 +171,10 @@ class RunResult:
 
 
 def run_closed_loop(platform: Platform, out: Path, kp: float, kd: float, label: str, tag: str,
-                    hold_after: float = 0.2, domain_id: int | None = None, rrd: Path | None = None) -> RunResult:  # fmt: skip
-    """One lockstep run of the Section IV example over DDS; with rrd, rerun_viz records it to that file."""
+                    hold_after: float = 0.2, domain_id: int | None = None, rrd: Path | None = None,
+                    bag: Path | None = None) -> RunResult:  # fmt: skip
+    """One lockstep run of the Section IV example over DDS; with rrd, rerun_viz records it to that
+    file, with bag, `stewart-ros bag record` records every topic of the contract to that folder."""
     from stewart_ros.ros.conversions import quaternion_xyzw_to_matrix
 
     out.mkdir(parents=True, exist_ok=True)
@@ -186,7 +193,11 @@ def run_closed_loop(platform: Platform, out: Path, kp: float, kd: float, label: 
         if rrd is not None:
             processes.append(start_node("rerun_viz", {"output": "save", "rrd_path": str(rrd), "max_rate": 200.0},
                                         out / f"{tag}_rerun_viz.log", env))  # fmt: skip
-        if not watcher.wait_for_publishers(timeout=60.0, pose_subscribers=3 if rrd is not None else 2):
+        if bag is not None:
+            processes.append(start_process([sys.executable, "-m", "stewart_ros.cli", "bag", "record", str(bag)],
+                                           out / f"{tag}_bag_record.log", env))  # fmt: skip
+        subscribers = 2 + (rrd is not None) + (bag is not None)
+        if not watcher.wait_for_publishers(timeout=60.0, pose_subscribers=subscribers):
             raise RuntimeError(f"the simulator did not come up; see the logs in {out}")
         # The inverse-dynamics node holds the lockstep simulation at t = 0 until the trajectory arrives.
         processes.append(start_node("trajectory_publisher", {"trajectory": "section4"},
@@ -235,8 +246,45 @@ def summary(results: list[RunResult]) -> str:
     return "\n".join(lines)
 
 
-def run_demo(platform: Platform, out: Path, kp: float, kd: float, feedforward: bool = True) -> list[RunResult]:
-    results = [run_closed_loop(platform, out, kp, kd, f"computed torque kp={kp:g} kd={kd:g}", "feedback")]
+@dataclass
+class DemoFiles:
+    bag: Path | None = None
+    rrd: Path | None = None
+    screenshot: Path | None = None
+    problems: list = field(default_factory=list)
+
+
+def run_demo(platform: Platform, out: Path, kp: float, kd: float, feedforward: bool = True,
+             record: bool = True) -> tuple[list[RunResult], DemoFiles]:  # fmt: skip
+    """The feedback run (recorded to a bag and an .rrd, with a screenshot of the web viewer), then the
+    feed-forward run."""
+    files = DemoFiles()
+    if record:
+        files.bag, files.rrd = out / "section4_bag", out / "section4.rrd"
+        shutil.rmtree(files.bag, ignore_errors=True)
+        files.rrd.unlink(missing_ok=True)
+    results = [run_closed_loop(platform, out, kp, kd, f"computed torque kp={kp:g} kd={kd:g}", "feedback",
+                               rrd=files.rrd, bag=files.bag)]  # fmt: skip
+    if record:
+        from stewart_ros.screenshot import ScreenshotError, screenshot_rrd
+
+        try:
+            files.screenshot = screenshot_rrd(files.rrd, out / "section4_rerun.png")
+        except (ScreenshotError, OSError, subprocess.TimeoutExpired) as error:
+            files.problems.append(f"no screenshot: {error}")
     if feedforward:
         results.append(run_closed_loop(platform, out, 0.0, 0.0, "feed-forward only (kp = kd = 0)", "feedforward"))
-    return results
+    return results, files
+
+
+def files_text(files: DemoFiles) -> str:
+    lines = []
+    if files.bag is not None:
+        lines.append(f"bag (MCAP, ROS 2 Jazzy): {files.bag}/   play: stewart-ros bag play {files.bag} --clock"
+                     f"   report: stewart-ros bag report {files.bag}")  # fmt: skip
+    if files.rrd is not None:
+        lines.append(f"Rerun recording: {files.rrd}   open: .venv/bin/rerun {files.rrd}")
+    if files.screenshot is not None:
+        lines.append(f"screenshot of the Rerun web viewer: {files.screenshot}")
+    lines += files.problems
+    return "\n".join(lines)
