@@ -27,9 +27,9 @@ setup(
         ('share/' + PACKAGE_NAME + '/config', sorted(glob('config/*.yaml'))),
         ('share/' + PACKAGE_NAME + '/msg_docs', sorted(glob('msg_docs/*.md'))),
     ],
-    install_requires=['numpy', 'numba', 'scipy', 'pyyaml', 'matplotlib'],
+    install_requires=['numpy', 'numba', 'scipy', 'pyyaml', 'matplotlib', 'rerun-sdk', 'rosbags'],
     # setuptools ignores tests_require; `pip install .[test]` uses this.
-    extras_require={'test': ['pytest', 'hypothesis', 'mujoco']},
+    extras_require={'test': ['pytest', 'hypothesis', 'mujoco', 'mcap', 'mcap-ros2-support']},
     zip_safe=True,
     maintainer='Stewart ROS maintainers',
     maintainer_email='maintainers@stewart-ros.org',

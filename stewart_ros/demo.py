@@ -71,7 +71,10 @@ def stop_processes(processes: list[subprocess.Popen], timeout: float = 5.0) -> l
 
 def ros_environment(log_dir: Path, domain_id: int | None = None) -> dict:
     env = dict(os.environ)
-    env.setdefault("ROS_DOMAIN_ID", str(domain_id if domain_id is not None else random.randint(1, 101)))
+    # A domain the user set is kept; otherwise a random one keeps the demo away from other ROS graphs.
+    if domain_id is not None:
+        env["ROS_DOMAIN_ID"] = str(domain_id)
+    env.setdefault("ROS_DOMAIN_ID", str(random.randint(1, 101)))
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     env["ROS_LOG_DIR"] = str(log_dir)
     env["PYTHONUNBUFFERED"] = "1"
@@ -179,7 +182,6 @@ def run_closed_loop(platform: Platform, out: Path, kp: float, kd: float, label: 
 
     out.mkdir(parents=True, exist_ok=True)
     env = ros_environment(out / "ros_log", domain_id)
-    env["ROS_DOMAIN_ID"] = str(domain_id if domain_id is not None else random.randint(1, 101))
     trajectory = PaperSectionIV(platform.home_position)
     duration = trajectory.duration + hold_after
     processes = []
