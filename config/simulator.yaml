@@ -17,5 +17,6 @@ simulator:
     hold_until_first_command: true  # realtime: keep the platform locked at its initial pose until the first valid command (simulated time runs)
     publish_clock: true  # publish /clock with the simulation time
     lockstep_resend_period: 0.2  # s of wall time: lockstep re-sends the state while no command arrives
+    max_jacobian_condition: 500.0  # cond(J) above this is reported as near a singularity (WARN)
     base_frame: "base"  # frame id of the base
     platform_frame: "platform"  # frame id of the platform

@@ -144,8 +144,10 @@ class Diagnostics:
         self.level = status.level
 
 
-def reject_parameter_changes(node: Node, table: list[Param], apply: Callable[[dict], None] | None = None):
-    """Validate run-time parameter changes the same way as at start-up; refuse invalid ones."""
+def watch_parameters(node: Node, table: list[Param], live: set[str], apply: Callable[[dict], None]) -> None:
+    """Validate run-time parameter changes the same way as at start-up. A valid change of a parameter
+    in ``live`` is applied (``apply`` may still refuse it with ConfigError); any other change is
+    refused with the reason, and the node goes on as it was."""
     by_name = {p.name: p for p in table}
 
     def callback(parameters):
@@ -153,16 +155,20 @@ def reject_parameter_changes(node: Node, table: list[Param], apply: Callable[[di
         for parameter in parameters:
             entry = by_name.get(parameter.name)
             if entry is None:
-                continue
+                continue  # use_sim_time and the like: rclpy's own
+            if parameter.name not in live:
+                return SetParametersResult(successful=False,
+                                           reason=f"parameter {parameter.name}: cannot change at run time; restart the node")
             try:
                 changes[parameter.name] = check_parameter(entry, parameter.value)
             except ConfigError as error:
                 return SetParametersResult(successful=False, reason=str(error))
-        if apply is not None:
-            try:
-                apply(changes)
-            except ConfigError as error:
-                return SetParametersResult(successful=False, reason=str(error))
+        try:
+            apply(changes)
+        except ConfigError as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        if changes:
+            node.get_logger().info(f"parameters changed: {changes}")
         return SetParametersResult(successful=True)
 
     node.add_on_set_parameters_callback(callback)

@@ -23,6 +23,7 @@ from stewart_ros.ros.common import (
     Param,
     declare_parameters,
     load_platform_parameter,
+    watch_parameters,
     run,
     stamp_to_ns,
 )
@@ -44,6 +45,8 @@ PARAMETERS = [
           "(the paper's motions: 35-39; singular at a 90 deg turn about z)", minimum=1.0),
     Param("base_frame", "base", "frame id of the published desired pose and twist"),
 ]  # fmt: skip
+
+LIVE_PARAMETERS = {"kp", "kd", "state_timeout", "max_jacobian_condition"}
 
 SUMMARY = "Leg forces by inverse dynamics (paper eq. 22) with computed-torque feedback: subscribes " \
           "platform/trajectory, platform/pose_setpoint, platform/pose and platform/twist; publishes leg_forces."
@@ -80,9 +83,11 @@ class InverseDynamicsNode(Node):
         self.desired_twist_publisher = self.create_publisher(TwistStamped, "platform/desired_twist", STATE_QOS)
         self.create_subscription(MultiDOFJointTrajectory, "platform/trajectory", self.on_trajectory, TRAJECTORY_QOS)
         self.create_subscription(PoseStamped, "platform/pose_setpoint", self.on_setpoint, STATE_QOS)
-        if self.feedback or p["trigger"] == "state":
+        self.measuring = self.feedback or p["trigger"] == "state"
+        if self.measuring:
             self.create_subscription(PoseStamped, "platform/pose", self.on_pose, STATE_QOS)
             self.create_subscription(TwistStamped, "platform/twist", self.on_twist, STATE_QOS)
+        watch_parameters(self, PARAMETERS, LIVE_PARAMETERS, self._apply_parameters)
         if p["trigger"] == "timer":
             self.create_timer(1.0 / p["rate"], self.on_timer)
         self.diagnostics = Diagnostics(self, "controller")
@@ -91,6 +96,15 @@ class InverseDynamicsNode(Node):
             f"trigger {p['trigger']}, " + (f"computed torque kp {p['kp']:g}, kd {p['kd']:g}" if self.feedback
                                            else "feed-forward only (kp = kd = 0)")  # fmt: skip
         )
+
+    def _apply_parameters(self, changes: dict) -> None:
+        kp, kd = changes.get("kp", self.params["kp"]), changes.get("kd", self.params["kd"])
+        if kp < 0 or kd < 0:
+            raise ConfigError(f"parameters kp, kd: must not be negative, got {kp}, {kd}")
+        if (kp > 0 or kd > 0) and not self.measuring:
+            raise ConfigError("parameters kp, kd: feedback was off at start-up (no state subscriptions); restart the node")
+        self.params.update(changes)
+        self.feedback = kp > 0 or kd > 0
 
     def _now_ns(self) -> int:
         """The node's time: with trigger state, the newest state stamp (the simulation's time, also

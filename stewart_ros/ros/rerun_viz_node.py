@@ -15,7 +15,16 @@ from sensor_msgs.msg import JointState
 from stewart_ros import rerun_logging
 from stewart_ros.model.control import pose_error
 from stewart_ros.ros import conversions
-from stewart_ros.ros.common import STATE_QOS, ConfigError, Param, declare_parameters, load_platform_parameter, run, stamp_to_ns
+from stewart_ros.ros.common import (
+    STATE_QOS,
+    ConfigError,
+    Param,
+    declare_parameters,
+    load_platform_parameter,
+    run,
+    stamp_to_ns,
+    watch_parameters,
+)
 from stewart_ros.screenshot import _free_port, _wait_for_port, rerun_executable
 
 PARAMETERS = [
@@ -70,7 +79,12 @@ class RerunVizNode(Node):
         self.create_subscription(PoseStamped, "platform/pose", self.on_pose, STATE_QOS)
         self.create_subscription(JointState, "joint_states", self.on_joints, STATE_QOS)
         self.create_subscription(PoseStamped, "platform/desired_pose", self.on_desired, STATE_QOS)
+        watch_parameters(self, PARAMETERS, {"max_rate"}, self._apply_parameters)
         self.get_logger().info(f"logging to Rerun ({p['output']})")
+
+    def _apply_parameters(self, changes: dict) -> None:
+        self.params.update(changes)
+        self.min_interval_ns = round(1e9 / self.params["max_rate"])
 
     def _check_time(self, topic: str, stamp: int) -> None:
         """A stamp older than the newest seen on the same topic (topics are not ordered among each

@@ -35,6 +35,7 @@ from stewart_ros.ros.common import (
     Param,
     declare_parameters,
     join_quietly,
+    watch_parameters,
     load_platform_parameter,
     ns_to_stamp,
     run,
@@ -59,9 +60,15 @@ PARAMETERS = [
     Param("publish_clock", True, "publish /clock with the simulation time"),
     Param("lockstep_resend_period", 0.2, "s of wall time: lockstep re-sends the state while no command arrives",
           minimum=0.0),
+    Param("max_jacobian_condition", 500.0, "cond(J) above this is reported as near a singularity (WARN)",
+          minimum=1.0),
     Param("base_frame", "base", "frame id of the base"),
     Param("platform_frame", "platform", "frame id of the platform"),
 ]  # fmt: skip
+
+# What can change while the simulation runs; the rest needs a restart.
+LIVE_PARAMETERS = {"command_timeout", "timeout_policy", "force_limit_policy", "real_time_factor", "publish_rate",
+                   "max_jacobian_condition"}
 
 SUMMARY = "Simulates the Stewart platform: subscribes leg_forces, publishes joint_states, platform/pose, " \
           "platform/twist and /clock."
@@ -115,6 +122,7 @@ class SimulatorNode(Node):
         self.create_service(Trigger, "~/reset", self.on_reset)
         self.diagnostics = Diagnostics(self, "state")
         self.create_timer(1.0, self.publish_diagnostics)
+        watch_parameters(self, PARAMETERS, LIVE_PARAMETERS, self._apply_parameters)
 
         self._thread = None
         if p["mode"] == "realtime":
@@ -127,6 +135,11 @@ class SimulatorNode(Node):
             f"{p['mode']} simulation, {p['integrator']} at {p['physics_step'] * 1e3:g} ms, platform "
             f"{p['platform_file'] or 'paper_platform.yaml'}"
         )
+
+    def _apply_parameters(self, changes: dict) -> None:
+        with self._lock:
+            self.params.update(changes)
+            self.timeout_ns = round(self.params["command_timeout"] * 1e9)
 
     # -- commands ----------------------------------------------------------------------------
 
@@ -223,11 +236,12 @@ class SimulatorNode(Node):
         self.get_logger().error(self.fault)
 
     def _realtime_loop(self) -> None:
-        period = self.step_ns * 1e-9 / self.params["real_time_factor"]
-        publish_every = max(1, round(1.0 / (self.params["publish_rate"] * self.step_ns * 1e-9)))
         deadline = time.monotonic()
         steps = 0
         while not self._stop.is_set():
+            # Read each step: real_time_factor and publish_rate may change at run time.
+            period = self.step_ns * 1e-9 / self.params["real_time_factor"]
+            publish_every = max(1, round(1.0 / (self.params["publish_rate"] * self.step_ns * 1e-9)))
             deadline += period
             delay = deadline - time.monotonic()
             if delay > 0:
@@ -287,10 +301,12 @@ class SimulatorNode(Node):
                       real_time_factor=f"{self.measured_rtf:.4f}", stale_commands=stale,
                       legs_at_limit=" ".join(at_limit) or "none", jacobian_condition=f"{condition:.3f}",
                       holding=self.holding, last_error=fault or getattr(self, "last_rejection", ""))  # fmt: skip
+        singular = condition > self.params["max_jacobian_condition"]
         if fault:
             level, message = "ERROR", fault
-        elif stale or at_limit or recent["rejected"] or recent["clamped"]:
+        elif stale or at_limit or singular or recent["rejected"] or recent["clamped"]:
             reasons = [r for r, on in (("command stale", stale), (f"at stroke limit: {' '.join(at_limit)}", at_limit),
+                       (f"near a singularity, cond(J) = {condition:.4g}", singular),
                        (f"{recent['rejected']} commands rejected", recent["rejected"]),
                        (f"{recent['clamped']} commands clamped", recent["clamped"])) if on]  # fmt: skip
             level, message = "WARN", "; ".join(reasons)
