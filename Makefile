@@ -45,6 +45,10 @@ demo: venv browser
 bench: venv
 	$(PY) bench/bench_model.py
 
+# The ROS 2 system: lockstep speed, tracking, realtime RTF and latency (BENCH_ARGS=--quick for a short run).
+bench-ros: venv
+	ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST $(PY) bench/bench_ros.py $(BENCH_ARGS)
+
 clean:
 	rm -rf $(VENV) build install log out .test_artifacts .pytest_cache *.egg-info
 	find . -name __pycache__ -type d -prune -not -path './.git/*' -exec rm -rf {} +
