@@ -4,7 +4,9 @@ SwiftShader). Needs ``make browser`` (installs chromium and tools/browser/node_m
 
 from __future__ import annotations
 
+import os
 import shutil
+import signal
 import socket
 import subprocess
 import sys
@@ -48,11 +50,7 @@ def screenshot_rrd(rrd: Path, out_png: Path, wait_ms: int = 15000, width: int = 
     rerun = rerun_executable()
     subprocess.run([rerun, "analytics", "disable"], capture_output=True, timeout=30)  # no phoning home
     web_port, grpc_port = _free_port(), _free_port()
-    server = subprocess.Popen(
-        [rerun, "--serve-web", "--bind", "127.0.0.1", "--web-viewer-port", str(web_port), "--port", str(grpc_port),
-         str(rrd)],
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-    )  # fmt: skip
+    server = start_rerun_server(["--web-viewer-port", str(web_port), "--port", str(grpc_port), str(rrd)])
     try:
         if not _wait_for_port(web_port, 30.0):
             raise ScreenshotError("rerun --serve-web did not start")
@@ -69,8 +67,22 @@ def screenshot_rrd(rrd: Path, out_png: Path, wait_ms: int = 15000, width: int = 
             raise ScreenshotError(f"the browser failed: {result.stderr[-2000:]}")
         return out_png
     finally:
-        server.terminate()
-        try:
-            server.wait(5)
-        except subprocess.TimeoutExpired:
-            server.kill()
+        stop_rerun_server(server)
+
+
+def start_rerun_server(arguments: list[str]) -> subprocess.Popen:
+    """``rerun --serve-web`` bound to 127.0.0.1, in a process group of its own: the ``rerun`` on PATH
+    is a Python wrapper that runs the viewer binary as a child, and only the group takes both down."""
+    return subprocess.Popen([rerun_executable(), "--serve-web", "--bind", "127.0.0.1", *arguments],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)  # fmt: skip
+
+
+def stop_rerun_server(server: subprocess.Popen) -> None:
+    try:
+        os.killpg(server.pid, signal.SIGTERM)
+        server.wait(5)
+    except ProcessLookupError:
+        return
+    except subprocess.TimeoutExpired:
+        os.killpg(server.pid, signal.SIGKILL)
+        server.wait()

@@ -70,6 +70,12 @@ def test_rrd_holds_the_run(run):
     np.testing.assert_allclose(logged, leg_lengths(platform, positions, rotations), atol=2e-6)
 
 
+def _rerun_servers() -> set[int]:
+    import psutil
+
+    return {p.pid for p in psutil.process_iter(["cmdline"]) if "--serve-web" in (p.info["cmdline"] or [])}
+
+
 def _view_statistics(image: Image.Image, box) -> tuple[float, int]:
     region = np.asarray(image.convert("RGB").crop(box), dtype=float)
     colours = len(np.unique((region // 16).reshape(-1, 3), axis=0))
@@ -81,7 +87,9 @@ def test_web_viewer_shows_the_mechanism(run, tmp_path):
     from stewart_ros.screenshot import screenshot_rrd
 
     _, rrd = run
+    before = _rerun_servers()
     png = screenshot_rrd(rrd, tmp_path / "viewer.png", wait_ms=15000)
+    assert _rerun_servers() <= before  # the viewer binary (a child of the rerun wrapper) is gone too
     image = Image.open(png)
     width, height = image.size
     # The default blueprint puts the 3D view on the left 3/5 of the viewport, below the top bar and

@@ -3,7 +3,6 @@ on the timeline of the message stamps (simulation time), so a live run and its b
 
 from __future__ import annotations
 
-import subprocess
 import time
 
 import numpy as np
@@ -25,7 +24,7 @@ from stewart_ros.ros.common import (
     stamp_to_ns,
     watch_parameters,
 )
-from stewart_ros.screenshot import _free_port, _wait_for_port, rerun_executable
+from stewart_ros.screenshot import _free_port, _wait_for_port, start_rerun_server, stop_rerun_server
 
 PARAMETERS = [
     Param("output", "save", "spawn: a native viewer; save: an .rrd file; connect: a running viewer at url; "
@@ -60,9 +59,7 @@ class RerunVizNode(Node):
             self.recording.connect_grpc(p["url"], default_blueprint=blueprint)
         else:  # serve: the rerun CLI binds the web viewer and its gRPC proxy to loopback only
             grpc_port = _free_port()
-            self._server = subprocess.Popen(
-                [rerun_executable(), "--serve-web", "--bind", "127.0.0.1", "--web-viewer-port", str(p["web_port"]),
-                 "--port", str(grpc_port)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+            self._server = start_rerun_server(["--web-viewer-port", str(p["web_port"]), "--port", str(grpc_port)])
             if not _wait_for_port(grpc_port, 30.0):
                 raise ConfigError("parameter output serve: rerun --serve-web did not start")
             self.recording.connect_grpc(f"rerun+http://127.0.0.1:{grpc_port}/proxy", default_blueprint=blueprint)
@@ -168,8 +165,7 @@ class RerunVizNode(Node):
         self.recording.flush(timeout_sec=10.0)
         self.recording.disconnect()
         if self._server is not None:
-            time.sleep(0.2)
-            self._server.terminate()
+            stop_rerun_server(self._server)
 
 
 def main(args=None) -> int:

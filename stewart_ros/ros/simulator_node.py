@@ -3,6 +3,7 @@ and publishes its state (topics and parameters: msg_docs/README.md)."""
 
 from __future__ import annotations
 
+import sys
 import threading
 import time
 
@@ -126,6 +127,9 @@ class SimulatorNode(Node):
 
         self._thread = None
         if p["mode"] == "realtime":
+            # The physics thread shares the GIL with the executor thread. Python's default switch
+            # interval (5 ms) lets a busy executor (a flood of commands) hold it for whole physics steps.
+            sys.setswitchinterval(1e-4)
             self._thread = threading.Thread(target=self._realtime_loop, name="physics", daemon=True)
             self._thread.start()
         else:
