@@ -6,6 +6,8 @@ within QUATERNION_TOLERANCE of 1 is normalised, one further off is refused.
 
 from __future__ import annotations
 
+import struct
+
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
 from geometry_msgs.msg import Pose, PoseStamped, Transform, Twist, TwistStamped
@@ -194,3 +196,50 @@ def trajectory_message(times_ns, sample: TrajectorySample, stamp_ns: int = 0, fr
         point.time_from_start = ns_to_stamp(int(t), Duration)
         message.points.append(point)
     return message
+
+
+def leg_forces_from_cdr(data: bytes) -> np.ndarray:
+    """leg_forces_to_array for a serialized std_msgs/msg/Float64MultiArray (CDR, as a raw
+    subscription delivers it), without building the Python message: at 10 kHz of commands, rclpy's
+    conversion alone (~70-100 us each) would take a whole core from the physics.
+
+    CDR: a 4-byte encapsulation header (byte 1: 1 = little endian), then, aligned to their size from
+    the end of the header: uint32 count of layout.dim, each (string label: uint32 length with the
+    NUL, bytes; uint32 size; uint32 stride), uint32 data_offset, uint32 count of data, float64s.
+    """
+    if len(data) < 4 or data[0] != 0 or data[1] not in (0, 1):
+        raise MessageError("not a CDR-encoded message")
+    order = "<" if data[1] == 1 else ">"
+    body = memoryview(data)[4:]
+
+    def align(position: int, size: int) -> int:
+        return (position + size - 1) // size * size
+
+    try:
+        (count,) = struct.unpack_from(order + "I", body, 0)
+        position = 4
+        sizes = []
+        if count > 1000:
+            raise MessageError(f"layout: {count} dimensions")
+        for _ in range(count):
+            (length,) = struct.unpack_from(order + "I", body, position)
+            position = align(position + 4 + length, 4)
+            size, _stride = struct.unpack_from(order + "II", body, position)
+            sizes.append(size)
+            position += 8
+        offset, n = struct.unpack_from(order + "II", body, position)
+        position = align(position + 8, 8)
+        if position + 8 * n > len(body):
+            raise MessageError("truncated message")
+        values = np.frombuffer(body, dtype=np.dtype(order + "f8"), count=n, offset=position).astype(float)
+    except struct.error:
+        raise MessageError("truncated message") from None
+    if offset != 0:
+        raise MessageError(f"layout.data_offset is {offset}, expected 0")
+    if len(sizes) > 1 or (sizes and sizes[0] not in (0, 6)):
+        raise MessageError("layout must be empty or one dimension of size 6")
+    if values.shape != (6,):
+        raise MessageError(f"expected 6 forces, got {values.size}")
+    if not np.all(np.isfinite(values)):
+        raise MessageError(f"forces must be finite, got {values.tolist()}")
+    return values

@@ -119,7 +119,8 @@ class SimulatorNode(Node):
         self.pose_publisher = self.create_publisher(PoseStamped, "platform/pose", STATE_QOS)
         self.twist_publisher = self.create_publisher(TwistStamped, "platform/twist", STATE_QOS)
         self.clock_publisher = self.create_publisher(Clock, "/clock", CLOCK_QOS) if p["publish_clock"] else None
-        self.create_subscription(Float64MultiArray, "leg_forces", self.on_leg_forces, COMMAND_QOS)
+        # Serialized (raw) delivery, decoded by hand: a flood of commands then costs the physics little.
+        self.create_subscription(Float64MultiArray, "leg_forces", self.on_leg_forces, COMMAND_QOS, raw=True)
         self.create_service(Trigger, "~/reset", self.on_reset)
         self.diagnostics = Diagnostics(self, "state")
         self.create_timer(1.0, self.publish_diagnostics)
@@ -147,9 +148,9 @@ class SimulatorNode(Node):
 
     # -- commands ----------------------------------------------------------------------------
 
-    def on_leg_forces(self, message: Float64MultiArray) -> None:
+    def on_leg_forces(self, message: bytes) -> None:
         try:
-            forces = conversions.leg_forces_to_array(message)
+            forces = conversions.leg_forces_from_cdr(message)
         except conversions.MessageError as error:
             self._reject(f"leg_forces rejected: {error}")
             return
