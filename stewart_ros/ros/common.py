@@ -7,6 +7,7 @@ import argparse
 import signal
 import sys
 import threading
+import time
 from dataclasses import dataclass
 from typing import Any, Callable
 
@@ -14,6 +15,7 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -124,15 +126,30 @@ def ns_to_stamp(ns: int, stamp_type):
 
 
 class Diagnostics:
-    """One DiagnosticStatus of a node, published at ~1 Hz and at once when its level changes."""
+    """One DiagnosticStatus of a node, published once a second and at once when its level changes.
+
+    The node hands its status to ``update`` often (``CHECK_PERIOD``); a status is published when its
+    level differs from the last one published or a second has passed."""
 
     LEVELS = {"OK": DiagnosticStatus.OK, "WARN": DiagnosticStatus.WARN, "ERROR": DiagnosticStatus.ERROR}
+    CHECK_PERIOD = 0.05  # s of wall time: "at once" means within this
 
-    def __init__(self, node: Node, name: str):
+    def __init__(self, node: Node, name: str, status: Callable[[], tuple[str, str, dict]]):
         self.node = node
         self.name = f"{node.get_name()}: {name}"
         self.publisher = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.level = DiagnosticStatus.OK
+        self.level = None
+        self.last_publish = -1e9
+        self.status = status
+        # Steady time: diagnostics go on also while a simulation clock stands still.
+        self.timer = node.create_timer(self.CHECK_PERIOD, self.update, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def update(self) -> None:
+        now = time.monotonic()
+        level, message, values = self.status(now - self.last_publish >= 1.0)
+        if self.LEVELS[level] != self.level or now - self.last_publish >= 1.0:
+            self.publish(level, message, values)
+            self.last_publish = now
 
     def publish(self, level: str, message: str, values: dict[str, Any]) -> None:
         status = DiagnosticStatus(level=self.LEVELS[level], name=self.name, message=message,
@@ -204,6 +221,11 @@ def run(node_factory: Callable[[], Node], node_name: str, summary: str, table: l
         return 2
     except (KeyboardInterrupt, ExternalShutdownException, NodeExit):
         pass
+    except Exception:
+        # SIGINT/SIGTERM: rclpy's handler shuts the context down at once, also under a running
+        # callback, whose next publish then raises. That is the requested shutdown, not a failure.
+        if rclpy.ok():
+            raise
     finally:
         # rclpy passes SIGINT on to Python as well, so a KeyboardInterrupt may still arrive; cleanup must
         # not be cut short by it (an interrupted native flush can crash the process).

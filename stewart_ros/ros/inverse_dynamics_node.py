@@ -77,6 +77,7 @@ class InverseDynamicsNode(Node):
                            setpoints_received=0, setpoints_rejected=0, states_rejected=0)  # fmt: skip
         self.last_error = ""
         self.errors = (0.0, 0.0)
+        self._rejected_before = self._recent_rejected = 0
 
         self.force_publisher = self.create_publisher(Float64MultiArray, "leg_forces", COMMAND_QOS)
         self.desired_pose_publisher = self.create_publisher(PoseStamped, "platform/desired_pose", STATE_QOS)
@@ -90,8 +91,7 @@ class InverseDynamicsNode(Node):
         watch_parameters(self, PARAMETERS, LIVE_PARAMETERS, self._apply_parameters)
         if p["trigger"] == "timer":
             self.create_timer(1.0 / p["rate"], self.on_timer)
-        self.diagnostics = Diagnostics(self, "controller")
-        self.create_timer(1.0, self.publish_diagnostics)
+        self.diagnostics = Diagnostics(self, "controller", self.diagnostic_status)
         self.get_logger().info(
             f"trigger {p['trigger']}, " + (f"computed torque kp {p['kp']:g}, kd {p['kd']:g}" if self.feedback
                                            else "feed-forward only (kp = kd = 0)")  # fmt: skip
@@ -126,6 +126,7 @@ class InverseDynamicsNode(Node):
             self.counts["trajectories_rejected"] += 1
             self.last_error = f"trajectory rejected: {error}"
             self.get_logger().warning(self.last_error, throttle_duration_sec=1.0)
+            self.diagnostics.update()  # a change of level is published at once
             return
         start_ns = parsed.stamp_ns or self._now_ns()
         self.pending = (trajectory, start_ns)
@@ -163,6 +164,7 @@ class InverseDynamicsNode(Node):
             self.counts["setpoints_rejected"] += 1
             self.last_error = f"pose_setpoint rejected: {error}"
             self.get_logger().warning(self.last_error, throttle_duration_sec=1.0)
+            self.diagnostics.update()  # a change of level is published at once
             return
         self.counts["setpoints_received"] += 1
         self.mode, self.pending = "setpoint", None
@@ -189,6 +191,7 @@ class InverseDynamicsNode(Node):
         self.counts["states_rejected"] += 1
         self.last_error = f"state rejected: {error}"
         self.get_logger().warning(self.last_error, throttle_duration_sec=1.0)
+        self.diagnostics.update()  # a change of level is published at once
 
     def _answer_state(self) -> None:
         """trigger state: one command per state stamp, once both its pose and its twist are here."""
@@ -257,16 +260,18 @@ class InverseDynamicsNode(Node):
                 conversions.twist_stamped(desired.velocity, desired.angular_velocity, t_ns, base))
         self.counts["commands_published"] += 1
 
-    def publish_diagnostics(self) -> None:
+    def diagnostic_status(self, full_period: bool) -> tuple[str, str, dict]:
         values = dict(self.counts, mode=self.mode, feedback=self.feedback, last_error=self.last_error,
                       position_error_mm=f"{self.errors[0]:.6f}", orientation_error_deg=f"{self.errors[1]:.6f}")
         fallback = self.feedback and self.mode != "hold" and self._measured_state(self._now_ns()) is None
         if fallback:
-            self.diagnostics.publish("WARN", "no recent measured state: feed-forward only", values)
-        elif self.last_error and (self.counts["trajectories_rejected"] or self.counts["setpoints_rejected"]):
-            self.diagnostics.publish("WARN", self.last_error, values)
-        else:
-            self.diagnostics.publish("OK", f"{self.mode}", values)
+            return "WARN", "no recent measured state: feed-forward only", values
+        rejected = self.counts["trajectories_rejected"] + self.counts["setpoints_rejected"] + self.counts["states_rejected"]
+        if full_period:
+            self._recent_rejected, self._rejected_before = rejected - self._rejected_before, rejected
+        if rejected > self._rejected_before or self._recent_rejected:
+            return "WARN", self.last_error, values
+        return "OK", self.mode, values
 
 
 def main(args=None) -> int:

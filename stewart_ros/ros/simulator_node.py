@@ -122,8 +122,7 @@ class SimulatorNode(Node):
         # Serialized (raw) delivery, decoded by hand: a flood of commands then costs the physics little.
         self.create_subscription(Float64MultiArray, "leg_forces", self.on_leg_forces, COMMAND_QOS, raw=True)
         self.create_service(Trigger, "~/reset", self.on_reset)
-        self.diagnostics = Diagnostics(self, "state")
-        self.create_timer(1.0, self.publish_diagnostics)
+        self.diagnostics = Diagnostics(self, "state", self.diagnostic_status)
         watch_parameters(self, PARAMETERS, LIVE_PARAMETERS, self._apply_parameters)
 
         self._thread = None
@@ -164,6 +163,7 @@ class SimulatorNode(Node):
                 self.counts["commands_clamped"] += 1
                 self._recent["clamped"] += 1
             self.get_logger().warning(f"leg_forces clamped to +-{limit} N", throttle_duration_sec=1.0)
+            self.diagnostics.update()
         with self._lock:
             self.command = forces
             self.command_time_ns = self.time_ns
@@ -181,6 +181,7 @@ class SimulatorNode(Node):
             self._recent["rejected"] += 1
             self.last_rejection = reason
         self.get_logger().warning(reason, throttle_duration_sec=1.0)
+        self.diagnostics.update()  # a change of level is published at once
 
     def _forces_now(self) -> np.ndarray:
         fresh = self.command_time_ns is not None and self.time_ns - self.command_time_ns <= self.timeout_ns
@@ -290,13 +291,17 @@ class SimulatorNode(Node):
             rates = leg_rates(legs, state.velocity, state.angular_velocity)
             self.joint_state_publisher.publish(conversions.joint_state(legs.lengths, rates, applied, stamp))
 
-    def publish_diagnostics(self) -> None:
+    def diagnostic_status(self, full_period: bool) -> tuple[str, str, dict]:
+        """Level, message and values; full_period: a second has passed since the last publication, so
+        the real-time factor and the recent counts are taken over it and started anew."""
         now = time.monotonic()
         with self._lock:
-            wall0, sim0 = self._rtf_window
-            self.measured_rtf = (self.time_ns - sim0) * 1e-9 / max(now - wall0, 1e-9)
-            self._rtf_window = (now, self.time_ns)
-            recent, self._recent = self._recent, {"rejected": 0, "clamped": 0}
+            recent = dict(self._recent)
+            if full_period:
+                wall0, sim0 = self._rtf_window
+                self.measured_rtf = (self.time_ns - sim0) * 1e-9 / max(now - wall0, 1e-9)
+                self._rtf_window = (now, self.time_ns)
+                self._recent = {"rejected": 0, "clamped": 0}
             state, fault, stale = self.state, self.fault, self.stale
             at_limit = [f"leg_{i + 1}" for i in np.flatnonzero(self.at_min | self.at_max)]
             values = dict(self.counts)
@@ -317,7 +322,7 @@ class SimulatorNode(Node):
             level, message = "WARN", "; ".join(reasons)
         else:
             level, message = "OK", "running"
-        self.diagnostics.publish(level, message, values)
+        return level, message, values
 
     def on_reset(self, request, response):
         with self._lock:
