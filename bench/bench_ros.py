@@ -2,20 +2,23 @@
 figures, asserts nothing. The machines here are shared and noisy (2 cores): the load average is
 printed with every section, and ratios measured within one run mean more than absolute figures.
 
-    .venv/bin/python bench/bench_ros.py [--quick] [--seconds N] [--domain-base 161]
+    .venv/bin/python bench/bench_ros.py [--quick] [--seconds N] [--domain-base 161] [--rt-priority N]
 
 1. lockstep speed: simulator (lockstep) + inverse_dynamics (trigger state), control period 1 ms,
    simulated seconds per wall second, with no observer (read from /diagnostics), with a /clock
-   probe, and with a monitor on platform/pose + joint_states (target >= 2x real time);
+   probe, and with a monitor on platform/pose + joint_states (target >= 2x real time), next to the
+   transport floor: a bare rclpy exchange of the same messages with no computation;
 2. lockstep tracking of the paper's Section IV example, computed torque (target <= 0.01 mm and
    <= 0.005 deg) and feed-forward only (error growth);
-3. realtime mode at 1 kHz: (a) Section IV tracking (<= 0.5 mm, <= 0.1 deg), (b) real-time factor
+3. realtime mode at 1 kHz, inverse_dynamics with trigger state (one command per state stamp, the
+   state's own time; trigger timer on /clock is measured for comparison): (a) Section IV tracking (<= 0.5 mm, <= 0.1 deg), (b) real-time factor
    over --seconds (1.00 +- 0.01), (c) latency from a leg_forces publish to the first joint_states
    whose effort is that command (median <= 2 ms), (d) physics-loop deadline misses;
 4. a table of every figure against its target.
 
 Each section uses its own ROS_DOMAIN_ID (--domain-base, +0..+7), discovery on localhost only, and
-logs under out/bench_ros/.
+logs under out/bench_ros/. --rt-priority N runs the realtime sections' nodes under SCHED_RR (to
+tell CPU starvation by other load from the nodes' own cost).
 """
 
 from __future__ import annotations
@@ -40,6 +43,7 @@ OUT = REPO / "out" / "bench_ros"
 SIMULATOR_STATUS = "simulator: state"
 CONTROLLER_STATUS = "inverse_dynamics: controller"
 ROWS: list[tuple[str, str, str, bool | None]] = []  # figure, value, target, met
+RT_PRIORITY = 0  # --rt-priority: SCHED_RR priority for the realtime sections' node processes (0: none)
 
 
 def load() -> str:
@@ -68,6 +72,31 @@ def cpu_seconds(pid: int) -> float:
     except OSError:
         return float("nan")
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def realtime_priority(processes) -> None:
+    """--rt-priority: every thread of the node processes to SCHED_RR (the threads exist by now)."""
+    if not RT_PRIORITY:
+        return
+    for process in processes:
+        for task in os.listdir(f"/proc/{process.pid}/task"):
+            try:
+                os.sched_setscheduler(int(task), os.SCHED_RR, os.sched_param(RT_PRIORITY))
+            except OSError as error:
+                print(f"      --rt-priority: thread {task} of pid {process.pid}: {error}")
+
+
+def revision() -> str:
+    import subprocess
+
+    try:
+        commit = subprocess.run(["git", "-C", str(REPO), "rev-parse", "--short", "HEAD"], capture_output=True,
+                                text=True, check=True).stdout.strip()  # fmt: skip
+        dirty = subprocess.run(["git", "-C", str(REPO), "status", "--porcelain", "--", "stewart_ros"],
+                               capture_output=True, text=True).stdout.strip()  # fmt: skip
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown revision"
+    return f"commit {commit}" + (" + uncommitted changes in stewart_ros/" if dirty else "")
 
 
 def percentiles(values, qs=(50, 90, 99)) -> list[float]:
@@ -130,14 +159,21 @@ def check_alive(processes, names, log_dir: Path) -> None:
             raise RuntimeError(f"node {name} exited with {process.returncode}; see {log_dir}/{name}.log")
 
 
+def per_second_rtfs(entries, start_index: int = 0, end_index: int | None = None) -> list[float]:
+    """The real_time_factor values the simulator measured over a full second. A status published
+    early, on a change of level, repeats the previous value; it comes < 1 s after the one before."""
+    end_index = len(entries) - 1 if end_index is None else end_index
+    return [float(entries[k][2]["real_time_factor"]) for k in range(max(start_index, 1), end_index + 1)
+            if k > start_index and entries[k][0] - entries[k - 1][0] >= 0.98]  # fmt: skip
+
+
 def diagnostics_window(entries, start_index: int, end_index: int):
     """RTF over diagnostics entries [start, end] (sim_time over the stamps' wall time) and the
     per-second RTFs the simulator measured within it."""
     first, last = entries[start_index], entries[end_index]
     sim = float(last[2]["sim_time"]) - float(first[2]["sim_time"])
     wall = last[0] - first[0]
-    per_second = [float(e[2]["real_time_factor"]) for e in entries[start_index + 1:end_index + 1]]
-    return sim, wall, per_second
+    return sim, wall, per_second_rtfs(entries, start_index, end_index) or [sim / wall]
 
 
 # -- transport floor --------------------------------------------------------------------------
@@ -429,6 +465,7 @@ def realtime_tracking(domain: int, trigger: str) -> dict:
         if not session.spin_until(running, 90.0):
             check_alive(processes, names, log_dir)
             raise RuntimeError(f"the realtime loop did not start (the simulator holds until the first command); see {log_dir}")
+        realtime_priority(processes)
         session.spin_for(0.5)  # the platform settles under feedback after the hold is released
         start_ns = (poses[-1][0] // 1_000_000 + 500) * 1_000_000
         trajectory, message = section4_message(start_ns)
@@ -452,7 +489,7 @@ def realtime_tracking(domain: int, trigger: str) -> dict:
     position_error = np.linalg.norm(positions - desired.position, axis=1) * 1e3
     orientation_error = np.degrees(rotation_angle_between(desired.rotation, rotations))
     entries = session.diagnostics[SIMULATOR_STATUS]
-    rtfs = [float(e[2]["real_time_factor"]) for e in entries[diag_start + 1:]]
+    rtfs = per_second_rtfs(entries, diag_start)
     controller_status = session.latest(CONTROLLER_STATUS)
     worst = int(np.argmax(position_error))
     last = entries[-1][2]
@@ -489,6 +526,7 @@ def realtime_rtf(domain: int, seconds: float, probe_seconds: float) -> dict:
         if not session.spin_until(running, 90.0):
             check_alive(processes, names, log_dir)
             raise RuntimeError(f"the realtime loop did not start; see {log_dir}")
+        realtime_priority(processes)
         session.spin_for(2.0)  # warm-up
         entries = session.diagnostics[SIMULATOR_STATUS]
         controller = session.diagnostics[CONTROLLER_STATUS]
@@ -591,6 +629,7 @@ def realtime_latency(domain: int, samples: int, rate: float = 50.0) -> dict:
         if not session.spin_until(ready, 90.0):
             check_alive(processes, ["simulator"], log_dir)
             raise RuntimeError(f"the simulator did not come up; see {log_dir}")
+        realtime_priority(processes)
         cpu0 = cpu_seconds(processes[0].pid)
         wall0 = time.monotonic()
         session.node.create_timer(1.0 / rate, on_timer)
@@ -598,7 +637,8 @@ def realtime_latency(domain: int, samples: int, rate: float = 50.0) -> dict:
         cpu = (cpu_seconds(processes[0].pid) - cpu0) / (time.monotonic() - wall0)
         check_alive(processes, ["simulator"], log_dir)
         entries = session.diagnostics.get(SIMULATOR_STATUS, [])
-        rtfs = [float(e[2]["real_time_factor"]) for e in entries if e[1] > wall0 + 1.0]
+        first = next((k for k, e in enumerate(entries) if e[1] > wall0 + 1.0), len(entries))
+        rtfs = per_second_rtfs(entries, first)
         rtf_range = f"{min(rtfs):.3f}..{max(rtfs):.3f}" if rtfs else "n/a"
     finally:
         stop_processes(processes)
@@ -684,19 +724,25 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="short durations")
     parser.add_argument("--seconds", type=float, default=None, help="realtime RTF window, s (default 60; 10 with --quick)")
     parser.add_argument("--domain-base", type=int, default=161, help="first ROS_DOMAIN_ID; sections use +0..+7")
+    parser.add_argument("--rt-priority", type=int, default=0, metavar="N",
+                        help="run the realtime sections' nodes at SCHED_RR priority N (needs CAP_SYS_NICE; default: "
+                             "normal scheduling)")  # fmt: skip
     parser.add_argument("--pong", action="store_true", help=argparse.SUPPRESS)  # internal: transport floor
     args = parser.parse_args()
     if args.pong:
         pong_main()
         return
+    global RT_PRIORITY
+    RT_PRIORITY = args.rt_priority
     seconds = args.seconds if args.seconds is not None else (10.0 if args.quick else 60.0)
     sim_seconds = 1.5 if args.quick else 3.0
     samples = 200 if args.quick else 1000
     OUT.mkdir(parents=True, exist_ok=True)
     started = time.monotonic()
-    print(f"bench_ros: {'quick' if args.quick else 'full'} run, Python {sys.version.split()[0]}, "
+    print(f"bench_ros: {'quick' if args.quick else 'full'} run of {revision()}, Python {sys.version.split()[0]}, "
           f"RMW {os.environ.get('RMW_IMPLEMENTATION', 'default (rmw_fastrtps_cpp)')}, domains "
-          f"{args.domain_base}..{args.domain_base + 7}, logs in {OUT.relative_to(REPO)} ({load()})")
+          f"{args.domain_base}..{args.domain_base + 7}, logs in {OUT.relative_to(REPO)} ({load()})"
+          + (f"; realtime nodes at SCHED_RR {RT_PRIORITY}" if RT_PRIORITY else ""))
     sections = [
         ("lockstep speed", lambda: lockstep_speed(args.domain_base, sim_seconds)),
         ("lockstep tracking", lambda: lockstep_tracking(args.domain_base + 1)),
