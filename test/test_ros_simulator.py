@@ -1,0 +1,421 @@
+"""The simulator node over real DDS, against the contract of msg_docs/README.md.
+
+In this process (SimulatorNode on a test context, spun in an executor thread): lockstep stepping,
+the ~/reset service, stroke limits, stale commands under both timeout policies, rejected commands.
+As its own process: parameters from a --params-file, --help, bad parameters, SIGINT/SIGTERM.
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+
+import numpy as np
+import pytest
+import yaml
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped, TwistStamped
+from rcl_interfaces.srv import GetParameters
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from std_srvs.srv import Trigger
+
+from ros_helpers import (
+    BIN,
+    COMMANDS,
+    STARTUP_TIMEOUT,
+    WARN,
+    Processes,
+    RosSession,
+    TopicLog,
+    pose_arrays,
+    run_commands,
+    stamp_ns,
+    static_forces,
+    statuses,
+    wait_for_graph,
+    wait_for_status,
+    wait_until,
+    warm_numba_cache,
+)
+from stewart_ros.model.kinematics import inverse_kinematics
+from stewart_ros.model.platform import default_platform_path, paper_platform
+from stewart_ros.ros.simulator_node import SimulatorNode
+
+STATUS = "simulator: state"
+MS = 1_000_000  # ns
+# The parameters of the simulator in the contract (msg_docs/README.md).
+CONTRACT_PARAMETERS = ("platform_file", "initial_position", "initial_orientation", "mode", "physics_step",
+                       "integrator", "control_period", "publish_rate", "real_time_factor", "command_timeout",
+                       "timeout_policy", "force_limit_policy", "publish_clock", "lockstep_resend_period",
+                       "base_frame", "platform_frame")  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def platform():
+    return paper_platform()
+
+
+
+@pytest.fixture(scope="module", autouse=True)
+def compiled_kernels():
+    warm_numba_cache()  # node processes then load the dynamics instead of compiling it in a callback
+
+@pytest.fixture
+def ros():
+    session = RosSession()
+    yield session
+    session.close()
+
+
+@pytest.fixture
+def processes(tmp_path):
+    group = Processes(tmp_path)
+    yield group
+    group.close()
+
+
+class SimulatorProbe:
+    """The other side of the simulator's topics: records its state and diagnostics, sends leg_forces."""
+
+    def __init__(self, ros: RosSession, namespace: str | None = None):
+        self.ros = ros
+        self.node = ros.node("simulator_probe", **({"namespace": namespace} if namespace else {}))
+        self.joints = TopicLog(self.node, JointState, "joint_states")
+        self.poses = TopicLog(self.node, PoseStamped, "platform/pose")
+        self.twists = TopicLog(self.node, TwistStamped, "platform/twist")
+        self.diagnostics = TopicLog(self.node, DiagnosticArray, "/diagnostics")
+        self.publisher = self.node.create_publisher(Float64MultiArray, "leg_forces", COMMANDS)
+        self.reset = self.node.create_client(Trigger, "simulator/reset")
+        self.parameters = self.node.create_client(GetParameters, "simulator/get_parameters")
+
+    def send(self, forces) -> None:
+        self.publisher.publish(Float64MultiArray(data=[float(f) for f in forces]))
+
+    def first_state(self, timeout: float = STARTUP_TIMEOUT) -> JointState:
+        """Wait until both directions are matched: a state has arrived and leg_forces has a subscriber."""
+        self.ros.wait_until(lambda: self.publisher.get_subscription_count() >= 1, timeout, "the simulator's leg_forces subscription")
+        return self.joints.wait_for(timeout=timeout, what="a first state")
+
+    def step(self, forces, timeout: float = 10.0) -> JointState:
+        """Lockstep: one command, and the state one control period later."""
+        last = stamp_ns(self.joints.latest().header.stamp)
+        start = len(self.joints)
+        self.send(forces)
+        return self.joints.wait_for(lambda m: stamp_ns(m.header.stamp) > last, timeout, start, "the next state")
+
+
+def make_simulator(ros: RosSession, **parameters) -> SimulatorNode:
+    overrides = [Parameter(name, value=value) for name, value in parameters.items()]
+    return SimulatorNode(context=ros.context, parameter_overrides=overrides)
+
+
+def start(ros: RosSession, **parameters) -> tuple[SimulatorNode, SimulatorProbe]:
+    simulator = make_simulator(ros, **parameters)
+    probe = SimulatorProbe(ros)
+    ros.add(simulator, probe.node)
+    return simulator, probe
+
+
+# -- in this process: lockstep -------------------------------------------------------------------
+
+
+def test_lockstep_in_process_advances_one_control_period_per_command(ros, platform):
+    simulator, probe = start(ros, mode="lockstep")
+    first = probe.first_state()
+    home = platform.home_position
+    assert stamp_ns(first.header.stamp) == 0
+    assert list(first.name) == [f"leg_{i}" for i in range(1, 7)]
+    np.testing.assert_allclose(first.position, inverse_kinematics(platform, home, np.eye(3)).lengths, atol=1e-12)
+    assert list(first.velocity) == [0.0] * 6 and list(first.effort) == [0.0] * 6
+
+    tau = static_forces(platform, home)
+    for k in range(1, 6):
+        state = probe.step(tau)
+        assert stamp_ns(state.header.stamp) == k * MS  # control_period 1 ms per command
+        assert list(state.effort) == tau.tolist()  # the force applied over the step, exactly
+    pose = probe.poses.wait_for(lambda m: stamp_ns(m.header.stamp) == 5 * MS, what="the pose at 5 ms")
+    position, quaternion = pose_arrays(pose)
+    assert pose.header.frame_id == "base"
+    np.testing.assert_allclose(position, home, atol=1e-9)  # held at rest by the static forces
+    np.testing.assert_allclose(quaternion, [0, 0, 0, 1], atol=1e-9)
+
+
+def test_reset_returns_to_initial_pose_at_rest_and_time_runs_on(ros, platform):
+    initial = np.array([0.0, 0.0, 0.39])
+    simulator, probe = start(ros, mode="lockstep", initial_position=initial.tolist())
+    probe.first_state()
+    push = static_forces(platform, initial) + 1.0  # 1 N more on every leg: the platform rises
+    for _ in range(30):
+        state = probe.step(push)
+    assert stamp_ns(state.header.stamp) == 30 * MS
+    moved = probe.poses.wait_for(lambda m: stamp_ns(m.header.stamp) == 30 * MS, what="the pose at 30 ms")
+    assert pose_arrays(moved)[0][2] - initial[2] > 1e-4  # it did move (about 0.4 mm)
+
+    count = len(probe.poses)
+    response = probe.ros.call(probe.reset, Trigger.Request())
+    assert response.success, response.message
+
+    # The state after the reset: the initial pose, at rest, at the same simulation time (the clock
+    # is not set back).
+    lengths = inverse_kinematics(platform, initial, np.eye(3)).lengths
+    after = probe.poses.wait_for(lambda m: np.array_equal(pose_arrays(m)[0], initial), start=count,
+                                 what="the initial pose after the reset")  # fmt: skip
+    assert stamp_ns(after.header.stamp) == 30 * MS
+    np.testing.assert_array_equal(pose_arrays(after)[1], [0.0, 0.0, 0.0, 1.0])
+    probe.joints.wait_for(lambda m: stamp_ns(m.header.stamp) == 30 * MS and list(m.velocity) == [0.0] * 6
+                          and np.allclose(m.position, lengths, atol=1e-12), what="joint_states at rest after the reset")  # fmt: skip
+    probe.twists.wait_for(lambda m: stamp_ns(m.header.stamp) == 30 * MS and m.twist.linear.z == 0.0
+                          and m.twist.angular.x == 0.0, what="a zero twist after the reset")  # fmt: skip
+
+    # Going on from rest: one step under the static forces of the initial pose barely moves it
+    # (had the velocity of ~0.03 m/s survived the reset, it would be off by ~30 um).
+    state = probe.step(static_forces(platform, initial))
+    assert stamp_ns(state.header.stamp) == 31 * MS
+    np.testing.assert_allclose(state.position, lengths, atol=1e-9)
+    np.testing.assert_allclose(state.velocity, 0.0, atol=1e-9)
+
+
+def test_leg_driven_against_its_stroke_limit_stops_there_and_is_reported(ros, platform):
+    simulator, probe = start(ros, mode="lockstep")
+    probe.first_state()
+    tau = static_forces(platform, platform.home_position)
+    tau[0] += 50.0  # leg 1 pushes out hard: it reaches max_leg_length after ~45 ms
+    states = [probe.step(tau) for _ in range(150)]
+    positions = np.array([s.position for s in states])
+    velocities = np.array([s.velocity for s in states])
+    assert positions.max() <= platform.max_leg_length + 1e-9, positions.max() - platform.max_leg_length
+    assert positions.min() >= platform.min_leg_length - 1e-9
+    at_limit = positions[:, 0] >= platform.max_leg_length - 1e-9
+    assert at_limit.sum() >= 50, f"leg_1 at its limit in only {at_limit.sum()} of 150 states"
+    # An inelastic end stop: the leg does not move on outwards.
+    assert velocities[at_limit, 0].max() <= 1e-9
+    assert not at_limit[-1] or positions[-1, 0] <= platform.max_leg_length + 1e-12
+
+    status = wait_for_status(probe.diagnostics, STATUS, lambda s: "leg_1" in s.values.get("legs_at_limit", ""),
+                             what="reporting leg_1 at its limit")  # fmt: skip
+    assert status.level == WARN, status
+    assert "stroke limit" in status.message and status.values["last_error"] == "", status
+
+
+def test_diagnostics_are_published_at_once_on_a_change_of_level(ros, platform):
+    """Lockstep: a rejected command turns the level to WARN. Published at once, the status counts
+    the commands received until then; published by a periodic timer, it counts those of the ~1 s
+    of stepping that follow (the test keeps stepping until the status comes)."""
+    simulator, probe = start(ros, mode="lockstep")
+    probe.first_state()
+    tau = static_forces(platform, platform.home_position)
+    for _ in range(50):
+        probe.step(tau)
+    start_index = len(probe.diagnostics)
+    probe.publisher.publish(Float64MultiArray(data=[1.0] * 5))  # rejected
+    for _ in range(1000):  # keep the simulation going (~1 ms per step) until the status comes
+        probe.step(tau)
+        found = [s for s in statuses(probe.diagnostics, STATUS, start_index) if s.values["commands_rejected"] == "1"]
+        if found:
+            break
+    assert found, "no diagnostics reported the rejected command"
+    assert found[0].level == WARN, found[0]
+    assert found[0].values["commands_received"] == "50", found[0].values
+
+
+# -- in this process: realtime, stale and rejected commands ---------------------------------------
+
+
+def _realtime(ros, **parameters):
+    # 200 Hz state publishing keeps the in-process load low; physics still steps at 1 kHz.
+    simulator, probe = start(ros, mode="realtime", publish_rate=200.0, **parameters)
+    probe.first_state()
+    return simulator, probe
+
+
+def _applied(state: JointState, forces) -> bool:
+    return list(state.effort) == [float(f) for f in forces]
+
+
+def test_stale_command_goes_to_zero_forces_and_is_reported(ros, platform):
+    simulator, probe = _realtime(ros, command_timeout=0.1)
+    tau = static_forces(platform, platform.home_position)
+    start = len(probe.joints)
+    probe.send(tau)
+    index, applied = probe.joints.find(lambda m: _applied(m, tau), start=start, what="the command applied")
+    before = probe.joints.snapshot(index - 1)[0]  # the last state before it: held, zero forces
+    assert list(before.effort) == [0.0] * 6
+    zero = probe.joints.wait_for(lambda m: list(m.effort) == [0.0] * 6, start=index,
+                                 what="zero forces once the command is stale")
+    # In simulation time, not wall time: the command arrived after `before` and no later than
+    # `applied`; it is stale once older than 0.1 s.
+    assert stamp_ns(zero.header.stamp) - stamp_ns(before.header.stamp) > 100 * MS
+    assert stamp_ns(zero.header.stamp) - stamp_ns(applied.header.stamp) < 200 * MS
+    status = wait_for_status(probe.diagnostics, STATUS, lambda s: s.values.get("stale_commands") == "True",
+                             what="reporting the stale command")  # fmt: skip
+    assert status.level == WARN and "stale" in status.message, status
+
+
+def test_stale_command_is_held_with_timeout_policy_hold(ros, platform):
+    simulator, probe = _realtime(ros, command_timeout=0.1, timeout_policy="hold")
+    tau = static_forces(platform, platform.home_position)
+    start = len(probe.joints)
+    probe.send(tau)
+    index, applied = probe.joints.find(lambda m: _applied(m, tau), start=start, what="the command applied")
+    status = wait_for_status(probe.diagnostics, STATUS, lambda s: s.values.get("stale_commands") == "True",
+                             what="reporting the stale command")  # fmt: skip
+    assert status.level == WARN and "stale" in status.message, status
+    later = len(probe.joints)
+    state = probe.joints.wait_for(start=later, what="a state after the command went stale")
+    assert stamp_ns(state.header.stamp) - stamp_ns(applied.header.stamp) > 0.1e9
+    assert _applied(state, tau), list(state.effort)  # held, not zeroed
+    assert all(_applied(m, tau) for m in probe.joints.snapshot(index))
+
+
+def _bad_commands():
+    dim = Float64MultiArray(data=[1.0] * 6)
+    dim.layout.dim = [MultiArrayDimension(label="legs", size=7, stride=7)]
+    offset = Float64MultiArray(data=[1.0] * 6)
+    offset.layout.data_offset = 1
+    return [Float64MultiArray(data=[1.0] * 5), Float64MultiArray(data=[1.0] * 7),
+            Float64MultiArray(data=[1.0, 1.0, math.nan, 1.0, 1.0, 1.0]),
+            Float64MultiArray(data=[1.0, 1.0, 1.0, math.inf, 1.0, 1.0]), dim, offset]  # fmt: skip
+
+
+def test_bad_leg_forces_are_rejected_counted_and_the_previous_command_stays(ros, platform):
+    simulator, probe = _realtime(ros, command_timeout=1000.0)
+    tau = static_forces(platform, platform.home_position)
+    start = len(probe.joints)
+    probe.send(tau)
+    probe.joints.wait_for(lambda m: _applied(m, tau), start=start, what="the good command applied")
+    bad = _bad_commands()
+    for message in bad:
+        probe.publisher.publish(message)
+    status = wait_for_status(probe.diagnostics, STATUS, lambda s: s.values.get("commands_rejected") == str(len(bad)),
+                             what=f"counting {len(bad)} rejected commands")  # fmt: skip
+    assert status.values["commands_received"] == "1", status
+    assert "leg_forces rejected" in status.values["last_error"], status
+    first = [s for s in statuses(probe.diagnostics, STATUS) if s.values["commands_rejected"] != "0"][0]
+    assert first.level == WARN and "rejected" in first.message, first
+    later = len(probe.joints)
+    for k in range(3):  # still the good command, well after the bad ones
+        state = probe.joints.wait_for(start=later + k, what="a state after the rejections")
+        assert _applied(state, tau), list(state.effort)
+
+
+def test_reset_in_realtime_forgets_the_command(ros, platform):
+    simulator, probe = _realtime(ros, command_timeout=1000.0)
+    push = static_forces(platform, platform.home_position) + 2.0
+    probe.send(push)
+    probe.poses.wait_for(lambda m: m.pose.position.z > platform.home_position[2] + 1e-3, start=0,
+                         what="the platform rising 1 mm")  # fmt: skip
+    assert probe.ros.call(probe.reset, Trigger.Request()).success
+    count = len(probe.joints)
+    before = stamp_ns(probe.joints.latest().header.stamp)
+    lengths = inverse_kinematics(platform, platform.home_position, np.eye(3)).lengths
+    # The held command is forgotten: forces zero (and the platform held at its initial pose) until
+    # the next command; the simulation clock runs on.
+    states = [probe.joints.wait_for(start=count + k, what="states after the reset") for k in range(20)]
+    tail = states[-5:]
+    assert all(list(s.effort) == [0.0] * 6 for s in tail), [list(s.effort) for s in tail]
+    assert all(np.allclose(s.position, lengths, atol=1e-12) and list(s.velocity) == [0.0] * 6 for s in tail)
+    assert stamp_ns(tail[-1].header.stamp) > before
+
+
+# -- as a process ----------------------------------------------------------------------------------
+
+
+def test_parameters_from_a_params_file(ros, processes, tmp_path, platform):
+    params = tmp_path / "simulator.yaml"
+    params.write_text(yaml.safe_dump({"simulator": {"ros__parameters": {
+        "mode": "lockstep", "physics_step": 0.0005, "control_period": 0.002}}}))  # fmt: skip
+    process = processes.start("simulator", ros_args=["--params-file", params])
+    probe = SimulatorProbe(ros)
+    ros.add(probe.node)
+    wait_for_graph(probe.node, lambda n: n.count_publishers("joint_states") >= 1, "the simulator", processes)
+    probe.first_state()
+
+    response = ros.call(probe.parameters, GetParameters.Request(names=["mode", "physics_step", "control_period"]))
+    assert [v.string_value for v in response.values[:1]] == ["lockstep"]
+    assert [v.double_value for v in response.values[1:]] == [0.0005, 0.002]
+
+    tau = static_forces(platform, platform.home_position)
+    stamps = [stamp_ns(probe.step(tau).header.stamp) for _ in range(5)]
+    assert stamps == [2 * MS * k for k in range(1, 6)], stamps  # control_period 2 ms per command
+    status = wait_for_status(probe.diagnostics, STATUS, lambda s: s.values.get("commands_received") == "5",
+                             what="counting 5 commands")  # fmt: skip
+    assert status.values["steps"] == "20", status  # 4 physics steps of 0.5 ms per command
+    assert status.values["mode"] == "lockstep"
+    assert process.running(), process.describe()
+
+
+NEGATIVE_MASS = "negative_mass"
+BAD_PARAMETERS = {
+    "mode:=bogus": "mode",
+    "physics_step:=-1": "physics_step",
+    "platform_file:=/nonexistent.yaml": "platform_file",
+    NEGATIVE_MASS: "platform_mass",  # a platform YAML with a negative mass
+}
+
+
+@pytest.fixture(scope="module")
+def quick_runs(tmp_path_factory):
+    """--help and every bad parameter, run all at once (each is a ~1 s process start)."""
+    document = yaml.safe_load(default_platform_path().read_text())
+    document["platform"]["platform_mass"] = -0.815
+    bad_platform = tmp_path_factory.mktemp("platform") / "negative_mass.yaml"
+    bad_platform.write_text(yaml.safe_dump(document))
+    commands = {"--help": [BIN / "simulator", "--help"]}
+    for argument in BAD_PARAMETERS:
+        text = f"platform_file:={bad_platform}" if argument == NEGATIVE_MASS else argument
+        commands[argument] = [BIN / "simulator", "--ros-args", "-p", text]
+    return run_commands(commands)
+
+
+def test_help_lists_the_parameters(quick_runs):
+    code, out, err, seconds = quick_runs["--help"]
+    assert code == 0, err
+    for name in CONTRACT_PARAMETERS:
+        assert name in out, f"{name} missing from simulator --help:\n{out}"
+
+
+@pytest.mark.parametrize("argument", BAD_PARAMETERS)
+def test_bad_parameter_exits_2_naming_it(quick_runs, argument):
+    code, out, err, seconds = quick_runs[argument]
+    assert code == 2, (code, out, err)
+    assert BAD_PARAMETERS[argument] in err, err
+    assert "Traceback" not in err, err
+    assert seconds < 30.0, seconds  # fails at start-up, does not hang (~1 s alone, more run in parallel on a busy machine)
+
+
+def test_sigint_and_sigterm_exit_0_within_2_s(ros, processes):
+    """A realtime simulator per signal (each in its own namespace), running and publishing its state
+    (from its physics thread) when the signal comes."""
+    probe = ros.node("signal_probe")
+    poses = {tag: TopicLog(probe, PoseStamped, f"/{tag}/platform/pose") for tag in ("sigint", "sigterm")}
+    ros.add(probe)
+    started = {tag: processes.start("simulator", {}, ["-r", f"__ns:=/{tag}"], executable=BIN / "simulator", tag=tag)
+               for tag in poses}  # fmt: skip
+    for tag, log in poses.items():
+        log.wait_count(100, timeout=STARTUP_TIMEOUT)
+    results = {}
+    for tag, sig in (("sigint", signal.SIGINT), ("sigterm", signal.SIGTERM)):
+        results[tag] = started[tag].signal_and_wait(sig)
+    print(f"simulator shutdown: {results}")
+    for tag, (code, seconds) in results.items():
+        assert code == 0, f"{tag}: exit {code}\n{started[tag].describe()}"
+        # SIGINT within 2 s as the issue demands; SIGTERM (measured alike) with CI margin.
+        assert seconds <= (2.0 if tag == "sigint" else 5.0), f"{tag}: {seconds:.2f} s"
+        assert "Traceback" not in started[tag].output(), started[tag].describe()
+
+
+def test_sigterm_during_a_lockstep_step_exits_0(ros, processes):
+    """SIGTERM while the simulator is inside a command callback (a long lockstep step) must still exit 0."""
+    process = processes.start("simulator", {"mode": "lockstep", "control_period": 0.5},
+                              executable=BIN / "simulator", tag="busy")  # fmt: skip
+    probe = SimulatorProbe(ros)
+    ros.add(probe.node)
+    wait_for_graph(probe.node, lambda n: n.count_publishers("joint_states") >= 1, "the simulator", processes)
+    probe.first_state()
+    probe.send([250.0] * 6)  # beyond max_force: the clamp warning marks the start of the 0.5 s step
+    wait_until(lambda: "clamped" in process.output(), 30.0, "the simulator inside the step")
+    code, seconds = process.signal_and_wait(signal.SIGTERM)
+    print(f"simulator SIGTERM inside a step: exit {code} after {seconds:.2f} s")
+    assert code == 0 and seconds <= 2.0, f"exit {code} after {seconds:.2f} s\n{process.describe()}"
