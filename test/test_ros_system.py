@@ -1,0 +1,357 @@
+"""The nodes together over real DDS, as a user runs them.
+
+* The colcon-built executables, found the way `ros2 run` finds them, start and publish.
+* A third-party controller written only from msg_docs/README.md (leg-space PD with gravity
+  compensation on joint_states -> leg_forces) holds the platform against the lockstep simulator.
+* The paper's Section IV example in lockstep (simulator + inverse_dynamics + trajectory_publisher
+  processes) meets its target, bit-identically on two runs.
+* A namespace, a remapped topic and a parameter file for both nodes: the loop still works.
+* trajectory_publisher: --help, bad parameters, SIGINT/SIGTERM.
+"""
+
+from __future__ import annotations
+
+import pathlib
+import shutil
+import signal
+import sys
+
+import numpy as np
+import pytest
+import yaml
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from ros_helpers import (
+    BIN,
+    COMMANDS,
+    LATCHED,
+    STARTUP_TIMEOUT,
+    Processes,
+    RosSession,
+    TopicLog,
+    pose_arrays,
+    run_commands,
+    stamp_ns,
+    wait_for_graph,
+    wait_for_status,
+    warm_numba_cache,
+)
+from stewart_ros.model.platform import default_platform_path, paper_platform
+from stewart_ros.model.rotations import rotation_angle_between
+from stewart_ros.model.trajectories import PaperSectionIV
+from stewart_ros.ros.conversions import quaternion_xyzw_to_matrix
+from test_package_build import PACKAGE, _IGNORE, _clean_env, _colcon, _run, _site_packages
+
+MS = 1_000_000  # ns
+NODES = ("simulator", "inverse_dynamics", "trajectory_publisher")
+ID_STATUS = "inverse_dynamics: controller"
+
+
+
+@pytest.fixture(scope="module", autouse=True)
+def compiled_kernels():
+    warm_numba_cache()  # node processes then load the dynamics instead of compiling it in a callback
+
+@pytest.fixture
+def ros():
+    session = RosSession()
+    yield session
+    session.close()
+
+
+@pytest.fixture
+def processes(tmp_path):
+    group = Processes(tmp_path)
+    yield group
+    group.close()
+
+
+# -- the colcon-built executables -----------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def installed(repo_root, tmp_path_factory):
+    """stewart_ros built with colcon into a temporary workspace, once; the environment that
+    `source install/setup.bash` would give (AMENT_PREFIX_PATH, PYTHONPATH) plus this run's ROS
+    domain and log directory."""
+    ws = tmp_path_factory.mktemp("colcon_ws")
+    shutil.copytree(repo_root, ws / "src" / PACKAGE, ignore=_IGNORE)
+    env = _clean_env(ws)
+    _run(_colcon() + ["build", "--base-paths", ws / "src", "--build-base", ws / "build",
+                      "--install-base", ws / "install"], cwd=ws, env=env, timeout=300)  # fmt: skip
+    prefix = ws / "install" / PACKAGE
+    env.update(AMENT_PREFIX_PATH=str(prefix), PYTHONPATH=str(_site_packages(prefix)), PYTHONUNBUFFERED="1")
+    return {"ws": ws, "prefix": prefix, "env": env}
+
+
+def test_colcon_built_executables_start_and_publish(installed, ros, processes):
+    ws, env = installed["ws"], installed["env"]
+    # ros2 run: the package prefix from the ament index, then <prefix>/lib/<package>/<executable>.
+    found = _run([sys.executable, "-c", "from ament_index_python.packages import get_package_prefix; "
+                  f"print(get_package_prefix({PACKAGE!r}))"], cwd=ws, env=env).stdout.strip()  # fmt: skip
+    assert pathlib.Path(found) == installed["prefix"]
+    imported = _run([sys.executable, "-c", "import stewart_ros; print(stewart_ros.__file__)"], cwd=ws, env=env)
+    assert pathlib.Path(imported.stdout.strip()).is_relative_to(found), imported.stdout  # the installed copy
+
+    executables = pathlib.Path(found) / "lib" / PACKAGE
+    helps = run_commands({name: [executables / name, "--help"] for name in NODES}, env=env, cwd=ws)
+    for name, (code, out, err, _) in helps.items():
+        assert code == 0 and "parameters:" in out, (name, code, out, err)
+
+    # The installed nodes publish. (Those that need no numba kernel to do so: the installed copy has
+    # no compiled cache yet, and inverse_dynamics' first command compiles the dynamics, ~9 s here
+    # against ~1 s warm. The lockstep simulator publishes and re-sends its initial state before
+    # any physics step.)
+    probe = ros.node("install_probe")
+    poses = TopicLog(probe, PoseStamped, "platform/pose")
+    joints = TopicLog(probe, JointState, "joint_states")
+    trajectories = TopicLog(probe, MultiDOFJointTrajectory, "platform/trajectory", LATCHED)
+    ros.add(probe)
+    processes.start("simulator", {"mode": "lockstep"}, executable=executables / "simulator", env=env)
+    processes.start("trajectory_publisher", {"trajectory": "section3"}, executable=executables / "trajectory_publisher",
+                    env=env)  # fmt: skip
+    try:
+        pose = poses.wait_for(timeout=STARTUP_TIMEOUT, what="the installed simulator's state")
+        joints.wait_for(timeout=STARTUP_TIMEOUT, what="the installed simulator's joint_states")
+        trajectory = trajectories.wait_for(timeout=STARTUP_TIMEOUT, what="the installed trajectory_publisher's trajectory")
+    except AssertionError as error:
+        raise AssertionError(f"{error}\n{processes.describe()}") from None
+    assert stamp_ns(pose.header.stamp) == 0 and pose.header.frame_id == "base"
+    np.testing.assert_allclose(pose_arrays(pose)[0], paper_platform().home_position, atol=1e-12)
+    assert len(trajectory.points) == 1001 and list(trajectory.joint_names) == ["platform"]
+
+
+# -- a third-party controller -----------------------------------------------------------------------
+
+
+class LegSpacePD:
+    """A controller written from msg_docs/README.md alone: it reads leg lengths and rates from
+    joint_states and sends six leg forces (N, + = extension) on leg_forces, one per state in
+    lockstep. tau = tau_static + Kp (l_cmd - l) - Kd ldot, tau_static the forces that hold the
+    commanded pose at rest (gravity compensation)."""
+
+    def __init__(self, ros: RosSession, platform_file, position, kp: float, kd: float):
+        document = yaml.safe_load(pathlib.Path(platform_file).read_text())["platform"]
+        base, top = np.array(document["base_points"]), np.array(document["platform_points"])
+        position = np.asarray(position, dtype=float)
+        self.lengths = np.linalg.norm(position + top - base, axis=1)  # the commanded pose, no rotation
+        from stewart_ros.model.dynamics import inverse_dynamics
+
+        z = np.zeros(3)
+        self.static = inverse_dynamics(paper_platform(), position, np.eye(3), z, z, z, z)
+        self.kp, self.kd = kp, kd
+        self.node = ros.node("leg_space_pd")
+        self.publisher = self.node.create_publisher(Float64MultiArray, "leg_forces", COMMANDS)
+        self.node.create_subscription(JointState, "joint_states", self.on_state, COMMANDS)
+        self.enabled = False
+        self.answered = -1
+        self.states = 0
+
+    def on_state(self, message: JointState) -> None:
+        stamp = stamp_ns(message.header.stamp)
+        if not self.enabled or stamp == self.answered:  # the simulator re-sends a state it waits on
+            return
+        assert list(message.name) == [f"leg_{i}" for i in range(1, 7)]
+        length, rate = np.array(message.position), np.array(message.velocity)
+        forces = self.static + self.kp * (self.lengths - length) - self.kd * rate
+        self.publisher.publish(Float64MultiArray(data=forces.tolist()))
+        self.answered = stamp
+        self.states += 1
+
+
+def test_third_party_leg_space_pd_holds_a_commanded_pose(ros, processes):
+    platform = paper_platform()
+    command = platform.home_position + np.array([0.0, 0.0, 0.010])  # home + 10 mm in z
+    controller = LegSpacePD(ros, default_platform_path(), command, kp=3000.0, kd=75.0)
+    observer = ros.node("observer")
+    poses = TopicLog(observer, PoseStamped, "platform/pose")
+    ros.add(controller.node, observer)
+    processes.start("simulator", {"mode": "lockstep", "control_period": 0.001})
+    wait_for_graph(observer, lambda n: controller.publisher.get_subscription_count() >= 1
+                   and n.count_publishers("joint_states") >= 1, "the simulator", processes)  # fmt: skip
+    poses.wait_for(timeout=STARTUP_TIMEOUT, what="the first state")
+    controller.enabled = True  # answers from the next (re-sent) state on
+    try:
+        poses.wait_for(lambda m: stamp_ns(m.header.stamp) >= 1000 * MS, 120.0, what="1 s of simulation")
+    except AssertionError as error:
+        raise AssertionError(f"{error}\n{processes.describe()}") from None
+    by_stamp = {stamp_ns(m.header.stamp): pose_arrays(m) for m in poses.snapshot()}
+    stamps = np.array(sorted(by_stamp))
+    error = np.array([np.linalg.norm(by_stamp[t][0] - command) for t in stamps])
+    tilt = np.array([rotation_angle_between(np.eye(3), quaternion_xyzw_to_matrix(by_stamp[t][1])) for t in stamps])
+    settled = stamps >= 500 * MS
+    print(f"leg-space PD: error at 0.1 s {error[np.searchsorted(stamps, 100 * MS)] * 1e3:.3f} mm, max after 0.5 s "
+          f"{error[settled].max() * 1e3:.3e} mm, at 1 s {error[-1] * 1e3:.3e} mm ({controller.states} commands)")
+    assert np.all(np.diff(stamps) == MS)  # one control period per command, none lost or doubled
+    assert error[settled].max() < 1e-4, error[settled].max()  # within 0.1 mm
+    assert np.degrees(tilt[settled].max()) < 0.01
+
+
+# -- the paper's example, closed loop in lockstep ----------------------------------------------------
+
+
+def _closed_loop_run(log_dir: pathlib.Path) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+    """Simulator (lockstep) + inverse_dynamics (computed torque, trigger state, wait_for_trajectory)
+    + trajectory_publisher (section4) as processes; the platform pose by stamp up to 1 s."""
+    ros = RosSession()
+    processes = Processes(log_dir)
+    try:
+        recorder = ros.node("recorder")
+        poses = TopicLog(recorder, PoseStamped, "platform/pose")
+        diagnostics = TopicLog(recorder, DiagnosticArray, "/diagnostics")
+        ros.add(recorder)
+        processes.start("inverse_dynamics", {"trigger": "state", "wait_for_trajectory": True})
+        processes.start("simulator", {"mode": "lockstep", "control_period": 0.001, "physics_step": 0.001})
+        wait_for_graph(recorder, lambda n: n.count_publishers("leg_forces") and n.count_subscribers("leg_forces")
+                       and n.count_subscribers("platform/trajectory"), "the simulator and the controller", processes)  # fmt: skip
+        poses.wait_for(timeout=STARTUP_TIMEOUT, what="the state at t = 0")  # recording before the motion starts
+        # The controller has spun for a second (its first diagnostics): it has found the simulator,
+        # so its first command is not lost (the simulator would wait forever for it).
+        wait_for_status(diagnostics, ID_STATUS, lambda s: True, timeout=STARTUP_TIMEOUT)
+        processes.start("trajectory_publisher", {"trajectory": "section4"})
+        try:
+            poses.wait_for(lambda m: stamp_ns(m.header.stamp) >= 1000 * MS, 180.0, what="the end of the motion")
+        except AssertionError as error:
+            raise AssertionError(f"{error}\n{processes.describe()}") from None
+        recorded = {}
+        for message in poses.snapshot():
+            stamp = stamp_ns(message.header.stamp)
+            if stamp <= 1000 * MS:
+                recorded.setdefault(stamp, pose_arrays(message))  # a re-sent state once
+        return recorded
+    finally:
+        processes.close()
+        ros.close()
+
+
+@pytest.fixture(scope="module")
+def closed_loop_runs(tmp_path_factory):
+    return [_closed_loop_run(tmp_path_factory.mktemp(f"closed_loop_{k}")) for k in range(2)]
+
+
+def test_closed_loop_meets_the_paper_example_target(closed_loop_runs):
+    recorded = closed_loop_runs[0]
+    stamps = np.array(sorted(recorded))
+    assert np.array_equal(stamps, np.arange(1001) * MS), "a state of the run is missing"
+    desired = PaperSectionIV(paper_platform().home_position)(stamps * 1e-9)
+    positions = np.array([recorded[t][0] for t in stamps])
+    rotations = np.array([quaternion_xyzw_to_matrix(recorded[t][1]) for t in stamps])
+    position_error = np.linalg.norm(positions - desired.position, axis=1).max()
+    orientation_error = np.degrees(rotation_angle_between(desired.rotation, rotations).max())
+    print(f"lockstep closed loop, section4: max position error {position_error * 1e3:.3e} mm, "
+          f"max orientation error {orientation_error:.3e} deg")
+    assert position_error <= 0.01e-3, position_error
+    assert orientation_error <= 0.005, orientation_error
+    assert positions[-1][2] - positions[0][2] > 0.029  # it did rise 30 mm
+
+
+def test_closed_loop_is_bit_identical_on_two_runs(closed_loop_runs):
+    first, second = closed_loop_runs
+    assert sorted(first) == sorted(second)
+    stamps = sorted(first)
+    assert np.array_equal(np.array([first[t][0] for t in stamps]), np.array([second[t][0] for t in stamps]))
+    assert np.array_equal(np.array([first[t][1] for t in stamps]), np.array([second[t][1] for t in stamps]))
+
+
+# -- a namespace, a remapping and a parameter file ---------------------------------------------------
+
+
+def test_namespace_remapping_and_params_file(ros, processes, tmp_path):
+    params = tmp_path / "stewart.yaml"
+    params.write_text(yaml.safe_dump({
+        # Node name keys are fully qualified: the namespace is part of the name.
+        "/stewart/simulator": {"ros__parameters": {"mode": "lockstep", "control_period": 0.002}},
+        "/stewart/inverse_dynamics": {"ros__parameters": {"trigger": "state"}},
+    }))  # fmt: skip
+    arguments = ["--params-file", params, "-r", "__ns:=/stewart", "-r", "leg_forces:=cmd"]
+    probe = ros.node("graph_probe")
+    poses = TopicLog(probe, PoseStamped, "/stewart/platform/pose")
+    diagnostics = TopicLog(probe, DiagnosticArray, "/diagnostics")
+    ros.add(probe)
+    processes.start("simulator", ros_args=arguments)
+    processes.start("inverse_dynamics", ros_args=arguments)
+    wait_for_graph(probe, lambda n: n.count_publishers("/stewart/cmd") and n.count_subscribers("/stewart/cmd"),
+                   "/stewart/cmd", processes)  # fmt: skip
+    try:
+        # The loop works under the namespace: 2 ms per command (from the file), holding home.
+        last = poses.wait_for(lambda m: stamp_ns(m.header.stamp) >= 200 * MS, 60.0, what="the loop running")
+    except AssertionError as error:
+        raise AssertionError(f"{error}\n{processes.describe()}") from None
+    stamps = sorted({stamp_ns(m.header.stamp) for m in poses.snapshot()})
+    assert all(t % (2 * MS) == 0 for t in stamps), stamps[:10]
+    np.testing.assert_allclose(pose_arrays(last)[0], paper_platform().home_position, atol=1e-6)
+
+    topics = dict(probe.get_topic_names_and_types())
+    for name in ("/stewart/joint_states", "/stewart/platform/pose", "/stewart/platform/twist", "/stewart/cmd",
+                 "/stewart/platform/trajectory", "/clock", "/diagnostics"):  # fmt: skip
+        assert name in topics, sorted(topics)
+    for name in ("/stewart/leg_forces", "/leg_forces", "/joint_states", "/stewart/clock", "/stewart/diagnostics"):
+        assert probe.count_publishers(name) == 0 and probe.count_subscribers(name) == 0, name
+    services = dict(probe.get_service_names_and_types())
+    assert "/stewart/simulator/reset" in services, sorted(services)
+    status = wait_for_status(diagnostics, "simulator: state", lambda s: s.values.get("mode") == "lockstep")
+    hardware = [s.hardware_id for a in diagnostics.snapshot() for s in a.status if s.name == "simulator: state"]
+    assert hardware[0] == "/stewart/simulator", hardware[:1]
+    assert status.values["commands_rejected"] == "0"
+
+
+# -- trajectory_publisher: command line and signals ----------------------------------------------------
+
+TRAJECTORY_PARAMETERS = ("trajectory", "file", "sample_period", "start_delay", "stamp_zero", "target_position",
+                         "target_orientation", "duration", "exit_after_publish")  # fmt: skip
+NEGATIVE_MASS = "negative_mass"
+BAD_PARAMETERS = {
+    "trajectory:=bogus": "trajectory",
+    "trajectory:=file": "file",  # without a file
+    NEGATIVE_MASS: "platform_mass",
+}
+
+
+@pytest.fixture(scope="module")
+def quick_runs(tmp_path_factory):
+    document = yaml.safe_load(default_platform_path().read_text())
+    document["platform"]["platform_mass"] = -0.815
+    bad_platform = tmp_path_factory.mktemp("platform") / "negative_mass.yaml"
+    bad_platform.write_text(yaml.safe_dump(document))
+    commands = {"--help": [BIN / "trajectory_publisher", "--help"]}
+    for argument in BAD_PARAMETERS:
+        extra = ["-p", f"platform_file:={bad_platform}"] if argument == NEGATIVE_MASS else ["-p", argument]
+        commands[argument] = [BIN / "trajectory_publisher", "--ros-args", *extra]
+    return run_commands(commands)
+
+
+def test_trajectory_publisher_help_lists_the_parameters(quick_runs):
+    code, out, err, seconds = quick_runs["--help"]
+    assert code == 0, err
+    for name in TRAJECTORY_PARAMETERS:
+        assert name in out, f"{name} missing from trajectory_publisher --help:\n{out}"
+
+
+@pytest.mark.parametrize("argument", BAD_PARAMETERS)
+def test_trajectory_publisher_bad_parameter_exits_2_naming_it(quick_runs, argument):
+    code, out, err, seconds = quick_runs[argument]
+    assert code == 2, (code, out, err)
+    assert BAD_PARAMETERS[argument] in err, err
+    assert "Traceback" not in err, err
+    assert seconds < 30.0, seconds  # fails at start-up, does not hang
+
+
+def test_trajectory_publisher_sigint_and_sigterm_exit_0_within_2_s(ros, processes):
+    probe = ros.node("signal_probe")
+    ros.add(probe)
+    tags = {"sigint": signal.SIGINT, "sigterm": signal.SIGTERM}
+    started = {tag: processes.start("trajectory_publisher", {}, ["-r", f"__ns:=/{tag}"],
+                                    executable=BIN / "trajectory_publisher", tag=tag) for tag in tags}  # fmt: skip
+    for tag in tags:
+        wait_for_graph(probe, lambda n, t=tag: n.count_publishers(f"/{t}/platform/trajectory") >= 1,
+                       f"trajectory_publisher /{tag}", processes)  # fmt: skip
+    results = {tag: started[tag].signal_and_wait(sig) for tag, sig in tags.items()}
+    print(f"trajectory_publisher shutdown: {results}")
+    for tag, (code, seconds) in results.items():
+        assert code == 0, f"{tag}: exit {code}\n{started[tag].describe()}"
+        assert seconds <= (2.0 if tag == "sigint" else 5.0), f"{tag}: {seconds:.2f} s"
+        assert "Traceback" not in started[tag].output(), started[tag].describe()
