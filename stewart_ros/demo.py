@@ -53,7 +53,7 @@ def start_process(command: list[str], log_path: Path, env: dict) -> subprocess.P
         return subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, env=env, preexec_fn=_die_with_parent)
 
 
-def stop_processes(processes: list[subprocess.Popen], timeout: float = 5.0) -> list[int]:
+def stop_processes(processes: list[subprocess.Popen], timeout: float = 10.0) -> list[int]:
     """SIGINT (a node's Ctrl-C), then SIGKILL what has not exited within the timeout."""
     for process in processes:
         if process.poll() is None:
