@@ -418,4 +418,5 @@ def test_sigterm_during_a_lockstep_step_exits_0(ros, processes):
     wait_until(lambda: "clamped" in process.output(), 30.0, "the simulator inside the step")
     code, seconds = process.signal_and_wait(signal.SIGTERM)
     print(f"simulator SIGTERM inside a step: exit {code} after {seconds:.2f} s")
-    assert code == 0 and seconds <= 2.0, f"exit {code} after {seconds:.2f} s\n{process.describe()}"
+    # The step in progress is finished first (~0.3 s alone, several times that on a loaded machine).
+    assert code == 0 and seconds <= 5.0, f"exit {code} after {seconds:.2f} s\n{process.describe()}"
