@@ -25,6 +25,7 @@ $(PY):
 $(STAMP): requirements.txt setup.py setup.cfg package.xml | $(PY)
 	$(PY) -m pip install -r requirements.txt
 	$(PY) -m pip install --no-deps --no-build-isolation -e .
+	$(PY) -m stewart_ros.model.compile_kernels
 	touch $@
 
 # Headless Chromium (Debian's) and playwright-core for the Rerun web-viewer screenshot test.

@@ -3,6 +3,8 @@ dynamics (eq. 22), with computed-torque feedback (topics and parameters: msg_doc
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from rclpy.node import Node
@@ -71,7 +73,7 @@ class InverseDynamicsNode(Node):
         self.setpoints = SetpointEstimator(window=p["setpoint_window"])
         self.pose: tuple[int, np.ndarray, np.ndarray] | None = None
         self.twist: tuple[int, np.ndarray, np.ndarray] | None = None
-        self.last_answered_ns = -1
+        self.last_answered_ns, self.last_answered_wall = -1, 0.0
         self.last_time_ns = None
         self.counts = dict(commands_published=0, trajectories_received=0, trajectories_rejected=0,
                            setpoints_received=0, setpoints_rejected=0, states_rejected=0)  # fmt: skip
@@ -198,11 +200,15 @@ class InverseDynamicsNode(Node):
         if self.params["trigger"] != "state" or self.pose is None or self.twist is None:
             return
         stamp = self.pose[0]
-        if self.twist[0] != stamp or stamp == self.last_answered_ns:
+        if self.twist[0] != stamp:
+            return
+        # One answer per stamp keeps lockstep deterministic; but a stamp the simulator re-sends a while
+        # after our answer means that answer was lost, and waiting would stall the loop for good.
+        if stamp == self.last_answered_ns and time.monotonic() - self.last_answered_wall < 0.1:
             return
         if self.params["wait_for_trajectory"] and self.pending is None and self.mode == "hold":
             return
-        self.last_answered_ns = stamp
+        self.last_answered_ns, self.last_answered_wall = stamp, time.monotonic()
         self.publish_command(stamp)
 
     def on_timer(self) -> None:
