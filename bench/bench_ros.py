@@ -17,8 +17,8 @@ printed with every section, and ratios measured within one run mean more than ab
 4. a table of every figure against its target.
 
 Each section uses its own ROS_DOMAIN_ID (--domain-base, +0..+7), discovery on localhost only, and
-logs under out/bench_ros/. --rt-priority N runs the realtime sections' nodes under SCHED_RR (to
-tell CPU starvation by other load from the nodes' own cost).
+logs under out/bench_ros/. --rt-priority N runs the realtime sections' nodes, and this process,
+under SCHED_RR (to tell CPU starvation by other load from the nodes' own cost).
 """
 
 from __future__ import annotations
@@ -75,15 +75,16 @@ def cpu_seconds(pid: int) -> float:
 
 
 def realtime_priority(processes) -> None:
-    """--rt-priority: every thread of the node processes to SCHED_RR (the threads exist by now)."""
+    """--rt-priority: every thread of the node processes, and of this one (its probes would
+    otherwise be starved by them), to SCHED_RR (the threads exist by now)."""
     if not RT_PRIORITY:
         return
-    for process in processes:
-        for task in os.listdir(f"/proc/{process.pid}/task"):
+    for pid in [p.pid for p in processes] + [os.getpid()]:
+        for task in os.listdir(f"/proc/{pid}/task"):
             try:
                 os.sched_setscheduler(int(task), os.SCHED_RR, os.sched_param(RT_PRIORITY))
             except OSError as error:
-                print(f"      --rt-priority: thread {task} of pid {process.pid}: {error}")
+                print(f"      --rt-priority: thread {task} of pid {pid}: {error}")
 
 
 def revision() -> str:
@@ -330,24 +331,11 @@ def lockstep_speed(domain: int, sim_seconds: float) -> None:
             speed = sim / wall if wall > 0 else float("nan")
             cpu_text = ", ".join(f"{n} {c / wall * 100:.0f}%" for n, c in zip(names, cpu))
             per_step = ", ".join(f"{n} {c / sim * 1e3:.0f} us" for n, c in zip(names, cpu))
-            print(f"  {label:44s} {speed:6.3f}x real time  ({sim:.2f} s simulated in {wall:.2f} s wall; per-second "
+            print(f"  {label:50s} {speed:6.3f}x real time  ({sim:.2f} s simulated in {wall:.2f} s wall; per-second "
                   f"{min(per_second):.3f}..{max(per_second):.3f})")
-            print(f"  {'':44s} CPU: {cpu_text}, this process {own / wall * 100:.0f}%; CPU per 1 ms step: {per_step}; "
+            print(f"  {'':50s} CPU: {cpu_text}, this process {own / wall * 100:.0f}%; CPU per 1 ms step: {per_step}; "
                   f"load {os.getloadavg()[0]:.2f}")
             return speed
-
-        speeds = {}
-        speeds["none"] = measure("no observer (/diagnostics only)")
-
-        clock_sub = session.node.create_subscription(
-            Clock, "/clock", lambda m: clock_log.append((time.monotonic(), stamp_to_ns(m.clock))), CLOCK_QOS)
-        session.spin_for(1.0)  # discovery: the simulator starts publishing /clock
-        speeds["clock"] = measure("probe on /clock")
-        if len(clock_log) > 1:
-            (w0, t0), (w1, t1) = clock_log[0], clock_log[-1]
-            print(f"  {'':44s} same window from /clock receipts: {(t1 - t0) * 1e-9 / (w1 - w0):.3f}x "
-                  f"({len(clock_log)} messages)")
-        session.node.destroy_subscription(clock_sub)
 
         counts = {"pose": 0, "joints": 0}
 
@@ -357,14 +345,31 @@ def lockstep_speed(domain: int, sim_seconds: float) -> None:
         def on_joints(message):
             counts["joints"] += 1
 
-        subs = [session.node.create_subscription(PoseStamped, "platform/pose", on_pose, STATE_QOS),
-                session.node.create_subscription(JointState, "joint_states", on_joints, STATE_QOS)]  # fmt: skip
-        session.spin_for(1.0)
-        speeds["monitor"] = measure("monitor on platform/pose + joint_states")
-        for sub in subs:
-            session.node.destroy_subscription(sub)
-        session.spin_for(1.0)  # the simulator notices the subscribers are gone
-        speeds["none_again"] = measure("no observer again (noise check)")
+        def observe(kind: str) -> list:
+            """Subscriptions of one observer (the simulator publishes only what is subscribed)."""
+            if kind == "clock":
+                return [session.node.create_subscription(
+                    Clock, "/clock", lambda m: clock_log.append((time.monotonic(), stamp_to_ns(m.clock))), CLOCK_QOS)]
+            if kind == "monitor":
+                return [session.node.create_subscription(PoseStamped, "platform/pose", on_pose, STATE_QOS),
+                        session.node.create_subscription(JointState, "joint_states", on_joints, STATE_QOS)]
+            return []
+
+        labels = {"none": "no observer (/diagnostics only)", "clock": "probe on /clock",
+                  "monitor": "monitor on platform/pose + joint_states"}
+        speeds: dict[str, list[float]] = {kind: [] for kind in labels}
+        # Interleaved rounds, best of each: on a shared machine the load changes within seconds.
+        for round_ in (1, 2):
+            for kind in labels:
+                subscriptions = observe(kind)
+                session.spin_for(1.0)  # discovery: the simulator starts (or stops) publishing
+                speeds[kind].append(measure(f"round {round_}: {labels[kind]}"))
+                if kind == "clock" and len(clock_log) > 1:
+                    (w0, t0), (w1, t1) = clock_log[0], clock_log[-1]
+                    print(f"  {'':50s} same window from /clock receipts: {(t1 - t0) * 1e-9 / (w1 - w0):.3f}x "
+                          f"({len(clock_log)} messages)")
+                for subscription in subscriptions:
+                    session.node.destroy_subscription(subscription)
         stop_processes(processes)
         again = transport_floor(session, env, int(sim_seconds * 1000))
         if again is not None:
@@ -374,16 +379,17 @@ def lockstep_speed(domain: int, sim_seconds: float) -> None:
     finally:
         stop_processes(processes)
         session.close()
-    best_none = max(speeds["none"], speeds["none_again"])
+    best = {kind: max(values) for kind, values in speeds.items()}
     if floor is not None:
-        print(f"  ratio lockstep (no observer) / transport floor = {best_none * floor / 1e-3:.2f}: the nodes' own work "
-              f"takes {(1e-3 / best_none - floor) * 1e6:.0f} us of each step's {1e3 / best_none:.0f} us")
+        print(f"  best no-observer speed / best transport floor = {best['none'] * floor / 1e-3:.2f}: the nodes' own work "
+              f"takes {(1e-3 / best['none'] - floor) * 1e6:.0f} us of each step's {1e3 / best['none']:.0f} us")
         row("lockstep transport floor (bare rclpy exchange)", f"{1e-3 / floor:.2f}x", "(report)", None)
-    print(f"  ratios: /clock probe / none = {speeds['clock'] / best_none:.3f}, monitor / none = "
-          f"{speeds['monitor'] / best_none:.3f}; none repeated: {speeds['none_again'] / speeds['none']:.3f}")
-    row("lockstep speed, no observer", f"{best_none:.2f}x", ">= 2x", best_none >= 2.0)
-    row("lockstep speed, /clock probe", f"{speeds['clock']:.2f}x", ">= 2x", speeds["clock"] >= 2.0)
-    row("lockstep speed, pose+joint_states monitor", f"{speeds['monitor']:.2f}x", ">= 2x", speeds["monitor"] >= 2.0)
+    print(f"  best of two: none {best['none']:.3f}x, /clock {best['clock']:.3f}x, monitor {best['monitor']:.3f}x; ratios "
+          f"/clock / none = {best['clock'] / best['none']:.3f}, monitor / none = {best['monitor'] / best['none']:.3f}; "
+          f"round 2 / round 1 (noise): " + ", ".join(f"{k} {v[1] / v[0]:.2f}" for k, v in speeds.items()))
+    row("lockstep speed, no observer", f"{best['none']:.2f}x", ">= 2x", best["none"] >= 2.0)
+    row("lockstep speed, /clock probe", f"{best['clock']:.2f}x", ">= 2x", best["clock"] >= 2.0)
+    row("lockstep speed, pose+joint_states monitor", f"{best['monitor']:.2f}x", ">= 2x", best["monitor"] >= 2.0)
 
 
 # -- 2. lockstep tracking -----------------------------------------------------------------------
@@ -482,6 +488,9 @@ def realtime_tracking(domain: int, trigger: str) -> dict:
         session.close()
     stamps = np.array([p[0] for p in poses])
     keep = (stamps >= start_ns) & (stamps <= end_ns) & np.r_[True, np.diff(stamps) > 0]
+    if keep.sum() < 10:
+        raise RuntimeError(f"only {int(keep.sum())} states between t = {start_ns * 1e-9:.3f} and {end_ns * 1e-9:.3f} s "
+                           f"({stamps.size} received, stamps {stamps[:3].tolist()} .. {stamps[-3:].tolist()})")
     times = (stamps[keep] - start_ns) * 1e-9
     desired = trajectory(times)
     positions = np.array([p[2] for p in poses])[keep]
@@ -647,16 +656,27 @@ def realtime_latency(domain: int, samples: int, rate: float = 50.0) -> dict:
     return dict(latencies=values, sent=sequence["n"], unmatched=unmatched["count"], simulator_cpu=cpu, rtf_range=rtf_range)
 
 
+def attempt(label: str, function):
+    """A sub-measurement that cannot run is reported (and marked missed); the others still run."""
+    try:
+        return function()
+    except Exception as error:
+        print(f"      {label}: FAILED: {type(error).__name__}: {error}")
+        row(label, "FAILED", "", False)
+        return None
+
+
 def realtime(domain: int, seconds: float, samples: int, probe_seconds: float) -> None:
     print(f"\n== 3. realtime mode: physics_step 1 ms, publish_rate 1000 Hz, feedback kp 2500 kd 100 ({load()})")
     print("  The simulator's hold_until_first_command (default true) locks the platform at home, with the clock")
     print("  running, until the first command; the trajectory is stamped 0.5 s (simulated) after the loop is seen")
     print("  running (simulator not holding, controller publishing), so it starts under control at a known time.")
-    results = {}
     for offset, trigger in ((0, "state"), (1, "timer")):
-        r = results[trigger] = realtime_tracking(domain + offset, trigger)
         what = ("trigger state (one command per state)" if trigger == "state"
                 else "trigger timer 1 kHz, use_sim_time (/clock)")  # fmt: skip
+        r = attempt(f"realtime tracking (trigger {trigger})", lambda: realtime_tracking(domain + offset, trigger))
+        if r is None:
+            continue
         rtf = f"{min(r['rtfs']):.3f}..{max(r['rtfs']):.3f}" if r["rtfs"] else "n/a"
         print(f"  (a) {what:44s} max error {r['position']:.4f} mm (worst at {r['worst_at']:.3f} s, rms "
               f"{r['rms']:.4f} mm), {r['orientation']:.4f} deg; {r['states']}/{r['expected']} states received; "
@@ -665,44 +685,47 @@ def realtime(domain: int, seconds: float, samples: int, probe_seconds: float) ->
         print(f"      controller at the end: mode {c.get('mode')}, {c.get('commands_published')} commands for "
               f"{r['steps']} physics steps, error {c.get('position_error_mm')} mm / {c.get('orientation_error_deg')} deg; "
               f"load {r['load']:.2f}")
-    state = results["state"]
-    row("realtime tracking, position (trigger state)", f"{state['position']:.3f} mm", "<= 0.5 mm", state["position"] <= 0.5)
-    row("realtime tracking, orientation (trigger state)", f"{state['orientation']:.4f} deg", "<= 0.1 deg",
-        state["orientation"] <= 0.1)  # fmt: skip
-    timer = results["timer"]
-    row("realtime tracking, position (trigger timer)", f"{timer['position']:.3f} mm", "<= 0.5 mm (comparison)",
-        timer["position"] <= 0.5)  # fmt: skip
-    row("realtime tracking, orientation (trigger timer)", f"{timer['orientation']:.4f} deg", "<= 0.1 deg (comparison)",
-        timer["orientation"] <= 0.1)  # fmt: skip
+        suffix = "" if trigger == "state" else " (comparison)"
+        row(f"realtime tracking, position (trigger {trigger})", f"{r['position']:.3f} mm", "<= 0.5 mm" + suffix,
+            r["position"] <= 0.5)  # fmt: skip
+        row(f"realtime tracking, orientation (trigger {trigger})", f"{r['orientation']:.4f} deg", "<= 0.1 deg" + suffix,
+            r["orientation"] <= 0.1)  # fmt: skip
 
     print(f"  (b) real-time factor over {seconds:g} s: the loop of (a) with trigger state, holding home, nothing "
           f"attached but /diagnostics ({load()})")
-    rtf = realtime_rtf(domain + 2, seconds, probe_seconds)
-    r = rtf["plain"]
-    print(f"      {r['sim']:.3f} s simulated in {r['wall']:.3f} s wall: RTF {r['rtf']:.4f}; per-second min "
-          f"{min(r['per_second']):.4f}, max {max(r['per_second']):.4f} ({len(r['per_second'])} values); load {r['load']:.2f}")
-    print(f"      CPU: {', '.join(f'{n} {c * 100:.0f}%' for n, c in r['cpu'].items())}, this process "
-          f"{r['own_cpu'] * 100:.0f}%; {r['steps']} physics steps, {r['commands']} commands published "
-          f"({r['commands'] / max(r['steps'], 1) * 100:.0f}% of the states answered)")
-    row(f"realtime RTF over {r['wall']:.0f} s", f"{r['rtf']:.4f}", "1.00 +- 0.01", abs(r["rtf"] - 1.0) <= 0.01)
-    row("realtime RTF per second, min..max", f"{min(r['per_second']):.3f}..{max(r['per_second']):.3f}", "1.00 +- 0.01",
-        abs(min(r["per_second"]) - 1) <= 0.01 and abs(max(r["per_second"]) - 1) <= 0.01)  # fmt: skip
-    row("realtime states answered by the controller", f"{r['commands'] / max(r['steps'], 1) * 100:.0f}%", "(report)", None)
+    rtf = attempt("realtime RTF", lambda: realtime_rtf(domain + 2, seconds, probe_seconds))
+    if rtf is not None:
+        r = rtf["plain"]
+        print(f"      {r['sim']:.3f} s simulated in {r['wall']:.3f} s wall: RTF {r['rtf']:.4f}; per-second min "
+              f"{min(r['per_second']):.4f}, max {max(r['per_second']):.4f} ({len(r['per_second'])} values); "
+              f"load {r['load']:.2f}")
+        print(f"      CPU: {', '.join(f'{n} {c * 100:.0f}%' for n, c in r['cpu'].items())}, this process "
+              f"{r['own_cpu'] * 100:.0f}%; {r['steps']} physics steps, {r['commands']} commands published "
+              f"({r['commands'] / max(r['steps'], 1) * 100:.0f}% of the states answered)")
+        row(f"realtime RTF over {r['wall']:.0f} s", f"{r['rtf']:.4f}", "1.00 +- 0.01", abs(r["rtf"] - 1.0) <= 0.01)
+        row("realtime RTF per second, min..max", f"{min(r['per_second']):.3f}..{max(r['per_second']):.3f}",
+            "1.00 +- 0.01", abs(min(r["per_second"]) - 1) <= 0.01 and abs(max(r["per_second"]) - 1) <= 0.01)  # fmt: skip
+        row("realtime states answered by the controller", f"{r['commands'] / max(r['steps'], 1) * 100:.0f}%",
+            "(report)", None)  # fmt: skip
 
     print(f"  (c) latency leg_forces publish -> first joint_states with that effort, {samples} samples at 50 Hz, "
           f"simulator alone (zero-gravity copy of the platform, no controller) ({load()})")
-    lat = realtime_latency(domain + 3, samples)
-    v = lat["latencies"]
-    p50, p90, p99 = percentiles(v)
-    print(f"      p50 {p50:.3f} ms, p90 {p90:.3f} ms, p99 {p99:.3f} ms, min {v.min():.3f}, max {v.max():.3f} ms "
-          f"({v.size} samples, {lat['unmatched']} commands never seen); simulator CPU {lat['simulator_cpu'] * 100:.0f}%, "
-          f"its per-second RTF {lat['rtf_range']}")
-    print("      (includes waiting for the next 1 ms physics step, 0.5 ms on average, and this process's receipt)")
-    row("leg_forces -> joint_states latency p50", f"{p50:.3f} ms", "<= 2 ms", p50 <= 2.0)
-    row("leg_forces -> joint_states latency p90 / p99", f"{p90:.3f} / {p99:.3f} ms", "(report)", None)
+    lat = attempt("leg_forces -> joint_states latency", lambda: realtime_latency(domain + 3, samples))
+    if lat is not None:
+        v = lat["latencies"]
+        p50, p90, p99 = percentiles(v)
+        print(f"      p50 {p50:.3f} ms, p90 {p90:.3f} ms, p99 {p99:.3f} ms, min {v.min():.3f}, max {v.max():.3f} ms "
+              f"({v.size} samples, {lat['unmatched']} commands never seen); simulator CPU "
+              f"{lat['simulator_cpu'] * 100:.0f}%, its per-second RTF {lat['rtf_range']}")
+        print("      (includes waiting for the next 1 ms physics step, 0.5 ms on average, and this process's receipt)")
+        row("leg_forces -> joint_states latency p50", f"{p50:.3f} ms", "<= 2 ms", p50 <= 2.0)
+        row("leg_forces -> joint_states latency p90 / p99", f"{p90:.3f} / {p99:.3f} ms", "(report)", None)
 
+    if rtf is None:
+        return
     print("  (d) deadline behaviour. The physics loop keeps absolute deadlines (it catches up after a late step)")
     print("      and drops its debt when more than 50 ms behind: simulated time is lost only by such drops.")
+    r = rtf["plain"]
     lost_seconds = sum(1 for x in r["per_second"] if x < 0.99)
     print(f"      run (b): {r['lost_ms']:.1f} ms of simulated time lost in {r['wall']:.1f} s (at most "
           f"{max(int(r['lost_ms'] // 50), 0)} debt drops of > 50 ms); {lost_seconds} of {len(r['per_second'])} seconds "
@@ -727,6 +750,8 @@ def main() -> None:
     parser.add_argument("--rt-priority", type=int, default=0, metavar="N",
                         help="run the realtime sections' nodes at SCHED_RR priority N (needs CAP_SYS_NICE; default: "
                              "normal scheduling)")  # fmt: skip
+    parser.add_argument("--only", action="append", choices=("speed", "tracking", "realtime"),
+                        help="run only this section (repeatable): 1 lockstep speed, 2 lockstep tracking, 3 realtime")
     parser.add_argument("--pong", action="store_true", help=argparse.SUPPRESS)  # internal: transport floor
     args = parser.parse_args()
     if args.pong:
@@ -744,11 +769,13 @@ def main() -> None:
           f"{args.domain_base}..{args.domain_base + 7}, logs in {OUT.relative_to(REPO)} ({load()})"
           + (f"; realtime nodes at SCHED_RR {RT_PRIORITY}" if RT_PRIORITY else ""))
     sections = [
-        ("lockstep speed", lambda: lockstep_speed(args.domain_base, sim_seconds)),
-        ("lockstep tracking", lambda: lockstep_tracking(args.domain_base + 1)),
-        ("realtime", lambda: realtime(args.domain_base + 3, seconds, samples, 5.0 if args.quick else 10.0)),
+        ("speed", "lockstep speed", lambda: lockstep_speed(args.domain_base, sim_seconds)),
+        ("tracking", "lockstep tracking", lambda: lockstep_tracking(args.domain_base + 1)),
+        ("realtime", "realtime", lambda: realtime(args.domain_base + 3, seconds, samples, 5.0 if args.quick else 10.0)),
     ]
-    for name, section in sections:
+    for key, name, section in sections:
+        if args.only and key not in args.only:
+            continue
         try:
             section()
         except Exception as error:  # a section that cannot run is reported, the others still run
