@@ -413,6 +413,8 @@ def lockstep_tracking(domain: int) -> None:
     p = [float(np.interp(t, forward.times, forward.position_error)) * 1e3 for t in marks]
     o = [float(np.degrees(np.interp(t, forward.times, forward.orientation_error))) for t in marks]
     print(f"  feed-forward only (kp = kd = 0): speed {forward.speed:.2f}x, exit codes {forward.exit_codes}")
+    exact = force_check(forward)
+    row("lockstep feed-forward: applied - offline force", f"{exact:.1e} N", "<= 1e-9 N (exact)", exact <= 1e-9)
     print("     t (s)   position error (mm)   orientation error (deg)")
     for t, pe, oe in zip(marks, p, o):
         print(f"    {t:6.2f}   {pe:19.3e}   {oe:23.3e}")
@@ -422,6 +424,17 @@ def lockstep_tracking(domain: int) -> None:
         print(f"    growth 0.75 -> 1.0 s: x{p[3] / p[2]:.2f} (e-folding time {0.25 / math.log(p[3] / p[2]):.3f} s; "
               "the model's open-loop e-fold is 0.11 s)")
     row("lockstep feed-forward error at 1.0 s", f"{p[3]:.3g} mm / {o[3]:.3g} deg", "(report)", None)
+
+
+def force_check(result) -> float:
+    """Largest |applied - offline| leg force: the force applied over each step against eq. (22) at
+    the desired state at the step's start. Feed-forward only, they are equal to rounding when each
+    state gets exactly one command; a second command in flight applies every force a step late."""
+    difference = np.abs(result.forces - result.offline_forces).max(axis=1)
+    late = np.flatnonzero(difference > 1e-9)
+    where = f", first above 1e-9 N at t = {result.force_times[late[0]]:.3f} s" if late.size else ""
+    print(f"      {result.label}: applied vs offline leg forces, max |difference| {difference.max():.3e} N{where}")
+    return float(difference.max())
 
 
 # -- 3. realtime ----------------------------------------------------------------------------------
