@@ -756,7 +756,8 @@ def realtime(domain: int, seconds: float, samples: int, probe_seconds: float) ->
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description="Speed, tracking and timing of the ROS 2 system (nodes as "
+                                     "separate processes over DDS); prints figures, asserts nothing.")
     parser.add_argument("--quick", action="store_true", help="short durations")
     parser.add_argument("--seconds", type=float, default=None, help="realtime RTF window, s (default 60; 10 with --quick)")
     parser.add_argument("--domain-base", type=int, default=161, help="first ROS_DOMAIN_ID; sections use +0..+7")
