@@ -417,8 +417,10 @@ def to_rrd(bag_path, out, platform) -> str:
         if series.joint_stamps is not None:
             joints = {int(s): k for k, s in enumerate(series.joint_stamps)}
         posed = set()
+        actual_path, desired_path = rl.trails()
         if series.pose is not None:
             for k, stamp in enumerate(series.pose.stamps):
+                actual_path.add(at(stamp), series.pose.positions[k], recording=recording)
                 j = joints.get(int(stamp))
                 lengths = series.lengths[j] if j is not None else None
                 forces = series.efforts[j] if j is not None and np.all(np.isfinite(series.efforts[j])) else None
@@ -432,6 +434,7 @@ def to_rrd(bag_path, out, platform) -> str:
         if series.desired is not None:
             for k, stamp in enumerate(series.desired.stamps):
                 rl.log_desired(at(stamp), series.desired.positions[k], series.desired.rotations[k], recording=recording)
+                desired_path.add(at(stamp), series.desired.positions[k], recording=recording)
         error = tracking_error(series)
         if error is not None:
             for stamp, mm, deg in zip(error.stamps, error.position_mm, error.orientation_deg):

@@ -15,6 +15,8 @@ Entity tree (base frame {A} = ``world``, z up, metres):
 ``world/legs``                     six line strips A_i -> B_i coloured by force (blue = pull,
                                    grey = 0, red = push); legs at a stroke limit are thicker
 ``world/legs/force``               arrows along the legs at B_i, length proportional to the force
+``world/paths/actual``             the path of the platform origin so far (``PathTrail``)
+``world/paths/desired``            the desired path so far
 ``plots/leg_lengths``              six series, m
 ``plots/leg_forces``               six series, N
 ``plots/tracking_error/position``  mm
@@ -60,6 +62,8 @@ ENTITIES = {
     "desired_plate": "world/desired/plate",
     "legs": "world/legs",
     "leg_force_arrows": "world/legs/force",
+    "actual_path": "world/paths/actual",
+    "desired_path": "world/paths/desired",
     "leg_lengths": "plots/leg_lengths",
     "leg_forces": "plots/leg_forces",
     "position_error": "plots/tracking_error/position",
@@ -176,6 +180,32 @@ def log_tracking_error(t, mm: float, deg: float, recording: rr.RecordingStream |
     set_time(t, recording)
     rr.log(ENTITIES["position_error"], rr.Scalars(float(mm)), recording=recording)
     rr.log(ENTITIES["orientation_error"], rr.Scalars(float(deg)), recording=recording)
+
+
+class PathTrail:
+    """The path of a point as one line strip, growing with each sample (up to the last ``max_points``).
+    The whole strip is logged every ``every`` samples rather than at each: a strip logged per sample
+    would store the path again at every sample."""
+
+    def __init__(self, entity: str, color, every: int = 10, max_points: int = 5000):
+        self.entity, self.color, self.every, self.max_points = entity, color, every, max_points
+        self.points: list = []
+
+    def add(self, t, position, recording: rr.RecordingStream | None = None) -> None:
+        self.points.append(np.asarray(position, dtype=float))
+        del self.points[: -self.max_points]
+        if len(self.points) % self.every == 1 or self.every == 1:
+            set_time(t, recording)
+            rr.log(self.entity, rr.LineStrips3D([np.array(self.points)], colors=[self.color], radii=0.0008),
+                   recording=recording)  # fmt: skip
+
+    def clear(self) -> None:
+        self.points.clear()
+
+
+def trails() -> tuple[PathTrail, PathTrail]:
+    """The actual (platform colour) and desired (green) paths of the platform origin."""
+    return PathTrail(ENTITIES["actual_path"], PLATFORM_COLOR), PathTrail(ENTITIES["desired_path"], DESIRED_COLOR)
 
 
 def default_blueprint() -> rrb.Blueprint:

@@ -552,7 +552,9 @@ def test_to_rrd_logs_the_run_on_the_message_stamps(real_run, tmp_path, capsys):
     expected = {'/world/platform': poses, '/world/legs': poses, '/world/legs/force': np.intersect1d(poses, joints),
                 '/plots/leg_lengths': np.union1d(poses, joints), '/plots/leg_forces': joints, '/world/desired': desired,
                 '/plots/tracking_error/position': np.intersect1d(poses, desired),
-                '/plots/tracking_error/orientation': np.intersect1d(poses, desired)}
+                '/plots/tracking_error/orientation': np.intersect1d(poses, desired),
+                # The paths so far, logged every 10th sample (rerun_logging.PathTrail).
+                '/world/paths/actual': poses[::10], '/world/paths/desired': desired[::10]}
     assert set(times) == set(expected)
     for entity, stamps in expected.items():
         assert sorted(times[entity]) == stamps.tolist(), entity

@@ -50,7 +50,8 @@ def test_rrd_holds_the_run(run):
     assert {"/world/base/plate", "/world/base/hinges", "/world/platform/plate"} <= static
     entities = {entity for entity, _ in data}
     assert {"/world/platform", "/world/legs", "/world/legs/force", "/plots/leg_lengths", "/plots/leg_forces",
-            "/world/desired", "/plots/tracking_error/position"} <= entities  # fmt: skip
+            "/world/desired", "/plots/tracking_error/position", "/world/paths/actual",
+            "/world/paths/desired"} <= entities  # fmt: skip
     platform = paper_platform()
     pose_t, translations = data[("/world/platform", "Transform3D:translation")]
     _, quaternions = data[("/world/platform", "Transform3D:quaternion")]
@@ -68,6 +69,10 @@ def test_rrd_holds_the_run(run):
     logged = np.array([by_time[t] for t in pose_t])
     # The logged leg lengths are the inverse kinematics of the logged poses (poses are stored as float32).
     np.testing.assert_allclose(logged, leg_lengths(platform, positions, rotations), atol=2e-6)
+    # The actual path is the platform origin's positions so far, in order.
+    _, strips = data[("/world/paths/actual", "LineStrips3D:strips")]
+    path = np.array(strips[-1][0], dtype=float)
+    np.testing.assert_allclose(path, positions[: len(path)], atol=1e-6)
 
 
 def _rerun_servers() -> set[int]:

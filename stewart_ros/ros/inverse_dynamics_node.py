@@ -3,8 +3,6 @@ dynamics (eq. 22), with computed-torque feedback (topics and parameters: msg_doc
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from rclpy.node import Node
@@ -18,6 +16,7 @@ from stewart_ros.model.trajectories import SampledTrajectory, SetpointEstimator,
 from stewart_ros.ros import conversions
 from stewart_ros.ros.common import (
     COMMAND_QOS,
+    NEWEST_QOS,
     STATE_QOS,
     TRAJECTORY_QOS,
     ConfigError,
@@ -73,7 +72,7 @@ class InverseDynamicsNode(Node):
         self.setpoints = SetpointEstimator(window=p["setpoint_window"])
         self.pose: tuple[int, np.ndarray, np.ndarray] | None = None
         self.twist: tuple[int, np.ndarray, np.ndarray] | None = None
-        self.last_answered_ns, self.last_answered_wall = -1, 0.0
+        self.last_answered_ns = -1
         self.last_time_ns = None
         self.counts = dict(commands_published=0, trajectories_received=0, trajectories_rejected=0,
                            setpoints_received=0, setpoints_rejected=0, states_rejected=0)  # fmt: skip
@@ -88,8 +87,10 @@ class InverseDynamicsNode(Node):
         self.create_subscription(PoseStamped, "platform/pose_setpoint", self.on_setpoint, STATE_QOS)
         self.measuring = self.feedback or p["trigger"] == "state"
         if self.measuring:
-            self.create_subscription(PoseStamped, "platform/pose", self.on_pose, STATE_QOS)
-            self.create_subscription(TwistStamped, "platform/twist", self.on_twist, STATE_QOS)
+            # Depth 1: a controller acts on the newest state; a backlog of older ones (a loaded machine)
+            # would only make it answer late.
+            self.create_subscription(PoseStamped, "platform/pose", self.on_pose, NEWEST_QOS)
+            self.create_subscription(TwistStamped, "platform/twist", self.on_twist, NEWEST_QOS)
         watch_parameters(self, PARAMETERS, LIVE_PARAMETERS, self._apply_parameters)
         if p["trigger"] == "timer":
             self.create_timer(1.0 / p["rate"], self.on_timer)
@@ -200,15 +201,15 @@ class InverseDynamicsNode(Node):
         if self.params["trigger"] != "state" or self.pose is None or self.twist is None:
             return
         stamp = self.pose[0]
-        if self.twist[0] != stamp:
+        # One answer per stamp: lockstep stays deterministic even when the simulator re-sends a state.
+        if self.twist[0] != stamp or stamp == self.last_answered_ns:
             return
-        # One answer per stamp keeps lockstep deterministic; but a stamp the simulator re-sends a while
-        # after our answer means that answer was lost, and waiting would stall the loop for good.
-        if stamp == self.last_answered_ns and time.monotonic() - self.last_answered_wall < 0.1:
+        # Reliable delivery holds once matched: before that, an answer could be lost and the loop stall.
+        if self.force_publisher.get_subscription_count() == 0:
             return
         if self.params["wait_for_trajectory"] and self.pending is None and self.mode == "hold":
             return
-        self.last_answered_ns, self.last_answered_wall = stamp, time.monotonic()
+        self.last_answered_ns = stamp
         self.publish_command(stamp)
 
     def on_timer(self) -> None:

@@ -66,6 +66,7 @@ class RerunVizNode(Node):
             self.get_logger().info(f"web viewer at http://127.0.0.1:{p['web_port']}/?url=rerun%2Bhttp%3A%2F%2F"
                                    f"127.0.0.1%3A{grpc_port}%2Fproxy")
         rerun_logging.log_static_scene(self.platform, recording=self.recording)
+        self.actual_path, self.desired_path = rerun_logging.trails()
         self.poses: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self.joints: dict[int, JointState] = {}
         self.desired: dict[int, tuple[np.ndarray, np.ndarray]] = {}
@@ -89,6 +90,7 @@ class RerunVizNode(Node):
         if stamp < self.newest_ns.get(topic, -1):
             self.get_logger().warning(f"time jumped back to {stamp * 1e-9:.3f} s: starting over on the timeline")
             self.poses.clear(), self.joints.clear(), self.desired.clear(), self.logged.clear()
+            self.actual_path.clear(), self.desired_path.clear()
             self.last_logged_ns = None
             self.newest_ns.clear()
         self.newest_ns[topic] = stamp
@@ -137,6 +139,7 @@ class RerunVizNode(Node):
         forces = np.array(joints.effort) if joints is not None and len(joints.effort) == 6 else None
         rerun_logging.log_state(np.timedelta64(stamp, "ns"), position, rotation, lengths, forces,
                                 platform=self.platform, recording=self.recording)  # fmt: skip
+        self.actual_path.add(np.timedelta64(stamp, "ns"), position, recording=self.recording)
         self.last_logged_ns = stamp
         self.logged.add(stamp)
         self._log_error(stamp)
@@ -149,6 +152,7 @@ class RerunVizNode(Node):
         t = np.timedelta64(stamp, "ns")
         (d_position, d_rotation), (position, rotation) = self.desired.pop(stamp), self.poses[stamp]
         rerun_logging.log_desired(t, d_position, d_rotation, recording=self.recording)
+        self.desired_path.add(t, d_position, recording=self.recording)
         error = pose_error(d_position, d_rotation, position, rotation)
         rerun_logging.log_tracking_error(t, np.linalg.norm(error[:3]) * 1e3, np.degrees(np.linalg.norm(error[3:])),
                                          recording=self.recording)  # fmt: skip
