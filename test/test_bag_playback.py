@@ -178,10 +178,6 @@ def test_the_recorded_trajectory_alone_replays_the_run(recorded, replayed):
     np.testing.assert_allclose(orientation_error, result.orientation_error[seen], rtol=0, atol=1e-5)
 
 
-@pytest.mark.xfail(strict=False, reason='node bug: in lockstep the controller can answer one state twice (a '
-                   'state the simulator re-sends 0.2 s after no command arrived, answered again 0.1 s after the '
-                   'first answer), and the simulator advances one step per message: from then on each command '
-                   'is applied one step late, so runs differ by up to ~1e-7 m')
 def test_the_replay_is_bit_identical_one_command_per_state(recorded, replayed):
     _, _, original = recorded
     stamps = compared_stamps(recorded, replayed)
