@@ -287,7 +287,10 @@ class NodeProcess:
         return self.popen.poll() is None
 
     def output(self) -> str:
-        self._log.flush()
+        try:
+            self._log.flush()
+        except ValueError:  # closed by stop(): the file on disk is complete
+            pass
         try:
             return self.log_path.read_text(errors="replace")
         except OSError:
