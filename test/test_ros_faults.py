@@ -302,7 +302,9 @@ def test_restarted_simulator_is_controlled_again_without_restarting_the_other_no
                                       if s.values.get("holding") == "False"], RECOVERY_TIMEOUT,
                              "the new simulator released by a command", alive)  # fmt: skip
     tracked = observer.tracking_index(home, restart_pose, RECOVERY_TIMEOUT, alive)
-    second_poses = observer.poses.snapshot(restart_pose)
+    # A pose of the first simulator may still have been in flight at the restart: the new run's poses
+    # are those whose clock started again (stamps before the first run's last).
+    second_poses = [m for m in observer.poses.snapshot(restart_pose) if stamp_ns(m.header.stamp) < first_last]
     start_error = np.linalg.norm(pose_arrays(second_poses[0])[0] - home)
     tracked_stamp = stamp_ns(observer.poses.snapshot(tracked)[0].header.stamp)
     print(f"\nsimulator restarted (first run ended at t = {first_last * 1e-9:.3f} s, SIGINT exit {code} in "
