@@ -7,7 +7,8 @@ Entity tree (base frame {A} = ``world``, z up, metres):
 ``world``                          ViewCoordinates RIGHT_HAND_Z_UP (static)
 ``world/base/plate``               outline of the base hinge polygon (static)
 ``world/base/hinges``              the base hinges A_i (static)
-``world/platform``                 Transform3D: the pose of the platform in the base frame
+``world/platform``                 Transform3D: the pose of the platform in the base frame; its
+                                   axes (static TransformAxes3D) show the platform frame
 ``world/platform/plate``           outline of the platform hinge polygon, platform frame (static)
 ``world/platform/hinges``          the platform hinges B_i, platform frame (static)
 ``world/desired``                  Transform3D: the desired pose (``log_desired``)
@@ -106,6 +107,9 @@ def log_static_scene(platform: Platform, recording: rr.RecordingStream | None = 
     """The base plate, the platform plate outline and the hinge points (static, logged once)."""
     log = lambda path, value: rr.log(path, value, static=True, recording=recording)  # noqa: E731
     log(ENTITIES["world"], rr.ViewCoordinates.RIGHT_HAND_Z_UP)
+    # The base frame and the platform frame (it moves with the platform's Transform3D) as axes.
+    log(ENTITIES["world"], rr.TransformAxes3D(axis_length=0.08))
+    log(ENTITIES["platform"], rr.TransformAxes3D(axis_length=0.05))
     log(ENTITIES["base_plate"], rr.LineStrips3D([_hinge_polygon(platform.base_points)], colors=[BASE_COLOR],
                                                 radii=[0.002]))  # fmt: skip
     log(ENTITIES["base_hinges"], rr.Points3D(platform.base_points, radii=0.005, colors=LEG_COLORS,

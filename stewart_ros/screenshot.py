@@ -61,7 +61,7 @@ def screenshot_rrd(rrd: Path, out_png: Path, wait_ms: int = 15000, width: int = 
         result = subprocess.run(
             [node, str(TOOLS / "screenshot.js"), url, str(out_png), "--wait-ms", str(wait_ms),
              "--width", str(width), "--height", str(height)],
-            capture_output=True, text=True, timeout=180,
+            capture_output=True, text=True, timeout=300,
         )  # fmt: skip
         if result.returncode != 0 or not out_png.exists():
             raise ScreenshotError(f"the browser failed: {result.stderr[-2000:]}")

@@ -30,7 +30,8 @@ async function main() {
     await page.goto(url, { waitUntil: 'load', timeout: 60000 });
     await page.waitForSelector('canvas', { timeout: 60000 });
     await page.waitForTimeout(option('--wait-ms', 15000));
-    await page.screenshot({ path: out });
+    // Software rendering on a loaded machine can take long to produce a frame.
+    await page.screenshot({ path: out, timeout: 120000 });
   } finally {
     await browser.close();
   }
