@@ -17,6 +17,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.signals import SignalHandlerOptions
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
@@ -213,28 +214,25 @@ def run(node_factory: Callable[[], Node], node_name: str, summary: str, table: l
     if unknown:
         print(f"{node_name}: unknown argument(s) {' '.join(unknown)}; see --help", file=sys.stderr)
         return 2
-    rclpy.init(args=argv)
+    # Our own SIGINT/SIGTERM handlers only set a flag; the executor spins in short slices and stops
+    # when it is set. rclpy's handlers shut the context down at once, under running callbacks and
+    # threads (RCLError, exit 1), and an idle node sometimes missed SIGTERM altogether.
+    stop = threading.Event()
+    previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     executor = SingleThreadedExecutor()
     try:
         node = node_factory()
         executor.add_node(node)
-        executor.spin()
+        while not stop.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
     except ConfigError as error:
         print(f"{node_name}: {error}", file=sys.stderr)
         return 2
     except (KeyboardInterrupt, ExternalShutdownException, NodeExit):
         pass
-    except Exception:
-        # SIGINT/SIGTERM: rclpy's handler shuts the context down at once, also under a running
-        # callback, whose next publish then raises. That is the requested shutdown, not a failure.
-        if rclpy.ok():
-            raise
     finally:
-        # rclpy passes SIGINT on to Python as well, so a KeyboardInterrupt may still arrive; cleanup must
-        # not be cut short by it (an interrupted native flush can crash the process).
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)
         if node is not None and hasattr(node, "stop"):
             node.stop()  # joins the node's own threads before rclpy goes away
         executor.shutdown(timeout_sec=1.0)
@@ -242,6 +240,8 @@ def run(node_factory: Callable[[], Node], node_name: str, summary: str, table: l
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     return 0
 
 
