@@ -1,0 +1,1235 @@
+"""Property-based fuzzing (hypothesis) of every subscribed topic of every node, over real DDS.
+
+Five nodes, each in a namespace of its own so that the fuzz of one never reaches another:
+
+* ``/fz_sim``: the simulator (a process) in lockstep mode, fuzzed on ``leg_forces``: messages, and raw
+  CDR bytes (the simulator decodes them itself). After each chunk a valid marker command, and the
+  state it produces, show the chunk taken. Whenever its status has counted every command sent, its
+  received/clamped/rejected counters must be the contract's; on a mismatch the states (one per
+  applied command in lockstep, effort = the command) name the commands at fault.
+* ``/fz_ida``: inverse_dynamics with ``trigger: state``, fuzzed on ``platform/pose`` and
+  ``platform/twist``. By contract this node reads only the newest state (depth 1): a state sent
+  before the previous one was taken replaces it, unseen. So each fuzzed state must be taken before
+  the next is sent, and nothing it publishes says so for a rejected state; this one node therefore
+  runs in this process (on its own executor thread, over DDS all the same), where the test sees
+  its counters and its newest state change after each message.
+  Good states that the node would answer with a command whose inverse dynamics raise are not sent:
+  they crash it (test_state_controller_survives_... below, a strict xfail).
+* ``/fz_idb``, ``/fz_idc``: inverse_dynamics processes with ``trigger: timer`` on the wall clock,
+  fuzzed on ``platform/trajectory`` (the subscription holds one: the next goes once a status has
+  counted the last) and ``platform/pose_setpoint``. Their counters are checked whenever a status
+  has counted all of one kind.
+* ``/fz_viz``: rerun_viz (a process) saving an .rrd, fuzzed on ``platform/pose``, ``joint_states`` and
+  ``platform/desired_pose``. It has no counters (nor any /diagnostics, see the xfail below): it must
+  stay up, exit 0 and write a readable recording (whose non-finite values are printed).
+
+Every example (one hypothesis draw) is a batch for all of them. A subscriber here checks every float
+of everything the nodes publish (joint_states, pose, twist, leg_forces, desired pose and twist), and
+prints any non-finite number in /diagnostics. What is malformed is decided from msg_docs/README.md by the generator,
+independently of the nodes' code: wrong lengths, non-finite or huge values, zero and non-unit
+quaternions, poses outside the stroke limits or near the singularity, times that do not increase,
+empty messages, layouts with offsets or extra dimensions, truncated CDR. Borderline cases (a
+quaternion norm between 1.0001 and 1.01, a force within 0.01 N of max_force, a pose within 1 mm of
+a stroke limit or within 20 % of max_jacobian_condition) are not generated, nor two things the
+middleware changes before a node sees them: a CDR payload cut short by 1-3 bytes (padded back to a
+whole 4-byte word) and an empty payload (which stalls the publisher's stream).
+
+The state of the nodes carries over from one example to the next, so shrinking (replaying a smaller
+example against changed state) would mislead: it is off, and a failure names the chunk it saw.
+STEWART_FUZZ_EXAMPLES sets the number of examples (default 250, about 40 messages each).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import struct
+import threading
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped, Transform, Twist, TwistStamped
+from hypothesis import HealthCheck, Phase, given, settings
+from hypothesis import strategies as st
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.serialization import serialize_message
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
+
+from ros_helpers import BIN, LATCHED, STARTUP_TIMEOUT, Processes, RosSession, TopicLog, stamp_ns, wait_until
+from stewart_ros.model.kinematics import inverse_kinematics, jacobian, jacobian_condition
+from stewart_ros.model.platform import paper_platform
+from stewart_ros.model.rotations import quaternion_to_matrix
+
+PLATFORM = paper_platform()
+HOME = PLATFORM.home_position
+MAX_FORCE = PLATFORM.max_force
+MAX_CONDITION = 500.0  # the nodes' default max_jacobian_condition
+MS = 1_000_000
+EXAMPLES = int(os.environ.get("STEWART_FUZZ_EXAMPLES", "250"))
+SYNC_TIMEOUT = 60.0  # s: a loaded machine stalls processes for seconds
+
+NAMESPACES = {"simulator": "/fz_sim", "state_controller": "/fz_ida", "viz": "/fz_viz"}
+MOTION_NAMESPACES = ("/fz_idb", "/fz_idc")  # two motion controllers: twice the trajectories per second
+MOTION_RATE = 100.0  # Hz, their command timers
+OUTPUTS = {  # everything the nodes publish, checked float by float
+    "/fz_sim/joint_states": JointState, "/fz_sim/platform/pose": PoseStamped, "/fz_sim/platform/twist": TwistStamped,
+    "/fz_ida/leg_forces": Float64MultiArray, "/fz_ida/platform/desired_pose": PoseStamped,
+    "/fz_ida/platform/desired_twist": TwistStamped, "/fz_idb/leg_forces": Float64MultiArray,
+    "/fz_idb/platform/desired_pose": PoseStamped, "/fz_idb/platform/desired_twist": TwistStamped,
+    "/fz_idc/leg_forces": Float64MultiArray, "/fz_idc/platform/desired_pose": PoseStamped,
+    "/fz_idc/platform/desired_twist": TwistStamped,
+}  # fmt: skip
+DEPTH = {"commands": 100, "state": 100}  # the nodes' subscription depths (msg_docs: QoS)
+BURST = 30  # at most this many messages on one topic before waiting for the node
+
+
+# -- the contract, as the generator applies it ------------------------------------------------------
+
+
+def pose_in_workspace(position, rotation) -> bool | None:
+    """True inside the stroke limits and away from singularities, False clearly outside, None
+    near a boundary (such poses are not generated)."""
+    legs = inverse_kinematics(PLATFORM, np.asarray(position, float), np.asarray(rotation, float))
+    low, high = legs.lengths.min(), legs.lengths.max()
+    condition = float(jacobian_condition(jacobian(legs)))
+    if not (np.isfinite(low) and np.isfinite(high) and np.isfinite(condition)):
+        return False
+    margin = 1e-3  # m
+    if low < PLATFORM.min_leg_length - margin or high > PLATFORM.max_leg_length + margin or condition > 1.2 * MAX_CONDITION:
+        return False
+    if low > PLATFORM.min_leg_length + margin and high < PLATFORM.max_leg_length - margin and condition < 0.8 * MAX_CONDITION:
+        return True
+    return None
+
+
+def quaternion_ok(q) -> bool:
+    q = np.asarray(q, float)
+    return bool(np.all(np.isfinite(q)) and abs(np.linalg.norm(q) - 1.0) <= 1e-3)
+
+
+def rotation_of(q) -> np.ndarray:
+    x, y, z, w = np.asarray(q, float) / np.linalg.norm(q)
+    return quaternion_to_matrix(np.array([w, x, y, z]))
+
+
+def forces_label(data, dims: list[int], offset: int) -> str:
+    """msg_docs: 6 finite forces, layout empty or one dim of size 6, offset 0; beyond max_force the
+    default policy clamps (counted as received and as clamped)."""
+    if offset != 0 or len(dims) > 1 or (dims and dims[0] != 6) or len(data) != 6:
+        return "rejected"
+    if not all(math.isfinite(v) for v in data):
+        return "rejected"
+    return "clamped" if any(abs(v) > MAX_FORCE for v in data) else "valid"
+
+
+# -- strategies ----------------------------------------------------------------------------------
+
+NONFINITE = st.sampled_from([math.nan, math.inf, -math.inf])
+HUGE = st.sampled_from([1e300, -1e300, 1.7976931348623157e308, -1e20, 1e20])
+SMALL = st.floats(-0.02, 0.02, allow_nan=False)
+ODD = st.sampled_from([0.0, -0.0, 5e-324, -5e-324])
+TEXT = st.text(max_size=12)
+
+
+
+
+OK_FORCE = st.one_of(st.floats(-MAX_FORCE + 0.01, MAX_FORCE - 0.01, allow_nan=False), ODD)
+OVER_FORCE = st.builds(lambda sign, v: sign * v, st.sampled_from([1.0, -1.0]),
+                       st.one_of(st.floats(MAX_FORCE + 0.01, 1e6, allow_nan=False), HUGE.map(abs)))  # fmt: skip
+
+
+FORCES = st.one_of(OK_FORCE, OK_FORCE, OK_FORCE, OVER_FORCE, NONFINITE)
+
+
+@st.composite
+def leg_forces(draw):
+    """(payload: Float64MultiArray or CDR bytes, label). About half valid, a sixth beyond max_force,
+    the rest broken in one or more ways."""
+    intent = draw(st.sampled_from(["valid"] * 3 + ["clamped", "broken", "broken"]))
+    data = draw(st.lists(OK_FORCE, min_size=6, max_size=6))
+    layout = draw(st.sampled_from(["empty"] * 3 + ["six"]))
+    if intent == "clamped":
+        for k in draw(st.sets(st.integers(0, 5), min_size=1)):
+            data[k] = draw(OVER_FORCE)
+    elif intent == "broken":
+        flaws = draw(st.sets(st.sampled_from(["length", "nonfinite", "size", "two", "offset"]), min_size=1))
+        if "length" in flaws:
+            data = draw(st.lists(st.one_of(OK_FORCE, OVER_FORCE), max_size=12).filter(lambda d: len(d) != 6))
+        if "nonfinite" in flaws and data:
+            data[draw(st.integers(0, len(data) - 1))] = draw(NONFINITE)
+        layout = draw(st.sampled_from(sorted(flaws & {"size", "two", "offset"}) or [layout]))
+    message = Float64MultiArray(data=[float(v) for v in data])
+    dims, offset = [], 0
+    if layout == "six":
+        dims = [6]
+    elif layout == "size":
+        dims = [draw(st.sampled_from([1, 5, 7, 12, 2**32 - 1]))]  # 0: test_layout_dimension_of_size_0_...
+    elif layout == "two":
+        dims = [6, draw(st.integers(0, 7))]
+    elif layout == "offset":
+        offset = draw(st.integers(1, 2**32 - 1))
+    message.layout.dim = [MultiArrayDimension(label=draw(TEXT), size=size, stride=draw(st.integers(0, 2**32 - 1)))
+                          for size in dims]  # fmt: skip
+    message.layout.data_offset = offset
+    label = forces_label(message.data, dims, offset)
+    raw = draw(st.sampled_from([None] * 12 + ["truncate", "header", "garbage", "counts"]))
+    if raw is None:
+        return message, label
+    cdr = serialize_message(message)
+    if raw == "truncate":  # a prefix of a message holding 6 forces: never decodable
+        message.data = [1.0] * 6
+        cdr = serialize_message(message)
+        # Whole 4-byte words: the middleware pads a payload to a multiple of 4 bytes, so a message cut
+        # short by 1-3 bytes arrives complete (zero-filled). At least the encapsulation header: an
+        # empty payload stalls the publisher's stream for good (Fast DDS; see the report).
+        return cdr[: 4 * draw(st.integers(1, (len(cdr) - 1) // 4))], "rejected"
+    if raw == "header":  # not a CDR encapsulation the contract allows
+        return bytes([draw(st.integers(1, 255)), draw(st.integers(0, 255))]) + cdr[2:], "rejected"
+    if raw == "counts":  # a dimension or data count beyond the bytes that follow
+        count = draw(st.sampled_from([1001, 2**20, 2**31, 2**32 - 1]))
+        where = draw(st.sampled_from(["dims", "data"]))
+        body = b"\x00\x01\x00\x00" + struct.pack("<I", count) if where == "dims" else \
+            b"\x00\x01\x00\x00" + struct.pack("<III", 0, 0, count) + b"\x00" * 4  # fmt: skip
+        return body + bytes(draw(st.binary(max_size=64))), "rejected"
+    # garbage: random bytes after a valid header; rejected unless they decode to 6 finite forces
+    # under an empty layout, which a 12-byte prefix of 0, 0, 6 would need (not drawn: 2**-96).
+    blob = draw(st.binary(min_size=0, max_size=80))
+    if blob[:12] == struct.pack("<III", 0, 0, 6):
+        blob = b"\xff" + blob[1:]
+    return b"\x00\x01\x00\x00" + blob, "rejected"
+
+
+def unit_quaternions():
+    def make(axis, angle):
+        axis = np.asarray(axis, float)
+        norm = np.linalg.norm(axis)
+        axis = axis / norm if norm > 1e-6 else np.array([0.0, 0.0, 1.0])
+        w, (x, y, z) = math.cos(angle / 2), axis * math.sin(angle / 2)
+        return [float(x), float(y), float(z), float(w)]
+
+    return st.builds(make, st.lists(st.floats(-1, 1), min_size=3, max_size=3), st.floats(-math.pi, math.pi))
+
+
+@st.composite
+def orientations(draw):
+    """(quaternion x y z w, kind) with kind 'unit', 'near' (norm within 1e-5 of 1), 'bad'."""
+    kind = draw(st.sampled_from(["unit"] * 4 + ["small"] * 6 + ["near", "near", "zero", "scaled", "nonfinite"]))
+    if kind == "small":  # within 15 degrees of the identity: the workspace
+        axis = draw(st.lists(st.floats(-1, 1), min_size=3, max_size=3))
+        q = draw(unit_quaternions()) if np.linalg.norm(axis) < 1e-6 else None
+        if q is None:
+            angle = draw(st.floats(-math.radians(15), math.radians(15)))
+            a = np.asarray(axis) / np.linalg.norm(axis) * math.sin(angle / 2)
+            q = [float(a[0]), float(a[1]), float(a[2]), math.cos(angle / 2)]
+        return q, "unit"
+    q = draw(unit_quaternions())
+    if kind == "unit":
+        return q, "unit"
+    if kind == "near":
+        return [v * (1 + draw(st.floats(-1e-5, 1e-5))) for v in q], "unit"
+    if kind == "zero":
+        return [0.0, 0.0, 0.0, 0.0], "bad"
+    if kind == "scaled":
+        return [v * draw(st.sampled_from([0.5, 0.9, 0.98, 1.02, 2.0, 1e3, 1e200])) for v in q], "bad"
+    q[draw(st.integers(0, 3))] = draw(NONFINITE)
+    return q, "bad"
+
+
+@st.composite
+def poses(draw, workspace: bool = False):
+    """(position, quaternion, finite-and-unit?). workspace: mostly poses around home, some outside
+    the stroke limits and some near the singularity (a 90 degree turn about z)."""
+    kind = draw(st.sampled_from(["home"] * 8 + ["stroke", "singular", "far", "nonfinite"] if workspace
+                                else ["home"] * 6 + ["far", "huge", "nonfinite"]))  # fmt: skip
+    if kind == "singular":
+        yaw = math.radians(draw(st.floats(88.5, 91.5)))
+        return [0.0, 0.0, float(HOME[2])], [0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2)], True
+    q, q_kind = draw(orientations())
+    offset = [draw(SMALL) for _ in range(3)]
+    position = [float(h + d) for h, d in zip(HOME, offset)]
+    if kind == "stroke":
+        position[2] = float(HOME[2] + draw(st.one_of(st.floats(0.13, 0.5), st.floats(-0.5, -0.11))))
+    elif kind == "far":
+        position = [draw(st.floats(-1e3, 1e3)) for _ in range(3)]
+    elif kind == "huge":
+        position[draw(st.integers(0, 2))] = draw(HUGE)
+    elif kind == "nonfinite":
+        position[draw(st.integers(0, 2))] = draw(NONFINITE)
+    return position, q, all(math.isfinite(v) for v in position) and q_kind == "unit"
+
+
+def twists():
+    """Mostly moderate twists (the node computes with them), now and then a huge or non-finite one."""
+    moderate = st.lists(st.one_of(SMALL, st.floats(-10, 10, allow_nan=False)), min_size=6, max_size=6)
+    wild = st.lists(st.one_of(SMALL, HUGE, NONFINITE), min_size=6, max_size=6)
+    return st.one_of(moderate, moderate, moderate, wild)
+
+
+def stamps():
+    """(sec, nanosec) of a fuzz message: every stamp is 0 mod 1000 ns (markers are 1 mod 1000)."""
+    return st.one_of(st.just((0, 0)), st.tuples(st.integers(0, 20), st.integers(0, 999_999).map(lambda n: n * 1000)),
+                     st.tuples(st.integers(-2**31, 2**31 - 1), st.integers(0, 4_294_966).map(lambda n: n * 1000)))
+
+
+def pose_message(position, quaternion, stamp) -> PoseStamped:
+    message = PoseStamped()
+    message.header.stamp.sec, message.header.stamp.nanosec = stamp
+    message.header.frame_id = "base"
+    p, o = message.pose.position, message.pose.orientation
+    p.x, p.y, p.z = (float(v) for v in position)
+    o.x, o.y, o.z, o.w = (float(v) for v in quaternion)
+    return message
+
+
+@st.composite
+def state_chunk(draw):
+    """Poses and twists for the trigger-state controller; (messages by topic, rejected count).
+    Some pose + twist pairs share a stamp, so that the node computes with the fuzzed state."""
+    poses_out, twists_out, rejected, order = [], [], 0, []
+    for _ in range(draw(st.integers(3, 10))):
+        stamp = draw(stamps())
+        position, q, ok = draw(poses())
+        poses_out.append(pose_message(position, q, stamp))
+        order.append(("pose", poses_out[-1], not ok))
+        rejected += not ok
+        if draw(st.booleans()):
+            values = draw(twists())
+            twists_out.append(twist_message(values, stamp))
+            bad = not all(math.isfinite(v) for v in values)
+            order.append(("twist", twists_out[-1], bad))
+            rejected += bad
+    return {"pose": poses_out, "twist": twists_out, "order": order}, rejected
+
+
+def twist_message(values, stamp) -> TwistStamped:
+    message = TwistStamped()
+    message.header.stamp.sec, message.header.stamp.nanosec = stamp
+    message.header.frame_id = "base"
+    t = message.twist
+    t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z = (float(v) for v in values)
+    return message
+
+
+@dataclass
+class SetpointSpec:
+    position: list
+    quaternion: list
+    ok: bool  # finite, unit quaternion, inside the workspace
+    stamp: tuple  # ("zero",) | ("next", ms) | ("now", ms) | ("absolute", sec, ns) | ("repeat",) | ("before", ms)
+
+
+@st.composite
+def setpoint_specs(draw):
+    position, q, ok = draw(poses(workspace=True))
+    if ok:
+        inside = pose_in_workspace(position, rotation_of(q))
+        if inside is None:  # near a boundary: make it clearly inside
+            position, q, inside = [float(v) for v in HOME], [0.0, 0.0, 0.0, 1.0], True
+        ok = inside
+    # "next": a little after the newest accepted time (a stream that goes on); "now": the wall clock
+    # +- a few seconds; "absolute": seconds since 0 (long ago); "repeat"/"before": not increasing.
+    stamp = draw(st.one_of(*[st.tuples(st.just("next"), st.integers(1, 200))] * 3, st.just(("zero",)),
+                           st.just(("zero",)), st.tuples(st.just("now"), st.integers(-100, 500)),
+                           st.tuples(st.just("absolute"), st.integers(0, 100), st.integers(0, 999_999_999)),
+                           st.just(("repeat",)), st.tuples(st.just("before"), st.integers(1, 5000))))  # fmt: skip
+    return SetpointSpec(position, q, ok, stamp)
+
+
+@dataclass
+class TrajectorySpec:
+    message: MultiDOFJointTrajectory
+    ok: bool
+    why: str
+    stamp: tuple  # ("zero",) | ("now", ms) | ("absolute", sec)
+
+
+def workspace_pose(draw, broken: bool):
+    """(position, quaternion, problem or None): a pose around home, or (broken) one outside the
+    stroke limits, near the singularity, non-finite or with a bad quaternion."""
+    while True:
+        position, q, ok = draw(poses(workspace=True))
+        inside = pose_in_workspace(position, rotation_of(q)) if ok else False
+        if inside is None:
+            continue  # near a boundary: not generated
+        if inside != broken:
+            return position, q, None if ok and inside else "outside the workspace" if ok else "non-finite or non-unit pose"
+        if not broken:  # a good pose is wanted: home it is
+            return [float(v) for v in HOME], [0.0, 0.0, 0.0, 1.0], None
+
+
+@st.composite
+def trajectory_specs(draw):
+    """A trajectory that is either clean or broken in one or more ways (msg_docs: platform/trajectory,
+    max_jacobian_condition); ok exactly when no flaw applies."""
+    flaws = set()
+    if draw(st.booleans()):
+        flaws = draw(st.sets(st.sampled_from(["names", "empty", "repeat", "decrease", "negative", "pose", "transforms",
+                                              "missing", "double", "nonfinite"]), min_size=1, max_size=3))  # fmt: skip
+    problems = []
+    names = draw(st.sampled_from([[], ["base"], ["platform", "platform"], ["leg_1"]])) if "names" in flaws else ["platform"]
+    if "names" in flaws:
+        problems.append("joint names")
+    n = 0 if "empty" in flaws else draw(st.sampled_from([1, 2, 2, 3, 4, 5, 8]))
+    if n == 0:
+        problems.append("no points")
+    steps = [draw(st.integers(10, 500)) * MS for _ in range(n)]
+    times = [int(t) for t in np.cumsum(steps) - (steps[0] if steps else 0)]
+    if "repeat" in flaws and n >= 2:
+        k = draw(st.integers(1, n - 1))
+        times[k] = times[k - 1]
+        problems.append("times repeat")
+    if "decrease" in flaws and n >= 2:
+        k = draw(st.integers(1, n - 1))
+        times[k] = times[k - 1] - draw(st.integers(1, 10**9))
+        problems.append("times decrease")
+    if "negative" in flaws and n >= 1:
+        shift = draw(st.integers(1, 10**9))
+        times = [t - shift for t in times]
+        problems.append("negative time")
+    derivatives = draw(st.sampled_from(["none", "velocities", "accelerations", "both"]))
+    bad_points = set(draw(st.sets(st.integers(0, n - 1), min_size=1))) if "pose" in flaws and n else set()
+    bad_transforms = set(draw(st.sets(st.integers(0, n - 1), min_size=1))) if "transforms" in flaws and n else set()
+    message = MultiDOFJointTrajectory(joint_names=names)
+    message.header.frame_id = "base"
+    # Derivatives small enough that the path between points near home stays near home (the node
+    # checks only the points; test_ros_faults has a path through the singularity); a single point
+    # (no path) may have any finite ones.
+    scale = 1e6 if n == 1 and draw(st.booleans()) else 0.05
+    for k in range(n):
+        point = MultiDOFJointTrajectoryPoint()
+        position, q, problem = workspace_pose(draw, k in bad_points)
+        if problem:
+            problems.append(problem)
+        transform = Transform()
+        transform.translation.x, transform.translation.y, transform.translation.z = (float(v) for v in position)
+        r = transform.rotation
+        r.x, r.y, r.z, r.w = (float(v) for v in q)
+        count = draw(st.sampled_from([0, 2])) if k in bad_transforms else 1
+        if count != 1:
+            problems.append("transform count")
+        point.transforms = [transform] * count
+
+        def twist() -> Twist:
+            t = Twist()
+            t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z = (
+                draw(st.floats(-scale, scale)) for _ in range(6))
+            return t
+
+        if derivatives in ("velocities", "both"):
+            point.velocities = [twist()]
+        if derivatives in ("accelerations", "both"):
+            point.accelerations = [twist()]
+        point.time_from_start.sec, point.time_from_start.nanosec = divmod(times[k], 10**9)
+        message.points.append(point)
+    if "missing" in flaws and n:  # one point without the velocity the others have, or the reverse
+        point = message.points[draw(st.integers(0, n - 1))]
+        point.velocities = [] if point.velocities else [Twist()]
+        if n > 1:
+            problems.append("velocities on some points only")
+    if "double" in flaws and n:
+        message.points[draw(st.integers(0, n - 1))].accelerations = [Twist(), Twist()]
+        problems.append("two accelerations on a point")
+    if "nonfinite" in flaws and n and derivatives != "none":
+        point = message.points[draw(st.integers(0, n - 1))]
+        if point.velocities or point.accelerations:
+            twist = (point.velocities or point.accelerations)[0]
+            setattr(twist.angular if draw(st.booleans()) else twist.linear, draw(st.sampled_from("xyz")), draw(NONFINITE))
+            problems.append("non-finite derivative")
+    stamp = draw(st.one_of(st.just(("zero",)), st.tuples(st.just("now"), st.integers(-3000, 3000)),
+                           st.tuples(st.just("absolute"), st.integers(1, 10**6))))  # fmt: skip
+    return TrajectorySpec(message, not problems, ", ".join(sorted(set(problems))) or "ok", stamp)
+
+
+@st.composite
+def joint_states(draw):
+    message = JointState()
+    message.header.stamp.sec, message.header.stamp.nanosec = draw(stamps())
+    names = draw(st.sampled_from([[f"leg_{i}" for i in range(1, 7)]] * 4 + [[], ["a"] * 6, [f"leg_{i}" for i in range(6)]]))
+    message.name = names
+    length = st.one_of(st.floats(0.27, 0.42), NONFINITE, HUGE)
+    message.position = draw(st.one_of(*[st.lists(length, min_size=6, max_size=6)] * 3, st.lists(length, max_size=8)))
+    message.velocity = draw(st.lists(st.floats(-1, 1), max_size=7))
+    message.effort = draw(st.one_of(st.lists(FORCES, min_size=6, max_size=6), st.just([]),
+                                    st.lists(FORCES, max_size=8)))  # fmt: skip
+    return message
+
+
+@st.composite
+def viz_batch(draw):
+    batch = {"platform/pose": [], "joint_states": [], "platform/desired_pose": []}
+    for _ in range(draw(st.integers(3, 15))):
+        topic = draw(st.sampled_from(sorted(batch)))
+        if len(batch[topic]) >= BURST:
+            continue
+        if topic == "joint_states":
+            batch[topic].append(draw(joint_states()))
+        else:
+            position, q, _ = draw(poses())
+            batch[topic].append(pose_message(position, q, draw(stamps())))
+    return batch
+
+
+@st.composite
+def batches(draw):
+    """One example: a chunk of commands, a chunk of states, a burst for rerun_viz and, for each
+    motion controller, maybe a trajectory and a few setpoints. (Kept small: hypothesis slows down
+    badly on large examples; many examples instead.)"""
+    motion = st.tuples(st.one_of(st.none(), trajectory_specs()),
+                       st.lists(setpoint_specs(), min_size=1, max_size=8))  # fmt: skip
+    return dict(
+        commands=[draw(st.lists(leg_forces(), min_size=10, max_size=40))],
+        states=[draw(state_chunk())],
+        motion=[draw(motion) for _ in MOTION_NAMESPACES],
+        viz=draw(viz_batch()),
+    )
+
+
+# -- checking what the nodes publish ---------------------------------------------------------------
+
+
+def nonfinite_fields(message, path: str = "") -> list[str]:
+    """Dotted paths of every non-finite float in a message (nested messages and arrays included)."""
+    found = []
+    for name in message.get_fields_and_field_types():
+        value = getattr(message, name)
+        where = f"{path}.{name}" if path else name
+        if isinstance(value, float):
+            if not math.isfinite(value):
+                found.append(where)
+        elif hasattr(value, "get_fields_and_field_types"):
+            found += nonfinite_fields(value, where)
+        elif isinstance(value, (list, tuple, np.ndarray)) or type(value).__name__ == "array":
+            for k, item in enumerate(value):
+                if isinstance(item, float) and not math.isfinite(item):
+                    found.append(f"{where}[{k}]")
+                elif hasattr(item, "get_fields_and_field_types"):
+                    found += nonfinite_fields(item, f"{where}[{k}]")
+    return found
+
+
+class OutputWatch:
+    """Every message the nodes publish: counted, and checked for non-finite floats on arrival."""
+
+    def __init__(self, node):
+        self.counts = {topic: 0 for topic in OUTPUTS}
+        self.bad: list[tuple[str, list[str]]] = []
+        self.peak_force = 0.0
+        self.lock = threading.Lock()
+        for topic, msg_type in OUTPUTS.items():
+            node.create_subscription(msg_type, topic, self._callback(topic), QoSProfile(
+                depth=1000, reliability=ReliabilityPolicy.RELIABLE))  # fmt: skip
+
+    def _callback(self, topic):
+        def on_message(message):
+            bad = nonfinite_fields(message)
+            with self.lock:
+                self.counts[topic] += 1
+                if bad and len(self.bad) < 50:
+                    self.bad.append((topic, bad))
+                if topic.endswith("leg_forces") and not bad:
+                    self.peak_force = max(self.peak_force, float(np.abs(message.data).max()))
+
+        return on_message
+
+
+def diagnostic_numbers(array: DiagnosticArray) -> list[str]:
+    """'node: key=value' for every value of a status that reads as a non-finite number."""
+    found = []
+    for status in array.status:
+        for kv in status.values:
+            try:
+                number = float(kv.value)
+            except ValueError:
+                continue
+            if not math.isfinite(number):
+                found.append(f"{status.hardware_id}: {kv.key}={kv.value}")
+    return found
+
+
+# -- the harness ---------------------------------------------------------------------------------
+
+
+def reliable(depth: int) -> QoSProfile:
+    return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
+
+
+@dataclass
+class Expected:
+    """What the contract makes of everything sent so far."""
+
+    commands: dict = field(default_factory=lambda: {"valid": 0, "clamped": 0, "rejected": 0, "markers": 0})
+    states_rejected: int = 0
+    sent: dict = field(default_factory=dict)
+
+
+class MotionTarget:
+    """One trigger-timer controller fuzzed on platform/trajectory and platform/pose_setpoint: what it
+    was sent, what the contract expects it to count, and the time of its newest accepted setpoint."""
+
+    def __init__(self, node, namespace: str):
+        self.namespace, self.hardware_id = namespace, f"{namespace}/inverse_dynamics"
+        self.trajectory_publisher = node.create_publisher(MultiDOFJointTrajectory, f"{namespace}/platform/trajectory",
+                                                          LATCHED)  # fmt: skip
+        self.setpoint_publisher = node.create_publisher(PoseStamped, f"{namespace}/platform/pose_setpoint",
+                                                        reliable(DEPTH["state"]))  # fmt: skip
+        self.trajectories = {"received": 0, "rejected": 0}
+        self.setpoints = {"received": 0, "rejected": 0}
+        # The newest accepted setpoint time (ns) lies within [lo, hi]: a zero stamp means the node's
+        # receipt time, known only to lie between the send time and the status that counted it.
+        self.window = (-1, -1)
+        self.receipt_pending = False
+        self.sent: dict = {"trajectory": None, "setpoints": []}  # since the last confirmation
+        self.has_trajectory = False  # one sent and not yet counted (the subscription holds one)
+
+    @property
+    def publishers(self):
+        return [self.trajectory_publisher, self.setpoint_publisher]
+
+    def send(self, trajectory: TrajectorySpec | None, setpoints: list[SetpointSpec]) -> None:
+        if trajectory is not None:
+            self.sent["trajectory"], self.has_trajectory = trajectory, True
+            kind = trajectory.stamp[0]
+            ns = 0 if kind == "zero" else time.time_ns() + trajectory.stamp[1] * MS if kind == "now" \
+                else trajectory.stamp[1] * 10**9  # fmt: skip
+            trajectory.message.header.stamp.sec, trajectory.message.header.stamp.nanosec = divmod(int(ns), 10**9)
+            self.trajectory_publisher.publish(trajectory.message)
+            self.trajectories["received" if trajectory.ok else "rejected"] += 1
+        for spec in setpoints:
+            accepted, ns = self._setpoint_time(spec)
+            self.setpoint_publisher.publish(pose_message(spec.position, spec.quaternion, divmod(int(ns), 10**9)))
+            self.setpoints["received" if accepted else "rejected"] += 1
+            self.sent["setpoints"].append((accepted, ns, spec))
+
+    def _setpoint_time(self, spec: SetpointSpec) -> tuple[bool, int]:
+        """(accepted?, stamp to send in ns; 0 = receipt). Accepted: a good pose whose time exceeds the
+        newest accepted one (the node fits the stream against its stamps). A time that may or may not
+        exceed it (inside [lo, hi]) is replaced by lo, which certainly does not."""
+        now = time.time_ns()
+        lo, hi = self.window
+        kind = spec.stamp[0]
+        if kind == "zero":
+            if now > hi:
+                accepted = spec.ok
+                if accepted:
+                    self.window, self.receipt_pending = (now, now + int(SYNC_TIMEOUT * 1e9)), True
+                return accepted, 0
+            return False, lo
+        if kind == "next":  # after the newest; while a receipt time is unknown, that could be far ahead
+            ns = lo if self.receipt_pending else max(hi, now) + spec.stamp[1] * MS
+        elif kind == "now":
+            ns = now + spec.stamp[1] * MS
+        elif kind == "absolute":
+            ns = spec.stamp[1] * 10**9 + spec.stamp[2]
+        elif kind == "repeat":
+            ns = lo
+        else:  # before the newest
+            ns = lo - spec.stamp[1] * MS
+        ns = max(ns, 1)
+        if lo < ns <= hi:
+            ns = lo
+        accepted = spec.ok and ns > hi
+        if accepted:
+            self.window, self.receipt_pending = (ns, ns), False
+        return accepted, max(ns, 1)
+
+    def poll(self, values: dict | None) -> None:
+        """Check what a status has counted in full: the trajectories, the setpoints, or both."""
+        if values is None:
+            return
+        if self.has_trajectory and int(values["trajectories_received"]) + int(values["trajectories_rejected"]) \
+                >= sum(self.trajectories.values()):  # fmt: skip
+            self.check_trajectories(values)
+        if self.sent["setpoints"] and int(values["setpoints_received"]) + int(values["setpoints_rejected"]) \
+                >= sum(self.setpoints.values()):  # fmt: skip
+            self.check_setpoints(values)
+
+    def check_trajectories(self, values: dict) -> None:
+        got = {k: int(values[f"trajectories_{k}"]) for k in ("received", "rejected")}
+        trajectory = self.sent["trajectory"]
+        assert got == self.trajectories, (
+            f"{self.namespace}: trajectory counts {got} != the contract's {self.trajectories}; the last one sent: "
+            f"{'none' if trajectory is None else (trajectory.why, trajectory.stamp, trajectory.message)}; "
+            f"last_error {values['last_error']!r}")  # fmt: skip
+        self.sent["trajectory"], self.has_trajectory = None, False
+
+    def check_setpoints(self, values: dict) -> None:
+        got = {k: int(values[f"setpoints_{k}"]) for k in ("received", "rejected")}
+        assert got == self.setpoints, (
+            f"{self.namespace}: setpoint counts {got} != the contract's {self.setpoints}; sent since the last check "
+            f"(accepted?, stamp, spec): {self.sent['setpoints']}; last_error {values['last_error']!r}")
+        if self.receipt_pending:  # counted: the receipt is in the past now
+            self.window, self.receipt_pending = (self.window[0], time.time_ns()), False
+        self.sent["setpoints"] = []
+
+    def check(self, values: dict) -> None:
+        """The counters of a status that has counted everything sent."""
+        self.check_trajectories(values)
+        self.check_setpoints(values)
+
+    @property
+    def pending(self) -> int:
+        """Setpoints sent that no status has counted yet."""
+        return len(self.sent["setpoints"])
+
+    def caught_up(self, values: dict | None) -> bool:
+        if values is None:
+            return False
+        got_t = int(values["trajectories_received"]) + int(values["trajectories_rejected"])
+        got_s = int(values["setpoints_received"]) + int(values["setpoints_rejected"])
+        return got_t >= sum(self.trajectories.values()) and got_s >= sum(self.setpoints.values())
+
+
+class InProcessController:
+    """The trigger-state inverse_dynamics node in this process, spun by an executor thread of its
+    own (so that its callbacks do not wait on the test's). Stopped (thread joined) before rclpy goes."""
+
+    def __init__(self, ros: RosSession, namespace: str):
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.parameter import Parameter
+
+        from stewart_ros.ros.inverse_dynamics_node import InverseDynamicsNode
+
+        self.node = InverseDynamicsNode(context=ros.context, namespace=namespace,
+                                        parameter_overrides=[Parameter("trigger", value="state")])  # fmt: skip
+        self.executor = SingleThreadedExecutor(context=ros.context)
+        self.executor.add_node(self.node)
+        self.error: BaseException | None = None
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._spin, name="fz_ida", daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        try:
+            while not self._stop.is_set():
+                self.executor.spin_once(timeout_sec=0.05)
+        except BaseException as error:  # a callback raised: the node would have crashed
+            import traceback
+
+            self.error = error
+            self.traceback = "".join(traceback.format_exception(error))
+
+    def check(self) -> None:
+        if self.error is not None:
+            raise AssertionError(f"the state controller raised (a node process would exit 1): {self.traceback}")
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(10.0)
+        self.executor.shutdown(timeout_sec=5.0)
+        self.node.destroy_node()
+
+
+class Fuzzer:
+    def __init__(self, ros: RosSession, processes: Processes, tmp_path):
+        self.ros, self.processes = ros, processes
+        self.rrd = tmp_path / "fuzz.rrd"
+        node = self.node = ros.node("fuzzer")
+        sim, ida, viz = NAMESPACES["simulator"], NAMESPACES["state_controller"], NAMESPACES["viz"]
+        self.publishers = {
+            "commands": node.create_publisher(Float64MultiArray, f"{sim}/leg_forces", reliable(DEPTH["commands"])),
+            "pose": node.create_publisher(PoseStamped, f"{ida}/platform/pose", reliable(DEPTH["state"])),
+            "twist": node.create_publisher(TwistStamped, f"{ida}/platform/twist", reliable(DEPTH["state"])),
+        }
+        for topic in ("platform/pose", "joint_states", "platform/desired_pose"):
+            msg_type = JointState if topic == "joint_states" else PoseStamped
+            self.publishers[f"viz:{topic}"] = node.create_publisher(msg_type, f"{viz}/{topic}", reliable(DEPTH["state"]))
+        self.motion = [MotionTarget(node, ns) for ns in MOTION_NAMESPACES]
+        self.sim_states = TopicLog(node, JointState, f"{sim}/joint_states")
+        self.diagnostics = TopicLog(node, DiagnosticArray, "/diagnostics")
+        self.outputs = OutputWatch(node)
+        from std_srvs.srv import Trigger
+
+        self.reset_client = node.create_client(Trigger, f"{sim}/simulator/reset")
+        ros.add(node)
+        self.expected = Expected()
+        self.examples = self.resets = self.seen_diag = self.skipped = self.deferred = 0
+        self.chunks: list = []
+        self.diag_numbers: list[str] = []
+        self.sync_seconds = {"commands": 0.0, "states": 0.0, "counters": 0.0}
+
+    def start(self) -> None:
+        tags = {"simulator": ("simulator", {"mode": "lockstep"}, NAMESPACES["simulator"]),
+                "viz": ("rerun_viz", {"output": "save", "rrd_path": str(self.rrd), "max_rate": 1000.0},
+                        NAMESPACES["viz"])}  # fmt: skip
+        for k, namespace in enumerate(MOTION_NAMESPACES):
+            tags[f"motion_controller_{k + 1}"] = ("inverse_dynamics", {"trigger": "timer", "rate": MOTION_RATE}, namespace)
+        self.nodes = {}
+        for tag, (name, parameters, namespace) in tags.items():
+            self.nodes[tag] = self.processes.start(name, parameters, ["-r", f"__ns:={namespace}"],
+                                                   executable=BIN / name, tag=tag)  # fmt: skip
+        self.controller = InProcessController(self.ros, NAMESPACES["state_controller"])
+        publishers = list(self.publishers.values()) + [p for m in self.motion for p in m.publishers]
+
+        def ready():
+            self.check_alive()
+            return (all(p.get_subscription_count() >= 1 for p in publishers)
+                    and all(self.node.count_publishers(t) >= 1 for t in OUTPUTS)
+                    and self.sim_states.latest() is not None
+                    and all(self.status(m.hardware_id) is not None for m in self.motion))
+
+        wait_until(ready, STARTUP_TIMEOUT * 2, "the fuzzed nodes and their topics")
+        time.sleep(0.5)  # discovery is not simultaneous on both sides
+
+    def check_alive(self) -> None:
+        self.controller.check()
+        for tag, process in self.nodes.items():
+            if not process.running():
+                raise AssertionError(f"{tag} exited with {process.popen.returncode}:\n{process.describe()}")
+        self.ros.check()
+
+    def status(self, hardware_id: str, start: int = 0, level: bool = False):
+        """The newest status values of one node (by its fully qualified name), or None."""
+        for array in reversed(self.diagnostics.snapshot(start)):
+            for status in array.status:
+                if status.hardware_id == hardware_id:
+                    values = {kv.key: kv.value for kv in status.values}
+                    values["_level"] = status.level[0] if isinstance(status.level, bytes) else int(status.level)
+                    return values
+        return None
+
+    def wait(self, predicate, what: str, timeout: float = SYNC_TIMEOUT):
+        def check():
+            self.check_alive()
+            return predicate()
+
+        return wait_until(check, timeout, what, interval=0.002)
+
+    def count(self, key: str, n: int = 1) -> None:
+        self.expected.sent[key] = self.expected.sent.get(key, 0) + n
+
+    # -- one example -----------------------------------------------------------------------------
+
+    def run(self, batch: dict) -> None:
+        self.examples += 1
+        self.reset_if_faulted()
+        self.poll_counters()
+        for target, (trajectory, setpoints) in zip(self.motion, batch["motion"]):
+            # The trajectory subscription holds one: the last must be counted before the next goes
+            # (not waited for: a status comes once a second; this example's is dropped instead).
+            if trajectory is not None and target.has_trajectory:
+                trajectory = None
+                self.deferred += 1
+            if target.pending + len(setpoints) > 50:
+                self.wait_target(target)
+            target.send(trajectory, setpoints)
+            self.count("platform/trajectory", trajectory is not None)
+            self.count("platform/pose_setpoint", len(setpoints))
+        self.send_viz(batch["viz"])
+        for chunk in batch["commands"]:
+            self.send_commands(chunk)
+        for chunk, rejected in batch["states"]:
+            self.send_states(chunk, rejected)
+        self.check_outputs()
+
+    def reset_if_faulted(self) -> None:
+        """The simulator stops on a fault (the platform driven out of its workspace) until ~/reset;
+        reset it, so that the fuzzed forces go on moving the platform."""
+        values = self.status("/fz_sim/simulator", max(self.seen_diag - 5, 0))
+        if values is not None and values["_level"] == 2:
+            from std_srvs.srv import Trigger
+
+            response = self.ros.call(self.reset_client, Trigger.Request(), SYNC_TIMEOUT)
+            assert response.success, response.message
+            self.resets += 1
+
+    def send_commands(self, chunk) -> None:
+        """A chunk of fuzzed leg_forces (at most 40: two chunks fit the subscription's depth of 100),
+        then a marker command; in lockstep each accepted command is a state, 1 ms later than the last."""
+        started = time.monotonic()
+        e = self.expected.commands
+        for payload, label in chunk:
+            self.publishers["commands"].publish(payload)
+            e[label] += 1
+        self.count("leg_forces", len(chunk))
+        v = 1.0 + e["markers"] * 1e-9  # valid, and like no fuzzed command
+        marker = [v, -v, v, -v, v, -v]
+        self.publishers["commands"].publish(Float64MultiArray(data=marker))
+        e["markers"] += 1
+        expected = (e["valid"] + e["clamped"] + e["markers"]) * MS
+        # Taken once the marker's state is out. (Faulted, the simulator stops applying forces, so its
+        # stamp stands for the marker too: a stamp that far counts at least that many accepted.)
+        start = getattr(self, "_state_index", 0)
+        index, _ = self.sim_states.find(lambda m: list(m.effort) == marker or stamp_ns(m.header.stamp) >= expected,
+                                        SYNC_TIMEOUT, start, "the simulator's state after the marker")  # fmt: skip
+        self.chunks.append((chunk, start, marker))
+        self._state_index = index
+        self.sync_seconds["commands"] += time.monotonic() - started
+
+    def explain_commands(self) -> str:
+        """Which commands of this example the simulator applied against the contract's verdicts: in
+        lockstep each applied command is one state whose effort is that command (clamped)."""
+        lines = []
+        for chunk, start, marker in self.chunks:
+            states = self.sim_states.snapshot(start)
+            end = next((k for k, m in enumerate(states) if list(m.effort) == marker), len(states))
+            applied = [tuple(m.effort) for m in states[:end]]
+            applied = [a for k, a in enumerate(applied) if k == 0 or a != applied[k - 1] or True]
+            for payload, label in chunk:
+                if isinstance(payload, bytes):
+                    text = f"bytes[{len(payload)}] {payload.hex()}"
+                    seen = False
+                else:
+                    text = (f"data {list(payload.data)} dims {[d.size for d in payload.layout.dim]} "
+                            f"offset {payload.layout.data_offset}")  # fmt: skip
+                    clamped = tuple(float(np.clip(v, -MAX_FORCE, MAX_FORCE)) for v in payload.data)
+                    seen = clamped in applied
+                if seen != (label != "rejected"):
+                    lines.append(f"{label} but {'applied' if seen else 'not applied'}: {text}")
+        return "; ".join(lines) or "no command could be singled out (faulted simulator, or bytes)"
+
+    def _controller_view(self, topic: str) -> tuple:
+        node = self.controller.node
+        return (node.counts["states_rejected"], node.pose if topic == "pose" else node.twist, node.last_time_ns,
+                node.counts["commands_published"], node.last_error)  # fmt: skip
+
+    def would_crash(self, topic: str, message) -> bool:
+        """Whether the state controller would answer this good state with a command whose inverse
+        dynamics raise (a huge twist, a singular Jacobian): test_state_controller_survives_... shows
+        that this crashes the node; such states are not sent, so the fuzz goes on past that bug."""
+        from stewart_ros.model.control import computed_torque
+        from stewart_ros.model.integrators import PlatformState
+        from stewart_ros.ros import conversions
+
+        node = self.controller.node
+        stamp = stamp_ns(message.header.stamp)
+        if topic == "pose":
+            pose, twist = (stamp, *conversions.pose_to_arrays(message.pose)), node.twist
+        else:
+            pose, twist = node.pose, (stamp, *conversions.twist_to_arrays(message.twist))
+        if pose is None or twist is None or pose[0] != twist[0] or pose[0] == node.last_answered_ns:
+            return False
+        desired = node.motion(0.0)  # hold: this controller is never sent a motion
+        measured = PlatformState(pose[1], pose[2], twist[1], twist[2])
+        try:
+            with np.errstate(all="ignore"):
+                computed_torque(node.platform, desired, measured, node.params["kp"], node.params["kd"])
+        except (ValueError, ArithmeticError):
+            return True
+        return False
+
+    def send_states(self, chunk: dict, rejected: int) -> None:
+        """Fuzzed poses and twists one at a time, each taken (rejected: the counter moves; accepted:
+        the node's newest pose or twist is that message) before the next is sent."""
+        started = time.monotonic()
+        node = self.controller.node
+        for topic, message, bad in chunk["order"]:
+            if not bad and self.would_crash(topic, message):
+                self.skipped += 1
+                continue
+            before = self._controller_view(topic)
+            self.publishers[topic].publish(message)
+            if bad:
+                def taken(before=before):
+                    return node.counts["states_rejected"] > before[0]
+            else:  # its pose or twist is this message, or it answered at once (which may forget them)
+                def taken(before=before, topic=topic):
+                    now = self._controller_view(topic)
+                    return now[1] is not before[1] or now[2:] != before[2:]
+            try:
+                self.wait(taken, f"the state controller taking a {'bad' if bad else 'good'} {topic}")
+            except AssertionError as error:
+                raise AssertionError(f"{error}: {message}; counters {node.counts}, last_error {node.last_error!r}") from None
+        self.count("platform/pose (controller)", len(chunk["pose"]))
+        self.count("platform/twist", len(chunk["twist"]))
+        self.expected.states_rejected += rejected
+        assert node.counts["states_rejected"] == self.expected.states_rejected, (node.counts, self.expected.states_rejected)
+        self.sync_seconds["states"] += time.monotonic() - started
+
+    def send_viz(self, batch: dict) -> None:
+        for topic, messages in batch.items():
+            for message in messages:
+                self.publishers[f"viz:{topic}"].publish(message)
+            self.count(f"{topic} (rerun_viz)", len(messages))
+
+    def commands_sent(self) -> int:
+        c = self.expected.commands
+        return c["valid"] + c["clamped"] + c["rejected"] + c["markers"]
+
+    def check_commands(self, sim: dict) -> None:
+        """The simulator's counters, from a status that counted every command sent."""
+        c = self.expected.commands
+        got = {k: int(sim[f"commands_{k}"]) for k in ("received", "clamped", "rejected")}
+        want = {"received": c["valid"] + c["clamped"] + c["markers"], "clamped": c["clamped"], "rejected": c["rejected"]}
+        if got != want:
+            raise AssertionError(f"simulator counters {got} != the contract's {want}: {self.explain_commands()}; "
+                                 f"last_error {sim['last_error']!r}")
+        self.chunks = []
+
+    def poll_counters(self) -> None:
+        """Check whichever node's newest status has counted everything sent to it (no waiting)."""
+        sim = self.status("/fz_sim/simulator", self.seen_diag)
+        if sim is not None and int(sim["commands_received"]) + int(sim["commands_rejected"]) == self.commands_sent():
+            self.check_commands(sim)
+        for target in self.motion:
+            target.poll(self.status(target.hardware_id))  # counters only grow: an older status just falls short
+
+    def wait_target(self, target: MotionTarget) -> None:
+        started = time.monotonic()
+        values = self.wait(lambda: (lambda v: v if target.caught_up(v) else None)(self.status(target.hardware_id)),
+                           f"{target.namespace}'s counters")  # fmt: skip
+        target.check(values)
+        self.sync_seconds["counters"] += time.monotonic() - started
+
+    def wait_counters(self) -> None:
+        """Statuses that have counted everything sent to the simulator and the motion controllers;
+        their counters split as the contract says."""
+        started = time.monotonic()
+        sent = self.commands_sent()
+        sim = self.wait(lambda: (lambda v: v if v and int(v["commands_received"]) + int(v["commands_rejected"]) >= sent
+                                 else None)(self.status("/fz_sim/simulator")), "the simulator's counters")  # fmt: skip
+        self.check_commands(sim)
+        for target in self.motion:
+            self.wait_target(target)
+        self.sync_seconds["counters"] += time.monotonic() - started
+
+    def check_outputs(self) -> None:
+        arrays = self.diagnostics.snapshot(self.seen_diag)
+        self.seen_diag += len(arrays)
+        for array in arrays:
+            self.diag_numbers += diagnostic_numbers(array)
+        with self.outputs.lock:
+            bad = list(self.outputs.bad)
+        assert not bad, f"non-finite values published: {bad[:5]}"
+
+
+def rrd_contents(rrd) -> tuple[int, dict]:
+    """(rows logged on the sim_time timeline, {entity/component: number of non-finite values})."""
+    import pyarrow as pa
+    import pyarrow.compute as pc
+    from rerun.chunk import RrdReader
+
+    rows, nonfinite = 0, {}
+    for chunk in RrdReader(rrd).stream():
+        if chunk.is_static:
+            continue
+        batch = chunk.to_record_batch()
+        rows += batch.num_rows
+        for name in batch.schema.names:
+            if ":" not in name:
+                continue
+            column = batch.column(name)
+            while pa.types.is_list(column.type) or pa.types.is_fixed_size_list(column.type) or \
+                    pa.types.is_large_list(column.type):  # fmt: skip
+                column = pc.list_flatten(column)
+            if pa.types.is_floating(column.type):
+                values = np.asarray(column.to_numpy(zero_copy_only=False), dtype=float)
+                bad = int(np.sum(~np.isfinite(values[~np.isnan(values)]))) + int(np.sum(np.isnan(values)))
+                if bad:
+                    key = f"{chunk.entity_path} {name}"
+                    nonfinite[key] = nonfinite.get(key, 0) + bad
+    return rows, nonfinite
+
+
+@pytest.fixture(scope="module")
+def fuzz(tmp_path_factory):
+    ros = RosSession()
+    processes = Processes(tmp_path_factory.mktemp("fuzz"))
+    fuzzer = Fuzzer(ros, processes, tmp_path_factory.mktemp("fuzz_rrd"))
+    try:
+        fuzzer.start()
+        yield fuzzer
+    finally:
+        processes.close()
+        if getattr(fuzzer, "controller", None) is not None:
+            fuzzer.controller.close()
+        ros.close()
+
+
+def test_fuzz_every_subscribed_topic(fuzz):
+    started = time.monotonic()
+
+    @settings(max_examples=EXAMPLES, deadline=None, phases=[Phase.explicit, Phase.generate], database=None,
+              suppress_health_check=list(HealthCheck), print_blob=True)  # fmt: skip
+    @given(batch=batches())
+    def run(batch):
+        fuzz.run(batch)
+
+    run()
+    fuzz.wait_counters()
+    fuzz_seconds = time.monotonic() - started
+    e = fuzz.expected
+
+    def totals():
+        start = fuzz.seen_diag
+        found = [fuzz.status(h, start) for h in ["/fz_sim/simulator", "/fz_ida/inverse_dynamics"]
+                 + [m.hardware_id for m in fuzz.motion]]  # fmt: skip
+        return found if all(found) else None
+
+    sim, ida, *motion = fuzz.wait(totals, "the final statuses")
+    c = e.commands
+    print(f"\nfuzz: {fuzz.examples} examples in {fuzz_seconds:.1f} s; messages sent: {e.sent} "
+          f"({sum(e.sent.values())} in all, plus {c['markers']} marker commands); "
+          f"{fuzz.resets} resets of the faulted simulator; {fuzz.skipped} good states not sent (they would crash the "
+          f"state controller); {fuzz.deferred} trajectories not sent (the last one not counted yet)")
+    print(f"  simulator: contract: valid {c['valid']} (+{c['markers']} markers), clamped {c['clamped']}, rejected "
+          f"{c['rejected']}; its diagnostics: received {sim['commands_received']}, clamped {sim['commands_clamped']}, "
+          f"rejected {sim['commands_rejected']}")
+    print(f"  state controller: states rejected: contract {e.states_rejected}, diagnostics {ida['states_rejected']}; "
+          f"{ida['commands_published']} commands published")
+    for target, values in zip(fuzz.motion, motion):
+        print(f"  motion controller {target.namespace}: contract: trajectories {target.trajectories}, setpoints "
+              f"{target.setpoints}; diagnostics: trajectories {values['trajectories_received']}/"
+              f"{values['trajectories_rejected']}, setpoints {values['setpoints_received']}/"
+              f"{values['setpoints_rejected']}; {values['commands_published']} commands published")
+    print(f"  outputs checked: {sum(fuzz.outputs.counts.values())} messages {fuzz.outputs.counts}; largest finite "
+          f"leg force published {fuzz.outputs.peak_force:.3g} N")
+    print(f"  time spent waiting for the nodes: { {k: round(v, 1) for k, v in fuzz.sync_seconds.items()} } s")
+    if fuzz.diag_numbers:
+        print(f"  non-finite numbers in /diagnostics: {sorted(set(fuzz.diag_numbers))[:10]}")
+    assert int(sim["commands_received"]) == c["valid"] + c["clamped"] + c["markers"]
+    assert int(sim["commands_clamped"]) == c["clamped"]
+    assert int(sim["commands_rejected"]) == c["rejected"]
+    assert int(ida["states_rejected"]) == e.states_rejected
+    for target, values in zip(fuzz.motion, motion):
+        target.check(values)
+    assert not fuzz.outputs.bad
+
+    # Zero crashes: every node is still up, and exits 0 on SIGINT.
+    fuzz.check_alive()
+    codes = {tag: process.signal_and_wait(signal.SIGINT, 30.0) for tag, process in fuzz.nodes.items()}
+    print(f"  SIGINT: { {tag: (code, round(seconds, 2)) for tag, (code, seconds) in codes.items()} }")
+    for tag, (code, _) in codes.items():
+        output = fuzz.nodes[tag].log_path.read_text(errors="replace")
+        assert code == 0, f"{tag}: exit {code}\n{output[-3000:]}"
+        assert "Traceback" not in output, f"{tag}:\n{output[-3000:]}"
+    rows, nonfinite = rrd_contents(fuzz.rrd)
+    print(f"  rerun_viz .rrd: {rows} logged rows readable; non-finite values logged: {nonfinite or 'none'}")
+    assert rows > 0
+
+
+# -- what the fuzz found ---------------------------------------------------------------------------
+
+
+@pytest.mark.xfail(strict=True, reason="bug: inverse_dynamics (trigger state, feedback on) dies with an uncaught "
+                   "LinAlgError ('Array must not contain infs or NaNs', from numba's solve in inverse_dynamics_kernel) "
+                   "when a finite measured state overflows the dynamics (a twist of 1e160 m/s) or makes the Jacobian "
+                   "singular; publish_command expects non-finite forces, not an exception")  # fmt: skip
+def test_state_controller_survives_a_state_that_overflows_the_dynamics(tmp_path):
+    """A pose at home and a finite twist of 1e160 m/s of the same stamp (finite: a valid message by
+    the contract) must be answered with nothing, or a logged error, not kill the node."""
+    ros = RosSession()
+    processes = Processes(tmp_path)
+    try:
+        node = ros.node("overflow_probe")
+        poses = node.create_publisher(PoseStamped, "platform/pose", reliable(DEPTH["state"]))
+        twists = node.create_publisher(TwistStamped, "platform/twist", reliable(DEPTH["state"]))
+        forces = TopicLog(node, Float64MultiArray, "leg_forces")
+        ros.add(node)
+        controller = processes.start("inverse_dynamics", {"trigger": "state"})
+        wait_until(lambda: poses.get_subscription_count() and twists.get_subscription_count()
+                   and node.count_publishers("leg_forces") and controller.running(), STARTUP_TIMEOUT, "the controller")  # fmt: skip
+        time.sleep(0.5)
+        poses.publish(pose_message(HOME, [0.0, 0.0, 0.0, 1.0], (1, 0)))
+        twists.publish(twist_message([0.0] * 6, (1, 0)))
+        forces.wait_for(timeout=SYNC_TIMEOUT, what="the answer to a state at rest")
+        poses.publish(pose_message(HOME, [0.0, 0.0, 0.0, 1.0], (2, 0)))
+        twists.publish(twist_message([1e160, 0.0, 0.0, 0.0, 0.0, 0.0], (2, 0)))
+        time.sleep(2.0)
+        poses.publish(pose_message(HOME, [0.0, 0.0, 0.0, 1.0], (3, 0)))
+        twists.publish(twist_message([0.0] * 6, (3, 0)))
+        wait_until(lambda: len(forces) >= 2 or not controller.running(), SYNC_TIMEOUT, "an answer, or the node's end")
+        assert controller.running(), f"the controller died (exit {controller.popen.returncode}):\n{controller.output()[-2500:]}"
+    finally:
+        processes.close()
+        ros.close()
+
+
+@pytest.mark.xfail(strict=True, reason="contract deviation: msg_docs says /diagnostics has 'one status per node' "
+                   "('every node' publishes it), but rerun_viz publishes none: the messages it ignores (a non-finite "
+                   "pose, joint_states without 6 legs) are seen only in its throttled log")  # fmt: skip
+def test_rerun_viz_reports_in_diagnostics(tmp_path):
+    ros = RosSession()
+    processes = Processes(tmp_path)
+    try:
+        node = ros.node("viz_probe")
+        diagnostics = TopicLog(node, DiagnosticArray, "/diagnostics")
+        poses = node.create_publisher(PoseStamped, "platform/pose", reliable(DEPTH["state"]))
+        ros.add(node)
+        viz = processes.start("rerun_viz", {"output": "save", "rrd_path": str(tmp_path / "viz.rrd")},
+                              executable=BIN / "rerun_viz")  # fmt: skip
+        wait_until(lambda: poses.get_subscription_count() or not viz.running(), STARTUP_TIMEOUT, "rerun_viz")
+        poses.publish(pose_message([math.nan, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0], (1, 0)))  # ignored by rerun_viz
+        wait_until(lambda: "ignored" in viz.output() or not viz.running(), 30.0, "rerun_viz ignoring the pose")
+        time.sleep(3.0)  # three periods of a once-a-second status
+        found = [s for a in diagnostics.snapshot() for s in a.status if s.hardware_id == "/rerun_viz"]
+        assert viz.running(), viz.describe()
+        assert found, "no /diagnostics status from rerun_viz"
+    finally:
+        processes.close()
+        ros.close()
+
+
+@pytest.mark.xfail(strict=True, reason="contract deviation: msg_docs allows a leg_forces layout that is 'empty or "
+                   "one dim of size 6', but the simulator also accepts one dim of size 0 (leg_forces_from_cdr: sizes "
+                   "(0, 6)); either the contract or the check should change")  # fmt: skip
+def test_leg_forces_with_a_layout_dimension_of_size_0_is_rejected(tmp_path):
+    ros = RosSession()
+    processes = Processes(tmp_path)
+    try:
+        node = ros.node("layout_probe")
+        diagnostics = TopicLog(node, DiagnosticArray, "/diagnostics")
+        commands = node.create_publisher(Float64MultiArray, "leg_forces", reliable(DEPTH["commands"]))
+        ros.add(node)
+        simulator = processes.start("simulator", {"mode": "lockstep"}, executable=BIN / "simulator")
+        wait_until(lambda: commands.get_subscription_count() or not simulator.running(), STARTUP_TIMEOUT, "the simulator")
+        time.sleep(0.5)
+        message = Float64MultiArray(data=[1.0, -1.0, 1.0, -1.0, 1.0, -1.0])
+        message.layout.dim = [MultiArrayDimension(label="legs", size=0, stride=0)]
+        commands.publish(message)
+
+        def counted():
+            for array in reversed(diagnostics.snapshot()):
+                for status in array.status:
+                    if status.hardware_id == "/simulator":
+                        values = {kv.key: kv.value for kv in status.values}
+                        if int(values["commands_received"]) + int(values["commands_rejected"]) >= 1:
+                            return values
+            return None
+
+        values = wait_until(counted, SYNC_TIMEOUT, "the simulator counting the command")
+        assert values["commands_rejected"] == "1" and values["commands_received"] == "0", values
+    finally:
+        processes.close()
+        ros.close()
+
+
+@pytest.mark.xfail(strict=True, reason="bug: rerun_viz checks only the lengths of joint_states, not that the leg "
+                   "lengths and forces are finite (nor the joint names): a state whose joint_states carries NaN is "
+                   "drawn with NaN legs and forces in the recording (msg_docs: leg lengths in m, forces in N)")  # fmt: skip
+def test_rerun_viz_does_not_log_non_finite_joint_states(tmp_path):
+    rrd = tmp_path / "viz.rrd"
+    ros = RosSession()
+    processes = Processes(tmp_path)
+    try:
+        node = ros.node("viz_probe")
+        poses = node.create_publisher(PoseStamped, "platform/pose", reliable(DEPTH["state"]))
+        joints = node.create_publisher(JointState, "joint_states", reliable(DEPTH["state"]))
+        ros.add(node)
+        viz = processes.start("rerun_viz", {"output": "save", "rrd_path": str(rrd), "max_rate": 1000.0},
+                              executable=BIN / "rerun_viz")  # fmt: skip
+        wait_until(lambda: (poses.get_subscription_count() and joints.get_subscription_count()) or not viz.running(),
+                   STARTUP_TIMEOUT, "rerun_viz")  # fmt: skip
+        time.sleep(0.5)
+        lengths = inverse_kinematics(PLATFORM, HOME, np.eye(3)).lengths.tolist()
+        for k in range(1, 4):  # good, NaN, good: one state each, 10 ms apart, the pose first as the simulator does
+            stamp = (0, k * 10 * MS)
+            pose = pose_message(HOME, [0.0, 0.0, 0.0, 1.0], stamp)
+            joint = JointState(name=[f"leg_{i}" for i in range(1, 7)], position=lengths if k != 2 else [math.nan] * 6,
+                               effort=[2.5] * 6 if k != 2 else [math.nan] * 6)  # fmt: skip
+            joint.header.stamp.sec, joint.header.stamp.nanosec = stamp
+            poses.publish(pose)
+            joints.publish(joint)
+            time.sleep(0.2)
+        assert viz.stop() == 0
+        rows, nonfinite = rrd_contents(rrd)
+        print(f"\nrerun_viz after a NaN joint_states: {rows} rows, non-finite values {nonfinite}")
+        assert rows > 0 and not nonfinite, nonfinite
+    finally:
+        processes.close()
+        ros.close()
