@@ -1,0 +1,375 @@
+"""Soak test of the realtime closed loop (issue 5, "Reliability"): prints figures, asserts nothing.
+
+    .venv/bin/python bench/soak.py [--minutes 10] [--quick] [--domain 205]
+
+The loop: the simulator in realtime mode (physics 1 kHz, states and /clock 1 kHz) and inverse_dynamics
+with ``trigger: timer`` at 1 kHz on ``use_sim_time``, each its own process over DDS; this process
+re-publishes the paper's Section III sinusoid (z +- 5 mm at 1 Hz, 1 s) every 3 s, so the controller
+keeps taking new trajectories and the platform keeps moving. Measured, after a warm-up:
+
+* memory: RSS of each process (simulator, inverse_dynamics, this monitor) every 10 s (psutil):
+  first, last, max and the growth (target <= 5 MB over the run);
+* per period (a minute; 15 s with --quick): the real-time factor (simulated over wall time between
+  two statuses of the simulator), the per-second RTFs it measured, the simulated time lost (what the
+  physics loop dropped while more than 50 ms behind), the controller's timer deadlines kept
+  (commands published per simulated second, of 1000), stale-command episodes (the simulator reports
+  each at once), the largest tracking error the controller reported, CPU of each process;
+* latency, 2 s out of every 10 s, in simulation time: from the controller's clock when it computed a
+  command (the stamp of the desired pose it publishes right after it) to the first joint_states whose
+  effort is that command, p50 and p99; and the share of commands that a newer one replaced before
+  any physics step applied them.
+
+ROS_DOMAIN_ID --domain (205), discovery on localhost, node logs under out/soak/.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from stewart_ros.demo import start_node, stop_processes
+
+REPO = Path(__file__).resolve().parent.parent
+OUT = REPO / "out" / "soak"
+SIM_STATUS = "simulator: state"
+ID_STATUS = "inverse_dynamics: controller"
+SAMPLE_PERIOD = 10.0  # s between RSS samples and between latency windows
+LATENCY_WINDOW = 2.0  # s
+TRAJECTORY_PERIOD = 3.0  # s between re-published trajectories
+RSS_TARGET_MB = 5.0
+
+
+def load() -> str:
+    one, five, fifteen = os.getloadavg()
+    return f"load average {one:.2f} {five:.2f} {fifteen:.2f} on {os.cpu_count()} cores"
+
+
+class Monitor:
+    """rclpy in this process: /diagnostics always, leg_forces + joint_states in latency windows."""
+
+    def __init__(self, env: dict):
+        os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR")})
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.node import Node
+        from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+        from stewart_ros.ros.common import TRAJECTORY_QOS
+
+        self.rclpy = rclpy
+        rclpy.init(args=[])
+        self.node = Node("soak_monitor")
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
+        self.statuses: dict[str, list[tuple[float, float, dict]]] = {SIM_STATUS: [], ID_STATUS: []}
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 100)
+        self.trajectory_publisher = self.node.create_publisher(MultiDOFJointTrajectory, "platform/trajectory",
+                                                               TRAJECTORY_QOS)  # fmt: skip
+        self.window_subscriptions = []
+        self.commands: list[tuple[float, tuple]] = []
+        self.applied: list[tuple[float, tuple]] = []
+
+    def _on_diagnostics(self, message) -> None:
+        received = time.monotonic()
+        stamp = message.header.stamp.sec + message.header.stamp.nanosec * 1e-9
+        for status in message.status:
+            if status.name in self.statuses:
+                values = {kv.key: kv.value for kv in status.values}
+                level = status.level[0] if isinstance(status.level, bytes) else int(status.level)
+                values["_level"], values["_message"] = level, status.message
+                self.statuses[status.name].append((stamp, received, values))
+
+    def spin_for(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=min(0.05, max(end - time.monotonic(), 0.0)))
+
+    def spin_until(self, predicate, timeout: float) -> bool:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if predicate():
+                return True
+            self.executor.spin_once(timeout_sec=0.05)
+        return predicate()
+
+    def latest(self, name: str) -> dict | None:
+        entries = self.statuses[name]
+        return entries[-1][2] if entries else None
+
+    def open_latency_window(self) -> None:
+        from geometry_msgs.msg import PoseStamped
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import Float64MultiArray
+
+        from stewart_ros.ros.common import COMMAND_QOS, STATE_QOS, stamp_to_ns
+
+        self.commands, self.applied, self.desired = [], [], []
+        self.window_subscriptions = [
+            self.node.create_subscription(Float64MultiArray, "leg_forces",
+                                          lambda m: self.commands.append((time.perf_counter(), tuple(m.data))),
+                                          COMMAND_QOS),
+            self.node.create_subscription(PoseStamped, "platform/desired_pose",
+                                          lambda m: self.desired.append((time.perf_counter(), stamp_to_ns(m.header.stamp))),
+                                          STATE_QOS),
+            self.node.create_subscription(JointState, "joint_states",
+                                          lambda m: self.applied.append((stamp_to_ns(m.header.stamp), tuple(m.effort))),
+                                          STATE_QOS),
+        ]  # fmt: skip
+
+    def close_latency_window(self) -> dict:
+        """Latency in simulation time from the controller's clock when it computed a command (the
+        stamp of the desired pose it publishes with it, right after the command) to the first state
+        whose applied force is that command. A command is paired with a desired pose only when that
+        one arrived within 0.2 ms of it and no other within 0.5 ms (a burst here is ambiguous)."""
+        for subscription in self.window_subscriptions:
+            self.node.destroy_subscription(subscription)
+        self.window_subscriptions = []
+        commands, applied, desired = self.commands, self.applied, self.desired
+        first_applied: dict[tuple, int] = {}
+        for stamp, effort in applied:
+            first_applied.setdefault(effort, stamp)
+        arrivals = np.array([a for a, _ in desired])
+        latencies, superseded, paired, unpaired = [], 0, 0, 0
+        horizon = applied[-1][0] if applied else 0
+        for arrival, value in commands[5:]:  # the window's first: perhaps applied before it opened
+            stamp = first_applied.get(value)
+            if arrivals.size:
+                k = int(np.searchsorted(arrivals, arrival))
+                near = [j for j in (k - 1, k, k + 1) if 0 <= j < arrivals.size]
+                gaps = sorted((abs(arrivals[j] - arrival), j) for j in near)
+            else:
+                gaps = []
+            if stamp is None:
+                superseded += 1
+                continue
+            if gaps and gaps[0][0] < 0.2e-3 and (len(gaps) < 2 or gaps[1][0] > 0.5e-3):
+                computed = desired[gaps[0][1]][1]
+                if stamp >= computed and stamp <= horizon:
+                    latencies.append((stamp - computed) * 1e-6)
+                    paired += 1
+                    continue
+            unpaired += 1
+        counted = superseded + paired + unpaired
+        return dict(latencies=np.array(latencies), superseded=superseded / counted if counted else float("nan"),
+                    paired=paired, commands=len(commands), states=len(applied))  # fmt: skip
+
+    def publish_trajectory(self, message) -> None:
+        self.trajectory_publisher.publish(message)
+
+    def close(self) -> None:
+        self.executor.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
+        self.rclpy.shutdown()
+
+
+def section3_message():
+    from stewart_ros.model.platform import paper_platform
+    from stewart_ros.model.trajectories import PaperSinusoid
+    from stewart_ros.ros.conversions import trajectory_message
+
+    trajectory = PaperSinusoid(paper_platform().home_position)
+    times = np.arange(1001) * 1e-3
+    return trajectory_message(np.round(times * 1e9).astype(np.int64), trajectory(times))  # zero stamp: on receipt
+
+
+def rss_mb(process) -> float:
+    try:
+        return process.memory_info().rss / 2**20
+    except Exception:
+        return float("nan")
+
+
+def cpu_seconds(process) -> float:
+    try:
+        times = process.cpu_times()
+        return times.user + times.system
+    except Exception:
+        return float("nan")
+
+
+def period_figures(monitor: Monitor, start: float, end: float) -> dict:
+    """Figures of one period from the statuses received within [start, end] (monotonic)."""
+    sim = [e for e in monitor.statuses[SIM_STATUS] if start <= e[1] <= end]
+    ctl = [e for e in monitor.statuses[ID_STATUS] if start <= e[1] <= end]
+    out = dict(rtf=float("nan"), rtf_min=float("nan"), rtf_max=float("nan"), lost_ms=float("nan"),
+               commands_per_sim_s=float("nan"), stale_episodes=0, error_mm=float("nan"), faults=0)  # fmt: skip
+    if len(sim) >= 2:
+        wall = sim[-1][0] - sim[0][0]
+        simulated = float(sim[-1][2]["sim_time"]) - float(sim[0][2]["sim_time"])
+        out["rtf"] = simulated / wall if wall > 0 else float("nan")
+        out["lost_ms"] = (wall - simulated) * 1e3
+        # The per-second RTF is measured over a full second only at the periodic statuses.
+        periodic = [float(e[2]["real_time_factor"]) for e in sim[1:]
+                    if e[2]["_level"] == 0 or "stale" not in e[2]["_message"]]  # fmt: skip
+        if periodic:
+            out["rtf_min"], out["rtf_max"] = min(periodic), max(periodic)
+        stale = [e[2]["stale_commands"] == "True" for e in sim]
+        out["stale_episodes"] = sum(1 for a, b in zip(stale, stale[1:]) if b and not a)
+        out["faults"] = sum(1 for e in sim if e[2]["_level"] == 2)
+    if len(ctl) >= 2 and len(sim) >= 2:
+        commands = int(ctl[-1][2]["commands_published"]) - int(ctl[0][2]["commands_published"])
+        # The controller's statuses are stamped with simulation time (use_sim_time).
+        simulated = ctl[-1][0] - ctl[0][0]
+        out["commands_per_sim_s"] = commands / simulated if simulated > 0 else float("nan")
+    if ctl:
+        out["error_mm"] = max(float(e[2]["position_error_mm"]) for e in ctl)
+    return out
+
+
+def print_period(f: dict) -> None:
+    cpu = f["cpu"]
+    print(f"{f['t0']:3.0f}-{f['t1']:3.0f}s {f['rtf']:7.4f} {f['rtf_min']:7.3f}..{f['rtf_max']:5.3f} "
+          f"{f['lost_ms']:8.1f} {f['commands_per_sim_s']:9.1f} {f['stale_episodes']:5d} {f['error_mm']:7.3f} "
+          f"{f['p50']:8.3f} {f['p99']:8.3f} {f['replaced'] * 100:7.1f}%  "
+          f"{f['rss']['simulator']:6.1f}/{f['rss']['inverse_dynamics']:5.1f}/{f['rss']['monitor']:5.1f}  "
+          f"{cpu['simulator']:5.0f}/{cpu['inverse_dynamics']:4.0f}/{cpu['monitor']:4.0f}"
+          + (f"  FAULTS {f['faults']}" if f["faults"] else ""), flush=True)  # fmt: skip
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--minutes", type=float, default=10.0, help="length of the measured run (default 10)")
+    parser.add_argument("--quick", action="store_true", help="1 minute, figures every 15 s")
+    parser.add_argument("--domain", type=int, default=205, help="ROS_DOMAIN_ID (default 205)")
+    args = parser.parse_args()
+    import psutil
+
+    minutes = 1.0 if args.quick else args.minutes
+    period = 15.0 if args.quick else 60.0
+    OUT.mkdir(parents=True, exist_ok=True)
+    (OUT / "ros_log").mkdir(exist_ok=True)
+    env = dict(os.environ, ROS_DOMAIN_ID=str(args.domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+               ROS_LOG_DIR=str(OUT / "ros_log"), PYTHONUNBUFFERED="1")  # fmt: skip
+    print(f"soak: {minutes:g} min of the realtime loop at 1 kHz, figures every {period:g} s; Python "
+          f"{sys.version.split()[0]}, domain {args.domain}, logs in {OUT.relative_to(REPO)} ({load()})", flush=True)
+    monitor = Monitor(env)
+    processes, names = [], ["simulator", "inverse_dynamics"]
+    try:
+        processes.append(start_node("simulator", {"mode": "realtime", "physics_step": 0.001, "publish_rate": 1000.0},
+                                    OUT / "simulator.log", env))  # fmt: skip
+        processes.append(start_node("inverse_dynamics", {"trigger": "timer", "rate": 1000.0, "use_sim_time": True},
+                                    OUT / "inverse_dynamics.log", env))  # fmt: skip
+        trajectory = section3_message()
+
+        def running() -> bool:
+            sim, ctl = monitor.latest(SIM_STATUS), monitor.latest(ID_STATUS)
+            return (sim is not None and sim.get("holding") == "False" and ctl is not None
+                    and int(ctl["commands_published"]) > 0 and monitor.trajectory_publisher.get_subscription_count() > 0)
+
+        if not monitor.spin_until(running, 120.0):
+            raise SystemExit(f"the loop did not start; see {OUT}")
+        monitor.spin_for(5.0)  # warm-up: caches, the platform settled under feedback
+        watched = {"simulator": psutil.Process(processes[0].pid), "inverse_dynamics": psutil.Process(processes[1].pid),
+                   "monitor": psutil.Process()}  # fmt: skip
+        rss: dict[str, list[float]] = {name: [] for name in watched}
+        rss_times: list[float] = []
+        windows: list[tuple[float, dict]] = []
+        periods: list[dict] = []
+        start = time.monotonic()
+        end = start + minutes * 60.0
+        next_sample = next_trajectory = start
+        period_start = start
+        cpu0 = {name: cpu_seconds(p) for name, p in watched.items()}
+        trajectories = 0
+        print(f"{'period':>8s} {'RTF':>7s} {'RTF/s min..max':>15s} {'lost ms':>8s} {'cmd/sim s':>9s} {'stale':>5s} "
+              f"{'err mm':>7s} {'lat p50':>8s} {'lat p99':>8s} {'replaced':>8s}  {'RSS MB sim/id/mon':>19s}  "
+              f"{'CPU % sim/id/mon':>17s}")  # fmt: skip
+        while time.monotonic() < end:
+            now = time.monotonic()
+            for process, name in zip(processes, names):
+                if process.poll() is not None:
+                    raise SystemExit(f"{name} exited with {process.returncode} after {now - start:.0f} s; see {OUT}")
+            if now >= next_trajectory:
+                monitor.publish_trajectory(trajectory)
+                trajectories += 1
+                next_trajectory += TRAJECTORY_PERIOD
+            if now >= next_sample:
+                rss_times.append(now - start)
+                for name, process in watched.items():
+                    rss[name].append(rss_mb(process))
+                monitor.open_latency_window()
+                monitor.spin_for(LATENCY_WINDOW)
+                windows.append((now, monitor.close_latency_window()))
+                next_sample += SAMPLE_PERIOD
+                continue
+            if now >= period_start + period or now >= end - 0.05:
+                period_end = min(now, end)
+                figures = period_figures(monitor, period_start, period_end)
+                lat = [w for t, w in windows if period_start <= t < period_end and w["latencies"].size]
+                values = np.concatenate([w["latencies"] for w in lat]) if lat else np.array([])
+                replaced = np.mean([w["superseded"] for w in lat]) if lat else float("nan")
+                cpu = {name: (cpu_seconds(p) - cpu0[name]) / (period_end - period_start) * 100
+                       for name, p in watched.items()}  # fmt: skip
+                cpu0 = {name: cpu_seconds(p) for name, p in watched.items()}
+                figures.update(t0=period_start - start, t1=period_end - start, cpu=cpu,
+                               p50=float(np.percentile(values, 50)) if values.size else float("nan"),
+                               p99=float(np.percentile(values, 99)) if values.size else float("nan"), replaced=replaced,
+                               rss={n: v[-1] for n, v in rss.items()})  # fmt: skip
+                periods.append(figures)
+                print_period(figures)
+                period_start = period_end
+                continue
+            monitor.spin_for(min(0.1, max(min(next_sample, next_trajectory, period_start + period, end) - now, 0.0)))
+        if period_start < end - 1.0:  # the last, shorter period
+            figures = period_figures(monitor, period_start, time.monotonic())
+            lat = [w for t, w in windows if period_start <= t and w["latencies"].size]
+            values = np.concatenate([w["latencies"] for w in lat]) if lat else np.array([])
+            cpu = {name: (cpu_seconds(p) - cpu0[name]) / (time.monotonic() - period_start) * 100
+                   for name, p in watched.items()}  # fmt: skip
+            figures.update(t0=period_start - start, t1=time.monotonic() - start, cpu=cpu,
+                           p50=float(np.percentile(values, 50)) if values.size else float("nan"),
+                           p99=float(np.percentile(values, 99)) if values.size else float("nan"),
+                           replaced=np.mean([w["superseded"] for w in lat]) if lat else float("nan"),
+                           rss={n: v[-1] for n, v in rss.items()})  # fmt: skip
+            periods.append(figures)
+            print_period(figures)
+        final = time.monotonic() - start
+        rss_times.append(final)
+        for name, process in watched.items():
+            rss[name].append(rss_mb(process))
+        sim_status, ctl_status = monitor.latest(SIM_STATUS), monitor.latest(ID_STATUS)
+    finally:
+        codes = stop_processes(processes)
+        monitor.close()
+
+    print(f"\nafter {final / 60:.1f} min ({load()}); {trajectories} trajectories published; exit codes on SIGINT "
+          f"{dict(zip(names, codes))}")
+    print(f"simulator at the end: {sim_status.get('_message')!r}, {sim_status.get('steps')} steps, "
+          f"{sim_status.get('commands_received')} commands received, {sim_status.get('commands_rejected')} rejected; "
+          f"controller: {ctl_status.get('commands_published')} commands, {ctl_status.get('trajectories_received')} "
+          f"trajectories, mode {ctl_status.get('mode')}")
+    print(f"memory (RSS, sampled every {SAMPLE_PERIOD:g} s, {len(rss_times)} samples; target growth <= "
+          f"{RSS_TARGET_MB:g} MB):")
+    for name, values in rss.items():
+        v = np.array(values)
+        growth = v[-1] - v[0]
+        slope = np.polyfit(np.array(rss_times) / 60.0, v, 1)[0] if v.size >= 3 else float("nan")
+        print(f"  {name:17s} first {v[0]:7.1f} MB, last {v[-1]:7.1f}, max {v.max():7.1f}; growth {growth:+6.2f} MB "
+              f"(trend {slope:+.3f} MB/min) {'ok' if growth <= RSS_TARGET_MB else 'OVER TARGET'}")
+    lat = [w for _, w in windows if w["latencies"].size]
+    if len(lat) >= 2:
+        p50 = np.array([np.percentile(w["latencies"], 50) for w in lat])
+        p99 = np.array([np.percentile(w["latencies"], 99) for w in lat])
+        t = np.array([tw for tw, w in windows if w["latencies"].size]) - start
+        trend = np.polyfit(t / 60.0, p50, 1)[0] if p50.size >= 3 else float("nan")
+        print(f"latency command computed -> applied (simulation time), {len(lat)} windows of {LATENCY_WINDOW:g} s: p50 first "
+              f"{p50[0]:.3f} ms, last {p50[-1]:.3f} ms, median of windows {np.median(p50):.3f} ms (trend "
+              f"{trend:+.4f} ms/min); p99 first {p99[0]:.3f}, last {p99[-1]:.3f}, max {p99.max():.3f} ms; replaced "
+              f"before applied {np.mean([w['superseded'] for w in lat]) * 100:.1f}%")
+    rtfs = [p["rtf"] for p in periods if np.isfinite(p["rtf"])]
+    if rtfs:
+        print(f"real-time factor per period: min {min(rtfs):.4f}, max {max(rtfs):.4f}; simulated time lost in all "
+              f"{sum(p['lost_ms'] for p in periods if np.isfinite(p['lost_ms'])):.0f} ms; stale episodes "
+              f"{sum(p['stale_episodes'] for p in periods)}; controller deadlines kept "
+              f"{np.nanmin([p['commands_per_sim_s'] for p in periods]) / 10:.1f}..."
+              f"{np.nanmax([p['commands_per_sim_s'] for p in periods]) / 10:.1f}% of 1000/sim s")
+
+
+if __name__ == "__main__":
+    main()
