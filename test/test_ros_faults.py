@@ -64,6 +64,7 @@ from stewart_ros.ros import conversions
 
 SIM_STATUS = "simulator: state"
 ID_STATUS = "inverse_dynamics: controller"
+VIZ_STATUS = "rerun_viz: logging"
 MS = 1_000_000  # ns
 PUBLISH_RATE = 500.0  # Hz, the simulator's states and /clock
 REALTIME = {"mode": "realtime", "publish_rate": PUBLISH_RATE}
@@ -295,15 +296,30 @@ def test_restarted_simulator_is_controlled_again_without_restarting_the_other_no
     first_last = stamp_ns(observer.poses.latest().header.stamp)
 
     restart_pose, restart_diag = len(observer.poses), len(observer.diagnostics)
-    restart_wall = time.monotonic()
-    second = processes.start("simulator", dict(REALTIME, initial_position=(home + offset).tolist()), tag="simulator_2")
-    alive = [second, controller, viz]
-    released = observer.wait(lambda: [s for s in observer.status_values(SIM_STATUS, restart_diag)
-                                      if s.values.get("holding") == "False"], RECOVERY_TIMEOUT,
-                             "the new simulator released by a command", alive)  # fmt: skip
+    viz_jumps = int(observer.status_values(VIZ_STATUS)[-1].values["time_jumps"])
+    # DDS discovery of a new participant takes 0-3 s here, and the simulator publishes nothing to a
+    # reader it has not yet matched. The controller is paused while the new simulator starts, so the
+    # platform stays in its start-up hold at the offset until the observer and rerun_viz have seen it
+    # there; then the controller resumes and must take over the new run.
+    controller.popen.send_signal(signal.SIGSTOP)
+    try:
+        restart_wall = time.monotonic()
+        second = processes.start("simulator", dict(REALTIME, initial_position=(home + offset).tolist()),
+                                 tag="simulator_2")  # fmt: skip
+        alive = [second, controller, viz]
+        # The new run's poses are those whose clock started again (stamps before the first run's last).
+        observer.wait(lambda: [m for m in observer.poses.snapshot(restart_pose) if stamp_ns(m.header.stamp) < first_last],
+                      RECOVERY_TIMEOUT, "a pose of the new simulator", alive)  # fmt: skip
+        wait_for_status(observer.diagnostics, VIZ_STATUS,
+                        lambda s: int(s.values["time_jumps"]) > viz_jumps and s.values["last_logged_stamp"] != "none"
+                        and float(s.values["last_logged_stamp"]) * 1e9 < first_last, RECOVERY_TIMEOUT, restart_diag,
+                        "rerun_viz logging the new run")  # fmt: skip
+    finally:
+        controller.popen.send_signal(signal.SIGCONT)
+    observer.wait(lambda: [s for s in observer.status_values(SIM_STATUS, restart_diag)
+                            if s.values.get("holding") == "False"], RECOVERY_TIMEOUT,
+                  "the new simulator released by a command", alive)  # fmt: skip
     tracked = observer.tracking_index(home, restart_pose, RECOVERY_TIMEOUT, alive)
-    # A pose of the first simulator may still have been in flight at the restart: the new run's poses
-    # are those whose clock started again (stamps before the first run's last).
     second_poses = [m for m in observer.poses.snapshot(restart_pose) if stamp_ns(m.header.stamp) < first_last]
     start_error = np.linalg.norm(pose_arrays(second_poses[0])[0] - home)
     tracked_stamp = stamp_ns(observer.poses.snapshot(tracked)[0].header.stamp)

@@ -20,8 +20,8 @@ Five nodes, each in a namespace of its own so that the fuzz of one never reaches
   counted the last) and ``platform/pose_setpoint``. Their counters are checked whenever a status
   has counted all of one kind.
 * ``/fz_viz``: rerun_viz (a process) saving an .rrd, fuzzed on ``platform/pose``, ``joint_states`` and
-  ``platform/desired_pose``. It has no counters (nor any /diagnostics, see the xfail below): it must
-  stay up, exit 0 and write a readable recording (whose non-finite values are printed).
+  ``platform/desired_pose``. It must stay up, exit 0 and write a readable recording (whose
+  non-finite values are printed).
 
 Every example (one hypothesis draw) is a batch for all of them. A subscriber here checks every float
 of everything the nodes publish (joint_states, pose, twist, leg_forces, desired pose and twist), and
@@ -1140,9 +1140,6 @@ def test_state_controller_survives_a_state_that_overflows_the_dynamics(tmp_path)
         ros.close()
 
 
-@pytest.mark.xfail(strict=True, reason="contract deviation: msg_docs says /diagnostics has 'one status per node' "
-                   "('every node' publishes it), but rerun_viz publishes none: the messages it ignores (a non-finite "
-                   "pose, joint_states without 6 legs) are seen only in its throttled log")  # fmt: skip
 def test_rerun_viz_reports_in_diagnostics(tmp_path):
     ros = RosSession()
     processes = Processes(tmp_path)
@@ -1160,6 +1157,8 @@ def test_rerun_viz_reports_in_diagnostics(tmp_path):
         found = [s for a in diagnostics.snapshot() for s in a.status if s.hardware_id == "/rerun_viz"]
         assert viz.running(), viz.describe()
         assert found, "no /diagnostics status from rerun_viz"
+        values = {kv.key: kv.value for kv in found[-1].values}
+        assert values["messages_ignored"] == "1" and values["states_logged"] == "0", values
     finally:
         processes.close()
         ros.close()

@@ -17,6 +17,7 @@ from stewart_ros.ros import conversions
 from stewart_ros.ros.common import (
     STATE_QOS,
     ConfigError,
+    Diagnostics,
     Param,
     declare_parameters,
     load_platform_parameter,
@@ -74,6 +75,8 @@ class RerunVizNode(Node):
         self.joints_seen = -1e9
         self.last_logged_ns = None
         self.newest_ns: dict[str, int] = {}
+        self.counts = {"states_logged": 0, "messages_ignored": 0, "time_jumps": 0}
+        self.diagnostics = Diagnostics(self, "logging", self.diagnostic_status)
         self.create_subscription(PoseStamped, "platform/pose", self.on_pose, STATE_QOS)
         self.create_subscription(JointState, "joint_states", self.on_joints, STATE_QOS)
         self.create_subscription(PoseStamped, "platform/desired_pose", self.on_desired, STATE_QOS)
@@ -89,6 +92,7 @@ class RerunVizNode(Node):
         other): time jumped back (a looped bag, a restarted simulator)."""
         if stamp < self.newest_ns.get(topic, -1):
             self.get_logger().warning(f"time jumped back to {stamp * 1e-9:.3f} s: starting over on the timeline")
+            self.counts["time_jumps"] += 1
             self.poses.clear(), self.joints.clear(), self.desired.clear(), self.logged.clear()
             self.actual_path.clear(), self.desired_path.clear()
             self.last_logged_ns = None
@@ -101,6 +105,7 @@ class RerunVizNode(Node):
             pose = conversions.pose_to_arrays(message.pose)
         except conversions.MessageError as error:
             self.get_logger().warning(f"platform/pose ignored: {error}", throttle_duration_sec=1.0)
+            self.counts["messages_ignored"] += 1
             return
         self._check_time("pose", stamp)
         self.poses[stamp] = pose
@@ -109,6 +114,7 @@ class RerunVizNode(Node):
     def on_joints(self, message: JointState) -> None:
         if len(message.position) != 6 or len(message.effort) not in (0, 6):
             self.get_logger().warning("joint_states ignored: expected 6 legs", throttle_duration_sec=1.0)
+            self.counts["messages_ignored"] += 1
             return
         stamp = stamp_to_ns(message.header.stamp)
         self._check_time("joints", stamp)
@@ -120,6 +126,7 @@ class RerunVizNode(Node):
         try:
             pose = conversions.pose_to_arrays(message.pose)
         except conversions.MessageError:
+            self.counts["messages_ignored"] += 1
             return
         stamp = stamp_to_ns(message.header.stamp)
         self.desired[stamp] = pose
@@ -141,6 +148,7 @@ class RerunVizNode(Node):
                                 platform=self.platform, recording=self.recording)  # fmt: skip
         self.actual_path.add(np.timedelta64(stamp, "ns"), position, recording=self.recording)
         self.last_logged_ns = stamp
+        self.counts["states_logged"] += 1
         self.logged.add(stamp)
         self._log_error(stamp)
         self._prune(stamp)
@@ -164,6 +172,11 @@ class RerunVizNode(Node):
             for old in [s for s in store if s < horizon]:
                 del store[old]
         self.logged = {s for s in self.logged if s >= horizon}
+
+    def diagnostic_status(self, full_period: bool) -> tuple[str, str, dict]:
+        last = "none" if self.last_logged_ns is None else f"{self.last_logged_ns * 1e-9:.9f}"
+        values = dict(self.counts, output=self.params["output"], last_logged_stamp=last)
+        return "OK", f"{self.counts['states_logged']} states logged", values
 
     def stop(self) -> None:
         self.recording.flush(timeout_sec=10.0)
