@@ -346,12 +346,16 @@ def main() -> None:
           f"trajectories, mode {ctl_status.get('mode')}")
     print(f"memory (RSS, sampled every {SAMPLE_PERIOD:g} s, {len(rss_times)} samples; target growth <= "
           f"{RSS_TARGET_MB:g} MB):")
+    times = np.array(rss_times)
+    later = times >= 60.0  # after the first minute: allocations of the start (caches, first trajectories) done
     for name, values in rss.items():
         v = np.array(values)
         growth = v[-1] - v[0]
-        slope = np.polyfit(np.array(rss_times) / 60.0, v, 1)[0] if v.size >= 3 else float("nan")
+        slope = np.polyfit(times / 60.0, v, 1)[0] if v.size >= 3 else float("nan")
+        steady = (f"; from minute 1 on {v[-1] - v[later][0]:+6.2f} MB (trend "
+                  f"{np.polyfit(times[later] / 60.0, v[later], 1)[0]:+.3f} MB/min)") if later.sum() >= 3 else ""  # fmt: skip
         print(f"  {name:17s} first {v[0]:7.1f} MB, last {v[-1]:7.1f}, max {v.max():7.1f}; growth {growth:+6.2f} MB "
-              f"(trend {slope:+.3f} MB/min) {'ok' if growth <= RSS_TARGET_MB else 'OVER TARGET'}")
+              f"(trend {slope:+.3f} MB/min){steady} {'ok' if growth <= RSS_TARGET_MB else 'OVER TARGET'}")
     lat = [w for _, w in windows if w["latencies"].size]
     if len(lat) >= 2:
         p50 = np.array([np.percentile(w["latencies"], 50) for w in lat])
