@@ -911,10 +911,6 @@ def yaw_rotation(degrees: float) -> np.ndarray:
     return exp_so3(np.array([0.0, 0.0, np.radians(degrees)]))
 
 
-@pytest.mark.xfail(strict=True, reason="bug: inverse_dynamics checks cond(J) only at the trajectory's points, not along "
-                   "the path between them: a two-point turn from 80 to 100 deg about z (cond(J) 204 at both ends) "
-                   "passes the singular 90 deg pose, is accepted, and the node commands forces of up to ~1e17 N there "
-                   "(msg_docs: 'a trajectory ... through a pose whose cond(J) is above this is rejected')")  # fmt: skip
 def test_trajectory_through_a_singularity_is_rejected(ros, processes, platform):
     from stewart_ros.model.kinematics import inverse_kinematics, jacobian, jacobian_condition
     from stewart_ros.model.trajectories import SampledTrajectory

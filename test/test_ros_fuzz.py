@@ -13,8 +13,8 @@ Five nodes, each in a namespace of its own so that the fuzz of one never reaches
   the next is sent, and nothing it publishes says so for a rejected state; this one node therefore
   runs in this process (on its own executor thread, over DDS all the same), where the test sees
   its counters and its newest state change after each message.
-  Good states that the node would answer with a command whose inverse dynamics raise are not sent:
-  they crash it (test_state_controller_survives_... below, a strict xfail).
+  A good state whose inverse dynamics raise or overflow (a huge twist, a singular Jacobian) must be
+  answered with nothing and counted as ``commands_withheld``; the test predicts which ones.
 * ``/fz_idb``, ``/fz_idc``: inverse_dynamics processes with ``trigger: timer`` on the wall clock,
   fuzzed on ``platform/trajectory`` (the subscription holds one: the next goes once a status has
   counted the last) and ``platform/pose_setpoint``. Their counters are checked whenever a status
@@ -53,7 +53,7 @@ import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, Transform, Twist, TwistStamped
-from hypothesis import HealthCheck, Phase, given, settings
+from hypothesis import HealthCheck, Phase, assume, given, settings
 from hypothesis import strategies as st
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
@@ -65,6 +65,8 @@ from ros_helpers import BIN, LATCHED, STARTUP_TIMEOUT, Processes, RosSession, To
 from stewart_ros.model.kinematics import inverse_kinematics, jacobian, jacobian_condition
 from stewart_ros.model.platform import paper_platform
 from stewart_ros.model.rotations import quaternion_to_matrix
+from stewart_ros.model.trajectories import SampledTrajectory
+from stewart_ros.ros import conversions
 
 PLATFORM = paper_platform()
 HOME = PLATFORM.home_position
@@ -106,6 +108,22 @@ def pose_in_workspace(position, rotation) -> bool | None:
     if low > PLATFORM.min_leg_length + margin and high < PLATFORM.max_leg_length - margin and condition < 0.8 * MAX_CONDITION:
         return True
     return None
+
+
+def path_in_workspace(message: MultiDOFJointTrajectory) -> bool | None:
+    """For a trajectory whose points are all good: msg_docs checks its interpolated path too, every
+    1 ms of trajectory time (at most 20 000 poses). The path is the model's interpolant of the points
+    (stewart_ros.model.trajectories); as pose_in_workspace, None near a boundary."""
+    parsed = conversions.parse_trajectory(message)
+    path = SampledTrajectory(parsed.times, parsed.positions, parsed.rotations, parsed.velocities,
+                             parsed.angular_velocities, parsed.accelerations, parsed.angular_accelerations)  # fmt: skip
+    duration = parsed.times[-1] - parsed.times[0]
+    count = min(20_000, max(int(np.ceil(duration / 1e-3)), 8 * (len(parsed.times) - 1)))
+    if count == 0:
+        return True
+    sample = path(np.linspace(parsed.times[0], parsed.times[-1], count + 1))
+    verdicts = {pose_in_workspace(p, r) for p, r in zip(sample.position, sample.rotation)}
+    return False if False in verdicts else None if None in verdicts else True
 
 
 def quaternion_ok(q) -> bool:
@@ -169,7 +187,7 @@ def leg_forces(draw):
     if layout == "six":
         dims = [6]
     elif layout == "size":
-        dims = [draw(st.sampled_from([1, 5, 7, 12, 2**32 - 1]))]  # 0: test_layout_dimension_of_size_0_...
+        dims = [draw(st.sampled_from([0, 1, 5, 7, 12, 2**32 - 1]))]
     elif layout == "two":
         dims = [6, draw(st.integers(0, 7))]
     elif layout == "offset":
@@ -397,9 +415,9 @@ def trajectory_specs(draw):
     bad_transforms = set(draw(st.sets(st.integers(0, n - 1), min_size=1))) if "transforms" in flaws and n else set()
     message = MultiDOFJointTrajectory(joint_names=names)
     message.header.frame_id = "base"
-    # Derivatives small enough that the path between points near home stays near home (the node
-    # checks only the points; test_ros_faults has a path through the singularity); a single point
-    # (no path) may have any finite ones.
+    # Derivatives mostly small enough that the path between points near home stays near home (a
+    # path that leaves the workspace is a flaw, found below); a single point (no path) may have any
+    # finite ones.
     scale = 1e6 if n == 1 and draw(st.booleans()) else 0.05
     for k in range(n):
         point = MultiDOFJointTrajectoryPoint()
@@ -441,6 +459,11 @@ def trajectory_specs(draw):
             twist = (point.velocities or point.accelerations)[0]
             setattr(twist.angular if draw(st.booleans()) else twist.linear, draw(st.sampled_from("xyz")), draw(NONFINITE))
             problems.append("non-finite derivative")
+    if not problems:
+        inside = path_in_workspace(message)
+        assume(inside is not None)  # a path near a boundary: not generated
+        if not inside:
+            problems.append("path outside the workspace")
     stamp = draw(st.one_of(st.just(("zero",)), st.tuples(st.just("now"), st.integers(-3000, 3000)),
                            st.tuples(st.just("absolute"), st.integers(1, 10**6))))  # fmt: skip
     return TrajectorySpec(message, not problems, ", ".join(sorted(set(problems))) or "ok", stamp)
@@ -468,10 +491,14 @@ def viz_batch(draw):
         if len(batch[topic]) >= BURST:
             continue
         if topic == "joint_states":
-            batch[topic].append(draw(joint_states()))
+            message = draw(joint_states())
+            good = (len(message.position) == 6 and len(message.effort) in (0, 6)
+                    and list(message.name) in ([], [f"leg_{i}" for i in range(1, 7)])
+                    and all(math.isfinite(v) for v in [*message.position, *message.effort]))  # fmt: skip
+            batch[topic].append((message, good))
         else:
-            position, q, _ = draw(poses())
-            batch[topic].append(pose_message(position, q, draw(stamps())))
+            position, q, good = draw(poses())
+            batch[topic].append((pose_message(position, q, draw(stamps())), good))
     return batch
 
 
@@ -565,6 +592,8 @@ class Expected:
 
     commands: dict = field(default_factory=lambda: {"valid": 0, "clamped": 0, "rejected": 0, "markers": 0})
     states_rejected: int = 0
+    viz_ignored: int = 0
+    withheld: int = 0
     sent: dict = field(default_factory=dict)
 
 
@@ -748,7 +777,7 @@ class Fuzzer:
         self.reset_client = node.create_client(Trigger, f"{sim}/simulator/reset")
         ros.add(node)
         self.expected = Expected()
-        self.examples = self.resets = self.seen_diag = self.skipped = self.deferred = 0
+        self.examples = self.resets = self.seen_diag = self.deferred = 0
         self.chunks: list = []
         self.diag_numbers: list[str] = []
         self.sync_seconds = {"commands": 0.0, "states": 0.0, "counters": 0.0}
@@ -888,10 +917,10 @@ class Fuzzer:
         return (node.counts["states_rejected"], node.pose if topic == "pose" else node.twist, node.last_time_ns,
                 node.counts["commands_published"], node.last_error)  # fmt: skip
 
-    def would_crash(self, topic: str, message) -> bool:
-        """Whether the state controller would answer this good state with a command whose inverse
-        dynamics raise (a huge twist, a singular Jacobian): test_state_controller_survives_... shows
-        that this crashes the node; such states are not sent, so the fuzz goes on past that bug."""
+    def would_withhold(self, topic: str, message) -> bool:
+        """Whether the state controller answers this good state with no command: its inverse dynamics
+        raise or are not finite (a huge twist, a singular Jacobian). msg_docs: counted as
+        commands_withheld, nothing published."""
         from stewart_ros.model.control import computed_torque
         from stewart_ros.model.integrators import PlatformState
         from stewart_ros.ros import conversions
@@ -904,14 +933,16 @@ class Fuzzer:
             pose, twist = node.pose, (stamp, *conversions.twist_to_arrays(message.twist))
         if pose is None or twist is None or pose[0] != twist[0] or pose[0] == node.last_answered_ns:
             return False
+        if node.last_time_ns is not None and pose[0] < node.last_time_ns:
+            return False  # time jumped back: the node forgets its measurements and answers feed-forward
         desired = node.motion(0.0)  # hold: this controller is never sent a motion
         measured = PlatformState(pose[1], pose[2], twist[1], twist[2])
         try:
             with np.errstate(all="ignore"):
-                computed_torque(node.platform, desired, measured, node.params["kp"], node.params["kd"])
+                forces = computed_torque(node.platform, desired, measured, node.params["kp"], node.params["kd"])
         except (ValueError, ArithmeticError):
             return True
-        return False
+        return not np.all(np.isfinite(forces))
 
     def send_states(self, chunk: dict, rejected: int) -> None:
         """Fuzzed poses and twists one at a time, each taken (rejected: the counter moves; accepted:
@@ -919,9 +950,8 @@ class Fuzzer:
         started = time.monotonic()
         node = self.controller.node
         for topic, message, bad in chunk["order"]:
-            if not bad and self.would_crash(topic, message):
-                self.skipped += 1
-                continue
+            if not bad and self.would_withhold(topic, message):
+                self.expected.withheld += 1
             before = self._controller_view(topic)
             self.publishers[topic].publish(message)
             if bad:
@@ -942,9 +972,12 @@ class Fuzzer:
         self.sync_seconds["states"] += time.monotonic() - started
 
     def send_viz(self, batch: dict) -> None:
+        """msg_docs: rerun_viz ignores (and counts) a non-finite pose, and joint_states without six
+        finite legs or with other joint names."""
         for topic, messages in batch.items():
-            for message in messages:
+            for message, good in messages:
                 self.publishers[f"viz:{topic}"].publish(message)
+                self.expected.viz_ignored += not good
             self.count(f"{topic} (rerun_viz)", len(messages))
 
     def commands_sent(self) -> int:
@@ -1062,21 +1095,26 @@ def test_fuzz_every_subscribed_topic(fuzz):
         return found if all(found) else None
 
     sim, ida, *motion = fuzz.wait(totals, "the final statuses")
+    # rerun_viz takes its (reliable, depth-100) bursts in its own time: wait until it has counted them all.
+    viz = fuzz.wait(lambda: (v := fuzz.status(f"{NAMESPACES['viz']}/rerun_viz")) is not None
+                    and int(v["messages_ignored"]) >= e.viz_ignored and v, "rerun_viz counting what it ignored")  # fmt: skip
     c = e.commands
     print(f"\nfuzz: {fuzz.examples} examples in {fuzz_seconds:.1f} s; messages sent: {e.sent} "
           f"({sum(e.sent.values())} in all, plus {c['markers']} marker commands); "
-          f"{fuzz.resets} resets of the faulted simulator; {fuzz.skipped} good states not sent (they would crash the "
-          f"state controller); {fuzz.deferred} trajectories not sent (the last one not counted yet)")
+          f"{fuzz.resets} resets of the faulted simulator; {fuzz.deferred} trajectories not sent (the last one not counted yet)")
     print(f"  simulator: contract: valid {c['valid']} (+{c['markers']} markers), clamped {c['clamped']}, rejected "
           f"{c['rejected']}; its diagnostics: received {sim['commands_received']}, clamped {sim['commands_clamped']}, "
           f"rejected {sim['commands_rejected']}")
     print(f"  state controller: states rejected: contract {e.states_rejected}, diagnostics {ida['states_rejected']}; "
+          f"commands withheld (no finite forces): contract {e.withheld}, diagnostics {ida['commands_withheld']}; "
           f"{ida['commands_published']} commands published")
     for target, values in zip(fuzz.motion, motion):
         print(f"  motion controller {target.namespace}: contract: trajectories {target.trajectories}, setpoints "
               f"{target.setpoints}; diagnostics: trajectories {values['trajectories_received']}/"
               f"{values['trajectories_rejected']}, setpoints {values['setpoints_received']}/"
               f"{values['setpoints_rejected']}; {values['commands_published']} commands published")
+    print(f"  rerun_viz: ignored: contract {e.viz_ignored}, diagnostics {viz['messages_ignored']}; "
+          f"{viz['states_logged']} states logged")
     print(f"  outputs checked: {sum(fuzz.outputs.counts.values())} messages {fuzz.outputs.counts}; largest finite "
           f"leg force published {fuzz.outputs.peak_force:.3g} N")
     print(f"  time spent waiting for the nodes: { {k: round(v, 1) for k, v in fuzz.sync_seconds.items()} } s")
@@ -1086,6 +1124,8 @@ def test_fuzz_every_subscribed_topic(fuzz):
     assert int(sim["commands_clamped"]) == c["clamped"]
     assert int(sim["commands_rejected"]) == c["rejected"]
     assert int(ida["states_rejected"]) == e.states_rejected
+    assert int(ida["commands_withheld"]) == e.withheld
+    assert int(viz["messages_ignored"]) == e.viz_ignored
     for target, values in zip(fuzz.motion, motion):
         target.check(values)
     assert not fuzz.outputs.bad
@@ -1106,10 +1146,6 @@ def test_fuzz_every_subscribed_topic(fuzz):
 # -- what the fuzz found ---------------------------------------------------------------------------
 
 
-@pytest.mark.xfail(strict=True, reason="bug: inverse_dynamics (trigger state, feedback on) dies with an uncaught "
-                   "LinAlgError ('Array must not contain infs or NaNs', from numba's solve in inverse_dynamics_kernel) "
-                   "when a finite measured state overflows the dynamics (a twist of 1e160 m/s) or makes the Jacobian "
-                   "singular; publish_command expects non-finite forces, not an exception")  # fmt: skip
 def test_state_controller_survives_a_state_that_overflows_the_dynamics(tmp_path):
     """A pose at home and a finite twist of 1e160 m/s of the same stamp (finite: a valid message by
     the contract) must be answered with nothing, or a logged error, not kill the node."""
@@ -1164,9 +1200,6 @@ def test_rerun_viz_reports_in_diagnostics(tmp_path):
         ros.close()
 
 
-@pytest.mark.xfail(strict=True, reason="contract deviation: msg_docs allows a leg_forces layout that is 'empty or "
-                   "one dim of size 6', but the simulator also accepts one dim of size 0 (leg_forces_from_cdr: sizes "
-                   "(0, 6)); either the contract or the check should change")  # fmt: skip
 def test_leg_forces_with_a_layout_dimension_of_size_0_is_rejected(tmp_path):
     ros = RosSession()
     processes = Processes(tmp_path)
@@ -1198,9 +1231,6 @@ def test_leg_forces_with_a_layout_dimension_of_size_0_is_rejected(tmp_path):
         ros.close()
 
 
-@pytest.mark.xfail(strict=True, reason="bug: rerun_viz checks only the lengths of joint_states, not that the leg "
-                   "lengths and forces are finite (nor the joint names): a state whose joint_states carries NaN is "
-                   "drawn with NaN legs and forces in the recording (msg_docs: leg lengths in m, forces in N)")  # fmt: skip
 def test_rerun_viz_does_not_log_non_finite_joint_states(tmp_path):
     rrd = tmp_path / "viz.rrd"
     ros = RosSession()

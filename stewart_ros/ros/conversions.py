@@ -99,7 +99,7 @@ def leg_forces_to_array(message) -> np.ndarray:
     layout = message.layout
     if layout.data_offset != 0:
         raise MessageError(f"layout.data_offset is {layout.data_offset}, expected 0")
-    if len(layout.dim) > 1 or (layout.dim and layout.dim[0].size not in (0, 6)):
+    if len(layout.dim) > 1 or (layout.dim and layout.dim[0].size != 6):
         raise MessageError("layout must be empty or one dimension of size 6")
     data = np.asarray(message.data, dtype=float)
     if data.shape != (6,):
@@ -236,7 +236,7 @@ def leg_forces_from_cdr(data: bytes) -> np.ndarray:
         raise MessageError("truncated message") from None
     if offset != 0:
         raise MessageError(f"layout.data_offset is {offset}, expected 0")
-    if len(sizes) > 1 or (sizes and sizes[0] not in (0, 6)):
+    if len(sizes) > 1 or (sizes and sizes[0] != 6):
         raise MessageError("layout must be empty or one dimension of size 6")
     if values.shape != (6,):
         raise MessageError(f"expected 6 forces, got {values.size}")

@@ -48,6 +48,10 @@ PARAMETERS = [
 ]  # fmt: skip
 
 LIVE_PARAMETERS = {"kp", "kd", "state_timeout", "max_jacobian_condition"}
+# A trajectory's path is checked at least this finely (s of trajectory time): the finest control
+# period in use here; at most PATH_CHECK_MAX_SAMPLES poses (about 30 ms of checking).
+PATH_CHECK_STEP = 1e-3
+PATH_CHECK_MAX_SAMPLES = 20_000
 
 SUMMARY = "Leg forces by inverse dynamics (paper eq. 22) with computed-torque feedback: subscribes " \
           "platform/trajectory, platform/pose_setpoint, platform/pose and platform/twist; publishes leg_forces."
@@ -75,7 +79,8 @@ class InverseDynamicsNode(Node):
         self.last_answered_ns = -1
         self.last_time_ns = None
         self.counts = dict(commands_published=0, trajectories_received=0, trajectories_rejected=0,
-                           setpoints_received=0, setpoints_rejected=0, states_rejected=0)  # fmt: skip
+                           setpoints_received=0, setpoints_rejected=0, states_rejected=0,
+                           commands_withheld=0)  # fmt: skip
         self.last_error = ""
         self.errors = (0.0, 0.0)
         self._rejected_before = self._recent_rejected = 0
@@ -124,7 +129,7 @@ class InverseDynamicsNode(Node):
             trajectory = SampledTrajectory(parsed.times, parsed.positions, parsed.rotations, parsed.velocities,
                                            parsed.angular_velocities, parsed.accelerations,
                                            parsed.angular_accelerations)  # fmt: skip
-            self._check_workspace(parsed)
+            self._check_workspace(parsed, trajectory)
         except (conversions.MessageError, ValueError) as error:
             self.counts["trajectories_rejected"] += 1
             self.last_error = f"trajectory rejected: {error}"
@@ -138,19 +143,32 @@ class InverseDynamicsNode(Node):
                                f"starting at t = {start_ns * 1e-9:.3f} s")
         self._answer_state()  # a lockstep simulation waiting on us (wait_for_trajectory) goes on now
 
-    def _check_workspace(self, parsed) -> None:
-        """Every point within the stroke limits and away from singularities, or ValueError naming it."""
+    def _check_workspace(self, parsed, trajectory: SampledTrajectory) -> None:
+        """The whole path within the stroke limits and away from singularities, or ValueError naming
+        where. The interpolant between two acceptable points can pass a singular pose (a turn from 80
+        to 100 deg about z passes 90 deg), so the path is checked on a grid of at most
+        PATH_CHECK_STEP as well as at its points."""
         legs = inverse_kinematics(self.platform, parsed.positions, parsed.rotations)
+        self._check_legs(legs, lambda k: f"point {k}")
+        duration = parsed.times[-1] - parsed.times[0]
+        count = min(PATH_CHECK_MAX_SAMPLES, max(int(np.ceil(duration / PATH_CHECK_STEP)), 8 * (len(parsed.times) - 1)))
+        if count > 0:
+            times = np.linspace(parsed.times[0], parsed.times[-1], count + 1)
+            sample = trajectory(times)
+            path_legs = inverse_kinematics(self.platform, sample.position, sample.rotation)
+            self._check_legs(path_legs, lambda k: f"the path at t = {times[k]:.4f} s")
+
+    def _check_legs(self, legs, where) -> None:
         low = legs.lengths < self.platform.min_leg_length
         high = legs.lengths > self.platform.max_leg_length
         if np.any(low | high):
             k, leg = np.argwhere(low | high)[0]
-            raise ValueError(f"point {k}: leg_{leg + 1} length {legs.lengths[k, leg]:.5f} m is outside the stroke "
+            raise ValueError(f"{where(k)}: leg_{leg + 1} length {legs.lengths[k, leg]:.5f} m is outside the stroke "
                              f"limits [{self.platform.min_leg_length}, {self.platform.max_leg_length}]")
         condition = jacobian_condition(jacobian(legs))
         worst = int(np.argmax(condition))
         if not condition[worst] <= self.params["max_jacobian_condition"]:
-            raise ValueError(f"point {worst}: near a singularity, cond(J) = {condition[worst]:.4g} > "
+            raise ValueError(f"{where(worst)}: near a singularity, cond(J) = {condition[worst]:.4g} > "
                              f"{self.params['max_jacobian_condition']:g}")
 
     def on_setpoint(self, message: PoseStamped) -> None:
@@ -247,15 +265,22 @@ class InverseDynamicsNode(Node):
         self.last_time_ns = t_ns
         desired = self.desired_at(t_ns)
         measured = self._measured_state(t_ns) if self.feedback else None
-        if self.feedback and measured is not None:
-            forces = computed_torque(self.platform, desired, measured, self.params["kp"], self.params["kd"])
-            error = pose_error(desired.position, desired.rotation, measured.position, measured.rotation)
-            self.errors = (float(np.linalg.norm(error[:3]) * 1e3), float(np.degrees(np.linalg.norm(error[3:]))))
-        else:
-            forces = computed_torque(self.platform, desired, None, 0.0, 0.0)
+        try:
+            if self.feedback and measured is not None:
+                forces = computed_torque(self.platform, desired, measured, self.params["kp"], self.params["kd"])
+                error = pose_error(desired.position, desired.rotation, measured.position, measured.rotation)
+                self.errors = (float(np.linalg.norm(error[:3]) * 1e3), float(np.degrees(np.linalg.norm(error[3:]))))
+            else:
+                forces = computed_torque(self.platform, desired, None, 0.0, 0.0)
+        except np.linalg.LinAlgError:
+            # A finite state can still overflow the dynamics (a twist of 1e160 m/s) or make J singular.
+            forces = np.full(6, np.nan)
         if not np.all(np.isfinite(forces)):
-            self.last_error = f"non-finite forces at t = {t_ns * 1e-9:.6f} s (singular pose?); nothing published"
+            self.counts["commands_withheld"] += 1
+            self.last_error = (f"no finite forces at t = {t_ns * 1e-9:.6f} s (a singular or absurd measured state?); "
+                               "nothing published")  # fmt: skip
             self.get_logger().error(self.last_error, throttle_duration_sec=1.0)
+            self.diagnostics.update()
             return
         self.force_publisher.publish(Float64MultiArray(data=forces.tolist()))
         base = self.params["base_frame"]
@@ -273,7 +298,8 @@ class InverseDynamicsNode(Node):
         fallback = self.feedback and self.mode != "hold" and self._measured_state(self._now_ns()) is None
         if fallback:
             return "WARN", "no recent measured state: feed-forward only", values
-        rejected = self.counts["trajectories_rejected"] + self.counts["setpoints_rejected"] + self.counts["states_rejected"]
+        rejected = sum(self.counts[k] for k in ("trajectories_rejected", "setpoints_rejected", "states_rejected",
+                                                "commands_withheld"))  # fmt: skip
         if full_period:
             self._recent_rejected, self._rejected_before = rejected - self._rejected_before, rejected
         if rejected > self._rejected_before or self._recent_rejected:

@@ -112,8 +112,15 @@ class RerunVizNode(Node):
         self._log_state(stamp)
 
     def on_joints(self, message: JointState) -> None:
+        problem = None
         if len(message.position) != 6 or len(message.effort) not in (0, 6):
-            self.get_logger().warning("joint_states ignored: expected 6 legs", throttle_duration_sec=1.0)
+            problem = "expected 6 legs"
+        elif list(message.name) not in ([], conversions.LEG_NAMES):
+            problem = f"joint names {list(message.name)}, expected {conversions.LEG_NAMES}"
+        elif not (np.all(np.isfinite(message.position)) and np.all(np.isfinite(message.effort))):
+            problem = "non-finite leg lengths or forces"
+        if problem is not None:
+            self.get_logger().warning(f"joint_states ignored: {problem}", throttle_duration_sec=1.0)
             self.counts["messages_ignored"] += 1
             return
         stamp = stamp_to_ns(message.header.stamp)
