@@ -33,6 +33,7 @@ import signal
 import tempfile
 import threading
 import time
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Iterable
@@ -797,6 +798,8 @@ def _close_bag(out: Path, writer, total: int, failure) -> bool:
         return False
     try:
         writer.close()
+        for mcap in out.glob("*.mcap"):
+            write_chunk_crcs(mcap)
         return True
     except Exception as error:
         writer.abort()
@@ -807,6 +810,45 @@ def _close_bag(out: Path, writer, total: int, failure) -> bool:
         except OSError:
             where = f"the partial data is in {out}, which is not a complete bag"
         raise BagFailure(f"{out}: the bag could not be closed ({error}); {where}") from None
+
+
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+MCAP_CHUNK, MCAP_DATA_END = 0x06, 0x0F
+
+
+def write_chunk_crcs(path: Path) -> int:
+    """Fill in the CRC-32 of each uncompressed chunk of an MCAP file, in place; the number filled.
+
+    rosbags writes 0 ("no checksum") in each chunk's uncompressed_crc. rosbag2's own writer (the
+    mcap C++ library) writes the checksum, and readers (rosbags, mcap) check it when it is there:
+    without it, bytes damaged inside a chunk can read back as plausible messages. Layout of a chunk
+    record (MCAP spec): opcode u8, length u64, then start u64, end u64, uncompressed_size u64,
+    uncompressed_crc u32, compression (u32 length + bytes), records (u64 length + bytes)."""
+    filled = 0
+    with open(path, "r+b") as f:
+        if f.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
+            raise ValueError(f"{path}: not an MCAP file")
+        while True:
+            start = f.tell()
+            header = f.read(9)
+            if len(header) < 9:
+                break
+            opcode, length = header[0], int.from_bytes(header[1:], "little")
+            if opcode == MCAP_DATA_END:
+                break
+            if opcode == MCAP_CHUNK:
+                body = f.read(length)
+                crc = int.from_bytes(body[24:28], "little")
+                compression_length = int.from_bytes(body[28:32], "little")
+                compression = body[32:32 + compression_length]
+                at = 32 + compression_length
+                records_length = int.from_bytes(body[at:at + 8], "little")
+                if crc == 0 and compression == b"":
+                    f.seek(start + 9 + 24)
+                    f.write(zlib.crc32(body[at + 8:at + 8 + records_length]).to_bytes(4, "little"))
+                    filled += 1
+            f.seek(start + 9 + length)
+    return filled
 
 
 def play(bag_path, rate: float = 1.0, loop: bool = False, clock_hz: float | None = None,

@@ -143,7 +143,7 @@ def read_mcap(bag: Path):
     assert len(files) == 1, files
     messages = {}
     with open(files[0], 'rb') as stream:
-        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()], validate_crcs=True)
         header, summary = reader.get_header(), reader.get_summary()
         for _schema, channel, message, decoded in reader.iter_decoded_messages(log_time_order=True):
             messages.setdefault(channel.topic, []).append((message.log_time, bytes(message.data), decoded))
@@ -242,6 +242,23 @@ def test_sigint_closes_a_bag_that_rosbags_and_mcap_read_alike(real_run):
         times = np.array([t for t, _ in messages])
         assert topic == '/diagnostics' or np.all(np.diff(times) >= 0), topic
         assert abs(times[-1] - time.time_ns()) < 600e9
+
+
+def test_every_chunk_carries_its_checksum(real_run):
+    """rosbags writes no chunk checksums; the recorder adds them (as rosbag2's writer does), so damage
+    inside a chunk is an error for every reader instead of plausible messages."""
+    import zlib
+
+    from mcap.records import Chunk
+    from mcap.stream_reader import StreamReader
+
+    for bag in (real_run.bag, real_run.sim_time_bag):
+        with open(next(bag.glob('*.mcap')), 'rb') as stream:
+            chunks = [r for r in StreamReader(stream, emit_chunks=True).records if isinstance(r, Chunk)]
+        assert chunks, bag
+        for chunk in chunks:
+            assert chunk.compression == '' and chunk.uncompressed_crc != 0, (bag, chunk.compression)
+            assert chunk.uncompressed_crc == zlib.crc32(chunk.data), bag
 
 
 def test_use_sim_time_stamps_with_the_simulation_clock(real_run):

@@ -706,11 +706,11 @@ def test_lossy_link_between_namespaces_outage_reported_and_tracking_recovers(ros
 
 
 @pytest.mark.skipif(NETNS_UNAVAILABLE is not None, reason=f"lossy link in network namespaces: {NETNS_UNAVAILABLE}")
-@pytest.mark.xfail(strict=True, reason="limitation: with the contract's reliable QoS and Fast DDS's default timing, "
-                   "one lost UDP packet holds the later samples of its topic back (in-order delivery) until the writer's "
-                   "next heartbeat, 100-300 ms: longer than command_timeout, so 1 % packet loss already zeroes the "
-                   "forces again and again and the platform falls onto its end stops")  # fmt: skip
 def test_loop_holds_the_platform_with_1_percent_packet_loss(ros, processes, platform, tmp_path):
+    """1 % of the packets lost each way: the realtime simulator's leg_forces and the timer-driven
+    controller's state are best effort (msg_docs, QoS), so a lost sample is replaced by the next one
+    and no command goes stale; under reliable in-order delivery one loss held the topic back for
+    100-300 ms, and the platform fell onto its end stops."""
     home = platform.home_position
     observer = Observer(ros)
     observer.start()

@@ -29,6 +29,13 @@ STATE_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 COMMAND_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 # A controller's view of the state: only the newest sample matters.
 NEWEST_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+# Subscriptions to a stream of which only the newest sample matters (leg_forces in realtime, the state
+# for a timer-driven controller). Reliable in-order delivery would hold every later sample back behind
+# one lost packet until the writer's next heartbeat (100-300 ms with Fast DDS): longer than
+# command_timeout. Best effort takes what arrives; the next sample replaces a lost one a period later.
+# A best-effort reader matches the (reliable) publishers, so recorders still get everything.
+LATEST_COMMAND_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
+LATEST_STATE_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
 TRAJECTORY_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 CLOCK_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 

@@ -16,6 +16,7 @@ from stewart_ros.model.trajectories import SampledTrajectory, SetpointEstimator,
 from stewart_ros.ros import conversions
 from stewart_ros.ros.common import (
     COMMAND_QOS,
+    LATEST_STATE_QOS,
     NEWEST_QOS,
     STATE_QOS,
     TRAJECTORY_QOS,
@@ -93,9 +94,10 @@ class InverseDynamicsNode(Node):
         self.measuring = self.feedback or p["trigger"] == "state"
         if self.measuring:
             # Depth 1: a controller acts on the newest state; a backlog of older ones (a loaded machine)
-            # would only make it answer late.
-            self.create_subscription(PoseStamped, "platform/pose", self.on_pose, NEWEST_QOS)
-            self.create_subscription(TwistStamped, "platform/twist", self.on_twist, NEWEST_QOS)
+            # would only make it answer late. trigger state answers each state (lockstep): reliable.
+            state_qos = NEWEST_QOS if p["trigger"] == "state" else LATEST_STATE_QOS
+            self.create_subscription(PoseStamped, "platform/pose", self.on_pose, state_qos)
+            self.create_subscription(TwistStamped, "platform/twist", self.on_twist, state_qos)
         watch_parameters(self, PARAMETERS, LIVE_PARAMETERS, self._apply_parameters)
         if p["trigger"] == "timer":
             self.create_timer(1.0 / p["rate"], self.on_timer)

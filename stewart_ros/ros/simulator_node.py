@@ -30,6 +30,7 @@ from stewart_ros.ros import conversions
 from stewart_ros.ros.common import (
     CLOCK_QOS,
     COMMAND_QOS,
+    LATEST_COMMAND_QOS,
     STATE_QOS,
     ConfigError,
     Diagnostics,
@@ -120,7 +121,9 @@ class SimulatorNode(Node):
         self.twist_publisher = self.create_publisher(TwistStamped, "platform/twist", STATE_QOS)
         self.clock_publisher = self.create_publisher(Clock, "/clock", CLOCK_QOS) if p["publish_clock"] else None
         # Serialized (raw) delivery, decoded by hand: a flood of commands then costs the physics little.
-        self.create_subscription(Float64MultiArray, "leg_forces", self.on_leg_forces, COMMAND_QOS, raw=True)
+        # Lockstep needs every command (each advances the simulation); realtime only the newest.
+        command_qos = COMMAND_QOS if p["mode"] == "lockstep" else LATEST_COMMAND_QOS
+        self.create_subscription(Float64MultiArray, "leg_forces", self.on_leg_forces, command_qos, raw=True)
         self.create_service(Trigger, "~/reset", self.on_reset)
         self.diagnostics = Diagnostics(self, "state", self.diagnostic_status)
         watch_parameters(self, PARAMETERS, LIVE_PARAMETERS, self._apply_parameters)
