@@ -1,9 +1,11 @@
 """Soak test of the realtime closed loop (issue 5, "Reliability"): prints figures, asserts nothing.
 
-    .venv/bin/python bench/soak.py [--minutes 10] [--quick] [--domain 205]
+    .venv/bin/python bench/soak.py [--minutes 10] [--quick] [--domain 61] [--trigger state|timer]
 
 The loop: the simulator in realtime mode (physics 1 kHz, states and /clock 1 kHz) and inverse_dynamics
-with ``trigger: timer`` at 1 kHz on ``use_sim_time``, each its own process over DDS; this process
+with ``trigger: state`` (one command per state; ``--trigger timer``: a 1 kHz timer on ``use_sim_time``,
+which costs rclpy a /clock message and a timer callback per command and is measured for comparison),
+each its own process over DDS; this process
 re-publishes the paper's Section III sinusoid (z +- 5 mm at 1 Hz, 1 s) every 3 s, so the controller
 keeps taking new trajectories and the platform keeps moving. Measured, after a warm-up:
 
@@ -19,7 +21,7 @@ keeps taking new trajectories and the platform keeps moving. Measured, after a w
   effort is that command, p50 and p99; and the share of commands that a newer one replaced before
   any physics step applied them.
 
-ROS_DOMAIN_ID --domain (205), discovery on localhost, node logs under out/soak/.
+ROS_DOMAIN_ID --domain (61), discovery on localhost, node logs under out/soak/.
 """
 
 from __future__ import annotations
@@ -236,7 +238,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--minutes", type=float, default=10.0, help="length of the measured run (default 10)")
     parser.add_argument("--quick", action="store_true", help="1 minute, figures every 15 s")
-    parser.add_argument("--domain", type=int, default=205, help="ROS_DOMAIN_ID (default 205)")
+    parser.add_argument("--domain", type=int, default=61, help="ROS_DOMAIN_ID (default 61)")
+    parser.add_argument("--trigger", choices=("state", "timer"), default="state",
+                        help="inverse_dynamics answers each state (default; what bench_ros's realtime targets "
+                             "are met with) or runs a 1 kHz timer on /clock (use_sim_time)")
     args = parser.parse_args()
     import psutil
 
@@ -247,14 +252,15 @@ def main() -> None:
     env = dict(os.environ, ROS_DOMAIN_ID=str(args.domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                ROS_LOG_DIR=str(OUT / "ros_log"), PYTHONUNBUFFERED="1")  # fmt: skip
     print(f"soak: {minutes:g} min of the realtime loop at 1 kHz, figures every {period:g} s; Python "
-          f"{sys.version.split()[0]}, domain {args.domain}, logs in {OUT.relative_to(REPO)} ({load()})", flush=True)
+          f"{sys.version.split()[0]}, trigger {args.trigger}, domain {args.domain}, logs in {OUT.relative_to(REPO)} ({load()})", flush=True)
     monitor = Monitor(env)
     processes, names = [], ["simulator", "inverse_dynamics"]
     try:
         processes.append(start_node("simulator", {"mode": "realtime", "physics_step": 0.001, "publish_rate": 1000.0},
                                     OUT / "simulator.log", env))  # fmt: skip
-        processes.append(start_node("inverse_dynamics", {"trigger": "timer", "rate": 1000.0, "use_sim_time": True},
-                                    OUT / "inverse_dynamics.log", env))  # fmt: skip
+        controller = ({"trigger": "state"} if args.trigger == "state"
+                      else {"trigger": "timer", "rate": 1000.0, "use_sim_time": True})  # fmt: skip
+        processes.append(start_node("inverse_dynamics", controller, OUT / "inverse_dynamics.log", env))
         trajectory = section3_message()
 
         def running() -> bool:

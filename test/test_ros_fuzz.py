@@ -112,14 +112,14 @@ def pose_in_workspace(position, rotation) -> bool | None:
 
 def path_in_workspace(message: MultiDOFJointTrajectory) -> bool | None:
     """For a trajectory whose points are all good: msg_docs checks its interpolated path too, every
-    1 ms of trajectory time (at most 20 000 poses). The path is the model's interpolant of the points
+    1 ms of trajectory time (at most 20 000 poses) where the points are sparser than that. The path is the model's interpolant of the points
     (stewart_ros.model.trajectories); as pose_in_workspace, None near a boundary."""
     parsed = conversions.parse_trajectory(message)
     path = SampledTrajectory(parsed.times, parsed.positions, parsed.rotations, parsed.velocities,
                              parsed.angular_velocities, parsed.accelerations, parsed.angular_accelerations)  # fmt: skip
     duration = parsed.times[-1] - parsed.times[0]
-    count = min(20_000, max(int(np.ceil(duration / 1e-3)), 8 * (len(parsed.times) - 1)))
-    if count == 0:
+    count = min(20_000, int(np.ceil(duration / 1e-3)))
+    if count < len(parsed.times):  # points as dense as the grid: they are the check
         return True
     sample = path(np.linspace(parsed.times[0], parsed.times[-1], count + 1))
     verdicts = {pose_in_workspace(p, r) for p, r in zip(sample.position, sample.rotation)}

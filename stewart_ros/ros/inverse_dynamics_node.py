@@ -50,7 +50,8 @@ PARAMETERS = [
 
 LIVE_PARAMETERS = {"kp", "kd", "state_timeout", "max_jacobian_condition"}
 # A trajectory's path is checked at least this finely (s of trajectory time): the finest control
-# period in use here; at most PATH_CHECK_MAX_SAMPLES poses (about 30 ms of checking).
+# period in use here; at most PATH_CHECK_MAX_SAMPLES poses (about 120 ms of checking, for a
+# trajectory of 20 s or more given by sparse points).
 PATH_CHECK_STEP = 1e-3
 PATH_CHECK_MAX_SAMPLES = 20_000
 
@@ -148,13 +149,15 @@ class InverseDynamicsNode(Node):
     def _check_workspace(self, parsed, trajectory: SampledTrajectory) -> None:
         """The whole path within the stroke limits and away from singularities, or ValueError naming
         where. The interpolant between two acceptable points can pass a singular pose (a turn from 80
-        to 100 deg about z passes 90 deg), so the path is checked on a grid of at most
-        PATH_CHECK_STEP as well as at its points."""
+        to 100 deg about z passes 90 deg), so the path is also checked on a grid of PATH_CHECK_STEP
+        where its points are sparser than that."""
         legs = inverse_kinematics(self.platform, parsed.positions, parsed.rotations)
         self._check_legs(legs, lambda k: f"point {k}")
         duration = parsed.times[-1] - parsed.times[0]
-        count = min(PATH_CHECK_MAX_SAMPLES, max(int(np.ceil(duration / PATH_CHECK_STEP)), 8 * (len(parsed.times) - 1)))
-        if count > 0:
+        count = min(PATH_CHECK_MAX_SAMPLES, int(np.ceil(duration / PATH_CHECK_STEP)))
+        # Points already as dense as the grid (a sampled motion) are the check: a trajectory arrives
+        # while the loop runs, and a 1000-point path costs ~6 ms more to check.
+        if count >= len(parsed.times):
             times = np.linspace(parsed.times[0], parsed.times[-1], count + 1)
             sample = trajectory(times)
             path_legs = inverse_kinematics(self.platform, sample.position, sample.rotation)
