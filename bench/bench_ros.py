@@ -384,6 +384,13 @@ def lockstep_speed(domain: int, sim_seconds: float) -> None:
         print(f"  best no-observer speed / best transport floor = {best['none'] * floor / 1e-3:.2f}: the nodes' own work "
               f"takes {(1e-3 / best['none'] - floor) * 1e6:.0f} us of each step's {1e3 / best['none']:.0f} us")
         row("lockstep transport floor (bare rclpy exchange)", f"{1e-3 / floor:.2f}x", "(report)", None)
+    import rcl_floor  # bench/: the same exchange with no executor at all
+
+    bare = rcl_floor.measure(int(sim_seconds * 1000), domain + 7)
+    if bare is not None:
+        print(f"  transport floor without an executor (bare rcl wait sets, bench/rcl_floor.py): round trip median "
+              f"{bare[0] * 1e6:.0f} us = at most {1e-3 / bare[0]:.2f}x real time with no computation")
+        row("lockstep transport floor, no executor", f"{1e-3 / bare[0]:.2f}x", "(report)", None)
     print(f"  best of two: none {best['none']:.3f}x, /clock {best['clock']:.3f}x, monitor {best['monitor']:.3f}x; ratios "
           f"/clock / none = {best['clock'] / best['none']:.3f}, monitor / none = {best['monitor'] / best['none']:.3f}; "
           f"round 2 / round 1 (noise): " + ", ".join(f"{k} {v[1] / v[0]:.2f}" for k, v in speeds.items()))
