@@ -94,6 +94,61 @@ def joint_state(lengths, rates, forces, stamp_ns: int) -> JointState:
     return message
 
 
+# -- serialized (CDR) state messages ----------------------------------------------------------------
+# The simulator publishes its state, and the inverse-dynamics node its commands, as bytes built here:
+# building a message in rclpy and having it serialized costs ~25 us, packing the same bytes ~3 us,
+# and up to four go out per published state.
+# test_ros_conversions checks each against rclpy's serialize_message.
+# CDR (little endian): a 4-byte encapsulation header, then each field aligned to its size, counted
+# from the end of that header; a string is uint32 length (with its NUL), bytes, NUL.
+
+CDR_HEADER = b"\x00\x01\x00\x00"
+
+
+def _header_cdr(stamp_ns: int, frame_id: str) -> bytes:
+    """std_msgs/Header after the encapsulation header, padded to a multiple of 8 (doubles follow)."""
+    sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
+    name = frame_id.encode() + b"\0"
+    body = struct.pack("<iII", sec, nanosec, len(name)) + name
+    return body + bytes(-len(body) % 8)
+
+
+def pose_stamped_cdr(position, rotation, stamp_ns: int, frame_id: str) -> bytes:
+    """The serialized PoseStamped of pose_stamped(...)."""
+    q = matrix_to_quaternion_xyzw(rotation)
+    return CDR_HEADER + _header_cdr(stamp_ns, frame_id) + struct.pack("<7d", *position, *q)
+
+
+def twist_stamped_cdr(linear, angular, stamp_ns: int, frame_id: str) -> bytes:
+    """The serialized TwistStamped of twist_stamped(...)."""
+    return CDR_HEADER + _header_cdr(stamp_ns, frame_id) + struct.pack("<6d", *linear, *angular)
+
+
+_LEG_NAMES_CDR = struct.pack("<I", len(LEG_NAMES)) + b"".join(
+    struct.pack("<I", len(n) + 1) + n.encode() + b"\0" + bytes(-(len(n) + 1) % 4) for n in LEG_NAMES)
+
+
+def joint_state_cdr(lengths, rates, forces, stamp_ns: int) -> bytes:
+    """The serialized JointState of joint_state(...) (an empty frame_id, six legs)."""
+    sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
+    body = struct.pack("<iII", sec, nanosec, 1) + b"\0" + bytes(3) + _LEG_NAMES_CDR
+    for values in (lengths, rates, forces):
+        body += struct.pack("<I", 6)
+        body += bytes(-len(body) % 8) + struct.pack("<6d", *values)
+    return CDR_HEADER + body
+
+
+def clock_cdr(stamp_ns: int) -> bytes:
+    """The serialized rosgraph_msgs/Clock of a simulation time."""
+    return CDR_HEADER + struct.pack("<iI", *divmod(int(stamp_ns), 1_000_000_000))
+
+
+def leg_forces_cdr(forces) -> bytes:
+    """The serialized Float64MultiArray of six forces with an empty layout (the inverse-dynamics
+    node's command): dim count 0, data_offset 0, data count 6, padding to 8, the doubles."""
+    return CDR_HEADER + struct.pack("<III4x6d", 0, 0, 6, *forces)
+
+
 def leg_forces_to_array(message) -> np.ndarray:
     """Six finite forces from a Float64MultiArray, or MessageError saying what is wrong."""
     layout = message.layout

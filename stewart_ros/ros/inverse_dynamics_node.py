@@ -287,14 +287,16 @@ class InverseDynamicsNode(Node):
             self.get_logger().error(self.last_error, throttle_duration_sec=1.0)
             self.diagnostics.update()
             return
-        self.force_publisher.publish(Float64MultiArray(data=forces.tolist()))
+        # Serialized here (conversions: ~3 us against ~25 us through an rclpy message).
+        self.force_publisher.publish(conversions.leg_forces_cdr(forces))
         base = self.params["base_frame"]
-        # Monitoring topics only when someone listens (a message costs ~70 us in rclpy).
+        # Monitoring topics only when someone listens.
         if self.desired_pose_publisher.get_subscription_count():
-            self.desired_pose_publisher.publish(conversions.pose_stamped(desired.position, desired.rotation, t_ns, base))
+            self.desired_pose_publisher.publish(conversions.pose_stamped_cdr(desired.position, desired.rotation, t_ns,
+                                                                             base))  # fmt: skip
         if self.desired_twist_publisher.get_subscription_count():
             self.desired_twist_publisher.publish(
-                conversions.twist_stamped(desired.velocity, desired.angular_velocity, t_ns, base))
+                conversions.twist_stamped_cdr(desired.velocity, desired.angular_velocity, t_ns, base))
         self.counts["commands_published"] += 1
 
     def diagnostic_status(self, full_period: bool) -> tuple[str, str, dict]:

@@ -12,7 +12,6 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
-from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from rclpy.node import Node
 
@@ -39,7 +38,6 @@ from stewart_ros.ros.common import (
     join_quietly,
     watch_parameters,
     load_platform_parameter,
-    ns_to_stamp,
     run,
 )
 
@@ -280,19 +278,21 @@ class SimulatorNode(Node):
         with self._lock:
             state, stamp, applied = self.state, self.time_ns, self.applied.copy()
         base = self.params["base_frame"]
-        # A message costs ~70 us to convert and publish in rclpy: topics nobody listens to are skipped,
-        # which makes lockstep loops markedly faster.
+        # Topics nobody listens to are skipped, and the rest go out as bytes packed here (~3 us each,
+        # against ~25 us to build a message and have rclpy serialize it): lockstep loops and the
+        # realtime physics thread are dominated by such costs.
         if self.clock_publisher is not None and self.clock_publisher.get_subscription_count():
-            self.clock_publisher.publish(Clock(clock=ns_to_stamp(stamp, Time)))
+            self.clock_publisher.publish(conversions.clock_cdr(stamp))
         # Pose before twist: a controller that waits for both of one stamp may act on the twist.
         if self.pose_publisher.get_subscription_count():
-            self.pose_publisher.publish(conversions.pose_stamped(state.position, state.rotation, stamp, base))
+            self.pose_publisher.publish(conversions.pose_stamped_cdr(state.position, state.rotation, stamp, base))
         if self.twist_publisher.get_subscription_count():
-            self.twist_publisher.publish(conversions.twist_stamped(state.velocity, state.angular_velocity, stamp, base))
+            self.twist_publisher.publish(conversions.twist_stamped_cdr(state.velocity, state.angular_velocity, stamp,
+                                                                       base))  # fmt: skip
         if self.joint_state_publisher.get_subscription_count():
             legs = inverse_kinematics(self.platform, state.position, state.rotation)
             rates = leg_rates(legs, state.velocity, state.angular_velocity)
-            self.joint_state_publisher.publish(conversions.joint_state(legs.lengths, rates, applied, stamp))
+            self.joint_state_publisher.publish(conversions.joint_state_cdr(legs.lengths, rates, applied, stamp))
 
     def diagnostic_status(self, full_period: bool) -> tuple[str, str, dict]:
         """Level, message and values; full_period: a second has passed since the last publication, so
