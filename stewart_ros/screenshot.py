@@ -78,11 +78,35 @@ def start_rerun_server(arguments: list[str]) -> subprocess.Popen:
 
 
 def stop_rerun_server(server: subprocess.Popen) -> None:
+    """SIGTERM the server's process group, and return once every process of it is gone (SIGKILL
+    after 5 s): the wrapper exits before the viewer binary it started has finished exiting."""
     try:
         os.killpg(server.pid, signal.SIGTERM)
-        server.wait(5)
     except ProcessLookupError:
-        return
-    except subprocess.TimeoutExpired:
-        os.killpg(server.pid, signal.SIGKILL)
+        pass
+    deadline = time.monotonic() + 5.0
+    while time.monotonic() < deadline and (server.poll() is None or _live_group_members(server.pid)):
+        time.sleep(0.02)
+    if server.poll() is None or _live_group_members(server.pid):
+        try:
+            os.killpg(server.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
         server.wait()
+        deadline = time.monotonic() + 5.0
+        while time.monotonic() < deadline and _live_group_members(server.pid):
+            time.sleep(0.02)
+
+
+def _live_group_members(group: int) -> list[int]:
+    """PIDs of the processes of a process group that are not zombies (from /proc/PID/stat)."""
+    members = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except (OSError, IndexError):
+            continue  # gone meanwhile
+        state, process_group = fields[0], int(fields[2])
+        if process_group == group and state not in ("Z", "X"):
+            members.append(int(stat.parent.name))
+    return members
