@@ -111,7 +111,7 @@ def add_bag_commands(commands) -> None:
     play.add_argument("--topics", nargs="+", metavar="TOPIC", help="play only these topics")
     play.add_argument("--delay", type=float, default=0.0, metavar="S", help="wait S seconds before playing")
     play.add_argument("--wait-for-subscribers", type=float, default=0.0, metavar="S",
-                      help="wait up to S seconds until every topic has a subscriber")
+                      help="wait up to S seconds until every topic has a subscriber (then 0.5 s more, for it to match too)")
     play.add_argument("--ros-args", **ros_args)
     play.set_defaults(run=_guarded(command_play))
 

@@ -56,6 +56,7 @@ CONTRACT_TOPICS: dict[str, tuple[str, str]] = {
 }
 BAG_VERSION = 9  # rosbag2 Jazzy's metadata version
 DISCOVERY_PERIOD = 0.5  # s between graph look-ups for topics outside the contract
+MATCH_SETTLE = 0.5  # s played later once every topic has a subscriber (play --wait-for-subscribers)
 DRAIN_IDLE = 0.1  # s without a delivered message that ends the drain after a stop signal
 DRAIN_LIMIT = 5.0  # s at most spent draining
 
@@ -893,6 +894,9 @@ def play(bag_path, rate: float = 1.0, loop: bool = False, clock_hz: float | None
                 deadline = time.monotonic() + wait_for_subscribers
                 while time.monotonic() < deadline and not stop.event.is_set():
                     if all(p.get_subscription_count() > 0 for p in publishers.values()):
+                        # Discovery is not simultaneous on both sides: a sample sent before the
+                        # subscriber has matched this publisher arrives later, in a burst of repairs.
+                        stop.event.wait(MATCH_SETTLE)
                         break
                     stop.event.wait(0.02)
             if delay > 0:

@@ -41,3 +41,23 @@ def tmp_workspace(tmp_path: pathlib.Path) -> pathlib.Path:
     (tmp_path / 'src').mkdir()
     return tmp_path
 
+
+
+@pytest.fixture
+def ros():
+    """An rclpy context of its own with an executor spinning in a thread (ros_helpers.RosSession)."""
+    from ros_helpers import RosSession  # here, not at the top: the model tests need no ROS
+
+    session = RosSession()
+    yield session
+    session.close()
+
+
+@pytest.fixture
+def processes(tmp_path):
+    """Node processes started by a test, all stopped (SIGINT, then SIGKILL) when it ends."""
+    from ros_helpers import Processes
+
+    group = Processes(tmp_path)
+    yield group
+    group.close()

@@ -198,7 +198,10 @@ def real_run(tmp_path_factory) -> RealRun:
                                      out / 'inverse_dynamics.log', env))
         nodes.append(demo.start_node('simulator', {'mode': 'lockstep'}, out / 'simulator.log', env))
         assert monitor.spin_until(lambda: monitor.node.count_publishers('platform/pose') > 0, 60), 'no simulator'
-        monitor.spin_until(lambda: False, 0.5)  # discovery is not simultaneous on both sides
+        # Discovery of a new participant takes 0-3 s here and is not simultaneous on both sides: a
+        # recorder that the simulator has not matched yet misses its states. The simulator re-sends
+        # its start state (lockstep, every 0.2 s) until the trajectory comes.
+        monitor.spin_until(lambda: False, 3.0)
         nodes.append(demo.start_node('trajectory_publisher', {'trajectory': 'section4'},
                                      out / 'trajectory_publisher.log', env))
         assert monitor.spin_until(lambda: poses and poses[-1] >= SIM_SECONDS * 1e9, 120), \
@@ -228,9 +231,12 @@ def test_sigint_closes_a_bag_that_rosbags_and_mcap_read_alike(real_run):
         for (_, data, decoded) in by_mcap[topic]:
             assert same_message(typestore().deserialize_cdr(data, msgtype), decoded), topic
     assert summary.statistics.message_count == sum(map(len, by_rosbags.values()))
-    # Every state the monitor saw is in the bag (the recorder was stopped after the nodes).
+    # Every state the monitor saw from the bag's first on is in the bag (the recorder was stopped
+    # after the nodes). Before it: a state published before the simulator had matched the recorder
+    # never reached it (volatile QoS).
     bag_stamps = {stamp(m) for _, _, m in by_mcap['/platform/pose']}
-    assert set(real_run.monitor_pose_stamps) <= bag_stamps
+    assert {s for s in real_run.monitor_pose_stamps if s >= min(bag_stamps)} <= bag_stamps
+    assert min(bag_stamps) < 1e9  # the recorder was there for all but the start
     assert max(bag_stamps) >= SIM_SECONDS * 1e9
     # The trajectory, published once (transient local), and one command per state.
     (trajectory,) = [m for _, _, m in by_mcap['/platform/trajectory']]

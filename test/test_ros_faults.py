@@ -47,7 +47,6 @@ from ros_helpers import (
     STARTUP_TIMEOUT,
     WARN,
     NodeProcess,
-    Processes,
     RosSession,
     TopicLog,
     child_environment,
@@ -78,20 +77,6 @@ RECOVERY_TIMEOUT = 120.0  # s of wall time: a node process start (imports, numba
 @pytest.fixture(scope="module")
 def platform():
     return paper_platform()
-
-
-@pytest.fixture
-def ros():
-    session = RosSession()
-    yield session
-    session.close()
-
-
-@pytest.fixture
-def processes(tmp_path):
-    group = Processes(tmp_path)
-    yield group
-    group.close()
 
 
 # -- helpers ---------------------------------------------------------------------------------------

@@ -27,8 +27,6 @@ from ros_helpers import (
     DEEP,
     LATCHED,
     STARTUP_TIMEOUT,
-    Processes,
-    RosSession,
     TopicLog,
     pose_arrays,
     run_command,
@@ -61,20 +59,6 @@ def platform():
 @pytest.fixture(scope="module", autouse=True)
 def compiled_kernels():
     warm_numba_cache()  # node processes then load the dynamics instead of compiling it in a callback
-
-@pytest.fixture
-def ros():
-    session = RosSession()
-    yield session
-    session.close()
-
-
-@pytest.fixture
-def processes(tmp_path):
-    group = Processes(tmp_path)
-    yield group
-    group.close()
-
 
 def overrides(**parameters) -> list[Parameter]:
     return [Parameter(name, value=value) for name, value in parameters.items()]

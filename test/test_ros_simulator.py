@@ -26,7 +26,6 @@ from ros_helpers import (
     COMMANDS,
     STARTUP_TIMEOUT,
     WARN,
-    Processes,
     RosSession,
     TopicLog,
     pose_arrays,
@@ -61,20 +60,6 @@ def platform():
 @pytest.fixture(scope="module", autouse=True)
 def compiled_kernels():
     warm_numba_cache()  # node processes then load the dynamics instead of compiling it in a callback
-
-@pytest.fixture
-def ros():
-    session = RosSession()
-    yield session
-    session.close()
-
-
-@pytest.fixture
-def processes(tmp_path):
-    group = Processes(tmp_path)
-    yield group
-    group.close()
-
 
 class SimulatorProbe:
     """The other side of the simulator's topics: records its state and diagnostics, sends leg_forces."""

@@ -56,20 +56,6 @@ ID_STATUS = "inverse_dynamics: controller"
 def compiled_kernels():
     warm_numba_cache()  # node processes then load the dynamics instead of compiling it in a callback
 
-@pytest.fixture
-def ros():
-    session = RosSession()
-    yield session
-    session.close()
-
-
-@pytest.fixture
-def processes(tmp_path):
-    group = Processes(tmp_path)
-    yield group
-    group.close()
-
-
 # -- the colcon-built executables -----------------------------------------------------------------
 
 
