@@ -90,6 +90,10 @@ def command_demo(args) -> int:
     print()
     print(demo.files_text(files))
     print(f"node logs: {args.output}/*.log")
+    failures = "\n".join(r.failures() for r in results if r.failures())
+    if failures:
+        print(f"a process of the run did not exit cleanly:\n{failures}", file=sys.stderr)
+        return 1
     return 0
 
 

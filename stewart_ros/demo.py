@@ -170,7 +170,17 @@ class RunResult:
     forces: np.ndarray  # (N, 6) N, applied over the step that ends at force_times
     offline_forces: np.ndarray  # (N, 6) N, eq. (22) at the desired state at the step's start
     speed: float  # simulated seconds per wall second
-    exit_codes: list
+    exit_codes: list  # of the processes the run started, in the order of logs
+    logs: list = field(default_factory=list)  # Path of each process's log
+
+    def failures(self, tail_lines: int = 40) -> str:
+        """The end of the log of every process that did not exit 0 (empty when all did)."""
+        parts = []
+        for code, log in zip(self.exit_codes, self.logs):
+            if code != 0:
+                lines = log.read_text(errors="replace").splitlines()[-tail_lines:] if log.exists() else []
+                parts.append(f"--- {log.name} (exit code {code}), last {len(lines)} lines:\n" + "\n".join(lines))
+        return "\n".join(parts)
 
 
 def run_closed_loop(platform: Platform, out: Path, kp: float, kd: float, label: str, tag: str,
@@ -184,26 +194,28 @@ def run_closed_loop(platform: Platform, out: Path, kp: float, kd: float, label: 
     env = ros_environment(out / "ros_log", domain_id)
     trajectory = PaperSectionIV(platform.home_position)
     duration = trajectory.duration + hold_after
-    processes = []
+    processes, logs = [], []
+
+    def launch(name: str, command: list[str] | dict) -> None:
+        logs.append(out / f"{tag}_{name}.log")
+        if isinstance(command, dict):  # a node's parameters
+            processes.append(start_node(name, command, logs[-1], env))
+        else:
+            processes.append(start_process(command, logs[-1], env))
+
     watcher = Monitor(env)
     try:
-        processes.append(start_node("inverse_dynamics", {"trigger": "state", "kp": float(kp), "kd": float(kd),
-                                                          "wait_for_trajectory": True},
-                                    out / f"{tag}_inverse_dynamics.log", env))  # fmt: skip
-        processes.append(start_node("simulator", {"mode": "lockstep", "control_period": 0.001, "physics_step": 0.001},
-                                    out / f"{tag}_simulator.log", env))  # fmt: skip
+        launch("inverse_dynamics", {"trigger": "state", "kp": float(kp), "kd": float(kd), "wait_for_trajectory": True})
+        launch("simulator", {"mode": "lockstep", "control_period": 0.001, "physics_step": 0.001})
         if rrd is not None:
-            processes.append(start_node("rerun_viz", {"output": "save", "rrd_path": str(rrd), "max_rate": 200.0},
-                                        out / f"{tag}_rerun_viz.log", env))  # fmt: skip
+            launch("rerun_viz", {"output": "save", "rrd_path": str(rrd), "max_rate": 200.0})
         if bag is not None:
-            processes.append(start_process([sys.executable, "-m", "stewart_ros.cli", "bag", "record", str(bag)],
-                                           out / f"{tag}_bag_record.log", env))  # fmt: skip
+            launch("bag_record", [sys.executable, "-m", "stewart_ros.cli", "bag", "record", str(bag)])
         subscribers = 2 + (rrd is not None) + (bag is not None)
         if not watcher.wait_for_publishers(timeout=60.0, pose_subscribers=subscribers):
             raise RuntimeError(f"the simulator did not come up; see the logs in {out}")
         # The inverse-dynamics node holds the lockstep simulation at t = 0 until the trajectory arrives.
-        processes.append(start_node("trajectory_publisher", {"trajectory": "section4"},
-                                    out / f"{tag}_trajectory_publisher.log", env))  # fmt: skip
+        launch("trajectory_publisher", {"trajectory": "section4"})
         watcher.spin_until(duration, timeout=300.0)
         recording, wall = watcher.recording, watcher.wall_seconds()
     finally:
@@ -224,7 +236,7 @@ def run_closed_loop(platform: Platform, out: Path, kp: float, kd: float, label: 
     forces = np.array(recording.efforts)[f_keep]
     offline = inverse_dynamics(platform, *trajectory(force_times - 1e-3))
     speed = (times[-1] - times[0]) / wall if wall > 0 else float("nan")
-    return RunResult(label, times, position_error, orientation_error, force_times, forces, offline, speed, codes)
+    return RunResult(label, times, position_error, orientation_error, force_times, forces, offline, speed, codes, logs)
 
 
 def summary(results: list[RunResult]) -> str:

@@ -67,7 +67,7 @@ def read_poses(bag: Path, topic: str = '/platform/pose') -> dict[int, tuple[tupl
 def recorded(tmp_path_factory):
     out = tmp_path_factory.mktemp('recorded')
     result = demo.run_closed_loop(paper_platform(), out, 2500.0, 100.0, 'recorded', 'rec', bag=out / 'bag')
-    assert result.exit_codes == [0, 0, 0, 0], f'logs in {out}'
+    assert result.exit_codes == [0, 0, 0, 0], result.failures()
     poses = read_poses(out / 'bag')
     end_ns = round(result.times[-1] * 1e9)
     # Every topic is keep-last 10 on the publisher's side: a subscriber that falls more than 10 states

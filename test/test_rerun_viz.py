@@ -20,7 +20,7 @@ def run(tmp_path_factory):
     out = tmp_path_factory.mktemp("rerun_viz")
     rrd = out / "run.rrd"
     result = demo.run_closed_loop(paper_platform(), out, 2500.0, 100.0, "feedback", "feedback", rrd=rrd)
-    assert result.exit_codes == [0, 0, 0, 0]
+    assert result.exit_codes == [0, 0, 0, 0], result.failures()
     return result, rrd
 
 

@@ -4,6 +4,7 @@ as integer nanoseconds, diagnostics, and a ``main`` that shuts down cleanly on S
 from __future__ import annotations
 
 import argparse
+import faulthandler
 import signal
 import sys
 import threading
@@ -38,6 +39,10 @@ LATEST_COMMAND_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EF
 LATEST_STATE_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
 TRAJECTORY_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 CLOCK_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+# A node that has not finished shutting down this long after SIGINT/SIGTERM prints the stack of every
+# thread and exits 1: a stuck flush or DDS teardown then says where it hangs instead of hanging on.
+# Less than the 10 s that stewart_ros's own process helpers wait before SIGKILL.
+SHUTDOWN_WATCHDOG_S = 8.0
 
 
 class NodeExit(Exception):
@@ -206,7 +211,8 @@ def watch_parameters(node: Node, table: list[Param], live: set[str], apply: Call
 def run(node_factory: Callable[[], Node], node_name: str, summary: str, table: list[Param], argv=None) -> int:
     """Parse --help, start rclpy, spin the node until SIGINT/SIGTERM and shut down cleanly.
 
-    Returns 0 on a clean shutdown, 2 when the node cannot start (bad parameter or file)."""
+    Returns 0 on a clean shutdown, 2 when the node cannot start (bad parameter or file); exits 1 with
+    every thread's stack on stderr when shutting down takes longer than SHUTDOWN_WATCHDOG_S."""
     argv = sys.argv if argv is None else argv
     non_ros = rclpy.utilities.remove_ros_args(argv)[1:]
     parser = argparse.ArgumentParser(prog=f"ros2 run stewart_ros {node_name}", add_help=False)
@@ -240,6 +246,7 @@ def run(node_factory: Callable[[], Node], node_name: str, summary: str, table: l
     except (KeyboardInterrupt, ExternalShutdownException, NodeExit):
         pass
     finally:
+        faulthandler.dump_traceback_later(SHUTDOWN_WATCHDOG_S, exit=True)
         if node is not None and hasattr(node, "stop"):
             node.stop()  # joins the node's own threads before rclpy goes away
         executor.shutdown(timeout_sec=1.0)
@@ -249,6 +256,7 @@ def run(node_factory: Callable[[], Node], node_name: str, summary: str, table: l
             rclpy.shutdown()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
+        faulthandler.cancel_dump_traceback_later()
     return 0
 
 

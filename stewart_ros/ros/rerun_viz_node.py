@@ -38,6 +38,8 @@ PARAMETERS = [
     Param("application_id", "stewart_ros", "Rerun application id"),
 ]  # fmt: skip
 
+FLUSH_TIMEOUT_S = 5.0
+
 SUMMARY = "Logs platform/pose, joint_states and platform/desired_pose to Rerun (3D view and plots)."
 
 
@@ -186,7 +188,12 @@ class RerunVizNode(Node):
         return "OK", f"{self.counts['states_logged']} states logged", values
 
     def stop(self) -> None:
-        self.recording.flush(timeout_sec=10.0)
+        # Bounded, and under run()'s shutdown watchdog: a viewer that has gone away must not keep
+        # the node from closing the file or exiting.
+        try:
+            self.recording.flush(timeout_sec=FLUSH_TIMEOUT_S)
+        except Exception as error:  # rerun raises when the timeout is reached
+            self.get_logger().error(f"Rerun did not take every logged state within {FLUSH_TIMEOUT_S} s: {error}")
         self.recording.disconnect()
         if self._server is not None:
             stop_rerun_server(self._server)
