@@ -6,7 +6,11 @@ import sys
 import textwrap
 import time
 
+import pytest
+
 HANGING_NODE = textwrap.dedent('''
+    import atexit
+    import sys
     import time
     from rclpy.node import Node
     from stewart_ros.ros import common
@@ -17,18 +21,22 @@ HANGING_NODE = textwrap.dedent('''
         def __init__(self):
             super().__init__("hangs_on_stop")
             self.create_timer(0.05, lambda: print("spinning", flush=True))
+            if sys.argv[1] == "at_exit":  # as Rerun's atexit flush would
+                atexit.register(lambda: time.sleep(60.0))
 
         def stop(self):
-            time.sleep(60.0)  # a flush or teardown that never returns
+            if sys.argv[1] == "in_stop":  # a flush or teardown that never returns
+                time.sleep(60.0)
 
     raise SystemExit(common.run(Hangs, "hangs_on_stop", "test node", [], ["hangs_on_stop"]))
 ''')
 
 
-def test_a_hung_shutdown_prints_every_stack_and_exits_1(tmp_path):
+@pytest.mark.parametrize("where", ["in_stop", "at_exit"])
+def test_a_hung_shutdown_prints_every_stack_and_exits_1(tmp_path, where):
     script = tmp_path / "hangs.py"
     script.write_text(HANGING_NODE)
-    process = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    process = subprocess.Popen([sys.executable, str(script), where], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         assert process.stdout.readline().strip() == "spinning", process.stderr.read()
         process.send_signal(signal.SIGINT)
@@ -41,4 +49,4 @@ def test_a_hung_shutdown_prints_every_stack_and_exits_1(tmp_path):
     err = process.stderr.read()
     assert code == 1, err
     assert 0.9 < seconds < 10.0, seconds  # the watchdog, not the 60 s sleep, ended it
-    assert "in stop" in err and "Thread" in err, err  # where it hung, thread by thread
+    assert "Thread" in err and ("in stop" if where == "in_stop" else "in <lambda>") in err, err  # where it hung

@@ -212,7 +212,8 @@ def run(node_factory: Callable[[], Node], node_name: str, summary: str, table: l
     """Parse --help, start rclpy, spin the node until SIGINT/SIGTERM and shut down cleanly.
 
     Returns 0 on a clean shutdown, 2 when the node cannot start (bad parameter or file); exits 1 with
-    every thread's stack on stderr when shutting down takes longer than SHUTDOWN_WATCHDOG_S."""
+    every thread's stack on stderr when shutting down, up to the process's exit, takes longer than
+    SHUTDOWN_WATCHDOG_S. Meant as a process's main, not to be called twice in one process."""
     argv = sys.argv if argv is None else argv
     non_ros = rclpy.utilities.remove_ros_args(argv)[1:]
     parser = argparse.ArgumentParser(prog=f"ros2 run stewart_ros {node_name}", add_help=False)
@@ -256,7 +257,8 @@ def run(node_factory: Callable[[], Node], node_name: str, summary: str, table: l
             rclpy.shutdown()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
-        faulthandler.cancel_dump_traceback_later()
+        # The watchdog stays armed: run() is the process's main, and the interpreter's exit (Rerun's
+        # atexit flush among it) can hang too. A prompt exit does not wait for it.
     return 0
 
 
