@@ -254,6 +254,9 @@ def rrd_translations(rrd: Path) -> tuple[np.ndarray, np.ndarray]:
     return np.array(times, dtype=np.int64), np.array(translations, dtype=float).reshape(-1, 3)
 
 
+FIRST_RUN = 15_000 * MS  # simulation time of the first simulator's run
+
+
 def test_restarted_simulator_is_controlled_again_without_restarting_the_other_nodes(ros, processes, platform,
                                                                                    tmp_path):  # fmt: skip
     """SIGINT the simulator and start a new one (whose clock starts again at 0, with the platform 5 mm
@@ -273,7 +276,9 @@ def test_restarted_simulator_is_controlled_again_without_restarting_the_other_no
     observer.wait(lambda: observer.node.count_subscribers("joint_states") >= 2, RECOVERY_TIMEOUT,
                   "rerun_viz subscribed", [first, controller, viz])  # fmt: skip
     start = len(observer.poses)
-    end_of_first = stamp_ns(observer.poses.latest().header.stamp) + 2_000 * MS
+    # And at least FIRST_RUN: rerun_viz sees the time jump only if it discovers the new simulator before
+    # that one's clock passes the first run's last stamp. Under the full suite it once took over 4 s.
+    end_of_first = max(stamp_ns(observer.poses.latest().header.stamp) + 2_000 * MS, FIRST_RUN)
     observer.poses.wait_for(lambda m: stamp_ns(m.header.stamp) >= end_of_first, RECOVERY_TIMEOUT, start,
                             "2 s more of the first run")  # fmt: skip
     code, seconds = first.signal_and_wait(signal.SIGINT)
