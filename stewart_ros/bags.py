@@ -267,6 +267,13 @@ class PoseSeries:
 
 
 @dataclass
+class TwistSeries:
+    stamps: np.ndarray  # (N,) int64 ns, strictly increasing (duplicates of a stamp dropped)
+    linear: np.ndarray  # (N, 3) m/s, base frame
+    angular: np.ndarray  # (N, 3) rad/s, base frame
+
+
+@dataclass
 class RunSeries:
     """What a bag holds about a run, by message stamp (simulation time)."""
 
@@ -277,7 +284,28 @@ class RunSeries:
     efforts: np.ndarray | None = None  # (N, 6) N
     command_times: np.ndarray | None = None  # (M,) bag time ns (leg_forces has no stamp)
     commands: np.ndarray | None = None  # (M, 6) N
+    twist: TwistSeries | None = None
+    desired_twist: TwistSeries | None = None
     topics: dict = field(default_factory=dict)  # role -> bag topic name
+
+
+def _twists(bag: Bag, topic: str) -> TwistSeries | None:
+    stamps, linear, angular, seen = [], [], [], set()
+    for index, (t, data) in enumerate(bag.of(topic)):
+        message = deserialize(bag, topic, index, t, data)
+        stamp = _stamp_ns(message.header)
+        v, w = message.twist.linear, message.twist.angular
+        values = (v.x, v.y, v.z, w.x, w.y, w.z)
+        if stamp in seen or not all(map(math.isfinite, values)):
+            continue
+        seen.add(stamp)
+        stamps.append(stamp)
+        linear.append(values[:3])
+        angular.append(values[3:])
+    if not stamps:
+        return None
+    order = np.argsort(np.array(stamps), kind="stable")
+    return TwistSeries(np.array(stamps, dtype=np.int64)[order], np.array(linear)[order], np.array(angular)[order])
 
 
 def _poses(bag: Bag, topic: str) -> PoseSeries | None:
@@ -308,12 +336,16 @@ def _poses(bag: Bag, topic: str) -> PoseSeries | None:
 def run_series(bag: Bag) -> RunSeries:
     """Decode the poses, desired poses, joint states and leg force commands of a bag."""
     roles = {role: find_topic(bag, role) for role in ("platform/pose", "platform/desired_pose", "joint_states",
-                                                       "leg_forces")}  # fmt: skip
+                                                       "leg_forces", "platform/twist", "platform/desired_twist")}  # fmt: skip
     series = RunSeries(pose=None, desired=None, topics={k: v for k, v in roles.items() if v})
     if roles["platform/pose"]:
         series.pose = _poses(bag, roles["platform/pose"])
     if roles["platform/desired_pose"]:
         series.desired = _poses(bag, roles["platform/desired_pose"])
+    if roles["platform/twist"]:
+        series.twist = _twists(bag, roles["platform/twist"])
+    if roles["platform/desired_twist"]:
+        series.desired_twist = _twists(bag, roles["platform/desired_twist"])
     if topic := roles["joint_states"]:
         stamps, lengths, efforts, seen = [], [], [], set()
         for index, (t, data) in enumerate(bag.of(topic)):
@@ -393,6 +425,31 @@ def _write_bytes_atomically(path: Path, data: bytes) -> None:
 # -- to-rrd ------------------------------------------------------------------------------------
 
 
+def placed_commands(bag: Bag, series: RunSeries, max_force: float) -> list[tuple[int, np.ndarray]]:
+    """(stamp ns, forces) of the leg_forces commands, placed as rerun_viz places them live: where the
+    joint states show them applied (rerun_logging.CommandPlacer), in bag order."""
+    from stewart_ros.rerun_logging import CommandPlacer
+
+    commands, joints = series.topics.get("leg_forces"), series.topics.get("joint_states")
+    if commands is None or joints is None:
+        return []
+    placer, placed, counts = CommandPlacer(max_force), [], {commands: 0, joints: 0}
+    for name, t, data in bag.messages:
+        if name not in counts:
+            continue
+        message = deserialize(bag, name, counts[name], t, data)
+        counts[name] += 1
+        if name == commands and len(message.data) == 6 and np.all(np.isfinite(message.data)):
+            hit = placer.command(message.data)
+        elif name == joints and len(message.effort) == 6 and np.all(np.isfinite(message.effort)):
+            hit = placer.joint_state(_stamp_ns(message.header), message.effort)
+        else:
+            continue
+        if hit is not None:
+            placed.append(hit)
+    return placed
+
+
 def to_rrd(bag_path, out, platform) -> str:
     """Convert a bag to a Rerun recording saved at ``out`` (written to a temporary file and
     renamed). Returns a one-line summary. Timeline ``sim_time`` = message stamps."""
@@ -441,6 +498,12 @@ def to_rrd(bag_path, out, platform) -> str:
         if error is not None:
             for stamp, mm, deg in zip(error.stamps, error.position_mm, error.orientation_deg):
                 rl.log_tracking_error(at(stamp), mm, deg, recording=recording)
+        for twists, desired in ((series.twist, False), (series.desired_twist, True)):
+            if twists is not None:
+                for k, stamp in enumerate(twists.stamps):
+                    rl.log_twist(at(stamp), twists.linear[k], twists.angular[k], desired=desired, recording=recording)
+        for stamp, forces in placed_commands(bag, series, platform.max_force):
+            rl.log_leg_force_commands(at(stamp), forces, recording=recording)
         recording.flush()
         recording.disconnect()
         _publish_file(temporary, out)

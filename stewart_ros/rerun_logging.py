@@ -19,7 +19,16 @@ Entity tree (base frame {A} = ``world``, z up, metres):
 ``world/paths/actual``             the path of the platform origin so far (``PathTrail``)
 ``world/paths/desired``            the desired path so far
 ``plots/leg_lengths``              six series, m
-``plots/leg_forces``               six series, N
+``plots/leg_forces``               six series, N: the force applied in the step that ends at the
+                                   stamp (joint_states effort)
+``plots/leg_force_commands``       six series, N: the commands (leg_forces, before clamping), at the
+                                   start of the step the simulator applied them over (``CommandPlacer``)
+``plots/pose/position``            x, y, z of the platform origin in the base frame, m
+``plots/pose/orientation``         the paper's Euler angles alpha, beta, gamma (roll, pitch, yaw), deg
+``plots/velocity/linear/actual``   velocity of the platform origin in the base frame, m/s
+``plots/velocity/linear/desired``  the desired one (platform/desired_twist), m/s
+``plots/velocity/angular/actual``  angular velocity in the base frame, deg/s
+``plots/velocity/angular/desired``  the desired one, deg/s
 ``plots/tracking_error/position``  mm
 ``plots/tracking_error/orientation``  deg
 =================================  ===========================================================
@@ -32,6 +41,7 @@ global one of ``rr.init``.
 
 from __future__ import annotations
 
+import collections
 import datetime
 
 import numpy as np
@@ -40,7 +50,7 @@ import rerun.blueprint as rrb
 
 from stewart_ros.model.kinematics import inverse_kinematics
 from stewart_ros.model.platform import Platform
-from stewart_ros.model.rotations import matrix_to_quaternion
+from stewart_ros.model.rotations import matrix_to_euler, matrix_to_quaternion
 
 TIMELINE = "sim_time"
 LEG_NAMES = [f"leg_{i}" for i in range(1, 7)]
@@ -51,6 +61,8 @@ DESIRED_COLOR = (60, 200, 90, 160)
 LEG_RADIUS = 0.003  # m
 AT_LIMIT_RADIUS = 0.007  # m
 ARROW_LENGTH_AT_MAX_FORCE = 0.15  # m
+AXIS_COLORS = [(230, 25, 75), (60, 180, 75), (0, 130, 200)]  # x, y, z
+DESIRED_AXIS_COLORS = [(240, 150, 170), (160, 220, 170), (140, 190, 235)]
 
 ENTITIES = {
     "world": "world",
@@ -67,6 +79,13 @@ ENTITIES = {
     "desired_path": "world/paths/desired",
     "leg_lengths": "plots/leg_lengths",
     "leg_forces": "plots/leg_forces",
+    "leg_force_commands": "plots/leg_force_commands",
+    "pose_position": "plots/pose/position",
+    "pose_orientation": "plots/pose/orientation",
+    "linear_velocity": "plots/velocity/linear/actual",
+    "desired_linear_velocity": "plots/velocity/linear/desired",
+    "angular_velocity": "plots/velocity/angular/actual",
+    "desired_angular_velocity": "plots/velocity/angular/desired",
     "position_error": "plots/tracking_error/position",
     "orientation_error": "plots/tracking_error/orientation",
 }
@@ -121,6 +140,15 @@ def log_static_scene(platform: Platform, recording: rr.RecordingStream | None = 
     log(ENTITIES["desired_plate"], rr.LineStrips3D([outline], colors=[DESIRED_COLOR], radii=[0.001]))
     log(ENTITIES["leg_lengths"], rr.SeriesLines(names=LEG_NAMES, colors=LEG_COLORS))
     log(ENTITIES["leg_forces"], rr.SeriesLines(names=LEG_NAMES, colors=LEG_COLORS))
+    log(ENTITIES["leg_force_commands"], rr.SeriesLines(names=[f"{n} command" for n in LEG_NAMES], colors=LEG_COLORS))
+    log(ENTITIES["pose_position"], rr.SeriesLines(names=["x", "y", "z"], colors=AXIS_COLORS))
+    log(ENTITIES["pose_orientation"], rr.SeriesLines(names=["alpha (roll)", "beta (pitch)", "gamma (yaw)"],
+                                                     colors=AXIS_COLORS))  # fmt: skip
+    for key, names, colors in (("linear_velocity", ["vx", "vy", "vz"], AXIS_COLORS),
+                               ("desired_linear_velocity", ["vx desired", "vy desired", "vz desired"], DESIRED_AXIS_COLORS),
+                               ("angular_velocity", ["wx", "wy", "wz"], AXIS_COLORS),
+                               ("desired_angular_velocity", ["wx desired", "wy desired", "wz desired"], DESIRED_AXIS_COLORS)):  # fmt: skip
+        log(ENTITIES[key], rr.SeriesLines(names=names, colors=colors))
     log(ENTITIES["position_error"], rr.SeriesLines(names=["position error (mm)"], colors=[(230, 25, 75)]))
     log(ENTITIES["orientation_error"], rr.SeriesLines(names=["orientation error (deg)"], colors=[(0, 130, 200)]))
 
@@ -128,7 +156,7 @@ def log_static_scene(platform: Platform, recording: rr.RecordingStream | None = 
 def log_state(t, position, rotation, lengths=None, forces=None, at_limit=None, platform: Platform | None = None,
               recording: rr.RecordingStream | None = None) -> None:  # fmt: skip
     """One measured state: the platform transform, the six legs (coloured by force, thicker at a
-    stroke limit), force arrows along the legs, and leg lengths/forces as time series.
+    stroke limit), force arrows along the legs, and the pose, leg lengths and forces as time series.
 
     position (3,) m and rotation (3, 3) are the platform pose in the base frame; lengths (6,) m and
     forces (6,) N are optional (lengths default to the pose's inverse kinematics; without forces
@@ -154,6 +182,8 @@ def log_state(t, position, rotation, lengths=None, forces=None, at_limit=None, p
                                              radii=np.where(at_limit, AT_LIMIT_RADIUS, LEG_RADIUS)),
            recording=recording)  # fmt: skip
     rr.log(ENTITIES["leg_lengths"], rr.Scalars(lengths), recording=recording)
+    rr.log(ENTITIES["pose_position"], rr.Scalars(position), recording=recording)
+    rr.log(ENTITIES["pose_orientation"], rr.Scalars(np.degrees(matrix_to_euler(rotation))), recording=recording)
     if forces is not None:
         forces = np.asarray(forces, dtype=float)
         scale = ARROW_LENGTH_AT_MAX_FORCE / platform.max_force
@@ -172,6 +202,22 @@ def log_leg_series(t, lengths=None, forces=None, recording: rr.RecordingStream |
         rr.log(ENTITIES["leg_forces"], rr.Scalars(np.asarray(forces, dtype=float)), recording=recording)
 
 
+def log_twist(t, linear, angular, desired: bool = False, recording: rr.RecordingStream | None = None) -> None:
+    """A twist in the base frame: linear (3,) m/s of the platform origin and angular (3,) rad/s
+    (plotted in deg/s); the measured one, or with desired the one the controller tracks."""
+    set_time(t, recording)
+    prefix = "desired_" if desired else ""
+    rr.log(ENTITIES[prefix + "linear_velocity"], rr.Scalars(np.asarray(linear, dtype=float)), recording=recording)
+    rr.log(ENTITIES[prefix + "angular_velocity"], rr.Scalars(np.degrees(np.asarray(angular, dtype=float))),
+           recording=recording)  # fmt: skip
+
+
+def log_leg_force_commands(t, forces, recording: rr.RecordingStream | None = None) -> None:
+    """Six commanded leg forces (N), at t = the stamp of the state the command answers."""
+    set_time(t, recording)
+    rr.log(ENTITIES["leg_force_commands"], rr.Scalars(np.asarray(forces, dtype=float)), recording=recording)
+
+
 def log_desired(t, position, rotation, recording: rr.RecordingStream | None = None) -> None:
     """The desired pose of the platform in the base frame (a ghost outline)."""
     set_time(t, recording)
@@ -184,6 +230,61 @@ def log_tracking_error(t, mm: float, deg: float, recording: rr.RecordingStream |
     set_time(t, recording)
     rr.log(ENTITIES["position_error"], rr.Scalars(float(mm)), recording=recording)
     rr.log(ENTITIES["orientation_error"], rr.Scalars(float(deg)), recording=recording)
+
+
+class CommandPlacer:
+    """Puts leg force commands, which carry no stamp, on the simulation timeline.
+
+    A command's time is that of the state it answers, but it arrives interleaved with the states of
+    other publishers in no fixed order, and on a busy viewer several states late. The simulator
+    reports, with each joint state, the force it applied over the step that ends at that stamp
+    (effort, after clamping to max_force). So a command is placed where it shows up as applied: at
+    the start of the first step whose effort equals it (clamped; exactly, as the bytes are the
+    command's). A step is taken to be the smallest interval seen between two joint states (the
+    physics step when every step is published; a joint state lost on the way does not widen it,
+    once two consecutive ones have come in).
+    Commands and steps are matched in either arrival order, among the last ``keep`` of each; each
+    step places one command. A command the simulator never applied (rejected, or replaced before
+    its step) is not placed."""
+
+    def __init__(self, max_force: float, keep: int = 200):
+        self.max_force = max_force
+        self.commands: collections.deque = collections.deque(maxlen=keep)  # waiting: (forces, clamped)
+        self.steps: collections.deque = collections.deque(maxlen=keep)  # unmatched: (start ns, effort)
+        self.last_stamp_ns: int | None = None
+        self.step_ns: int | None = None
+
+    def clear(self) -> None:
+        self.commands.clear(), self.steps.clear()
+        self.last_stamp_ns = self.step_ns = None
+
+    def command(self, forces) -> tuple[int, np.ndarray] | None:
+        """A command arrived: (stamp ns, forces) if a step already shows it applied, else None."""
+        forces = np.asarray(forces, dtype=float)
+        clamped = np.clip(forces, -self.max_force, self.max_force)
+        for k, (start, effort) in enumerate(self.steps):
+            if np.array_equal(effort, clamped):
+                for _ in range(k + 1):  # the older steps' commands came before this one, or never
+                    self.steps.popleft()
+                return start, forces
+        self.commands.append((forces, clamped))
+        return None
+
+    def joint_state(self, stamp_ns: int, effort) -> tuple[int, np.ndarray] | None:
+        """A joint state arrived: (stamp ns, forces) of the waiting command its step shows applied."""
+        last, self.last_stamp_ns = self.last_stamp_ns, stamp_ns
+        if last is None or last >= stamp_ns:  # the first state, a re-sent one, or time went back
+            return None
+        self.step_ns = stamp_ns - last if self.step_ns is None else min(self.step_ns, stamp_ns - last)
+        start = stamp_ns - self.step_ns
+        effort = np.asarray(effort, dtype=float)
+        for k, (forces, clamped) in enumerate(self.commands):
+            if np.array_equal(clamped, effort):
+                for _ in range(k + 1):  # the older ones were replaced before they were applied
+                    self.commands.popleft()
+                return start, forces
+        self.steps.append((start, effort))
+        return None
 
 
 class PathTrail:
@@ -213,14 +314,19 @@ def trails() -> tuple[PathTrail, PathTrail]:
 
 
 def default_blueprint() -> rrb.Blueprint:
-    """The 3D view of the platform beside the leg lengths, leg forces and tracking-error plots."""
+    """The 3D view of the platform beside the plots: leg forces (applied, commanded), leg lengths and
+    the pose, velocities, tracking error; a row of tabs each."""
+    plot = lambda key, name: rrb.TimeSeriesView(origin=ENTITIES.get(key, key), name=name)  # noqa: E731
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Spatial3DView(origin="world", name="platform"),
             rrb.Vertical(
-                rrb.TimeSeriesView(origin=ENTITIES["leg_lengths"], name="leg lengths (m)"),
-                rrb.TimeSeriesView(origin=ENTITIES["leg_forces"], name="leg forces (N)"),
-                rrb.TimeSeriesView(origin="plots/tracking_error", name="tracking error (mm, deg)"),
+                rrb.Tabs(plot("leg_forces", "leg forces (N)"), plot("leg_force_commands", "commanded (N)")),
+                rrb.Tabs(plot("leg_lengths", "leg lengths (m)"), plot("pose_position", "position (m)"),
+                         plot("pose_orientation", "orientation (deg)")),  # fmt: skip
+                rrb.Tabs(plot("plots/velocity/linear", "velocity (m/s)"),
+                         plot("plots/velocity/angular", "angular velocity (deg/s)")),  # fmt: skip
+                plot("plots/tracking_error", "tracking error (mm, deg)"),
             ),
             column_shares=[3, 2],
         ),

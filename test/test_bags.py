@@ -570,6 +570,8 @@ def test_to_rrd_logs_the_run_on_the_message_stamps(real_run, tmp_path, capsys):
     poses = unique_stamps(m for _, _, m in messages['/platform/pose'])
     joints = unique_stamps(m for _, _, m in messages['/joint_states'])
     desired = unique_stamps(m for _, _, m in messages['/platform/desired_pose'])
+    twists = unique_stamps(m for _, _, m in messages['/platform/twist'])
+    desired_twists = unique_stamps(m for _, _, m in messages['/platform/desired_twist'])
     # Forces come from joint_states (a pose without one has no arrows); leg lengths from joint_states
     # or, for a pose without one, from the pose's inverse kinematics.
     expected = {'/world/platform': poses, '/world/legs': poses, '/world/legs/force': np.intersect1d(poses, joints),
@@ -577,7 +579,13 @@ def test_to_rrd_logs_the_run_on_the_message_stamps(real_run, tmp_path, capsys):
                 '/plots/tracking_error/position': np.intersect1d(poses, desired),
                 '/plots/tracking_error/orientation': np.intersect1d(poses, desired),
                 # The paths so far, logged every 10th sample (rerun_logging.PathTrail).
-                '/world/paths/actual': poses[::10], '/world/paths/desired': desired[::10]}
+                '/world/paths/actual': poses[::10], '/world/paths/desired': desired[::10],
+                '/plots/pose/position': poses, '/plots/pose/orientation': poses,
+                '/plots/velocity/linear/actual': twists, '/plots/velocity/angular/actual': twists,
+                '/plots/velocity/linear/desired': desired_twists, '/plots/velocity/angular/desired': desired_twists,
+                # In lockstep the joint state at t reports the command applied over (t - 1 ms, t]: every
+                # command is placed at the start of its step, the stamp of the state it answers.
+                '/plots/leg_force_commands': joints[1:] - 1_000_000}
     assert set(times) == set(expected)
     for entity, stamps in expected.items():
         assert sorted(times[entity]) == stamps.tolist(), entity

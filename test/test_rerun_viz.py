@@ -12,7 +12,8 @@ from PIL import Image
 from stewart_ros import demo, rerun_logging
 from stewart_ros.model.kinematics import leg_lengths
 from stewart_ros.model.platform import paper_platform
-from stewart_ros.model.rotations import quaternion_to_matrix
+from stewart_ros.model.rotations import matrix_to_euler, quaternion_to_matrix
+from stewart_ros.model.trajectories import PaperSectionIV
 
 
 @pytest.fixture(scope="module")
@@ -51,7 +52,9 @@ def test_rrd_holds_the_run(run):
     entities = {entity for entity, _ in data}
     assert {"/world/platform", "/world/legs", "/world/legs/force", "/plots/leg_lengths", "/plots/leg_forces",
             "/world/desired", "/plots/tracking_error/position", "/world/paths/actual",
-            "/world/paths/desired"} <= entities  # fmt: skip
+            "/world/paths/desired", "/plots/pose/position", "/plots/pose/orientation", "/plots/leg_force_commands",
+            "/plots/velocity/linear/actual", "/plots/velocity/angular/actual", "/plots/velocity/linear/desired",
+            "/plots/velocity/angular/desired"} <= entities  # fmt: skip
     platform = paper_platform()
     pose_t, translations = data[("/world/platform", "Transform3D:translation")]
     _, quaternions = data[("/world/platform", "Transform3D:quaternion")]
@@ -69,6 +72,12 @@ def test_rrd_holds_the_run(run):
     logged = np.array([by_time[t] for t in pose_t])
     # The logged leg lengths are the inverse kinematics of the logged poses (poses are stored as float32).
     np.testing.assert_allclose(logged, leg_lengths(platform, positions, rotations), atol=2e-6)
+    # The pose plots are the logged transform, in m and in the paper's Euler angles (deg).
+    series_t, series = data[("/plots/pose/position", "Scalars:scalars")]
+    assert series_t == pose_t
+    np.testing.assert_allclose(np.array(series, dtype=float), positions, atol=1e-6)
+    _, angles = data[("/plots/pose/orientation", "Scalars:scalars")]
+    np.testing.assert_allclose(np.array(angles, dtype=float), np.degrees(matrix_to_euler(rotations)), atol=1e-4)
     # The actual path is the platform origin's positions so far, in order.
     _, strips = data[("/world/paths/actual", "LineStrips3D:strips")]
     path = np.array(strips[-1][0], dtype=float)
@@ -110,3 +119,29 @@ def test_web_viewer_shows_the_mechanism(run, tmp_path):
     drawn = np.mean(np.abs(region - background).sum(axis=-1) > 60)
     assert drawn > 0.01, drawn
     assert rerun_logging.ENTITIES["legs"] == "world/legs"
+
+
+def test_rrd_holds_the_commands_and_the_twists(run):
+    """Checked against what the other nodes did. A command has no stamp; one logged at stamp t is the
+    force the simulator reports applying over the step from t (the run stays below max_force: nothing
+    clamps), as the monitor saw it. The desired twist is the Section IV trajectory's at its stamps."""
+    result, rrd = run
+    data, _ = _columns(rrd)
+    command_t, commands = data[("/plots/leg_force_commands", "Scalars:scalars")]
+    applied = {round(t * 1e9): f for t, f in zip(result.force_times, result.forces)}
+    checked = [(np.array(c, dtype=float), applied[t + 1_000_000]) for t, c in zip(command_t, commands)
+               if t + 1_000_000 in applied]  # fmt: skip
+    assert len(checked) > 0.9 * len(command_t) > 100, (len(checked), len(command_t))
+    for commanded, reported in checked:
+        np.testing.assert_array_equal(commanded, reported)
+    pose_t = set(data[("/world/platform", "Transform3D:translation")][0])
+    trajectory = PaperSectionIV(paper_platform().home_position)
+    for entity, attribute, scale in (("linear", "velocity", 1.0), ("angular", "angular_velocity", 180 / np.pi)):
+        actual_t, _ = data[(f"/plots/velocity/{entity}/actual", "Scalars:scalars")]
+        assert set(actual_t) <= pose_t and len(actual_t) > 100  # with the logged states
+        assert len(set(actual_t)) == len(actual_t)  # a re-sent state's twist once
+        desired_t, desired = data[(f"/plots/velocity/{entity}/desired", "Scalars:scalars")]
+        inside = [k for k, t in enumerate(desired_t) if t <= trajectory.duration * 1e9]
+        assert len(inside) > 100
+        expected = getattr(trajectory(np.array(desired_t)[inside] * 1e-9), attribute) * scale
+        np.testing.assert_allclose(np.array(desired, dtype=float)[inside], expected, atol=1e-9 * scale)

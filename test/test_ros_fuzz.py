@@ -19,9 +19,10 @@ Five nodes, each in a namespace of its own so that the fuzz of one never reaches
   fuzzed on ``platform/trajectory`` (the subscription holds one: the next goes once a status has
   counted the last) and ``platform/pose_setpoint``. Their counters are checked whenever a status
   has counted all of one kind.
-* ``/fz_viz``: rerun_viz (a process) saving an .rrd, fuzzed on ``platform/pose``, ``joint_states`` and
-  ``platform/desired_pose``. It must stay up, exit 0 and write a readable recording (whose
-  non-finite values are printed).
+* ``/fz_viz``: rerun_viz (a process) saving an .rrd, fuzzed on ``platform/pose``, ``platform/twist``,
+  ``joint_states``, ``leg_forces``, ``platform/desired_pose`` and ``platform/desired_twist``. It
+  must count what the contract says it ignores, stay up, exit 0 and write a readable recording
+  (whose non-finite values are printed).
 
 Every example (one hypothesis draw) is a batch for all of them. A subscriber here checks every float
 of everything the nodes publish (joint_states, pose, twist, leg_forces, desired pose and twist), and
@@ -483,14 +484,26 @@ def joint_states(draw):
     return message
 
 
+VIZ_TOPICS = {"platform/pose": PoseStamped, "platform/desired_pose": PoseStamped, "joint_states": JointState,
+              "platform/twist": TwistStamped, "platform/desired_twist": TwistStamped, "leg_forces": Float64MultiArray}
+
+
 @st.composite
 def viz_batch(draw):
-    batch = {"platform/pose": [], "joint_states": [], "platform/desired_pose": []}
+    """(message, good) by topic. rerun_viz takes typed messages (rclpy drops undecodable bytes
+    before the node sees them, so there are no raw ones here)."""
+    batch = {topic: [] for topic in VIZ_TOPICS}
     for _ in range(draw(st.integers(3, 15))):
         topic = draw(st.sampled_from(sorted(batch)))
         if len(batch[topic]) >= BURST:
             continue
-        if topic == "joint_states":
+        if topic == "leg_forces":
+            message, label = draw(leg_forces().filter(lambda drawn: not isinstance(drawn[0], bytes)))
+            batch[topic].append((message, label != "rejected"))  # beyond max_force is a command all the same
+        elif topic.endswith("twist"):
+            values = draw(twists())
+            batch[topic].append((twist_message(values, draw(stamps())), all(math.isfinite(v) for v in values)))
+        elif topic == "joint_states":
             message = draw(joint_states())
             good = (len(message.position) == 6 and len(message.effort) in (0, 6)
                     and list(message.name) in ([], [f"leg_{i}" for i in range(1, 7)])
@@ -765,8 +778,7 @@ class Fuzzer:
             "pose": node.create_publisher(PoseStamped, f"{ida}/platform/pose", reliable(DEPTH["state"])),
             "twist": node.create_publisher(TwistStamped, f"{ida}/platform/twist", reliable(DEPTH["state"])),
         }
-        for topic in ("platform/pose", "joint_states", "platform/desired_pose"):
-            msg_type = JointState if topic == "joint_states" else PoseStamped
+        for topic, msg_type in VIZ_TOPICS.items():
             self.publishers[f"viz:{topic}"] = node.create_publisher(msg_type, f"{viz}/{topic}", reliable(DEPTH["state"]))
         self.motion = [MotionTarget(node, ns) for ns in MOTION_NAMESPACES]
         self.sim_states = TopicLog(node, JointState, f"{sim}/joint_states")
@@ -972,8 +984,8 @@ class Fuzzer:
         self.sync_seconds["states"] += time.monotonic() - started
 
     def send_viz(self, batch: dict) -> None:
-        """msg_docs: rerun_viz ignores (and counts) a non-finite pose, and joint_states without six
-        finite legs or with other joint names."""
+        """msg_docs: rerun_viz ignores (and counts) a non-finite pose or twist, joint_states without six
+        finite legs or with other joint names, and a leg_forces the simulator would reject."""
         for topic, messages in batch.items():
             for message, good in messages:
                 self.publishers[f"viz:{topic}"].publish(message)

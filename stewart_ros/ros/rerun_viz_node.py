@@ -7,9 +7,10 @@ import time
 
 import numpy as np
 import rerun as rr
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import PoseStamped, TwistStamped
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
 
 from stewart_ros import rerun_logging
 from stewart_ros.model.control import pose_error
@@ -40,7 +41,8 @@ PARAMETERS = [
 
 FLUSH_TIMEOUT_S = 5.0
 
-SUMMARY = "Logs platform/pose, joint_states and platform/desired_pose to Rerun (3D view and plots)."
+SUMMARY = ("Logs the state (platform/pose, platform/twist, joint_states), the commands (leg_forces) and the "
+           "desired motion (platform/desired_pose, platform/desired_twist) to Rerun (3D view and plots).")
 
 
 class RerunVizNode(Node):
@@ -73,7 +75,12 @@ class RerunVizNode(Node):
         self.poses: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self.joints: dict[int, JointState] = {}
         self.desired: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self.twists: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self.desired_twists: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self.logged: set[int] = set()
+        self.twists_logged: set[tuple[int, bool]] = set()  # (stamp, desired)
+        self.commands = rerun_logging.CommandPlacer(self.platform.max_force)
+        self.last_command_ns = None  # stamp the last logged command was placed at
         self.joints_seen = -1e9
         self.last_logged_ns = None
         self.newest_ns: dict[str, int] = {}
@@ -82,6 +89,9 @@ class RerunVizNode(Node):
         self.create_subscription(PoseStamped, "platform/pose", self.on_pose, STATE_QOS)
         self.create_subscription(JointState, "joint_states", self.on_joints, STATE_QOS)
         self.create_subscription(PoseStamped, "platform/desired_pose", self.on_desired, STATE_QOS)
+        self.create_subscription(TwistStamped, "platform/twist", self.on_twist, STATE_QOS)
+        self.create_subscription(TwistStamped, "platform/desired_twist", self.on_desired_twist, STATE_QOS)
+        self.create_subscription(Float64MultiArray, "leg_forces", self.on_leg_forces, STATE_QOS)
         watch_parameters(self, PARAMETERS, {"max_rate"}, self._apply_parameters)
         self.get_logger().info(f"logging to Rerun ({p['output']})")
 
@@ -95,9 +105,12 @@ class RerunVizNode(Node):
         if stamp < self.newest_ns.get(topic, -1):
             self.get_logger().warning(f"time jumped back to {stamp * 1e-9:.3f} s: starting over on the timeline")
             self.counts["time_jumps"] += 1
-            self.poses.clear(), self.joints.clear(), self.desired.clear(), self.logged.clear()
+            for store in (self.poses, self.joints, self.desired, self.twists, self.desired_twists, self.logged,
+                          self.twists_logged):  # fmt: skip
+                store.clear()
             self.actual_path.clear(), self.desired_path.clear()
-            self.last_logged_ns = None
+            self.last_logged_ns = self.last_command_ns = None
+            self.commands.clear()
             self.newest_ns.clear()
         self.newest_ns[topic] = stamp
 
@@ -130,6 +143,8 @@ class RerunVizNode(Node):
         self.joints[stamp] = message
         self.joints_seen = time.monotonic()
         self._log_state(stamp)
+        if len(message.effort) == 6:
+            self._log_command(self.commands.joint_state(stamp, message.effort))
 
     def on_desired(self, message: PoseStamped) -> None:
         try:
@@ -140,6 +155,61 @@ class RerunVizNode(Node):
         stamp = stamp_to_ns(message.header.stamp)
         self.desired[stamp] = pose
         self._log_error(stamp)
+
+    def _twist(self, message: TwistStamped, topic: str) -> tuple[int, tuple] | None:
+        try:
+            twist = conversions.twist_to_arrays(message.twist)
+        except conversions.MessageError as error:
+            self.get_logger().warning(f"{topic} ignored: {error}", throttle_duration_sec=1.0)
+            self.counts["messages_ignored"] += 1
+            return None
+        return stamp_to_ns(message.header.stamp), twist
+
+    def on_twist(self, message: TwistStamped) -> None:
+        if (stamped := self._twist(message, "platform/twist")) is None:
+            return
+        stamp, twist = stamped
+        self._check_time("twist", stamp)
+        self.twists[stamp] = twist
+        self._log_twists(stamp)
+
+    def on_desired_twist(self, message: TwistStamped) -> None:
+        if (stamped := self._twist(message, "platform/desired_twist")) is None:
+            return
+        stamp, twist = stamped
+        self.desired_twists[stamp] = twist
+        self._log_twists(stamp)
+
+    def on_leg_forces(self, message: Float64MultiArray) -> None:
+        """A command has no stamp: it is logged where the simulator's joint states show it applied
+        (rerun_logging.CommandPlacer), at most max_rate."""
+        try:
+            forces = conversions.leg_forces_to_array(message)
+        except conversions.MessageError as error:
+            self.get_logger().warning(f"leg_forces ignored: {error}", throttle_duration_sec=1.0)
+            self.counts["messages_ignored"] += 1
+            return
+        self._log_command(self.commands.command(forces))
+
+    def _log_command(self, placed: tuple[int, np.ndarray] | None) -> None:
+        if placed is None:
+            return
+        stamp, forces = placed
+        last = self.last_command_ns
+        if last is not None and 0 <= stamp - last < self.min_interval_ns:
+            return
+        rerun_logging.log_leg_force_commands(np.timedelta64(stamp, "ns"), forces, recording=self.recording)
+        self.last_command_ns = stamp
+
+    def _log_twists(self, stamp: int) -> None:
+        """The measured and the desired twist of a logged stamp, each once it is here."""
+        if stamp not in self.logged:
+            return
+        for store, desired in ((self.twists, False), (self.desired_twists, True)):
+            if stamp in store and (stamp, desired) not in self.twists_logged:  # a re-sent state's once
+                rerun_logging.log_twist(np.timedelta64(stamp, "ns"), *store.pop(stamp), desired=desired,
+                                        recording=self.recording)  # fmt: skip
+                self.twists_logged.add((stamp, desired))
 
     def _log_state(self, stamp: int) -> None:
         """Log the state of one stamp once its pose, and its joint state while those flow, are here.
@@ -160,6 +230,7 @@ class RerunVizNode(Node):
         self.counts["states_logged"] += 1
         self.logged.add(stamp)
         self._log_error(stamp)
+        self._log_twists(stamp)
         self._prune(stamp)
 
     def _log_error(self, stamp: int) -> None:
@@ -177,10 +248,11 @@ class RerunVizNode(Node):
     def _prune(self, stamp: int) -> None:
         """Forget what is more than a second of simulation time older than the newest logged state."""
         horizon = stamp - 1_000_000_000
-        for store in (self.poses, self.joints, self.desired):
+        for store in (self.poses, self.joints, self.desired, self.twists, self.desired_twists):
             for old in [s for s in store if s < horizon]:
                 del store[old]
         self.logged = {s for s in self.logged if s >= horizon}
+        self.twists_logged = {k for k in self.twists_logged if k[0] >= horizon}
 
     def diagnostic_status(self, full_period: bool) -> tuple[str, str, dict]:
         last = "none" if self.last_logged_ns is None else f"{self.last_logged_ns * 1e-9:.9f}"

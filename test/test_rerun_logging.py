@@ -1,0 +1,147 @@
+"""stewart_ros.rerun_logging: what a state looks like in Rerun, and where the stamp-less commands go."""
+
+from __future__ import annotations
+
+import datetime
+
+import numpy as np
+import pytest
+import rerun as rr
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from stewart_ros import rerun_logging
+from stewart_ros.model.kinematics import leg_lengths
+from stewart_ros.model.platform import paper_platform
+from stewart_ros.rerun_logging import CommandPlacer
+
+MS = 1_000_000  # ns
+MAX_FORCE = 200.0
+
+
+def lockstep_run(steps: int, seed: int):
+    """Commands c_k answering the state at k ms, and the joint states at (k + 1) ms that report the
+    clamped c_k as applied over the step from k ms."""
+    rng = np.random.default_rng(seed)
+    commands = rng.uniform(-1.5 * MAX_FORCE, 1.5 * MAX_FORCE, (steps, 6))
+    joints = [(0, np.zeros(6))] + [((k + 1) * MS, np.clip(commands[k], -MAX_FORCE, MAX_FORCE)) for k in range(steps)]
+    return commands, joints
+
+
+@settings(max_examples=200, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), steps=st.integers(2, 60), lag=st.integers(-8, 8),
+       jitter=st.integers(0, 4), lost=st.sets(st.integers(2, 59), max_size=5))  # fmt: skip
+def test_a_command_is_placed_at_the_step_it_was_applied_over_whatever_the_arrival_order(seed, steps, lag, jitter,
+                                                                                       lost):  # fmt: skip
+    """Each topic keeps its own order; between them any interleaving (a command up to 8 states early
+    or late, with jitter), and some joint states lost after the first two (the step is learnt from
+    two consecutive ones). Every placement is right, and every command whose joint state arrived is
+    placed."""
+    commands, joints = lockstep_run(steps, seed)
+    rng = np.random.default_rng(seed + 1)
+    arrivals = [(k + 1 + lag + rng.integers(0, jitter + 1), 1, ("command", k)) for k in range(steps)]
+    arrivals += [(k, 0, ("joint", k)) for k in range(len(joints)) if k not in lost]
+    arrivals.sort(key=lambda a: (a[0], a[1]))
+    # Per-topic order must hold (DDS keeps a writer's order): sort each topic's events back in order.
+    events = [e for *_, e in arrivals]
+    order = {"command": iter(sorted(k for kind, k in events if kind == "command")),
+             "joint": iter(sorted(k for kind, k in events if kind == "joint"))}
+    events = [(kind, next(order[kind])) for kind, _ in events]
+    placer, placed = CommandPlacer(MAX_FORCE), []
+    for kind, k in events:
+        hit = placer.command(commands[k]) if kind == "command" else placer.joint_state(*joints[k])
+        if hit is not None:
+            placed.append(hit)
+    by_stamp = {stamp: forces for stamp, forces in placed}
+    assert len(by_stamp) == len(placed)  # one command per step
+    for stamp, forces in placed:
+        assert stamp % MS == 0
+        np.testing.assert_array_equal(forces, commands[stamp // MS])  # unclamped, at the step it answers
+    # The step of c_k is known once joint state k + 1 and one other joint state have arrived.
+    reported = {k for k in range(steps) if k + 1 not in lost}
+    assert len(placed) >= len(reported) - 1, (len(placed), len(reported))
+
+
+def test_a_replaced_or_rejected_command_is_not_placed():
+    placer = CommandPlacer(MAX_FORCE)
+    first, second, rejected = np.full(6, 10.0), np.full(6, 20.0), np.full(6, 300.0)
+    assert placer.joint_state(0, np.zeros(6)) is None
+    assert placer.command(first) is None and placer.command(second) is None
+    stamp, forces = placer.joint_state(1 * MS, second)  # the simulator took the newer one
+    assert stamp == 0 and np.array_equal(forces, second)
+    assert placer.joint_state(2 * MS, second) is None  # held: the step shows no new command
+    assert placer.command(first) is None  # ... and an old command does not take a held step
+    assert placer.command(rejected) is None
+    assert placer.joint_state(3 * MS, second) is None  # rejected: the simulator kept the held force
+
+
+def test_a_clamped_command_is_placed_with_what_was_asked():
+    placer = CommandPlacer(MAX_FORCE)
+    asked = np.array([250.0, -250.0, 10.0, 0.0, 199.0, -201.0])
+    placer.joint_state(0, np.zeros(6))
+    placer.joint_state(1 * MS, np.clip(asked, -MAX_FORCE, MAX_FORCE))  # the joint state came first
+    stamp, forces = placer.command(asked)
+    assert stamp == 0 and np.array_equal(forces, asked)
+
+
+def _logged(rrd, entity: str, column: str) -> list:
+    from rerun.chunk import RrdReader
+
+    values = []
+    for chunk in RrdReader(rrd).stream():
+        if not chunk.is_static and chunk.entity_path == entity:
+            batch = chunk.to_record_batch()
+            if column in batch.schema.names:
+                values += batch.column(column).to_pylist()
+    return values
+
+
+@pytest.fixture
+def recording(tmp_path):
+    rrd = tmp_path / "state.rrd"
+    stream = rr.RecordingStream("test_rerun_logging")
+    stream.save(rrd)
+    yield stream, rrd
+
+
+def test_a_leg_at_a_stroke_limit_is_drawn_thicker_and_labelled(recording):
+    stream, rrd = recording
+    platform = paper_platform()
+    # Straight down until the shortest leg is at the minimum length: a pose on the limit.
+    drop = min(leg_lengths(platform, platform.home_position, np.eye(3))) - platform.min_leg_length
+    position = platform.home_position
+    low = position.copy()
+    for _ in range(50):  # legs are not vertical: iterate the drop to the exact limit
+        low[2] -= drop
+        drop = min(leg_lengths(platform, low, np.eye(3))) - platform.min_leg_length
+    lengths = leg_lengths(platform, low, np.eye(3))
+    assert abs(lengths.min() - platform.min_leg_length) < 1e-12
+    rerun_logging.log_state(0.0, position, np.eye(3), platform=platform, recording=stream)
+    rerun_logging.log_state(0.1, low, np.eye(3), platform=platform, recording=stream)
+    stream.flush()
+    stream.disconnect()
+    radii = _logged(rrd, "/world/legs", "LineStrips3D:radii")
+    labels = _logged(rrd, "/world/legs", "LineStrips3D:labels")
+    assert radii[0] == pytest.approx([rerun_logging.LEG_RADIUS] * 6)
+    assert all("at limit" not in label for label in labels[0])
+    at_limit = np.abs(lengths - platform.min_leg_length) < 1e-9
+    assert at_limit.all()  # a pure drop: all six legs equally long
+    assert radii[1] == pytest.approx([rerun_logging.AT_LIMIT_RADIUS] * 6)
+    assert labels[1] == [f"leg_{i} at limit" for i in range(1, 7)]
+
+
+def test_pose_and_twist_series_are_in_the_documented_units(recording):
+    stream, rrd = recording
+    platform = paper_platform()
+    angle = np.radians(5.0)
+    rotation = np.array([[1, 0, 0], [0, np.cos(angle), -np.sin(angle)], [0, np.sin(angle), np.cos(angle)]])  # about x
+    rerun_logging.log_state(np.timedelta64(7, "ms"), platform.home_position, rotation, platform=platform,
+                            recording=stream)  # fmt: skip
+    rerun_logging.log_twist(np.timedelta64(7, "ms"), [0.1, 0.0, 0.0], [0.0, 0.0, np.pi], recording=stream)
+    stream.flush()
+    stream.disconnect()
+    assert _logged(rrd, "/plots/pose/position", "Scalars:scalars")[0] == pytest.approx(platform.home_position)
+    assert _logged(rrd, "/plots/pose/orientation", "Scalars:scalars")[0] == pytest.approx([5.0, 0.0, 0.0])
+    assert _logged(rrd, "/plots/velocity/linear/actual", "Scalars:scalars")[0] == pytest.approx([0.1, 0.0, 0.0])
+    assert _logged(rrd, "/plots/velocity/angular/actual", "Scalars:scalars")[0] == pytest.approx([0.0, 0.0, 180.0])
+    assert _logged(rrd, "/plots/velocity/angular/actual", "sim_time") == [datetime.timedelta(milliseconds=7)]
