@@ -190,19 +190,20 @@ def test_killed_controller_zeroes_forces_reports_stale_and_a_new_one_takes_over(
                                             "zero forces after the controller died")  # fmt: skip
     zero_wall = observer.joints.arrivals[zero_index]
     history = observer.joints.snapshot(0)[: zero_index]
-    last_command = effort(history[-1])
-    first = len(history) - 1  # the first state that applied the last command = its arrival, +- one state
-    while first > 0 and effort(history[first - 1]) == last_command:
-        first -= 1
-    held_for = (stamp_ns(zero.header.stamp) - stamp_ns(history[first].header.stamp)) * 1e-9
-    period = 1.0 / PUBLISH_RATE
-    print(f"\ncontroller SIGKILLed: last command held {held_for * 1e3:.1f} ms of simulation time, then zero "
-          f"forces ({(zero_wall - kill_wall) * 1e3:.0f} ms of wall time after the kill)")
-    assert COMMAND_TIMEOUT - 2 * period <= held_for <= COMMAND_TIMEOUT + 5 * period, held_for
-
     status = wait_for_status(observer.diagnostics, SIM_STATUS, lambda s: s.values.get("stale_commands") == "True",
                              30.0, kill_diag, "reporting the stale command")  # fmt: skip
     assert status.level == WARN and "stale" in status.message, status
+    # When the last command arrived, by the simulator's clock. The states cannot tell: a held command
+    # and a new one of the same value (a timer-driven controller that got no new state) look alike.
+    last_command_ns = round(float(status.values["last_command_time"]) * 1e9)
+    held_for = (stamp_ns(zero.header.stamp) - last_command_ns) * 1e-9
+    period = 1.0 / PUBLISH_RATE
+    print(f"\ncontroller SIGKILLed: last command held {held_for * 1e3:.1f} ms of simulation time, then zero "
+          f"forces ({(zero_wall - kill_wall) * 1e3:.0f} ms of wall time after the kill)")
+    assert COMMAND_TIMEOUT <= held_for <= COMMAND_TIMEOUT + 3 * period, held_for
+    # The states before agree: the last command (or one of equal value) was applied until then.
+    last = [m for m in history if stamp_ns(m.header.stamp) > last_command_ns]
+    assert last and all(effort(m) == effort(last[0]) and any(m.effort) for m in last)
     wait_until(lambda: "leg_forces stale" in simulator.output(), 30.0, "the simulator's stale warning in its log")
 
     # Without forces the platform falls onto its end stops; the simulator goes on (no fault).

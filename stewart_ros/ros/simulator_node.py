@@ -188,7 +188,8 @@ class SimulatorNode(Node):
         fresh = self.command_time_ns is not None and self.time_ns - self.command_time_ns <= self.timeout_ns
         stale = self.params["mode"] == "realtime" and not fresh
         if stale and not self.stale:
-            self.get_logger().warning(f"leg_forces stale (older than {self.params['command_timeout']} s): "
+            last = "none yet" if self.command_time_ns is None else f"the last at t = {self.command_time_ns * 1e-9:.6f} s"
+            self.get_logger().warning(f"leg_forces stale (older than {self.params['command_timeout']} s; {last}): "
                                       f"{'zero forces' if self.params['timeout_policy'] == 'zero' else 'holding forces'}")
         elif self.stale and not stale:
             self.get_logger().info("leg_forces fresh again")
@@ -305,13 +306,14 @@ class SimulatorNode(Node):
                 self.measured_rtf = (self.time_ns - sim0) * 1e-9 / max(now - wall0, 1e-9)
                 self._rtf_window = (now, self.time_ns)
                 self._recent = {"rejected": 0, "clamped": 0}
-            state, fault, stale = self.state, self.fault, self.stale
+            state, fault, stale, command_ns = self.state, self.fault, self.stale, self.command_time_ns
             at_limit = [f"leg_{i + 1}" for i in np.flatnonzero(self.at_min | self.at_max)]
             values = dict(self.counts)
         legs = inverse_kinematics(self.platform, state.position, state.rotation)
         condition = float(jacobian_condition(jacobian(legs)))
         values.update(mode=self.params["mode"], sim_time=f"{self.time_ns * 1e-9:.6f}",
                       real_time_factor=f"{self.measured_rtf:.4f}", stale_commands=stale,
+                      last_command_time="none" if command_ns is None else f"{command_ns * 1e-9:.9f}",
                       legs_at_limit=" ".join(at_limit) or "none", jacobian_condition=f"{condition:.3f}",
                       holding=self.holding, last_error=fault or getattr(self, "last_rejection", ""))  # fmt: skip
         singular = condition > self.params["max_jacobian_condition"]
