@@ -5,6 +5,8 @@
 VENV    := .venv
 PY      := $(VENV)/bin/python
 STAMP   := $(VENV)/.installed
+# apt-get needs root: through sudo when make is not run as root.
+SUDO    := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
 .PHONY: all venv browser test demo bench clean
 all: test
@@ -23,6 +25,8 @@ $(PY):
 # .venv/bin: setup.cfg's [develop] script_dir only affects the legacy
 # `setup.py develop` (used by `colcon build --symlink-install`).
 $(STAMP): requirements.txt setup.py setup.cfg package.xml | $(PY)
+	@$(PY) -c 'import sys; sys.exit(sys.version_info[:2] != (3, 12))' || \
+	  { echo "$(VENV) is not CPython 3.12 (the ROS 2 Jazzy wheels need it): rm -rf $(VENV) and run make again"; exit 1; }
 	$(PY) -m pip install -r requirements.txt
 	$(PY) -m pip install --no-deps --no-build-isolation -e .
 	$(PY) -m stewart_ros.model.compile_kernels
@@ -31,7 +35,11 @@ $(STAMP): requirements.txt setup.py setup.cfg package.xml | $(PY)
 # Headless Chromium (Debian's) and playwright-core for the Rerun web-viewer screenshot test.
 browser: tools/browser/node_modules/.installed
 tools/browser/node_modules/.installed: tools/browser/package.json tools/browser/package-lock.json
-	@command -v chromium >/dev/null || { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium; }
+	@missing="$$(command -v chromium >/dev/null || echo chromium) $$(command -v npm >/dev/null || echo nodejs npm)"; \
+	  if [ -n "$$(echo $$missing)" ]; then \
+	    echo "Installing $$missing (Debian packages)"; \
+	    $(SUDO) apt-get update -qq && $(SUDO) env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$missing; \
+	  fi
 	cd tools/browser && npm ci --no-audit --no-fund
 	touch $@
 

@@ -86,13 +86,23 @@ def main() -> None:
     print("\nMuJoCo, same mechanism (universal + slide legs, loops closed by connect constraints), RK4:")
     for key, value in report.items():
         print(f"  {key}: {value}")
-    needed = report.get("us_per_step_at_needed_timestep")
-    needed_dt = report.get("needed_timestep")
-    if needed and needed_dt:
-        per_ms_ours = step_times["rk4"]
-        per_ms_mujoco = needed * (1e-3 / needed_dt)
+    per_ms_ours = step_times["rk4"]
+    if report["target_reached"]:
+        dt = report["needed_timestep"]
+        per_ms_mujoco = report["us_per_step_at_needed_timestep"] * (1e-3 / dt)
         print(f"  cost of 1 ms of simulated time at equal accuracy: ours {per_ms_ours:.1f} us (one RK4 step), "
-              f"MuJoCo {per_ms_mujoco:.1f} us ({1e-3 / needed_dt:.0f} mj_step): ratio MuJoCo/ours = {per_ms_mujoco / per_ms_ours:.1f}")
+              f"MuJoCo {per_ms_mujoco:.1f} us ({1e-3 / dt:.0f} mj_step): ratio MuJoCo/ours = {per_ms_mujoco / per_ms_ours:.1f}")
+    else:
+        # No listed timestep is as accurate: the most accurate one bounds the ratio from below, and the
+        # fitted power law estimates the timestep it would take (its mj_step cost taken as the same).
+        best = report["selected"]
+        per_ms_best = best["mj_step_us"] * (1e-3 / best["timestep"])
+        fitted = report["fitted_timestep"]
+        per_ms_fitted = best["mj_step_us"] * (1e-3 / fitted)
+        print(f"  no listed timestep reaches our accuracy ({report['target_position_error_m']:.1e} m); at the most "
+              f"accurate one ({best['timestep']:.1e} s, {best['position_error_m']:.1e} m) MuJoCo costs "
+              f"{per_ms_best:.1f} us per simulated ms: ratio MuJoCo/ours >= {per_ms_best / per_ms_ours:.1f}; at the "
+              f"fitted timestep {fitted:.1e} s about {per_ms_fitted / per_ms_ours:.0f}")
 
 
 def _timed(function) -> float:

@@ -93,8 +93,9 @@ def command_demo(args) -> int:
     failures = "\n".join(r.failures() for r in results if r.failures())
     if failures:
         print(f"a process of the run did not exit cleanly:\n{failures}", file=sys.stderr)
-        return 1
-    return 0
+    if files.problems:  # printed above with the files
+        print("the demo did not write every file it should", file=sys.stderr)
+    return 1 if failures or files.problems else 0
 
 
 def build_parser() -> argparse.ArgumentParser:

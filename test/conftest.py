@@ -3,9 +3,10 @@
 Set at import time (before any test module imports rclpy, and inherited by
 every subprocess a test starts):
 
-* ROS_DOMAIN_ID: a per-run value in 1..101, so concurrent test runs on one
-  machine do not see each other's nodes.  An explicit value in the
-  environment is kept.
+* ROS_DOMAIN_ID: a per-run value in 1..101 (from the pid), so concurrent
+  test runs on one machine do not see each other's nodes; the value of
+  STEWART_ROS_TEST_DOMAIN_ID when set.  A ROS_DOMAIN_ID already in the
+  environment is replaced: a user's graph must not see the tests'.
 * ROS_LOG_DIR: inside the work tree (.test_artifacts/ros_log), not ~/.ros.
 * ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST: DDS discovery stays on loopback.
 """

@@ -1,8 +1,8 @@
-"""rerun_viz on a real closed-loop run: the .rrd holds what the run did, and a real browser shows it."""
+"""The main command's recorded run (demo.run_demo, as `stewart-ros demo` runs it, feedback run only):
+rerun_viz's .rrd holds what the run did, a real browser shows it, and the demo says where its files are."""
 
 from __future__ import annotations
 
-import shutil
 
 import numpy as np
 import pyarrow as pa
@@ -17,12 +17,18 @@ from stewart_ros.model.trajectories import PaperSectionIV
 
 
 @pytest.fixture(scope="module")
-def run(tmp_path_factory):
-    out = tmp_path_factory.mktemp("rerun_viz")
-    rrd = out / "run.rrd"
-    result = demo.run_closed_loop(paper_platform(), out, 2500.0, 100.0, "feedback", "feedback", rrd=rrd)
-    assert result.exit_codes == [0, 0, 0, 0], result.failures()
-    return result, rrd
+def demo_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("demo")
+    servers_before = _rerun_servers()
+    results, files = demo.run_demo(paper_platform(), out, 2500.0, 100.0, feedforward=False)
+    assert len(results) == 1 and results[0].exit_codes == [0, 0, 0, 0, 0], results[0].failures()
+    return results[0], files, servers_before
+
+
+@pytest.fixture(scope="module")
+def run(demo_run):
+    result, files, _ = demo_run
+    return result, files.rrd
 
 
 def _columns(rrd):
@@ -96,15 +102,12 @@ def _view_statistics(image: Image.Image, box) -> tuple[float, int]:
     return float(region.std()), colours
 
 
-@pytest.mark.skipif(shutil.which("node") is None, reason="needs node (make browser)")
-def test_web_viewer_shows_the_mechanism(run, tmp_path):
-    from stewart_ros.screenshot import screenshot_rrd
-
-    _, rrd = run
-    before = _rerun_servers()
-    png = screenshot_rrd(rrd, tmp_path / "viewer.png", wait_ms=15000)
-    assert _rerun_servers() <= before  # the viewer binary (a child of the rerun wrapper) is gone too
-    image = Image.open(png)
+def test_web_viewer_shows_the_mechanism(demo_run):
+    """The demo's screenshot of the web viewer (headless Chromium) showing its .rrd."""
+    _, files, servers_before = demo_run
+    assert files.problems == [] and files.screenshot.exists(), files.problems
+    assert _rerun_servers() <= servers_before  # the viewer binary (a child of the rerun wrapper) is gone too
+    image = Image.open(files.screenshot)
     width, height = image.size
     # The default blueprint puts the 3D view on the left 3/5 of the viewport, below the top bar and
     # above the time panel.
@@ -145,3 +148,17 @@ def test_rrd_holds_the_commands_and_the_twists(run):
         assert len(inside) > 100
         expected = getattr(trajectory(np.array(desired_t)[inside] * 1e-9), attribute) * scale
         np.testing.assert_allclose(np.array(desired, dtype=float)[inside], expected, atol=1e-9 * scale)
+
+
+def test_demo_says_where_its_files_are_and_how_to_open_them(demo_run):
+    from rosbags.rosbag2 import Reader
+
+    _, files, _ = demo_run
+    text = demo.files_text(files)
+    for path in (files.bag, files.rrd, files.screenshot):
+        assert str(path) in text
+    assert f"rerun {files.rrd}" in text and f"bag play {files.bag}" in text
+    with Reader(files.bag) as reader:  # a bag of the run, with the contract's topics
+        topics = {c.topic for c in reader.connections}
+        assert {"/platform/pose", "/joint_states", "/leg_forces", "/platform/trajectory"} <= topics
+        assert reader.message_count > 1000
