@@ -1,5 +1,6 @@
-"""The hand-written CDR decoder of leg_forces agrees with rclpy's own serialization on every
-message, well-formed or not."""
+"""The hand-written CDR decoders (leg_forces in the simulator, trajectories in the controller) agree
+with rclpy's own serialization on every message, well-formed or not; the serialized state messages
+are the messages."""
 
 import numpy as np
 import pytest
@@ -103,3 +104,118 @@ def test_serialized_command_is_the_message_and_decodes(forces):
     raw = leg_forces_cdr(forces)
     same_as_rclpy(Float64MultiArray(data=forces), raw)
     assert leg_forces_from_cdr(raw).tolist() == forces
+
+
+# -- the controller's trajectory decoder -----------------------------------------------------------
+
+from geometry_msgs.msg import Transform, Twist  # noqa: E402
+from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint  # noqa: E402
+
+from stewart_ros.ros.conversions import parse_trajectory, trajectory_from_cdr  # noqa: E402
+
+
+def mostly(good, bad):
+    """Values from good nine times in ten: each message has many places to go wrong."""
+    return st.integers(0, 9).flatmap(lambda pick: good if pick else bad)
+
+
+ANY_FLOAT = mostly(st.floats(-2, 2), floats)
+NEAR_UNIT = mostly(st.sampled_from([(0.0, 0.0, 0.0, 1.0), (0.0, 0.0, 0.0, 1.0005), (0.0, 0.6, 0.0, 0.8)]),
+                   st.sampled_from([(0.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.01), (1e300, 1e300, 0.0, 0.0),
+                                    (float("nan"), 0.0, 0.0, 1.0)]))  # fmt: skip
+
+
+@st.composite
+def trajectories(draw):
+    """Trajectory messages of every shape the contract refuses, and well-formed ones: joint names,
+    point count, per-point counts of transforms/velocities/accelerations, times, values."""
+    names = draw(mostly(st.just(["platform"]), st.sampled_from([[], ["leg_1"], ["platform", "platform"]])))
+    message = MultiDOFJointTrajectory(joint_names=names)
+    message.header.stamp.sec, message.header.stamp.nanosec = draw(st.integers(0, 2**31 - 1)), draw(st.integers(0, 10**9 - 1))
+    message.header.frame_id = draw(FRAMES)
+    counts = draw(st.sampled_from([(1, 1, 1), (1, 0, 0), (1, 1, 0), (1, 0, 1)]))
+    time = draw(mostly(st.integers(0, 10**9), st.integers(-(10**9), -1)))
+    for _ in range(draw(mostly(st.integers(1, 5), st.just(0)))):
+        point = MultiDOFJointTrajectoryPoint()
+        c = draw(mostly(st.just(counts), st.tuples(*[st.integers(0, 2)] * 3)))
+
+        def transform() -> Transform:
+            t = Transform()
+            t.translation.x, t.translation.y, t.translation.z = (draw(ANY_FLOAT) for _ in range(3))
+            t.rotation.x, t.rotation.y, t.rotation.z, t.rotation.w = draw(NEAR_UNIT)
+            return t
+
+        def twist() -> Twist:
+            t = Twist()
+            t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z = (draw(ANY_FLOAT) for _ in range(6))
+            return t
+
+        point.transforms = [transform() for _ in range(c[0])]
+        point.velocities = [twist() for _ in range(c[1])]
+        point.accelerations = [twist() for _ in range(c[2])]
+        time += draw(mostly(st.sampled_from([10**6, 3 * 10**9 + 1]), st.sampled_from([0, -1])))
+        point.time_from_start.sec, point.time_from_start.nanosec = divmod(time, 10**9)
+        message.points.append(point)
+    return message
+
+
+@settings(max_examples=600, deadline=None)
+@given(message=trajectories())
+def test_trajectory_decoder_agrees_with_the_message_path(message):
+    """Same arrays for a good trajectory, the same reason for a bad one."""
+    raw = serialize_message(message)
+    try:
+        expected = parse_trajectory(message)
+    except MessageError as error:
+        with pytest.raises(MessageError) as refused:
+            trajectory_from_cdr(raw)
+        assert str(refused.value) == str(error)
+        return
+    decoded = trajectory_from_cdr(raw)
+    assert decoded.stamp_ns == expected.stamp_ns
+    for name in ("times_ns", "positions", "rotations", "velocities", "angular_velocities", "accelerations",
+                 "angular_accelerations"):  # fmt: skip
+        np.testing.assert_array_equal(getattr(decoded, name), getattr(expected, name), err_msg=name)
+
+
+def test_trajectory_arrays_are_the_points():
+    """Against the points themselves, not the shared checks: times, positions, rotations (a turn of
+    90 deg about z), and the twists."""
+    message = MultiDOFJointTrajectory(joint_names=["platform"])
+    for k in range(3):
+        point = MultiDOFJointTrajectoryPoint()
+        t = Transform()
+        t.translation.x, t.translation.z = 0.01 * k, 0.38
+        t.rotation.z, t.rotation.w = np.sin(np.pi / 4), np.cos(np.pi / 4)
+        velocity, acceleration = Twist(), Twist()
+        velocity.linear.x, velocity.angular.y = 0.01, 0.5 + k
+        acceleration.linear.z, acceleration.angular.x = -1.0, 2.0
+        point.transforms, point.velocities, point.accelerations = [t], [velocity], [acceleration]
+        point.time_from_start.sec, point.time_from_start.nanosec = k, 5
+        message.points.append(point)
+    for parsed in (parse_trajectory(message), trajectory_from_cdr(serialize_message(message))):
+        assert parsed.times_ns.tolist() == [5, 1_000_000_005, 2_000_000_005]
+        np.testing.assert_allclose(parsed.positions, [[0.0, 0, 0.38], [0.01, 0, 0.38], [0.02, 0, 0.38]])
+        np.testing.assert_allclose(parsed.rotations[1], [[0, -1, 0], [1, 0, 0], [0, 0, 1]], atol=1e-15)
+        np.testing.assert_allclose(parsed.angular_velocities[:, 1], [0.5, 1.5, 2.5])
+        np.testing.assert_allclose(parsed.velocities[:, 0], 0.01)
+        np.testing.assert_allclose(parsed.accelerations, [[0, 0, -1.0]] * 3)
+        np.testing.assert_allclose(parsed.angular_accelerations, [[2.0, 0, 0]] * 3)
+
+
+def test_truncated_or_garbage_trajectories_are_refused():
+    message = MultiDOFJointTrajectory(joint_names=["platform"])
+    for k in range(2):
+        point = MultiDOFJointTrajectoryPoint(transforms=[Transform()], velocities=[Twist()])
+        point.transforms[0].rotation.w = 1.0
+        point.time_from_start.nanosec = k
+        message.points.append(point)
+    good = serialize_message(message)
+    assert trajectory_from_cdr(good).times_ns.tolist() == [0, 1]
+    for cut in range(len(good)):
+        with pytest.raises(MessageError):
+            trajectory_from_cdr(good[:cut])
+    with pytest.raises(MessageError, match="truncated"):
+        trajectory_from_cdr(b"\x00\x01\x00\x00" + b"\xff" * 64)  # counts of 4 billion
+    with pytest.raises(MessageError, match="not a CDR"):
+        trajectory_from_cdr(b"\x05\x05\x00\x00" + good[4:])

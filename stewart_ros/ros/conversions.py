@@ -187,43 +187,98 @@ class ParsedTrajectory:
 
 def parse_trajectory(message: MultiDOFJointTrajectory) -> ParsedTrajectory:
     """Check a trajectory message against the contract and convert it; MessageError says what is wrong."""
-    if list(message.joint_names) != [TRAJECTORY_JOINT]:
-        raise MessageError(f"joint_names must be ['{TRAJECTORY_JOINT}'], got {list(message.joint_names)}")
     points = message.points
-    if not points:
-        raise MessageError("the trajectory has no points")
+    n = len(points)
+    counts = np.array([(len(p.transforms), len(p.velocities), len(p.accelerations)) for p in points],
+                      dtype=np.int64).reshape(n, 3)  # fmt: skip
+    transforms, velocities, accelerations = np.zeros((n, 7)), np.zeros((n, 6)), np.zeros((n, 6))
+    for k, point in enumerate(points):
+        if point.transforms:
+            v, r = point.transforms[0].translation, point.transforms[0].rotation
+            transforms[k] = v.x, v.y, v.z, r.x, r.y, r.z, r.w
+        for twists, target in ((point.velocities, velocities), (point.accelerations, accelerations)):
+            if twists:
+                target[k] = *_vector(twists[0].linear), *_vector(twists[0].angular)
     times = np.array([duration_to_ns(p.time_from_start) for p in points], dtype=np.int64)
+    return _checked_trajectory(stamp_to_ns(message.header.stamp), list(message.joint_names), times, counts,
+                               transforms, velocities, accelerations)  # fmt: skip
+
+
+def trajectory_from_cdr(data: bytes) -> ParsedTrajectory:
+    """parse_trajectory for a serialized trajectory_msgs/msg/MultiDOFJointTrajectory (as a raw
+    subscription delivers it). rclpy builds ~12 Python objects per point: for a 1000-point
+    trajectory ~25 ms and a ~2 MB high-water mark in the controller, which runs a 1 kHz loop.
+
+    CDR: Header (int32 sec, uint32 nanosec, string frame_id), sequence<string> joint_names, then
+    sequence of points: sequence<Transform> (7 float64: translation, rotation x y z w),
+    sequence<Twist> velocities and accelerations (6 float64: linear, angular), Duration (int32 sec,
+    uint32 nanosec). Only each point's first transform and twists are kept: the contract wants one,
+    and _checked_trajectory refuses other counts."""
+    reader = _CdrReader(data)
+    sec, nanosec = reader.unpack("iI")
+    reader.string()  # frame_id: the contract leaves it to the publisher (msg_docs)
+    joint_names = [reader.string() for _ in range(reader.count(5))]
+    n = reader.count(4 + 4 + 4 + 8)
+    counts = np.zeros((n, 3), dtype=np.int64)
+    transforms, velocities, accelerations = np.zeros((n, 7)), np.zeros((n, 6)), np.zeros((n, 6))
+    times = np.empty(n, dtype=np.int64)
+    for k in range(n):
+        for j, (target, size) in enumerate(((transforms, 7), (velocities, 6), (accelerations, 6))):
+            count = counts[k, j] = reader.count(8 * size)
+            if count:
+                target[k] = reader.unpack(f"{size}d")
+                if count > 1:
+                    reader.doubles(size * (count - 1))
+        point_sec, point_nanosec = reader.unpack("iI")
+        times[k] = point_sec * 1_000_000_000 + point_nanosec
+    return _checked_trajectory(sec * 1_000_000_000 + nanosec, joint_names, times, counts, transforms, velocities,
+                               accelerations)  # fmt: skip
+
+
+def _checked_trajectory(stamp_ns: int, joint_names: list[str], times: np.ndarray, counts: np.ndarray,
+                        transforms: np.ndarray, velocities: np.ndarray, accelerations: np.ndarray) -> ParsedTrajectory:
+    """The contract's checks on a trajectory given as arrays, one row per point: counts of
+    (transforms, velocities, accelerations), the first transform (x y z qx qy qz qw) and the first
+    velocity and acceleration (linear, angular) of each point. The first offending point is named."""
+    if joint_names != [TRAJECTORY_JOINT]:
+        raise MessageError(f"joint_names must be ['{TRAJECTORY_JOINT}'], got {joint_names}")
+    n = len(times)
+    if n == 0:
+        raise MessageError("the trajectory has no points")
     if np.any(np.diff(times) <= 0):
         k = int(np.flatnonzero(np.diff(times) <= 0)[0]) + 1
         raise MessageError(f"point {k}: time_from_start does not increase")
     if times[0] < 0:
         raise MessageError("point 0: time_from_start is negative")
-    n = len(points)
-    positions, rotations = np.empty((n, 3)), np.empty((n, 3, 3))
-    with_velocities = [len(p.velocities) for p in points]
-    with_accelerations = [len(p.accelerations) for p in points]
-    for name, counts in (("velocities", with_velocities), ("accelerations", with_accelerations)):
-        if set(counts) - {0, 1} or len(set(counts)) > 1:
-            raise MessageError(f"{name}: every point must have none or exactly one (got counts {sorted(set(counts))})")
-    velocities = np.empty((n, 3)) if with_velocities[0] else None
-    angular_velocities = np.empty((n, 3)) if with_velocities[0] else None
-    accelerations = np.empty((n, 3)) if with_accelerations[0] else None
-    angular_accelerations = np.empty((n, 3)) if with_accelerations[0] else None
-    for k, point in enumerate(points):
-        if len(point.transforms) != 1:
-            raise MessageError(f"point {k}: expected one transform, got {len(point.transforms)}")
-        t = point.transforms[0]
-        positions[k] = _vector(t.translation)
-        if not np.all(np.isfinite(positions[k])):
+    for name, column in (("velocities", counts[:, 1]), ("accelerations", counts[:, 2])):
+        if set(column.tolist()) - {0, 1} or len(set(column.tolist())) > 1:
+            raise MessageError(f"{name}: every point must have none or exactly one (got counts "
+                               f"{sorted(set(column.tolist()))})")  # fmt: skip
+    with_velocities, with_accelerations = bool(counts[0, 1]), bool(counts[0, 2])
+    quaternions = transforms[:, 3:]
+    with np.errstate(over="ignore", invalid="ignore"):
+        norms = np.linalg.norm(quaternions, axis=1)
+    bad = ((counts[:, 0] != 1) | ~np.all(np.isfinite(transforms), axis=1) | ~(np.abs(norms - 1.0) <= QUATERNION_TOLERANCE)
+           | ~np.all(np.isfinite(velocities), axis=1) | ~np.all(np.isfinite(accelerations), axis=1))  # fmt: skip
+    if np.any(bad):  # the first bad point, checked in the contract's order for the message
+        k = int(np.flatnonzero(bad)[0])
+        if counts[k, 0] != 1:
+            raise MessageError(f"point {k}: expected one transform, got {counts[k, 0]}")
+        if not np.all(np.isfinite(transforms[k, :3])):
             raise MessageError(f"point {k}: translation is not finite")
-        r = t.rotation
-        rotations[k] = quaternion_xyzw_to_matrix([r.x, r.y, r.z, r.w], f"point {k}: rotation")
-        if velocities is not None:
-            velocities[k], angular_velocities[k] = twist_to_arrays(point.velocities[0], f"point {k}: velocity")
-        if accelerations is not None:
-            accelerations[k], angular_accelerations[k] = twist_to_arrays(point.accelerations[0], f"point {k}: acceleration")
-    return ParsedTrajectory(stamp_to_ns(message.header.stamp), times, positions, rotations, velocities,
-                            angular_velocities, accelerations, angular_accelerations)  # fmt: skip
+        quaternion_xyzw_to_matrix(quaternions[k], f"point {k}: rotation")
+        for values, what in ((velocities, "velocity"), (accelerations, "acceleration")):
+            if not np.all(np.isfinite(values[k])):
+                raise MessageError(f"point {k}: {what}: not finite: {values[k, :3].tolist()} {values[k, 3:].tolist()}")
+        raise MessageError(f"point {k}: rotation: quaternion norm {norms[k]:.6g} is not 1")  # at the tolerance
+    x, y, z, w = (quaternions / norms[:, None]).T
+    rotations = quaternion_to_matrix(np.stack([w, x, y, z], axis=1))
+    positions = transforms[:, :3].copy()
+    return ParsedTrajectory(stamp_ns, times, positions, rotations,
+                            velocities[:, :3].copy() if with_velocities else None,
+                            velocities[:, 3:].copy() if with_velocities else None,
+                            accelerations[:, :3].copy() if with_accelerations else None,
+                            accelerations[:, 3:].copy() if with_accelerations else None)  # fmt: skip
 
 
 def trajectory_message(times_ns, sample: TrajectorySample, stamp_ns: int = 0, frame_id: str = "base",
@@ -253,42 +308,80 @@ def trajectory_message(times_ns, sample: TrajectorySample, stamp_ns: int = 0, fr
     return message
 
 
+class _CdrReader:
+    """Reads a serialized message (CDR) field by field: a 4-byte encapsulation header (byte 1: 1 =
+    little endian), then each field aligned to its size from the end of that header. Running past
+    the end, or a sequence longer than the bytes left could hold, is MessageError("truncated")."""
+
+    def __init__(self, data: bytes):
+        if len(data) < 4 or data[0] != 0 or data[1] not in (0, 1):
+            raise MessageError("not a CDR-encoded message")
+        self.order = "<" if data[1] == 1 else ">"
+        self.body = memoryview(data)[4:]
+        self.position = 0
+        self._layouts: dict[str, tuple[struct.Struct, int]] = {}
+
+    def _align(self, size: int) -> None:
+        self.position = (self.position + size - 1) // size * size
+
+    def unpack(self, fields: str) -> tuple:
+        """Fields of one size (struct codes, e.g. "iI", "7d")."""
+        layout = self._layouts.get(fields)
+        if layout is None:
+            layout = self._layouts[fields] = (struct.Struct(self.order + fields), struct.calcsize(fields[-1]))
+        packer, size = layout
+        self.position = (self.position + size - 1) // size * size
+        try:
+            values = packer.unpack_from(self.body, self.position)
+        except struct.error:
+            raise MessageError("truncated message") from None
+        self.position += packer.size
+        return values
+
+    def count(self, element_size: int) -> int:
+        """A sequence's length, refused if the rest of the message cannot hold that many elements of
+        at least element_size bytes (so that garbage does not make us allocate gigabytes)."""
+        (n,) = self.unpack("I")
+        if n * element_size > len(self.body) - self.position:
+            raise MessageError("truncated message")
+        return n
+
+    def string(self) -> str:
+        n = self.count(1)
+        raw = bytes(self.body[self.position : self.position + n])
+        self.position += n
+        try:
+            return raw.rstrip(b"\0").decode()
+        except UnicodeDecodeError:
+            raise MessageError("a string is not UTF-8") from None
+
+    def doubles(self, n: int) -> np.ndarray:
+        self._align(8)
+        if self.position + 8 * n > len(self.body):
+            raise MessageError("truncated message")
+        values = np.frombuffer(self.body, dtype=np.dtype(self.order + "f8"), count=n, offset=self.position)
+        self.position += 8 * n
+        return values.astype(float)
+
+
 def leg_forces_from_cdr(data: bytes) -> np.ndarray:
     """leg_forces_to_array for a serialized std_msgs/msg/Float64MultiArray (CDR, as a raw
     subscription delivers it), without building the Python message: at 10 kHz of commands, rclpy's
     conversion alone (~70-100 us each) would take a whole core from the physics.
 
-    CDR: a 4-byte encapsulation header (byte 1: 1 = little endian), then, aligned to their size from
-    the end of the header: uint32 count of layout.dim, each (string label: uint32 length with the
-    NUL, bytes; uint32 size; uint32 stride), uint32 data_offset, uint32 count of data, float64s.
+    CDR: sequence of layout.dim, each (string label, uint32 size, uint32 stride), uint32
+    data_offset, sequence<float64> data.
     """
-    if len(data) < 4 or data[0] != 0 or data[1] not in (0, 1):
-        raise MessageError("not a CDR-encoded message")
-    order = "<" if data[1] == 1 else ">"
-    body = memoryview(data)[4:]
-
-    def align(position: int, size: int) -> int:
-        return (position + size - 1) // size * size
-
-    try:
-        (count,) = struct.unpack_from(order + "I", body, 0)
-        position = 4
-        sizes = []
-        if count > 1000:
-            raise MessageError(f"layout: {count} dimensions")
-        for _ in range(count):
-            (length,) = struct.unpack_from(order + "I", body, position)
-            position = align(position + 4 + length, 4)
-            size, _stride = struct.unpack_from(order + "II", body, position)
-            sizes.append(size)
-            position += 8
-        offset, n = struct.unpack_from(order + "II", body, position)
-        position = align(position + 8, 8)
-        if position + 8 * n > len(body):
-            raise MessageError("truncated message")
-        values = np.frombuffer(body, dtype=np.dtype(order + "f8"), count=n, offset=position).astype(float)
-    except struct.error:
-        raise MessageError("truncated message") from None
+    reader = _CdrReader(data)
+    count = reader.unpack("I")[0]
+    if count > 1000:
+        raise MessageError(f"layout: {count} dimensions")
+    sizes = []
+    for _ in range(count):
+        reader.string()
+        sizes.append(reader.unpack("II")[0])
+    (offset,) = reader.unpack("I")
+    values = reader.doubles(reader.count(8))
     if offset != 0:
         raise MessageError(f"layout.data_offset is {offset}, expected 0")
     if len(sizes) > 1 or (sizes and sizes[0] != 6):

@@ -90,7 +90,10 @@ class InverseDynamicsNode(Node):
         self.force_publisher = self.create_publisher(Float64MultiArray, "leg_forces", COMMAND_QOS)
         self.desired_pose_publisher = self.create_publisher(PoseStamped, "platform/desired_pose", STATE_QOS)
         self.desired_twist_publisher = self.create_publisher(TwistStamped, "platform/desired_twist", STATE_QOS)
-        self.create_subscription(MultiDOFJointTrajectory, "platform/trajectory", self.on_trajectory, TRAJECTORY_QOS)
+        # Serialized (raw) delivery, decoded by hand: rclpy's message objects for a 1000-point
+        # trajectory take ~30 ms of the 1 kHz loop and leave a ~2 MB high-water mark.
+        self.create_subscription(MultiDOFJointTrajectory, "platform/trajectory", self.on_trajectory, TRAJECTORY_QOS,
+                                 raw=True)  # fmt: skip
         self.create_subscription(PoseStamped, "platform/pose_setpoint", self.on_setpoint, STATE_QOS)
         self.measuring = self.feedback or p["trigger"] == "state"
         if self.measuring:
@@ -126,9 +129,9 @@ class InverseDynamicsNode(Node):
 
     # -- desired motion ----------------------------------------------------------------------
 
-    def on_trajectory(self, message: MultiDOFJointTrajectory) -> None:
+    def on_trajectory(self, message: bytes) -> None:
         try:
-            parsed = conversions.parse_trajectory(message)
+            parsed = conversions.trajectory_from_cdr(message)
             trajectory = SampledTrajectory(parsed.times, parsed.positions, parsed.rotations, parsed.velocities,
                                            parsed.angular_velocities, parsed.accelerations,
                                            parsed.angular_accelerations)  # fmt: skip
