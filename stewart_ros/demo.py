@@ -48,13 +48,17 @@ def start_node(name: str, parameters: dict, log_path: Path, env: dict, extra_arg
     return start_process(command, log_path, env)
 
 
+STACKS_GRACE_S = 1.0  # s for a hung node to write its stacks before SIGKILL
+
+
 def start_process(command: list[str], log_path: Path, env: dict) -> subprocess.Popen:
     with open(log_path, "w") as log:
         return subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, env=env, preexec_fn=_die_with_parent)
 
 
 def stop_processes(processes: list[subprocess.Popen], timeout: float = 10.0) -> list[int]:
-    """SIGINT (a node's Ctrl-C), then SIGKILL what has not exited within the timeout."""
+    """SIGINT (a node's Ctrl-C), then SIGKILL what has not exited within the timeout, after SIGUSR1
+    has had it print its threads' stacks to its log (see kill_with_stacks)."""
     for process in processes:
         if process.poll() is None:
             process.send_signal(signal.SIGINT)
@@ -64,9 +68,21 @@ def stop_processes(processes: list[subprocess.Popen], timeout: float = 10.0) -> 
         try:
             codes.append(process.wait(max(deadline - time.monotonic(), 0.1)))
         except subprocess.TimeoutExpired:
-            process.kill()
-            codes.append(process.wait())
+            codes.append(kill_with_stacks(process))
     return codes
+
+
+def kill_with_stacks(process: subprocess.Popen) -> int:
+    """SIGKILL a process that did not stop, first asking it for its threads' stacks: our nodes print
+    them on SIGUSR1 (stewart_ros.ros.common.run), so the log says where it hung. Returns -SIGKILL
+    (or the exit code, had it exited meanwhile)."""
+    if process.poll() is None:
+        process.send_signal(signal.SIGUSR1)
+        try:
+            return process.wait(STACKS_GRACE_S)  # a process without the handler dies of SIGUSR1
+        except subprocess.TimeoutExpired:
+            process.kill()
+    return process.wait()
 
 
 def ros_environment(log_dir: Path, domain_id: int | None = None) -> dict:

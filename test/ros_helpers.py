@@ -34,6 +34,8 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
+from stewart_ros.demo import kill_with_stacks
+
 REPO_ROOT = Path(__file__).resolve().parent.parent
 BIN = Path(sys.executable).parent  # the console scripts of the editable install
 NODE_MODULES = {
@@ -310,14 +312,13 @@ class NodeProcess:
         return code, time.monotonic() - start
 
     def stop(self, timeout: float = 5.0) -> int:
-        """SIGINT, then SIGKILL after timeout; the exit code."""
+        """SIGINT, then (stacks to the log and) SIGKILL after timeout; the exit code."""
         if self.popen.poll() is None:
             self.popen.send_signal(signal.SIGINT)
             try:
                 self.popen.wait(timeout)
             except subprocess.TimeoutExpired:
-                self.popen.kill()
-                self.popen.wait()
+                kill_with_stacks(self.popen)
         self._log.close()
         return self.popen.returncode
 

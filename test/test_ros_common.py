@@ -23,6 +23,12 @@ HANGING_NODE = textwrap.dedent('''
             self.create_timer(0.05, lambda: print("spinning", flush=True))
             if sys.argv[1] == "at_exit":  # as Rerun's atexit flush would
                 atexit.register(lambda: time.sleep(60.0))
+            if sys.argv[1] == "in_callback":  # the executor never gets control back to see the stop
+                self.create_timer(0.2, self.stuck)
+
+        def stuck(self):
+            while True:
+                time.sleep(0.01)
 
         def stop(self):
             if sys.argv[1] == "in_stop":  # a flush or teardown that never returns
@@ -50,3 +56,26 @@ def test_a_hung_shutdown_prints_every_stack_and_exits_1(tmp_path, where):
     assert code == 1, err
     assert 0.9 < seconds < 10.0, seconds  # the watchdog, not the 60 s sleep, ended it
     assert "Thread" in err and ("in stop" if where == "in_stop" else "in <lambda>") in err, err  # where it hung
+
+
+def test_a_node_stuck_in_a_callback_says_where_before_it_is_killed(tmp_path):
+    """No watchdog can start when the main thread never leaves a callback; SIGUSR1 (what
+    kill_with_stacks sends before SIGKILL) still gets every stack into the log."""
+    from stewart_ros.demo import kill_with_stacks
+
+    script = tmp_path / "hangs.py"
+    script.write_text(HANGING_NODE)
+    process = subprocess.Popen([sys.executable, str(script), "in_callback"], stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True)  # fmt: skip
+    try:
+        assert process.stdout.readline().strip() == "spinning", process.stderr.read()
+        time.sleep(0.5)
+        process.send_signal(signal.SIGINT)
+        with pytest.raises(subprocess.TimeoutExpired):
+            process.wait(timeout=3.0)  # past the 1 s watchdog: it never got armed
+        assert kill_with_stacks(process) == -signal.SIGKILL
+    finally:
+        if process.poll() is None:
+            process.kill()
+    err = process.stderr.read()
+    assert "most recent call first" in err and "in stuck" in err, err

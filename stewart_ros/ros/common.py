@@ -213,7 +213,9 @@ def run(node_factory: Callable[[], Node], node_name: str, summary: str, table: l
 
     Returns 0 on a clean shutdown, 2 when the node cannot start (bad parameter or file); exits 1 with
     every thread's stack on stderr when shutting down, up to the process's exit, takes longer than
-    SHUTDOWN_WATCHDOG_S. Meant as a process's main, not to be called twice in one process."""
+    SHUTDOWN_WATCHDOG_S. SIGUSR1 prints every thread's stack at any time, even when the main thread
+    is stuck in a callback (where no Python signal handler runs): what a supervisor sends before it
+    kills a node that does not stop. Meant as a process's main, not to be called twice in one process."""
     argv = sys.argv if argv is None else argv
     non_ros = rclpy.utilities.remove_ros_args(argv)[1:]
     parser = argparse.ArgumentParser(prog=f"ros2 run stewart_ros {node_name}", add_help=False)
@@ -231,6 +233,7 @@ def run(node_factory: Callable[[], Node], node_name: str, summary: str, table: l
     # Our own SIGINT/SIGTERM handlers only set a flag; the executor spins in short slices and stops
     # when it is set. rclpy's handlers shut the context down at once, under running callbacks and
     # threads (RCLError, exit 1), and an idle node sometimes missed SIGTERM altogether.
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
     stop = threading.Event()
     previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
