@@ -369,6 +369,43 @@ def run_commands(commands: dict, timeout: float = 60.0, env: dict | None = None,
     return results
 
 
+NEGATIVE_MASS = "negative_mass"  # in a bad-parameter table: platform_file pointing at a platform of negative mass
+
+
+def startup_runs(executable: str, bad_parameters, directory: Path) -> dict:
+    """`executable --help` (key "--help") and the executable started with each bad `name:=value`
+    parameter (NEGATIVE_MASS: a platform file whose platform_mass is negative), all at once."""
+    import yaml
+
+    from stewart_ros.model.platform import default_platform_path
+
+    document = yaml.safe_load(default_platform_path().read_text())
+    document["platform"]["platform_mass"] = -0.815
+    bad_platform = Path(directory) / "negative_mass.yaml"
+    bad_platform.write_text(yaml.safe_dump(document))
+    commands = {"--help": [BIN / executable, "--help"]}
+    for argument in bad_parameters:
+        text = f"platform_file:={bad_platform}" if argument == NEGATIVE_MASS else argument
+        commands[argument] = [BIN / executable, "--ros-args", "-p", text]
+    return run_commands(commands)
+
+
+def assert_help_lists(result, executable: str, names) -> None:
+    code, out, err, _ = result
+    assert code == 0, err
+    for name in names:
+        assert name in out, f"{name} missing from {executable} --help:\n{out}"
+
+
+def assert_refused_at_start(result, name: str) -> None:
+    """Exit code 2 at start-up, the offending field named, no traceback."""
+    code, out, err, seconds = result
+    assert code == 2, (code, out, err)
+    assert name in err, err
+    assert "Traceback" not in err, err
+    assert seconds < 30.0, seconds  # fails at start-up, does not hang (~1 s alone, more run in parallel on a busy machine)
+
+
 def wait_for_graph(node: Node, predicate: Callable[[Node], bool], what: str, processes: Processes | None = None,
                    timeout: float = STARTUP_TIMEOUT) -> None:  # fmt: skip
     """Wait for a graph condition (publishers/subscribers seen by `node`); a dead process fails at once."""

@@ -12,7 +12,6 @@ import signal
 
 import numpy as np
 import pytest
-import yaml
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from rclpy.parameter import Parameter
@@ -26,19 +25,22 @@ from ros_helpers import (
     COMMANDS,
     DEEP,
     LATCHED,
+    NEGATIVE_MASS,
     STARTUP_TIMEOUT,
     TopicLog,
+    assert_help_lists,
+    assert_refused_at_start,
     pose_arrays,
     run_command,
-    run_commands,
     stamp_ns,
+    startup_runs,
     static_forces,
     wait_for_graph,
     wait_for_status,
     warm_numba_cache,
 )
 from stewart_ros import csv_io
-from stewart_ros.model.platform import default_platform_path, paper_platform
+from stewart_ros.model.platform import paper_platform
 from stewart_ros.model.trajectories import PaperSectionIV, QuinticMove
 from stewart_ros.ros import conversions
 from stewart_ros.ros.inverse_dynamics_node import InverseDynamicsNode
@@ -226,7 +228,6 @@ def test_feed_forward_forces_equal_the_offline_cli(ros, processes, tmp_path, pla
 
 # -- processes: command line ---------------------------------------------------------------------------
 
-NEGATIVE_MASS = "negative_mass"
 BAD_PARAMETERS = {
     "trigger:=bogus": "trigger",
     "kp:=-1.0": "kp",
@@ -237,31 +238,16 @@ BAD_PARAMETERS = {
 @pytest.fixture(scope="module")
 def quick_runs(tmp_path_factory):
     """--help and every bad parameter, run all at once (each is a ~1 s process start)."""
-    document = yaml.safe_load(default_platform_path().read_text())
-    document["platform"]["platform_mass"] = -0.815
-    bad_platform = tmp_path_factory.mktemp("platform") / "negative_mass.yaml"
-    bad_platform.write_text(yaml.safe_dump(document))
-    commands = {"--help": [BIN / "inverse_dynamics", "--help"]}
-    for argument in BAD_PARAMETERS:
-        text = f"platform_file:={bad_platform}" if argument == NEGATIVE_MASS else argument
-        commands[argument] = [BIN / "inverse_dynamics", "--ros-args", "-p", text]
-    return run_commands(commands)
+    return startup_runs("inverse_dynamics", BAD_PARAMETERS, tmp_path_factory.mktemp("platform"))
 
 
 def test_help_lists_the_parameters(quick_runs):
-    code, out, err, seconds = quick_runs["--help"]
-    assert code == 0, err
-    for name in CONTRACT_PARAMETERS:
-        assert name in out, f"{name} missing from inverse_dynamics --help:\n{out}"
+    assert_help_lists(quick_runs["--help"], "inverse_dynamics", CONTRACT_PARAMETERS)
 
 
 @pytest.mark.parametrize("argument", BAD_PARAMETERS)
 def test_bad_parameter_exits_2_naming_it(quick_runs, argument):
-    code, out, err, seconds = quick_runs[argument]
-    assert code == 2, (code, out, err)
-    assert BAD_PARAMETERS[argument] in err, err
-    assert "Traceback" not in err, err
-    assert seconds < 30.0, seconds  # fails at start-up, does not hang (~1 s alone, more run in parallel on a busy machine)
+    assert_refused_at_start(quick_runs[argument], BAD_PARAMETERS[argument])
 
 
 # -- processes: signals ---------------------------------------------------------------------------------

@@ -24,13 +24,16 @@ from std_srvs.srv import Trigger
 from ros_helpers import (
     BIN,
     COMMANDS,
+    NEGATIVE_MASS,
     STARTUP_TIMEOUT,
     WARN,
     RosSession,
     TopicLog,
+    assert_help_lists,
+    assert_refused_at_start,
     pose_arrays,
-    run_commands,
     stamp_ns,
+    startup_runs,
     static_forces,
     statuses,
     wait_for_graph,
@@ -39,7 +42,7 @@ from ros_helpers import (
     warm_numba_cache,
 )
 from stewart_ros.model.kinematics import inverse_kinematics
-from stewart_ros.model.platform import default_platform_path, paper_platform
+from stewart_ros.model.platform import paper_platform
 from stewart_ros.ros.simulator_node import SimulatorNode
 
 STATUS = "simulator: state"
@@ -331,7 +334,6 @@ def test_parameters_from_a_params_file(ros, processes, tmp_path, platform):
     assert process.running(), process.describe()
 
 
-NEGATIVE_MASS = "negative_mass"
 BAD_PARAMETERS = {
     "mode:=bogus": "mode",
     "physics_step:=-1": "physics_step",
@@ -343,31 +345,16 @@ BAD_PARAMETERS = {
 @pytest.fixture(scope="module")
 def quick_runs(tmp_path_factory):
     """--help and every bad parameter, run all at once (each is a ~1 s process start)."""
-    document = yaml.safe_load(default_platform_path().read_text())
-    document["platform"]["platform_mass"] = -0.815
-    bad_platform = tmp_path_factory.mktemp("platform") / "negative_mass.yaml"
-    bad_platform.write_text(yaml.safe_dump(document))
-    commands = {"--help": [BIN / "simulator", "--help"]}
-    for argument in BAD_PARAMETERS:
-        text = f"platform_file:={bad_platform}" if argument == NEGATIVE_MASS else argument
-        commands[argument] = [BIN / "simulator", "--ros-args", "-p", text]
-    return run_commands(commands)
+    return startup_runs("simulator", BAD_PARAMETERS, tmp_path_factory.mktemp("platform"))
 
 
 def test_help_lists_the_parameters(quick_runs):
-    code, out, err, seconds = quick_runs["--help"]
-    assert code == 0, err
-    for name in CONTRACT_PARAMETERS:
-        assert name in out, f"{name} missing from simulator --help:\n{out}"
+    assert_help_lists(quick_runs["--help"], "simulator", CONTRACT_PARAMETERS)
 
 
 @pytest.mark.parametrize("argument", BAD_PARAMETERS)
 def test_bad_parameter_exits_2_naming_it(quick_runs, argument):
-    code, out, err, seconds = quick_runs[argument]
-    assert code == 2, (code, out, err)
-    assert BAD_PARAMETERS[argument] in err, err
-    assert "Traceback" not in err, err
-    assert seconds < 30.0, seconds  # fails at start-up, does not hang (~1 s alone, more run in parallel on a busy machine)
+    assert_refused_at_start(quick_runs[argument], BAD_PARAMETERS[argument])
 
 
 def test_sigint_and_sigterm_exit_0_within_2_s(ros, processes):

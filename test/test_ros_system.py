@@ -29,13 +29,17 @@ from ros_helpers import (
     BIN,
     COMMANDS,
     LATCHED,
+    NEGATIVE_MASS,
     STARTUP_TIMEOUT,
     Processes,
     RosSession,
     TopicLog,
+    assert_help_lists,
+    assert_refused_at_start,
     pose_arrays,
     run_commands,
     stamp_ns,
+    startup_runs,
     wait_for_graph,
     wait_for_status,
     warm_numba_cache,
@@ -289,7 +293,6 @@ def test_namespace_remapping_and_params_file(ros, processes, tmp_path):
 
 TRAJECTORY_PARAMETERS = ("trajectory", "file", "sample_period", "start_delay", "stamp_zero", "target_position",
                          "target_orientation", "duration", "exit_after_publish")  # fmt: skip
-NEGATIVE_MASS = "negative_mass"
 BAD_PARAMETERS = {
     "trajectory:=bogus": "trajectory",
     "trajectory:=file": "file",  # without a file
@@ -299,31 +302,17 @@ BAD_PARAMETERS = {
 
 @pytest.fixture(scope="module")
 def quick_runs(tmp_path_factory):
-    document = yaml.safe_load(default_platform_path().read_text())
-    document["platform"]["platform_mass"] = -0.815
-    bad_platform = tmp_path_factory.mktemp("platform") / "negative_mass.yaml"
-    bad_platform.write_text(yaml.safe_dump(document))
-    commands = {"--help": [BIN / "trajectory_publisher", "--help"]}
-    for argument in BAD_PARAMETERS:
-        extra = ["-p", f"platform_file:={bad_platform}"] if argument == NEGATIVE_MASS else ["-p", argument]
-        commands[argument] = [BIN / "trajectory_publisher", "--ros-args", *extra]
-    return run_commands(commands)
+    """--help and every bad parameter, run all at once (each is a ~1 s process start)."""
+    return startup_runs("trajectory_publisher", BAD_PARAMETERS, tmp_path_factory.mktemp("platform"))
 
 
 def test_trajectory_publisher_help_lists_the_parameters(quick_runs):
-    code, out, err, seconds = quick_runs["--help"]
-    assert code == 0, err
-    for name in TRAJECTORY_PARAMETERS:
-        assert name in out, f"{name} missing from trajectory_publisher --help:\n{out}"
+    assert_help_lists(quick_runs["--help"], "trajectory_publisher", TRAJECTORY_PARAMETERS)
 
 
 @pytest.mark.parametrize("argument", BAD_PARAMETERS)
 def test_trajectory_publisher_bad_parameter_exits_2_naming_it(quick_runs, argument):
-    code, out, err, seconds = quick_runs[argument]
-    assert code == 2, (code, out, err)
-    assert BAD_PARAMETERS[argument] in err, err
-    assert "Traceback" not in err, err
-    assert seconds < 30.0, seconds  # fails at start-up, does not hang
+    assert_refused_at_start(quick_runs[argument], BAD_PARAMETERS[argument])
 
 
 def test_trajectory_publisher_sigint_and_sigterm_exit_0_within_2_s(ros, processes):
