@@ -71,6 +71,11 @@ def test_rrd_holds_the_run(run):
     window = [t for t in pose_t if t <= seen[-1]]
     assert set(window) <= set(seen.tolist())
     assert len(window) > 100
+    # Nothing lost on the way: the demo logs at most 200 Hz of 1 ms states, so one every 5 ms. A
+    # rerun_viz busy for longer than its queue holds would leave gaps (depth 100 did: 20-30 ms).
+    for entity in ("/world/platform", "/plots/leg_forces", "/plots/leg_force_commands", "/world/desired"):
+        times = np.array(sorted(t for t in data[(entity, next(c for e, c in data if e == entity))][0] if t <= seen[-1]))
+        assert np.diff(times).max() <= 5_000_000, (entity, times[np.argmax(np.diff(times))] * 1e-9, np.diff(times).max())
     by_time = dict(zip(length_t, lengths))
     positions = np.array([t[0] for t in translations], dtype=float)
     xyzw = np.array([q[0] for q in quaternions], dtype=float)

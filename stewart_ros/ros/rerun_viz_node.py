@@ -16,7 +16,7 @@ from stewart_ros import rerun_logging
 from stewart_ros.model.control import pose_error
 from stewart_ros.ros import conversions
 from stewart_ros.ros.common import (
-    STATE_QOS,
+    VIZ_QOS,
     ConfigError,
     Diagnostics,
     Param,
@@ -86,12 +86,12 @@ class RerunVizNode(Node):
         self.newest_ns: dict[str, int] = {}
         self.counts = {"states_logged": 0, "messages_ignored": 0, "time_jumps": 0}
         self.diagnostics = Diagnostics(self, "logging", self.diagnostic_status)
-        self.create_subscription(PoseStamped, "platform/pose", self.on_pose, STATE_QOS)
-        self.create_subscription(JointState, "joint_states", self.on_joints, STATE_QOS)
-        self.create_subscription(PoseStamped, "platform/desired_pose", self.on_desired, STATE_QOS)
-        self.create_subscription(TwistStamped, "platform/twist", self.on_twist, STATE_QOS)
-        self.create_subscription(TwistStamped, "platform/desired_twist", self.on_desired_twist, STATE_QOS)
-        self.create_subscription(Float64MultiArray, "leg_forces", self.on_leg_forces, STATE_QOS)
+        self.create_subscription(PoseStamped, "platform/pose", self.on_pose, VIZ_QOS)
+        self.create_subscription(JointState, "joint_states", self.on_joints, VIZ_QOS)
+        self.create_subscription(PoseStamped, "platform/desired_pose", self.on_desired, VIZ_QOS)
+        self.create_subscription(TwistStamped, "platform/twist", self.on_twist, VIZ_QOS)
+        self.create_subscription(TwistStamped, "platform/desired_twist", self.on_desired_twist, VIZ_QOS)
+        self.create_subscription(Float64MultiArray, "leg_forces", self.on_leg_forces, VIZ_QOS)
         watch_parameters(self, PARAMETERS, {"max_rate"}, self._apply_parameters)
         self.get_logger().info(f"logging to Rerun ({p['output']})")
 
