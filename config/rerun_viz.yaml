@@ -9,3 +9,4 @@ rerun_viz:
     platform_file: ""  # platform YAML (hinge points, limits); empty = the installed paper platform
     max_rate: 100.0  # Hz of simulation time: states logged at most this often (0 < rate)
     application_id: "stewart_ros"  # Rerun application id
+    queue_depth: 1000  # messages queued per subscribed topic (reliable); what a stall of the logging can absorb before messages are missed

@@ -1,8 +1,10 @@
 """The main command's recorded run (demo.run_demo, as `stewart-ros demo` runs it, feedback run only):
-rerun_viz's .rrd holds what the run did, a real browser shows it, and the demo says where its files are."""
+rerun_viz's .rrd holds what the run did, a real browser shows it, and the demo says where its files are;
+and what rerun_viz misses under load, it counts."""
 
 from __future__ import annotations
 
+import time
 
 import numpy as np
 import pyarrow as pa
@@ -167,3 +169,62 @@ def test_demo_says_where_its_files_are_and_how_to_open_them(demo_run):
         topics = {c.topic for c in reader.connections}
         assert {"/platform/pose", "/joint_states", "/leg_forces", "/platform/trajectory"} <= topics
         assert reader.message_count > 1000
+
+
+def test_messages_lost_to_a_full_queue_are_counted_and_warned(tmp_path):
+    """rerun_viz with a queue of 2 and a burst of joint states: what it misses shows in its
+    diagnostics (gaps in the publisher's sequence numbers), received + missed = sent, and a WARN."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from ros_helpers import BIN, STARTUP_TIMEOUT, Processes, RosSession, TopicLog, wait_until
+    from sensor_msgs.msg import JointState
+
+    ros, processes = RosSession(), Processes(tmp_path)
+    try:
+        node = ros.node("burst_probe")
+        diagnostics = TopicLog(node, DiagnosticArray, "/diagnostics")
+        joints = node.create_publisher(JointState, "joint_states", QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE))
+        ros.add(node)
+        viz = processes.start("rerun_viz", {"output": "save", "rrd_path": str(tmp_path / "viz.rrd"), "queue_depth": 2},
+                              executable=BIN / "rerun_viz")  # fmt: skip
+        wait_until(lambda: joints.get_subscription_count() or not viz.running(), STARTUP_TIMEOUT, "rerun_viz")
+
+        def send(k: int) -> None:
+            message = JointState(name=[f"leg_{i}" for i in range(1, 7)], position=[0.33] * 6, effort=[3.0] * 6)
+            message.header.stamp.sec, message.header.stamp.nanosec = divmod(k * 1_000_000, 10**9)
+            joints.publish(message)
+
+        def latest() -> dict:
+            found = [s for a in diagnostics.snapshot() for s in a.status if s.hardware_id == "/rerun_viz"]
+            return {kv.key: kv.value for kv in found[-1].values} if found else {}
+
+        def total() -> int:
+            values = latest()
+            return int(values["messages_received"]) + int(values["messages_missed"]) if values else 0
+
+        # Slowly until one arrives: what goes out before both ends have matched is not missed.
+        k = 0
+        while total() == 0:
+            assert k < 100, f"rerun_viz received none of {k} joint states:\n{viz.describe()}"
+            send(k)
+            k += 1
+            time.sleep(0.2)
+        time.sleep(1.5)  # a status after the last of them
+        before = total()
+        burst = 3000
+        for j in range(burst):
+            send(k + j)
+        time.sleep(1.0)
+        send(k + burst)  # after the burst: its number shows what was missed at the end
+        wait_until(lambda: total() >= before + burst + 1 or not viz.running(), 30.0, "rerun_viz counting the burst")
+        values = latest()
+        assert viz.running(), viz.describe()
+        assert int(values["messages_missed"]) > 0, values
+        assert total() == before + burst + 1, (before, values)
+        warned = [s for a in diagnostics.snapshot() for s in a.status
+                  if s.hardware_id == "/rerun_viz" and s.level == DiagnosticStatus.WARN]  # fmt: skip
+        assert warned and "missed" in warned[0].message, warned
+        assert "messages missed" in viz.output(), viz.output()[-2000:]
+    finally:
+        processes.close()
+        ros.close()

@@ -27,9 +27,6 @@ from stewart_ros.model.platform import Platform, PlatformError, default_platform
 # Depth 100: a reliable keep-last writer overwrites what a slow reader (a monitor, a bag recorder
 # on a loaded machine) has not yet acknowledged; 100 samples are 0.1 s of a 1 kHz stream.
 STATE_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-# A visualiser lags behind a 1 kHz loop at times (a Rerun flush, a busy machine): a second of
-# every topic queued, where depth 100 lost 10-30 ms stretches of a demo run.
-VIZ_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 COMMAND_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 # A controller's view of the state: only the newest sample matters.
 NEWEST_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)

@@ -9,6 +9,7 @@ import numpy as np
 import rerun as rr
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
@@ -16,7 +17,6 @@ from stewart_ros import rerun_logging
 from stewart_ros.model.control import pose_error
 from stewart_ros.ros import conversions
 from stewart_ros.ros.common import (
-    VIZ_QOS,
     ConfigError,
     Diagnostics,
     Param,
@@ -37,6 +37,10 @@ PARAMETERS = [
     Param("platform_file", "", "platform YAML (hinge points, limits); empty = the installed paper platform"),
     Param("max_rate", 100.0, "Hz of simulation time: states logged at most this often (0 < rate)", minimum=0.0),
     Param("application_id", "stewart_ros", "Rerun application id"),
+    # A visualiser lags behind a 1 kHz loop at times (a Rerun flush, a busy machine); depth 100 lost
+    # 10-30 ms stretches of demo runs.
+    Param("queue_depth", 1000, "messages queued per subscribed topic (reliable); what a stall of the logging "
+          "can absorb before messages are missed", minimum=1),
 ]  # fmt: skip
 
 FLUSH_TIMEOUT_S = 5.0
@@ -84,20 +88,48 @@ class RerunVizNode(Node):
         self.joints_seen = -1e9
         self.last_logged_ns = None
         self.newest_ns: dict[str, int] = {}
-        self.counts = {"states_logged": 0, "messages_ignored": 0, "time_jumps": 0}
+        self.counts = {"states_logged": 0, "messages_received": 0, "messages_ignored": 0, "messages_missed": 0,
+                       "time_jumps": 0}  # fmt: skip
+        self.sequences: dict[str, int] = {}
+        self._missed_reported = 0
         self.diagnostics = Diagnostics(self, "logging", self.diagnostic_status)
-        self.create_subscription(PoseStamped, "platform/pose", self.on_pose, VIZ_QOS)
-        self.create_subscription(JointState, "joint_states", self.on_joints, VIZ_QOS)
-        self.create_subscription(PoseStamped, "platform/desired_pose", self.on_desired, VIZ_QOS)
-        self.create_subscription(TwistStamped, "platform/twist", self.on_twist, VIZ_QOS)
-        self.create_subscription(TwistStamped, "platform/desired_twist", self.on_desired_twist, VIZ_QOS)
-        self.create_subscription(Float64MultiArray, "leg_forces", self.on_leg_forces, VIZ_QOS)
+        self._subscribe(PoseStamped, "platform/pose", self.on_pose)
+        self._subscribe(JointState, "joint_states", self.on_joints)
+        self._subscribe(PoseStamped, "platform/desired_pose", self.on_desired)
+        self._subscribe(TwistStamped, "platform/twist", self.on_twist)
+        self._subscribe(TwistStamped, "platform/desired_twist", self.on_desired_twist)
+        self._subscribe(Float64MultiArray, "leg_forces", self.on_leg_forces)
         watch_parameters(self, PARAMETERS, {"max_rate"}, self._apply_parameters)
         self.get_logger().info(f"logging to Rerun ({p['output']})")
 
     def _apply_parameters(self, changes: dict) -> None:
         self.params.update(changes)
         self.min_interval_ns = round(1e9 / self.params["max_rate"])
+
+    def _subscribe(self, message_type, topic: str, callback) -> None:
+        qos = QoSProfile(depth=self.params["queue_depth"], reliability=ReliabilityPolicy.RELIABLE)
+
+        def receive(message, info) -> None:  # two arguments: rclpy passes the message info
+            self.counts["messages_received"] += 1
+            self._count_missed(topic, info.get("publication_sequence_number"))
+            callback(message)
+
+        self.create_subscription(message_type, topic, receive, qos)
+
+    def _count_missed(self, topic: str, sequence: int | None) -> None:
+        """Messages lost on the way (our queue overflowed): gaps in the publisher's sequence numbers.
+        Counted while the topic has one publisher; with several, their numbers interleave. A number
+        that goes back is a new publisher (a restarted node), not a loss."""
+        last = self.sequences.get(topic)
+        if sequence is None:  # an rmw that does not number its messages
+            return
+        self.sequences[topic] = sequence
+        if last is None or sequence <= last + 1 or self.count_publishers(topic) != 1:
+            return
+        self.counts["messages_missed"] += sequence - last - 1
+        self.get_logger().warning(f"{topic}: {sequence - last - 1} messages missed (queue_depth "
+                                  f"{self.params['queue_depth']} overflowed: logging fell behind)",
+                                  throttle_duration_sec=1.0)  # fmt: skip
 
     def _check_time(self, topic: str, stamp: int) -> None:
         """A stamp older than the newest seen on the same topic (topics are not ordered among each
@@ -257,6 +289,12 @@ class RerunVizNode(Node):
     def diagnostic_status(self, full_period: bool) -> tuple[str, str, dict]:
         last = "none" if self.last_logged_ns is None else f"{self.last_logged_ns * 1e-9:.9f}"
         values = dict(self.counts, output=self.params["output"], last_logged_stamp=last)
+        # WARN while messages were missed in the current second (the status's window, as the simulator's)
+        missed = self.counts["messages_missed"] - self._missed_reported
+        if full_period:
+            self._missed_reported = self.counts["messages_missed"]
+        if missed:
+            return "WARN", f"{missed} messages missed (queue_depth overflowed)", values
         return "OK", f"{self.counts['states_logged']} states logged", values
 
     def stop(self) -> None:
