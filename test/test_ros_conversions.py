@@ -219,3 +219,23 @@ def test_truncated_or_garbage_trajectories_are_refused():
         trajectory_from_cdr(b"\x00\x01\x00\x00" + b"\xff" * 64)  # counts of 4 billion
     with pytest.raises(MessageError, match="not a CDR"):
         trajectory_from_cdr(b"\x05\x05\x00\x00" + good[4:])
+
+
+@settings(max_examples=300, deadline=None)
+@given(sec=st.integers(-(2**31), 2**31 - 1), nanosec=st.integers(0, 2**32 - 1))
+def test_an_answer_carries_the_time_of_any_stamp_it_answers(sec, nanosec):
+    """A stamp may come in unnormalised (nanosec up to 2^32-1, so beyond sec's int32 range once
+    normalised); what a node stamps with that time reads back as the same time."""
+    from builtin_interfaces.msg import Time
+    from rclpy.serialization import deserialize_message
+    from geometry_msgs.msg import PoseStamped
+
+    from stewart_ros.ros.common import ns_to_stamp, stamp_to_ns
+    from stewart_ros.ros.conversions import pose_stamped_cdr
+
+    ns = stamp_to_ns(Time(sec=sec, nanosec=nanosec))
+    assert stamp_to_ns(ns_to_stamp(ns, Time)) == ns
+    answer = deserialize_message(pose_stamped_cdr([0.0, 0.0, 0.38], np.eye(3), ns, "base"), PoseStamped)
+    assert stamp_to_ns(answer.header.stamp) == ns
+    if ns < 2**31 * 10**9:
+        assert answer.header.stamp.nanosec < 10**9  # normalised wherever it can be

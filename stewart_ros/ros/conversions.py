@@ -16,7 +16,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectory
 
 from stewart_ros.model.rotations import matrix_to_quaternion, quaternion_to_matrix
 from stewart_ros.model.trajectories import TrajectorySample
-from stewart_ros.ros.common import ns_to_stamp, stamp_to_ns
+from stewart_ros.ros.common import ns_to_stamp, stamp_fields, stamp_to_ns
 
 LEG_NAMES = [f"leg_{i}" for i in range(1, 7)]
 TRAJECTORY_JOINT = "platform"
@@ -107,7 +107,7 @@ CDR_HEADER = b"\x00\x01\x00\x00"
 
 def _header_cdr(stamp_ns: int, frame_id: str) -> bytes:
     """std_msgs/Header after the encapsulation header, padded to a multiple of 8 (doubles follow)."""
-    sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
+    sec, nanosec = stamp_fields(stamp_ns)
     name = frame_id.encode() + b"\0"
     body = struct.pack("<iII", sec, nanosec, len(name)) + name
     return body + bytes(-len(body) % 8)
@@ -130,7 +130,7 @@ _LEG_NAMES_CDR = struct.pack("<I", len(LEG_NAMES)) + b"".join(
 
 def joint_state_cdr(lengths, rates, forces, stamp_ns: int) -> bytes:
     """The serialized JointState of joint_state(...) (an empty frame_id, six legs)."""
-    sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
+    sec, nanosec = stamp_fields(stamp_ns)
     body = struct.pack("<iII", sec, nanosec, 1) + b"\0" + bytes(3) + _LEG_NAMES_CDR
     for values in (lengths, rates, forces):
         body += struct.pack("<I", 6)
@@ -140,7 +140,7 @@ def joint_state_cdr(lengths, rates, forces, stamp_ns: int) -> bytes:
 
 def clock_cdr(stamp_ns: int) -> bytes:
     """The serialized rosgraph_msgs/Clock of a simulation time."""
-    return CDR_HEADER + struct.pack("<iI", *divmod(int(stamp_ns), 1_000_000_000))
+    return CDR_HEADER + struct.pack("<iI", *stamp_fields(stamp_ns))
 
 
 def leg_forces_cdr(forces) -> bytes:
