@@ -196,11 +196,17 @@ def test_killed_controller_zeroes_forces_reports_stale_and_a_new_one_takes_over(
     # When the last command arrived, by the simulator's clock. The states cannot tell: a held command
     # and a new one of the same value (a timer-driven controller that got no new state) look alike.
     last_command_ns = round(float(status.values["last_command_time"]) * 1e9)
-    held_for = (stamp_ns(zero.header.stamp) - last_command_ns) * 1e-9
     period = 1.0 / PUBLISH_RATE
-    print(f"\ncontroller SIGKILLed: last command held {held_for * 1e3:.1f} ms of simulation time, then zero "
-          f"forces ({(zero_wall - kill_wall) * 1e3:.0f} ms of wall time after the kill)")
-    assert COMMAND_TIMEOUT <= held_for <= COMMAND_TIMEOUT + 3 * period, held_for
+    # Held until the last state with forces, zero from the first without: bounds that states the
+    # observer misses can only widen. (Once the first zero state seen came 214 ms after the command,
+    # 1 s of wall time after the kill: a late zero or missed states, that check could not tell.)
+    held = [m for m in history if any(m.effort)]
+    held_at_least = (stamp_ns(held[-1].header.stamp) - last_command_ns) * 1e-9
+    held_at_most = (stamp_ns(zero.header.stamp) - last_command_ns) * 1e-9
+    print(f"\ncontroller SIGKILLed: last command held {held_at_least * 1e3:.1f}..{held_at_most * 1e3:.1f} ms of "
+          f"simulation time, then zero forces ({(zero_wall - kill_wall) * 1e3:.0f} ms of wall time after the kill)")
+    assert held_at_least <= COMMAND_TIMEOUT + period, held_at_least  # not held beyond the timeout
+    assert held_at_most >= COMMAND_TIMEOUT, held_at_most  # not zeroed before it
     # The states before agree: the last command (or one of equal value) was applied until then.
     last = [m for m in history if stamp_ns(m.header.stamp) > last_command_ns]
     assert last and all(effort(m) == effort(last[0]) and any(m.effort) for m in last)
