@@ -11,6 +11,8 @@ Exit codes: 0 success, 2 bad input (the message names the file, line and column)
 from __future__ import annotations
 
 import argparse
+import faulthandler
+import signal
 import sys
 from pathlib import Path
 
@@ -158,6 +160,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    try:  # stacks on demand, as the nodes have them (a hung `bag record`)
+        faulthandler.register(signal.SIGUSR1, all_threads=True)
+    except ValueError:  # io.UnsupportedOperation: called in-process with a stderr that has no file
+        pass
     if getattr(args, "dt", 1.0) <= 0 or not np.isfinite(getattr(args, "dt", 1.0)):
         print(f"error: --dt must be a positive number of seconds, got {args.dt}", file=sys.stderr)
         return 2

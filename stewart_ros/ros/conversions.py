@@ -330,7 +330,7 @@ class _CdrReader:
         if layout is None:
             layout = self._layouts[fields] = (struct.Struct(self.order + fields), struct.calcsize(fields[-1]))
         packer, size = layout
-        self.position = (self.position + size - 1) // size * size
+        self._align(size)
         try:
             values = packer.unpack_from(self.body, self.position)
         except struct.error:
