@@ -75,9 +75,11 @@ def test_rrd_holds_the_run(run):
     assert len(window) > 100
     # Nothing lost on the way: the demo logs at most 200 Hz of 1 ms states, so one every 5 ms. A
     # rerun_viz busy for longer than its queue holds would leave gaps (depth 100 did: 20-30 ms).
-    for entity in ("/world/platform", "/plots/leg_forces", "/plots/leg_force_commands", "/world/desired"):
-        times = np.array(sorted(t for t in data[(entity, next(c for e, c in data if e == entity))][0] if t <= seen[-1]))
-        assert np.diff(times).max() <= 5_000_000, (entity, times[np.argmax(np.diff(times))] * 1e-9, np.diff(times).max())
+    for key in (("/world/platform", "Transform3D:translation"), ("/plots/leg_forces", "Scalars:scalars"),
+                ("/plots/leg_force_commands", "Scalars:scalars"), ("/world/desired", "Transform3D:translation")):
+        times = np.array(sorted(t for t in data[key][0] if t <= seen[-1]))
+        gaps = np.diff(times)
+        assert gaps.max() <= 5_000_000, (key[0], times[np.argmax(gaps)] * 1e-9, gaps.max())
     by_time = dict(zip(length_t, lengths))
     positions = np.array([t[0] for t in translations], dtype=float)
     xyzw = np.array([q[0] for q in quaternions], dtype=float)

@@ -5,11 +5,19 @@ are the messages."""
 import numpy as np
 import pytest
 from hypothesis import given, settings
+from geometry_msgs.msg import Transform, Twist
 from hypothesis import strategies as st
 from rclpy.serialization import serialize_message
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
-from stewart_ros.ros.conversions import MessageError, leg_forces_from_cdr, leg_forces_to_array
+from stewart_ros.ros.conversions import (
+    MessageError,
+    leg_forces_from_cdr,
+    leg_forces_to_array,
+    parse_trajectory,
+    trajectory_from_cdr,
+)
 
 floats = st.floats(allow_nan=True, allow_infinity=True, width=64)
 dimensions = st.lists(
@@ -107,11 +115,6 @@ def test_serialized_command_is_the_message_and_decodes(forces):
 
 
 # -- the controller's trajectory decoder -----------------------------------------------------------
-
-from geometry_msgs.msg import Transform, Twist  # noqa: E402
-from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint  # noqa: E402
-
-from stewart_ros.ros.conversions import parse_trajectory, trajectory_from_cdr  # noqa: E402
 
 
 def mostly(good, bad):
