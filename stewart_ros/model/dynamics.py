@@ -44,112 +44,163 @@ class DynamicsTerms(NamedTuple):
 
 
 # -- the per-state kernel -----------------------------------------------------------------------
+# Written out in scalars, with no temporary arrays: numba turns every small numpy expression (a 3x3
+# product, a cross product, np.linalg.solve) into an allocation or a BLAS/LAPACK call of ~1 us, and
+# those, not the arithmetic (~2000 flops), were nearly all of an evaluation's cost.
 
 
-@njit(cache=True)
-def _cross(a, b):
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
-
-
-@njit(cache=True)
-def _add_leg_wrench(wrench, b, f):
+@njit(cache=True, nogil=True)
+def _add_leg_wrench(wrench, b0, b1, b2, f0, f1, f2):
     """wrench += J_i^T f with J_i = [E, -[b_i]x] (eq. 16): the force f at B_i and its moment b_i x f."""
-    wrench[0] += f[0]
-    wrench[1] += f[1]
-    wrench[2] += f[2]
-    wrench[3] += b[1] * f[2] - b[2] * f[1]
-    wrench[4] += b[2] * f[0] - b[0] * f[2]
-    wrench[5] += b[0] * f[1] - b[1] * f[0]
+    wrench[0] += f0
+    wrench[1] += f1
+    wrench[2] += f2
+    wrench[3] += b1 * f2 - b2 * f1
+    wrench[4] += b2 * f0 - b0 * f2
+    wrench[5] += b0 * f1 - b1 * f0
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _dynamics_terms_kernel(
     base_points, platform_points, inertia_body, gravity, scalars, p, R, v, w, M, coriolis, grav, J
 ):
     """Fill M, C x', G and J (eqs. 9, 14-21) for one state; scalars = (m, m1, m2, c1, c2, I_xx)."""
     m, m1, m2, c1, c2, ixx = scalars[0], scalars[1], scalars[2], scalars[3], scalars[4], scalars[5]
+    w0, w1, w2 = w[0], w[1], w[2]
 
-    # Moving platform, eq. (9): M_p = diag(m E, A_I_p), C_p x' = [0; w x A_I_p w], G_p = [-m g; 0].
-    inertia = R @ inertia_body @ R.T  # A_I_p = A_R_B B_I_p A_R_B^T
-    M[:, :] = 0.0
-    coriolis[:] = 0.0
-    grav[:] = 0.0
+    # Moving platform, eq. (9): M_p = diag(m E, A_I_p), C_p x' = [0; w x A_I_p w], G_p = [-m g; 0],
+    # with A_I_p = A_R_B B_I_p A_R_B^T.
+    for a in range(6):
+        coriolis[a] = 0.0
+        grav[a] = 0.0
+        for c in range(6):
+            M[a, c] = 0.0
     for a in range(3):
         M[a, a] = m
         grav[a] = -m * gravity[a]
         for c in range(3):
-            M[3 + a, 3 + c] = inertia[a, c]
-    spin = _cross(w, inertia @ w)
-    for a in range(3):
-        coriolis[3 + a] = spin[a]
+            total = 0.0
+            for k in range(3):
+                row = R[a, k]
+                for j in range(3):
+                    total += row * inertia_body[k, j] * R[c, j]
+            M[3 + a, 3 + c] = total
+    iw0 = M[3, 3] * w0 + M[3, 4] * w1 + M[3, 5] * w2
+    iw1 = M[4, 3] * w0 + M[4, 4] * w1 + M[4, 5] * w2
+    iw2 = M[5, 3] * w0 + M[5, 4] * w1 + M[5, 5] * w2
+    coriolis[3] = w1 * iw2 - w2 * iw1
+    coriolis[4] = w2 * iw0 - w0 * iw2
+    coriolis[5] = w0 * iw1 - w1 * iw0
 
+    g0, g1, g2 = gravity[0], gravity[1], gravity[2]
     for i in range(6):
-        # Leg geometry, eqs. (1)-(3), and the hinge velocity x_i' = v + w x b_i, eqs. (6), (15).
-        b = R @ platform_points[i]
-        leg = p + b - base_points[i]
-        l = np.sqrt(leg[0] ** 2 + leg[1] ** 2 + leg[2] ** 2)
-        s = leg / l
-        x_dot = v + _cross(w, b)
-        l_dot = s[0] * x_dot[0] + s[1] * x_dot[1] + s[2] * x_dot[2]  # eq. (5) along s_i
-        transverse = x_dot - l_dot * s  # (E - s s^T) x_i' = -[s]x^2 x_i'
+        # Leg geometry, eqs. (1)-(3): b_i = R B_i, l_i s_i = p + b_i - A_i.
+        q0, q1, q2 = platform_points[i, 0], platform_points[i, 1], platform_points[i, 2]
+        b0 = R[0, 0] * q0 + R[0, 1] * q1 + R[0, 2] * q2
+        b1 = R[1, 0] * q0 + R[1, 1] * q1 + R[1, 2] * q2
+        b2 = R[2, 0] * q0 + R[2, 1] * q1 + R[2, 2] * q2
+        d0 = p[0] + b0 - base_points[i, 0]
+        d1 = p[1] + b1 - base_points[i, 1]
+        d2 = p[2] + b2 - base_points[i, 2]
+        l = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        s0, s1, s2 = d0 / l, d1 / l, d2 / l
+        # Hinge velocity x_i' = v + w x b_i, eqs. (6), (15); its rate along s_i, eq. (5), and the rest.
+        wb0, wb1, wb2 = w1 * b2 - w2 * b1, w2 * b0 - w0 * b2, w0 * b1 - w1 * b0
+        x0, x1, x2 = v[0] + wb0, v[1] + wb1, v[2] + wb2
+        l_dot = s0 * x0 + s1 * x1 + s2 * x2
+        t0, t1, t2 = x0 - l_dot * s0, x1 - l_dot * s1, x2 - l_dot * s2  # (E - s s^T) x_i' = -[s]x^2 x_i'
 
         # Coefficients of eq. (14), corrected (module docstring). M_i = m2 s s^T - (I_xx/l^2 + m_ce) [s]x^2
         # = k E + (m2 - k) s s^T, since -[s]x^2 = E - s s^T.
-        m_ce = (m1 * c1**2 + m2 * (l - c2) ** 2) / l**2
-        k = m_ce + ixx / l**2
-        m_co = m2 * (l - c2) / l - ixx / l**2 - m_ce
+        l2 = l * l
+        m_ce = (m1 * c1 * c1 + m2 * (l - c2) * (l - c2)) / l2
+        k = m_ce + ixx / l2
+        m_co = m2 * (l - c2) / l - ixx / l2 - m_ce
         m_ge = (c1 * m1 + m2 * (l - c2)) / l
+        mk = m2 - k
 
-        # M_li = J_i^T M_i J_i (eq. 19): J_i = [E, -[b]x], so J_i^T M_i J_i = k J_i^T J_i + (m2 - k) u u^T
-        # with u = J_i^T s = [s; b x s] and J_i^T J_i = [[E, -[b]x], [[b]x, -[b]x^2]].
-        u = np.empty(6)
-        u[:3] = s
-        u[3:] = _cross(b, s)
-        bb = b[0] ** 2 + b[1] ** 2 + b[2] ** 2
+        # Row i of J, u = J_i^T s = [s; b x s].
+        J[i, 0], J[i, 1], J[i, 2] = s0, s1, s2
+        J[i, 3], J[i, 4], J[i, 5] = b1 * s2 - b2 * s1, b2 * s0 - b0 * s2, b0 * s1 - b1 * s0
+
+        # M_li = J_i^T M_i J_i (eq. 19) = k J_i^T J_i + (m2 - k) u u^T, J_i^T J_i = [[E, -[b]x], [[b]x, -[b]x^2]].
         for a in range(6):
+            ua = mk * J[i, a]
             for c in range(6):
-                M[a, c] += (m2 - k) * u[a] * u[c]
-        for a in range(3):
-            M[a, a] += k
-            for c in range(3):
-                M[3 + a, 3 + c] += k * ((bb if a == c else 0.0) - b[a] * b[c])
+                M[a, c] += ua * J[i, c]
+        bb = b0 * b0 + b1 * b1 + b2 * b2
+        M[0, 0] += k
+        M[1, 1] += k
+        M[2, 2] += k
+        M[3, 3] += k * (bb - b0 * b0)
+        M[4, 4] += k * (bb - b1 * b1)
+        M[5, 5] += k * (bb - b2 * b2)
+        M[3, 4] -= k * b0 * b1
+        M[4, 3] -= k * b0 * b1
+        M[3, 5] -= k * b0 * b2
+        M[5, 3] -= k * b0 * b2
+        M[4, 5] -= k * b1 * b2
+        M[5, 4] -= k * b1 * b2
         # -[b]x in the upper right block, [b]x in the lower left one.
-        M[0, 4] += k * b[2]
-        M[0, 5] -= k * b[1]
-        M[1, 3] -= k * b[2]
-        M[1, 5] += k * b[0]
-        M[2, 3] += k * b[1]
-        M[2, 4] -= k * b[0]
-        M[4, 0] += k * b[2]
-        M[5, 0] -= k * b[1]
-        M[3, 1] -= k * b[2]
-        M[5, 1] += k * b[0]
-        M[3, 2] += k * b[1]
-        M[4, 2] -= k * b[0]
+        M[0, 4] += k * b2
+        M[0, 5] -= k * b1
+        M[1, 3] -= k * b2
+        M[1, 5] += k * b0
+        M[2, 3] += k * b1
+        M[2, 4] -= k * b0
+        M[4, 0] += k * b2
+        M[5, 0] -= k * b1
+        M[3, 1] -= k * b2
+        M[5, 1] += k * b0
+        M[3, 2] += k * b1
+        M[4, 2] -= k * b0
 
         # C_li x' = J_i^T (M_i J_i' x' + C_i x_i') (eq. 19), with J_i' x' = w x (w x b_i) (derivative of 16)
         # and C_i x_i' = (2/l) m_co l' (E - s s^T) x_i' + (m2 c2 / l^2) |(E - s s^T) x_i'|^2 s (eq. 14).
-        centripetal = _cross(w, _cross(w, b))
-        s_centripetal = s[0] * centripetal[0] + s[1] * centripetal[1] + s[2] * centripetal[2]
-        transverse2 = transverse[0] ** 2 + transverse[1] ** 2 + transverse[2] ** 2
-        leg_coriolis = (
-            k * centripetal
-            + (m2 - k) * s_centripetal * s
-            + (2.0 / l) * m_co * l_dot * transverse
-            + (m2 * c2 / l**2) * transverse2 * s
-        )
-        _add_leg_wrench(coriolis, b, leg_coriolis)
+        ce0, ce1, ce2 = w1 * wb2 - w2 * wb1, w2 * wb0 - w0 * wb2, w0 * wb1 - w1 * wb0
+        along = mk * (s0 * ce0 + s1 * ce1 + s2 * ce2) + (m2 * c2 / l2) * (t0 * t0 + t1 * t1 + t2 * t2)
+        across = (2.0 / l) * m_co * l_dot
+        _add_leg_wrench(coriolis, b0, b1, b2, k * ce0 + along * s0 + across * t0, k * ce1 + along * s1 + across * t1,
+                        k * ce2 + along * s2 + across * t2)  # fmt: skip
 
         # G_li = J_i^T G_i, G_i = (m_ge [s]x^2 - m2 s s^T) g (eq. 14).
-        s_g = s[0] * gravity[0] + s[1] * gravity[1] + s[2] * gravity[2]
-        leg_gravity = -m_ge * (gravity - s_g * s) - m2 * s_g * s
-        _add_leg_wrench(grav, b, leg_gravity)
-
-        for a in range(6):
-            J[i, a] = u[a]
+        s_g = s0 * g0 + s1 * g1 + s2 * g2
+        along_g = m_ge * s_g - m2 * s_g
+        _add_leg_wrench(grav, b0, b1, b2, -m_ge * g0 + along_g * s0, -m_ge * g1 + along_g * s1,
+                        -m_ge * g2 + along_g * s2)  # fmt: skip
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
+def solve_in_place(A, x):
+    """x <- A^-1 x for a small square A, by Gaussian elimination with partial pivoting (A is
+    overwritten). An exactly zero pivot raises LinAlgError, as LAPACK's solver does."""
+    n = A.shape[0]
+    for col in range(n):
+        pivot, largest = col, abs(A[col, col])
+        for r in range(col + 1, n):
+            if abs(A[r, col]) > largest:
+                pivot, largest = r, abs(A[r, col])
+        if largest == 0.0:
+            raise np.linalg.LinAlgError("Matrix is singular to machine precision.")
+        if pivot != col:
+            for c in range(col, n):
+                A[col, c], A[pivot, c] = A[pivot, c], A[col, c]
+            x[col], x[pivot] = x[pivot], x[col]
+        inverse = 1.0 / A[col, col]
+        for r in range(col + 1, n):
+            factor = A[r, col] * inverse
+            if factor != 0.0:
+                for c in range(col + 1, n):
+                    A[r, c] -= factor * A[col, c]
+                x[r] -= factor * x[col]
+    for r in range(n - 1, -1, -1):
+        total = x[r]
+        for c in range(r + 1, n):
+            total -= A[r, c] * x[c]
+        x[r] = total / A[r, r]
+
+
+@njit(cache=True, nogil=True)
 def _dynamics_terms_batch(base_points, platform_points, inertia_body, gravity, scalars, P, R, V, W, M, C, G, J):
     for n in range(P.shape[0]):
         _dynamics_terms_kernel(
@@ -157,7 +208,7 @@ def _dynamics_terms_batch(base_points, platform_points, inertia_body, gravity, s
         )
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def inverse_dynamics_kernel(base_points, platform_points, inertia_body, gravity, scalars, p, R, v, w, acc):
     """tau = J^-T [M x'' + C x' + G] (eq. 22) for one state; compiled."""
     M = np.empty((6, 6))
@@ -165,27 +216,46 @@ def inverse_dynamics_kernel(base_points, platform_points, inertia_body, gravity,
     G = np.empty(6)
     J = np.empty((6, 6))
     _dynamics_terms_kernel(base_points, platform_points, inertia_body, gravity, scalars, p, R, v, w, M, C, G, J)
-    return np.linalg.solve(J.T.copy(), M @ acc + C + G)
+    tau = np.empty(6)
+    Jt = np.empty((6, 6))
+    for a in range(6):
+        total = C[a] + G[a]
+        for c in range(6):
+            total += M[a, c] * acc[c]
+            Jt[a, c] = J[c, a]
+        tau[a] = total
+    solve_in_place(Jt, tau)
+    return tau
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _inverse_dynamics_batch(base_points, platform_points, inertia_body, gravity, scalars, P, R, V, W, A, tau):
     for n in range(P.shape[0]):
         tau[n] = inverse_dynamics_kernel(base_points, platform_points, inertia_body, gravity, scalars, P[n], R[n], V[n], W[n], A[n])
 
 
-@njit(cache=True)
-def forward_acceleration_kernel(base_points, platform_points, inertia_body, gravity, scalars, p, R, v, w, tau):
-    """[a; w'] = M^-1 [J^T tau - C x' - G] (eq. 24) for one state; compiled, for the integrators."""
-    M = np.empty((6, 6))
-    C = np.empty(6)
-    G = np.empty(6)
-    J = np.empty((6, 6))
+@njit(cache=True, nogil=True)
+def acceleration_into(base_points, platform_points, inertia_body, gravity, scalars, p, R, v, w, tau, M, C, G, J, acc):
+    """acc <- [a; w'] = M^-1 [J^T tau - C x' - G] (eq. 24), with M, C, G, J as scratch space."""
     _dynamics_terms_kernel(base_points, platform_points, inertia_body, gravity, scalars, p, R, v, w, M, C, G, J)
-    return np.linalg.solve(M, J.T @ tau - C - G)
+    for a in range(6):
+        total = -C[a] - G[a]
+        for i in range(6):
+            total += J[i, a] * tau[i]
+        acc[a] = total
+    solve_in_place(M, acc)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
+def forward_acceleration_kernel(base_points, platform_points, inertia_body, gravity, scalars, p, R, v, w, tau):
+    """[a; w'] = M^-1 [J^T tau - C x' - G] (eq. 24) for one state; compiled."""
+    acc = np.empty(6)
+    acceleration_into(base_points, platform_points, inertia_body, gravity, scalars, p, R, v, w, tau,
+                      np.empty((6, 6)), np.empty(6), np.empty(6), np.empty((6, 6)), acc)  # fmt: skip
+    return acc
+
+
+@njit(cache=True, nogil=True)
 def _forward_acceleration_batch(base_points, platform_points, inertia_body, gravity, scalars, P, R, V, W, tau, A):
     for n in range(P.shape[0]):
         A[n] = forward_acceleration_kernel(base_points, platform_points, inertia_body, gravity, scalars, P[n], R[n], V[n], W[n], tau[n])

@@ -21,7 +21,13 @@ from typing import Callable, NamedTuple
 
 import numpy as np
 
-from stewart_ros.model.dynamics import forward_acceleration, forward_acceleration_kernel, kernel_constants, njit
+from stewart_ros.model.dynamics import (
+    acceleration_into,
+    forward_acceleration,
+    forward_acceleration_kernel,
+    kernel_constants,
+    njit,
+)
 from stewart_ros.model.platform import Platform
 from stewart_ros.model.rotations import euler_to_matrix, matrix_to_euler
 
@@ -52,63 +58,86 @@ class PlatformState(NamedTuple):
 Forces = Callable[[float], np.ndarray]
 
 
-@njit(cache=True)
-def _exp_so3(phi):
-    theta2 = phi[0] ** 2 + phi[1] ** 2 + phi[2] ** 2
-    if theta2 < 1e-8:  # Taylor series where sin(t)/t and (1 - cos t)/t^2 cancel
+@njit(cache=True, nogil=True)
+def _exp_so3_times(x, y, z, R, out):
+    """out <- exp([phi]x) R for the rotation vector phi = (x, y, z): Rodrigues' formula, with the
+    Taylor series where sin(t)/t and (1 - cos t)/t^2 cancel."""
+    theta2 = x * x + y * y + z * z
+    if theta2 < 1e-8:
         a = 1.0 - theta2 / 6.0 + theta2 * theta2 / 120.0
         b = 0.5 - theta2 / 24.0 + theta2 * theta2 / 720.0
     else:
         theta = np.sqrt(theta2)
         a = np.sin(theta) / theta
         b = (1.0 - np.cos(theta)) / theta2
-    K = np.array([[0.0, -phi[2], phi[1]], [phi[2], 0.0, -phi[0]], [-phi[1], phi[0], 0.0]])
-    return np.eye(3) + a * K + b * (K @ K)
+    e00, e01, e02 = 1.0 - b * (y * y + z * z), b * x * y - a * z, b * x * z + a * y
+    e10, e11, e12 = b * x * y + a * z, 1.0 - b * (x * x + z * z), b * y * z - a * x
+    e20, e21, e22 = b * x * z - a * y, b * y * z + a * x, 1.0 - b * (x * x + y * y)
+    for c in range(3):
+        r0, r1, r2 = R[0, c], R[1, c], R[2, c]
+        out[0, c] = e00 * r0 + e01 * r1 + e02 * r2
+        out[1, c] = e10 * r0 + e11 * r1 + e12 * r2
+        out[2, c] = e20 * r0 + e21 * r1 + e22 * r2
 
 
-@njit(cache=True)
-def _dexp_inv(theta, w):
-    """Inverse of the right-trivialised differential of exp on so(3), to the order RK4 needs:
-    w - theta x w / 2 + theta x (theta x w) / 12."""
-    tw = np.cross(theta, w)
-    return w - 0.5 * tw + np.cross(theta, tw) / 12.0
+@njit(cache=True, nogil=True)
+def _dexp_inv_into(theta, w, out):
+    """out <- the inverse of the right-trivialised differential of exp on so(3) applied to w, to the
+    order RK4 needs: w - theta x w / 2 + theta x (theta x w) / 12."""
+    t0, t1, t2 = theta[0], theta[1], theta[2]
+    c0, c1, c2 = t1 * w[2] - t2 * w[1], t2 * w[0] - t0 * w[2], t0 * w[1] - t1 * w[0]
+    out[0] = w[0] - 0.5 * c0 + (t1 * c2 - t2 * c1) / 12.0
+    out[1] = w[1] - 0.5 * c1 + (t2 * c0 - t0 * c2) / 12.0
+    out[2] = w[2] - 0.5 * c2 + (t0 * c1 - t1 * c0) / 12.0
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _rk4_step_kernel(A, B, I, g, scalars, p, R, v, w, tau0, tau_half, tau1, h):
-    f = forward_acceleration_kernel
-    # Stage 1 at (p, R, v, w).
-    acc1 = f(A, B, I, g, scalars, p, R, v, w, tau0)
-    dp1, dv1, dth1 = v, acc1[:3], w
-    # Stage 2: half a step along stage 1; the rotation is exp(h/2 theta_1) R.
-    th = 0.5 * h * dth1
-    p2, v2, w2 = p + 0.5 * h * dp1, v + 0.5 * h * dv1, w + 0.5 * h * acc1[3:]
-    acc2 = f(A, B, I, g, scalars, p2, _exp_so3(th) @ R, v2, w2, tau_half)
-    dp2, dv2, dth2 = v2, acc2[:3], _dexp_inv(th, w2)
-    # Stage 3.
-    th = 0.5 * h * dth2
-    p3, v3, w3 = p + 0.5 * h * dp2, v + 0.5 * h * dv2, w + 0.5 * h * acc2[3:]
-    acc3 = f(A, B, I, g, scalars, p3, _exp_so3(th) @ R, v3, w3, tau_half)
-    dp3, dv3, dth3 = v3, acc3[:3], _dexp_inv(th, w3)
-    # Stage 4.
-    th = h * dth3
-    p4, v4, w4 = p + h * dp3, v + h * dv3, w + h * acc3[3:]
-    acc4 = f(A, B, I, g, scalars, p4, _exp_so3(th) @ R, v4, w4, tau1)
-    dp4, dv4, dth4 = v4, acc4[:3], _dexp_inv(th, w4)
-
-    p_new = p + h / 6.0 * (dp1 + 2.0 * dp2 + 2.0 * dp3 + dp4)
-    v_new = v + h / 6.0 * (dv1 + 2.0 * dv2 + 2.0 * dv3 + dv4)
-    w_new = w + h / 6.0 * (acc1[3:] + 2.0 * acc2[3:] + 2.0 * acc3[3:] + acc4[3:])
-    R_new = _exp_so3(h / 6.0 * (dth1 + 2.0 * dth2 + 2.0 * dth3 + dth4)) @ R
+    """One RK4 step: stages k = 1..4 evaluate eq. (24) at p + c dp_(k-1), exp(c theta_(k-1)) R,
+    v + c dv_(k-1), w + c dw_(k-1) (c = 0, h/2, h/2, h), with theta_k = dexp^-1(c theta_(k-1), w_k)."""
+    M, C, G, J = np.empty((6, 6)), np.empty(6), np.empty(6), np.empty((6, 6))
+    acc = np.empty((4, 6))  # [a; w'] of each stage
+    rate = np.empty((4, 3))  # dp/dt of each stage: its velocity
+    turn = np.empty((4, 3))  # d theta / dt of each stage
+    ps, vs, ws, th = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
+    Rs = np.empty((3, 3))
+    acceleration_into(A, B, I, g, scalars, p, R, v, w, tau0, M, C, G, J, acc[0])
+    for a in range(3):
+        rate[0, a] = v[a]
+        turn[0, a] = w[a]
+    for k in range(1, 4):
+        c = h if k == 3 else 0.5 * h
+        for a in range(3):
+            th[a] = c * turn[k - 1, a]
+            ps[a] = p[a] + c * rate[k - 1, a]
+            vs[a] = v[a] + c * acc[k - 1, a]
+            ws[a] = w[a] + c * acc[k - 1, 3 + a]
+        _exp_so3_times(th[0], th[1], th[2], R, Rs)
+        acceleration_into(A, B, I, g, scalars, ps, Rs, vs, ws, tau1 if k == 3 else tau_half, M, C, G, J, acc[k])
+        for a in range(3):
+            rate[k, a] = vs[a]
+        _dexp_inv_into(th, ws, turn[k])
+    p_new, v_new, w_new, R_new = np.empty(3), np.empty(3), np.empty(3), np.empty((3, 3))
+    sixth = h / 6.0
+    for a in range(3):
+        p_new[a] = p[a] + sixth * (rate[0, a] + 2.0 * rate[1, a] + 2.0 * rate[2, a] + rate[3, a])
+        v_new[a] = v[a] + sixth * (acc[0, a] + 2.0 * acc[1, a] + 2.0 * acc[2, a] + acc[3, a])
+        w_new[a] = w[a] + sixth * (acc[0, 3 + a] + 2.0 * acc[1, 3 + a] + 2.0 * acc[2, 3 + a] + acc[3, 3 + a])
+        th[a] = sixth * (turn[0, a] + 2.0 * turn[1, a] + 2.0 * turn[2, a] + turn[3, a])
+    _exp_so3_times(th[0], th[1], th[2], R, R_new)
     return p_new, R_new, v_new, w_new
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _semi_implicit_euler_kernel(A, B, I, g, scalars, p, R, v, w, tau, h):
     acc = forward_acceleration_kernel(A, B, I, g, scalars, p, R, v, w, tau)
-    v_new = v + h * acc[:3]
-    w_new = w + h * acc[3:]
-    return p + h * v_new, _exp_so3(h * w_new) @ R, v_new, w_new
+    p_new, v_new, w_new, R_new = np.empty(3), np.empty(3), np.empty(3), np.empty((3, 3))
+    for a in range(3):
+        v_new[a] = v[a] + h * acc[a]
+        w_new[a] = w[a] + h * acc[3 + a]
+        p_new[a] = p[a] + h * v_new[a]
+    _exp_so3_times(h * w_new[0], h * w_new[1], h * w_new[2], R, R_new)
+    return p_new, R_new, v_new, w_new
 
 
 def _arrays(state: PlatformState):
