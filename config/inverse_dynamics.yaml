@@ -1,5 +1,5 @@
 # Defaults of the inverse_dynamics node (ros2 run stewart_ros inverse_dynamics --ros-args --params-file config/inverse_dynamics.yaml).
-# Meaning, units and choices: msg_docs/README.md, or --help.
+# Meaning, units and choices: msg_docs/README.md, or --help. Written by python -m stewart_ros.ros.parameter_files.
 inverse_dynamics:
   ros__parameters:
     platform_file: ""  # platform YAML file; empty = the installed config/paper_platform.yaml
@@ -11,6 +11,8 @@ inverse_dynamics:
     hold_orientation: [0.0, 0.0, 0.0, 1.0]  # quaternion x, y, z, w of the held pose
     setpoint_window: 5  # pose_setpoint samples fitted to estimate velocity and acceleration
     state_timeout: 0.1  # s: an older measured state is not used (feed-forward fallback)
-    wait_for_trajectory: false  # trigger state: answer no state until a trajectory or setpoint has arrived (a lockstep simulation then starts with the motion, deterministically)
+    wait_for_trajectory: false  # lockstep: no step (no command) until a trajectory or setpoint has arrived, so that a lockstep simulation starts with the motion, deterministically
     max_jacobian_condition: 500.0  # trajectories through poses with cond(J) above this are rejected (the paper's motions: 35-39; singular at a 90 deg turn about z)
-    base_frame: "base"  # frame id of the published desired pose and twist
+    max_state_speed: 10.0  # m/s: a measured state moving faster is refused as a broken measurement
+    max_state_angular_speed: 100.0  # rad/s: a measured state turning faster is refused
+    base_frame: "base"  # frame id of the published desired pose and twist, and of the motion it takes

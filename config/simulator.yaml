@@ -1,14 +1,15 @@
 # Defaults of the simulator node (ros2 run stewart_ros simulator --ros-args --params-file config/simulator.yaml).
-# Meaning, units and choices: msg_docs/README.md, or --help.
+# Meaning, units and choices: msg_docs/README.md, or --help. Written by python -m stewart_ros.ros.parameter_files.
 simulator:
   ros__parameters:
     platform_file: ""  # platform YAML file; empty = the installed config/paper_platform.yaml
     initial_position: []  # m, platform origin in the base frame; empty = the platform's home
     initial_orientation: [0.0, 0.0, 0.0, 1.0]  # quaternion x, y, z, w
-    mode: "realtime"  # realtime: paced by the wall clock; lockstep: one control_period per leg_forces message
+    mode: "realtime"  # realtime: paced by the wall clock; lockstep: one control_period per leg_forces message (or, with controller computed_torque, as fast as it goes)
+    controller: "external"  # external: leg_forces from another node; computed_torque: the inverse-dynamics controller in this process (its parameters below), taking platform/trajectory and platform/pose_setpoint
     physics_step: 0.001  # s, fixed integration step
     integrator: "rk4"  # integration scheme
-    control_period: 0.001  # s, simulated time advanced per command in lockstep
+    control_period: 0.001  # s, simulated time advanced per command (lockstep; the in-process controller's period)
     publish_rate: 1000.0  # Hz, state publishing in realtime mode
     real_time_factor: 1.0  # simulated seconds per wall-clock second (realtime mode)
     command_timeout: 0.1  # s of simulated time after which a command is stale (realtime mode)
@@ -17,6 +18,15 @@ simulator:
     hold_until_first_command: true  # realtime: keep the platform locked at its initial pose until the first valid command (simulated time runs)
     publish_clock: true  # publish /clock with the simulation time
     lockstep_resend_period: 0.2  # s of wall time: lockstep re-sends the state while no command arrives
-    max_jacobian_condition: 500.0  # cond(J) above this is reported as near a singularity (WARN)
+    kp: 2500.0  # 1/s^2, proportional gain of the computed-torque law (0 with kd 0: feed-forward only)
+    kd: 100.0  # 1/s, derivative gain
+    hold_position: []  # m, pose held before the first trajectory; empty = home
+    hold_orientation: [0.0, 0.0, 0.0, 1.0]  # quaternion x, y, z, w of the held pose
+    setpoint_window: 5  # pose_setpoint samples fitted to estimate velocity and acceleration
+    state_timeout: 0.1  # s: an older measured state is not used (feed-forward fallback)
+    wait_for_trajectory: false  # lockstep: no step (no command) until a trajectory or setpoint has arrived, so that a lockstep simulation starts with the motion, deterministically
+    max_jacobian_condition: 500.0  # trajectories through poses with cond(J) above this are rejected (the paper's motions: 35-39; singular at a 90 deg turn about z)
+    max_state_speed: 10.0  # m/s: a measured state moving faster is refused as a broken measurement
+    max_state_angular_speed: 100.0  # rad/s: a measured state turning faster is refused
     base_frame: "base"  # frame id of the base
     platform_frame: "platform"  # frame id of the platform

@@ -1,1 +1,22 @@
-"""Stewart platform simulation with ROS 2 Jazzy interfaces."""
+"""Stewart platform simulation with ROS 2 Jazzy interfaces (Jing & Li, IEEE Access 2022).
+
+Without ROS: ``stewart_ros.simulate(trajectory)`` runs the platform under the computed-torque
+controller (or ``controller=`` a law of your own) and returns arrays; ``stewart_ros.load_platform()``
+reads a platform file (the paper's by default). The model itself is in ``stewart_ros.model``.
+"""
+
+__all__ = ["Run", "load_platform", "simulate"]
+
+
+def __getattr__(name: str):
+    # Imported on first use: the ROS nodes and the bag tools import this package too, and need not
+    # pay for numba and scipy unless they use them.
+    if name in ("simulate", "Run"):
+        from stewart_ros.sim import api
+
+        return getattr(api, name)
+    if name == "load_platform":
+        from stewart_ros.model.platform import default_platform_path, load_platform
+
+        return lambda path=None: load_platform(path or default_platform_path())
+    raise AttributeError(f"module 'stewart_ros' has no attribute {name!r}")

@@ -25,7 +25,7 @@ def test_simulator_refuses_invalid_and_fixed_parameters(ros_context):
             assert not result.successful and name in result.reason, (name, value, result.reason)
         assert node.params == before
         assert node.set_parameters([Parameter("command_timeout", value=0.5)])[0].successful
-        assert node.params["command_timeout"] == 0.5 and node.timeout_ns == 500_000_000
+        assert node.params["command_timeout"] == 0.5 and node.simulation.config.command_timeout == 0.5
         assert node.set_parameters([Parameter("timeout_policy", value="hold")])[0].successful
         assert node.params["timeout_policy"] == "hold"
     finally:
@@ -40,10 +40,11 @@ def test_inverse_dynamics_gains_change_at_run_time_and_stay_valid(ros_context):
     try:
         assert not node.set_parameters([Parameter("kp", value=-1.0)])[0].successful
         assert not node.set_parameters([Parameter("trigger", value="timer")])[0].successful
-        assert node.params["kp"] == 2500.0 and node.feedback
+        assert node.params["kp"] == 2500.0 and node.controller.config.feedback
         assert node.set_parameters([Parameter("kp", value=0.0), Parameter("kd", value=0.0)])[0].successful
-        assert not node.feedback
+        assert not node.controller.config.feedback
         assert node.set_parameters([Parameter("kp", value=400)])[0].successful  # an integer is fine
-        assert node.params["kp"] == 400.0 and node.feedback
+        assert node.params["kp"] == 400.0 and node.controller.config.feedback
     finally:
+        node.stop()
         node.destroy_node()

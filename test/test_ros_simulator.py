@@ -250,9 +250,9 @@ def test_stale_command_is_held_with_timeout_policy_hold(ros, platform):
     status = wait_for_status(probe.diagnostics, STATUS, lambda s: s.values.get("stale_commands") == "True",
                              what="reporting the stale command")  # fmt: skip
     assert status.level == WARN and "stale" in status.message, status
-    later = len(probe.joints)
-    state = probe.joints.wait_for(start=later, what="a state after the command went stale")
-    assert stamp_ns(state.header.stamp) - stamp_ns(applied.header.stamp) > 0.1e9
+    # Stamps, not arrival order: a state published before the status can arrive after it.
+    state = probe.joints.wait_for(lambda m: stamp_ns(m.header.stamp) - stamp_ns(applied.header.stamp) > 0.1e9,
+                                  start=index, what="a state after the command went stale")  # fmt: skip
     assert _applied(state, tau), list(state.effort)  # held, not zeroed
     assert all(_applied(m, tau) for m in probe.joints.snapshot(index))
 

@@ -1,5 +1,5 @@
-"""Computed-torque control of the platform (pure numpy): leg forces that make the platform follow a
-desired motion, with feedback on the measured state.
+"""Computed-torque control of the platform: leg forces that make the platform follow a desired
+motion, with feedback on the measured state.
 
     x''_cmd = x''_d + kd (x'_d - x') + kp (x_d (-) x)
     tau     = J^-T [M(x) x''_cmd + C(x, x') x' + G(x)]           (paper eq. 22 at the measured state)
@@ -14,11 +14,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from stewart_ros.model.dynamics import inverse_dynamics
+from stewart_ros.model.dynamics import inverse_dynamics_into, packed_constants, unpack_state
 from stewart_ros.model.integrators import PlatformState
+from stewart_ros.model.jit import njit
 from stewart_ros.model.platform import Platform
-from stewart_ros.model.rotations import log_so3
-from stewart_ros.model.trajectories import TrajectorySample
+from stewart_ros.model.rotations import log_so3, log_so3_into
+from stewart_ros.model.trajectories import SAMPLE_SIZE, TrajectorySample
 
 
 def pose_error(desired_position, desired_rotation, position, rotation) -> np.ndarray:
@@ -26,15 +27,55 @@ def pose_error(desired_position, desired_rotation, position, rotation) -> np.nda
     return np.concatenate([desired_position - position, log_so3(desired_rotation @ np.swapaxes(rotation, -1, -2))])
 
 
+@njit
+def computed_torque_into(constants, desired, measured, kp, kd, tau, error):
+    """tau (6) <- the leg forces (N) of the law above for a packed desired sample (24: pose, twist,
+    and the twist's derivative) and a packed measured state (18), and error (6) <- x_d (-) x (m, rad).
+    With kp = kd = 0, ``measured`` is not read (feed-forward) and error is left as it is. Returns
+    whether the forces are finite (a state whose dynamics overflow gives none); raises LinAlgError
+    where J is singular."""
+    M, C, G, J = np.empty((6, 6)), np.empty(6), np.empty(6), np.empty((6, 6))
+    command = np.empty(6)
+    if kp == 0.0 and kd == 0.0:
+        p, R, v, w = unpack_state(desired[0:18])
+        for a in range(6):
+            command[a] = desired[18 + a]
+        inverse_dynamics_into(constants, p, R, v, w, command, M, C, G, J, tau)
+        return _finite(tau)
+    p, R, v, w = unpack_state(measured)
+    p_d, R_d = desired[0:3], desired[3:12].reshape((3, 3))
+    relative = np.empty((3, 3))
+    for a in range(3):
+        for c in range(3):
+            relative[a, c] = R_d[a, 0] * R[c, 0] + R_d[a, 1] * R[c, 1] + R_d[a, 2] * R[c, 2]
+    log_so3_into(relative, error[3:6])
+    for a in range(3):
+        error[a] = p_d[a] - p[a]
+        command[a] = desired[18 + a] + kd * (desired[12 + a] - v[a]) + kp * error[a]
+        command[3 + a] = desired[21 + a] + kd * (desired[15 + a] - w[a]) + kp * error[3 + a]
+    inverse_dynamics_into(constants, p, R, v, w, command, M, C, G, J, tau)
+    return _finite(tau)
+
+
+@njit
+def _finite(values):
+    for value in values:
+        if not np.isfinite(value):
+            return False
+    return True
+
+
 def computed_torque(
     platform: Platform, desired: TrajectorySample, measured: PlatformState | None, kp: float, kd: float
 ) -> np.ndarray:
     """Leg forces (N) for one desired sample; ``measured`` may be None only when kp = kd = 0."""
-    if kp == 0 and kd == 0:
-        return inverse_dynamics(platform, *desired)
-    if measured is None:
+    feedback = kp != 0 or kd != 0
+    if feedback and measured is None:
         raise ValueError("feedback gains are set but there is no measured state")
-    error = pose_error(desired.position, desired.rotation, measured.position, measured.rotation)
-    rate_error = np.concatenate([desired.velocity - measured.velocity, desired.angular_velocity - measured.angular_velocity])
-    command = np.concatenate([desired.acceleration, desired.angular_acceleration]) + kd * rate_error + kp * error
-    return inverse_dynamics(platform, *measured, command[:3], command[3:])
+    packed = np.empty(SAMPLE_SIZE)
+    packed[0:3], packed[3:12], packed[12:15] = desired.position, np.ravel(desired.rotation), desired.velocity
+    packed[15:18], packed[18:21], packed[21:24] = desired.angular_velocity, desired.acceleration, desired.angular_acceleration
+    state = measured.packed() if feedback else packed[:18]
+    tau = np.empty(6)
+    computed_torque_into(packed_constants(platform), packed, state, float(kp), float(kd), tau, np.empty(6))
+    return tau

@@ -26,12 +26,7 @@ import numpy as np
 from stewart_ros.model.kinematics import LegGeometry, inverse_kinematics
 from stewart_ros.model.platform import Platform
 
-try:
-    from numba import njit
-except ImportError:  # pragma: no cover - numba is a dependency; this keeps the model usable without it
-
-    def njit(*args, **kwargs):
-        return args[0] if args and callable(args[0]) else (lambda function: function)
+from stewart_ros.model.jit import njit
 
 
 class DynamicsTerms(NamedTuple):
@@ -49,7 +44,7 @@ class DynamicsTerms(NamedTuple):
 # those, not the arithmetic (~2000 flops), were nearly all of an evaluation's cost.
 
 
-@njit(cache=True, nogil=True)
+@njit
 def _add_leg_wrench(wrench, b0, b1, b2, f0, f1, f2):
     """wrench += J_i^T f with J_i = [E, -[b_i]x] (eq. 16): the force f at B_i and its moment b_i x f."""
     wrench[0] += f0
@@ -60,11 +55,24 @@ def _add_leg_wrench(wrench, b0, b1, b2, f0, f1, f2):
     wrench[5] += b0 * f1 - b1 * f0
 
 
-@njit(cache=True, nogil=True)
-def _dynamics_terms_kernel(
-    base_points, platform_points, inertia_body, gravity, scalars, p, R, v, w, M, coriolis, grav, J
-):
-    """Fill M, C x', G and J (eqs. 9, 14-21) for one state; scalars = (m, m1, m2, c1, c2, I_xx)."""
+@njit
+def unpack_constants(constants):
+    """Views (A_i, B_i, B_I_p, g, (m, m1, m2, c1, c2, I_xx)) of packed_constants(platform)."""
+    return (constants[0:18].reshape((6, 3)), constants[18:36].reshape((6, 3)), constants[36:45].reshape((3, 3)),
+            constants[45:48], constants[48:54])  # fmt: skip
+
+
+@njit
+def unpack_state(x):
+    """Views (p, R, v, w) of a packed state x (18,): position, rotation (row major), velocity and
+    angular velocity, as PlatformState holds them."""
+    return x[0:3], x[3:12].reshape((3, 3)), x[12:15], x[15:18]
+
+
+@njit
+def _dynamics_terms_kernel(constants, p, R, v, w, M, coriolis, grav, J):
+    """Fill M, C x', G and J (eqs. 9, 14-21) for one state."""
+    base_points, platform_points, inertia_body, gravity, scalars = unpack_constants(constants)
     m, m1, m2, c1, c2, ixx = scalars[0], scalars[1], scalars[2], scalars[3], scalars[4], scalars[5]
     w0, w1, w2 = w[0], w[1], w[2]
 
@@ -170,7 +178,7 @@ def _dynamics_terms_kernel(
                         -m_ge * g2 + along_g * s2)  # fmt: skip
 
 
-@njit(cache=True, nogil=True)
+@njit
 def solve_in_place(A, x):
     """x <- A^-1 x for a small square A, by Gaussian elimination with partial pivoting (A is
     overwritten). An exactly zero pivot raises LinAlgError, as LAPACK's solver does."""
@@ -200,44 +208,39 @@ def solve_in_place(A, x):
         x[r] = total / A[r, r]
 
 
-@njit(cache=True, nogil=True)
-def _dynamics_terms_batch(base_points, platform_points, inertia_body, gravity, scalars, P, R, V, W, M, C, G, J):
+@njit
+def _dynamics_terms_batch(constants, P, R, V, W, M, C, G, J):
     for n in range(P.shape[0]):
-        _dynamics_terms_kernel(
-            base_points, platform_points, inertia_body, gravity, scalars, P[n], R[n], V[n], W[n], M[n], C[n], G[n], J[n]
-        )
+        _dynamics_terms_kernel(constants, P[n], R[n], V[n], W[n], M[n], C[n], G[n], J[n])
 
 
-@njit(cache=True, nogil=True)
-def inverse_dynamics_kernel(base_points, platform_points, inertia_body, gravity, scalars, p, R, v, w, acc):
-    """tau = J^-T [M x'' + C x' + G] (eq. 22) for one state; compiled."""
-    M = np.empty((6, 6))
-    C = np.empty(6)
-    G = np.empty(6)
-    J = np.empty((6, 6))
-    _dynamics_terms_kernel(base_points, platform_points, inertia_body, gravity, scalars, p, R, v, w, M, C, G, J)
-    tau = np.empty(6)
-    Jt = np.empty((6, 6))
+@njit
+def inverse_dynamics_into(constants, p, R, v, w, acc, M, C, G, J, tau):
+    """tau <- J^-T [M x'' + C x' + G] (eq. 22) for one state, acc = x'' = [a; w'], with M, C, G, J as
+    scratch space (J is left transposed)."""
+    _dynamics_terms_kernel(constants, p, R, v, w, M, C, G, J)
     for a in range(6):
         total = C[a] + G[a]
         for c in range(6):
             total += M[a, c] * acc[c]
-            Jt[a, c] = J[c, a]
         tau[a] = total
-    solve_in_place(Jt, tau)
-    return tau
+    for a in range(6):
+        for c in range(a + 1, 6):
+            J[a, c], J[c, a] = J[c, a], J[a, c]
+    solve_in_place(J, tau)
 
 
-@njit(cache=True, nogil=True)
-def _inverse_dynamics_batch(base_points, platform_points, inertia_body, gravity, scalars, P, R, V, W, A, tau):
+@njit
+def _inverse_dynamics_batch(constants, P, R, V, W, A, tau):
+    M, C, G, J = np.empty((6, 6)), np.empty(6), np.empty(6), np.empty((6, 6))
     for n in range(P.shape[0]):
-        tau[n] = inverse_dynamics_kernel(base_points, platform_points, inertia_body, gravity, scalars, P[n], R[n], V[n], W[n], A[n])
+        inverse_dynamics_into(constants, P[n], R[n], V[n], W[n], A[n], M, C, G, J, tau[n])
 
 
-@njit(cache=True, nogil=True)
-def acceleration_into(base_points, platform_points, inertia_body, gravity, scalars, p, R, v, w, tau, M, C, G, J, acc):
+@njit
+def acceleration_into(constants, p, R, v, w, tau, M, C, G, J, acc):
     """acc <- [a; w'] = M^-1 [J^T tau - C x' - G] (eq. 24), with M, C, G, J as scratch space."""
-    _dynamics_terms_kernel(base_points, platform_points, inertia_body, gravity, scalars, p, R, v, w, M, C, G, J)
+    _dynamics_terms_kernel(constants, p, R, v, w, M, C, G, J)
     for a in range(6):
         total = -C[a] - G[a]
         for i in range(6):
@@ -246,39 +249,27 @@ def acceleration_into(base_points, platform_points, inertia_body, gravity, scala
     solve_in_place(M, acc)
 
 
-@njit(cache=True, nogil=True)
-def forward_acceleration_kernel(base_points, platform_points, inertia_body, gravity, scalars, p, R, v, w, tau):
-    """[a; w'] = M^-1 [J^T tau - C x' - G] (eq. 24) for one state; compiled."""
-    acc = np.empty(6)
-    acceleration_into(base_points, platform_points, inertia_body, gravity, scalars, p, R, v, w, tau,
-                      np.empty((6, 6)), np.empty(6), np.empty(6), np.empty((6, 6)), acc)  # fmt: skip
-    return acc
-
-
-@njit(cache=True, nogil=True)
-def _forward_acceleration_batch(base_points, platform_points, inertia_body, gravity, scalars, P, R, V, W, tau, A):
+@njit
+def _forward_acceleration_batch(constants, P, R, V, W, tau, A):
+    M, C, G, J = np.empty((6, 6)), np.empty(6), np.empty(6), np.empty((6, 6))
     for n in range(P.shape[0]):
-        A[n] = forward_acceleration_kernel(base_points, platform_points, inertia_body, gravity, scalars, P[n], R[n], V[n], W[n], tau[n])
+        acceleration_into(constants, P[n], R[n], V[n], W[n], tau[n], M, C, G, J, A[n])
 
 
 # -- the public, batch-aware functions ----------------------------------------------------------
 
 
 @functools.lru_cache(maxsize=32)
-def kernel_constants(platform: Platform):
-    """The platform as the compiled kernels take it: (A_i, B_i, B_I_p, g, (m, m1, m2, c1, c2, I_xx))."""
-    scalars = np.array(
-        [
-            platform.platform_mass,
-            platform.cylinder_mass,
-            platform.piston_mass,
-            platform.cylinder_com_distance,
-            platform.piston_com_distance,
-            platform.leg_transverse_inertia,
-        ]
-    )
-    arrays = (platform.base_points, platform.platform_points, platform.platform_inertia, platform.gravity)
-    return tuple(np.ascontiguousarray(a, dtype=float) for a in arrays) + (scalars,)
+def packed_constants(platform: Platform) -> np.ndarray:
+    """The platform as the compiled kernels take it, one array (54,): A_i (18), B_i (18), B_I_p (9),
+    g (3), (m, m1, m2, c1, c2, I_xx) (6). One array, because numba's cost of a call grows with the
+    number of arguments (~0.3 us each)."""
+    scalars = [platform.platform_mass, platform.cylinder_mass, platform.piston_mass, platform.cylinder_com_distance,
+               platform.piston_com_distance, platform.leg_transverse_inertia]  # fmt: skip
+    packed = np.concatenate([np.ravel(platform.base_points), np.ravel(platform.platform_points),
+                             np.ravel(platform.platform_inertia), np.ravel(platform.gravity), scalars]).astype(float)  # fmt: skip
+    packed.setflags(write=False)
+    return packed
 
 
 def _flatten(*arrays_and_tails):
@@ -298,7 +289,7 @@ def dynamics_terms(platform: Platform, position, rotation, velocity, angular_vel
     )
     n = P.shape[0]
     M, C, G, J = np.empty((n, 6, 6)), np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6, 6))
-    _dynamics_terms_batch(*kernel_constants(platform), P, R, V, W, M, C, G, J)
+    _dynamics_terms_batch(packed_constants(platform), P, R, V, W, M, C, G, J)
     return DynamicsTerms(
         M.reshape(leading + (6, 6)), C.reshape(leading + (6,)), G.reshape(leading + (6,)), J.reshape(leading + (6, 6))
     )
@@ -310,17 +301,17 @@ def inverse_dynamics(
     """Leg forces tau (..., 6), N, + = extension, that produce the given motion (eq. 22):
     tau = J^-T [M x'' + C x' + G]. Accelerations in m/s^2 and rad/s^2, base frame."""
     if np.ndim(position) == 1 and np.ndim(rotation) == 2:  # one state: skip the batch handling (~25 us)
-        return inverse_dynamics_kernel(
-            *kernel_constants(platform),
-            *(np.ascontiguousarray(x, dtype=float) for x in (position, rotation, velocity, angular_velocity)),
-            np.ascontiguousarray(np.concatenate([acceleration, angular_acceleration]), dtype=float),
-        )
+        P, R, V, W = (np.ascontiguousarray(x, dtype=float) for x in (position, rotation, velocity, angular_velocity))
+        A = np.concatenate([acceleration, angular_acceleration]).astype(float)
+        tau = np.empty((1, 6))
+        _inverse_dynamics_batch(packed_constants(platform), P[None], R[None], V[None], W[None], A[None], tau)
+        return tau[0]
     accelerations = np.concatenate(np.broadcast_arrays(acceleration, angular_acceleration), axis=-1)
     leading, (P, R, V, W, A) = _flatten(
         (position, (3,)), (rotation, (3, 3)), (velocity, (3,)), (angular_velocity, (3,)), (accelerations, (6,))
     )
     tau = np.empty((P.shape[0], 6))
-    _inverse_dynamics_batch(*kernel_constants(platform), P, R, V, W, A, tau)
+    _inverse_dynamics_batch(packed_constants(platform), P, R, V, W, A, tau)
     return tau.reshape(leading + (6,))
 
 
@@ -330,16 +321,16 @@ def forward_acceleration(
     """Linear and angular acceleration (m/s^2, rad/s^2, base frame) under leg forces tau (N), eq. (24):
     x'' = M^-1 [J^T tau - C x' - G]."""
     if np.ndim(position) == 1 and np.ndim(rotation) == 2:  # one state: skip the batch handling
-        acc = forward_acceleration_kernel(
-            *kernel_constants(platform),
-            *(np.ascontiguousarray(x, dtype=float) for x in (position, rotation, velocity, angular_velocity, leg_forces)),
-        )
-        return acc[:3], acc[3:]
+        P, R, V, W, T = (np.ascontiguousarray(x, dtype=float)[None]
+                         for x in (position, rotation, velocity, angular_velocity, leg_forces))  # fmt: skip
+        acc = np.empty((1, 6))
+        _forward_acceleration_batch(packed_constants(platform), P, R, V, W, T, acc)
+        return acc[0, :3], acc[0, 3:]
     leading, (P, R, V, W, T) = _flatten(
         (position, (3,)), (rotation, (3, 3)), (velocity, (3,)), (angular_velocity, (3,)), (leg_forces, (6,))
     )
     A = np.empty((P.shape[0], 6))
-    _forward_acceleration_batch(*kernel_constants(platform), P, R, V, W, T, A)
+    _forward_acceleration_batch(packed_constants(platform), P, R, V, W, T, A)
     A = A.reshape(leading + (6,))
     return A[..., :3], A[..., 3:]
 

@@ -21,15 +21,10 @@ from typing import Callable, NamedTuple
 
 import numpy as np
 
-from stewart_ros.model.dynamics import (
-    acceleration_into,
-    forward_acceleration,
-    forward_acceleration_kernel,
-    kernel_constants,
-    njit,
-)
+from stewart_ros.model.dynamics import acceleration_into, forward_acceleration, packed_constants, unpack_state
+from stewart_ros.model.jit import njit
 from stewart_ros.model.platform import Platform
-from stewart_ros.model.rotations import euler_to_matrix, matrix_to_euler
+from stewart_ros.model.rotations import euler_to_matrix, exp_so3_times, matrix_to_euler
 
 INTEGRATORS = ("rk4", "semi-implicit", "paper-euler")
 
@@ -54,33 +49,22 @@ class PlatformState(NamedTuple):
     def is_finite(self) -> bool:
         return bool(all(np.all(np.isfinite(x)) for x in self))
 
+    def packed(self) -> np.ndarray:
+        """The state as one array (18,): position, rotation (row major), velocity, angular velocity:
+        what the compiled kernels take."""
+        return np.concatenate([np.ravel(x) for x in self]).astype(float)
+
+    @classmethod
+    def from_packed(cls, x: np.ndarray) -> "PlatformState":
+        """A state of its own (copies) from a packed one."""
+        x = np.array(x, dtype=float)
+        return cls(x[0:3], x[3:12].reshape(3, 3), x[12:15], x[15:18])
+
 
 Forces = Callable[[float], np.ndarray]
 
 
-@njit(cache=True, nogil=True)
-def _exp_so3_times(x, y, z, R, out):
-    """out <- exp([phi]x) R for the rotation vector phi = (x, y, z): Rodrigues' formula, with the
-    Taylor series where sin(t)/t and (1 - cos t)/t^2 cancel."""
-    theta2 = x * x + y * y + z * z
-    if theta2 < 1e-8:
-        a = 1.0 - theta2 / 6.0 + theta2 * theta2 / 120.0
-        b = 0.5 - theta2 / 24.0 + theta2 * theta2 / 720.0
-    else:
-        theta = np.sqrt(theta2)
-        a = np.sin(theta) / theta
-        b = (1.0 - np.cos(theta)) / theta2
-    e00, e01, e02 = 1.0 - b * (y * y + z * z), b * x * y - a * z, b * x * z + a * y
-    e10, e11, e12 = b * x * y + a * z, 1.0 - b * (x * x + z * z), b * y * z - a * x
-    e20, e21, e22 = b * x * z - a * y, b * y * z + a * x, 1.0 - b * (x * x + y * y)
-    for c in range(3):
-        r0, r1, r2 = R[0, c], R[1, c], R[2, c]
-        out[0, c] = e00 * r0 + e01 * r1 + e02 * r2
-        out[1, c] = e10 * r0 + e11 * r1 + e12 * r2
-        out[2, c] = e20 * r0 + e21 * r1 + e22 * r2
-
-
-@njit(cache=True, nogil=True)
+@njit
 def _dexp_inv_into(theta, w, out):
     """out <- the inverse of the right-trivialised differential of exp on so(3) applied to w, to the
     order RK4 needs: w - theta x w / 2 + theta x (theta x w) / 12."""
@@ -91,17 +75,20 @@ def _dexp_inv_into(theta, w, out):
     out[2] = w[2] - 0.5 * c2 + (t0 * c1 - t1 * c0) / 12.0
 
 
-@njit(cache=True, nogil=True)
-def _rk4_step_kernel(A, B, I, g, scalars, p, R, v, w, tau0, tau_half, tau1, h):
-    """One RK4 step: stages k = 1..4 evaluate eq. (24) at p + c dp_(k-1), exp(c theta_(k-1)) R,
-    v + c dv_(k-1), w + c dw_(k-1) (c = 0, h/2, h/2, h), with theta_k = dexp^-1(c theta_(k-1), w_k)."""
+@njit
+def rk4_into(constants, x, tau0, tau_half, tau1, h, out):
+    """out <- one RK4 step of h seconds from the packed state x (18,), with the leg forces tau0 at its
+    start, tau_half at its middle and tau1 at its end. Stages k = 1..4 evaluate eq. (24) at
+    p + c dp_(k-1), exp(c theta_(k-1)) R, v + c dv_(k-1), w + c dw_(k-1) (c = 0, h/2, h/2, h), with
+    theta_k = dexp^-1(c theta_(k-1), w_k)."""
+    p, R, v, w = unpack_state(x)
     M, C, G, J = np.empty((6, 6)), np.empty(6), np.empty(6), np.empty((6, 6))
     acc = np.empty((4, 6))  # [a; w'] of each stage
     rate = np.empty((4, 3))  # dp/dt of each stage: its velocity
     turn = np.empty((4, 3))  # d theta / dt of each stage
     ps, vs, ws, th = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
     Rs = np.empty((3, 3))
-    acceleration_into(A, B, I, g, scalars, p, R, v, w, tau0, M, C, G, J, acc[0])
+    acceleration_into(constants, p, R, v, w, tau0, M, C, G, J, acc[0])
     for a in range(3):
         rate[0, a] = v[a]
         turn[0, a] = w[a]
@@ -112,50 +99,56 @@ def _rk4_step_kernel(A, B, I, g, scalars, p, R, v, w, tau0, tau_half, tau1, h):
             ps[a] = p[a] + c * rate[k - 1, a]
             vs[a] = v[a] + c * acc[k - 1, a]
             ws[a] = w[a] + c * acc[k - 1, 3 + a]
-        _exp_so3_times(th[0], th[1], th[2], R, Rs)
-        acceleration_into(A, B, I, g, scalars, ps, Rs, vs, ws, tau1 if k == 3 else tau_half, M, C, G, J, acc[k])
+        exp_so3_times(th[0], th[1], th[2], R, Rs)
+        acceleration_into(constants, ps, Rs, vs, ws, tau1 if k == 3 else tau_half, M, C, G, J, acc[k])
         for a in range(3):
             rate[k, a] = vs[a]
         _dexp_inv_into(th, ws, turn[k])
-    p_new, v_new, w_new, R_new = np.empty(3), np.empty(3), np.empty(3), np.empty((3, 3))
+    p_new, R_new, v_new, w_new = unpack_state(out)
     sixth = h / 6.0
     for a in range(3):
         p_new[a] = p[a] + sixth * (rate[0, a] + 2.0 * rate[1, a] + 2.0 * rate[2, a] + rate[3, a])
         v_new[a] = v[a] + sixth * (acc[0, a] + 2.0 * acc[1, a] + 2.0 * acc[2, a] + acc[3, a])
         w_new[a] = w[a] + sixth * (acc[0, 3 + a] + 2.0 * acc[1, 3 + a] + 2.0 * acc[2, 3 + a] + acc[3, 3 + a])
         th[a] = sixth * (turn[0, a] + 2.0 * turn[1, a] + 2.0 * turn[2, a] + turn[3, a])
-    _exp_so3_times(th[0], th[1], th[2], R, R_new)
-    return p_new, R_new, v_new, w_new
+    exp_so3_times(th[0], th[1], th[2], R, R_new)
 
 
-@njit(cache=True, nogil=True)
-def _semi_implicit_euler_kernel(A, B, I, g, scalars, p, R, v, w, tau, h):
-    acc = forward_acceleration_kernel(A, B, I, g, scalars, p, R, v, w, tau)
-    p_new, v_new, w_new, R_new = np.empty(3), np.empty(3), np.empty(3), np.empty((3, 3))
+@njit
+def semi_implicit_euler_into(constants, x, tau, h, out):
+    """out <- one semi-implicit Euler step from the packed state x: velocities first, then the pose
+    with the new velocities."""
+    p, R, v, w = unpack_state(x)
+    acc = np.empty(6)
+    acceleration_into(constants, p, R, v, w, tau, np.empty((6, 6)), np.empty(6), np.empty(6), np.empty((6, 6)), acc)
+    p_new, R_new, v_new, w_new = unpack_state(out)
     for a in range(3):
         v_new[a] = v[a] + h * acc[a]
         w_new[a] = w[a] + h * acc[3 + a]
         p_new[a] = p[a] + h * v_new[a]
-    _exp_so3_times(h * w_new[0], h * w_new[1], h * w_new[2], R, R_new)
-    return p_new, R_new, v_new, w_new
+    exp_so3_times(h * w_new[0], h * w_new[1], h * w_new[2], R, R_new)
 
 
-def _arrays(state: PlatformState):
-    return tuple(np.ascontiguousarray(x, dtype=float) for x in state)
+def _unpacked(x: np.ndarray) -> PlatformState:
+    return PlatformState(x[0:3], x[3:12].reshape(3, 3), x[12:15], x[15:18])
 
 
 def rk4_step(platform: Platform, state: PlatformState, t: float, dt: float, forces: Forces) -> PlatformState:
     """One RK4 (Munthe-Kaas on SO(3)) step of dt seconds from time t."""
-    taus = [np.ascontiguousarray(forces(time), dtype=float) for time in (t, t + 0.5 * dt, t + dt)]
-    return PlatformState(*_rk4_step_kernel(*kernel_constants(platform), *_arrays(state), *taus, float(dt)))
+    taus = np.empty((3, 6))
+    taus[0], taus[1], taus[2] = forces(t), forces(t + 0.5 * dt), forces(t + dt)
+    out = np.empty(18)
+    rk4_into(packed_constants(platform), state.packed(), taus[0], taus[1], taus[2], float(dt), out)
+    return _unpacked(out)
 
 
 def semi_implicit_euler_step(
     platform: Platform, state: PlatformState, t: float, dt: float, forces: Forces
 ) -> PlatformState:
     """One semi-implicit Euler step: velocities first, then the pose with the new velocities."""
-    tau = np.ascontiguousarray(forces(t), dtype=float)
-    return PlatformState(*_semi_implicit_euler_kernel(*kernel_constants(platform), *_arrays(state), tau, float(dt)))
+    out = np.empty(18)
+    semi_implicit_euler_into(packed_constants(platform), state.packed(), np.asarray(forces(t), dtype=float), float(dt), out)
+    return _unpacked(out)
 
 
 class PaperEulerState(NamedTuple):
@@ -177,13 +170,8 @@ class PaperEulerState(NamedTuple):
 def paper_euler_step(platform: Platform, state: PaperEulerState, t: float, dt: float, forces: Forces) -> PaperEulerState:
     """One step of the paper's scheme, eqs. (25)-(26), Euler angles as the orientation variable."""
     rotation = np.ascontiguousarray(euler_to_matrix(state.euler))  # Fig. 13, step 2
-    tau = np.ascontiguousarray(forces(t), dtype=float)
-    acc = forward_acceleration_kernel(
-        *kernel_constants(platform),
-        *(np.ascontiguousarray(x, dtype=float) for x in (state.position, rotation, state.velocity, state.euler_rates)),
-        tau,
-    )  # eq. (24), with w = [alpha', beta', gamma']
-    linear, angular = acc[:3], acc[3:]
+    # eq. (24), with w = [alpha', beta', gamma']
+    linear, angular = forward_acceleration(platform, state.position, rotation, state.velocity, state.euler_rates, forces(t))
     return PaperEulerState(
         state.position + state.velocity * dt + 0.5 * linear * dt**2,  # eq. (26)
         state.euler + state.euler_rates * dt + 0.5 * angular * dt**2,
@@ -222,7 +210,7 @@ def integrate(
     if not dt > 0:
         raise ValueError(f"dt must be positive, got {dt!r}")
     step = {"rk4": rk4_step, "semi-implicit": semi_implicit_euler_step, "paper-euler": paper_euler_step}[method]
-    state = PaperEulerState.from_state(initial_state) if method == "paper-euler" else PlatformState(*_arrays(initial_state))
+    state = PaperEulerState.from_state(initial_state) if method == "paper-euler" else PlatformState(*(np.asarray(x, dtype=float) for x in initial_state))
     records = []
     t = times[0]
     for index, t_out in enumerate(times):

@@ -22,6 +22,8 @@ import math
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from stewart_ros.model.jit import njit
+
 
 def skew(v: np.ndarray) -> np.ndarray:
     """The cross-product matrix [v]x with [v]x @ u == v x u; shape (..., 3) -> (..., 3, 3)."""
@@ -168,3 +170,73 @@ def rotation_angle_between(rotation_a: np.ndarray, rotation_b: np.ndarray) -> np
     relative = np.swapaxes(rotation_a, -1, -2) @ rotation_b
     # The norm of the log, not arccos((trace - 1) / 2): arccos loses half the digits near 0.
     return np.linalg.norm(log_so3(relative), axis=-1)
+
+
+# -- compiled, for the per-step kernels (one state, written into the caller's arrays) --------------
+
+
+@njit
+def exp_so3_times(x, y, z, R, out):
+    """out <- exp([phi]x) R for the rotation vector phi = (x, y, z): Rodrigues' formula, with the
+    Taylor series where sin(t)/t and (1 - cos t)/t^2 cancel."""
+    theta2 = x * x + y * y + z * z
+    if theta2 < 1e-8:
+        a = 1.0 - theta2 / 6.0 + theta2 * theta2 / 120.0
+        b = 0.5 - theta2 / 24.0 + theta2 * theta2 / 720.0
+    else:
+        theta = np.sqrt(theta2)
+        a = np.sin(theta) / theta
+        b = (1.0 - np.cos(theta)) / theta2
+    e00, e01, e02 = 1.0 - b * (y * y + z * z), b * x * y - a * z, b * x * z + a * y
+    e10, e11, e12 = b * x * y + a * z, 1.0 - b * (x * x + z * z), b * y * z - a * x
+    e20, e21, e22 = b * x * z - a * y, b * y * z + a * x, 1.0 - b * (x * x + y * y)
+    for c in range(3):
+        r0, r1, r2 = R[0, c], R[1, c], R[2, c]
+        out[0, c] = e00 * r0 + e01 * r1 + e02 * r2
+        out[1, c] = e10 * r0 + e11 * r1 + e12 * r2
+        out[2, c] = e20 * r0 + e21 * r1 + e22 * r2
+
+
+@njit
+def log_so3_into(R, out):
+    """out <- the rotation vector (rad, angle in [0, pi]) of R: Shepperd's quaternion, then
+    2 atan2(|v|, w) v / |v| (accurate at every angle)."""
+    m00, m01, m02 = R[0, 0], R[0, 1], R[0, 2]
+    m10, m11, m12 = R[1, 0], R[1, 1], R[1, 2]
+    m20, m21, m22 = R[2, 0], R[2, 1], R[2, 2]
+    trace = m00 + m11 + m22
+    if trace >= max(m00, m11, m22):
+        s = 2.0 * np.sqrt(max(1.0 + trace, 0.0))
+        w, x, y, z = 0.25 * s, (m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s
+    elif m00 >= m11 and m00 >= m22:
+        s = 2.0 * np.sqrt(max(1.0 + m00 - m11 - m22, 0.0))
+        w, x, y, z = (m21 - m12) / s, 0.25 * s, (m01 + m10) / s, (m02 + m20) / s
+    elif m11 >= m22:
+        s = 2.0 * np.sqrt(max(1.0 + m11 - m00 - m22, 0.0))
+        w, x, y, z = (m02 - m20) / s, (m01 + m10) / s, 0.25 * s, (m12 + m21) / s
+    else:
+        s = 2.0 * np.sqrt(max(1.0 + m22 - m00 - m11, 0.0))
+        w, x, y, z = (m10 - m01) / s, (m02 + m20) / s, (m12 + m21) / s, 0.25 * s
+    if w < 0.0:
+        w, x, y, z = -w, -x, -y, -z
+    vector_norm = np.sqrt(x * x + y * y + z * z)
+    if vector_norm < 1e-300:
+        out[0] = out[1] = out[2] = 0.0
+        return
+    scale = 2.0 * np.arctan2(vector_norm, w) / vector_norm
+    out[0], out[1], out[2] = x * scale, y * scale, z * scale
+
+
+@njit
+def left_jacobian_into(x, y, z, out):
+    """out <- J_l(r) of SO(3) for r = (x, y, z): d/dt exp(r) = [J_l(r) r']x exp(r), so the angular
+    velocity (base frame) is w = J_l(r) r'."""
+    t2 = x * x + y * y + z * z
+    if t2 < 1e-8:
+        a, b = 0.5 - t2 / 24.0, 1.0 / 6.0 - t2 / 120.0
+    else:
+        t = np.sqrt(t2)
+        a, b = (1.0 - np.cos(t)) / t2, (t - np.sin(t)) / (t * t2)
+    out[0, 0], out[0, 1], out[0, 2] = 1.0 - b * (y * y + z * z), b * x * y - a * z, b * x * z + a * y
+    out[1, 0], out[1, 1], out[1, 2] = b * x * y + a * z, 1.0 - b * (x * x + z * z), b * y * z - a * x
+    out[2, 0], out[2, 1], out[2, 2] = b * x * z - a * y, b * y * z + a * x, 1.0 - b * (x * x + y * y)

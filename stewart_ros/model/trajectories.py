@@ -7,13 +7,13 @@ Before its start a trajectory holds its first pose, after its end its last one, 
 
 from __future__ import annotations
 
-import bisect
 import math
 from typing import NamedTuple
 
 import numpy as np
 
-from stewart_ros.model.rotations import exp_so3, log_so3
+from stewart_ros.model.jit import njit
+from stewart_ros.model.rotations import exp_so3, exp_so3_times, left_jacobian_into, log_so3, log_so3_into
 
 
 class TrajectorySample(NamedTuple):
@@ -155,26 +155,125 @@ def _skew(v):
     return skew(v)
 
 
-def _quintic_coefficients(p0, v0, a0, p1, v1, a1, T):
-    """Coefficients c_0..c_5 (stacked on axis -2) of the quintic on [0, T] matching value, first and
-    second derivative at both ends; T has a trailing axis of 1."""
-    d = p1 - p0 - v0 * T - 0.5 * a0 * T**2
+# -- compiled sampling ----------------------------------------------------------------------------
+# A sample is packed as 24 numbers: position (3), rotation (9, row major), velocity (3), angular
+# velocity (3), acceleration (3), angular acceleration (3); a trajectory's points as 25: the time,
+# then the same fields. The controllers sample once per control period, where numpy's per-call cost
+# (~1 us a call, ~100 calls) was most of the loop's time.
+
+SAMPLE_SIZE = 24
+POINT_SIZE = 25
+_JACOBIAN_STEP = 1e-6  # of the central difference that gives d/dt J_l(r) along r'
+
+
+@njit
+def _quintic(p0, v0, a0, p1, v1, a1, T, tau):
+    """Value, first and second derivative at tau of the quintic on [0, T] that matches value, first
+    and second derivative at both ends."""
+    d = p1 - p0 - v0 * T - 0.5 * a0 * T * T
     e = v1 - v0 - a0 * T
     f = a1 - a0
-    c3 = (10 * d - 4 * e * T + 0.5 * f * T**2) / T**3
-    c4 = (-15 * d + 7 * e * T - f * T**2) / T**4
-    c5 = (6 * d - 3 * e * T + 0.5 * f * T**2) / T**5
-    return np.stack([p0, v0, 0.5 * a0, c3, c4, c5], axis=-2)
+    c3 = (10.0 * d - 4.0 * e * T + 0.5 * f * T * T) / T**3
+    c4 = (-15.0 * d + 7.0 * e * T - f * T * T) / T**4
+    c5 = (6.0 * d - 3.0 * e * T + 0.5 * f * T * T) / T**5
+    value = p0 + tau * (v0 + tau * (0.5 * a0 + tau * (c3 + tau * (c4 + tau * c5))))
+    rate = v0 + tau * (a0 + tau * (3.0 * c3 + tau * (4.0 * c4 + tau * 5.0 * c5)))
+    second = a0 + tau * (6.0 * c3 + tau * (12.0 * c4 + tau * 20.0 * c5))
+    return value, rate, second
 
 
-def _polynomial(coefficients, tau):
-    """Value, first and second derivative of sum_j c_j tau^j; coefficients (..., 6, D), tau (...,)."""
-    tau = np.asarray(tau, dtype=float)[..., None, None]
-    j = np.arange(6.0)[:, None]
-    powers = tau ** np.maximum(j, 0)
-    first = j * tau ** np.maximum(j - 1, 0)
-    second = j * (j - 1) * tau ** np.maximum(j - 2, 0)
-    return tuple(np.sum(coefficients * w, axis=-2) for w in (powers, first, second))
+@njit
+def _angular_motion_into(r, dr, ddr, out):
+    """out[15:18], out[21:24] <- w = J_l(r) r', w' = J_l(r) r'' + (d/dt J_l(r)) r' (base frame), the
+    derivative of J_l by a central difference along r'."""
+    jl, plus, minus = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
+    left_jacobian_into(r[0], r[1], r[2], jl)
+    h = _JACOBIAN_STEP
+    left_jacobian_into(r[0] + h * dr[0], r[1] + h * dr[1], r[2] + h * dr[2], plus)
+    left_jacobian_into(r[0] - h * dr[0], r[1] - h * dr[1], r[2] - h * dr[2], minus)
+    for a in range(3):
+        w = 0.0
+        dw = 0.0
+        for c in range(3):
+            w += jl[a, c] * dr[c]
+            dw += jl[a, c] * ddr[c] + (plus[a, c] - minus[a, c]) / (2.0 * h) * dr[c]
+        out[15 + a] = w
+        out[21 + a] = dw
+
+
+@njit
+def _solve3(A, b, out):
+    """out <- A^-1 b for a 3x3 A, by its adjugate."""
+    c00 = A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1]
+    c01 = A[1, 2] * A[2, 0] - A[1, 0] * A[2, 2]
+    c02 = A[1, 0] * A[2, 1] - A[1, 1] * A[2, 0]
+    det = A[0, 0] * c00 + A[0, 1] * c01 + A[0, 2] * c02
+    inverse = np.empty((3, 3))
+    inverse[0, 0], inverse[1, 0], inverse[2, 0] = c00 / det, c01 / det, c02 / det
+    inverse[0, 1] = (A[0, 2] * A[2, 1] - A[0, 1] * A[2, 2]) / det
+    inverse[0, 2] = (A[0, 1] * A[1, 2] - A[0, 2] * A[1, 1]) / det
+    inverse[1, 1] = (A[0, 0] * A[2, 2] - A[0, 2] * A[2, 0]) / det
+    inverse[1, 2] = (A[0, 2] * A[1, 0] - A[0, 0] * A[1, 2]) / det
+    inverse[2, 1] = (A[0, 1] * A[2, 0] - A[0, 0] * A[2, 1]) / det
+    inverse[2, 2] = (A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]) / det
+    for a in range(3):
+        out[a] = inverse[a, 0] * b[0] + inverse[a, 1] * b[1] + inverse[a, 2] * b[2]
+
+
+@njit
+def sample_points_into(points, t, out):
+    """out (24) <- the sample at time t (s) of the trajectory through ``points`` (n, 25); see
+    SampledTrajectory for the interpolation."""
+    n = points.shape[0]
+    if n == 1 or t < points[0, 0] or t >= points[n - 1, 0]:
+        k = 0 if t < points[0, 0] else n - 1
+        for a in range(12):
+            out[a] = points[k, 1 + a]
+        for a in range(12, 24):
+            out[a] = 0.0
+        return
+    low, high = 0, n - 1  # points[low, 0] <= t < points[high, 0]
+    while high - low > 1:
+        middle = (low + high) // 2
+        if points[middle, 0] <= t:
+            low = middle
+        else:
+            high = middle
+    k0, k1 = points[low], points[low + 1]
+    T, tau = k1[0] - k0[0], t - k0[0]
+    for a in range(3):
+        out[a], out[12 + a], out[18 + a] = _quintic(k0[1 + a], k0[13 + a], k0[19 + a], k1[1 + a], k1[13 + a],
+                                                    k1[19 + a], T, tau)  # fmt: skip
+    # The rotation vector r(tau) of R(t) R_k^T: from 0 with the start's w, w' to rho = log(R_k+1 R_k^T)
+    # with J_l(rho)^-1 applied to the end's w, w'.
+    R0, R1 = k0[4:13].reshape((3, 3)), k1[4:13].reshape((3, 3))
+    relative = np.empty((3, 3))
+    for a in range(3):
+        for c in range(3):
+            relative[a, c] = R1[a, 0] * R0[c, 0] + R1[a, 1] * R0[c, 1] + R1[a, 2] * R0[c, 2]
+    rho, rho_rate, rho_acceleration, jl = np.empty(3), np.empty(3), np.empty(3), np.empty((3, 3))
+    log_so3_into(relative, rho)
+    left_jacobian_into(rho[0], rho[1], rho[2], jl)
+    _solve3(jl, k1[16:19], rho_rate)
+    _solve3(jl, k1[22:25], rho_acceleration)
+    r, dr, ddr = np.empty(3), np.empty(3), np.empty(3)
+    for a in range(3):
+        r[a], dr[a], ddr[a] = _quintic(0.0, k0[16 + a], k0[22 + a], rho[a], rho_rate[a], rho_acceleration[a], T, tau)
+    exp_so3_times(r[0], r[1], r[2], R0, out[3:12].reshape((3, 3)))
+    _angular_motion_into(r, dr, ddr, out)
+
+
+@njit
+def _sample_points_many(points, times, out):
+    for k in range(times.shape[0]):
+        sample_points_into(points, times[k], out[k])
+
+
+def unpack_samples(packed: np.ndarray) -> TrajectorySample:
+    """The TrajectorySample (views) of packed samples (..., 24)."""
+    lead = packed.shape[:-1]
+    return TrajectorySample(packed[..., 0:3], packed[..., 3:12].reshape(lead + (3, 3)), packed[..., 12:15],
+                            packed[..., 15:18], packed[..., 18:21], packed[..., 21:24])  # fmt: skip
 
 
 class SampledTrajectory:
@@ -185,9 +284,11 @@ class SampledTrajectory:
     rotation vector that matches the orientation, angular velocity and angular acceleration of both
     ends (the end's acceleration mapped to first order). At a point's time the sample is that
     point's values exactly. Velocities and accelerations not given are estimated: position
-    derivatives from a not-a-knot cubic spline, angular velocities by central differences on SO(3),
-    angular accelerations by differences of those. Before the first point and after the last the
-    end pose holds at rest.
+    derivatives from a not-a-knot cubic spline, angular velocities and accelerations from a spline
+    through the rotation vectors relative to the first point. Before the first point and after the
+    last the end pose holds at rest.
+
+    Times in s from the trajectory's start; poses of the platform frame in the base frame, SI units.
     """
 
     def __init__(self, times, positions, rotations, velocities=None, angular_velocities=None,
@@ -196,103 +297,75 @@ class SampledTrajectory:
 
         from stewart_ros.model.rotations import log_so3
 
-        self.times = np.asarray(times, dtype=float)
-        n = self.times.size
-        self.positions = np.asarray(positions, dtype=float).reshape(n, 3)
-        self.rotations = np.asarray(rotations, dtype=float).reshape(n, 3, 3)
-        if n > 1 and np.any(np.diff(self.times) <= 0):
+        times = np.asarray(times, dtype=float).reshape(-1)
+        n = times.size
+        if n == 0:
+            raise ValueError("a trajectory needs at least one point")
+        if n > 1 and np.any(np.diff(times) <= 0):
             raise ValueError("trajectory times must strictly increase")
-        if n >= 2:
-            spline = CubicSpline(self.times, self.positions, axis=0, bc_type="not-a-knot" if n >= 4 else "natural")
-        zeros = np.zeros((n, 3))
-        self.velocities = (np.asarray(velocities, dtype=float).reshape(n, 3) if velocities is not None
-                           else spline(self.times, 1) if n >= 2 else zeros)  # fmt: skip
-        self.accelerations = (np.asarray(accelerations, dtype=float).reshape(n, 3) if accelerations is not None
-                              else spline(self.times, 2) if n >= 2 else zeros)  # fmt: skip
+        self.points = points = np.zeros((n, POINT_SIZE))
+        points[:, 0] = times
+        points[:, 1:4] = np.asarray(positions, dtype=float).reshape(n, 3)
+        points[:, 4:13] = np.asarray(rotations, dtype=float).reshape(n, 9)
+        positions, rotations = points[:, 1:4], points[:, 4:13].reshape(n, 3, 3)
+        if n >= 2 and (velocities is None or accelerations is None):
+            spline = CubicSpline(times, positions, axis=0, bc_type="not-a-knot" if n >= 4 else "natural")
+        if velocities is not None:
+            points[:, 13:16] = np.asarray(velocities, dtype=float).reshape(n, 3)
+        elif n >= 2:
+            points[:, 13:16] = spline(times, 1)
+        if accelerations is not None:
+            points[:, 19:22] = np.asarray(accelerations, dtype=float).reshape(n, 3)
+        elif n >= 2:
+            points[:, 19:22] = spline(times, 2)
         if n >= 2 and (angular_velocities is None or angular_accelerations is None):
             # A not-a-knot spline through the rotation vectors relative to the first point (valid while
             # the motion stays within pi of it): w = J_l(r) r', w' = J_l(r) r'' + (J_l(r))' r'.
-            r = log_so3(self.rotations @ self.rotations[0].T)
-            rotation_spline = CubicSpline(self.times, r, axis=0, bc_type="not-a-knot" if n >= 4 else "natural")
-            r, dr, ddr = (rotation_spline(self.times, order) for order in range(3))
+            r = log_so3(rotations @ rotations[0].T)
+            rotation_spline = CubicSpline(times, r, axis=0, bc_type="not-a-knot" if n >= 4 else "natural")
+            r, dr, ddr = (rotation_spline(times, order) for order in range(3))
             estimated_w, estimated_dw = _angular_motion(r, dr, ddr)
-        self.angular_velocities = (np.asarray(angular_velocities, dtype=float).reshape(n, 3)
-                                   if angular_velocities is not None else estimated_w if n >= 2 else zeros)  # fmt: skip
-        self.angular_accelerations = (np.asarray(angular_accelerations, dtype=float).reshape(n, 3)
-                                      if angular_accelerations is not None else estimated_dw if n >= 2 else zeros)  # fmt: skip
-        # Per segment k (points k, k+1): the end rotation vector and its derivatives, r(0) = 0.
-        if n >= 2:
-            rho = log_so3(self.rotations[1:] @ np.swapaxes(self.rotations[:-1], -1, -2))
-            inverse = np.linalg.inv(_left_jacobian(rho))
-            rho_rate = (inverse @ self.angular_velocities[1:, :, None])[..., 0]
-            rho_acceleration = (inverse @ self.angular_accelerations[1:, :, None])[..., 0]
-            T = np.diff(self.times)[:, None]
-            # Per segment: 6 coefficients of the 3 position and the 3 rotation-vector components.
-            self._coefficients = np.concatenate([
-                _quintic_coefficients(self.positions[:-1], self.velocities[:-1], self.accelerations[:-1],
-                                      self.positions[1:], self.velocities[1:], self.accelerations[1:], T),
-                _quintic_coefficients(np.zeros_like(rho), self.angular_velocities[:-1], self.angular_accelerations[:-1],
-                                      rho, rho_rate, rho_acceleration, T),
-            ], axis=-1)  # fmt: skip
-        self._time_list = self.times.tolist()
+        if angular_velocities is not None:
+            points[:, 16:19] = np.asarray(angular_velocities, dtype=float).reshape(n, 3)
+        elif n >= 2:
+            points[:, 16:19] = estimated_w
+        if angular_accelerations is not None:
+            points[:, 22:25] = np.asarray(angular_accelerations, dtype=float).reshape(n, 3)
+        elif n >= 2:
+            points[:, 22:25] = estimated_dw
+
+    times = property(lambda self: self.points[:, 0])
+    positions = property(lambda self: self.points[:, 1:4])
+    rotations = property(lambda self: self.points[:, 4:13].reshape(-1, 3, 3))
+    velocities = property(lambda self: self.points[:, 13:16])
+    angular_velocities = property(lambda self: self.points[:, 16:19])
+    accelerations = property(lambda self: self.points[:, 19:22])
+    angular_accelerations = property(lambda self: self.points[:, 22:25])
 
     @property
     def start_time(self) -> float:
-        return float(self.times[0])
+        return float(self.points[0, 0])
 
     @property
     def end_time(self) -> float:
-        return float(self.times[-1])
+        return float(self.points[-1, 0])
+
+    def sample_into(self, t: float, out: np.ndarray) -> None:
+        """out (24,) <- the packed sample at t (s): what a control loop calls, with no allocation."""
+        sample_points_into(self.points, t, out)
 
     def __call__(self, t) -> TrajectorySample:
         t = np.asarray(t, dtype=float)
-        if t.ndim == 0:
-            return self._sample_one(float(t))
-        shape = t.shape
-        t = t.reshape(-1)
-        n = self.times.size
-        k = np.clip(np.searchsorted(self.times, t, side="right") - 1, 0, max(n - 2, 0))
-        position, rotation = self.positions[k].copy(), self.rotations[k].copy()
-        velocity, angular_velocity = np.zeros((t.size, 3)), np.zeros((t.size, 3))
-        acceleration, angular_acceleration = np.zeros((t.size, 3)), np.zeros((t.size, 3))
-        before, after = t < self.times[0], t >= self.times[-1]
-        inside = ~before & ~after
-        if n >= 2 and np.any(inside):
-            i = k[inside]
-            value, rate, second = _polynomial(self._coefficients[i], t[inside] - self.times[i])
-            position[inside], velocity[inside], acceleration[inside] = value[:, :3], rate[:, :3], second[:, :3]
-            rotation[inside] = exp_so3(value[:, 3:]) @ self.rotations[i]
-            angular_velocity[inside], angular_acceleration[inside] = _angular_motion(value[:, 3:], rate[:, 3:], second[:, 3:])
-        if np.any(after):
-            position[after], rotation[after] = self.positions[-1], self.rotations[-1]
-        reshape = lambda a, tail: a.reshape(shape + tail)  # noqa: E731
-        return TrajectorySample(
-            reshape(position, (3,)), reshape(rotation, (3, 3)), reshape(velocity, (3,)),
-            reshape(angular_velocity, (3,)), reshape(acceleration, (3,)), reshape(angular_acceleration, (3,)),
-        )  # fmt: skip
-
-    def _sample_one(self, t: float) -> TrajectorySample:
-        """The same as the batch path for one time, without its masks (~10x faster; 1 kHz nodes)."""
-        z = np.zeros(3)
-        if t < self._time_list[0] or t >= self._time_list[-1] or len(self._time_list) == 1:
-            k = 0 if t < self._time_list[0] else -1
-            return TrajectorySample(self.positions[k].copy(), self.rotations[k].copy(), z, z.copy(), z.copy(), z.copy())
-        k = bisect.bisect_right(self._time_list, t) - 1
-        tau = t - self._time_list[k]
-        powers = np.array([1.0, tau, tau**2, tau**3, tau**4, tau**5])
-        first = np.array([0.0, 1.0, 2 * tau, 3 * tau**2, 4 * tau**3, 5 * tau**4])
-        second = np.array([0.0, 0.0, 2.0, 6 * tau, 12 * tau**2, 20 * tau**3])
-        c = self._coefficients[k]
-        value, rate, acceleration = powers @ c, first @ c, second @ c
-        w, dw = _angular_motion(value[3:], rate[3:], acceleration[3:])
-        return TrajectorySample(value[:3], exp_so3(value[3:]) @ self.rotations[k], rate[:3], w, acceleration[:3], dw)
+        out = np.empty(t.shape + (SAMPLE_SIZE,))
+        _sample_points_many(self.points, np.ascontiguousarray(t.reshape(-1)), out.reshape(-1, SAMPLE_SIZE))
+        return unpack_samples(out)
 
 
 class SetpointEstimator:
     """Desired motion from a stream of timed poses: velocity and acceleration estimated by a
     least-squares quadratic through the last ``window`` poses (the rotation as rotation vectors
     relative to the newest pose). Sampled up to ``horizon`` s past the newest pose it extrapolates,
-    further on it holds the newest pose at rest (the stream has stopped)."""
+    further on it holds the newest pose at rest (the stream has stopped). Times in s."""
 
     def __init__(self, window: int = 5, horizon: float = 0.1):
         if window < 1:
@@ -301,6 +374,7 @@ class SetpointEstimator:
         self.times: list[float] = []
         self.positions: list[np.ndarray] = []
         self.rotations: list[np.ndarray] = []
+        self._fit: np.ndarray | None = None  # (3, 6): constant, linear, quadratic coefficients
 
     def add(self, t: float, position, rotation) -> None:
         if self.times and t <= self.times[-1]:
@@ -309,34 +383,58 @@ class SetpointEstimator:
         self.positions.append(np.asarray(position, dtype=float))
         self.rotations.append(np.asarray(rotation, dtype=float))
         del self.times[: -self.window], self.positions[: -self.window], self.rotations[: -self.window]
+        self._fit = None
 
     def clear(self) -> None:
         self.times.clear(), self.positions.clear(), self.rotations.clear()
+        self._fit = None
 
     def __len__(self) -> int:
         return len(self.times)
 
-    def __call__(self, t: float) -> TrajectorySample:
-        from stewart_ros.model.rotations import log_so3
+    def _coefficients(self) -> np.ndarray:
+        """The fit, once per new setpoint (sampling happens every control period)."""
+        if self._fit is None:
+            s = np.array(self.times) - self.times[-1]
+            degree = min(2, len(s) - 1)
+            basis = np.vander(s, degree + 1, increasing=True)  # columns 1, s, s^2
+            relative = log_so3(np.array(self.rotations) @ self.rotations[-1].T)
+            coefficients, *_ = np.linalg.lstsq(basis, np.hstack([np.array(self.positions), relative]), rcond=None)
+            self._fit = np.zeros((3, 6))
+            self._fit[: degree + 1] = coefficients
+        return self._fit
 
+    def sample_into(self, t: float, out: np.ndarray) -> None:
+        """out (24,) <- the packed sample (as SampledTrajectory.sample_into) at t (s)."""
         if not self.times:
             raise ValueError("no setpoint yet")
         newest_t, newest_p, newest_R = self.times[-1], self.positions[-1], self.rotations[-1]
         if len(self.times) == 1 or t - newest_t > self.horizon:
-            z = np.zeros(3)
-            return TrajectorySample(newest_p.copy(), newest_R.copy(), z, z.copy(), z.copy(), z.copy())
-        s = np.array(self.times) - newest_t
-        degree = min(2, len(s) - 1)
-        basis = np.vander(s, degree + 1, increasing=True)  # columns 1, s, s^2
-        relative = log_so3(np.array(self.rotations) @ newest_R.T)
-        coefficients, *_ = np.linalg.lstsq(basis, np.hstack([np.array(self.positions), relative]), rcond=None)
-        if degree == 1:
-            coefficients = np.vstack([coefficients, np.zeros(6)])
-        u = t - newest_t
-        value = coefficients[0] + coefficients[1] * u + coefficients[2] * u**2
-        rate = coefficients[1] + 2 * coefficients[2] * u
-        second = 2 * coefficients[2]
-        jl = _left_jacobian(value[3:])
-        return TrajectorySample(
-            value[:3], exp_so3(value[3:]) @ newest_R, rate[:3], jl @ rate[3:], second[:3], jl @ second[3:]
-        )
+            out[0:3], out[3:12], out[12:] = newest_p, newest_R.ravel(), 0.0
+            return
+        _setpoint_sample_into(self._coefficients(), newest_R, t - newest_t, out)
+
+    def __call__(self, t: float) -> TrajectorySample:
+        out = np.empty(SAMPLE_SIZE)
+        self.sample_into(t, out)
+        return unpack_samples(out)
+
+
+@njit
+def _setpoint_sample_into(coefficients, newest_rotation, u, out):
+    """out <- the quadratic fit at u s past the newest setpoint: position c0 + c1 u + c2 u^2, rotation
+    exp(r(u)) R_newest, w = J_l(r) r', w' = J_l(r) r'' (the fit's J_l' r' term is left out, as r' and
+    r'' of a short quadratic are both small)."""
+    value, rate = np.empty(6), np.empty(6)
+    for a in range(6):
+        value[a] = coefficients[0, a] + coefficients[1, a] * u + coefficients[2, a] * u * u
+        rate[a] = coefficients[1, a] + 2.0 * coefficients[2, a] * u
+    jl = np.empty((3, 3))
+    left_jacobian_into(value[3], value[4], value[5], jl)
+    for a in range(3):
+        out[a] = value[a]
+        out[12 + a] = rate[a]
+        out[18 + a] = 2.0 * coefficients[2, a]
+        out[15 + a] = jl[a, 0] * rate[3] + jl[a, 1] * rate[4] + jl[a, 2] * rate[5]
+        out[21 + a] = 2.0 * (jl[a, 0] * coefficients[2, 3] + jl[a, 1] * coefficients[2, 4] + jl[a, 2] * coefficients[2, 5])
+    exp_so3_times(value[3], value[4], value[5], newest_rotation, out[3:12].reshape((3, 3)))

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import faulthandler
+import os
 import signal
 import sys
 import threading
@@ -224,8 +225,13 @@ def watch_parameters(node: Node, table: list[Param], live: set[str], apply: Call
     node.add_on_set_parameters_callback(callback)
 
 
-def run(node_factory: Callable[[], Node], node_name: str, summary: str, table: list[Param], argv=None) -> int:
+def run(node_factory: Callable[[], Node], node_name: str, summary: str, table: list[Param], argv=None,
+        warm_up: Callable[[], float] | None = None) -> int:
     """Parse --help, start rclpy, spin the node until SIGINT/SIGTERM and shut down cleanly.
+
+    ``node_factory(start=...)`` makes the node; with ``warm_up`` (compile or load the numba kernels;
+    returns seconds) it is made unstarted, the warm-up runs (in a thread: SIGINT/SIGTERM still end
+    the process at once while a kernel compiles), and then ``node.start()`` subscribes.
 
     Returns 0 on a clean shutdown, 2 when the node cannot start (bad parameter or file); exits 1 with
     every thread's stack on stderr when shutting down, up to the process's exit, takes longer than
@@ -255,8 +261,20 @@ def run(node_factory: Callable[[], Node], node_name: str, summary: str, table: l
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     executor = SingleThreadedExecutor()
+    warming = None
     try:
-        node = node_factory()
+        # Made (parameters checked, publishers created), then the kernels, then started (subscribed):
+        # a bad parameter fails at once, and no callback ever waits for a compiler.
+        node = node_factory(start=False) if warm_up is not None else node_factory()
+        if warm_up is not None:
+            warming = _start_warm_up(warm_up, node_name)
+            while warming.is_alive() and not stop.is_set():
+                warming.join(0.05)
+            if stop.is_set():
+                return 0
+            if warming.error is not None:
+                raise warming.error
+            node.start()
         executor.add_node(node)
         while not stop.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
@@ -278,7 +296,36 @@ def run(node_factory: Callable[[], Node], node_name: str, summary: str, table: l
             signal.signal(sig, handler)
         # The watchdog stays armed: run() is the process's main, and the interpreter's exit (Rerun's
         # atexit flush among it) can hang too. A prompt exit does not wait for it.
+        if warming is not None and warming.is_alive():
+            # Stopped while a kernel compiles: nothing has started, and the compiler would hold
+            # the interpreter's exit for as long as it still takes.
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(0)
     return 0
+
+
+class _WarmUp(threading.Thread):
+    def __init__(self, warm_up: Callable[[], float], node_name: str):
+        super().__init__(name="warm-up", daemon=True)
+        self.warm_up, self.node_name, self.error = warm_up, node_name, None
+
+    def run(self) -> None:
+        logger = rclpy.logging.get_logger(self.node_name)
+        started = time.monotonic()
+        logger.info("compiling or loading the numba kernels")
+        try:
+            self.warm_up()
+        except BaseException as error:  # raised again in the main thread
+            self.error = error
+            return
+        logger.info(f"numba kernels ready in {time.monotonic() - started:.1f} s")
+
+
+def _start_warm_up(warm_up: Callable[[], float], node_name: str) -> _WarmUp:
+    thread = _WarmUp(warm_up, node_name)
+    thread.start()
+    return thread
 
 
 def join_quietly(thread: threading.Thread | None, timeout: float = 1.0) -> None:

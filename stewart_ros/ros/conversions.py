@@ -14,6 +14,7 @@ from geometry_msgs.msg import Pose, PoseStamped, Transform, Twist, TwistStamped
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
+from stewart_ros.model.jit import njit
 from stewart_ros.model.rotations import matrix_to_quaternion, quaternion_to_matrix
 from stewart_ros.model.trajectories import TrajectorySample
 from stewart_ros.ros.common import ns_to_stamp, stamp_fields, stamp_to_ns
@@ -173,8 +174,9 @@ class ParsedTrajectory:
     optional twists and their derivatives."""
 
     def __init__(self, stamp_ns, times_ns, positions, rotations, velocities, angular_velocities,
-                 accelerations, angular_accelerations):  # fmt: skip
+                 accelerations, angular_accelerations, frame_id: str = ""):  # fmt: skip
         self.stamp_ns = stamp_ns
+        self.frame_id = frame_id
         self.times_ns = times_ns
         self.positions, self.rotations = positions, rotations
         self.velocities, self.angular_velocities = velocities, angular_velocities
@@ -200,8 +202,10 @@ def parse_trajectory(message: MultiDOFJointTrajectory) -> ParsedTrajectory:
             if twists:
                 target[k] = *_vector(twists[0].linear), *_vector(twists[0].angular)
     times = np.array([duration_to_ns(p.time_from_start) for p in points], dtype=np.int64)
-    return _checked_trajectory(stamp_to_ns(message.header.stamp), list(message.joint_names), times, counts,
-                               transforms, velocities, accelerations)  # fmt: skip
+    parsed = _checked_trajectory(stamp_to_ns(message.header.stamp), list(message.joint_names), times, counts,
+                                 transforms, velocities, accelerations)  # fmt: skip
+    parsed.frame_id = message.header.frame_id
+    return parsed
 
 
 def trajectory_from_cdr(data: bytes) -> ParsedTrajectory:
@@ -216,23 +220,62 @@ def trajectory_from_cdr(data: bytes) -> ParsedTrajectory:
     and _checked_trajectory refuses other counts."""
     reader = _CdrReader(data)
     sec, nanosec = reader.unpack("iI")
-    reader.string()  # frame_id: the contract leaves it to the publisher (msg_docs)
+    frame_id = reader.string()
     joint_names = [reader.string() for _ in range(reader.count(5))]
     n = reader.count(4 + 4 + 4 + 8)
     counts = np.zeros((n, 3), dtype=np.int64)
     transforms, velocities, accelerations = np.zeros((n, 7)), np.zeros((n, 6)), np.zeros((n, 6))
     times = np.empty(n, dtype=np.int64)
-    for k in range(n):
-        for j, (target, size) in enumerate(((transforms, 7), (velocities, 6), (accelerations, 6))):
-            count = counts[k, j] = reader.count(8 * size)
+    words, doubles, length = reader.aligned_views()
+    if _decode_points(words, doubles, length, reader.position, counts, transforms, velocities, accelerations, times) < 0:
+        raise MessageError("truncated message")
+    parsed = _checked_trajectory(sec * 1_000_000_000 + nanosec, joint_names, times, counts, transforms, velocities,
+                                 accelerations)  # fmt: skip
+    parsed.frame_id = frame_id
+    return parsed
+
+
+@njit
+def _decode_points(words, doubles, length, position, counts, transforms, velocities, accelerations, times):
+    """The points of a serialized MultiDOFJointTrajectory from ``position`` (bytes from the end of the
+    encapsulation header) on, as trajectory_from_cdr reads them: each point's counts of transforms,
+    velocities and accelerations, the first of each, and time_from_start in ns. ``words`` and
+    ``doubles`` view the same ``length`` bytes as uint32 and float64. Returns the position after the
+    last point, or -1 where the bytes end first (or a count exceeds what the rest could hold)."""
+    for k in range(times.shape[0]):
+        for j in range(3):
+            size = 7 if j == 0 else 6
+            position = (position + 3) // 4 * 4
+            if position + 4 > length:
+                return -1
+            count = words[position // 4]
+            position += 4
+            if count * 8 * size > length - position:
+                return -1
+            counts[k, j] = count
             if count:
-                target[k] = reader.unpack(f"{size}d")
-                if count > 1:
-                    reader.doubles(size * (count - 1))
-        point_sec, point_nanosec = reader.unpack("iI")
-        times[k] = point_sec * 1_000_000_000 + point_nanosec
-    return _checked_trajectory(sec * 1_000_000_000 + nanosec, joint_names, times, counts, transforms, velocities,
-                               accelerations)  # fmt: skip
+                position = (position + 7) // 8 * 8
+                if position + 8 * size * count > length:
+                    return -1
+                first = position // 8
+                for a in range(size):
+                    value = doubles[first + a]
+                    if j == 0:
+                        transforms[k, a] = value
+                    elif j == 1:
+                        velocities[k, a] = value
+                    else:
+                        accelerations[k, a] = value
+                position += 8 * size * count
+        position = (position + 3) // 4 * 4
+        if position + 8 > length:
+            return -1
+        sec = np.int64(words[position // 4])
+        if sec >= 2**31:
+            sec -= 2**32
+        times[k] = sec * 1_000_000_000 + np.int64(words[position // 4 + 1])
+        position += 8
+    return position
 
 
 def _checked_trajectory(stamp_ns: int, joint_names: list[str], times: np.ndarray, counts: np.ndarray,
@@ -355,6 +398,16 @@ class _CdrReader:
         except UnicodeDecodeError:
             raise MessageError("a string is not UTF-8") from None
 
+    def aligned_views(self) -> tuple[np.ndarray, np.ndarray, int]:
+        """The body (after the encapsulation header) as native uint32 and float64 arrays over one
+        8-byte aligned copy, and its length in bytes: for decoding many fields at once."""
+        length = len(self.body)
+        buffer = np.zeros((length + 7) // 8 * 8, dtype=np.uint8)
+        buffer[:length] = np.frombuffer(self.body, dtype=np.uint8)
+        if self.order == "<":
+            return buffer.view("<u4"), buffer.view("<f8"), length
+        return buffer.view(">u4").astype(np.uint32), buffer.view(">f8").astype(np.float64), length
+
     def doubles(self, n: int) -> np.ndarray:
         self._align(8)
         if self.position + 8 * n > len(self.body):
@@ -391,3 +444,15 @@ def leg_forces_from_cdr(data: bytes) -> np.ndarray:
     if not np.all(np.isfinite(values)):
         raise MessageError(f"forces must be finite, got {values.tolist()}")
     return values
+
+
+def warm_up_decoders() -> float:
+    """Compile or load the decoders' kernels (before a node subscribes); returns the seconds it took."""
+    import time
+
+    from rclpy.serialization import serialize_message
+
+    started = time.perf_counter()
+    sample = TrajectorySample(np.zeros((2, 3)), np.tile(np.eye(3), (2, 1, 1)), *(np.zeros((2, 3)) for _ in range(4)))
+    trajectory_from_cdr(serialize_message(trajectory_message([0, 1_000_000], sample)))
+    return time.perf_counter() - started

@@ -1,5 +1,9 @@
 """``ros2 run stewart_ros simulator``: forward-integrates the platform under the leg forces it receives
-and publishes its state (topics and parameters: msg_docs/README.md)."""
+and publishes its state (topics and parameters: msg_docs/README.md).
+
+The simulation itself is stewart_ros.sim.simulation.Simulation. With ``controller: computed_torque``
+the simulator also runs the inverse-dynamics node's controller itself (stewart_ros.sim.closed_loop),
+by a function call every control period, as gz_ros2_control runs controllers inside Gazebo."""
 
 from __future__ import annotations
 
@@ -8,23 +12,14 @@ import threading
 import time
 
 import numpy as np
+from geometry_msgs.msg import PoseStamped, TwistStamped
+from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
-from geometry_msgs.msg import PoseStamped, TwistStamped
-from rclpy.node import Node
 
-from stewart_ros.model.integrators import (
-    INTEGRATORS,
-    PaperEulerState,
-    PlatformState,
-    paper_euler_step,
-    rk4_step,
-    semi_implicit_euler_step,
-)
-from stewart_ros.model.kinematics import inverse_kinematics, jacobian, jacobian_condition, leg_rates
-from stewart_ros.model.stroke_limits import enforce_stroke_limits
+from stewart_ros.model.integrators import PlatformState
 from stewart_ros.ros import conversions
 from stewart_ros.ros.common import (
     CLOCK_QOS,
@@ -36,20 +31,34 @@ from stewart_ros.ros.common import (
     Param,
     declare_parameters,
     join_quietly,
-    watch_parameters,
     load_platform_parameter,
     run,
+    watch_parameters,
 )
+from stewart_ros.ros.inverse_dynamics_node import node_logger
+from stewart_ros.ros.motion_input import (
+    CONTROLLER_LIVE_PARAMETERS,
+    CONTROLLER_PARAMETERS,
+    MotionInput,
+    apply_controller_parameters,
+    make_controller,
+)
+from stewart_ros.sim.closed_loop import ClosedLoop
+from stewart_ros.sim.simulation import INTEGRATORS, CommandRejected, Simulation, SimulationConfig
 
 PARAMETERS = [
     Param("platform_file", "", "platform YAML file; empty = the installed config/paper_platform.yaml"),
     Param("initial_position", [], "m, platform origin in the base frame; empty = the platform's home", length=3),
     Param("initial_orientation", [0.0, 0.0, 0.0, 1.0], "quaternion x, y, z, w", length=4),
-    Param("mode", "realtime", "realtime: paced by the wall clock; lockstep: one control_period per leg_forces message",
-          choices=("realtime", "lockstep")),
+    Param("mode", "realtime", "realtime: paced by the wall clock; lockstep: one control_period per leg_forces message "
+          "(or, with controller computed_torque, as fast as it goes)", choices=("realtime", "lockstep")),
+    Param("controller", "external", "external: leg_forces from another node; computed_torque: the inverse-dynamics "
+          "controller in this process (its parameters below), taking platform/trajectory and platform/pose_setpoint",
+          choices=("external", "computed_torque")),
     Param("physics_step", 0.001, "s, fixed integration step", minimum=0.0),
     Param("integrator", "rk4", "integration scheme", choices=INTEGRATORS),
-    Param("control_period", 0.001, "s, simulated time advanced per command in lockstep", minimum=0.0),
+    Param("control_period", 0.001, "s, simulated time advanced per command (lockstep; the in-process controller's "
+          "period)", minimum=0.0),
     Param("publish_rate", 1000.0, "Hz, state publishing in realtime mode", minimum=0.0),
     Param("real_time_factor", 1.0, "simulated seconds per wall-clock second (realtime mode)", minimum=0.0),
     Param("command_timeout", 0.1, "s of simulated time after which a command is stale (realtime mode)", minimum=0.0),
@@ -60,22 +69,24 @@ PARAMETERS = [
     Param("publish_clock", True, "publish /clock with the simulation time"),
     Param("lockstep_resend_period", 0.2, "s of wall time: lockstep re-sends the state while no command arrives",
           minimum=0.0),
-    Param("max_jacobian_condition", 500.0, "cond(J) above this is reported as near a singularity (WARN)",
-          minimum=1.0),
+    *CONTROLLER_PARAMETERS,
     Param("base_frame", "base", "frame id of the base"),
     Param("platform_frame", "platform", "frame id of the platform"),
 ]  # fmt: skip
 
+# s of wall time a lockstep batch of in-process control steps runs before the executor's other work.
+LOCKSTEP_BATCH_S = 0.005
+
 # What can change while the simulation runs; the rest needs a restart.
 LIVE_PARAMETERS = {"command_timeout", "timeout_policy", "force_limit_policy", "real_time_factor", "publish_rate",
-                   "max_jacobian_condition"}
+                   *CONTROLLER_LIVE_PARAMETERS}  # fmt: skip
 
-SUMMARY = "Simulates the Stewart platform: subscribes leg_forces, publishes joint_states, platform/pose, " \
-          "platform/twist and /clock."
+SUMMARY = "Simulates the Stewart platform: subscribes leg_forces (or runs the computed-torque controller itself), " \
+          "publishes joint_states, platform/pose, platform/twist and /clock."
 
 
 class SimulatorNode(Node):
-    def __init__(self, **kwargs):
+    def __init__(self, start: bool = True, **kwargs):
         super().__init__("simulator", **kwargs)
         p = self.params = declare_parameters(self, PARAMETERS)
         self.platform = load_platform_parameter(p["platform_file"])
@@ -84,33 +95,18 @@ class SimulatorNode(Node):
             rotation = conversions.quaternion_xyzw_to_matrix(p["initial_orientation"], "initial_orientation")
         except conversions.MessageError as error:
             raise ConfigError(f"parameter {error}") from None
-        self.initial_state = PlatformState.at_rest(position, rotation)
-        lengths = inverse_kinematics(self.platform, position, rotation).lengths
-        if np.any(lengths < self.platform.min_leg_length) or np.any(lengths > self.platform.max_leg_length):
-            raise ConfigError(f"parameter initial_position/initial_orientation: leg lengths {np.round(lengths, 5).tolist()} m "
-                              f"leave the stroke limits [{self.platform.min_leg_length}, {self.platform.max_leg_length}]")
-        self.step_ns = round(p["physics_step"] * 1e9)
+        self.realtime, self.in_process = p["mode"] == "realtime", p["controller"] == "computed_torque"
+        log = node_logger(self)
+        try:
+            self.simulation = Simulation(self.platform, self._simulation_config(p), PlatformState.at_rest(position, rotation),
+                                         log=log)  # fmt: skip
+        except ValueError as error:
+            raise ConfigError(f"parameter initial_position/initial_orientation: {error}") from None
         self.control_ns = round(p["control_period"] * 1e9)
-        self.timeout_ns = round(p["command_timeout"] * 1e9)
-        self.step_function = {"rk4": rk4_step, "semi-implicit": semi_implicit_euler_step,
-                              "paper-euler": self._paper_euler_step}[p["integrator"]]  # fmt: skip
-
         self._lock = threading.Lock()
         self._stop = threading.Event()
-        self.time_ns = 0
-        self.state = self.initial_state
-        self.command = np.zeros(6)
-        self.command_time_ns: int | None = None
-        self.applied = np.zeros(6)
-        self.holding = p["mode"] == "realtime" and p["hold_until_first_command"]
-        self.fault: str | None = None
-        self.last_good_state = self.initial_state
-        self.at_min = self.at_max = np.zeros(6, dtype=bool)
-        self.stale = False
-        self.counts = {"steps": 0, "commands_received": 0, "commands_rejected": 0, "commands_clamped": 0}
         self._recent = {"rejected": 0, "clamped": 0}
         self._last_command_wall = time.monotonic()
-        self._last_publish_wall = 0.0
         self._rtf_window = (time.monotonic(), 0)
         self.measured_rtf = 0.0
 
@@ -118,33 +114,65 @@ class SimulatorNode(Node):
         self.pose_publisher = self.create_publisher(PoseStamped, "platform/pose", STATE_QOS)
         self.twist_publisher = self.create_publisher(TwistStamped, "platform/twist", STATE_QOS)
         self.clock_publisher = self.create_publisher(Clock, "/clock", CLOCK_QOS) if p["publish_clock"] else None
-        # Serialized (raw) delivery, decoded by hand: a flood of commands then costs the physics little.
-        # Lockstep needs every command (each advances the simulation); realtime only the newest.
-        command_qos = COMMAND_QOS if p["mode"] == "lockstep" else LATEST_COMMAND_QOS
-        self.create_subscription(Float64MultiArray, "leg_forces", self.on_leg_forces, command_qos, raw=True)
+        self.loop = self.motion_input = None
+        if self.in_process:
+            self.controller = make_controller(self.platform, p, log)
+            self.loop = ClosedLoop(self.simulation, self.controller, self.control_ns)
+            self.force_publisher = self.create_publisher(Float64MultiArray, "leg_forces", COMMAND_QOS)
+            self.desired_pose_publisher = self.create_publisher(PoseStamped, "platform/desired_pose", STATE_QOS)
+            self.desired_twist_publisher = self.create_publisher(TwistStamped, "platform/desired_twist", STATE_QOS)
+        self._thread = None
+        watch_parameters(self, PARAMETERS, LIVE_PARAMETERS, self._apply_parameters)
+        if start:
+            self.start()
+
+    def start(self) -> None:
+        """Subscribe, offer ~/reset and start the loop (once the kernels are ready)."""
+        p = self.params
+        if self.in_process:
+            self.motion_input = MotionInput(self, self.controller, self._lock, lambda: self.simulation.time_ns,
+                                            lambda: None, p["base_frame"])  # fmt: skip
+        else:
+            # Serialized (raw) delivery, decoded by hand: a flood of commands then costs the physics
+            # little. Lockstep needs every command (each advances the simulation); realtime the newest.
+            command_qos = LATEST_COMMAND_QOS if self.realtime else COMMAND_QOS
+            self.create_subscription(Float64MultiArray, "leg_forces", self.on_leg_forces, command_qos, raw=True)
         self.create_service(Trigger, "~/reset", self.on_reset)
         self.diagnostics = Diagnostics(self, "state", self.diagnostic_status)
-        watch_parameters(self, PARAMETERS, LIVE_PARAMETERS, self._apply_parameters)
-
-        self._thread = None
-        if p["mode"] == "realtime":
-            # The physics thread shares the GIL with the executor thread. Python's default switch
-            # interval (5 ms) lets a busy executor (a flood of commands) hold it for whole physics steps.
+        if self.realtime:
+            # The loop thread shares the interpreter with the executor thread. Python's default switch
+            # interval (5 ms) lets a busy executor (a flood of commands) hold it for whole steps.
             sys.setswitchinterval(1e-4)
             self._thread = threading.Thread(target=self._realtime_loop, name="physics", daemon=True)
             self._thread.start()
+        elif self.in_process:
+            # Stepped in the executor, a batch at a time: between batches it serves the trajectory,
+            # the setpoints, ~/reset and the diagnostics, which a loop thread of its own would starve.
+            self._batch = self.create_guard_condition(self._lockstep_batch)
+            self.publish_state()
+            self._batch.trigger()
         else:
             self.create_timer(p["lockstep_resend_period"], self._lockstep_resend)
             self.publish_state()
         self.get_logger().info(
-            f"{p['mode']} simulation, {p['integrator']} at {p['physics_step'] * 1e3:g} ms, platform "
-            f"{p['platform_file'] or 'paper_platform.yaml'}"
+            f"{p['mode']} simulation, {p['integrator']} at {p['physics_step'] * 1e3:g} ms, "
+            f"{'computed-torque controller in process' if self.in_process else 'external controller'}, "
+            f"platform {p['platform_file'] or 'paper_platform.yaml'}"
         )
+
+    def _simulation_config(self, p: dict) -> SimulationConfig:
+        return SimulationConfig(physics_step=p["physics_step"], integrator=p["integrator"],
+                                command_timeout=p["command_timeout"], timeout_policy=p["timeout_policy"],
+                                commands_expire=p["mode"] == "realtime", force_limit_policy=p["force_limit_policy"],
+                                hold_until_first_command=p["mode"] == "realtime" and p["hold_until_first_command"])  # fmt: skip
 
     def _apply_parameters(self, changes: dict) -> None:
         with self._lock:
+            controller_changes = {k: v for k, v in changes.items() if k in CONTROLLER_LIVE_PARAMETERS}
+            if self.in_process and controller_changes:
+                apply_controller_parameters(self.controller, self.params, controller_changes, measuring=True)
             self.params.update(changes)
-            self.timeout_ns = round(self.params["command_timeout"] * 1e9)
+            self.simulation.config = self._simulation_config(self.params)
 
     # -- commands ----------------------------------------------------------------------------
 
@@ -152,104 +180,56 @@ class SimulatorNode(Node):
         try:
             forces = conversions.leg_forces_from_cdr(message)
         except conversions.MessageError as error:
-            self._reject(f"leg_forces rejected: {error}")
-            return
-        limit = self.platform.max_force
-        if np.any(np.abs(forces) > limit):
-            if self.params["force_limit_policy"] == "reject":
-                self._reject(f"leg_forces rejected: |force| {np.abs(forces).max():.6g} N beyond max_force {limit} N")
-                return
-            forces = np.clip(forces, -limit, limit)
             with self._lock:
-                self.counts["commands_clamped"] += 1
-                self._recent["clamped"] += 1
-            self.get_logger().warning(f"leg_forces clamped to +-{limit} N", throttle_duration_sec=1.0)
-            self.diagnostics.update()
+                self.simulation.reject(f"leg_forces rejected: {error}")
+            self._rejected(f"leg_forces rejected: {error}")
+            return
         with self._lock:
-            self.command = forces
-            self.command_time_ns = self.time_ns
-            self.counts["commands_received"] += 1
-            self.holding = False
-            self._last_command_wall = time.monotonic()
-            if self.params["mode"] == "lockstep":
-                self._advance(self.control_ns)
-        if self.params["mode"] == "lockstep":
+            try:
+                clamped = self.simulation.set_command(forces)
+            except CommandRejected as error:
+                rejected = self.simulation.last_rejection = f"leg_forces rejected: {error}"
+            else:
+                rejected = None
+                self._last_command_wall = time.monotonic()
+                if not self.realtime:
+                    self.simulation.advance(self.control_ns)
+        if rejected:
+            self._rejected(rejected)
+            return
+        if clamped:
+            with self._lock:
+                self._recent["clamped"] += 1
+            self.get_logger().warning(f"leg_forces clamped to +-{self.platform.max_force} N", throttle_duration_sec=1.0)
+            self.diagnostics.update()
+        if not self.realtime:
             self.publish_state()
 
-    def _reject(self, reason: str) -> None:
+    def _rejected(self, reason: str) -> None:
         with self._lock:
-            self.counts["commands_rejected"] += 1
             self._recent["rejected"] += 1
-            self.last_rejection = reason
         self.get_logger().warning(reason, throttle_duration_sec=1.0)
         self.diagnostics.update()  # a change of level is published at once
 
-    def _forces_now(self) -> np.ndarray:
-        fresh = self.command_time_ns is not None and self.time_ns - self.command_time_ns <= self.timeout_ns
-        stale = self.params["mode"] == "realtime" and not fresh
-        if stale and not self.stale:
-            last = "none yet" if self.command_time_ns is None else f"the last at t = {self.command_time_ns * 1e-9:.6f} s"
-            self.get_logger().warning(f"leg_forces stale (older than {self.params['command_timeout']} s; {last}): "
-                                      f"{'zero forces' if self.params['timeout_policy'] == 'zero' else 'holding forces'}")
-        elif self.stale and not stale:
-            self.get_logger().info("leg_forces fresh again")
-        self.stale = stale
-        if stale and self.params["timeout_policy"] == "zero":
-            return np.zeros(6)
-        return self.command
+    # -- the loops ---------------------------------------------------------------------------
 
-    # -- stepping ----------------------------------------------------------------------------
-
-    def _paper_euler_step(self, platform, state, t, dt, forces):
-        return paper_euler_step(platform, PaperEulerState.from_state(state), t, dt, forces).to_state()
-
-    def _advance(self, duration_ns: int) -> None:
-        """Advance the simulation by duration_ns in physics steps (the last one shortened); lock held."""
-        end = self.time_ns + duration_ns
-        while self.time_ns < end:
-            self._step(min(self.step_ns, end - self.time_ns))
-
-    def _step(self, step_ns: int) -> None:
-        t = self.time_ns * 1e-9
-        self.time_ns += step_ns
-        if self.fault is not None or self.holding:
-            self.applied = np.zeros(6) if self.holding else self.applied
-            return
-        forces = self._forces_now()
-        self.applied = forces
-        try:
-            new_state = self.step_function(self.platform, self.state, t, step_ns * 1e-9, lambda _t: forces)
-        except np.linalg.LinAlgError:  # a singular mass matrix or Jacobian: the state left the geometry
-            self._set_fault("the dynamics became singular")
-            return
-        if not new_state.is_finite():
-            self._set_fault("the state became non-finite")
-            return
-        limited = enforce_stroke_limits(self.platform, new_state)
-        if not limited.ok or not limited.state.is_finite():
-            self._set_fault("forward kinematics failed at the stroke limits (pose outside the workspace)")
-            return
-        at_limit = limited.at_min | limited.at_max
-        if np.any(at_limit & ~(self.at_min | self.at_max)):
-            legs = ", ".join(f"leg_{i + 1} ({'min' if limited.at_min[i] else 'max'})" for i in np.flatnonzero(at_limit))
-            self.get_logger().warning(f"stroke limit reached: {legs}", throttle_duration_sec=1.0)
-        self.at_min, self.at_max = limited.at_min, limited.at_max
-        self.state = limited.state
-        self.last_good_state = self.state
-        self.counts["steps"] += 1
-
-    def _set_fault(self, reason: str) -> None:
-        self.fault = f"{reason} at t = {self.time_ns * 1e-9:.6f} s; stopped, call ~/reset"
-        self.state = self.last_good_state
-        self.get_logger().error(self.fault)
+    def _control_step(self) -> None:
+        """One control period of the in-process loop: command, publish it, advance; lock held."""
+        loop = self.loop
+        t_ns = self.simulation.time_ns
+        loop.command()
+        if loop.commanded:
+            self._publish_command(t_ns)
+        self.simulation.advance(self.control_ns)
 
     def _realtime_loop(self) -> None:
         deadline = time.monotonic()
         steps = 0
         while not self._stop.is_set():
             # Read each step: real_time_factor and publish_rate may change at run time.
-            period = self.step_ns * 1e-9 / self.params["real_time_factor"]
-            publish_every = max(1, round(1.0 / (self.params["publish_rate"] * self.step_ns * 1e-9)))
+            step_ns = self.control_ns if self.in_process else round(self.params["physics_step"] * 1e9)
+            period = step_ns * 1e-9 / self.params["real_time_factor"]
+            publish_every = max(1, round(1.0 / (self.params["publish_rate"] * step_ns * 1e-9)))
             deadline += period
             delay = deadline - time.monotonic()
             if delay > 0:
@@ -257,17 +237,44 @@ class SimulatorNode(Node):
             elif delay < -0.05:
                 deadline = time.monotonic()  # more than 50 ms behind: drop the debt instead of racing
             with self._lock:
-                self._step(self.step_ns)
+                if self.in_process:
+                    self._control_step()
+                else:
+                    self.simulation.step(step_ns)
             steps += 1
-            if steps % publish_every == 0:
-                try:
-                    self.publish_state()
-                except Exception:
-                    # On SIGINT/SIGTERM rclpy's handler shuts the context down before the node is told
-                    # to stop: a publish may then fail, and the loop just ends.
-                    if not self.context.ok():
-                        return
-                    raise
+            if steps % publish_every == 0 and not self._publish_from_loop():
+                return
+
+    def _lockstep_batch(self) -> None:
+        """controller computed_torque in lockstep: steps as fast as they go, every state published,
+        for LOCKSTEP_BATCH_S of wall time; then the executor's other work, then the next batch."""
+        waiting = self.params["wait_for_trajectory"]
+        end = time.monotonic() + LOCKSTEP_BATCH_S
+        while not self._stop.is_set():
+            with self._lock:
+                ready = not (waiting and not self.controller.has_motion) and self.simulation.fault is None
+                if ready:
+                    self._control_step()
+            if not ready:  # waiting for the first motion, or stopped on a fault until ~/reset
+                self._stop.wait(0.01)
+                break
+            if not self._publish_from_loop():
+                return
+            if time.monotonic() > end:
+                break
+        if not self._stop.is_set():
+            self._batch.trigger()
+
+    def _publish_from_loop(self) -> bool:
+        try:
+            self.publish_state()
+        except Exception:
+            # On SIGINT/SIGTERM the context may be shut down before the node is told to stop: a
+            # publish may then fail, and the loop just ends.
+            if not self.context.ok():
+                return False
+            raise
+        return True
 
     def _lockstep_resend(self) -> None:
         if time.monotonic() - self._last_command_wall >= self.params["lockstep_resend_period"]:
@@ -277,7 +284,9 @@ class SimulatorNode(Node):
 
     def publish_state(self) -> None:
         with self._lock:
-            state, stamp, applied = self.state, self.time_ns, self.applied.copy()
+            simulation = self.simulation
+            x, stamp = simulation.packed_state.copy(), simulation.time_ns
+            lengths, rates, applied = simulation.leg_lengths.copy(), simulation.leg_rates.copy(), simulation.applied.copy()
         base = self.params["base_frame"]
         # Topics nobody listens to are skipped, and the rest go out as bytes packed here (~3 us each,
         # against ~25 us to build a message and have rclpy serialize it): lockstep loops and the
@@ -286,59 +295,52 @@ class SimulatorNode(Node):
             self.clock_publisher.publish(conversions.clock_cdr(stamp))
         # Pose before twist: a controller that waits for both of one stamp may act on the twist.
         if self.pose_publisher.get_subscription_count():
-            self.pose_publisher.publish(conversions.pose_stamped_cdr(state.position, state.rotation, stamp, base))
+            self.pose_publisher.publish(conversions.pose_stamped_cdr(x[0:3], x[3:12].reshape(3, 3), stamp, base))
         if self.twist_publisher.get_subscription_count():
-            self.twist_publisher.publish(conversions.twist_stamped_cdr(state.velocity, state.angular_velocity, stamp,
-                                                                       base))  # fmt: skip
+            self.twist_publisher.publish(conversions.twist_stamped_cdr(x[12:15], x[15:18], stamp, base))
         if self.joint_state_publisher.get_subscription_count():
-            legs = inverse_kinematics(self.platform, state.position, state.rotation)
-            rates = leg_rates(legs, state.velocity, state.angular_velocity)
-            self.joint_state_publisher.publish(conversions.joint_state_cdr(legs.lengths, rates, applied, stamp))
+            self.joint_state_publisher.publish(conversions.joint_state_cdr(lengths, rates, applied, stamp))
+
+    def _publish_command(self, t_ns: int) -> None:
+        """The in-process controller's command and desired motion at t_ns, as the inverse-dynamics
+        node publishes them; lock held."""
+        controller, base = self.controller, self.params["base_frame"]
+        if self.force_publisher.get_subscription_count():
+            self.force_publisher.publish(conversions.leg_forces_cdr(self.loop.forces))
+        desired = controller.desired
+        if self.desired_pose_publisher.get_subscription_count():
+            self.desired_pose_publisher.publish(conversions.pose_stamped_cdr(desired[0:3], desired[3:12].reshape(3, 3),
+                                                                             t_ns, base))  # fmt: skip
+        if self.desired_twist_publisher.get_subscription_count():
+            self.desired_twist_publisher.publish(conversions.twist_stamped_cdr(desired[12:15], desired[15:18], t_ns, base))
 
     def diagnostic_status(self, full_period: bool) -> tuple[str, str, dict]:
         """Level, message and values; full_period: a second has passed since the last publication, so
         the real-time factor and the recent counts are taken over it and started anew."""
         now = time.monotonic()
         with self._lock:
+            simulation = self.simulation
             recent = dict(self._recent)
             if full_period:
                 wall0, sim0 = self._rtf_window
-                self.measured_rtf = (self.time_ns - sim0) * 1e-9 / max(now - wall0, 1e-9)
-                self._rtf_window = (now, self.time_ns)
+                self.measured_rtf = (simulation.time_ns - sim0) * 1e-9 / max(now - wall0, 1e-9)
+                self._rtf_window = (now, simulation.time_ns)
                 self._recent = {"rejected": 0, "clamped": 0}
-            state, fault, stale, command_ns = self.state, self.fault, self.stale, self.command_time_ns
-            at_limit = [f"leg_{i + 1}" for i in np.flatnonzero(self.at_min | self.at_max)]
-            values = dict(self.counts)
-        legs = inverse_kinematics(self.platform, state.position, state.rotation)
-        condition = float(jacobian_condition(jacobian(legs)))
-        values.update(mode=self.params["mode"], sim_time=f"{self.time_ns * 1e-9:.6f}",
-                      real_time_factor=f"{self.measured_rtf:.4f}", stale_commands=stale,
-                      last_command_time="none" if command_ns is None else f"{command_ns * 1e-9:.9f}",
-                      legs_at_limit=" ".join(at_limit) or "none", jacobian_condition=f"{condition:.3f}",
-                      holding=self.holding, last_error=fault or getattr(self, "last_rejection", ""))  # fmt: skip
-        singular = condition > self.params["max_jacobian_condition"]
-        if fault:
-            level, message = "ERROR", fault
-        elif stale or at_limit or singular or recent["rejected"] or recent["clamped"]:
-            reasons = [r for r, on in (("command stale", stale), (f"at stroke limit: {' '.join(at_limit)}", at_limit),
-                       (f"near a singularity, cond(J) = {condition:.4g}", singular),
-                       (f"{recent['rejected']} commands rejected", recent["rejected"]),
-                       (f"{recent['clamped']} commands clamped", recent["clamped"])) if on]  # fmt: skip
-            level, message = "WARN", "; ".join(reasons)
-        else:
-            level, message = "OK", "running"
+            level, message, values = simulation.status(self.params["max_jacobian_condition"], recent["rejected"],
+                                                       recent["clamped"])  # fmt: skip
+            if self.in_process:
+                values.update({f"controller_{k}": v for k, v in self.controller.counts.items()},
+                              controller_mode=self.controller.mode,
+                              position_error_mm=f"{self.controller.errors[0]:.6f}",
+                              orientation_error_deg=f"{self.controller.errors[1]:.6f}")  # fmt: skip
+        values = dict(mode=self.params["mode"], controller=self.params["controller"],
+                      real_time_factor=f"{self.measured_rtf:.4f}", **values)  # fmt: skip
         return level, message, values
 
     def on_reset(self, request, response):
         with self._lock:
-            self.state = self.last_good_state = self.initial_state
-            self.command = np.zeros(6)
-            self.command_time_ns = None
-            self.fault = None
-            self.at_min = self.at_max = np.zeros(6, dtype=bool)
-            self.holding = self.params["mode"] == "realtime" and self.params["hold_until_first_command"]
-        self.get_logger().info("reset to the initial pose at rest")
-        if self.params["mode"] == "lockstep":
+            self.simulation.reset()
+        if not self.realtime and not self.in_process:
             self.publish_state()
         response.success, response.message = True, "reset to the initial pose at rest"
         return response
@@ -346,10 +348,18 @@ class SimulatorNode(Node):
     def stop(self) -> None:
         self._stop.set()
         join_quietly(self._thread)
+        if self.motion_input is not None:
+            self.motion_input.stop()
+
+
+def warm_up() -> float:
+    from stewart_ros.sim.warmup import compile_kernels
+
+    return compile_kernels() + conversions.warm_up_decoders()
 
 
 def main(args=None) -> int:
-    return run(SimulatorNode, "simulator", SUMMARY, PARAMETERS, args)
+    return run(SimulatorNode, "simulator", SUMMARY, PARAMETERS, args, warm_up=warm_up)
 
 
 if __name__ == "__main__":

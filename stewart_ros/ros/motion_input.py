@@ -1,0 +1,170 @@
+"""The desired motion of a Controller over topics: ``platform/trajectory`` and
+``platform/pose_setpoint``, and the controller's parameters. The inverse-dynamics node and the
+simulator's in-process controller both take their motion through this.
+
+A trajectory is decoded and checked in a worker thread (its compiled kernels release the
+interpreter): a 100,000-point trajectory takes seconds to check, and the control loop goes on with
+the current motion (or the hold) meanwhile, switching once the new one is accepted.
+"""
+
+from __future__ import annotations
+
+import collections
+import queue
+import threading
+from typing import Callable
+
+from geometry_msgs.msg import PoseStamped
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from stewart_ros.model.platform import Platform
+from stewart_ros.ros import conversions
+from stewart_ros.ros.common import STATE_QOS, ConfigError, Param, stamp_to_ns
+from stewart_ros.sim.controller import Controller, ControllerConfig, Rejected
+
+CONTROLLER_PARAMETERS = [
+    Param("kp", 2500.0, "1/s^2, proportional gain of the computed-torque law (0 with kd 0: feed-forward only)"),
+    Param("kd", 100.0, "1/s, derivative gain"),
+    Param("hold_position", [], "m, pose held before the first trajectory; empty = home", length=3),
+    Param("hold_orientation", [0.0, 0.0, 0.0, 1.0], "quaternion x, y, z, w of the held pose", length=4),
+    Param("setpoint_window", 5, "pose_setpoint samples fitted to estimate velocity and acceleration", minimum=0),
+    Param("state_timeout", 0.1, "s: an older measured state is not used (feed-forward fallback)", minimum=0.0),
+    Param("wait_for_trajectory", False, "lockstep: no step (no command) until a trajectory or setpoint has arrived, "
+          "so that a lockstep simulation starts with the motion, deterministically"),
+    Param("max_jacobian_condition", 500.0, "trajectories through poses with cond(J) above this are rejected "
+          "(the paper's motions: 35-39; singular at a 90 deg turn about z)", minimum=1.0),
+    Param("max_state_speed", 10.0, "m/s: a measured state moving faster is refused as a broken measurement",
+          minimum=0.0),
+    Param("max_state_angular_speed", 100.0, "rad/s: a measured state turning faster is refused", minimum=0.0),
+]  # fmt: skip
+CONTROLLER_LIVE_PARAMETERS = {"kp", "kd", "state_timeout", "max_jacobian_condition", "max_state_speed",
+                              "max_state_angular_speed"}  # fmt: skip
+
+# Transient local, so that a late-joining controller still gets the latest trajectory from a
+# transient-local publisher (trajectory_publisher); beside it a volatile subscription, which is what
+# a default-QoS publisher (`ros2 topic pub`, a planner's script) can reach. A transient-local writer
+# matches both: its messages arrive twice, and the second copy is dropped.
+LATCHED_TRAJECTORY_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                                    durability=DurabilityPolicy.TRANSIENT_LOCAL)  # fmt: skip
+VOLATILE_TRAJECTORY_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def controller_config(p: dict) -> ControllerConfig:
+    try:
+        return ControllerConfig(kp=p["kp"], kd=p["kd"], state_timeout=p["state_timeout"],
+                                max_jacobian_condition=p["max_jacobian_condition"], setpoint_window=p["setpoint_window"],
+                                max_state_speed=p["max_state_speed"], max_state_angular_speed=p["max_state_angular_speed"])  # fmt: skip
+    except ValueError as error:
+        raise ConfigError(f"parameters {error}") from None
+
+
+def make_controller(platform: Platform, p: dict, log: Callable[[str, str], None]) -> Controller:
+    """The Controller of a node's parameters (CONTROLLER_PARAMETERS); ConfigError names a bad one."""
+    position = p["hold_position"] if p["hold_position"].size else platform.home_position
+    try:
+        rotation = conversions.quaternion_xyzw_to_matrix(p["hold_orientation"], "hold_orientation")
+    except conversions.MessageError as error:
+        raise ConfigError(f"parameter {error}") from None
+    if p["setpoint_window"] < 1:
+        raise ConfigError(f"parameter setpoint_window: must be at least 1, got {p['setpoint_window']}")
+    return Controller(platform, controller_config(p), position, rotation, log=log)
+
+
+def apply_controller_parameters(controller: Controller, params: dict, changes: dict, measuring: bool) -> None:
+    """A run-time change of CONTROLLER_LIVE_PARAMETERS, validated as at start-up (ConfigError)."""
+    merged = dict(params, **changes)
+    config = controller_config(merged)
+    if config.feedback and not measuring:
+        raise ConfigError("parameters kp, kd: feedback was off at start-up (no state subscriptions); restart the node")
+    controller.config = config
+    params.update(changes)
+
+
+class MotionInput:
+    """The subscriptions that give ``controller`` its motion. ``lock`` guards the controller (the node's
+    loop uses it from another thread); ``now_ns()`` is the controller's time, for trajectories that
+    start on receipt (a zero stamp: they start when accepted); ``on_change()`` runs after each
+    accepted or refused input, outside the lock (a lockstep node answers a waiting state)."""
+
+    def __init__(self, node: Node, controller: Controller, lock: threading.Lock, now_ns: Callable[[], int],
+                 on_change: Callable[[], None], base_frame: str):  # fmt: skip
+        self.node, self.controller, self.lock = node, controller, lock
+        self.now_ns, self.on_change, self.base_frame = now_ns, on_change, base_frame
+        self._seen: collections.deque = collections.deque(maxlen=64)  # (source stamp, sequence) of samples taken
+        self._queue: queue.Queue = queue.Queue()
+        self._pending, self._count_lock = 0, threading.Lock()
+        self._worker = threading.Thread(target=self._work, name="trajectory check", daemon=True)
+        self._worker.start()
+        for qos in (LATCHED_TRAJECTORY_QOS, VOLATILE_TRAJECTORY_QOS):
+            node.create_subscription(MultiDOFJointTrajectory, "platform/trajectory", self._on_trajectory, qos, raw=True)
+        node.create_subscription(PoseStamped, "platform/pose_setpoint", self._on_setpoint, STATE_QOS)
+
+    def _on_trajectory(self, data: bytes, info) -> None:
+        # The writer's timestamp and sequence number of a sample are the same in both copies (rclpy
+        # gives no publisher id); two writers would have to publish in the same nanosecond to collide.
+        key = (info.get("source_timestamp"), info.get("publication_sequence_number"))
+        if key[0] is not None:
+            if key in self._seen:
+                return  # the same message through the other subscription
+            self._seen.append(key)
+        with self._count_lock:
+            self._pending += 1
+        self._queue.put(data)
+
+    def _work(self) -> None:
+        while True:
+            data = self._queue.get()
+            if data is None:
+                return
+            try:
+                self._take(data)
+            finally:
+                with self._count_lock:
+                    self._pending -= 1
+
+    def _take(self, data: bytes) -> None:
+        try:
+            parsed = conversions.trajectory_from_cdr(data)
+            if parsed.frame_id not in ("", self.base_frame):
+                raise Rejected(f"frame_id {parsed.frame_id!r}: trajectories are given in {self.base_frame!r}")
+            trajectory = self.controller.prepare(parsed.times, parsed.positions, parsed.rotations, parsed.velocities,
+                                                 parsed.angular_velocities, parsed.accelerations,
+                                                 parsed.angular_accelerations)  # fmt: skip
+        except (conversions.MessageError, Rejected) as error:
+            with self.lock:
+                self.controller.refuse("trajectory", str(error))
+            self.on_change()
+            return
+        with self.lock:
+            start_ns = parsed.stamp_ns or self.now_ns()
+            self.controller.set_trajectory(trajectory, start_ns)
+        self.node.get_logger().info(f"trajectory of {len(parsed.times_ns)} points, {parsed.times[-1]:.3f} s, "
+                                    f"starting at t = {start_ns * 1e-9:.3f} s")  # fmt: skip
+        self.on_change()
+
+    def _on_setpoint(self, message: PoseStamped) -> None:
+        try:
+            if message.header.frame_id not in ("", self.base_frame):
+                raise Rejected(f"frame_id {message.header.frame_id!r}: setpoints are given in {self.base_frame!r}")
+            position, rotation = conversions.pose_to_arrays(message.pose, "pose_setpoint")
+        except (conversions.MessageError, Rejected) as error:
+            with self.lock:
+                self.controller.refuse("setpoint", str(error))
+            self.on_change()
+            return
+        with self.lock:
+            try:
+                self.controller.add_setpoint(stamp_to_ns(message.header.stamp) or self.now_ns(), position, rotation)
+            except Rejected:
+                pass  # counted and logged by the controller
+        self.on_change()
+
+    def busy(self) -> bool:
+        """A trajectory is waiting or being checked."""
+        return self._pending > 0
+
+    def stop(self) -> None:
+        self._queue.put(None)
+        self._worker.join(2.0)

@@ -1,0 +1,329 @@
+"""The simulated platform without ROS: its state, stepping under held leg forces, stroke limits as end
+stops, the command timeout policy, faults and reset, and the counters its diagnostics report.
+
+Time is integer nanoseconds of simulation time (as ROS stamps are); the state is the pose of the
+platform frame in the base frame and its twist, SI units (stewart_ros.model.integrators.PlatformState).
+A node feeds commands in and advances time; so do ``stewart_ros.sim.closed_loop`` and the Python API.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from stewart_ros.model.dynamics import packed_constants
+from stewart_ros.model.integrators import (
+    PaperEulerState,
+    PlatformState,
+    paper_euler_step,
+    rk4_into,
+    semi_implicit_euler_into,
+)
+from stewart_ros.model.jit import njit
+from stewart_ros.model.kinematics import inverse_kinematics, jacobian, jacobian_condition, legs_into
+from stewart_ros.model.platform import Platform
+from stewart_ros.model.stroke_limits import enforce_stroke_limits
+
+INTEGRATORS = ("rk4", "semi-implicit", "paper-euler")
+TIMEOUT_POLICIES = ("zero", "hold")
+FORCE_LIMIT_POLICIES = ("clamp", "reject")
+# A leg within this of a stroke limit is at it (m): the end stop projects it onto the limit exactly.
+LIMIT_TOLERANCE = 1e-12
+
+_OK, _NONFINITE, _AT_LIMIT = 0, 1, 2
+_METHODS = {"rk4": 0, "semi-implicit": 1}
+
+
+@njit
+def _physics_step(constants, method, x, tau, h, min_length, max_length, out, lengths, rates):
+    """out <- one step of h s from the packed state x under the forces tau held over it; lengths and
+    rates of the legs at out. Returns _NONFINITE, _AT_LIMIT (a leg within LIMIT_TOLERANCE of a limit
+    or past it: the caller applies the end stop) or _OK."""
+    if method == 0:
+        rk4_into(constants, x, tau, tau, tau, h, out)
+    else:
+        semi_implicit_euler_into(constants, x, tau, h, out)
+    for a in range(18):
+        if not np.isfinite(out[a]):
+            return _NONFINITE
+    legs_into(constants, out, lengths, rates)
+    for i in range(6):
+        if not (np.isfinite(lengths[i]) and np.isfinite(rates[i])):
+            return _NONFINITE
+        if lengths[i] < min_length + LIMIT_TOLERANCE or lengths[i] > max_length - LIMIT_TOLERANCE:
+            return _AT_LIMIT
+    return _OK
+
+
+_BEYOND = 3
+
+
+@njit
+def _check_forces(forces, limit):
+    """_NONFINITE, _BEYOND (some |force| > limit) or _OK, for six forces."""
+    beyond = False
+    for value in forces:
+        if not np.isfinite(value):
+            return _NONFINITE
+        beyond = beyond or abs(value) > limit
+    return _BEYOND if beyond else _OK
+
+
+class CommandRejected(ValueError):
+    """A leg force command that the simulation refuses; the message says why."""
+
+
+@dataclass
+class SimulationConfig:
+    """How the simulation steps and treats its commands (the simulator node's parameters of the same
+    names, msg_docs/README.md)."""
+
+    physics_step: float = 1e-3  # s, the integrator's fixed step
+    integrator: str = "rk4"
+    command_timeout: float = 0.1  # s of simulation time after which a command is stale
+    timeout_policy: str = "zero"  # stale: zero forces, or hold the last ones
+    commands_expire: bool = True  # False (lockstep): time only advances with commands, none goes stale
+    force_limit_policy: str = "clamp"  # beyond max_force: clamp, or reject the whole command
+    hold_until_first_command: bool = False  # the platform is locked at its initial pose until then
+
+    def __post_init__(self):
+        if self.integrator not in INTEGRATORS:
+            raise ValueError(f"integrator must be one of {', '.join(INTEGRATORS)}, got {self.integrator!r}")
+        if self.timeout_policy not in TIMEOUT_POLICIES:
+            raise ValueError(f"timeout_policy must be one of {', '.join(TIMEOUT_POLICIES)}, got {self.timeout_policy!r}")
+        if self.force_limit_policy not in FORCE_LIMIT_POLICIES:
+            raise ValueError(f"force_limit_policy must be one of {', '.join(FORCE_LIMIT_POLICIES)}, "
+                             f"got {self.force_limit_policy!r}")  # fmt: skip
+        if not self.physics_step > 0 or not self.command_timeout > 0:
+            raise ValueError("physics_step and command_timeout must be positive")
+
+
+def _no_log(level: str, message: str) -> None:
+    pass
+
+
+class Simulation:
+    """One simulated platform. ``log(level, message)`` hears what a node would log: level one of
+    "info", "warning" (repeats, e.g. while a leg stays at a limit: throttle them) and "error"."""
+
+    def __init__(self, platform: Platform, config: SimulationConfig | None = None,
+                 initial_state: PlatformState | None = None, log: Callable[[str, str], None] = _no_log):  # fmt: skip
+        self.platform = platform
+        self.config = config or SimulationConfig()
+        self.log = log
+        self._constants = packed_constants(platform)
+        state = initial_state or PlatformState.at_rest(platform.home_position)
+        self.initial_state = PlatformState.from_packed(state.packed())
+        self._x = state.packed()
+        self._next = np.empty(18)
+        self._lengths, self._rates = np.empty(6), np.empty(6)
+        self._next_lengths, self._next_rates = np.empty(6), np.empty(6)
+        legs_into(self._constants, self._x, self._lengths, self._rates)
+        if np.any(self._lengths < platform.min_leg_length) or np.any(self._lengths > platform.max_leg_length):
+            raise ValueError(f"the initial pose has leg lengths {np.round(self._lengths, 5).tolist()} m outside the "
+                             f"stroke limits [{platform.min_leg_length}, {platform.max_leg_length}]")  # fmt: skip
+        self.time_ns = 0
+        self.counts = {"steps": 0, "commands_received": 0, "commands_rejected": 0, "commands_clamped": 0}
+        self.last_rejection = ""
+        self._reset_motion()
+
+    def _reset_motion(self) -> None:
+        self._x[:] = self.initial_state.packed()
+        legs_into(self._constants, self._x, self._lengths, self._rates)
+        self._last_good = self._x.copy()
+        self.command = np.zeros(6)
+        self.command_time_ns: int | None = None
+        self.applied = np.zeros(6)
+        self.fault: str | None = None
+        self.at_min = self.at_max = np.zeros(6, dtype=bool)
+        self._at_limit = False
+        self.stale = False
+        self.holding = self.config.hold_until_first_command
+
+    # -- what it is now ------------------------------------------------------------------------
+
+    @property
+    def state(self) -> PlatformState:
+        """The current state (a copy)."""
+        return PlatformState.from_packed(self._x)
+
+    @property
+    def packed_state(self) -> np.ndarray:
+        """The current state as the kernels take it (18,): read it, do not keep or change it."""
+        return self._x
+
+    @property
+    def leg_lengths(self) -> np.ndarray:
+        """l_i (6,), m, of the current state (read only)."""
+        return self._lengths
+
+    @property
+    def leg_rates(self) -> np.ndarray:
+        """l_i' (6,), m/s, of the current state (read only)."""
+        return self._rates
+
+    def jacobian_condition(self) -> float:
+        legs = inverse_kinematics(self.platform, self._x[0:3], self._x[3:12].reshape(3, 3))
+        return float(jacobian_condition(jacobian(legs)))
+
+    # -- commands ------------------------------------------------------------------------------
+
+    def set_command(self, forces) -> bool:
+        """Hold ``forces`` (6 leg forces, N, + = extension) from now on. Returns whether they were
+        clamped to max_force; raises CommandRejected (and counts it) for forces that are not six
+        finite numbers, or beyond max_force under the reject policy."""
+        forces = np.array(forces, dtype=float)  # a copy: the caller's buffer may change
+        verdict = _check_forces(forces.reshape(-1), self.platform.max_force) if forces.shape == (6,) else _NONFINITE
+        if verdict == _NONFINITE:
+            self._reject(f"expected 6 finite forces, got {forces.ravel().tolist()}")
+        limit = self.platform.max_force
+        clamped = verdict == _BEYOND
+        if clamped:
+            if self.config.force_limit_policy == "reject":
+                self._reject(f"|force| {np.abs(forces).max():.6g} N beyond max_force {limit} N")
+            forces = np.clip(forces, -limit, limit)
+            self.counts["commands_clamped"] += 1
+        self.command = forces
+        self.command_time_ns = self.time_ns
+        self.counts["commands_received"] += 1
+        self.holding = False
+        return clamped
+
+    def reject(self, reason: str) -> None:
+        """Count a command refused before it reached the simulation (e.g. undecodable bytes)."""
+        self.counts["commands_rejected"] += 1
+        self.last_rejection = reason
+
+    def _reject(self, reason: str):
+        self.reject(reason)
+        raise CommandRejected(reason)
+
+    def forces_now(self) -> np.ndarray:
+        """The forces the next step applies: the held command, or zero (or it, by the policy) once it
+        is older than command_timeout where commands expire."""
+        config = self.config
+        fresh = self.command_time_ns is not None and self.time_ns - self.command_time_ns <= round(config.command_timeout * 1e9)
+        stale = config.commands_expire and not fresh
+        if stale and not self.stale:
+            last = "none yet" if self.command_time_ns is None else f"the last at t = {self.command_time_ns * 1e-9:.6f} s"
+            self.log("warning", f"leg_forces stale (older than {config.command_timeout} s; {last}): "
+                                f"{'zero forces' if config.timeout_policy == 'zero' else 'holding forces'}")  # fmt: skip
+        elif self.stale and not stale:
+            self.log("info", "leg_forces fresh again")
+        self.stale = stale
+        if stale and config.timeout_policy == "zero":
+            return np.zeros(6)
+        return self.command
+
+    # -- stepping ------------------------------------------------------------------------------
+
+    def advance(self, duration_ns: int) -> None:
+        """Advance by duration_ns in physics steps, the last one shortened to land on the end."""
+        end = self.time_ns + int(duration_ns)
+        step_ns = round(self.config.physics_step * 1e9)
+        while self.time_ns < end:
+            self.step(min(step_ns, end - self.time_ns))
+
+    def step(self, step_ns: int) -> None:
+        """One physics step of step_ns under the forces of forces_now(). A stopped (faulted) or held
+        simulation only advances its time."""
+        t = self.time_ns
+        self.time_ns += step_ns
+        if self.fault is not None or self.holding:
+            if self.holding:
+                self.applied = np.zeros(6)
+            return
+        forces = self.forces_now()
+        self.applied = forces
+        method = _METHODS.get(self.config.integrator)
+        try:
+            if method is None:  # the paper's scheme, for reproduction only
+                status = self._paper_euler_step(t, step_ns, forces)
+            else:
+                status = _physics_step(self._constants, method, self._x, forces, step_ns * 1e-9,
+                                       self.platform.min_leg_length, self.platform.max_leg_length, self._next,
+                                       self._next_lengths, self._next_rates)  # fmt: skip
+        except np.linalg.LinAlgError:  # a singular mass matrix or Jacobian: the state left the geometry
+            self._set_fault("the dynamics became singular")
+            return
+        if status == _NONFINITE:
+            self._set_fault("the state became non-finite")
+            return
+        if status == _AT_LIMIT:
+            if not self._end_stop():
+                return
+        else:
+            if self._at_limit:
+                self.at_min = self.at_max = np.zeros(6, dtype=bool)
+                self._at_limit = False
+            self._x, self._next = self._next, self._x
+            self._lengths, self._next_lengths = self._next_lengths, self._lengths
+            self._rates, self._next_rates = self._next_rates, self._rates
+        self._last_good[:] = self._x
+        self.counts["steps"] += 1
+
+    def _paper_euler_step(self, t_ns: int, step_ns: int, forces) -> int:
+        state = paper_euler_step(self.platform, PaperEulerState.from_state(self.state), t_ns * 1e-9, step_ns * 1e-9,
+                                 lambda _t: forces).to_state()  # fmt: skip
+        self._next[:] = state.packed()
+        if not np.all(np.isfinite(self._next)):
+            return _NONFINITE
+        legs_into(self._constants, self._next, self._next_lengths, self._next_rates)
+        platform = self.platform
+        at_limit = (self._next_lengths < platform.min_leg_length + LIMIT_TOLERANCE) | \
+            (self._next_lengths > platform.max_leg_length - LIMIT_TOLERANCE)  # fmt: skip
+        return _AT_LIMIT if np.any(at_limit) else _OK
+
+    def _end_stop(self) -> bool:
+        """Apply the stroke limits to the stepped state in self._next (stroke_limits: the pose
+        projected onto the limit, the velocity into it removed). False on a fault."""
+        limited = enforce_stroke_limits(self.platform, PlatformState.from_packed(self._next))
+        if not limited.ok or not limited.state.is_finite():
+            self._set_fault("forward kinematics failed at the stroke limits (pose outside the workspace)")
+            return False
+        at_limit = limited.at_min | limited.at_max
+        if np.any(at_limit & ~(self.at_min | self.at_max)):
+            legs = ", ".join(f"leg_{i + 1} ({'min' if limited.at_min[i] else 'max'})" for i in np.flatnonzero(at_limit))
+            self.log("warning", f"stroke limit reached: {legs}")
+        self.at_min, self.at_max = limited.at_min, limited.at_max
+        self._at_limit = bool(np.any(at_limit))
+        self._x[:] = limited.state.packed()
+        legs_into(self._constants, self._x, self._lengths, self._rates)
+        return True
+
+    def _set_fault(self, reason: str) -> None:
+        self.fault = f"{reason} at t = {self.time_ns * 1e-9:.6f} s; stopped, call ~/reset"
+        self._x[:] = self._last_good
+        legs_into(self._constants, self._x, self._lengths, self._rates)
+        self.log("error", self.fault)
+
+    def reset(self) -> None:
+        """Back to the initial state at rest with no command (forces zero until the next one) and no
+        fault; the clock runs on."""
+        self._reset_motion()
+        self.log("info", "reset to the initial pose at rest")
+
+    # -- what the diagnostics report -----------------------------------------------------------
+
+    def status(self, max_jacobian_condition: float, recent_rejected: int = 0, recent_clamped: int = 0) -> tuple[str, str, dict]:
+        """(level, message, values) as msg_docs lists them for the simulator; recent_*: commands
+        rejected and clamped over the caller's last reporting period."""
+        at_limit = [f"leg_{i + 1}" for i in np.flatnonzero(self.at_min | self.at_max)]
+        condition = self.jacobian_condition()
+        values = dict(self.counts)
+        values.update(sim_time=f"{self.time_ns * 1e-9:.6f}", stale_commands=self.stale,
+                      last_command_time="none" if self.command_time_ns is None else f"{self.command_time_ns * 1e-9:.9f}",
+                      legs_at_limit=" ".join(at_limit) or "none", jacobian_condition=f"{condition:.3f}",
+                      holding=self.holding, last_error=self.fault or self.last_rejection)  # fmt: skip
+        singular = condition > max_jacobian_condition
+        if self.fault:
+            return "ERROR", self.fault, values
+        reasons = [r for r, on in (("command stale", self.stale), (f"at stroke limit: {' '.join(at_limit)}", at_limit),
+                                   (f"near a singularity, cond(J) = {condition:.4g}", singular),
+                                   (f"{recent_rejected} commands rejected", recent_rejected),
+                                   (f"{recent_clamped} commands clamped", recent_clamped)) if on]  # fmt: skip
+        if reasons:
+            return "WARN", "; ".join(reasons), values
+        return "OK", "running", values

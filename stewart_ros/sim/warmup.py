@@ -1,0 +1,65 @@
+"""Compile the numba kernels, or load them from their on-disk cache: ``python -m stewart_ros.sim.warmup``.
+
+`make venv` runs this once; every node calls ``compile_kernels`` before it subscribes to anything, so
+that no kernel is compiled (tens of seconds on a slow machine) inside a callback of a running loop.
+Each signature the package calls is exercised, by running the code that calls it.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+
+def compile_kernels(integrators=("rk4", "semi-implicit", "paper-euler")) -> float:
+    """Compile or load every kernel (of the simulation only for the given integrators); returns the
+    seconds it took."""
+    started = time.perf_counter()
+    from stewart_ros.model.dynamics import dynamics_terms, forward_acceleration, inverse_dynamics
+    from stewart_ros.model.integrators import PaperEulerState, PlatformState, paper_euler_step, rk4_step, semi_implicit_euler_step
+    from stewart_ros.model.platform import paper_platform
+    from stewart_ros.model.stroke_limits import enforce_stroke_limits
+    from stewart_ros.model.trajectories import SampledTrajectory, SetpointEstimator
+    from stewart_ros.sim.closed_loop import ClosedLoop
+    from stewart_ros.sim.controller import Controller, check_poses
+    from stewart_ros.sim.simulation import Simulation, SimulationConfig
+
+    platform = paper_platform()
+    state = PlatformState.at_rest(platform.home_position)
+    zero = np.zeros(3)
+    tau = inverse_dynamics(platform, *state, zero, zero)
+    inverse_dynamics(platform, *(np.array([x, x]) for x in (*state, zero, zero)))
+    forward_acceleration(platform, *state, tau)
+    forward_acceleration(platform, *(np.array([x, x]) for x in (*state, tau)))
+    dynamics_terms(platform, *state)
+    if integrators:
+        forces = lambda t: tau  # noqa: E731
+        rk4_step(platform, state, 0.0, 1e-3, forces)
+        semi_implicit_euler_step(platform, state, 0.0, 1e-3, forces)
+        paper_euler_step(platform, PaperEulerState.from_state(state), 0.0, 1e-3, forces)
+        enforce_stroke_limits(platform, state)
+    times = np.array([0.0, 0.01, 0.02])
+    trajectory = SampledTrajectory(times, np.tile(platform.home_position, (3, 1)), np.tile(np.eye(3), (3, 1, 1)))
+    trajectory(times)
+    check_poses(platform, trajectory.positions, trajectory.rotations, 500.0, str)
+    setpoints = SetpointEstimator()
+    for t in times:
+        setpoints.add(t, platform.home_position, np.eye(3))
+    setpoints(0.025)
+    controller = Controller(platform)
+    controller.set_trajectory(trajectory, 0)
+    controller.update(0, state.packed())
+    controller.update(1_000_000, None)
+    for integrator in integrators:
+        simulation = Simulation(platform, SimulationConfig(integrator=integrator, commands_expire=False))
+        controller = Controller(platform)
+        controller.set_trajectory(trajectory, 0)
+        loop = ClosedLoop(simulation, controller, 1_000_000)
+        for _ in range(3):
+            loop.step()
+    return time.perf_counter() - started
+
+
+if __name__ == "__main__":
+    print(f"numba kernels compiled and cached ({compile_kernels():.1f} s)")
