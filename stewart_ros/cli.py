@@ -3,6 +3,8 @@
     stewart-ros inverse TRAJ.csv -o FORCES.csv [--params PLATFORM.yaml]
     stewart-ros forward FORCES.csv -o TRAJ.csv [--params ...] [--initial-state TRAJ.csv]
                         [--integrator rk4|semi-implicit|paper-euler] [--dt S] [--interp cubic|linear|zoh]
+    stewart-ros simulate TRAJ.csv -o RUN.csv [--params ...] [--kp KP] [--kd KD] [--control-period S]
+                         [--physics-step S] [--integrator ...] [--duration S]
     stewart-ros paper [-o DIR]
 
 Exit codes: 0 success, 2 bad input (the message names the file, line and column), 1 other failure.
@@ -65,6 +67,36 @@ def command_forward(args) -> int:
         return 1
     csv_io.write_columns(args.output, _with_lengths(csv_io.trajectory_columns(times, sample), platform, sample))
     print(f"wrote {len(times)} rows of platform motion to {args.output} ({args.integrator}, dt = {args.dt} s)")
+    return 0
+
+
+def command_simulate(args) -> int:
+    from stewart_ros.model.rotations import rotation_angle_between
+    from stewart_ros.model.trajectories import SampledTrajectory
+    from stewart_ros.sim.api import simulate
+
+    platform = _platform(args)
+    times, sample = csv_io.read_trajectory(args.trajectory)
+    if times[0] < 0.0:
+        raise csv_io.CsvError(f"{args.trajectory}: line 2, column t: the trajectory starts before t = 0 ({times[0]!r})")
+    try:
+        trajectory = SampledTrajectory(times, *sample)
+        run = simulate(trajectory, platform=platform, kp=args.kp, kd=args.kd, control_period=args.control_period,
+                       physics_step=args.physics_step, integrator=args.integrator, duration=args.duration)  # fmt: skip
+    except ValueError as error:
+        raise csv_io.CsvError(f"{args.trajectory}: {error}") from None
+    columns = csv_io.trajectory_columns(run.times, run.sample)
+    columns.update(csv_io.force_columns(run.times, run.forces))
+    columns.update({name: run.leg_lengths[:, k] for k, name in enumerate(csv_io.LENGTH_COLUMNS)})
+    csv_io.write_columns(args.output, columns)
+    position_error = np.linalg.norm(run.position - run.desired.position, axis=1).max()
+    angle_error = rotation_angle_between(run.desired.rotation, run.rotation).max()
+    print(f"wrote {len(run.times)} rows to {args.output} ({args.integrator}, control period {args.control_period} s, "
+          f"kp {args.kp:g}, kd {args.kd:g}): max tracking error {position_error * 1e3:.3g} mm, "
+          f"{np.degrees(angle_error):.3g} deg; leg forces {run.forces.min():.3g} to {run.forces.max():.3g} N")  # fmt: skip
+    if run.fault:
+        print(f"error: {run.fault}", file=sys.stderr)
+        return 1
     return 0
 
 
@@ -133,6 +165,27 @@ def build_parser() -> argparse.ArgumentParser:
                          help="forces between samples (default: %(default)s)")
     forward.set_defaults(run=command_forward)
 
+    simulate = commands.add_parser(
+        "simulate", parents=[params], help="closed loop: the platform under the computed-torque controller",
+        description="Run the desired trajectory of a trajectory CSV under the computed-torque controller and the "
+        "simulator's limits (stroke end stops, max_force), in one process, as the simulator node with controller: "
+        "computed_torque does. Writes one row per control period: the simulated motion (the trajectory columns), "
+        "the commanded forces f1..f6 (N) and the leg lengths l1..l6 (m). Exit code 1 if the platform left its "
+        "workspace (the rows up to then are written).")
+    simulate.add_argument("trajectory", metavar="TRAJ.csv",
+                          help="desired trajectory CSV (t >= 0); the platform starts in its state at t = 0")
+    simulate.add_argument("-o", "--output", required=True, metavar="RUN.csv", help="output CSV")
+    simulate.add_argument("--kp", type=float, default=2500.0, help="1/s^2 (default: %(default)s; 0 with --kd 0: feed-forward)")
+    simulate.add_argument("--kd", type=float, default=100.0, help="1/s (default: %(default)s)")
+    simulate.add_argument("--control-period", type=float, default=1e-3, metavar="S",
+                          help="s between commands, each held over its period (default: %(default)s)")
+    simulate.add_argument("--physics-step", type=float, default=1e-3, metavar="S",
+                          help="s, the integrator's step (default: %(default)s)")
+    simulate.add_argument("--integrator", choices=INTEGRATORS, default="rk4", help="default: %(default)s")
+    simulate.add_argument("--duration", type=float, default=None, metavar="S",
+                          help="s to simulate (default: to the trajectory's last point)")
+    simulate.set_defaults(run=command_simulate)
+
     paper = commands.add_parser("paper", parents=[params], help="reproduce the paper's experiments",
                                 description="Reproduce Sections III and IV of Jing & Li (2022): prints a "
                                 "table and writes PNG plots and CSV files.")
@@ -164,9 +217,16 @@ def main(argv: list[str] | None = None) -> int:
         faulthandler.register(signal.SIGUSR1, all_threads=True)
     except ValueError:  # io.UnsupportedOperation: called in-process with a stderr that has no file
         pass
-    if getattr(args, "dt", 1.0) <= 0 or not np.isfinite(getattr(args, "dt", 1.0)):
-        print(f"error: --dt must be a positive number of seconds, got {args.dt}", file=sys.stderr)
-        return 2
+    for option in ("dt", "control_period", "physics_step", "duration"):
+        value = getattr(args, option, None)
+        if value is not None and not (np.isfinite(value) and value > 0):
+            print(f"error: --{option.replace('_', '-')} must be a positive number of seconds, got {value}", file=sys.stderr)
+            return 2
+    for option in ("kp", "kd"):
+        value = getattr(args, option, None)
+        if value is not None and not (np.isfinite(value) and value >= 0):
+            print(f"error: --{option} must be a finite number >= 0, got {value}", file=sys.stderr)
+            return 2
     try:
         return args.run(args)
     except (csv_io.CsvError, PlatformError) as error:

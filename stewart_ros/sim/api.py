@@ -84,7 +84,7 @@ def simulate(trajectory=None, *, controller: ControlLaw | None = None, duration:
     ``duration`` (the trajectories of stewart_ros.model.trajectories); checked against the stroke
     limits and singularities every PATH_CHECK_STEP s first (ValueError). None: hold the start pose.
     controller: instead, a law (t, PlatformState) -> 6 leg forces (N) of your own.
-    The platform starts at initial_state (default: home, at rest). Rows are 0, control_period, ...,
+    The platform starts at initial_state (default: the trajectory's state at t = 0, or home at rest). Rows are 0, control_period, ...,
     up to duration; a fault (the platform driven out of its workspace) ends the run early, and
     ``Run.fault`` says why."""
     platform = platform or load_platform(default_platform_path())
@@ -95,6 +95,13 @@ def simulate(trajectory=None, *, controller: ControlLaw | None = None, duration:
         raise ValueError(f"a duration (s) is needed, got {duration!r}")
     if not control_period > 0:
         raise ValueError(f"control_period must be positive, got {control_period!r}")
+    motion = None
+    if trajectory is not None:
+        motion = trajectory if isinstance(trajectory, SampledTrajectory) else _SampledCallable(trajectory)
+    if initial_state is None and motion is not None:  # where the motion starts, moving as it does
+        start = np.empty(SAMPLE_SIZE)
+        motion.sample_into(0.0, start)
+        initial_state = PlatformState.from_packed(start[:18])
     initial = initial_state or PlatformState.at_rest(platform.home_position)
     simulation = Simulation(platform, SimulationConfig(physics_step=physics_step, integrator=integrator,
                                                        commands_expire=False, force_limit_policy=force_limit_policy),
@@ -102,8 +109,7 @@ def simulate(trajectory=None, *, controller: ControlLaw | None = None, duration:
     law: Controller | ControlLaw
     if controller is None:
         law = Controller(platform, ControllerConfig(kp=kp, kd=kd), initial.position, initial.rotation)
-        if trajectory is not None:
-            motion = trajectory if isinstance(trajectory, SampledTrajectory) else _SampledCallable(trajectory)
+        if motion is not None:
             _check_motion(platform, motion, duration, law.config.max_jacobian_condition)
             law.pending = (motion, 0)
     else:

@@ -1,0 +1,196 @@
+"""The simulation core (stewart_ros.sim.simulation) without ROS: command timeout and its policies,
+clamp and reject, the hold before the first command, stroke limits as end stops, faults and reset.
+
+Oracles: the holding forces come from first principles (virtual work: J^T tau equals the gradient of
+the potential energy, by finite differences); end stops from the stroke limits themselves; the
+policies from msg_docs. One check (named so) compares the loop with the model's integrator: plumbing.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from stewart_ros.model.dynamics import potential_energy
+from stewart_ros.model.integrators import PlatformState, rk4_step
+from stewart_ros.model.kinematics import inverse_kinematics, jacobian
+from stewart_ros.model.platform import paper_platform
+from stewart_ros.model.rotations import exp_so3
+from stewart_ros.sim.simulation import CommandRejected, Simulation, SimulationConfig
+
+PLATFORM = paper_platform()
+HOME = PLATFORM.home_position
+MS = 1_000_000
+
+
+def holding_forces(platform, position, rotation=np.eye(3)) -> np.ndarray:
+    """Leg forces that hold the platform at rest, by virtual work: J^T tau = dV/dx (x: position and
+    a small rotation applied in the base frame), dV/dx by central differences of the potential energy."""
+    h = 1e-6
+    gradient = np.empty(6)
+    for k in range(6):
+        step = np.zeros(6)
+        step[k] = h
+        plus = potential_energy(platform, position + step[:3], exp_so3(step[3:]) @ rotation)
+        minus = potential_energy(platform, position - step[:3], exp_so3(-step[3:]) @ rotation)
+        gradient[k] = (plus - minus) / (2 * h)
+    J = jacobian(inverse_kinematics(platform, position, rotation))
+    return np.linalg.solve(J.T, gradient)
+
+
+def simulation(**config) -> Simulation:
+    logged = []
+    sim = Simulation(PLATFORM, SimulationConfig(**config), log=lambda level, message: logged.append((level, message)))
+    sim.logged = logged
+    return sim
+
+
+def test_holding_forces_keep_the_platform_at_rest():
+    sim = simulation(commands_expire=False)
+    sim.set_command(holding_forces(PLATFORM, HOME))
+    sim.advance(200 * MS)
+    state = sim.state
+    # Finite differences of V give the forces to ~1e-8 N; the platform is open-loop unstable (e-fold in
+    # 0.11 s), so over 0.2 s that error moves it by well under a micrometre.
+    assert np.abs(state.position - HOME).max() < 1e-6
+    assert np.abs(state.velocity).max() < 1e-5
+    assert sim.time_ns == 200 * MS and sim.counts["steps"] == 200
+
+
+def test_advance_lands_on_the_end_with_a_shortened_last_step():
+    sim = simulation(physics_step=1e-3, commands_expire=False)
+    sim.set_command(holding_forces(PLATFORM, HOME))
+    sim.advance(2_500_000)
+    assert sim.time_ns == 2_500_000 and sim.counts["steps"] == 3
+
+
+def test_one_step_is_the_models_rk4_step_plumbing():
+    """Plumbing: the loop calls the model's integrator with the held forces (the model's own tests
+    check the integrator against energy, power balance and MuJoCo)."""
+    tau = holding_forces(PLATFORM, HOME) + np.array([0.3, -0.2, 0.1, 0.0, 0.2, -0.1])
+    start = PlatformState(HOME + [0.001, 0.0, -0.002], exp_so3(np.array([0.01, 0.0, 0.02])), np.array([0.01, 0, 0]),
+                          np.array([0.0, 0.05, 0.0]))  # fmt: skip
+    sim = Simulation(PLATFORM, SimulationConfig(commands_expire=False), start)
+    sim.set_command(tau)
+    sim.advance(MS)
+    expected = rk4_step(PLATFORM, start, 0.0, 1e-3, lambda t: tau)
+    for got, want in zip(sim.state, expected):
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-15)
+
+
+def test_a_command_goes_stale_after_the_timeout_and_forces_drop_to_zero():
+    sim = simulation(command_timeout=0.05, timeout_policy="zero")
+    tau = holding_forces(PLATFORM, HOME)
+    sim.set_command(tau)
+    applied = []
+    for _ in range(80):
+        sim.advance(MS)
+        applied.append(sim.applied.copy())
+    # Fresh while no older than 50 ms at the end of the step: the steps from 0..49 ms apply it.
+    assert all(np.array_equal(a, tau) for a in applied[:50])
+    assert all(np.array_equal(a, np.zeros(6)) for a in applied[50:])
+    assert sim.stale and any("stale" in m for _, m in sim.logged)
+    sim.set_command(tau)
+    sim.advance(MS)
+    assert not sim.stale and np.array_equal(sim.applied, tau) and any("fresh again" in m for _, m in sim.logged)
+
+
+def test_a_stale_command_is_held_under_the_hold_policy():
+    sim = simulation(command_timeout=0.01, timeout_policy="hold")
+    tau = holding_forces(PLATFORM, HOME)
+    sim.set_command(tau)
+    sim.advance(30 * MS)
+    assert sim.stale and np.array_equal(sim.applied, tau)
+
+
+def test_without_expiry_a_command_never_goes_stale():
+    sim = simulation(command_timeout=0.01, commands_expire=False)
+    sim.set_command(holding_forces(PLATFORM, HOME))
+    sim.advance(50 * MS)
+    assert not sim.stale
+
+
+def test_before_the_first_command_the_platform_is_held_and_time_runs():
+    sim = simulation(hold_until_first_command=True)
+    sim.advance(20 * MS)
+    np.testing.assert_array_equal(sim.state.position, HOME)
+    assert sim.time_ns == 20 * MS and sim.holding and np.array_equal(sim.applied, np.zeros(6))
+    sim.set_command(np.zeros(6))  # no force at all: it falls
+    sim.advance(20 * MS)
+    assert not sim.holding and sim.state.position[2] < HOME[2] - 1e-4
+
+
+def test_forces_beyond_max_force_are_clamped_or_refused():
+    limit = PLATFORM.max_force
+    over = np.array([limit * 2, -limit * 3, 1.0, 2.0, 3.0, 4.0])
+    sim = simulation()
+    assert sim.set_command(over) is True
+    np.testing.assert_array_equal(sim.command, np.clip(over, -limit, limit))
+    assert sim.counts["commands_clamped"] == 1 and sim.counts["commands_received"] == 1
+    strict = simulation(force_limit_policy="reject")
+    strict.set_command(np.ones(6))
+    with pytest.raises(CommandRejected, match="max_force"):
+        strict.set_command(over)
+    np.testing.assert_array_equal(strict.command, np.ones(6))  # the last good command holds
+    assert strict.counts["commands_rejected"] == 1 and strict.counts["commands_received"] == 1
+
+
+@pytest.mark.parametrize("bad", [[1.0] * 5, [1.0] * 7, [np.nan] + [1.0] * 5, [np.inf] * 6])
+def test_commands_that_are_not_six_finite_forces_are_refused(bad):
+    sim = simulation()
+    with pytest.raises(CommandRejected):
+        sim.set_command(bad)
+    assert sim.counts["commands_rejected"] == 1 and sim.command_time_ns is None
+
+
+def test_the_command_is_copied():
+    """The held command is the simulation's own: a caller reusing its buffer changes nothing."""
+    sim = simulation()
+    buffer = np.ones(6)
+    sim.set_command(buffer)
+    buffer[:] = np.nan
+    assert np.all(sim.command == 1.0)
+
+
+def test_legs_stop_at_the_stroke_limits():
+    """Pushed up hard, the platform rises until legs reach max_leg_length, and no leg ever passes it;
+    at the stop the legs do not move further out (an inelastic end stop)."""
+    sim = simulation(commands_expire=False)
+    sim.set_command(np.full(6, PLATFORM.max_force))
+    longest = []
+    for _ in range(400):
+        sim.advance(MS)
+        longest.append(sim.leg_lengths.max())
+        assert sim.fault is None
+    assert max(longest) <= PLATFORM.max_leg_length + 1e-9
+    assert np.any(sim.at_max) and "stroke limit reached" in " ".join(m for _, m in sim.logged)
+    lengths = inverse_kinematics(PLATFORM, sim.state.position, sim.state.rotation).lengths
+    np.testing.assert_allclose(lengths[sim.at_max], PLATFORM.max_leg_length, atol=1e-9)
+    assert np.all(sim.leg_rates[sim.at_max] <= 1e-9)
+
+
+def test_a_non_finite_state_stops_the_simulation_until_reset():
+    start = PlatformState(HOME.copy(), np.eye(3), np.array([1e200, 0.0, 0.0]), np.zeros(3))
+    sim = Simulation(PLATFORM, SimulationConfig(commands_expire=False), start)
+    sim.set_command(np.zeros(6))
+    sim.advance(5 * MS)
+    assert sim.fault is not None and "call ~/reset" in sim.fault
+    level, message, values = sim.status(500.0)
+    assert level == "ERROR" and message == sim.fault and values["last_error"] == sim.fault
+    assert np.all(np.isfinite(sim.packed_state)) and sim.time_ns == 5 * MS  # time runs, the state is the last good one
+    sim.reset()
+    assert sim.fault is None and sim.command_time_ns is None and sim.status(500.0)[0] == "OK"
+    np.testing.assert_array_equal(sim.state.velocity, start.velocity)  # the initial state, as given
+
+
+def test_an_initial_pose_outside_the_stroke_limits_is_refused():
+    with pytest.raises(ValueError, match="stroke limits"):
+        Simulation(PLATFORM, initial_state=PlatformState.at_rest(HOME + [0.0, 0.0, 0.2]))
+
+
+@pytest.mark.parametrize("integrator", ["semi-implicit", "paper-euler"])
+def test_other_integrators_hold_the_platform_too(integrator):
+    sim = simulation(integrator=integrator, commands_expire=False)
+    sim.set_command(holding_forces(PLATFORM, HOME))
+    sim.advance(50 * MS)
+    assert np.abs(sim.state.position - HOME).max() < 1e-6 and sim.fault is None
