@@ -13,8 +13,9 @@ Five nodes, each in a namespace of its own so that the fuzz of one never reaches
   the next is sent, and nothing it publishes says so for a rejected state; this one node therefore
   runs in this process (on its own executor thread, over DDS all the same), where the test sees
   its counters and its newest state change after each message.
-  A good state whose inverse dynamics raise or overflow (a huge twist, a singular Jacobian) must be
-  answered with nothing and counted as ``commands_withheld``; the test predicts which ones.
+  By contract a state is refused when it is not finite, its quaternion is not unit, a leg is more
+  than 10 mm beyond a stroke limit or it moves faster than max_state_speed / max_state_angular_speed;
+  every other state is answered with finite forces (``commands_withheld`` stays 0).
 * ``/fz_idb``, ``/fz_idc``: inverse_dynamics processes with ``trigger: timer`` on the wall clock,
   fuzzed on ``platform/trajectory`` (the subscription holds one: the next goes once a status has
   counted the last) and ``platform/pose_setpoint``. Their counters are checked whenever a status
@@ -62,17 +63,20 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
-from ros_helpers import BIN, LATCHED, STARTUP_TIMEOUT, Processes, RosSession, TopicLog, stamp_ns, wait_until
-from stewart_ros.model.kinematics import inverse_kinematics, jacobian, jacobian_condition
-from stewart_ros.model.platform import paper_platform
-from stewart_ros.model.rotations import quaternion_to_matrix
-from stewart_ros.model.trajectories import SampledTrajectory
-from stewart_ros.ros import conversions
+import yaml
+from scipy.spatial.transform import Rotation, Slerp
 
-PLATFORM = paper_platform()
-HOME = PLATFORM.home_position
-MAX_FORCE = PLATFORM.max_force
+from ros_helpers import BIN, LATCHED, REPO_ROOT, STARTUP_TIMEOUT, Processes, RosSession, TopicLog, stamp_ns, wait_until
+
+# The contract's platform, read from its file here (the verdicts below use none of the package's code).
+CONTRACT = yaml.safe_load((REPO_ROOT / "config" / "paper_platform.yaml").read_text())["platform"]
+BASE_POINTS, PLATFORM_POINTS = np.array(CONTRACT["base_points"]), np.array(CONTRACT["platform_points"])
+MIN_LENGTH, MAX_LENGTH = CONTRACT["min_leg_length"], CONTRACT["max_leg_length"]
+HOME = np.array(CONTRACT["home_position"])
+MAX_FORCE = CONTRACT["max_force"]
 MAX_CONDITION = 500.0  # the nodes' default max_jacobian_condition
+STATE_MARGIN = 0.010  # m: msg_docs, a measured pose more than this beyond a stroke limit is refused
+MAX_SPEED, MAX_TURN = 10.0, 100.0  # m/s, rad/s: msg_docs, max_state_speed and max_state_angular_speed
 MS = 1_000_000
 EXAMPLES = int(os.environ.get("STEWART_FUZZ_EXAMPLES", "250"))
 SYNC_TIMEOUT = 60.0  # s: a loaded machine stalls processes for seconds
@@ -95,36 +99,88 @@ BURST = 30  # at most this many messages on one topic before waiting for the nod
 # -- the contract, as the generator applies it ------------------------------------------------------
 
 
-def pose_in_workspace(position, rotation) -> bool | None:
+def legs_and_condition(position, rotation) -> tuple[np.ndarray, float]:
+    """Leg lengths (m) of a pose, |p + R B_i - A_i|, and cond(J) of J's rows [s_i, (R B_i) x s_i]."""
+    offsets = PLATFORM_POINTS @ np.asarray(rotation, float).T
+    legs = np.asarray(position, float) + offsets - BASE_POINTS
+    with np.errstate(all="ignore"):
+        lengths = np.linalg.norm(legs, axis=1)
+        directions = legs / lengths[:, None]
+        J = np.hstack([directions, np.cross(offsets, directions)])
+        if not np.all(np.isfinite(J)):
+            return lengths, math.inf
+        singular = np.linalg.svd(J, compute_uv=False)
+        return lengths, float(singular[0] / singular[-1]) if singular[-1] > 0 else math.inf
+
+
+def pose_in_workspace(position, rotation, margin: float = 1e-3, condition_factor: float = 0.2) -> bool | None:
     """True inside the stroke limits and away from singularities, False clearly outside, None
-    near a boundary (such poses are not generated)."""
-    legs = inverse_kinematics(PLATFORM, np.asarray(position, float), np.asarray(rotation, float))
-    low, high = legs.lengths.min(), legs.lengths.max()
-    condition = float(jacobian_condition(jacobian(legs)))
+    near a boundary (such poses are not generated): within margin (m) of a limit, or of
+    max_jacobian_condition by condition_factor."""
+    lengths, condition = legs_and_condition(position, rotation)
+    low, high = lengths.min(), lengths.max()
     if not (np.isfinite(low) and np.isfinite(high) and np.isfinite(condition)):
         return False
-    margin = 1e-3  # m
-    if low < PLATFORM.min_leg_length - margin or high > PLATFORM.max_leg_length + margin or condition > 1.2 * MAX_CONDITION:
+    if low < MIN_LENGTH - margin or high > MAX_LENGTH + margin or condition > (1 + condition_factor) * MAX_CONDITION:
         return False
-    if low > PLATFORM.min_leg_length + margin and high < PLATFORM.max_leg_length - margin and condition < 0.8 * MAX_CONDITION:
+    if low > MIN_LENGTH + margin and high < MAX_LENGTH - margin and condition < (1 - condition_factor) * MAX_CONDITION:
         return True
     return None
 
 
+PATH_MARGIN = 0.03  # m, and half of max_jacobian_condition: room for the interpolant to bow out
+
+
 def path_in_workspace(message: MultiDOFJointTrajectory) -> bool | None:
-    """For a trajectory whose points are all good: msg_docs checks its interpolated path too, every
-    1 ms of trajectory time (at most 20 000 poses) where the points are sparser than that. The path is the model's interpolant of the points
-    (stewart_ros.model.trajectories); as pose_in_workspace, None near a boundary."""
-    parsed = conversions.parse_trajectory(message)
-    path = SampledTrajectory(parsed.times, parsed.positions, parsed.rotations, parsed.velocities,
-                             parsed.angular_velocities, parsed.accelerations, parsed.angular_accelerations)  # fmt: skip
-    duration = parsed.times[-1] - parsed.times[0]
-    count = min(20_000, int(np.ceil(duration / 1e-3)))
-    if count < len(parsed.times):  # points as dense as the grid: they are the check
+    """For a trajectory whose points are all good: msg_docs checks its interpolated path too. The
+    verdict here does not use the package's interpolant: the straight line and the slerp between
+    consecutive points (the generator keeps the points' derivatives small, so the path stays within
+    millimetres and a fraction of a degree of them), True when it keeps PATH_MARGIN from every
+    stroke limit and cond(J) under half the maximum, False when it goes clearly out, None between."""
+    points = message.points
+    if len(points) < 2:
         return True
-    sample = path(np.linspace(parsed.times[0], parsed.times[-1], count + 1))
-    verdicts = {pose_in_workspace(p, r) for p, r in zip(sample.position, sample.rotation)}
-    return False if False in verdicts else None if None in verdicts else True
+    times = np.array([p.time_from_start.sec + p.time_from_start.nanosec * 1e-9 for p in points])
+    positions = np.array([[p.transforms[0].translation.x, p.transforms[0].translation.y, p.transforms[0].translation.z]
+                          for p in points])  # fmt: skip
+    rotations = Rotation.from_quat([[p.transforms[0].rotation.x, p.transforms[0].rotation.y, p.transforms[0].rotation.z,
+                                     p.transforms[0].rotation.w] for p in points])  # fmt: skip
+    grid = np.linspace(times[0], times[-1], int(np.ceil((times[-1] - times[0]) / 1e-3)) + 1)
+    path_positions = np.column_stack([np.interp(grid, times, positions[:, k]) for k in range(3)])
+    path_rotations = Slerp(times, rotations)(grid).as_matrix()
+    verdicts = {pose_in_workspace(p, r, margin=PATH_MARGIN, condition_factor=0.5) for p, r in zip(path_positions, path_rotations)}
+    if verdicts == {True}:
+        return True
+    far_out = any(pose_in_workspace(p, r, margin=PATH_MARGIN, condition_factor=1.0) is False
+                  for p, r in zip(path_positions, path_rotations))  # fmt: skip
+    return False if far_out else None
+
+
+def measured_pose_accepted(position, quaternion) -> bool | None:
+    """msg_docs, measured states: a finite pose with a unit quaternion and no leg more than
+    STATE_MARGIN beyond a stroke limit is taken. None within 1 mm of that bound, or at a pose so near
+    a singularity (cond(J) > 1e6) that its forces may not be finite: not generated."""
+    if not (all(math.isfinite(v) for v in position) and quaternion_ok(quaternion)):
+        return False
+    lengths, condition = legs_and_condition(position, rotation_of(quaternion))
+    excess = max(MIN_LENGTH - lengths.min(), lengths.max() - MAX_LENGTH)
+    if abs(excess - STATE_MARGIN) < 1e-3 or not np.isfinite(excess):
+        return None
+    if excess > STATE_MARGIN:
+        return False
+    return True if condition < 1e6 else None
+
+
+def measured_twist_accepted(values) -> bool | None:
+    """msg_docs: a finite twist no faster than MAX_SPEED and MAX_TURN is taken; None within 1 % of a
+    bound (not generated)."""
+    if not all(math.isfinite(v) for v in values):
+        return False
+    with np.errstate(over="ignore"):
+        speed, turn = np.linalg.norm(values[:3]), np.linalg.norm(values[3:])
+    if abs(speed / MAX_SPEED - 1) < 0.01 or abs(turn / MAX_TURN - 1) < 0.01:
+        return None
+    return bool(speed <= MAX_SPEED and turn <= MAX_TURN)
 
 
 def quaternion_ok(q) -> bool:
@@ -133,8 +189,7 @@ def quaternion_ok(q) -> bool:
 
 
 def rotation_of(q) -> np.ndarray:
-    x, y, z, w = np.asarray(q, float) / np.linalg.norm(q)
-    return quaternion_to_matrix(np.array([w, x, y, z]))
+    return Rotation.from_quat(np.asarray(q, float) / np.linalg.norm(q)).as_matrix()
 
 
 def forces_label(data, dims: list[int], offset: int) -> str:
@@ -309,20 +364,26 @@ def pose_message(position, quaternion, stamp) -> PoseStamped:
 @st.composite
 def state_chunk(draw):
     """Poses and twists for the trigger-state controller; (messages by topic, rejected count).
-    Some pose + twist pairs share a stamp, so that the node computes with the fuzzed state."""
+    Some pose + twist pairs share a stamp, so that the node computes with the fuzzed state. By
+    msg_docs every state it takes is answered with finite forces: none is withheld."""
     poses_out, twists_out, rejected, order = [], [], 0, []
     for _ in range(draw(st.integers(3, 10))):
         stamp = draw(stamps())
-        position, q, ok = draw(poses())
+        position, q, _ = draw(poses())
+        accepted = measured_pose_accepted(position, q)
+        if accepted is None:  # near a bound of the contract: home instead
+            position, q, accepted = [float(v) for v in HOME], [0.0, 0.0, 0.0, 1.0], True
         poses_out.append(pose_message(position, q, stamp))
-        order.append(("pose", poses_out[-1], not ok))
-        rejected += not ok
+        order.append(("pose", poses_out[-1], not accepted))
+        rejected += not accepted
         if draw(st.booleans()):
             values = draw(twists())
+            accepted = measured_twist_accepted(values)
+            if accepted is None:
+                values, accepted = [0.0] * 6, True
             twists_out.append(twist_message(values, stamp))
-            bad = not all(math.isfinite(v) for v in values)
-            order.append(("twist", twists_out[-1], bad))
-            rejected += bad
+            order.append(("twist", twists_out[-1], not accepted))
+            rejected += not accepted
     return {"pose": poses_out, "twist": twists_out, "order": order}, rejected
 
 
@@ -420,11 +481,26 @@ def trajectory_specs(draw):
     # path that leaves the workspace is a flaw, found below); a single point (no path) may have any
     # finite ones.
     scale = 1e6 if n == 1 and draw(st.booleans()) else 0.05
+    # Good points walk slowly (at most 0.05 m/s and 0.05 rad/s per axis between points), so that the
+    # velocities a node estimates for points without them stay as small as the given ones, and the
+    # path stays near the chords between the points (path_in_workspace).
+    walk = None
     for k in range(n):
         point = MultiDOFJointTrajectoryPoint()
-        position, q, problem = workspace_pose(draw, k in bad_points)
-        if problem:
+        if k in bad_points:
+            position, q, problem = workspace_pose(draw, True)
             problems.append(problem)
+        elif walk is None:
+            position, q, _ = workspace_pose(draw, False)
+            walk = (np.array(position), rotation_of(q))
+        else:
+            dt = (times[k] - times[k - 1]) * 1e-9 if times[k] > times[k - 1] else 0.0
+            rates = np.array([draw(st.floats(-0.05, 0.05)) for _ in range(6)])
+            walk = (walk[0] + rates[:3] * dt, Rotation.from_rotvec(rates[3:] * dt).as_matrix() @ walk[1])
+            position, q = walk[0].tolist(), Rotation.from_matrix(walk[1]).as_quat().tolist()
+            if pose_in_workspace(position, walk[1]) is not True:  # walked near a boundary: home instead
+                position, q = [float(v) for v in HOME], [0.0, 0.0, 0.0, 1.0]
+                walk = (HOME.copy(), np.eye(3))
         transform = Transform()
         transform.translation.x, transform.translation.y, transform.translation.z = (float(v) for v in position)
         r = transform.rotation
@@ -606,7 +682,6 @@ class Expected:
     commands: dict = field(default_factory=lambda: {"valid": 0, "clamped": 0, "rejected": 0, "markers": 0})
     states_rejected: int = 0
     viz_ignored: int = 0
-    withheld: int = 0
     sent: dict = field(default_factory=dict)
 
 
@@ -926,49 +1001,22 @@ class Fuzzer:
 
     def _controller_view(self, topic: str) -> tuple:
         node = self.controller.node
-        return (node.counts["states_rejected"], node.pose if topic == "pose" else node.twist, node.last_time_ns,
-                node.counts["commands_published"], node.last_error)  # fmt: skip
-
-    def would_withhold(self, topic: str, message) -> bool:
-        """Whether the state controller answers this good state with no command: its inverse dynamics
-        raise or are not finite (a huge twist, a singular Jacobian). msg_docs: counted as
-        commands_withheld, nothing published."""
-        from stewart_ros.model.control import computed_torque
-        from stewart_ros.model.integrators import PlatformState
-        from stewart_ros.ros import conversions
-
-        node = self.controller.node
-        stamp = stamp_ns(message.header.stamp)
-        if topic == "pose":
-            pose, twist = (stamp, *conversions.pose_to_arrays(message.pose)), node.twist
-        else:
-            pose, twist = node.pose, (stamp, *conversions.twist_to_arrays(message.twist))
-        if pose is None or twist is None or pose[0] != twist[0] or pose[0] == node.last_answered_ns:
-            return False
-        if node.last_time_ns is not None and pose[0] < node.last_time_ns:
-            return False  # time jumped back: the node forgets its measurements and answers feed-forward
-        desired = node.motion(0.0)  # hold: this controller is never sent a motion
-        measured = PlatformState(pose[1], pose[2], twist[1], twist[2])
-        try:
-            with np.errstate(all="ignore"):
-                forces = computed_torque(node.platform, desired, measured, node.params["kp"], node.params["kd"])
-        except (ValueError, ArithmeticError):
-            return True
-        return not np.all(np.isfinite(forces))
+        controller = node.controller
+        return (controller.counts["states_rejected"], node.pose if topic == "pose" else node.twist,
+                controller.last_time_ns, controller.counts["commands_published"], controller.last_error)  # fmt: skip
 
     def send_states(self, chunk: dict, rejected: int) -> None:
         """Fuzzed poses and twists one at a time, each taken (rejected: the counter moves; accepted:
         the node's newest pose or twist is that message) before the next is sent."""
         started = time.monotonic()
         node = self.controller.node
+        counts = node.controller.counts
         for topic, message, bad in chunk["order"]:
-            if not bad and self.would_withhold(topic, message):
-                self.expected.withheld += 1
             before = self._controller_view(topic)
             self.publishers[topic].publish(message)
             if bad:
                 def taken(before=before):
-                    return node.counts["states_rejected"] > before[0]
+                    return counts["states_rejected"] > before[0]
             else:  # its pose or twist is this message, or it answered at once (which may forget them)
                 def taken(before=before, topic=topic):
                     now = self._controller_view(topic)
@@ -976,11 +1024,12 @@ class Fuzzer:
             try:
                 self.wait(taken, f"the state controller taking a {'bad' if bad else 'good'} {topic}")
             except AssertionError as error:
-                raise AssertionError(f"{error}: {message}; counters {node.counts}, last_error {node.last_error!r}") from None
+                raise AssertionError(f"{error}: {message}; counters {counts}, last_error {node.controller.last_error!r}") from None
         self.count("platform/pose (controller)", len(chunk["pose"]))
         self.count("platform/twist", len(chunk["twist"]))
         self.expected.states_rejected += rejected
-        assert node.counts["states_rejected"] == self.expected.states_rejected, (node.counts, self.expected.states_rejected)
+        assert counts["states_rejected"] == self.expected.states_rejected, (counts, self.expected.states_rejected)
+        assert counts["commands_withheld"] == 0, (counts, node.controller.last_error)
         self.sync_seconds["states"] += time.monotonic() - started
 
     def send_viz(self, batch: dict) -> None:
@@ -1118,7 +1167,7 @@ def test_fuzz_every_subscribed_topic(fuzz):
           f"{c['rejected']}; its diagnostics: received {sim['commands_received']}, clamped {sim['commands_clamped']}, "
           f"rejected {sim['commands_rejected']}")
     print(f"  state controller: states rejected: contract {e.states_rejected}, diagnostics {ida['states_rejected']}; "
-          f"commands withheld (no finite forces): contract {e.withheld}, diagnostics {ida['commands_withheld']}; "
+          f"commands withheld (no finite forces): contract 0, diagnostics {ida['commands_withheld']}; "
           f"{ida['commands_published']} commands published")
     for target, values in zip(fuzz.motion, motion):
         print(f"  motion controller {target.namespace}: contract: trajectories {target.trajectories}, setpoints "
@@ -1136,7 +1185,7 @@ def test_fuzz_every_subscribed_topic(fuzz):
     assert int(sim["commands_clamped"]) == c["clamped"]
     assert int(sim["commands_rejected"]) == c["rejected"]
     assert int(ida["states_rejected"]) == e.states_rejected
-    assert int(ida["commands_withheld"]) == e.withheld
+    assert int(ida["commands_withheld"]) == 0
     assert int(viz["messages_ignored"]) == e.viz_ignored
     for target, values in zip(fuzz.motion, motion):
         target.check(values)
@@ -1257,7 +1306,7 @@ def test_rerun_viz_does_not_log_non_finite_joint_states(tmp_path):
         wait_until(lambda: (poses.get_subscription_count() and joints.get_subscription_count()) or not viz.running(),
                    STARTUP_TIMEOUT, "rerun_viz")  # fmt: skip
         time.sleep(0.5)
-        lengths = inverse_kinematics(PLATFORM, HOME, np.eye(3)).lengths.tolist()
+        lengths = legs_and_condition(HOME, np.eye(3))[0].tolist()
         for k in range(1, 4):  # good, NaN, good: one state each, 10 ms apart, the pose first as the simulator does
             stamp = (0, k * 10 * MS)
             pose = pose_message(HOME, [0.0, 0.0, 0.0, 1.0], stamp)

@@ -56,10 +56,13 @@ def node_logger(node: Node):
     logger = node.get_logger()
 
     def log(level: str, message: str) -> None:
+        # One call per severity: rclpy refuses a call site that logs at different severities.
         if level == "warning":
             logger.warning(message, throttle_duration_sec=1.0)
+        elif level == "error":
+            logger.error(message, throttle_duration_sec=1.0)
         else:
-            getattr(logger, level)(message)
+            logger.info(message)
 
     return log
 
