@@ -63,17 +63,14 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
-import yaml
 from scipy.spatial.transform import Rotation, Slerp
 
-from ros_helpers import BIN, LATCHED, REPO_ROOT, STARTUP_TIMEOUT, Processes, RosSession, TopicLog, stamp_ns, wait_until
+from reference import CONTRACT, legs_and_condition
+from ros_helpers import BIN, LATCHED, STARTUP_TIMEOUT, Processes, RosSession, TopicLog, stamp_ns, wait_until
 
-# The contract's platform, read from its file here (the verdicts below use none of the package's code).
-CONTRACT = yaml.safe_load((REPO_ROOT / "config" / "paper_platform.yaml").read_text())["platform"]
-BASE_POINTS, PLATFORM_POINTS = np.array(CONTRACT["base_points"]), np.array(CONTRACT["platform_points"])
-MIN_LENGTH, MAX_LENGTH = CONTRACT["min_leg_length"], CONTRACT["max_leg_length"]
-HOME = np.array(CONTRACT["home_position"])
-MAX_FORCE = CONTRACT["max_force"]
+# The contract's platform, read from its file by test/reference.py (the verdicts below use none of
+# the package's code).
+MIN_LENGTH, MAX_LENGTH, HOME, MAX_FORCE = CONTRACT.min_length, CONTRACT.max_length, CONTRACT.home, CONTRACT.max_force
 MAX_CONDITION = 500.0  # the nodes' default max_jacobian_condition
 STATE_MARGIN = 0.010  # m: msg_docs, a measured pose more than this beyond a stroke limit is refused
 MAX_SPEED, MAX_TURN = 10.0, 100.0  # m/s, rad/s: msg_docs, max_state_speed and max_state_angular_speed
@@ -97,20 +94,6 @@ BURST = 30  # at most this many messages on one topic before waiting for the nod
 
 
 # -- the contract, as the generator applies it ------------------------------------------------------
-
-
-def legs_and_condition(position, rotation) -> tuple[np.ndarray, float]:
-    """Leg lengths (m) of a pose, |p + R B_i - A_i|, and cond(J) of J's rows [s_i, (R B_i) x s_i]."""
-    offsets = PLATFORM_POINTS @ np.asarray(rotation, float).T
-    legs = np.asarray(position, float) + offsets - BASE_POINTS
-    with np.errstate(all="ignore"):
-        lengths = np.linalg.norm(legs, axis=1)
-        directions = legs / lengths[:, None]
-        J = np.hstack([directions, np.cross(offsets, directions)])
-        if not np.all(np.isfinite(J)):
-            return lengths, math.inf
-        singular = np.linalg.svd(J, compute_uv=False)
-        return lengths, float(singular[0] / singular[-1]) if singular[-1] > 0 else math.inf
 
 
 def pose_in_workspace(position, rotation, margin: float = 1e-3, condition_factor: float = 0.2) -> bool | None:

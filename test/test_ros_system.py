@@ -25,6 +25,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
+import reference
 from ros_helpers import (
     BIN,
     COMMANDS,
@@ -129,10 +130,7 @@ class LegSpacePD:
         base, top = np.array(document["base_points"]), np.array(document["platform_points"])
         position = np.asarray(position, dtype=float)
         self.lengths = np.linalg.norm(position + top - base, axis=1)  # the commanded pose, no rotation
-        from stewart_ros.model.dynamics import inverse_dynamics
-
-        z = np.zeros(3)
-        self.static = inverse_dynamics(paper_platform(), position, np.eye(3), z, z, z, z)
+        self.static = reference.holding_forces(position, np.eye(3), reference.Contract(platform_file))  # virtual work
         self.kp, self.kd = kp, kd
         self.node = ros.node("leg_space_pd")
         self.publisher = self.node.create_publisher(Float64MultiArray, "leg_forces", COMMANDS)
@@ -184,9 +182,10 @@ def test_third_party_leg_space_pd_holds_a_commanded_pose(ros, processes):
 # -- the paper's example, closed loop in lockstep ----------------------------------------------------
 
 
-def _closed_loop_run(log_dir: pathlib.Path) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+def _closed_loop_run(log_dir: pathlib.Path, in_process: bool = False) -> dict[int, tuple[np.ndarray, np.ndarray]]:
     """Simulator (lockstep) + inverse_dynamics (computed torque, trigger state, wait_for_trajectory)
-    + trajectory_publisher (section4) as processes; the platform pose by stamp up to 1 s."""
+    + trajectory_publisher (section4) as processes, or (in_process) the simulator with the same
+    controller inside it; the platform pose by stamp up to 1 s."""
     ros = RosSession()
     processes = Processes(log_dir)
     try:
@@ -194,14 +193,19 @@ def _closed_loop_run(log_dir: pathlib.Path) -> dict[int, tuple[np.ndarray, np.nd
         poses = TopicLog(recorder, PoseStamped, "platform/pose")
         diagnostics = TopicLog(recorder, DiagnosticArray, "/diagnostics")
         ros.add(recorder)
-        processes.start("inverse_dynamics", {"trigger": "state", "wait_for_trajectory": True})
-        processes.start("simulator", {"mode": "lockstep", "control_period": 0.001, "physics_step": 0.001})
-        wait_for_graph(recorder, lambda n: n.count_publishers("leg_forces") and n.count_subscribers("leg_forces")
-                       and n.count_subscribers("platform/trajectory"), "the simulator and the controller", processes)  # fmt: skip
-        poses.wait_for(timeout=STARTUP_TIMEOUT, what="the state at t = 0")  # recording before the motion starts
-        # The controller has spun for a second (its first diagnostics): it has found the simulator,
-        # so its first command is not lost (the simulator would wait forever for it).
-        wait_for_status(diagnostics, ID_STATUS, lambda s: True, timeout=STARTUP_TIMEOUT)
+        if in_process:
+            processes.start("simulator", {"mode": "lockstep", "controller": "computed_torque", "wait_for_trajectory": True})
+            wait_for_graph(recorder, lambda n: n.count_subscribers("platform/trajectory"), "the simulator", processes)
+            poses.wait_for(timeout=STARTUP_TIMEOUT, what="the state at t = 0")
+        else:
+            processes.start("inverse_dynamics", {"trigger": "state", "wait_for_trajectory": True})
+            processes.start("simulator", {"mode": "lockstep", "control_period": 0.001, "physics_step": 0.001})
+            wait_for_graph(recorder, lambda n: n.count_publishers("leg_forces") and n.count_subscribers("leg_forces")
+                           and n.count_subscribers("platform/trajectory"), "the simulator and the controller", processes)  # fmt: skip
+            poses.wait_for(timeout=STARTUP_TIMEOUT, what="the state at t = 0")  # recording before the motion starts
+            # The controller has spun for a second (its first diagnostics): it has found the simulator,
+            # so its first command is not lost (the simulator would wait forever for it).
+            wait_for_status(diagnostics, ID_STATUS, lambda s: True, timeout=STARTUP_TIMEOUT)
         processes.start("trajectory_publisher", {"trajectory": "section4"})
         try:
             poses.wait_for(lambda m: stamp_ns(m.header.stamp) >= 1000 * MS, 180.0, what="the end of the motion")
@@ -221,6 +225,26 @@ def _closed_loop_run(log_dir: pathlib.Path) -> dict[int, tuple[np.ndarray, np.nd
 @pytest.fixture(scope="module")
 def closed_loop_runs(tmp_path_factory):
     return [_closed_loop_run(tmp_path_factory.mktemp(f"closed_loop_{k}")) for k in range(2)]
+
+
+def test_the_in_process_controller_and_the_python_api_give_the_two_node_result(closed_loop_runs, tmp_path):
+    """The same loop three ways: two processes over DDS, the simulator with the controller inside,
+    and stewart_ros.simulate on the trajectory_publisher's samples. Over DDS the pose travels as a
+    quaternion, so the runs agree to rounding, not bit for bit."""
+    import stewart_ros
+    from stewart_ros.model.trajectories import SampledTrajectory
+
+    two_nodes = closed_loop_runs[0]
+    in_process = _closed_loop_run(tmp_path, in_process=True)
+    stamps = sorted(two_nodes)
+    assert sorted(in_process) == stamps
+    times = np.arange(1001) * 1e-3
+    samples = PaperSectionIV(paper_platform().home_position)(times)  # what trajectory_publisher sends
+    run = stewart_ros.simulate(SampledTrajectory(times, *samples), platform=paper_platform())
+    for name, other in (("in process", in_process), ("simulate", {t: (run.position[k], None) for k, t in enumerate(stamps)})):
+        difference = max(np.abs(two_nodes[t][0] - other[t][0]).max() for t in stamps)
+        print(f"two nodes against {name}: max position difference {difference:.2e} m")
+        assert difference <= 1e-9, (name, difference)
 
 
 def test_closed_loop_meets_the_paper_example_target(closed_loop_runs):

@@ -1,8 +1,8 @@
 """The simulation core (stewart_ros.sim.simulation) without ROS: command timeout and its policies,
 clamp and reject, the hold before the first command, stroke limits as end stops, faults and reset.
 
-Oracles: the holding forces come from first principles (virtual work: J^T tau equals the gradient of
-the potential energy, by finite differences); end stops from the stroke limits themselves; the
+Oracles: the holding forces come from first principles (test/reference.py: virtual work, J^T tau
+equals the gradient of the potential energy, on the platform file read as YAML); end stops from the stroke limits themselves; the
 policies from msg_docs. One check (named so) compares the loop with the model's integrator: plumbing.
 """
 
@@ -11,9 +11,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from stewart_ros.model.dynamics import potential_energy
+import reference
 from stewart_ros.model.integrators import PlatformState, rk4_step
-from stewart_ros.model.kinematics import inverse_kinematics, jacobian
+from stewart_ros.model.kinematics import inverse_kinematics
 from stewart_ros.model.platform import paper_platform
 from stewart_ros.model.rotations import exp_so3
 from stewart_ros.sim.simulation import CommandRejected, Simulation, SimulationConfig
@@ -24,18 +24,9 @@ MS = 1_000_000
 
 
 def holding_forces(platform, position, rotation=np.eye(3)) -> np.ndarray:
-    """Leg forces that hold the platform at rest, by virtual work: J^T tau = dV/dx (x: position and
-    a small rotation applied in the base frame), dV/dx by central differences of the potential energy."""
-    h = 1e-6
-    gradient = np.empty(6)
-    for k in range(6):
-        step = np.zeros(6)
-        step[k] = h
-        plus = potential_energy(platform, position + step[:3], exp_so3(step[3:]) @ rotation)
-        minus = potential_energy(platform, position - step[:3], exp_so3(-step[3:]) @ rotation)
-        gradient[k] = (plus - minus) / (2 * h)
-    J = jacobian(inverse_kinematics(platform, position, rotation))
-    return np.linalg.solve(J.T, gradient)
+    """Leg forces that hold the platform at rest (reference: virtual work on the platform file)."""
+    assert platform.max_force == reference.CONTRACT.max_force  # the platform of config/paper_platform.yaml
+    return reference.holding_forces(position, rotation)
 
 
 def simulation(**config) -> Simulation:
@@ -194,3 +185,14 @@ def test_other_integrators_hold_the_platform_too(integrator):
     sim.set_command(holding_forces(PLATFORM, HOME))
     sim.advance(50 * MS)
     assert np.abs(sim.state.position - HOME).max() < 1e-6 and sim.fault is None
+
+
+def test_the_reference_holding_forces_are_the_models_static_inverse_dynamics():
+    """The test reference (virtual work on the YAML) and the model's eq. (22) at rest agree: each
+    vouches for the other, from different formulas."""
+    from stewart_ros.model.dynamics import inverse_dynamics
+
+    z = np.zeros(3)
+    for position, rotation in ((HOME, np.eye(3)), (HOME + [0.01, -0.02, 0.03], exp_so3(np.array([0.1, -0.05, 0.2])))):
+        model = inverse_dynamics(PLATFORM, position, rotation, z, z, z, z)
+        np.testing.assert_allclose(holding_forces(PLATFORM, position, rotation), model, rtol=0, atol=1e-6)
