@@ -29,7 +29,8 @@ setup(
     ],
     install_requires=['numpy', 'numba', 'scipy', 'pyyaml', 'matplotlib', 'rerun-sdk', 'rosbags'],
     # setuptools ignores tests_require; `pip install .[test]` uses this.
-    extras_require={'test': ['pytest', 'hypothesis', 'mujoco', 'mcap', 'mcap-ros2-support', 'psutil']},
+    extras_require={'test': ['pytest', 'hypothesis', 'mujoco', 'mcap', 'mcap-ros2-support', 'psutil',
+                             'yourdfpy']},
     zip_safe=True,
     maintainer='Stewart ROS maintainers',
     maintainer_email='maintainers@stewart-ros.org',
