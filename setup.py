@@ -26,6 +26,8 @@ setup(
         ('share/' + PACKAGE_NAME, ['package.xml']),
         ('share/' + PACKAGE_NAME + '/config', sorted(glob('config/*.yaml'))),
         ('share/' + PACKAGE_NAME + '/msg_docs', sorted(glob('msg_docs/*.md'))),
+        ('share/' + PACKAGE_NAME + '/launch', sorted(glob('launch/*.launch.py'))),
+        ('share/' + PACKAGE_NAME + '/rviz', sorted(glob('rviz/*.rviz'))),
     ],
     install_requires=['numpy', 'numba', 'scipy', 'pyyaml', 'matplotlib', 'rerun-sdk', 'rosbags'],
     # setuptools ignores tests_require; `pip install .[test]` uses this.

@@ -1,6 +1,6 @@
 # Defaults of the inverse_dynamics node (ros2 run stewart_ros inverse_dynamics --ros-args --params-file config/inverse_dynamics.yaml).
 # Meaning, units and choices: msg_docs/README.md, or --help. Written by python -m stewart_ros.ros.parameter_files.
-inverse_dynamics:
+/**/inverse_dynamics:
   ros__parameters:
     platform_file: ""  # platform YAML file; empty = the installed config/paper_platform.yaml
     trigger: "timer"  # timer: publish at rate; state: once per new state stamp (lockstep)

@@ -1,6 +1,6 @@
 # Defaults of the simulator node (ros2 run stewart_ros simulator --ros-args --params-file config/simulator.yaml).
 # Meaning, units and choices: msg_docs/README.md, or --help. Written by python -m stewart_ros.ros.parameter_files.
-simulator:
+/**/simulator:
   ros__parameters:
     platform_file: ""  # platform YAML file; empty = the installed config/paper_platform.yaml
     initial_position: []  # m, platform origin in the base frame; empty = the platform's home

@@ -1,6 +1,6 @@
 # Defaults of the trajectory_publisher node (ros2 run stewart_ros trajectory_publisher --ros-args --params-file config/trajectory_publisher.yaml).
 # Meaning, units and choices: msg_docs/README.md, or --help. Written by python -m stewart_ros.ros.parameter_files.
-trajectory_publisher:
+/**/trajectory_publisher:
   ros__parameters:
     trajectory: "section4"  # which motion
     file: ""  # for trajectory file: a CSV (the stewart-ros CSV contract) or YAML list of points

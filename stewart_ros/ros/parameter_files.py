@@ -28,7 +28,7 @@ def parameter_file(name: str) -> str:
     table = importlib.import_module(NODES[name]).PARAMETERS
     lines = [f"# Defaults of the {name} node (ros2 run stewart_ros {name} --ros-args --params-file config/{name}.yaml).",
              "# Meaning, units and choices: msg_docs/README.md, or --help. Written by python -m stewart_ros.ros.parameter_files.",
-             f"{name}:", "  ros__parameters:"]  # fmt: skip
+             f"/**/{name}:", "  ros__parameters:"]  # fmt: skip
     for p in table:
         lines.append(f"    {p.name}: {_yaml_value(p.default)}  # {p.description}")
     return "\n".join(lines) + "\n"
