@@ -1,0 +1,75 @@
+# rosdep keys that stewart_ros's package.xml uses and rosdistro does not define (or, for numba, does
+# not define for Ubuntu noble): each installs the PyPI package of requirements.txt with pip.
+# Register once, then `rosdep install` resolves them:
+#   echo "yaml file://$PWD/rosdep/stewart_ros.yaml" | sudo tee /etc/ros/rosdep/sources.list.d/50-stewart-ros.list
+#   rosdep update
+python3-mcap-pip:
+  debian:
+    pip:
+      packages: [mcap]
+  fedora:
+    pip:
+      packages: [mcap]
+  ubuntu:
+    pip:
+      packages: [mcap]
+python3-mcap-ros2-support-pip:
+  debian:
+    pip:
+      packages: [mcap-ros2-support]
+  fedora:
+    pip:
+      packages: [mcap-ros2-support]
+  ubuntu:
+    pip:
+      packages: [mcap-ros2-support]
+python3-mujoco-pip:
+  debian:
+    pip:
+      packages: [mujoco]
+  fedora:
+    pip:
+      packages: [mujoco]
+  ubuntu:
+    pip:
+      packages: [mujoco]
+python3-numba-pip:
+  debian:
+    pip:
+      packages: [numba]
+  fedora:
+    pip:
+      packages: [numba]
+  ubuntu:
+    pip:
+      packages: [numba]
+python3-rerun-sdk-pip:
+  debian:
+    pip:
+      packages: [rerun-sdk]
+  fedora:
+    pip:
+      packages: [rerun-sdk]
+  ubuntu:
+    pip:
+      packages: [rerun-sdk]
+python3-rosbags-pip:
+  debian:
+    pip:
+      packages: [rosbags]
+  fedora:
+    pip:
+      packages: [rosbags]
+  ubuntu:
+    pip:
+      packages: [rosbags]
+python3-yourdfpy-pip:
+  debian:
+    pip:
+      packages: [yourdfpy]
+  fedora:
+    pip:
+      packages: [yourdfpy]
+  ubuntu:
+    pip:
+      packages: [yourdfpy]
