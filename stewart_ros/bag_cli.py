@@ -1,8 +1,9 @@
 """``stewart-ros bag``: record, play, convert and report ROS 2 bags of a run (see stewart_ros.bags).
 
-    stewart-ros bag record OUT [TOPICS...] [--use-sim-time] [--ros-args ...]
-    stewart-ros bag play BAG [--clock [HZ]] [--rate R] [--loop] [--topics T ...] [--delay S]
-                             [--wait-for-subscribers S] [--ros-args ...]
+    stewart-ros bag record [-o DIR] [-a | TOPIC...] [--use-sim-time] [--ros-args ...]
+    stewart-ros bag play BAG [--clock [HZ]] [-r R] [--start-offset S] [-l] [--topics T ...]
+                             [--delay S] [--wait-for-subscribers S] [--ros-args ...]
+    stewart-ros bag info BAG
     stewart-ros bag to-rrd BAG OUT.rrd [--params PLATFORM.yaml]
     stewart-ros bag report BAG [-o DIR]
 
@@ -44,7 +45,8 @@ def _guarded(command):
 def command_record(args) -> int:
     from stewart_ros import bags
 
-    return bags.record(args.output, args.topics, use_sim_time=args.use_sim_time, ros_args=args.ros_args or ())
+    return bags.record(args.output or bags.default_bag_name(), args.topics, use_sim_time=args.use_sim_time,
+                       ros_args=args.ros_args or (), every_topic=args.all)  # fmt: skip
 
 
 def command_play(args) -> int:
@@ -52,7 +54,14 @@ def command_play(args) -> int:
 
     return bags.play(args.bag, rate=args.rate, loop=args.loop, clock_hz=args.clock, topics=args.topics,
                      delay=args.delay, wait_for_subscribers=args.wait_for_subscribers,
-                     ros_args=args.ros_args or ())  # fmt: skip
+                     start_offset=args.start_offset, ros_args=args.ros_args or ())  # fmt: skip
+
+
+def command_info(args) -> int:
+    from stewart_ros import bags
+
+    print(bags.info(args.bag))
+    return 0
 
 
 def command_to_rrd(args) -> int:
@@ -77,7 +86,7 @@ def command_report(args) -> int:
 
 
 def add_bag_commands(commands) -> None:
-    """Register ``bag`` (with record, play, to-rrd, report) on the stewart-ros subparsers."""
+    """Register ``bag`` (with record, play, info, to-rrd, report) on the stewart-ros subparsers."""
     bag = commands.add_parser("bag", help="record, play, convert and report ROS 2 bags of a run",
                               description="ROS 2 bags (rosbag2 format, MCAP storage, Jazzy messages) of "
                               "the topics of msg_docs/README.md, without rosbag2: record, play back, "
@@ -91,10 +100,14 @@ def add_bag_commands(commands) -> None:
                               "publishers) and write every message to a new bag directory, stamped with its "
                               "receive time. SIGINT or SIGTERM stops it: every received message is written "
                               "and the bag is closed.")  # fmt: skip
-    record.add_argument("output", metavar="OUT", help="the new bag directory (must not exist)")
+    record.add_argument("-o", "--output", metavar="DIR",
+                        help="the new bag directory, which must not exist (default: rosbag2_YYYY_MM_DD-HH_MM_SS)")
     record.add_argument("topics", nargs="*", metavar="TOPIC",
                         help="topics to record (default: every topic of the contract); names outside the "
                         "contract are recorded once a publisher appears")  # fmt: skip
+    record.add_argument("-a", "--all", action="store_true",
+                        help="record every topic that has a publisher, also those that appear later "
+                        "(not hidden ones)")  # fmt: skip
     record.add_argument("--use-sim-time", action="store_true",
                         help="stamp messages with the simulation clock (/clock) instead of the system clock")
     record.add_argument("--ros-args", **ros_args)
@@ -104,16 +117,25 @@ def add_bag_commands(commands) -> None:
                             description="Publish the recorded messages (the recorded bytes) with the recorded "
                             "timing and QoS. Ctrl-C stops it.")  # fmt: skip
     play.add_argument("bag", metavar="BAG", help="bag directory")
-    play.add_argument("--clock", type=float, nargs="?", const=100.0, default=None, metavar="HZ",
-                      help="publish /clock from the bag time at HZ (default 100) and before each message")
-    play.add_argument("--rate", type=float, default=1.0, help="playback speed factor (default: %(default)s)")
-    play.add_argument("--loop", action="store_true", help="play again and again (the time jumps back)")
+    play.add_argument("--clock", type=float, nargs="?", const=40.0, default=None, metavar="HZ",
+                      help="publish /clock from the bag time at HZ (default 40, as rosbag2) and before each message")
+    play.add_argument("-r", "--rate", type=float, default=1.0, help="playback speed factor (default: %(default)s)")
+    play.add_argument("--start-offset", type=float, default=0.0, metavar="S",
+                      help="start S seconds of bag time after the bag's first message (default: %(default)s)")
+    play.add_argument("-l", "--loop", action="store_true", help="play again and again (the time jumps back)")
     play.add_argument("--topics", nargs="+", metavar="TOPIC", help="play only these topics")
     play.add_argument("--delay", type=float, default=0.0, metavar="S", help="wait S seconds before playing")
     play.add_argument("--wait-for-subscribers", type=float, default=0.0, metavar="S",
                       help="wait up to S seconds until every topic has a subscriber (then 0.5 s more, for it to match too)")
     play.add_argument("--ros-args", **ros_args)
     play.set_defaults(run=_guarded(command_play))
+
+    info = verbs.add_parser("info", help="print a bag's duration, message counts, types and QoS",
+                            description="Print what `ros2 bag info` prints of a bag (files, size, duration, "
+                            "start and end, per topic its type, message count and serialization format) and "
+                            "each topic's offered QoS, from the bag's metadata.")  # fmt: skip
+    info.add_argument("bag", metavar="BAG", help="bag directory")
+    info.set_defaults(run=_guarded(command_info))
 
     to_rrd = verbs.add_parser("to-rrd", help="convert a bag to a Rerun recording (.rrd)",
                               description="Read the bag (no ROS needed) and write a Rerun recording: the "

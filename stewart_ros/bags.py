@@ -236,6 +236,84 @@ def read_bag(path, topics: Iterable[str] | None = None) -> Bag:
     return Bag(path, info, messages, metadata)
 
 
+def _format_size(size: int) -> str:
+    value, unit = float(size), 0
+    while value >= 1024 and unit < 4:
+        value, unit = value / 1024, unit + 1
+    return f"{value:.{0 if unit == 0 else 1}f} {('B', 'KiB', 'MiB', 'GiB', 'TiB')[unit]}"
+
+
+def _format_time(ns: int) -> str:
+    seconds, fraction = divmod(int(ns), 1_000_000_000)
+    return f"{time.strftime('%b %e %Y %H:%M:%S', time.localtime(seconds))}.{fraction:09d} ({seconds}.{fraction:09d})"
+
+
+def _format_qos(offers: list) -> str:
+    """The offered profiles as words (history and depth only where a publisher reported them)."""
+    words = []
+    for qos in offers:
+        text = f"{qos.reliability.name.lower()}, {qos.durability.name.lower()}"
+        if qos.history.name != "UNKNOWN":
+            text += f", {qos.history.name.lower()} {qos.depth}"
+        words.append(text)
+    return "; ".join(words) or "unknown"
+
+
+def info(bag_path) -> str:
+    """What ``ros2 bag info`` prints of a bag (files, size, storage, duration, start and end, message
+    counts, per topic its type, count and serialization format), and each topic's offered QoS. From
+    the bag's metadata: the messages are not read."""
+    from rosbags.rosbag2 import Reader
+
+    path = Path(bag_path)
+    if not path.exists():
+        raise BagError(f"{path}: no such bag (expected a rosbag2 bag directory)")
+    if path.is_dir() and not (path / "metadata.yaml").is_file():
+        raise BagError(f"{path}: not a rosbag2 bag: it has no metadata.yaml")
+    try:
+        reader = Reader(path)
+        reader.open()
+    except Exception as error:
+        raise BagError(f"{path}: not a readable rosbag2 bag: {error}") from None
+    try:
+        if path.is_dir():
+            import yaml
+
+            metadata = yaml.safe_load((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+            files, storage = list(metadata["relative_file_paths"]), metadata["storage_identifier"]
+            start = int(metadata["starting_time"]["nanoseconds_since_epoch"])
+            duration = int(metadata["duration"]["nanoseconds"])
+        else:
+            files, storage = [path.name], path.suffix.lstrip(".")
+            start, duration = reader.start_time, reader.duration
+        count = reader.message_count
+        if count == 0:  # rosbags reports a sentinel start for an empty bag
+            start = duration = 0
+        size = sum((path / f if path.is_dir() else path).stat().st_size for f in files)
+        topics: dict[str, list] = {}
+        for c in reader.connections:
+            entry = topics.setdefault(c.topic, [c.msgtype, 0, getattr(c.ext, "serialization_format", "cdr"), []])
+            entry[1] += int(c.msgcount)
+            entry[3] += list(getattr(c.ext, "offered_qos_profiles", []) or [])
+        distro = reader.ros_distro or "unknown"
+    except (KeyError, TypeError, ValueError, OSError) as error:
+        raise BagError(f"{path}: not a readable rosbag2 bag: {error}") from None
+    finally:
+        reader.close()
+    pad = " " * 19
+    lines = ["", f"Files:             {files[0] if files else ''}"] + [pad + f for f in files[1:]]
+    lines += [f"Bag size:          {_format_size(size)}", f"Storage id:        {storage}",
+              f"ROS Distro:        {distro}",
+              f"Duration:          {duration // 1_000_000_000}.{duration % 1_000_000_000:09d}s",
+              f"Start:             {_format_time(start)}", f"End:               {_format_time(start + duration)}",
+              f"Messages:          {count}"]  # fmt: skip
+    rows = [f"Topic: {name} | Type: {msgtype} | Count: {n} | Serialization Format: {serialization} | "
+            f"QoS: {_format_qos(offers)}" for name, (msgtype, n, serialization, offers) in topics.items()]  # fmt: skip
+    lines.append("Topic information: " + (rows[0] if rows else ""))
+    lines += [pad + row for row in rows[1:]]
+    return "\n".join(lines)
+
+
 def deserialize(bag: Bag, topic: str, index: int, timestamp: int, data: bytes):
     try:
         return typestore().deserialize_cdr(data, bag.topics[topic].msgtype)
@@ -333,6 +411,26 @@ def _poses(bag: Bag, topic: str) -> PoseSeries | None:
                       quaternion_to_matrix(np.array(quaternions)[order]))  # fmt: skip
 
 
+LEG_JOINTS = tuple(f"leg_{i}" for i in range(1, 7))
+
+
+def _leg_joints(message) -> tuple[np.ndarray, np.ndarray] | None:
+    """(lengths, efforts) of the six legs in a JointState: six unnamed joints, or the joints named
+    leg_1..leg_6 among others (the whole URDF tree of stewart_ros.description.urdf); efforts NaN
+    where the message has none. None when the legs are not all there."""
+    names = list(message.name)
+    if set(LEG_JOINTS) <= set(names) and len(names) == len(message.position):
+        index = [names.index(leg) for leg in LEG_JOINTS]
+    elif len(message.position) == 6:
+        index = list(range(6))
+    else:
+        return None
+    positions = np.asarray(message.position, dtype=float)[index]
+    efforts = np.asarray(message.effort, dtype=float)[index] if len(message.effort) == len(message.position) \
+        else np.full(6, np.nan)  # fmt: skip
+    return positions, efforts
+
+
 def run_series(bag: Bag) -> RunSeries:
     """Decode the poses, desired poses, joint states and leg force commands of a bag."""
     roles = {role: find_topic(bag, role) for role in ("platform/pose", "platform/desired_pose", "joint_states",
@@ -351,12 +449,13 @@ def run_series(bag: Bag) -> RunSeries:
         for index, (t, data) in enumerate(bag.of(topic)):
             message = deserialize(bag, topic, index, t, data)
             stamp = _stamp_ns(message.header)
-            if stamp in seen or len(message.position) != 6:
+            legs = _leg_joints(message)
+            if stamp in seen or legs is None:
                 continue
             seen.add(stamp)
             stamps.append(stamp)
-            lengths.append(np.asarray(message.position, dtype=float))
-            efforts.append(np.asarray(message.effort, dtype=float) if len(message.effort) == 6 else np.full(6, np.nan))
+            lengths.append(legs[0])
+            efforts.append(legs[1])
         if stamps:
             order = np.argsort(np.array(stamps), kind="stable")
             series.joint_stamps = np.array(stamps, dtype=np.int64)[order]
@@ -441,8 +540,8 @@ def placed_commands(bag: Bag, series: RunSeries, max_force: float) -> list[tuple
         counts[name] += 1
         if name == commands and len(message.data) == 6 and np.all(np.isfinite(message.data)):
             hit = placer.command(message.data)
-        elif name == joints and len(message.effort) == 6 and np.all(np.isfinite(message.effort)):
-            hit = placer.joint_state(_stamp_ns(message.header), message.effort)
+        elif name == joints and (legs := _leg_joints(message)) is not None and np.all(np.isfinite(legs[1])):
+            hit = placer.joint_state(_stamp_ns(message.header), legs[1])
         else:
             continue
         if hit is not None:
@@ -691,8 +790,9 @@ class _Recorder:
     spinning), a topic's connection is added to the bag at its first message, with the QoS its
     publishers offer."""
 
-    def __init__(self, node, requested: list[str], use_sim_time: bool, say: Callable):
+    def __init__(self, node, requested: list[str], use_sim_time: bool, say: Callable, every_topic: bool = False):
         self.node = node
+        self.every_topic = every_topic
         self.say = say
         self.use_sim_time = use_sim_time
         self.writer = None
@@ -719,7 +819,7 @@ class _Recorder:
                 self._subscribe(resolved, msgtype, _subscription_qos([publisher_qos]))
             else:
                 self.pending.append(resolved)
-        if self.pending:
+        if self.pending or every_topic:
             self.discover()
             node.create_timer(DISCOVERY_PERIOD, self.discover)
 
@@ -738,6 +838,8 @@ class _Recorder:
             cls, topic, self._callback(topic, msgtype), qos, raw=True)  # fmt: skip
 
     def discover(self) -> None:
+        if self.every_topic:
+            self._discover_every_topic()
         if not self.pending:
             return
         types = dict(self.node.get_topic_names_and_types())
@@ -751,6 +853,21 @@ class _Recorder:
             self._subscribe(topic, types[topic][0], _subscription_qos(offers))
             if topic in self.subscriptions:
                 self.say(f"recording {topic} ({types[topic][0]})")
+
+    def _discover_every_topic(self) -> None:
+        """rosbag2's --all: every topic that has a publisher, as it appears; hidden topics (a name
+        part starting with _) are left out, as rosbag2 does without --include-hidden-topics."""
+        for topic, types in self.node.get_topic_names_and_types():
+            if topic in self.subscriptions or topic in self.skipped or topic in self.pending or not types:
+                continue
+            if any(part.startswith("_") for part in topic.split("/")):
+                continue
+            offers = [info.qos_profile for info in self.node.get_publishers_info_by_topic(topic)]
+            if not offers:
+                continue
+            self._subscribe(topic, types[0], _subscription_qos(offers))
+            if topic in self.subscriptions:
+                self.say(f"recording {topic} ({types[0]})")
 
     def _callback(self, topic: str, msgtype: str):
         clock = self.node.get_clock()
@@ -778,9 +895,16 @@ class _Recorder:
         return connection
 
 
-def record(out, topics: Iterable[str] = (), use_sim_time: bool = False, ros_args=(), say: Callable = print) -> int:
-    """Record topics (default: every topic of the contract) into a new bag directory ``out`` until
-    SIGINT/SIGTERM. Returns 0 after a clean stop; raises BagError for a bad output or topic."""
+def default_bag_name(now: float | None = None) -> str:
+    """rosbag2's name for a bag recorded without -o: rosbag2_YYYY_MM_DD-HH_MM_SS, local time."""
+    return time.strftime("rosbag2_%Y_%m_%d-%H_%M_%S", time.localtime(now))
+
+
+def record(out, topics: Iterable[str] = (), use_sim_time: bool = False, ros_args=(), say: Callable = print,
+           every_topic: bool = False) -> int:  # fmt: skip
+    """Record topics (default: every topic of the contract; ``every_topic``: every topic with a
+    publisher, as rosbag2's --all) into a new bag directory ``out`` until SIGINT/SIGTERM. Returns 0
+    after a clean stop; raises BagError for a bad output or topic."""
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
     from rclpy.parameter import Parameter
@@ -791,7 +915,10 @@ def record(out, topics: Iterable[str] = (), use_sim_time: bool = False, ros_args
         raise BagError(f"{out}: exists already; a bag is never overwritten, choose a new directory")
     if not out.name:
         raise BagError(f"{out}: not a valid bag directory name")
-    requested = list(topics) or list(CONTRACT_TOPICS)
+    topics = list(topics)
+    if every_topic and topics:
+        raise BagError("give topics or --all, not both")
+    requested = [] if every_topic else topics or list(CONTRACT_TOPICS)
     writer_state = {"writer": None}
 
     def open_writer():
@@ -812,11 +939,13 @@ def record(out, topics: Iterable[str] = (), use_sim_time: bool = False, ros_args
         try:
             overrides = [Parameter("use_sim_time", value=True)] if use_sim_time else []
             node = Node("stewart_bag_recorder", context=context, parameter_overrides=overrides)
-            recorder = _Recorder(node, requested, use_sim_time, say)  # checks the topics before the bag exists
+            recorder = _Recorder(node, requested, use_sim_time, say, every_topic)  # checks the topics before the bag exists
             recorder.writer = open_writer()  # an empty, valid bag if nothing arrives
             executor = SingleThreadedExecutor(context=context)
             executor.add_node(node)
             listed = sorted(recorder.subscriptions) + [f"{t} (once published)" for t in recorder.pending]
+            if every_topic:
+                listed.append("every other topic once published")
             say(f"recording to {out}: {', '.join(listed)}")
             while not stop.event.is_set():
                 executor.spin_once(timeout_sec=0.1)
@@ -917,10 +1046,11 @@ def write_chunk_crcs(path: Path) -> int:
 
 def play(bag_path, rate: float = 1.0, loop: bool = False, clock_hz: float | None = None,
          topics: Iterable[str] | None = None, delay: float = 0.0, wait_for_subscribers: float = 0.0,
-         ros_args=(), say: Callable = print) -> int:  # fmt: skip
+         start_offset: float = 0.0, ros_args=(), say: Callable = print) -> int:  # fmt: skip
     """Publish a bag's messages (the recorded bytes) with the recorded timing scaled by 1/rate, until
     the end (or SIGINT/SIGTERM with ``loop``). ``clock_hz``: also publish /clock from the bag time at
-    that rate and before each message (a recorded /clock is then not played)."""
+    that rate and before each message (a recorded /clock is then not played). ``start_offset``:
+    begin that many seconds of bag time after the bag's first message (each pass of a loop too)."""
     from rclpy.duration import Duration
     from rclpy.node import Node
     from rosgraph_msgs.msg import Clock
@@ -931,6 +1061,8 @@ def play(bag_path, rate: float = 1.0, loop: bool = False, clock_hz: float | None
         raise BagError(f"--rate must be a positive number, got {rate}")
     if clock_hz is not None and not (clock_hz > 0 and math.isfinite(clock_hz)):
         raise BagError(f"--clock must be a positive rate in Hz, got {clock_hz}")
+    if not (start_offset >= 0 and math.isfinite(start_offset)):
+        raise BagError(f"--start-offset must be a number of seconds >= 0, got {start_offset}")
     # --topics names as the bag spells them: absolute, or relative to / (``platform/pose``).
     bag = read_bag(bag_path, None if topics is None else ["/" + name.lstrip("/") for name in topics])
     messages = bag.messages
@@ -941,6 +1073,15 @@ def play(bag_path, rate: float = 1.0, loop: bool = False, clock_hz: float | None
                if not (clock_hz is not None and name == "/clock")}  # fmt: skip
     if not messages:
         say(f"{bag.path}: no messages to play")
+        return 0
+    # As rosbag2: the offset counts from the bag's start, and the playback's time zero is there.
+    t0 = bag.messages[0][1] + round(start_offset * 1e9)
+    if t0 > bag.messages[-1][1]:
+        raise BagError(f"{bag.path}: --start-offset {start_offset:g} s is past the end of the bag "
+                       f"({(bag.messages[-1][1] - bag.messages[0][1]) * 1e-9:.9f} s)")  # fmt: skip
+    messages = [m for m in messages if m[1] >= t0]
+    if not messages:
+        say(f"{bag.path}: no messages to play after --start-offset {start_offset:g} s")
         return 0
 
     with _StopSignals() as stop:
@@ -969,7 +1110,6 @@ def play(bag_path, rate: float = 1.0, loop: bool = False, clock_hz: float | None
                 sec, nanosec = divmod(int(bag_ns), 1_000_000_000)
                 clock_publisher.publish(Clock(clock=Time(sec=sec, nanosec=nanosec)))
 
-            t0 = messages[0][1]
             period = 1.0 / clock_hz if clock_hz else math.inf
             say(f"playing {len(messages)} messages on {len(publishers)} topics from {bag.path}"
                 f" (rate {rate:g}{', loop' if loop else ''}{f', /clock at {clock_hz:g} Hz' if clock_hz else ''})")  # fmt: skip

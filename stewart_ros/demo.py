@@ -226,7 +226,8 @@ def run_closed_loop(platform: Platform, out: Path, kp: float, kd: float, label: 
         if rrd is not None:
             launch("rerun_viz", {"output": "save", "rrd_path": str(rrd), "max_rate": 200.0})
         if bag is not None:
-            launch("bag_record", [sys.executable, "-m", "stewart_ros.cli", "bag", "record", str(bag)])
+            launch("bag_record", [sys.executable, "-m", "stewart_ros.cli", "bag", "record", "-o", str(bag),
+                                  "--use-sim-time"])
         subscribers = 2 + (rrd is not None) + (bag is not None)
         if not watcher.wait_for_publishers(timeout=60.0, pose_subscribers=subscribers):
             raise RuntimeError(f"the simulator did not come up; see the logs in {out}")

@@ -7,6 +7,7 @@ bag=...). Then:
   node (trigger state, wait_for_trajectory), with no trajectory_publisher: lockstep is
   deterministic, so the new run's poses are the recorded ones at the same stamps, over the whole
   example.
+* The demo records on the simulation clock: the bag spans the simulated run.
 * The whole run is played with ``--clock`` into rerun_viz (use_sim_time): its .rrd holds the
   platform, the legs and the leg-length plot on the recorded message stamps.
 * Played with ``--loop`` for two passes into inverse_dynamics (use_sim_time, trigger timer) and
@@ -77,6 +78,29 @@ def recorded(tmp_path_factory):
     assert 0 in poses and max(poses) >= end_ns
     assert len(result.times) >= 0.9 * len(example)
     return result, out / 'bag', poses
+
+
+def test_the_demo_records_on_the_simulation_clock(recorded):
+    """`bag record --use-sim-time` (the demo's): a state's bag time is the /clock time it was received
+    at, about its own stamp, and the bag spans the simulated run rather than the wall time it took."""
+    from rosbags.rosbag2 import Reader
+
+    from stewart_ros.bags import typestore
+
+    result, bag, _ = recorded
+    differences, times = [], []
+    with Reader(bag) as reader:
+        for connection, timestamp, data in reader.messages():
+            times.append(timestamp)
+            if connection.topic == '/platform/pose':
+                stamp = typestore().deserialize_cdr(data, connection.msgtype).header.stamp
+                differences.append(timestamp - (stamp.sec * 1_000_000_000 + stamp.nanosec))
+    differences = np.array(differences)
+    print(f'\nbag time - stamp of the poses: median {np.median(differences) * 1e-6:.3f} ms, '
+          f'range {differences.min() * 1e-6:.3f} .. {differences.max() * 1e-6:.3f} ms; bag {min(times) * 1e-9:.3f} '
+          f'.. {max(times) * 1e-9:.3f} s')
+    assert abs(np.median(differences)) <= 2_000_000
+    assert min(times) >= 0 and max(times) <= result.times[-1] * 1e9 + 2e9
 
 
 def pose_arrays(poses: dict, stamps) -> tuple[np.ndarray, np.ndarray]:
@@ -283,7 +307,7 @@ def test_a_looped_bag_makes_the_nodes_say_time_jumped_back_and_carry_on(recorded
                        and n.count_subscribers('platform/trajectory') >= 1, 'inverse_dynamics and rerun_viz',
                        processes)
         time.sleep(0.5)
-        # Twice as fast: two passes of the ~8 s bag.
+        # Twice as fast: two passes of the bag (1.2 s of simulated time).
         player = NodeProcess([*PLAY, str(bag), '--clock', '--loop', '--rate', '2', '--topics', 'platform/pose',
                               'platform/twist', 'joint_states', 'platform/trajectory', '--wait-for-subscribers', '30'],
                              tmp_path / 'logs' / 'player.log')

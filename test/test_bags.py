@@ -72,7 +72,7 @@ def wait_for_text(path: Path, text: str, process: subprocess.Popen, timeout: flo
 
 def start_recorder(out: Path, *args, log: Path, env: dict) -> subprocess.Popen:
     """`bag record` as its own process, returned once its subscriptions exist."""
-    process = subprocess.Popen([*BAG, 'record', str(out), *map(str, args)], stdout=open(log, 'w'),
+    process = subprocess.Popen([*BAG, 'record', '-o', str(out), *map(str, args)], stdout=open(log, 'w'),
                                stderr=subprocess.STDOUT, env=env, preexec_fn=demo._die_with_parent)
     wait_for_text(log, 'recording to', process)
     return process
@@ -322,6 +322,52 @@ def test_metadata_yaml_has_the_rosbag2_jazzy_fields(real_run):
     assert {s.encoding for s in summary.schemas.values()} == {'ros2msg'}
 
 
+def info_fields(text: str) -> tuple[dict, dict]:
+    """`bag info`'s "Field: value" lines, and its topic rows as topic -> {Type, Count, ...}."""
+    fields, topics = {}, {}
+    for line in text.splitlines():
+        row = line.split('Topic information: ', 1)[-1].strip()
+        if row.startswith('Topic: '):
+            cells = dict(cell.split(': ', 1) for cell in row.split(' | '))
+            topics[cells.pop('Topic')] = cells
+        elif ': ' in line:
+            key, value = line.split(':', 1)
+            fields[key] = value.strip()
+    return fields, topics
+
+
+def test_bag_info_prints_what_ros2_bag_info_does(real_run, capsys):
+    for bag in (real_run.bag, real_run.sim_time_bag):
+        code, stdout, stderr = run_main(capsys, 'bag', 'info', bag)
+        assert code == 0, stderr
+        fields, topics = info_fields(stdout)
+        _, summary, messages = read_mcap(bag)
+        times = [t for topic in messages.values() for t, _, _ in topic]
+        start, end = min(times), max(times)
+        (mcap,) = bag.glob('*.mcap')
+        assert fields['Files'] == mcap.name and fields['Storage id'] == 'mcap'
+        size = mcap.stat().st_size
+        assert fields['Bag size'] == (f'{size / 1024:.1f} KiB' if size < 1024 ** 2 else f'{size / 1024 ** 2:.1f} MiB')
+        assert fields['Messages'] == str(len(times))
+        assert fields['Duration'] == f'{(end - start) // 10**9}.{(end - start) % 10**9:09d}s'
+        assert fields['Start'].endswith(f'({start // 10**9}.{start % 10**9:09d})')
+        assert fields['End'].endswith(f'({end // 10**9}.{end % 10**9:09d})')
+        channels = {c.topic: c for c in summary.channels.values()}
+        assert set(topics) == set(messages) == set(channels)
+        for name, row in topics.items():
+            offer = yaml.safe_load(channels[name].metadata['offered_qos_profiles'])[0]
+            assert row == {'Type': summary.schemas[channels[name].schema_id].name, 'Count': str(len(messages[name])),
+                           'Serialization Format': 'cdr',
+                           'QoS': f"{offer['reliability']}, {offer['durability']}"}, name
+    # The --use-sim-time bag spans the simulated run from t = 0 (the sim clock), not the wall time it
+    # took; the other one starts at the system time of the recording.
+    sim = info_fields(run_main(capsys, 'bag', 'info', real_run.sim_time_bag)[1])[0]
+    sim_start, sim_duration = float(sim['Start'].split('(')[1].rstrip(')')), float(sim['Duration'].rstrip('s'))
+    assert 0 <= sim_start < 0.1 and SIM_SECONDS <= sim_start + sim_duration < SIM_SECONDS + 2.0, sim
+    wall = info_fields(run_main(capsys, 'bag', 'info', real_run.bag)[1])[0]
+    assert abs(float(wall['Start'].split('(')[1].rstrip(')')) - time.time()) < 600
+
+
 def trajectory_message(points: int) -> MultiDOFJointTrajectory:
     message = MultiDOFJointTrajectory(joint_names=['platform'])
     for k in range(points):
@@ -377,14 +423,57 @@ def test_record_refuses_an_existing_output_and_leaves_nothing_for_a_bad_topic(tm
     existing = tmp_path / 'existing'
     existing.mkdir()
     (existing / 'keep').write_text('mine')
-    result = subprocess.run([*BAG, 'record', str(existing)], capture_output=True, text=True, timeout=60)
+    result = subprocess.run([*BAG, 'record', '-o', str(existing)], capture_output=True, text=True, timeout=60)
     assert result.returncode == 2 and f'{existing}: exists already' in result.stderr
     assert [p.name for p in existing.iterdir()] == ['keep']
     bad = tmp_path / 'bad'
-    result = subprocess.run([*BAG, 'record', str(bad), 'leg_forces', 'bad topic!'], capture_output=True, text=True,
-                            timeout=60)
+    result = subprocess.run([*BAG, 'record', '-o', str(bad), 'leg_forces', 'bad topic!'], capture_output=True,
+                            text=True, timeout=60)
     assert result.returncode == 2 and "topic 'bad topic!': not a valid topic name" in result.stderr
     assert not bad.exists()
+    result = subprocess.run([*BAG, 'record', '-o', str(bad), '-a', 'leg_forces'], capture_output=True, text=True,
+                            timeout=60)
+    assert result.returncode == 2 and 'topics or --all, not both' in result.stderr
+    assert not bad.exists()
+
+
+def test_record_without_an_output_names_the_bag_as_rosbag2_does(tmp_path, monkeypatch, capsys):
+    from stewart_ros import bags
+
+    calls = []
+    monkeypatch.setattr(bags, 'record', lambda out, topics, **options: calls.append((out, topics, options)) or 0)
+    monkeypatch.chdir(tmp_path)
+    before = time.time()
+    code, _, stderr = run_main(capsys, 'bag', 'record', '-a', '--use-sim-time')
+    assert code == 0, stderr
+    ((out, topics, options),) = calls
+    assert topics == [] and options['every_topic'] and options['use_sim_time']
+    # rosbag2_YYYY_MM_DD-HH_MM_SS of the local time, within the second the command ran.
+    assert any(out == time.strftime('rosbag2_%Y_%m_%d-%H_%M_%S', time.localtime(t)) for t in (before, time.time()))
+
+
+def test_record_all_takes_every_published_topic_but_hidden_ones(tmp_path):
+    env = environment(tmp_path)
+    bag = tmp_path / 'everything'
+    probe = Probe('bag_test_everything')
+    try:
+        visible = probe.node.create_publisher(String, 'bag_test/visible',
+                                              QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+        hidden = probe.node.create_publisher(String, 'bag_test/_hidden', 10)
+        recorder = start_recorder(bag, '-a', log=tmp_path / 'log', env=env)
+        assert probe.spin_until(lambda: visible.get_subscription_count() > 0, 30), (tmp_path / 'log').read_text()
+        probe.spin_until(lambda: False, 0.3)  # discovery is not simultaneous on both sides
+        for k in range(5):
+            visible.publish(String(data=str(k)))
+            hidden.publish(String(data=str(k)))
+        assert visible.wait_for_all_acked(Duration(seconds=10))
+        subscribed_to_hidden = hidden.get_subscription_count() > 0
+        assert stop(recorder) == 0
+    finally:
+        probe.close()
+    _, _, messages = read_mcap(bag)
+    assert [m.data for _, _, m in messages['/bag_test/visible']] == ['0', '1', '2', '3', '4']
+    assert '/bag_test/_hidden' not in messages and not subscribed_to_hidden
 
 
 @pytest.mark.parametrize('failure', ['first write', 'sixth write', 'sixth write and close'])
@@ -504,11 +593,12 @@ def write_pose_bag(path: Path, count: int, spacing_ns: int, start_ns: int = 5_00
             writer.write(connection, t, store.serialize_cdr(message, 'geometry_msgs/msg/PoseStamped'))
 
 
-def test_play_loops_at_the_rate_and_publishes_the_clock(tmp_path):
+def test_play_loops_at_the_rate_from_the_start_offset_and_publishes_the_clock(tmp_path):
     env = environment(tmp_path)
     bag = tmp_path / 'poses'
-    count, spacing, start = 20, 10_000_000, 5_000_000_000
+    count, spacing, start, skipped = 20, 10_000_000, 5_000_000_000, 5
     write_pose_bag(bag, count, spacing, start)
+    played = count - skipped
     probe = Probe('bag_test_listener')
     poses, clocks = [], []
     try:
@@ -519,28 +609,40 @@ def test_play_loops_at_the_rate_and_publishes_the_clock(tmp_path):
                                        QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
         probe.node.create_subscription(Clock, '/clock', lambda m: clocks.append(stamp_to_ns(m.clock)),
                                        QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
-        player = subprocess.Popen([*BAG, 'play', str(bag), '--clock', '--rate', '2', '--loop',
-                                   '--wait-for-subscribers', '20'], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                  text=True, env=env)
-        assert probe.spin_until(lambda: len(poses) >= 3 * count, 30), (len(poses), player.poll())
+        # rosbag2's short options; the offset skips the first five messages of every pass.
+        player = subprocess.Popen([*BAG, 'play', str(bag), '--clock', '-r', '2', '-l',
+                                   '--start-offset', str(skipped * spacing * 1e-9), '--wait-for-subscribers', '20'],
+                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+        assert probe.spin_until(lambda: len(poses) >= 3 * played, 30), (len(poses), player.poll())
         assert stop(player) == 0
         stdout, _ = player.communicate()
     finally:
         probe.close()
     assert 'stopped by SIGINT' in stdout
     values = [x for _, x in poses]
-    assert values[:3 * count] == [float(k) for k in range(count)] * 3  # every pass in order, nothing lost
-    arrivals = np.array([w for w, _ in poses[:3 * count]]).reshape(3, count)
+    assert values[:3 * played] == [float(k) for k in range(skipped, count)] * 3  # every pass in order, nothing lost
+    arrivals = np.array([w for w, _ in poses[:3 * played]]).reshape(3, played)
     steps_ms = np.diff(arrivals, axis=1) * 1e-6
     assert abs(np.median(steps_ms) - spacing * 1e-6 / 2) < 1.0, steps_ms  # rate 2: half the recorded spacing
     clocks = np.array(clocks)
-    assert np.all((clocks >= start) & (clocks <= start + (count - 1) * spacing))
+    first, last = start + skipped * spacing, start + (count - 1) * spacing
+    assert np.all((clocks >= first) & (clocks <= last))
     jumps = np.flatnonzero(np.diff(clocks) < 0)
-    assert len(jumps) >= 2  # back to the start at each loop, monotonic in between
+    assert len(jumps) >= 2  # back to the offset at each loop, monotonic in between
     first_pass = clocks[:jumps[0] + 1]
-    assert np.all(np.diff(first_pass) >= 0) and first_pass[-1] == start + (count - 1) * spacing
-    # 100 Hz of wall time over a 95 ms pass, plus one per message.
-    assert count + 5 <= len(first_pass) <= count + 15
+    assert np.all(np.diff(first_pass) >= 0) and first_pass[0] == first and first_pass[-1] == last
+    # --clock alone is 40 Hz of wall time (rosbag2's default): ticks at 0, 25 and 50 ms of the 70 ms
+    # pass, and one before each message.
+    assert played + 2 <= len(first_pass) <= played + 6, len(first_pass) - played
+
+
+def test_play_refuses_a_start_offset_past_the_end(tmp_path, capsys):
+    bag = tmp_path / 'poses'
+    write_pose_bag(bag, 3, 10_000_000)
+    code, _, stderr = run_main(capsys, 'bag', 'play', bag, '--start-offset', '0.5')
+    assert code == 2 and stderr.startswith(f'error: {bag}: --start-offset 0.5 s is past the end of the bag'), stderr
+    code, _, stderr = run_main(capsys, 'bag', 'play', bag, '--start-offset', '-1')
+    assert code == 2 and '--start-offset must be' in stderr, stderr
 
 
 # -- offline: to-rrd and report ----------------------------------------------------------------------

@@ -107,6 +107,10 @@ def test_install_layout(colcon_build):
     assert (share / 'config').is_dir()
     for cfg in (colcon_build['src'] / 'config').glob('*.yaml'):
         assert (share / 'config' / cfg.name).is_file(), f'{cfg.name} not installed'
+    # Where `ros2 launch stewart_ros <file>` and the viewer's -d look.
+    for folder, pattern in (('launch', '*.launch.py'), ('rviz', '*.rviz')):
+        sources = sorted(p.name for p in (colcon_build['src'] / folder).glob(pattern))
+        assert sources and sorted(p.name for p in (share / folder).glob(pattern)) == sources, folder
 
     scripts = _declared_console_scripts(colcon_build['src'], colcon_build['env'])
     assert 'stewart-ros' in scripts, scripts

@@ -968,7 +968,7 @@ def test_bag_record_stopped_while_messages_flow_keeps_every_received_message(ros
                                       QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE))
     ros.add(node)
     bag, log = tmp_path / "flow", tmp_path / "record.log"
-    recorder = NodeProcess([str(BIN / "stewart-ros"), "bag", "record", str(bag), "leg_forces"], log)
+    recorder = NodeProcess([str(BIN / "stewart-ros"), "bag", "record", "-o", str(bag), "leg_forces"], log)
     try:
         wait_until(lambda: "recording to" in recorder.output() or not recorder.running(), STARTUP_TIMEOUT,
                    "the recorder")  # fmt: skip
