@@ -6,6 +6,7 @@
     stewart-ros simulate TRAJ.csv -o RUN.csv [--params ...] [--kp KP] [--kd KD] [--control-period S]
                          [--physics-step S] [--integrator ...] [--duration S]
     stewart-ros paper [-o DIR]
+    stewart-ros urdf [--params PLATFORM.yaml] [-o FILE.urdf] [--base-frame F] [--platform-frame F]
 
 Exit codes: 0 success, 2 bad input (the message names the file, line and column), 1 other failure.
 """
@@ -132,6 +133,17 @@ def command_demo(args) -> int:
     return 1 if failures or files.problems else 0
 
 
+def command_urdf(args) -> int:
+    from stewart_ros.description.urdf import robot_description
+
+    text = robot_description(_platform(args), base_frame=args.base_frame, platform_frame=args.platform_frame)
+    if args.output:
+        Path(args.output).write_text(text)
+    else:
+        sys.stdout.write(text)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="stewart-ros",
@@ -204,6 +216,14 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--no-feedforward", action="store_true", help="skip the feed-forward-only run")
     demo.add_argument("--no-record", action="store_true", help="no bag, .rrd or screenshot")
     demo.set_defaults(run=command_demo)
+
+    urdf = commands.add_parser("urdf", parents=[params], help="the URDF of the platform",
+                               description="Print (or write) the URDF that robot_state_publisher, RViz and "
+                               "Foxglove show the platform with (tree: stewart_ros/description/urdf.py).")
+    urdf.add_argument("-o", "--output", metavar="FILE.urdf", help="write it here instead of printing it")
+    urdf.add_argument("--base-frame", default="base", help="root link (default: %(default)s)")
+    urdf.add_argument("--platform-frame", default="platform", help="platform link (default: %(default)s)")
+    urdf.set_defaults(run=command_urdf)
 
     from stewart_ros.bag_cli import add_bag_commands
 

@@ -155,3 +155,14 @@ def test_frame_names_follow_the_simulator_parameters():
     robot.update_cfg(dict(zip(names, values)))
     np.testing.assert_allclose(robot.get_transform('stewart_top', 'stewart_base')[:3, 3], platform.home_position,
                                rtol=0, atol=TOLERANCE_M)
+
+
+def test_stewart_ros_urdf_prints_the_description_of_a_platform_file(tmp_path, capsys):
+    from stewart_ros import cli
+    from stewart_ros.model.platform import default_platform_path
+
+    assert cli.main(['urdf']) == 0
+    assert capsys.readouterr().out == urdf.robot_description(paper_platform())
+    out = tmp_path / 'stewart.urdf'
+    assert cli.main(['urdf', '--params', str(default_platform_path()), '-o', str(out), '--base-frame', 'world']) == 0
+    assert yourdfpy.URDF.load(str(out), load_meshes=False).base_link == 'world'
