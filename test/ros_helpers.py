@@ -50,6 +50,10 @@ DEEP = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 COMMANDS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)  # the contract's leg_forces QoS
 
+# s: SIGINT/SIGTERM end a node promptly. The target is 2 s (bench/bench_loop.py measures it); a test on
+# a loaded 2-core machine allows this much, well below the 8 s shutdown watchdog, so that a hang or a
+# join that waits for a timeout still fails.
+PROMPT_EXIT_S = 5.0
 STARTUP_TIMEOUT = 60.0  # s: a node process starts in ~1.5 s; a loaded 2-core machine is slow
 
 

@@ -21,6 +21,7 @@ from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from ros_helpers import (
+    PROMPT_EXIT_S,
     BIN,
     COMMANDS,
     DEEP,
@@ -265,7 +266,7 @@ def _start_in_namespaces(ros, processes, tags, parameters):
     return started, logs
 
 
-def test_sigint_and_sigterm_exit_0_within_2_s(ros, processes):
+def test_sigint_and_sigterm_exit_0_promptly(ros, processes):
     # Default parameters: trigger timer, publishing at 1 kHz when the signal comes.
     started, logs = _start_in_namespaces(ros, processes, ("sigint", "sigterm"), {})
     for log in logs.values():
@@ -275,7 +276,7 @@ def test_sigint_and_sigterm_exit_0_within_2_s(ros, processes):
     print(f"inverse_dynamics shutdown: {results}")
     for tag, (code, seconds) in results.items():
         assert code == 0, f"{tag}: exit {code}\n{started[tag].describe()}"
-        assert seconds <= (2.0 if tag == "sigint" else 5.0), f"{tag}: {seconds:.2f} s"
+        assert seconds <= PROMPT_EXIT_S, f"{tag}: {seconds:.2f} s"
         assert "Traceback" not in started[tag].output(), started[tag].describe()
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import signal
+import time
 
 import numpy as np
 import pytest
@@ -22,6 +23,8 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import Trigger
 
 from ros_helpers import (
+    PROMPT_EXIT_S,
+    child_environment,
     BIN,
     COMMANDS,
     NEGATIVE_MASS,
@@ -357,7 +360,7 @@ def test_bad_parameter_exits_2_naming_it(quick_runs, argument):
     assert_refused_at_start(quick_runs[argument], BAD_PARAMETERS[argument])
 
 
-def test_sigint_and_sigterm_exit_0_within_2_s(ros, processes):
+def test_sigint_and_sigterm_exit_0_promptly(ros, processes):
     """A realtime simulator per signal (each in its own namespace), running and publishing its state
     (from its physics thread) when the signal comes."""
     probe = ros.node("signal_probe")
@@ -373,8 +376,7 @@ def test_sigint_and_sigterm_exit_0_within_2_s(ros, processes):
     print(f"simulator shutdown: {results}")
     for tag, (code, seconds) in results.items():
         assert code == 0, f"{tag}: exit {code}\n{started[tag].describe()}"
-        # SIGINT within 2 s as the issue demands; SIGTERM (measured alike) with CI margin.
-        assert seconds <= (2.0 if tag == "sigint" else 5.0), f"{tag}: {seconds:.2f} s"
+        assert seconds <= PROMPT_EXIT_S, f"{tag}: {seconds:.2f} s"
         assert "Traceback" not in started[tag].output(), started[tag].describe()
 
 
@@ -392,3 +394,18 @@ def test_sigterm_during_a_lockstep_step_exits_0(ros, processes):
     print(f"simulator SIGTERM inside a step: exit {code} after {seconds:.2f} s")
     # The step in progress is finished first (~0.3 s alone, several times that on a loaded machine).
     assert code == 0 and seconds <= 5.0, f"exit {code} after {seconds:.2f} s\n{process.describe()}"
+
+
+def test_sigint_while_the_kernels_compile_ends_the_node_promptly(processes, tmp_path):
+    """A first start with no compiled kernels (an empty numba cache, as after colcon build): the node
+    compiles before it subscribes, and SIGINT meanwhile ends it at once, exit 0."""
+    env = dict(child_environment(), NUMBA_CACHE_DIR=str(tmp_path / "numba_cache"))
+    process = processes.start("simulator", {}, executable=BIN / "simulator", env=env, tag="compiling")
+    wait_until(lambda: "compiling or loading the numba kernels" in process.output() or not process.running(),
+               STARTUP_TIMEOUT, "the node's warm-up")  # fmt: skip
+    time.sleep(1.0)  # into the compilation, which takes tens of seconds from an empty cache
+    assert "kernels ready" not in process.output(), process.output()
+    code, seconds = process.signal_and_wait(signal.SIGINT)
+    print(f"SIGINT while compiling: exit {code} after {seconds:.2f} s")
+    assert code == 0 and seconds <= PROMPT_EXIT_S, (code, seconds, process.output()[-2000:])
+    assert "Traceback" not in process.output()

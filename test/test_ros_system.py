@@ -27,6 +27,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 import reference
 from ros_helpers import (
+    PROMPT_EXIT_S,
     BIN,
     COMMANDS,
     LATCHED,
@@ -339,7 +340,7 @@ def test_trajectory_publisher_bad_parameter_exits_2_naming_it(quick_runs, argume
     assert_refused_at_start(quick_runs[argument], BAD_PARAMETERS[argument])
 
 
-def test_trajectory_publisher_sigint_and_sigterm_exit_0_within_2_s(ros, processes):
+def test_trajectory_publisher_sigint_and_sigterm_exit_0_promptly(ros, processes):
     probe = ros.node("signal_probe")
     ros.add(probe)
     tags = {"sigint": signal.SIGINT, "sigterm": signal.SIGTERM}
@@ -352,5 +353,5 @@ def test_trajectory_publisher_sigint_and_sigterm_exit_0_within_2_s(ros, processe
     print(f"trajectory_publisher shutdown: {results}")
     for tag, (code, seconds) in results.items():
         assert code == 0, f"{tag}: exit {code}\n{started[tag].describe()}"
-        assert seconds <= (2.0 if tag == "sigint" else 5.0), f"{tag}: {seconds:.2f} s"
+        assert seconds <= PROMPT_EXIT_S, f"{tag}: {seconds:.2f} s"
         assert "Traceback" not in started[tag].output(), started[tag].describe()

@@ -18,6 +18,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 from rclpy.node import Node
@@ -44,6 +45,27 @@ CLOCK_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 # thread and exits 1: a stuck flush or DDS teardown then says where it hangs instead of hanging on.
 # Less than the 10 s that stewart_ros's own process helpers wait before SIGKILL.
 SHUTDOWN_WATCHDOG_S = 8.0
+
+
+class ListenedPublisher:
+    """A publisher that knows how many subscriptions it has, from its matched events: asking rclpy
+    (get_subscription_count) costs ~4 us a call, and the loops ask for every topic every step to
+    skip the ones nobody listens to."""
+
+    def __init__(self, node: Node, message_type, topic: str, qos):
+        self.subscribers = 0
+        self.publisher = node.create_publisher(message_type, topic, qos,
+                                               event_callbacks=PublisherEventCallbacks(matched=self._on_matched))  # fmt: skip
+        self.subscribers = self.publisher.get_subscription_count()
+
+    def _on_matched(self, info) -> None:
+        self.subscribers = info.current_count
+
+    def publish(self, message) -> None:
+        self.publisher.publish(message)
+
+    def get_subscription_count(self) -> int:
+        return self.subscribers
 
 
 class NodeExit(Exception):

@@ -20,6 +20,7 @@ from stewart_ros.ros.common import (
     NEWEST_QOS,
     STATE_QOS,
     Diagnostics,
+    ListenedPublisher,
     Param,
     declare_parameters,
     load_platform_parameter,
@@ -81,8 +82,8 @@ class InverseDynamicsNode(Node):
         self._rejected_before = self._recent_rejected = 0
 
         self.force_publisher = self.create_publisher(Float64MultiArray, "leg_forces", COMMAND_QOS)
-        self.desired_pose_publisher = self.create_publisher(PoseStamped, "platform/desired_pose", STATE_QOS)
-        self.desired_twist_publisher = self.create_publisher(TwistStamped, "platform/desired_twist", STATE_QOS)
+        self.desired_pose_publisher = ListenedPublisher(self, PoseStamped, "platform/desired_pose", STATE_QOS)
+        self.desired_twist_publisher = ListenedPublisher(self, TwistStamped, "platform/desired_twist", STATE_QOS)
         self.motion_input = None
         self.measuring = self.controller.config.feedback or p["trigger"] == "state"
         watch_parameters(self, PARAMETERS, LIVE_PARAMETERS, self._apply_parameters)
@@ -202,10 +203,10 @@ class InverseDynamicsNode(Node):
         self.force_publisher.publish(conversions.leg_forces_cdr(forces))
         base = self.params["base_frame"]
         # Monitoring topics only when someone listens.
-        if self.desired_pose_publisher.get_subscription_count():
+        if self.desired_pose_publisher.subscribers:
             self.desired_pose_publisher.publish(conversions.pose_stamped_cdr(desired[0:3], desired[3:12].reshape(3, 3),
                                                                              t_ns, base))  # fmt: skip
-        if self.desired_twist_publisher.get_subscription_count():
+        if self.desired_twist_publisher.subscribers:
             self.desired_twist_publisher.publish(conversions.twist_stamped_cdr(desired[12:15], desired[15:18], t_ns, base))
 
     def diagnostic_status(self, full_period: bool) -> tuple[str, str, dict]:

@@ -28,6 +28,7 @@ from stewart_ros.ros.common import (
     STATE_QOS,
     ConfigError,
     Diagnostics,
+    ListenedPublisher,
     Param,
     declare_parameters,
     join_quietly,
@@ -110,17 +111,17 @@ class SimulatorNode(Node):
         self._rtf_window = (time.monotonic(), 0)
         self.measured_rtf = 0.0
 
-        self.joint_state_publisher = self.create_publisher(JointState, "joint_states", STATE_QOS)
-        self.pose_publisher = self.create_publisher(PoseStamped, "platform/pose", STATE_QOS)
-        self.twist_publisher = self.create_publisher(TwistStamped, "platform/twist", STATE_QOS)
-        self.clock_publisher = self.create_publisher(Clock, "/clock", CLOCK_QOS) if p["publish_clock"] else None
+        self.joint_state_publisher = ListenedPublisher(self, JointState, "joint_states", STATE_QOS)
+        self.pose_publisher = ListenedPublisher(self, PoseStamped, "platform/pose", STATE_QOS)
+        self.twist_publisher = ListenedPublisher(self, TwistStamped, "platform/twist", STATE_QOS)
+        self.clock_publisher = ListenedPublisher(self, Clock, "/clock", CLOCK_QOS) if p["publish_clock"] else None
         self.loop = self.motion_input = None
         if self.in_process:
             self.controller = make_controller(self.platform, p, log)
             self.loop = ClosedLoop(self.simulation, self.controller, self.control_ns)
-            self.force_publisher = self.create_publisher(Float64MultiArray, "leg_forces", COMMAND_QOS)
-            self.desired_pose_publisher = self.create_publisher(PoseStamped, "platform/desired_pose", STATE_QOS)
-            self.desired_twist_publisher = self.create_publisher(TwistStamped, "platform/desired_twist", STATE_QOS)
+            self.force_publisher = ListenedPublisher(self, Float64MultiArray, "leg_forces", COMMAND_QOS)
+            self.desired_pose_publisher = ListenedPublisher(self, PoseStamped, "platform/desired_pose", STATE_QOS)
+            self.desired_twist_publisher = ListenedPublisher(self, TwistStamped, "platform/desired_twist", STATE_QOS)
         self._thread = None
         watch_parameters(self, PARAMETERS, LIVE_PARAMETERS, self._apply_parameters)
         if start:
@@ -283,35 +284,38 @@ class SimulatorNode(Node):
     # -- output ------------------------------------------------------------------------------
 
     def publish_state(self) -> None:
-        with self._lock:
-            simulation = self.simulation
-            x, stamp = simulation.packed_state.copy(), simulation.time_ns
-            lengths, rates, applied = simulation.leg_lengths.copy(), simulation.leg_rates.copy(), simulation.applied.copy()
-        base = self.params["base_frame"]
         # Topics nobody listens to are skipped, and the rest go out as bytes packed here (~3 us each,
         # against ~25 us to build a message and have rclpy serialize it): lockstep loops and the
-        # realtime physics thread are dominated by such costs.
-        if self.clock_publisher is not None and self.clock_publisher.get_subscription_count():
-            self.clock_publisher.publish(conversions.clock_cdr(stamp))
-        # Pose before twist: a controller that waits for both of one stamp may act on the twist.
-        if self.pose_publisher.get_subscription_count():
-            self.pose_publisher.publish(conversions.pose_stamped_cdr(x[0:3], x[3:12].reshape(3, 3), stamp, base))
-        if self.twist_publisher.get_subscription_count():
-            self.twist_publisher.publish(conversions.twist_stamped_cdr(x[12:15], x[15:18], stamp, base))
-        if self.joint_state_publisher.get_subscription_count():
-            self.joint_state_publisher.publish(conversions.joint_state_cdr(lengths, rates, applied, stamp))
+        # realtime physics thread are dominated by such costs. Packed under the lock, published
+        # after it: a publish takes 15-35 us.
+        base, outgoing = self.params["base_frame"], []
+        with self._lock:
+            simulation = self.simulation
+            x, stamp = simulation.packed_state, simulation.time_ns
+            if self.clock_publisher is not None and self.clock_publisher.subscribers:
+                outgoing.append((self.clock_publisher, conversions.clock_cdr(stamp)))
+            # Pose before twist: a controller that waits for both of one stamp may act on the twist.
+            if self.pose_publisher.subscribers:
+                outgoing.append((self.pose_publisher, conversions.pose_stamped_cdr(x[0:3], x[3:12].reshape(3, 3), stamp, base)))
+            if self.twist_publisher.subscribers:
+                outgoing.append((self.twist_publisher, conversions.twist_stamped_cdr(x[12:15], x[15:18], stamp, base)))
+            if self.joint_state_publisher.subscribers:
+                outgoing.append((self.joint_state_publisher, conversions.joint_state_cdr(
+                    simulation.leg_lengths, simulation.leg_rates, simulation.applied, stamp)))
+        for publisher, data in outgoing:
+            publisher.publish(data)
 
     def _publish_command(self, t_ns: int) -> None:
         """The in-process controller's command and desired motion at t_ns, as the inverse-dynamics
         node publishes them; lock held."""
         controller, base = self.controller, self.params["base_frame"]
-        if self.force_publisher.get_subscription_count():
+        if self.force_publisher.subscribers:
             self.force_publisher.publish(conversions.leg_forces_cdr(self.loop.forces))
         desired = controller.desired
-        if self.desired_pose_publisher.get_subscription_count():
+        if self.desired_pose_publisher.subscribers:
             self.desired_pose_publisher.publish(conversions.pose_stamped_cdr(desired[0:3], desired[3:12].reshape(3, 3),
                                                                              t_ns, base))  # fmt: skip
-        if self.desired_twist_publisher.get_subscription_count():
+        if self.desired_twist_publisher.subscribers:
             self.desired_twist_publisher.publish(conversions.twist_stamped_cdr(desired[12:15], desired[15:18], t_ns, base))
 
     def diagnostic_status(self, full_period: bool) -> tuple[str, str, dict]:

@@ -1,0 +1,321 @@
+"""The 1 kHz control loop's cost against its physics, all measured in this run: prints figures and
+ratios, asserts nothing.
+
+    .venv/bin/python bench/bench_loop.py [--seconds S] [--only inprocess,twonode,realtime] [--domain-base 171]
+
+Floor: one RK4 step (stewart_ros.model.integrators.rk4_step) + one inverse-dynamics evaluation
+(stewart_ros.model.dynamics.inverse_dynamics), best of several rounds, in this process.
+Overhead ratio R = CPU seconds of the loop's processes per simulated millisecond / floor.
+
+* inprocess: the simulator with controller: computed_torque in lockstep, holding the platform, with no
+  subscriber, then with an observer process subscribed to every state topic (R counts the simulator;
+  the observer's own CPU is printed beside it). Targets R <= 1.5 and <= 3.
+* twonode: simulator (lockstep) + inverse_dynamics (trigger: state) over DDS. Target R <= 6.
+* realtime: simulator with controller: computed_torque in realtime for --seconds, with rerun_viz
+  (saving an .rrd) and a 1 kHz observer, the paper's Section IV example: real-time factor
+  (1.00 +- 0.01) and tracking (<= 0.5 mm, <= 0.1 deg).
+
+Each section runs its nodes as processes with a ROS_DOMAIN_ID of its own and logs under
+out/bench_loop/.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from stewart_ros.demo import start_node, start_process, stop_processes
+
+REPO = Path(__file__).resolve().parent.parent
+OUT = REPO / "out" / "bench_loop"
+ROWS: list[tuple[str, str, str, str]] = []  # figure, value, floor or target, verdict
+
+OBSERVER = r"""
+import sys, time, rclpy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from geometry_msgs.msg import PoseStamped, TwistStamped
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from rosgraph_msgs.msg import Clock
+rclpy.init()
+node = rclpy.create_node("observer")
+qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+counts = {}
+def counter(topic):
+    def on_message(message):
+        counts[topic] = counts.get(topic, 0) + 1
+    return on_message
+for topic, kind in (("platform/pose", PoseStamped), ("platform/twist", TwistStamped), ("joint_states", JointState),
+                    ("leg_forces", Float64MultiArray), ("platform/desired_pose", PoseStamped),
+                    ("platform/desired_twist", TwistStamped)):
+    node.create_subscription(kind, topic, counter(topic), qos)
+node.create_subscription(Clock, "/clock", counter("/clock"), 10)
+try:
+    while rclpy.ok():
+        rclpy.spin_once(node, timeout_sec=0.1)
+except KeyboardInterrupt:
+    pass
+print(counts, flush=True)
+"""
+
+
+def load() -> str:
+    one, five, fifteen = os.getloadavg()
+    return f"{one:.2f} {five:.2f} {fifteen:.2f}"
+
+
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a process so far (all its threads)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def best_of(function, repeats: int = 2000, rounds: int = 7) -> float:
+    function()
+    best = np.inf
+    for _ in range(rounds):
+        start = time.perf_counter()
+        for _ in range(repeats):
+            function()
+        best = min(best, (time.perf_counter() - start) / repeats)
+    return best
+
+
+def floor_seconds() -> tuple[float, float]:
+    """(one RK4 step, one inverse-dynamics evaluation), s, on the Section IV motion at t = 0.5 s."""
+    from stewart_ros.model.dynamics import inverse_dynamics
+    from stewart_ros.model.integrators import PlatformState, rk4_step
+    from stewart_ros.model.platform import paper_platform
+    from stewart_ros.model.trajectories import PaperSectionIV
+
+    platform = paper_platform()
+    sample = PaperSectionIV(platform.home_position)(0.5)
+    state = PlatformState(sample.position, sample.rotation, sample.velocity, sample.angular_velocity)
+    tau = inverse_dynamics(platform, *sample)
+    return best_of(lambda: rk4_step(platform, state, 0.0, 1e-3, lambda t: tau)), best_of(lambda: inverse_dynamics(platform, *sample))
+
+
+class Graph:
+    """rclpy in this process, reading /diagnostics."""
+
+    def __init__(self, domain: int):
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        self.rclpy = rclpy
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain)
+        self.node = rclpy.create_node("bench_loop", context=self.context)
+        self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.status: dict[str, dict] = {}
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 100)
+
+    def _on_diagnostics(self, message) -> None:
+        for status in message.status:
+            values = {kv.key: kv.value for kv in status.values}
+            values["_received"] = time.monotonic()
+            self.status[status.name] = values
+
+    def spin_until(self, predicate, timeout: float):
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            value = predicate()
+            if value:
+                return value
+            self.executor.spin_once(timeout_sec=0.05)
+        raise RuntimeError("timed out")
+
+    def fresh_status(self, name: str, timeout: float = 30.0) -> dict:
+        """A status of `name` received after now."""
+        since = time.monotonic()
+        return self.spin_until(lambda: (s := self.status.get(name)) and s["_received"] > since and s, timeout)
+
+    def close(self) -> None:
+        self.executor.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
+        self.rclpy.shutdown(context=self.context)
+
+
+def environment(domain: int, section: str) -> tuple[dict, Path]:
+    log_dir = OUT / section
+    (log_dir / "ros_log").mkdir(parents=True, exist_ok=True)
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+               ROS_LOG_DIR=str(log_dir / "ros_log"), PYTHONUNBUFFERED="1")  # fmt: skip
+    return env, log_dir
+
+
+def measure_window(graph: Graph, status_name: str, pids: list[int], seconds: float) -> tuple[float, list[float]]:
+    """(simulated s advanced, CPU s of each pid) over `seconds` of wall time."""
+    first = graph.fresh_status(status_name)
+    cpu0 = [cpu_seconds(pid) for pid in pids]
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        graph.executor.spin_once(timeout_sec=0.05)
+    last = graph.fresh_status(status_name)
+    cpu1 = [cpu_seconds(pid) for pid in pids]
+    return float(last["sim_time"]) - float(first["sim_time"]), [b - a for a, b in zip(cpu0, cpu1)]
+
+
+def row(figure: str, value: str, reference: str = "", verdict: str = "") -> None:
+    ROWS.append((figure, value, reference, verdict))
+    print(f"  {figure}: {value}  {reference}  {verdict}", flush=True)
+
+
+def inprocess(domain: int, seconds: float, floor: float) -> None:
+    env, log_dir = environment(domain, "inprocess")
+    graph = Graph(domain)
+    processes = []
+    try:
+        simulator = start_node("simulator", {"mode": "lockstep", "controller": "computed_torque"}, log_dir / "simulator.log", env)
+        processes.append(simulator)
+        graph.fresh_status("simulator: state", timeout=120.0)
+        time.sleep(1.0)
+        sim_s, (cpu,) = measure_window(graph, "simulator: state", [simulator.pid], seconds)
+        ratio = cpu / (sim_s * 1e3) / floor
+        row("in-process lockstep, no subscriber: CPU per simulated ms", f"{cpu / (sim_s * 1e3) * 1e6:.1f} us",
+            f"floor {floor * 1e6:.1f} us", f"R = {ratio:.2f} (target <= 1.5: {'met' if ratio <= 1.5 else 'MISSED'})")
+        row("in-process lockstep, no subscriber: speed", f"{sim_s / seconds:.2f} x real time")
+        observer = start_process([sys.executable, "-c", OBSERVER], log_dir / "observer.log", env)
+        processes.append(observer)
+        graph.spin_until(lambda: graph.node.count_subscribers("joint_states") >= 1, 60.0)
+        time.sleep(3.0)  # discovery of every topic
+        sim_s, (cpu, cpu_observer) = measure_window(graph, "simulator: state", [simulator.pid, observer.pid], seconds)
+        ratio = cpu / (sim_s * 1e3) / floor
+        both = (cpu + cpu_observer) / (sim_s * 1e3) / floor
+        row("in-process lockstep, 1 observer of every state topic: simulator CPU per simulated ms",
+            f"{cpu / (sim_s * 1e3) * 1e6:.1f} us", f"floor {floor * 1e6:.1f} us",
+            f"R = {ratio:.2f} (target <= 3: {'met' if ratio <= 3 else 'MISSED'}); with the observer's CPU R = {both:.2f}")
+        row("in-process lockstep, 1 observer: speed", f"{sim_s / seconds:.2f} x real time")
+    finally:
+        stop_processes(processes)
+        graph.close()
+
+
+def twonode(domain: int, seconds: float, floor: float) -> None:
+    env, log_dir = environment(domain, "twonode")
+    graph = Graph(domain)
+    processes = []
+    try:
+        controller = start_node("inverse_dynamics", {"trigger": "state"}, log_dir / "inverse_dynamics.log", env)
+        simulator = start_node("simulator", {"mode": "lockstep"}, log_dir / "simulator.log", env)
+        processes += [controller, simulator]
+        graph.spin_until(lambda: (s := graph.status.get("simulator: state")) and float(s["sim_time"]) > 0.5, 180.0)
+        sim_s, (cpu_sim, cpu_ctl) = measure_window(graph, "simulator: state", [simulator.pid, controller.pid], seconds)
+        ratio = (cpu_sim + cpu_ctl) / (sim_s * 1e3) / floor
+        row("two-node lockstep: CPU per simulated ms (simulator + controller)",
+            f"{(cpu_sim + cpu_ctl) / (sim_s * 1e3) * 1e6:.0f} us ({cpu_sim / (sim_s * 1e3) * 1e6:.0f} + {cpu_ctl / (sim_s * 1e3) * 1e6:.0f} us)",
+            f"floor {floor * 1e6:.1f} us", f"R = {ratio:.1f} (target <= 6: {'met' if ratio <= 6 else 'MISSED'})")
+        row("two-node lockstep: speed", f"{sim_s / seconds:.2f} x real time")
+    finally:
+        stop_processes(processes)
+        graph.close()
+
+
+def realtime(domain: int, seconds: float) -> None:
+    from stewart_ros.model.platform import paper_platform
+    from stewart_ros.model.trajectories import PaperSectionIV
+
+    env, log_dir = environment(domain, "realtime")
+    graph = Graph(domain)
+    processes = []
+    try:
+        from geometry_msgs.msg import PoseStamped
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+        poses: list[tuple[int, np.ndarray, np.ndarray]] = []
+
+        def on_pose(message):
+            stamp = message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec
+            p, o = message.pose.position, message.pose.orientation
+            poses.append((stamp, np.array([p.x, p.y, p.z]), np.array([o.x, o.y, o.z, o.w])))
+
+        graph.node.create_subscription(PoseStamped, "platform/pose", on_pose, QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+        simulator = start_node("simulator", {"mode": "realtime", "controller": "computed_torque"}, log_dir / "simulator.log", env)
+        viz = start_node("rerun_viz", {"output": "save", "rrd_path": str(log_dir / "run.rrd")}, log_dir / "rerun_viz.log", env)
+        observer = start_process([sys.executable, "-c", OBSERVER], log_dir / "observer.log", env)
+        processes += [simulator, viz, observer]
+        graph.fresh_status("simulator: state", timeout=120.0)
+        graph.spin_until(lambda: graph.node.count_subscribers("platform/desired_pose") >= 2, 60.0)
+        time.sleep(2.0)
+        publisher = start_node("trajectory_publisher", {"trajectory": "section4", "stamp_zero": False, "use_sim_time": True,
+                                                        "start_delay": 1.0}, log_dir / "trajectory_publisher.log", env)  # fmt: skip
+        processes.append(publisher)
+        pids = [simulator.pid, viz.pid, observer.pid]
+        first = graph.fresh_status("simulator: state")
+        cpu0, wall0 = [cpu_seconds(pid) for pid in pids], time.monotonic()
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            graph.executor.spin_once(timeout_sec=0.05)
+        last = graph.fresh_status("simulator: state")
+        wall = last["_received"] - first["_received"]
+        rtf = (float(last["sim_time"]) - float(first["sim_time"])) / wall
+        cpu = [cpu_seconds(pid) - c for pid, c in zip(pids, cpu0)]
+        row(f"realtime in-process, {seconds:.0f} s, with rerun_viz and a 1 kHz observer: real-time factor", f"{rtf:.4f}",
+            "target 1.00 +- 0.01", "met" if abs(rtf - 1) <= 0.01 else "MISSED")
+        row("  CPU share (simulator, rerun_viz, observer)", ", ".join(f"{c / (time.monotonic() - wall0):.0%}" for c in cpu))
+        motion = PaperSectionIV(paper_platform().home_position)
+        stamps = np.array([p[0] for p in poses])
+        trajectory_start = None
+        for p in poses:  # the motion starts where the platform leaves home
+            if p[1][2] > paper_platform().home_position[2] + 1e-6:
+                trajectory_start = p[0]
+                break
+        if trajectory_start is None or not len(stamps):
+            row("realtime in-process tracking", "the motion was not seen", "", "MISSED")
+            return
+        errors, angles = [], []
+        from scipy.spatial.transform import Rotation
+
+        for stamp, position, quaternion in poses:
+            t = (stamp - trajectory_start) * 1e-9 + 1e-3
+            if 0 <= t <= 1.0:
+                desired = motion(t)
+                errors.append(np.linalg.norm(position - desired.position))
+                relative = Rotation.from_matrix(desired.rotation).inv() * Rotation.from_quat(quaternion)
+                angles.append(np.degrees(relative.magnitude()))
+        worst, worst_angle = max(errors) * 1e3, max(angles)
+        row("realtime in-process, Section IV: max tracking error", f"{worst:.3f} mm, {worst_angle:.4f} deg",
+            "target <= 0.5 mm, <= 0.1 deg", "met" if worst <= 0.5 and worst_angle <= 0.1 else "MISSED")
+    finally:
+        stop_processes(processes)
+        graph.close()
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=10.0, help="wall seconds per measurement window")
+    parser.add_argument("--realtime-seconds", type=float, default=60.0)
+    parser.add_argument("--only", default="inprocess,twonode,realtime")
+    parser.add_argument("--domain-base", type=int, default=171)
+    args = parser.parse_args()
+    sections = set(args.only.split(","))
+    rk4, inverse = floor_seconds()
+    floor = rk4 + inverse
+    print(f"bench_loop {datetime.datetime.now().isoformat(timespec='seconds')}, load average {load()} on "
+          f"{os.cpu_count()} cores")
+    row("floor: one RK4 step + one inverse-dynamics evaluation", f"{floor * 1e6:.1f} us",
+        f"({rk4 * 1e6:.1f} + {inverse * 1e6:.1f} us)")
+    if "inprocess" in sections:
+        inprocess(args.domain_base, args.seconds, floor)
+    if "twonode" in sections:
+        twonode(args.domain_base + 1, args.seconds, floor)
+    if "realtime" in sections:
+        realtime(args.domain_base + 2, args.realtime_seconds)
+    rk4_again, inverse_again = floor_seconds()
+    print(f"\nfloor measured again at the end: {(rk4_again + inverse_again) * 1e6:.1f} us; load average {load()}")
+    width = max(len(r[0]) for r in ROWS)
+    print(f"\n{'figure':{width}s}  value")
+    for figure, value, reference, verdict in ROWS:
+        print(f"{figure:{width}s}  {value}  {reference}  {verdict}")
+
+
+if __name__ == "__main__":
+    main()
