@@ -145,3 +145,58 @@ def test_pose_and_twist_series_are_in_the_documented_units(recording):
     assert _logged(rrd, "/plots/velocity/linear/actual", "Scalars:scalars")[0] == pytest.approx([0.1, 0.0, 0.0])
     assert _logged(rrd, "/plots/velocity/angular/actual", "Scalars:scalars")[0] == pytest.approx([0.0, 0.0, 180.0])
     assert _logged(rrd, "/plots/velocity/angular/actual", "sim_time") == [datetime.timedelta(milliseconds=7)]
+
+
+def test_forces_are_drawn_to_the_scale_of_the_forces_present_and_the_legend_says_it(recording):
+    """Live (no scale given) the scale is the largest |force| so far rounded up to 1, 2 or 5 x 10^n
+    N: colours full at the scale, arrows ARROW_LENGTH_AT_SCALE long at it; the legend is logged when
+    the scale changes. With a scale given (a whole bag), that one."""
+    stream, rrd = recording
+    platform = paper_platform()
+    rotation = np.eye(3)
+    small = np.array([3.9, 2.5, -1.0, 0.0, 2.0, 3.0])  # largest 3.9 N: scale 5 N
+    large = np.array([12.0, 2.5, -1.0, 0.0, 2.0, 3.0])  # 12 N: scale 20 N
+    for k, forces in enumerate((small, small, large)):
+        rerun_logging.log_state(0.1 * k, platform.home_position, rotation, forces=forces, platform=platform,
+                                recording=stream)  # fmt: skip
+    given = rr.RecordingStream("test_rerun_logging_given")
+    given_rrd = rrd.with_name("given.rrd")
+    given.save(given_rrd)
+    rerun_logging.log_state(0.0, platform.home_position, rotation, forces=large, platform=platform,
+                            recording=given, force_scale=50.0)  # fmt: skip
+    for s in (stream, given):
+        s.flush()
+        s.disconnect()
+    arrows = [np.linalg.norm(np.array(v, dtype=float), axis=1) for v in _logged(rrd, "/world/legs/force", "Arrows3D:vectors")]
+    np.testing.assert_allclose(arrows[0], 0.1 * np.abs(small) / 5.0, rtol=1e-6)
+    np.testing.assert_allclose(arrows[2], 0.1 * np.abs(large) / 20.0, rtol=1e-6)
+    legends = _logged(rrd, "/world/legend", "Points3D:labels")
+    assert len(legends) == 2 and "= 5 N" in legends[0][0] and "= 20 N" in legends[1][0], legends
+    assert "100 mm arrow" in legends[0][0] and "red push" in legends[0][0] and "blue pull" in legends[0][0]
+    colours = [np.array(c, dtype=np.int64) for c in _logged(rrd, "/world/legs", "LineStrips3D:colors")]
+    # Packed RGBA: red in the top byte. Grey (150) at 0 N, more red for a push, blue for a pull.
+    red, blue = colours[0] >> 24 & 0xFF, colours[0] >> 8 & 0xFF
+    assert red[3] == blue[3] == 150
+    assert red[0] > red[1] > 150 and blue[2] > 150 and red[2] < 150
+    np.testing.assert_allclose(np.linalg.norm(np.array(_logged(given_rrd, "/world/legs/force", "Arrows3D:vectors")[0],
+                                                        dtype=float), axis=1), 0.1 * np.abs(large) / 50.0, rtol=1e-6)  # fmt: skip
+    assert "= 50 N" in _logged(given_rrd, "/world/legend", "Points3D:labels")[0][0]
+
+
+def test_force_scale_is_a_round_number_at_or_above_the_peak():
+    expected = {0.3: 0.5, 1.0: 1.0, 1.01: 2.0, 2.0: 2.0, 3.94: 5.0, 5.0: 5.0, 5.01: 10.0, 13.0: 20.0, 200.0: 200.0}
+    for peak, scale in expected.items():
+        assert rerun_logging.force_scale(peak) == pytest.approx(scale), peak
+    assert rerun_logging.force_scale(0.0) > 0
+
+
+def test_leg_lengths_are_plotted_in_mm(recording):
+    stream, rrd = recording
+    platform = paper_platform()
+    rerun_logging.log_state(0.0, platform.home_position, np.eye(3), platform=platform, recording=stream)
+    rerun_logging.log_leg_series(0.1, lengths=np.full(6, 0.35), recording=stream)
+    stream.flush()
+    stream.disconnect()
+    lengths = _logged(rrd, "/plots/leg_lengths", "Scalars:scalars")
+    np.testing.assert_allclose(lengths[0], leg_lengths(platform, platform.home_position, np.eye(3)) * 1e3, rtol=1e-6)
+    np.testing.assert_allclose(lengths[1], np.full(6, 350.0), rtol=1e-6)
