@@ -102,12 +102,16 @@ def command_simulate(args) -> int:
 
 def command_paper(args) -> int:
     from stewart_ros import paper, paper_plots
+    from stewart_ros.progress import Progress
 
     platform = _platform(args)
     out = Path(args.output)
-    results = paper.run_paper(platform, dt=args.dt)
-    print(paper.summary_table(results))
+    progress = Progress()
+    results = paper.run_paper(platform, dt=args.dt, say=progress)
     written = paper_plots.write_outputs(results, platform, out)
+    progress(f"plots and CSV files written to {out}/")
+    print()
+    print(paper.summary_table(results))
     print(f"\nwrote {len(written)} files to {out}/:")
     for path in written:
         print(f"  {path.name}")

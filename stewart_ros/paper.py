@@ -10,6 +10,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
@@ -19,6 +20,7 @@ from stewart_ros.model.kinematics import leg_lengths
 from stewart_ros.model.platform import Platform
 from stewart_ros.model.rotations import matrix_to_axis_angle, rotation_angle_between
 from stewart_ros.model.trajectories import PaperSectionIV, PaperSinusoid, TrajectorySample
+from stewart_ros.progress import quiet
 
 
 @dataclass
@@ -59,21 +61,20 @@ def forward_round_trip(platform: Platform, trajectory, times: np.ndarray, method
     )
 
 
-def run_paper(platform: Platform, sample_period: float = 1e-3, dt: float = 1e-3) -> PaperResults:
+def run_paper(platform: Platform, sample_period: float = 1e-3, dt: float = 1e-3,
+              say: Callable = quiet) -> PaperResults:  # fmt: skip
+    """Both sections on one time grid; say(line) reports each stage."""
     times = np.round(np.arange(0.0, 1.0 + sample_period / 2, sample_period), 12)
     sinusoid, example = PaperSinusoid(platform.home_position), PaperSectionIV(platform.home_position)
     s3, s4 = sinusoid(times), example(times)
-    runs = [forward_round_trip(platform, example, times, method, dt) for method in ("paper-euler", "rk4")]
-    return PaperResults(
-        times,
-        s3,
-        leg_lengths(platform, s3.position, s3.rotation),
-        inverse_dynamics(platform, *s3),
-        s4,
-        leg_lengths(platform, s4.position, s4.rotation),
-        inverse_dynamics(platform, *s4),
-        runs,
-    )
+    s3_lengths, s3_forces = leg_lengths(platform, s3.position, s3.rotation), inverse_dynamics(platform, *s3)
+    s4_lengths, s4_forces = leg_lengths(platform, s4.position, s4.rotation), inverse_dynamics(platform, *s4)
+    say(f"Sections III and IV: leg lengths and inverse dynamics at {times.size} samples")
+    runs = []
+    for method in ("paper-euler", "rk4"):
+        runs.append(forward_round_trip(platform, example, times, method, dt))
+        say(f"Section IV forward run: {method}, dt = {dt * 1e3:g} ms, {times[-1]:g} s")
+    return PaperResults(times, s3, s3_lengths, s3_forces, s4, s4_lengths, s4_forces, runs)
 
 
 def summary_table(results: PaperResults) -> str:
