@@ -59,8 +59,10 @@ def command_to_rrd(args) -> int:
     from stewart_ros import bags
     from stewart_ros.model.platform import default_platform_path, load_platform
 
+    from stewart_ros.progress import Progress
+
     platform = load_platform(args.params or default_platform_path())
-    print(bags.to_rrd(args.bag, args.output, platform))
+    print(bags.to_rrd(args.bag, args.output, platform, say=Progress()))
     return 0
 
 

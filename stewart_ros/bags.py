@@ -450,14 +450,25 @@ def placed_commands(bag: Bag, series: RunSeries, max_force: float) -> list[tuple
     return placed
 
 
-def to_rrd(bag_path, out, platform) -> str:
-    """Convert a bag to a Rerun recording saved at ``out`` (written to a temporary file and
-    renamed). Returns a one-line summary. Timeline ``sim_time`` = message stamps."""
+def _end_stamp_ns(series: RunSeries) -> int:
+    """The last stamp of the run's poses, desired poses and joint states."""
+    stamps = [s.stamps[-1] for s in (series.pose, series.desired) if s is not None]
+    if series.joint_stamps is not None:
+        stamps.append(series.joint_stamps[-1])
+    return int(max(stamps))
+
+
+def to_rrd(bag_path, out, platform, say: Callable = lambda line: None) -> str:
+    """Convert a bag to a Rerun recording saved at ``out`` (logged to a temporary file, compacted
+    into another and renamed). Returns a one-line summary. Timeline ``sim_time`` = message stamps.
+    The forces are drawn to the scale of the largest in the bag; the plots span the run. say(line)
+    reports each stage."""
     import rerun as rr
 
     from stewart_ros import rerun_logging as rl
 
     bag = read_bag(bag_path)
+    say(f"read {len(bag.messages)} messages of {len(bag.topics)} topics")
     series = run_series(bag)
     if series.pose is None and series.joint_stamps is None and series.desired is None:
         raise BagError(f"{bag.path}: no platform/pose, joint_states or platform/desired_pose messages: "
@@ -465,10 +476,13 @@ def to_rrd(bag_path, out, platform) -> str:
     out = Path(out)
     if out.is_dir():
         raise BagError(f"{out}: is a directory; expected the path of the .rrd file to write")
-    temporary = _temporary_beside(out)
+    finite = series.efforts[np.all(np.isfinite(series.efforts), axis=1)] if series.efforts is not None else None
+    scale = rl.force_scale(np.abs(finite).max()) if finite is not None and finite.size else None
+    blueprint = rl.default_blueprint(platform, end_time=_end_stamp_ns(series) * 1e-9)
+    logged, temporary = _temporary_beside(out), _temporary_beside(out)
     try:
         recording = rr.RecordingStream("stewart_ros")
-        recording.save(temporary, default_blueprint=rl.default_blueprint())
+        recording.save(logged, default_blueprint=blueprint)
         rr.set_log_time_enabled(False, recording=recording)  # wall time of the conversion: meaningless
         rl.log_static_scene(platform, recording=recording)
         at = lambda ns: np.timedelta64(int(ns), "ns")  # noqa: E731  (exact stamps on the timeline)
@@ -484,7 +498,7 @@ def to_rrd(bag_path, out, platform) -> str:
                 lengths = series.lengths[j] if j is not None else None
                 forces = series.efforts[j] if j is not None and np.all(np.isfinite(series.efforts[j])) else None
                 rl.log_state(at(stamp), series.pose.positions[k], series.pose.rotations[k], lengths, forces,
-                             platform=platform, recording=recording)  # fmt: skip
+                             platform=platform, recording=recording, force_scale=scale)  # fmt: skip
                 posed.add(int(stamp))
         for stamp, j in joints.items():
             if stamp not in posed:
@@ -506,10 +520,15 @@ def to_rrd(bag_path, out, platform) -> str:
             rl.log_leg_force_commands(at(stamp), forces, recording=recording)
         recording.flush()
         recording.disconnect()
+        say(f"logged {logged.stat().st_size / 1e6:.1f} MB to Rerun")
+        rl.optimize_rrd(logged, temporary)
+        say(f"compacted to {temporary.stat().st_size / 1e6:.1f} MB")
         _publish_file(temporary, out)
     except BaseException:
         temporary.unlink(missing_ok=True)
         raise
+    finally:
+        logged.unlink(missing_ok=True)
     counts = [f"{len(series.pose.stamps) if series.pose else 0} poses",
               f"{len(series.joint_stamps) if series.joint_stamps is not None else 0} joint states",
               f"{len(series.desired.stamps) if series.desired else 0} desired poses"]  # fmt: skip
@@ -556,76 +575,138 @@ def report_text(bag: Bag, series: RunSeries, error: TrackingError | None) -> str
     return "\n".join(lines)
 
 
-def _figures(series: RunSeries, error: TrackingError | None) -> dict[str, bytes]:
-    """The report's PNG files, rendered in memory (name -> bytes)."""
+AXIS_COLOURS = ("tab:red", "tab:green", "tab:blue")  # x, y, z and the Euler angles about them
+
+
+def _draw_pose(ax_p, ax_o, series: RunSeries) -> None:
+    """Position (mm, from the initial one) and Euler angles (deg): actual solid, desired dashed."""
+    from stewart_ros.model.rotations import matrix_to_euler
+
+    origin = series.pose.positions[0]  # mm-scale motion is invisible beside the 382.5 mm height
+    for pose, style, width, what in ((series.desired, "--", 3.0, "desired"), (series.pose, "-", 1.4, "actual")):
+        if pose is None:
+            continue
+        t = pose.stamps * 1e-9
+        euler = np.degrees(matrix_to_euler(pose.rotations))
+        alpha = 0.45 if what == "desired" else 1.0
+        for k, axis in enumerate("xyz"):
+            ax_p.plot(t, (pose.positions[:, k] - origin[k]) * 1e3, style, lw=width, alpha=alpha, color=AXIS_COLOURS[k],
+                      label=f"{axis} {what}")  # fmt: skip
+            ax_o.plot(t, euler[:, k], style, lw=width, alpha=alpha, color=AXIS_COLOURS[k],
+                      label=f"{'αβγ'[k]} {what}")  # fmt: skip
+    where = ", ".join(f"{v * 1e3:.1f}" for v in origin)
+    ax_p.set(ylabel="position - initial (mm)", title=f"platform position in the base frame (initial {where} mm)")
+    ax_o.set(xlabel="simulation time (s)", ylabel="Euler angles α, β, γ (deg)", title="platform orientation")
+
+
+def _draw_error(ax_p, ax_o, error: TrackingError) -> None:
+    t = error.stamps * 1e-9
+    ax_p.plot(t, error.position_mm, color="tab:red", label="position (mm)")
+    ax_o.plot(t, error.orientation_deg, color="tab:blue", label="orientation (deg)")
+    ax_p.set(ylabel="position error (mm)", title="tracking error: platform/pose vs platform/desired_pose")
+    ax_o.set(xlabel="simulation time (s)", ylabel="orientation error (deg)")
+    for ax in (ax_p, ax_o):  # errors of 1e-4 mm: an exponent above the axis, not 0.00012 on each tick
+        ax.ticklabel_format(axis="y", style="sci", scilimits=(-2, 3))
+
+
+def _draw_forces(ax_f, series: RunSeries) -> None:
+    from stewart_ros.plot_style import plot_legs
+
+    if series.efforts is not None and np.all(np.isfinite(series.efforts)):
+        t, f, title = series.joint_stamps * 1e-9, series.efforts, "leg forces applied (joint_states effort)"
+        if len(f) > 1 and not np.any(f[0]):  # the first state: no step has ended at it, nothing applied
+            t, f = t[1:], f[1:]
+        ax_f.set_xlabel("simulation time (s)")
+    else:
+        t, f, title = (series.command_times - series.command_times[0]) * 1e-9, series.commands, "leg forces (leg_forces)"
+        ax_f.set_xlabel("bag time from the first command (s)")
+    ax_f.set(ylabel="leg force (N)", title=title)
+    plot_legs(ax_f, t, f)
+
+
+def _figures(series: RunSeries, error: TrackingError | None, title: str) -> dict[str, bytes]:
+    """The report's PNG files, rendered in memory (name -> bytes): overview.png (pose, tracking error
+    and leg forces in one figure, titled title), then one figure for each."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    from stewart_ros.model.rotations import matrix_to_euler
+    from stewart_ros.plot_style import plot_legs
 
-    colours = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
     files = {}
 
-    def render(figure, name):
+    def render(figure, name, axes):
+        for ax in axes:
+            ax.grid(True, alpha=0.3)
+            if ax.get_legend_handles_labels()[0]:
+                ax.legend(fontsize="small", ncol=3 if len(ax.get_lines()) > 4 else 1)
         FigureCanvasAgg(figure)
+        figure.suptitle(title, fontsize="medium")
         figure.tight_layout()
         buffer = io.BytesIO()
         figure.savefig(buffer, format="png", dpi=110)
         files[name] = buffer.getvalue()
 
+    has_forces = series.joint_stamps is not None or series.commands is not None
+    if series.pose is not None or error is not None or has_forces:
+        figure = Figure(figsize=(13, 8.5))
+        (ax_p, ax_o), (ax_e, ax_f) = figure.subplots(2, 2)
+        used = [ax_p, ax_o, ax_e, ax_f]
+        if series.pose is not None:
+            _draw_pose(ax_p, ax_o, series)
+        if error is not None:
+            ax_e2 = ax_e.twinx()
+            _draw_error(ax_e, ax_e2, error)
+            ax_e.set_xlabel("simulation time (s)")
+            ax_e2.set_title("")
+            ax_e.tick_params(axis="y", colors="tab:red")
+            ax_e2.tick_params(axis="y", colors="tab:blue")
+            lines = ax_e.get_lines() + ax_e2.get_lines()
+            ax_e.legend(lines, [line.get_label() for line in lines], fontsize="small", loc="upper left")
+            used.remove(ax_e)
+            ax_e.grid(True, alpha=0.3)
+        if has_forces:
+            _draw_forces(ax_f, series)
+        for ax in (ax_p, ax_o, ax_e, ax_f):
+            if not ax.has_data():
+                ax.set_axis_off()
+        render(figure, "overview.png", used)
     if series.pose is not None:
-        figure = Figure(figsize=(10, 6))
+        figure = Figure(figsize=(10, 6.5))
         ax_p, ax_o = figure.subplots(2, 1, sharex=True)
-        origin = series.pose.positions[0]  # mm-scale motion is invisible beside the 382.5 mm height
-        for pose, style, what in ((series.pose, "-", "actual"), (series.desired, "--", "desired")):
-            if pose is None:
-                continue
-            t = pose.stamps * 1e-9
-            euler = np.degrees(matrix_to_euler(pose.rotations))
-            for k, axis in enumerate("xyz"):
-                ax_p.plot(t, (pose.positions[:, k] - origin[k]) * 1e3, style, color=colours[k], label=f"{axis} {what}")
-                ax_o.plot(t, euler[:, k], style, color=colours[k], label=f"{'αβγ'[k]} {what}")
-        where = ", ".join(f"{v * 1e3:.1f}" for v in origin)
-        ax_p.set(ylabel="position - initial (mm)", title=f"platform pose in the base frame (initial position {where} mm)")
-        ax_o.set(xlabel="simulation time (s)", ylabel="Euler angles (deg)")
-        for ax in (ax_p, ax_o):
-            ax.grid(True, alpha=0.3)
-            ax.legend(fontsize="small", ncol=3)
-        render(figure, "pose.png")
+        _draw_pose(ax_p, ax_o, series)
+        render(figure, "pose.png", (ax_p, ax_o))
     if error is not None:
-        figure = Figure(figsize=(10, 5))
+        figure = Figure(figsize=(10, 5.5))
         ax_p, ax_o = figure.subplots(2, 1, sharex=True)
-        t = error.stamps * 1e-9
-        ax_p.plot(t, error.position_mm, color="tab:red")
-        ax_o.plot(t, error.orientation_deg, color="tab:blue")
-        ax_p.set(ylabel="position error (mm)", title="tracking error: platform/pose vs platform/desired_pose")
-        ax_o.set(xlabel="simulation time (s)", ylabel="orientation error (deg)")
-        for ax in (ax_p, ax_o):
-            ax.grid(True, alpha=0.3)
-        render(figure, "tracking_error.png")
-    if series.joint_stamps is not None or series.commands is not None:
+        _draw_error(ax_p, ax_o, error)
+        render(figure, "tracking_error.png", (ax_p, ax_o))
+    if has_forces:
         with_lengths = series.lengths is not None
-        figure = Figure(figsize=(10, 6 if with_lengths else 3.5))
+        figure = Figure(figsize=(10, 7 if with_lengths else 4))
         axes = figure.subplots(2 if with_lengths else 1, 1)
         ax_f, ax_l = (axes[0], axes[1]) if with_lengths else (axes, None)
-        if series.efforts is not None and np.all(np.isfinite(series.efforts)):
-            t, f, title = series.joint_stamps * 1e-9, series.efforts, "leg forces (joint_states effort)"
-            ax_f.set_xlabel("simulation time (s)")
-        else:
-            t, f, title = (series.command_times - series.command_times[0]) * 1e-9, series.commands, "leg forces (leg_forces)"
-            ax_f.set_xlabel("bag time from the first command (s)")
-        for leg in range(6):
-            ax_f.plot(t, f[:, leg], color=colours[leg], label=f"leg {leg + 1}")
-        ax_f.set(ylabel="force (N)", title=title)
+        _draw_forces(ax_f, series)
         if with_lengths:
-            for leg in range(6):
-                ax_l.plot(series.joint_stamps * 1e-9, series.lengths[:, leg] * 1e3, color=colours[leg], label=f"leg {leg + 1}")
             ax_l.set(xlabel="simulation time (s)", ylabel="leg length (mm)", title="leg lengths (joint_states position)")
-        for ax in (ax_f, ax_l) if with_lengths else (ax_f,):
-            ax.grid(True, alpha=0.3)
-            ax.legend(fontsize="small", ncol=6)
-        render(figure, "leg_forces.png")
+            plot_legs(ax_l, series.joint_stamps * 1e-9, series.lengths * 1e3)
+        render(figure, "leg_forces.png", (ax_f, ax_l) if with_lengths else (ax_f,))
     return files
+
+
+def overview(bag_path, out_png, title: str | None = None) -> Path:
+    """The overview figure of a bag's run (desired vs actual pose, tracking error, leg forces) written
+    to out_png; title defaults to one naming the bag."""
+    bag = read_bag(bag_path)
+    series = run_series(bag)
+    files = _figures(series, tracking_error(series), title or _default_title(bag))
+    if "overview.png" not in files:
+        raise BagError(f"{bag.path}: no poses, joint states or leg forces to plot")
+    _write_bytes_atomically(Path(out_png), files["overview.png"])
+    return Path(out_png)
+
+
+def _default_title(bag: Bag) -> str:
+    return f"run recorded in the bag {Path(bag.path).name}"
 
 
 def report(bag_path, out_dir) -> tuple[str, list[Path]]:
@@ -635,7 +716,7 @@ def report(bag_path, out_dir) -> tuple[str, list[Path]]:
     series = run_series(bag)
     error = tracking_error(series)
     text = report_text(bag, series, error)
-    files = _figures(series, error)
+    files = _figures(series, error, _default_title(bag))
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise BagError(f"{out_dir}: exists and is not a directory")

@@ -556,8 +556,9 @@ def test_to_rrd_logs_the_run_on_the_message_stamps(real_run, tmp_path, capsys):
     assert sorted(p.name for p in tmp_path.iterdir()) == ['run.rrd']  # no temporary left
     reader = RrdReader(out)
     assert len(reader.recordings()) == 1 and len(reader.blueprints()) == 1
-    static, times = set(), {}
+    static, times, chunks = set(), {}, {}
     for chunk in reader.stream():
+        chunks[chunk.entity_path] = chunks.get(chunk.entity_path, 0) + 1
         if chunk.is_static:
             static.add(chunk.entity_path)
             continue
@@ -585,10 +586,14 @@ def test_to_rrd_logs_the_run_on_the_message_stamps(real_run, tmp_path, capsys):
                 '/plots/velocity/linear/desired': desired_twists, '/plots/velocity/angular/desired': desired_twists,
                 # In lockstep the joint state at t reports the command applied over (t - 1 ms, t]: every
                 # command is placed at the start of its step, the stamp of the state it answers.
-                '/plots/leg_force_commands': joints[1:] - 1_000_000}
+                '/plots/leg_force_commands': joints[1:] - 1_000_000,
+                # The force scale of the whole bag, said once: with the first state that has forces.
+                '/world/legend': np.intersect1d(poses, joints)[:1]}
     assert set(times) == set(expected)
     for entity, stamps in expected.items():
         assert sorted(times[entity]) == stamps.tolist(), entity
+    # Compacted: a few chunks per entity, not one per logged state (hundreds here).
+    assert len(poses) > 100 and max(chunks.values()) <= 4, sorted(chunks.items(), key=lambda kv: -kv[1])[:5]
 
 
 def quaternion_angle_deg(a, b) -> float:
@@ -629,7 +634,7 @@ def test_report_prints_the_tracking_error_and_writes_plots(real_run, tmp_path, c
         low, high = numbers(line)[1:3]
         assert (low, high) == pytest.approx((efforts[:, leg].min(), efforts[:, leg].max()), abs=1e-4)
     files = sorted(p.name for p in out.iterdir())
-    assert files == ['leg_forces.png', 'pose.png', 'tracking_error.png']
+    assert files == ['leg_forces.png', 'overview.png', 'pose.png', 'tracking_error.png']
     for name in files:
         assert (out / name).read_bytes()[:8] == PNG_SIGNATURE
 
