@@ -120,10 +120,12 @@ def command_paper(args) -> int:
 
 def command_demo(args) -> int:
     from stewart_ros import demo
+    from stewart_ros.progress import Progress
 
     platform = _platform(args)
-    results, files = demo.run_demo(platform, Path(args.output), args.kp, args.kd,
-                                   feedforward=not args.no_feedforward, record=not args.no_record)  # fmt: skip
+    results, files = demo.run_demo(platform, Path(args.output), args.kp, args.kd, feedforward=not args.no_feedforward,
+                                   record=not args.no_record, say=Progress())  # fmt: skip
+    print()
     print(demo.summary(results))
     print()
     print(demo.files_text(files))

@@ -18,6 +18,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
@@ -25,6 +26,7 @@ from stewart_ros.model.dynamics import inverse_dynamics
 from stewart_ros.model.platform import Platform
 from stewart_ros.model.rotations import rotation_angle_between
 from stewart_ros.model.trajectories import PaperSectionIV
+from stewart_ros.progress import quiet
 
 NODE_MODULES = {
     "rerun_viz": "stewart_ros.ros.rerun_viz_node",
@@ -201,9 +203,10 @@ class RunResult:
 
 def run_closed_loop(platform: Platform, out: Path, kp: float, kd: float, label: str, tag: str,
                     hold_after: float = 0.2, domain_id: int | None = None, rrd: Path | None = None,
-                    bag: Path | None = None) -> RunResult:  # fmt: skip
+                    bag: Path | None = None, say: Callable = quiet) -> RunResult:  # fmt: skip
     """One lockstep run of the Section IV example over DDS; with rrd, rerun_viz records it to that
-    file, with bag, `stewart-ros bag record` records every topic of the contract to that folder."""
+    file, with bag, `stewart-ros bag record` records every topic of the contract to that folder.
+    say(line) reports each stage."""
     from stewart_ros.ros.conversions import quaternion_xyzw_to_matrix
 
     out.mkdir(parents=True, exist_ok=True)
@@ -220,6 +223,8 @@ def run_closed_loop(platform: Platform, out: Path, kp: float, kd: float, label: 
             processes.append(start_process(command, logs[-1], env))
 
     watcher = Monitor(env)
+    say(f"{label}: starting the nodes" + (", rerun_viz" if rrd is not None else "")
+        + (" and a bag recorder" if bag is not None else ""))
     try:
         launch("inverse_dynamics", {"trigger": "state", "kp": float(kp), "kd": float(kd), "wait_for_trajectory": True})
         launch("simulator", {"mode": "lockstep", "control_period": 0.001, "physics_step": 0.001})
@@ -231,12 +236,16 @@ def run_closed_loop(platform: Platform, out: Path, kp: float, kd: float, label: 
         if not watcher.wait_for_publishers(timeout=60.0, pose_subscribers=subscribers):
             raise RuntimeError(f"the simulator did not come up; see the logs in {out}")
         # The inverse-dynamics node holds the lockstep simulation at t = 0 until the trajectory arrives.
+        say(f"{label}: nodes up; publishing the trajectory, running {duration:.1f} s of simulated time")
         launch("trajectory_publisher", {"trajectory": "section4"})
         watcher.spin_until(duration, timeout=300.0)
         recording, wall = watcher.recording, watcher.wall_seconds()
+        last = recording.pose_ns[-1] * 1e-9 if recording.pose_ns else 0.0
+        say(f"{label}: reached t = {last:.3f} s in {wall:.1f} s of wall time; stopping the nodes")
     finally:
         codes = stop_processes(processes)
         watcher.close()
+    say(f"{label}: nodes stopped, exit codes {codes}")
     t_ns = np.array(recording.pose_ns)
     if t_ns.size < 10:
         raise RuntimeError(f"the closed loop did not run (got {t_ns.size} states); see the logs in {out}")
@@ -281,30 +290,60 @@ class DemoFiles:
     bag: Path | None = None
     rrd: Path | None = None
     screenshot: Path | None = None
+    viewer_state: dict | None = None  # what the web viewer reported when the screenshot was taken
+    overview: Path | None = None
     problems: list = field(default_factory=list)
 
 
 def run_demo(platform: Platform, out: Path, kp: float, kd: float, feedforward: bool = True,
-             record: bool = True) -> tuple[list[RunResult], DemoFiles]:  # fmt: skip
-    """The feedback run (recorded to a bag and an .rrd, with a screenshot of the web viewer), then the
-    feed-forward run."""
+             record: bool = True, say: Callable = quiet) -> tuple[list[RunResult], DemoFiles]:  # fmt: skip
+    """The feedback run (recorded to a bag and an .rrd, with a screenshot of the web viewer and an
+    overview figure), then the feed-forward run. say(line) reports each stage."""
     files = DemoFiles()
+    live = out / ".section4.live.rrd"  # as rerun_viz logs it, state by state
     if record:
         files.bag, files.rrd = out / "section4_bag", out / "section4.rrd"
         shutil.rmtree(files.bag, ignore_errors=True)
-        files.rrd.unlink(missing_ok=True)
-    results = [run_closed_loop(platform, out, kp, kd, f"computed torque kp={kp:g} kd={kd:g}", "feedback",
-                               rrd=files.rrd, bag=files.bag)]  # fmt: skip
+        for path in (files.rrd, live):
+            path.unlink(missing_ok=True)
+    label = f"computed torque kp={kp:g} kd={kd:g}"
+    results = [run_closed_loop(platform, out, kp, kd, label, "feedback", rrd=live if record else None,
+                               bag=files.bag, say=say)]  # fmt: skip
     if record:
-        from stewart_ros.screenshot import ScreenshotError, screenshot_rrd
-
-        try:
-            files.screenshot = screenshot_rrd(files.rrd, out / "section4_rerun.png")
-        except (ScreenshotError, OSError, subprocess.TimeoutExpired) as error:
-            files.problems.append(f"no screenshot: {error}")
+        _finish_recording(files, live, out, label, say)
     if feedforward:
-        results.append(run_closed_loop(platform, out, 0.0, 0.0, "feed-forward only (kp = kd = 0)", "feedforward"))
+        results.append(run_closed_loop(platform, out, 0.0, 0.0, "feed-forward only (kp = kd = 0)", "feedforward",
+                                       say=say))  # fmt: skip
     return results, files
+
+
+def _finish_recording(files: DemoFiles, live: Path, out: Path, label: str, say: Callable) -> None:
+    """Compact the .rrd, screenshot it in the web viewer, and plot the overview of the run's bag."""
+    from stewart_ros import bags
+    from stewart_ros.rerun_logging import optimize_rrd
+    from stewart_ros.screenshot import ScreenshotError, screenshot_rrd
+
+    try:
+        optimize_rrd(live, files.rrd)
+        say(f"Rerun recording compacted: {live.stat().st_size / 1e6:.1f} MB -> {files.rrd.stat().st_size / 1e6:.1f} MB")
+        live.unlink()
+    except (RuntimeError, OSError, subprocess.TimeoutExpired) as error:
+        files.problems.append(f"the Rerun recording is not compacted: {error}")
+        if live.exists():
+            live.replace(files.rrd)
+    try:
+        say("screenshot: opening the recording in the web viewer (headless Chromium)")
+        shot = screenshot_rrd(files.rrd, out / "section4_rerun.png")
+        files.screenshot, files.viewer_state = shot.path, shot.state
+        say(f"screenshot taken: {files.screenshot}")
+    except (ScreenshotError, OSError, subprocess.TimeoutExpired) as error:
+        files.problems.append(f"no screenshot: {error}")
+    try:
+        files.overview = bags.overview(files.bag, out / "section4_overview.png",
+                                       f"stewart-ros demo: the paper's Sec. IV example over ROS 2 ({label}, lockstep 1 ms)")  # fmt: skip
+        say(f"overview figure written: {files.overview}")
+    except (bags.BagError, OSError) as error:
+        files.problems.append(f"no overview figure: {error}")
 
 
 def files_text(files: DemoFiles) -> str:
@@ -316,5 +355,7 @@ def files_text(files: DemoFiles) -> str:
         lines.append(f"Rerun recording: {files.rrd}   open: .venv/bin/rerun {files.rrd}")
     if files.screenshot is not None:
         lines.append(f"screenshot of the Rerun web viewer: {files.screenshot}")
+    if files.overview is not None:
+        lines.append(f"overview of the run (pose, tracking error, leg forces): {files.overview}")
     lines += files.problems
     return "\n".join(lines)

@@ -1,24 +1,37 @@
-"""A screenshot of a Rerun recording as a person sees it: the recording served by ``rerun --serve-web``
-on 127.0.0.1, opened in headless Chromium (Debian's, driven by playwright-core; WebGL through
-SwiftShader). Needs ``make browser`` (installs chromium and tools/browser/node_modules)."""
+"""A screenshot of a Rerun recording as a person sees it: the web viewer of ``rerun --serve-web`` on
+127.0.0.1 opening the .rrd (served over HTTP on loopback), in headless Chromium (Debian's, driven
+by playwright-core; WebGL through SwiftShader). Taken once the viewer has loaded the whole
+recording and its time cursor is at the end (tools/browser/screenshot.js). Needs ``make browser``
+(installs chromium and tools/browser/node_modules)."""
 
 from __future__ import annotations
 
+import http.server
+import json
 import os
 import shutil
 import signal
 import socket
 import subprocess
 import sys
+import tempfile
+import threading
 import time
 import urllib.parse
 from pathlib import Path
+from typing import NamedTuple
 
 TOOLS = Path(__file__).resolve().parent.parent / "tools" / "browser"
+TIMELINE = "sim_time"
 
 
 class ScreenshotError(RuntimeError):
     pass
+
+
+class Screenshot(NamedTuple):
+    path: Path
+    state: dict  # what the viewer reported when the screenshot was taken (see screenshot.js)
 
 
 def _free_port() -> int:
@@ -42,32 +55,88 @@ def rerun_executable() -> str:
     return str(candidate) if candidate.exists() else (shutil.which("rerun") or "rerun")
 
 
-def screenshot_rrd(rrd: Path, out_png: Path, wait_ms: int = 15000, width: int = 1600, height: int = 900) -> Path:
-    """Serve rrd to the web viewer on loopback and save a screenshot of it to out_png."""
+def end_of_recording_ns(rrd: Path) -> int:
+    """The last time on the sim_time timeline of the recording in rrd (ns)."""
+    import pyarrow as pa
+    import pyarrow.compute as pc
+    from rerun.chunk import RrdReader
+
+    end = None
+    for chunk in RrdReader(rrd).stream():
+        if not chunk.is_static and TIMELINE in chunk.timeline_names:
+            times = chunk.to_record_batch().column(TIMELINE).cast(pa.int64())
+            last = pc.max(times).as_py()
+            end = last if end is None or (last is not None and last > end) else end
+    if end is None:
+        raise ScreenshotError(f"{rrd}: no data on the {TIMELINE} timeline")
+    return int(end)
+
+
+class _FileServer:
+    """One file over HTTP on 127.0.0.1, to the viewer page of another port (hence the CORS header)."""
+
+    def __init__(self, path: Path):
+        data = Path(path).read_bytes()
+
+        class Handler(http.server.BaseHTTPRequestHandler):
+            def do_GET(self):  # noqa: N802 (the http.server name)
+                if self.path.split("?")[0] != "/recording.rrd":
+                    self.send_error(404)
+                    return
+                self.send_response(200)
+                self.send_header("Content-Type", "application/octet-stream")
+                self.send_header("Content-Length", str(len(data)))
+                self.send_header("Access-Control-Allow-Origin", "*")
+                self.end_headers()
+                self.wfile.write(data)
+
+            def log_message(self, *args):  # quiet
+                pass
+
+        self.server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Handler)
+        self.url = f"http://127.0.0.1:{self.server.server_address[1]}/recording.rrd"
+        self.thread = threading.Thread(target=self.server.serve_forever, name="rrd file server", daemon=True)
+        self.thread.start()
+
+    def close(self) -> None:
+        self.server.shutdown()
+        self.server.server_close()
+        self.thread.join()
+
+
+def screenshot_rrd(rrd: Path, out_png: Path, timeout: float = 240.0, width: int = 1600, height: int = 900) -> Screenshot:
+    """Open rrd in the web viewer on loopback, wait (up to timeout s) until it has loaded the whole
+    recording and shows its end, and save a screenshot to out_png."""
     node = shutil.which("node")
     if node is None or not (TOOLS / "node_modules" / "playwright-core").exists():
         raise ScreenshotError(f"node and {TOOLS}/node_modules/playwright-core are needed: run `make browser`")
+    end_ns = end_of_recording_ns(rrd)
     rerun = rerun_executable()
     subprocess.run([rerun, "analytics", "disable"], capture_output=True, timeout=30)  # no phoning home
     web_port, grpc_port = _free_port(), _free_port()
-    server = start_rerun_server(["--web-viewer-port", str(web_port), "--port", str(grpc_port), str(rrd)])
+    files = _FileServer(rrd)
+    server = start_rerun_server(["--web-viewer-port", str(web_port), "--port", str(grpc_port)])
     try:
         if not _wait_for_port(web_port, 30.0):
             raise ScreenshotError("rerun --serve-web did not start")
-        proxy = urllib.parse.quote(f"rerun+http://127.0.0.1:{grpc_port}/proxy", safe="")
-        url = f"http://127.0.0.1:{web_port}/?url={proxy}&renderer=webgl"
+        url = f"http://127.0.0.1:{web_port}/?url={urllib.parse.quote(files.url, safe='')}&renderer=webgl"
         out_png = Path(out_png)
         out_png.parent.mkdir(parents=True, exist_ok=True)
-        result = subprocess.run(
-            [node, str(TOOLS / "screenshot.js"), url, str(out_png), "--wait-ms", str(wait_ms),
-             "--width", str(width), "--height", str(height)],
-            capture_output=True, text=True, timeout=300,
-        )  # fmt: skip
-        if result.returncode != 0 or not out_png.exists():
-            raise ScreenshotError(f"the browser failed: {result.stderr[-2000:]}")
-        return out_png
+        out_png.unlink(missing_ok=True)
+        with tempfile.TemporaryDirectory() as folder:
+            state_path = Path(folder) / "state.json"
+            result = subprocess.run(
+                [node, str(TOOLS / "screenshot.js"), url, str(out_png), "--end-ns", str(end_ns),
+                 "--state", str(state_path), "--timeout-ms", str(int(timeout * 1e3)),
+                 "--width", str(width), "--height", str(height)],
+                capture_output=True, text=True, timeout=timeout + 180,
+            )  # fmt: skip
+            if result.returncode != 0 or not out_png.exists() or not state_path.exists():
+                raise ScreenshotError(f"the browser failed: {result.stderr[-3000:]}")
+            return Screenshot(out_png, json.loads(state_path.read_text()))
     finally:
         stop_rerun_server(server)
+        files.close()
 
 
 def start_rerun_server(arguments: list[str]) -> subprocess.Popen:

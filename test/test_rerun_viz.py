@@ -1,9 +1,12 @@
-"""The main command's recorded run (demo.run_demo, as `stewart-ros demo` runs it, feedback run only):
-rerun_viz's .rrd holds what the run did, a real browser shows it, and the demo says where its files are;
-and what rerun_viz misses under load, it counts."""
+"""The main command's recorded run (`stewart-ros demo`, feedback run only): it prints its stages,
+rerun_viz's .rrd holds what the run did, a real browser shows the whole of it, and the demo says
+where its files are; and what rerun_viz misses under load, it counts."""
 
 from __future__ import annotations
 
+import contextlib
+import io
+import re
 import time
 
 import numpy as np
@@ -20,17 +23,48 @@ from stewart_ros.model.trajectories import PaperSectionIV
 
 @pytest.fixture(scope="module")
 def demo_run(tmp_path_factory):
+    """`stewart-ros demo --no-feedforward` in this process: its output, and what run_demo returned."""
+    from stewart_ros import cli
+
     out = tmp_path_factory.mktemp("demo")
     servers_before = _rerun_servers()
-    results, files = demo.run_demo(paper_platform(), out, 2500.0, 100.0, feedforward=False)
+    returned = []
+
+    def run_demo(*args, **kwargs):
+        returned.append(real_run_demo(*args, **kwargs))
+        return returned[-1]
+
+    real_run_demo, printed = demo.run_demo, io.StringIO()
+    with pytest.MonkeyPatch.context() as patch, contextlib.redirect_stdout(printed):
+        patch.setattr(demo, "run_demo", run_demo)
+        code = cli.main(["demo", "-o", str(out), "--no-feedforward"])
+    (results, files), = returned
     assert len(results) == 1 and results[0].exit_codes == [0, 0, 0, 0, 0], results[0].failures()
-    return results[0], files, servers_before
+    assert code == 0, (files.problems, printed.getvalue()[-3000:])
+    return results[0], files, servers_before, printed.getvalue()
 
 
 @pytest.fixture(scope="module")
 def run(demo_run):
-    result, files, _ = demo_run
+    result, files, *_ = demo_run
     return result, files.rrd
+
+
+def test_demo_prints_its_stages_as_it_goes(demo_run):
+    """A line per stage, with the seconds since the start, in the order the demo runs them."""
+    *_, printed = demo_run
+    stages = [(float(m.group(1)), m.group(2)) for m in re.finditer(r"^\[ *(\d+\.\d) s\] (.*)$", printed, re.MULTILINE)]
+    expected = ["starting the nodes, rerun_viz and a bag recorder", "nodes up; publishing the trajectory",
+                "reached t = ", "nodes stopped, exit codes [0, 0, 0, 0, 0]", "Rerun recording compacted",
+                "screenshot: opening the recording", "screenshot taken", "overview figure written"]  # fmt: skip
+    found = []
+    for fragment in expected:
+        found.append(next(k for k, (_, text) in enumerate(stages) if fragment in text))
+    assert found == sorted(found), stages
+    seconds = [t for t, _ in stages]
+    assert seconds == sorted(seconds) and seconds[-1] > seconds[0], stages
+    # The summary follows the stages.
+    assert printed.index("Paper Section IV over ROS 2") > printed.index("overview figure written")
 
 
 def _columns(rrd):
@@ -85,8 +119,8 @@ def test_rrd_holds_the_run(run):
     xyzw = np.array([q[0] for q in quaternions], dtype=float)
     rotations = quaternion_to_matrix(xyzw[:, [3, 0, 1, 2]])
     logged = np.array([by_time[t] for t in pose_t])
-    # The logged leg lengths are the inverse kinematics of the logged poses (poses are stored as float32).
-    np.testing.assert_allclose(logged, leg_lengths(platform, positions, rotations), atol=2e-6)
+    # The logged leg lengths (mm) are the inverse kinematics of the logged poses (stored as float32).
+    np.testing.assert_allclose(logged, leg_lengths(platform, positions, rotations) * 1e3, atol=2e-3)
     # The pose plots are the logged transform, in m and in the paper's Euler angles (deg).
     series_t, series = data[("/plots/pose/position", "Scalars:scalars")]
     assert series_t == pose_t
@@ -97,6 +131,13 @@ def test_rrd_holds_the_run(run):
     _, strips = data[("/world/paths/actual", "LineStrips3D:strips")]
     path = np.array(strips[-1][0], dtype=float)
     np.testing.assert_allclose(path, positions[: len(path)], atol=1e-6)
+    # Compacted before it was written: a few chunks per entity, not one per logged state.
+    from rerun.chunk import RrdReader
+
+    chunks = {}
+    for chunk in RrdReader(rrd).stream():
+        chunks[chunk.entity_path] = chunks.get(chunk.entity_path, 0) + 1
+    assert max(chunks.values()) <= 4, sorted(chunks.items(), key=lambda kv: -kv[1])[:5]
 
 
 def _rerun_servers() -> set[int]:
@@ -111,25 +152,64 @@ def _view_statistics(image: Image.Image, box) -> tuple[float, int]:
     return float(region.std()), colours
 
 
-def test_web_viewer_shows_the_mechanism(demo_run):
-    """The demo's screenshot of the web viewer (headless Chromium) showing its .rrd."""
-    _, files, servers_before = demo_run
+def _series_rows(image: Image.Image, box) -> int:
+    """Rows of box holding pixels in a series' colour: saturated, unlike the viewer's greys (background,
+    grid, axes, text)."""
+    region = np.asarray(image.convert("RGB").crop(box), dtype=int)
+    chroma = region.max(axis=-1) - region.min(axis=-1)
+    return int(np.count_nonzero((chroma > 80).sum(axis=1) >= 2))
+
+
+# Where the default blueprint puts the views in a 1600 x 900 viewport, as fractions of it: the top
+# bar and the collapsed time panel take the first 4 % and the last 3.5 % of the height; the 3D view
+# has the left 3/5, the plots the right 2/5 in four rows of equal height, each under a tab bar.
+TOP, BOTTOM, PLOTS_LEFT = 0.04, 0.965, 0.6
+
+
+def _plot_boxes(width: int, height: int) -> list[tuple[int, int, int, int]]:
+    """The inner part of each of the four plot panels: below the tab bar, right of the legend."""
+    row = (BOTTOM - TOP) / 4
+    return [(int(0.72 * width), int((TOP + (k + 0.2) * row) * height), int(0.98 * width),
+             int((TOP + (k + 0.9) * row) * height)) for k in range(4)]  # fmt: skip
+
+
+def test_web_viewer_shows_the_whole_run(demo_run):
+    """The demo's screenshot of the web viewer (headless Chromium) showing its .rrd: taken with the
+    whole recording loaded and the time cursor at its end, data in every plot, no error."""
+    _, files, servers_before, _ = demo_run
     assert files.problems == [] and files.screenshot.exists(), files.problems
     assert _rerun_servers() <= servers_before  # the viewer binary (a child of the rerun wrapper) is gone too
+    state = files.viewer_state
+    data, _ = _columns(files.rrd)
+    last = max(max(times) for times, _ in data.values())  # ns: the recording's end, read from the file
+    assert state["loading"] == [] and state["panic"] is None, state
+    (recording,) = [r for r in state["recordings"] if r["store_id"] == state["active_store_id"]]
+    assert recording["current_timeline"] == "sim_time"
+    (timeline,) = [t for t in recording["timelines"] if t["name"] == "sim_time"]
+    assert int(timeline["end_ns"]) == last and int(recording["current_time_ns"]) == last, (recording, last)
+    assert recording["play_state"] == "following"  # the blueprint's: a recording opens at its end
+    assert all(view["reports"] == [] for view in state["views"]), [v for v in state["views"] if v["reports"]]
+    assert {"platform", "leg forces (N)", "leg lengths (mm)", "tracking error (mm, deg)"} <= {
+        view["name"] for view in state["views"] if view["visible"]}
+
     image = Image.open(files.screenshot)
     width, height = image.size
-    # The default blueprint puts the 3D view on the left 3/5 of the viewport, below the top bar and
-    # above the time panel.
-    box = (int(0.02 * width), int(0.08 * height), int(0.55 * width), int(0.72 * height))
+    assert (width, height) == (1600, 900)
+    blank = Image.new("RGB", image.size, (255, 255, 255))
+    for k, box in enumerate(_plot_boxes(width, height)):
+        assert _series_rows(blank, box) == 0  # the measure tells an empty panel apart
+        rows = _series_rows(image, box)
+        assert rows >= 5, (k, box, rows)
+    # The 3D view: the mechanism, its legs coloured by force (red: all six push here), fills a good
+    # share of the view between the top bar and the time panel.
+    box = (int(0.02 * width), int(0.08 * height), int(0.55 * width), int(0.9 * height))
     spread, colours = _view_statistics(image, box)
-    blank_spread, blank_colours = _view_statistics(Image.new("RGB", image.size, (255, 255, 255)), box)
-    assert blank_spread == 0 and blank_colours == 1  # the measure itself tells a blank view apart
     assert spread > 10 and colours > 20, (spread, colours)
-    # The mechanism's grey legs and coloured hinges are there: a good share of the view is not background.
     region = np.asarray(image.convert("RGB").crop(box), dtype=int)
     background = np.median(region.reshape(-1, 3), axis=0)
-    drawn = np.mean(np.abs(region - background).sum(axis=-1) > 60)
-    assert drawn > 0.01, drawn
+    assert np.mean(np.abs(region - background).sum(axis=-1) > 60) > 0.01
+    reddish = (region[..., 0] > 150) & (region[..., 0] - region[..., 2] > 60) & (region[..., 0] - region[..., 1] > 60)
+    assert np.count_nonzero(reddish) > 500
     assert rerun_logging.ENTITIES["legs"] == "world/legs"
 
 
@@ -162,10 +242,13 @@ def test_rrd_holds_the_commands_and_the_twists(run):
 def test_demo_says_where_its_files_are_and_how_to_open_them(demo_run):
     from rosbags.rosbag2 import Reader
 
-    _, files, _ = demo_run
+    _, files, _, printed = demo_run
     text = demo.files_text(files)
-    for path in (files.bag, files.rrd, files.screenshot):
-        assert str(path) in text
+    assert text in printed
+    for path in (files.bag, files.rrd, files.screenshot, files.overview):
+        assert str(path) in text and path.exists()
+    assert files.overview.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert not (files.rrd.parent / ".section4.live.rrd").exists()  # the uncompacted one is gone
     assert f"rerun {files.rrd}" in text and f"bag play {files.bag}" in text
     with Reader(files.bag) as reader:  # a bag of the run, with the contract's topics
         topics = {c.topic for c in reader.connections}
