@@ -51,8 +51,9 @@ demo: venv browser
 	$(VENV)/bin/stewart-ros paper -o out/paper
 	ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST $(VENV)/bin/stewart-ros demo -o out/demo
 
+# The model against MuJoCo on the same mechanism: tables, and out/bench/model_cost_accuracy.png.
 bench: venv
-	$(PY) bench/bench_model.py
+	$(PY) bench/bench_model.py --png out/bench/model_cost_accuracy.png
 
 # The ROS 2 system: lockstep speed, tracking, realtime RTF and latency (BENCH_ARGS=--quick for a short run).
 bench-ros: venv
