@@ -553,6 +553,8 @@ def test_to_rrd_logs_the_run_on_the_message_stamps(real_run, tmp_path, capsys):
     out = tmp_path / 'run.rrd'
     code, stdout, stderr = run_main(capsys, 'bag', 'to-rrd', real_run.bag, out)
     assert code == 0, stderr
+    stages = re.findall(r'^\[ *\d+\.\d s\] (.*)$', stdout, flags=re.MULTILINE)
+    assert [s.split()[0] for s in stages] == ['read', 'logged', 'compacted'], stdout
     assert sorted(p.name for p in tmp_path.iterdir()) == ['run.rrd']  # no temporary left
     reader = RrdReader(out)
     assert len(reader.recordings()) == 1 and len(reader.blueprints()) == 1

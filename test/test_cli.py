@@ -385,6 +385,14 @@ def test_paper(tmp_path):
     assert result.returncode == 0, result.stderr
     stdout = result.stdout
     assert 'Section III' in stdout and 'Section IV' in stdout
+    # A line per stage as it goes, with the seconds since the start, before the table.
+    stages = re.findall(r'^\[ *(\d+\.\d) s\] (.*)$', stdout, flags=re.MULTILINE)
+    assert [text.split(':')[0] for _, text in stages] == [
+        'Sections III and IV', 'Section IV forward run', 'Section IV forward run', 'plots and CSV files written to '
+        + str(folder) + '/'], stages
+    assert 'paper-euler' in stages[1][1] and 'rk4' in stages[2][1]
+    assert [float(t) for t, _ in stages] == sorted(float(t) for t, _ in stages)
+    assert stdout.index(stages[-1][1]) < stdout.index('Section III: z = z0')
 
     # Every file the command lists exists; PNGs are real images, CSVs follow the contract.
     listed = re.findall(r'^  (\S+\.(?:png|csv))$', stdout, flags=re.MULTILINE)
