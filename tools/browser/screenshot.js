@@ -149,6 +149,7 @@ async function main() {
     }
     // Two more frames: the one after the state was read has painted it.
     await page.evaluate(() => new Promise((resolve) => requestAnimationFrame(() => requestAnimationFrame(resolve))));
+    note('two frames painted');
     // Software rendering on a loaded machine can take long to produce a frame.
     await page.screenshot({ path: out, timeout: 120000 });
     note('screenshot taken');
