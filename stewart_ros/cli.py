@@ -103,12 +103,16 @@ def command_simulate(args) -> int:
 
 def command_paper(args) -> int:
     from stewart_ros import paper, paper_plots
+    from stewart_ros.progress import Progress
 
     platform = _platform(args)
     out = Path(args.output)
-    results = paper.run_paper(platform, dt=args.dt)
-    print(paper.summary_table(results))
+    progress = Progress()
+    results = paper.run_paper(platform, dt=args.dt, say=progress)
     written = paper_plots.write_outputs(results, platform, out)
+    progress(f"plots and CSV files written to {out}/")
+    print()
+    print(paper.summary_table(results))
     print(f"\nwrote {len(written)} files to {out}/:")
     for path in written:
         print(f"  {path.name}")
@@ -117,10 +121,12 @@ def command_paper(args) -> int:
 
 def command_demo(args) -> int:
     from stewart_ros import demo
+    from stewart_ros.progress import Progress
 
     platform = _platform(args)
-    results, files = demo.run_demo(platform, Path(args.output), args.kp, args.kd,
-                                   feedforward=not args.no_feedforward, record=not args.no_record)  # fmt: skip
+    results, files = demo.run_demo(platform, Path(args.output), args.kp, args.kd, feedforward=not args.no_feedforward,
+                                   record=not args.no_record, say=Progress())  # fmt: skip
+    print()
     print(demo.summary(results))
     print()
     print(demo.files_text(files))
