@@ -3,7 +3,8 @@
 /**/inverse_dynamics:
   ros__parameters:
     platform_file: ""  # platform YAML file; empty = the installed config/paper_platform.yaml
-    trigger: "timer"  # timer: publish at rate; state: once per new state stamp (lockstep)
+    trigger: "state"  # state: one command per new state stamp, at the state's own time (realtime and lockstep, no use_sim_time needed); timer: publish at rate on the node clock (use_sim_time against a simulator)
+    state_topic: "odom"  # odom: the measured state from platform/odom (one message a state); pose_twist: from platform/pose and platform/twist (paired by stamp)
     rate: 1000.0  # Hz, command rate for trigger timer (node clock, sim time aware)
     kp: 2500.0  # 1/s^2, proportional gain of the computed-torque law (0 with kd 0: feed-forward only)
     kd: 100.0  # 1/s, derivative gain
@@ -13,6 +14,6 @@
     state_timeout: 0.1  # s: an older measured state is not used (feed-forward fallback)
     wait_for_trajectory: false  # lockstep: no step (no command) until a trajectory or setpoint has arrived, so that a lockstep simulation starts with the motion, deterministically
     max_jacobian_condition: 500.0  # trajectories through poses with cond(J) above this are rejected (the paper's motions: 35-39; singular at a 90 deg turn about z)
-    max_state_speed: 10.0  # m/s: a measured state moving faster is refused as a broken measurement
-    max_state_angular_speed: 100.0  # rad/s: a measured state turning faster is refused
+    max_state_speed: 100.0  # m/s: a measured state moving faster is refused as a broken measurement (no platform of this kind moves so; under max_force for its whole stroke it reaches a few m/s)
+    max_state_angular_speed: 1000.0  # rad/s: a measured state turning faster is refused
     base_frame: "base"  # frame id of the published desired pose and twist, and of the motion it takes

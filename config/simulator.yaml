@@ -26,7 +26,7 @@
     state_timeout: 0.1  # s: an older measured state is not used (feed-forward fallback)
     wait_for_trajectory: false  # lockstep: no step (no command) until a trajectory or setpoint has arrived, so that a lockstep simulation starts with the motion, deterministically
     max_jacobian_condition: 500.0  # trajectories through poses with cond(J) above this are rejected (the paper's motions: 35-39; singular at a 90 deg turn about z)
-    max_state_speed: 10.0  # m/s: a measured state moving faster is refused as a broken measurement
-    max_state_angular_speed: 100.0  # rad/s: a measured state turning faster is refused
+    max_state_speed: 100.0  # m/s: a measured state moving faster is refused as a broken measurement (no platform of this kind moves so; under max_force for its whole stroke it reaches a few m/s)
+    max_state_angular_speed: 1000.0  # rad/s: a measured state turning faster is refused
     base_frame: "base"  # frame id of the base
     platform_frame: "platform"  # frame id of the platform

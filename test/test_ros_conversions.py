@@ -242,3 +242,87 @@ def test_an_answer_carries_the_time_of_any_stamp_it_answers(sec, nanosec):
     assert stamp_to_ns(answer.header.stamp) == ns
     if ns < 2**31 * 10**9:
         assert answer.header.stamp.nanosec < 10**9  # normalised wherever it can be
+
+
+# -- nav_msgs/Odometry: the controllers' state in one message ------------------------------------------
+
+QUATERNION_PARTS = st.one_of(st.floats(-1, 1), st.sampled_from([np.nan, np.inf, 0.0, 2.0]))
+
+
+def odometry_message(stamp, frame, child, position, quaternion, linear, angular):
+    """An Odometry built field by field in rclpy (the reference for both directions)."""
+    from nav_msgs.msg import Odometry
+
+    message = Odometry()
+    message.header.stamp.sec, message.header.stamp.nanosec = divmod(int(stamp), 10**9)
+    message.header.frame_id, message.child_frame_id = frame, child
+    p, o = message.pose.pose.position, message.pose.pose.orientation
+    p.x, p.y, p.z = (float(v) for v in position)
+    o.x, o.y, o.z, o.w = (float(v) for v in quaternion)
+    t = message.twist.twist
+    t.linear.x, t.linear.y, t.linear.z = (float(v) for v in linear)
+    t.angular.x, t.angular.y, t.angular.z = (float(v) for v in angular)
+    return message
+
+
+@settings(max_examples=300, deadline=None)
+@given(position=st.lists(FINITE, min_size=3, max_size=3), rotation_vector=st.lists(st.floats(-3, 3), min_size=3,
+       max_size=3), twist=st.lists(FINITE, min_size=6, max_size=6), stamp=STAMPS, frame=FRAMES, child=FRAMES)  # fmt: skip
+def test_serialized_odometry_is_the_message_with_the_twist_in_the_child_frame(position, rotation_vector, twist, stamp,
+                                                                              frame, child):
+    """REP 105: the twist of an Odometry is in child_frame_id. The state's twist is in the base
+    frame, so the message carries R^T v and R^T w."""
+    from scipy.spatial.transform import Rotation
+
+    from stewart_ros.ros.conversions import odometry_cdr
+
+    rotation = Rotation.from_rotvec(rotation_vector).as_matrix()
+    x, y, z, w = Rotation.from_matrix(rotation).as_quat(canonical=True)
+    velocity, angular_velocity = np.array(twist[:3]), np.array(twist[3:])
+    message = odometry_message(stamp, frame, child, position, [x, y, z, w], rotation.T @ velocity,
+                               rotation.T @ angular_velocity)  # fmt: skip
+    raw = odometry_cdr(position, rotation, velocity, angular_velocity, stamp, frame, child)
+    from rclpy.serialization import deserialize_message
+    from nav_msgs.msg import Odometry
+
+    back = deserialize_message(raw, Odometry)
+    assert len(raw) == len(serialize_message(message))
+    assert (back.header, back.child_frame_id) == (message.header, message.child_frame_id)
+    got = [back.pose.pose.position.x, back.pose.pose.position.y, back.pose.pose.position.z, back.pose.pose.orientation.x,
+           back.pose.pose.orientation.y, back.pose.pose.orientation.z, back.pose.pose.orientation.w,
+           back.twist.twist.linear.x, back.twist.twist.linear.y, back.twist.twist.linear.z,
+           back.twist.twist.angular.x, back.twist.twist.angular.y, back.twist.twist.angular.z]  # fmt: skip
+    want = [*position, x, y, z, w, *(rotation.T @ velocity), *(rotation.T @ angular_velocity)]
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+    assert not any(back.pose.covariance) and not any(back.twist.covariance)
+
+
+@settings(max_examples=400, deadline=None)
+@given(position=st.lists(st.one_of(FINITE, st.sampled_from([np.nan, np.inf])), min_size=3, max_size=3),
+       quaternion=st.lists(QUATERNION_PARTS, min_size=4, max_size=4),
+       twist=st.lists(st.one_of(FINITE, st.sampled_from([np.nan, -np.inf])), min_size=6, max_size=6), stamp=STAMPS,
+       frame=FRAMES, child=FRAMES)  # fmt: skip
+def test_odometry_decoder_agrees_with_rclpys_message(position, quaternion, twist, stamp, frame, child):
+    """The raw decoder against rclpy's own deserialisation of the same bytes: the same state (twist
+    turned into the base frame) or a refusal where the contract refuses (not finite, quaternion norm
+    off 1 by more than 1e-3)."""
+    from scipy.spatial.transform import Rotation
+
+    from stewart_ros.ros.conversions import MessageError, odometry_from_cdr
+
+    raw = serialize_message(odometry_message(stamp, frame, child, position, quaternion, twist[:3], twist[3:]))
+    q = np.array(quaternion, dtype=float)
+    with np.errstate(invalid="ignore", over="ignore"):
+        acceptable = (np.all(np.isfinite(position)) and np.all(np.isfinite(twist)) and np.all(np.isfinite(q))
+                      and abs(np.linalg.norm(q) - 1.0) <= 1e-3)  # fmt: skip
+    if not acceptable:
+        with pytest.raises(MessageError):
+            odometry_from_cdr(raw)
+        return
+    stamp_ns, got_frame, got_child, p, R, v, w = odometry_from_cdr(raw)
+    rotation = Rotation.from_quat(q / np.linalg.norm(q)).as_matrix()
+    assert (stamp_ns, got_frame, got_child) == (stamp, frame, child)
+    np.testing.assert_allclose(p, position, rtol=0, atol=0)
+    np.testing.assert_allclose(R, rotation, atol=1e-12)
+    np.testing.assert_allclose(v, rotation @ np.array(twist[:3]), rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(w, rotation @ np.array(twist[3:]), rtol=1e-12, atol=1e-9)

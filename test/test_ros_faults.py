@@ -723,6 +723,22 @@ def test_loop_holds_the_platform_with_1_percent_packet_loss(ros, processes, plat
     assert phase["errors"].max() <= 1e-3, phase["errors"].max()
 
 
+@pytest.fixture
+def no_collector_pauses():
+    """Python's cyclic garbage collector off while a relay in this process forwards commands: a full
+    collection over the observer's ~10^5 message objects paused this process for ~100 ms (measured:
+    the controller's own send stamps had no gap over 30 ms, the relay received with gaps of 100-120 ms),
+    longer than command_timeout, so the relay, not the link it stands for, dropped the platform."""
+    import gc
+
+    gc.disable()
+    try:
+        yield
+    finally:
+        gc.enable()
+        gc.collect()
+
+
 class CommandRelay:
     """The shim of a lossy link: the controller publishes on controller/leg_forces (remapped), and
     this node forwards each command to leg_forces after `delay` s, or drops it with probability
@@ -739,7 +755,9 @@ class CommandRelay:
         self.counts = {"received": 0, "dropped": 0, "forwarded": 0}
         self.node = ros.node("lossy_relay")
         self.publisher = self.node.create_publisher(Float64MultiArray, "leg_forces", COMMANDS)
-        self.node.create_subscription(Float64MultiArray, "controller/leg_forces", self._on_command, COMMANDS)
+        # Bytes in, bytes out: a relay that deserialized every command (~400 a second) would load this
+        # process, which also runs the observer, enough to stall the forwarding itself.
+        self.node.create_subscription(Float64MultiArray, "controller/leg_forces", self._on_command, COMMANDS, raw=True)
         self._queue: deque = deque()
         self._condition = threading.Condition()
         self._stop = False
@@ -779,7 +797,7 @@ class CommandRelay:
         self._thread.join(5.0)
 
 
-def test_lossy_link_shim_outage_reported_and_tracking_recovers(ros, processes, platform):
+def test_lossy_link_shim_outage_reported_and_tracking_recovers(ros, processes, platform, no_collector_pauses):
     """The same faults at the application level: commands dropped (20 %, no resending) and delayed
     5 ms by a relay in this process, then an outage. Unlike packet loss under reliable DDS, a dropped
     command is simply replaced by the next one 2 ms later (the simulator holds the last)."""

@@ -73,7 +73,7 @@ from ros_helpers import BIN, LATCHED, STARTUP_TIMEOUT, Processes, RosSession, To
 MIN_LENGTH, MAX_LENGTH, HOME, MAX_FORCE = CONTRACT.min_length, CONTRACT.max_length, CONTRACT.home, CONTRACT.max_force
 MAX_CONDITION = 500.0  # the nodes' default max_jacobian_condition
 STATE_MARGIN = 0.010  # m: msg_docs, a measured pose more than this beyond a stroke limit is refused
-MAX_SPEED, MAX_TURN = 10.0, 100.0  # m/s, rad/s: msg_docs, max_state_speed and max_state_angular_speed
+MAX_SPEED, MAX_TURN = 100.0, 1000.0  # m/s, rad/s: msg_docs, max_state_speed and max_state_angular_speed
 MS = 1_000_000
 EXAMPLES = int(os.environ.get("STEWART_FUZZ_EXAMPLES", "250"))
 SYNC_TIMEOUT = 60.0  # s: a loaded machine stalls processes for seconds
@@ -796,7 +796,8 @@ class InProcessController:
         from stewart_ros.ros.inverse_dynamics_node import InverseDynamicsNode
 
         self.node = InverseDynamicsNode(context=ros.context, namespace=namespace,
-                                        parameter_overrides=[Parameter("trigger", value="state")])  # fmt: skip
+                                        parameter_overrides=[Parameter("trigger", value="state"),
+                                                             Parameter("state_topic", value="pose_twist")])  # fmt: skip
         self.executor = SingleThreadedExecutor(context=ros.context)
         self.executor.add_node(self.node)
         self.error: BaseException | None = None
@@ -1201,7 +1202,7 @@ def test_state_controller_survives_a_state_that_overflows_the_dynamics(tmp_path)
         twists = node.create_publisher(TwistStamped, "platform/twist", reliable(DEPTH["state"]))
         forces = TopicLog(node, Float64MultiArray, "leg_forces")
         ros.add(node)
-        controller = processes.start("inverse_dynamics", {"trigger": "state"})
+        controller = processes.start("inverse_dynamics", {"trigger": "state", "state_topic": "pose_twist"})
         wait_until(lambda: poses.get_subscription_count() and twists.get_subscription_count()
                    and node.count_publishers("leg_forces") and controller.running(), STARTUP_TIMEOUT, "the controller")  # fmt: skip
         time.sleep(0.5)

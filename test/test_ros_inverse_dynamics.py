@@ -49,8 +49,9 @@ from stewart_ros.ros.simulator_node import SimulatorNode
 
 MS = 1_000_000  # ns
 STATUS = "inverse_dynamics: controller"
-CONTRACT_PARAMETERS = ("platform_file", "trigger", "rate", "kp", "kd", "hold_position", "hold_orientation",
-                       "setpoint_window", "state_timeout", "base_frame")  # fmt: skip
+CONTRACT_PARAMETERS = ("platform_file", "trigger", "state_topic", "rate", "kp", "kd", "hold_position",
+                       "hold_orientation", "setpoint_window", "state_timeout", "max_state_speed",
+                       "max_state_angular_speed", "base_frame")  # fmt: skip
 
 
 @pytest.fixture(scope="module")
@@ -79,7 +80,7 @@ def state_messages(position, quaternion_xyzw, stamp: int):
 def test_in_process_answers_each_state_stamp_once_with_the_holding_forces(ros, platform):
     """trigger state: one leg_forces per new state stamp (pose and twist alike); a re-sent stamp is
     not answered again. At rest at the held pose the command is the static forces there."""
-    node = InverseDynamicsNode(context=ros.context, parameter_overrides=overrides(trigger="state"))
+    node = InverseDynamicsNode(context=ros.context, parameter_overrides=overrides(trigger="state", state_topic="pose_twist"))
     probe = ros.node("state_source")
     forces = TopicLog(probe, Float64MultiArray, "leg_forces", COMMANDS)
     desired = TopicLog(probe, PoseStamped, "platform/desired_pose")
@@ -267,8 +268,9 @@ def _start_in_namespaces(ros, processes, tags, parameters):
 
 
 def test_sigint_and_sigterm_exit_0_promptly(ros, processes):
-    # Default parameters: trigger timer, publishing at 1 kHz when the signal comes.
-    started, logs = _start_in_namespaces(ros, processes, ("sigint", "sigterm"), {})
+    # trigger timer: publishing at 1 kHz when the signal comes (with no simulator, trigger state would
+    # have nothing to answer).
+    started, logs = _start_in_namespaces(ros, processes, ("sigint", "sigterm"), {"trigger": "timer"})
     for log in logs.values():
         log.wait_count(100, timeout=STARTUP_TIMEOUT)
     results = {tag: started[tag].signal_and_wait(sig) for tag, sig in (("sigint", signal.SIGINT),

@@ -38,7 +38,7 @@ def test_a_long_trajectory_is_checked_beside_the_loop(ros):
     try:
         data = heave(100_000)
         started = time.monotonic()
-        motion_input._on_trajectory(data, {"source_timestamp": 1, "publication_sequence_number": 1})
+        motion_input._on_trajectory(data, 0)  # through the transient-local subscription
         returned = time.monotonic() - started
         assert motion_input.busy() and controller.pending is None  # queued, not yet taken
         # The loop goes on with the hold while the trajectory is decoded and checked.
@@ -56,12 +56,25 @@ def test_a_long_trajectory_is_checked_beside_the_loop(ros):
         # A zero stamp starts at the controller's time of acceptance (the updates may have switched to it).
         start_ns = controller.pending[1] if controller.pending else controller.motion_start_ns
         assert start_ns == 7_000_000 and len(controller.pending[0].times if controller.pending else controller.motion.times) == 100_000
-        # The same sample through the other subscription (same source stamp and sequence) is dropped;
-        # a new sample is taken.
-        motion_input._on_trajectory(data, {"source_timestamp": 1, "publication_sequence_number": 1})
-        assert not motion_input.busy()
-        motion_input._on_trajectory(heave(10, frame_id="world"), {"source_timestamp": 2, "publication_sequence_number": 2})
+        # Its second copy, through the volatile subscription, is dropped; another message is taken.
+        motion_input._on_trajectory(data, 1)
+        wait_until(lambda: not motion_input.busy(), 60.0, "the copy looked at")
+        assert controller.counts["trajectories_received"] == 1
+        motion_input._on_trajectory(heave(10, frame_id="world"), 1)
         wait_until(lambda: not motion_input.busy(), 60.0, "the second trajectory checked")
         assert controller.counts["trajectories_rejected"] == 1 and "frame_id 'world'" in controller.last_error
     finally:
         motion_input.stop()
+
+
+def test_each_message_of_either_kind_of_publisher_is_taken_once():
+    """A transient-local publisher's messages come through both subscriptions (0: transient local,
+    1: volatile), in either order; a volatile one's through 1 only; the same bytes published again
+    are a new message."""
+    from stewart_ros.ros.motion_input import _Duplicates
+
+    duplicates = _Duplicates()
+    a, b = b"trajectory a", b"trajectory b"
+    assert [duplicates.first_copy(a, s) for s in (0, 1, 1, 0)] == [True, False, True, False]  # a twice, latched
+    assert [duplicates.first_copy(b, s) for s in (1, 1, 1)] == [True, True, True]  # b three times, volatile
+    assert duplicates.first_copy(a, 1) and not duplicates.first_copy(a, 0)  # a again, the volatile copy first

@@ -126,7 +126,7 @@ def test_time_going_back_holds_the_pose_being_tracked_and_forgets_the_rest():
 def test_measured_states_the_mechanism_cannot_have_are_refused():
     controller = Controller(PLATFORM)
     controller.check_pose(HOME, np.eye(3))
-    controller.check_twist(np.array([0.0, 0.0, 9.9]), np.array([99.0, 0.0, 0.0]))
+    controller.check_twist(np.array([0.0, 0.0, 99.0]), np.array([990.0, 0.0, 0.0]))
     # Raised until the longest leg is half the margin beyond its limit (noise of a real measurement):
     # accepted; 20 mm higher: refused.
     heights = HOME[2] + np.arange(0.0, 0.2, 1e-4)
@@ -136,9 +136,9 @@ def test_measured_states_the_mechanism_cannot_have_are_refused():
     with pytest.raises(Rejected, match="stroke limits"):
         controller.check_pose(high + [0.0, 0.0, 0.02], np.eye(3))
     with pytest.raises(Rejected, match="max_state_speed"):
-        controller.check_twist(np.array([0.0, 10.1, 0.0]), np.zeros(3))
+        controller.check_twist(np.array([0.0, 101.0, 0.0]), np.zeros(3))
     with pytest.raises(Rejected, match="max_state_angular_speed"):
-        controller.check_twist(np.zeros(3), np.array([0.0, 0.0, 101.0]))
+        controller.check_twist(np.zeros(3), np.array([0.0, 0.0, 1010.0]))
     assert controller.counts["states_rejected"] == 3
 
 

@@ -247,8 +247,25 @@ def watch_parameters(node: Node, table: list[Param], live: set[str], apply: Call
     node.add_on_set_parameters_callback(callback)
 
 
+EXECUTORS = ("single", "events")
+
+
+def make_executor(kind: str):
+    """rclpy's SingleThreadedExecutor ("single"), or its C++ EventsExecutor ("events": several times
+    less CPU per callback; it takes no guard conditions and no callbacks with a message-info
+    argument). STEWART_ROS_EXECUTOR overrides the node's choice, for A/B measurements."""
+    kind = os.environ.get("STEWART_ROS_EXECUTOR", kind)
+    if kind not in EXECUTORS:
+        raise ConfigError(f"STEWART_ROS_EXECUTOR: expected one of {', '.join(EXECUTORS)}, got {kind!r}")
+    if kind == "events":
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor()
+    return SingleThreadedExecutor()
+
+
 def run(node_factory: Callable[[], Node], node_name: str, summary: str, table: list[Param], argv=None,
-        warm_up: Callable[[], float] | None = None) -> int:
+        warm_up: Callable[[], float] | None = None, executor: str = "single") -> int:
     """Parse --help, start rclpy, spin the node until SIGINT/SIGTERM and shut down cleanly.
 
     ``node_factory(start=...)`` makes the node; with ``warm_up`` (compile or load the numba kernels;
@@ -282,7 +299,12 @@ def run(node_factory: Callable[[], Node], node_name: str, summary: str, table: l
     previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     node = None
-    executor = SingleThreadedExecutor()
+    try:
+        executor = make_executor(executor)
+    except ConfigError as error:
+        print(f"{node_name}: {error}", file=sys.stderr)
+        rclpy.shutdown()
+        return 2
     warming = None
     try:
         # Made (parameters checked, publishers created), then the kernels, then started (subscribed):

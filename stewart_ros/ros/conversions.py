@@ -139,6 +139,48 @@ def joint_state_cdr(lengths, rates, forces, stamp_ns: int) -> bytes:
     return CDR_HEADER + body
 
 
+def _string_cdr(text: str, offset: int) -> bytes:
+    """A CDR string at body offset ``offset`` (a multiple of 4): uint32 length with its NUL, bytes, NUL."""
+    name = text.encode() + b"\0"
+    return struct.pack("<I", len(name)) + name
+
+
+_ZERO_COVARIANCE = bytes(36 * 8)
+
+
+def odometry_cdr(position, rotation, velocity, angular_velocity, stamp_ns: int, frame_id: str, child_frame_id: str) -> bytes:
+    """The serialized nav_msgs/Odometry of a state: pose of child_frame_id in frame_id, and (REP 105)
+    the twist in child_frame_id, from the base-frame velocity of its origin and angular velocity;
+    covariances zero (the simulation's state is exact)."""
+    q = matrix_to_quaternion_xyzw(rotation)
+    rotation = np.asarray(rotation, dtype=float)
+    sec, nanosec = stamp_fields(stamp_ns)
+    body = struct.pack("<iI", sec, nanosec) + _string_cdr(frame_id, 8)
+    body += bytes(-len(body) % 4) + _string_cdr(child_frame_id, 0)
+    body += bytes(-len(body) % 8)
+    return (CDR_HEADER + body + struct.pack("<7d", *position, *q) + _ZERO_COVARIANCE
+            + struct.pack("<6d", *(rotation.T @ velocity), *(rotation.T @ angular_velocity)) + _ZERO_COVARIANCE)  # fmt: skip
+
+
+def odometry_from_cdr(data: bytes) -> tuple[int, str, str, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(stamp ns, frame_id, child_frame_id, position, rotation, velocity, angular_velocity) of a
+    serialized nav_msgs/Odometry, the twist turned from child_frame_id into frame_id (the base frame),
+    as the controller takes its measured state; MessageError for a message the contract refuses (not
+    finite, a quaternion off unit norm)."""
+    reader = _CdrReader(data)
+    sec, nanosec = reader.unpack("iI")
+    frame_id, child_frame_id = reader.string(), reader.string()
+    pose = np.array(reader.unpack("7d"))
+    reader.doubles(36)
+    twist = np.array(reader.unpack("6d"))
+    reader.doubles(36)
+    if not (np.all(np.isfinite(pose[:3])) and np.all(np.isfinite(twist))):
+        raise MessageError(f"odometry: not finite: {pose[:3].tolist()} {twist.tolist()}")
+    rotation = quaternion_xyzw_to_matrix(pose[3:], "odometry")
+    return (sec * 1_000_000_000 + nanosec, frame_id, child_frame_id, pose[:3], rotation, rotation @ twist[:3],
+            rotation @ twist[3:])  # fmt: skip
+
+
 def clock_cdr(stamp_ns: int) -> bytes:
     """The serialized rosgraph_msgs/Clock of a simulation time."""
     return CDR_HEADER + struct.pack("<iI", *stamp_fields(stamp_ns))

@@ -10,6 +10,7 @@ import threading
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped, TwistStamped
+from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
@@ -39,8 +40,11 @@ from stewart_ros.sim.controller import Rejected
 
 PARAMETERS = [
     Param("platform_file", "", "platform YAML file; empty = the installed config/paper_platform.yaml"),
-    Param("trigger", "timer", "timer: publish at rate; state: once per new state stamp (lockstep)",
-          choices=("timer", "state")),
+    Param("trigger", "state", "state: one command per new state stamp, at the state's own time (realtime and "
+          "lockstep, no use_sim_time needed); timer: publish at rate on the node clock (use_sim_time against a "
+          "simulator)", choices=("state", "timer")),
+    Param("state_topic", "odom", "odom: the measured state from platform/odom (one message a state); pose_twist: "
+          "from platform/pose and platform/twist (paired by stamp)", choices=("odom", "pose_twist")),
     Param("rate", 1000.0, "Hz, command rate for trigger timer (node clock, sim time aware)", minimum=0.0),
     *CONTROLLER_PARAMETERS,
     Param("base_frame", "base", "frame id of the published desired pose and twist, and of the motion it takes"),
@@ -49,7 +53,8 @@ PARAMETERS = [
 LIVE_PARAMETERS = CONTROLLER_LIVE_PARAMETERS
 
 SUMMARY = "Leg forces by inverse dynamics (paper eq. 22) with computed-torque feedback: subscribes " \
-          "platform/trajectory, platform/pose_setpoint, platform/pose and platform/twist; publishes leg_forces."
+          "platform/trajectory, platform/pose_setpoint and platform/odom (or platform/pose and platform/twist); " \
+          "publishes leg_forces."
 
 
 def node_logger(node: Node):
@@ -79,6 +84,7 @@ class InverseDynamicsNode(Node):
         self.pose: tuple[int, np.ndarray, np.ndarray] | None = None
         self.twist: tuple[int, np.ndarray, np.ndarray] | None = None
         self.last_answered_ns = -1
+        self.newest_stamp_ns = 0  # of the newest measured pose taken: the time with trigger state
         self._rejected_before = self._recent_rejected = 0
 
         self.force_publisher = self.create_publisher(Float64MultiArray, "leg_forces", COMMAND_QOS)
@@ -98,8 +104,12 @@ class InverseDynamicsNode(Node):
             # Depth 1: a controller acts on the newest state; a backlog of older ones (a loaded machine)
             # would only make it answer late. trigger state answers each state (lockstep): reliable.
             state_qos = NEWEST_QOS if p["trigger"] == "state" else LATEST_STATE_QOS
-            self.create_subscription(PoseStamped, "platform/pose", self.on_pose, state_qos)
-            self.create_subscription(TwistStamped, "platform/twist", self.on_twist, state_qos)
+            if p["state_topic"] == "odom":
+                # Raw, decoded here: rclpy's Odometry object with its two covariances costs ~40 us.
+                self.create_subscription(Odometry, "platform/odom", self.on_odometry, state_qos, raw=True)
+            else:
+                self.create_subscription(PoseStamped, "platform/pose", self.on_pose, state_qos)
+                self.create_subscription(TwistStamped, "platform/twist", self.on_twist, state_qos)
         if p["trigger"] == "timer":
             self.create_timer(1.0 / p["rate"], self.on_timer)
         self.diagnostics = Diagnostics(self, "controller", self.diagnostic_status)
@@ -115,7 +125,7 @@ class InverseDynamicsNode(Node):
         """The node's time: with trigger state, the newest state stamp (the simulation's time, also
         without use_sim_time); otherwise the node clock (sim time with use_sim_time)."""
         if self.params["trigger"] == "state":
-            return self.pose[0] if self.pose is not None else 0
+            return self.newest_stamp_ns
         return self.get_clock().now().nanoseconds
 
     # -- measured state ----------------------------------------------------------------------
@@ -129,9 +139,11 @@ class InverseDynamicsNode(Node):
             self._reject_state(str(error))
             return
         except Rejected:  # counted and logged by the controller
+            self.pose = None  # acting on the measurement before it would be acting on a stale one
             self.diagnostics.update()
             return
         self.pose = (stamp_to_ns(message.header.stamp), position, rotation)
+        self.newest_stamp_ns = self.pose[0]
         self._answer_state()
 
     def on_twist(self, message: TwistStamped) -> None:
@@ -143,12 +155,34 @@ class InverseDynamicsNode(Node):
             self._reject_state(str(error))
             return
         except Rejected:
+            self.twist = None
             self.diagnostics.update()
             return
         self.twist = (stamp_to_ns(message.header.stamp), linear, angular)
         self._answer_state()
 
+    def on_odometry(self, data: bytes) -> None:
+        try:
+            stamp, frame_id, _, position, rotation, linear, angular = conversions.odometry_from_cdr(data)
+            if frame_id not in ("", self.params["base_frame"]):
+                raise conversions.MessageError(f"odometry frame_id {frame_id!r}: the state is given in "
+                                               f"{self.params['base_frame']!r}")  # fmt: skip
+            with self.lock:
+                self.controller.check_pose(position, rotation)
+                self.controller.check_twist(linear, angular)
+        except conversions.MessageError as error:
+            self._reject_state(str(error))
+            return
+        except Rejected:
+            self.pose = self.twist = None
+            self.diagnostics.update()
+            return
+        self.pose, self.twist = (stamp, position, rotation), (stamp, linear, angular)
+        self.newest_stamp_ns = stamp
+        self._answer_state()
+
     def _reject_state(self, reason: str) -> None:
+        self.pose = self.twist = None
         with self.lock:
             self.controller.refuse("state", reason)
         self.diagnostics.update()  # a change of level is published at once
@@ -195,6 +229,7 @@ class InverseDynamicsNode(Node):
             if self.controller.time_jumped:  # the measurements belong to the old timeline
                 self.pose = self.twist = None
                 self.last_answered_ns = -1
+                self.newest_stamp_ns = t_ns
             if not answered:
                 self.diagnostics.update()
                 return
@@ -233,7 +268,7 @@ def warm_up() -> float:
 
 
 def main(args=None) -> int:
-    return run(InverseDynamicsNode, "inverse_dynamics", SUMMARY, PARAMETERS, args, warm_up=warm_up)
+    return run(InverseDynamicsNode, "inverse_dynamics", SUMMARY, PARAMETERS, args, warm_up=warm_up, executor="events")
 
 
 if __name__ == "__main__":

@@ -35,9 +35,9 @@ CONTROLLER_PARAMETERS = [
           "so that a lockstep simulation starts with the motion, deterministically"),
     Param("max_jacobian_condition", 500.0, "trajectories through poses with cond(J) above this are rejected "
           "(the paper's motions: 35-39; singular at a 90 deg turn about z)", minimum=1.0),
-    Param("max_state_speed", 10.0, "m/s: a measured state moving faster is refused as a broken measurement",
-          minimum=0.0),
-    Param("max_state_angular_speed", 100.0, "rad/s: a measured state turning faster is refused", minimum=0.0),
+    Param("max_state_speed", 100.0, "m/s: a measured state moving faster is refused as a broken measurement "
+          "(no platform of this kind moves so; under max_force for its whole stroke it reaches a few m/s)", minimum=0.0),
+    Param("max_state_angular_speed", 1000.0, "rad/s: a measured state turning faster is refused", minimum=0.0),
 ]  # fmt: skip
 CONTROLLER_LIVE_PARAMETERS = {"kp", "kd", "state_timeout", "max_jacobian_condition", "max_state_speed",
                               "max_state_angular_speed"}  # fmt: skip
@@ -45,7 +45,7 @@ CONTROLLER_LIVE_PARAMETERS = {"kp", "kd", "state_timeout", "max_jacobian_conditi
 # Transient local, so that a late-joining controller still gets the latest trajectory from a
 # transient-local publisher (trajectory_publisher); beside it a volatile subscription, which is what
 # a default-QoS publisher (`ros2 topic pub`, a planner's script) can reach. A transient-local writer
-# matches both: its messages arrive twice, and the second copy is dropped.
+# matches both, so each of its messages arrives twice, once through each (see _Duplicates).
 LATCHED_TRAJECTORY_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                                     durability=DurabilityPolicy.TRANSIENT_LOCAL)  # fmt: skip
 VOLATILE_TRAJECTORY_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
@@ -82,6 +82,27 @@ def apply_controller_parameters(controller: Controller, params: dict, changes: d
     params.update(changes)
 
 
+class _Duplicates:
+    """Which messages are second copies: a transient-local writer's message arrives once through each
+    of the two subscriptions, a volatile writer's through the volatile one only. Per content, a copy
+    is new when its subscription has now seen it more often than the other one has; so each message
+    of either kind of writer is taken once, and a message published again is taken again. (rclpy's
+    executors that deliver a sample's writer and sequence number are not the fast one.)"""
+
+    def __init__(self, remember: int = 32):
+        self.counts: collections.OrderedDict = collections.OrderedDict()  # content key -> [count by subscription]
+        self.remember = remember
+
+    def first_copy(self, data: bytes, subscription: int) -> bool:
+        key = (len(data), hash(data))
+        counts = self.counts.pop(key, [0, 0])
+        counts[subscription] += 1
+        self.counts[key] = counts
+        while len(self.counts) > self.remember:
+            self.counts.popitem(last=False)
+        return counts[subscription] > counts[1 - subscription]
+
+
 class MotionInput:
     """The subscriptions that give ``controller`` its motion. ``lock`` guards the controller (the node's
     loop uses it from another thread); ``now_ns()`` is the controller's time, for trajectories that
@@ -92,34 +113,31 @@ class MotionInput:
                  on_change: Callable[[], None], base_frame: str):  # fmt: skip
         self.node, self.controller, self.lock = node, controller, lock
         self.now_ns, self.on_change, self.base_frame = now_ns, on_change, base_frame
-        self._seen: collections.deque = collections.deque(maxlen=64)  # (source stamp, sequence) of samples taken
+        self._duplicates = _Duplicates()
         self._queue: queue.Queue = queue.Queue()
         self._pending, self._count_lock = 0, threading.Lock()
         self._worker = threading.Thread(target=self._work, name="trajectory check", daemon=True)
         self._worker.start()
-        for qos in (LATCHED_TRAJECTORY_QOS, VOLATILE_TRAJECTORY_QOS):
-            node.create_subscription(MultiDOFJointTrajectory, "platform/trajectory", self._on_trajectory, qos, raw=True)
+        for index, qos in enumerate((LATCHED_TRAJECTORY_QOS, VOLATILE_TRAJECTORY_QOS)):
+            node.create_subscription(MultiDOFJointTrajectory, "platform/trajectory",
+                                     lambda data, index=index: self._on_trajectory(data, index), qos, raw=True)  # fmt: skip
         node.create_subscription(PoseStamped, "platform/pose_setpoint", self._on_setpoint, STATE_QOS)
 
-    def _on_trajectory(self, data: bytes, info) -> None:
-        # The writer's timestamp and sequence number of a sample are the same in both copies (rclpy
-        # gives no publisher id); two writers would have to publish in the same nanosecond to collide.
-        key = (info.get("source_timestamp"), info.get("publication_sequence_number"))
-        if key[0] is not None:
-            if key in self._seen:
-                return  # the same message through the other subscription
-            self._seen.append(key)
+    def _on_trajectory(self, data: bytes, subscription: int) -> None:
+        """Queued for the worker (which hashes it, decodes and checks it): no long work here."""
         with self._count_lock:
             self._pending += 1
-        self._queue.put(data)
+        self._queue.put((data, subscription))
 
     def _work(self) -> None:
         while True:
-            data = self._queue.get()
-            if data is None:
+            item = self._queue.get()
+            if item is None:
                 return
             try:
-                self._take(data)
+                data, subscription = item
+                if self._duplicates.first_copy(data, subscription):
+                    self._take(data)
             finally:
                 with self._count_lock:
                     self._pending -= 1

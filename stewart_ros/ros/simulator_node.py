@@ -13,6 +13,7 @@ import time
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped, TwistStamped
+from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -83,7 +84,7 @@ LIVE_PARAMETERS = {"command_timeout", "timeout_policy", "force_limit_policy", "r
                    *CONTROLLER_LIVE_PARAMETERS}  # fmt: skip
 
 SUMMARY = "Simulates the Stewart platform: subscribes leg_forces (or runs the computed-torque controller itself), " \
-          "publishes joint_states, platform/pose, platform/twist and /clock."
+          "publishes joint_states, platform/odom, platform/pose, platform/twist and /clock."
 
 
 class SimulatorNode(Node):
@@ -111,6 +112,7 @@ class SimulatorNode(Node):
         self._rtf_window = (time.monotonic(), 0)
         self.measured_rtf = 0.0
 
+        self.odometry_publisher = ListenedPublisher(self, Odometry, "platform/odom", STATE_QOS)
         self.joint_state_publisher = ListenedPublisher(self, JointState, "joint_states", STATE_QOS)
         self.pose_publisher = ListenedPublisher(self, PoseStamped, "platform/pose", STATE_QOS)
         self.twist_publisher = ListenedPublisher(self, TwistStamped, "platform/twist", STATE_QOS)
@@ -147,11 +149,13 @@ class SimulatorNode(Node):
             self._thread = threading.Thread(target=self._realtime_loop, name="physics", daemon=True)
             self._thread.start()
         elif self.in_process:
-            # Stepped in the executor, a batch at a time: between batches it serves the trajectory,
-            # the setpoints, ~/reset and the diagnostics, which a loop thread of its own would starve.
-            self._batch = self.create_guard_condition(self._lockstep_batch)
+            # Stepped in the executor, a batch at a time (a timer that is always due): between batches
+            # it serves the trajectory, the setpoints, ~/reset and the diagnostics, which a loop thread
+            # of its own would starve. While the loop waits (for a first motion, or a reset after a
+            # fault) the batch timer is off and a slow one looks whether to go on.
             self.publish_state()
-            self._batch.trigger()
+            self._batch = self.create_timer(0.0, self._lockstep_batch)
+            self._resume = self.create_timer(0.01, self._lockstep_resume)
         else:
             self.create_timer(p["lockstep_resend_period"], self._lockstep_resend)
             self.publish_state()
@@ -246,25 +250,38 @@ class SimulatorNode(Node):
             if steps % publish_every == 0 and not self._publish_from_loop():
                 return
 
+    def _lockstep_ready(self) -> bool:
+        waiting = self.params["wait_for_trajectory"] and not self.controller.has_motion
+        return not waiting and self.simulation.fault is None
+
     def _lockstep_batch(self) -> None:
         """controller computed_torque in lockstep: steps as fast as they go, every state published,
         for LOCKSTEP_BATCH_S of wall time; then the executor's other work, then the next batch."""
-        waiting = self.params["wait_for_trajectory"]
         end = time.monotonic() + LOCKSTEP_BATCH_S
         while not self._stop.is_set():
             with self._lock:
-                ready = not (waiting and not self.controller.has_motion) and self.simulation.fault is None
+                ready = self._lockstep_ready()
                 if ready:
                     self._control_step()
             if not ready:  # waiting for the first motion, or stopped on a fault until ~/reset
-                self._stop.wait(0.01)
-                break
-            if not self._publish_from_loop():
+                self._batch.cancel()
+                self._last_command_wall = 0.0  # re-send the state at once
                 return
-            if time.monotonic() > end:
-                break
-        if not self._stop.is_set():
-            self._batch.trigger()
+            if not self._publish_from_loop() or time.monotonic() > end:
+                return
+
+    def _lockstep_resume(self) -> None:
+        """While the batches wait: go on once ready, and meanwhile re-send the state every
+        lockstep_resend_period (a subscriber that joins now still sees where the platform is)."""
+        if not self._batch.is_canceled():
+            return
+        with self._lock:
+            ready = self._lockstep_ready()
+        if ready:
+            self._batch.reset()
+        elif time.monotonic() - self._last_command_wall >= self.params["lockstep_resend_period"]:
+            self._last_command_wall = time.monotonic()
+            self.publish_state()
 
     def _publish_from_loop(self) -> bool:
         try:
@@ -292,8 +309,9 @@ class SimulatorNode(Node):
         with self._lock:
             simulation = self.simulation
             x, stamp = simulation.packed_state, simulation.time_ns
-            if self.clock_publisher is not None and self.clock_publisher.subscribers:
-                outgoing.append((self.clock_publisher, conversions.clock_cdr(stamp)))
+            if self.odometry_publisher.subscribers:  # the controllers' state: pose and twist in one message
+                outgoing.append((self.odometry_publisher, conversions.odometry_cdr(
+                    x[0:3], x[3:12].reshape(3, 3), x[12:15], x[15:18], stamp, base, self.params["platform_frame"])))
             # Pose before twist: a controller that waits for both of one stamp may act on the twist.
             if self.pose_publisher.subscribers:
                 outgoing.append((self.pose_publisher, conversions.pose_stamped_cdr(x[0:3], x[3:12].reshape(3, 3), stamp, base)))
@@ -302,6 +320,10 @@ class SimulatorNode(Node):
             if self.joint_state_publisher.subscribers:
                 outgoing.append((self.joint_state_publisher, conversions.joint_state_cdr(
                     simulation.leg_lengths, simulation.leg_rates, simulation.applied, stamp)))
+            # The state of a step before its time: a timer-driven controller on sim time that wakes
+            # at the tick finds the state of that tick (in lockstep the command then advances it).
+            if self.clock_publisher is not None and self.clock_publisher.subscribers:
+                outgoing.append((self.clock_publisher, conversions.clock_cdr(stamp)))
         for publisher, data in outgoing:
             publisher.publish(data)
 
@@ -363,7 +385,7 @@ def warm_up() -> float:
 
 
 def main(args=None) -> int:
-    return run(SimulatorNode, "simulator", SUMMARY, PARAMETERS, args, warm_up=warm_up)
+    return run(SimulatorNode, "simulator", SUMMARY, PARAMETERS, args, warm_up=warm_up, executor="events")
 
 
 if __name__ == "__main__":

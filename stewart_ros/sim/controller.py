@@ -39,8 +39,8 @@ class ControllerConfig:
     state_timeout: float = 0.1  # s: an older measured state is not used (feed-forward instead)
     max_jacobian_condition: float = 500.0  # desired poses beyond it are refused
     setpoint_window: int = 5
-    max_state_speed: float = 10.0  # m/s: a measured state moving faster is refused
-    max_state_angular_speed: float = 100.0  # rad/s
+    max_state_speed: float = 100.0  # m/s: a measured state moving faster is refused
+    max_state_angular_speed: float = 1000.0  # rad/s
 
     def __post_init__(self):
         if not (np.isfinite(self.kp) and np.isfinite(self.kd)) or self.kp < 0 or self.kd < 0:
