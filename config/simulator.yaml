@@ -15,7 +15,7 @@
     command_timeout: 0.1  # s of simulated time after which a command is stale (realtime mode)
     timeout_policy: "zero"  # forces when the command is stale
     force_limit_policy: "clamp"  # a force beyond the platform's max_force
-    hold_until_first_command: true  # realtime: keep the platform locked at its initial pose until the first valid command (simulated time runs)
+    hold_until_first_command: true  # keep the platform locked at its initial pose until the first valid command (realtime: simulated time runs; lockstep: it advances one held period at a time for a controller on simulation time)
     publish_clock: true  # publish /clock with the simulation time
     lockstep_resend_period: 0.2  # s of wall time: lockstep re-sends the state while no command arrives
     kp: 2500.0  # 1/s^2, proportional gain of the computed-torque law (0 with kd 0: feed-forward only)

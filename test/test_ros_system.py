@@ -180,6 +180,87 @@ def test_third_party_leg_space_pd_holds_a_commanded_pose(ros, processes):
     assert np.degrees(tilt[settled].max()) < 0.01
 
 
+class TimerDrivenPD:
+    """A controller driven by a 1 kHz timer on simulation time (use_sim_time), as ros2_control's
+    controller manager runs, written from msg_docs/README.md alone: each tick it answers with leg
+    forces for the joint_states stamped with that tick's time, waiting for them when the tick comes
+    first (topics are not ordered among each other), so that a lockstep run does not depend on which
+    of /clock and the state arrives first."""
+
+    def __init__(self, ros: RosSession, platform_file, position, kp: float, kd: float):
+        from rclpy.node import Node
+        from rclpy.parameter import Parameter
+
+        contract = reference.Contract(platform_file)
+        position = np.asarray(position, dtype=float)
+        self.lengths = np.linalg.norm(position + contract.platform_points - contract.base_points, axis=1)
+        self.static = reference.holding_forces(position, np.eye(3), contract)
+        self.kp, self.kd = kp, kd
+        self.node = Node("timer_pd", context=ros.context, parameter_overrides=[Parameter("use_sim_time", value=True)])
+        self.publisher = self.node.create_publisher(Float64MultiArray, "leg_forces", COMMANDS)
+        self.node.create_subscription(JointState, "joint_states", self.on_state, COMMANDS)
+        self.node.create_timer(0.001, self.on_tick)
+        self.latest = None
+        self.due = None
+        self.ticks = self.commands = 0
+
+    def on_state(self, message: JointState) -> None:
+        self.latest = message
+        self.answer()
+
+    def on_tick(self) -> None:
+        self.ticks += 1
+        self.due = self.node.get_clock().now().nanoseconds
+        self.answer()
+
+    def answer(self) -> None:
+        if self.due is None or self.latest is None or stamp_ns(self.latest.header.stamp) != self.due:
+            return
+        length, rate = np.array(self.latest.position), np.array(self.latest.velocity)
+        forces = self.static + self.kp * (self.lengths - length) - self.kd * rate
+        self.publisher.publish(Float64MultiArray(data=forces.tolist()))
+        self.due = None
+        self.commands += 1
+
+
+def _timer_driven_run(log_dir: pathlib.Path) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+    ros = RosSession()
+    processes = Processes(log_dir)
+    try:
+        platform = paper_platform()
+        controller = TimerDrivenPD(ros, default_platform_path(), platform.home_position + [0.0, 0.0, 0.005],
+                                   kp=3000.0, kd=75.0)  # fmt: skip
+        observer = ros.node("observer")
+        poses = TopicLog(observer, PoseStamped, "platform/pose")
+        ros.add(controller.node, observer)
+        processes.start("simulator", {"mode": "lockstep"})
+        try:
+            poses.wait_for(lambda m: stamp_ns(m.header.stamp) >= 500 * MS, 180.0, what="0.5 s of simulation")
+        except AssertionError as error:
+            raise AssertionError(f"{error} ({controller.ticks} ticks, {controller.commands} commands)\n"
+                                 f"{processes.describe()}") from None  # fmt: skip
+        recorded = {}
+        for message in poses.snapshot():
+            recorded.setdefault(stamp_ns(message.header.stamp), pose_arrays(message))
+        return recorded
+    finally:
+        processes.close()
+        ros.close()
+
+
+def test_a_timer_driven_controller_on_simulation_time_runs_in_lockstep(tmp_path):
+    """The simulator (lockstep) waits at t = 0 with the platform held until a controller that
+    listens to /clock exists, then advances one period held, so that the controller's first tick
+    comes; from then on each tick's command advances one period. Two runs are bit-identical."""
+    runs = [_timer_driven_run(tmp_path / f"run{k}") for k in range(2)]
+    stamps = sorted(t for t in runs[0] if MS <= t <= 500 * MS)  # (t = 0 is sent before the observer may listen)
+    assert stamps == [k * MS for k in range(1, 501)], stamps[:5]  # every period once, none skipped
+    target = paper_platform().home_position + [0.0, 0.0, 0.005]
+    assert np.linalg.norm(runs[0][500 * MS][0] - target) < 1e-4  # it rose to the commanded pose
+    for t in stamps:
+        assert np.array_equal(runs[0][t][0], runs[1][t][0]) and np.array_equal(runs[0][t][1], runs[1][t][1]), t
+
+
 # -- the paper's example, closed loop in lockstep ----------------------------------------------------
 
 

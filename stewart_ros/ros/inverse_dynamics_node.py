@@ -7,6 +7,7 @@ The controller itself is stewart_ros.sim.controller.Controller; this node feeds 
 from __future__ import annotations
 
 import threading
+import time
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped, TwistStamped
@@ -85,6 +86,10 @@ class InverseDynamicsNode(Node):
         self.twist: tuple[int, np.ndarray, np.ndarray] | None = None
         self.last_answered_ns = -1
         self.newest_stamp_ns = 0  # of the newest measured pose taken: the time with trigger state
+        self._state_period_ns = 0  # the smallest step between the stamps of consecutive states seen
+        self._period = (None, 0)  # node time and commands given at the start of the diagnostics period
+        self.clock_problem, self._clock_problem_wall, self._clock_reported = "", 0.0, False
+        self.falling_behind, self._behind_reported = None, False
         self._rejected_before = self._recent_rejected = 0
 
         self.force_publisher = self.create_publisher(Float64MultiArray, "leg_forces", COMMAND_QOS)
@@ -143,7 +148,7 @@ class InverseDynamicsNode(Node):
             self.diagnostics.update()
             return
         self.pose = (stamp_to_ns(message.header.stamp), position, rotation)
-        self.newest_stamp_ns = self.pose[0]
+        self._took_state(self.pose[0])
         self._answer_state()
 
     def on_twist(self, message: TwistStamped) -> None:
@@ -178,8 +183,14 @@ class InverseDynamicsNode(Node):
             self.diagnostics.update()
             return
         self.pose, self.twist = (stamp, position, rotation), (stamp, linear, angular)
-        self.newest_stamp_ns = stamp
+        self._took_state(stamp)
         self._answer_state()
+
+    def _took_state(self, stamp_ns: int) -> None:
+        step = stamp_ns - self.newest_stamp_ns
+        if step > 0 and (not self._state_period_ns or step < self._state_period_ns):
+            self._state_period_ns = step
+        self.newest_stamp_ns = stamp_ns
 
     def _reject_state(self, reason: str) -> None:
         self.pose = self.twist = None
@@ -224,6 +235,8 @@ class InverseDynamicsNode(Node):
 
     def publish_command(self, t_ns: int) -> None:
         measured = self._measured() if self.controller.config.feedback else None
+        if measured is not None:
+            self._check_clock(t_ns, measured[1])
         with self.lock:
             answered = self.controller.update(t_ns, *(measured or (None, None)))
             if self.controller.time_jumped:  # the measurements belong to the old timeline
@@ -244,17 +257,66 @@ class InverseDynamicsNode(Node):
         if self.desired_twist_publisher.subscribers:
             self.desired_twist_publisher.publish(conversions.twist_stamped_cdr(desired[12:15], desired[15:18], t_ns, base))
 
+    # -- saying what is wrong, once ----------------------------------------------------------------
+
+    def _check_clock(self, t_ns: int, measured_ns: int) -> None:
+        """The node's clock and the state's stamps far apart: it cannot use the measurement (older than
+        state_timeout) and drives the platform by feed-forward, which does not hold it."""
+        apart = (t_ns - measured_ns) * 1e-9
+        if abs(apart) <= max(1.0, 10 * self.controller.config.state_timeout):
+            return
+        self.clock_problem = (f"the measured state is stamped {measured_ns * 1e-9:.3f} s, {apart:.1f} s from this node's "
+                              f"clock ({t_ns * 1e-9:.3f} s), so it is never used and the platform is not held: the "
+                              "simulator stamps with simulation time; start this node with use_sim_time:=true, or "
+                              "with trigger:=state")  # fmt: skip
+        self._clock_problem_wall = time.monotonic()
+        if not self._clock_reported:
+            self._clock_reported = True
+            self.get_logger().error(self.clock_problem)
+            self.diagnostics.update()
+
+    def _falling_behind(self, now_ns: int, commands: int) -> str | None:
+        """Over the last period (node time): fewer than half the commands it should give, at the
+        timer's rate or one per state (the states' own period)."""
+        start_ns, start_commands = self._period
+        self._period = (now_ns, commands)
+        if start_ns is None or now_ns < start_ns:  # the first period, or time went back: a new start
+            return None
+        span = (now_ns - start_ns) * 1e-9
+        expected = self.params["rate"] if self.params["trigger"] == "timer" else \
+            (1e9 / self._state_period_ns if self._state_period_ns else None)  # fmt: skip
+        if not expected or span < 0.5:
+            return None
+        given = (commands - start_commands) / span
+        if given >= 0.5 * expected:
+            return None
+        return (f"commands at {given:.0f} Hz of simulation time where {expected:.0f} Hz are due: this controller falls "
+                "behind (a loaded machine, or a 1 kHz loop over DDS it cannot keep); lower the simulator's "
+                "publish_rate, run the controller inside the simulator (controller:=computed_torque), or use "
+                "mode:=lockstep")  # fmt: skip
+
     def diagnostic_status(self, full_period: bool) -> tuple[str, str, dict]:
         with self.lock:
             controller = self.controller
             measured = self._measured()
-            stale = measured is None or self._now_ns() - measured[1] > controller.config.state_timeout * 1e9
+            now_ns = self._now_ns()
+            stale = measured is None or now_ns - measured[1] > controller.config.state_timeout * 1e9
             missing = controller.config.feedback and controller.mode != "hold" and stale
             rejected = controller.rejections()
             if full_period:
                 self._recent_rejected, self._rejected_before = rejected - self._rejected_before, rejected
+                behind = self._falling_behind(now_ns, controller.counts["commands_published"])
+                if behind and not self._behind_reported:
+                    self._behind_reported = True
+                    self.get_logger().error(behind)
+                self.falling_behind = behind
             recent = rejected > self._rejected_before or self._recent_rejected
-            return controller.status(missing, recent)
+            level, message, values = controller.status(missing, recent)
+        if self.clock_problem and time.monotonic() - self._clock_problem_wall < 2.0:
+            return "ERROR", self.clock_problem, values
+        if self.falling_behind:
+            return "ERROR", self.falling_behind, values
+        return level, message, values
 
     def stop(self) -> None:
         if self.motion_input is not None:

@@ -66,8 +66,9 @@ PARAMETERS = [
     Param("command_timeout", 0.1, "s of simulated time after which a command is stale (realtime mode)", minimum=0.0),
     Param("timeout_policy", "zero", "forces when the command is stale", choices=("zero", "hold")),
     Param("force_limit_policy", "clamp", "a force beyond the platform's max_force", choices=("clamp", "reject")),
-    Param("hold_until_first_command", True, "realtime: keep the platform locked at its initial pose until the "
-          "first valid command (simulated time runs)"),
+    Param("hold_until_first_command", True, "keep the platform locked at its initial pose until the first valid "
+          "command (realtime: simulated time runs; lockstep: it advances one held period at a time for a controller "
+          "on simulation time)"),
     Param("publish_clock", True, "publish /clock with the simulation time"),
     Param("lockstep_resend_period", 0.2, "s of wall time: lockstep re-sends the state while no command arrives",
           minimum=0.0),
@@ -169,7 +170,7 @@ class SimulatorNode(Node):
         return SimulationConfig(physics_step=p["physics_step"], integrator=p["integrator"],
                                 command_timeout=p["command_timeout"], timeout_policy=p["timeout_policy"],
                                 commands_expire=p["mode"] == "realtime", force_limit_policy=p["force_limit_policy"],
-                                hold_until_first_command=p["mode"] == "realtime" and p["hold_until_first_command"])  # fmt: skip
+                                hold_until_first_command=p["hold_until_first_command"])  # fmt: skip
 
     def _apply_parameters(self, changes: dict) -> None:
         with self._lock:
@@ -295,8 +296,26 @@ class SimulatorNode(Node):
         return True
 
     def _lockstep_resend(self) -> None:
-        if time.monotonic() - self._last_command_wall >= self.params["lockstep_resend_period"]:
-            self.publish_state()
+        """While no command comes: re-send the state. Before the first command, with the platform held
+        and a controller present that listens to /clock, also advance one control period: a
+        controller driven by a timer on simulation time has its first tick one period after its
+        clock's start, and would otherwise wait for a /clock that never comes."""
+        if time.monotonic() - self._last_command_wall < self.params["lockstep_resend_period"]:
+            return
+        with self._lock:
+            waiting = self.simulation.holding and self.simulation.command_time_ns is None
+        if waiting and self.clock_publisher is not None and self.clock_publisher.subscribers and self._sim_time_controller():
+            with self._lock:
+                self.simulation.advance(self.control_ns)
+        self._last_command_wall = time.monotonic()
+        self.publish_state()
+
+    def _sim_time_controller(self) -> bool:
+        """A node that publishes leg_forces and listens to /clock: a controller on simulation time."""
+        commanders = {(i.node_namespace, i.node_name) for i in self.get_publishers_info_by_topic(
+            self.resolve_topic_name("leg_forces"))}  # fmt: skip
+        listeners = {(i.node_namespace, i.node_name) for i in self.get_subscriptions_info_by_topic("/clock")}
+        return bool(commanders & listeners)
 
     # -- output ------------------------------------------------------------------------------
 
