@@ -37,10 +37,13 @@ REPO = Path(__file__).resolve().parent.parent
 OUT = REPO / "out" / "bench_loop"
 ROWS: list[tuple[str, str, str, str]] = []  # figure, value, floor or target, verdict
 
+# A process that takes every message of the topics it is given (sys.argv[1]: "state" or "all"), as
+# `ros2 topic echo`, a monitor or a recorder would: rclpy messages, reliable, depth 100.
 OBSERVER = r"""
 import sys, time, rclpy
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from geometry_msgs.msg import PoseStamped, TwistStamped
+from nav_msgs.msg import Odometry
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from rosgraph_msgs.msg import Clock
@@ -52,11 +55,13 @@ def counter(topic):
     def on_message(message):
         counts[topic] = counts.get(topic, 0) + 1
     return on_message
-for topic, kind in (("platform/pose", PoseStamped), ("platform/twist", TwistStamped), ("joint_states", JointState),
-                    ("leg_forces", Float64MultiArray), ("platform/desired_pose", PoseStamped),
-                    ("platform/desired_twist", TwistStamped)):
+topics = [("platform/pose", PoseStamped), ("platform/twist", TwistStamped), ("joint_states", JointState),
+          ("platform/odom", Odometry), ("/clock", Clock)]
+if sys.argv[1] == "all":
+    topics += [("leg_forces", Float64MultiArray), ("platform/desired_pose", PoseStamped),
+               ("platform/desired_twist", TwistStamped)]
+for topic, kind in topics:
     node.create_subscription(kind, topic, counter(topic), qos)
-node.create_subscription(Clock, "/clock", counter("/clock"), 10)
 try:
     while rclpy.ok():
         rclpy.spin_once(node, timeout_sec=0.1)
@@ -183,24 +188,37 @@ def inprocess(domain: int, seconds: float, floor: float) -> None:
         row("in-process lockstep, no subscriber: CPU per simulated ms", f"{cpu / (sim_s * 1e3) * 1e6:.1f} us",
             f"floor {floor * 1e6:.1f} us", f"R = {ratio:.2f} (target <= 1.5: {'met' if ratio <= 1.5 else 'MISSED'})")
         row("in-process lockstep, no subscriber: speed", f"{sim_s / seconds:.2f} x real time")
-        observer = start_process([sys.executable, "-c", OBSERVER], log_dir / "observer.log", env)
-        processes.append(observer)
-        graph.spin_until(lambda: graph.node.count_subscribers("joint_states") >= 1, 60.0)
-        time.sleep(3.0)  # discovery of every topic
-        sim_s, (cpu, cpu_observer) = measure_window(graph, "simulator: state", [simulator.pid, observer.pid], seconds)
-        ratio = cpu / (sim_s * 1e3) / floor
-        both = (cpu + cpu_observer) / (sim_s * 1e3) / floor
-        row("in-process lockstep, 1 observer of every state topic: simulator CPU per simulated ms",
-            f"{cpu / (sim_s * 1e3) * 1e6:.1f} us", f"floor {floor * 1e6:.1f} us",
-            f"R = {ratio:.2f} (target <= 3: {'met' if ratio <= 3 else 'MISSED'}); with the observer's CPU R = {both:.2f}")
-        row("in-process lockstep, 1 observer: speed", f"{sim_s / seconds:.2f} x real time")
+        for topics, target in (("state", 3.0), ("all", None)):
+            observer = start_process([sys.executable, "-c", OBSERVER, topics], log_dir / f"observer_{topics}.log", env)
+            processes.append(observer)
+            graph.spin_until(lambda: graph.node.count_subscribers("joint_states") >= 1, 60.0)
+            time.sleep(3.0)  # discovery of every topic
+            sim_s, (cpu, cpu_observer) = measure_window(graph, "simulator: state", [simulator.pid, observer.pid], seconds)
+            ratio = cpu / (sim_s * 1e3) / floor
+            both = (cpu + cpu_observer) / (sim_s * 1e3) / floor
+            what = "every state topic (pose, twist, joint_states, odom, /clock)" if topics == "state" else \
+                "every topic, commands and desired motion too"  # fmt: skip
+            verdict = f"R = {ratio:.2f}" + (f" (target <= {target:g}: {'met' if ratio <= target else 'MISSED'})" if target else "")
+            row(f"in-process lockstep, an observer of {what}: simulator CPU per simulated ms",
+                f"{cpu / (sim_s * 1e3) * 1e6:.1f} us", f"floor {floor * 1e6:.1f} us",
+                f"{verdict}; with the observer's own CPU R = {both:.2f}")
+            row(f"  step us ({breakdown(graph.status.get('simulator: state', {}))}); speed", f"{sim_s / seconds:.2f} x real time")
+            stop_processes([observer])
+            graph.spin_until(lambda: graph.node.count_subscribers("joint_states") == 0, 60.0)
     finally:
         stop_processes(processes)
         graph.close()
 
 
-def twonode(domain: int, seconds: float, floor: float) -> None:
-    env, log_dir = environment(domain, "twonode")
+def breakdown(status: dict) -> str:
+    keys = ("decode", "compute", "encode", "publish")
+    return ", ".join(f"{k} {status.get(f'step_us_{k}', '?')}" for k in keys)
+
+
+def twonode(domain: int, seconds: float, floor: float, executor: str) -> float:
+    """Lockstep over DDS with the nodes on `executor`; returns simulated s per wall s."""
+    env, log_dir = environment(domain, f"twonode_{executor}")
+    env["STEWART_ROS_EXECUTOR"] = executor
     graph = Graph(domain)
     processes = []
     try:
@@ -209,14 +227,38 @@ def twonode(domain: int, seconds: float, floor: float) -> None:
         processes += [controller, simulator]
         graph.spin_until(lambda: (s := graph.status.get("simulator: state")) and float(s["sim_time"]) > 0.5, 180.0)
         sim_s, (cpu_sim, cpu_ctl) = measure_window(graph, "simulator: state", [simulator.pid, controller.pid], seconds)
+        per_ms = lambda cpu: cpu / (sim_s * 1e3) * 1e6  # noqa: E731 (us per simulated ms)
         ratio = (cpu_sim + cpu_ctl) / (sim_s * 1e3) / floor
-        row("two-node lockstep: CPU per simulated ms (simulator + controller)",
-            f"{(cpu_sim + cpu_ctl) / (sim_s * 1e3) * 1e6:.0f} us ({cpu_sim / (sim_s * 1e3) * 1e6:.0f} + {cpu_ctl / (sim_s * 1e3) * 1e6:.0f} us)",
+        row(f"two-node lockstep ({executor} executor): CPU per simulated ms, simulator + controller",
+            f"{per_ms(cpu_sim + cpu_ctl):.0f} us ({per_ms(cpu_sim):.0f} + {per_ms(cpu_ctl):.0f})",
             f"floor {floor * 1e6:.1f} us", f"R = {ratio:.1f} (target <= 6: {'met' if ratio <= 6 else 'MISSED'})")
-        row("two-node lockstep: speed", f"{sim_s / seconds:.2f} x real time")
+        for name, status_name, cpu in (("simulator", "simulator: state", cpu_sim),
+                                       ("controller", "inverse_dynamics: controller", cpu_ctl)):  # fmt: skip
+            status = graph.status.get(status_name, {})
+            inside = sum(float(status.get(f"step_us_{k}", "nan")) for k in ("decode", "compute", "encode", "publish"))
+            row(f"  {name} per step, us", breakdown(status), f"executor, take and the rest {per_ms(cpu) - inside:.0f}")
+        speed = sim_s / seconds
+        row(f"two-node lockstep ({executor} executor): speed", f"{speed:.2f} x real time")
+        return speed
     finally:
         stop_processes(processes)
         graph.close()
+
+
+def rcl_floor(domain: int) -> float | None:
+    """The bare exchange of one state and one command with no executor and no computation (bench/
+    rcl_floor.py, the loop's message pattern): the fastest a two-process lockstep goes; x real time."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import rcl_floor as floor_script
+
+    found = floor_script.measure(2000, domain)
+    if found is None:
+        row("bare rcl exchange (state + command, no executor)", "did not run")
+        return None
+    median, p90 = found
+    row("bare rcl exchange (state + command, no executor): round trip", f"median {median * 1e6:.0f} us, p90 {p90 * 1e6:.0f} us",
+        f"at most {1e-3 / median:.2f} x real time")
+    return 1e-3 / median
 
 
 def realtime(domain: int, seconds: float) -> None:
@@ -240,7 +282,7 @@ def realtime(domain: int, seconds: float) -> None:
         graph.node.create_subscription(PoseStamped, "platform/pose", on_pose, QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
         simulator = start_node("simulator", {"mode": "realtime", "controller": "computed_torque"}, log_dir / "simulator.log", env)
         viz = start_node("rerun_viz", {"output": "save", "rrd_path": str(log_dir / "run.rrd")}, log_dir / "rerun_viz.log", env)
-        observer = start_process([sys.executable, "-c", OBSERVER], log_dir / "observer.log", env)
+        observer = start_process([sys.executable, "-c", OBSERVER, "state"], log_dir / "observer.log", env)
         processes += [simulator, viz, observer]
         graph.fresh_status("simulator: state", timeout=120.0)
         graph.spin_until(lambda: graph.node.count_subscribers("platform/desired_pose") >= 2, 60.0)
@@ -306,7 +348,14 @@ def main() -> None:
     if "inprocess" in sections:
         inprocess(args.domain_base, args.seconds, floor)
     if "twonode" in sections:
-        twonode(args.domain_base + 1, args.seconds, floor)
+        fastest = rcl_floor(args.domain_base + 5)
+        speeds = {executor: twonode(args.domain_base + 1 + k, args.seconds, floor, executor)
+                  for k, executor in enumerate(("single", "events"))}  # fmt: skip
+        if fastest:
+            for executor, speed in speeds.items():
+                ratio = speed / fastest
+                row(f"two-node lockstep ({executor}) against the bare exchange", f"{ratio:.2f}",
+                    "target >= 0.8", "met" if ratio >= 0.8 else "MISSED")
     if "realtime" in sections:
         realtime(args.domain_base + 2, args.realtime_seconds)
     rk4_again, inverse_again = floor_seconds()

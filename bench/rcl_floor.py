@@ -3,8 +3,8 @@ of two rclpy processes can go on this machine. Prints figures, asserts nothing.
 
     .venv/bin/python bench/rcl_floor.py [--rounds 3000] [--domain 62]
 
-One process publishes a PoseStamped and a TwistStamped of one stamp (the simulator's state); the
-other answers with one Float64MultiArray (the controller's command) once it has both. Each side
+One process publishes a nav_msgs/Odometry (the simulator's state); the other answers with one
+Float64MultiArray (the controller's command): the two-node loop's own message pattern. Each side
 takes its messages from a bare rcl wait set (rclpy's WaitSet and take_message, as the executor does
 inside), so the round trip is DDS and the rclpy message conversion alone. bench_ros.py's
 "transport floor" is the same exchange through rclpy's SingleThreadedExecutor.
@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import struct
 import subprocess
 import sys
 import time
@@ -26,7 +27,7 @@ REPO = Path(__file__).resolve().parent.parent
 
 def node_side(role: str, rounds: int) -> None:
     import rclpy
-    from geometry_msgs.msg import PoseStamped, TwistStamped
+    from nav_msgs.msg import Odometry
     from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
     from std_msgs.msg import Float64MultiArray
 
@@ -47,31 +48,28 @@ def node_side(role: str, rounds: int) -> None:
         return wait
 
     def take(subscription):
-        taken = subscription.handle.take_message(subscription.msg_type, False)
+        """The serialized message (raw, as the nodes take theirs), or None."""
+        taken = subscription.handle.take_message(subscription.msg_type, True)
         return None if taken is None else taken[0]
 
     ignore = lambda _message: None  # noqa: E731 (the executor never runs: messages are taken here)
     if role == "controller":
         publisher = node.create_publisher(Float64MultiArray, "floor/command", COMMAND_QOS)
-        subscriptions = {"pose": node.create_subscription(PoseStamped, "floor/pose", ignore, STATE_QOS),
-                         "twist": node.create_subscription(TwistStamped, "floor/twist", ignore, STATE_QOS)}
-        wait, newest = waiter(list(subscriptions.values())), {"pose": -1, "twist": -2}
+        state = node.create_subscription(Odometry, "floor/odom", ignore, STATE_QOS)
+        wait = waiter([state])
         deadline = time.monotonic() + 120.0
         while rclpy.ok() and time.monotonic() < deadline:
             wait()
-            for kind, subscription in subscriptions.items():
-                while (message := take(subscription)) is not None:
-                    newest[kind] = message.header.stamp.nanosec
-            if newest["pose"] == newest["twist"]:
-                publisher.publish(Float64MultiArray(data=[float(newest["pose"])] * 6))
-                newest["twist"] = -2
+            newest = None
+            while (message := take(state)) is not None:
+                newest = struct.unpack_from("<I", message, 8)[0]  # header.stamp.nanosec
+            if newest is not None:
+                publisher.publish(b"\x00\x01\x00\x00" + struct.pack("<III4x6d", 0, 0, 6, *([float(newest)] * 6)))
         return
-    pose_publisher = node.create_publisher(PoseStamped, "floor/pose", STATE_QOS)
-    twist_publisher = node.create_publisher(TwistStamped, "floor/twist", STATE_QOS)
+    state_publisher = node.create_publisher(Odometry, "floor/odom", STATE_QOS)
     commands = node.create_subscription(Float64MultiArray, "floor/command", ignore, COMMAND_QOS)
     deadline = time.monotonic() + 60.0
-    while not (pose_publisher.get_subscription_count() and twist_publisher.get_subscription_count()
-               and node.count_publishers("floor/command")):  # fmt: skip
+    while not (state_publisher.get_subscription_count() and node.count_publishers("floor/command")):
         if time.monotonic() > deadline:
             print("no controller side", flush=True)
             return
@@ -79,15 +77,14 @@ def node_side(role: str, rounds: int) -> None:
     time.sleep(0.5)  # discovery is not simultaneous on both sides
     wait, times = waiter([commands]), []
     for n in range(1, rounds + 1):
-        pose, twist = PoseStamped(), TwistStamped()
-        pose.header.stamp.nanosec = twist.header.stamp.nanosec = n
-        pose_publisher.publish(pose)
-        twist_publisher.publish(twist)
+        odometry = Odometry()
+        odometry.header.stamp.nanosec = n
+        state_publisher.publish(odometry)
         answered = False
         while not answered:
             wait()
             while (message := take(commands)) is not None:
-                answered = answered or int(message.data[0]) == n
+                answered = answered or int(struct.unpack_from("<d", message, 20)[0]) == n
         times.append(time.perf_counter())
     steps = np.diff(times)[100:]  # after a warm-up
     print(f"{np.median(steps):.9f} {np.percentile(steps, 90):.9f}", flush=True)

@@ -326,3 +326,53 @@ def test_odometry_decoder_agrees_with_rclpys_message(position, quaternion, twist
     np.testing.assert_allclose(R, rotation, atol=1e-12)
     np.testing.assert_allclose(v, rotation @ np.array(twist[:3]), rtol=1e-12, atol=1e-9)
     np.testing.assert_allclose(w, rotation @ np.array(twist[3:]), rtol=1e-12, atol=1e-9)
+
+
+@settings(max_examples=200, deadline=None)
+@given(position=st.lists(FINITE, min_size=3, max_size=3), rotation_vector=st.lists(st.floats(-3, 3), min_size=3,
+       max_size=3), twist=st.lists(FINITE, min_size=6, max_size=6), stamp=STAMPS, frame=FRAMES, child=FRAMES)  # fmt: skip
+def test_the_simulators_message_templates_are_the_messages(position, rotation_vector, twist, stamp, frame, child):
+    """StateMessages (the simulator's packing for fixed frames) against rclpy reading the bytes back
+    as the messages the general functions build."""
+    from rclpy.serialization import deserialize_message
+    from scipy.spatial.transform import Rotation
+    from nav_msgs.msg import Odometry
+
+    from stewart_ros.model.integrators import PlatformState
+    from stewart_ros.ros.conversions import StateMessages, odometry_cdr, pose_stamped, twist_stamped
+
+    rotation = Rotation.from_rotvec(rotation_vector).as_matrix()
+    x = PlatformState(np.array(position), rotation, np.array(twist[:3]), np.array(twist[3:])).packed()
+    messages = StateMessages(frame, child)
+    same_as_rclpy(pose_stamped(position, rotation, stamp, frame), messages.pose(x, stamp))
+    same_as_rclpy(twist_stamped(twist[:3], twist[3:], stamp, frame), messages.twist(x, stamp))
+    got = deserialize_message(messages.odometry(x, stamp), Odometry)
+    want = deserialize_message(odometry_cdr(position, rotation, twist[:3], twist[3:], stamp, frame, child), Odometry)
+    assert (got.header, got.child_frame_id) == (want.header, want.child_frame_id)
+    np.testing.assert_allclose([got.pose.pose.orientation.w, got.twist.twist.linear.x, got.twist.twist.angular.z],
+                               [want.pose.pose.orientation.w, want.twist.twist.linear.x, want.twist.twist.angular.z],
+                               rtol=1e-12, atol=1e-12)  # fmt: skip
+
+
+@settings(max_examples=300, deadline=None)
+@given(position=st.lists(st.one_of(FINITE, st.sampled_from([np.nan, np.inf])), min_size=3, max_size=3),
+       quaternion=st.lists(QUATERNION_PARTS, min_size=4, max_size=4),
+       twist=st.lists(st.one_of(FINITE, st.sampled_from([np.nan, -np.inf])), min_size=6, max_size=6), stamp=STAMPS,
+       frame=FRAMES, child=FRAMES)  # fmt: skip
+def test_the_fast_odometry_decoder_agrees_with_the_general_one(position, quaternion, twist, stamp, frame, child):
+    from stewart_ros.ros.conversions import MessageError, odometry_from_cdr, odometry_state_from_cdr
+
+    raw = serialize_message(odometry_message(stamp, frame, child, position, quaternion, twist[:3], twist[3:]))
+    try:
+        general = odometry_from_cdr(raw)
+    except MessageError:
+        with pytest.raises(MessageError):
+            odometry_state_from_cdr(raw)
+        return
+    stamp_ns, got_frame, state = odometry_state_from_cdr(raw)
+    assert (stamp_ns, got_frame) == general[:2]
+    np.testing.assert_allclose(state, np.concatenate([general[3], general[4].ravel(), general[5], general[6]]),
+                               rtol=1e-12, atol=1e-12)  # fmt: skip
+    for cut in (len(raw) - 1, len(raw) // 2, 20):  # truncated: refused, as the general decoder does
+        with pytest.raises(MessageError):
+            odometry_state_from_cdr(raw[:cut])

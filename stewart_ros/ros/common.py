@@ -68,6 +68,26 @@ class ListenedPublisher:
         return self.subscribers
 
 
+class StepTimes:
+    """Where a node's per-step time goes, inside its callbacks: seconds per phase summed since the last
+    report (time.perf_counter: ~0.1 us a reading). What a profile of the loop needs beside the
+    process's CPU time, whose remainder is rclpy's executor and the middleware's take."""
+
+    def __init__(self, *phases: str):
+        self.phases = phases
+        self.totals = dict.fromkeys(phases, 0.0)
+        self.steps = 0
+
+    def add(self, phase: str, seconds: float) -> None:
+        self.totals[phase] += seconds
+
+    def report(self) -> dict:
+        """step_us_<phase>: mean microseconds per step since the last report; then starts anew."""
+        steps, totals = self.steps, self.totals
+        self.totals, self.steps = dict.fromkeys(self.phases, 0.0), 0
+        return {f"step_us_{phase}": f"{totals[phase] / steps * 1e6:.1f}" if steps else "none" for phase in self.phases}
+
+
 class NodeExit(Exception):
     """Raised from a callback to end the node normally (exit code 0)."""
 

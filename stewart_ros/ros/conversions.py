@@ -6,6 +6,7 @@ within QUATERNION_TOLERANCE of 1 is normalised, one further off is refused.
 
 from __future__ import annotations
 
+import math
 import struct
 
 import numpy as np
@@ -181,6 +182,49 @@ def odometry_from_cdr(data: bytes) -> tuple[int, str, str, np.ndarray, np.ndarra
             rotation @ twist[3:])  # fmt: skip
 
 
+_ODOMETRY_POSE = struct.Struct("<7d")
+_ODOMETRY_TWIST = struct.Struct("<6d")
+
+
+def odometry_state_from_cdr(data: bytes) -> tuple[int, str, np.ndarray]:
+    """(stamp ns, frame_id, packed state (18,): position, rotation row major, and the base-frame
+    velocity and angular velocity) of a serialized nav_msgs/Odometry, as odometry_from_cdr reads it
+    and with its refusals, in plain floats: ~10 us where the general decoder's small numpy calls
+    took ~70, on every state of a 1 kHz loop. Little-endian messages only; others go the general way."""
+    if len(data) < 16 or data[0] != 0 or data[1] != 1:
+        stamp, frame_id, _, p, R, v, w = odometry_from_cdr(data)
+        return stamp, frame_id, np.concatenate([p, R.ravel(), v, w])
+    try:
+        sec, nanosec, length = struct.unpack_from("<iII", data, 4)
+        end = 16 + length
+        frame_id = bytes(data[16:end]).rstrip(b"\0").decode()
+        child = 4 + (end - 4 + 3) // 4 * 4  # the next 4-aligned body offset, as a buffer index
+        (child_length,) = struct.unpack_from("<I", data, child)
+        pose_at = 4 + (child + 4 + child_length - 4 + 7) // 8 * 8
+        x, y, z, qx, qy, qz, qw = _ODOMETRY_POSE.unpack_from(data, pose_at)
+        vx, vy, vz, wx, wy, wz = _ODOMETRY_TWIST.unpack_from(data, pose_at + 43 * 8)
+        if pose_at + 85 * 8 > len(data):
+            raise MessageError("truncated message")
+    except (struct.error, UnicodeDecodeError):
+        raise MessageError("truncated message") from None
+    values = (x, y, z, vx, vy, vz, wx, wy, wz)
+    if not all(math.isfinite(v) for v in values):
+        raise MessageError(f"odometry: not finite: {[x, y, z]} {[vx, vy, vz, wx, wy, wz]}")
+    if not all(math.isfinite(v) for v in (qx, qy, qz, qw)):
+        raise MessageError(f"odometry: quaternion is not finite: {[qx, qy, qz, qw]}")
+    norm = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
+    if abs(norm - 1.0) > QUATERNION_TOLERANCE:
+        raise MessageError(f"odometry: quaternion norm {norm:.6g} is not 1")
+    qx, qy, qz, qw = qx / norm, qy / norm, qz / norm, qw / norm
+    r = (1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qw * qz), 2 * (qx * qz + qw * qy),
+         2 * (qx * qy + qw * qz), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qw * qx),
+         2 * (qx * qz - qw * qy), 2 * (qy * qz + qw * qx), 1 - 2 * (qx * qx + qy * qy))  # fmt: skip
+    state = np.array([x, y, z, *r,  # the twist from the child (platform) frame into the base frame
+                      r[0] * vx + r[1] * vy + r[2] * vz, r[3] * vx + r[4] * vy + r[5] * vz, r[6] * vx + r[7] * vy + r[8] * vz,
+                      r[0] * wx + r[1] * wy + r[2] * wz, r[3] * wx + r[4] * wy + r[5] * wz, r[6] * wx + r[7] * wy + r[8] * wz])  # fmt: skip
+    return sec * 1_000_000_000 + nanosec, frame_id, state
+
+
 def clock_cdr(stamp_ns: int) -> bytes:
     """The serialized rosgraph_msgs/Clock of a simulation time."""
     return CDR_HEADER + struct.pack("<iI", *stamp_fields(stamp_ns))
@@ -209,6 +253,71 @@ def leg_forces_to_array(message) -> np.ndarray:
 
 def duration_to_ns(duration: Duration) -> int:
     return int(duration.sec) * 1_000_000_000 + int(duration.nanosec)
+
+
+def _quaternion_xyzw(r: list) -> tuple[float, float, float, float]:
+    """Unit quaternion (x, y, z, w), w >= 0, of a rotation matrix given row major as 9 floats
+    (Shepperd's method, as rotations.matrix_to_quaternion)."""
+    m00, m01, m02, m10, m11, m12, m20, m21, m22 = r
+    trace = m00 + m11 + m22
+    if trace >= max(m00, m11, m22):
+        s = 2.0 * math.sqrt(max(1.0 + trace, 0.0))
+        w, x, y, z = 0.25 * s, (m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s
+    elif m00 >= m11 and m00 >= m22:
+        s = 2.0 * math.sqrt(max(1.0 + m00 - m11 - m22, 0.0))
+        w, x, y, z = (m21 - m12) / s, 0.25 * s, (m01 + m10) / s, (m02 + m20) / s
+    elif m11 >= m22:
+        s = 2.0 * math.sqrt(max(1.0 + m11 - m00 - m22, 0.0))
+        w, x, y, z = (m02 - m20) / s, (m01 + m10) / s, 0.25 * s, (m12 + m21) / s
+    else:
+        s = 2.0 * math.sqrt(max(1.0 + m22 - m00 - m11, 0.0))
+        w, x, y, z = (m10 - m01) / s, (m02 + m20) / s, (m12 + m21) / s, 0.25 * s
+    # sum(), as rotations.matrix_to_quaternion: Python's sum of floats is compensated, so its last bit
+    # can differ from a plain a + b + c + d, and the two must give the same message.
+    n = math.sqrt(sum(v * v for v in (w, x, y, z))) * (-1.0 if w < 0 else 1.0)
+    return x / n, y / n, z / n, w / n
+
+
+class StateMessages:
+    """The simulator's state messages serialized from a packed state (18,), for fixed frame ids: the
+    layout is worked out once, each message is then one struct.pack (~5 us against ~15-60 us).
+    The same bytes as pose_stamped_cdr, twist_stamped_cdr, odometry_cdr, joint_state_cdr."""
+
+    def __init__(self, base_frame: str, platform_frame: str):
+        base = _string_cdr(base_frame, 8)
+        self._base_tail = base + bytes(-(8 + len(base)) % 8)  # header frame_id, to 8 (doubles follow)
+        child = _string_cdr(platform_frame, 0)
+        odom_frames = base + bytes(-(8 + len(base)) % 4)
+        odom_frames += child + bytes(-(8 + len(odom_frames) + len(child)) % 8)
+        # The whole Odometry with zero covariances, written over in place: stamp, pose, twist.
+        self._odometry = bytearray(CDR_HEADER + bytes(8) + odom_frames + bytes(85 * 8))
+        self._odometry_pose_at = 4 + 8 + len(odom_frames)
+        self._pose = struct.Struct("<7d")
+        self._twist = struct.Struct("<6d")
+
+
+    @staticmethod
+    def _stamp(stamp_ns: int) -> bytes:
+        return struct.pack("<iI", *stamp_fields(stamp_ns))
+
+    def pose(self, x: np.ndarray, stamp_ns: int) -> bytes:
+        values = x[0:12].tolist()
+        return CDR_HEADER + self._stamp(stamp_ns) + self._base_tail + self._pose.pack(*values[:3], *_quaternion_xyzw(values[3:]))
+
+    def twist(self, x: np.ndarray, stamp_ns: int) -> bytes:
+        return CDR_HEADER + self._stamp(stamp_ns) + self._base_tail + self._twist.pack(*x[12:18].tolist())
+
+    def odometry(self, x: np.ndarray, stamp_ns: int) -> bytes:
+        values = x.tolist()
+        r = values[3:12]
+        vx, vy, vz, wx, wy, wz = values[12:18]
+        body_twist = (r[0] * vx + r[3] * vy + r[6] * vz, r[1] * vx + r[4] * vy + r[7] * vz, r[2] * vx + r[5] * vy + r[8] * vz,
+                      r[0] * wx + r[3] * wy + r[6] * wz, r[1] * wx + r[4] * wy + r[7] * wz, r[2] * wx + r[5] * wy + r[8] * wz)  # fmt: skip
+        message = self._odometry
+        struct.pack_into("<iI", message, 4, *stamp_fields(stamp_ns))
+        self._pose.pack_into(message, self._odometry_pose_at, *values[:3], *_quaternion_xyzw(r))
+        self._twist.pack_into(message, self._odometry_pose_at + 43 * 8, *body_twist)
+        return bytes(message)
 
 
 class ParsedTrajectory:
@@ -459,7 +568,20 @@ class _CdrReader:
         return values.astype(float)
 
 
+_SIX_FORCES_LAYOUT = struct.pack("<III", 0, 0, 6)  # no dimension, data_offset 0, six doubles
+
+
 def leg_forces_from_cdr(data: bytes) -> np.ndarray:
+    """leg_forces_to_array for a serialized Float64MultiArray (see _leg_forces_from_cdr); the
+    commands the nodes send (empty layout, six forces) are read in ~2 us by a direct path."""
+    if len(data) == 68 and data[:4] == CDR_HEADER and data[4:16] == _SIX_FORCES_LAYOUT:
+        values = struct.unpack_from("<6d", data, 20)
+        if all(math.isfinite(v) for v in values):
+            return np.array(values)
+    return _leg_forces_from_cdr(data)
+
+
+def _leg_forces_from_cdr(data: bytes) -> np.ndarray:
     """leg_forces_to_array for a serialized std_msgs/msg/Float64MultiArray (CDR, as a raw
     subscription delivers it), without building the Python message: at 10 kHz of commands, rclpy's
     conversion alone (~70-100 us each) would take a whole core from the physics.

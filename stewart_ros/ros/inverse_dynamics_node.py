@@ -24,6 +24,7 @@ from stewart_ros.ros.common import (
     Diagnostics,
     ListenedPublisher,
     Param,
+    StepTimes,
     declare_parameters,
     load_platform_parameter,
     run,
@@ -82,17 +83,21 @@ class InverseDynamicsNode(Node):
         self.controller = make_controller(self.platform, p, node_logger(self))
         self.lock = threading.Lock()  # the controller: the trajectory check's thread uses it too
         self._answering = threading.Lock()  # one answer per state stamp, from either thread
-        self.pose: tuple[int, np.ndarray, np.ndarray] | None = None
+        self.pose: tuple[int, np.ndarray, np.ndarray] | None = None  # state_topic pose_twist
         self.twist: tuple[int, np.ndarray, np.ndarray] | None = None
+        self.state: tuple[int, np.ndarray] | None = None  # state_topic odom: stamp and packed state
         self.last_answered_ns = -1
         self.newest_stamp_ns = 0  # of the newest measured pose taken: the time with trigger state
         self._state_period_ns = 0  # the smallest step between the stamps of consecutive states seen
         self._period = (None, 0)  # node time and commands given at the start of the diagnostics period
         self.clock_problem, self._clock_problem_wall, self._clock_reported = "", 0.0, False
         self.falling_behind, self._behind_reported = None, False
+        self.step_times = StepTimes("decode", "compute", "encode", "publish")
+        self._step_report = self.step_times.report()
         self._rejected_before = self._recent_rejected = 0
 
-        self.force_publisher = self.create_publisher(Float64MultiArray, "leg_forces", COMMAND_QOS)
+        self.state_messages = conversions.StateMessages(p["base_frame"], "platform")
+        self.force_publisher = ListenedPublisher(self, Float64MultiArray, "leg_forces", COMMAND_QOS)
         self.desired_pose_publisher = ListenedPublisher(self, PoseStamped, "platform/desired_pose", STATE_QOS)
         self.desired_twist_publisher = ListenedPublisher(self, TwistStamped, "platform/desired_twist", STATE_QOS)
         self.motion_input = None
@@ -167,23 +172,24 @@ class InverseDynamicsNode(Node):
         self._answer_state()
 
     def on_odometry(self, data: bytes) -> None:
+        started = time.perf_counter()
         try:
-            stamp, frame_id, _, position, rotation, linear, angular = conversions.odometry_from_cdr(data)
+            stamp, frame_id, state = conversions.odometry_state_from_cdr(data)
             if frame_id not in ("", self.params["base_frame"]):
                 raise conversions.MessageError(f"odometry frame_id {frame_id!r}: the state is given in "
                                                f"{self.params['base_frame']!r}")  # fmt: skip
             with self.lock:
-                self.controller.check_pose(position, rotation)
-                self.controller.check_twist(linear, angular)
+                self.controller.check_state(state)
         except conversions.MessageError as error:
             self._reject_state(str(error))
             return
         except Rejected:
-            self.pose = self.twist = None
+            self.state = None
             self.diagnostics.update()
             return
-        self.pose, self.twist = (stamp, position, rotation), (stamp, linear, angular)
+        self.state = (stamp, state)
         self._took_state(stamp)
+        self.step_times.add("decode", time.perf_counter() - started)
         self._answer_state()
 
     def _took_state(self, stamp_ns: int) -> None:
@@ -193,17 +199,28 @@ class InverseDynamicsNode(Node):
         self.newest_stamp_ns = stamp_ns
 
     def _reject_state(self, reason: str) -> None:
-        self.pose = self.twist = None
+        self.pose = self.twist = self.state = None
         with self.lock:
             self.controller.refuse("state", reason)
         self.diagnostics.update()  # a change of level is published at once
 
     def _measured(self) -> tuple[np.ndarray, int] | None:
-        """The packed measured state and its stamp, when pose and twist of one stamp are here."""
+        """The packed measured state and its stamp: the newest odometry, or a pose and a twist of one
+        stamp."""
+        if self.state is not None:
+            return self.state[1], self.state[0]
         pose, twist = self.pose, self.twist
         if pose is None or twist is None or pose[0] != twist[0]:
             return None
         return np.concatenate([pose[1], pose[2].ravel(), twist[1], twist[2]]), pose[0]
+
+    def _newest_stamp(self) -> int | None:
+        """The stamp of the newest complete measured state, or None."""
+        if self.state is not None:
+            return self.state[0]
+        if self.pose is None or self.twist is None or self.pose[0] != self.twist[0]:
+            return None
+        return self.pose[0]
 
     def _answer_state(self) -> None:
         """trigger state: one command per state stamp, once both its pose and its twist are here
@@ -214,14 +231,12 @@ class InverseDynamicsNode(Node):
             self._answer_newest_state()
 
     def _answer_newest_state(self) -> None:
-        if self.pose is None or self.twist is None:
-            return
-        stamp = self.pose[0]
+        stamp = self._newest_stamp()
         # One answer per stamp: lockstep stays deterministic even when the simulator re-sends a state.
-        if self.twist[0] != stamp or stamp == self.last_answered_ns:
+        if stamp is None or stamp == self.last_answered_ns:
             return
         # Reliable delivery holds once matched: before that, an answer could be lost and the loop stall.
-        if self.force_publisher.get_subscription_count() == 0:
+        if not self.force_publisher.subscribers:
             return
         if self.params["wait_for_trajectory"] and not self.controller.has_motion:
             return
@@ -237,10 +252,13 @@ class InverseDynamicsNode(Node):
         measured = self._measured() if self.controller.config.feedback else None
         if measured is not None:
             self._check_clock(t_ns, measured[1])
+        started = time.perf_counter()
         with self.lock:
             answered = self.controller.update(t_ns, *(measured or (None, None)))
+            self.step_times.add("compute", time.perf_counter() - started)
+            self.step_times.steps += 1
             if self.controller.time_jumped:  # the measurements belong to the old timeline
-                self.pose = self.twist = None
+                self.pose = self.twist = self.state = None
                 self.last_answered_ns = -1
                 self.newest_stamp_ns = t_ns
             if not answered:
@@ -248,14 +266,18 @@ class InverseDynamicsNode(Node):
                 return
             forces, desired = self.controller.forces.copy(), self.controller.desired.copy()
         # Serialized here (conversions: ~3 us against ~25 us through an rclpy message).
-        self.force_publisher.publish(conversions.leg_forces_cdr(forces))
-        base = self.params["base_frame"]
+        encoding = time.perf_counter()
+        outgoing = [(self.force_publisher, conversions.leg_forces_cdr(forces))]
         # Monitoring topics only when someone listens.
         if self.desired_pose_publisher.subscribers:
-            self.desired_pose_publisher.publish(conversions.pose_stamped_cdr(desired[0:3], desired[3:12].reshape(3, 3),
-                                                                             t_ns, base))  # fmt: skip
+            outgoing.append((self.desired_pose_publisher, self.state_messages.pose(desired, t_ns)))
         if self.desired_twist_publisher.subscribers:
-            self.desired_twist_publisher.publish(conversions.twist_stamped_cdr(desired[12:15], desired[15:18], t_ns, base))
+            outgoing.append((self.desired_twist_publisher, self.state_messages.twist(desired, t_ns)))
+        publishing = time.perf_counter()
+        for publisher, message in outgoing:
+            publisher.publish(message)
+        self.step_times.add("encode", publishing - encoding)
+        self.step_times.add("publish", time.perf_counter() - publishing)
 
     # -- saying what is wrong, once ----------------------------------------------------------------
 
@@ -310,8 +332,10 @@ class InverseDynamicsNode(Node):
                     self._behind_reported = True
                     self.get_logger().error(behind)
                 self.falling_behind = behind
+                self._step_report = self.step_times.report()
             recent = rejected > self._rejected_before or self._recent_rejected
             level, message, values = controller.status(missing, recent)
+            values.update(self._step_report)
         if self.clock_problem and time.monotonic() - self._clock_problem_wall < 2.0:
             return "ERROR", self.clock_problem, values
         if self.falling_behind:

@@ -31,6 +31,7 @@ from stewart_ros.ros.common import (
     Diagnostics,
     ListenedPublisher,
     Param,
+    StepTimes,
     declare_parameters,
     join_quietly,
     load_platform_parameter,
@@ -112,7 +113,10 @@ class SimulatorNode(Node):
         self._last_command_wall = time.monotonic()
         self._rtf_window = (time.monotonic(), 0)
         self.measured_rtf = 0.0
+        self.step_times = StepTimes("decode", "compute", "encode", "publish")
+        self._step_report = self.step_times.report()
 
+        self.state_messages = conversions.StateMessages(p["base_frame"], p["platform_frame"])
         self.odometry_publisher = ListenedPublisher(self, Odometry, "platform/odom", STATE_QOS)
         self.joint_state_publisher = ListenedPublisher(self, JointState, "joint_states", STATE_QOS)
         self.pose_publisher = ListenedPublisher(self, PoseStamped, "platform/pose", STATE_QOS)
@@ -183,6 +187,7 @@ class SimulatorNode(Node):
     # -- commands ----------------------------------------------------------------------------
 
     def on_leg_forces(self, message: bytes) -> None:
+        started = time.perf_counter()
         try:
             forces = conversions.leg_forces_from_cdr(message)
         except conversions.MessageError as error:
@@ -190,6 +195,7 @@ class SimulatorNode(Node):
                 self.simulation.reject(f"leg_forces rejected: {error}")
             self._rejected(f"leg_forces rejected: {error}")
             return
+        decoded = time.perf_counter()
         with self._lock:
             try:
                 clamped = self.simulation.set_command(forces)
@@ -200,6 +206,9 @@ class SimulatorNode(Node):
                 self._last_command_wall = time.monotonic()
                 if not self.realtime:
                     self.simulation.advance(self.control_ns)
+            self.step_times.add("decode", decoded - started)
+            self.step_times.add("compute", time.perf_counter() - decoded)
+            self.step_times.steps += 1
         if rejected:
             self._rejected(rejected)
             return
@@ -223,10 +232,13 @@ class SimulatorNode(Node):
         """One control period of the in-process loop: command, publish it, advance; lock held."""
         loop = self.loop
         t_ns = self.simulation.time_ns
+        started = time.perf_counter()
         loop.command()
+        self.simulation.advance(self.control_ns)
+        self.step_times.add("compute", time.perf_counter() - started)
+        self.step_times.steps += 1
         if loop.commanded:
             self._publish_command(t_ns)
-        self.simulation.advance(self.control_ns)
 
     def _realtime_loop(self) -> None:
         deadline = time.monotonic()
@@ -324,18 +336,19 @@ class SimulatorNode(Node):
         # against ~25 us to build a message and have rclpy serialize it): lockstep loops and the
         # realtime physics thread are dominated by such costs. Packed under the lock, published
         # after it: a publish takes 15-35 us.
-        base, outgoing = self.params["base_frame"], []
+        outgoing = []
+        started = time.perf_counter()
         with self._lock:
             simulation = self.simulation
             x, stamp = simulation.packed_state, simulation.time_ns
+            messages = self.state_messages
             if self.odometry_publisher.subscribers:  # the controllers' state: pose and twist in one message
-                outgoing.append((self.odometry_publisher, conversions.odometry_cdr(
-                    x[0:3], x[3:12].reshape(3, 3), x[12:15], x[15:18], stamp, base, self.params["platform_frame"])))
+                outgoing.append((self.odometry_publisher, messages.odometry(x, stamp)))
             # Pose before twist: a controller that waits for both of one stamp may act on the twist.
             if self.pose_publisher.subscribers:
-                outgoing.append((self.pose_publisher, conversions.pose_stamped_cdr(x[0:3], x[3:12].reshape(3, 3), stamp, base)))
+                outgoing.append((self.pose_publisher, messages.pose(x, stamp)))
             if self.twist_publisher.subscribers:
-                outgoing.append((self.twist_publisher, conversions.twist_stamped_cdr(x[12:15], x[15:18], stamp, base)))
+                outgoing.append((self.twist_publisher, messages.twist(x, stamp)))
             if self.joint_state_publisher.subscribers:
                 outgoing.append((self.joint_state_publisher, conversions.joint_state_cdr(
                     simulation.leg_lengths, simulation.leg_rates, simulation.applied, stamp)))
@@ -343,21 +356,23 @@ class SimulatorNode(Node):
             # at the tick finds the state of that tick (in lockstep the command then advances it).
             if self.clock_publisher is not None and self.clock_publisher.subscribers:
                 outgoing.append((self.clock_publisher, conversions.clock_cdr(stamp)))
+        packed = time.perf_counter()
         for publisher, data in outgoing:
             publisher.publish(data)
+        with self._lock:
+            self.step_times.add("encode", packed - started)
+            self.step_times.add("publish", time.perf_counter() - packed)
 
     def _publish_command(self, t_ns: int) -> None:
         """The in-process controller's command and desired motion at t_ns, as the inverse-dynamics
         node publishes them; lock held."""
-        controller, base = self.controller, self.params["base_frame"]
         if self.force_publisher.subscribers:
             self.force_publisher.publish(conversions.leg_forces_cdr(self.loop.forces))
-        desired = controller.desired
+        desired = self.controller.desired
         if self.desired_pose_publisher.subscribers:
-            self.desired_pose_publisher.publish(conversions.pose_stamped_cdr(desired[0:3], desired[3:12].reshape(3, 3),
-                                                                             t_ns, base))  # fmt: skip
+            self.desired_pose_publisher.publish(self.state_messages.pose(desired, t_ns))
         if self.desired_twist_publisher.subscribers:
-            self.desired_twist_publisher.publish(conversions.twist_stamped_cdr(desired[12:15], desired[15:18], t_ns, base))
+            self.desired_twist_publisher.publish(self.state_messages.twist(desired, t_ns))
 
     def diagnostic_status(self, full_period: bool) -> tuple[str, str, dict]:
         """Level, message and values; full_period: a second has passed since the last publication, so
@@ -371,6 +386,7 @@ class SimulatorNode(Node):
                 self.measured_rtf = (simulation.time_ns - sim0) * 1e-9 / max(now - wall0, 1e-9)
                 self._rtf_window = (now, simulation.time_ns)
                 self._recent = {"rejected": 0, "clamped": 0}
+                self._step_report = self.step_times.report()
             level, message, values = simulation.status(self.params["max_jacobian_condition"], recent["rejected"],
                                                        recent["clamped"])  # fmt: skip
             if self.in_process:
@@ -379,7 +395,7 @@ class SimulatorNode(Node):
                               position_error_mm=f"{self.controller.errors[0]:.6f}",
                               orientation_error_deg=f"{self.controller.errors[1]:.6f}")  # fmt: skip
         values = dict(mode=self.params["mode"], controller=self.params["controller"],
-                      real_time_factor=f"{self.measured_rtf:.4f}", **values)  # fmt: skip
+                      real_time_factor=f"{self.measured_rtf:.4f}", **values, **self._step_report)  # fmt: skip
         return level, message, values
 
     def on_reset(self, request, response):

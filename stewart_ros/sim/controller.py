@@ -17,7 +17,8 @@ import numpy as np
 
 from stewart_ros.model.control import computed_torque_into
 from stewart_ros.model.dynamics import packed_constants
-from stewart_ros.model.kinematics import first_pose_outside, inverse_kinematics
+from stewart_ros.model.jit import njit
+from stewart_ros.model.kinematics import first_pose_outside, inverse_kinematics, legs_into
 from stewart_ros.model.platform import Platform
 from stewart_ros.model.trajectories import SAMPLE_SIZE, SampledTrajectory, SetpointEstimator, hold
 
@@ -99,6 +100,21 @@ def prepare_trajectory(platform: Platform, times, positions, rotations, velociti
     return trajectory
 
 
+@njit
+def _state_outside(constants, x, low, high, max_speed, max_turn):
+    """0 for a measured state the mechanism can have; 1 a leg outside [low, high]; 2 too fast."""
+    lengths, rates = np.empty(6), np.empty(6)
+    legs_into(constants, x, lengths, rates)
+    for i in range(6):
+        if not (lengths[i] >= low and lengths[i] <= high):
+            return 1
+    speed = np.sqrt(x[12] ** 2 + x[13] ** 2 + x[14] ** 2)
+    turn = np.sqrt(x[15] ** 2 + x[16] ** 2 + x[17] ** 2)
+    if not (speed <= max_speed and turn <= max_turn):
+        return 2
+    return 0
+
+
 class Controller:
     """Leg forces for the desired motion at a time, from the measured state (computed torque) or
     without it (feed-forward).
@@ -170,6 +186,17 @@ class Controller:
         return self.pending is not None or self.mode != "hold"
 
     # -- measured state ------------------------------------------------------------------------
+
+    def check_state(self, x: np.ndarray) -> None:
+        """check_pose and check_twist at once for a packed state (18,), compiled: what a 1 kHz
+        controller does for every state."""
+        code = _state_outside(self._constants, x, self.platform.min_leg_length - STATE_LENGTH_MARGIN,
+                              self.platform.max_leg_length + STATE_LENGTH_MARGIN, self.config.max_state_speed,
+                              self.config.max_state_angular_speed)  # fmt: skip
+        if code == 1:
+            self.check_pose(x[0:3], x[3:12].reshape(3, 3))  # refuses with the reason
+        elif code == 2:
+            self.check_twist(x[12:15], x[15:18])
 
     def check_pose(self, position, rotation) -> None:
         """A measured pose the mechanism can be in: legs within the stroke limits (+-
