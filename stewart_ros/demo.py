@@ -146,13 +146,14 @@ class Monitor:
         self.recording.effort_ns.append(stamp_to_ns(message.header.stamp))
         self.recording.efforts.append(tuple(message.effort))
 
-    def wait_for_publishers(self, timeout: float, pose_subscribers: int = 2) -> bool:
-        """Wait until the simulator publishes and platform/pose has its subscribers (this monitor, the
-        inverse-dynamics node, a visualiser)."""
+    def wait_for_publishers(self, timeout: float, pose_subscribers: int = 1) -> bool:
+        """Wait until the simulator publishes, the inverse-dynamics node takes its state (platform/odom),
+        and platform/pose has its subscribers (this monitor, a visualiser, a recorder)."""
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             self.rclpy.spin_once(self.node, timeout_sec=0.05)
             if (self.node.count_publishers("platform/pose") and self.node.count_publishers("joint_states")
+                    and self.node.count_subscribers("platform/odom") >= 1
                     and self.node.count_subscribers("platform/pose") >= pose_subscribers):
                 # Discovery is symmetric but not simultaneous: give the publishers' side a moment too.
                 end = time.monotonic() + 0.5
@@ -233,7 +234,7 @@ def run_closed_loop(platform: Platform, out: Path, kp: float, kd: float, label: 
         if bag is not None:
             launch("bag_record", [sys.executable, "-m", "stewart_ros.cli", "bag", "record", "-o", str(bag),
                                   "--use-sim-time"])
-        subscribers = 2 + (rrd is not None) + (bag is not None)
+        subscribers = 1 + (rrd is not None) + (bag is not None)
         if not watcher.wait_for_publishers(timeout=60.0, pose_subscribers=subscribers):
             raise RuntimeError(f"the simulator did not come up; see the logs in {out}")
         # The inverse-dynamics node holds the lockstep simulation at t = 0 until the trajectory arrives.

@@ -56,6 +56,21 @@ def legs_and_condition(position, rotation, contract: Contract = CONTRACT) -> tup
         return lengths, float(singular[0] / singular[-1]) if singular[-1] > 0 else math.inf
 
 
+def legs_and_conditions(positions, rotations, contract: Contract = CONTRACT) -> tuple[np.ndarray, np.ndarray]:
+    """legs_and_condition for many poses at once: lengths (N, 6), cond(J) (N,)."""
+    positions, rotations = np.asarray(positions, float), np.asarray(rotations, float)
+    offsets = np.einsum("nij,kj->nki", rotations, contract.platform_points)
+    vectors = positions[:, None, :] + offsets - contract.base_points
+    with np.errstate(all="ignore"):
+        lengths = np.linalg.norm(vectors, axis=2)
+        directions = vectors / lengths[..., None]
+        J = np.concatenate([directions, np.cross(offsets, directions)], axis=2)
+        finite = np.all(np.isfinite(J), axis=(1, 2))
+        singular = np.linalg.svd(np.where(finite[:, None, None], J, 0.0), compute_uv=False)
+        condition = np.where(finite & (singular[:, -1] > 0), singular[:, 0] / singular[:, -1], np.inf)
+    return lengths, condition
+
+
 def jacobian(position, rotation, contract: Contract = CONTRACT) -> np.ndarray:
     offsets, vectors = legs(position, rotation, contract)
     directions = vectors / np.linalg.norm(vectors, axis=1)[:, None]

@@ -355,10 +355,10 @@ def test_bag_info_prints_what_ros2_bag_info_does(real_run, capsys):
         channels = {c.topic: c for c in summary.channels.values()}
         assert set(topics) == set(messages) == set(channels)
         for name, row in topics.items():
-            offer = yaml.safe_load(channels[name].metadata['offered_qos_profiles'])[0]
+            offers = yaml.safe_load(channels[name].metadata['offered_qos_profiles'])  # one per publisher
             assert row == {'Type': summary.schemas[channels[name].schema_id].name, 'Count': str(len(messages[name])),
                            'Serialization Format': 'cdr',
-                           'QoS': f"{offer['reliability']}, {offer['durability']}"}, name
+                           'QoS': '; '.join(f"{o['reliability']}, {o['durability']}" for o in offers)}, name
     # The --use-sim-time bag spans the simulated run from t = 0 (the sim clock), not the wall time it
     # took; the other one starts at the system time of the recording.
     sim = info_fields(run_main(capsys, 'bag', 'info', real_run.sim_time_bag)[1])[0]

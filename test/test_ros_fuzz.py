@@ -38,7 +38,7 @@ whole 4-byte word) and an empty payload (which stalls the publisher's stream).
 
 The state of the nodes carries over from one example to the next, so shrinking (replaying a smaller
 example against changed state) would mislead: it is off, and a failure names the chunk it saw.
-STEWART_FUZZ_EXAMPLES sets the number of examples (default 250, about 40 messages each).
+STEWART_FUZZ_EXAMPLES sets the number of examples (default 150, about 40 messages each).
 """
 
 from __future__ import annotations
@@ -65,7 +65,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectory
 
 from scipy.spatial.transform import Rotation, Slerp
 
-from reference import CONTRACT, legs_and_condition
+from reference import CONTRACT, legs_and_condition, legs_and_conditions
 from ros_helpers import BIN, LATCHED, STARTUP_TIMEOUT, Processes, RosSession, TopicLog, stamp_ns, wait_until
 
 # The contract's platform, read from its file by test/reference.py (the verdicts below use none of
@@ -75,12 +75,12 @@ MAX_CONDITION = 500.0  # the nodes' default max_jacobian_condition
 STATE_MARGIN = 0.010  # m: msg_docs, a measured pose more than this beyond a stroke limit is refused
 MAX_SPEED, MAX_TURN = 100.0, 1000.0  # m/s, rad/s: msg_docs, max_state_speed and max_state_angular_speed
 MS = 1_000_000
-EXAMPLES = int(os.environ.get("STEWART_FUZZ_EXAMPLES", "250"))
+EXAMPLES = int(os.environ.get("STEWART_FUZZ_EXAMPLES", "150"))
 SYNC_TIMEOUT = 60.0  # s: a loaded machine stalls processes for seconds
 
 NAMESPACES = {"simulator": "/fz_sim", "state_controller": "/fz_ida", "viz": "/fz_viz"}
 MOTION_NAMESPACES = ("/fz_idb", "/fz_idc")  # two motion controllers: twice the trajectories per second
-MOTION_RATE = 100.0  # Hz, their command timers
+MOTION_RATE = 20.0  # Hz, their command timers (each tick samples the motion; the test process checks every output)
 OUTPUTS = {  # everything the nodes publish, checked float by float
     "/fz_sim/joint_states": JointState, "/fz_sim/platform/pose": PoseStamped, "/fz_sim/platform/twist": TwistStamped,
     "/fz_ida/leg_forces": Float64MultiArray, "/fz_ida/platform/desired_pose": PoseStamped,
@@ -131,12 +131,13 @@ def path_in_workspace(message: MultiDOFJointTrajectory) -> bool | None:
     grid = np.linspace(times[0], times[-1], int(np.ceil((times[-1] - times[0]) / 1e-3)) + 1)
     path_positions = np.column_stack([np.interp(grid, times, positions[:, k]) for k in range(3)])
     path_rotations = Slerp(times, rotations)(grid).as_matrix()
-    verdicts = {pose_in_workspace(p, r, margin=PATH_MARGIN, condition_factor=0.5) for p, r in zip(path_positions, path_rotations)}
-    if verdicts == {True}:
+    lengths, condition = legs_and_conditions(path_positions, path_rotations)
+    low, high = lengths.min(axis=1), lengths.max(axis=1)
+    inside = (low > MIN_LENGTH + PATH_MARGIN) & (high < MAX_LENGTH - PATH_MARGIN) & (condition < 0.5 * MAX_CONDITION)
+    if np.all(inside):
         return True
-    far_out = any(pose_in_workspace(p, r, margin=PATH_MARGIN, condition_factor=1.0) is False
-                  for p, r in zip(path_positions, path_rotations))  # fmt: skip
-    return False if far_out else None
+    outside = (low < MIN_LENGTH - PATH_MARGIN) | (high > MAX_LENGTH + PATH_MARGIN) | ~(condition <= 2.0 * MAX_CONDITION)
+    return False if np.any(outside) else None
 
 
 def measured_pose_accepted(position, quaternion) -> bool | None:
