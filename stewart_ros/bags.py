@@ -30,6 +30,7 @@ import math
 import os
 import shutil
 import signal
+import struct
 import tempfile
 import threading
 import time
@@ -882,6 +883,16 @@ class _Recorder:
         self.total = 0
         self.subscriptions = {}
         self.skipped: set[str] = set()
+        self.sim_time_ns = 0  # the newest /clock taken, in order with the recorded messages
+        if use_sim_time:
+            # Its own deep /clock queue rather than the node clock: rclpy's time source keeps only the
+            # newest /clock, so a recorder working off a backlog (a lockstep run faster than real time)
+            # would stamp old states with the newest time. Best effort takes any publisher's clock.
+            from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+            from rosgraph_msgs.msg import Clock
+
+            clock_qos = QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT)
+            node.create_subscription(Clock, "/clock", self._on_clock, clock_qos, raw=True)
         contract = {node.resolve_topic_name(name): (msgtype, durability)
                     for name, (msgtype, durability) in CONTRACT_TOPICS.items()}  # fmt: skip
         self.pending = []  # resolved topics outside the contract: subscribed once a publisher appears
@@ -950,12 +961,15 @@ class _Recorder:
             if topic in self.subscriptions:
                 self.say(f"recording {topic} ({types[0]})")
 
-    def _callback(self, topic: str, msgtype: str):
-        clock = self.node.get_clock()
+    def _on_clock(self, data: bytes) -> None:
+        if len(data) >= 12 and data[1] == 1:  # little-endian CDR: int32 sec, uint32 nanosec
+            sec, nanosec = struct.unpack_from("<iI", data, 4)
+            self.sim_time_ns = sec * 1_000_000_000 + nanosec
 
+    def _callback(self, topic: str, msgtype: str):
         def on_message(data: bytes, info) -> None:
             if self.use_sim_time:
-                stamp = clock.now().nanoseconds
+                stamp = self.sim_time_ns
             else:  # the middleware's reception time, on the system clock = ROS time without sim time
                 stamp = int(info.get("received_timestamp") or 0) or time.time_ns()
             connection = self.connections.get(topic)

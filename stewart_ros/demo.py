@@ -50,6 +50,9 @@ def start_node(name: str, parameters: dict, log_path: Path, env: dict, extra_arg
     return start_process(command, log_path, env)
 
 
+# Hz of simulation time at which the demo's rerun_viz logs states: a line per 10 ms looks smooth,
+# and rerun_viz keeps up with a 1 kHz loop on two cores (at 200 Hz it fell seconds behind).
+VIEWER_RATE = 100.0
 STACKS_GRACE_S = 1.0  # s for a hung node to write its stacks before SIGKILL
 
 
@@ -130,6 +133,17 @@ class Monitor:
         self.walls: list[float] = []
         self.node.create_subscription(PoseStamped, "platform/pose", self._on_pose, STATE_QOS)
         self.node.create_subscription(JointState, "joint_states", self._on_joints, STATE_QOS)
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        self.viewer_logged_ns: int | None = None  # rerun_viz's last_logged_stamp, from /diagnostics
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 100)
+
+    def _on_diagnostics(self, message) -> None:
+        for status in message.status:
+            if status.name.startswith("rerun_viz:"):
+                value = {kv.key: kv.value for kv in status.values}.get("last_logged_stamp", "none")
+                if value != "none":
+                    self.viewer_logged_ns = round(float(value) * 1e9)
 
     def _on_pose(self, message) -> None:
         from stewart_ros.ros.common import stamp_to_ns
@@ -168,6 +182,20 @@ class Monitor:
             self.rclpy.spin_once(self.node, timeout_sec=0.05)
             if self.recording.pose_ns and self.recording.pose_ns[-1] >= sim_seconds * 1e9:
                 return
+
+    def wait_for_viewer(self, sim_seconds: float, interval: float, stall: float = 10.0) -> bool:
+        """Wait until rerun_viz has logged the states up to sim_seconds (it logs one every interval s
+        of simulation time, and may lag the lockstep loop by seconds of wall time): True when it
+        has, False when its logged stamp has not moved for stall s."""
+        target = round((sim_seconds - interval) * 1e9)
+        last, moved = self.viewer_logged_ns, time.monotonic()
+        while time.monotonic() - moved < stall:
+            self.rclpy.spin_once(self.node, timeout_sec=0.05)
+            if self.viewer_logged_ns is not None and self.viewer_logged_ns >= target:
+                return True
+            if self.viewer_logged_ns != last:
+                last, moved = self.viewer_logged_ns, time.monotonic()
+        return False
 
     def wall_seconds(self) -> float:
         """Wall time from the first state after the start of the motion to the last one."""
@@ -230,7 +258,7 @@ def run_closed_loop(platform: Platform, out: Path, kp: float, kd: float, label: 
         launch("inverse_dynamics", {"trigger": "state", "kp": float(kp), "kd": float(kd), "wait_for_trajectory": True})
         launch("simulator", {"mode": "lockstep", "control_period": 0.001, "physics_step": 0.001})
         if rrd is not None:
-            launch("rerun_viz", {"output": "save", "rrd_path": str(rrd), "max_rate": 200.0})
+            launch("rerun_viz", {"output": "save", "rrd_path": str(rrd), "max_rate": VIEWER_RATE})
         if bag is not None:
             launch("bag_record", [sys.executable, "-m", "stewart_ros.cli", "bag", "record", "-o", str(bag),
                                   "--use-sim-time"])
@@ -243,7 +271,13 @@ def run_closed_loop(platform: Platform, out: Path, kp: float, kd: float, label: 
         watcher.spin_until(duration, timeout=300.0)
         recording, wall = watcher.recording, watcher.wall_seconds()
         last = recording.pose_ns[-1] * 1e-9 if recording.pose_ns else 0.0
-        say(f"{label}: reached t = {last:.3f} s in {wall:.1f} s of wall time; stopping the nodes")
+        say(f"{label}: reached t = {last:.3f} s in {wall:.1f} s of wall time")
+        if rrd is not None:
+            # Its recording would end where it got to: the loop runs faster than it logs.
+            logged = watcher.wait_for_viewer(duration, 1.0 / VIEWER_RATE)
+            at = (watcher.viewer_logged_ns or 0) * 1e-9
+            say(f"{label}: rerun_viz logged up to t = {at:.3f} s" + ("" if logged else ", and stopped there"))
+        say(f"{label}: stopping the nodes")
     finally:
         codes = stop_processes(processes)
         watcher.close()

@@ -140,7 +140,8 @@ def replayed(recorded, tmp_path_factory):
         start(processes, 'inverse_dynamics', CONTROLLER)
         start(processes, 'simulator', LOCKSTEP)
         wait_for_graph(node, lambda n: n.count_publishers('platform/pose') >= 1
-                       and n.count_subscribers('platform/pose') >= 2  # this monitor and the controller
+                       and n.count_subscribers('platform/pose') >= 1  # this monitor
+                       and n.count_subscribers('platform/odom') >= 1  # the controller
                        and n.count_subscribers('platform/trajectory') >= 1
                        and n.count_publishers('leg_forces') >= 1, 'the simulator and the controller', processes)
         poses.wait_for(timeout=60.0, what='the first state')
@@ -302,7 +303,8 @@ def test_a_looped_bag_makes_the_nodes_say_time_jumped_back_and_carry_on(recorded
         session.add(node)
         controller = start(processes, 'inverse_dynamics', {'trigger': 'timer', 'use_sim_time': True})
         viz = start(processes, 'rerun_viz', rerun_parameters(tmp_path / 'looped.rrd'))
-        wait_for_graph(node, lambda n: n.count_subscribers('platform/pose') >= 2
+        wait_for_graph(node, lambda n: n.count_subscribers('platform/pose') >= 1  # rerun_viz
+                       and n.count_subscribers('platform/odom') >= 1  # the controller
                        and n.count_subscribers('joint_states') >= 1 and n.count_subscribers('/clock') >= 3
                        and n.count_subscribers('platform/trajectory') >= 1, 'inverse_dynamics and rerun_viz',
                        processes)

@@ -50,6 +50,19 @@ def run(demo_run):
     return result, files.rrd
 
 
+def _bag_pose_stamps(bag) -> set[int]:
+    """The stamps (ns) of the platform/pose messages in the demo's bag, read by rosbags."""
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+
+    store, stamps = get_typestore(Stores.ROS2_JAZZY), set()
+    with Reader(bag) as reader:
+        for connection, _, data in reader.messages([c for c in reader.connections if c.topic == "/platform/pose"]):
+            stamp = store.deserialize_cdr(data, connection.msgtype).header.stamp
+            stamps.add(stamp.sec * 1_000_000_000 + stamp.nanosec)
+    return stamps
+
+
 def test_demo_prints_its_stages_as_it_goes(demo_run):
     """A line per stage, with the seconds since the start, in the order the demo runs them."""
     *_, printed = demo_run
@@ -87,8 +100,9 @@ def _columns(rrd):
     return data, static
 
 
-def test_rrd_holds_the_run(run):
-    result, rrd = run
+def test_rrd_holds_the_run(demo_run):
+    result, files, *_ = demo_run
+    rrd = files.rrd
     data, static = _columns(rrd)
     assert {"/world/base/plate", "/world/base/hinges", "/world/platform/plate"} <= static
     entities = {entity for entity, _ in data}
@@ -102,18 +116,21 @@ def test_rrd_holds_the_run(run):
     _, quaternions = data[("/world/platform", "Transform3D:quaternion")]
     length_t, lengths = data[("/plots/leg_lengths", "Scalars:scalars")]
     # Time stamps are the messages' stamps: every logged time in the monitored window (the nodes run
-    # on a little while they are being stopped) is a state the monitor saw.
+    # on a little while they are being stopped) is the stamp of a state the simulator published, as
+    # the bag recorded them (the monitor in this process may miss one on a loaded machine).
     seen = np.round(result.times * 1e9).astype(np.int64)
     window = [t for t in pose_t if t <= seen[-1]]
-    assert set(window) <= set(seen.tolist())
-    assert len(window) > 100
-    # Nothing lost on the way: the demo logs at most 200 Hz of 1 ms states, so one every 5 ms. A
-    # rerun_viz busy for longer than its queue holds would leave gaps (depth 100 did: 20-30 ms).
+    assert set(window) <= _bag_pose_stamps(files.bag)
+    assert len(window) > 0.9 * result.times[-1] * demo.VIEWER_RATE
+    # Nothing lost on the way: the demo logs at most VIEWER_RATE of 1 ms states, so one per 1/VIEWER_RATE.
+    # A rerun_viz busy for longer than its queue holds would leave gaps (depth 100 did: 20-30 ms), and one
+    # stopped before it had logged the run would end early.
     for key in (("/world/platform", "Transform3D:translation"), ("/plots/leg_forces", "Scalars:scalars"),
                 ("/plots/leg_force_commands", "Scalars:scalars"), ("/world/desired", "Transform3D:translation")):
         times = np.array(sorted(t for t in data[key][0] if t <= seen[-1]))
         gaps = np.diff(times)
-        assert gaps.max() <= 5_000_000, (key[0], times[np.argmax(gaps)] * 1e-9, gaps.max())
+        assert gaps.max() <= round(1e9 / demo.VIEWER_RATE), (key[0], times[np.argmax(gaps)] * 1e-9, gaps.max())
+        assert times[-1] >= seen[-1] - round(1e9 / demo.VIEWER_RATE), (key[0], times[-1], seen[-1])
     by_time = dict(zip(length_t, lengths))
     positions = np.array([t[0] for t in translations], dtype=float)
     xyzw = np.array([q[0] for q in quaternions], dtype=float)

@@ -3,6 +3,7 @@ on the timeline of the message stamps (simulation time), so a live run and its b
 
 from __future__ import annotations
 
+import struct
 import time
 
 import numpy as np
@@ -10,6 +11,7 @@ import rerun as rr
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
@@ -93,11 +95,14 @@ class RerunVizNode(Node):
         self.sequences: dict[str, int] = {}
         self._missed_reported = 0
         self.diagnostics = Diagnostics(self, "logging", self.diagnostic_status)
-        self._subscribe(PoseStamped, "platform/pose", self.on_pose)
+        # Stamped states come in raw: at 1 kHz, most are between two logged stamps and are dropped on
+        # their stamp (read from the bytes) before rclpy would build a message of them. The joint
+        # states and the commands are all decoded: placing a command takes every step's effort.
+        self._subscribe(PoseStamped, "platform/pose", self.on_pose, stamped_raw=True)
         self._subscribe(JointState, "joint_states", self.on_joints)
-        self._subscribe(PoseStamped, "platform/desired_pose", self.on_desired)
-        self._subscribe(TwistStamped, "platform/twist", self.on_twist)
-        self._subscribe(TwistStamped, "platform/desired_twist", self.on_desired_twist)
+        self._subscribe(PoseStamped, "platform/desired_pose", self.on_desired, stamped_raw=True)
+        self._subscribe(TwistStamped, "platform/twist", self.on_twist, stamped_raw=True)
+        self._subscribe(TwistStamped, "platform/desired_twist", self.on_desired_twist, stamped_raw=True)
         self._subscribe(Float64MultiArray, "leg_forces", self.on_leg_forces)
         watch_parameters(self, PARAMETERS, {"max_rate"}, self._apply_parameters)
         self.get_logger().info(f"logging to Rerun ({p['output']})")
@@ -106,15 +111,31 @@ class RerunVizNode(Node):
         self.params.update(changes)
         self.min_interval_ns = round(1e9 / self.params["max_rate"])
 
-    def _subscribe(self, message_type, topic: str, callback) -> None:
+    def _subscribe(self, message_type, topic: str, callback, stamped_raw: bool = False) -> None:
         qos = QoSProfile(depth=self.params["queue_depth"], reliability=ReliabilityPolicy.RELIABLE)
 
         def receive(message, info) -> None:  # two arguments: rclpy passes the message info
             self.counts["messages_received"] += 1
             self._count_missed(topic, info.get("publication_sequence_number"))
+            if stamped_raw:
+                stamp = header_stamp_from_cdr(message)
+                if stamp is not None and not self._may_log(stamp):
+                    return
+                try:
+                    message = deserialize_message(message, message_type)
+                except Exception as error:  # rclpy raises several kinds on bytes that do not decode
+                    self.get_logger().warning(f"{topic} ignored: {error}", throttle_duration_sec=1.0)
+                    self.counts["messages_ignored"] += 1
+                    return
             callback(message)
 
-        self.create_subscription(message_type, topic, receive, qos)
+        self.create_subscription(message_type, topic, receive, qos, raw=stamped_raw)
+
+    def _may_log(self, stamp: int) -> bool:
+        """False for a stamp _log_state will never log: less than 1/max_rate after the last logged
+        one. (A stamp before it is time going back, which _check_time handles.)"""
+        last = self.last_logged_ns
+        return last is None or not 0 < stamp - last < self.min_interval_ns
 
     def _count_missed(self, topic: str, sequence: int | None) -> None:
         """Messages lost on the way (our queue overflowed): gaps in the publisher's sequence numbers.
@@ -307,6 +328,15 @@ class RerunVizNode(Node):
         self.recording.disconnect()
         if self._server is not None:
             stop_rerun_server(self._server)
+
+
+def header_stamp_from_cdr(data: bytes) -> int | None:
+    """The header stamp (ns) of a serialized message that starts with a std_msgs/Header
+    (PoseStamped, TwistStamped); None for what is too short or big-endian."""
+    if len(data) < 12 or data[1] != 1:
+        return None
+    sec, nanosec = struct.unpack_from("<iI", data, 4)
+    return sec * 1_000_000_000 + nanosec
 
 
 def main(args=None) -> int:
