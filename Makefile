@@ -8,7 +8,7 @@ STAMP   := $(VENV)/.installed
 # apt-get needs root: through sudo when make is not run as root.
 SUDO    := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
-.PHONY: all venv browser test demo bench clean
+.PHONY: all venv browser test demo bench bench-ros bench-loop clean
 all: test
 
 venv: $(STAMP)
@@ -44,7 +44,7 @@ tools/browser/node_modules/.installed: tools/browser/package.json tools/browser/
 	touch $@
 
 test: venv browser
-	ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST $(PY) -m pytest -q test
+	ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST $(PY) -m pytest -q --durations=15 test
 
 # The main job: the paper's experiments offline, then its Section IV example over ROS 2.
 demo: venv browser
@@ -58,6 +58,11 @@ bench: venv
 # The ROS 2 system: lockstep speed, tracking, realtime RTF and latency (BENCH_ARGS=--quick for a short run).
 bench-ros: venv
 	ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST $(PY) bench/bench_ros.py $(BENCH_ARGS)
+
+# The 1 kHz loop's CPU against one RK4 step + one inverse dynamics, in-process and over DDS, and 60 s
+# of the realtime loop (real-time factor, tracking).
+bench-loop: venv
+	ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST $(PY) bench/bench_loop.py $(BENCH_ARGS)
 
 clean:
 	rm -rf $(VENV) build install log out .test_artifacts .pytest_cache *.egg-info
