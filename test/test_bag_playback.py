@@ -207,6 +207,10 @@ def test_the_replay_is_bit_identical_one_command_per_state(recorded, replayed):
     _, _, original = recorded
     stamps = compared_stamps(recorded, replayed)
     new, forces = replayed
+    # Command k answers the state at k ms. The nodes run on past the compared window while they are
+    # stopped, holding the last pose: there the loop reaches a fixed point of the floating-point state,
+    # and equal commands are right.
+    forces = forces[: stamps[-1] // 1_000_000 + 1]
     repeated = [k for k in range(1, len(forces)) if forces[k] == forces[k - 1]]
     old_position, old_quaternion = pose_arrays(original, stamps)
     new_position, new_quaternion = pose_arrays(new, stamps)

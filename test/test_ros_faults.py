@@ -21,6 +21,7 @@ the signal arriving while messages are still flowing. STEWART_FLOOD_SECONDS shor
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import shutil
@@ -66,7 +67,13 @@ ID_STATUS = "inverse_dynamics: controller"
 VIZ_STATUS = "rerun_viz: logging"
 MS = 1_000_000  # ns
 PUBLISH_RATE = 500.0  # Hz, the simulator's states and /clock
-REALTIME = {"mode": "realtime", "publish_rate": PUBLISH_RATE}
+# Half speed: these tests are about what a fault does (stale commands, restarts, lost links), not about
+# whether the machine holds a 1 kHz loop in real time (bench/bench_loop.py measures that). At full
+# speed, on two cores shared with a browser or another test run, the timer-driven controller fell to
+# 200 of its 500 commands a second and the loop, already behind, lost the platform; at half speed it
+# has twice the wall time per step. Simulation-time figures (command_timeout, stamps) do not change.
+REAL_TIME_FACTOR = 0.5
+REALTIME = {"mode": "realtime", "publish_rate": PUBLISH_RATE, "real_time_factor": REAL_TIME_FACTOR}
 CONTROLLER = {"use_sim_time": True, "trigger": "timer", "rate": PUBLISH_RATE}
 COMMAND_TIMEOUT = 0.1  # s, the simulator's default
 TRACKING = 0.5e-3  # m: "tracks" = this close to the held pose for TRACKED consecutive states
@@ -723,88 +730,59 @@ def test_loop_holds_the_platform_with_1_percent_packet_loss(ros, processes, plat
     assert phase["errors"].max() <= 1e-3, phase["errors"].max()
 
 
-@pytest.fixture
-def no_collector_pauses():
-    """Python's cyclic garbage collector off while a relay in this process forwards commands: a full
-    collection over the observer's ~10^5 message objects paused this process for ~100 ms (measured:
-    the controller's own send stamps had no gap over 30 ms, the relay received with gaps of 100-120 ms),
-    longer than command_timeout, so the relay, not the link it stands for, dropped the platform."""
-    import gc
-
-    gc.disable()
-    try:
-        yield
-    finally:
-        gc.enable()
-        gc.collect()
-
-
 class CommandRelay:
-    """The shim of a lossy link: the controller publishes on controller/leg_forces (remapped), and
-    this node forwards each command to leg_forces after `delay` s, or drops it with probability
-    `drop` (seeded). Forwarding runs in a thread of its own, so the delay does not wait on the
-    executor."""
+    """The shim of a lossy link (test/lossy_relay.py, a process of its own): the controller publishes on
+    controller/leg_forces (remapped), and the relay forwards each command to leg_forces after `delay`
+    s, or drops it with probability `drop` (seeded). In this process, beside the observer taking 500
+    states a second, its forwarding stalled on a loaded machine by tens of ms, which on top of the
+    5 ms delay made the loop unstable: a fault of the test, not of the nodes."""
 
-    def __init__(self, ros: RosSession, drop: float = 0.0, delay: float = 0.0, seed: int = 5):
-        import random
-        import threading
-        from collections import deque
+    def __init__(self, log_path: Path, seed: int = 5):
+        self.log = open(log_path, "w")
+        self.popen = subprocess.Popen([sys.executable, str(Path(__file__).with_name("lossy_relay.py")), str(seed)],
+                                      stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self.log, text=True,
+                                      env=child_environment())  # fmt: skip
+        assert self._reply(60.0) == "ready", "the relay did not start"
 
-        self.drop, self.delay = drop, delay
-        self.random = random.Random(seed)
-        self.counts = {"received": 0, "dropped": 0, "forwarded": 0}
-        self.node = ros.node("lossy_relay")
-        self.publisher = self.node.create_publisher(Float64MultiArray, "leg_forces", COMMANDS)
-        # Bytes in, bytes out: a relay that deserialized every command (~400 a second) would load this
-        # process, which also runs the observer, enough to stall the forwarding itself.
-        self.node.create_subscription(Float64MultiArray, "controller/leg_forces", self._on_command, COMMANDS, raw=True)
-        self._queue: deque = deque()
-        self._condition = threading.Condition()
-        self._stop = False
-        self._thread = threading.Thread(target=self._forward, name="relay", daemon=True)
-        self._thread.start()
-        ros.add(self.node)
+    def _reply(self, timeout: float) -> str:
+        import select
 
-    def _on_command(self, message) -> None:
-        self.counts["received"] += 1
-        if self.random.random() < self.drop:
-            self.counts["dropped"] += 1
-            return
-        with self._condition:
-            self._queue.append((time.monotonic() + self.delay, message))
-            self._condition.notify()
+        ready, _, _ = select.select([self.popen.stdout], [], [], timeout)
+        assert ready, f"the relay did not answer within {timeout:g} s"
+        return self.popen.stdout.readline().strip()
 
-    def _forward(self) -> None:
-        while True:
-            with self._condition:
-                while not self._queue and not self._stop:
-                    self._condition.wait(0.05)
-                if self._stop:
-                    return
-                due, message = self._queue[0]
-                wait = due - time.monotonic()
-                if wait > 0:
-                    self._condition.wait(wait)
-                    continue
-                self._queue.popleft()
-            self.publisher.publish(message)
-            self.counts["forwarded"] += 1
+    def _ask(self, line: str) -> str:
+        self.popen.stdin.write(line + "\n")
+        self.popen.stdin.flush()
+        return self._reply(10.0)
+
+    def set(self, drop: float, delay: float) -> None:
+        assert self._ask(f"set {drop!r} {delay!r}") == "ok"
+
+    @property
+    def counts(self) -> dict:
+        return json.loads(self._ask("counts"))
 
     def close(self) -> None:
-        with self._condition:
-            self._stop = True
-            self._condition.notify()
-        self._thread.join(5.0)
+        if self.popen.poll() is None:
+            try:
+                self.popen.stdin.write("quit\n")
+                self.popen.stdin.flush()
+                self.popen.wait(10.0)
+            except (OSError, subprocess.TimeoutExpired):
+                self.popen.kill()
+                self.popen.wait(5.0)
+        self.log.close()
 
 
-def test_lossy_link_shim_outage_reported_and_tracking_recovers(ros, processes, platform, no_collector_pauses):
+def test_lossy_link_shim_outage_reported_and_tracking_recovers(ros, processes, platform):
     """The same faults at the application level: commands dropped (20 %, no resending) and delayed
     5 ms by a relay in this process, then an outage. Unlike packet loss under reliable DDS, a dropped
     command is simply replaced by the next one 2 ms later (the simulator holds the last)."""
     home = platform.home_position
     observer = Observer(ros)
     observer.start()
-    relay = CommandRelay(ros)
+    relay = CommandRelay(processes.log_dir / "lossy_relay.log")
     try:
         simulator = processes.start("simulator", REALTIME)
         controller = processes.start("inverse_dynamics", CONTROLLER, ["-r", "leg_forces:=controller/leg_forces"])
@@ -813,10 +791,10 @@ def test_lossy_link_shim_outage_reported_and_tracking_recovers(ros, processes, p
         phases = LinkPhases(observer, home)
 
         def lossy():
-            relay.drop, relay.delay = 0.2, 0.005
+            relay.set(0.2, 0.005)
 
         def cut():
-            relay.drop = 1.0
+            relay.set(1.0, 0.005)
 
         lossy_phase = phases.run("20% commands dropped, 5 ms delay", LOSSY_SECONDS, alive, lossy)
         counts = dict(relay.counts)
@@ -830,7 +808,7 @@ def test_lossy_link_shim_outage_reported_and_tracking_recovers(ros, processes, p
         outage_stale = stale_runs(observer.joints.snapshot(), outage["joint"])
     finally:
         relay.close()
-    print(f"\nlossy link shim (relay in the test process): {counts['received']} commands, {counts['dropped']} dropped "
+    print(f"\nlossy link shim (relay process): {counts['received']} commands, {counts['dropped']} dropped "
           f"({counts['dropped'] / max(counts['received'], 1) * 100:.1f}%) in the 20% phase")
     print(phases.text())
     print(f"  outage: stale episodes from its start {episodes_ms(outage_stale)[:5]} ms; reported as {status.message!r}; "
