@@ -285,7 +285,9 @@ def realtime(domain: int, seconds: float) -> None:
         observer = start_process([sys.executable, "-c", OBSERVER, "state"], log_dir / "observer.log", env)
         processes += [simulator, viz, observer]
         graph.fresh_status("simulator: state", timeout=120.0)
-        graph.spin_until(lambda: graph.node.count_subscribers("platform/desired_pose") >= 2, 60.0)
+        # rerun_viz takes the desired motion; the pose goes to it, the observer and this process.
+        graph.spin_until(lambda: graph.node.count_subscribers("platform/desired_pose") >= 1
+                         and graph.node.count_subscribers("platform/pose") >= 3, 60.0)
         time.sleep(2.0)
         publisher = start_node("trajectory_publisher", {"trajectory": "section4", "stamp_zero": False, "use_sim_time": True,
                                                         "start_delay": 1.0}, log_dir / "trajectory_publisher.log", env)  # fmt: skip
@@ -303,11 +305,12 @@ def realtime(domain: int, seconds: float) -> None:
         row(f"realtime in-process, {seconds:.0f} s, with rerun_viz and a 1 kHz observer: real-time factor", f"{rtf:.4f}",
             "target 1.00 +- 0.01", "met" if abs(rtf - 1) <= 0.01 else "MISSED")
         row("  CPU share (simulator, rerun_viz, observer)", ", ".join(f"{c / (time.monotonic() - wall0):.0%}" for c in cpu))
-        motion = PaperSectionIV(paper_platform().home_position)
+        home = paper_platform().home_position
+        motion = PaperSectionIV(home)
         stamps = np.array([p[0] for p in poses])
         trajectory_start = None
         for p in poses:  # the motion starts where the platform leaves home
-            if p[1][2] > paper_platform().home_position[2] + 1e-6:
+            if p[1][2] > home[2] + 1e-6:
                 trajectory_start = p[0]
                 break
         if trajectory_start is None or not len(stamps):
