@@ -558,6 +558,9 @@ def _end_stamp_ns(series: RunSeries) -> int:
     return int(max(stamps))
 
 
+TO_RRD_ROWS_PER_CHUNK = 2000  # rows held before they are sent: up to 200 path strips of up to 5000 points
+
+
 def to_rrd(bag_path, out, platform, say: Callable = lambda line: None) -> str:
     """Convert a bag to a Rerun recording saved at ``out`` (logged to a temporary file, compacted
     into another and renamed). Returns a one-line summary. Timeline ``sim_time`` = message stamps.
@@ -585,6 +588,9 @@ def to_rrd(bag_path, out, platform, say: Callable = lambda line: None) -> str:
         recording.save(logged, default_blueprint=blueprint)
         rr.set_log_time_enabled(False, recording=recording)  # wall time of the conversion: meaningless
         rl.log_static_scene(platform, recording=recording)
+        # Sent as a chunk of columns per entity every TO_RRD_ROWS_PER_CHUNK rows, not a rr.log per
+        # entity and state; bounded, as the rows of the paths so far are long ones.
+        batch = rl.StateBatch(platform, recording=recording, force_scale=scale, max_rows=TO_RRD_ROWS_PER_CHUNK)
         at = lambda ns: np.timedelta64(int(ns), "ns")  # noqa: E731  (exact stamps on the timeline)
         joints = {}
         if series.joint_stamps is not None:
@@ -593,31 +599,31 @@ def to_rrd(bag_path, out, platform, say: Callable = lambda line: None) -> str:
         actual_path, desired_path = rl.trails()
         if series.pose is not None:
             for k, stamp in enumerate(series.pose.stamps):
-                actual_path.add(at(stamp), series.pose.positions[k], recording=recording)
+                actual_path.add(at(stamp), series.pose.positions[k], batch)
                 j = joints.get(int(stamp))
                 lengths = series.lengths[j] if j is not None else None
                 forces = series.efforts[j] if j is not None and np.all(np.isfinite(series.efforts[j])) else None
-                rl.log_state(at(stamp), series.pose.positions[k], series.pose.rotations[k], lengths, forces,
-                             platform=platform, recording=recording, force_scale=scale)  # fmt: skip
+                batch.add_state(at(stamp), series.pose.positions[k], series.pose.rotations[k], lengths, forces)
                 posed.add(int(stamp))
         for stamp, j in joints.items():
             if stamp not in posed:
                 forces = series.efforts[j] if np.all(np.isfinite(series.efforts[j])) else None
-                rl.log_leg_series(at(stamp), series.lengths[j], forces, recording=recording)
+                batch.add_leg_series(at(stamp), series.lengths[j], forces)
         if series.desired is not None:
             for k, stamp in enumerate(series.desired.stamps):
-                rl.log_desired(at(stamp), series.desired.positions[k], series.desired.rotations[k], recording=recording)
-                desired_path.add(at(stamp), series.desired.positions[k], recording=recording)
+                batch.add_desired(at(stamp), series.desired.positions[k], series.desired.rotations[k])
+                desired_path.add(at(stamp), series.desired.positions[k], batch)
         error = tracking_error(series)
         if error is not None:
             for stamp, mm, deg in zip(error.stamps, error.position_mm, error.orientation_deg):
-                rl.log_tracking_error(at(stamp), mm, deg, recording=recording)
+                batch.add_tracking_error(at(stamp), mm, deg)
         for twists, desired in ((series.twist, False), (series.desired_twist, True)):
             if twists is not None:
                 for k, stamp in enumerate(twists.stamps):
-                    rl.log_twist(at(stamp), twists.linear[k], twists.angular[k], desired=desired, recording=recording)
+                    batch.add_twist(at(stamp), twists.linear[k], twists.angular[k], desired=desired)
         for stamp, forces in placed_commands(bag, series, platform.max_force):
-            rl.log_leg_force_commands(at(stamp), forces, recording=recording)
+            batch.add_leg_force_commands(at(stamp), forces)
+        batch.flush()
         recording.flush()
         recording.disconnect()
         say(f"logged {logged.stat().st_size / 1e6:.1f} MB to Rerun")

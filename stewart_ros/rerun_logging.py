@@ -11,7 +11,7 @@ Entity tree (base frame {A} = ``world``, z up, metres):
                                    axes (static TransformAxes3D) show the platform frame
 ``world/platform/plate``           outline of the platform hinge polygon, platform frame (static)
 ``world/platform/hinges``          the platform hinges B_i, platform frame (static)
-``world/desired``                  Transform3D: the desired pose (``log_desired``)
+``world/desired``                  Transform3D: the desired pose (``StateBatch.add_desired``)
 ``world/desired/plate``            outline of the desired platform (static)
 ``world/legs``                     six line strips A_i -> B_i coloured by force (blue = pull,
                                    grey = 0, red = push, full at the force scale); legs at a
@@ -37,13 +37,16 @@ Entity tree (base frame {A} = ``world``, z up, metres):
 =================================  ===========================================================
 
 Force scale: the force that full colour and a full-length arrow stand for. It is the largest
-|force| present, rounded up to 1, 2 or 5 times a power of ten: given to ``log_state`` when the
+|force| present, rounded up to 1, 2 or 5 times a power of ten: given to ``StateBatch`` when the
 whole run is known (``bag to-rrd``), else the largest logged so far to that recording (live).
 
-Time: every ``log_*`` call with a time sets the ``sim_time`` timeline (a duration) to it. Pass the
-message stamp (simulation time), as seconds (float) or exactly as ``numpy.timedelta64`` nanoseconds.
-Every function takes an optional ``recording`` (a ``rr.RecordingStream``); the default is the
-global one of ``rr.init``.
+Time: every row is on the ``sim_time`` timeline (a duration) at the time it is given: the message
+stamp (simulation time), as seconds (float) or exactly as ``numpy.timedelta64`` nanoseconds. The
+recording's own time (``rr.set_time``) is neither used nor changed.
+
+Logging: ``StateBatch`` holds the rows of many states and sends each entity's as one chunk of
+columns; each ``log_*`` function logs its rows at once (a batch of one). Both take an optional
+``recording`` (a ``rr.RecordingStream``); the default is the global one of ``rr.init``.
 """
 
 from __future__ import annotations
@@ -52,8 +55,10 @@ import collections
 import datetime
 import math
 import subprocess
+import time
 import weakref
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import rerun as rr
@@ -108,18 +113,6 @@ ENTITIES = {
 }
 
 
-def set_time(t, recording: rr.RecordingStream | None = None) -> None:
-    """Set the ``sim_time`` timeline: t in seconds (float) or an exact ``numpy.timedelta64``."""
-    if not isinstance(t, (np.timedelta64, datetime.timedelta)):
-        t = float(t)
-    rr.set_time(TIMELINE, duration=t, recording=recording)
-
-
-def _quaternion_xyzw(rotation) -> rr.Quaternion:
-    w, x, y, z = matrix_to_quaternion(np.asarray(rotation, dtype=float))
-    return rr.Quaternion(xyzw=[x, y, z, w])
-
-
 def _closed(points: np.ndarray) -> np.ndarray:
     return np.vstack([points, points[:1]])
 
@@ -131,9 +124,10 @@ def _hinge_polygon(points: np.ndarray) -> np.ndarray:
     return _closed(points[order])
 
 
-def force_colors(forces, scale: float) -> np.ndarray:
-    """RGB per leg: blue for a pull (negative), grey at zero, red for a push, full at scale (N)."""
-    s = np.clip(np.asarray(forces, dtype=float) / scale, -1.0, 1.0)[:, None]
+def force_colors(forces, scale) -> np.ndarray:
+    """RGB per leg: blue for a pull (negative), grey at zero, red for a push, full at scale (N).
+    forces (..., 6) N; scale a number or an array that broadcasts against forces."""
+    s = np.clip(np.asarray(forces, dtype=float) / scale, -1.0, 1.0)[..., None]
     grey, red, blue = np.array([150.0, 150.0, 150.0]), np.array([220.0, 30.0, 30.0]), np.array([30.0, 80.0, 220.0])
     colors = np.where(s >= 0, grey + s * (red - grey), grey - s * (blue - grey))
     return colors.round().astype(np.uint8)
@@ -156,14 +150,19 @@ _GLOBAL = _GlobalRecording()
 _scales: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
-def _scale_of(forces: np.ndarray, given: float | None, recording) -> tuple[float, bool]:
-    """The force scale for these forces, and whether it differs from the one the legend says."""
+def _scales_of(forces: np.ndarray, given: float | None, recording) -> tuple[np.ndarray, np.ndarray]:
+    """For states logged in this order with forces (n, 6) N: the force scale of each (n,) N, and
+    whether it differs from the one the legend says when that state comes (n,) bool."""
     key = _GLOBAL if recording is None else recording
     peak, said = _scales.get(key, (0.0, None))
-    peak = max(peak, float(np.max(np.abs(forces))))
-    scale = float(given) if given is not None else force_scale(peak)
-    _scales[key] = (peak, scale)
-    return scale, scale != said
+    peaks = np.maximum.accumulate(np.maximum(np.abs(forces).max(axis=1), peak))
+    if given is not None:
+        scales = np.full(len(forces), float(given))
+    else:
+        scales = np.array([force_scale(p) for p in peaks.tolist()])
+    before = np.concatenate([[np.nan if said is None else said], scales[:-1]])  # nan differs from every scale
+    _scales[key] = (float(peaks[-1]), float(scales[-1]))
+    return scales, scales != before
 
 
 def _legend_text(scale: float) -> str:
@@ -203,98 +202,257 @@ def log_static_scene(platform: Platform, recording: rr.RecordingStream | None = 
     log(ENTITIES["orientation_error"], rr.SeriesLines(names=["orientation error (deg)"], colors=[(0, 130, 200)]))
 
 
-def log_state(t, position, rotation, lengths=None, forces=None, at_limit=None, platform: Platform | None = None,
-              recording: rr.RecordingStream | None = None, force_scale: float | None = None) -> None:  # fmt: skip
-    """One measured state: the platform transform, the six legs (coloured by force, thicker at a
-    stroke limit), force arrows along the legs, and the pose, leg lengths and forces as time series.
-
-    position (3,) m and rotation (3, 3) are the platform pose in the base frame; lengths (6,) m and
-    forces (6,) N are optional (lengths default to the pose's inverse kinematics; without forces
-    the legs are grey and no arrows are drawn); at_limit (6,) bool defaults to the lengths against
-    the platform's stroke limits. platform is required (the hinge points). force_scale (N) is the
-    force drawn as full colour and a full arrow (see the module's notes on the default)."""
-    if platform is None:
-        raise ValueError("log_state needs the platform (its hinge points)")
-    set_time(t, recording)
-    position = np.asarray(position, dtype=float)
-    rotation = np.asarray(rotation, dtype=float)
-    legs = inverse_kinematics(platform, position, rotation)
-    lengths = legs.lengths if lengths is None else np.asarray(lengths, dtype=float)
-    if at_limit is None:
-        at_limit = (lengths <= platform.min_leg_length + 1e-9) | (lengths >= platform.max_leg_length - 1e-9)
-    at_limit = np.asarray(at_limit, dtype=bool)
-    tops = position + legs.offsets  # B_i in the base frame
-    strips = np.stack([platform.base_points, tops], axis=1)
-    if forces is not None:
-        forces = np.asarray(forces, dtype=float)
-        scale, rescaled = _scale_of(forces, force_scale, recording)
-        colors = force_colors(forces, scale)
-    else:
-        colors = np.full((6, 3), 150, np.uint8)
-    labels = [f"{name} at limit" if limit else name for name, limit in zip(LEG_NAMES, at_limit)]
-    rr.log(ENTITIES["platform"], rr.Transform3D(translation=position, quaternion=_quaternion_xyzw(rotation)),
-           recording=recording)  # fmt: skip
-    rr.log(ENTITIES["legs"], rr.LineStrips3D(strips, colors=colors, labels=labels,
-                                             radii=np.where(at_limit, AT_LIMIT_RADIUS, LEG_RADIUS)),
-           recording=recording)  # fmt: skip
-    rr.log(ENTITIES["leg_lengths"], rr.Scalars(lengths * 1e3), recording=recording)
-    rr.log(ENTITIES["pose_position"], rr.Scalars(position), recording=recording)
-    rr.log(ENTITIES["pose_orientation"], rr.Scalars(np.degrees(matrix_to_euler(rotation))), recording=recording)
-    if forces is not None:
-        arrows = legs.directions * (forces * (ARROW_LENGTH_AT_SCALE / scale))[:, None]
-        rr.log(ENTITIES["leg_force_arrows"], rr.Arrows3D(origins=tops, vectors=arrows, colors=colors, radii=0.002),
-               recording=recording)  # fmt: skip
-        rr.log(ENTITIES["leg_forces"], rr.Scalars(forces), recording=recording)
-        if rescaled:
-            rr.log(ENTITIES["legend"], rr.Points3D([_legend_position(platform)], radii=0.0,
-                                                   labels=[_legend_text(scale)], colors=[(90, 90, 90)]),
-                   recording=recording)  # fmt: skip
-
-
 def _legend_position(platform: Platform) -> np.ndarray:
     """Below the base plate's front edge (the camera's side, -y), out of the legs' way."""
     front = platform.base_points[np.argmin(platform.base_points[:, 1])]
     return np.array([0.0, front[1], front[2]]) + LEGEND_OFFSET
 
 
+def _nanoseconds(t) -> int:
+    """A time on the sim_time timeline, ns: t in seconds (float), or exactly as a numpy.timedelta64
+    or datetime.timedelta."""
+    if isinstance(t, np.timedelta64):
+        return int(t.astype("timedelta64[ns]").astype(np.int64))
+    if isinstance(t, datetime.timedelta):
+        return ((t.days * 86_400 + t.seconds) * 1_000_000 + t.microseconds) * 1000
+    return round(1e9 * float(t))
+
+
+def _time_column(times_ns: list[int]) -> rr.TimeColumn:
+    return rr.TimeColumn(TIMELINE, duration=np.array(times_ns, dtype=np.int64).astype("timedelta64[ns]"))
+
+
+def _quaternions_xyzw(rotations: np.ndarray) -> np.ndarray:
+    """(n, 3, 3) rotation matrices -> (n, 4) unit quaternions x, y, z, w with w >= 0."""
+    return matrix_to_quaternion(rotations)[:, [1, 2, 3, 0]]
+
+
+_AT_LIMIT_LABELS = [f"{name} at limit" for name in LEG_NAMES]
+
+
+class _State(NamedTuple):
+    """One measured state as given to ``StateBatch.add_state``; None where it was not given."""
+
+    time_ns: int
+    position: np.ndarray
+    rotation: np.ndarray
+    lengths: np.ndarray | None
+    forces: np.ndarray | None
+    at_limit: np.ndarray | None
+
+
+class StateBatch:
+    """The per-state rows of a recording, held and sent by ``flush`` as one chunk of columns per
+    entity (``rr.send_columns``): a ``rr.log`` per entity and state costs ~0.1-0.5 ms of CPU, a chunk
+    of ten rows little more than one row. What a state is drawn from (its legs, colours, Euler angles)
+    is computed at the flush, for all its states at once.
+
+    Rows are the same as the ``log_*`` functions log (which are a batch of one each), on the
+    ``sim_time`` timeline at their t (seconds as a float, or exactly as ``numpy.timedelta64``). They
+    reach the recording only at ``flush``, each entity's in the order they were added (the series of
+    ``add_leg_series`` after those of the states held with them). platform (its hinge
+    points) is needed for ``add_state``; force_scale (N) as in the module's notes. With max_rows, an add
+    that finds max_rows rows held flushes them first (a bound on the memory held)."""
+
+    def __init__(self, platform: Platform | None = None, recording: rr.RecordingStream | None = None,
+                 force_scale: float | None = None, max_rows: int | None = None):  # fmt: skip
+        self.platform, self.recording, self.force_scale, self.max_rows = platform, recording, force_scale, max_rows
+        self._states: list[_State] = []
+        # entity -> times (ns) and the rows: scalars (1-D arrays), transforms (position, rotation),
+        # strips ((k, 3) points, colour)
+        self._scalars: dict[str, tuple[list[int], list[np.ndarray]]] = {}
+        self._transforms: dict[str, tuple[list[int], list[tuple[np.ndarray, np.ndarray]]]] = {}
+        self._strips: dict[str, tuple[list[int], list[tuple[np.ndarray, tuple]]]] = {}
+        self.rows = 0  # add_* calls held
+        self.held_since: float | None = None  # time.monotonic() (s) of the oldest row held
+
+    def __len__(self) -> int:
+        """The states held."""
+        return len(self._states)
+
+    def _row(self) -> None:
+        if self.max_rows is not None and self.rows >= self.max_rows:
+            self.flush()
+        if self.held_since is None:
+            self.held_since = time.monotonic()
+        self.rows += 1
+
+    @staticmethod
+    def _append(store: dict, entity: str, t_ns: int, row) -> None:
+        times, rows = store.setdefault(entity, ([], []))
+        times.append(t_ns)
+        rows.append(row)
+
+    def add_state(self, t, position, rotation, lengths=None, forces=None, at_limit=None) -> None:
+        """One measured state: the platform transform, the six legs (coloured by force, thicker at a
+        stroke limit), force arrows along the legs, and the pose, leg lengths and forces as series.
+
+        position (3,) m and rotation (3, 3) are the platform pose in the base frame; lengths (6,) m and
+        forces (6,) N are optional (lengths default to the pose's inverse kinematics; without forces
+        the legs are grey and no arrows are drawn); at_limit (6,) bool defaults to the lengths against
+        the platform's stroke limits."""
+        if self.platform is None:
+            raise ValueError("add_state needs the platform (its hinge points)")
+        self._row()
+        self._states.append(_State(_nanoseconds(t), np.asarray(position, dtype=float),
+                                   np.asarray(rotation, dtype=float),
+                                   None if lengths is None else np.asarray(lengths, dtype=float),
+                                   None if forces is None else np.asarray(forces, dtype=float),
+                                   None if at_limit is None else np.asarray(at_limit, dtype=bool)))  # fmt: skip
+
+    def add_leg_series(self, t, lengths=None, forces=None) -> None:
+        """Only the series of leg lengths (given in m, plotted in mm) and/or forces (N), e.g. a joint
+        state without a pose."""
+        self._row()
+        t_ns = _nanoseconds(t)
+        if lengths is not None:
+            self._append(self._scalars, ENTITIES["leg_lengths"], t_ns, np.asarray(lengths, dtype=float) * 1e3)
+        if forces is not None:
+            self._append(self._scalars, ENTITIES["leg_forces"], t_ns, np.asarray(forces, dtype=float))
+
+    def add_twist(self, t, linear, angular, desired: bool = False) -> None:
+        """A twist in the base frame: linear (3,) m/s of the platform origin and angular (3,) rad/s
+        (plotted in deg/s); the measured one, or with desired the one the controller tracks."""
+        self._row()
+        t_ns, prefix = _nanoseconds(t), "desired_" if desired else ""
+        self._append(self._scalars, ENTITIES[prefix + "linear_velocity"], t_ns, np.asarray(linear, dtype=float))
+        self._append(self._scalars, ENTITIES[prefix + "angular_velocity"], t_ns,
+                     np.degrees(np.asarray(angular, dtype=float)))  # fmt: skip
+
+    def add_leg_force_commands(self, t, forces) -> None:
+        """Six commanded leg forces (N), at t = the stamp of the state the command answers."""
+        self._row()
+        self._append(self._scalars, ENTITIES["leg_force_commands"], _nanoseconds(t), np.asarray(forces, dtype=float))
+
+    def add_desired(self, t, position, rotation) -> None:
+        """The desired pose of the platform in the base frame (a ghost outline): position (3,) m,
+        rotation (3, 3)."""
+        self._row()
+        self._append(self._transforms, ENTITIES["desired"], _nanoseconds(t),
+                     (np.asarray(position, dtype=float), np.asarray(rotation, dtype=float)))  # fmt: skip
+
+    def add_tracking_error(self, t, mm: float, deg: float) -> None:
+        """Position error (mm) and orientation error (deg) of the measured pose against the desired one."""
+        self._row()
+        t_ns = _nanoseconds(t)
+        self._append(self._scalars, ENTITIES["position_error"], t_ns, np.array([float(mm)]))
+        self._append(self._scalars, ENTITIES["orientation_error"], t_ns, np.array([float(deg)]))
+
+    def add_strip(self, entity: str, t, points, color) -> None:
+        """One line strip through points (k, 3) m, in the base frame (a path so far, ``PathTrail``)."""
+        self._row()
+        self._append(self._strips, entity, _nanoseconds(t), (np.asarray(points, dtype=float), color))
+
+    def flush(self) -> None:
+        """Send every row held to the recording (a chunk per entity) and hold none."""
+        states, scalars, transforms, strips = self._states, self._scalars, self._transforms, self._strips
+        self._states, self._scalars, self._transforms, self._strips = [], {}, {}, {}
+        self.rows, self.held_since = 0, None
+        if states:
+            self._send_states(states, scalars)
+        for entity, (times, rows) in scalars.items():
+            columns = rr.Scalars.columns(scalars=np.concatenate(rows)).partition([len(r) for r in rows])
+            self._send(entity, times, columns)
+        for entity, (times, rows) in transforms.items():
+            rotations = np.array([r for _, r in rows])
+            self._send(entity, times, rr.Transform3D.columns(translation=np.array([p for p, _ in rows]),
+                                                             quaternion=_quaternions_xyzw(rotations)))  # fmt: skip
+        for entity, (times, rows) in strips.items():
+            self._send(entity, times, rr.LineStrips3D.columns(strips=[points for points, _ in rows],
+                                                              colors=[color for _, color in rows],
+                                                              radii=np.full(len(rows), 0.0008)))  # fmt: skip
+
+    def _send(self, entity: str, times: list[int], columns) -> None:
+        rr.send_columns(entity, indexes=[_time_column(times)], columns=columns, recording=self.recording)
+
+    def _send_states(self, states: list[_State], scalars: dict) -> None:
+        """The states' own entities; their series go into scalars, ahead of the rows held there."""
+        platform, n = self.platform, len(states)
+        times = [s.time_ns for s in states]
+        positions = np.array([s.position for s in states])
+        rotations = np.array([s.rotation for s in states])
+        legs = inverse_kinematics(platform, positions, rotations)
+        lengths = np.array([legs.lengths[k] if s.lengths is None else s.lengths for k, s in enumerate(states)])
+        limits = (lengths <= platform.min_leg_length + 1e-9) | (lengths >= platform.max_leg_length - 1e-9)
+        at_limit = np.array([limits[k] if s.at_limit is None else s.at_limit for k, s in enumerate(states)])
+        tops = positions[:, None, :] + legs.offsets  # (n, 6, 3) B_i in the base frame
+        strips = np.stack([np.broadcast_to(platform.base_points, tops.shape), tops], axis=2)  # (n, 6, 2, 3)
+        colors = np.full((n, 6, 3), 150, np.uint8)
+        forced = [k for k, s in enumerate(states) if s.forces is not None]
+        if forced:
+            forces = np.array([states[k].forces for k in forced])
+            scales, rescaled = _scales_of(forces, self.force_scale, self.recording)
+            colors[forced] = force_colors(forces, scales[:, None])
+        labels = np.where(at_limit, _AT_LIMIT_LABELS, LEG_NAMES)
+        self._send(ENTITIES["platform"], times,
+                   rr.Transform3D.columns(translation=positions, quaternion=_quaternions_xyzw(rotations)))
+        radii = np.where(at_limit, AT_LIMIT_RADIUS, LEG_RADIUS).ravel()
+        self._send(ENTITIES["legs"], times,
+                   rr.LineStrips3D.columns(strips=strips.reshape(6 * n, 2, 3), colors=colors.reshape(6 * n, 3),
+                                           labels=labels.ravel().tolist(), radii=radii).partition([6] * n))
+        series = [("leg_lengths", times, lengths * 1e3), ("pose_position", times, positions),
+                  ("pose_orientation", times, np.degrees(matrix_to_euler(rotations)))]  # fmt: skip
+        if forced:
+            forced_times = [times[k] for k in forced]
+            arrows = legs.directions[forced] * (forces * (ARROW_LENGTH_AT_SCALE / scales[:, None]))[..., None]
+            m = len(forced)
+            self._send(ENTITIES["leg_force_arrows"], forced_times,
+                       [*rr.Arrows3D.columns(origins=tops[forced].reshape(6 * m, 3), vectors=arrows.reshape(6 * m, 3),
+                                             colors=colors[forced].reshape(6 * m, 3)).partition([6] * m),
+                        *rr.Arrows3D.columns(radii=np.full(m, 0.002))])  # fmt: skip
+            series.append(("leg_forces", forced_times, forces))
+            if rescaled.any():
+                said = np.flatnonzero(rescaled)
+                legend = rr.Points3D.columns(positions=np.tile(_legend_position(platform), (len(said), 1)),
+                                             radii=np.zeros(len(said)), labels=[_legend_text(scales[k]) for k in said],
+                                             colors=np.tile(np.array([90, 90, 90], np.uint8), (len(said), 1)))
+                self._send(ENTITIES["legend"], [forced_times[k] for k in said], legend)
+        for key, key_times, values in series:
+            held_times, held_rows = scalars.pop(ENTITIES[key], ([], []))
+            scalars[ENTITIES[key]] = (key_times + held_times, list(values) + held_rows)
+
+
+def log_state(t, position, rotation, lengths=None, forces=None, at_limit=None, platform: Platform | None = None,
+              recording: rr.RecordingStream | None = None, force_scale: float | None = None) -> None:  # fmt: skip
+    """One measured state (``StateBatch.add_state``), logged now. platform is required (the hinge
+    points). force_scale (N) is the force drawn as full colour and a full arrow (see the module's
+    notes on the default)."""
+    if platform is None:
+        raise ValueError("log_state needs the platform (its hinge points)")
+    batch = StateBatch(platform, recording, force_scale)
+    batch.add_state(t, position, rotation, lengths, forces, at_limit)
+    batch.flush()
+
+
+def _logged_now(recording, add: str, *args, **kwargs) -> None:
+    batch = StateBatch(recording=recording)
+    getattr(batch, add)(*args, **kwargs)
+    batch.flush()
+
+
 def log_leg_series(t, lengths=None, forces=None, recording: rr.RecordingStream | None = None) -> None:
-    """Only the time series of leg lengths (given in m, plotted in mm) and/or forces (N), e.g. a
-    joint state without a pose."""
-    set_time(t, recording)
-    if lengths is not None:
-        rr.log(ENTITIES["leg_lengths"], rr.Scalars(np.asarray(lengths, dtype=float) * 1e3), recording=recording)
-    if forces is not None:
-        rr.log(ENTITIES["leg_forces"], rr.Scalars(np.asarray(forces, dtype=float)), recording=recording)
+    """``StateBatch.add_leg_series``, logged now."""
+    _logged_now(recording, "add_leg_series", t, lengths, forces)
 
 
 def log_twist(t, linear, angular, desired: bool = False, recording: rr.RecordingStream | None = None) -> None:
-    """A twist in the base frame: linear (3,) m/s of the platform origin and angular (3,) rad/s
-    (plotted in deg/s); the measured one, or with desired the one the controller tracks."""
-    set_time(t, recording)
-    prefix = "desired_" if desired else ""
-    rr.log(ENTITIES[prefix + "linear_velocity"], rr.Scalars(np.asarray(linear, dtype=float)), recording=recording)
-    rr.log(ENTITIES[prefix + "angular_velocity"], rr.Scalars(np.degrees(np.asarray(angular, dtype=float))),
-           recording=recording)  # fmt: skip
+    """``StateBatch.add_twist``, logged now."""
+    _logged_now(recording, "add_twist", t, linear, angular, desired)
 
 
 def log_leg_force_commands(t, forces, recording: rr.RecordingStream | None = None) -> None:
-    """Six commanded leg forces (N), at t = the stamp of the state the command answers."""
-    set_time(t, recording)
-    rr.log(ENTITIES["leg_force_commands"], rr.Scalars(np.asarray(forces, dtype=float)), recording=recording)
+    """``StateBatch.add_leg_force_commands``, logged now."""
+    _logged_now(recording, "add_leg_force_commands", t, forces)
 
 
 def log_desired(t, position, rotation, recording: rr.RecordingStream | None = None) -> None:
-    """The desired pose of the platform in the base frame (a ghost outline)."""
-    set_time(t, recording)
-    rr.log(ENTITIES["desired"], rr.Transform3D(translation=np.asarray(position, dtype=float),
-                                               quaternion=_quaternion_xyzw(rotation)), recording=recording)  # fmt: skip
+    """``StateBatch.add_desired``, logged now."""
+    _logged_now(recording, "add_desired", t, position, rotation)
 
 
 def log_tracking_error(t, mm: float, deg: float, recording: rr.RecordingStream | None = None) -> None:
-    """Position error (mm) and orientation error (deg) of the measured pose against the desired one."""
-    set_time(t, recording)
-    rr.log(ENTITIES["position_error"], rr.Scalars(float(mm)), recording=recording)
-    rr.log(ENTITIES["orientation_error"], rr.Scalars(float(deg)), recording=recording)
+    """``StateBatch.add_tracking_error``, logged now."""
+    _logged_now(recording, "add_tracking_error", t, mm, deg)
 
 
 class CommandPlacer:
@@ -354,23 +512,37 @@ class CommandPlacer:
 
 class PathTrail:
     """The path of a point as one line strip, growing with each sample (up to the last ``max_points``).
-    The whole strip is logged every ``every`` samples rather than at each: a strip logged per sample
-    would store the path again at every sample."""
+    The whole strip is added to the batch every ``every`` samples (the 1st, the every+1-th, ...) rather
+    than at each: a strip logged per sample would store the path again at every sample."""
 
     def __init__(self, entity: str, color, every: int = 10, max_points: int = 5000):
         self.entity, self.color, self.every, self.max_points = entity, color, every, max_points
-        self.points: list = []
+        # The newest points are _buffer[_start:_end]; twice max_points long, so that a full trail
+        # moves its points to the front once per max_points samples rather than at each.
+        self._buffer = np.empty((2 * max_points, 3))
+        self._start = self._end = 0
+        self.samples = 0  # added since the last clear
 
-    def add(self, t, position, recording: rr.RecordingStream | None = None) -> None:
-        self.points.append(np.asarray(position, dtype=float))
-        del self.points[: -self.max_points]
-        if len(self.points) % self.every == 1 or self.every == 1:
-            set_time(t, recording)
-            rr.log(self.entity, rr.LineStrips3D([np.array(self.points)], colors=[self.color], radii=0.0008),
-                   recording=recording)  # fmt: skip
+    @property
+    def points(self) -> np.ndarray:
+        """(k, 3) the path so far, oldest first (a view: copy to keep)."""
+        return self._buffer[self._start : self._end]
+
+    def add(self, t, position, batch: StateBatch) -> None:
+        """A sample at t (as for ``StateBatch``): position (3,), m."""
+        if self._end == len(self._buffer):
+            keep = self.max_points - 1
+            self._buffer[:keep] = self._buffer[self._end - keep : self._end]
+            self._start, self._end = 0, keep
+        self._buffer[self._end] = position
+        self._end += 1
+        self._start = max(self._start, self._end - self.max_points)
+        self.samples += 1
+        if (self.samples - 1) % self.every == 0:
+            batch.add_strip(self.entity, t, self.points.copy(), self.color)
 
     def clear(self) -> None:
-        self.points.clear()
+        self._start = self._end = self.samples = 0
 
 
 def trails() -> tuple[PathTrail, PathTrail]:

@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 from stewart_ros import rerun_logging
 from stewart_ros.model.kinematics import leg_lengths
 from stewart_ros.model.platform import paper_platform
+from stewart_ros.model.rotations import euler_to_matrix
 from stewart_ros.rerun_logging import CommandPlacer
 
 MS = 1_000_000  # ns
@@ -200,3 +201,98 @@ def test_leg_lengths_are_plotted_in_mm(recording):
     lengths = _logged(rrd, "/plots/leg_lengths", "Scalars:scalars")
     np.testing.assert_allclose(lengths[0], leg_lengths(platform, platform.home_position, np.eye(3)) * 1e3, rtol=1e-6)
     np.testing.assert_allclose(lengths[1], np.full(6, 350.0), rtol=1e-6)
+
+
+def _rows(rrd) -> dict:
+    """(entity, column) -> [(sim_time ns, value)] of the temporal chunks, in file order."""
+    import pyarrow as pa
+    from rerun.chunk import RrdReader
+
+    rows = {}
+    for chunk in RrdReader(rrd).stream():
+        if chunk.is_static:
+            continue
+        batch = chunk.to_record_batch()
+        times = batch.column("sim_time").cast(pa.int64()).to_pylist()
+        for name in batch.schema.names:
+            if ":" in name:
+                rows.setdefault((chunk.entity_path, name), []).extend(
+                    (t, v) for t, v in zip(times, batch.column(name).to_pylist()) if v is not None)
+    return rows
+
+
+def test_a_batch_logs_the_rows_of_the_functions_for_one_state(tmp_path):
+    """StateBatch across several flushes (states with and without forces, given lengths and limits,
+    a scale that grows) writes the rows the per-state functions write, one state at a time."""
+    platform = paper_platform()
+    rng = np.random.default_rng(7)
+    states = []
+    for k in range(23):
+        forces = rng.normal(0.0, 2.0 * (k + 1), 6) if k % 5 != 2 else None
+        lengths = rng.uniform(0.3, 0.4, 6) if k % 4 == 0 else None
+        at_limit = rng.uniform(size=6) > 0.5 if k % 6 == 0 else None
+        rotation = euler_to_matrix(rng.normal(0.0, 0.05, 3))
+        states.append((np.timedelta64(k * 5, "ms"), platform.home_position + rng.normal(0, 0.01, 3), rotation,
+                       lengths, forces, at_limit, rng.normal(size=3), rng.normal(size=3), rng.normal(size=6)))  # fmt: skip
+    one, batched = tmp_path / "one.rrd", tmp_path / "batched.rrd"
+    streams = []
+    for rrd in (one, batched):
+        streams.append(rr.RecordingStream("test_batch"))
+        streams[-1].save(rrd)
+        rr.set_log_time_enabled(False, recording=streams[-1])
+    single, several = streams
+    batch = rerun_logging.StateBatch(platform, recording=several)
+    paths = rerun_logging.trails()[0], rerun_logging.trails()[0]
+    for k, (t, position, rotation, lengths, forces, at_limit, linear, angular, command) in enumerate(states):
+        rerun_logging.log_state(t, position, rotation, lengths, forces, at_limit, platform=platform, recording=single)
+        rerun_logging.log_twist(t, linear, angular, desired=True, recording=single)
+        rerun_logging.log_desired(t, position + 0.001, rotation, recording=single)
+        rerun_logging.log_tracking_error(t, k * 0.1, k * 0.01, recording=single)
+        rerun_logging.log_leg_force_commands(t, command, recording=single)
+        one_batch = rerun_logging.StateBatch(recording=single)
+        paths[0].add(t, position, one_batch)
+        one_batch.flush()
+        batch.add_state(t, position, rotation, lengths, forces, at_limit)
+        batch.add_twist(t, linear, angular, desired=True)
+        batch.add_desired(t, position + 0.001, rotation)
+        batch.add_tracking_error(t, k * 0.1, k * 0.01)
+        batch.add_leg_force_commands(t, command)
+        paths[1].add(t, position, batch)
+        if len(batch) == 7:
+            batch.flush()
+    assert len(batch) == 2 and batch.held_since is not None
+    batch.flush()
+    assert len(batch) == 0 and batch.rows == 0 and batch.held_since is None
+    for stream in streams:
+        stream.flush()
+        stream.disconnect()
+    expected, logged = _rows(one), _rows(batched)
+    assert set(logged) == set(expected) and len(expected) > 20, set(logged) ^ set(expected)
+    for key, rows in expected.items():
+        assert [t for t, _ in logged[key]] == [t for t, _ in rows], key
+        for (_, a), (_, b) in zip(logged[key], rows):
+            if isinstance(b, list) and b and isinstance(np.ravel(b)[0], float):
+                np.testing.assert_allclose(np.array(a, dtype=float), np.array(b, dtype=float), rtol=1e-6, atol=1e-9)
+            else:
+                assert a == b, key
+    assert len(logged[("/world/legend", "Points3D:labels")]) >= 2  # the scale grew within a batch and across
+
+
+def test_a_path_trail_keeps_the_newest_points_and_goes_on_being_logged_when_full(recording):
+    stream, rrd = recording
+    trail = rerun_logging.PathTrail("world/paths/actual", (1, 2, 3), every=4, max_points=10)
+    batch = rerun_logging.StateBatch(recording=stream)
+    for k in range(37):
+        trail.add(np.timedelta64(k, "ms"), [k, 0.0, 0.0], batch)
+    batch.flush()
+    trail.clear()
+    trail.add(np.timedelta64(50, "ms"), [5.0, 0.0, 0.0], batch)
+    batch.flush()
+    stream.flush()
+    stream.disconnect()
+    rows = _rows(rrd)
+    strips = rows[("/world/paths/actual", "LineStrips3D:strips")]
+    assert [t for t, _ in strips] == [k * MS for k in range(0, 37, 4)] + [50 * MS]  # the 1st, 5th, ... sample
+    np.testing.assert_array_equal(np.array(strips[-2][1][0])[:, 0], np.arange(27, 37))  # the newest 10, oldest first
+    np.testing.assert_array_equal(strips[-1][1][0], [[5.0, 0.0, 0.0]])  # cleared: a new path
+    assert len(rows[("/world/paths/actual", "LineStrips3D:colors")]) == len(strips)

@@ -330,3 +330,42 @@ def test_messages_lost_to_a_full_queue_are_counted_and_warned(tmp_path):
     finally:
         processes.close()
         ros.close()
+
+
+def test_states_go_to_rerun_in_batches_and_none_waits_long(tmp_path):
+    """rerun_viz (in this process, its callbacks called directly) sends its rows when it holds
+    `batch` states, and the rest after FLUSH_AGE_S of wall time even when no more states come; the
+    .rrd holds every state, once."""
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from ros_helpers import RosSession
+
+    from stewart_ros.ros import conversions
+    from stewart_ros.ros.rerun_viz_node import FLUSH_AGE_S, RerunVizNode
+
+    ros, rrd = RosSession(), tmp_path / "batched.rrd"
+    try:
+        node = RerunVizNode(context=ros.context, parameter_overrides=[
+            Parameter("output", value="save"), Parameter("rrd_path", value=str(rrd)), Parameter("batch", value=3)])
+        on_pose = next(s for s in node.subscriptions if s.topic_name == "/platform/pose").callback
+        home = paper_platform().home_position
+        flushes = []
+        flush = node.batch.flush
+        node.batch.flush = lambda: (flushes.append(len(node.batch)), flush())[1]
+        for k in range(7):  # no joint states: a pose alone is a state
+            on_pose(conversions.pose_stamped_cdr(home, np.eye(3), (k + 1) * 10_000_000, "base"), {})
+        assert flushes == [3, 3] and len(node.batch) == 1
+        executor = SingleThreadedExecutor(context=ros.context)
+        executor.add_node(node)
+        started = time.monotonic()
+        while not flushes[2:] and time.monotonic() - started < 5.0:
+            executor.spin_once(timeout_sec=0.01)
+        waited = time.monotonic() - started
+        assert flushes == [3, 3, 1] and FLUSH_AGE_S * 0.5 <= waited < 1.0, (flushes, waited)
+        executor.remove_node(node)
+        node.stop()
+        node.destroy_node()
+    finally:
+        ros.close()
+    data, _ = _columns(rrd)
+    assert data[("/world/platform", "Transform3D:translation")][0] == [(k + 1) * 10_000_000 for k in range(7)]

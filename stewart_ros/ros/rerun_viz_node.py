@@ -9,6 +9,7 @@ import time
 import numpy as np
 import rerun as rr
 from geometry_msgs.msg import PoseStamped, TwistStamped
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
@@ -30,6 +31,9 @@ from stewart_ros.ros.common import (
 )
 from stewart_ros.screenshot import _free_port, _wait_for_port, start_rerun_server, stop_rerun_server
 
+FLUSH_TIMEOUT_S = 5.0
+FLUSH_AGE_S = 0.1  # s of wall time a logged row waits for its batch at most: a live viewer updates at ~10 Hz
+
 PARAMETERS = [
     Param("output", "save", "spawn: a native viewer; save: an .rrd file; connect: a running viewer at url; "
           "serve: a web viewer on 127.0.0.1 (web_port)", choices=("spawn", "save", "connect", "serve")),
@@ -38,14 +42,16 @@ PARAMETERS = [
     Param("web_port", 9090, "port of the web viewer for output serve (127.0.0.1)", minimum=0),
     Param("platform_file", "", "platform YAML (hinge points, limits); empty = the installed paper platform"),
     Param("max_rate", 100.0, "Hz of simulation time: states logged at most this often (0 < rate)", minimum=0.0),
+    # A rr.log per entity and state costs 0.1-0.5 ms of CPU (~1 s per simulated second at 100 Hz); a
+    # chunk of columns per entity costs about as much as three rows, whatever its length.
+    Param("batch", 10, "states sent to Rerun together, as a chunk of columns per entity (1 <= batch); held at most "
+          f"{FLUSH_AGE_S:g} s of wall time", minimum=0),
     Param("application_id", "stewart_ros", "Rerun application id"),
     # A visualiser lags behind a 1 kHz loop at times (a Rerun flush, a busy machine); depth 100 lost
     # 10-30 ms stretches of demo runs.
     Param("queue_depth", 1000, "messages queued per subscribed topic (reliable); what a stall of the logging "
           "can absorb before messages are missed", minimum=1),
 ]  # fmt: skip
-
-FLUSH_TIMEOUT_S = 5.0
 
 SUMMARY = ("Logs the state (platform/pose, platform/twist, joint_states), the commands (leg_forces) and the "
            "desired motion (platform/desired_pose, platform/desired_twist) to Rerun (3D view and plots).")
@@ -77,6 +83,7 @@ class RerunVizNode(Node):
             self.get_logger().info(f"web viewer at http://127.0.0.1:{p['web_port']}/?url=rerun%2Bhttp%3A%2F%2F"
                                    f"127.0.0.1%3A{grpc_port}%2Fproxy")
         rerun_logging.log_static_scene(self.platform, recording=self.recording)
+        self.batch = rerun_logging.StateBatch(self.platform, recording=self.recording)
         self.actual_path, self.desired_path = rerun_logging.trails()
         self.poses: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self.joints: dict[int, JointState] = {}
@@ -104,12 +111,21 @@ class RerunVizNode(Node):
         self._subscribe(TwistStamped, "platform/twist", self.on_twist, stamped_raw=True)
         self._subscribe(TwistStamped, "platform/desired_twist", self.on_desired_twist, stamped_raw=True)
         self._subscribe(Float64MultiArray, "leg_forces", self.on_leg_forces)
-        watch_parameters(self, PARAMETERS, {"max_rate"}, self._apply_parameters)
+        watch_parameters(self, PARAMETERS, {"max_rate", "batch"}, self._apply_parameters)
+        # On the steady clock, not the node's: with use_sim_time a paused /clock would hold the rows.
+        self.create_timer(FLUSH_AGE_S / 2, self._flush_when_due, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f"logging to Rerun ({p['output']})")
 
     def _apply_parameters(self, changes: dict) -> None:
         self.params.update(changes)
         self.min_interval_ns = round(1e9 / self.params["max_rate"])
+
+    def _flush_when_due(self) -> None:
+        """Send the batch once it holds `batch` states or its oldest row has waited FLUSH_AGE_S."""
+        held_since = self.batch.held_since
+        if held_since is not None and (len(self.batch) >= self.params["batch"]
+                                       or time.monotonic() - held_since >= FLUSH_AGE_S):  # fmt: skip
+            self.batch.flush()
 
     def _subscribe(self, message_type, topic: str, callback, stamped_raw: bool = False) -> None:
         qos = QoSProfile(depth=self.params["queue_depth"], reliability=ReliabilityPolicy.RELIABLE)
@@ -158,6 +174,7 @@ class RerunVizNode(Node):
         if stamp < self.newest_ns.get(topic, -1):
             self.get_logger().warning(f"time jumped back to {stamp * 1e-9:.3f} s: starting over on the timeline")
             self.counts["time_jumps"] += 1
+            self.batch.flush()  # the rows of the old timeline, before the stores are cleared
             for store in (self.poses, self.joints, self.desired, self.twists, self.desired_twists, self.logged,
                           self.twists_logged):  # fmt: skip
                 store.clear()
@@ -251,7 +268,7 @@ class RerunVizNode(Node):
         last = self.last_command_ns
         if last is not None and 0 <= stamp - last < self.min_interval_ns:
             return
-        rerun_logging.log_leg_force_commands(np.timedelta64(stamp, "ns"), forces, recording=self.recording)
+        self.batch.add_leg_force_commands(np.timedelta64(stamp, "ns"), forces)
         self.last_command_ns = stamp
 
     def _log_twists(self, stamp: int) -> None:
@@ -260,8 +277,7 @@ class RerunVizNode(Node):
             return
         for store, desired in ((self.twists, False), (self.desired_twists, True)):
             if stamp in store and (stamp, desired) not in self.twists_logged:  # a re-sent state's once
-                rerun_logging.log_twist(np.timedelta64(stamp, "ns"), *store.pop(stamp), desired=desired,
-                                        recording=self.recording)  # fmt: skip
+                self.batch.add_twist(np.timedelta64(stamp, "ns"), *store.pop(stamp), desired=desired)
                 self.twists_logged.add((stamp, desired))
 
     def _log_state(self, stamp: int) -> None:
@@ -276,15 +292,15 @@ class RerunVizNode(Node):
         joints = self.joints.get(stamp)
         lengths = np.array(joints.position) if joints is not None else None
         forces = np.array(joints.effort) if joints is not None and len(joints.effort) == 6 else None
-        rerun_logging.log_state(np.timedelta64(stamp, "ns"), position, rotation, lengths, forces,
-                                platform=self.platform, recording=self.recording)  # fmt: skip
-        self.actual_path.add(np.timedelta64(stamp, "ns"), position, recording=self.recording)
+        self.batch.add_state(np.timedelta64(stamp, "ns"), position, rotation, lengths, forces)
+        self.actual_path.add(np.timedelta64(stamp, "ns"), position, self.batch)
         self.last_logged_ns = stamp
         self.counts["states_logged"] += 1
         self.logged.add(stamp)
         self._log_error(stamp)
         self._log_twists(stamp)
         self._prune(stamp)
+        self._flush_when_due()
 
     def _log_error(self, stamp: int) -> None:
         """The desired pose and the tracking error at a logged stamp, once both poses are here."""
@@ -292,11 +308,10 @@ class RerunVizNode(Node):
             return
         t = np.timedelta64(stamp, "ns")
         (d_position, d_rotation), (position, rotation) = self.desired.pop(stamp), self.poses[stamp]
-        rerun_logging.log_desired(t, d_position, d_rotation, recording=self.recording)
-        self.desired_path.add(t, d_position, recording=self.recording)
+        self.batch.add_desired(t, d_position, d_rotation)
+        self.desired_path.add(t, d_position, self.batch)
         error = pose_error(d_position, d_rotation, position, rotation)
-        rerun_logging.log_tracking_error(t, np.linalg.norm(error[:3]) * 1e3, np.degrees(np.linalg.norm(error[3:])),
-                                         recording=self.recording)  # fmt: skip
+        self.batch.add_tracking_error(t, np.linalg.norm(error[:3]) * 1e3, np.degrees(np.linalg.norm(error[3:])))
 
     def _prune(self, stamp: int) -> None:
         """Forget what is more than a second of simulation time older than the newest logged state."""
@@ -321,6 +336,7 @@ class RerunVizNode(Node):
     def stop(self) -> None:
         # Bounded, and under run()'s shutdown watchdog: a viewer that has gone away must not keep
         # the node from closing the file or exiting.
+        self.batch.flush()
         try:
             self.recording.flush(timeout_sec=FLUSH_TIMEOUT_S)
         except Exception as error:  # rerun raises when the timeout is reached
