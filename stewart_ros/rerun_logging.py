@@ -53,6 +53,7 @@ from __future__ import annotations
 
 import collections
 import datetime
+import functools
 import math
 import subprocess
 import time
@@ -61,6 +62,7 @@ from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
+import pyarrow as pa
 import rerun as rr
 import rerun.blueprint as rrb
 
@@ -218,6 +220,11 @@ def _nanoseconds(t) -> int:
     return round(1e9 * float(t))
 
 
+def _row(values) -> np.ndarray:
+    """One row of a series as a block of one row (1, n)."""
+    return np.asarray(values, dtype=float).reshape(1, -1)
+
+
 def _time_column(times_ns: list[int]) -> rr.TimeColumn:
     return rr.TimeColumn(TIMELINE, duration=np.array(times_ns, dtype=np.int64).astype("timedelta64[ns]"))
 
@@ -225,6 +232,77 @@ def _time_column(times_ns: list[int]) -> rr.TimeColumn:
 def _quaternions_xyzw(rotations: np.ndarray) -> np.ndarray:
     """(n, 3, 3) rotation matrices -> (n, 4) unit quaternions x, y, z, w with w >= 0."""
     return matrix_to_quaternion(rotations)[:, [1, 2, 3, 0]]
+
+
+def _rgba32(colors) -> np.ndarray:
+    """(n, 3) RGB or (n, 4) RGBA, 0-255 -> (n,) uint32 0xRRGGBBAA, as Rerun packs a colour (alpha
+    255 when not given)."""
+    c = np.asarray(colors, dtype=np.uint32)
+    alpha = c[:, 3] if c.shape[1] == 4 else np.uint32(255)
+    return (c[:, 0] << 24) | (c[:, 1] << 16) | (c[:, 2] << 8) | alpha
+
+
+# One instance of each component logged per state, as the archetype's own columns() makes it: its
+# descriptor and Arrow type are read from these once, and the columns are then built from numpy
+# arrays straight (the archetypes' converters cost ~0.1-0.3 ms per column, most of a batch's time).
+_COMPONENT_SAMPLES = {
+    "Scalars": lambda: rr.Scalars.columns(scalars=[0.0]),
+    "Transform3D": lambda: rr.Transform3D.columns(translation=[[0.0, 0.0, 0.0]], quaternion=[[0.0, 0.0, 0.0, 1.0]]),
+    "LineStrips3D": lambda: rr.LineStrips3D.columns(strips=[[[0.0, 0.0, 0.0], [1.0, 1.0, 1.0]]], colors=[[0, 0, 0]],
+                                                    labels=["leg_1"], radii=[0.0]),  # fmt: skip
+    "Arrows3D": lambda: rr.Arrows3D.columns(origins=[[0.0, 0.0, 0.0]], vectors=[[1.0, 0.0, 0.0]], colors=[[0, 0, 0]],
+                                            radii=[0.0]),  # fmt: skip
+}
+
+
+@functools.cache
+def _components(archetype: str) -> dict[str, tuple[rr.ComponentDescriptor, pa.DataType]]:
+    """field name -> (descriptor, Arrow type) of an archetype's components that StateBatch sends."""
+    components = {}
+    for column in _COMPONENT_SAMPLES[archetype]():
+        field = column.descriptor.component.split(":", 1)[1]
+        components[field] = (column.descriptor, column.component_batch.as_arrow_array().type)
+    return components
+
+
+class _ArrowBatch:
+    """An Arrow array as the component batch of a ``rr.ComponentColumn``."""
+
+    def __init__(self, array: pa.Array):
+        self.array = array
+
+    def as_arrow_array(self) -> pa.Array:
+        return self.array
+
+
+def _points_array(points, points_type: pa.DataType) -> pa.Array:
+    """(..., k) floats -> k-vectors of points_type (a fixed-size list of float32)."""
+    flat = pa.array(np.ascontiguousarray(points, dtype=np.float32).ravel())
+    return pa.FixedSizeListArray.from_arrays(flat, type=points_type)
+
+
+def _column(archetype: str, field: str, values, per_row: int = 1) -> rr.ComponentColumn:
+    """A column of rows of per_row instances each, of the archetype's component field: values are
+    the instances, in order (vectors as (..., k) floats, colours as packed uint32, line strips as
+    (..., points, 3) floats or a list of (points, 3) arrays, one strip each)."""
+    descriptor, arrow_type = _components(archetype)[field]
+    if pa.types.is_list(arrow_type):  # line strips: a list of points each
+        if isinstance(values, np.ndarray):
+            points_per_strip = np.full(values.size // (values.shape[-2] * 3), values.shape[-2])
+        else:
+            points_per_strip = np.array([len(strip) for strip in values])
+            values = np.concatenate(values) if len(values) else np.zeros((0, 3))
+        strip_offsets = np.concatenate([[0], np.cumsum(points_per_strip)]).astype(np.int32)
+        array = pa.ListArray.from_arrays(pa.array(strip_offsets), _points_array(values, arrow_type.value_type),
+                                         type=arrow_type)  # fmt: skip
+    elif pa.types.is_fixed_size_list(arrow_type):
+        array = _points_array(values, arrow_type)
+    elif pa.types.is_string(arrow_type):
+        array = pa.array(values, type=arrow_type)
+    else:
+        array = pa.array(np.ascontiguousarray(values, dtype=arrow_type.to_pandas_dtype()).ravel())
+    offsets = np.arange(0, len(array) + 1, per_row, dtype=np.int32)
+    return rr.ComponentColumn(descriptor, _ArrowBatch(array), offsets=offsets)
 
 
 _AT_LIMIT_LABELS = [f"{name} at limit" for name in LEG_NAMES]
@@ -258,8 +336,8 @@ class StateBatch:
                  force_scale: float | None = None, max_rows: int | None = None):  # fmt: skip
         self.platform, self.recording, self.force_scale, self.max_rows = platform, recording, force_scale, max_rows
         self._states: list[_State] = []
-        # entity -> times (ns) and the rows: scalars (1-D arrays), transforms (position, rotation),
-        # strips ((k, 3) points, colour)
+        # entity -> times (ns) and the rows: scalars (blocks of rows, 2-D arrays), transforms
+        # (position, rotation), strips ((k, 3) points, colour)
         self._scalars: dict[str, tuple[list[int], list[np.ndarray]]] = {}
         self._transforms: dict[str, tuple[list[int], list[tuple[np.ndarray, np.ndarray]]]] = {}
         self._strips: dict[str, tuple[list[int], list[tuple[np.ndarray, tuple]]]] = {}
@@ -306,23 +384,22 @@ class StateBatch:
         self._row()
         t_ns = _nanoseconds(t)
         if lengths is not None:
-            self._append(self._scalars, ENTITIES["leg_lengths"], t_ns, np.asarray(lengths, dtype=float) * 1e3)
+            self._append(self._scalars, ENTITIES["leg_lengths"], t_ns, _row(lengths) * 1e3)
         if forces is not None:
-            self._append(self._scalars, ENTITIES["leg_forces"], t_ns, np.asarray(forces, dtype=float))
+            self._append(self._scalars, ENTITIES["leg_forces"], t_ns, _row(forces))
 
     def add_twist(self, t, linear, angular, desired: bool = False) -> None:
         """A twist in the base frame: linear (3,) m/s of the platform origin and angular (3,) rad/s
         (plotted in deg/s); the measured one, or with desired the one the controller tracks."""
         self._row()
         t_ns, prefix = _nanoseconds(t), "desired_" if desired else ""
-        self._append(self._scalars, ENTITIES[prefix + "linear_velocity"], t_ns, np.asarray(linear, dtype=float))
-        self._append(self._scalars, ENTITIES[prefix + "angular_velocity"], t_ns,
-                     np.degrees(np.asarray(angular, dtype=float)))  # fmt: skip
+        self._append(self._scalars, ENTITIES[prefix + "linear_velocity"], t_ns, _row(linear))
+        self._append(self._scalars, ENTITIES[prefix + "angular_velocity"], t_ns, np.degrees(_row(angular)))
 
     def add_leg_force_commands(self, t, forces) -> None:
         """Six commanded leg forces (N), at t = the stamp of the state the command answers."""
         self._row()
-        self._append(self._scalars, ENTITIES["leg_force_commands"], _nanoseconds(t), np.asarray(forces, dtype=float))
+        self._append(self._scalars, ENTITIES["leg_force_commands"], _nanoseconds(t), _row(forces))
 
     def add_desired(self, t, position, rotation) -> None:
         """The desired pose of the platform in the base frame (a ghost outline): position (3,) m,
@@ -335,8 +412,8 @@ class StateBatch:
         """Position error (mm) and orientation error (deg) of the measured pose against the desired one."""
         self._row()
         t_ns = _nanoseconds(t)
-        self._append(self._scalars, ENTITIES["position_error"], t_ns, np.array([float(mm)]))
-        self._append(self._scalars, ENTITIES["orientation_error"], t_ns, np.array([float(deg)]))
+        self._append(self._scalars, ENTITIES["position_error"], t_ns, np.array([[float(mm)]]))
+        self._append(self._scalars, ENTITIES["orientation_error"], t_ns, np.array([[float(deg)]]))
 
     def add_strip(self, entity: str, t, points, color) -> None:
         """One line strip through points (k, 3) m, in the base frame (a path so far, ``PathTrail``)."""
@@ -348,22 +425,25 @@ class StateBatch:
         states, scalars, transforms, strips = self._states, self._scalars, self._transforms, self._strips
         self._states, self._scalars, self._transforms, self._strips = [], {}, {}, {}
         self.rows, self.held_since = 0, None
+        self._time_columns: dict[tuple, rr.TimeColumn] = {}  # most entities of a batch share their times
         if states:
             self._send_states(states, scalars)
-        for entity, (times, rows) in scalars.items():
-            columns = rr.Scalars.columns(scalars=np.concatenate(rows)).partition([len(r) for r in rows])
-            self._send(entity, times, columns)
+        for entity, (times, blocks) in scalars.items():
+            values = np.concatenate(blocks)
+            self._send(entity, times, _column("Scalars", "scalars", values.ravel(), values.shape[1]))
         for entity, (times, rows) in transforms.items():
-            rotations = np.array([r for _, r in rows])
-            self._send(entity, times, rr.Transform3D.columns(translation=np.array([p for p, _ in rows]),
-                                                             quaternion=_quaternions_xyzw(rotations)))  # fmt: skip
+            self._send(entity, times, _column("Transform3D", "translation", np.array([p for p, _ in rows])),
+                       _column("Transform3D", "quaternion", _quaternions_xyzw(np.array([r for _, r in rows]))))
         for entity, (times, rows) in strips.items():
-            self._send(entity, times, rr.LineStrips3D.columns(strips=[points for points, _ in rows],
-                                                              colors=[color for _, color in rows],
-                                                              radii=np.full(len(rows), 0.0008)))  # fmt: skip
+            self._send(entity, times, _column("LineStrips3D", "strips", [points for points, _ in rows]),
+                       _column("LineStrips3D", "colors", _rgba32([color for _, color in rows])),
+                       _column("LineStrips3D", "radii", np.full(len(rows), 0.0008)))
 
-    def _send(self, entity: str, times: list[int], columns) -> None:
-        rr.send_columns(entity, indexes=[_time_column(times)], columns=columns, recording=self.recording)
+    def _send(self, entity: str, times: list[int], *columns: rr.ComponentColumn) -> None:
+        key = tuple(times)
+        if (time_column := self._time_columns.get(key)) is None:
+            time_column = self._time_columns[key] = _time_column(times)
+        rr.send_columns(entity, indexes=[time_column], columns=columns, recording=self.recording)
 
     def _send_states(self, states: list[_State], scalars: dict) -> None:
         """The states' own entities; their series go into scalars, ahead of the rows held there."""
@@ -383,33 +463,31 @@ class StateBatch:
             forces = np.array([states[k].forces for k in forced])
             scales, rescaled = _scales_of(forces, self.force_scale, self.recording)
             colors[forced] = force_colors(forces, scales[:, None])
-        labels = np.where(at_limit, _AT_LIMIT_LABELS, LEG_NAMES)
-        self._send(ENTITIES["platform"], times,
-                   rr.Transform3D.columns(translation=positions, quaternion=_quaternions_xyzw(rotations)))
-        radii = np.where(at_limit, AT_LIMIT_RADIUS, LEG_RADIUS).ravel()
-        self._send(ENTITIES["legs"], times,
-                   rr.LineStrips3D.columns(strips=strips.reshape(6 * n, 2, 3), colors=colors.reshape(6 * n, 3),
-                                           labels=labels.ravel().tolist(), radii=radii).partition([6] * n))
+        rgba = _rgba32(colors.reshape(6 * n, 3)).reshape(n, 6)
+        labels = np.where(at_limit, _AT_LIMIT_LABELS, LEG_NAMES).ravel().tolist()
+        self._send(ENTITIES["platform"], times, _column("Transform3D", "translation", positions),
+                   _column("Transform3D", "quaternion", _quaternions_xyzw(rotations)))
+        self._send(ENTITIES["legs"], times, _column("LineStrips3D", "strips", strips, 6),
+                   _column("LineStrips3D", "colors", rgba, 6), _column("LineStrips3D", "labels", labels, 6),
+                   _column("LineStrips3D", "radii", np.where(at_limit, AT_LIMIT_RADIUS, LEG_RADIUS), 6))
         series = [("leg_lengths", times, lengths * 1e3), ("pose_position", times, positions),
                   ("pose_orientation", times, np.degrees(matrix_to_euler(rotations)))]  # fmt: skip
         if forced:
             forced_times = [times[k] for k in forced]
             arrows = legs.directions[forced] * (forces * (ARROW_LENGTH_AT_SCALE / scales[:, None]))[..., None]
-            m = len(forced)
-            self._send(ENTITIES["leg_force_arrows"], forced_times,
-                       [*rr.Arrows3D.columns(origins=tops[forced].reshape(6 * m, 3), vectors=arrows.reshape(6 * m, 3),
-                                             colors=colors[forced].reshape(6 * m, 3)).partition([6] * m),
-                        *rr.Arrows3D.columns(radii=np.full(m, 0.002))])  # fmt: skip
+            self._send(ENTITIES["leg_force_arrows"], forced_times, _column("Arrows3D", "origins", tops[forced], 6),
+                       _column("Arrows3D", "vectors", arrows, 6), _column("Arrows3D", "colors", rgba[forced], 6),
+                       _column("Arrows3D", "radii", np.full(len(forced), 0.002)))
             series.append(("leg_forces", forced_times, forces))
-            if rescaled.any():
+            if rescaled.any():  # rare: a new scale
                 said = np.flatnonzero(rescaled)
                 legend = rr.Points3D.columns(positions=np.tile(_legend_position(platform), (len(said), 1)),
                                              radii=np.zeros(len(said)), labels=[_legend_text(scales[k]) for k in said],
                                              colors=np.tile(np.array([90, 90, 90], np.uint8), (len(said), 1)))
-                self._send(ENTITIES["legend"], [forced_times[k] for k in said], legend)
+                self._send(ENTITIES["legend"], [forced_times[k] for k in said], *legend)
         for key, key_times, values in series:
-            held_times, held_rows = scalars.pop(ENTITIES[key], ([], []))
-            scalars[ENTITIES[key]] = (key_times + held_times, list(values) + held_rows)
+            held_times, held_blocks = scalars.pop(ENTITIES[key], ([], []))
+            scalars[ENTITIES[key]] = (key_times + held_times, [values] + held_blocks)
 
 
 def log_state(t, position, rotation, lengths=None, forces=None, at_limit=None, platform: Platform | None = None,
