@@ -376,3 +376,88 @@ def test_the_fast_odometry_decoder_agrees_with_the_general_one(position, quatern
     for cut in (len(raw) - 1, len(raw) // 2, 20):  # truncated: refused, as the general decoder does
         with pytest.raises(MessageError):
             odometry_state_from_cdr(raw[:cut])
+
+
+# -- rerun_viz's decoders of the stamped state, joint states -----------------------------------------
+
+
+@settings(max_examples=300, deadline=None)
+@given(position=st.lists(st.one_of(FINITE, st.sampled_from([np.nan, np.inf])), min_size=3, max_size=3),
+       quaternion=st.lists(QUATERNION_PARTS, min_size=4, max_size=4),
+       twist=st.lists(st.one_of(FINITE, st.sampled_from([np.nan, -np.inf])), min_size=6, max_size=6), stamp=STAMPS,
+       frame=FRAMES)  # fmt: skip
+def test_the_stamped_state_decoders_agree_with_the_message_path(position, quaternion, twist, stamp, frame):
+    """pose_stamped_from_cdr and twist_stamped_from_cdr against rclpy's message of the same bytes
+    through pose_to_arrays and twist_to_arrays: the same arrays, or a refusal of both."""
+    from geometry_msgs.msg import PoseStamped, TwistStamped
+    from rclpy.serialization import deserialize_message
+
+    from stewart_ros.ros.conversions import (pose_stamped_from_cdr, pose_to_arrays, twist_stamped_from_cdr,
+                                             twist_to_arrays)  # fmt: skip
+
+    pose = PoseStamped()
+    pose.header.stamp.sec, pose.header.stamp.nanosec = divmod(stamp, 10**9)
+    pose.header.frame_id = frame
+    pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = (float(v) for v in position)
+    o = pose.pose.orientation
+    o.x, o.y, o.z, o.w = (float(v) for v in quaternion)
+    twisted = TwistStamped(header=pose.header)
+    t = twisted.twist
+    t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z = (float(v) for v in twist)
+    for message, decode, reference in ((pose, pose_stamped_from_cdr, lambda m: pose_to_arrays(m.pose)),
+                                       (twisted, twist_stamped_from_cdr, lambda m: twist_to_arrays(m.twist))):  # fmt: skip
+        raw = serialize_message(message)
+        try:
+            expected = reference(deserialize_message(raw, type(message)))
+        except MessageError:
+            with pytest.raises(MessageError):
+                decode(raw)
+            continue
+        got_stamp, *got = decode(raw)
+        assert got_stamp == stamp
+        for a, b in zip(got, expected):
+            np.testing.assert_allclose(a, b, rtol=1e-14, atol=1e-15)
+        for cut in (len(raw) - 1, len(raw) // 2, 6):
+            with pytest.raises(MessageError):
+                decode(raw[:cut])
+
+
+@settings(max_examples=300, deadline=None)
+@given(names=st.one_of(st.just([f"leg_{i}" for i in range(1, 7)]), st.lists(FRAMES, max_size=7)),
+       arrays=st.tuples(*[st.lists(st.one_of(FINITE, st.sampled_from([np.nan, np.inf])), max_size=8)] * 3),
+       stamp=STAMPS, frame=st.one_of(st.just(""), FRAMES))  # fmt: skip
+def test_the_joint_state_decoder_agrees_with_rclpys_message(names, arrays, stamp, frame):
+    from rclpy.serialization import deserialize_message
+    from sensor_msgs.msg import JointState
+
+    from stewart_ros.ros.conversions import joint_state_from_cdr
+
+    message = JointState(name=names, position=arrays[0], velocity=arrays[1], effort=arrays[2])
+    message.header.stamp.sec, message.header.stamp.nanosec = divmod(stamp, 10**9)
+    message.header.frame_id = frame
+    raw = serialize_message(message)
+    back = deserialize_message(raw, JointState)
+    got_stamp, got_names, *got = joint_state_from_cdr(raw)
+    assert (got_stamp, got_names) == (stamp, list(back.name))
+    for a, b in zip(got, (back.position, back.velocity, back.effort)):
+        np.testing.assert_array_equal(a, np.array(b, dtype=float))
+    for cut in (len(raw) // 2, 10):  # (rclpy's bytes may end in a few more than the message holds)
+        with pytest.raises(MessageError):
+            joint_state_from_cdr(raw[:cut])
+
+
+@settings(max_examples=100, deadline=None)
+@given(values=st.lists(st.one_of(FINITE, st.sampled_from([np.nan, -np.inf])), min_size=18, max_size=18), stamp=STAMPS)
+def test_the_simulators_joint_state_is_read_by_the_direct_path_as_by_the_general_one(values, stamp):
+    from stewart_ros.ros import conversions
+
+    raw = conversions.joint_state_cdr(values[:6], values[6:12], values[12:], stamp)
+    fast = conversions.joint_state_from_cdr(raw)
+    general = conversions.joint_state_from_cdr(raw + bytes(8))  # another length: the general path
+    assert fast[:2] == general[:2] == (stamp, conversions.LEG_NAMES)
+    for a, b, want in zip(fast[2:], general[2:], (values[:6], values[6:12], values[12:])):
+        np.testing.assert_array_equal(a, want)
+        np.testing.assert_array_equal(b, want)
+    for cut in (len(raw) - 1, len(raw) - 48, 100):
+        with pytest.raises(MessageError):
+            conversions.joint_state_from_cdr(raw[:cut])

@@ -560,6 +560,8 @@ class _CdrReader:
         return buffer.view(">u4").astype(np.uint32), buffer.view(">f8").astype(np.float64), length
 
     def doubles(self, n: int) -> np.ndarray:
+        if n == 0:  # no elements, no alignment: the field after an empty sequence follows its count
+            return np.zeros(0)
         self._align(8)
         if self.position + 8 * n > len(self.body):
             raise MessageError("truncated message")
@@ -608,6 +610,69 @@ def _leg_forces_from_cdr(data: bytes) -> np.ndarray:
     if not np.all(np.isfinite(values)):
         raise MessageError(f"forces must be finite, got {values.tolist()}")
     return values
+
+
+# -- serialized (CDR) state messages, read ---------------------------------------------------------
+# rerun_viz takes every joint state and command of a 1 kHz loop, and the stamped states it logs, as
+# bytes: rclpy builds a Python message of one in ~40-80 us, these read the fields in a few.
+
+
+def pose_stamped_from_cdr(data: bytes, what: str = "pose") -> tuple[int, np.ndarray, np.ndarray]:
+    """(stamp ns, position (3,) m, rotation (3, 3)) of a serialized geometry_msgs/PoseStamped, with
+    the refusals of pose_to_arrays (MessageError), and truncated bytes refused; in plain floats (the
+    small numpy calls of pose_to_arrays cost ~50 us)."""
+    reader = _CdrReader(data)
+    sec, nanosec = reader.unpack("iI")
+    reader.string()  # frame_id
+    x, y, z, qx, qy, qz, qw = reader.unpack("7d")
+    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
+        raise MessageError(f"{what}: position is not finite: {[x, y, z]}")
+    if not all(math.isfinite(v) for v in (qx, qy, qz, qw)):
+        raise MessageError(f"{what}: quaternion is not finite: {[qx, qy, qz, qw]}")
+    norm = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
+    if abs(norm - 1.0) > QUATERNION_TOLERANCE:
+        raise MessageError(f"{what}: quaternion norm {norm:.6g} is not 1")
+    qx, qy, qz, qw = qx / norm, qy / norm, qz / norm, qw / norm
+    rotation = np.array([[1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qw * qz), 2 * (qx * qz + qw * qy)],
+                         [2 * (qx * qy + qw * qz), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qw * qx)],
+                         [2 * (qx * qz - qw * qy), 2 * (qy * qz + qw * qx), 1 - 2 * (qx * qx + qy * qy)]])  # fmt: skip
+    return sec * 1_000_000_000 + nanosec, np.array([x, y, z]), rotation
+
+
+def twist_stamped_from_cdr(data: bytes, what: str = "twist") -> tuple[int, np.ndarray, np.ndarray]:
+    """(stamp ns, linear (3,), angular (3,)) of a serialized geometry_msgs/TwistStamped, with the
+    refusals of twist_to_arrays (MessageError), and truncated bytes refused."""
+    reader = _CdrReader(data)
+    sec, nanosec = reader.unpack("iI")
+    reader.string()  # frame_id
+    values = reader.unpack("6d")
+    if not all(math.isfinite(v) for v in values):
+        raise MessageError(f"{what}: not finite: {list(values[:3])} {list(values[3:])}")
+    return sec * 1_000_000_000 + nanosec, np.array(values[:3]), np.array(values[3:])
+
+
+# What joint_state_cdr writes after the stamp (body offset 8): an empty frame_id and the six leg
+# names, then, from body offset 92, three sequences of six doubles.
+_JOINT_STATE_NAMES_CDR = struct.pack("<I", 1) + bytes(4) + _LEG_NAMES_CDR
+_JOINT_STATE_ARRAYS = struct.Struct("<I6dI4x6dI4x6d")
+
+
+def joint_state_from_cdr(data: bytes) -> tuple[int, list[str], np.ndarray, np.ndarray, np.ndarray]:
+    """(stamp ns, names, position, velocity, effort) of a serialized sensor_msgs/JointState, as
+    sent; MessageError for truncated bytes. The simulator's own (joint_state_cdr: no frame_id, the
+    six legs) are read by a direct path."""
+    if len(data) == 4 + 92 + _JOINT_STATE_ARRAYS.size and data[:4] == CDR_HEADER and data[12:96] == _JOINT_STATE_NAMES_CDR:
+        values = _JOINT_STATE_ARRAYS.unpack_from(data, 96)
+        if values[0] == values[7] == values[14] == 6:
+            sec, nanosec = struct.unpack_from("<iI", data, 4)
+            return (sec * 1_000_000_000 + nanosec, list(LEG_NAMES), np.array(values[1:7]), np.array(values[8:14]),
+                    np.array(values[15:21]))  # fmt: skip
+    reader = _CdrReader(data)
+    sec, nanosec = reader.unpack("iI")
+    reader.string()  # frame_id
+    names = [reader.string() for _ in range(reader.count(4))]
+    position, velocity, effort = (reader.doubles(reader.count(8)) for _ in range(3))
+    return sec * 1_000_000_000 + nanosec, names, position, velocity, effort
 
 
 def warm_up_decoders() -> float:

@@ -12,7 +12,6 @@ from geometry_msgs.msg import PoseStamped, TwistStamped
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
@@ -26,13 +25,13 @@ from stewart_ros.ros.common import (
     declare_parameters,
     load_platform_parameter,
     run,
-    stamp_to_ns,
     watch_parameters,
 )
 from stewart_ros.screenshot import _free_port, _wait_for_port, start_rerun_server, stop_rerun_server
 
 FLUSH_TIMEOUT_S = 5.0
 FLUSH_AGE_S = 0.1  # s of wall time a logged row waits for its batch at most: a live viewer updates at ~10 Hz
+PRUNE_EVERY_NS = 100_000_000  # ns of simulation time between two looks for stored messages to forget
 
 PARAMETERS = [
     Param("output", "save", "spawn: a native viewer; save: an .rrd file; connect: a running viewer at url; "
@@ -86,7 +85,7 @@ class RerunVizNode(Node):
         self.batch = rerun_logging.StateBatch(self.platform, recording=self.recording)
         self.actual_path, self.desired_path = rerun_logging.trails()
         self.poses: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-        self.joints: dict[int, JointState] = {}
+        self.joints: dict[int, tuple[np.ndarray, np.ndarray | None]] = {}  # stamp -> lengths (6,) m, forces (6,) N
         self.desired: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self.twists: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self.desired_twists: dict[int, tuple[np.ndarray, np.ndarray]] = {}
@@ -96,20 +95,22 @@ class RerunVizNode(Node):
         self.last_command_ns = None  # stamp the last logged command was placed at
         self.joints_seen = -1e9
         self.last_logged_ns = None
+        self._pruned_at: int | None = None  # stamp of the last look for what to forget
         self.newest_ns: dict[str, int] = {}
         self.counts = {"states_logged": 0, "messages_received": 0, "messages_ignored": 0, "messages_missed": 0,
                        "time_jumps": 0}  # fmt: skip
         self.sequences: dict[str, int] = {}
         self._missed_reported = 0
         self.diagnostics = Diagnostics(self, "logging", self.diagnostic_status)
-        # Stamped states come in raw: at 1 kHz, most are between two logged stamps and are dropped on
-        # their stamp (read from the bytes) before rclpy would build a message of them. The joint
-        # states and the commands are all decoded: placing a command takes every step's effort.
-        self._subscribe(PoseStamped, "platform/pose", self.on_pose, stamped_raw=True)
+        # Every message comes in raw and is read from its bytes (conversions.*_from_cdr): rclpy would
+        # build a Python message of each in 40-80 us, at 1 kHz on four topics. Most stamped states
+        # are between two logged stamps and are dropped on their stamp, unread. The joint states and
+        # the commands are all read: placing a command takes every step's effort.
+        self._subscribe(PoseStamped, "platform/pose", self.on_pose, stamped=True)
         self._subscribe(JointState, "joint_states", self.on_joints)
-        self._subscribe(PoseStamped, "platform/desired_pose", self.on_desired, stamped_raw=True)
-        self._subscribe(TwistStamped, "platform/twist", self.on_twist, stamped_raw=True)
-        self._subscribe(TwistStamped, "platform/desired_twist", self.on_desired_twist, stamped_raw=True)
+        self._subscribe(PoseStamped, "platform/desired_pose", self.on_desired, stamped=True)
+        self._subscribe(TwistStamped, "platform/twist", self.on_twist, stamped=True)
+        self._subscribe(TwistStamped, "platform/desired_twist", self.on_desired_twist, stamped=True)
         self._subscribe(Float64MultiArray, "leg_forces", self.on_leg_forces)
         watch_parameters(self, PARAMETERS, {"max_rate", "batch"}, self._apply_parameters)
         # On the steady clock, not the node's: with use_sim_time a paused /clock would hold the rows.
@@ -127,25 +128,26 @@ class RerunVizNode(Node):
                                        or time.monotonic() - held_since >= FLUSH_AGE_S):  # fmt: skip
             self.batch.flush()
 
-    def _subscribe(self, message_type, topic: str, callback, stamped_raw: bool = False) -> None:
+    def _subscribe(self, message_type, topic: str, callback, stamped: bool = False) -> None:
+        """A raw subscription: callback(bytes) reads the message, and raises MessageError for one the
+        contract refuses (or bytes that do not decode), which is counted and ignored. A stamped one
+        (a std_msgs/Header first) is dropped unread when _may_log refuses its stamp."""
         qos = QoSProfile(depth=self.params["queue_depth"], reliability=ReliabilityPolicy.RELIABLE)
 
-        def receive(message, info) -> None:  # two arguments: rclpy passes the message info
+        def receive(data: bytes, info) -> None:  # two arguments: rclpy passes the message info
             self.counts["messages_received"] += 1
             self._count_missed(topic, info.get("publication_sequence_number"))
-            if stamped_raw:
-                stamp = header_stamp_from_cdr(message)
+            if stamped:
+                stamp = header_stamp_from_cdr(data)
                 if stamp is not None and not self._may_log(stamp):
                     return
-                try:
-                    message = deserialize_message(message, message_type)
-                except Exception as error:  # rclpy raises several kinds on bytes that do not decode
-                    self.get_logger().warning(f"{topic} ignored: {error}", throttle_duration_sec=1.0)
-                    self.counts["messages_ignored"] += 1
-                    return
-            callback(message)
+            try:
+                callback(data)
+            except conversions.MessageError as error:
+                self.get_logger().warning(f"{topic} ignored: {error}", throttle_duration_sec=1.0)
+                self.counts["messages_ignored"] += 1
 
-        self.create_subscription(message_type, topic, receive, qos, raw=stamped_raw)
+        self.create_subscription(message_type, topic, receive, qos, raw=True)
 
     def _may_log(self, stamp: int) -> bool:
         """False for a stamp _log_state will never log: less than 1/max_rate after the last logged
@@ -184,82 +186,47 @@ class RerunVizNode(Node):
             self.newest_ns.clear()
         self.newest_ns[topic] = stamp
 
-    def on_pose(self, message: PoseStamped) -> None:
-        stamp = stamp_to_ns(message.header.stamp)
-        try:
-            pose = conversions.pose_to_arrays(message.pose)
-        except conversions.MessageError as error:
-            self.get_logger().warning(f"platform/pose ignored: {error}", throttle_duration_sec=1.0)
-            self.counts["messages_ignored"] += 1
-            return
+    def on_pose(self, data: bytes) -> None:
+        stamp, position, rotation = conversions.pose_stamped_from_cdr(data, "platform/pose")
         self._check_time("pose", stamp)
-        self.poses[stamp] = pose
+        self.poses[stamp] = position, rotation
         self._log_state(stamp)
 
-    def on_joints(self, message: JointState) -> None:
-        problem = None
-        if len(message.position) != 6 or len(message.effort) not in (0, 6):
-            problem = "expected 6 legs"
-        elif list(message.name) not in ([], conversions.LEG_NAMES):
-            problem = f"joint names {list(message.name)}, expected {conversions.LEG_NAMES}"
-        elif not (np.all(np.isfinite(message.position)) and np.all(np.isfinite(message.effort))):
-            problem = "non-finite leg lengths or forces"
-        if problem is not None:
-            self.get_logger().warning(f"joint_states ignored: {problem}", throttle_duration_sec=1.0)
-            self.counts["messages_ignored"] += 1
-            return
-        stamp = stamp_to_ns(message.header.stamp)
+    def on_joints(self, data: bytes) -> None:
+        stamp, names, position, _, effort = conversions.joint_state_from_cdr(data)
+        if len(position) != 6 or len(effort) not in (0, 6):
+            raise conversions.MessageError("expected 6 legs")
+        if names not in ([], conversions.LEG_NAMES):
+            raise conversions.MessageError(f"joint names {names}, expected {conversions.LEG_NAMES}")
+        if not (np.isfinite(position).all() and np.isfinite(effort).all()):
+            raise conversions.MessageError("non-finite leg lengths or forces")
         self._check_time("joints", stamp)
-        self.joints[stamp] = message
+        self.joints[stamp] = position, effort if len(effort) == 6 else None
         self.joints_seen = time.monotonic()
         self._log_state(stamp)
-        if len(message.effort) == 6:
-            self._log_command(self.commands.joint_state(stamp, message.effort))
+        if len(effort) == 6:
+            self._log_command(self.commands.joint_state(stamp, effort))
 
-    def on_desired(self, message: PoseStamped) -> None:
-        try:
-            pose = conversions.pose_to_arrays(message.pose)
-        except conversions.MessageError:
-            self.counts["messages_ignored"] += 1
-            return
-        stamp = stamp_to_ns(message.header.stamp)
-        self.desired[stamp] = pose
+    def on_desired(self, data: bytes) -> None:
+        stamp, position, rotation = conversions.pose_stamped_from_cdr(data, "platform/desired_pose")
+        self.desired[stamp] = position, rotation
         self._log_error(stamp)
 
-    def _twist(self, message: TwistStamped, topic: str) -> tuple[int, tuple] | None:
-        try:
-            twist = conversions.twist_to_arrays(message.twist)
-        except conversions.MessageError as error:
-            self.get_logger().warning(f"{topic} ignored: {error}", throttle_duration_sec=1.0)
-            self.counts["messages_ignored"] += 1
-            return None
-        return stamp_to_ns(message.header.stamp), twist
-
-    def on_twist(self, message: TwistStamped) -> None:
-        if (stamped := self._twist(message, "platform/twist")) is None:
-            return
-        stamp, twist = stamped
+    def on_twist(self, data: bytes) -> None:
+        stamp, linear, angular = conversions.twist_stamped_from_cdr(data, "platform/twist")
         self._check_time("twist", stamp)
-        self.twists[stamp] = twist
+        self.twists[stamp] = linear, angular
         self._log_twists(stamp)
 
-    def on_desired_twist(self, message: TwistStamped) -> None:
-        if (stamped := self._twist(message, "platform/desired_twist")) is None:
-            return
-        stamp, twist = stamped
-        self.desired_twists[stamp] = twist
+    def on_desired_twist(self, data: bytes) -> None:
+        stamp, linear, angular = conversions.twist_stamped_from_cdr(data, "platform/desired_twist")
+        self.desired_twists[stamp] = linear, angular
         self._log_twists(stamp)
 
-    def on_leg_forces(self, message: Float64MultiArray) -> None:
+    def on_leg_forces(self, data: bytes) -> None:
         """A command has no stamp: it is logged where the simulator's joint states show it applied
         (rerun_logging.CommandPlacer), at most max_rate."""
-        try:
-            forces = conversions.leg_forces_to_array(message)
-        except conversions.MessageError as error:
-            self.get_logger().warning(f"leg_forces ignored: {error}", throttle_duration_sec=1.0)
-            self.counts["messages_ignored"] += 1
-            return
-        self._log_command(self.commands.command(forces))
+        self._log_command(self.commands.command(conversions.leg_forces_from_cdr(data)))
 
     def _log_command(self, placed: tuple[int, np.ndarray] | None) -> None:
         if placed is None:
@@ -289,9 +256,7 @@ class RerunVizNode(Node):
         if self.last_logged_ns is not None and 0 <= stamp - self.last_logged_ns < self.min_interval_ns:
             return
         position, rotation = self.poses[stamp]
-        joints = self.joints.get(stamp)
-        lengths = np.array(joints.position) if joints is not None else None
-        forces = np.array(joints.effort) if joints is not None and len(joints.effort) == 6 else None
+        lengths, forces = self.joints.get(stamp, (None, None))
         self.batch.add_state(np.timedelta64(stamp, "ns"), position, rotation, lengths, forces)
         self.actual_path.add(np.timedelta64(stamp, "ns"), position, self.batch)
         self.last_logged_ns = stamp
@@ -314,7 +279,11 @@ class RerunVizNode(Node):
         self.batch.add_tracking_error(t, np.linalg.norm(error[:3]) * 1e3, np.degrees(np.linalg.norm(error[3:])))
 
     def _prune(self, stamp: int) -> None:
-        """Forget what is more than a second of simulation time older than the newest logged state."""
+        """Forget what is more than a second of simulation time older than the newest logged state;
+        looked for every PRUNE_EVERY_NS of simulation time (a look goes through all the stores)."""
+        if self._pruned_at is not None and 0 <= stamp - self._pruned_at < PRUNE_EVERY_NS:
+            return
+        self._pruned_at = stamp
         horizon = stamp - 1_000_000_000
         for store in (self.poses, self.joints, self.desired, self.twists, self.desired_twists):
             for old in [s for s in store if s < horizon]:
