@@ -68,7 +68,6 @@ import rerun.blueprint as rrb
 
 from stewart_ros.model.kinematics import inverse_kinematics
 from stewart_ros.model.platform import Platform
-from stewart_ros.model.rotations import matrix_to_euler, matrix_to_quaternion
 
 TIMELINE = "sim_time"
 LEG_NAMES = [f"leg_{i}" for i in range(1, 7)]
@@ -229,9 +228,36 @@ def _time_column(times_ns: list[int]) -> rr.TimeColumn:
     return rr.TimeColumn(TIMELINE, duration=np.array(times_ns, dtype=np.int64).astype("timedelta64[ns]"))
 
 
+# The rotations of a batch in closed form: scipy's Rotation costs ~0.2 ms per call whatever the
+# batch, several times the rest of the arithmetic of a batch of ten states.
+
+
 def _quaternions_xyzw(rotations: np.ndarray) -> np.ndarray:
-    """(n, 3, 3) rotation matrices -> (n, 4) unit quaternions x, y, z, w with w >= 0."""
-    return matrix_to_quaternion(rotations)[:, [1, 2, 3, 0]]
+    """(n, 3, 3) rotation matrices -> (n, 4) unit quaternions x, y, z, w with w >= 0 (Shepperd's
+    method, as rotations.matrix_to_quaternion: each from the largest of its four candidates)."""
+    r = np.asarray(rotations, dtype=float)
+    m00, m01, m02, m10, m11, m12, m20, m21, m22 = (r[:, i, j] for i in range(3) for j in range(3))
+    candidates = np.stack([1 + m00 + m11 + m22, 1 + m00 - m11 - m22, 1 - m00 + m11 - m22, 1 - m00 - m11 + m22], axis=1)
+    largest = np.argmax(candidates, axis=1)
+    s = 2.0 * np.sqrt(np.maximum(candidates[np.arange(len(r)), largest], 0.0))  # 4 |q_largest|, > 1
+    w = np.choose(largest, [0.25 * s, (m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s])
+    x = np.choose(largest, [(m21 - m12) / s, 0.25 * s, (m01 + m10) / s, (m02 + m20) / s])
+    y = np.choose(largest, [(m02 - m20) / s, (m01 + m10) / s, 0.25 * s, (m12 + m21) / s])
+    z = np.choose(largest, [(m10 - m01) / s, (m02 + m20) / s, (m12 + m21) / s, 0.25 * s])
+    q = np.stack([x, y, z, w], axis=1)
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    return np.where(q[:, 3:] < 0, -q, q)
+
+
+def _euler_degrees(rotations: np.ndarray) -> np.ndarray:
+    """(n, 3, 3) rotation matrices R = Rz(gamma) Ry(beta) Rx(alpha) -> (n, 3) the paper's Euler angles
+    alpha, beta, gamma in deg (as rotations.matrix_to_euler away from beta = +-90 deg, which the
+    platform cannot reach)."""
+    r = np.asarray(rotations, dtype=float)
+    alpha = np.arctan2(r[:, 2, 1], r[:, 2, 2])
+    beta = np.arcsin(np.clip(-r[:, 2, 0], -1.0, 1.0))
+    gamma = np.arctan2(r[:, 1, 0], r[:, 0, 0])
+    return np.degrees(np.stack([alpha, beta, gamma], axis=1))
 
 
 def _rgba32(colors) -> np.ndarray:
@@ -471,7 +497,7 @@ class StateBatch:
                    _column("LineStrips3D", "colors", rgba, 6), _column("LineStrips3D", "labels", labels, 6),
                    _column("LineStrips3D", "radii", np.where(at_limit, AT_LIMIT_RADIUS, LEG_RADIUS), 6))
         series = [("leg_lengths", times, lengths * 1e3), ("pose_position", times, positions),
-                  ("pose_orientation", times, np.degrees(matrix_to_euler(rotations)))]  # fmt: skip
+                  ("pose_orientation", times, _euler_degrees(rotations))]  # fmt: skip
         if forced:
             forced_times = [times[k] for k in forced]
             arrows = legs.directions[forced] * (forces * (ARROW_LENGTH_AT_SCALE / scales[:, None]))[..., None]
