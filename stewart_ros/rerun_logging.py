@@ -219,8 +219,8 @@ def _nanoseconds(t) -> int:
     return round(1e9 * float(t))
 
 
-def _row(values) -> np.ndarray:
-    """One row of a series as a block of one row (1, n)."""
+def _series_row(values) -> np.ndarray:
+    """One row of a series, as a block (1, n) of rows."""
     return np.asarray(values, dtype=float).reshape(1, -1)
 
 
@@ -239,7 +239,7 @@ def _quaternions_xyzw(rotations: np.ndarray) -> np.ndarray:
     m00, m01, m02, m10, m11, m12, m20, m21, m22 = (r[:, i, j] for i in range(3) for j in range(3))
     candidates = np.stack([1 + m00 + m11 + m22, 1 + m00 - m11 - m22, 1 - m00 + m11 - m22, 1 - m00 - m11 + m22], axis=1)
     largest = np.argmax(candidates, axis=1)
-    s = 2.0 * np.sqrt(np.maximum(candidates[np.arange(len(r)), largest], 0.0))  # 4 |q_largest|, > 1
+    s = 2.0 * np.sqrt(np.maximum(candidates[np.arange(len(r)), largest], 0.0))  # 4 |q_k| of the largest, >= 2
     w = np.choose(largest, [0.25 * s, (m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s])
     x = np.choose(largest, [(m21 - m12) / s, 0.25 * s, (m01 + m10) / s, (m02 + m20) / s])
     y = np.choose(largest, [(m02 - m20) / s, (m01 + m10) / s, 0.25 * s, (m12 + m21) / s])
@@ -268,9 +268,10 @@ def _rgba32(colors) -> np.ndarray:
     return (c[:, 0] << 24) | (c[:, 1] << 16) | (c[:, 2] << 8) | alpha
 
 
-# One instance of each component logged per state, as the archetype's own columns() makes it: its
-# descriptor and Arrow type are read from these once, and the columns are then built from numpy
-# arrays straight (the archetypes' converters cost ~0.1-0.3 ms per column, most of a batch's time).
+# A one-row sample of each archetype StateBatch sends, made by the archetype's own columns(): the
+# components' descriptors and Arrow types are read from these once, and the columns are then built
+# from numpy arrays straight (the archetypes' converters cost ~0.1-0.3 ms per column, most of a
+# batch's time).
 _COMPONENT_SAMPLES = {
     "Scalars": lambda: rr.Scalars.columns(scalars=[0.0]),
     "Transform3D": lambda: rr.Transform3D.columns(translation=[[0.0, 0.0, 0.0]], quaternion=[[0.0, 0.0, 0.0, 1.0]]),
@@ -348,15 +349,15 @@ class _State(NamedTuple):
 class StateBatch:
     """The per-state rows of a recording, held and sent by ``flush`` as one chunk of columns per
     entity (``rr.send_columns``): a ``rr.log`` per entity and state costs ~0.1-0.5 ms of CPU, a chunk
-    of ten rows little more than one row. What a state is drawn from (its legs, colours, Euler angles)
+    about as much whatever its length. What a state is drawn from (its legs, colours, Euler angles)
     is computed at the flush, for all its states at once.
 
     Rows are the same as the ``log_*`` functions log (which are a batch of one each), on the
     ``sim_time`` timeline at their t (seconds as a float, or exactly as ``numpy.timedelta64``). They
     reach the recording only at ``flush``, each entity's in the order they were added (the series of
-    ``add_leg_series`` after those of the states held with them). platform (its hinge
-    points) is needed for ``add_state``; force_scale (N) as in the module's notes. With max_rows, an add
-    that finds max_rows rows held flushes them first (a bound on the memory held)."""
+    ``add_leg_series`` after those of the states held with them). platform (its hinge points) is
+    needed for ``add_state``; force_scale (N) as in the module's notes. With max_rows, an add that
+    finds max_rows rows held flushes them first (a bound on the memory held)."""
 
     def __init__(self, platform: Platform | None = None, recording: rr.RecordingStream | None = None,
                  force_scale: float | None = None, max_rows: int | None = None):  # fmt: skip
@@ -369,12 +370,13 @@ class StateBatch:
         self._strips: dict[str, tuple[list[int], list[tuple[np.ndarray, tuple]]]] = {}
         self.rows = 0  # add_* calls held
         self.held_since: float | None = None  # time.monotonic() (s) of the oldest row held
+        self._time_columns: dict[tuple, rr.TimeColumn] = {}  # of the flush going on, by its times (ns)
 
     def __len__(self) -> int:
         """The states held."""
         return len(self._states)
 
-    def _row(self) -> None:
+    def _count_row(self) -> None:
         if self.max_rows is not None and self.rows >= self.max_rows:
             self.flush()
         if self.held_since is None:
@@ -397,7 +399,7 @@ class StateBatch:
         the platform's stroke limits."""
         if self.platform is None:
             raise ValueError("add_state needs the platform (its hinge points)")
-        self._row()
+        self._count_row()
         self._states.append(_State(_nanoseconds(t), np.asarray(position, dtype=float),
                                    np.asarray(rotation, dtype=float),
                                    None if lengths is None else np.asarray(lengths, dtype=float),
@@ -407,43 +409,43 @@ class StateBatch:
     def add_leg_series(self, t, lengths=None, forces=None) -> None:
         """Only the series of leg lengths (given in m, plotted in mm) and/or forces (N), e.g. a joint
         state without a pose."""
-        self._row()
+        self._count_row()
         t_ns = _nanoseconds(t)
         if lengths is not None:
-            self._append(self._scalars, ENTITIES["leg_lengths"], t_ns, _row(lengths) * 1e3)
+            self._append(self._scalars, ENTITIES["leg_lengths"], t_ns, _series_row(lengths) * 1e3)
         if forces is not None:
-            self._append(self._scalars, ENTITIES["leg_forces"], t_ns, _row(forces))
+            self._append(self._scalars, ENTITIES["leg_forces"], t_ns, _series_row(forces))
 
     def add_twist(self, t, linear, angular, desired: bool = False) -> None:
         """A twist in the base frame: linear (3,) m/s of the platform origin and angular (3,) rad/s
         (plotted in deg/s); the measured one, or with desired the one the controller tracks."""
-        self._row()
+        self._count_row()
         t_ns, prefix = _nanoseconds(t), "desired_" if desired else ""
-        self._append(self._scalars, ENTITIES[prefix + "linear_velocity"], t_ns, _row(linear))
-        self._append(self._scalars, ENTITIES[prefix + "angular_velocity"], t_ns, np.degrees(_row(angular)))
+        self._append(self._scalars, ENTITIES[prefix + "linear_velocity"], t_ns, _series_row(linear))
+        self._append(self._scalars, ENTITIES[prefix + "angular_velocity"], t_ns, np.degrees(_series_row(angular)))
 
     def add_leg_force_commands(self, t, forces) -> None:
         """Six commanded leg forces (N), at t = the stamp of the state the command answers."""
-        self._row()
-        self._append(self._scalars, ENTITIES["leg_force_commands"], _nanoseconds(t), _row(forces))
+        self._count_row()
+        self._append(self._scalars, ENTITIES["leg_force_commands"], _nanoseconds(t), _series_row(forces))
 
     def add_desired(self, t, position, rotation) -> None:
         """The desired pose of the platform in the base frame (a ghost outline): position (3,) m,
         rotation (3, 3)."""
-        self._row()
+        self._count_row()
         self._append(self._transforms, ENTITIES["desired"], _nanoseconds(t),
                      (np.asarray(position, dtype=float), np.asarray(rotation, dtype=float)))  # fmt: skip
 
     def add_tracking_error(self, t, mm: float, deg: float) -> None:
         """Position error (mm) and orientation error (deg) of the measured pose against the desired one."""
-        self._row()
+        self._count_row()
         t_ns = _nanoseconds(t)
         self._append(self._scalars, ENTITIES["position_error"], t_ns, np.array([[float(mm)]]))
         self._append(self._scalars, ENTITIES["orientation_error"], t_ns, np.array([[float(deg)]]))
 
     def add_strip(self, entity: str, t, points, color) -> None:
         """One line strip through points (k, 3) m, in the base frame (a path so far, ``PathTrail``)."""
-        self._row()
+        self._count_row()
         self._append(self._strips, entity, _nanoseconds(t), (np.asarray(points, dtype=float), color))
 
     def flush(self) -> None:
@@ -451,7 +453,7 @@ class StateBatch:
         states, scalars, transforms, strips = self._states, self._scalars, self._transforms, self._strips
         self._states, self._scalars, self._transforms, self._strips = [], {}, {}, {}
         self.rows, self.held_since = 0, None
-        self._time_columns: dict[tuple, rr.TimeColumn] = {}  # most entities of a batch share their times
+        self._time_columns = {}  # most entities of a batch share their times
         if states:
             self._send_states(states, scalars)
         for entity, (times, blocks) in scalars.items():
