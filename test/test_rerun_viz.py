@@ -238,9 +238,10 @@ def test_rrd_holds_the_commands_and_the_twists(run):
     data, _ = _columns(rrd)
     command_t, commands = data[("/plots/leg_force_commands", "Scalars:scalars")]
     applied = {round(t * 1e9): f for t, f in zip(result.force_times, result.forces)}
-    checked = [(np.array(c, dtype=float), applied[t + 1_000_000]) for t, c in zip(command_t, commands)
-               if t + 1_000_000 in applied]  # fmt: skip
-    assert len(checked) > 0.9 * len(command_t) > 100, (len(checked), len(command_t))
+    # Within the monitored window: rerun_viz, keeping up, logs on while the nodes are being stopped.
+    window = [(t, c) for t, c in zip(command_t, commands) if t + 1_000_000 <= round(result.force_times[-1] * 1e9)]
+    checked = [(np.array(c, dtype=float), applied[t + 1_000_000]) for t, c in window if t + 1_000_000 in applied]
+    assert len(checked) > 0.9 * len(window) > 100, (len(checked), len(window), len(command_t))
     for commanded, reported in checked:
         np.testing.assert_array_equal(commanded, reported)
     pose_t = set(data[("/world/platform", "Transform3D:translation")][0])
