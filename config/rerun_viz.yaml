@@ -8,6 +8,6 @@
     web_port: 9090  # port of the web viewer for output serve (127.0.0.1)
     platform_file: ""  # platform YAML (hinge points, limits); empty = the installed paper platform
     max_rate: 100.0  # Hz of simulation time: states logged at most this often (0 < rate)
-    batch: 10  # states sent to Rerun together, as a chunk of columns per entity (1 <= batch); held at most 0.1 s of wall time
+    batch: 20  # states sent to Rerun together, as a chunk of columns per entity (1 <= batch); held at most 0.1 s of wall time
     application_id: "stewart_ros"  # Rerun application id
     queue_depth: 1000  # messages queued per subscribed topic (reliable); what a stall of the logging can absorb before messages are missed

@@ -50,8 +50,8 @@ def start_node(name: str, parameters: dict, log_path: Path, env: dict, extra_arg
     return start_process(command, log_path, env)
 
 
-# Hz of simulation time at which the demo's rerun_viz logs states: a line per 10 ms looks smooth,
-# and rerun_viz keeps up with a 1 kHz loop on two cores (at 200 Hz it fell seconds behind).
+# Hz of simulation time at which the demo's rerun_viz logs states: a line per 10 ms looks smooth and
+# leaves rerun_viz most of a core's headroom beside a 1 kHz lockstep loop on two cores.
 VIEWER_RATE = 100.0
 STACKS_GRACE_S = 1.0  # s for a hung node to write its stacks before SIGKILL
 

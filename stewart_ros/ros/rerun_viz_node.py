@@ -43,7 +43,7 @@ PARAMETERS = [
     Param("max_rate", 100.0, "Hz of simulation time: states logged at most this often (0 < rate)", minimum=0.0),
     # A rr.log per entity and state costs 0.1-0.5 ms of CPU (~1 s per simulated second at 100 Hz); a
     # chunk of columns per entity costs about as much as three rows, whatever its length.
-    Param("batch", 10, "states sent to Rerun together, as a chunk of columns per entity (1 <= batch); held at most "
+    Param("batch", 20, "states sent to Rerun together, as a chunk of columns per entity (1 <= batch); held at most "
           f"{FLUSH_AGE_S:g} s of wall time", minimum=0),
     Param("application_id", "stewart_ros", "Rerun application id"),
     # A visualiser lags behind a 1 kHz loop at times (a Rerun flush, a busy machine); depth 100 lost
