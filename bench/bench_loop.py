@@ -308,10 +308,18 @@ def realtime(domain: int, seconds: float) -> None:
         home = paper_platform().home_position
         motion = PaperSectionIV(home)
         stamps = np.array([p[0] for p in poses])
+        # The motion's start on the simulation clock: the first state 0.1 mm above home, less the time the
+        # desired motion takes to rise that far (bisection). A threshold at the start itself would take
+        # the controller's settling at home (micrometres) for the motion.
         trajectory_start = None
-        for p in poses:  # the motion starts where the platform leaves home
-            if p[1][2] > home[2] + 1e-6:
-                trajectory_start = p[0]
+        for stamp, position, _ in poses:
+            rise = position[2] - home[2]
+            if rise > 1e-4:
+                low, high = 0.0, 1.0
+                for _ in range(60):
+                    middle = 0.5 * (low + high)
+                    low, high = (middle, high) if motion(middle).position[2] - home[2] < rise else (low, middle)
+                trajectory_start = stamp - low * 1e9
                 break
         if trajectory_start is None or not len(stamps):
             row("realtime in-process tracking", "the motion was not seen", "", "MISSED")
@@ -320,7 +328,7 @@ def realtime(domain: int, seconds: float) -> None:
         from scipy.spatial.transform import Rotation
 
         for stamp, position, quaternion in poses:
-            t = (stamp - trajectory_start) * 1e-9 + 1e-3
+            t = (stamp - trajectory_start) * 1e-9
             if 0 <= t <= 1.0:
                 desired = motion(t)
                 errors.append(np.linalg.norm(position - desired.position))

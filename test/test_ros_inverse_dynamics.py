@@ -15,6 +15,7 @@ import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from rclpy.parameter import Parameter
+from builtin_interfaces.msg import Time
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -38,6 +39,7 @@ from ros_helpers import (
     static_forces,
     wait_for_graph,
     wait_for_status,
+    wait_until,
     warm_numba_cache,
 )
 from stewart_ros import csv_io
@@ -172,6 +174,31 @@ def test_use_sim_time_stamps_follow_the_simulation_clock(ros, processes):
     print(f"use_sim_time: {len(stamps)} desired_pose stamps, all on the simulator's clock; ahead of the /clock "
           f"seen here by median {np.median(lag) * 1e3:.1f} ms, max {np.abs(lag).max() * 1e3:.1f} ms")
     assert np.abs(lag).max() < 2.0, lag  # s of simulation time: close to the clock
+
+
+def test_trajectory_publisher_on_sim_time_stamps_from_the_first_clock(ros, processes):
+    """trajectory_publisher with use_sim_time and a start delay: its trajectory is stamped on the
+    simulation clock it gets, not on the 0 its clock reads before the first /clock (a motion that
+    would start in the simulation's past)."""
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    probe = ros.node("trajectory_clock")
+    trajectories = TopicLog(probe, MultiDOFJointTrajectory, "platform/trajectory", LATCHED)
+    clock = probe.create_publisher(Clock, "/clock", QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+    ros.add(probe)
+    publisher = processes.start("trajectory_publisher", {"trajectory": "section4", "use_sim_time": True,
+                                                         "stamp_zero": False, "start_delay": 1.0})  # fmt: skip
+    now_ns = 5_000_000_000
+    wait_until(lambda: clock.get_subscription_count() > 0 or not publisher.running(), STARTUP_TIMEOUT,
+               "the publisher on /clock")  # fmt: skip
+
+    def tick():
+        clock.publish(Clock(clock=Time(sec=now_ns // 1_000_000_000, nanosec=now_ns % 1_000_000_000)))
+        return len(trajectories) > 0
+
+    wait_until(tick, STARTUP_TIMEOUT, "the trajectory", interval=0.05)
+    stamp = stamp_ns(trajectories.snapshot()[0].header.stamp)
+    assert stamp == now_ns + 1_000_000_000, stamp  # the clock it got, plus start_delay
 
 
 # -- processes: offline and online agree -----------------------------------------------------------

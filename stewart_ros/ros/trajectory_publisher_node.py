@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import yaml
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
@@ -98,13 +99,32 @@ class TrajectoryPublisherNode(Node):
             count = int(round(duration / p["sample_period"]))
             times = np.arange(count + 1) * (duration / count)
             sample = trajectory(times)
-        times_ns = np.round((times - times[0]) * 1e9).astype(np.int64)
-        stamp_ns = 0 if p["stamp_zero"] else self.get_clock().now().nanoseconds + round(p["start_delay"] * 1e9)
-        self.message = conversions.trajectory_message(times_ns, sample, stamp_ns, p["base_frame"])
+        self.kind, self.times_ns, self.sample = kind, np.round((times - times[0]) * 1e9).astype(np.int64), sample
         self.publisher = self.create_publisher(MultiDOFJointTrajectory, "platform/trajectory", TRAJECTORY_QOS)
-        self.publisher.publish(self.message)
-        self.get_logger().info(f"published {kind} trajectory: {len(times_ns)} points over {times_ns[-1] * 1e-9:.3f} s")
         self._seen_subscriber_at = None
+        self._waiting_for_clock = None
+        # Stamped with "now" on simulation time, the trajectory waits for the first /clock: before it the
+        # node's clock reads 0, and a motion stamped then starts in the simulation's past (a controller
+        # would jump to where it should be by now).
+        if not p["stamp_zero"] and self.get_parameter("use_sim_time").value and not self.get_clock().now().nanoseconds:
+            self.get_logger().info("waiting for /clock (use_sim_time) to stamp the trajectory")
+            self._waiting_for_clock = self.create_timer(0.01, self._publish_once_clocked,
+                                                        clock=Clock(clock_type=ClockType.STEADY_TIME))  # fmt: skip
+        else:
+            self._publish()
+
+    def _publish_once_clocked(self) -> None:
+        if self.get_clock().now().nanoseconds:
+            self.destroy_timer(self._waiting_for_clock)
+            self._publish()
+
+    def _publish(self) -> None:
+        p = self.params
+        stamp_ns = 0 if p["stamp_zero"] else self.get_clock().now().nanoseconds + round(p["start_delay"] * 1e9)
+        self.message = conversions.trajectory_message(self.times_ns, self.sample, stamp_ns, p["base_frame"])
+        self.publisher.publish(self.message)
+        self.get_logger().info(f"published {self.kind} trajectory: {len(self.times_ns)} points over "
+                               f"{self.times_ns[-1] * 1e-9:.3f} s" + ("" if p["stamp_zero"] else f", starting at t = {stamp_ns * 1e-9:.3f} s"))
         if p["exit_after_publish"]:
             self.create_timer(0.1, self._maybe_exit)
 
