@@ -3,7 +3,6 @@ on the timeline of the message stamps (simulation time), so a live run and its b
 
 from __future__ import annotations
 
-import struct
 import time
 
 import numpy as np
@@ -103,14 +102,14 @@ class RerunVizNode(Node):
         self._missed_reported = 0
         self.diagnostics = Diagnostics(self, "logging", self.diagnostic_status)
         # Every message comes in raw and is read from its bytes (conversions.*_from_cdr): rclpy would
-        # build a Python message of each in 40-80 us, at 1 kHz on four topics. Most stamped states
-        # are between two logged stamps and are dropped on their stamp, unread. The joint states and
-        # the commands are all read: placing a command takes every step's effort.
-        self._subscribe(PoseStamped, "platform/pose", self.on_pose, stamped=True)
+        # build a Python message of each in 40-80 us, at 1 kHz on four topics. Every message is read
+        # and checked (what the contract refuses is counted), then a state between two logged stamps is
+        # dropped. Placing a command takes every step's effort.
+        self._subscribe(PoseStamped, "platform/pose", self.on_pose)
         self._subscribe(JointState, "joint_states", self.on_joints)
-        self._subscribe(PoseStamped, "platform/desired_pose", self.on_desired, stamped=True)
-        self._subscribe(TwistStamped, "platform/twist", self.on_twist, stamped=True)
-        self._subscribe(TwistStamped, "platform/desired_twist", self.on_desired_twist, stamped=True)
+        self._subscribe(PoseStamped, "platform/desired_pose", self.on_desired)
+        self._subscribe(TwistStamped, "platform/twist", self.on_twist)
+        self._subscribe(TwistStamped, "platform/desired_twist", self.on_desired_twist)
         self._subscribe(Float64MultiArray, "leg_forces", self.on_leg_forces)
         watch_parameters(self, PARAMETERS, {"max_rate", "batch"}, self._apply_parameters)
         # On the steady clock, not the node's: with use_sim_time a paused /clock would hold the rows.
@@ -128,19 +127,14 @@ class RerunVizNode(Node):
                                        or time.monotonic() - held_since >= FLUSH_AGE_S):  # fmt: skip
             self.batch.flush()
 
-    def _subscribe(self, message_type, topic: str, callback, stamped: bool = False) -> None:
+    def _subscribe(self, message_type, topic: str, callback) -> None:
         """A raw subscription: callback(bytes) reads the message, and raises MessageError for one the
-        contract refuses (or bytes that do not decode), which is counted and ignored. A stamped one
-        (a std_msgs/Header first) is dropped unread when _may_log refuses its stamp."""
+        contract refuses (or bytes that do not decode), which is counted and ignored."""
         qos = QoSProfile(depth=self.params["queue_depth"], reliability=ReliabilityPolicy.RELIABLE)
 
         def receive(data: bytes, info) -> None:  # two arguments: rclpy passes the message info
             self.counts["messages_received"] += 1
             self._count_missed(topic, info.get("publication_sequence_number"))
-            if stamped:
-                stamp = header_stamp_from_cdr(data)
-                if stamp is not None and not self._may_log(stamp):
-                    return
             try:
                 callback(data)
             except conversions.MessageError as error:
@@ -189,6 +183,8 @@ class RerunVizNode(Node):
     def on_pose(self, data: bytes) -> None:
         stamp, position, rotation = conversions.pose_stamped_from_cdr(data, "platform/pose")
         self._check_time("pose", stamp)
+        if not self._may_log(stamp):
+            return
         self.poses[stamp] = position, rotation
         self._log_state(stamp)
 
@@ -209,17 +205,23 @@ class RerunVizNode(Node):
 
     def on_desired(self, data: bytes) -> None:
         stamp, position, rotation = conversions.pose_stamped_from_cdr(data, "platform/desired_pose")
+        if not self._may_log(stamp):
+            return
         self.desired[stamp] = position, rotation
         self._log_error(stamp)
 
     def on_twist(self, data: bytes) -> None:
         stamp, linear, angular = conversions.twist_stamped_from_cdr(data, "platform/twist")
         self._check_time("twist", stamp)
+        if not self._may_log(stamp):
+            return
         self.twists[stamp] = linear, angular
         self._log_twists(stamp)
 
     def on_desired_twist(self, data: bytes) -> None:
         stamp, linear, angular = conversions.twist_stamped_from_cdr(data, "platform/desired_twist")
+        if not self._may_log(stamp):
+            return
         self.desired_twists[stamp] = linear, angular
         self._log_twists(stamp)
 
@@ -313,15 +315,6 @@ class RerunVizNode(Node):
         self.recording.disconnect()
         if self._server is not None:
             stop_rerun_server(self._server)
-
-
-def header_stamp_from_cdr(data: bytes) -> int | None:
-    """The header stamp (ns) of a serialized message that starts with a std_msgs/Header
-    (PoseStamped, TwistStamped); None for what is too short or big-endian."""
-    if len(data) < 12 or data[1] != 1:
-        return None
-    sec, nanosec = struct.unpack_from("<iI", data, 4)
-    return sec * 1_000_000_000 + nanosec
 
 
 def main(args=None) -> int:
