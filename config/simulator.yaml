@@ -30,3 +30,4 @@
     max_state_angular_speed: 1000.0  # rad/s: a measured state turning faster is refused
     base_frame: "base"  # frame id of the base
     platform_frame: "platform"  # frame id of the platform
+    viewer_rate: 20.0  # Hz of wall time: platform/markers and description/joint_states for RViz and Foxglove, while subscribed; 0 = off

@@ -1,6 +1,7 @@
 """robot_state_publisher with the URDF of the platform file (stewart_ros.description.urdf), and RViz
-with rviz/stewart.rviz: the robot model from /tf and platform/markers. The simulator's joint_states
-give robot_state_publisher every joint of the tree. Start it beside realtime.launch.py or
+with rviz/stewart.rviz: the robot model from /tf and platform/markers. robot_state_publisher takes
+the simulator's description/joint_states (every joint of the tree, at the simulator's viewer_rate),
+not joint_states (the six legs, the controllers' state). Start it beside realtime.launch.py or
 lockstep.launch.py (or with their viewer:=true).
 
     ros2 launch stewart_ros viewer.launch.py [platform_file:=/path/platform.yaml] [rviz:=false]
@@ -27,6 +28,7 @@ def robot_state_publisher(context):
     use_sim_time = context.perform_substitution(LaunchConfiguration('use_sim_time')).lower() in ('true', '1')
     return [Node(package='robot_state_publisher', executable='robot_state_publisher', name='robot_state_publisher',
                  namespace=LaunchConfiguration('namespace'), output='screen',
+                 remappings=[('joint_states', 'description/joint_states')],
                  parameters=[{'robot_description': ParameterValue(robot_description(platform), value_type=str),
                               'use_sim_time': use_sim_time}])]
 

@@ -46,6 +46,7 @@ from stewart_ros.ros.motion_input import (
     apply_controller_parameters,
     make_controller,
 )
+from stewart_ros.ros.viewer_topics import Snapshot, ViewerTopics
 from stewart_ros.sim.closed_loop import ClosedLoop
 from stewart_ros.sim.simulation import INTEGRATORS, CommandRejected, Simulation, SimulationConfig
 
@@ -76,6 +77,8 @@ PARAMETERS = [
     *CONTROLLER_PARAMETERS,
     Param("base_frame", "base", "frame id of the base"),
     Param("platform_frame", "platform", "frame id of the platform"),
+    Param("viewer_rate", 20.0, "Hz of wall time: platform/markers and description/joint_states for RViz and "
+          "Foxglove, while subscribed; 0 = off"),
 ]  # fmt: skip
 
 # s of wall time a lockstep batch of in-process control steps runs before the executor's other work.
@@ -129,6 +132,10 @@ class SimulatorNode(Node):
             self.force_publisher = ListenedPublisher(self, Float64MultiArray, "leg_forces", COMMAND_QOS)
             self.desired_pose_publisher = ListenedPublisher(self, PoseStamped, "platform/desired_pose", STATE_QOS)
             self.desired_twist_publisher = ListenedPublisher(self, TwistStamped, "platform/desired_twist", STATE_QOS)
+        if p["viewer_rate"] < 0:
+            raise ConfigError(f"parameter viewer_rate: expected 0 (off) or a rate in Hz, got {p['viewer_rate']!r}")
+        self.viewer_topics = ViewerTopics(self, self.platform, p["base_frame"], p["platform_frame"], p["viewer_rate"],
+                                          self._snapshot, self._desired_pose if self.in_process else None)  # fmt: skip
         self._thread = None
         watch_parameters(self, PARAMETERS, LIVE_PARAMETERS, self._apply_parameters)
         if start:
@@ -362,6 +369,20 @@ class SimulatorNode(Node):
         with self._lock:
             self.step_times.add("encode", packed - started)
             self.step_times.add("publish", time.perf_counter() - packed)
+
+    def _snapshot(self) -> Snapshot:
+        with self._lock:
+            simulation = self.simulation
+            return Snapshot(simulation.time_ns, simulation.packed_state.copy(), np.array(simulation.applied, dtype=float),
+                            simulation.at_min | simulation.at_max)  # fmt: skip
+
+    def _desired_pose(self) -> tuple | None:
+        """The in-process controller's desired pose of its last command, or None before the first."""
+        with self._lock:
+            if not self.loop.commanded:
+                return None
+            desired = self.controller.desired
+            return desired[0:3].copy(), desired[3:12].reshape(3, 3).copy()
 
     def _publish_command(self, t_ns: int) -> None:
         """The in-process controller's command and desired motion at t_ns, as the inverse-dynamics
