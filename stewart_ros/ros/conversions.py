@@ -186,6 +186,21 @@ _ODOMETRY_POSE = struct.Struct("<7d")
 _ODOMETRY_TWIST = struct.Struct("<6d")
 
 
+def _unit_quaternion_matrix(qx: float, qy: float, qz: float, qw: float, what: str) -> tuple[float, ...]:
+    """The rotation matrix (9 floats, row major) of a quaternion within QUATERNION_TOLERANCE of unit
+    norm, normalised first; MessageError naming ``what`` otherwise. Plain floats: the decoders of
+    1 kHz streams call it on every message."""
+    if not all(math.isfinite(v) for v in (qx, qy, qz, qw)):
+        raise MessageError(f"{what}: quaternion is not finite: {[qx, qy, qz, qw]}")
+    norm = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
+    if abs(norm - 1.0) > QUATERNION_TOLERANCE:
+        raise MessageError(f"{what}: quaternion norm {norm:.6g} is not 1")
+    qx, qy, qz, qw = qx / norm, qy / norm, qz / norm, qw / norm
+    return (1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qw * qz), 2 * (qx * qz + qw * qy),
+            2 * (qx * qy + qw * qz), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qw * qx),
+            2 * (qx * qz - qw * qy), 2 * (qy * qz + qw * qx), 1 - 2 * (qx * qx + qy * qy))  # fmt: skip
+
+
 def odometry_state_from_cdr(data: bytes) -> tuple[int, str, np.ndarray]:
     """(stamp ns, frame_id, packed state (18,): position, rotation row major, and the base-frame
     velocity and angular velocity) of a serialized nav_msgs/Odometry, as odometry_from_cdr reads it
@@ -210,15 +225,7 @@ def odometry_state_from_cdr(data: bytes) -> tuple[int, str, np.ndarray]:
     values = (x, y, z, vx, vy, vz, wx, wy, wz)
     if not all(math.isfinite(v) for v in values):
         raise MessageError(f"odometry: not finite: {[x, y, z]} {[vx, vy, vz, wx, wy, wz]}")
-    if not all(math.isfinite(v) for v in (qx, qy, qz, qw)):
-        raise MessageError(f"odometry: quaternion is not finite: {[qx, qy, qz, qw]}")
-    norm = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
-    if abs(norm - 1.0) > QUATERNION_TOLERANCE:
-        raise MessageError(f"odometry: quaternion norm {norm:.6g} is not 1")
-    qx, qy, qz, qw = qx / norm, qy / norm, qz / norm, qw / norm
-    r = (1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qw * qz), 2 * (qx * qz + qw * qy),
-         2 * (qx * qy + qw * qz), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qw * qx),
-         2 * (qx * qz - qw * qy), 2 * (qy * qz + qw * qx), 1 - 2 * (qx * qx + qy * qy))  # fmt: skip
+    r = _unit_quaternion_matrix(qx, qy, qz, qw, "odometry")
     state = np.array([x, y, z, *r,  # the twist from the child (platform) frame into the base frame
                       r[0] * vx + r[1] * vy + r[2] * vz, r[3] * vx + r[4] * vy + r[5] * vz, r[6] * vx + r[7] * vy + r[8] * vz,
                       r[0] * wx + r[1] * wy + r[2] * wz, r[3] * wx + r[4] * wy + r[5] * wz, r[6] * wx + r[7] * wy + r[8] * wz])  # fmt: skip
@@ -627,15 +634,7 @@ def pose_stamped_from_cdr(data: bytes, what: str = "pose") -> tuple[int, np.ndar
     x, y, z, qx, qy, qz, qw = reader.unpack("7d")
     if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
         raise MessageError(f"{what}: position is not finite: {[x, y, z]}")
-    if not all(math.isfinite(v) for v in (qx, qy, qz, qw)):
-        raise MessageError(f"{what}: quaternion is not finite: {[qx, qy, qz, qw]}")
-    norm = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
-    if abs(norm - 1.0) > QUATERNION_TOLERANCE:
-        raise MessageError(f"{what}: quaternion norm {norm:.6g} is not 1")
-    qx, qy, qz, qw = qx / norm, qy / norm, qz / norm, qw / norm
-    rotation = np.array([[1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qw * qz), 2 * (qx * qz + qw * qy)],
-                         [2 * (qx * qy + qw * qz), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qw * qx)],
-                         [2 * (qx * qz - qw * qy), 2 * (qy * qz + qw * qx), 1 - 2 * (qx * qx + qy * qy)]])  # fmt: skip
+    rotation = np.array(_unit_quaternion_matrix(qx, qy, qz, qw, what)).reshape(3, 3)
     return sec * 1_000_000_000 + nanosec, np.array([x, y, z]), rotation
 
 
