@@ -62,3 +62,14 @@ def processes(tmp_path):
     group = Processes(tmp_path)
     yield group
     group.close()
+
+
+@pytest.fixture(autouse=True)
+def interpreter_settings_restored():
+    """No test leaves an interpreter-wide setting changed for the tests after it (the realtime
+    simulator sets the switch interval while its loop runs)."""
+    import sys
+
+    before = sys.getswitchinterval()
+    yield
+    assert sys.getswitchinterval() == before, "a test left sys.setswitchinterval changed"

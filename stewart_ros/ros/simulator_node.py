@@ -137,6 +137,7 @@ class SimulatorNode(Node):
         self.viewer_topics = ViewerTopics(self, self.platform, p["base_frame"], p["platform_frame"], p["viewer_rate"],
                                           self._snapshot, self._desired_pose if self.in_process else None)  # fmt: skip
         self._thread = None
+        self._switch_interval = None
         watch_parameters(self, PARAMETERS, LIVE_PARAMETERS, self._apply_parameters)
         if start:
             self.start()
@@ -157,6 +158,8 @@ class SimulatorNode(Node):
         if self.realtime:
             # The loop thread shares the interpreter with the executor thread. Python's default switch
             # interval (5 ms) lets a busy executor (a flood of commands) hold it for whole steps.
+            # Set for the process while the loop runs, and given back by stop().
+            self._switch_interval = sys.getswitchinterval()
             sys.setswitchinterval(1e-4)
             self._thread = threading.Thread(target=self._realtime_loop, name="physics", daemon=True)
             self._thread.start()
@@ -430,6 +433,9 @@ class SimulatorNode(Node):
     def stop(self) -> None:
         self._stop.set()
         join_quietly(self._thread)
+        if self._switch_interval is not None:
+            sys.setswitchinterval(self._switch_interval)
+            self._switch_interval = None
         if self.motion_input is not None:
             self.motion_input.stop()
 
