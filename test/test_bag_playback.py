@@ -71,12 +71,13 @@ def recorded(tmp_path_factory):
     assert result.exit_codes == [0, 0, 0, 0], result.failures()
     poses = read_poses(out / 'bag')
     end_ns = round(result.times[-1] * 1e9)
-    # Every topic is keep-last 10 on the publisher's side: a subscriber that falls more than 10 states
-    # behind (a loaded machine) loses some. The bag and the monitor hold nearly every 1 ms state.
+    # The state topics are keep-last 100 on the publisher's side: a subscriber that falls further
+    # behind loses some. The bag (the recorder's deep queue) is the oracle of what was run and holds
+    # nearly every 1 ms state; the demo's own monitor, a Python subscriber in this process beside four
+    # busy node processes, saw 86 % of them on one loaded CI run, so only its last stamp is used.
     example = range(0, end_ns + 1, 1_000_000)
     assert len(set(example) & set(poses)) >= 0.9 * len(example), sorted(set(example) - set(poses))[:20]
     assert 0 in poses and max(poses) >= end_ns
-    assert len(result.times) >= 0.9 * len(example)
     return result, out / 'bag', poses
 
 
