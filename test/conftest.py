@@ -73,3 +73,22 @@ def interpreter_settings_restored():
     before = sys.getswitchinterval()
     yield
     assert sys.getswitchinterval() == before, "a test left sys.setswitchinterval changed"
+
+
+# Tests that need what only some machines give (root and iproute2 for network namespaces) fail with
+# the reason where it is missing: a machine that should run them (CI runs as root) then says so
+# instead of passing without them. A caller who knows a machine lacks it excludes them by name, here
+# and only here: STEWART_ROS_EXCLUDE=netns (README, "Set up and run").
+EXCLUDABLE = {'netns': 'the lossy-link tests: a veth pair between network namespaces, shaped by tc'}
+
+
+def require(capability: str, missing: str | None) -> None:
+    """Fail (or skip, when STEWART_ROS_EXCLUDE names ``capability``) with ``missing``, the reason."""
+    assert capability in EXCLUDABLE, capability
+    if missing is None:
+        return
+    excluded = os.environ.get('STEWART_ROS_EXCLUDE', '').replace(',', ' ').split()
+    if capability in excluded:
+        pytest.skip(f'{EXCLUDABLE[capability]} excluded by STEWART_ROS_EXCLUDE: {missing}')
+    pytest.fail(f'{EXCLUDABLE[capability]}: {missing}. Run as root with iproute2, or exclude them with '
+                f'STEWART_ROS_EXCLUDE={capability}', pytrace=False)

@@ -15,13 +15,13 @@ from a platform with 1 % heavier pistons, misses the tolerance by a wide margin.
 import numpy as np
 import pytest
 
-mujoco = pytest.importorskip("mujoco")
+import mujoco  # a test dependency (requirements.txt): without it these checks fail, not skip
 
-from stewart_ros.model.dynamics import inverse_dynamics  # noqa: E402
-from stewart_ros.model.platform import paper_platform  # noqa: E402
-from stewart_ros.model.rotations import exp_so3  # noqa: E402
-from stewart_ros.model.trajectories import PaperSectionIV, PaperSinusoid, TrajectorySample  # noqa: E402
-from stewart_ros.verification.mujoco_model import (  # noqa: E402
+from stewart_ros.model.dynamics import inverse_dynamics
+from stewart_ros.model.platform import paper_platform
+from stewart_ros.model.rotations import exp_so3
+from stewart_ros.model.trajectories import PaperSectionIV, PaperSinusoid, TrajectorySample
+from stewart_ros.verification.mujoco_model import (
     addresses,
     build_model,
     leg_layout,

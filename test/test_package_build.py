@@ -128,8 +128,6 @@ def _site_packages(prefix: pathlib.Path) -> pathlib.Path:
 
 
 def test_executable_runs_like_ros2_run(colcon_build):
-    if not (colcon_build['src'] / PACKAGE / 'cli.py').exists():
-        pytest.skip('stewart_ros/cli.py does not exist yet')
     ws, prefix = colcon_build['ws'], colcon_build['prefix']
     env = dict(colcon_build['env'])
     # What `source install/setup.bash` would set for this package.

@@ -606,7 +606,13 @@ class LossyLink:
         return child_environment(ROS_STATIC_PEERS=self.ns_address)
 
 
-NETNS_UNAVAILABLE = LossyLink.unavailable() if sys.platform.startswith("linux") else "Linux only"
+@pytest.fixture(scope="module")
+def netns():
+    """Network namespaces and tc here, or the test fails saying why (conftest.require); looked at
+    once, when the first lossy-link test starts, not at import."""
+    from conftest import require
+
+    require("netns", LossyLink.unavailable() if sys.platform.startswith("linux") else "Linux only")
 LOSSY_SECONDS = 5.0  # s of wall time at 20 % loss
 # s of 100 % loss: longer than the 1 s period of /diagnostics, which is all the simulator publishes
 # (test_short_outage_... below is the short case, reported only by a status at the change of level).
@@ -663,8 +669,7 @@ class LinkPhases:
         return "\n".join(lines)
 
 
-@pytest.mark.skipif(NETNS_UNAVAILABLE is not None, reason=f"lossy link in network namespaces: {NETNS_UNAVAILABLE}")
-def test_lossy_link_between_namespaces_outage_reported_and_tracking_recovers(ros, processes, platform, tmp_path):
+def test_lossy_link_between_namespaces_outage_reported_and_tracking_recovers(netns, ros, processes, platform, tmp_path):
     """The controller in its own network namespace: 20 % packet loss each way, then an outage, then a
     clean link. No crash; the outage is reported (zero forces, the log, /diagnostics); the platform is
     back under control once the link is."""
@@ -709,8 +714,7 @@ def test_lossy_link_between_namespaces_outage_reported_and_tracking_recovers(ros
     assert_no_traceback(simulator, controller)
 
 
-@pytest.mark.skipif(NETNS_UNAVAILABLE is not None, reason=f"lossy link in network namespaces: {NETNS_UNAVAILABLE}")
-def test_loop_holds_the_platform_with_1_percent_packet_loss(ros, processes, platform, tmp_path):
+def test_loop_holds_the_platform_with_1_percent_packet_loss(netns, ros, processes, platform, tmp_path):
     """1 % of the packets lost each way: the realtime simulator's leg_forces and the timer-driven
     controller's state are best effort (msg_docs, QoS), so a lost sample is replaced by the next one
     and no command goes stale; under reliable in-order delivery one loss held the topic back for
