@@ -78,6 +78,10 @@ CONTROLLER = {"use_sim_time": True, "trigger": "timer", "rate": PUBLISH_RATE}
 COMMAND_TIMEOUT = 0.1  # s, the simulator's default
 TRACKING = 0.5e-3  # m: "tracks" = this close to the held pose for TRACKED consecutive states
 TRACKED = 250  # states, 0.5 s of simulation time at 500 Hz
+# m: "holds the platform" under lost or dropped commands. Best-effort leg_forces are replaced by the
+# next one 2 ms later and the simulator holds the last: at 20 % loss, a stale command (50 lost in a
+# row) has odds of 0.2^50, and a held 2 ms-old command moves the platform by micrometres.
+HELD = 1e-3
 RECOVERY_TIMEOUT = 120.0  # s of wall time: a node process start (imports, numba cache) on a loaded machine
 
 
@@ -236,7 +240,6 @@ def test_killed_controller_zeroes_forces_reports_stale_and_a_new_one_takes_over(
     status = wait_for_status(observer.diagnostics, SIM_STATUS, lambda s: s.values.get("stale_commands") == "False",
                              RECOVERY_TIMEOUT, restart_diag, "commands fresh again")  # fmt: skip
     tracked = observer.tracking_index(home, restart_pose, RECOVERY_TIMEOUT, [simulator, replacement])
-    tracked_wall = observer.poses.arrivals[tracked]
     settle = (stamp_ns(observer.poses.snapshot(tracked)[0].header.stamp)
               - stamp_ns(observer.joints.snapshot(fresh_index)[0].header.stamp)) * 1e-9  # fmt: skip
     print(f"new controller: first command {fresh_wall - restart_wall:.2f} s (wall) after its start, back within "
@@ -683,7 +686,7 @@ def test_lossy_link_between_namespaces_outage_reported_and_tracking_recovers(net
         alive = [simulator, controller]
         wait_for_loop(observer, alive, home)
         phases = LinkPhases(observer, home)
-        phases.run("20% packet loss each way", LOSSY_SECONDS, alive, lambda: link.set_loss(20.0))
+        lossy_phase = phases.run("20% packet loss each way", LOSSY_SECONDS, alive, lambda: link.set_loss(20.0))
         lossy_counts = link.dropped()
         outage = phases.run(f"outage ({OUTAGE:g} s of 100% loss)", OUTAGE, alive, lambda: link.set_loss(100.0))
         link.set_loss(0.0)
@@ -694,7 +697,6 @@ def test_lossy_link_between_namespaces_outage_reported_and_tracking_recovers(net
         outage_stale = stale_runs(after)
         status = wait_for_status(observer.diagnostics, SIM_STATUS, lambda s: s.values.get("stale_commands") == "True",
                                  30.0, outage["diag"], "a status reporting the outage's stale commands")  # fmt: skip
-        final_counts = link.dropped()
     assert all(p.running() for p in alive), "\n".join(p.describe() for p in alive)
 
     def loss_text(counts):
@@ -702,12 +704,18 @@ def test_lossy_link_between_namespaces_outage_reported_and_tracking_recovers(net
                          f"{dropped / max(passed + dropped, 1) * 100:.1f}% of {passed + dropped} packets"
                          for d, (passed, dropped) in counts.items())  # fmt: skip
 
-    print(f"\nlossy link between network namespaces (loss by a BPF classifier; no added delay: no netem in this kernel):")
+    print("\nlossy link between network namespaces (loss by a BPF classifier; no added delay: no netem in this kernel):")
     print(phases.text())
     print(f"  20% phase, measured loss: {loss_text(lossy_counts)}")
     print(f"  outage: stale episodes from its start {episodes_ms(outage_stale)[:5]} ms; reported as {status.message!r}; "
           f"link clean again: within {TRACKING * 1e3:g} mm for {TRACKED} states after "
           f"{observer.poses.arrivals[tracked] - restored_wall:.1f} s (wall)")
+    # The loss was real in both directions (the classifier dropped 13-15 % of what it saw at a setting
+    # of 20 %: it also sees discovery and heartbeat traffic), and the platform held through it.
+    for device, (passed, dropped) in lossy_counts.items():
+        assert passed + dropped >= 500 and dropped >= 0.05 * (passed + dropped), (device, passed, dropped)
+    assert not lossy_phase["stale"], f"stale episodes at 20 % loss: {episodes_ms(lossy_phase['stale'])} ms"
+    assert lossy_phase["errors"].size and lossy_phase["errors"].max() <= HELD, lossy_phase["errors"].max()
     assert outage_stale, "the outage left no zero-force (stale) state"
     assert status.level == WARN and "stale" in status.message, status
     assert "leg_forces stale" in simulator.output() and "leg_forces fresh again" in simulator.output()
@@ -731,7 +739,7 @@ def test_loop_holds_the_platform_with_1_percent_packet_loss(netns, ros, processe
         phase = phases.run("1% packet loss each way", LOSSY_SECONDS, [simulator, controller], lambda: link.set_loss(1.0))
     print(f"\n{phases.text()}")
     assert not phase["stale"], f"stale episodes {episodes_ms(phase['stale'])} ms"
-    assert phase["errors"].max() <= 1e-3, phase["errors"].max()
+    assert phase["errors"].max() <= HELD, phase["errors"].max()
 
 
 class CommandRelay:
@@ -818,6 +826,9 @@ def test_lossy_link_shim_outage_reported_and_tracking_recovers(ros, processes, p
     print(f"  outage: stale episodes from its start {episodes_ms(outage_stale)[:5]} ms; reported as {status.message!r}; "
           f"back within {TRACKING * 1e3:g} mm for {TRACKED} states (20% drops, 5 ms delay) {recovery:.1f} s (wall) "
           f"after the link came back")
+    assert counts["received"] >= 500 and 0.1 <= counts["dropped"] / counts["received"] <= 0.3, counts  # 20 %, seeded
+    assert not lossy_phase["stale"], f"stale episodes at 20 % drops: {episodes_ms(lossy_phase['stale'])} ms"
+    assert lossy_phase["errors"].size and lossy_phase["errors"].max() <= HELD, lossy_phase["errors"].max()
     assert all(p.running() for p in alive), "\n".join(p.describe() for p in alive)
     assert outage_stale, "the outage left no zero-force (stale) state"
     assert status.level == WARN and "stale" in status.message, status
