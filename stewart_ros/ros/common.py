@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import faulthandler
+import math
 import os
 import signal
 import sys
@@ -16,12 +17,13 @@ from typing import Any, Callable
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from stewart_ros.model.platform import Platform, PlatformError, default_platform_path, load_platform
@@ -103,20 +105,95 @@ class Param:
     description: str
     choices: tuple = ()
     minimum: float | None = None  # exclusive lower bound for numbers
+    at_least: float | None = None  # inclusive lower bound for numbers
+    maximum: float | None = None  # inclusive upper bound for numbers
     length: int | None = None  # required length of an array (empty allowed when default is empty)
+    array_type: type = float  # element type of an array: what an empty default is declared as
+
+    def __post_init__(self):
+        # check_parameter reads every array as numbers: double arrays only, until a table needs more.
+        if isinstance(self.default, list) and (self.array_type is not float
+                                               or not all(isinstance(v, float) for v in self.default)):  # fmt: skip
+            raise TypeError(f"parameter {self.name}: only double arrays are supported")
 
 
-def declare_parameters(node: Node, table: list[Param]) -> dict[str, Any]:
-    """Declare every parameter of the table and return their validated values."""
+INT64_MIN, INT64_MAX = -(2**63), 2**63 - 1
+
+
+def parameter_type(p: Param) -> Parameter.Type:
+    if isinstance(p.default, list):
+        return Parameter.Type.DOUBLE_ARRAY  # the only array_type (see Param)
+    return Parameter.Type.from_parameter_value(p.default)
+
+
+def constraints(p: Param) -> str:
+    """What check_parameter enforces beyond the type, in words (a descriptor's additional_constraints)."""
+    parts = [f"one of: {', '.join(p.choices)}"] if p.choices else []
+    parts += [f"{sign} {bound:g}" for sign, bound in ((">", p.minimum), (">=", p.at_least), ("<=", p.maximum))
+              if bound is not None]  # fmt: skip
+    if p.length is not None:
+        parts.append(f"{p.length} numbers" + (", or empty" if p.default == [] else ""))
+    return "; ".join(parts)
+
+
+def value_range(p: Param) -> dict:
+    """The descriptor's floating_point_range or integer_range. ROS ranges are inclusive: an exclusive
+    minimum is the from_value of a double's range (the exclusion said in additional_constraints and
+    enforced by check_parameter), minimum + 1 of an integer's. No bound above: to_value inf (rclpy
+    compares with < and isclose, which inf passes) or the int64 maximum. Step 0: any value."""
+    if isinstance(p.default, bool) or not isinstance(p.default, (int, float)) or \
+            (p.minimum, p.at_least, p.maximum) == (None, None, None):
+        return {}
+    if isinstance(p.default, float):
+        low = max((b for b in (p.minimum, p.at_least) if b is not None), default=-math.inf)
+        high = math.inf if p.maximum is None else p.maximum
+        return {"floating_point_range": [FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)]}
+    exclusive = None if p.minimum is None else p.minimum + 1
+    low = max((b for b in (exclusive, p.at_least) if b is not None), default=INT64_MIN)
+    high = INT64_MAX if p.maximum is None else p.maximum
+    return {"integer_range": [IntegerRange(from_value=int(low), to_value=int(high), step=0)]}
+
+
+def parameter_descriptor(p: Param, live: bool) -> ParameterDescriptor:
+    """The full descriptor: typed (rclpy enforces the type), ranged, and read_only unless live."""
+    return ParameterDescriptor(name=p.name, type=parameter_type(p).value, description=p.description,
+                               additional_constraints=constraints(p), read_only=not live, **value_range(p))  # fmt: skip
+
+
+def declare_parameters(node: Node, table: list[Param], live: set[str] = frozenset()) -> dict[str, Any]:
+    """Declare every parameter of the table, typed and read-only unless in ``live``, and return their
+    validated values."""
     values = {}
     for p in table:
-        # Dynamic typing: rclpy would refuse `kp: 2500` (an integer) for a double outright, with a
-        # traceback; check_parameter converts what is sensible and names what is not.
-        descriptor = ParameterDescriptor(description=p.description, dynamic_typing=True)
-        default = None if p.default == [] else p.default  # an empty list has no type of its own
-        value = node.declare_parameter(p.name, default, descriptor).value
-        values[p.name] = check_parameter(p, value)
+        # Declared untyped first, to take the value --ros-args or a parameter file gives as it comes:
+        # check_parameter converts what is sensible (`kp: 2500`, an integer, for a double) and names what
+        # is not, where typed rclpy would refuse either with a traceback.
+        untyped = ParameterDescriptor(dynamic_typing=True)
+        given = node.declare_parameter(p.name, None if p.default == [] else p.default, untyped).value
+        values[p.name] = check_parameter(p, given)
+        # Then typed, holding the converted value. A typed empty array cannot be declared directly:
+        # rclpy reads [] as a byte array.
+        converted = Parameter(p.name, parameter_type(p), _plain(values[p.name])).get_parameter_value()
+        node.set_descriptor(p.name, parameter_descriptor(p, p.name in live), converted)
+    types = {p.name: parameter_type(p) for p in table}
+    # One pre-set callback per node: rclpy concatenates what several return.
+    node.add_pre_set_parameters_callback(lambda parameters: [_as_declared(types, q) for q in parameters])
     return values
+
+
+def _plain(value):
+    return [float(v) for v in value] if isinstance(value, np.ndarray) else value
+
+
+def _as_declared(types: dict, parameter: Parameter) -> Parameter:
+    """A run-time integer for a double (`ros2 param set /simulator kp 400`), or integers for a double
+    array, converted as at start-up before rclpy's type check would refuse them."""
+    declared, given = types.get(parameter.name), parameter.type_
+    if declared == Parameter.Type.DOUBLE and given == Parameter.Type.INTEGER:
+        return Parameter(parameter.name, declared, float(parameter.value))
+    if declared == Parameter.Type.DOUBLE_ARRAY and given == Parameter.Type.INTEGER_ARRAY:
+        return Parameter(parameter.name, declared, [float(v) for v in parameter.value])
+    return parameter
 
 
 def check_parameter(p: Param, value):
@@ -128,14 +205,12 @@ def check_parameter(p: Param, value):
     if isinstance(p.default, float):
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
             raise ConfigError(f"parameter {p.name}: expected a finite number, got {value!r}")
-        if p.minimum is not None and not value > p.minimum:
-            raise ConfigError(f"parameter {p.name}: must be greater than {p.minimum}, got {value!r}")
+        _check_bounds(p, value)
         return float(value)
     if isinstance(p.default, int):
         if isinstance(value, bool) or not isinstance(value, int):
             raise ConfigError(f"parameter {p.name}: expected an integer, got {value!r}")
-        if p.minimum is not None and not value > p.minimum:
-            raise ConfigError(f"parameter {p.name}: must be greater than {p.minimum}, got {value!r}")
+        _check_bounds(p, value)
         return value
     if isinstance(p.default, str):
         if not isinstance(value, str):
@@ -143,7 +218,7 @@ def check_parameter(p: Param, value):
         if p.choices and value not in p.choices:
             raise ConfigError(f"parameter {p.name}: expected one of {', '.join(p.choices)}, got {value!r}")
         return value
-    # Arrays: the default [] is declared as a double array by giving its type explicitly.
+    # Arrays: of doubles (see Param), given as numbers.
     if value is not None and (isinstance(value, (str, bytes)) or not hasattr(value, "__len__")):
         raise ConfigError(f"parameter {p.name}: expected a list of numbers, got {value!r}")
     try:
@@ -155,6 +230,15 @@ def check_parameter(p: Param, value):
     if not np.all(np.isfinite(array)):
         raise ConfigError(f"parameter {p.name}: every value must be finite, got {list(value)!r}")
     return array
+
+
+def _check_bounds(p: Param, value) -> None:
+    if p.minimum is not None and not value > p.minimum:
+        raise ConfigError(f"parameter {p.name}: must be greater than {p.minimum}, got {value!r}")
+    if p.at_least is not None and not value >= p.at_least:
+        raise ConfigError(f"parameter {p.name}: must be at least {p.at_least}, got {value!r}")
+    if p.maximum is not None and not value <= p.maximum:
+        raise ConfigError(f"parameter {p.name}: must be at most {p.maximum}, got {value!r}")
 
 
 def help_text(node_name: str, summary: str, table: list[Param]) -> str:
@@ -240,7 +324,9 @@ class Diagnostics:
 def watch_parameters(node: Node, table: list[Param], live: set[str], apply: Callable[[dict], None]) -> None:
     """Validate run-time parameter changes the same way as at start-up. A valid change of a parameter
     in ``live`` is applied (``apply`` may still refuse it with ConfigError); any other change is
-    refused with the reason, and the node goes on as it was."""
+    refused with the reason, and the node goes on as it was. (rclpy refuses a change of a read_only
+    parameter, and a wrong type or a value out of range, before this callback: declare_parameters
+    with the same ``live``.)"""
     by_name = {p.name: p for p in table}
 
     def callback(parameters):

@@ -78,7 +78,7 @@ def node_logger(node: Node):
 class InverseDynamicsNode(Node):
     def __init__(self, start: bool = True, **kwargs):
         super().__init__("inverse_dynamics", **kwargs)
-        p = self.params = declare_parameters(self, PARAMETERS)
+        p = self.params = declare_parameters(self, PARAMETERS, LIVE_PARAMETERS)
         self.platform = load_platform_parameter(p["platform_file"])
         self.controller = make_controller(self.platform, p, node_logger(self))
         self.lock = threading.Lock()  # the controller: the trajectory check's thread uses it too

@@ -25,8 +25,9 @@ from stewart_ros.ros.common import STATE_QOS, ConfigError, Param, stamp_to_ns
 from stewart_ros.sim.controller import Controller, ControllerConfig, Rejected
 
 CONTROLLER_PARAMETERS = [
-    Param("kp", 2500.0, "1/s^2, proportional gain of the computed-torque law (0 with kd 0: feed-forward only)"),
-    Param("kd", 100.0, "1/s, derivative gain"),
+    Param("kp", 2500.0, "1/s^2, proportional gain of the computed-torque law (0 with kd 0: feed-forward only)",
+          at_least=0.0),
+    Param("kd", 100.0, "1/s, derivative gain", at_least=0.0),
     Param("hold_position", [], "m, pose held before the first trajectory; empty = home", length=3),
     Param("hold_orientation", [0.0, 0.0, 0.0, 1.0], "quaternion x, y, z, w of the held pose", length=4),
     Param("setpoint_window", 5, "pose_setpoint samples fitted to estimate velocity and acceleration", minimum=0),

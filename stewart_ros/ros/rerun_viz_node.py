@@ -37,7 +37,7 @@ PARAMETERS = [
           "serve: a web viewer on 127.0.0.1 (web_port)", choices=("spawn", "save", "connect", "serve")),
     Param("rrd_path", "stewart_ros.rrd", "file for output save"),
     Param("url", "rerun+http://127.0.0.1:9876/proxy", "viewer for output connect"),
-    Param("web_port", 9090, "port of the web viewer for output serve (127.0.0.1)", minimum=0),
+    Param("web_port", 9090, "port of the web viewer for output serve (127.0.0.1)", minimum=0, maximum=65535),
     Param("platform_file", "", "platform YAML (hinge points, limits); empty = the installed paper platform"),
     Param("max_rate", 100.0, "Hz of simulation time: states logged at most this often (0 < rate)", minimum=0.0),
     # A rr.log per entity and state costs 0.1-0.5 ms of CPU (~1 s per simulated second at 100 Hz); a
@@ -51,6 +51,8 @@ PARAMETERS = [
           "can absorb before messages are missed", minimum=1),
 ]  # fmt: skip
 
+LIVE_PARAMETERS = {"max_rate", "batch"}
+
 SUMMARY = ("Logs the state (platform/pose, platform/twist, joint_states), the commands (leg_forces) and the "
            "desired motion (platform/desired_pose, platform/desired_twist) to Rerun (3D view and plots).")
 
@@ -58,7 +60,7 @@ SUMMARY = ("Logs the state (platform/pose, platform/twist, joint_states), the co
 class RerunVizNode(Node):
     def __init__(self, **kwargs):
         super().__init__("rerun_viz", **kwargs)
-        p = self.params = declare_parameters(self, PARAMETERS)
+        p = self.params = declare_parameters(self, PARAMETERS, LIVE_PARAMETERS)
         self.platform = load_platform_parameter(p["platform_file"])
         self.min_interval_ns = round(1e9 / p["max_rate"])
         self.recording = rr.RecordingStream(p["application_id"])
@@ -111,7 +113,7 @@ class RerunVizNode(Node):
         self._subscribe(TwistStamped, "platform/twist", self.on_twist)
         self._subscribe(TwistStamped, "platform/desired_twist", self.on_desired_twist)
         self._subscribe(Float64MultiArray, "leg_forces", self.on_leg_forces)
-        watch_parameters(self, PARAMETERS, {"max_rate", "batch"}, self._apply_parameters)
+        watch_parameters(self, PARAMETERS, LIVE_PARAMETERS, self._apply_parameters)
         # On the steady clock, not the node's: with use_sim_time a paused /clock would hold the rows.
         self.create_timer(FLUSH_AGE_S / 2, self._flush_when_due, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f"logging to Rerun ({p['output']})")

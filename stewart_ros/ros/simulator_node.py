@@ -92,7 +92,7 @@ SUMMARY = "Simulates the Stewart platform: subscribes leg_forces (or runs the co
 class SimulatorNode(Node):
     def __init__(self, start: bool = True, **kwargs):
         super().__init__("simulator", **kwargs)
-        p = self.params = declare_parameters(self, PARAMETERS)
+        p = self.params = declare_parameters(self, PARAMETERS, LIVE_PARAMETERS)
         self.platform = load_platform_parameter(p["platform_file"])
         position = p["initial_position"] if p["initial_position"].size else self.platform.home_position
         try:

@@ -34,10 +34,13 @@ PARAMETERS = [
     Param("target_position", [], "m, end of the quintic move; empty = home", length=3),
     Param("target_orientation", [0.0, 0.0, 0.0, 1.0], "quaternion x, y, z, w at the end of the quintic move", length=4),
     Param("stamp_zero", True, "zero header stamp (start on receipt); false: stamp = now + start_delay"),
-    Param("start_delay", 0.0, "s after now when stamp_zero is false", minimum=-1e-9),
+    Param("start_delay", 0.0, "s after now when stamp_zero is false", at_least=0.0),
     Param("base_frame", "base", "frame id"),
     Param("exit_after_publish", False, "exit once a subscriber has had the trajectory for 2 s"),
 ]  # fmt: skip
+
+# Nothing changes at run time: the trajectory is published once, at start-up.
+LIVE_PARAMETERS: set[str] = set()
 
 SUMMARY = "Publishes one desired platform motion on platform/trajectory (transient local)."
 
@@ -78,7 +81,7 @@ def load_trajectory_file(path: str):
 class TrajectoryPublisherNode(Node):
     def __init__(self, **kwargs):
         super().__init__("trajectory_publisher", **kwargs)
-        p = self.params = declare_parameters(self, PARAMETERS)
+        p = self.params = declare_parameters(self, PARAMETERS, LIVE_PARAMETERS)
         platform = load_platform_parameter(p["platform_file"])
         home = platform.home_position
         kind = p["trajectory"]
