@@ -241,14 +241,18 @@ def _check_bounds(p: Param, value) -> None:
         raise ConfigError(f"parameter {p.name}: must be at most {p.maximum}, got {value!r}")
 
 
-def help_text(node_name: str, summary: str, table: list[Param]) -> str:
+TYPE_NAMES = {Parameter.Type.BOOL: "bool", Parameter.Type.INTEGER: "int", Parameter.Type.DOUBLE: "double",
+              Parameter.Type.STRING: "string", Parameter.Type.DOUBLE_ARRAY: "double[]"}  # msg_docs' names
+
+
+def help_text(node_name: str, summary: str, table: list[Param], live: set[str] = frozenset()) -> str:
     lines = [f"usage: ros2 run stewart_ros {node_name} [--help] [--ros-args ...]", "", summary, "", "parameters:"]
     for p in table:
-        default = p.default if not isinstance(p.default, list) or p.default else "[]"
-        choices = f" (one of: {', '.join(p.choices)})" if p.choices else ""
-        lines.append(f"  {p.name} (default: {default!r}){choices}\n      {p.description}")
-    lines += ["", "Set them with --ros-args -p NAME:=VALUE or --params-file FILE.yaml.",
-              "Topics, frames and units: the installed msg_docs/README.md (share/stewart_ros/msg_docs)."]  # fmt: skip
+        details = [TYPE_NAMES[parameter_type(p)], f"default: {p.default!r}", constraints(p),
+                   "changes at run time" if p.name in live else "read-only"]  # fmt: skip
+        lines.append(f"  {p.name} ({'; '.join(d for d in details if d)})\n      {p.description}")
+    lines += ["", "Set them with --ros-args -p NAME:=VALUE or --params-file FILE.yaml; a read-only one only there, at",
+              "start-up. Topics, frames and units: the installed msg_docs/README.md (share/stewart_ros/msg_docs)."]  # fmt: skip
     return "\n".join(lines)
 
 
@@ -371,7 +375,7 @@ def make_executor(kind: str):
 
 
 def run(node_factory: Callable[[], Node], node_name: str, summary: str, table: list[Param], argv=None,
-        warm_up: Callable[[], float] | None = None, executor: str = "single") -> int:
+        warm_up: Callable[[], float] | None = None, executor: str = "single", live: set[str] = frozenset()) -> int:
     """Parse --help, start rclpy, spin the node until SIGINT/SIGTERM and shut down cleanly.
 
     ``node_factory(start=...)`` makes the node; with ``warm_up`` (compile or load the numba kernels;
@@ -390,7 +394,7 @@ def run(node_factory: Callable[[], Node], node_name: str, summary: str, table: l
     known, unknown = parser.parse_known_args(non_ros)
     if known.help:
         try:
-            print(help_text(node_name, summary, table))
+            print(help_text(node_name, summary, table, live))
         except BrokenPipeError:  # `--help | head`
             pass
         return 0

@@ -354,7 +354,8 @@ def warm_up() -> float:
 
 
 def main(args=None) -> int:
-    return run(InverseDynamicsNode, "inverse_dynamics", SUMMARY, PARAMETERS, args, warm_up=warm_up, executor="events")
+    return run(InverseDynamicsNode, "inverse_dynamics", SUMMARY, PARAMETERS, args, warm_up=warm_up, executor="events",
+               live=LIVE_PARAMETERS)
 
 
 if __name__ == "__main__":

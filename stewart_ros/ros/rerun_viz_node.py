@@ -320,7 +320,7 @@ class RerunVizNode(Node):
 
 
 def main(args=None) -> int:
-    return run(RerunVizNode, "rerun_viz", SUMMARY, PARAMETERS, args)
+    return run(RerunVizNode, "rerun_viz", SUMMARY, PARAMETERS, args, live=LIVE_PARAMETERS)
 
 
 if __name__ == "__main__":

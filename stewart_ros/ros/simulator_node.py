@@ -420,7 +420,8 @@ def warm_up() -> float:
 
 
 def main(args=None) -> int:
-    return run(SimulatorNode, "simulator", SUMMARY, PARAMETERS, args, warm_up=warm_up, executor="events")
+    return run(SimulatorNode, "simulator", SUMMARY, PARAMETERS, args, warm_up=warm_up, executor="events",
+               live=LIVE_PARAMETERS)
 
 
 if __name__ == "__main__":

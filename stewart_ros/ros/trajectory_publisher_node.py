@@ -141,7 +141,7 @@ class TrajectoryPublisherNode(Node):
 
 
 def main(args=None) -> int:
-    return run(TrajectoryPublisherNode, "trajectory_publisher", SUMMARY, PARAMETERS, args)
+    return run(TrajectoryPublisherNode, "trajectory_publisher", SUMMARY, PARAMETERS, args, live=LIVE_PARAMETERS)
 
 
 if __name__ == "__main__":
