@@ -217,3 +217,12 @@ def test_describe_parameters_over_dds(ros, processes, tmp_path, repo_root):
         assert (result.successful, reason in result.reason) == (successful, True), (parameter, result)
     rate = ros.call(services["simulator"][1], GetParameters.Request(names=["publish_rate"])).values[0]
     assert (rate.type, rate.double_value) == (DOUBLE, 500.0)
+
+
+def test_help_says_what_is_read_only():
+    from stewart_ros.ros.common import help_text
+
+    text = help_text("simulator", "", simulator_node.PARAMETERS, simulator_node.LIVE_PARAMETERS)
+    assert "  physics_step (double; default: 0.001; > 0; read-only)\n" in text
+    assert "  command_timeout (double; default: 0.1; > 0; changes at run time)\n" in text
+    assert "  initial_position (double[]; default: []; 3 numbers, or empty; read-only)\n" in text
