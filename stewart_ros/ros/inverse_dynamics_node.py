@@ -78,7 +78,7 @@ def node_logger(node: Node):
 class InverseDynamicsNode(Node):
     def __init__(self, start: bool = True, **kwargs):
         super().__init__("inverse_dynamics", **kwargs)
-        p = self.params = declare_parameters(self, PARAMETERS)
+        p = self.params = declare_parameters(self, PARAMETERS, LIVE_PARAMETERS)
         self.platform = load_platform_parameter(p["platform_file"])
         self.controller = make_controller(self.platform, p, node_logger(self))
         self.lock = threading.Lock()  # the controller: the trajectory check's thread uses it too
@@ -354,7 +354,8 @@ def warm_up() -> float:
 
 
 def main(args=None) -> int:
-    return run(InverseDynamicsNode, "inverse_dynamics", SUMMARY, PARAMETERS, args, warm_up=warm_up, executor="events")
+    return run(InverseDynamicsNode, "inverse_dynamics", SUMMARY, PARAMETERS, args, warm_up=warm_up, executor="events",
+               live=LIVE_PARAMETERS)
 
 
 if __name__ == "__main__":
