@@ -48,7 +48,7 @@ PARAMETERS = [
     # A visualiser lags behind a 1 kHz loop at times (a Rerun flush, a busy machine); depth 100 lost
     # 10-30 ms stretches of demo runs.
     Param("queue_depth", 1000, "messages queued per subscribed topic (reliable); what a stall of the logging "
-          "can absorb before messages are missed", minimum=1),
+          "can absorb before messages are missed", at_least=1),
 ]  # fmt: skip
 
 LIVE_PARAMETERS = {"max_rate", "batch"}

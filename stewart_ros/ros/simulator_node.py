@@ -78,7 +78,7 @@ PARAMETERS = [
     Param("base_frame", "base", "frame id of the base"),
     Param("platform_frame", "platform", "frame id of the platform"),
     Param("viewer_rate", 20.0, "Hz of wall time: platform/markers and description/joint_states for RViz and "
-          "Foxglove, while subscribed; 0 = off"),
+          "Foxglove, while subscribed; 0 = off", at_least=0.0),
 ]  # fmt: skip
 
 # s of wall time a lockstep batch of in-process control steps runs before the executor's other work.
@@ -132,8 +132,6 @@ class SimulatorNode(Node):
             self.force_publisher = ListenedPublisher(self, Float64MultiArray, "leg_forces", COMMAND_QOS)
             self.desired_pose_publisher = ListenedPublisher(self, PoseStamped, "platform/desired_pose", STATE_QOS)
             self.desired_twist_publisher = ListenedPublisher(self, TwistStamped, "platform/desired_twist", STATE_QOS)
-        if p["viewer_rate"] < 0:
-            raise ConfigError(f"parameter viewer_rate: expected 0 (off) or a rate in Hz, got {p['viewer_rate']!r}")
         self.viewer_topics = ViewerTopics(self, self.platform, p["base_frame"], p["platform_frame"], p["viewer_rate"],
                                           self._snapshot, self._desired_pose if self.in_process else None)  # fmt: skip
         self._thread = None
