@@ -188,6 +188,7 @@ def pong_main() -> None:
     from geometry_msgs.msg import PoseStamped, TwistStamped
     from rclpy.executors import ExternalShutdownException
     from std_msgs.msg import Float64MultiArray
+
     from stewart_ros.ros.common import COMMAND_QOS, STATE_QOS, stamp_to_ns
 
     rclpy.init()
@@ -223,9 +224,10 @@ def transport_floor(session: Session, env: dict, rounds: int) -> float | None:
     processes reaches with zero computation. Returns the round trip in seconds."""
     import subprocess
 
+    from builtin_interfaces.msg import Time
     from geometry_msgs.msg import PoseStamped, TwistStamped
     from std_msgs.msg import Float64MultiArray
-    from builtin_interfaces.msg import Time
+
     from stewart_ros.ros.common import COMMAND_QOS, STATE_QOS, ns_to_stamp
 
     log = open(OUT / "lockstep_speed" / "pong.log", "w")
@@ -280,10 +282,11 @@ def transport_floor(session: Session, env: dict, rounds: int) -> float | None:
 
 
 def lockstep_speed(domain: int, sim_seconds: float) -> None:
-    from rosgraph_msgs.msg import Clock
     from geometry_msgs.msg import PoseStamped
+    from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
-    from stewart_ros.ros.common import STATE_QOS, CLOCK_QOS, stamp_to_ns
+
+    from stewart_ros.ros.common import CLOCK_QOS, STATE_QOS, stamp_to_ns
 
     print(f"\n== 1. lockstep speed: simulator (lockstep, control period 1 ms) + inverse_dynamics (trigger state), "
           f"{sim_seconds:g} s of simulated time per measurement ({load()})")
@@ -460,6 +463,7 @@ def realtime_tracking(domain: int, trigger: str) -> dict:
     Section IV trajectory is stamped 0.5 s of simulated time after the loop is seen running."""
     from geometry_msgs.msg import PoseStamped
     from trajectory_msgs.msg import MultiDOFJointTrajectory
+
     from stewart_ros.ros.common import STATE_QOS, TRAJECTORY_QOS, stamp_to_ns
     from stewart_ros.ros.conversions import quaternion_xyzw_to_matrix
 
@@ -532,6 +536,7 @@ def realtime_rtf(domain: int, seconds: float, probe_seconds: float) -> dict:
     over `seconds` from /diagnostics alone (nothing else attached), then `probe_seconds` more with a
     platform/pose probe in this process that sees every state (gaps in the stream)."""
     from geometry_msgs.msg import PoseStamped
+
     from stewart_ros.ros.common import STATE_QOS, stamp_to_ns
 
     env = environment(domain, "realtime_rtf")
@@ -612,6 +617,7 @@ def realtime_latency(domain: int, samples: int, rate: float = 50.0) -> dict:
     value; the latency is the wall time to the first joint_states whose effort equals it."""
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
+
     from stewart_ros.ros.common import COMMAND_QOS, STATE_QOS, stamp_to_ns
 
     env = environment(domain, "latency")

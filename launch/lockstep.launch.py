@@ -6,7 +6,6 @@ follow the simulation (a recorder, a plotter) take use_sim_time: true (the simul
     ros2 launch stewart_ros lockstep.launch.py [trajectory:=section3] [namespace:=stewart]
         [platform_file:=/path/platform.yaml] [rerun:=true] [viewer:=true]
 """
-from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, IncludeLaunchDescription
 from launch.conditions import IfCondition
 from launch.launch_description_sources import PythonLaunchDescriptionSource
@@ -14,6 +13,8 @@ from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
 from launch_ros.substitutions import FindPackageShare
+
+from launch import LaunchDescription
 
 PACKAGE = 'stewart_ros'
 

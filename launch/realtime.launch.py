@@ -4,7 +4,6 @@ rate, trajectory_publisher sending one of the paper's motions; rerun_viz and the
     ros2 launch stewart_ros realtime.launch.py [trajectory:=section3] [namespace:=stewart]
         [platform_file:=/path/platform.yaml] [rerun:=true] [viewer:=true]
 """
-from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, IncludeLaunchDescription
 from launch.conditions import IfCondition
 from launch.launch_description_sources import PythonLaunchDescriptionSource
@@ -12,6 +11,8 @@ from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
 from launch_ros.substitutions import FindPackageShare
+
+from launch import LaunchDescription
 
 PACKAGE = 'stewart_ros'
 

@@ -7,13 +7,14 @@ lockstep.launch.py (or with their viewer:=true).
     ros2 launch stewart_ros viewer.launch.py [platform_file:=/path/platform.yaml] [rviz:=false]
         [namespace:=stewart] [use_sim_time:=true]
 """
-from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
 from launch_ros.substitutions import FindPackageShare
+
+from launch import LaunchDescription
 
 PACKAGE = 'stewart_ros'
 

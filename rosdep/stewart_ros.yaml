@@ -73,3 +73,13 @@ python3-yourdfpy-pip:
   ubuntu:
     pip:
       packages: [yourdfpy]
+python3-ruff-pip:
+  debian:
+    pip:
+      packages: [ruff]
+  fedora:
+    pip:
+      packages: [ruff]
+  ubuntu:
+    pip:
+      packages: [ruff]

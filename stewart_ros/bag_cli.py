@@ -67,7 +67,6 @@ def command_info(args) -> int:
 def command_to_rrd(args) -> int:
     from stewart_ros import bags
     from stewart_ros.model.platform import default_platform_path, load_platform
-
     from stewart_ros.progress import Progress
 
     platform = load_platform(args.params or default_platform_path())

@@ -136,8 +136,8 @@ def _playback_qos(offers):
     durability when all agree (rosbag2's adapt_offer_to_recorded_offers), else reliable volatile.
     Depth 1 for transient local (a late subscriber gets the latest message, as from the original
     publisher), else 100."""
-    from rosbags.interfaces import QosDurability, QosReliability
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from rosbags.interfaces import QosDurability, QosReliability
 
     reliability, durability = ReliabilityPolicy.RELIABLE, DurabilityPolicy.VOLATILE
     if offers and len({(o.reliability, o.durability) for o in offers}) == 1:
@@ -1152,11 +1152,11 @@ def play(bag_path, rate: float = 1.0, loop: bool = False, clock_hz: float | None
     the end (or SIGINT/SIGTERM with ``loop``). ``clock_hz``: also publish /clock from the bag time at
     that rate and before each message (a recorded /clock is then not played). ``start_offset``:
     begin that many seconds of bag time after the bag's first message (each pass of a loop too)."""
+    from builtin_interfaces.msg import Time
     from rclpy.duration import Duration
     from rclpy.node import Node
-    from rosgraph_msgs.msg import Clock
-    from builtin_interfaces.msg import Time
     from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rosgraph_msgs.msg import Clock
 
     if not (rate > 0 and math.isfinite(rate)):
         raise BagError(f"--rate must be a positive number, got {rate}")

@@ -16,8 +16,9 @@ from collections import deque
 
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
-from ros_helpers import COMMANDS  # the contract's leg_forces QoS (this script's folder is on sys.path)
 from std_msgs.msg import Float64MultiArray
+
+from ros_helpers import COMMANDS  # the contract's leg_forces QoS (this script's folder is on sys.path)
 
 
 def main() -> None:

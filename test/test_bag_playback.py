@@ -29,12 +29,13 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 
-from ros_helpers import BIN, DEEP, NodeProcess, Processes, RosSession, TopicLog, run_command, stamp_ns, wait_for_graph, wait_until
 from stewart_ros import demo
 from stewart_ros.model.platform import paper_platform
 from stewart_ros.model.rotations import rotation_angle_between
 from stewart_ros.model.trajectories import PaperSectionIV
 from stewart_ros.ros.conversions import quaternion_xyzw_to_matrix
+
+from ros_helpers import BIN, DEEP, NodeProcess, Processes, RosSession, TopicLog, run_command, stamp_ns, wait_for_graph, wait_until
 
 PLAY = [str(BIN / 'stewart-ros'), 'bag', 'play']
 LOCKSTEP = {'mode': 'lockstep', 'control_period': 0.001, 'physics_step': 0.001}

@@ -26,9 +26,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
-
 import rclpy
+import yaml
 from geometry_msgs.msg import PoseStamped
 from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor

@@ -12,10 +12,9 @@ Each check is shown to be able to fail: a 1 % error in any one parameter of our 
 from a platform with 1 % heavier pistons, misses the tolerance by a wide margin.
 """
 
+import mujoco  # a test dependency (requirements.txt): without it these checks fail, not skip
 import numpy as np
 import pytest
-
-import mujoco  # a test dependency (requirements.txt): without it these checks fail, not skip
 
 from stewart_ros.model.dynamics import inverse_dynamics
 from stewart_ros.model.platform import paper_platform

@@ -279,8 +279,9 @@ def test_messages_lost_to_a_full_queue_are_counted_and_warned(tmp_path):
     diagnostics (gaps in the publisher's sequence numbers), received + missed = sent, and a WARN."""
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
     from rclpy.qos import QoSProfile, ReliabilityPolicy
-    from ros_helpers import BIN, STARTUP_TIMEOUT, Processes, RosSession, TopicLog, wait_until
     from sensor_msgs.msg import JointState
+
+    from ros_helpers import BIN, STARTUP_TIMEOUT, Processes, RosSession, TopicLog, wait_until
 
     ros, processes = RosSession(), Processes(tmp_path)
     try:
@@ -339,10 +340,11 @@ def test_states_go_to_rerun_in_batches_and_none_waits_long(tmp_path):
     .rrd holds every state, once."""
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
-    from ros_helpers import RosSession
 
     from stewart_ros.ros import conversions
     from stewart_ros.ros.rerun_viz_node import FLUSH_AGE_S, RerunVizNode
+
+    from ros_helpers import RosSession
 
     ros, rrd = RosSession(), tmp_path / "batched.rrd"
     try:

@@ -4,8 +4,8 @@ are the messages."""
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
 from geometry_msgs.msg import Transform, Twist
+from hypothesis import given, settings
 from hypothesis import strategies as st
 from rclpy.serialization import serialize_message
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
@@ -230,8 +230,8 @@ def test_an_answer_carries_the_time_of_any_stamp_it_answers(sec, nanosec):
     """A stamp may come in unnormalised (nanosec up to 2^32-1, so beyond sec's int32 range once
     normalised); what a node stamps with that time reads back as the same time."""
     from builtin_interfaces.msg import Time
-    from rclpy.serialization import deserialize_message
     from geometry_msgs.msg import PoseStamped
+    from rclpy.serialization import deserialize_message
 
     from stewart_ros.ros.common import ns_to_stamp, stamp_to_ns
     from stewart_ros.ros.conversions import pose_stamped_cdr
@@ -282,8 +282,8 @@ def test_serialized_odometry_is_the_message_with_the_twist_in_the_child_frame(po
     message = odometry_message(stamp, frame, child, position, [x, y, z, w], rotation.T @ velocity,
                                rotation.T @ angular_velocity)  # fmt: skip
     raw = odometry_cdr(position, rotation, velocity, angular_velocity, stamp, frame, child)
-    from rclpy.serialization import deserialize_message
     from nav_msgs.msg import Odometry
+    from rclpy.serialization import deserialize_message
 
     back = deserialize_message(raw, Odometry)
     assert len(raw) == len(serialize_message(message))
@@ -334,9 +334,9 @@ def test_odometry_decoder_agrees_with_rclpys_message(position, quaternion, twist
 def test_the_simulators_message_templates_are_the_messages(position, rotation_vector, twist, stamp, frame, child):
     """StateMessages (the simulator's packing for fixed frames) against rclpy reading the bytes back
     as the messages the general functions build."""
+    from nav_msgs.msg import Odometry
     from rclpy.serialization import deserialize_message
     from scipy.spatial.transform import Rotation
-    from nav_msgs.msg import Odometry
 
     from stewart_ros.model.integrators import PlatformState
     from stewart_ros.ros.conversions import StateMessages, odometry_cdr, pose_stamped, twist_stamped
@@ -392,8 +392,12 @@ def test_the_stamped_state_decoders_agree_with_the_message_path(position, quater
     from geometry_msgs.msg import PoseStamped, TwistStamped
     from rclpy.serialization import deserialize_message
 
-    from stewart_ros.ros.conversions import (pose_stamped_from_cdr, pose_to_arrays, twist_stamped_from_cdr,
-                                             twist_to_arrays)  # fmt: skip
+    from stewart_ros.ros.conversions import (
+        pose_stamped_from_cdr,
+        pose_to_arrays,
+        twist_stamped_from_cdr,
+        twist_to_arrays,
+    )
 
     pose = PoseStamped()
     pose.header.stamp.sec, pose.header.stamp.nanosec = divmod(stamp, 10**9)

@@ -41,6 +41,10 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
+from stewart_ros.model.platform import default_platform_path, paper_platform
+from stewart_ros.model.rotations import exp_so3
+from stewart_ros.ros import conversions
+
 from ros_helpers import (
     BIN,
     COMMANDS,
@@ -58,9 +62,6 @@ from ros_helpers import (
     wait_for_status,
     wait_until,
 )
-from stewart_ros.model.platform import default_platform_path, paper_platform
-from stewart_ros.model.rotations import exp_so3
-from stewart_ros.ros import conversions
 
 SIM_STATUS = "simulator: state"
 ID_STATUS = "inverse_dynamics: controller"

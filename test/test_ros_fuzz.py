@@ -59,11 +59,10 @@ from hypothesis import HealthCheck, Phase, assume, given, settings
 from hypothesis import strategies as st
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
+from scipy.spatial.transform import Rotation, Slerp
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
-
-from scipy.spatial.transform import Rotation, Slerp
 
 from reference import CONTRACT, legs_and_condition, legs_and_conditions
 from ros_helpers import BIN, LATCHED, STARTUP_TIMEOUT, Processes, RosSession, TopicLog, stamp_ns, wait_until

@@ -12,22 +12,29 @@ import signal
 
 import numpy as np
 import pytest
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from rclpy.parameter import Parameter
-from builtin_interfaces.msg import Time
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
+from stewart_ros import csv_io
+from stewart_ros.model.platform import paper_platform
+from stewart_ros.model.trajectories import PaperSectionIV, QuinticMove
+from stewart_ros.ros import conversions
+from stewart_ros.ros.inverse_dynamics_node import InverseDynamicsNode
+from stewart_ros.ros.simulator_node import SimulatorNode
+
 from ros_helpers import (
-    PROMPT_EXIT_S,
     BIN,
     COMMANDS,
     DEEP,
     LATCHED,
     NEGATIVE_MASS,
+    PROMPT_EXIT_S,
     STARTUP_TIMEOUT,
     TopicLog,
     assert_help_lists,
@@ -42,12 +49,6 @@ from ros_helpers import (
     wait_until,
     warm_numba_cache,
 )
-from stewart_ros import csv_io
-from stewart_ros.model.platform import paper_platform
-from stewart_ros.model.trajectories import PaperSectionIV, QuinticMove
-from stewart_ros.ros import conversions
-from stewart_ros.ros.inverse_dynamics_node import InverseDynamicsNode
-from stewart_ros.ros.simulator_node import SimulatorNode
 
 MS = 1_000_000  # ns
 STATUS = "inverse_dynamics: controller"

@@ -10,12 +10,13 @@ import time
 import numpy as np
 from rclpy.serialization import serialize_message
 
-from ros_helpers import wait_until
 from stewart_ros.model.platform import paper_platform
 from stewart_ros.model.trajectories import PaperSectionIV
 from stewart_ros.ros import conversions
 from stewart_ros.ros.motion_input import MotionInput
 from stewart_ros.sim.controller import Controller
+
+from ros_helpers import wait_until
 
 PLATFORM = paper_platform()
 HOME = PLATFORM.home_position

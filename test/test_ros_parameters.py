@@ -12,8 +12,9 @@ from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import DescribeParameters, GetParameters, SetParameters
 from rclpy.parameter import Parameter
 
-from ros_helpers import BIN, STARTUP_TIMEOUT, warm_numba_cache
 from stewart_ros.ros import inverse_dynamics_node, rerun_viz_node, simulator_node, trajectory_publisher_node
+
+from ros_helpers import BIN, STARTUP_TIMEOUT, warm_numba_cache
 
 MODULES = {"simulator": simulator_node, "inverse_dynamics": inverse_dynamics_node,
            "trajectory_publisher": trajectory_publisher_node, "rerun_viz": rerun_viz_node}  # fmt: skip

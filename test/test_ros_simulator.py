@@ -22,18 +22,22 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import Trigger
 
+from stewart_ros.model.kinematics import inverse_kinematics
+from stewart_ros.model.platform import paper_platform
+from stewart_ros.ros.simulator_node import SimulatorNode
+
 from ros_helpers import (
-    PROMPT_EXIT_S,
-    child_environment,
     BIN,
     COMMANDS,
     NEGATIVE_MASS,
+    PROMPT_EXIT_S,
     STARTUP_TIMEOUT,
     WARN,
     RosSession,
     TopicLog,
     assert_help_lists,
     assert_refused_at_start,
+    child_environment,
     pose_arrays,
     stamp_ns,
     startup_runs,
@@ -44,9 +48,6 @@ from ros_helpers import (
     wait_until,
     warm_numba_cache,
 )
-from stewart_ros.model.kinematics import inverse_kinematics
-from stewart_ros.model.platform import paper_platform
-from stewart_ros.ros.simulator_node import SimulatorNode
 
 STATUS = "simulator: state"
 MS = 1_000_000  # ns
@@ -368,7 +369,7 @@ def test_sigint_and_sigterm_exit_0_promptly(ros, processes):
     ros.add(probe)
     started = {tag: processes.start("simulator", {}, ["-r", f"__ns:=/{tag}"], executable=BIN / "simulator", tag=tag)
                for tag in poses}  # fmt: skip
-    for tag, log in poses.items():
+    for log in poses.values():
         log.wait_count(100, timeout=STARTUP_TIMEOUT)
     results = {}
     for tag, sig in (("sigint", signal.SIGINT), ("sigterm", signal.SIGTERM)):

@@ -23,15 +23,21 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
+from test_package_build import _IGNORE, PACKAGE, _clean_env, _colcon, _run, _site_packages
 from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from stewart_ros.model.platform import default_platform_path, paper_platform
+from stewart_ros.model.rotations import rotation_angle_between
+from stewart_ros.model.trajectories import PaperSectionIV
+from stewart_ros.ros.conversions import quaternion_xyzw_to_matrix
 
 import reference
 from ros_helpers import (
-    PROMPT_EXIT_S,
     BIN,
     COMMANDS,
     LATCHED,
     NEGATIVE_MASS,
+    PROMPT_EXIT_S,
     STARTUP_TIMEOUT,
     Processes,
     RosSession,
@@ -46,11 +52,6 @@ from ros_helpers import (
     wait_for_status,
     warm_numba_cache,
 )
-from stewart_ros.model.platform import default_platform_path, paper_platform
-from stewart_ros.model.rotations import rotation_angle_between
-from stewart_ros.model.trajectories import PaperSectionIV
-from stewart_ros.ros.conversions import quaternion_xyzw_to_matrix
-from test_package_build import PACKAGE, _IGNORE, _clean_env, _colcon, _run, _site_packages
 
 MS = 1_000_000  # ns
 NODES = ("simulator", "inverse_dynamics", "trajectory_publisher")

@@ -8,7 +8,6 @@ platform file; ``platform/markers`` must draw the legs at the lengths of ``joint
 from __future__ import annotations
 
 import io
-import math
 
 import numpy as np
 import pytest
@@ -20,9 +19,10 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from visualization_msgs.msg import Marker, MarkerArray
 
-from ros_helpers import LATCHED, RosSession, TopicLog, pose_arrays, stamp_ns, warm_numba_cache
 from stewart_ros.model.platform import paper_platform
 from stewart_ros.ros.simulator_node import SimulatorNode
+
+from ros_helpers import LATCHED, RosSession, TopicLog, pose_arrays, stamp_ns, warm_numba_cache
 
 TOLERANCE_M = 1e-9
 # A pose away from home in every coordinate, so that a swapped axis or a transposed rotation shows.

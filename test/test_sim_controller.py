@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 import pytest
+from test_sim_simulation import holding_forces
 
 from stewart_ros.model.integrators import PlatformState
 from stewart_ros.model.kinematics import leg_lengths
@@ -27,7 +28,6 @@ from stewart_ros.sim.controller import (
     prepare_trajectory,
 )
 from stewart_ros.sim.simulation import Simulation, SimulationConfig
-from test_sim_simulation import holding_forces
 
 PLATFORM = paper_platform()
 HOME = PLATFORM.home_position
@@ -64,7 +64,7 @@ def test_feedback_closes_an_error_as_the_critically_damped_solution():
     controller = Controller(PLATFORM, ControllerConfig(kp=w * w, kd=2 * w))
     loop = ClosedLoop(simulation, controller, 100_000)
     errors, times = [], []
-    for k in range(1500):
+    for _ in range(1500):
         loop.step()
         times.append(simulation.time_ns * 1e-9)
         errors.append(simulation.state.position[2] - HOME[2])

@@ -11,12 +11,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import reference
 from stewart_ros.model.integrators import PlatformState, rk4_step
 from stewart_ros.model.kinematics import inverse_kinematics
 from stewart_ros.model.platform import paper_platform
 from stewart_ros.model.rotations import exp_so3
 from stewart_ros.sim.simulation import CommandRejected, Simulation, SimulationConfig
+
+import reference
 
 PLATFORM = paper_platform()
 HOME = PLATFORM.home_position

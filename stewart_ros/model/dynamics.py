@@ -23,10 +23,9 @@ from typing import NamedTuple
 
 import numpy as np
 
+from stewart_ros.model.jit import njit
 from stewart_ros.model.kinematics import LegGeometry, inverse_kinematics
 from stewart_ros.model.platform import Platform
-
-from stewart_ros.model.jit import njit
 
 
 class DynamicsTerms(NamedTuple):
