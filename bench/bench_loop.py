@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from stewart_ros.demo import start_node, start_process, stop_processes
+from stewart_ros.processes import start_node, start_process, stop_processes
 
 REPO = Path(__file__).resolve().parent.parent
 OUT = REPO / "out" / "bench_loop"

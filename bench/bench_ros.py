@@ -33,10 +33,11 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from stewart_ros.demo import run_closed_loop, start_node, stop_processes
+from stewart_ros.demo import run_closed_loop
 from stewart_ros.model.platform import default_platform_path, paper_platform
 from stewart_ros.model.rotations import rotation_angle_between
 from stewart_ros.model.trajectories import PaperSectionIV
+from stewart_ros.processes import die_with_parent, start_node, stop_processes
 
 REPO = Path(__file__).resolve().parent.parent
 OUT = REPO / "out" / "bench_ros"
@@ -211,13 +212,6 @@ def pong_main() -> None:
         pass
 
 
-def _die_with_parent() -> None:
-    import ctypes
-    import signal
-
-    ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-
-
 def transport_floor(session: Session, env: dict, rounds: int) -> float | None:
     """Round trips per wall second of the lockstep message pattern (pose + twist out, one command
     back) between this process and a bare rclpy process: the speed a lockstep loop of two rclpy
@@ -232,7 +226,7 @@ def transport_floor(session: Session, env: dict, rounds: int) -> float | None:
 
     log = open(OUT / "lockstep_speed" / "pong.log", "w")
     pong = subprocess.Popen([sys.executable, str(Path(__file__).resolve()), "--pong"], env=env, stdout=log,
-                            stderr=subprocess.STDOUT, preexec_fn=_die_with_parent)  # fmt: skip
+                            stderr=subprocess.STDOUT, preexec_fn=die_with_parent)  # fmt: skip
     node = session.node
     pose_publisher = node.create_publisher(PoseStamped, "bench/pose", STATE_QOS)
     twist_publisher = node.create_publisher(TwistStamped, "bench/twist", STATE_QOS)

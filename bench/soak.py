@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from stewart_ros.demo import start_node, stop_processes
+from stewart_ros.processes import start_node, stop_processes
 
 REPO = Path(__file__).resolve().parent.parent
 OUT = REPO / "out" / "soak"

@@ -3,16 +3,13 @@
 Starts the simulator, the inverse-dynamics node and the trajectory publisher as separate processes
 over DDS, watches the run from a small monitor node in this process, stops everything and prints the
 tracking errors, the leg forces and their difference to the offline inverse dynamics.
-Children are started with a parent-death signal, so none outlives this process, whatever ends it.
+Children are started and stopped by stewart_ros.processes: none outlives this process.
 """
 
 from __future__ import annotations
 
-import ctypes
 import os
-import random
 import shutil
-import signal
 import subprocess
 import sys
 import time
@@ -26,80 +23,12 @@ from stewart_ros.model.dynamics import inverse_dynamics
 from stewart_ros.model.platform import Platform
 from stewart_ros.model.rotations import rotation_angle_between
 from stewart_ros.model.trajectories import PaperSectionIV
+from stewart_ros.processes import ros_environment, start_node, start_process, stop_processes
 from stewart_ros.progress import quiet
-
-NODE_MODULES = {
-    "rerun_viz": "stewart_ros.ros.rerun_viz_node",
-    "simulator": "stewart_ros.ros.simulator_node",
-    "inverse_dynamics": "stewart_ros.ros.inverse_dynamics_node",
-    "trajectory_publisher": "stewart_ros.ros.trajectory_publisher_node",
-}
-
-
-def _die_with_parent() -> None:  # runs in the child between fork and exec
-    PR_SET_PDEATHSIG = 1
-    ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
-
-
-def start_node(name: str, parameters: dict, log_path: Path, env: dict, extra_args=()) -> subprocess.Popen:
-    """Start a node as its own process (as `ros2 run stewart_ros NAME --ros-args -p ...` would)."""
-    command = [sys.executable, "-m", NODE_MODULES[name], *extra_args, "--ros-args"]
-    for key, value in parameters.items():
-        text = str(value).lower() if isinstance(value, bool) else str(value)
-        command += ["-p", f"{key}:={text}"]
-    return start_process(command, log_path, env)
-
 
 # Hz of simulation time at which the demo's rerun_viz logs states: a line per 10 ms looks smooth and
 # leaves rerun_viz most of a core's headroom beside a 1 kHz lockstep loop on two cores.
 VIEWER_RATE = 100.0
-STACKS_GRACE_S = 1.0  # s for a hung node to write its stacks before SIGKILL
-
-
-def start_process(command: list[str], log_path: Path, env: dict) -> subprocess.Popen:
-    with open(log_path, "w") as log:
-        return subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, env=env, preexec_fn=_die_with_parent)
-
-
-def stop_processes(processes: list[subprocess.Popen], timeout: float = 10.0) -> list[int]:
-    """SIGINT (a node's Ctrl-C), then SIGKILL what has not exited within the timeout, after SIGUSR1
-    has had it print its threads' stacks to its log (see kill_with_stacks)."""
-    for process in processes:
-        if process.poll() is None:
-            process.send_signal(signal.SIGINT)
-    deadline = time.monotonic() + timeout
-    codes = []
-    for process in processes:
-        try:
-            codes.append(process.wait(max(deadline - time.monotonic(), 0.1)))
-        except subprocess.TimeoutExpired:
-            codes.append(kill_with_stacks(process))
-    return codes
-
-
-def kill_with_stacks(process: subprocess.Popen) -> int:
-    """SIGKILL a process that did not stop, first asking it for its threads' stacks: our nodes print
-    them on SIGUSR1 (stewart_ros.ros.common.run), so the log says where it hung. Returns -SIGKILL
-    (or the exit code, had it exited meanwhile)."""
-    if process.poll() is None:
-        process.send_signal(signal.SIGUSR1)
-        try:
-            return process.wait(STACKS_GRACE_S)  # a process without the handler dies of SIGUSR1
-        except subprocess.TimeoutExpired:
-            process.kill()
-    return process.wait()
-
-
-def ros_environment(log_dir: Path, domain_id: int | None = None) -> dict:
-    env = dict(os.environ)
-    # A domain the user set is kept; otherwise a random one keeps the demo away from other ROS graphs.
-    if domain_id is not None:
-        env["ROS_DOMAIN_ID"] = str(domain_id)
-    env.setdefault("ROS_DOMAIN_ID", str(random.randint(1, 101)))
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env["ROS_LOG_DIR"] = str(log_dir)
-    env["PYTHONUNBUFFERED"] = "1"
-    return env
 
 
 @dataclass

@@ -14,7 +14,6 @@ conftest.py, which sets it in os.environ at import: processes started here inher
 
 from __future__ import annotations
 
-import ctypes
 import os
 import signal
 import subprocess
@@ -34,15 +33,10 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
-from stewart_ros.demo import kill_with_stacks
+from stewart_ros.processes import NODE_MODULES, die_with_parent, kill_with_stacks, node_command, parameter_text  # noqa: F401
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 BIN = Path(sys.executable).parent  # the console scripts of the editable install
-NODE_MODULES = {
-    "simulator": "stewart_ros.ros.simulator_node",
-    "inverse_dynamics": "stewart_ros.ros.inverse_dynamics_node",
-    "trajectory_publisher": "stewart_ros.ros.trajectory_publisher_node",
-}
 
 # What a test subscribes with: reliable like every topic of the contract, deep enough that a test
 # that looks only now and then loses nothing.
@@ -243,34 +237,11 @@ def wait_for_status(log: TopicLog, name: str, predicate: Callable[[Status], bool
 # -- node processes ------------------------------------------------------------------------------
 
 
-def _die_with_parent() -> None:  # runs in the child between fork and exec
-    ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-
-
 def child_environment(**extra: str) -> dict:
     env = dict(os.environ)  # conftest's ROS_DOMAIN_ID, ROS_LOG_DIR, ROS_AUTOMATIC_DISCOVERY_RANGE
     env["PYTHONUNBUFFERED"] = "1"
     env.update(extra)
     return env
-
-
-def parameter_text(value) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, (list, tuple, np.ndarray)):
-        return "[" + ", ".join(parameter_text(float(v)) for v in value) + "]"
-    if isinstance(value, float):
-        return repr(value)
-    return str(value)
-
-
-def node_command(name: str, parameters: dict | None = None, ros_args=(), executable=None) -> list[str]:
-    """The command line of a node: `python -m <module>` (or `executable`) --ros-args -p k:=v ... ros_args."""
-    command = [str(executable)] if executable is not None else [sys.executable, "-m", NODE_MODULES[name]]
-    command.append("--ros-args")
-    for key, value in (parameters or {}).items():
-        command += ["-p", f"{key}:={parameter_text(value)}"]
-    return command + [str(a) for a in ros_args]
 
 
 class NodeProcess:
@@ -283,7 +254,7 @@ class NodeProcess:
         self._log = open(self.log_path, "w")
         self.popen = subprocess.Popen(command, stdout=self._log, stderr=subprocess.STDOUT,
                                       env=env if env is not None else child_environment(),
-                                      preexec_fn=_die_with_parent)  # fmt: skip
+                                      preexec_fn=die_with_parent)  # fmt: skip
 
     @property
     def pid(self) -> int:

@@ -37,7 +37,7 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray, String
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
-from stewart_ros import cli, demo
+from stewart_ros import cli, processes
 from stewart_ros.ros.common import STATE_QOS, TRAJECTORY_QOS, stamp_to_ns
 
 BAG = [sys.executable, '-m', 'stewart_ros.cli', 'bag']
@@ -54,7 +54,7 @@ TIMING_MAX_MS = 3000.0
 
 
 def environment(folder: Path) -> dict:
-    return demo.ros_environment(folder / 'ros_log')  # keeps conftest's ROS_DOMAIN_ID
+    return processes.ros_environment(folder / 'ros_log')  # keeps conftest's ROS_DOMAIN_ID
 
 
 def wait_for_text(path: Path, text: str, process: subprocess.Popen, timeout: float = 30.0) -> None:
@@ -72,7 +72,7 @@ def wait_for_text(path: Path, text: str, process: subprocess.Popen, timeout: flo
 def start_recorder(out: Path, *args, log: Path, env: dict) -> subprocess.Popen:
     """`bag record` as its own process, returned once its subscriptions exist."""
     process = subprocess.Popen([*BAG, 'record', '-o', str(out), *map(str, args)], stdout=open(log, 'w'),
-                               stderr=subprocess.STDOUT, env=env, preexec_fn=demo._die_with_parent)
+                               stderr=subprocess.STDOUT, env=env, preexec_fn=processes.die_with_parent)
     wait_for_text(log, 'recording to', process)
     return process
 
@@ -193,20 +193,20 @@ def real_run(tmp_path_factory) -> RealRun:
                                      STATE_QOS)
     nodes = []
     try:
-        nodes.append(demo.start_node('inverse_dynamics', {'trigger': 'state', 'wait_for_trajectory': True},
+        nodes.append(processes.start_node('inverse_dynamics', {'trigger': 'state', 'wait_for_trajectory': True},
                                      out / 'inverse_dynamics.log', env))
-        nodes.append(demo.start_node('simulator', {'mode': 'lockstep'}, out / 'simulator.log', env))
+        nodes.append(processes.start_node('simulator', {'mode': 'lockstep'}, out / 'simulator.log', env))
         assert monitor.spin_until(lambda: monitor.node.count_publishers('platform/pose') > 0, 60), 'no simulator'
         # Discovery of a new participant takes 0-3 s here and is not simultaneous on both sides: a
         # recorder that the simulator has not matched yet misses its states. The simulator re-sends
         # its start state (lockstep, every 0.2 s) until the trajectory comes.
         monitor.spin_until(lambda: False, 3.0)
-        nodes.append(demo.start_node('trajectory_publisher', {'trajectory': 'section4'},
+        nodes.append(processes.start_node('trajectory_publisher', {'trajectory': 'section4'},
                                      out / 'trajectory_publisher.log', env))
         assert monitor.spin_until(lambda: poses and poses[-1] >= SIM_SECONDS * 1e9, 120), \
             f'the closed loop did not run (last stamp {poses[-1:]}); logs in {out}'
     finally:
-        demo.stop_processes(nodes)
+        processes.stop_processes(nodes)
         monitor.close()
     codes = (stop(recorder), stop(sim_recorder))
     return RealRun(bag, sim_time_bag, poses, codes, (out / 'record.log').read_text())

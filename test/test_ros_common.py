@@ -61,7 +61,7 @@ def test_a_hung_shutdown_prints_every_stack_and_exits_1(tmp_path, where):
 def test_a_node_stuck_in_a_callback_says_where_before_it_is_killed(tmp_path):
     """No watchdog can start when the main thread never leaves a callback; SIGUSR1 (what
     kill_with_stacks sends before SIGKILL) still gets every stack into the log."""
-    from stewart_ros.demo import kill_with_stacks
+    from stewart_ros.processes import kill_with_stacks
 
     script = tmp_path / "hangs.py"
     script.write_text(HANGING_NODE)
