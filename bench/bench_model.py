@@ -33,6 +33,9 @@ from stewart_ros.model.platform import paper_platform
 from stewart_ros.model.trajectories import PaperSectionIV
 from stewart_ros.progress import Progress
 
+# The MuJoCo model of the mechanism is test support (test/support), not part of the installed package.
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "test"))
+
 RK4_TARGET = 0.5  # ours / MuJoCo's, one RK4 step each
 BATCH_TARGET = 200_000  # samples/s
 DURATION = 0.5  # s of Section IV for the accuracy sweep (the mechanism is open-loop unstable: errors grow)
@@ -101,13 +104,13 @@ def versions() -> str:
 
 
 class MujocoPeers:
-    """MuJoCo's calls on the same mechanism (stewart_ros.verification.mujoco_model), at the same
+    """MuJoCo's calls on the same mechanism (test/support/mujoco_model.py), at the same
     Section IV state as ours, each timed the same way."""
 
     def __init__(self, platform, trajectory, sample, repeats: int):
         import mujoco
 
-        from stewart_ros.verification import mujoco_model as mm
+        from support import mujoco_model as mm
 
         self.version = mujoco.__version__
         run = mm.driven_run(platform, trajectory, DURATION, 1e-3)  # RK4, forces at the step midpoints
@@ -200,7 +203,7 @@ def accuracy_sweep(platform, trajectory, step_costs: dict, quick: bool, say) -> 
         say(f"accuracy of our {method} at dt = {', '.join(f'{dt:g}' for dt in steps)} s")
     report = None
     try:
-        from stewart_ros.verification.mujoco_model import mujoco_step_benchmark
+        from support.mujoco_model import mujoco_step_benchmark
 
         options = {"timesteps": MUJOCO_QUICK_TIMESTEPS} if quick else {}
         report = mujoco_step_benchmark(platform, duration=DURATION, **options)

@@ -1,5 +1,5 @@
 """Our closed-form dynamics against MuJoCo: the same 13-body mechanism built from joints and a loop
-closure, whose dynamics MuJoCo computes by its own algorithms (stewart_ros.verification.mujoco_model).
+closure, whose dynamics MuJoCo computes by its own algorithms (support.mujoco_model).
 
 * Inverse dynamics: MuJoCo's M, qfrc_bias and constraint Jacobian, solved as a hard closed loop,
   give the same leg forces as ``inverse_dynamics`` to <= 1e-6 N, on both paper trajectories and on
@@ -20,7 +20,8 @@ from stewart_ros.model.dynamics import inverse_dynamics
 from stewart_ros.model.platform import paper_platform
 from stewart_ros.model.rotations import exp_so3
 from stewart_ros.model.trajectories import PaperSectionIV, PaperSinusoid, TrajectorySample
-from stewart_ros.verification.mujoco_model import (
+
+from support.mujoco_model import (
     addresses,
     build_model,
     leg_layout,

@@ -1,7 +1,7 @@
 """package.xml declares what the code needs, so `rosdep install --from-paths` gives a working package.
 
 The imports of the package (stewart_ros/ and launch/) must be run dependencies, those of the tests
-(test/ and stewart_ros/verification/, the MuJoCo model only the tests use) test dependencies, each
+(test/, with test/support/ and its MuJoCo model) test dependencies, each
 by its rosdep key (the map below, written from rosdistro's rosdep/python.yaml and the ROS package
 names). A key that rosdistro lacks ends in -pip and is defined in rosdep/stewart_ros.yaml, installing
 the PyPI package that requirements.txt pins. The packages the launch files start nodes of are run
@@ -55,7 +55,7 @@ def declared() -> dict[str, set[str]]:
 def imported_modules(paths) -> dict[str, set[str]]:
     """Top-level module -> the files importing it (absolute imports of modules outside the standard
     library and the project, at any depth: a lazy import inside a function counts)."""
-    local = {p.stem for p in (REPO / 'test').glob('*.py')} | {'stewart_ros'}
+    local = {p.stem for p in (REPO / 'test').glob('*.py')} | {'stewart_ros', 'support'}
     modules: dict[str, set[str]] = {}
     for path in paths:
         for node in ast.walk(ast.parse(path.read_text(), str(path))):
@@ -73,9 +73,8 @@ def imported_modules(paths) -> dict[str, set[str]]:
 
 
 def package_files():
-    verification = REPO / 'stewart_ros' / 'verification'
-    code = [p for p in (REPO / 'stewart_ros').rglob('*.py') if not p.is_relative_to(verification)]
-    tests = sorted((REPO / 'test').glob('*.py')) + sorted(verification.rglob('*.py'))
+    code = list((REPO / 'stewart_ros').rglob('*.py'))
+    tests = sorted((REPO / 'test').rglob('*.py'))
     return sorted(code) + sorted((REPO / 'launch').glob('*.py')), tests
 
 
