@@ -17,10 +17,8 @@ from std_msgs.msg import Float64MultiArray
 
 from stewart_ros.ros import conversions
 from stewart_ros.ros.common import (
-    COMMAND_QOS,
-    LATEST_STATE_QOS,
-    NEWEST_QOS,
-    STATE_QOS,
+    BEST_EFFORT_NEWEST_QOS,
+    RELIABLE_NEWEST_QOS,
     Diagnostics,
     ListenedPublisher,
     Param,
@@ -97,9 +95,9 @@ class InverseDynamicsNode(Node):
         self._rejected_before = self._recent_rejected = 0
 
         self.state_messages = conversions.StateMessages(p["base_frame"], "platform")
-        self.force_publisher = ListenedPublisher(self, Float64MultiArray, "leg_forces", COMMAND_QOS)
-        self.desired_pose_publisher = ListenedPublisher(self, PoseStamped, "platform/desired_pose", STATE_QOS)
-        self.desired_twist_publisher = ListenedPublisher(self, TwistStamped, "platform/desired_twist", STATE_QOS)
+        self.force_publisher = ListenedPublisher(self, Float64MultiArray, "leg_forces")
+        self.desired_pose_publisher = ListenedPublisher(self, PoseStamped, "platform/desired_pose")
+        self.desired_twist_publisher = ListenedPublisher(self, TwistStamped, "platform/desired_twist")
         self.motion_input = None
         self.measuring = self.controller.config.feedback or p["trigger"] == "state"
         watch_parameters(self, PARAMETERS, LIVE_PARAMETERS, self._apply_parameters)
@@ -113,7 +111,7 @@ class InverseDynamicsNode(Node):
         if self.measuring:
             # Depth 1: a controller acts on the newest state; a backlog of older ones (a loaded machine)
             # would only make it answer late. trigger state answers each state (lockstep): reliable.
-            state_qos = NEWEST_QOS if p["trigger"] == "state" else LATEST_STATE_QOS
+            state_qos = RELIABLE_NEWEST_QOS if p["trigger"] == "state" else BEST_EFFORT_NEWEST_QOS
             if p["state_topic"] == "odom":
                 # Raw, decoded here: rclpy's Odometry object with its two covariances costs ~40 us.
                 self.create_subscription(Odometry, "platform/odom", self.on_odometry, state_qos, raw=True)

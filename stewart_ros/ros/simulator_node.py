@@ -23,10 +23,8 @@ from std_srvs.srv import Trigger
 from stewart_ros.model.integrators import PlatformState
 from stewart_ros.ros import conversions
 from stewart_ros.ros.common import (
-    CLOCK_QOS,
+    BEST_EFFORT_COMMAND_QOS,
     COMMAND_QOS,
-    LATEST_COMMAND_QOS,
-    STATE_QOS,
     ConfigError,
     Diagnostics,
     ListenedPublisher,
@@ -120,18 +118,18 @@ class SimulatorNode(Node):
         self._step_report = self.step_times.report()
 
         self.state_messages = conversions.StateMessages(p["base_frame"], p["platform_frame"])
-        self.odometry_publisher = ListenedPublisher(self, Odometry, "platform/odom", STATE_QOS)
-        self.joint_state_publisher = ListenedPublisher(self, JointState, "joint_states", STATE_QOS)
-        self.pose_publisher = ListenedPublisher(self, PoseStamped, "platform/pose", STATE_QOS)
-        self.twist_publisher = ListenedPublisher(self, TwistStamped, "platform/twist", STATE_QOS)
-        self.clock_publisher = ListenedPublisher(self, Clock, "/clock", CLOCK_QOS) if p["publish_clock"] else None
+        self.odometry_publisher = ListenedPublisher(self, Odometry, "platform/odom")
+        self.joint_state_publisher = ListenedPublisher(self, JointState, "joint_states")
+        self.pose_publisher = ListenedPublisher(self, PoseStamped, "platform/pose")
+        self.twist_publisher = ListenedPublisher(self, TwistStamped, "platform/twist")
+        self.clock_publisher = ListenedPublisher(self, Clock, "/clock") if p["publish_clock"] else None
         self.loop = self.motion_input = None
         if self.in_process:
             self.controller = make_controller(self.platform, p, log)
             self.loop = ClosedLoop(self.simulation, self.controller, self.control_ns)
-            self.force_publisher = ListenedPublisher(self, Float64MultiArray, "leg_forces", COMMAND_QOS)
-            self.desired_pose_publisher = ListenedPublisher(self, PoseStamped, "platform/desired_pose", STATE_QOS)
-            self.desired_twist_publisher = ListenedPublisher(self, TwistStamped, "platform/desired_twist", STATE_QOS)
+            self.force_publisher = ListenedPublisher(self, Float64MultiArray, "leg_forces")
+            self.desired_pose_publisher = ListenedPublisher(self, PoseStamped, "platform/desired_pose")
+            self.desired_twist_publisher = ListenedPublisher(self, TwistStamped, "platform/desired_twist")
         self.viewer_topics = ViewerTopics(self, self.platform, p["base_frame"], p["platform_frame"], p["viewer_rate"],
                                           self._snapshot, self._desired_pose if self.in_process else None)  # fmt: skip
         self._thread = None
@@ -149,7 +147,7 @@ class SimulatorNode(Node):
         else:
             # Serialized (raw) delivery, decoded by hand: a flood of commands then costs the physics
             # little. Lockstep needs every command (each advances the simulation); realtime the newest.
-            command_qos = LATEST_COMMAND_QOS if self.realtime else COMMAND_QOS
+            command_qos = BEST_EFFORT_COMMAND_QOS if self.realtime else COMMAND_QOS
             self.create_subscription(Float64MultiArray, "leg_forces", self.on_leg_forces, command_qos, raw=True)
         self.create_service(Trigger, "~/reset", self.on_reset)
         self.diagnostics = Diagnostics(self, "state", self.diagnostic_status)

@@ -16,10 +16,10 @@ from stewart_ros import csv_io
 from stewart_ros.model.trajectories import PaperSectionIV, PaperSinusoid, QuinticMove, SampledTrajectory
 from stewart_ros.ros import conversions
 from stewart_ros.ros.common import (
-    TRAJECTORY_QOS,
     ConfigError,
     NodeExit,
     Param,
+    contract_publisher,
     declare_parameters,
     load_platform_parameter,
     run,
@@ -103,7 +103,7 @@ class TrajectoryPublisherNode(Node):
             times = np.arange(count + 1) * (duration / count)
             sample = trajectory(times)
         self.kind, self.times_ns, self.sample = kind, np.round((times - times[0]) * 1e9).astype(np.int64), sample
-        self.publisher = self.create_publisher(MultiDOFJointTrajectory, "platform/trajectory", TRAJECTORY_QOS)
+        self.publisher = contract_publisher(self, MultiDOFJointTrajectory, "platform/trajectory")
         self._seen_subscriber_at = None
         self._waiting_for_clock = None
         # Stamped with "now" on simulation time, the trajectory waits for the first /clock: before it the

@@ -24,7 +24,6 @@ import numpy as np
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
@@ -32,11 +31,8 @@ from visualization_msgs.msg import MarkerArray
 from stewart_ros.description.urdf import joint_state, robot_description
 from stewart_ros.model.platform import Platform
 from stewart_ros.ros import conversions
-from stewart_ros.ros.common import LATEST_STATE_QOS, ListenedPublisher
+from stewart_ros.ros.common import BEST_EFFORT_NEWEST_QOS, ListenedPublisher, contract_publisher
 from stewart_ros.ros.markers import platform_markers
-
-DESCRIPTION_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-VIEWER_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 
 
 class Snapshot(NamedTuple):
@@ -61,10 +57,10 @@ class ViewerTopics:
         self.node, self.platform, self.base_frame = node, platform, base_frame
         self.snapshot, self.desired = snapshot, desired
         self.description = robot_description(platform, base_frame=base_frame, platform_frame=platform_frame)
-        self._description_publisher = node.create_publisher(String, "robot_description", DESCRIPTION_QOS)
+        self._description_publisher = contract_publisher(node, String, "robot_description")
         self._description_publisher.publish(String(data=self.description))
-        self.joint_publisher = ListenedPublisher(node, JointState, "description/joint_states", VIEWER_QOS)
-        self.marker_publisher = ListenedPublisher(node, MarkerArray, "platform/markers", VIEWER_QOS)
+        self.joint_publisher = ListenedPublisher(node, JointState, "description/joint_states")
+        self.marker_publisher = ListenedPublisher(node, MarkerArray, "platform/markers")
         self._desired_pose = None
         self._desired_subscription = None
         self._timer = node.create_timer(1.0 / rate, self.publish) if rate > 0 else None
@@ -92,7 +88,7 @@ class ViewerTopics:
     def _follow_desired_pose(self, wanted: bool) -> None:
         if wanted and self._desired_subscription is None:
             self._desired_subscription = self.node.create_subscription(
-                PoseStamped, "platform/desired_pose", self._on_desired_pose, LATEST_STATE_QOS, raw=True)
+                PoseStamped, "platform/desired_pose", self._on_desired_pose, BEST_EFFORT_NEWEST_QOS, raw=True)
         elif not wanted and self._desired_subscription is not None:
             self.node.destroy_subscription(self._desired_subscription)
             self._desired_subscription, self._desired_pose = None, None

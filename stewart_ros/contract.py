@@ -1,0 +1,72 @@
+"""The topic contract of msg_docs/README.md as data: every topic the nodes publish, its type, the QoS
+its publishers offer, and which nodes publish it.
+
+This table is the one place the contract is written. The nodes' publishers take their QoS from it
+(stewart_ros.ros.common.contract_publisher looks the topic up and checks the message type), and the
+tests check msg_docs/README.md's tables and the QoS the running nodes offer against it
+(test/test_contract.py).
+No ROS import: the bag tools read it without rclpy.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Qos:
+    """A publisher's QoS, in rosbag2's words: keep last ``depth``."""
+
+    reliability: str  # "reliable" | "best_effort"
+    durability: str  # "volatile" | "transient_local"
+    depth: int
+
+
+# A burst of commands is queued, not dropped, and a slow subscriber (a monitor, a bag recorder on a
+# loaded machine) gets 0.1 s of a 1 kHz stream before the writer overwrites what it has not
+# acknowledged.
+STREAM = Qos("reliable", "volatile", 100)
+# The latest one for a subscriber that joins later (a trajectory, the URDF).
+LATCHED = Qos("reliable", "transient_local", 1)
+# Low-rate topics: /clock (also read by rclpy's best-effort time source), /diagnostics, the viewers'.
+SHALLOW = Qos("reliable", "volatile", 10)
+
+
+@dataclass(frozen=True)
+class Topic:
+    name: str  # relative names resolve against the node's namespace
+    type: str  # package/msg/Name
+    qos: Qos  # what every publisher of this package offers
+    publishers: tuple[str, ...]  # the nodes of this package that publish it
+    recorded: bool  # recorded by `stewart-ros bag record` when no topic is named
+
+
+SIMULATOR, CONTROLLER, TRAJECTORY, VIEWER = "simulator", "inverse_dynamics", "trajectory_publisher", "rerun_viz"
+
+TOPICS = (
+    # The simulator publishes the commands and the desired motion with `controller: computed_torque`.
+    Topic("leg_forces", "std_msgs/msg/Float64MultiArray", STREAM, (CONTROLLER, SIMULATOR), True),
+    Topic("joint_states", "sensor_msgs/msg/JointState", STREAM, (SIMULATOR,), True),
+    Topic("platform/odom", "nav_msgs/msg/Odometry", STREAM, (SIMULATOR,), False),
+    Topic("platform/pose", "geometry_msgs/msg/PoseStamped", STREAM, (SIMULATOR,), True),
+    Topic("platform/twist", "geometry_msgs/msg/TwistStamped", STREAM, (SIMULATOR,), True),
+    Topic("platform/trajectory", "trajectory_msgs/msg/MultiDOFJointTrajectory", LATCHED, (TRAJECTORY,), True),
+    Topic("platform/pose_setpoint", "geometry_msgs/msg/PoseStamped", STREAM, (), True),
+    Topic("platform/desired_pose", "geometry_msgs/msg/PoseStamped", STREAM, (CONTROLLER, SIMULATOR), True),
+    Topic("platform/desired_twist", "geometry_msgs/msg/TwistStamped", STREAM, (CONTROLLER, SIMULATOR), True),
+    Topic("robot_description", "std_msgs/msg/String", LATCHED, (SIMULATOR,), False),
+    Topic("description/joint_states", "sensor_msgs/msg/JointState", SHALLOW, (SIMULATOR,), False),
+    Topic("platform/markers", "visualization_msgs/msg/MarkerArray", SHALLOW, (SIMULATOR,), False),
+    Topic("/clock", "rosgraph_msgs/msg/Clock", SHALLOW, (SIMULATOR,), True),
+    # trajectory_publisher publishes once and is done: it has nothing to report.
+    Topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", SHALLOW, (SIMULATOR, CONTROLLER, VIEWER), True),
+)
+BY_NAME = {topic.name: topic for topic in TOPICS}
+
+
+def topic(name: str) -> Topic:
+    """The contract's entry of a topic (its relative or absolute name as in TOPICS)."""
+    try:
+        return BY_NAME[name]
+    except KeyError:
+        raise KeyError(f"{name!r} is not a topic of the contract (stewart_ros.contract.TOPICS)") from None
