@@ -11,8 +11,9 @@ import pytest
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 
-from ros_helpers import RosSession, wait_for_graph, warm_numba_cache
 from stewart_ros import contract
+
+from ros_helpers import RosSession, wait_for_graph, warm_numba_cache
 
 MSG_DOCS = Path(__file__).resolve().parent.parent / "msg_docs" / "README.md"
 
