@@ -190,7 +190,8 @@ def pong_main() -> None:
     from rclpy.executors import ExternalShutdownException
     from std_msgs.msg import Float64MultiArray
 
-    from stewart_ros.ros.common import COMMAND_QOS, STATE_QOS, stamp_to_ns
+    from stewart_ros.ros.stamps import stamp_to_ns
+    from stewart_ros.ros.topics import COMMAND_QOS, STATE_QOS
 
     rclpy.init()
     node = rclpy.create_node("bench_pong")
@@ -222,7 +223,8 @@ def transport_floor(session: Session, env: dict, rounds: int) -> float | None:
     from geometry_msgs.msg import PoseStamped, TwistStamped
     from std_msgs.msg import Float64MultiArray
 
-    from stewart_ros.ros.common import COMMAND_QOS, STATE_QOS, ns_to_stamp
+    from stewart_ros.ros.stamps import ns_to_stamp
+    from stewart_ros.ros.topics import COMMAND_QOS, STATE_QOS
 
     log = open(OUT / "lockstep_speed" / "pong.log", "w")
     pong = subprocess.Popen([sys.executable, str(Path(__file__).resolve()), "--pong"], env=env, stdout=log,
@@ -280,7 +282,8 @@ def lockstep_speed(domain: int, sim_seconds: float) -> None:
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
 
-    from stewart_ros.ros.common import CLOCK_QOS, STATE_QOS, stamp_to_ns
+    from stewart_ros.ros.stamps import stamp_to_ns
+    from stewart_ros.ros.topics import CLOCK_QOS, STATE_QOS
 
     print(f"\n== 1. lockstep speed: simulator (lockstep, control period 1 ms) + inverse_dynamics (trigger state), "
           f"{sim_seconds:g} s of simulated time per measurement ({load()})")
@@ -458,8 +461,9 @@ def realtime_tracking(domain: int, trigger: str) -> dict:
     from geometry_msgs.msg import PoseStamped
     from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-    from stewart_ros.ros.common import STATE_QOS, TRAJECTORY_QOS, stamp_to_ns
     from stewart_ros.ros.conversions import quaternion_xyzw_to_matrix
+    from stewart_ros.ros.stamps import stamp_to_ns
+    from stewart_ros.ros.topics import STATE_QOS, TRAJECTORY_QOS
 
     section = f"realtime_tracking_{trigger}"
     env = environment(domain, section)
@@ -531,7 +535,8 @@ def realtime_rtf(domain: int, seconds: float, probe_seconds: float) -> dict:
     platform/pose probe in this process that sees every state (gaps in the stream)."""
     from geometry_msgs.msg import PoseStamped
 
-    from stewart_ros.ros.common import STATE_QOS, stamp_to_ns
+    from stewart_ros.ros.stamps import stamp_to_ns
+    from stewart_ros.ros.topics import STATE_QOS
 
     env = environment(domain, "realtime_rtf")
     log_dir = OUT / "realtime_rtf"
@@ -612,7 +617,8 @@ def realtime_latency(domain: int, samples: int, rate: float = 50.0) -> dict:
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
-    from stewart_ros.ros.common import COMMAND_QOS, STATE_QOS, stamp_to_ns
+    from stewart_ros.ros.stamps import stamp_to_ns
+    from stewart_ros.ros.topics import COMMAND_QOS, STATE_QOS
 
     env = environment(domain, "latency")
     log_dir = OUT / "latency"

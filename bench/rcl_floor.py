@@ -31,7 +31,7 @@ def node_side(role: str, rounds: int) -> None:
     from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
     from std_msgs.msg import Float64MultiArray
 
-    from stewart_ros.ros.common import COMMAND_QOS, STATE_QOS
+    from stewart_ros.ros.topics import COMMAND_QOS, STATE_QOS
 
     rclpy.init()
     node = rclpy.create_node(f"rcl_floor_{role}")

@@ -62,7 +62,7 @@ class Monitor:
         from rclpy.node import Node
         from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-        from stewart_ros.ros.common import TRAJECTORY_QOS
+        from stewart_ros.ros.topics import TRAJECTORY_QOS
 
         self.rclpy = rclpy
         rclpy.init(args=[])
@@ -109,7 +109,8 @@ class Monitor:
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Float64MultiArray
 
-        from stewart_ros.ros.common import COMMAND_QOS, STATE_QOS, stamp_to_ns
+        from stewart_ros.ros.stamps import stamp_to_ns
+        from stewart_ros.ros.topics import COMMAND_QOS, STATE_QOS
 
         self.commands, self.applied, self.desired = [], [], []
         self.window_subscriptions = [

@@ -2,7 +2,7 @@
 its publishers offer, and which nodes publish it.
 
 This table is the one place the contract is written. The nodes' publishers take their QoS from it
-(stewart_ros.ros.common.contract_publisher looks the topic up and checks the message type), and the
+(stewart_ros.ros.topics.contract_publisher looks the topic up and checks the message type), and the
 tests check msg_docs/README.md's tables and the QoS the running nodes offer against it
 (test/test_contract.py).
 No ROS import: the bag tools read it without rclpy.

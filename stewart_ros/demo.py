@@ -53,7 +53,7 @@ class Monitor:
         from rclpy.node import Node
         from sensor_msgs.msg import JointState
 
-        from stewart_ros.ros.common import STATE_QOS
+        from stewart_ros.ros.topics import STATE_QOS
 
         self.rclpy = rclpy
         rclpy.init(args=[])
@@ -75,7 +75,7 @@ class Monitor:
                     self.viewer_logged_ns = round(float(value) * 1e9)
 
     def _on_pose(self, message) -> None:
-        from stewart_ros.ros.common import stamp_to_ns
+        from stewart_ros.ros.stamps import stamp_to_ns
 
         self.recording.pose_ns.append(stamp_to_ns(message.header.stamp))
         p, o = message.pose.position, message.pose.orientation
@@ -84,7 +84,7 @@ class Monitor:
         self.walls.append(time.monotonic())
 
     def _on_joints(self, message) -> None:
-        from stewart_ros.ros.common import stamp_to_ns
+        from stewart_ros.ros.stamps import stamp_to_ns
 
         self.recording.effort_ns.append(stamp_to_ns(message.header.stamp))
         self.recording.efforts.append(tuple(message.effort))

@@ -2,7 +2,7 @@
 
 Each child gets a parent-death signal (SIGTERM), so none outlives the process that started it,
 whatever ends that one. Stopping is a node's Ctrl-C (SIGINT); one that has not exited in time is
-asked for its threads' stacks (SIGUSR1, which our nodes answer: stewart_ros.ros.common.run) before
+asked for its threads' stacks (SIGUSR1, which our nodes answer: stewart_ros.ros.node_main.run) before
 SIGKILL, so its log says where it hung.
 """
 

@@ -38,7 +38,8 @@ from std_msgs.msg import Float64MultiArray, String
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
 from stewart_ros import cli, processes
-from stewart_ros.ros.common import STATE_QOS, TRAJECTORY_QOS, stamp_to_ns
+from stewart_ros.ros.stamps import stamp_to_ns
+from stewart_ros.ros.topics import STATE_QOS, TRAJECTORY_QOS
 
 BAG = [sys.executable, '-m', 'stewart_ros.cli', 'bag']
 SIM_SECONDS = 0.6  # of the Section IV motion (1 s): enough for every check, and the file stays quick

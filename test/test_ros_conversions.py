@@ -96,8 +96,8 @@ def test_serialized_joint_state_and_clock_are_the_messages(values, stamp):
     from builtin_interfaces.msg import Time
     from rosgraph_msgs.msg import Clock
 
-    from stewart_ros.ros.common import ns_to_stamp
     from stewart_ros.ros.conversions import clock_cdr, joint_state, joint_state_cdr
+    from stewart_ros.ros.stamps import ns_to_stamp
 
     lengths, rates, forces = values[:6], values[6:12], values[12:]
     same_as_rclpy(joint_state(lengths, rates, forces, stamp), joint_state_cdr(lengths, rates, forces, stamp))
@@ -233,8 +233,8 @@ def test_an_answer_carries_the_time_of_any_stamp_it_answers(sec, nanosec):
     from geometry_msgs.msg import PoseStamped
     from rclpy.serialization import deserialize_message
 
-    from stewart_ros.ros.common import ns_to_stamp, stamp_to_ns
     from stewart_ros.ros.conversions import pose_stamped_cdr
+    from stewart_ros.ros.stamps import ns_to_stamp, stamp_to_ns
 
     ns = stamp_to_ns(Time(sec=sec, nanosec=nanosec))
     assert stamp_to_ns(ns_to_stamp(ns, Time)) == ns

@@ -221,7 +221,7 @@ def test_describe_parameters_over_dds(ros, processes, tmp_path, repo_root):
 
 
 def test_help_says_what_is_read_only():
-    from stewart_ros.ros.common import help_text
+    from stewart_ros.ros.parameters import help_text
 
     text = help_text("simulator", "", simulator_node.PARAMETERS, simulator_node.LIVE_PARAMETERS)
     assert "  physics_step (double; default: 0.001; > 0; read-only)\n" in text

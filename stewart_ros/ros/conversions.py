@@ -18,7 +18,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectory
 from stewart_ros.model.jit import njit
 from stewart_ros.model.rotations import matrix_to_quaternion, quaternion_to_matrix
 from stewart_ros.model.trajectories import TrajectorySample
-from stewart_ros.ros.common import ns_to_stamp, stamp_fields, stamp_to_ns
+from stewart_ros.ros.stamps import ns_to_stamp, stamp_fields, stamp_to_ns
 
 LEG_NAMES = [f"leg_{i}" for i in range(1, 7)]
 TRAJECTORY_JOINT = "platform"

@@ -16,19 +16,7 @@ from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
 from stewart_ros.ros import conversions
-from stewart_ros.ros.common import (
-    BEST_EFFORT_NEWEST_QOS,
-    RELIABLE_NEWEST_QOS,
-    Diagnostics,
-    ListenedPublisher,
-    Param,
-    StepTimes,
-    declare_parameters,
-    load_platform_parameter,
-    run,
-    stamp_to_ns,
-    watch_parameters,
-)
+from stewart_ros.ros.diagnostics import Diagnostics, StepTimes
 from stewart_ros.ros.motion_input import (
     CONTROLLER_LIVE_PARAMETERS,
     CONTROLLER_PARAMETERS,
@@ -36,6 +24,10 @@ from stewart_ros.ros.motion_input import (
     apply_controller_parameters,
     make_controller,
 )
+from stewart_ros.ros.node_main import run
+from stewart_ros.ros.parameters import Param, declare_parameters, load_platform_parameter, watch_parameters
+from stewart_ros.ros.stamps import stamp_to_ns
+from stewart_ros.ros.topics import BEST_EFFORT_NEWEST_QOS, RELIABLE_NEWEST_QOS, ListenedPublisher
 from stewart_ros.sim.controller import Rejected
 
 PARAMETERS = [

@@ -21,7 +21,9 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from stewart_ros.model.platform import Platform
 from stewart_ros.ros import conversions
-from stewart_ros.ros.common import STATE_QOS, ConfigError, Param, stamp_to_ns
+from stewart_ros.ros.parameters import ConfigError, Param
+from stewart_ros.ros.stamps import stamp_to_ns
+from stewart_ros.ros.topics import STATE_QOS
 from stewart_ros.sim.controller import Controller, ControllerConfig, Rejected
 
 CONTROLLER_PARAMETERS = [

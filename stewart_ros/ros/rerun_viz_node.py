@@ -17,15 +17,9 @@ from std_msgs.msg import Float64MultiArray
 from stewart_ros import rerun_logging
 from stewart_ros.model.control import pose_error
 from stewart_ros.ros import conversions
-from stewart_ros.ros.common import (
-    ConfigError,
-    Diagnostics,
-    Param,
-    declare_parameters,
-    load_platform_parameter,
-    run,
-    watch_parameters,
-)
+from stewart_ros.ros.diagnostics import Diagnostics
+from stewart_ros.ros.node_main import run
+from stewart_ros.ros.parameters import ConfigError, Param, declare_parameters, load_platform_parameter, watch_parameters
 from stewart_ros.screenshot import _free_port, _wait_for_port, start_rerun_server, stop_rerun_server
 
 FLUSH_TIMEOUT_S = 5.0

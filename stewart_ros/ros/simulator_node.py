@@ -22,20 +22,7 @@ from std_srvs.srv import Trigger
 
 from stewart_ros.model.integrators import PlatformState
 from stewart_ros.ros import conversions
-from stewart_ros.ros.common import (
-    BEST_EFFORT_COMMAND_QOS,
-    COMMAND_QOS,
-    ConfigError,
-    Diagnostics,
-    ListenedPublisher,
-    Param,
-    StepTimes,
-    declare_parameters,
-    join_quietly,
-    load_platform_parameter,
-    run,
-    watch_parameters,
-)
+from stewart_ros.ros.diagnostics import Diagnostics, StepTimes
 from stewart_ros.ros.inverse_dynamics_node import node_logger
 from stewart_ros.ros.motion_input import (
     CONTROLLER_LIVE_PARAMETERS,
@@ -44,6 +31,9 @@ from stewart_ros.ros.motion_input import (
     apply_controller_parameters,
     make_controller,
 )
+from stewart_ros.ros.node_main import join_quietly, run
+from stewart_ros.ros.parameters import ConfigError, Param, declare_parameters, load_platform_parameter, watch_parameters
+from stewart_ros.ros.topics import BEST_EFFORT_COMMAND_QOS, COMMAND_QOS, ListenedPublisher
 from stewart_ros.ros.viewer_topics import Snapshot, ViewerTopics
 from stewart_ros.sim.closed_loop import ClosedLoop
 from stewart_ros.sim.simulation import INTEGRATORS, CommandRejected, Simulation, SimulationConfig

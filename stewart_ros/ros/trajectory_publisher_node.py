@@ -15,15 +15,9 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from stewart_ros import csv_io
 from stewart_ros.model.trajectories import PaperSectionIV, PaperSinusoid, QuinticMove, SampledTrajectory
 from stewart_ros.ros import conversions
-from stewart_ros.ros.common import (
-    ConfigError,
-    NodeExit,
-    Param,
-    contract_publisher,
-    declare_parameters,
-    load_platform_parameter,
-    run,
-)
+from stewart_ros.ros.node_main import NodeExit, run
+from stewart_ros.ros.parameters import ConfigError, Param, declare_parameters, load_platform_parameter
+from stewart_ros.ros.topics import contract_publisher
 
 PARAMETERS = [
     Param("trajectory", "section4", "which motion", choices=("section3", "section4", "quintic", "file")),

@@ -31,8 +31,8 @@ from visualization_msgs.msg import MarkerArray
 from stewart_ros.description.urdf import joint_state, robot_description
 from stewart_ros.model.platform import Platform
 from stewart_ros.ros import conversions
-from stewart_ros.ros.common import BEST_EFFORT_NEWEST_QOS, ListenedPublisher, contract_publisher
 from stewart_ros.ros.markers import platform_markers
+from stewart_ros.ros.topics import BEST_EFFORT_NEWEST_QOS, ListenedPublisher, contract_publisher
 
 
 class Snapshot(NamedTuple):

@@ -1,4 +1,4 @@
-"""stewart_ros.ros.common.run: what every node's main does on SIGINT when its shutdown hangs."""
+"""stewart_ros.ros.node_main.run: what every node's main does on SIGINT when its shutdown hangs."""
 
 import signal
 import subprocess
@@ -13,9 +13,9 @@ HANGING_NODE = textwrap.dedent('''
     import sys
     import time
     from rclpy.node import Node
-    from stewart_ros.ros import common
+    from stewart_ros.ros import node_main
 
-    common.SHUTDOWN_WATCHDOG_S = 1.0
+    node_main.SHUTDOWN_WATCHDOG_S = 1.0
 
     class Hangs(Node):
         def __init__(self):
@@ -34,7 +34,7 @@ HANGING_NODE = textwrap.dedent('''
             if sys.argv[1] == "in_stop":  # a flush or teardown that never returns
                 time.sleep(60.0)
 
-    raise SystemExit(common.run(Hangs, "hangs_on_stop", "test node", [], ["hangs_on_stop"]))
+    raise SystemExit(node_main.run(Hangs, "hangs_on_stop", "test node", [], ["hangs_on_stop"]))
 ''')
 
 

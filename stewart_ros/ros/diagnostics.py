@@ -1,0 +1,68 @@
+"""What a node reports of itself: its /diagnostics status and where its per-step time goes."""
+
+from __future__ import annotations
+
+import time
+from typing import Any, Callable
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+
+from stewart_ros.ros.topics import contract_publisher
+
+
+class StepTimes:
+    """Where a node's per-step time goes, inside its callbacks: seconds per phase summed since the last
+    report (time.perf_counter: ~0.1 us a reading). What a profile of the loop needs beside the
+    process's CPU time, whose remainder is rclpy's executor and the middleware's take."""
+
+    def __init__(self, *phases: str):
+        self.phases = phases
+        self.totals = dict.fromkeys(phases, 0.0)
+        self.steps = 0
+
+    def add(self, phase: str, seconds: float) -> None:
+        self.totals[phase] += seconds
+
+    def report(self) -> dict:
+        """step_us_<phase>: mean microseconds per step since the last report; then starts anew."""
+        steps, totals = self.steps, self.totals
+        self.totals, self.steps = dict.fromkeys(self.phases, 0.0), 0
+        return {f"step_us_{phase}": f"{totals[phase] / steps * 1e6:.1f}" if steps else "none" for phase in self.phases}
+
+
+class Diagnostics:
+    """One DiagnosticStatus of a node, published once a second and at once when its level changes.
+
+    The node hands its status to ``update`` often (``CHECK_PERIOD``); a status is published when its
+    level differs from the last one published or a second has passed."""
+
+    LEVELS = {"OK": DiagnosticStatus.OK, "WARN": DiagnosticStatus.WARN, "ERROR": DiagnosticStatus.ERROR}
+    CHECK_PERIOD = 0.05  # s of wall time: "at once" means within this
+
+    def __init__(self, node: Node, name: str, status: Callable[[], tuple[str, str, dict]]):
+        self.node = node
+        self.name = f"{node.get_name()}: {name}"
+        self.publisher = contract_publisher(node, DiagnosticArray, "/diagnostics")
+        self.level = None
+        self.last_publish = -1e9
+        self.status = status
+        # Steady time: diagnostics go on also while a simulation clock stands still.
+        self.timer = node.create_timer(self.CHECK_PERIOD, self.update, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def update(self) -> None:
+        now = time.monotonic()
+        level, message, values = self.status(now - self.last_publish >= 1.0)
+        if self.LEVELS[level] != self.level or now - self.last_publish >= 1.0:
+            self.publish(level, message, values)
+            self.last_publish = now
+
+    def publish(self, level: str, message: str, values: dict[str, Any]) -> None:
+        status = DiagnosticStatus(level=self.LEVELS[level], name=self.name, message=message,
+                                  hardware_id=self.node.get_fully_qualified_name())  # fmt: skip
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.node.get_clock().now().to_msg()
+        self.publisher.publish(array)
+        self.level = status.level

@@ -1,0 +1,216 @@
+"""Node parameters from one table (Param rows): declared typed with full descriptors, validated at
+start-up and at run time the same way, and the ``--help`` text made from the same table."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import numpy as np
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from stewart_ros.model.platform import Platform, PlatformError, default_platform_path, load_platform
+
+
+class ConfigError(ValueError):
+    """A parameter or parameter file that makes the node unable to start; the message names it."""
+
+
+@dataclass(frozen=True)
+class Param:
+    name: str
+    default: Any
+    description: str
+    choices: tuple = ()
+    minimum: float | None = None  # exclusive lower bound for numbers
+    at_least: float | None = None  # inclusive lower bound for numbers
+    maximum: float | None = None  # inclusive upper bound for numbers
+    length: int | None = None  # required length of an array (empty allowed when default is empty)
+    array_type: type = float  # element type of an array: what an empty default is declared as
+
+    def __post_init__(self):
+        # check_parameter reads every array as numbers: double arrays only, until a table needs more.
+        if isinstance(self.default, list) and (self.array_type is not float
+                                               or not all(isinstance(v, float) for v in self.default)):  # fmt: skip
+            raise TypeError(f"parameter {self.name}: only double arrays are supported")
+
+
+INT64_MIN, INT64_MAX = -(2**63), 2**63 - 1
+
+
+def parameter_type(p: Param) -> Parameter.Type:
+    if isinstance(p.default, list):
+        return Parameter.Type.DOUBLE_ARRAY  # the only array_type (see Param)
+    return Parameter.Type.from_parameter_value(p.default)
+
+
+def constraints(p: Param) -> str:
+    """What check_parameter enforces beyond the type, in words (a descriptor's additional_constraints)."""
+    parts = [f"one of: {', '.join(p.choices)}"] if p.choices else []
+    parts += [f"{sign} {bound:g}" for sign, bound in ((">", p.minimum), (">=", p.at_least), ("<=", p.maximum))
+              if bound is not None]  # fmt: skip
+    if p.length is not None:
+        parts.append(f"{p.length} numbers" + (", or empty" if p.default == [] else ""))
+    return "; ".join(parts)
+
+
+def value_range(p: Param) -> dict:
+    """The descriptor's floating_point_range or integer_range. ROS ranges are inclusive: an exclusive
+    minimum is the from_value of a double's range (the exclusion said in additional_constraints and
+    enforced by check_parameter), minimum + 1 of an integer's. No bound above: to_value inf (rclpy
+    compares with < and isclose, which inf passes) or the int64 maximum. Step 0: any value."""
+    if isinstance(p.default, bool) or not isinstance(p.default, (int, float)) or \
+            (p.minimum, p.at_least, p.maximum) == (None, None, None):
+        return {}
+    if isinstance(p.default, float):
+        low = max((b for b in (p.minimum, p.at_least) if b is not None), default=-math.inf)
+        high = math.inf if p.maximum is None else p.maximum
+        return {"floating_point_range": [FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)]}
+    exclusive = None if p.minimum is None else p.minimum + 1
+    low = max((b for b in (exclusive, p.at_least) if b is not None), default=INT64_MIN)
+    high = INT64_MAX if p.maximum is None else p.maximum
+    return {"integer_range": [IntegerRange(from_value=int(low), to_value=int(high), step=0)]}
+
+
+def parameter_descriptor(p: Param, live: bool) -> ParameterDescriptor:
+    """The full descriptor: typed (rclpy enforces the type), ranged, and read_only unless live."""
+    return ParameterDescriptor(name=p.name, type=parameter_type(p).value, description=p.description,
+                               additional_constraints=constraints(p), read_only=not live, **value_range(p))  # fmt: skip
+
+
+def declare_parameters(node: Node, table: list[Param], live: set[str] = frozenset()) -> dict[str, Any]:
+    """Declare every parameter of the table, typed and read-only unless in ``live``, and return their
+    validated values."""
+    values = {}
+    for p in table:
+        # Declared untyped first, to take the value --ros-args or a parameter file gives as it comes:
+        # check_parameter converts what is sensible (`kp: 2500`, an integer, for a double) and names what
+        # is not, where typed rclpy would refuse either with a traceback.
+        untyped = ParameterDescriptor(dynamic_typing=True)
+        given = node.declare_parameter(p.name, None if p.default == [] else p.default, untyped).value
+        values[p.name] = check_parameter(p, given)
+        # Then typed, holding the converted value. A typed empty array cannot be declared directly:
+        # rclpy reads [] as a byte array.
+        converted = Parameter(p.name, parameter_type(p), _plain(values[p.name])).get_parameter_value()
+        node.set_descriptor(p.name, parameter_descriptor(p, p.name in live), converted)
+    types = {p.name: parameter_type(p) for p in table}
+    # One pre-set callback per node: rclpy concatenates what several return.
+    node.add_pre_set_parameters_callback(lambda parameters: [_as_declared(types, q) for q in parameters])
+    return values
+
+
+def _plain(value):
+    return [float(v) for v in value] if isinstance(value, np.ndarray) else value
+
+
+def _as_declared(types: dict, parameter: Parameter) -> Parameter:
+    """A run-time integer for a double (`ros2 param set /simulator kp 400`), or integers for a double
+    array, converted as at start-up before rclpy's type check would refuse them."""
+    declared, given = types.get(parameter.name), parameter.type_
+    if declared == Parameter.Type.DOUBLE and given == Parameter.Type.INTEGER:
+        return Parameter(parameter.name, declared, float(parameter.value))
+    if declared == Parameter.Type.DOUBLE_ARRAY and given == Parameter.Type.INTEGER_ARRAY:
+        return Parameter(parameter.name, declared, [float(v) for v in parameter.value])
+    return parameter
+
+
+def check_parameter(p: Param, value):
+    """The value, converted and checked against the table entry; ConfigError names what is wrong."""
+    if isinstance(p.default, bool):
+        if not isinstance(value, bool):
+            raise ConfigError(f"parameter {p.name}: expected true or false, got {value!r}")
+        return value
+    if isinstance(p.default, float):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
+            raise ConfigError(f"parameter {p.name}: expected a finite number, got {value!r}")
+        _check_bounds(p, value)
+        return float(value)
+    if isinstance(p.default, int):
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"parameter {p.name}: expected an integer, got {value!r}")
+        _check_bounds(p, value)
+        return value
+    if isinstance(p.default, str):
+        if not isinstance(value, str):
+            raise ConfigError(f"parameter {p.name}: expected a string, got {value!r}")
+        if p.choices and value not in p.choices:
+            raise ConfigError(f"parameter {p.name}: expected one of {', '.join(p.choices)}, got {value!r}")
+        return value
+    # Arrays: of doubles (see Param), given as numbers.
+    if value is not None and (isinstance(value, (str, bytes)) or not hasattr(value, "__len__")):
+        raise ConfigError(f"parameter {p.name}: expected a list of numbers, got {value!r}")
+    try:
+        array = np.asarray(list(value) if value is not None else [], dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigError(f"parameter {p.name}: expected a list of numbers, got {value!r}") from None
+    if array.size and (p.length is not None and array.size != p.length):
+        raise ConfigError(f"parameter {p.name}: expected {p.length} numbers, got {list(value)!r}")
+    if not np.all(np.isfinite(array)):
+        raise ConfigError(f"parameter {p.name}: every value must be finite, got {list(value)!r}")
+    return array
+
+
+def _check_bounds(p: Param, value) -> None:
+    if p.minimum is not None and not value > p.minimum:
+        raise ConfigError(f"parameter {p.name}: must be greater than {p.minimum}, got {value!r}")
+    if p.at_least is not None and not value >= p.at_least:
+        raise ConfigError(f"parameter {p.name}: must be at least {p.at_least}, got {value!r}")
+    if p.maximum is not None and not value <= p.maximum:
+        raise ConfigError(f"parameter {p.name}: must be at most {p.maximum}, got {value!r}")
+
+
+TYPE_NAMES = {Parameter.Type.BOOL: "bool", Parameter.Type.INTEGER: "int", Parameter.Type.DOUBLE: "double",
+              Parameter.Type.STRING: "string", Parameter.Type.DOUBLE_ARRAY: "double[]"}  # msg_docs' names
+
+
+def help_text(node_name: str, summary: str, table: list[Param], live: set[str] = frozenset()) -> str:
+    lines = [f"usage: ros2 run stewart_ros {node_name} [--help] [--ros-args ...]", "", summary, "", "parameters:"]
+    for p in table:
+        details = [TYPE_NAMES[parameter_type(p)], f"default: {p.default!r}", constraints(p),
+                   "changes at run time" if p.name in live else "read-only"]  # fmt: skip
+        lines.append(f"  {p.name} ({'; '.join(d for d in details if d)})\n      {p.description}")
+    lines += ["", "Set them with --ros-args -p NAME:=VALUE or --params-file FILE.yaml; a read-only one only there, at",
+              "start-up. Topics, frames and units: the installed msg_docs/README.md (share/stewart_ros/msg_docs)."]  # fmt: skip
+    return "\n".join(lines)
+
+
+def load_platform_parameter(path: str) -> Platform:
+    try:
+        return load_platform(path or default_platform_path())
+    except (PlatformError, FileNotFoundError) as error:
+        raise ConfigError(f"parameter platform_file: {error}") from None
+
+
+def watch_parameters(node: Node, table: list[Param], live: set[str], apply: Callable[[dict], None]) -> None:
+    """Validate run-time parameter changes the same way as at start-up. A valid change of a parameter
+    in ``live`` is applied (``apply`` may still refuse it with ConfigError); any other change is
+    refused with the reason, and the node goes on as it was. (rclpy refuses a change of a read_only
+    parameter, and a wrong type or a value out of range, before this callback: declare_parameters
+    with the same ``live``.)"""
+    by_name = {p.name: p for p in table}
+
+    def callback(parameters):
+        changes = {}
+        for parameter in parameters:
+            entry = by_name.get(parameter.name)
+            if entry is None:
+                continue  # use_sim_time and the like: rclpy's own
+            if parameter.name not in live:
+                return SetParametersResult(successful=False,
+                                           reason=f"parameter {parameter.name}: cannot change at run time; restart the node")
+            try:
+                changes[parameter.name] = check_parameter(entry, parameter.value)
+            except ConfigError as error:
+                return SetParametersResult(successful=False, reason=str(error))
+        try:
+            apply(changes)
+        except ConfigError as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        if changes:
+            node.get_logger().info(f"parameters changed: {changes}")
+        return SetParametersResult(successful=True)
+
+    node.add_on_set_parameters_callback(callback)

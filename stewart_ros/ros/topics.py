@@ -1,0 +1,74 @@
+"""The publishers of the contract's topics (stewart_ros.contract), and the QoS profiles of the
+nodes' subscriptions: what each one takes and why."""
+
+from __future__ import annotations
+
+from rclpy.event_handler import PublisherEventCallbacks
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+from stewart_ros import contract
+
+
+def qos_profile(qos: contract.Qos) -> QoSProfile:
+    """The rclpy profile of a QoS of the contract."""
+    return QoSProfile(depth=qos.depth, reliability=ReliabilityPolicy.RELIABLE if qos.reliability == "reliable"
+                      else ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.TRANSIENT_LOCAL
+                      if qos.durability == "transient_local" else DurabilityPolicy.VOLATILE)  # fmt: skip
+
+
+def publisher_qos(topic: str) -> QoSProfile:
+    """What this package's publishers of a topic offer (stewart_ros.contract)."""
+    return qos_profile(contract.topic(topic).qos)
+
+
+# What the state and command publishers offer (stewart_ros.contract.STREAM), for subscribers that
+# take every message.
+STATE_QOS = qos_profile(contract.STREAM)
+COMMAND_QOS = qos_profile(contract.STREAM)
+TRAJECTORY_QOS = qos_profile(contract.LATCHED)
+CLOCK_QOS = qos_profile(contract.SHALLOW)
+# A controller answering each state: every state counts, but only the newest is worth answering.
+RELIABLE_NEWEST_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+# Subscriptions to a stream of which only the newest sample matters (leg_forces in realtime, the state
+# for a timer-driven controller). Reliable in-order delivery would hold every later sample back behind
+# one lost packet until the writer's next heartbeat (100-300 ms with Fast DDS): longer than
+# command_timeout. Best effort takes what arrives; the next sample replaces a lost one a period later.
+# A best-effort reader matches the (reliable) publishers, so recorders still get everything.
+BEST_EFFORT_COMMAND_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
+BEST_EFFORT_NEWEST_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+
+
+def type_name(message_type) -> str:
+    """package/msg/Name of an rclpy message class."""
+    return f"{message_type.__module__.split('.')[0]}/msg/{message_type.__name__}"
+
+
+def contract_publisher(node: Node, message_type, topic: str, **kwargs):
+    """A publisher of a topic of the contract, with the contract's QoS; its type is checked against
+    the contract's, so code and contract cannot drift apart."""
+    entry = contract.topic(topic)
+    if type_name(message_type) != entry.type:
+        raise TypeError(f"{topic}: the contract says {entry.type}, the code publishes {type_name(message_type)}")
+    return node.create_publisher(message_type, topic, qos_profile(entry.qos), **kwargs)
+
+
+class ListenedPublisher:
+    """A publisher of a topic of the contract (contract_publisher) that knows how many subscriptions
+    it has, from its matched events: asking rclpy (get_subscription_count) costs ~4 us a call, and
+    the loops ask for every topic every step to skip the ones nobody listens to."""
+
+    def __init__(self, node: Node, message_type, topic: str):
+        self.subscribers = 0
+        self.publisher = contract_publisher(node, message_type, topic,
+                                            event_callbacks=PublisherEventCallbacks(matched=self._on_matched))
+        self.subscribers = self.publisher.get_subscription_count()
+
+    def _on_matched(self, info) -> None:
+        self.subscribers = info.current_count
+
+    def publish(self, message) -> None:
+        self.publisher.publish(message)
+
+    def get_subscription_count(self) -> int:
+        return self.subscribers
