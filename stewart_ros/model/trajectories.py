@@ -111,7 +111,7 @@ class QuinticMove:
         return _fixed_axis_motion(t, self.start_position, self.start_rotation, self.displacement, self.axis_angle, profile)
 
 
-def hold(position, rotation) -> "SampledTrajectory":
+def stationary(position, rotation) -> "SampledTrajectory":
     """A pose held at rest, forever."""
     return SampledTrajectory(np.zeros(1), np.asarray(position, dtype=float)[None], np.asarray(rotation, dtype=float)[None])
 

@@ -20,7 +20,7 @@ from stewart_ros.model.dynamics import packed_constants
 from stewart_ros.model.jit import njit
 from stewart_ros.model.kinematics import first_pose_outside, inverse_kinematics, legs_into
 from stewart_ros.model.platform import Platform
-from stewart_ros.model.trajectories import SAMPLE_SIZE, SampledTrajectory, SetpointEstimator, hold
+from stewart_ros.model.trajectories import SAMPLE_SIZE, SampledTrajectory, SetpointEstimator, stationary
 
 # A trajectory's path is checked at least this finely (s of trajectory time) where its points are
 # sparser: the finest control period in use here; at most PATH_CHECK_MAX_SAMPLES poses.
@@ -134,7 +134,7 @@ class Controller:
         position = platform.home_position if hold_position is None else hold_position
         rotation = np.eye(3) if hold_rotation is None else hold_rotation
         self.hold_pose = (np.array(position, dtype=float), np.array(rotation, dtype=float))
-        self.motion, self.motion_start_ns, self.mode = hold(*self.hold_pose), 0, "hold"
+        self.motion, self.motion_start_ns, self.mode = stationary(*self.hold_pose), 0, "hold"
         self.pending: tuple[SampledTrajectory, int] | None = None
         self.setpoints = SetpointEstimator(window=self.config.setpoint_window)
         self.last_time_ns: int | None = None
@@ -229,7 +229,7 @@ class Controller:
             pose = (self.desired[0:3].copy(), self.desired[3:12].reshape(3, 3).copy())
         else:
             pose = self.hold_pose
-        self.motion, self.motion_start_ns, self.mode, self.pending = hold(*pose), 0, "hold", None
+        self.motion, self.motion_start_ns, self.mode, self.pending = stationary(*pose), 0, "hold", None
         self.setpoints.clear()
 
     def desired_at(self, t_ns: int) -> np.ndarray:

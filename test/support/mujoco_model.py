@@ -356,7 +356,7 @@ def mujoco_inverse_dynamics(platform, model, sample) -> np.ndarray:
 # -- forward simulation ------------------------------------------------------------------------------
 
 
-class ForwardRun(NamedTuple):
+class MujocoForwardRun(NamedTuple):
     times: np.ndarray  # (n,) s, after each step
     position_error: np.ndarray  # (n,) |p_mujoco - p_prescribed|, m
     orientation_error: np.ndarray  # (n,) angle of R_prescribed^T R_mujoco, rad
@@ -436,7 +436,7 @@ def simulate_forward(
     force_platform=None,
     hold: str = "midpoint",
     **model_options,
-) -> ForwardRun:
+) -> MujocoForwardRun:
     """Run MuJoCo's forward dynamics driven by OUR leg forces (see :func:`driven_run`) from the
     trajectory's initial state, and compare the platform's motion with the prescribed one."""
     import mujoco
@@ -468,7 +468,7 @@ def simulate_forward(
     times = (np.arange(steps) + 1) * timestep
     reference = trajectory(times)
     q_ref = np.array([_quaternion(r) for r in reference.rotation])
-    return ForwardRun(
+    return MujocoForwardRun(
         times,
         np.linalg.norm(pose[:, :3] - reference.position, axis=1),
         _rotation_angles(pose[:, 3:], q_ref),
