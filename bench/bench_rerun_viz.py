@@ -22,11 +22,12 @@ import rclpy
 from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message
 
-from stewart_ros import bags
+from stewart_ros.bags.store import Bag, read_bag
+from stewart_ros.ros.bag_common import message_class
 from stewart_ros.ros.rerun_viz_node import PARAMETERS, RerunVizNode
 
 
-def feed(bag: bags.Bag, max_rate: float, batch: int | None, rrd: Path) -> tuple[float, float, float, float, int]:
+def feed(bag: Bag, max_rate: float, batch: int | None, rrd: Path) -> tuple[float, float, float, float, int]:
     """(CPU s of the process, of its main thread, of the main thread in batch flushes, simulated s,
     states logged) of one pass of the bag through a new rerun_viz."""
     overrides = [Parameter("output", value="save"), Parameter("rrd_path", value=str(rrd)),
@@ -38,7 +39,7 @@ def feed(bag: bags.Bag, max_rate: float, batch: int | None, rrd: Path) -> tuple[
         by_topic = {sub.topic_name: sub for sub in node.subscriptions}
         # (callback, CDR bytes, the message class to decode them with first or None for a raw subscription)
         calls = [(by_topic[topic].callback, data,
-                  None if by_topic[topic].raw else bags.message_class(bag.topics[topic].msgtype))
+                  None if by_topic[topic].raw else message_class(bag.topics[topic].msgtype))
                  for topic, _, data in bag.messages if topic in by_topic]  # fmt: skip
         in_flush = [0.0]
         if hasattr(node, "batch"):
@@ -51,9 +52,9 @@ def feed(bag: bags.Bag, max_rate: float, batch: int | None, rrd: Path) -> tuple[
 
             node.batch.flush = timed_flush
         start, main_start = time.process_time(), time.thread_time()
-        for callback, data, message_class in calls:
+        for callback, data, cls in calls:
             # What the executor does for a subscription that is not raw: decode, then call back.
-            callback(data if message_class is None else deserialize_message(data, message_class), {})
+            callback(data if cls is None else deserialize_message(data, cls), {})
         node.stop()
         cpu, main = time.process_time() - start, time.thread_time() - main_start
         logged = node.counts["states_logged"]
@@ -72,7 +73,7 @@ def main() -> None:
     args = parser.parse_args()
     if args.batch is not None and "batch" not in {p.name for p in PARAMETERS}:
         parser.error("this rerun_viz has no batch parameter")
-    bag = bags.read_bag(args.bag)
+    bag = read_bag(args.bag)
     rclpy.init(args=[])
     try:
         with tempfile.TemporaryDirectory() as folder:

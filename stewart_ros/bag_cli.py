@@ -1,4 +1,5 @@
-"""``stewart-ros bag``: record, play, convert and report ROS 2 bags of a run (see stewart_ros.bags).
+"""``stewart-ros bag``: record, play, convert and report ROS 2 bags of a run (see stewart_ros.bags;
+the recorder and the player are stewart_ros.ros.bag_recorder and bag_player).
 
     stewart-ros bag record [-o DIR] [-a | TOPIC...] [--use-sim-time] [--ros-args ...]
     stewart-ros bag play BAG [--clock [HZ]] [-r R] [--start-offset S] [-l] [--topics T ...]
@@ -27,7 +28,7 @@ def _guarded(command):
     failure (1)."""
 
     def run(args) -> int:
-        from stewart_ros.bags import BagError, BagFailure
+        from stewart_ros.bags.store import BagError, BagFailure
         from stewart_ros.model.platform import PlatformError
 
         try:
@@ -43,42 +44,42 @@ def _guarded(command):
 
 
 def command_record(args) -> int:
-    from stewart_ros import bags
+    from stewart_ros.ros import bag_recorder
 
-    return bags.record(args.output or bags.default_bag_name(), args.topics, use_sim_time=args.use_sim_time,
-                       ros_args=args.ros_args or (), every_topic=args.all)  # fmt: skip
+    return bag_recorder.record(args.output or bag_recorder.default_bag_name(), args.topics, use_sim_time=args.use_sim_time,
+                               ros_args=args.ros_args or (), every_topic=args.all)  # fmt: skip
 
 
 def command_play(args) -> int:
-    from stewart_ros import bags
+    from stewart_ros.ros.bag_player import play
 
-    return bags.play(args.bag, rate=args.rate, loop=args.loop, clock_hz=args.clock, topics=args.topics,
-                     delay=args.delay, wait_for_subscribers=args.wait_for_subscribers,
-                     start_offset=args.start_offset, ros_args=args.ros_args or ())  # fmt: skip
+    return play(args.bag, rate=args.rate, loop=args.loop, clock_hz=args.clock, topics=args.topics,
+                delay=args.delay, wait_for_subscribers=args.wait_for_subscribers,
+                start_offset=args.start_offset, ros_args=args.ros_args or ())  # fmt: skip
 
 
 def command_info(args) -> int:
-    from stewart_ros import bags
+    from stewart_ros.bags.store import info
 
-    print(bags.info(args.bag))
+    print(info(args.bag))
     return 0
 
 
 def command_to_rrd(args) -> int:
-    from stewart_ros import bags
+    from stewart_ros.bags.rrd import to_rrd
     from stewart_ros.model.platform import default_platform_path, load_platform
     from stewart_ros.progress import Progress
 
     platform = load_platform(args.params or default_platform_path())
-    print(bags.to_rrd(args.bag, args.output, platform, say=Progress()))
+    print(to_rrd(args.bag, args.output, platform, say=Progress()))
     return 0
 
 
 def command_report(args) -> int:
-    from stewart_ros import bags
+    from stewart_ros.bags.reporting import report
 
     out = Path(args.output) if args.output else Path(str(Path(args.bag)).rstrip("/") + "_report")
-    text, written = bags.report(args.bag, out)
+    text, written = report(args.bag, out)
     print(text)
     print(f"\nwrote {len(written)} plot(s) to {out}/:")
     for path in written:

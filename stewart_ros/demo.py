@@ -284,7 +284,8 @@ def run_demo(platform: Platform, out: Path, kp: float, kd: float, feedforward: b
 
 def _finish_recording(files: DemoFiles, live: Path, out: Path, label: str, say: Callable) -> None:
     """Compact the .rrd, screenshot it in the web viewer, and plot the overview of the run's bag."""
-    from stewart_ros import bags
+    from stewart_ros.bags.reporting import overview
+    from stewart_ros.bags.store import BagError
     from stewart_ros.rerun_logging import optimize_rrd
     from stewart_ros.screenshot import ScreenshotError, screenshot_rrd
 
@@ -304,10 +305,10 @@ def _finish_recording(files: DemoFiles, live: Path, out: Path, label: str, say: 
     except (ScreenshotError, OSError, subprocess.TimeoutExpired) as error:
         files.problems.append(f"no screenshot: {error}")
     try:
-        files.overview = bags.overview(files.bag, out / "section4_overview.png",
-                                       f"stewart-ros demo: the paper's Sec. IV example over ROS 2 ({label}, lockstep 1 ms)")  # fmt: skip
+        files.overview = overview(files.bag, out / "section4_overview.png",
+                                  f"stewart-ros demo: the paper's Sec. IV example over ROS 2 ({label}, lockstep 1 ms)")  # fmt: skip
         say(f"overview figure written: {files.overview}")
-    except (bags.BagError, OSError) as error:
+    except (BagError, OSError) as error:
         files.problems.append(f"no overview figure: {error}")
 
 

@@ -437,10 +437,10 @@ def test_record_refuses_an_existing_output_and_leaves_nothing_for_a_bad_topic(tm
 
 
 def test_record_without_an_output_names_the_bag_as_rosbag2_does(tmp_path, monkeypatch, capsys):
-    from stewart_ros import bags
+    from stewart_ros.ros import bag_recorder
 
     calls = []
-    monkeypatch.setattr(bags, 'record', lambda out, topics, **options: calls.append((out, topics, options)) or 0)
+    monkeypatch.setattr(bag_recorder, 'record', lambda out, topics, **options: calls.append((out, topics, options)) or 0)
     monkeypatch.chdir(tmp_path)
     before = time.time()
     code, _, stderr = run_main(capsys, 'bag', 'record', '-a', '--use-sim-time')
@@ -484,7 +484,8 @@ def test_a_failing_recording_never_leaves_a_half_written_bag(tmp_path, monkeypat
 
     from rosbags.rosbag2 import Writer
 
-    from stewart_ros import bags
+    from stewart_ros.bags import BagFailure
+    from stewart_ros.ros.bag_recorder import record
 
     written = [0]
     write, limit = Writer.write, 0 if failure == 'first write' else 5
@@ -515,8 +516,8 @@ def test_a_failing_recording_never_leaves_a_half_written_bag(tmp_path, monkeypat
     feeder.start()
     out = tmp_path / 'bag'
     try:
-        with pytest.raises(bags.BagFailure) as raised:
-            bags.record(out, ['leg_forces'], say=lambda text: None)
+        with pytest.raises(BagFailure) as raised:
+            record(out, ['leg_forces'], say=lambda text: None)
     finally:
         done.set()
         feeder.join()

@@ -1,0 +1,64 @@
+"""QoS of the bag recorder and player, adapted as rosbag2 adapts it: the profiles the publishers
+offer (from the graph) stored as rosbags Qos, the recorder's request from those offers, and the
+player's offer from the recorded ones."""
+
+from __future__ import annotations
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+
+
+def qos_from_rclpy(profile):
+    """An rclpy QoSProfile (e.g. a publisher's, from the graph) as a rosbags Qos; durations in
+    whole sec + nsec, so rclpy's Infinite becomes rmw's RMW_DURATION_INFINITE (9223372036 s
+    854775807 ns), as rosbag2 writes it."""
+
+    def duration(d):
+        return QosTime(*divmod(int(d.nanoseconds), 1_000_000_000))
+
+    def enum(kind, policy):
+        try:
+            return kind(int(policy))
+        except ValueError:
+            return kind.UNKNOWN
+
+    return Qos(
+        enum(QosHistory, profile.history), int(profile.depth), enum(QosReliability, profile.reliability),
+        enum(QosDurability, profile.durability), duration(profile.deadline), duration(profile.lifespan),
+        enum(QosLiveliness, profile.liveliness), duration(profile.liveliness_lease_duration),
+        bool(profile.avoid_ros_namespace_conventions),
+    )  # fmt: skip
+
+
+def contract_publisher_qos(durability: str) -> QoSProfile:
+    """The QoS the publishers of a contract topic offer (msg_docs/README.md), by its durability
+    (``volatile`` or ``transient_local``): what the recorder assumes before it sees them."""
+    return QoSProfile(depth=1 if durability == "transient_local" else 10, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if durability == "transient_local"
+                      else DurabilityPolicy.VOLATILE)  # fmt: skip
+
+
+def subscription_qos(offers) -> object:
+    """What the recorder requests, given the publishers' offers (rclpy QoSProfiles): reliable if
+    all offer reliable, transient local if all offer it (rosbag2's adapt_request_to_offers); keep
+    all, so a burst is never dropped on the recorder's side."""
+    reliable = all(o.reliability == ReliabilityPolicy.RELIABLE for o in offers)
+    latched = all(o.durability == DurabilityPolicy.TRANSIENT_LOCAL for o in offers)
+    return QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=1000,
+                      reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)  # fmt: skip
+
+
+def playback_qos(offers):
+    """What the player offers, from the recorded offers (rosbags Qos): their reliability and
+    durability when all agree (rosbag2's adapt_offer_to_recorded_offers), else reliable volatile.
+    Depth 1 for transient local (a late subscriber gets the latest message, as from the original
+    publisher), else 100."""
+    reliability, durability = ReliabilityPolicy.RELIABLE, DurabilityPolicy.VOLATILE
+    if offers and len({(o.reliability, o.durability) for o in offers}) == 1:
+        if offers[0].reliability == QosReliability.BEST_EFFORT:
+            reliability = ReliabilityPolicy.BEST_EFFORT
+        if offers[0].durability == QosDurability.TRANSIENT_LOCAL:
+            durability = DurabilityPolicy.TRANSIENT_LOCAL
+    depth = 1 if durability == DurabilityPolicy.TRANSIENT_LOCAL else 100
+    return QoSProfile(depth=depth, reliability=reliability, durability=durability)
