@@ -2,7 +2,8 @@
 its publishers offer, and which nodes publish it.
 
 This table is the one place the contract is written. The nodes' publishers take their QoS from it
-(stewart_ros.ros.topics.contract_publisher looks the topic up and checks the message type), and the
+(stewart_ros.ros.topics.contract_publisher looks the topic up and checks the message type), the bag
+recorder records its ``recorded`` topics when none is named and assumes its QoS for them, and the
 tests check msg_docs/README.md's tables and the QoS the running nodes offer against it
 (test/test_contract.py).
 No ROS import: the bag tools read it without rclpy.
@@ -38,7 +39,9 @@ class Topic:
     type: str  # package/msg/Name
     qos: Qos  # what every publisher of this package offers
     publishers: tuple[str, ...]  # the nodes of this package that publish it
-    recorded: bool  # recorded by `stewart-ros bag record` when no topic is named
+    # Recorded by `stewart-ros bag record` when no topic is named: not platform/odom (pose and twist
+    # of the same instant again) nor what viewers draw (made again from the state by `bag play`).
+    recorded: bool
 
 
 SIMULATOR, CONTROLLER, TRAJECTORY, VIEWER = "simulator", "inverse_dynamics", "trajectory_publisher", "rerun_viz"
