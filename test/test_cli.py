@@ -159,10 +159,22 @@ def test_round_trip_with_linear_interpolation_is_visibly_worse(round_trip_errors
     assert 1e-4 < position < 1e-1  # measured ~2.8e-3 mm
 
 
-def test_round_trip_with_the_paper_euler_scheme_drifts(round_trip_errors):
+def test_round_trip_with_the_paper_euler_scheme_drifts(round_trip_errors, section4):
+    """The paper's explicit Euler scheme is first order: its drift comes from the integrator (far above
+    what the force samples allow, the cubic round trip's) and halves with the step."""
     position, orientation = round_trip_errors['paper-euler']
-    assert 0.1 < position < 5.0  # measured ~0.51 mm
-    assert 0.1 < orientation < 10.0  # measured ~1.8 deg
+    assert position > 1e3 * round_trip_errors['cubic'][0] and orientation > 1e3 * round_trip_errors['cubic'][1]
+    output = section4['folder'] / 'forward_paper-euler_half_step.csv'
+    code = cli.main(['forward', str(section4['forces']), '-o', str(output), '--initial-state', str(section4['trajectory']),
+                     '--integrator', 'paper-euler', '--dt', '0.0005'])  # fmt: skip
+    assert code == 0
+    _, sample = csv_io.read_trajectory(output)
+    given = section4['sample']
+    half_position = np.linalg.norm(sample.position - given.position, axis=1).max() * 1e3
+    half_orientation = np.degrees(rotation_angle_between(given.rotation, sample.rotation).max())
+    # Global error C dt + O(dt^2): the ratio is 2 up to the O(dt) term, allowed 10 % here.
+    for full, half in ((position, half_position), (orientation, half_orientation)):
+        assert 1.8 <= full / half <= 2.2, (position, orientation, half_position, half_orientation)
 
 
 def test_forward_default_starts_at_home_at_rest(section4, platform, tmp_path, capsys):
