@@ -65,7 +65,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
 from reference import CONTRACT, legs_and_condition, legs_and_conditions
-from ros_helpers import BIN, LATCHED, STARTUP_TIMEOUT, Processes, RosSession, TopicLog, stamp_ns, wait_until
+from ros_helpers import BIN, LATCHED, STARTUP_TIMEOUT, Processes, RosSession, TopicLog, stamp_ns, wait_for_graph, wait_for_status, wait_until
 
 # The contract's platform, read from its file by test/reference.py (the verdicts below use none of
 # the package's code).
@@ -1191,9 +1191,12 @@ def test_fuzz_every_subscribed_topic(fuzz):
 # -- what the fuzz found ---------------------------------------------------------------------------
 
 
-def test_state_controller_survives_a_state_that_overflows_the_dynamics(tmp_path):
-    """A pose at home and a finite twist of 1e160 m/s of the same stamp (finite: a valid message by
-    the contract) must be answered with nothing, or a logged error, not kill the node."""
+def test_state_controller_refuses_a_twist_that_would_overflow_the_dynamics(tmp_path):
+    """A pose at home and a twist of 1e160 m/s of the same stamp (found by the fuzz when it overflowed
+    the dynamics and killed the node). By the contract (msg_docs: measured states) it is refused,
+    faster than max_state_speed: counted in states_rejected, nothing published for it; the node goes
+    on and answers the next state. (Nor does a larger max_state_speed let an overflow through: the
+    twist's norm, which squares what the dynamics square, overflows first.)"""
     ros = RosSession()
     processes = Processes(tmp_path)
     try:
@@ -1201,21 +1204,32 @@ def test_state_controller_survives_a_state_that_overflows_the_dynamics(tmp_path)
         poses = node.create_publisher(PoseStamped, "platform/pose", reliable(DEPTH["state"]))
         twists = node.create_publisher(TwistStamped, "platform/twist", reliable(DEPTH["state"]))
         forces = TopicLog(node, Float64MultiArray, "leg_forces")
+        diagnostics = TopicLog(node, DiagnosticArray, "/diagnostics")
         ros.add(node)
-        controller = processes.start("inverse_dynamics", {"trigger": "state", "state_topic": "pose_twist"})
-        wait_until(lambda: poses.get_subscription_count() and twists.get_subscription_count()
-                   and node.count_publishers("leg_forces") and controller.running(), STARTUP_TIMEOUT, "the controller")  # fmt: skip
-        time.sleep(0.5)
-        poses.publish(pose_message(HOME, [0.0, 0.0, 0.0, 1.0], (1, 0)))
-        twists.publish(twist_message([0.0] * 6, (1, 0)))
-        forces.wait_for(timeout=SYNC_TIMEOUT, what="the answer to a state at rest")
-        poses.publish(pose_message(HOME, [0.0, 0.0, 0.0, 1.0], (2, 0)))
-        twists.publish(twist_message([1e160, 0.0, 0.0, 0.0, 0.0, 0.0], (2, 0)))
-        time.sleep(2.0)
-        poses.publish(pose_message(HOME, [0.0, 0.0, 0.0, 1.0], (3, 0)))
-        twists.publish(twist_message([0.0] * 6, (3, 0)))
-        wait_until(lambda: len(forces) >= 2 or not controller.running(), SYNC_TIMEOUT, "an answer, or the node's end")
-        assert controller.running(), f"the controller died (exit {controller.popen.returncode}):\n{controller.output()[-2500:]}"
+        processes.start("inverse_dynamics", {"trigger": "state", "state_topic": "pose_twist"})
+        wait_for_graph(node, lambda n: poses.get_subscription_count() and twists.get_subscription_count()
+                       and n.count_publishers("leg_forces"), "the controller", processes)  # fmt: skip
+
+        def send(k: int, twist) -> None:  # states 1 ms apart, as from a 1 kHz simulator
+            poses.publish(pose_message(HOME, [0.0, 0.0, 0.0, 1.0], (0, k * MS)))
+            twists.publish(twist_message(twist, (0, k * MS)))
+
+        def counted(key: str, at_least: int):
+            return wait_for_status(diagnostics, "inverse_dynamics: controller", lambda s: int(s.values[key]) >= at_least,
+                                   SYNC_TIMEOUT, what=f"{key} >= {at_least}")  # fmt: skip
+
+        # Until the controller has matched this subscriber it answers nothing (discovery is not
+        # simultaneous on both sides): the state at rest again until it is answered, once per stamp.
+        wait_until(lambda: send(1, [0.0] * 6) or len(forces), STARTUP_TIMEOUT, "the answer to a state at rest", 0.1)
+        send(2, [1e160, 0.0, 0.0, 0.0, 0.0, 0.0])
+        counted("states_rejected", 1)  # taken before the next state replaces it (depth 1)
+        send(3, [0.0] * 6)
+        forces.wait_count(2, SYNC_TIMEOUT)
+        values = counted("commands_published", 2).values
+        assert (values["commands_published"], values["commands_withheld"], values["states_rejected"]) == ("2", "0", "1"), values
+        answers = forces.snapshot()
+        assert len(answers) == 2 and all(np.all(np.isfinite(m.data)) for m in answers), answers  # none for the refused state
+        assert processes.started[0].running(), processes.describe()
     finally:
         processes.close()
         ros.close()
