@@ -23,7 +23,7 @@ Five nodes, each in a namespace of its own so that the fuzz of one never reaches
 * ``/fz_viz``: rerun_viz (a process) saving an .rrd, fuzzed on ``platform/pose``, ``platform/twist``,
   ``joint_states``, ``leg_forces``, ``platform/desired_pose`` and ``platform/desired_twist``. It
   must count what the contract says it ignores, stay up, exit 0 and write a readable recording
-  (whose non-finite values are printed).
+  with every state it counted as logged and no non-finite value.
 
 Every example (one hypothesis draw) is a batch for all of them. A subscriber here checks every float
 of everything the nodes publish (joint_states, pose, twist, leg_forces, desired pose and twist), and
@@ -65,7 +65,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
 from reference import CONTRACT, legs_and_condition, legs_and_conditions
-from ros_helpers import BIN, LATCHED, STARTUP_TIMEOUT, Processes, RosSession, TopicLog, stamp_ns, wait_for_graph, wait_for_status, wait_until
+from ros_helpers import BIN, LATCHED, STARTUP_TIMEOUT, Processes, RosSession, TopicLog, stamp_ns, wait_for_graph, wait_until
 
 # The contract's platform, read from its file by test/reference.py (the verdicts below use none of
 # the package's code).
@@ -1076,18 +1076,20 @@ class Fuzzer:
         assert not bad, f"non-finite values published: {bad[:5]}"
 
 
-def rrd_contents(rrd) -> tuple[int, dict]:
-    """(rows logged on the sim_time timeline, {entity/component: number of non-finite values})."""
+def rrd_contents(rrd) -> tuple[int, dict, int]:
+    """(rows logged on the sim_time timeline, {entity/component: number of non-finite values}, rows of
+    the platform's pose: one per logged state)."""
     import pyarrow as pa
     import pyarrow.compute as pc
     from rerun.chunk import RrdReader
 
-    rows, nonfinite = 0, {}
+    rows, nonfinite, poses = 0, {}, 0
     for chunk in RrdReader(rrd).stream():
         if chunk.is_static:
             continue
         batch = chunk.to_record_batch()
         rows += batch.num_rows
+        poses += batch.num_rows if chunk.entity_path == "/world/platform" else 0
         for name in batch.schema.names:
             if ":" not in name:
                 continue
@@ -1101,7 +1103,7 @@ def rrd_contents(rrd) -> tuple[int, dict]:
                 if bad:
                     key = f"{chunk.entity_path} {name}"
                     nonfinite[key] = nonfinite.get(key, 0) + bad
-    return rows, nonfinite
+    return rows, nonfinite, poses
 
 
 @pytest.fixture(scope="module")
@@ -1183,9 +1185,11 @@ def test_fuzz_every_subscribed_topic(fuzz):
         output = fuzz.nodes[tag].log_path.read_text(errors="replace")
         assert code == 0, f"{tag}: exit {code}\n{output[-3000:]}"
         assert "Traceback" not in output, f"{tag}:\n{output[-3000:]}"
-    rows, nonfinite = rrd_contents(fuzz.rrd)
-    print(f"  rerun_viz .rrd: {rows} logged rows readable; non-finite values logged: {nonfinite or 'none'}")
-    assert rows > 0
+    rows, nonfinite, poses = rrd_contents(fuzz.rrd)
+    print(f"  rerun_viz .rrd: {rows} logged rows readable, {poses} poses; non-finite values logged: {nonfinite or 'none'}")
+    assert not nonfinite, nonfinite  # msg_docs: what is not finite is ignored, not logged
+    # Every state its last status counted is in the file (a few more may have come before SIGINT).
+    assert poses >= int(viz["states_logged"]) > 0, (poses, viz)
 
 
 # -- what the fuzz found ---------------------------------------------------------------------------
@@ -1214,9 +1218,13 @@ def test_state_controller_refuses_a_twist_that_would_overflow_the_dynamics(tmp_p
             poses.publish(pose_message(HOME, [0.0, 0.0, 0.0, 1.0], (0, k * MS)))
             twists.publish(twist_message(twist, (0, k * MS)))
 
-        def counted(key: str, at_least: int):
-            return wait_for_status(diagnostics, "inverse_dynamics: controller", lambda s: int(s.values[key]) >= at_least,
-                                   SYNC_TIMEOUT, what=f"{key} >= {at_least}")  # fmt: skip
+        def counted(key: str, at_least: int) -> dict:  # this node's status (the fuzz's controllers run in namespaces)
+            def values(array):
+                return next(({kv.key: kv.value for kv in s.values} for s in array.status
+                             if s.hardware_id == "/inverse_dynamics" and int(dict((kv.key, kv.value) for kv in s.values)[key]) >= at_least),
+                            None)  # fmt: skip
+
+            return values(diagnostics.wait_for(lambda a: values(a) is not None, SYNC_TIMEOUT, what=f"{key} >= {at_least}"))
 
         # Until the controller has matched this subscriber it answers nothing (discovery is not
         # simultaneous on both sides): the state at rest again until it is answered, once per stamp.
@@ -1225,7 +1233,7 @@ def test_state_controller_refuses_a_twist_that_would_overflow_the_dynamics(tmp_p
         counted("states_rejected", 1)  # taken before the next state replaces it (depth 1)
         send(3, [0.0] * 6)
         forces.wait_count(2, SYNC_TIMEOUT)
-        values = counted("commands_published", 2).values
+        values = counted("commands_published", 2)
         assert (values["commands_published"], values["commands_withheld"], values["states_rejected"]) == ("2", "0", "1"), values
         answers = forces.snapshot()
         assert len(answers) == 2 and all(np.all(np.isfinite(m.data)) for m in answers), answers  # none for the refused state
@@ -1315,9 +1323,9 @@ def test_rerun_viz_does_not_log_non_finite_joint_states(tmp_path):
             joints.publish(joint)
             time.sleep(0.2)
         assert viz.stop() == 0
-        rows, nonfinite = rrd_contents(rrd)
+        rows, nonfinite, poses = rrd_contents(rrd)
         print(f"\nrerun_viz after a NaN joint_states: {rows} rows, non-finite values {nonfinite}")
-        assert rows > 0 and not nonfinite, nonfinite
+        assert poses >= 2 and not nonfinite, (poses, nonfinite)  # the two good states
     finally:
         processes.close()
         ros.close()
