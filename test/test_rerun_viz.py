@@ -163,12 +163,6 @@ def _rerun_servers() -> set[int]:
     return {p.pid for p in psutil.process_iter(["cmdline"]) if "--serve-web" in (p.info["cmdline"] or [])}
 
 
-def _view_statistics(image: Image.Image, box) -> tuple[float, int]:
-    region = np.asarray(image.convert("RGB").crop(box), dtype=float)
-    colours = len(np.unique((region // 16).reshape(-1, 3), axis=0))
-    return float(region.std()), colours
-
-
 def _series_rows(image: Image.Image, box) -> int:
     """Rows of box holding pixels in a series' colour: saturated, unlike the viewer's greys (background,
     grid, axes, text)."""
@@ -217,17 +211,34 @@ def test_web_viewer_shows_the_whole_run(demo_run):
         assert _series_rows(blank, box) == 0  # the measure tells an empty panel apart
         rows = _series_rows(image, box)
         assert rows >= 5, (k, box, rows)
-    # The 3D view: the mechanism, its legs coloured by force (red: all six push here), fills a good
-    # share of the view between the top bar and the time panel.
+    # The 3D view shows the mechanism at the recording's end: pixels of the six legs' colours there,
+    # as the .rrd logged them (by force), run from the base plate to the platform, which the camera
+    # frames in the view's height (rerun_logging.camera). A blank view, an error overlay or a view of
+    # something else has none or few of them, or not spread so.
     box = (int(0.02 * width), int(0.08 * height), int(0.55 * width), int(0.9 * height))
-    spread, colours = _view_statistics(image, box)
-    assert spread > 10 and colours > 20, (spread, colours)
+    legs = _leg_pixels(image, box, _leg_colours_at_end(data))
+    rows, columns = np.nonzero(legs)
+    assert rows.size >= 6 * 200, rows.size  # six legs, each hundreds of pixels long and a few wide
+    assert np.ptp(rows) >= 0.4 * legs.shape[0] and np.ptp(columns) >= 0.2 * legs.shape[1], (np.ptp(rows), np.ptp(columns), legs.shape)
+    plate = np.abs(np.asarray(image.convert("RGB").crop(box), dtype=int) - rerun_logging.PLATFORM_COLOR).max(axis=-1) <= COLOUR_TOLERANCE
+    assert np.count_nonzero(plate) >= 100, np.count_nonzero(plate)  # the platform's outline
+
+
+# Per channel: how far a rendered pixel of a line strip is from its logged colour (antialiasing and
+# the software rasterizer's blending at the edges; the middle of a line is the colour itself).
+COLOUR_TOLERANCE = 30
+
+
+def _leg_colours_at_end(data) -> np.ndarray:
+    """(6, 3) RGB of the legs as logged at the last stamp of /world/legs."""
+    times, colours = data[("/" + rerun_logging.ENTITIES["legs"], "LineStrips3D:colors")]
+    rgba = np.array(colours[int(np.argmax(times))], dtype=np.uint32)
+    return np.stack([(rgba >> 24) & 255, (rgba >> 16) & 255, (rgba >> 8) & 255], axis=1).astype(int)
+
+
+def _leg_pixels(image: Image.Image, box, colours: np.ndarray) -> np.ndarray:
     region = np.asarray(image.convert("RGB").crop(box), dtype=int)
-    background = np.median(region.reshape(-1, 3), axis=0)
-    assert np.mean(np.abs(region - background).sum(axis=-1) > 60) > 0.01
-    reddish = (region[..., 0] > 150) & (region[..., 0] - region[..., 2] > 60) & (region[..., 0] - region[..., 1] > 60)
-    assert np.count_nonzero(reddish) > 500
-    assert rerun_logging.ENTITIES["legs"] == "world/legs"
+    return np.any([np.abs(region - colour).max(axis=-1) <= COLOUR_TOLERANCE for colour in colours], axis=0)
 
 
 def test_rrd_holds_the_commands_and_the_twists(run):
