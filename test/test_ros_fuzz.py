@@ -547,6 +547,14 @@ VIZ_TOPICS = {"platform/pose": PoseStamped, "platform/desired_pose": PoseStamped
               "platform/twist": TwistStamped, "platform/desired_twist": TwistStamped, "leg_forces": Float64MultiArray}
 
 
+# msg_docs: rerun_viz also ignores any value beyond +-1e30 (Rerun stores float32).
+VIZ_SHOWABLE = 1e30
+
+
+def showable(values) -> bool:
+    return all(math.isfinite(v) and abs(v) <= VIZ_SHOWABLE for v in values)
+
+
 @st.composite
 def viz_batch(draw):
     """(message, good) by topic. rerun_viz takes typed messages (rclpy drops undecodable bytes
@@ -558,19 +566,20 @@ def viz_batch(draw):
             continue
         if topic == "leg_forces":
             message, label = draw(leg_forces().filter(lambda drawn: not isinstance(drawn[0], bytes)))
-            batch[topic].append((message, label != "rejected"))  # beyond max_force is a command all the same
+            # beyond max_force is a command all the same
+            batch[topic].append((message, label != "rejected" and showable(message.data)))
         elif topic.endswith("twist"):
             values = draw(twists())
-            batch[topic].append((twist_message(values, draw(stamps())), all(math.isfinite(v) for v in values)))
+            batch[topic].append((twist_message(values, draw(stamps())), showable(values)))
         elif topic == "joint_states":
             message = draw(joint_states())
             good = (len(message.position) == 6 and len(message.effort) in (0, 6)
                     and list(message.name) in ([], [f"leg_{i}" for i in range(1, 7)])
-                    and all(math.isfinite(v) for v in [*message.position, *message.effort]))  # fmt: skip
+                    and showable([*message.position, *message.effort]))  # fmt: skip
             batch[topic].append((message, good))
         else:
             position, q, good = draw(poses())
-            batch[topic].append((pose_message(position, q, draw(stamps())), good))
+            batch[topic].append((pose_message(position, q, draw(stamps())), good and showable(position)))
     return batch
 
 
@@ -1018,7 +1027,8 @@ class Fuzzer:
 
     def send_viz(self, batch: dict) -> None:
         """msg_docs: rerun_viz ignores (and counts) a non-finite pose or twist, joint_states without six
-        finite legs or with other joint names, and a leg_forces the simulator would reject."""
+        finite legs or with other joint names, a leg_forces the simulator would reject, and any value
+        beyond +-1e30."""
         for topic, messages in batch.items():
             for message, good in messages:
                 self.publishers[f"viz:{topic}"].publish(message)

@@ -25,6 +25,9 @@ from stewart_ros.screenshot import _free_port, _wait_for_port, start_rerun_serve
 FLUSH_TIMEOUT_S = 5.0
 FLUSH_AGE_S = 0.1  # s of wall time a logged row waits for its batch at most: a live viewer updates at ~10 Hz
 PRUNE_EVERY_NS = 100_000_000  # ns of simulation time between two looks for stored messages to forget
+# Rerun stores float32 (at most 3.4e38), and the plots scale some values by up to 57.3 (rad to deg):
+# a finite value beyond this would be written as inf.
+SHOWABLE = 1e30
 
 PARAMETERS = [
     Param("output", "save", "spawn: a native viewer; save: an .rrd file; connect: a running viewer at url; "
@@ -178,6 +181,7 @@ class RerunVizNode(Node):
 
     def on_pose(self, data: bytes) -> None:
         stamp, position, rotation = conversions.pose_stamped_from_cdr(data, "platform/pose")
+        _showable("platform/pose position", position)
         self._check_time("pose", stamp)
         if not self._may_log(stamp):
             return
@@ -192,6 +196,7 @@ class RerunVizNode(Node):
             raise conversions.MessageError(f"joint names {names}, expected {conversions.LEG_NAMES}")
         if not (np.isfinite(position).all() and np.isfinite(effort).all()):
             raise conversions.MessageError("non-finite leg lengths or forces")
+        _showable("joint_states", position, effort)
         self._check_time("joints", stamp)
         self.joints[stamp] = position, effort if len(effort) == 6 else None
         self.joints_seen = time.monotonic()
@@ -201,6 +206,7 @@ class RerunVizNode(Node):
 
     def on_desired(self, data: bytes) -> None:
         stamp, position, rotation = conversions.pose_stamped_from_cdr(data, "platform/desired_pose")
+        _showable("platform/desired_pose position", position)
         if not self._may_log(stamp):
             return
         self.desired[stamp] = position, rotation
@@ -208,6 +214,7 @@ class RerunVizNode(Node):
 
     def on_twist(self, data: bytes) -> None:
         stamp, linear, angular = conversions.twist_stamped_from_cdr(data, "platform/twist")
+        _showable("platform/twist", linear, angular)
         self._check_time("twist", stamp)
         if not self._may_log(stamp):
             return
@@ -216,6 +223,7 @@ class RerunVizNode(Node):
 
     def on_desired_twist(self, data: bytes) -> None:
         stamp, linear, angular = conversions.twist_stamped_from_cdr(data, "platform/desired_twist")
+        _showable("platform/desired_twist", linear, angular)
         if not self._may_log(stamp):
             return
         self.desired_twists[stamp] = linear, angular
@@ -224,7 +232,9 @@ class RerunVizNode(Node):
     def on_leg_forces(self, data: bytes) -> None:
         """A command has no stamp: it is logged where the simulator's joint states show it applied
         (rerun_logging.CommandPlacer), at most max_rate."""
-        self._log_command(self.commands.command(conversions.leg_forces_from_cdr(data)))
+        forces = conversions.leg_forces_from_cdr(data)
+        _showable("leg_forces", forces)
+        self._log_command(self.commands.command(forces))
 
     def _log_command(self, placed: tuple[int, np.ndarray] | None) -> None:
         if placed is None:
@@ -311,6 +321,13 @@ class RerunVizNode(Node):
         self.recording.disconnect()
         if self._server is not None:
             stop_rerun_server(self._server)
+
+
+def _showable(what: str, *values) -> None:
+    """MessageError for a finite value Rerun cannot store (beyond SHOWABLE)."""
+    for array in values:
+        if np.abs(np.asarray(array, dtype=float)).max(initial=0.0) > SHOWABLE:
+            raise conversions.MessageError(f"{what}: beyond +-{SHOWABLE:g}, which Rerun's float32 cannot show")
 
 
 def main(args=None) -> int:
