@@ -29,6 +29,7 @@ from stewart_ros.progress import quiet
 # Hz of simulation time at which the demo's rerun_viz logs states: a line per 10 ms looks smooth and
 # leaves rerun_viz most of a core's headroom beside a 1 kHz lockstep loop on two cores.
 VIEWER_RATE = 100.0
+RECORDER_MATCH_TIMEOUT = 30.0  # s of wall time for the bag recorder to receive the trajectory
 
 
 @dataclass
@@ -173,12 +174,13 @@ def run_closed_loop(platform: Platform, out: Path, kp: float, kd: float, label: 
     duration = trajectory.duration + hold_after
     processes, logs = [], []
 
-    def launch(name: str, command: list[str] | dict) -> None:
+    def launch(name: str, command: list[str] | dict) -> Path:
         logs.append(out / f"{tag}_{name}.log")
         if isinstance(command, dict):  # a node's parameters
             processes.append(start_node(name, command, logs[-1], env))
         else:
             processes.append(start_process(command, logs[-1], env))
+        return logs[-1]
 
     watcher = Monitor(env)
     say(f"{label}: starting the nodes" + (", rerun_viz" if rrd is not None else "")
@@ -189,7 +191,7 @@ def run_closed_loop(platform: Platform, out: Path, kp: float, kd: float, label: 
         if rrd is not None:
             launch("rerun_viz", {"output": "save", "rrd_path": str(rrd), "max_rate": VIEWER_RATE})
         if bag is not None:
-            launch("bag_record", [sys.executable, "-m", "stewart_ros.cli", "bag", "record", "-o", str(bag),
+            recorder_log = launch("bag_record", [sys.executable, "-m", "stewart_ros.cli", "bag", "record", "-o", str(bag),
                                   "--use-sim-time"])
         subscribers = 1 + (rrd is not None) + (bag is not None)
         if not watcher.wait_for_publishers(timeout=60.0, pose_subscribers=subscribers):
@@ -206,6 +208,10 @@ def run_closed_loop(platform: Platform, out: Path, kp: float, kd: float, label: 
             logged = watcher.wait_for_viewer(duration, 1.0 / VIEWER_RATE)
             at = (watcher.viewer_logged_ns or 0) * 1e-9
             say(f"{label}: rerun_viz logged up to t = {at:.3f} s" + ("" if logged else ", and stopped there"))
+        if bag is not None and not _wait_for_text(recorder_log, "first message on /platform/trajectory", RECORDER_MATCH_TIMEOUT):
+            # The trajectory publisher's transient-local writer reaches the recorder once discovery
+            # between the two completes: seconds on a loaded machine, maybe after the run ended.
+            say(f"{label}: warning: the bag recorder has not received the trajectory")
         say(f"{label}: stopping the nodes")
     finally:
         codes = stop_processes(processes)
@@ -227,6 +233,16 @@ def run_closed_loop(platform: Platform, out: Path, kp: float, kd: float, label: 
     offline = inverse_dynamics(platform, *trajectory(force_times - 1e-3))
     speed = (times[-1] - times[0]) / wall if wall > 0 else float("nan")
     return RunResult(label, times, position_error, orientation_error, force_times, forces, offline, speed, codes, logs)
+
+
+def _wait_for_text(path: Path, text: str, timeout: float) -> bool:
+    """Whether text appears in a child's log within timeout s."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if text in path.read_text(errors="replace"):
+            return True
+        time.sleep(0.05)
+    return False
 
 
 def summary(results: list[RunResult]) -> str:

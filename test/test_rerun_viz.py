@@ -63,6 +63,21 @@ def _bag_pose_stamps(bag) -> set[int]:
     return stamps
 
 
+def _bag_applied_forces(bag) -> dict[int, tuple]:
+    """stamp (ns) -> the efforts (the forces applied over the step before it) of the /joint_states in
+    the demo's bag, read by rosbags: the recorder's deep queue holds nearly every state, where the
+    demo's monitor in this process missed a quarter of them on a loaded machine."""
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+
+    store, applied = get_typestore(Stores.ROS2_JAZZY), {}
+    with Reader(bag) as reader:
+        for connection, _, data in reader.messages([c for c in reader.connections if c.topic == "/joint_states"]):
+            message = store.deserialize_cdr(data, connection.msgtype)
+            applied[message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec] = tuple(message.effort)
+    return applied
+
+
 def test_demo_prints_its_stages_as_it_goes(demo_run):
     """A line per stage, with the seconds since the start, in the order the demo runs them."""
     *_, printed = demo_run
@@ -241,16 +256,16 @@ def _leg_pixels(image: Image.Image, box, colours: np.ndarray) -> np.ndarray:
     return np.any([np.abs(region - colour).max(axis=-1) <= COLOUR_TOLERANCE for colour in colours], axis=0)
 
 
-def test_rrd_holds_the_commands_and_the_twists(run):
+def test_rrd_holds_the_commands_and_the_twists(demo_run):
     """Checked against what the other nodes did. A command has no stamp; one logged at stamp t is the
     force the simulator reports applying over the step from t (the run stays below max_force: nothing
-    clamps), as the monitor saw it. The desired twist is the Section IV trajectory's at its stamps."""
-    result, rrd = run
-    data, _ = _columns(rrd)
+    clamps), as the bag recorded it. The desired twist is the Section IV trajectory's at its stamps."""
+    _, files, *_ = demo_run
+    data, _ = _columns(files.rrd)
     command_t, commands = data[("/plots/leg_force_commands", "Scalars:scalars")]
-    applied = {round(t * 1e9): f for t, f in zip(result.force_times, result.forces)}
-    # Within the monitored window: rerun_viz, keeping up, logs on while the nodes are being stopped.
-    window = [(t, c) for t, c in zip(command_t, commands) if t + 1_000_000 <= round(result.force_times[-1] * 1e9)]
+    applied = _bag_applied_forces(files.bag)
+    # Within the recorded window: rerun_viz, keeping up, logs on while the nodes are being stopped.
+    window = [(t, c) for t, c in zip(command_t, commands) if t + 1_000_000 <= max(applied)]
     checked = [(np.array(c, dtype=float), applied[t + 1_000_000]) for t, c in window if t + 1_000_000 in applied]
     assert len(checked) > 0.9 * len(window) > 100, (len(checked), len(window), len(command_t))
     for commanded, reported in checked:

@@ -144,6 +144,8 @@ class _Recorder:
             connection = self.connections.get(topic)
             if connection is None:
                 connection = self._add_connection(topic, msgtype)
+                # What a supervisor waits for before it stops the recorder (stewart_ros.demo).
+                self.say(f"first message on {topic}")
             self.writer.write(connection, stamp, data)
             self.counts[topic] = self.counts.get(topic, 0) + 1
             self.total += 1
