@@ -147,9 +147,13 @@ async function main() {
       // The viewer answers on its next frame; ask again after one has passed.
       await page.evaluate(() => new Promise((resolve) => requestAnimationFrame(() => setTimeout(resolve, 200))));
     }
-    // Two more frames: the one after the state was read has painted it.
-    await page.evaluate(() => new Promise((resolve) => requestAnimationFrame(() => requestAnimationFrame(resolve))));
-    note('two frames painted');
+    // A few more frames and half a second: the frame after the state was read has painted it, and
+    // on a loaded machine the software rasterizer may finish the plots a frame or two later.
+    for (let frame = 0; frame < 5; frame++) {
+      await page.evaluate(() => new Promise((resolve) => requestAnimationFrame(() => requestAnimationFrame(resolve))));
+    }
+    await page.waitForTimeout(500);
+    note('frames painted');
     // Software rendering on a loaded machine can take long to produce a frame.
     await page.screenshot({ path: out, timeout: 120000 });
     note('screenshot taken');
