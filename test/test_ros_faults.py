@@ -455,7 +455,12 @@ def test_command_flood_at_10_khz_leaves_the_simulator_running(ros, processes, tm
 
     observer = Observer(ros)
     observer.start()
-    simulator = processes.start("simulator", {"mode": "realtime", "platform_file": str(zero_gravity_platform(tmp_path))})
+    """A 10 kHz flood of valid commands: the simulator keeps stepping (at least half the real-time
+    factor it keeps under a 1 kHz stream: a bound on stalling, not a measure of real time, which
+    bench/ measures), keeps publishing its state, takes the commands and refuses none, and never
+    faults (README, "Tests")."""
+    simulator = processes.start("simulator", {"mode": "realtime", "real_time_factor": REAL_TIME_FACTOR,
+                                              "platform_file": str(zero_gravity_platform(tmp_path))})  # fmt: skip
     observer.wait(lambda: len(observer.joints) > 100 and observer.status_values(SIM_STATUS), STARTUP_TIMEOUT,
                   "the simulator publishing", [simulator])  # fmt: skip
     process = psutil.Process(simulator.pid)
@@ -484,7 +489,9 @@ def test_command_flood_at_10_khz_leaves_the_simulator_running(ros, processes, tm
     assert simulator.running(), simulator.describe()
     assert results["flood"]["states"] > 0, "no state published during the flood"
     assert ratio >= 0.5, results
-    assert final.level != 2, final  # no fault
+    assert results["flood"]["commands"] > results["baseline"]["commands"] > 0, results  # taken, more under the flood
+    assert final.values["commands_rejected"] == "0", final.values
+    assert not [s for s in observer.status_values(SIM_STATUS) if s.level == 2], "the simulator faulted"
     assert_no_traceback(simulator)
 
 
