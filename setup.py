@@ -28,6 +28,9 @@ setup(
         ('share/' + PACKAGE_NAME + '/msg_docs', sorted(glob('msg_docs/*.md'))),
         ('share/' + PACKAGE_NAME + '/launch', sorted(glob('launch/*.launch.py'))),
         ('share/' + PACKAGE_NAME + '/rviz', sorted(glob('rviz/*.rviz'))),
+        # The screenshot script, installed without its node_modules (`npm ci` there fetches them).
+        ('share/' + PACKAGE_NAME + '/browser', ['tools/browser/screenshot.js', 'tools/browser/package.json',
+                                                'tools/browser/package-lock.json']),
     ],
     install_requires=['numpy', 'numba', 'scipy', 'pyyaml', 'matplotlib', 'rerun-sdk', 'rosbags'],
     # setuptools ignores tests_require; `pip install .[test]` uses this.

@@ -273,7 +273,8 @@ class DemoFiles:
     screenshot: Path | None = None
     viewer_state: dict | None = None  # what the web viewer reported when the screenshot was taken
     overview: Path | None = None
-    problems: list = field(default_factory=list)
+    problems: list = field(default_factory=list)  # what went wrong: the demo exits 1
+    notes: list = field(default_factory=list)  # what is missing for a reason that is not a failure
 
 
 def run_demo(platform: Platform, out: Path, kp: float, kd: float, feedforward: bool = True,
@@ -303,7 +304,7 @@ def _finish_recording(files: DemoFiles, live: Path, out: Path, label: str, say: 
     from stewart_ros.bags.reporting import overview
     from stewart_ros.bags.store import BagError
     from stewart_ros.rerun_logging import optimize_rrd
-    from stewart_ros.screenshot import ScreenshotError, screenshot_rrd
+    from stewart_ros.screenshot import BrowserMissing, ScreenshotError, screenshot_rrd
 
     try:
         optimize_rrd(live, files.rrd)
@@ -318,6 +319,8 @@ def _finish_recording(files: DemoFiles, live: Path, out: Path, label: str, say: 
         shot = screenshot_rrd(files.rrd, out / "section4_rerun.png")
         files.screenshot, files.viewer_state = shot.path, shot.state
         say(f"screenshot taken: {files.screenshot}")
+    except BrowserMissing as error:  # an install without the browser tooling: the run is fine
+        files.notes.append(f"no screenshot: {error}")
     except (ScreenshotError, OSError, subprocess.TimeoutExpired) as error:
         files.problems.append(f"no screenshot: {error}")
     try:
@@ -339,5 +342,5 @@ def files_text(files: DemoFiles) -> str:
         lines.append(f"screenshot of the Rerun web viewer: {files.screenshot}")
     if files.overview is not None:
         lines.append(f"overview of the run (pose, tracking error, leg forces): {files.overview}")
-    lines += files.problems
+    lines += files.notes + files.problems
     return "\n".join(lines)

@@ -21,12 +21,37 @@ import urllib.parse
 from pathlib import Path
 from typing import NamedTuple
 
-TOOLS = Path(__file__).resolve().parent.parent / "tools" / "browser"
 TIMELINE = "sim_time"
+BROWSER_ENV = "STEWART_ROS_BROWSER"  # a directory with screenshot.js and node_modules/playwright-core
 
 
 class ScreenshotError(RuntimeError):
     pass
+
+
+class BrowserMissing(ScreenshotError):
+    """node or playwright-core is not installed: no screenshot, and nothing wrong with the run."""
+
+
+def browser_directory() -> Path:
+    """Where screenshot.js and its node_modules are: $STEWART_ROS_BROWSER, else the source tree's
+    tools/browser (`make browser`), else the installed share/stewart_ros/browser (`npm ci` there).
+    BrowserMissing names them when none has node and playwright-core."""
+    from stewart_ros.resources import share_path
+
+    candidates = [Path(os.environ[BROWSER_ENV])] if os.environ.get(BROWSER_ENV) else []
+    candidates.append(Path(__file__).resolve().parent.parent / "tools" / "browser")
+    try:
+        candidates.append(share_path("browser"))
+    except FileNotFoundError:
+        pass
+    if shutil.which("node") is not None:
+        for directory in candidates:
+            if (directory / "screenshot.js").is_file() and (directory / "node_modules" / "playwright-core").is_dir():
+                return directory
+    raise BrowserMissing(f"node and playwright-core are needed (looked in {', '.join(map(str, candidates))}): run "
+                         f"`make browser` in the source tree, or `npm ci` in the installed share/stewart_ros/browser, "
+                         f"or set {BROWSER_ENV} to a directory with screenshot.js and node_modules")
 
 
 class Screenshot(NamedTuple):
@@ -107,9 +132,8 @@ class _FileServer:
 def screenshot_rrd(rrd: Path, out_png: Path, timeout: float = 240.0, width: int = 1600, height: int = 900) -> Screenshot:
     """Open rrd in the web viewer on loopback, wait (up to timeout s) until it has loaded the whole
     recording and shows its end, and save a screenshot to out_png."""
+    tools = browser_directory()
     node = shutil.which("node")
-    if node is None or not (TOOLS / "node_modules" / "playwright-core").exists():
-        raise ScreenshotError(f"node and {TOOLS}/node_modules/playwright-core are needed: run `make browser`")
     end_ns = end_of_recording_ns(rrd)
     rerun = rerun_executable()
     subprocess.run([rerun, "analytics", "disable"], capture_output=True, timeout=30)  # no phoning home
@@ -126,7 +150,7 @@ def screenshot_rrd(rrd: Path, out_png: Path, timeout: float = 240.0, width: int 
         with tempfile.TemporaryDirectory() as folder:
             state_path = Path(folder) / "state.json"
             result = subprocess.run(
-                [node, str(TOOLS / "screenshot.js"), url, str(out_png), "--end-ns", str(end_ns),
+                [node, str(tools / "screenshot.js"), url, str(out_png), "--end-ns", str(end_ns),
                  "--state", str(state_path), "--timeout-ms", str(int(timeout * 1e3)),
                  "--width", str(width), "--height", str(height)],
                 capture_output=True, text=True, timeout=timeout + 180,

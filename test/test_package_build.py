@@ -108,6 +108,8 @@ def test_install_layout(colcon_build):
     for cfg in (colcon_build['src'] / 'config').glob('*.yaml'):
         assert (share / 'config' / cfg.name).is_file(), f'{cfg.name} not installed'
     # Where `ros2 launch stewart_ros <file>` and the viewer's -d look.
+    # The screenshot script, for `stewart-ros demo` from an install (npm ci there adds its modules).
+    assert (share / 'browser' / 'screenshot.js').is_file() and (share / 'browser' / 'package-lock.json').is_file()
     for folder, pattern in (('launch', '*.launch.py'), ('rviz', '*.rviz')):
         sources = sorted(p.name for p in (colcon_build['src'] / folder).glob(pattern))
         assert sources and sorted(p.name for p in (share / folder).glob(pattern)) == sources, folder
