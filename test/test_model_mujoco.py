@@ -74,7 +74,7 @@ def _random_states(platform, n=40, seed=7):
 
 
 def test_mujoco_mechanism_has_the_platform_geometry_and_masses(platform, model):
-    """The MJCF places every body where the platform says, at home and at a displaced pose: piston
+    """The model places every body where the platform says, at home and at a displaced pose: piston
     ends on B_i, the cylinder's centre of mass c1 from A_i, the piston's l - c2 from A_i."""
     data = mujoco.MjData(model)
     adr = addresses(model)

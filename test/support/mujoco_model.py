@@ -75,26 +75,37 @@ def leg_layout(platform) -> LegLayout:
 # -- the model ------------------------------------------------------------------------------------
 
 
-def _vec(values) -> str:
-    return " ".join(repr(float(x)) for x in np.ravel(values))
-
-
-def _full_inertia(matrix: np.ndarray) -> str:
-    """MJCF fullinertia order: ixx iyy izz ixy ixz iyz."""
+def _full_inertia(matrix: np.ndarray) -> list[float]:
+    """MuJoCo's fullinertia order: ixx iyy izz ixy ixz iyz."""
     I = matrix
-    return _vec([I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]])
+    return [float(x) for x in (I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2])]
 
 
-def build_mjcf(
+def _integrator(name: str):
+    """An MJCF integrator name ("Euler", "RK4", "implicit", "implicitfast") as mujoco.mjtIntegrator."""
+    import mujoco
+
+    try:
+        return mujoco.mjtIntegrator.__members__[f"mjINT_{name.upper()}"]
+    except KeyError:
+        raise ValueError(f"unknown MuJoCo integrator {name!r}") from None
+
+
+def build_spec(
     platform,
     timestep: float = 1e-4,
     integrator: str = "RK4",
     solref: tuple[float, float] | None = None,
     solimp: tuple[float, ...] = STIFF_SOLIMP,
     minimal_inertia: float = MINIMAL_INERTIA,
-) -> str:
-    """The mechanism as MJCF text. ``solref`` defaults to (2 timestep, 1): the stiffest time constant
-    MuJoCo's refsafe allows, critically damped."""
+):
+    """The mechanism as a mujoco.MjSpec. ``solref`` defaults to (2 timestep, 1): the stiffest time
+    constant MuJoCo's refsafe allows, critically damped.
+
+    ``spec.to_xml()`` is a readable view, not this model: it writes ~6 significant digits (positions
+    move ~3e-7 m, the 1e-12 kg m^2 inertias are lost), so compile the spec itself."""
+    import mujoco
+
     layout = leg_layout(platform)
     if solref is None:
         solref = (2.0 * timestep, 1.0)
@@ -103,7 +114,48 @@ def build_mjcf(
         raise ValueError(f"leg_transverse_inertia {ixx!r} too small for MuJoCo's minimum body inertia")
     c1, c2 = float(platform.cylinder_com_distance), float(platform.piston_com_distance)
 
-    bodies, equalities, actuators = [], [], []
+    spec = mujoco.MjSpec()
+    spec.modelname = "stewart_6ups"
+    spec.compiler.degree = False  # angles in radians
+    spec.compiler.autolimits = True
+    spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE  # there are no geoms
+
+    option = spec.option
+    option.timestep = timestep
+    option.integrator = _integrator(integrator)
+    option.gravity = np.asarray(platform.gravity, dtype=float)
+    option.solver = mujoco.mjtSolver.mjSOL_NEWTON
+    option.iterations = 100
+    option.tolerance = 1e-15
+    option.ls_tolerance = 1e-12
+    option.jacobian = mujoco.mjtJacobian.mjJAC_DENSE
+    disabled = mujoco.mjtDisableBit
+    # Warmstart stays enabled (its bit is not set).
+    option.disableflags = disabled.mjDSBL_CONTACT | disabled.mjDSBL_FRICTIONLOSS | disabled.mjDSBL_SPRING | disabled.mjDSBL_DAMPER
+
+    # Defaults for every joint and equality added below: no passive forces, the constraints' softness.
+    default = spec.default
+    default.joint.damping[:] = 0.0
+    default.joint.armature = 0.0
+    default.joint.frictionloss = 0.0
+    default.joint.stiffness[:] = 0.0
+    default.equality.solref = [float(x) for x in solref]
+    default.equality.solimp = [float(x) for x in solimp]
+
+    world = spec.worldbody
+    hinge, slide = mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE
+    top = world.add_body(
+        name="platform",
+        pos=np.asarray(platform.home_position, dtype=float),
+        mass=float(platform.platform_mass),
+        ipos=[0.0, 0.0, 0.0],
+        fullinertia=_full_inertia(np.asarray(platform.platform_inertia, dtype=float)),
+        explicitinertial=True,
+    )
+    top.add_freejoint(name="platform")
+    for i in range(6):
+        top.add_site(name=f"B{i + 1}", pos=np.asarray(platform.platform_points[i], dtype=float))
+
     for i in range(6):
         n = i + 1
         s0 = layout.home_directions[i]
@@ -112,59 +164,43 @@ def build_mjcf(
         # Both bodies have zero rotation at home, so their frames are the base frame's axes.
         cylinder_inertia = (ixx - minimal_inertia) * transverse + minimal_inertia * axial
         piston_inertia = minimal_inertia * np.eye(3)
+        cylinder = world.add_body(
+            name=f"cylinder{n}",
+            pos=layout.base_points[i],
+            mass=float(platform.cylinder_mass),
+            ipos=c1 * s0,
+            fullinertia=_full_inertia(cylinder_inertia),
+            explicitinertial=True,
+        )
+        cylinder.add_joint(name=f"u{n}a", type=hinge, pos=[0.0, 0.0, 0.0], axis=layout.first_axes[i])
+        cylinder.add_joint(name=f"u{n}b", type=hinge, pos=[0.0, 0.0, 0.0], axis=layout.second_axes[i])
         # The piston's frame sits at B_i's home position on the leg; the slide moves it along s0, so at
         # slide q the piston end is l0 + q from A_i (q = l - l0) and its centre of mass, -c2 s0 from the
         # frame, is l - c2 from A_i.
-        bodies.append(
-            f"""
-    <body name="cylinder{n}" pos="{_vec(layout.base_points[i])}">
-      <joint name="u{n}a" type="hinge" pos="0 0 0" axis="{_vec(layout.first_axes[i])}"/>
-      <joint name="u{n}b" type="hinge" pos="0 0 0" axis="{_vec(layout.second_axes[i])}"/>
-      <inertial pos="{_vec(c1 * s0)}" mass="{platform.cylinder_mass!r}" fullinertia="{_full_inertia(cylinder_inertia)}"/>
-      <body name="piston{n}" pos="{_vec(layout.home_lengths[i] * s0)}">
-        <joint name="slide{n}" type="slide" pos="0 0 0" axis="{_vec(s0)}"/>
-        <inertial pos="{_vec(-c2 * s0)}" mass="{platform.piston_mass!r}" fullinertia="{_full_inertia(piston_inertia)}"/>
-        <site name="piston_end{n}" pos="0 0 0"/>
-      </body>
-    </body>"""
+        piston = cylinder.add_body(
+            name=f"piston{n}",
+            pos=layout.home_lengths[i] * s0,
+            mass=float(platform.piston_mass),
+            ipos=-c2 * s0,
+            fullinertia=_full_inertia(piston_inertia),
+            explicitinertial=True,
         )
-        equalities.append(f'    <connect name="closure{n}" site1="piston_end{n}" site2="B{n}"/>')
-        actuators.append(f'    <motor name="leg{n}" joint="slide{n}" gear="1"/>')
-    sites = "\n".join(
-        f'      <site name="B{i + 1}" pos="{_vec(platform.platform_points[i])}"/>' for i in range(6)
-    )
-    return f"""<mujoco model="stewart_6ups">
-  <compiler angle="radian" autolimits="true" inertiafromgeom="false"/>
-  <option timestep="{timestep!r}" integrator="{integrator}" gravity="{_vec(platform.gravity)}"
-          solver="Newton" iterations="100" tolerance="1e-15" ls_tolerance="1e-12" jacobian="dense">
-    <flag contact="disable" frictionloss="disable" spring="disable" damper="disable" warmstart="enable"/>
-  </option>
-  <default>
-    <joint damping="0" armature="0" frictionloss="0" stiffness="0"/>
-    <equality solref="{_vec(solref)}" solimp="{_vec(solimp)}"/>
-  </default>
-  <worldbody>
-    <body name="platform" pos="{_vec(platform.home_position)}">
-      <freejoint name="platform"/>
-      <inertial pos="0 0 0" mass="{platform.platform_mass!r}" fullinertia="{_full_inertia(np.asarray(platform.platform_inertia))}"/>
-{sites}
-    </body>{"".join(bodies)}
-  </worldbody>
-  <equality>
-{chr(10).join(equalities)}
-  </equality>
-  <actuator>
-{chr(10).join(actuators)}
-  </actuator>
-</mujoco>
-"""
+        piston.add_joint(name=f"slide{n}", type=slide, pos=[0.0, 0.0, 0.0], axis=s0)
+        piston.add_site(name=f"piston_end{n}", pos=[0.0, 0.0, 0.0])
+
+    for n in range(1, 7):
+        spec.add_equality(name=f"closure{n}", type=mujoco.mjtEq.mjEQ_CONNECT, objtype=mujoco.mjtObj.mjOBJ_SITE,
+                          name1=f"piston_end{n}", name2=f"B{n}")
+    for n in range(1, 7):
+        motor = spec.add_actuator(name=f"leg{n}", target=f"slide{n}", trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        motor.set_to_motor()  # force = ctrl (gain 1, no bias, no dynamics)
+        motor.gear = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    return spec
 
 
 def build_model(platform, **options):
-    """The compiled mujoco.MjModel of :func:`build_mjcf` (same keyword options)."""
-    import mujoco
-
-    return mujoco.MjModel.from_xml_string(build_mjcf(platform, **options))
+    """The compiled mujoco.MjModel of :func:`build_spec` (same keyword options)."""
+    return build_spec(platform, **options).compile()
 
 
 class Addresses(NamedTuple):
