@@ -206,6 +206,9 @@ def real_run(tmp_path_factory) -> RealRun:
                                      out / 'trajectory_publisher.log', env))
         assert monitor.spin_until(lambda: poses and poses[-1] >= SIM_SECONDS * 1e9, 120), \
             f'the closed loop did not run (last stamp {poses[-1:]}); logs in {out}'
+        # The trajectory publisher's latched message reaches the recorder once those two have
+        # discovered each other, which on a loaded machine can be after the short run has ended.
+        wait_for_text(out / 'record.log', 'first message on /platform/trajectory', recorder)
     finally:
         processes.stop_processes(nodes)
         monitor.close()
@@ -678,6 +681,8 @@ def test_to_rrd_logs_the_run_on_the_message_stamps(real_run, tmp_path, capsys):
     desired = unique_stamps(m for _, _, m in messages['/platform/desired_pose'])
     twists = unique_stamps(m for _, _, m in messages['/platform/twist'])
     desired_twists = unique_stamps(m for _, _, m in messages['/platform/desired_twist'])
+    joint_efforts = {stamp(m): tuple(m.effort) for _, _, m in messages['/joint_states']}
+    commands = {tuple(m.data) for _, _, m in messages['/leg_forces']}
     # Forces come from joint_states (a pose without one has no arrows); leg lengths from joint_states
     # or, for a pose without one, from the pose's inverse kinematics.
     expected = {'/world/platform': poses, '/world/legs': poses, '/world/legs/force': np.intersect1d(poses, joints),
@@ -689,9 +694,11 @@ def test_to_rrd_logs_the_run_on_the_message_stamps(real_run, tmp_path, capsys):
                 '/plots/pose/position': poses, '/plots/pose/orientation': poses,
                 '/plots/velocity/linear/actual': twists, '/plots/velocity/angular/actual': twists,
                 '/plots/velocity/linear/desired': desired_twists, '/plots/velocity/angular/desired': desired_twists,
-                # In lockstep the joint state at t reports the command applied over (t - 1 ms, t]: every
-                # command is placed at the start of its step, the stamp of the state it answers.
-                '/plots/leg_force_commands': joints[1:] - 1_000_000,
+                # In lockstep the joint state at t reports the command applied over (t - 1 ms, t]: a
+                # command is placed at the start of its step, the stamp of the state it answers, when
+                # the bag holds it (a recorder on a loaded machine can lose some).
+                '/plots/leg_force_commands': np.array(sorted(t - 1_000_000 for t in joints[1:] if joint_efforts[t] in commands),
+                                                      dtype=np.int64),
                 # The force scale of the whole bag, said once: with the first state that has forces.
                 '/world/legend': np.intersect1d(poses, joints)[:1]}
     assert set(times) == set(expected)
