@@ -260,14 +260,19 @@ def test_rrd_holds_the_commands_and_the_twists(demo_run):
     """Checked against what the other nodes did. A command has no stamp; one logged at stamp t is the
     force the simulator reports applying over the step from t (the run stays below max_force: nothing
     clamps), as the bag recorded it. The desired twist is the Section IV trajectory's at its stamps."""
-    _, files, *_ = demo_run
+    result, files, *_ = demo_run
     data, _ = _columns(files.rrd)
     command_t, commands = data[("/plots/leg_force_commands", "Scalars:scalars")]
     applied = _bag_applied_forces(files.bag)
     # Within the recorded window: rerun_viz, keeping up, logs on while the nodes are being stopped.
     window = [(t, c) for t, c in zip(command_t, commands) if t + 1_000_000 <= max(applied)]
     checked = [(np.array(c, dtype=float), applied[t + 1_000_000]) for t, c in window if t + 1_000_000 in applied]
-    assert len(checked) > 0.9 * len(window) > 100, (len(checked), len(window), len(command_t))
+    # rerun_viz logs a command at most every 1 / max_rate s of simulation time (demo.VIEWER_RATE): a
+    # run of 1.2 s has at most 120; a command it cannot place (its joint state or its step lost) is
+    # not drawn, so half of them is the bound of "it logs the commands", and the equality below the
+    # check of what it logs.
+    most = demo.VIEWER_RATE * result.times[-1]
+    assert len(window) >= 0.5 * most and len(checked) >= 0.9 * len(window), (len(checked), len(window), most)
     for commanded, reported in checked:
         np.testing.assert_array_equal(commanded, reported)
     pose_t = set(data[("/world/platform", "Transform3D:translation")][0])

@@ -1308,6 +1308,28 @@ def test_leg_forces_with_a_layout_dimension_of_size_0_is_rejected(tmp_path):
         ros.close()
 
 
+def _viz_last_logged(diagnostics: TopicLog) -> float | None:
+    """rerun_viz's newest last_logged_stamp (s) in /diagnostics, or None."""
+    for array in reversed(diagnostics.snapshot()):
+        for status in array.status:
+            if status.name == "rerun_viz: logging":
+                values = {kv.key: kv.value for kv in status.values}
+                return None if values["last_logged_stamp"] == "none" else float(values["last_logged_stamp"])
+    return None
+
+
+def _logged_pose_stamps(rrd) -> list[int]:
+    """The sim_time (ns) of every /world/platform row of an .rrd."""
+    import pyarrow as pa
+    from rerun.chunk import RrdReader
+
+    stamps = []
+    for chunk in RrdReader(rrd).stream():
+        if not chunk.is_static and chunk.entity_path == "/world/platform":
+            stamps += chunk.to_record_batch().column("sim_time").cast(pa.int64()).to_pylist()
+    return sorted(stamps)
+
+
 def test_rerun_viz_does_not_log_non_finite_joint_states(tmp_path):
     rrd = tmp_path / "viz.rrd"
     ros = RosSession()
@@ -1316,26 +1338,36 @@ def test_rerun_viz_does_not_log_non_finite_joint_states(tmp_path):
         node = ros.node("viz_probe")
         poses = node.create_publisher(PoseStamped, "platform/pose", reliable(DEPTH["state"]))
         joints = node.create_publisher(JointState, "joint_states", reliable(DEPTH["state"]))
+        diagnostics = TopicLog(node, DiagnosticArray, "/diagnostics")
         ros.add(node)
         viz = processes.start("rerun_viz", {"output": "save", "rrd_path": str(rrd), "max_rate": 1000.0},
                               executable=BIN / "rerun_viz")  # fmt: skip
-        wait_until(lambda: (poses.get_subscription_count() and joints.get_subscription_count()) or not viz.running(),
-                   STARTUP_TIMEOUT, "rerun_viz")  # fmt: skip
-        time.sleep(0.5)
         lengths = legs_and_condition(HOME, np.eye(3))[0].tolist()
-        for k in range(1, 4):  # good, NaN, good: one state each, 10 ms apart, the pose first as the simulator does
-            stamp = (0, k * 10 * MS)
-            pose = pose_message(HOME, [0.0, 0.0, 0.0, 1.0], stamp)
-            joint = JointState(name=[f"leg_{i}" for i in range(1, 7)], position=lengths if k != 2 else [math.nan] * 6,
-                               effort=[2.5] * 6 if k != 2 else [math.nan] * 6)  # fmt: skip
+
+        def send(k: int, good: bool) -> None:  # the pose first, as the simulator does
+            stamp = (0, k * MS)
+            joint = JointState(name=[f"leg_{i}" for i in range(1, 7)], position=lengths if good else [math.nan] * 6,
+                               effort=[2.5] * 6 if good else [math.nan] * 6)  # fmt: skip
             joint.header.stamp.sec, joint.header.stamp.nanosec = stamp
-            poses.publish(pose)
+            poses.publish(pose_message(HOME, [0.0, 0.0, 0.0, 1.0], stamp))
             joints.publish(joint)
-            time.sleep(0.2)
+
+        # Discovery is not simultaneous on both sides: a state sent before rerun_viz has matched this
+        # node is lost. A first state (1 ms), sent until rerun_viz says it logged it, is the handshake.
+        def handshake() -> bool:
+            send(1, True)
+            return _viz_last_logged(diagnostics) == 0.001 or not viz.running()
+
+        wait_until(handshake, STARTUP_TIMEOUT, "rerun_viz logging a first state", interval=0.2)
+        for k, good in ((10, True), (20, False), (30, True)):  # good, NaN, good: 10 ms apart
+            send(k, good)
+        wait_until(lambda: _viz_last_logged(diagnostics) == 0.030 or not viz.running(), SYNC_TIMEOUT,
+                   "rerun_viz logging the state at 30 ms", interval=0.05)  # fmt: skip
         assert viz.stop() == 0
-        rows, nonfinite, poses = rrd_contents(rrd)
-        print(f"\nrerun_viz after a NaN joint_states: {rows} rows, non-finite values {nonfinite}")
-        assert poses >= 2 and not nonfinite, (poses, nonfinite)  # the two good states
+        rows, nonfinite, _ = rrd_contents(rrd)
+        logged = sorted(set(_logged_pose_stamps(rrd)) - {1 * MS})
+        print(f"\nrerun_viz after a NaN joint_states: {rows} rows, poses logged at {logged} ns, non-finite values {nonfinite}")
+        assert logged == [10 * MS, 30 * MS] and not nonfinite, (logged, nonfinite)  # the two good states only
     finally:
         processes.close()
         ros.close()
