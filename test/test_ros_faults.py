@@ -973,7 +973,7 @@ def test_trajectory_through_a_singularity_is_rejected(ros, processes, platform):
 def test_bag_record_stopped_while_messages_flow_keeps_every_received_message(ros, tmp_path, signum):
     """leg_forces numbered 0, 1, 2, ... at ~1 kHz from this process (reliable, keep all), and still
     flowing when the recorder gets the signal and until it has exited. The bag must be readable and
-    hold exactly the messages the recorder says it received: 0 .. N-1, none missing. (test_bags.py
+    hold exactly the messages the recorder says it received, consecutive, none missing. (test_bags.py
     covers the stop after a run and after every message was acknowledged.)"""
     import threading
 
@@ -1024,5 +1024,7 @@ def test_bag_record_stopped_while_messages_flow_keeps_every_received_message(ros
     print(f"\nbag record {signum.name} while {at_signal} messages had been sent at ~1 kHz: exited {code} after "
           f"{seconds:.2f} s; {sent['n']} sent in all, {logged_count} received and {len(values)} in the bag")
     assert len(values) == logged_count > 0
-    assert values == [float(k) for k in range(len(values))], "the bag is not 0 .. N-1: a message went missing"
+    # From the first one the recorder got (one sent before it had matched this node is lost on the
+    # way, not by the recorder) to the last, none missing.
+    assert values == [values[0] + k for k in range(len(values))], "the bag is not consecutive: a message went missing"
     assert len(values) >= at_signal * 0.9  # what came before the signal is in (most of it: delivery lags a little)

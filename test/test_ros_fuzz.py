@@ -1287,12 +1287,13 @@ def test_leg_forces_with_a_layout_dimension_of_size_0_is_rejected(tmp_path):
         ros.add(node)
         simulator = processes.start("simulator", {"mode": "lockstep"}, executable=BIN / "simulator")
         wait_until(lambda: commands.get_subscription_count() or not simulator.running(), STARTUP_TIMEOUT, "the simulator")
-        time.sleep(0.5)
         message = Float64MultiArray(data=[1.0, -1.0, 1.0, -1.0, 1.0, -1.0])
         message.layout.dim = [MultiArrayDimension(label="legs", size=0, stride=0)]
-        commands.publish(message)
 
         def counted():
+            # Sent again until counted: discovery is not simultaneous on both sides, and a command sent
+            # before the simulator has matched this node is lost. Every copy must be refused.
+            commands.publish(message)
             for array in reversed(diagnostics.snapshot()):
                 for status in array.status:
                     if status.hardware_id == "/simulator":
@@ -1301,8 +1302,8 @@ def test_leg_forces_with_a_layout_dimension_of_size_0_is_rejected(tmp_path):
                             return values
             return None
 
-        values = wait_until(counted, SYNC_TIMEOUT, "the simulator counting the command")
-        assert values["commands_rejected"] == "1" and values["commands_received"] == "0", values
+        values = wait_until(counted, SYNC_TIMEOUT, "the simulator counting the command", interval=0.2)
+        assert int(values["commands_rejected"]) >= 1 and values["commands_received"] == "0", values
     finally:
         processes.close()
         ros.close()
