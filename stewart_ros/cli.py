@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import faulthandler
+import math
 import signal
 import sys
 from pathlib import Path
@@ -150,6 +151,31 @@ def command_urdf(args) -> int:
     return 0
 
 
+def command_geometry(args) -> int:
+    from stewart_ros.bags.outputs import write_bytes_atomically
+    from stewart_ros.model.geometry import SymmetricLayout, platform_yaml, symmetric_platform
+
+    template = _platform(args)
+    layout = SymmetricLayout(base_radius=args.base_radius, platform_radius=args.platform_radius,
+                             base_angle=math.radians(args.base_angle), platform_angle=math.radians(args.platform_angle),
+                             base_z=args.base_z, platform_z=args.platform_z)  # fmt: skip
+    changes = {name: getattr(args, name) for name in GEOMETRY_OPTIONS if getattr(args, name) is not None}
+    platform = symmetric_platform(layout, template.replace(**changes) if changes else template, args.height)
+    header = (f"A symmetric 6-6 Stewart platform (stewart-ros geometry): base hinges on a {args.base_radius:g} m circle, "
+              f"pairs +-{args.base_angle:g} deg;\nplatform hinges on a {args.platform_radius:g} m circle, pairs "
+              f"+-{args.platform_angle:g} deg; home {platform.home_position[2]:g} m. SI units (REP-103);\nframes and "
+              f"fields as in config/paper_platform.yaml.")  # fmt: skip
+    write_bytes_atomically(Path(args.output), platform_yaml(platform, header).encode())
+    load_platform(args.output)  # read back: what the nodes will read
+    print(f"wrote {args.output}")
+    return 0
+
+
+# Fields of the template (--params) that geometry can set (leg masses and inertias, the stroke).
+GEOMETRY_OPTIONS = ("platform_mass", "cylinder_mass", "piston_mass", "cylinder_com_distance", "piston_com_distance",
+                    "leg_transverse_inertia", "min_leg_length", "max_leg_length", "max_force")  # fmt: skip
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="stewart-ros",
@@ -230,6 +256,31 @@ def build_parser() -> argparse.ArgumentParser:
     urdf.add_argument("--base-frame", default="base", help="root link (default: %(default)s)")
     urdf.add_argument("--platform-frame", default="platform", help="platform link (default: %(default)s)")
     urdf.set_defaults(run=command_urdf)
+
+    from stewart_ros.model.geometry import PAPER, PAPER_HOME_HEIGHT
+
+    geometry = commands.add_parser(
+        "geometry", parents=[params], help="a platform file of a symmetric 6-6 layout",
+        description="Write a platform file whose hinges follow the symmetric 6-6 layout (stewart_ros/model/geometry.py): "
+        "the base hinges in three pairs on one circle, the platform hinges in three pairs on another, each leg "
+        "ending at the neighbouring pair. The other fields come from --params (default: the paper's platform) or "
+        "the options below. Every default is the paper's platform. Exit code 2 if the result is not physical "
+        "(a home pose outside the stroke or singular, among others), naming why.")
+    geometry.add_argument("-o", "--output", required=True, metavar="PLATFORM.yaml", help="platform file to write")
+    for name, default, unit, meaning in (
+            ("base-radius", PAPER.base_radius, "m", "radius of the base hinge circle"),
+            ("platform-radius", PAPER.platform_radius, "m", "radius of the platform hinge circle"),
+            ("base-angle", math.degrees(PAPER.base_angle), "deg", "half the angle between the two base hinges of a pair"),
+            ("platform-angle", math.degrees(PAPER.platform_angle), "deg",
+             "half the angle between the two platform hinges of a pair (small: a 6-3 layout)"),
+            ("base-z", PAPER.base_z, "m", "height of the base hinges in the base frame"),
+            ("platform-z", PAPER.platform_z, "m", "height of the platform hinges in the platform frame"),
+            ("height", PAPER_HOME_HEIGHT, "m", "home height of the platform origin above the base origin")):  # fmt: skip
+        geometry.add_argument(f"--{name}", type=float, default=default, help=f"{unit}, {meaning} (default: %(default).6g)")
+    for name in GEOMETRY_OPTIONS:
+        geometry.add_argument(f"--{name.replace('_', '-')}", dest=name, type=float, default=None,
+                              help="SI units, as in the platform file (default: from --params)")
+    geometry.set_defaults(run=command_geometry)
 
     from stewart_ros.bag_cli import add_bag_commands
 

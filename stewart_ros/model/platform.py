@@ -148,6 +148,32 @@ def validate(platform: Platform) -> None:
             )
     if np.linalg.norm(p.gravity) > 1e3:
         raise PlatformError(f"gravity: {p.gravity.tolist()} m/s^2 is not plausible (units are m/s^2)")
+    _check_home(p)
+
+
+# cond(J) at home beyond this: singular for any purpose (the paper's platform has 35; a 90 degree turn
+# about z, its singularity, gives 1e16).
+SINGULAR_CONDITION = 1e6
+
+
+def _check_home(p: Platform) -> None:
+    """The home pose must be one the platform can stand in: every leg within its stroke, and the
+    Jacobian far from singular."""
+    # Written out here (kinematics imports this module): l_i = |p + B_i - A_i| at identity rotation,
+    # J's rows [s_i, B_i x s_i] with s_i the unit leg vector.
+    legs = p.home_position + p.platform_points - p.base_points
+    lengths = np.linalg.norm(legs, axis=1)
+    for i, length in enumerate(lengths):
+        if not p.min_leg_length <= length <= p.max_leg_length:
+            raise PlatformError(f"home_position: leg {i + 1} is {length:.6g} m long there, outside the stroke "
+                                f"[{p.min_leg_length:g}, {p.max_leg_length:g}] m")
+    directions = legs / lengths[:, None]
+    jacobian = np.hstack([directions, np.cross(p.platform_points, directions)])
+    singular = np.linalg.svd(jacobian, compute_uv=False)
+    condition = singular[0] / singular[-1] if singular[-1] > 0 else math.inf
+    if condition > SINGULAR_CONDITION:
+        raise PlatformError(f"home_position: the platform is singular there (cond(J) = {condition:.3g}): the legs "
+                            "cannot hold it in every direction")
 
 
 def _check_hinges(name: str, points: np.ndarray) -> None:
