@@ -171,6 +171,23 @@ def command_geometry(args) -> int:
     return 0
 
 
+def command_workspace(args) -> int:
+    from stewart_ros import workspace_report
+    from stewart_ros.model.workspace import constant_orientation_workspace
+
+    if not (math.isfinite(args.step) and args.step > 0) or not (args.max_condition >= 1):
+        print("error: --step must be a positive length (m) and --max-condition at least 1", file=sys.stderr)
+        return 2
+    platform = _platform(args)
+    workspace = constant_orientation_workspace(platform, step=args.step, max_condition=args.max_condition)
+    name = args.params or "the paper's platform"
+    print(workspace_report.summary(workspace, name))
+    for path in workspace_report.write(workspace, platform.home_position, Path(args.output),
+                                       f"stewart-ros workspace: {name}, at the home orientation"):  # fmt: skip
+        print(f"wrote {path}")
+    return 0
+
+
 # Fields of the template (--params) that geometry can set (leg masses and inertias, the stroke).
 GEOMETRY_OPTIONS = ("platform_mass", "cylinder_mass", "piston_mass", "cylinder_com_distance", "piston_com_distance",
                     "leg_transverse_inertia", "min_leg_length", "max_leg_length", "max_force")  # fmt: skip
@@ -281,6 +298,19 @@ def build_parser() -> argparse.ArgumentParser:
         geometry.add_argument(f"--{name.replace('_', '-')}", dest=name, type=float, default=None,
                               help="SI units, as in the platform file (default: from --params)")
     geometry.set_defaults(run=command_geometry)
+
+    workspace = commands.add_parser(
+        "workspace", parents=[params], help="where the platform can go, and at what cost",
+        description="The constant-orientation workspace at the home orientation (stewart_ros/model/workspace.py): "
+        "every grid point where each leg is within its stroke, the platform above its base hinges and cond(J) at "
+        "most --max-condition. Prints its extent in x, y, z and its volume; writes DIR/workspace.png (slices through "
+        "home coloured by cond(J) and by the largest leg force holding the platform still) and DIR/workspace.npz.")
+    workspace.add_argument("-o", "--output", default="out/workspace", metavar="DIR", help="default: %(default)s")
+    workspace.add_argument("--step", type=float, default=0.005, metavar="M", help="grid step, m (default: %(default)s)")
+    workspace.add_argument("--max-condition", type=float, default=500.0, metavar="C",
+                           help="largest cond(J) counted as reachable (default: %(default)s, as the nodes' "
+                           "max_jacobian_condition)")
+    workspace.set_defaults(run=command_workspace)
 
     from stewart_ros.bag_cli import add_bag_commands
 
