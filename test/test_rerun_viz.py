@@ -279,11 +279,13 @@ def test_rrd_holds_the_commands_and_the_twists(demo_run):
     trajectory = PaperSectionIV(paper_platform().home_position)
     for entity, attribute, scale in (("linear", "velocity", 1.0), ("angular", "angular_velocity", 180 / np.pi)):
         actual_t, _ = data[(f"/plots/velocity/{entity}/actual", "Scalars:scalars")]
-        assert set(actual_t) <= pose_t and len(actual_t) > 100  # with the logged states
+        # With the logged states (at most VIEWER_RATE a second): twists at half of them at least, the
+        # values checked below. ("More than 100" asked for all 101 of the motion's second.)
+        assert set(actual_t) <= pose_t and len(actual_t) >= 0.5 * most, (len(actual_t), most)
         assert len(set(actual_t)) == len(actual_t)  # a re-sent state's twist once
         desired_t, desired = data[(f"/plots/velocity/{entity}/desired", "Scalars:scalars")]
         inside = [k for k, t in enumerate(desired_t) if t <= trajectory.duration * 1e9]
-        assert len(inside) > 100
+        assert len(inside) >= 0.5 * demo.VIEWER_RATE * trajectory.duration, len(inside)
         expected = getattr(trajectory(np.array(desired_t)[inside] * 1e-9), attribute) * scale
         np.testing.assert_allclose(np.array(desired, dtype=float)[inside], expected, atol=1e-9 * scale)
 
