@@ -62,11 +62,11 @@ class Bag:
         return [(t, data) for name, t, data in self.messages if name == topic]
 
 
-def read_bag(path, topics: Iterable[str] | None = None) -> Bag:
-    """Read a bag (a rosbag2 directory or a single .mcap file); BagError names what is wrong."""
+def _open_reader(path: Path):
+    """An open rosbags Reader of a bag (a rosbag2 directory or a single .mcap file); BagError names
+    what is wrong."""
     from rosbags.rosbag2 import Reader
 
-    path = Path(path)
     if not path.exists():
         raise BagError(f"{path}: no such bag (expected a rosbag2 bag directory)")
     if path.is_dir() and not (path / "metadata.yaml").is_file():
@@ -76,6 +76,13 @@ def read_bag(path, topics: Iterable[str] | None = None) -> Bag:
         reader.open()
     except Exception as error:  # rosbags raises ReaderError, but corrupt files also give others
         raise BagError(f"{path}: not a readable rosbag2 bag: {error}") from None
+    return reader
+
+
+def read_bag(path, topics: Iterable[str] | None = None) -> Bag:
+    """Read a bag (a rosbag2 directory or a single .mcap file); BagError names what is wrong."""
+    path = Path(path)
+    reader = _open_reader(path)
     try:
         wanted = None if topics is None else set(topics)
         connections = [c for c in reader.connections if wanted is None or c.topic in wanted]
@@ -143,18 +150,8 @@ def info(bag_path) -> str:
     """What ``ros2 bag info`` prints of a bag (files, size, storage, duration, start and end, message
     counts, per topic its type, count and serialization format), and each topic's offered QoS. From
     the bag's metadata: the messages are not read."""
-    from rosbags.rosbag2 import Reader
-
     path = Path(bag_path)
-    if not path.exists():
-        raise BagError(f"{path}: no such bag (expected a rosbag2 bag directory)")
-    if path.is_dir() and not (path / "metadata.yaml").is_file():
-        raise BagError(f"{path}: not a rosbag2 bag: it has no metadata.yaml")
-    try:
-        reader = Reader(path)
-        reader.open()
-    except Exception as error:
-        raise BagError(f"{path}: not a readable rosbag2 bag: {error}") from None
+    reader = _open_reader(path)
     try:
         if path.is_dir():
             import yaml
