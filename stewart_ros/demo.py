@@ -29,7 +29,7 @@ from stewart_ros.progress import quiet
 # Hz of simulation time at which the demo's rerun_viz logs states: a line per 10 ms looks smooth and
 # leaves rerun_viz most of a core's headroom beside a 1 kHz lockstep loop on two cores.
 VIEWER_RATE = 100.0
-RECORDER_MATCH_TIMEOUT = 30.0  # s of wall time for the bag recorder to receive the trajectory
+RECORDER_MATCH_TIMEOUT = 30.0  # s of wall time for rerun_viz and the bag recorder to match a publisher
 
 
 @dataclass
@@ -196,6 +196,15 @@ def run_closed_loop(platform: Platform, out: Path, kp: float, kd: float, label: 
         subscribers = 1 + (rrd is not None) + (bag is not None)
         if not watcher.wait_for_publishers(timeout=60.0, pose_subscribers=subscribers):
             raise RuntimeError(f"the simulator did not come up; see the logs in {out}")
+        # Discovery is not simultaneous on both sides: a subscriber in the graph may not have matched the
+        # simulator yet, and would miss the start of the run. The lockstep simulator re-sends its state
+        # at t = 0 until the trajectory comes; once rerun_viz has logged it and the recorder has it, both
+        # are matched.
+        if rrd is not None and not watcher.wait_for_viewer(1.0 / VIEWER_RATE, 1.0 / VIEWER_RATE, stall=RECORDER_MATCH_TIMEOUT):
+            say(f"{label}: warning: rerun_viz has not logged the state at t = 0")
+        if bag is not None and not all(_wait_for_text(recorder_log, f"first message on {topic}", RECORDER_MATCH_TIMEOUT)
+                                       for topic in ("/platform/pose", "/joint_states")):  # fmt: skip
+            say(f"{label}: warning: the bag recorder has not received the state at t = 0")
         # The inverse-dynamics node holds the lockstep simulation at t = 0 until the trajectory arrives.
         say(f"{label}: nodes up; publishing the trajectory, running {duration:.1f} s of simulated time")
         launch("trajectory_publisher", {"trajectory": "section4"})
