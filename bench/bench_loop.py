@@ -126,6 +126,8 @@ class Graph:
         for status in message.status:
             values = {kv.key: kv.value for kv in status.values}
             values["_received"] = time.monotonic()
+            # When it was published (the node's wall clock): delivery can lag by seconds under load.
+            values["_stamp"] = message.header.stamp.sec + message.header.stamp.nanosec * 1e-9
             self.status[status.name] = values
 
     def spin_until(self, predicate, timeout: float):
@@ -298,7 +300,7 @@ def realtime(domain: int, seconds: float) -> None:
         while time.monotonic() < end:
             graph.executor.spin_once(timeout_sec=0.05)
         last = graph.fresh_status("simulator: state")
-        wall = last["_received"] - first["_received"]
+        wall = last["_stamp"] - first["_stamp"]
         rtf = (float(last["sim_time"]) - float(first["sim_time"])) / wall
         cpu = [cpu_seconds(pid) - c for pid, c in zip(pids, cpu0)]
         row(f"realtime in-process, {seconds:.0f} s, with rerun_viz and a 1 kHz observer: real-time factor", f"{rtf:.4f}",

@@ -191,6 +191,42 @@ def test_leg_driven_against_its_stroke_limit_stops_there_and_is_reported(ros, pl
     assert "stroke limit" in status.message and status.values["last_error"] == "", status
 
 
+def test_in_process_lockstep_leaves_the_executor_time_for_the_other_timers(monkeypatch):
+    """Lockstep with the controller in process steps in batches from a timer that is always due. On
+    the executor the node's main picks for it (executor_for), the diagnostics check (every
+    Diagnostics.CHECK_PERIOD) must still run: on rclpy's EventsExecutor it ran in a quarter of them."""
+    import rclpy
+    from rclpy.context import Context
+
+    from stewart_ros.ros.diagnostics import Diagnostics
+    from stewart_ros.ros.node_main import make_executor
+    from stewart_ros.ros.simulator_node import executor_for
+
+    checks = []
+    update = Diagnostics.update
+    monkeypatch.setattr(Diagnostics, "update", lambda self: (checks.append(time.monotonic()), update(self)))
+    context = Context()
+    rclpy.init(args=[], context=context)
+    simulator = SimulatorNode(context=context, parameter_overrides=[
+        Parameter("mode", value="lockstep"), Parameter("controller", value="computed_torque")])  # fmt: skip
+    executor = make_executor(executor_for(simulator), context)
+    try:
+        executor.add_node(simulator)
+        started = time.monotonic()
+        while time.monotonic() - started < 2.0:
+            executor.spin_once(timeout_sec=0.1)
+        elapsed = time.monotonic() - started
+        advanced = simulator.simulation.time_ns * 1e-9
+    finally:
+        simulator.stop()
+        executor.shutdown(timeout_sec=1.0)
+        simulator.destroy_node()
+        rclpy.shutdown(context=context)
+    periods = elapsed / Diagnostics.CHECK_PERIOD
+    assert advanced > 0.1, "the lockstep loop did not run"
+    assert len(checks) >= periods / 2, f"{len(checks)} diagnostics checks in {periods:.0f} periods"
+
+
 def test_diagnostics_are_published_at_once_on_a_change_of_level(ros, platform):
     """Lockstep: a rejected command turns the level to WARN. Published at once, the status counts
     the commands received until then; published by a periodic timer, it counts those of the ~1 s

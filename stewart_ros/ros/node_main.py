@@ -32,27 +32,35 @@ class NodeExit(Exception):
 EXECUTORS = ("single", "events")
 
 
-def make_executor(kind: str):
-    """rclpy's SingleThreadedExecutor ("single"), or its C++ EventsExecutor ("events": several times
-    less CPU per callback; it takes no guard conditions and no callbacks with a message-info
-    argument). STEWART_ROS_EXECUTOR overrides the node's choice, for A/B measurements."""
+def executor_kind(kind: str) -> str:
+    """The executor a node runs on: its own choice, or STEWART_ROS_EXECUTOR's (for A/B measurements)."""
     kind = os.environ.get("STEWART_ROS_EXECUTOR", kind)
     if kind not in EXECUTORS:
         raise ConfigError(f"STEWART_ROS_EXECUTOR: expected one of {', '.join(EXECUTORS)}, got {kind!r}")
-    if kind == "events":
+    return kind
+
+
+def make_executor(kind: str, context=None):
+    """rclpy's SingleThreadedExecutor ("single"), or its C++ EventsExecutor ("events": several times
+    less CPU per callback; it takes no guard conditions and no callbacks with a message-info
+    argument, and a timer that is always due starves its other timers). STEWART_ROS_EXECUTOR
+    overrides the node's choice."""
+    if executor_kind(kind) == "events":
         from rclpy.experimental import EventsExecutor
 
-        return EventsExecutor()
-    return SingleThreadedExecutor()
+        return EventsExecutor(context=context)
+    return SingleThreadedExecutor(context=context)
 
 
 def run(node_factory: Callable[[], Node], node_name: str, summary: str, table: list[Param], argv=None,
-        warm_up: Callable[[], float] | None = None, executor: str = "single", live: set[str] = frozenset()) -> int:
+        warm_up: Callable[[], float] | None = None, executor: str | Callable[[Node], str] = "single",
+        live: set[str] = frozenset()) -> int:
     """Parse --help, start rclpy, spin the node until SIGINT/SIGTERM and shut down cleanly.
 
     ``node_factory(start=...)`` makes the node; with ``warm_up`` (compile or load the numba kernels;
     returns seconds) it is made unstarted, the warm-up runs (in a thread: SIGINT/SIGTERM still end
-    the process at once while a kernel compiles), and then ``node.start()`` subscribes.
+    the process at once while a kernel compiles), and then ``node.start()`` subscribes. ``executor``
+    is the kind of executor (make_executor), or a function of the started node that picks it.
 
     Returns 0 on a clean shutdown, 2 when the node cannot start (bad parameter or file); exits 1 with
     every thread's stack on stderr when shutting down, up to the process's exit, takes longer than
@@ -80,9 +88,9 @@ def run(node_factory: Callable[[], Node], node_name: str, summary: str, table: l
     stop = threading.Event()
     previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-    node = None
+    node = spinner = None
     try:
-        executor = make_executor(executor)
+        executor_kind("single")  # a bad STEWART_ROS_EXECUTOR fails before anything starts
     except ConfigError as error:
         print(f"{node_name}: {error}", file=sys.stderr)
         rclpy.shutdown()
@@ -101,9 +109,10 @@ def run(node_factory: Callable[[], Node], node_name: str, summary: str, table: l
             if warming.error is not None:
                 raise warming.error
             node.start()
-        executor.add_node(node)
+        spinner = make_executor(executor(node) if callable(executor) else executor)
+        spinner.add_node(node)
         while not stop.is_set() and rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
+            spinner.spin_once(timeout_sec=0.1)
     except ConfigError as error:
         print(f"{node_name}: {error}", file=sys.stderr)
         return 2
@@ -113,7 +122,8 @@ def run(node_factory: Callable[[], Node], node_name: str, summary: str, table: l
         faulthandler.dump_traceback_later(SHUTDOWN_WATCHDOG_S, exit=True)
         if node is not None and hasattr(node, "stop"):
             node.stop()  # joins the node's own threads before rclpy goes away
-        executor.shutdown(timeout_sec=1.0)
+        if spinner is not None:
+            spinner.shutdown(timeout_sec=1.0)
         if node is not None:
             node.destroy_node()
         if rclpy.ok():

@@ -426,6 +426,14 @@ class SimulatorNode(Node):
             self.motion_input.stop()
 
 
+def executor_for(node: SimulatorNode) -> str:
+    """The EventsExecutor costs several times less per callback, which the per-step callbacks of the
+    two-node loop and the realtime loop's setpoints need. The in-process lockstep loop has one callback
+    per batch of steps, a timer that is always due, with which the EventsExecutor runs no other timer
+    (diagnostics, viewer topics) for seconds; the SingleThreadedExecutor takes turns."""
+    return "single" if node.in_process and not node.realtime else "events"
+
+
 def warm_up() -> float:
     from stewart_ros.sim.warmup import compile_kernels
 
@@ -433,7 +441,7 @@ def warm_up() -> float:
 
 
 def main(args=None) -> int:
-    return run(SimulatorNode, "simulator", SUMMARY, PARAMETERS, args, warm_up=warm_up, executor="events",
+    return run(SimulatorNode, "simulator", SUMMARY, PARAMETERS, args, warm_up=warm_up, executor=executor_for,
                live=LIVE_PARAMETERS)
 
 
