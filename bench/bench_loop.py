@@ -194,16 +194,19 @@ def inprocess(domain: int, seconds: float, floor: float) -> None:
             processes.append(observer)
             graph.spin_until(lambda: graph.node.count_subscribers("joint_states") >= 1, 60.0)
             time.sleep(3.0)  # discovery of every topic
-            sim_s, (cpu, cpu_observer) = measure_window(graph, "simulator: state", [simulator.pid, observer.pid], seconds)
-            ratio = cpu / (sim_s * 1e3) / floor
-            both = (cpu + cpu_observer) / (sim_s * 1e3) / floor
             what = "every state topic (pose, twist, joint_states, odom, /clock)" if topics == "state" else \
                 "every topic, commands and desired motion too"  # fmt: skip
-            verdict = f"R = {ratio:.2f}" + (f" (target <= {target:g}: {'met' if ratio <= target else 'MISSED'})" if target else "")
-            row(f"in-process lockstep, an observer of {what}: simulator CPU per simulated ms",
-                f"{cpu / (sim_s * 1e3) * 1e6:.1f} us", f"floor {floor * 1e6:.1f} us",
-                f"{verdict}; with the observer's own CPU R = {both:.2f}")
-            row(f"  step us ({breakdown(graph.status.get('simulator: state', {}))}); speed", f"{sim_s / seconds:.2f} x real time")
+            # Two windows: a reliable reader that cannot keep up (a Python observer of a loop that runs
+            # many times faster than real time) costs the writer more once its backlog has built up.
+            for window in ("first", "second"):
+                sim_s, (cpu, cpu_observer) = measure_window(graph, "simulator: state", [simulator.pid, observer.pid], seconds)
+                ratio = cpu / (sim_s * 1e3) / floor
+                both = (cpu + cpu_observer) / (sim_s * 1e3) / floor
+                verdict = f"R = {ratio:.2f}" + (f" (target <= {target:g}: {'met' if ratio <= target else 'MISSED'})" if target else "")
+                row(f"in-process lockstep, an observer of {what}, {window} {seconds:g} s: simulator CPU per simulated ms",
+                    f"{cpu / (sim_s * 1e3) * 1e6:.1f} us", f"floor {floor * 1e6:.1f} us",
+                    f"{verdict}; with the observer's own CPU R = {both:.2f}")
+                row(f"  step us ({breakdown(graph.status.get('simulator: state', {}))}); speed", f"{sim_s / seconds:.2f} x real time")
             stop_processes([observer])
             graph.spin_until(lambda: graph.node.count_subscribers("joint_states") == 0, 60.0)
     finally:
@@ -262,7 +265,7 @@ def rcl_floor(domain: int) -> float | None:
     return 1e-3 / median
 
 
-def realtime(domain: int, seconds: float) -> None:
+def realtime(domain: int, seconds: float, floor: float) -> None:
     from stewart_ros.model.platform import paper_platform
     from stewart_ros.model.trajectories import PaperSectionIV
 
@@ -306,6 +309,9 @@ def realtime(domain: int, seconds: float) -> None:
         row(f"realtime in-process, {seconds:.0f} s, with rerun_viz and a 1 kHz observer: real-time factor", f"{rtf:.4f}",
             "target 1.00 +- 0.01", "met" if abs(rtf - 1) <= 0.01 else "MISSED")
         row("  CPU share (simulator, rerun_viz, observer)", ", ".join(f"{c / (time.monotonic() - wall0):.0%}" for c in cpu))
+        simulated_ms = (float(last["sim_time"]) - float(first["sim_time"])) * 1e3
+        row("  simulator CPU per simulated ms (states at 1 kHz to rerun_viz, the observer and this process)",
+            f"{cpu[0] / simulated_ms * 1e6:.1f} us", f"floor {floor * 1e6:.1f} us", f"R = {cpu[0] / simulated_ms / floor:.2f}")
         home = paper_platform().home_position
         motion = PaperSectionIV(home)
         stamps = np.array([p[0] for p in poses])
@@ -369,7 +375,7 @@ def main() -> None:
                 row(f"two-node lockstep ({executor}) against the bare exchange", f"{ratio:.2f}",
                     "target >= 0.8", "met" if ratio >= 0.8 else "MISSED")
     if "realtime" in sections:
-        realtime(args.domain_base + 2, args.realtime_seconds)
+        realtime(args.domain_base + 2, args.realtime_seconds, floor)
     rk4_again, inverse_again = floor_seconds()
     print(f"\nfloor measured again at the end: {(rk4_again + inverse_again) * 1e6:.1f} us; load average {load()}")
     width = max(len(r[0]) for r in ROWS)

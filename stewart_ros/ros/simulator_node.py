@@ -246,8 +246,12 @@ class SimulatorNode(Node):
             publish_every = max(1, round(1.0 / (self.params["publish_rate"] * step_ns * 1e-9)))
             deadline += period
             delay = deadline - time.monotonic()
-            if delay > 0:
+            if delay > 0.01:
                 self._stop.wait(delay)
+            elif delay > 0:
+                # Wakes ~15 us of CPU cheaper than Event.wait, 1000 times a second; stop() is
+                # still seen within the step.
+                time.sleep(delay)
             elif delay < -0.05:
                 deadline = time.monotonic()  # more than 50 ms behind: drop the debt instead of racing
             with self._lock:
