@@ -3,6 +3,7 @@
 /**/inverse_dynamics:
   ros__parameters:
     platform_file: ""  # platform YAML file; empty = the installed config/paper_platform.yaml
+    payload: []  # payload fixed to the platform: [mass kg, cx, cy, cz m in the platform frame], optionally followed by [Ixx, Iyy, Izz, Ixy, Ixz, Iyz] kg*m^2 about its centre of mass; empty = the platform file's; [0, 0, 0, 0] = none (docs/payload.md)
     trigger: "state"  # state: one command per new state stamp, at the state's own time (realtime and lockstep, no use_sim_time needed); timer: publish at rate on the node clock (use_sim_time against a simulator)
     state_topic: "odom"  # odom: the measured state from platform/odom (one message a state); pose_twist: from platform/pose and platform/twist (paired by stamp)
     rate: 1000.0  # Hz, command rate for trigger timer (node clock, sim time aware)

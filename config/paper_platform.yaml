@@ -46,3 +46,8 @@ platform:
   # N, per actuator. The paper's motions need 2.3-3.9 N; 200 N leaves room for feedback and fast
   # moves while still catching a runaway controller.
   max_force: 200.0
+  # Optional: a payload fixed to the platform (the paper has none; docs/payload.md).
+  # payload:
+  #   mass: 2.0                  # kg
+  #   com: [0.0, 0.0, 0.05]      # m, its centre of mass in the platform frame
+  #   inertia: [[2.0e-3, 0.0, 0.0], [0.0, 2.0e-3, 0.0], [0.0, 0.0, 3.0e-3]]  # kg*m^2, about its centre of mass

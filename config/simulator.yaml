@@ -3,6 +3,7 @@
 /**/simulator:
   ros__parameters:
     platform_file: ""  # platform YAML file; empty = the installed config/paper_platform.yaml
+    payload: []  # payload fixed to the platform: [mass kg, cx, cy, cz m in the platform frame], optionally followed by [Ixx, Iyy, Izz, Ixy, Ixz, Iyz] kg*m^2 about its centre of mass; empty = the platform file's; [0, 0, 0, 0] = none (docs/payload.md)
     initial_position: []  # m, platform origin in the base frame; empty = the platform's home
     initial_orientation: [0.0, 0.0, 0.0, 1.0]  # quaternion x, y, z, w
     mode: "realtime"  # realtime: paced by the wall clock; lockstep: one control_period per leg_forces message (or, with controller computed_torque, as fast as it goes)

@@ -66,14 +66,27 @@ class Monitor:
         from diagnostic_msgs.msg import DiagnosticArray
 
         self.viewer_logged_ns: int | None = None  # rerun_viz's last_logged_stamp, from /diagnostics
+        self.statuses: dict[str, dict[str, str]] = {}  # the newest values of each status, by its name
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 100)
 
     def _on_diagnostics(self, message) -> None:
         for status in message.status:
+            values = self.statuses[status.name] = {kv.key: kv.value for kv in status.values}
             if status.name.startswith("rerun_viz:"):
-                value = {kv.key: kv.value for kv in status.values}.get("last_logged_stamp", "none")
+                value = values.get("last_logged_stamp", "none")
                 if value != "none":
                     self.viewer_logged_ns = round(float(value) * 1e9)
+
+    def wait_for_matches(self, wanted: dict[str, dict[str, int]], timeout: float) -> bool:
+        """Wait until each status (by name) reports at least the given count for each key (the
+        nodes' 'publishers TOPIC' and 'subscribers TOPIC': both ends of a topic matched)."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            self.rclpy.spin_once(self.node, timeout_sec=0.05)
+            if all(int(self.statuses.get(name, {}).get(key, 0)) >= count
+                   for name, counts in wanted.items() for key, count in counts.items()):  # fmt: skip
+                return True
+        return False
 
     def _on_pose(self, message) -> None:
         from stewart_ros.ros.stamps import stamp_to_ns
@@ -202,6 +215,16 @@ def run_closed_loop(platform: Platform, out: Path, kp: float, kd: float, label: 
         # are matched.
         if rrd is not None and not watcher.wait_for_viewer(1.0 / VIEWER_RATE, 1.0 / VIEWER_RATE, stall=RECORDER_MATCH_TIMEOUT):
             say(f"{label}: warning: rerun_viz has not logged the state at t = 0")
+        # The commands and the desired motion come from the inverse-dynamics node, from the first step
+        # on: rerun_viz logs them from t = 0 once both ends of each topic have matched.
+        # Their subscribers: rerun_viz, the recorder, and for the commands the simulator.
+        commands = ("leg_forces", "platform/desired_pose", "platform/desired_twist")
+        listeners = {topic: 1 + (bag is not None) + (topic == "leg_forces") for topic in commands}
+        if rrd is not None and not watcher.wait_for_matches(
+                {"rerun_viz: logging": {f"publishers {topic}": 1 for topic in commands},
+                 "inverse_dynamics: controller": {f"subscribers {topic}": n for topic, n in listeners.items()}},
+                RECORDER_MATCH_TIMEOUT):  # fmt: skip
+            say(f"{label}: warning: rerun_viz has not matched the inverse-dynamics node's topics")
         if bag is not None and not all(_wait_for_text(recorder_log, f"first message on {topic}", RECORDER_MATCH_TIMEOUT)
                                        for topic in ("/platform/pose", "/joint_states")):  # fmt: skip
             say(f"{label}: warning: the bag recorder has not received the state at t = 0")

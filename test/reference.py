@@ -3,14 +3,16 @@ interpretation and the platform file read as YAML), using none of stewart_ros: t
 be independent of the code they check.
 
 * ``legs_and_condition``: leg lengths |p + R B_i - A_i| and cond(J), J's rows [s_i, (R B_i) x s_i].
-* ``potential_energy``: gravity on the platform (its centre of mass at the frame origin), each
-  cylinder (c1 from A_i along the leg) and each piston (c2 from B_i back along the leg).
+* ``potential_energy``: gravity on the platform (its centre of mass at the frame origin), a payload
+  (its mass at its centre of mass, given in the platform frame), each cylinder (c1 from A_i along the
+  leg) and each piston (c2 from B_i back along the leg).
 * ``holding_forces``: the leg forces that hold a pose at rest, by virtual work: J^T tau = dV/dx, the
   gradient in the base-frame twist coordinates (position, small rotation) by central differences.
 """
 
 from __future__ import annotations
 
+import copy
 import math
 from pathlib import Path
 
@@ -33,6 +35,15 @@ class Contract:
         self.gravity = np.array(data["gravity"], dtype=float)
         self.platform_mass, self.cylinder_mass, self.piston_mass = data["platform_mass"], data["cylinder_mass"], data["piston_mass"]
         self.c1, self.c2 = data["cylinder_com_distance"], data["piston_com_distance"]
+        payload = data.get("payload", {})
+        self.payload_mass = float(payload.get("mass", 0.0))
+        self.payload_com = np.array(payload.get("com", [0.0, 0.0, 0.0]), dtype=float)
+
+    def with_payload(self, mass: float, com) -> "Contract":
+        """A copy carrying a payload of ``mass`` kg at ``com`` (m, platform frame)."""
+        other = copy.copy(self)
+        other.payload_mass, other.payload_com = float(mass), np.asarray(com, dtype=float)
+        return other
 
 
 CONTRACT = Contract()
@@ -85,7 +96,8 @@ def potential_energy(position, rotation, contract: Contract = CONTRACT) -> float
     cylinders = contract.base_points + contract.c1 * directions
     pistons = contract.base_points + (lengths - contract.c2)[:, None] * directions
     g = contract.gravity
-    return -float(contract.platform_mass * np.asarray(position, float) @ g
+    payload = np.asarray(position, float) + np.asarray(rotation, float) @ contract.payload_com
+    return -float(contract.platform_mass * np.asarray(position, float) @ g + contract.payload_mass * payload @ g
                   + np.sum(contract.cylinder_mass * cylinders @ g + contract.piston_mass * pistons @ g))  # fmt: skip
 
 

@@ -10,6 +10,9 @@ of the total energy.
 Twist coordinates: x' = [v; w], the velocity of the platform origin (its centre of mass) and the
 angular velocity, both in the base frame; a virtual displacement [dp; dphi] moves the pose to
 (p + dp, exp([dphi]x) R).
+
+Each check runs on the paper's platform and on it with a payload off its centre of mass (a 14th
+body, PAYLOADED), whose energy is written out here from its own mass, centre of mass and inertia.
 """
 
 from __future__ import annotations
@@ -32,6 +35,10 @@ from stewart_ros.model.trajectories import PaperSectionIV, PaperSinusoid
 
 PLATFORM = paper_platform()
 HOME = PLATFORM.home_position
+# 2.5 times the platform's mass, off-centre in all three axes, with an inertia of no symmetry.
+PAYLOADED = PLATFORM.replace(payload_mass=2.0, payload_com=np.array([0.03, -0.02, 0.06]),
+                             payload_inertia=np.array([[3e-3, 4e-4, -2e-4], [4e-4, 2e-3, 1e-4], [-2e-4, 1e-4, 4e-3]]))  # fmt: skip
+PLATFORMS = pytest.mark.parametrize("platform", [PLATFORM, PAYLOADED], ids=["paper", "payload"])
 
 
 # -- first-principles references (independent of stewart_ros.model.dynamics) ---------------------
@@ -75,13 +82,20 @@ def kinetic_energy_13(platform, p, R, v, w):
     platform_ke = 0.5 * platform.platform_mass * np.sum(v * v, axis=-1) + 0.5 * np.einsum(
         "...i,...ij,...j->...", w, inertia, w
     )
+    # The payload: a rigid body at R c from the origin, inertia about its centre of mass.
+    r = np.einsum("...jk,k->...j", R, platform.payload_com)
+    v_payload = v + np.cross(w, r)
+    payload_inertia = R @ platform.payload_inertia @ np.swapaxes(R, -1, -2)
+    payload_ke = 0.5 * platform.payload_mass * np.sum(v_payload * v_payload, axis=-1) + 0.5 * np.einsum(
+        "...i,...ij,...j->...", w, payload_inertia, w
+    )
     v_cylinder, v_piston, leg_w, _ = body_velocities(platform, p, R, v, w)
     leg_ke = (
         0.5 * platform.cylinder_mass * np.sum(v_cylinder**2, axis=-1)
         + 0.5 * platform.piston_mass * np.sum(v_piston**2, axis=-1)
         + 0.5 * platform.leg_transverse_inertia * np.sum(leg_w**2, axis=-1)
     )
-    return platform_ke + np.sum(leg_ke, axis=-1)
+    return platform_ke + payload_ke + np.sum(leg_ke, axis=-1)
 
 
 def potential_energy_13(platform, p, R):
@@ -91,8 +105,10 @@ def potential_energy_13(platform, p, R):
     cylinders = A + platform.cylinder_com_distance * s
     pistons = A + (length - platform.piston_com_distance)[..., None] * s
     g = platform.gravity
+    payload = np.asarray(p) + np.einsum("...jk,k->...j", R, platform.payload_com)
     return -(
         platform.platform_mass * np.asarray(p) @ g
+        + platform.payload_mass * payload @ g
         + np.sum(platform.cylinder_mass * cylinders @ g + platform.piston_mass * pistons @ g, axis=-1)
     )
 
@@ -138,21 +154,22 @@ def random_state(rng, twist_scale=1.0):
 # -- mass matrix -------------------------------------------------------------------------------
 
 
+@PLATFORMS
 @pytest.mark.parametrize("seed", range(8))
-def test_mass_matrix_is_the_hessian_of_the_13_body_kinetic_energy(seed):
+def test_mass_matrix_is_the_hessian_of_the_13_body_kinetic_energy(platform, seed):
     rng = np.random.default_rng(seed)
     p, R, _, _ = random_state(rng)
-    reference = mass_matrix_13(PLATFORM, p, R)
+    reference = mass_matrix_13(platform, p, R)
     scale = np.abs(reference).max()
     for twist_scale in (0.0, 1.0, 10.0):  # M must not depend on the twist it is evaluated at
         _, _, v, w = random_state(rng, twist_scale)
-        M = dynamics_terms(PLATFORM, p, R, v, w).mass_matrix
+        M = dynamics_terms(platform, p, R, v, w).mass_matrix
         assert_allclose(M, reference, rtol=0, atol=1e-12 * scale)
         assert_allclose(M, M.T, rtol=0, atol=1e-14 * scale)
         eigenvalues = np.linalg.eigvalsh(M)
         assert eigenvalues.min() > 0, eigenvalues
         # The model's own kinetic energy agrees with the 13 bodies' as well.
-        assert_allclose(kinetic_energy(PLATFORM, p, R, v, w), kinetic_energy_13(PLATFORM, p, R, v, w), rtol=1e-12)
+        assert_allclose(kinetic_energy(platform, p, R, v, w), kinetic_energy_13(platform, p, R, v, w), rtol=1e-12)
 
 
 def test_mass_matrix_at_home_is_positive_definite_with_the_platform_mass_as_a_lower_bound():
@@ -167,20 +184,21 @@ def test_mass_matrix_at_home_is_positive_definite_with_the_platform_mass_as_a_lo
 # -- gravity -----------------------------------------------------------------------------------
 
 
+@PLATFORMS
 @pytest.mark.parametrize("seed", range(6))
-def test_gravity_term_is_the_gradient_of_the_13_body_potential_energy(seed):
+def test_gravity_term_is_the_gradient_of_the_13_body_potential_energy(platform, seed):
     rng = np.random.default_rng(100 + seed)
     p, R, v, w = random_state(rng)
-    G = dynamics_terms(PLATFORM, p, R, v, w).gravity
+    G = dynamics_terms(platform, p, R, v, w).gravity
     # Step 1e-3 (m, rad): truncation ~ h^4 V^(5) / 30 with V^(5) ~ 25 J / (0.3 m)^5 gives ~3e-10 N;
     # rounding ~ eps * 25 J / h ~ 6e-12 N; |G| ~ 70 N, so 1e-9 relative has an order of margin.
     gradient = np.array(
-        [derivative(lambda h: potential_energy_13(PLATFORM, *perturb(p, R, h * e)), 1e-3) for e in np.eye(6)]
+        [derivative(lambda h: potential_energy_13(platform, *perturb(p, R, h * e)), 1e-3) for e in np.eye(6)]
     )
     error = np.abs(G - gradient).max() / np.abs(gradient).max()
     print(f"gravity vs grad V: relative error {error:.2e}")
     assert error < 1e-9
-    assert_allclose(potential_energy(PLATFORM, p, R), potential_energy_13(PLATFORM, p, R), rtol=1e-13)
+    assert_allclose(potential_energy(platform, p, R), potential_energy_13(platform, p, R), rtol=1e-13)
 
 
 # -- Coriolis ----------------------------------------------------------------------------------
@@ -207,12 +225,13 @@ def coriolis_13(platform, p, R, v, w, h=1e-3):
     return M_dot @ twist - dT_dx + np.concatenate([np.zeros(3), np.cross(momentum[3:], w)]), M_dot
 
 
+@PLATFORMS
 @pytest.mark.parametrize("seed", range(6))
-def test_coriolis_term_matches_the_boltzmann_hamel_equations(seed):
+def test_coriolis_term_matches_the_boltzmann_hamel_equations(platform, seed):
     rng = np.random.default_rng(200 + seed)
     p, R, v, w = random_state(rng)
-    C = dynamics_terms(PLATFORM, p, R, v, w).coriolis
-    reference, M_dot = coriolis_13(PLATFORM, p, R, v, w)
+    C = dynamics_terms(platform, p, R, v, w).coriolis
+    reference, M_dot = coriolis_13(platform, p, R, v, w)
     twist = np.concatenate([v, w])
     # Finite differences of M (entries <= ~7 kg) with h = 1e-3: rounding ~1e-12, truncation ~1e-10
     # relative to |C|; 1e-8 leaves margin.
@@ -223,31 +242,33 @@ def test_coriolis_term_matches_the_boltzmann_hamel_equations(seed):
     assert_allclose(twist @ C, 0.5 * twist @ M_dot @ twist, rtol=1e-8, atol=1e-12 * np.abs(reference).max())
 
 
-def test_coriolis_term_is_quadratic_in_the_twist():
+@PLATFORMS
+def test_coriolis_term_is_quadratic_in_the_twist(platform):
     rng = np.random.default_rng(7)
     p, R, v, w = random_state(rng)
-    C1 = dynamics_terms(PLATFORM, p, R, v, w).coriolis
-    C3 = dynamics_terms(PLATFORM, p, R, 3 * v, 3 * w).coriolis
+    C1 = dynamics_terms(platform, p, R, v, w).coriolis
+    C3 = dynamics_terms(platform, p, R, 3 * v, 3 * w).coriolis
     assert_allclose(C3, 9 * C1, rtol=1e-12, atol=1e-14)
-    assert_allclose(dynamics_terms(PLATFORM, p, R, 0 * v, 0 * w).coriolis, 0, atol=0)
+    assert_allclose(dynamics_terms(platform, p, R, 0 * v, 0 * w).coriolis, 0, atol=0)
 
 
 # -- power balance along the paper's motions ---------------------------------------------------
 
 
+@PLATFORMS
 @pytest.mark.parametrize(
     "trajectory", [PaperSectionIV(HOME), PaperSinusoid(HOME)], ids=["section-IV", "section-III-sinusoid"]
 )
-def test_actuator_power_equals_the_rate_of_change_of_the_total_energy(trajectory):
+def test_actuator_power_equals_the_rate_of_change_of_the_total_energy(platform, trajectory):
     times = np.linspace(0.02, 0.98, 97)  # interior: the stencil stays inside the smooth part
     sample = trajectory(times)
-    tau = inverse_dynamics(PLATFORM, *sample)
-    power = np.sum(tau * leg_rates_13(PLATFORM, sample.position, sample.rotation, sample.velocity, sample.angular_velocity), axis=-1)
+    tau = inverse_dynamics(platform, *sample)
+    power = np.sum(tau * leg_rates_13(platform, sample.position, sample.rotation, sample.velocity, sample.angular_velocity), axis=-1)
 
     def energy(dt):
         s = trajectory(times + dt)
-        return kinetic_energy_13(PLATFORM, s.position, s.rotation, s.velocity, s.angular_velocity) + potential_energy_13(
-            PLATFORM, s.position, s.rotation
+        return kinetic_energy_13(platform, s.position, s.rotation, s.velocity, s.angular_velocity) + potential_energy_13(
+            platform, s.position, s.rotation
         )
 
     # E ~ 27 J: rounding of the sixth-order stencil ~ 1.8 eps E / h ~ 1e-12 W at h = 5 ms; the motions
@@ -264,8 +285,9 @@ def test_actuator_power_equals_the_rate_of_change_of_the_total_energy(trajectory
 # -- energy conservation under the RK4 integrator ----------------------------------------------
 
 
-def test_free_motion_without_gravity_conserves_kinetic_energy():
-    weightless = PLATFORM.replace(gravity=np.zeros(3))
+@PLATFORMS
+def test_free_motion_without_gravity_conserves_kinetic_energy(platform):
+    weightless = platform.replace(gravity=np.zeros(3))
     # Legs stay within 0.323-0.392 m over the 2 s coast (there are no stroke limits in the model).
     start = PlatformState(HOME.copy(), np.eye(3), np.array([0.02, -0.01, 0.015]), np.array([0.12, -0.1, 0.3]))
     times = np.linspace(0.0, 2.0, 41)
@@ -276,30 +298,32 @@ def test_free_motion_without_gravity_conserves_kinetic_energy():
     print(f"free motion, 2 s RK4 at 1 ms: relative kinetic-energy drift {drift:.2e}; legs {lengths.min():.4f}-{lengths.max():.4f} m")
     assert weightless.min_leg_length < lengths.min() and lengths.max() < weightless.max_leg_length
     assert np.linalg.norm(solution.position[-1] - HOME) > 5e-3  # it really moved
-    # Energy really flows between the bodies (the Coriolis terms matter): the platform's translational
-    # share changes by a few percent of the total.
-    translational = 0.5 * weightless.platform_mass * np.sum(solution.velocity**2, axis=1)
-    assert np.ptp(translational) > 0.01 * energy[0]
+    # Energy really flows between the bodies (the Coriolis terms matter): the legs' share changes by
+    # more than a percent of the total.
+    legless = weightless.replace(cylinder_mass=1e-12, piston_mass=1e-12, leg_transverse_inertia=0.0)
+    rigid = kinetic_energy_13(legless, solution.position, solution.rotation, solution.velocity, solution.angular_velocity)
+    assert np.ptp(energy - rigid) > 0.01 * energy[0]
     assert drift <= 1e-9
 
 
 # -- inverse and forward dynamics ----------------------------------------------------------------
 
 
-def test_inverse_dynamics_and_forward_acceleration_are_inverses():
+@PLATFORMS
+def test_inverse_dynamics_and_forward_acceleration_are_inverses(platform):
     rng = np.random.default_rng(11)
     states = [random_state(rng) for _ in range(20)]
     P, R, V, W = (np.array(x) for x in zip(*states))
     A = rng.uniform(-2, 2, (20, 3))
     Alpha = rng.uniform(-10, 10, (20, 3))
-    tau = inverse_dynamics(PLATFORM, P, R, V, W, A, Alpha)
-    a, alpha = forward_acceleration(PLATFORM, P, R, V, W, tau)
+    tau = inverse_dynamics(platform, P, R, V, W, A, Alpha)
+    a, alpha = forward_acceleration(platform, P, R, V, W, tau)
     assert_allclose(a, A, rtol=0, atol=1e-10 * np.abs(A).max())
     assert_allclose(alpha, Alpha, rtol=0, atol=1e-10 * np.abs(Alpha).max())
     # Batch evaluation equals one state at a time.
-    assert_allclose(inverse_dynamics(PLATFORM, P[3], R[3], V[3], W[3], A[3], Alpha[3]), tau[3], rtol=1e-14, atol=1e-14)
+    assert_allclose(inverse_dynamics(platform, P[3], R[3], V[3], W[3], A[3], Alpha[3]), tau[3], rtol=1e-14, atol=1e-14)
     # And the forces reproduce the equation of motion M x'' + C x' + G = J^T tau term by term.
-    terms = dynamics_terms(PLATFORM, P, R, V, W)
+    terms = dynamics_terms(platform, P, R, V, W)
     lhs = np.einsum("nij,nj->ni", terms.mass_matrix, np.concatenate([A, Alpha], axis=1)) + terms.coriolis + terms.gravity
     assert_allclose(np.einsum("nji,nj->ni", terms.jacobian, tau), lhs, rtol=1e-12, atol=1e-12)
 
@@ -307,26 +331,31 @@ def test_inverse_dynamics_and_forward_acceleration_are_inverses():
 # -- statics and symmetry --------------------------------------------------------------------------
 
 
-def test_with_massless_legs_the_static_forces_carry_the_platform_weight():
+@PLATFORMS
+def test_with_massless_legs_the_static_forces_carry_the_platform_weight(platform):
     # Masses must be positive: 1e-12 kg legs add at most ~12 * 1e-12 * 9.8 ~ 1e-10 N, ~1e-11 of the weight.
-    light = PLATFORM.replace(cylinder_mass=1e-12, piston_mass=1e-12, leg_transverse_inertia=0.0)
+    light = platform.replace(cylinder_mass=1e-12, piston_mass=1e-12, leg_transverse_inertia=0.0)
     rng = np.random.default_rng(3)
     for p, R in [(HOME, np.eye(3))] + [random_state(rng)[:2] for _ in range(4)]:
         tau = inverse_dynamics(light, p, R, np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3))
         _, _, s = legs(light, p, R)
         b = legs(light, p, R)[0]
         wrench = np.concatenate([np.sum(tau[:, None] * s, axis=0), np.sum(tau[:, None] * np.cross(b, s), axis=0)])
-        weight = np.concatenate([-light.platform_mass * light.gravity, np.zeros(3)])
+        # The payload's weight acts at its centre of mass, R c from the origin.
+        payload_weight = light.payload_mass * light.gravity
+        weight = np.concatenate([-light.platform_mass * light.gravity - payload_weight,
+                                 -np.cross(R @ light.payload_com, payload_weight)])  # fmt: skip
         assert_allclose(wrench, weight, rtol=0, atol=1e-9 * np.linalg.norm(weight))
 
 
-def test_static_forces_with_the_legs_follow_from_virtual_work():
+@PLATFORMS
+def test_static_forces_with_the_legs_follow_from_virtual_work(platform):
     # At rest, tau . dl = dV for every virtual displacement: tau = J^-T grad V.
     rng = np.random.default_rng(4)
     p, R, _, _ = random_state(rng)
-    gradient = np.array([derivative(lambda h: potential_energy_13(PLATFORM, *perturb(p, R, h * e)), 1e-3) for e in np.eye(6)])
-    J = np.array([derivative(lambda h: legs(PLATFORM, *perturb(p, R, h * e))[1], 1e-4) for e in np.eye(6)]).T
-    tau = inverse_dynamics(PLATFORM, p, R, np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3))
+    gradient = np.array([derivative(lambda h: potential_energy_13(platform, *perturb(p, R, h * e)), 1e-3) for e in np.eye(6)])
+    J = np.array([derivative(lambda h: legs(platform, *perturb(p, R, h * e))[1], 1e-4) for e in np.eye(6)]).T
+    tau = inverse_dynamics(platform, p, R, np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3))
     assert_allclose(tau, np.linalg.solve(J.T, gradient), rtol=1e-8)
 
 
@@ -448,3 +477,18 @@ def test_printed_appendix_m_ce_does_not_give_the_leg_kinetic_energy():
         if i == 0:
             print(f"printed m_ce: transverse leg kinetic energy x{ratio:.3f} of the first-principles value")
         assert abs(ratio - 1) > 0.1
+
+
+def test_a_payload_of_zero_mass_changes_nothing_bit_for_bit():
+    """Plumbing: the payload's terms are skipped, not added as zeros."""
+    from stewart_ros.model.integrators import rk4_step
+
+    empty = PLATFORM.replace(payload_mass=0.0, payload_com=np.zeros(3), payload_inertia=np.zeros((3, 3)))
+    rng = np.random.default_rng(5)
+    p, R, v, w = random_state(rng)
+    a, alpha = rng.uniform(-2, 2, 3), rng.uniform(-10, 10, 3)
+    tau = inverse_dynamics(PLATFORM, p, R, v, w, a, alpha)
+    assert np.array_equal(inverse_dynamics(empty, p, R, v, w, a, alpha), tau)
+    state = PlatformState(p, R, v, w)
+    ours, theirs = rk4_step(PLATFORM, state, 0.0, 1e-3, lambda t: tau), rk4_step(empty, state, 0.0, 1e-3, lambda t: tau)
+    assert all(np.array_equal(x, y) for x, y in zip(ours, theirs))

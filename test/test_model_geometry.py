@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+import yaml
 from scipy.spatial.transform import Rotation
 
 from stewart_ros import cli
@@ -83,6 +84,13 @@ def test_the_command_writes_a_file_the_nodes_read(tmp_path, capsys):
     assert cli.main(["geometry", "-o", str(tmp_path / "heavy.yaml"), "--cylinder-mass", "2.5", "--height", "0.40"]) == 0
     heavy = load_platform(tmp_path / "heavy.yaml")
     assert heavy.cylinder_mass == 2.5 and heavy.home_position[2] == 0.40
+    # A payload in the --params file comes through.
+    document = yaml.safe_load(out.read_text())
+    document["platform"]["payload"] = {"mass": 2.0, "com": [0.0, 0.0, 0.05]}
+    (tmp_path / "loaded.yaml").write_text(yaml.safe_dump(document))
+    assert cli.main(["geometry", "--params", str(tmp_path / "loaded.yaml"), "-o", str(tmp_path / "again.yaml")]) == 0
+    again = load_platform(tmp_path / "again.yaml")
+    assert again.payload_mass == 2.0 and again.payload_com.tolist() == [0.0, 0.0, 0.05]
 
 
 def test_the_command_refuses_a_singular_layout_and_writes_nothing(tmp_path, capsys):

@@ -8,6 +8,9 @@ closure, whose dynamics MuJoCo computes by its own algorithms (support.mujoco_mo
   1e-3 mm over 0.5 s. The mechanism is open-loop unstable under force control, so any force error
   grows: this is a sharp test.
 
+* A payload, a body welded to the platform in MuJoCo, off the platform's centre of mass: the same
+  forces to <= 1e-6 N on random states and on a rest-to-rest move in all six directions.
+
 Each check is shown to be able to fail: a 1 % error in any one parameter of our model, or forces
 from a platform with 1 % heavier pistons, misses the tolerance by a wide margin.
 """
@@ -19,7 +22,7 @@ import pytest
 from stewart_ros.model.dynamics import inverse_dynamics
 from stewart_ros.model.platform import paper_platform
 from stewart_ros.model.rotations import exp_so3
-from stewart_ros.model.trajectories import PaperSectionIV, PaperSinusoid, TrajectorySample
+from stewart_ros.model.trajectories import PaperSectionIV, PaperSinusoid, QuinticMove, TrajectorySample
 
 from support.mujoco_model import (
     addresses,
@@ -151,6 +154,28 @@ def test_inverse_dynamics_agrees_with_mujoco_on_general_states(platform, model):
         factor = 0.99 if parameter == "platform_inertia_z" else 1.01  # I_z = I_x + I_y: a flat disc
         wrong = inverse_dynamics(_scaled(platform, parameter, factor), *states)
         assert np.max(np.abs(wrong - result.tau)) > 100 * FORCE_TOLERANCE, parameter
+
+
+def test_inverse_dynamics_with_a_payload_agrees_with_mujoco(platform):
+    payload = dict(payload_mass=2.0, payload_com=np.array([0.03, -0.02, 0.06]),
+                   payload_inertia=np.array([[3e-3, 4e-4, -2e-4], [4e-4, 2e-3, 1e-4], [-2e-4, 1e-4, 4e-3]]))  # fmt: skip
+    loaded = platform.replace(**payload)
+    model = build_model(loaded)
+    assert np.sum(model.body_mass) == pytest.approx(platform.platform_mass + 2.0 + 6 * (platform.cylinder_mass + platform.piston_mass))
+    home = platform.home_position
+    move = QuinticMove(home, np.eye(3), home + [0.02, -0.015, 0.03], exp_so3(np.array([0.15, -0.1, 0.2])), 1.0)
+    for name, states in (("random states", _random_states(platform)), ("6-DOF move", move(TIMES))):
+        result = mujoco_inverse_dynamics_full(loaded, model, states)
+        assert result.acceleration_residual.max() < 1e-11
+        ours = inverse_dynamics(loaded, *states)
+        error = np.max(np.abs(ours - result.tau))
+        print(f"\npayload, {name}: max |tau_ours - tau_mujoco| = {error:.2e} N (max |tau| {np.abs(ours).max():.1f} N)")
+        assert error <= FORCE_TOLERANCE
+        # It can fail: without the payload, or with its centre of mass or inertia 1 % off.
+        inertia = payload["payload_inertia"] * np.array([[1.01, 1, 1], [1, 1, 1], [1, 1, 1]])
+        for wrong in (platform, loaded.replace(payload_com=payload["payload_com"] * 1.01),
+                      loaded.replace(payload_inertia=inertia)):  # fmt: skip
+            assert np.max(np.abs(inverse_dynamics(wrong, *states) - result.tau)) > 100 * FORCE_TOLERANCE
 
 
 def test_forward_mujoco_run_driven_by_our_forces_follows_section_iv(platform):

@@ -123,6 +123,16 @@ CASES = {
     "bool for a number": (set_field("max_force", True), "max_force"),
     "wrong shape": (set_field("gravity", [0.0, -9.806]), "gravity"),
     "text in an array": (set_point("platform_points", 0, ["x", 0.0, 0.0]), "platform_points"),
+    "negative payload mass": (set_field("payload", {"mass": -1.0}), "payload.mass"),
+    "payload com of two values": (set_field("payload", {"mass": 1.0, "com": [0.0, 0.1]}), "payload.com"),
+    "non-symmetric payload inertia": (set_field("payload", {"mass": 1.0, "inertia": [[1e-3, 1e-4, 0], [0, 1e-3, 0], [0, 0, 1e-3]]}),
+                                      "payload.inertia"),  # fmt: skip
+    "indefinite payload inertia": (set_field("payload", {"mass": 1.0, "inertia": [[1e-3, 0, 0], [0, -1e-3, 0], [0, 0, 1e-3]]}),
+                                   "payload.inertia"),  # fmt: skip
+    "payload inertia with no mass": (set_field("payload", {"inertia": [[1e-3, 0, 0], [0, 1e-3, 0], [0, 0, 1e-3]]}),
+                                     "payload.inertia"),  # fmt: skip
+    "unknown payload key": (set_field("payload", {"mass": 1.0, "colour": "red"}), "colour"),
+    "payload not a mapping": (set_field("payload", [1.0, 0.0]), "payload"),
 }
 
 
@@ -172,3 +182,19 @@ def test_replace_validates_again(platform):
         platform.replace(platform_mass=-1.0)
     lighter = platform.replace(platform_mass=0.5)
     assert lighter.platform_mass == 0.5 and platform.platform_mass == 0.815
+
+
+def test_a_payload_is_read_and_combined_with_the_platform_about_the_frame_origin(document):
+    fields = copy.deepcopy(document["platform"])
+    fields["payload"] = {"mass": 2.0, "com": [0.0, 0.1, 0.2], "inertia": [[1e-3, 0, 0], [0, 2e-3, 0], [0, 0, 3e-3]]}
+    loaded = platform_from_dict(fields)
+    assert loaded.payload_mass == 2.0
+    assert_allclose(loaded.payload_com, [0.0, 0.1, 0.2], rtol=0, atol=0)
+    assert loaded.rigid_mass == pytest.approx(2.815, rel=1e-15)
+    assert_allclose(loaded.rigid_mass_moment, [0.0, 0.2, 0.4], rtol=1e-15)
+    # By hand, parallel axes: 2 kg at (0, 0.1, 0.2) m adds m (y^2 + z^2) = 0.1 to I_xx, m (x^2 + z^2)
+    # = 0.08 to I_yy, m (x^2 + y^2) = 0.02 to I_zz, and -m y z = -0.04 to I_yz.
+    expected = np.array([[4.038e-3 + 1e-3 + 0.1, 0, 0], [0, 4.038e-3 + 2e-3 + 0.08, -0.04], [0, -0.04, 8.076e-3 + 3e-3 + 0.02]])
+    assert_allclose(loaded.rigid_inertia, expected, rtol=1e-14, atol=1e-17)
+    # Without the key, there is no payload.
+    assert paper_platform().payload_mass == 0.0 and not np.any(paper_platform().rigid_mass_moment)

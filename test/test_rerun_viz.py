@@ -146,6 +146,8 @@ def test_rrd_holds_the_run(demo_run):
         gaps = np.diff(times)
         assert gaps.max() <= round(1e9 / demo.VIEWER_RATE), (key[0], times[np.argmax(gaps)] * 1e-9, gaps.max())
         assert times[-1] >= seen[-1] - round(1e9 / demo.VIEWER_RATE), (key[0], times[-1], seen[-1])
+        # ... and from the start: the commands and the desired motion too, which come from the other node.
+        assert times[0] <= round(1e9 / demo.VIEWER_RATE), (key[0], times[0] * 1e-9)
     by_time = dict(zip(length_t, lengths))
     positions = np.array([t[0] for t in translations], dtype=float)
     xyzw = np.array([q[0] for q in quaternions], dtype=float)

@@ -112,6 +112,16 @@ def test_in_process_answers_each_state_stamp_once_with_the_holding_forces(ros, p
     assert len(forces) == 2, [list(m.data) for m in forces.snapshot()]
     assert [stamp_ns(m.header.stamp) for m in desired.snapshot()] == [1000 * MS, 1001 * MS]
 
+    # A payload set at run time (ros2 param set inverse_dynamics payload ...): the hold carries it.
+    import reference
+
+    (result,) = node.set_parameters(overrides(payload=[1.5, -0.02, 0.03, 0.04]))
+    assert result.successful, result.reason
+    send(1002 * MS)
+    forces.wait_count(3)
+    loaded = reference.holding_forces(platform.home_position, np.eye(3), reference.CONTRACT.with_payload(1.5, [-0.02, 0.03, 0.04]))
+    np.testing.assert_allclose(forces.snapshot()[2].data, loaded, rtol=0, atol=1e-6)
+
 
 def test_in_process_closed_loop_follows_a_trajectory(ros, platform):
     """SimulatorNode (lockstep) and InverseDynamicsNode (trigger state) in one executor, with a

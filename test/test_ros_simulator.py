@@ -134,6 +134,32 @@ def test_lockstep_in_process_advances_one_control_period_per_command(ros, platfo
     np.testing.assert_allclose(quaternion, [0, 0, 0, 1], atol=1e-9)
 
 
+def test_a_payload_set_at_run_time_is_carried_and_a_bad_one_refused(ros, platform):
+    """ros2 param set simulator payload: the next steps carry it (held at home by the forces of virtual
+    work with the payload's weight, reference.py); a malformed payload is refused with the reason."""
+    import reference
+
+    simulator, probe = start(ros, mode="lockstep")
+    probe.first_state()
+    home = platform.home_position
+    refused = simulator.set_parameters([Parameter("payload", value=[2.0, 0.1])])[0]
+    assert not refused.successful and "payload" in refused.reason, refused
+    (result,) = simulator.set_parameters([Parameter("payload", value=[2.0, 0.01, -0.02, 0.05])])
+    assert result.successful, result.reason
+    loaded = reference.holding_forces(home, np.eye(3), reference.CONTRACT.with_payload(2.0, [0.01, -0.02, 0.05]))
+    for _ in range(5):
+        probe.step(loaded)
+    last = stamp_ns(probe.joints.latest().header.stamp)
+    pose = probe.poses.wait_for(lambda m: stamp_ns(m.header.stamp) == last, what="the pose of the last step")
+    np.testing.assert_allclose(pose_arrays(pose)[0], home, atol=1e-9)
+    # The platform's own forces no longer hold it: it sinks under the payload.
+    for _ in range(5):
+        probe.step(static_forces(platform, home))
+    last = stamp_ns(probe.joints.latest().header.stamp)
+    pose = probe.poses.wait_for(lambda m: stamp_ns(m.header.stamp) == last, what="the pose of the last step")
+    assert home[2] - pose_arrays(pose)[0][2] > 1e-6
+
+
 def test_reset_returns_to_initial_pose_at_rest_and_time_runs_on(ros, platform):
     initial = np.array([0.0, 0.0, 0.39])
     simulator, probe = start(ros, mode="lockstep", initial_position=initial.tolist())

@@ -16,7 +16,7 @@ from test_sim_simulation import holding_forces
 
 from stewart_ros.model.integrators import PlatformState
 from stewart_ros.model.kinematics import leg_lengths
-from stewart_ros.model.platform import paper_platform
+from stewart_ros.model.platform import paper_platform, payload_fields
 from stewart_ros.model.rotations import exp_so3
 from stewart_ros.model.trajectories import SampledTrajectory
 from stewart_ros.sim.closed_loop import ClosedLoop
@@ -28,6 +28,8 @@ from stewart_ros.sim.controller import (
     prepare_trajectory,
 )
 from stewart_ros.sim.simulation import Simulation, SimulationConfig
+
+import reference
 
 PLATFORM = paper_platform()
 HOME = PLATFORM.home_position
@@ -52,6 +54,16 @@ def test_holding_at_home_gives_the_forces_of_virtual_work():
     feed_forward = Controller(PLATFORM, ControllerConfig(kp=0.0, kd=0.0))
     assert feed_forward.update(0) and not feed_forward.used_feedback
     np.testing.assert_allclose(feed_forward.forces, holding_forces(PLATFORM, HOME), rtol=0, atol=1e-6)
+
+
+def test_with_a_payload_set_at_run_time_the_hold_carries_it():
+    controller = Controller(PLATFORM)
+    assert controller.update(0, at_rest(HOME))
+    controller.set_platform(PLATFORM.replace(**payload_fields(1.5, [-0.02, 0.03, 0.04])))
+    assert controller.update(MS, at_rest(HOME))
+    expected = reference.holding_forces(HOME, np.eye(3), reference.CONTRACT.with_payload(1.5, [-0.02, 0.03, 0.04]))
+    np.testing.assert_allclose(controller.forces, expected, rtol=0, atol=1e-6)
+    assert np.abs(controller.forces - holding_forces(PLATFORM, HOME)).min() > 0.1  # every leg carries some
 
 
 def test_feedback_closes_an_error_as_the_critically_damped_solution():

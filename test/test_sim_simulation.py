@@ -13,7 +13,7 @@ import pytest
 
 from stewart_ros.model.integrators import PlatformState, rk4_step
 from stewart_ros.model.kinematics import inverse_kinematics
-from stewart_ros.model.platform import paper_platform
+from stewart_ros.model.platform import paper_platform, payload_fields
 from stewart_ros.model.rotations import exp_so3
 from stewart_ros.sim.simulation import CommandRejected, Simulation, SimulationConfig
 
@@ -197,3 +197,22 @@ def test_the_reference_holding_forces_are_the_models_static_inverse_dynamics():
     for position, rotation in ((HOME, np.eye(3)), (HOME + [0.01, -0.02, 0.03], exp_so3(np.array([0.1, -0.05, 0.2])))):
         model = inverse_dynamics(PLATFORM, position, rotation, z, z, z, z)
         np.testing.assert_allclose(holding_forces(PLATFORM, position, rotation), model, rtol=0, atol=1e-6)
+
+
+def test_a_payload_set_at_run_time_is_carried_from_the_next_step():
+    """Held at home by the forces that carry the payload (reference: virtual work with the payload's
+    weight at its centre of mass); with the forces of the platform alone it sinks. Other geometry is
+    refused."""
+    mass, com = 2.0, [0.01, -0.02, 0.05]
+    loaded = reference.CONTRACT.with_payload(mass, com)
+    for forces, sinks in ((reference.holding_forces(HOME, np.eye(3), loaded), False), (holding_forces(PLATFORM, HOME), True)):
+        sim = simulation(commands_expire=False)
+        sim.set_command(holding_forces(PLATFORM, HOME))
+        sim.advance(10 * MS)
+        sim.set_platform(PLATFORM.replace(**payload_fields(mass, com)))
+        sim.set_command(forces)
+        sim.advance(100 * MS)
+        drop = HOME[2] - sim.state.position[2]
+        assert (drop > 1e-3) if sinks else (np.abs(sim.state.position - HOME).max() < 1e-6), drop
+    with pytest.raises(ValueError, match="max_force"):
+        sim.set_platform(PLATFORM.replace(max_force=PLATFORM.max_force / 2))

@@ -11,6 +11,10 @@ derivatives. SI units throughout. The model follows the paper's Newton-Euler / T
 * C_i  = -(2/l) m_co (s^T x_i') [s]x^2 - (m2 c2 / l^2) s x_i'^T [s]x^2
                                               (printed: 2/l^2, and x_i^T for x_i'^T)
 
+A payload fixed to the platform (Platform.payload_*) moves the centre of mass of the platform's rigid
+body off {B}'s origin; the twist coordinates stay those of {B}'s origin, and eq. (9) gains the offset
+terms derived in docs/payload.md.
+
 The per-leg loop is compiled with numba (a numpy evaluation of one state costs ~50 numpy calls of
 ~1 us each, too slow for a 1 kHz simulator stepping RK4); without numba it runs as plain Python.
 The public functions accept leading batch dimensions (N samples of a trajectory at once).
@@ -56,9 +60,9 @@ def _add_leg_wrench(wrench, b0, b1, b2, f0, f1, f2):
 
 @njit
 def unpack_constants(constants):
-    """Views (A_i, B_i, B_I_p, g, (m, m1, m2, c1, c2, I_xx)) of packed_constants(platform)."""
+    """Views (A_i, B_i, B_I_p, g, (m, m1, m2, c1, c2, I_xx), B_h) of packed_constants(platform)."""
     return (constants[0:18].reshape((6, 3)), constants[18:36].reshape((6, 3)), constants[36:45].reshape((3, 3)),
-            constants[45:48], constants[48:54])  # fmt: skip
+            constants[45:48], constants[48:54], constants[54:57])  # fmt: skip
 
 
 @njit
@@ -71,7 +75,7 @@ def unpack_state(x):
 @njit
 def _dynamics_terms_kernel(constants, p, R, v, w, M, coriolis, grav, J):
     """Fill M, C x', G and J (eqs. 9, 14-21) for one state."""
-    base_points, platform_points, inertia_body, gravity, scalars = unpack_constants(constants)
+    base_points, platform_points, inertia_body, gravity, scalars, moment_body = unpack_constants(constants)
     m, m1, m2, c1, c2, ixx = scalars[0], scalars[1], scalars[2], scalars[3], scalars[4], scalars[5]
     w0, w1, w2 = w[0], w[1], w[2]
 
@@ -98,6 +102,23 @@ def _dynamics_terms_kernel(constants, p, R, v, w, M, coriolis, grav, J):
     coriolis[3] = w1 * iw2 - w2 * iw1
     coriolis[4] = w2 * iw0 - w0 * iw2
     coriolis[5] = w0 * iw1 - w1 * iw0
+    if moment_body[0] != 0.0 or moment_body[1] != 0.0 or moment_body[2] != 0.0:
+        # A payload moves the centre of mass off {B}'s origin, to c with h = m c (docs/payload.md):
+        # M_p = [[m E, -[h]x], [[h]x, A_I_o]], C_p x' = [w x (w x h); w x A_I_o w], G_p = -[m g; h x g],
+        # h = A_R_B B_h in the base frame, A_I_o the inertia about the origin (packed_constants).
+        h0 = R[0, 0] * moment_body[0] + R[0, 1] * moment_body[1] + R[0, 2] * moment_body[2]
+        h1 = R[1, 0] * moment_body[0] + R[1, 1] * moment_body[1] + R[1, 2] * moment_body[2]
+        h2 = R[2, 0] * moment_body[0] + R[2, 1] * moment_body[1] + R[2, 2] * moment_body[2]
+        M[0, 4], M[0, 5], M[1, 3], M[1, 5], M[2, 3], M[2, 4] = h2, -h1, -h2, h0, h1, -h0
+        M[4, 0], M[5, 0], M[3, 1], M[5, 1], M[3, 2], M[4, 2] = h2, -h1, -h2, h0, h1, -h0
+        wh0, wh1, wh2 = w1 * h2 - w2 * h1, w2 * h0 - w0 * h2, w0 * h1 - w1 * h0
+        coriolis[0] = w1 * wh2 - w2 * wh1
+        coriolis[1] = w2 * wh0 - w0 * wh2
+        coriolis[2] = w0 * wh1 - w1 * wh0
+        g0, g1, g2 = gravity[0], gravity[1], gravity[2]
+        grav[3] = -(h1 * g2 - h2 * g1)
+        grav[4] = -(h2 * g0 - h0 * g2)
+        grav[5] = -(h0 * g1 - h1 * g0)
 
     g0, g1, g2 = gravity[0], gravity[1], gravity[2]
     for i in range(6):
@@ -260,13 +281,16 @@ def _forward_acceleration_batch(constants, P, R, V, W, tau, A):
 
 @functools.lru_cache(maxsize=32)
 def packed_constants(platform: Platform) -> np.ndarray:
-    """The platform as the compiled kernels take it, one array (54,): A_i (18), B_i (18), B_I_p (9),
-    g (3), (m, m1, m2, c1, c2, I_xx) (6). One array, because numba's cost of a call grows with the
-    number of arguments (~0.3 us each)."""
-    scalars = [platform.platform_mass, platform.cylinder_mass, platform.piston_mass, platform.cylinder_com_distance,
+    """The platform as the compiled kernels take it, one array (57,): A_i (18), B_i (18), B_I_p (9),
+    g (3), (m, m1, m2, c1, c2, I_xx) (6), B_h (3). With a payload, m, B_I_p and B_h are those of
+    platform and payload together: mass, inertia about {B}'s origin and first moment of mass (zero
+    without one). One array, because numba's cost of a call grows with the number of arguments
+    (~0.3 us each)."""
+    scalars = [platform.rigid_mass, platform.cylinder_mass, platform.piston_mass, platform.cylinder_com_distance,
                platform.piston_com_distance, platform.leg_transverse_inertia]  # fmt: skip
     packed = np.concatenate([np.ravel(platform.base_points), np.ravel(platform.platform_points),
-                             np.ravel(platform.platform_inertia), np.ravel(platform.gravity), scalars]).astype(float)  # fmt: skip
+                             np.ravel(platform.rigid_inertia), np.ravel(platform.gravity), scalars,
+                             platform.rigid_mass_moment]).astype(float)  # fmt: skip
     packed.setflags(write=False)
     return packed
 
@@ -346,8 +370,10 @@ def potential_energy(platform: Platform, position, rotation) -> np.ndarray:
     frame's origin."""
     cylinders, pistons = leg_centres_of_mass(platform, inverse_kinematics(platform, position, rotation))
     g = platform.gravity
+    moment = np.asarray(rotation, dtype=float) @ platform.rigid_mass_moment  # h = m c in the base frame
     return -(
-        platform.platform_mass * np.asarray(position, dtype=float) @ g
+        platform.rigid_mass * np.asarray(position, dtype=float) @ g
+        + moment @ g
         + np.sum(platform.cylinder_mass * cylinders @ g + platform.piston_mass * pistons @ g, axis=-1)
     )
 

@@ -94,6 +94,9 @@ def platform_yaml(platform: Platform, header: str = "") -> str:
     def plain(value):
         return np.asarray(value, dtype=float).tolist() if isinstance(value, np.ndarray) else float(value)
 
-    fields = {name: plain(getattr(platform, name)) for name in platform.__dataclass_fields__}
+    fields = {name: plain(getattr(platform, name)) for name in platform.__dataclass_fields__ if not name.startswith("payload_")}
+    if platform.payload_mass:
+        fields["payload"] = {"mass": plain(platform.payload_mass), "com": plain(platform.payload_com),
+                             "inertia": plain(platform.payload_inertia)}  # fmt: skip
     comment = "".join(f"# {line}\n" if line else "#\n" for line in header.splitlines())
     return comment + yaml.safe_dump({"platform": fields}, sort_keys=False, default_flow_style=None)

@@ -6,6 +6,11 @@ Units are SI (REP-103): m, kg, kg*m^2, N, s. Frames:
 * platform frame {B}: attached to the moving platform, origin at the platform's centre of mass;
   the platform hinge points B_i and the platform inertia are given in it.
 
+An optional payload is a rigid body fixed to the platform (mass, centre of mass in {B}, inertia
+about its own centre of mass in {B}'s axes). {B} stays where it is: with a payload, the centre of
+mass of platform and payload lies off {B}'s origin, and the dynamics (stewart_ros.model.dynamics)
+take the offset into account.
+
 Each leg i is two bodies: a cylinder (mass m_i1, centre of mass c_i1 from A_i along the leg) that
 turns about A_i, and a piston (mass m_i2, centre of mass c_i2 from B_i back along the leg) that slides
 in it with the same angular velocity. ``leg_transverse_inertia`` (I_xxi) is the sum of both bodies'
@@ -46,10 +51,32 @@ class Platform:
     min_leg_length: float  # m
     max_leg_length: float  # m
     max_force: float  # N, per actuator
+    payload_mass: float = 0.0  # kg
+    payload_com: np.ndarray = dataclasses.field(default_factory=lambda: _frozen(np.zeros(3)))  # (3,) in {B}, m
+    # (3, 3) about the payload's centre of mass, in {B}'s axes, kg*m^2
+    payload_inertia: np.ndarray = dataclasses.field(default_factory=lambda: _frozen(np.zeros((3, 3))))
 
     @property
     def home_rotation(self) -> np.ndarray:
         return np.eye(3)
+
+    @property
+    def rigid_mass(self) -> float:
+        """Mass of the platform and its payload, kg."""
+        return self.platform_mass + self.payload_mass
+
+    @property
+    def rigid_mass_moment(self) -> np.ndarray:
+        """First moment of mass of the platform and its payload about {B}'s origin, in {B}, kg*m:
+        rigid_mass times their centre of mass (the platform's own is at the origin)."""
+        return self.payload_mass * self.payload_com
+
+    @property
+    def rigid_inertia(self) -> np.ndarray:
+        """Inertia of the platform and its payload about {B}'s origin, in {B}, kg*m^2 (the payload's
+        moved from its centre of mass by the parallel-axis theorem)."""
+        c = self.payload_com
+        return self.platform_inertia + self.payload_inertia + self.payload_mass * (c @ c * np.eye(3) - np.outer(c, c))
 
     def replace(self, **changes) -> "Platform":
         """A copy with some fields changed, validated again."""
@@ -69,6 +96,7 @@ _SCALARS = (
     "max_leg_length",
     "max_force",
 )
+_PAYLOAD = {"mass": "payload_mass", "com": "payload_com", "inertia": "payload_inertia"}
 _ARRAYS = {
     "base_points": (6, 3),
     "platform_points": (6, 3),
@@ -76,6 +104,11 @@ _ARRAYS = {
     "gravity": (3,),
     "home_position": (3,),
 }
+
+
+def _frozen(array: np.ndarray) -> np.ndarray:
+    array.setflags(write=False)
+    return array
 
 
 def _array(name: str, value, shape: tuple[int, ...]) -> np.ndarray:
@@ -100,21 +133,72 @@ def _scalar(name: str, value) -> float:
 
 
 def platform_from_dict(data: dict) -> Platform:
-    """Build and validate a Platform from a mapping with the fields of :class:`Platform`."""
+    """Build and validate a Platform from a mapping with the fields of :class:`Platform`, the payload
+    as an optional mapping ``payload: {mass, com, inertia}`` (every key optional, zero by default)."""
     if not isinstance(data, dict):
         raise PlatformError(f"platform: expected a mapping of fields, got {type(data).__name__}")
-    fields = {f.name for f in dataclasses.fields(Platform)}
-    unknown = sorted(set(data) - fields)
+    fields = {f.name for f in dataclasses.fields(Platform) if not f.name.startswith("payload_")}
+    unknown = sorted(set(data) - fields - {"payload"})
     if unknown:
-        raise PlatformError(f"unknown field(s) {', '.join(unknown)}; expected {', '.join(sorted(fields))}")
+        raise PlatformError(f"unknown field(s) {', '.join(unknown)}; expected {', '.join(sorted(fields | {'payload'}))}")
     missing = sorted(fields - set(data))
     if missing:
         raise PlatformError(f"missing field(s): {', '.join(missing)}")
     values = {name: _scalar(name, data[name]) for name in _SCALARS}
     values.update({name: _array(name, data[name], shape) for name, shape in _ARRAYS.items()})
+    values.update(_payload_fields(data.get("payload")))
     platform = Platform(**values)
     validate(platform)
     return platform
+
+
+_GEOMETRY = ("base_points", "platform_points", "home_position", "min_leg_length", "max_leg_length", "max_force", "gravity")
+
+
+def same_geometry(platform: Platform, other: Platform) -> None:
+    """ValueError unless both have the same geometry, stroke, force limit and gravity (what a change of
+    payload at run time keeps)."""
+    for name in _GEOMETRY:
+        if not np.array_equal(getattr(platform, name), getattr(other, name)):
+            raise ValueError(f"{name} differs: only the mass properties can change at run time")
+
+
+def payload_fields(mass: float = 0.0, com=(0.0, 0.0, 0.0), inertia=((0.0,) * 3,) * 3) -> dict:
+    """The Platform fields of a payload (for Platform.replace), checked for shape and finiteness."""
+    return _payload_fields({"mass": mass, "com": com, "inertia": inertia})
+
+
+def payload_from_values(values) -> dict:
+    """The payload fields of a flat list of numbers, as the nodes' ``payload`` parameter gives it:
+    [mass, cx, cy, cz] (a point mass; kg, m in {B}) or [mass, cx, cy, cz, Ixx, Iyy, Izz, Ixy, Ixz, Iyz]
+    (inertia in kg*m^2 about the payload's centre of mass, {B}'s axes)."""
+    values = [float(v) for v in values]
+    if len(values) not in (4, 10):
+        raise PlatformError(f"payload: expected [mass, cx, cy, cz] or those and [Ixx, Iyy, Izz, Ixy, Ixz, Iyz], "
+                            f"got {len(values)} values")  # fmt: skip
+    inertia = np.zeros((3, 3))
+    if len(values) == 10:
+        ixx, iyy, izz, ixy, ixz, iyz = values[4:]
+        inertia = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+    return payload_fields(values[0], values[1:4], inertia)
+
+
+def _payload_fields(payload) -> dict:
+    if payload is None:
+        return {}
+    if not isinstance(payload, dict):
+        raise PlatformError(f"payload: expected a mapping with mass, com and inertia, got {payload!r}")
+    unknown = sorted(set(payload) - set(_PAYLOAD))
+    if unknown:
+        raise PlatformError(f"payload: unknown key(s) {', '.join(unknown)}; expected mass, com, inertia")
+    values = {}
+    if "mass" in payload:
+        values["payload_mass"] = _scalar("payload.mass", payload["mass"])
+    if "com" in payload:
+        values["payload_com"] = _array("payload.com", payload["com"], (3,))
+    if "inertia" in payload:
+        values["payload_inertia"] = _array("payload.inertia", payload["inertia"], (3, 3))
+    return values
 
 
 def validate(platform: Platform) -> None:
@@ -135,6 +219,7 @@ def validate(platform: Platform) -> None:
     # A rigid body's principal moments obey the triangle inequality.
     if eigenvalues[0] + eigenvalues[1] < eigenvalues[2] * (1 - 1e-9):
         raise PlatformError(f"platform_inertia: principal moments {eigenvalues.tolist()} violate I1 + I2 >= I3")
+    _check_payload(p)
     for name in ("base_points", "platform_points"):
         _check_hinges(name, getattr(p, name))
     if not p.min_leg_length < p.max_leg_length:
@@ -149,6 +234,24 @@ def validate(platform: Platform) -> None:
     if np.linalg.norm(p.gravity) > 1e3:
         raise PlatformError(f"gravity: {p.gravity.tolist()} m/s^2 is not plausible (units are m/s^2)")
     _check_home(p)
+
+
+def _check_payload(p: Platform) -> None:
+    if p.payload_mass < 0:
+        raise PlatformError(f"payload.mass: must not be negative, got {p.payload_mass!r}")
+    inertia = p.payload_inertia
+    if not np.allclose(inertia, inertia.T, rtol=1e-9, atol=1e-15):
+        raise PlatformError(f"payload.inertia: must be symmetric, got {inertia.tolist()}")
+    if p.payload_mass == 0:
+        if np.any(inertia != 0):
+            raise PlatformError(f"payload.inertia: a payload of zero mass has none, got {inertia.tolist()}")
+        return
+    eigenvalues = np.linalg.eigvalsh(inertia)
+    scale = max(eigenvalues.max(), 1e-300)
+    if eigenvalues.min() < -1e-12 * scale:  # zero: a point mass
+        raise PlatformError(f"payload.inertia: must be positive semi-definite, eigenvalues {eigenvalues.tolist()}")
+    if eigenvalues[0] + eigenvalues[1] < eigenvalues[2] * (1 - 1e-9):
+        raise PlatformError(f"payload.inertia: principal moments {eigenvalues.tolist()} violate I1 + I2 >= I3")
 
 
 # cond(J) at home beyond this: singular for any purpose (the paper's platform has 35; a 90 degree turn

@@ -25,13 +25,21 @@ from stewart_ros.ros.motion_input import (
     make_controller,
 )
 from stewart_ros.ros.node_main import run
-from stewart_ros.ros.parameters import Param, declare_parameters, load_platform_parameter, watch_parameters
+from stewart_ros.ros.parameters import (
+    PLATFORM_PARAMETERS,
+    Param,
+    declare_parameters,
+    describe_payload,
+    load_platform_parameter,
+    watch_parameters,
+    with_payload,
+)
 from stewart_ros.ros.stamps import stamp_to_ns
 from stewart_ros.ros.topics import BEST_EFFORT_NEWEST_QOS, RELIABLE_NEWEST_QOS, ListenedPublisher
 from stewart_ros.sim.controller import Rejected
 
 PARAMETERS = [
-    Param("platform_file", "", "platform YAML file; empty = the installed config/paper_platform.yaml"),
+    *PLATFORM_PARAMETERS,
     Param("trigger", "state", "state: one command per new state stamp, at the state's own time (realtime and "
           "lockstep, no use_sim_time needed); timer: publish at rate on the node clock (use_sim_time against a "
           "simulator)", choices=("state", "timer")),
@@ -42,7 +50,7 @@ PARAMETERS = [
     Param("base_frame", "base", "frame id of the published desired pose and twist, and of the motion it takes"),
 ]  # fmt: skip
 
-LIVE_PARAMETERS = CONTROLLER_LIVE_PARAMETERS
+LIVE_PARAMETERS = {"payload", *CONTROLLER_LIVE_PARAMETERS}
 
 SUMMARY = "Leg forces by inverse dynamics (paper eq. 22) with computed-torque feedback: subscribes " \
           "platform/trajectory, platform/pose_setpoint and platform/odom (or platform/pose and platform/twist); " \
@@ -69,7 +77,8 @@ class InverseDynamicsNode(Node):
     def __init__(self, start: bool = True, **kwargs):
         super().__init__("inverse_dynamics", **kwargs)
         p = self.params = declare_parameters(self, PARAMETERS, LIVE_PARAMETERS)
-        self.platform = load_platform_parameter(p["platform_file"])
+        self.file_platform = load_platform_parameter(p["platform_file"])
+        self.platform = with_payload(self.file_platform, p["payload"])
         self.controller = make_controller(self.platform, p, node_logger(self))
         self.lock = threading.Lock()  # the controller: the trajectory check's thread uses it too
         self._answering = threading.Lock()  # one answer per state stamp, from either thread
@@ -118,8 +127,14 @@ class InverseDynamicsNode(Node):
                                if feedback.feedback else "feed-forward only (kp = kd = 0)"))  # fmt: skip
 
     def _apply_parameters(self, changes: dict) -> None:
+        platform = with_payload(self.file_platform, changes["payload"]) if "payload" in changes else None
         with self.lock:
             apply_controller_parameters(self.controller, self.params, changes, self.measuring)
+            if platform is not None:
+                self.platform = platform
+                self.controller.set_platform(platform)
+        if platform is not None:
+            self.get_logger().info(f"the inverse dynamics now with {describe_payload(platform)}")
 
     def _now_ns(self) -> int:
         """The node's time: with trigger state, the newest state stamp (the simulation's time, also
@@ -326,6 +341,9 @@ class InverseDynamicsNode(Node):
             recent = rejected > self._rejected_before or self._recent_rejected
             level, message, values = controller.status(missing, recent)
             values.update(self._step_report)
+        # Matched on the publishing side (the graph shows a subscription before this has matched it).
+        values.update({f"subscribers {p.topic}": p.subscribers
+                       for p in (self.force_publisher, self.desired_pose_publisher, self.desired_twist_publisher)})  # fmt: skip
         if self.clock_problem and time.monotonic() - self._clock_problem_wall < 2.0:
             return "ERROR", self.clock_problem, values
         if self.falling_behind:

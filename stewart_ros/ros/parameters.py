@@ -12,7 +12,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from stewart_ros.model.platform import Platform, PlatformError, default_platform_path, load_platform
+from stewart_ros.model.platform import Platform, PlatformError, default_platform_path, load_platform, payload_from_values
 
 
 class ConfigError(ValueError):
@@ -182,6 +182,32 @@ def load_platform_parameter(path: str) -> Platform:
         return load_platform(path or default_platform_path())
     except (PlatformError, FileNotFoundError) as error:
         raise ConfigError(f"parameter platform_file: {error}") from None
+
+
+# The platform of a node: its file, and a payload that replaces the file's (a load grasped or let go).
+PLATFORM_PARAMETERS = [
+    Param("platform_file", "", "platform YAML file; empty = the installed config/paper_platform.yaml"),
+    Param("payload", [], "payload fixed to the platform: [mass kg, cx, cy, cz m in the platform frame], optionally "
+          "followed by [Ixx, Iyy, Izz, Ixy, Ixz, Iyz] kg*m^2 about its centre of mass; empty = the platform file's; "
+          "[0, 0, 0, 0] = none (docs/payload.md)"),
+]  # fmt: skip
+
+
+def with_payload(platform: Platform, values) -> Platform:
+    """The platform with the payload of a ``payload`` parameter (empty: the platform unchanged)."""
+    if len(values) == 0:
+        return platform
+    try:
+        return platform.replace(**payload_from_values(values))
+    except PlatformError as error:
+        raise ConfigError(f"parameter {error}") from None
+
+
+def describe_payload(platform: Platform) -> str:
+    if platform.payload_mass == 0:
+        return "no payload"
+    return (f"payload {platform.payload_mass:g} kg at {np.round(platform.payload_com, 6).tolist()} m in the platform "
+            f"frame")  # fmt: skip
 
 
 def watch_parameters(node: Node, table: list[Param], live: set[str], apply: Callable[[dict], None]) -> None:

@@ -32,14 +32,23 @@ from stewart_ros.ros.motion_input import (
     make_controller,
 )
 from stewart_ros.ros.node_main import join_quietly, run
-from stewart_ros.ros.parameters import ConfigError, Param, declare_parameters, load_platform_parameter, watch_parameters
+from stewart_ros.ros.parameters import (
+    PLATFORM_PARAMETERS,
+    ConfigError,
+    Param,
+    declare_parameters,
+    describe_payload,
+    load_platform_parameter,
+    watch_parameters,
+    with_payload,
+)
 from stewart_ros.ros.topics import BEST_EFFORT_COMMAND_QOS, COMMAND_QOS, ListenedPublisher
 from stewart_ros.ros.viewer_topics import Snapshot, ViewerTopics
 from stewart_ros.sim.closed_loop import ClosedLoop
 from stewart_ros.sim.simulation import INTEGRATORS, CommandRejected, Simulation, SimulationConfig
 
 PARAMETERS = [
-    Param("platform_file", "", "platform YAML file; empty = the installed config/paper_platform.yaml"),
+    *PLATFORM_PARAMETERS,
     Param("initial_position", [], "m, platform origin in the base frame; empty = the platform's home", length=3),
     Param("initial_orientation", [0.0, 0.0, 0.0, 1.0], "quaternion x, y, z, w", length=4),
     Param("mode", "realtime", "realtime: paced by the wall clock; lockstep: one control_period per leg_forces message "
@@ -74,7 +83,7 @@ LOCKSTEP_BATCH_S = 0.005
 
 # What can change while the simulation runs; the rest needs a restart.
 LIVE_PARAMETERS = {"command_timeout", "timeout_policy", "force_limit_policy", "real_time_factor", "publish_rate",
-                   *CONTROLLER_LIVE_PARAMETERS}  # fmt: skip
+                   "payload", *CONTROLLER_LIVE_PARAMETERS}  # fmt: skip
 
 SUMMARY = "Simulates the Stewart platform: subscribes leg_forces (or runs the computed-torque controller itself), " \
           "publishes joint_states, platform/odom, platform/pose, platform/twist and /clock."
@@ -84,7 +93,8 @@ class SimulatorNode(Node):
     def __init__(self, start: bool = True, **kwargs):
         super().__init__("simulator", **kwargs)
         p = self.params = declare_parameters(self, PARAMETERS, LIVE_PARAMETERS)
-        self.platform = load_platform_parameter(p["platform_file"])
+        self.file_platform = load_platform_parameter(p["platform_file"])
+        self.platform = with_payload(self.file_platform, p["payload"])
         position = p["initial_position"] if p["initial_position"].size else self.platform.home_position
         try:
             rotation = conversions.quaternion_xyzw_to_matrix(p["initial_orientation"], "initial_orientation")
@@ -163,7 +173,7 @@ class SimulatorNode(Node):
         self.get_logger().info(
             f"{p['mode']} simulation, {p['integrator']} at {p['physics_step'] * 1e3:g} ms, "
             f"{'computed-torque controller in process' if self.in_process else 'external controller'}, "
-            f"platform {p['platform_file'] or 'paper_platform.yaml'}"
+            f"platform {p['platform_file'] or 'paper_platform.yaml'}, {describe_payload(self.platform)}"
         )
 
     def _simulation_config(self, p: dict) -> SimulationConfig:
@@ -173,12 +183,20 @@ class SimulatorNode(Node):
                                 hold_until_first_command=p["hold_until_first_command"])  # fmt: skip
 
     def _apply_parameters(self, changes: dict) -> None:
+        platform = with_payload(self.file_platform, changes["payload"]) if "payload" in changes else None
         with self._lock:
             controller_changes = {k: v for k, v in changes.items() if k in CONTROLLER_LIVE_PARAMETERS}
             if self.in_process and controller_changes:
                 apply_controller_parameters(self.controller, self.params, controller_changes, measuring=True)
             self.params.update(changes)
             self.simulation.config = self._simulation_config(self.params)
+            if platform is not None:
+                self.platform = platform
+                self.simulation.set_platform(platform)
+                if self.in_process:
+                    self.controller.set_platform(platform)
+        if platform is not None:
+            self.get_logger().info(f"from t = {self.simulation.time_ns * 1e-9:.3f} s: {describe_payload(platform)}")
 
     # -- commands ----------------------------------------------------------------------------
 

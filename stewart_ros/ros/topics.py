@@ -60,6 +60,7 @@ class ListenedPublisher:
 
     def __init__(self, node: Node, message_type, topic: str):
         self.subscribers = 0
+        self.topic = topic
         self.publisher = contract_publisher(node, message_type, topic,
                                             event_callbacks=PublisherEventCallbacks(matched=self._on_matched))
         self.subscribers = self.publisher.get_subscription_count()

@@ -19,7 +19,7 @@ from stewart_ros.model.control import computed_torque_into
 from stewart_ros.model.dynamics import packed_constants
 from stewart_ros.model.jit import njit
 from stewart_ros.model.kinematics import first_pose_outside, inverse_kinematics, legs_into
-from stewart_ros.model.platform import Platform
+from stewart_ros.model.platform import Platform, same_geometry
 from stewart_ros.model.trajectories import SAMPLE_SIZE, SampledTrajectory, SetpointEstimator, stationary
 
 # A trajectory's path is checked at least this finely (s of trajectory time) where its points are
@@ -147,6 +147,12 @@ class Controller:
                            setpoints_received=0, setpoints_rejected=0, states_rejected=0, commands_withheld=0)  # fmt: skip
         self.last_error = ""
         self._error = np.zeros(6)  # x_d (-) x of the last command with feedback, m and rad
+
+    def set_platform(self, platform: Platform) -> None:
+        """Go on with other mass properties (a payload grasped or let go) from the next step; the
+        geometry must stay the same (ValueError otherwise)."""
+        same_geometry(self.platform, platform)
+        self.platform, self._constants = platform, packed_constants(platform)
 
     # -- desired motion ------------------------------------------------------------------------
 

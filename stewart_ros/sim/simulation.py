@@ -23,7 +23,7 @@ from stewart_ros.model.integrators import (
 )
 from stewart_ros.model.jit import njit
 from stewart_ros.model.kinematics import inverse_kinematics, jacobian, jacobian_condition, legs_into
-from stewart_ros.model.platform import Platform
+from stewart_ros.model.platform import Platform, same_geometry
 from stewart_ros.model.stroke_limits import enforce_stroke_limits
 
 INTEGRATORS = ("rk4", "semi-implicit", "paper-euler")
@@ -128,6 +128,12 @@ class Simulation:
         self.counts = {"steps": 0, "commands_received": 0, "commands_rejected": 0, "commands_clamped": 0}
         self.last_rejection = ""
         self._reset_motion()
+
+    def set_platform(self, platform: Platform) -> None:
+        """Go on with other mass properties (a payload grasped or let go) from the next step; the
+        geometry must stay the same (ValueError otherwise)."""
+        same_geometry(self.platform, platform)
+        self.platform, self._constants = platform, packed_constants(platform)
 
     def _reset_motion(self) -> None:
         self._x[:] = self.initial_state.packed()

@@ -153,6 +153,14 @@ def build_spec(
         explicitinertial=True,
     )
     top.add_freejoint(name="platform")
+    if platform.payload_mass > 0:  # welded to the platform: a body with no joint of its own
+        top.add_body(
+            name="payload",
+            mass=float(platform.payload_mass),
+            ipos=np.asarray(platform.payload_com, dtype=float),
+            fullinertia=_full_inertia(np.asarray(platform.payload_inertia, dtype=float)),
+            explicitinertial=True,
+        )
     for i in range(6):
         top.add_site(name=f"B{i + 1}", pos=np.asarray(platform.platform_points[i], dtype=float))
 
