@@ -17,4 +17,5 @@
     max_jacobian_condition: 500.0  # trajectories through poses with cond(J) above this are rejected (the paper's motions: 35-39; singular at a 90 deg turn about z)
     max_state_speed: 100.0  # m/s: a measured state moving faster is refused as a broken measurement (no platform of this kind moves so; under max_force for its whole stroke it reaches a few m/s)
     max_state_angular_speed: 1000.0  # rad/s: a measured state turning faster is refused
+    feedforward_wrench: []  # known external wrench on the platform, [fx, fy, fz (N), nx, ny, nz (N*m)] at the platform frame's origin in the base frame, left to itself by the forces; empty = none
     base_frame: "base"  # frame id of the published desired pose and twist, and of the motion it takes

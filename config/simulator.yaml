@@ -14,6 +14,7 @@
     publish_rate: 1000.0  # Hz, state publishing in realtime mode
     real_time_factor: 1.0  # simulated seconds per wall-clock second (realtime mode)
     command_timeout: 0.1  # s of simulated time after which a command is stale (realtime mode)
+    wrench_timeout: 0.0  # s of simulated time a platform/wrench is applied; 0 = until the next one
     timeout_policy: "zero"  # forces when the command is stale
     force_limit_policy: "clamp"  # a force beyond the platform's max_force
     hold_until_first_command: true  # keep the platform locked at its initial pose until the first valid command (realtime: simulated time runs; lockstep: it advances one held period at a time for a controller on simulation time)
@@ -29,6 +30,7 @@
     max_jacobian_condition: 500.0  # trajectories through poses with cond(J) above this are rejected (the paper's motions: 35-39; singular at a 90 deg turn about z)
     max_state_speed: 100.0  # m/s: a measured state moving faster is refused as a broken measurement (no platform of this kind moves so; under max_force for its whole stroke it reaches a few m/s)
     max_state_angular_speed: 1000.0  # rad/s: a measured state turning faster is refused
+    feedforward_wrench: []  # known external wrench on the platform, [fx, fy, fz (N), nx, ny, nz (N*m)] at the platform frame's origin in the base frame, left to itself by the forces; empty = none
     base_frame: "base"  # frame id of the base
     platform_frame: "platform"  # frame id of the platform
     viewer_rate: 20.0  # Hz of wall time: platform/markers and description/joint_states for RViz and Foxglove, while subscribed; 0 = off

@@ -55,6 +55,8 @@ TOPICS = (
     Topic("platform/twist", "geometry_msgs/msg/TwistStamped", STREAM, (SIMULATOR,), True),
     Topic("platform/trajectory", "trajectory_msgs/msg/MultiDOFJointTrajectory", LATCHED, (TRAJECTORY,), True),
     Topic("platform/pose_setpoint", "geometry_msgs/msg/PoseStamped", STREAM, (), True),
+    # A disturbance on the platform, from the user's node or `ros2 topic pub`; the simulator takes it.
+    Topic("platform/wrench", "geometry_msgs/msg/WrenchStamped", SHALLOW, (), True),
     Topic("platform/desired_pose", "geometry_msgs/msg/PoseStamped", STREAM, (CONTROLLER, SIMULATOR), True),
     Topic("platform/desired_twist", "geometry_msgs/msg/TwistStamped", STREAM, (CONTROLLER, SIMULATOR), True),
     Topic("robot_description", "std_msgs/msg/String", LATCHED, (SIMULATOR,), False),

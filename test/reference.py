@@ -101,8 +101,9 @@ def potential_energy(position, rotation, contract: Contract = CONTRACT) -> float
                   + np.sum(contract.cylinder_mass * cylinders @ g + contract.piston_mass * pistons @ g))  # fmt: skip
 
 
-def holding_forces(position, rotation=np.eye(3), contract: Contract = CONTRACT) -> np.ndarray:
-    """N, + = extension, leg order."""
+def holding_forces(position, rotation=np.eye(3), contract: Contract = CONTRACT, wrench=None) -> np.ndarray:
+    """N, + = extension, leg order; with an external ``wrench`` [f; n] (base frame, at the platform
+    frame's origin) the legs carry the rest: J^T tau = dV/dx - w."""
     h = 1e-6
     gradient = np.empty(6)
     for k in range(6):
@@ -112,4 +113,6 @@ def holding_forces(position, rotation=np.eye(3), contract: Contract = CONTRACT) 
         plus = potential_energy(np.asarray(position) + step[:3], turn @ rotation, contract)
         minus = potential_energy(np.asarray(position) - step[:3], turn.T @ rotation, contract)
         gradient[k] = (plus - minus) / (2 * h)
+    if wrench is not None:
+        gradient = gradient - np.asarray(wrench, dtype=float)
     return np.linalg.solve(jacobian(position, rotation, contract).T, gradient)

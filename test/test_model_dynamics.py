@@ -492,3 +492,57 @@ def test_a_payload_of_zero_mass_changes_nothing_bit_for_bit():
     state = PlatformState(p, R, v, w)
     ours, theirs = rk4_step(PLATFORM, state, 0.0, 1e-3, lambda t: tau), rk4_step(empty, state, 0.0, 1e-3, lambda t: tau)
     assert all(np.array_equal(x, y) for x, y in zip(ours, theirs))
+
+
+# -- an external wrench ----------------------------------------------------------------------------
+
+WRENCH = np.array([3.0, -2.0, 5.0, 0.4, 0.3, -0.2])  # N and N*m at {B}'s origin, base frame
+
+
+@PLATFORMS
+def test_held_at_rest_under_a_wrench_the_legs_balance_it_and_gravity(platform):
+    """Statics by virtual work: J^T tau = grad V - w, with J and V from first principles."""
+    rng = np.random.default_rng(21)
+    p, R, _, _ = random_state(rng)
+    gradient = np.array([derivative(lambda h: potential_energy_13(platform, *perturb(p, R, h * e)), 1e-3) for e in np.eye(6)])
+    J = np.array([derivative(lambda h: legs(platform, *perturb(p, R, h * e))[1], 1e-4) for e in np.eye(6)]).T
+    z = np.zeros(3)
+    tau = inverse_dynamics(platform, p, R, z, z, z, z, wrench=WRENCH)
+    assert_allclose(tau, np.linalg.solve(J.T, gradient - WRENCH), rtol=1e-8, atol=1e-9)
+    # Forward: those forces and the wrench leave it at rest.
+    a, alpha = forward_acceleration(platform, p, R, z, z, tau, wrench=WRENCH)
+    assert np.abs(np.concatenate([a, alpha])).max() < 1e-9
+
+
+@PLATFORMS
+def test_actuator_and_wrench_power_equal_the_rate_of_change_of_the_total_energy(platform):
+    trajectory = PaperSectionIV(HOME)
+    times = np.linspace(0.02, 0.98, 97)
+    sample = trajectory(times)
+    tau = inverse_dynamics(platform, *sample, wrench=WRENCH)
+    rates = leg_rates_13(platform, sample.position, sample.rotation, sample.velocity, sample.angular_velocity)
+    power = np.sum(tau * rates, axis=-1) + sample.velocity @ WRENCH[:3] + sample.angular_velocity @ WRENCH[3:]
+
+    def energy(dt):
+        s = trajectory(times + dt)
+        return kinetic_energy_13(platform, s.position, s.rotation, s.velocity, s.angular_velocity) + potential_energy_13(
+            platform, s.position, s.rotation
+        )
+
+    error = np.abs(power - derivative6(energy, 5e-3)).max() / np.sqrt(np.mean(power**2))
+    assert error <= 1e-9, error
+    # Without the wrench's own power the balance fails by far.
+    assert np.abs(np.sum(tau * rates, axis=-1) - derivative6(energy, 5e-3)).max() > 1e-3
+
+
+def test_a_wrench_given_in_the_platform_frame_turns_with_it():
+    from stewart_ros.model.dynamics import _inverse_dynamics_batch, packed_constants, with_wrench
+
+    rng = np.random.default_rng(22)
+    p, R, v, w = random_state(rng)
+    a, alpha = rng.uniform(-2, 2, 3), rng.uniform(-10, 10, 3)
+    body = np.concatenate([R.T @ WRENCH[:3], R.T @ WRENCH[3:]])  # the same wrench, in {B}
+    tau = np.empty((1, 6))
+    _inverse_dynamics_batch(with_wrench(packed_constants(PLATFORM), body=body), p[None], R[None], v[None], w[None],
+                            np.concatenate([a, alpha])[None], tau)  # fmt: skip
+    assert_allclose(tau[0], inverse_dynamics(PLATFORM, p, R, v, w, a, alpha, wrench=WRENCH), rtol=1e-12, atol=1e-12)

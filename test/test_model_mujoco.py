@@ -11,6 +11,9 @@ closure, whose dynamics MuJoCo computes by its own algorithms (support.mujoco_mo
 * A payload, a body welded to the platform in MuJoCo, off the platform's centre of mass: the same
   forces to <= 1e-6 N on random states and on a rest-to-rest move in all six directions.
 
+* An external wrench at the platform frame's origin, in MuJoCo's xfrc_applied: the same forces to
+  <= 1e-6 N on random states.
+
 Each check is shown to be able to fail: a 1 % error in any one parameter of our model, or forces
 from a platform with 1 % heavier pistons, misses the tolerance by a wide margin.
 """
@@ -176,6 +179,19 @@ def test_inverse_dynamics_with_a_payload_agrees_with_mujoco(platform):
         for wrong in (platform, loaded.replace(payload_com=payload["payload_com"] * 1.01),
                       loaded.replace(payload_inertia=inertia)):  # fmt: skip
             assert np.max(np.abs(inverse_dynamics(wrong, *states) - result.tau)) > 100 * FORCE_TOLERANCE
+
+
+def test_inverse_dynamics_under_an_external_wrench_agrees_with_mujoco(platform, model):
+    wrench = np.array([3.0, -2.0, 5.0, 0.4, 0.3, -0.2])  # N, N m, world frame, at the platform's origin
+    states = _random_states(platform)
+    result = mujoco_inverse_dynamics_full(platform, model, states, wrench=wrench)
+    ours = inverse_dynamics(platform, *states, wrench=wrench)
+    error = np.max(np.abs(ours - result.tau))
+    print(f"\nwrench, random states: max |tau_ours - tau_mujoco| = {error:.2e} N")
+    assert error <= FORCE_TOLERANCE
+    # It can fail: the wrench ignored, or its moment taken with the wrong sign.
+    for wrong in (None, wrench * [1, 1, 1, -1, -1, -1]):
+        assert np.max(np.abs(inverse_dynamics(platform, *states, wrench=wrong) - result.tau)) > 100 * FORCE_TOLERANCE
 
 
 def test_forward_mujoco_run_driven_by_our_forces_follows_section_iv(platform):

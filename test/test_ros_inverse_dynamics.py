@@ -121,6 +121,15 @@ def test_in_process_answers_each_state_stamp_once_with_the_holding_forces(ros, p
     forces.wait_count(3)
     loaded = reference.holding_forces(platform.home_position, np.eye(3), reference.CONTRACT.with_payload(1.5, [-0.02, 0.03, 0.04]))
     np.testing.assert_allclose(forces.snapshot()[2].data, loaded, rtol=0, atol=1e-6)
+    # And a known wrench as feed-forward: the legs carry what the wrench does not.
+    wrench = [4.0, -3.0, 6.0, 0.2, -0.1, 0.3]
+    (result,) = node.set_parameters(overrides(feedforward_wrench=wrench))
+    assert result.successful, result.reason
+    send(1003 * MS)
+    forces.wait_count(4)
+    both = reference.holding_forces(platform.home_position, np.eye(3), reference.CONTRACT.with_payload(1.5, [-0.02, 0.03, 0.04]),
+                                    wrench=wrench)  # fmt: skip
+    np.testing.assert_allclose(forces.snapshot()[3].data, both, rtol=0, atol=1e-6)
 
 
 def test_in_process_closed_loop_follows_a_trajectory(ros, platform):

@@ -108,9 +108,10 @@ def test_start_up_values_take_the_declared_types(tmp_path):
 
 # Written from msg_docs/README.md, not from the nodes' tables: what can change at run time ...
 LIVE = {
-    "simulator": {"command_timeout", "timeout_policy", "force_limit_policy", "real_time_factor", "publish_rate", "payload",
+    "simulator": {"command_timeout", "wrench_timeout", "timeout_policy", "force_limit_policy", "real_time_factor",
+                  "publish_rate", "payload", "feedforward_wrench",
                   "max_jacobian_condition", "kp", "kd", "state_timeout", "max_state_speed", "max_state_angular_speed"},
-    "inverse_dynamics": {"payload", "kp", "kd", "state_timeout", "max_jacobian_condition", "max_state_speed",
+    "inverse_dynamics": {"payload", "feedforward_wrench", "kp", "kd", "state_timeout", "max_jacobian_condition", "max_state_speed",
                          "max_state_angular_speed"},
     "trajectory_publisher": set(),
     "rerun_viz": {"max_rate", "batch"},
@@ -149,7 +150,7 @@ EXPECTED = {
     },
 }
 DOC_TYPES = {"double": DOUBLE, "int": INTEGER, "string": STRING, "bool": BOOL, "double[3]": DOUBLES, "double[4]": DOUBLES,
-             "double[]": DOUBLES}  # fmt: skip
+             "double[6]": DOUBLES, "double[]": DOUBLES}  # fmt: skip
 
 
 def documented_types(repo_root) -> dict[str, dict[str, int]]:

@@ -160,6 +160,41 @@ def test_a_payload_set_at_run_time_is_carried_and_a_bad_one_refused(ros, platfor
     assert home[2] - pose_arrays(pose)[0][2] > 1e-6
 
 
+def test_a_wrench_on_platform_wrench_is_carried_and_a_bad_one_refused(ros, platform):
+    """A WrenchStamped in the base frame: held at home by the forces of virtual work less the wrench
+    (reference.py) from the next step; one in an unknown frame is refused and counted, and the last
+    stays."""
+    from geometry_msgs.msg import WrenchStamped
+
+    import reference
+
+    simulator, probe = start(ros, mode="lockstep")
+    probe.first_state()
+    publisher = probe.node.create_publisher(WrenchStamped, "platform/wrench", 10)
+    home, values = platform.home_position, [4.0, -3.0, 6.0, 0.2, -0.1, 0.3]
+
+    def message(frame: str) -> WrenchStamped:
+        wrench = WrenchStamped()
+        wrench.header.frame_id = frame
+        (wrench.wrench.force.x, wrench.wrench.force.y, wrench.wrench.force.z,
+         wrench.wrench.torque.x, wrench.wrench.torque.y, wrench.wrench.torque.z) = values  # fmt: skip
+        return wrench
+
+    counts = simulator.simulation.counts  # in this process: what the node's core has taken
+    for frame, key in (("base", "wrenches_received"), ("world", "wrenches_rejected")):
+        # Sent until taken: the subscription may not have matched this publisher yet.
+        ros.wait_until(lambda: counts[key] >= 1 or publisher.publish(message(frame)), 10.0, f"the {frame} wrench taken")
+    assert simulator.simulation.wrench.tolist() == values  # the refused ones left it as it was
+    forces = reference.holding_forces(home, np.eye(3), wrench=values)
+    for _ in range(5):
+        probe.step(forces)
+    last = stamp_ns(probe.joints.latest().header.stamp)
+    pose = probe.poses.wait_for(lambda m: stamp_ns(m.header.stamp) == last, what="the pose of the last step")
+    np.testing.assert_allclose(pose_arrays(pose)[0], home, atol=1e-9)
+    status = wait_for_status(probe.diagnostics, STATUS, lambda s: int(s.values["wrenches_rejected"]) >= 1)
+    assert "frame_id 'world'" in status.values["last_error"] and status.values["wrench"].endswith("in base"), status
+
+
 def test_reset_returns_to_initial_pose_at_rest_and_time_runs_on(ros, platform):
     initial = np.array([0.0, 0.0, 0.39])
     simulator, probe = start(ros, mode="lockstep", initial_position=initial.tolist())

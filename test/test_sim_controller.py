@@ -66,6 +66,16 @@ def test_with_a_payload_set_at_run_time_the_hold_carries_it():
     assert np.abs(controller.forces - holding_forces(PLATFORM, HOME)).min() > 0.1  # every leg carries some
 
 
+def test_a_known_wrench_is_left_to_itself_by_the_feed_forward():
+    controller = Controller(PLATFORM)
+    wrench = [4.0, -3.0, 6.0, 0.2, -0.1, 0.3]
+    controller.set_wrench(wrench)
+    assert controller.update(0, at_rest(HOME))
+    np.testing.assert_allclose(controller.forces, reference.holding_forces(HOME, np.eye(3), wrench=wrench), rtol=0, atol=1e-6)
+    with pytest.raises(ValueError):
+        controller.set_wrench([1.0, float("inf"), 0, 0, 0, 0])
+
+
 def test_feedback_closes_an_error_as_the_critically_damped_solution():
     """Start 2 mm below the held pose, at rest: with kp = w^2 and kd = 2 w the error follows
     e0 (1 + w t) exp(-w t). A 0.1 ms control period keeps the zero-order hold's lag (~T/2) small."""

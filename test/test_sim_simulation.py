@@ -216,3 +216,34 @@ def test_a_payload_set_at_run_time_is_carried_from_the_next_step():
         assert (drop > 1e-3) if sinks else (np.abs(sim.state.position - HOME).max() < 1e-6), drop
     with pytest.raises(ValueError, match="max_force"):
         sim.set_platform(PLATFORM.replace(max_force=PLATFORM.max_force / 2))
+
+
+def test_an_external_wrench_is_carried_until_replaced_or_its_timeout():
+    """Held at home under a wrench by the forces of virtual work less the wrench (reference); after
+    wrench_timeout the wrench is gone and the same forces move the platform."""
+    wrench = np.array([4.0, -3.0, 6.0, 0.2, -0.1, 0.3])
+    forces = reference.holding_forces(HOME, np.eye(3), wrench=wrench)
+    sim = simulation(commands_expire=False, wrench_timeout=0.05)
+    sim.set_wrench(wrench)
+    sim.set_command(forces)
+    sim.advance(50 * MS)
+    assert np.abs(sim.state.position - HOME).max() < 1e-6 and sim.counts["wrenches_received"] == 1
+    sim.advance(50 * MS)  # the wrench expired after 50 ms: the forces alone push the platform away
+    assert np.abs(sim.state.position - HOME).max() > 1e-4
+    assert any("wrench_timeout" in message for _, message in sim.logged)
+    # Given in the platform frame, it turns with the platform: at home (R = I) it is the same wrench.
+    held = simulation(commands_expire=False)
+    held.set_wrench(wrench, "platform")
+    held.set_command(forces)
+    held.advance(50 * MS)
+    assert np.abs(held.state.position - HOME).max() < 1e-6
+
+
+@pytest.mark.parametrize("wrench, frame", [([1.0, 2.0], "base"), ([float("nan")] * 6, "base"), ([0.0] * 6, "world")])
+def test_a_bad_wrench_is_refused_counted_and_the_last_one_stays(wrench, frame):
+    sim = simulation(commands_expire=False)
+    sim.set_wrench([1.0, 0, 0, 0, 0, 0])
+    with pytest.raises(ValueError):
+        sim.set_wrench(wrench, frame)
+    assert sim.counts["wrenches_rejected"] == 1 and sim.wrench.tolist() == [1.0, 0, 0, 0, 0, 0]
+    assert sim.status(500.0)[2]["last_error"].startswith("wrench rejected")

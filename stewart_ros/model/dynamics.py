@@ -60,9 +60,9 @@ def _add_leg_wrench(wrench, b0, b1, b2, f0, f1, f2):
 
 @njit
 def unpack_constants(constants):
-    """Views (A_i, B_i, B_I_p, g, (m, m1, m2, c1, c2, I_xx), B_h) of packed_constants(platform)."""
+    """Views (A_i, B_i, B_I_p, g, (m, m1, m2, c1, c2, I_xx), B_h, (A_w, B_w)) of packed_constants(platform)."""
     return (constants[0:18].reshape((6, 3)), constants[18:36].reshape((6, 3)), constants[36:45].reshape((3, 3)),
-            constants[45:48], constants[48:54], constants[54:57])  # fmt: skip
+            constants[45:48], constants[48:54], constants[54:57], constants[57:69])  # fmt: skip
 
 
 @njit
@@ -75,7 +75,7 @@ def unpack_state(x):
 @njit
 def _dynamics_terms_kernel(constants, p, R, v, w, M, coriolis, grav, J):
     """Fill M, C x', G and J (eqs. 9, 14-21) for one state."""
-    base_points, platform_points, inertia_body, gravity, scalars, moment_body = unpack_constants(constants)
+    base_points, platform_points, inertia_body, gravity, scalars, moment_body, wrenches = unpack_constants(constants)
     m, m1, m2, c1, c2, ixx = scalars[0], scalars[1], scalars[2], scalars[3], scalars[4], scalars[5]
     w0, w1, w2 = w[0], w[1], w[2]
 
@@ -119,6 +119,17 @@ def _dynamics_terms_kernel(constants, p, R, v, w, M, coriolis, grav, J):
         grav[3] = -(h1 * g2 - h2 * g1)
         grav[4] = -(h2 * g0 - h0 * g2)
         grav[5] = -(h0 * g1 - h1 * g0)
+    applied = False
+    for k in range(12):
+        applied = applied or wrenches[k] != 0.0
+    if applied:
+        # An external wrench [f; n] at {B}'s origin, given in {A} (A_w) and in {B} (B_w, turned into {A}
+        # by R), moves to the right-hand side of eq. (20): M x'' + C x' + (G - w) = J^T tau.
+        for a in range(3):
+            force = wrenches[a] + R[a, 0] * wrenches[6] + R[a, 1] * wrenches[7] + R[a, 2] * wrenches[8]
+            moment = wrenches[3 + a] + R[a, 0] * wrenches[9] + R[a, 1] * wrenches[10] + R[a, 2] * wrenches[11]
+            grav[a] -= force
+            grav[3 + a] -= moment
 
     g0, g1, g2 = gravity[0], gravity[1], gravity[2]
     for i in range(6):
@@ -281,18 +292,35 @@ def _forward_acceleration_batch(constants, P, R, V, W, tau, A):
 
 @functools.lru_cache(maxsize=32)
 def packed_constants(platform: Platform) -> np.ndarray:
-    """The platform as the compiled kernels take it, one array (57,): A_i (18), B_i (18), B_I_p (9),
-    g (3), (m, m1, m2, c1, c2, I_xx) (6), B_h (3). With a payload, m, B_I_p and B_h are those of
-    platform and payload together: mass, inertia about {B}'s origin and first moment of mass (zero
-    without one). One array, because numba's cost of a call grows with the number of arguments
-    (~0.3 us each)."""
+    """The platform as the compiled kernels take it, one array (69,): A_i (18), B_i (18), B_I_p (9),
+    g (3), (m, m1, m2, c1, c2, I_xx) (6), B_h (3), and an external wrench at {B}'s origin, [f; n] in N
+    and N*m, given in {A} (6) and in {B} (6): zero here (with_wrench). With a payload, m, B_I_p and B_h
+    are those of platform and payload together: mass, inertia about {B}'s origin and first moment of
+    mass (zero without one). One array, because numba's cost of a call grows with the number of
+    arguments (~0.3 us each). Read-only: the cache shares it."""
     scalars = [platform.rigid_mass, platform.cylinder_mass, platform.piston_mass, platform.cylinder_com_distance,
                platform.piston_com_distance, platform.leg_transverse_inertia]  # fmt: skip
     packed = np.concatenate([np.ravel(platform.base_points), np.ravel(platform.platform_points),
                              np.ravel(platform.rigid_inertia), np.ravel(platform.gravity), scalars,
-                             platform.rigid_mass_moment]).astype(float)  # fmt: skip
+                             platform.rigid_mass_moment, np.zeros(12)]).astype(float)  # fmt: skip
     packed.setflags(write=False)
     return packed
+
+
+WRENCH_SLICE = slice(57, 69)  # of packed_constants: [f; n] in {A}, then [f; n] in {B}
+
+
+def with_wrench(constants: np.ndarray, base=None, body=None) -> np.ndarray:
+    """A writable copy of packed constants with an external wrench [fx, fy, fz, nx, ny, nz] (N, N*m)
+    at {B}'s origin: ``base`` given in {A}, ``body`` in {B} (it turns with the platform); None = zero."""
+    out = np.array(constants, dtype=float)
+    out[WRENCH_SLICE] = np.concatenate([np.zeros(6) if base is None else np.asarray(base, dtype=float),
+                                        np.zeros(6) if body is None else np.asarray(body, dtype=float)])  # fmt: skip
+    return out
+
+
+def _constants(platform: Platform, wrench) -> np.ndarray:
+    return packed_constants(platform) if wrench is None else with_wrench(packed_constants(platform), base=wrench)
 
 
 def _flatten(*arrays_and_tails):
@@ -319,41 +347,43 @@ def dynamics_terms(platform: Platform, position, rotation, velocity, angular_vel
 
 
 def inverse_dynamics(
-    platform: Platform, position, rotation, velocity, angular_velocity, acceleration, angular_acceleration
+    platform: Platform, position, rotation, velocity, angular_velocity, acceleration, angular_acceleration,
+    wrench=None,
 ) -> np.ndarray:
     """Leg forces tau (..., 6), N, + = extension, that produce the given motion (eq. 22):
-    tau = J^-T [M x'' + C x' + G]. Accelerations in m/s^2 and rad/s^2, base frame."""
+    tau = J^-T [M x'' + C x' + G - w]. Accelerations in m/s^2 and rad/s^2, base frame; ``wrench`` w
+    (6,): [f; n] (N, N*m) applied at {B}'s origin, in {A}, or None."""
     if np.ndim(position) == 1 and np.ndim(rotation) == 2:  # one state: skip the batch handling (~25 us)
         P, R, V, W = (np.ascontiguousarray(x, dtype=float) for x in (position, rotation, velocity, angular_velocity))
         A = np.concatenate([acceleration, angular_acceleration]).astype(float)
         tau = np.empty((1, 6))
-        _inverse_dynamics_batch(packed_constants(platform), P[None], R[None], V[None], W[None], A[None], tau)
+        _inverse_dynamics_batch(_constants(platform, wrench), P[None], R[None], V[None], W[None], A[None], tau)
         return tau[0]
     accelerations = np.concatenate(np.broadcast_arrays(acceleration, angular_acceleration), axis=-1)
     leading, (P, R, V, W, A) = _flatten(
         (position, (3,)), (rotation, (3, 3)), (velocity, (3,)), (angular_velocity, (3,)), (accelerations, (6,))
     )
     tau = np.empty((P.shape[0], 6))
-    _inverse_dynamics_batch(packed_constants(platform), P, R, V, W, A, tau)
+    _inverse_dynamics_batch(_constants(platform, wrench), P, R, V, W, A, tau)
     return tau.reshape(leading + (6,))
 
 
 def forward_acceleration(
-    platform: Platform, position, rotation, velocity, angular_velocity, leg_forces
+    platform: Platform, position, rotation, velocity, angular_velocity, leg_forces, wrench=None
 ) -> tuple[np.ndarray, np.ndarray]:
     """Linear and angular acceleration (m/s^2, rad/s^2, base frame) under leg forces tau (N), eq. (24):
-    x'' = M^-1 [J^T tau - C x' - G]."""
+    x'' = M^-1 [J^T tau + w - C x' - G], ``wrench`` w as for inverse_dynamics."""
     if np.ndim(position) == 1 and np.ndim(rotation) == 2:  # one state: skip the batch handling
         P, R, V, W, T = (np.ascontiguousarray(x, dtype=float)[None]
                          for x in (position, rotation, velocity, angular_velocity, leg_forces))  # fmt: skip
         acc = np.empty((1, 6))
-        _forward_acceleration_batch(packed_constants(platform), P, R, V, W, T, acc)
+        _forward_acceleration_batch(_constants(platform, wrench), P, R, V, W, T, acc)
         return acc[0, :3], acc[0, 3:]
     leading, (P, R, V, W, T) = _flatten(
         (position, (3,)), (rotation, (3, 3)), (velocity, (3,)), (angular_velocity, (3,)), (leg_forces, (6,))
     )
     A = np.empty((P.shape[0], 6))
-    _forward_acceleration_batch(packed_constants(platform), P, R, V, W, T, A)
+    _forward_acceleration_batch(_constants(platform, wrench), P, R, V, W, T, A)
     A = A.reshape(leading + (6,))
     return A[..., :3], A[..., 3:]
 

@@ -14,6 +14,7 @@ import queue
 import threading
 from typing import Callable
 
+import numpy as np
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -41,9 +42,11 @@ CONTROLLER_PARAMETERS = [
     Param("max_state_speed", 100.0, "m/s: a measured state moving faster is refused as a broken measurement "
           "(no platform of this kind moves so; under max_force for its whole stroke it reaches a few m/s)", minimum=0.0),
     Param("max_state_angular_speed", 1000.0, "rad/s: a measured state turning faster is refused", minimum=0.0),
+    Param("feedforward_wrench", [], "known external wrench on the platform, [fx, fy, fz (N), nx, ny, nz (N*m)] at "
+          "the platform frame's origin in the base frame, left to itself by the forces; empty = none", length=6),
 ]  # fmt: skip
 CONTROLLER_LIVE_PARAMETERS = {"kp", "kd", "state_timeout", "max_jacobian_condition", "max_state_speed",
-                              "max_state_angular_speed"}  # fmt: skip
+                              "max_state_angular_speed", "feedforward_wrench"}  # fmt: skip
 
 # Transient local, so that a late-joining controller still gets the latest trajectory from a
 # transient-local publisher (trajectory_publisher); beside it a volatile subscription, which is what
@@ -72,7 +75,16 @@ def make_controller(platform: Platform, p: dict, log: Callable[[str, str], None]
         raise ConfigError(f"parameter {error}") from None
     if p["setpoint_window"] < 1:
         raise ConfigError(f"parameter setpoint_window: must be at least 1, got {p['setpoint_window']}")
-    return Controller(platform, controller_config(p), position, rotation, log=log)
+    controller = Controller(platform, controller_config(p), position, rotation, log=log)
+    _set_wrench(controller, p["feedforward_wrench"])
+    return controller
+
+
+def _set_wrench(controller: Controller, wrench) -> None:
+    try:
+        controller.set_wrench(wrench if len(wrench) else np.zeros(6))
+    except ValueError as error:
+        raise ConfigError(f"parameter feedforward_wrench: {error}") from None
 
 
 def apply_controller_parameters(controller: Controller, params: dict, changes: dict, measuring: bool) -> None:
@@ -81,6 +93,8 @@ def apply_controller_parameters(controller: Controller, params: dict, changes: d
     config = controller_config(merged)
     if config.feedback and not measuring:
         raise ConfigError("parameters kp, kd: feedback was off at start-up (no state subscriptions); restart the node")
+    if "feedforward_wrench" in changes:
+        _set_wrench(controller, changes["feedforward_wrench"])
     controller.config = config
     params.update(changes)
 

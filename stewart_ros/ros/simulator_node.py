@@ -12,7 +12,7 @@ import threading
 import time
 
 import numpy as np
-from geometry_msgs.msg import PoseStamped, TwistStamped
+from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -63,6 +63,8 @@ PARAMETERS = [
     Param("publish_rate", 1000.0, "Hz, state publishing in realtime mode", minimum=0.0),
     Param("real_time_factor", 1.0, "simulated seconds per wall-clock second (realtime mode)", minimum=0.0),
     Param("command_timeout", 0.1, "s of simulated time after which a command is stale (realtime mode)", minimum=0.0),
+    Param("wrench_timeout", 0.0, "s of simulated time a platform/wrench is applied; 0 = until the next one",
+          at_least=0.0),
     Param("timeout_policy", "zero", "forces when the command is stale", choices=("zero", "hold")),
     Param("force_limit_policy", "clamp", "a force beyond the platform's max_force", choices=("clamp", "reject")),
     Param("hold_until_first_command", True, "keep the platform locked at its initial pose until the first valid "
@@ -82,7 +84,7 @@ PARAMETERS = [
 LOCKSTEP_BATCH_S = 0.005
 
 # What can change while the simulation runs; the rest needs a restart.
-LIVE_PARAMETERS = {"command_timeout", "timeout_policy", "force_limit_policy", "real_time_factor", "publish_rate",
+LIVE_PARAMETERS = {"command_timeout", "wrench_timeout", "timeout_policy", "force_limit_policy", "real_time_factor", "publish_rate",
                    "payload", *CONTROLLER_LIVE_PARAMETERS}  # fmt: skip
 
 SUMMARY = "Simulates the Stewart platform: subscribes leg_forces (or runs the computed-torque controller itself), " \
@@ -149,6 +151,8 @@ class SimulatorNode(Node):
             # little. Lockstep needs every command (each advances the simulation); realtime the newest.
             command_qos = BEST_EFFORT_COMMAND_QOS if self.realtime else COMMAND_QOS
             self.create_subscription(Float64MultiArray, "leg_forces", self.on_leg_forces, command_qos, raw=True)
+        # Default QoS (reliable, depth 10): what `ros2 topic pub` and a user's node offer.
+        self.create_subscription(WrenchStamped, "platform/wrench", self.on_wrench, 10)
         self.create_service(Trigger, "~/reset", self.on_reset)
         self.diagnostics = Diagnostics(self, "state", self.diagnostic_status)
         if self.realtime:
@@ -180,7 +184,8 @@ class SimulatorNode(Node):
         return SimulationConfig(physics_step=p["physics_step"], integrator=p["integrator"],
                                 command_timeout=p["command_timeout"], timeout_policy=p["timeout_policy"],
                                 commands_expire=p["mode"] == "realtime", force_limit_policy=p["force_limit_policy"],
-                                hold_until_first_command=p["hold_until_first_command"])  # fmt: skip
+                                hold_until_first_command=p["hold_until_first_command"],
+                                wrench_timeout=p["wrench_timeout"])  # fmt: skip
 
     def _apply_parameters(self, changes: dict) -> None:
         platform = with_payload(self.file_platform, changes["payload"]) if "payload" in changes else None
@@ -233,6 +238,27 @@ class SimulatorNode(Node):
             self.diagnostics.update()
         if not self.realtime:
             self.publish_state()
+
+    def on_wrench(self, message: WrenchStamped) -> None:
+        """An external wrench at the platform frame's origin, in the frame its header names (the base
+        frame, or empty for it; or the platform frame), from the next step on."""
+        frames = {"": "base", self.params["base_frame"]: "base", self.params["platform_frame"]: "platform"}
+        f, n = message.wrench.force, message.wrench.torque
+        frame_id = message.header.frame_id
+        with self._lock:
+            try:
+                if frame_id not in frames:
+                    reason = (f"frame_id {frame_id!r}: expected {self.params['base_frame']!r} or "
+                              f"{self.params['platform_frame']!r}")  # fmt: skip
+                    self.simulation.reject_wrench(reason)
+                    raise ValueError(reason)
+                self.simulation.set_wrench([f.x, f.y, f.z, n.x, n.y, n.z], frames[frame_id])
+            except ValueError as error:
+                rejected = f"platform/wrench rejected: {error}"
+            else:
+                rejected = None
+        if rejected:  # counted in wrenches_rejected; the last one stays
+            self.get_logger().warning(rejected, throttle_duration_sec=1.0)
 
     def _rejected(self, reason: str) -> None:
         with self._lock:

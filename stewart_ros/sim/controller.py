@@ -16,7 +16,7 @@ from typing import Callable
 import numpy as np
 
 from stewart_ros.model.control import computed_torque_into
-from stewart_ros.model.dynamics import packed_constants
+from stewart_ros.model.dynamics import packed_constants, with_wrench
 from stewart_ros.model.jit import njit
 from stewart_ros.model.kinematics import first_pose_outside, inverse_kinematics, legs_into
 from stewart_ros.model.platform import Platform, same_geometry
@@ -130,6 +130,7 @@ class Controller:
         self.platform = platform
         self.config = config or ControllerConfig()
         self.log = log
+        self.wrench = np.zeros(6)  # known external wrench, feed-forward (set_wrench)
         self._constants = packed_constants(platform)
         position = platform.home_position if hold_position is None else hold_position
         rotation = np.eye(3) if hold_rotation is None else hold_rotation
@@ -152,7 +153,17 @@ class Controller:
         """Go on with other mass properties (a payload grasped or let go) from the next step; the
         geometry must stay the same (ValueError otherwise)."""
         same_geometry(self.platform, platform)
-        self.platform, self._constants = platform, packed_constants(platform)
+        self.platform, self._constants = platform, with_wrench(packed_constants(platform), self.wrench)
+
+    def set_wrench(self, wrench) -> None:
+        """A known external wrench [fx, fy, fz, nx, ny, nz] (N, N*m) at {B}'s origin, base frame, that
+        the feed-forward forces leave to it (tau = J^-T (M x'' + C x' + G - w)); ValueError unless six
+        finite numbers."""
+        wrench = np.array(wrench, dtype=float)
+        if wrench.shape != (6,) or not np.all(np.isfinite(wrench)):
+            raise ValueError(f"wrench: expected 6 finite numbers, got {wrench.ravel().tolist()}")
+        self.wrench = wrench
+        self._constants = with_wrench(packed_constants(self.platform), wrench)
 
     # -- desired motion ------------------------------------------------------------------------
 

@@ -13,7 +13,7 @@ from typing import Callable
 
 import numpy as np
 
-from stewart_ros.model.dynamics import packed_constants
+from stewart_ros.model.dynamics import packed_constants, with_wrench
 from stewart_ros.model.integrators import (
     PaperEulerState,
     PlatformState,
@@ -87,6 +87,7 @@ class SimulationConfig:
     commands_expire: bool = True  # False (lockstep): time only advances with commands, none goes stale
     force_limit_policy: str = "clamp"  # beyond max_force: clamp, or reject the whole command
     hold_until_first_command: bool = False  # the platform is locked at its initial pose until then
+    wrench_timeout: float = 0.0  # s of simulation time an external wrench is held; 0 = until replaced
 
     def __post_init__(self):
         if self.integrator not in INTEGRATORS:
@@ -98,6 +99,8 @@ class SimulationConfig:
                              f"got {self.force_limit_policy!r}")  # fmt: skip
         if not self.physics_step > 0 or not self.command_timeout > 0:
             raise ValueError("physics_step and command_timeout must be positive")
+        if not self.wrench_timeout >= 0:
+            raise ValueError(f"wrench_timeout must not be negative, got {self.wrench_timeout!r}")
 
 
 def _no_log(level: str, message: str) -> None:
@@ -113,7 +116,10 @@ class Simulation:
         self.platform = platform
         self.config = config or SimulationConfig()
         self.log = log
-        self._constants = packed_constants(platform)
+        self.wrench = np.zeros(6)  # N, N*m: the external wrench at {B}'s origin, in wrench_frame
+        self.wrench_frame = "base"  # "base" ({A}) or "platform" ({B}: it turns with the platform)
+        self.wrench_time_ns: int | None = None  # when it was set
+        self._constants = self._with_wrench(platform)
         state = initial_state or PlatformState.at_rest(platform.home_position)
         self.initial_state = PlatformState.from_packed(state.packed())
         self._x = state.packed()
@@ -125,7 +131,8 @@ class Simulation:
             raise ValueError(f"the initial pose has leg lengths {np.round(self._lengths, 5).tolist()} m outside the "
                              f"stroke limits [{platform.min_leg_length}, {platform.max_leg_length}]")  # fmt: skip
         self.time_ns = 0
-        self.counts = {"steps": 0, "commands_received": 0, "commands_rejected": 0, "commands_clamped": 0}
+        self.counts = {"steps": 0, "commands_received": 0, "commands_rejected": 0, "commands_clamped": 0,
+                       "wrenches_received": 0, "wrenches_rejected": 0}  # fmt: skip
         self.last_rejection = ""
         self._reset_motion()
 
@@ -133,7 +140,45 @@ class Simulation:
         """Go on with other mass properties (a payload grasped or let go) from the next step; the
         geometry must stay the same (ValueError otherwise)."""
         same_geometry(self.platform, platform)
-        self.platform, self._constants = platform, packed_constants(platform)
+        self.platform, self._constants = platform, self._with_wrench(platform)
+
+    def _with_wrench(self, platform: Platform) -> np.ndarray:
+        """The kernels' constants of the platform with the current external wrench (a private copy)."""
+        on_base = self.wrench_frame == "base"
+        return with_wrench(packed_constants(platform), self.wrench if on_base else None, None if on_base else self.wrench)
+
+    def set_wrench(self, wrench, frame: str = "base") -> None:
+        """Apply an external wrench [fx, fy, fz, nx, ny, nz] (N, N*m) at {B}'s origin from the next step
+        on, given in the base frame ("base") or in the platform frame ("platform", turning with it);
+        held until replaced, or for wrench_timeout s of simulation time where that is set. ValueError
+        (counted) for one that is not six finite numbers, an unknown frame, or under the paper's Euler
+        scheme (which takes none)."""
+        wrench = np.array(wrench, dtype=float)
+        reason = None
+        if wrench.shape != (6,) or not np.all(np.isfinite(wrench)):
+            reason = f"expected 6 finite numbers, got {wrench.ravel().tolist()}"
+        elif frame not in ("base", "platform"):
+            reason = f"frame {frame!r}: expected base or platform"
+        elif self.config.integrator == "paper-euler" and np.any(wrench):
+            reason = "the paper's Euler scheme (integrator paper-euler) takes no external wrench"
+        if reason is not None:
+            self.reject_wrench(reason)
+            raise ValueError(reason)
+        self.wrench, self.wrench_frame, self.wrench_time_ns = wrench, frame, self.time_ns
+        self._constants = self._with_wrench(self.platform)
+        self.counts["wrenches_received"] += 1
+
+    def reject_wrench(self, reason: str) -> None:
+        """Count a wrench refused before it reached the simulation (e.g. a frame it does not know)."""
+        self.counts["wrenches_rejected"] += 1
+        self.last_rejection = f"wrench rejected: {reason}"
+
+    def _expire_wrench(self) -> None:
+        timeout = self.config.wrench_timeout
+        if timeout > 0 and self.wrench_time_ns is not None and self.time_ns - self.wrench_time_ns > round(timeout * 1e9):
+            self.log("info", f"external wrench older than wrench_timeout {timeout} s: removed")
+            self.wrench, self.wrench_time_ns = np.zeros(6), None
+            self._constants = self._with_wrench(self.platform)
 
     def _reset_motion(self) -> None:
         self._x[:] = self.initial_state.packed()
@@ -243,6 +288,7 @@ class Simulation:
             return
         forces = self.forces_now()
         self.applied = forces
+        self._expire_wrench()
         method = _METHODS.get(self.config.integrator)
         try:
             if method is None:  # the paper's scheme, for reproduction only
@@ -322,7 +368,8 @@ class Simulation:
         values.update(sim_time=f"{self.time_ns * 1e-9:.6f}", stale_commands=self.stale,
                       last_command_time="none" if self.command_time_ns is None else f"{self.command_time_ns * 1e-9:.9f}",
                       legs_at_limit=" ".join(at_limit) or "none", jacobian_condition=f"{condition:.3f}",
-                      holding=self.holding, last_error=self.fault or self.last_rejection)  # fmt: skip
+                      holding=self.holding, last_error=self.fault or self.last_rejection,
+                      wrench=f"{np.round(self.wrench, 6).tolist()} in {self.wrench_frame}" if np.any(self.wrench) else "none")  # fmt: skip
         singular = condition > max_jacobian_condition
         if self.fault:
             return "ERROR", self.fault, values

@@ -337,14 +337,16 @@ class InverseDynamicsResult(NamedTuple):
     efc_jacobian_mismatch: np.ndarray  # (N,) max |efc_J - Jc| (MuJoCo's own constraint rows vs ours)
 
 
-def mujoco_inverse_dynamics_full(platform, model, sample) -> InverseDynamicsResult:
+def mujoco_inverse_dynamics_full(platform, model, sample, wrench=None) -> InverseDynamicsResult:
     """Leg forces from MuJoCo for a prescribed platform motion, with the consistency residuals.
 
     MuJoCo's soft constraints make ``mj_inverse`` return forces that depend on solref/solimp, so the
     closed loop is solved here as hard: with qpos, qvel and qacc of the whole mechanism (24 dofs) set
     from the motion, M qacc + qfrc_bias = B tau + Jc^T lambda is a square 24 x 24 system for the six
     slide forces tau and the 18 connect forces lambda. M (mj_fullM) and qfrc_bias (Coriolis,
-    centrifugal, gravity) come from mj_forward; Jc = d(piston end - B_i)/dq from mj_jac."""
+    centrifugal, gravity) come from mj_forward; Jc = d(piston end - B_i)/dq from mj_jac. ``wrench``
+    [f; n] (world frame) goes into xfrc_applied of the platform body, at its centre of mass (the
+    platform frame's origin without a payload); MuJoCo maps it to generalised forces itself."""
     import mujoco
 
     layout = leg_layout(platform)
@@ -364,6 +366,8 @@ def mujoco_inverse_dynamics_full(platform, model, sample) -> InverseDynamicsResu
         qpos, qvel, qacc = mechanism_state(layout, adr, model.nq, nv, platform.platform_points,
                                            P[k], R[k], V[k], W[k], Acc[k], Alpha[k])
         data.qpos[:], data.qvel[:] = qpos, qvel
+        if wrench is not None:
+            data.xfrc_applied[adr.platform_body] = np.asarray(wrench, dtype=float)
         mujoco.mj_forward(model, data)  # kinematics, com velocities, M, qfrc_bias, efc_J
         mujoco.mj_fullM(model, data, M)
         gap = 0.0
@@ -377,7 +381,10 @@ def mujoco_inverse_dynamics_full(platform, model, sample) -> InverseDynamicsResu
             mujoco.mj_jacDot(model, data, jp2, None, point, adr.platform_body)
             Jc_dot[3 * i:3 * i + 3] = jp1 - jp2
         system[:, 6:] = Jc.T
-        solution = np.linalg.solve(system, M @ qacc + data.qfrc_bias)
+        # The applied forces MuJoCo adds to the smooth dynamics (xfrc_applied mapped by its Jacobian;
+        # no springs, dampers or actuator forces here).
+        applied = data.qfrc_smooth + data.qfrc_bias - data.qfrc_passive - data.qfrc_actuator
+        solution = np.linalg.solve(system, M @ qacc + data.qfrc_bias - applied)
         out.tau[k] = solution[:6]
         out.constraint_forces[k] = solution[6:]
         out.closure_residual[k] = gap
