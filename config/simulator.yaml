@@ -18,6 +18,14 @@
     timeout_policy: "zero"  # forces when the command is stale
     force_limit_policy: "clamp"  # a force beyond the platform's max_force
     hold_until_first_command: true  # keep the platform locked at its initial pose until the first valid command (realtime: simulated time runs; lockstep: it advances one held period at a time for a controller on simulation time)
+    actuator_delay: 0.0  # s, transport delay of the leg force commands (whole physics steps)
+    actuator_time_constant: 0.0  # s, first-order response of each leg's force to its command; 0 = at once
+    actuator_rate_limit: 0.0  # N/s, fastest change of a leg's force; 0 = none
+    actuator_min_force: []  # N per leg, the least force each actuator exerts; empty = no limit
+    actuator_max_force: []  # N per leg, the greatest force each actuator exerts; empty = no limit
+    joint_viscous_friction: 0.0  # N*s/m, viscous friction b l' in each leg's prismatic joint
+    joint_coulomb_friction: 0.0  # N, Coulomb friction F_c tanh(l' / joint_coulomb_velocity) in each leg's prismatic joint
+    joint_coulomb_velocity: 0.001  # m/s, the leg rate over which the Coulomb friction builds up
     publish_clock: true  # publish /clock with the simulation time
     lockstep_resend_period: 0.2  # s of wall time: lockstep re-sends the state while no command arrives
     kp: 2500.0  # 1/s^2, proportional gain of the computed-torque law (0 with kd 0: feed-forward only)

@@ -546,3 +546,44 @@ def test_a_wrench_given_in_the_platform_frame_turns_with_it():
     _inverse_dynamics_batch(with_wrench(packed_constants(PLATFORM), body=body), p[None], R[None], v[None], w[None],
                             np.concatenate([a, alpha])[None], tau)  # fmt: skip
     assert_allclose(tau[0], inverse_dynamics(PLATFORM, p, R, v, w, a, alpha, wrench=WRENCH), rtol=1e-12, atol=1e-12)
+
+
+# -- friction in the legs' joints --------------------------------------------------------------------
+
+
+def _inverse_with(constants, sample) -> np.ndarray:
+    from stewart_ros.model.dynamics import _inverse_dynamics_batch
+
+    n = np.shape(sample.position)[0]
+    tau = np.empty((n, 6))
+    accelerations = np.concatenate([sample.acceleration, sample.angular_acceleration], axis=-1)
+    _inverse_dynamics_batch(constants, *(np.ascontiguousarray(x, dtype=float) for x in (sample.position, sample.rotation,
+                            sample.velocity, sample.angular_velocity, accelerations)), tau)  # fmt: skip
+    return tau
+
+
+def test_joint_friction_dissipates_what_the_power_balance_says():
+    """P_actuators - sum_i f_i l_i' = dE/dt, with f_i = b l_i' + F_c tanh(l_i' / v_c) from the rates of
+    first principles: the legs' friction takes exactly its own power."""
+    from stewart_ros.model.dynamics import packed_constants, with_friction
+
+    viscous, coulomb, velocity = 30.0, 2.0, 0.01
+    trajectory = PaperSectionIV(HOME)
+    times = np.linspace(0.02, 0.98, 97)
+    sample = trajectory(times)
+    tau = _inverse_with(with_friction(packed_constants(PLATFORM), viscous, coulomb, velocity), sample)
+    rates = leg_rates_13(PLATFORM, sample.position, sample.rotation, sample.velocity, sample.angular_velocity)
+    friction = viscous * rates + coulomb * np.tanh(rates / velocity)
+
+    def energy(dt):
+        s = trajectory(times + dt)
+        return kinetic_energy_13(PLATFORM, s.position, s.rotation, s.velocity, s.angular_velocity) + potential_energy_13(
+            PLATFORM, s.position, s.rotation
+        )
+
+    rate = derivative6(energy, 5e-3)
+    power = np.sum(tau * rates, axis=-1)
+    assert np.abs(power - np.sum(friction * rates, axis=-1) - rate).max() <= 1e-9 * np.sqrt(np.mean(power**2))
+    assert np.abs(power - rate).max() > 1e-2  # the friction is not negligible here
+    # Off, nothing changes bit for bit.
+    assert np.array_equal(_inverse_with(with_friction(packed_constants(PLATFORM)), sample), inverse_dynamics(PLATFORM, *sample))

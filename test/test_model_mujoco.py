@@ -11,8 +11,9 @@ closure, whose dynamics MuJoCo computes by its own algorithms (support.mujoco_mo
 * A payload, a body welded to the platform in MuJoCo, off the platform's centre of mass: the same
   forces to <= 1e-6 N on random states and on a rest-to-rest move in all six directions.
 
-* An external wrench at the platform frame's origin, in MuJoCo's xfrc_applied: the same forces to
-  <= 1e-6 N on random states.
+* An external wrench at the platform frame's origin, in MuJoCo's xfrc_applied, and viscous friction
+  in the legs' joints, as MuJoCo's damping of the slide joints: the same forces to <= 1e-6 N on
+  random states.
 
 Each check is shown to be able to fail: a 1 % error in any one parameter of our model, or forces
 from a platform with 1 % heavier pistons, misses the tolerance by a wide margin.
@@ -192,6 +193,22 @@ def test_inverse_dynamics_under_an_external_wrench_agrees_with_mujoco(platform, 
     # It can fail: the wrench ignored, or its moment taken with the wrong sign.
     for wrong in (None, wrench * [1, 1, 1, -1, -1, -1]):
         assert np.max(np.abs(inverse_dynamics(platform, *states, wrench=wrong) - result.tau)) > 100 * FORCE_TOLERANCE
+
+
+def test_inverse_dynamics_with_viscous_joint_friction_agrees_with_mujoco_damping(platform):
+    from stewart_ros.model.dynamics import _inverse_dynamics_batch, packed_constants, with_friction
+
+    viscous = 30.0  # N s/m
+    states = _random_states(platform)
+    result = mujoco_inverse_dynamics_full(platform, build_model(platform, slide_damping=viscous), states)
+    ours = np.empty((len(states.position), 6))
+    _inverse_dynamics_batch(with_friction(packed_constants(platform), viscous=viscous), states.position, states.rotation,
+                            states.velocity, states.angular_velocity,
+                            np.concatenate([states.acceleration, states.angular_acceleration], axis=1), ours)  # fmt: skip
+    error = np.max(np.abs(ours - result.tau))
+    print(f"\nviscous joint friction, random states: max |tau_ours - tau_mujoco| = {error:.2e} N")
+    assert error <= FORCE_TOLERANCE
+    assert np.max(np.abs(inverse_dynamics(platform, *states) - result.tau)) > 100 * FORCE_TOLERANCE  # it matters
 
 
 def test_forward_mujoco_run_driven_by_our_forces_follows_section_iv(platform):

@@ -195,6 +195,17 @@ def test_a_wrench_on_platform_wrench_is_carried_and_a_bad_one_refused(ros, platf
     assert "frame_id 'world'" in status.values["last_error"] and status.values["wrench"].endswith("in base"), status
 
 
+def test_an_actuator_model_reports_the_force_that_acts(ros, platform):
+    """actuator_time_constant T: joint_states' effort after k steps of a held command c is the
+    first-order response c (1 - exp(-k dt / T)), not c (msg_docs)."""
+    simulator, probe = start(ros, mode="lockstep", actuator_time_constant=0.02)
+    probe.first_state()
+    command = static_forces(platform, platform.home_position)
+    for k in range(1, 4):
+        state = probe.step(command)
+        np.testing.assert_allclose(state.effort, command * (1 - math.exp(-k * 1e-3 / 0.02)), rtol=1e-12)
+
+
 def test_reset_returns_to_initial_pose_at_rest_and_time_runs_on(ros, platform):
     initial = np.array([0.0, 0.0, 0.39])
     simulator, probe = start(ros, mode="lockstep", initial_position=initial.tolist())

@@ -15,6 +15,7 @@ from stewart_ros.model.integrators import PlatformState, rk4_step
 from stewart_ros.model.kinematics import inverse_kinematics
 from stewart_ros.model.platform import paper_platform, payload_fields
 from stewart_ros.model.rotations import exp_so3
+from stewart_ros.sim.actuators import ActuatorConfig
 from stewart_ros.sim.simulation import CommandRejected, Simulation, SimulationConfig
 
 import reference
@@ -247,3 +248,70 @@ def test_a_bad_wrench_is_refused_counted_and_the_last_one_stays(wrench, frame):
         sim.set_wrench(wrench, frame)
     assert sim.counts["wrenches_rejected"] == 1 and sim.wrench.tolist() == [1.0, 0, 0, 0, 0, 0]
     assert sim.status(500.0)[2]["last_error"].startswith("wrench rejected")
+
+
+# -- the actuator model ------------------------------------------------------------------------------
+
+
+def _applied_after_a_step(actuators: ActuatorConfig, steps: int, start=None, command=None) -> list[np.ndarray]:
+    """The force acting (joint_states' effort) after each of ``steps`` 1 ms steps, holding forces
+    commanded from t = 0 and a step of +5 N on every leg from then on."""
+    sim = simulation(commands_expire=False, actuators=actuators)
+    hold = holding_forces(PLATFORM, HOME) if start is None else start
+    sim.set_command(hold + 5.0 if command is None else command)
+    applied = []
+    for _ in range(steps):
+        sim.advance(MS)
+        applied.append(sim.applied.copy())
+    return applied
+
+
+def test_first_order_actuators_follow_the_exponential_response():
+    """f(t) = c (1 - exp(-t / T)) from rest at zero force: exact at every step (the command is held)."""
+    T, c = 0.02, holding_forces(PLATFORM, HOME) + 5.0
+    applied = _applied_after_a_step(ActuatorConfig(time_constant=T), 10)
+    for k, force in enumerate(applied, start=1):
+        np.testing.assert_allclose(force, c * (1 - np.exp(-k * 1e-3 / T)), rtol=1e-12)
+
+
+def test_rate_limited_actuators_ramp_at_the_limit():
+    c = holding_forces(PLATFORM, HOME) + 5.0
+    applied = _applied_after_a_step(ActuatorConfig(rate_limit=1000.0), 30)  # 1 N per ms
+    for k, force in enumerate(applied, start=1):
+        np.testing.assert_allclose(force, np.minimum(k * 1.0, c), rtol=0, atol=1e-9)
+
+
+def test_a_transport_delay_shifts_the_command_by_whole_steps():
+    c = holding_forces(PLATFORM, HOME) + 5.0
+    applied = _applied_after_a_step(ActuatorConfig(delay=3e-3), 6)
+    assert all(not np.any(f) for f in applied[:3]) and all(np.array_equal(f, c) for f in applied[3:]), applied
+
+
+def test_per_leg_force_limits_bound_what_acts():
+    c = holding_forces(PLATFORM, HOME) + 5.0
+    high = tuple(float(x) for x in c - 1.0)
+    applied = _applied_after_a_step(ActuatorConfig(max_force=high, min_force=(-1.0,) * 6), 2)
+    np.testing.assert_array_equal(applied[-1], np.array(high))
+
+
+def test_ideal_actuators_and_no_friction_change_nothing_bit_for_bit():
+    """Plumbing: the model switched off is skipped, not evaluated as the identity."""
+    runs = []
+    for config in ({}, {"actuators": ActuatorConfig(), "viscous_friction": 0.0, "coulomb_friction": 0.0}):
+        sim = simulation(commands_expire=False, **config)
+        sim.set_command(holding_forces(PLATFORM, HOME) + 0.3)
+        sim.advance(20 * MS)
+        runs.append(sim.packed_state.copy())
+    assert np.array_equal(*runs)
+
+
+def test_joint_friction_slows_a_free_fall_of_the_legs():
+    """With no leg force, the platform falls; viscous friction in the joints makes it fall slower,
+    and the friction's force is what the dynamics add (test_model_dynamics checks its power)."""
+    drops = []
+    for viscous in (0.0, 200.0):
+        sim = simulation(commands_expire=False, viscous_friction=viscous)
+        sim.set_command(np.zeros(6))
+        sim.advance(30 * MS)
+        drops.append(HOME[2] - sim.state.position[2])
+    assert drops[0] > 1e-3 and 0 < drops[1] < 0.8 * drops[0], drops

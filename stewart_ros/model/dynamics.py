@@ -60,9 +60,10 @@ def _add_leg_wrench(wrench, b0, b1, b2, f0, f1, f2):
 
 @njit
 def unpack_constants(constants):
-    """Views (A_i, B_i, B_I_p, g, (m, m1, m2, c1, c2, I_xx), B_h, (A_w, B_w)) of packed_constants(platform)."""
+    """Views (A_i, B_i, B_I_p, g, (m, m1, m2, c1, c2, I_xx), B_h, (A_w, B_w), (b, F_c, v_c)) of
+    packed_constants(platform)."""
     return (constants[0:18].reshape((6, 3)), constants[18:36].reshape((6, 3)), constants[36:45].reshape((3, 3)),
-            constants[45:48], constants[48:54], constants[54:57], constants[57:69])  # fmt: skip
+            constants[45:48], constants[48:54], constants[54:57], constants[57:69], constants[69:72])  # fmt: skip
 
 
 @njit
@@ -75,7 +76,9 @@ def unpack_state(x):
 @njit
 def _dynamics_terms_kernel(constants, p, R, v, w, M, coriolis, grav, J):
     """Fill M, C x', G and J (eqs. 9, 14-21) for one state."""
-    base_points, platform_points, inertia_body, gravity, scalars, moment_body, wrenches = unpack_constants(constants)
+    base_points, platform_points, inertia_body, gravity, scalars, moment_body, wrenches, friction = unpack_constants(constants)
+    viscous, coulomb, coulomb_velocity = friction[0], friction[1], friction[2]
+    rubbing = viscous != 0.0 or coulomb != 0.0
     m, m1, m2, c1, c2, ixx = scalars[0], scalars[1], scalars[2], scalars[3], scalars[4], scalars[5]
     w0, w1, w2 = w[0], w[1], w[2]
 
@@ -202,6 +205,12 @@ def _dynamics_terms_kernel(constants, p, R, v, w, M, coriolis, grav, J):
         _add_leg_wrench(coriolis, b0, b1, b2, k * ce0 + along * s0 + across * t0, k * ce1 + along * s1 + across * t1,
                         k * ce2 + along * s2 + across * t2)  # fmt: skip
 
+        if rubbing:
+            # Friction in the prismatic joint, against the leg's rate: b l' + F_c tanh(l' / v_c) (a smooth
+            # Coulomb law), a force along s_i that the actuator must overcome; on the left of eq. (20).
+            rub = viscous * l_dot + coulomb * np.tanh(l_dot / coulomb_velocity)
+            _add_leg_wrench(coriolis, b0, b1, b2, rub * s0, rub * s1, rub * s2)
+
         # G_li = J_i^T G_i, G_i = (m_ge [s]x^2 - m2 s s^T) g (eq. 14).
         s_g = s0 * g0 + s1 * g1 + s2 * g2
         along_g = m_ge * s_g - m2 * s_g
@@ -292,9 +301,10 @@ def _forward_acceleration_batch(constants, P, R, V, W, tau, A):
 
 @functools.lru_cache(maxsize=32)
 def packed_constants(platform: Platform) -> np.ndarray:
-    """The platform as the compiled kernels take it, one array (69,): A_i (18), B_i (18), B_I_p (9),
-    g (3), (m, m1, m2, c1, c2, I_xx) (6), B_h (3), and an external wrench at {B}'s origin, [f; n] in N
-    and N*m, given in {A} (6) and in {B} (6): zero here (with_wrench). With a payload, m, B_I_p and B_h
+    """The platform as the compiled kernels take it, one array (72,): A_i (18), B_i (18), B_I_p (9),
+    g (3), (m, m1, m2, c1, c2, I_xx) (6), B_h (3), an external wrench at {B}'s origin, [f; n] in N
+    and N*m, given in {A} (6) and in {B} (6), zero here (with_wrench), and the legs' joint friction
+    (b N*s/m, F_c N, v_c m/s), none here (with_friction). With a payload, m, B_I_p and B_h
     are those of platform and payload together: mass, inertia about {B}'s origin and first moment of
     mass (zero without one). One array, because numba's cost of a call grows with the number of
     arguments (~0.3 us each). Read-only: the cache shares it."""
@@ -302,7 +312,7 @@ def packed_constants(platform: Platform) -> np.ndarray:
                platform.piston_com_distance, platform.leg_transverse_inertia]  # fmt: skip
     packed = np.concatenate([np.ravel(platform.base_points), np.ravel(platform.platform_points),
                              np.ravel(platform.rigid_inertia), np.ravel(platform.gravity), scalars,
-                             platform.rigid_mass_moment, np.zeros(12)]).astype(float)  # fmt: skip
+                             platform.rigid_mass_moment, np.zeros(12), [0.0, 0.0, 1.0]]).astype(float)  # fmt: skip
     packed.setflags(write=False)
     return packed
 
@@ -316,6 +326,19 @@ def with_wrench(constants: np.ndarray, base=None, body=None) -> np.ndarray:
     out = np.array(constants, dtype=float)
     out[WRENCH_SLICE] = np.concatenate([np.zeros(6) if base is None else np.asarray(base, dtype=float),
                                         np.zeros(6) if body is None else np.asarray(body, dtype=float)])  # fmt: skip
+    return out
+
+
+FRICTION_SLICE = slice(69, 72)  # of packed_constants: viscous b, Coulomb F_c, its velocity scale v_c
+
+
+def with_friction(constants: np.ndarray, viscous: float = 0.0, coulomb: float = 0.0, coulomb_velocity: float = 1e-3) -> np.ndarray:
+    """A writable copy of packed constants with friction in every leg's prismatic joint: a force
+    b l' + F_c tanh(l' / v_c) against the leg's rate l' (N; b in N*s/m, F_c in N, v_c in m/s > 0)."""
+    if not coulomb_velocity > 0:
+        raise ValueError(f"coulomb_velocity must be positive, got {coulomb_velocity!r}")
+    out = np.array(constants, dtype=float)
+    out[FRICTION_SLICE] = (viscous, coulomb, coulomb_velocity)
     return out
 
 

@@ -44,6 +44,7 @@ from stewart_ros.ros.parameters import (
 )
 from stewart_ros.ros.topics import BEST_EFFORT_COMMAND_QOS, COMMAND_QOS, ListenedPublisher
 from stewart_ros.ros.viewer_topics import Snapshot, ViewerTopics
+from stewart_ros.sim.actuators import ActuatorConfig
 from stewart_ros.sim.closed_loop import ClosedLoop
 from stewart_ros.sim.simulation import INTEGRATORS, CommandRejected, Simulation, SimulationConfig
 
@@ -70,6 +71,16 @@ PARAMETERS = [
     Param("hold_until_first_command", True, "keep the platform locked at its initial pose until the first valid "
           "command (realtime: simulated time runs; lockstep: it advances one held period at a time for a controller "
           "on simulation time)"),
+    Param("actuator_delay", 0.0, "s, transport delay of the leg force commands (whole physics steps)", at_least=0.0),
+    Param("actuator_time_constant", 0.0, "s, first-order response of each leg's force to its command; 0 = at once",
+          at_least=0.0),
+    Param("actuator_rate_limit", 0.0, "N/s, fastest change of a leg's force; 0 = none", at_least=0.0),
+    Param("actuator_min_force", [], "N per leg, the least force each actuator exerts; empty = no limit", length=6),
+    Param("actuator_max_force", [], "N per leg, the greatest force each actuator exerts; empty = no limit", length=6),
+    Param("joint_viscous_friction", 0.0, "N*s/m, viscous friction b l' in each leg's prismatic joint", at_least=0.0),
+    Param("joint_coulomb_friction", 0.0, "N, Coulomb friction F_c tanh(l' / joint_coulomb_velocity) in each leg's "
+          "prismatic joint", at_least=0.0),
+    Param("joint_coulomb_velocity", 1e-3, "m/s, the leg rate over which the Coulomb friction builds up", minimum=0.0),
     Param("publish_clock", True, "publish /clock with the simulation time"),
     Param("lockstep_resend_period", 0.2, "s of wall time: lockstep re-sends the state while no command arrives",
           minimum=0.0),
@@ -105,8 +116,11 @@ class SimulatorNode(Node):
         self.realtime, self.in_process = p["mode"] == "realtime", p["controller"] == "computed_torque"
         log = node_logger(self)
         try:
-            self.simulation = Simulation(self.platform, self._simulation_config(p), PlatformState.at_rest(position, rotation),
-                                         log=log)  # fmt: skip
+            config = self._simulation_config(p)
+        except ValueError as error:
+            raise ConfigError(f"parameters actuator_* / joint_*: {error}") from None
+        try:
+            self.simulation = Simulation(self.platform, config, PlatformState.at_rest(position, rotation), log=log)
         except ValueError as error:
             raise ConfigError(f"parameter initial_position/initial_orientation: {error}") from None
         self.control_ns = round(p["control_period"] * 1e9)
@@ -185,7 +199,13 @@ class SimulatorNode(Node):
                                 command_timeout=p["command_timeout"], timeout_policy=p["timeout_policy"],
                                 commands_expire=p["mode"] == "realtime", force_limit_policy=p["force_limit_policy"],
                                 hold_until_first_command=p["hold_until_first_command"],
-                                wrench_timeout=p["wrench_timeout"])  # fmt: skip
+                                wrench_timeout=p["wrench_timeout"],
+                                actuators=ActuatorConfig(delay=p["actuator_delay"], time_constant=p["actuator_time_constant"],
+                                                         rate_limit=p["actuator_rate_limit"],
+                                                         min_force=tuple(p["actuator_min_force"]),
+                                                         max_force=tuple(p["actuator_max_force"])),
+                                viscous_friction=p["joint_viscous_friction"], coulomb_friction=p["joint_coulomb_friction"],
+                                coulomb_velocity=p["joint_coulomb_velocity"])  # fmt: skip
 
     def _apply_parameters(self, changes: dict) -> None:
         platform = with_payload(self.file_platform, changes["payload"]) if "payload" in changes else None

@@ -8,12 +8,12 @@ A node feeds commands in and advances time; so do ``stewart_ros.sim.closed_loop`
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
 
-from stewart_ros.model.dynamics import packed_constants, with_wrench
+from stewart_ros.model.dynamics import packed_constants, with_friction, with_wrench
 from stewart_ros.model.integrators import (
     PaperEulerState,
     PlatformState,
@@ -25,6 +25,7 @@ from stewart_ros.model.jit import njit
 from stewart_ros.model.kinematics import inverse_kinematics, jacobian, jacobian_condition, legs_into
 from stewart_ros.model.platform import Platform, same_geometry
 from stewart_ros.model.stroke_limits import enforce_stroke_limits
+from stewart_ros.sim.actuators import ActuatorConfig, Actuators
 
 INTEGRATORS = ("rk4", "semi-implicit", "paper-euler")
 TIMEOUT_POLICIES = ("zero", "hold")
@@ -37,14 +38,15 @@ _METHODS = {"rk4": 0, "semi-implicit": 1}
 
 
 @njit
-def _physics_step(constants, method, x, tau, h, min_length, max_length, out, lengths, rates):
-    """out <- one step of h s from the packed state x under the forces tau held over it; lengths and
-    rates of the legs at out. Returns _NONFINITE, _AT_LIMIT (a leg within LIMIT_TOLERANCE of a limit
-    or past it: the caller applies the end stop) or _OK."""
+def _physics_step(constants, method, x, tau0, tau1, tau2, h, min_length, max_length, out, lengths, rates):
+    """out <- one step of h s from the packed state x under the forces tau0, tau1, tau2 at its start,
+    middle and end (semi-implicit Euler takes tau0); lengths and rates of the legs at out. Returns
+    _NONFINITE, _AT_LIMIT (a leg within LIMIT_TOLERANCE of a limit or past it: the caller applies the
+    end stop) or _OK."""
     if method == 0:
-        rk4_into(constants, x, tau, tau, tau, h, out)
+        rk4_into(constants, x, tau0, tau1, tau2, h, out)
     else:
-        semi_implicit_euler_into(constants, x, tau, h, out)
+        semi_implicit_euler_into(constants, x, tau0, h, out)
     for a in range(18):
         if not np.isfinite(out[a]):
             return _NONFINITE
@@ -88,6 +90,10 @@ class SimulationConfig:
     force_limit_policy: str = "clamp"  # beyond max_force: clamp, or reject the whole command
     hold_until_first_command: bool = False  # the platform is locked at its initial pose until then
     wrench_timeout: float = 0.0  # s of simulation time an external wrench is held; 0 = until replaced
+    actuators: ActuatorConfig = field(default_factory=ActuatorConfig)  # between command and leg; ideal
+    viscous_friction: float = 0.0  # N*s/m, in each leg's prismatic joint
+    coulomb_friction: float = 0.0  # N, smooth: F_c tanh(l' / coulomb_velocity)
+    coulomb_velocity: float = 1e-3  # m/s
 
     def __post_init__(self):
         if self.integrator not in INTEGRATORS:
@@ -101,6 +107,12 @@ class SimulationConfig:
             raise ValueError("physics_step and command_timeout must be positive")
         if not self.wrench_timeout >= 0:
             raise ValueError(f"wrench_timeout must not be negative, got {self.wrench_timeout!r}")
+        if not (self.viscous_friction >= 0 and self.coulomb_friction >= 0 and self.coulomb_velocity > 0):
+            raise ValueError("viscous_friction and coulomb_friction must not be negative, coulomb_velocity must be "
+                             f"positive; got {self.viscous_friction!r}, {self.coulomb_friction!r}, {self.coulomb_velocity!r}")  # fmt: skip
+        rubbing = self.viscous_friction or self.coulomb_friction
+        if self.integrator == "paper-euler" and (rubbing or not self.actuators.ideal):
+            raise ValueError("the paper's Euler scheme (integrator paper-euler) takes no actuator model or friction")
 
 
 def _no_log(level: str, message: str) -> None:
@@ -119,6 +131,7 @@ class Simulation:
         self.wrench = np.zeros(6)  # N, N*m: the external wrench at {B}'s origin, in wrench_frame
         self.wrench_frame = "base"  # "base" ({A}) or "platform" ({B}: it turns with the platform)
         self.wrench_time_ns: int | None = None  # when it was set
+        self.actuators = Actuators(self.config.actuators)
         self._constants = self._with_wrench(platform)
         state = initial_state or PlatformState.at_rest(platform.home_position)
         self.initial_state = PlatformState.from_packed(state.packed())
@@ -143,9 +156,12 @@ class Simulation:
         self.platform, self._constants = platform, self._with_wrench(platform)
 
     def _with_wrench(self, platform: Platform) -> np.ndarray:
-        """The kernels' constants of the platform with the current external wrench (a private copy)."""
+        """The kernels' constants of the platform with the current external wrench and the joints'
+        friction (a private copy)."""
         on_base = self.wrench_frame == "base"
-        return with_wrench(packed_constants(platform), self.wrench if on_base else None, None if on_base else self.wrench)
+        constants = with_wrench(packed_constants(platform), self.wrench if on_base else None, None if on_base else self.wrench)
+        config = self.config
+        return with_friction(constants, config.viscous_friction, config.coulomb_friction, config.coulomb_velocity)
 
     def set_wrench(self, wrench, frame: str = "base") -> None:
         """Apply an external wrench [fx, fy, fz, nx, ny, nz] (N, N*m) at {B}'s origin from the next step
@@ -187,6 +203,7 @@ class Simulation:
         self.command = np.zeros(6)
         self.command_time_ns: int | None = None
         self.applied = np.zeros(6)
+        self.actuators.reset()
         self.fault: str | None = None
         self.at_min = self.at_max = np.zeros(6, dtype=bool)
         self._at_limit = False
@@ -287,14 +304,18 @@ class Simulation:
                 self.applied = np.zeros(6)
             return
         forces = self.forces_now()
-        self.applied = forces
+        if self.config.actuators.ideal:
+            stages = (forces, forces, forces)
+        else:
+            stages = self.actuators.step(t, step_ns, forces)
+        self.applied = stages[2]
         self._expire_wrench()
         method = _METHODS.get(self.config.integrator)
         try:
             if method is None:  # the paper's scheme, for reproduction only
                 status = self._paper_euler_step(t, step_ns, forces)
             else:
-                status = _physics_step(self._constants, method, self._x, forces, step_ns * 1e-9,
+                status = _physics_step(self._constants, method, self._x, *stages, step_ns * 1e-9,
                                        self.platform.min_leg_length, self.platform.max_leg_length, self._next,
                                        self._next_lengths, self._next_rates)  # fmt: skip
         except np.linalg.LinAlgError:  # a singular mass matrix or Jacobian: the state left the geometry

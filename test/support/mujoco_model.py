@@ -98,9 +98,11 @@ def build_spec(
     solref: tuple[float, float] | None = None,
     solimp: tuple[float, ...] = STIFF_SOLIMP,
     minimal_inertia: float = MINIMAL_INERTIA,
+    slide_damping: float = 0.0,
 ):
     """The mechanism as a mujoco.MjSpec. ``solref`` defaults to (2 timestep, 1): the stiffest time
-    constant MuJoCo's refsafe allows, critically damped.
+    constant MuJoCo's refsafe allows, critically damped. ``slide_damping`` (N s/m): MuJoCo's viscous
+    damping in each leg's slide joint.
 
     ``spec.to_xml()`` is a readable view, not this model: it writes ~6 significant digits (positions
     move ~3e-7 m, the 1e-12 kg m^2 inertias are lost), so compile the spec itself."""
@@ -131,7 +133,9 @@ def build_spec(
     option.jacobian = mujoco.mjtJacobian.mjJAC_DENSE
     disabled = mujoco.mjtDisableBit
     # Warmstart stays enabled (its bit is not set).
-    option.disableflags = disabled.mjDSBL_CONTACT | disabled.mjDSBL_FRICTIONLOSS | disabled.mjDSBL_SPRING | disabled.mjDSBL_DAMPER
+    option.disableflags = disabled.mjDSBL_CONTACT | disabled.mjDSBL_FRICTIONLOSS | disabled.mjDSBL_SPRING
+    if not slide_damping:
+        option.disableflags |= disabled.mjDSBL_DAMPER
 
     # Defaults for every joint and equality added below: no passive forces, the constraints' softness.
     default = spec.default
@@ -193,7 +197,7 @@ def build_spec(
             fullinertia=_full_inertia(piston_inertia),
             explicitinertial=True,
         )
-        piston.add_joint(name=f"slide{n}", type=slide, pos=[0.0, 0.0, 0.0], axis=s0)
+        piston.add_joint(name=f"slide{n}", type=slide, pos=[0.0, 0.0, 0.0], axis=s0, damping=[float(slide_damping)])
         piston.add_site(name=f"piston_end{n}", pos=[0.0, 0.0, 0.0])
 
     for n in range(1, 7):
@@ -381,9 +385,9 @@ def mujoco_inverse_dynamics_full(platform, model, sample, wrench=None) -> Invers
             mujoco.mj_jacDot(model, data, jp2, None, point, adr.platform_body)
             Jc_dot[3 * i:3 * i + 3] = jp1 - jp2
         system[:, 6:] = Jc.T
-        # The applied forces MuJoCo adds to the smooth dynamics (xfrc_applied mapped by its Jacobian;
-        # no springs, dampers or actuator forces here).
-        applied = data.qfrc_smooth + data.qfrc_bias - data.qfrc_passive - data.qfrc_actuator
+        # The forces MuJoCo adds to the smooth dynamics besides the actuators': xfrc_applied mapped by
+        # its Jacobian, and the passive forces (the slide joints' damping, where it is set).
+        applied = data.qfrc_smooth + data.qfrc_bias - data.qfrc_actuator
         solution = np.linalg.solve(system, M @ qacc + data.qfrc_bias - applied)
         out.tau[k] = solution[:6]
         out.constraint_forces[k] = solution[6:]
