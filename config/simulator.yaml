@@ -26,6 +26,16 @@
     joint_viscous_friction: 0.0  # N*s/m, viscous friction b l' in each leg's prismatic joint
     joint_coulomb_friction: 0.0  # N, Coulomb friction F_c tanh(l' / joint_coulomb_velocity) in each leg's prismatic joint
     joint_coulomb_velocity: 0.001  # m/s, the leg rate over which the Coulomb friction builds up
+    sensor_seed: 0  # seed of the sensors' noise: a lockstep run with one seed is the same run again
+    sensor_length_noise: 0.0  # m, standard deviation of the measured leg lengths
+    sensor_length_bias: []  # m per leg, added to the measured leg lengths; empty = none
+    sensor_length_quantum: 0.0  # m, resolution of the measured leg lengths; 0 = none
+    sensor_rate_noise: 0.0  # m/s, standard deviation of the measured leg rates
+    sensor_position_noise: 0.0  # m, standard deviation per axis of the measured position
+    sensor_orientation_noise: 0.0  # rad, standard deviation per axis of the measured orientation's error
+    sensor_velocity_noise: 0.0  # m/s, standard deviation per axis of the measured velocity
+    sensor_angular_velocity_noise: 0.0  # rad/s, standard deviation per axis of the measured angular velocity
+    sensor_delay: 0.0  # s, age of the measured state when it is published (whole physics steps)
     publish_clock: true  # publish /clock with the simulation time
     lockstep_resend_period: 0.2  # s of wall time: lockstep re-sends the state while no command arrives
     kp: 2500.0  # 1/s^2, proportional gain of the computed-torque law (0 with kd 0: feed-forward only)

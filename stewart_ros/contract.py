@@ -53,6 +53,12 @@ TOPICS = (
     Topic("platform/odom", "nav_msgs/msg/Odometry", STREAM, (SIMULATOR,), False),
     Topic("platform/pose", "geometry_msgs/msg/PoseStamped", STREAM, (SIMULATOR,), True),
     Topic("platform/twist", "geometry_msgs/msg/TwistStamped", STREAM, (SIMULATOR,), True),
+    # With a sensor model (the simulator's sensor_* parameters) the state topics above carry what is
+    # measured, and these the true state, for evaluation.
+    Topic("ground_truth/joint_states", "sensor_msgs/msg/JointState", STREAM, (SIMULATOR,), True),
+    Topic("ground_truth/platform/odom", "nav_msgs/msg/Odometry", STREAM, (SIMULATOR,), False),
+    Topic("ground_truth/platform/pose", "geometry_msgs/msg/PoseStamped", STREAM, (SIMULATOR,), True),
+    Topic("ground_truth/platform/twist", "geometry_msgs/msg/TwistStamped", STREAM, (SIMULATOR,), True),
     Topic("platform/trajectory", "trajectory_msgs/msg/MultiDOFJointTrajectory", LATCHED, (TRAJECTORY,), True),
     Topic("platform/pose_setpoint", "geometry_msgs/msg/PoseStamped", STREAM, (), True),
     # A disturbance on the platform, from the user's node or `ros2 topic pub`; the simulator takes it.

@@ -206,6 +206,29 @@ def test_an_actuator_model_reports_the_force_that_acts(ros, platform):
         np.testing.assert_allclose(state.effort, command * (1 - math.exp(-k * 1e-3 / 0.02)), rtol=1e-12)
 
 
+def test_with_a_sensor_model_the_state_topics_carry_the_measurement_and_ground_truth_the_state(ros, platform):
+    simulator, probe = start(ros, mode="lockstep", sensor_seed=5, sensor_length_quantum=1e-4, sensor_position_noise=1e-4)
+    truth_joints = TopicLog(probe.node, JointState, "ground_truth/joint_states")
+    truth_poses = TopicLog(probe.node, PoseStamped, "ground_truth/platform/pose")
+    probe.first_state()
+    ros.wait_until(lambda: simulator.truth_publishers[0].subscribers and simulator.truth_publishers[2].subscribers,
+                   STARTUP_TIMEOUT, "the ground-truth subscriptions")  # fmt: skip
+    home, command = platform.home_position, static_forces(platform, platform.home_position)
+    for _ in range(3):
+        state = probe.step(command)
+    stamp = stamp_ns(state.header.stamp)
+    true_state = truth_joints.wait_for(lambda m: stamp_ns(m.header.stamp) == stamp, what="the true joint state")
+    measured_pose = probe.poses.wait_for(lambda m: stamp_ns(m.header.stamp) == stamp, what="the measured pose")
+    true_pose = truth_poses.wait_for(lambda m: stamp_ns(m.header.stamp) == stamp, what="the true pose")
+    lengths = np.array(state.position)
+    np.testing.assert_allclose(lengths / 1e-4, np.round(lengths / 1e-4), rtol=0, atol=1e-6)  # quantised
+    assert np.abs(lengths - np.array(true_state.position)).max() <= 0.5e-4 + 1e-12
+    assert np.abs(np.array(true_state.position) / 1e-4 - np.round(np.array(true_state.position) / 1e-4)).max() > 1e-3
+    np.testing.assert_allclose(pose_arrays(true_pose)[0], home, atol=1e-9)  # held at home
+    offset = np.abs(pose_arrays(measured_pose)[0] - pose_arrays(true_pose)[0]).max()
+    assert 1e-6 < offset < 1e-3, offset  # ~1e-4 m of noise per axis
+
+
 def test_reset_returns_to_initial_pose_at_rest_and_time_runs_on(ros, platform):
     initial = np.array([0.0, 0.0, 0.39])
     simulator, probe = start(ros, mode="lockstep", initial_position=initial.tolist())

@@ -46,6 +46,7 @@ from stewart_ros.ros.topics import BEST_EFFORT_COMMAND_QOS, COMMAND_QOS, Listene
 from stewart_ros.ros.viewer_topics import Snapshot, ViewerTopics
 from stewart_ros.sim.actuators import ActuatorConfig
 from stewart_ros.sim.closed_loop import ClosedLoop
+from stewart_ros.sim.sensors import SensorConfig
 from stewart_ros.sim.simulation import INTEGRATORS, CommandRejected, Simulation, SimulationConfig
 
 PARAMETERS = [
@@ -81,6 +82,19 @@ PARAMETERS = [
     Param("joint_coulomb_friction", 0.0, "N, Coulomb friction F_c tanh(l' / joint_coulomb_velocity) in each leg's "
           "prismatic joint", at_least=0.0),
     Param("joint_coulomb_velocity", 1e-3, "m/s, the leg rate over which the Coulomb friction builds up", minimum=0.0),
+    Param("sensor_seed", 0, "seed of the sensors' noise: a lockstep run with one seed is the same run again",
+          at_least=0),
+    Param("sensor_length_noise", 0.0, "m, standard deviation of the measured leg lengths", at_least=0.0),
+    Param("sensor_length_bias", [], "m per leg, added to the measured leg lengths; empty = none", length=6),
+    Param("sensor_length_quantum", 0.0, "m, resolution of the measured leg lengths; 0 = none", at_least=0.0),
+    Param("sensor_rate_noise", 0.0, "m/s, standard deviation of the measured leg rates", at_least=0.0),
+    Param("sensor_position_noise", 0.0, "m, standard deviation per axis of the measured position", at_least=0.0),
+    Param("sensor_orientation_noise", 0.0, "rad, standard deviation per axis of the measured orientation's error",
+          at_least=0.0),
+    Param("sensor_velocity_noise", 0.0, "m/s, standard deviation per axis of the measured velocity", at_least=0.0),
+    Param("sensor_angular_velocity_noise", 0.0, "rad/s, standard deviation per axis of the measured angular velocity",
+          at_least=0.0),
+    Param("sensor_delay", 0.0, "s, age of the measured state when it is published (whole physics steps)", at_least=0.0),
     Param("publish_clock", True, "publish /clock with the simulation time"),
     Param("lockstep_resend_period", 0.2, "s of wall time: lockstep re-sends the state while no command arrives",
           minimum=0.0),
@@ -118,7 +132,7 @@ class SimulatorNode(Node):
         try:
             config = self._simulation_config(p)
         except ValueError as error:
-            raise ConfigError(f"parameters actuator_* / joint_*: {error}") from None
+            raise ConfigError(f"parameters actuator_* / joint_* / sensor_*: {error}") from None
         try:
             self.simulation = Simulation(self.platform, config, PlatformState.at_rest(position, rotation), log=log)
         except ValueError as error:
@@ -139,6 +153,11 @@ class SimulatorNode(Node):
         self.pose_publisher = ListenedPublisher(self, PoseStamped, "platform/pose")
         self.twist_publisher = ListenedPublisher(self, TwistStamped, "platform/twist")
         self.clock_publisher = ListenedPublisher(self, Clock, "/clock") if p["publish_clock"] else None
+        # The true state beside the measured one (published with a sensor model only).
+        self.truth_publishers = (ListenedPublisher(self, JointState, "ground_truth/joint_states"),
+                                 ListenedPublisher(self, Odometry, "ground_truth/platform/odom"),
+                                 ListenedPublisher(self, PoseStamped, "ground_truth/platform/pose"),
+                                 ListenedPublisher(self, TwistStamped, "ground_truth/platform/twist"))  # fmt: skip
         self.loop = self.motion_input = None
         if self.in_process:
             self.controller = make_controller(self.platform, p, log)
@@ -205,7 +224,16 @@ class SimulatorNode(Node):
                                                          min_force=tuple(p["actuator_min_force"]),
                                                          max_force=tuple(p["actuator_max_force"])),
                                 viscous_friction=p["joint_viscous_friction"], coulomb_friction=p["joint_coulomb_friction"],
-                                coulomb_velocity=p["joint_coulomb_velocity"])  # fmt: skip
+                                coulomb_velocity=p["joint_coulomb_velocity"],
+                                sensors=SensorConfig(seed=p["sensor_seed"], length_noise=p["sensor_length_noise"],
+                                                     length_bias=tuple(p["sensor_length_bias"]),
+                                                     length_quantum=p["sensor_length_quantum"],
+                                                     rate_noise=p["sensor_rate_noise"],
+                                                     position_noise=p["sensor_position_noise"],
+                                                     orientation_noise=p["sensor_orientation_noise"],
+                                                     velocity_noise=p["sensor_velocity_noise"],
+                                                     angular_velocity_noise=p["sensor_angular_velocity_noise"],
+                                                     delay=p["sensor_delay"]))  # fmt: skip
 
     def _apply_parameters(self, changes: dict) -> None:
         platform = with_payload(self.file_platform, changes["payload"]) if "payload" in changes else None
@@ -404,7 +432,7 @@ class SimulatorNode(Node):
         started = time.perf_counter()
         with self._lock:
             simulation = self.simulation
-            x, stamp = simulation.packed_state, simulation.time_ns
+            x, stamp = simulation.measured_state, simulation.time_ns
             messages = self.state_messages
             if self.odometry_publisher.subscribers:  # the controllers' state: pose and twist in one message
                 outgoing.append((self.odometry_publisher, messages.odometry(x, stamp)))
@@ -415,7 +443,9 @@ class SimulatorNode(Node):
                 outgoing.append((self.twist_publisher, messages.twist(x, stamp)))
             if self.joint_state_publisher.subscribers:
                 outgoing.append((self.joint_state_publisher, conversions.joint_state_cdr(
-                    simulation.leg_lengths, simulation.leg_rates, simulation.applied, stamp)))
+                    simulation.measured_leg_lengths, simulation.measured_leg_rates, simulation.applied, stamp)))
+            if simulation.sensors is not None:
+                self._truth(outgoing, stamp)
             # The state of a step before its time: a timer-driven controller on sim time that wakes
             # at the tick finds the state of that tick (in lockstep the command then advances it).
             if self.clock_publisher is not None and self.clock_publisher.subscribers:
@@ -426,6 +456,18 @@ class SimulatorNode(Node):
         with self._lock:
             self.step_times.add("encode", packed - started)
             self.step_times.add("publish", time.perf_counter() - packed)
+
+    def _truth(self, outgoing: list, stamp: int) -> None:
+        """The true state's messages, for the ground_truth/ topics that have subscribers; lock held."""
+        simulation, messages = self.simulation, self.state_messages
+        x = simulation.packed_state
+        joints, odometry, pose, twist = self.truth_publishers
+        if joints.subscribers:
+            outgoing.append((joints, conversions.joint_state_cdr(simulation.leg_lengths, simulation.leg_rates,
+                                                                 simulation.applied, stamp)))  # fmt: skip
+        for publisher, encode in ((odometry, messages.odometry), (pose, messages.pose), (twist, messages.twist)):
+            if publisher.subscribers:
+                outgoing.append((publisher, encode(x, stamp)))
 
     def _snapshot(self) -> Snapshot:
         with self._lock:

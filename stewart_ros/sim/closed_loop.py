@@ -11,6 +11,7 @@ from typing import Callable
 
 import numpy as np
 
+from stewart_ros.model.integrators import PlatformState
 from stewart_ros.sim.controller import Controller
 from stewart_ros.sim.simulation import CommandRejected, Simulation
 
@@ -31,11 +32,14 @@ class ClosedLoop:
     def command(self) -> None:
         """The controller's answer to the state now, held by the simulation from now on."""
         simulation, controller = self.simulation, self.controller
+        # The controller acts on what the sensors measure (the state itself without a sensor model).
+        measured = simulation.measured_state
         if isinstance(controller, Controller):
-            self.commanded = controller.update(simulation.time_ns, simulation.packed_state)
+            self.commanded = controller.update(simulation.time_ns, measured)
             forces = controller.forces
         else:
-            forces = np.asarray(controller(simulation.time_ns * 1e-9, simulation.state), dtype=float)
+            state = simulation.state if measured is simulation.packed_state else PlatformState.from_packed(measured)
+            forces = np.asarray(controller(simulation.time_ns * 1e-9, state), dtype=float)
             self.commanded = True
         if self.commanded:
             self.forces[:] = forces

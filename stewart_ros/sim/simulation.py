@@ -26,6 +26,7 @@ from stewart_ros.model.kinematics import inverse_kinematics, jacobian, jacobian_
 from stewart_ros.model.platform import Platform, same_geometry
 from stewart_ros.model.stroke_limits import enforce_stroke_limits
 from stewart_ros.sim.actuators import ActuatorConfig, Actuators
+from stewart_ros.sim.sensors import SensorConfig, Sensors
 
 INTEGRATORS = ("rk4", "semi-implicit", "paper-euler")
 TIMEOUT_POLICIES = ("zero", "hold")
@@ -94,6 +95,7 @@ class SimulationConfig:
     viscous_friction: float = 0.0  # N*s/m, in each leg's prismatic joint
     coulomb_friction: float = 0.0  # N, smooth: F_c tanh(l' / coulomb_velocity)
     coulomb_velocity: float = 1e-3  # m/s
+    sensors: SensorConfig = field(default_factory=SensorConfig)  # what is measured of the state; ideal
 
     def __post_init__(self):
         if self.integrator not in INTEGRATORS:
@@ -132,6 +134,9 @@ class Simulation:
         self.wrench_frame = "base"  # "base" ({A}) or "platform" ({B}: it turns with the platform)
         self.wrench_time_ns: int | None = None  # when it was set
         self.actuators = Actuators(self.config.actuators)
+        self.sensors = None if self.config.sensors.ideal else Sensors(self.config.sensors)
+        self._measured_key = None
+        self._resets = 0
         self._constants = self._with_wrench(platform)
         state = initial_state or PlatformState.at_rest(platform.home_position)
         self.initial_state = PlatformState.from_packed(state.packed())
@@ -221,6 +226,31 @@ class Simulation:
     def packed_state(self) -> np.ndarray:
         """The current state as the kernels take it (18,): read it, do not keep or change it."""
         return self._x
+
+    def _measurement(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The sensors' reading of the current state: taken once per state (a re-sent state is the
+        same reading, so a lockstep run draws the same noise again)."""
+        key = (self.time_ns, self.counts["steps"], self._resets)
+        if self._measured_key != key:
+            self._measured = self.sensors.measure(self.time_ns, self._x, self._lengths, self._rates)
+            self._measured_key = key
+        return self._measured
+
+    @property
+    def measured_state(self) -> np.ndarray:
+        """The packed state (18,) as the pose and twist sensor reads it (the state itself without a
+        sensor model): read it, do not keep or change it."""
+        return self._x if self.sensors is None else self._measurement()[0]
+
+    @property
+    def measured_leg_lengths(self) -> np.ndarray:
+        """l_i (6,), m, as the length sensors read them."""
+        return self._lengths if self.sensors is None else self._measurement()[1]
+
+    @property
+    def measured_leg_rates(self) -> np.ndarray:
+        """l_i' (6,), m/s, as measured."""
+        return self._rates if self.sensors is None else self._measurement()[2]
 
     @property
     def leg_lengths(self) -> np.ndarray:
@@ -376,6 +406,7 @@ class Simulation:
         """Back to the initial state at rest with no command (forces zero until the next one) and no
         fault; the clock runs on."""
         self._reset_motion()
+        self._resets += 1
         self.log("info", "reset to the initial pose at rest")
 
     # -- what the diagnostics report -----------------------------------------------------------
