@@ -315,3 +315,23 @@ def test_joint_friction_slows_a_free_fall_of_the_legs():
         sim.advance(30 * MS)
         drops.append(HOME[2] - sim.state.position[2])
     assert drops[0] > 1e-3 and 0 < drops[1] < 0.8 * drops[0], drops
+
+
+def test_friction_alone_only_takes_energy():
+    """No gravity, no leg force, the platform set moving: under joint friction its kinetic energy (of
+    the 13 bodies, test_model_dynamics' first-principles sum) never rises, and falls."""
+    from test_model_dynamics import kinetic_energy_13
+
+    weightless = PLATFORM.replace(gravity=np.zeros(3))
+    start = PlatformState(HOME.copy(), np.eye(3), np.array([0.02, -0.01, 0.015]), np.array([0.12, -0.1, 0.3]))
+    sim = Simulation(weightless, SimulationConfig(commands_expire=False, viscous_friction=5.0, coulomb_friction=0.5,
+                                                  coulomb_velocity=1e-3), start)  # fmt: skip
+    sim.set_command(np.zeros(6))
+    energy = []
+    for _ in range(300):
+        state = sim.state
+        energy.append(kinetic_energy_13(weightless, state.position, state.rotation, state.velocity, state.angular_velocity))
+        sim.advance(MS)
+    energy = np.array(energy)
+    assert np.diff(energy).max() <= 1e-12 * energy[0], np.diff(energy).max()
+    assert energy[-1] < 0.5 * energy[0]
