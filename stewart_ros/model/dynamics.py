@@ -13,7 +13,9 @@ derivatives. SI units throughout. The model follows the paper's Newton-Euler / T
 
 A payload fixed to the platform (Platform.payload_*) moves the centre of mass of the platform's rigid
 body off {B}'s origin; the twist coordinates stay those of {B}'s origin, and eq. (9) gains the offset
-terms derived in docs/payload.md.
+terms derived in docs/payload.md. An external wrench at {B}'s origin (with_wrench) and friction in
+the legs' prismatic joints (with_friction) ride in the kernels' constants: zero for a Platform's own
+(packed_constants), set by the simulation that applies them.
 
 The per-leg loop is compiled with numba (a numpy evaluation of one state costs ~50 numpy calls of
 ~1 us each, too slow for a 1 kHz simulator stepping RK4); without numba it runs as plain Python.
