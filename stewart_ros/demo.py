@@ -29,6 +29,7 @@ from stewart_ros.progress import quiet
 # Hz of simulation time at which the demo's rerun_viz logs states: a line per 10 ms looks smooth and
 # leaves rerun_viz most of a core's headroom beside a 1 kHz lockstep loop on two cores.
 VIEWER_RATE = 100.0
+CONTROL_PERIOD = 0.001  # s, of the demo's lockstep loop
 RECORDER_MATCH_TIMEOUT = 30.0  # s of wall time for rerun_viz and the bag recorder to match a publisher
 
 
@@ -200,9 +201,13 @@ def run_closed_loop(platform: Platform, out: Path, kp: float, kd: float, label: 
         + (" and a bag recorder" if bag is not None else ""))
     try:
         launch("inverse_dynamics", {"trigger": "state", "kp": float(kp), "kd": float(kd), "wait_for_trajectory": True})
-        launch("simulator", {"mode": "lockstep", "control_period": 0.001, "physics_step": 0.001})
+        launch("simulator", {"mode": "lockstep", "control_period": CONTROL_PERIOD, "physics_step": CONTROL_PERIOD})
         if rrd is not None:
-            launch("rerun_viz", {"output": "save", "rrd_path": str(rrd), "max_rate": VIEWER_RATE})
+            # The lockstep loop runs faster than rerun_viz logs, and on a loaded machine rerun_viz falls
+            # behind by more than its default queue (1 s of states): queues for the whole run, so that
+            # nothing of it is dropped however far behind the logging is.
+            queue = round(2 * duration / CONTROL_PERIOD)
+            launch("rerun_viz", {"output": "save", "rrd_path": str(rrd), "max_rate": VIEWER_RATE, "queue_depth": queue})
         if bag is not None:
             recorder_log = launch("bag_record", [sys.executable, "-m", "stewart_ros.cli", "bag", "record", "-o", str(bag),
                                   "--use-sim-time"])
