@@ -137,7 +137,7 @@ class Simulation:
         self.sensors = None if self.config.sensors.ideal else Sensors(self.config.sensors)
         self._measured_key = None
         self._resets = 0
-        self._constants = self._with_wrench(platform)
+        self._constants = self._plant_constants(platform)
         state = initial_state or PlatformState.at_rest(platform.home_position)
         self.initial_state = PlatformState.from_packed(state.packed())
         self._x = state.packed()
@@ -158,11 +158,11 @@ class Simulation:
         """Go on with other mass properties (a payload grasped or let go) from the next step; the
         geometry must stay the same (ValueError otherwise)."""
         same_geometry(self.platform, platform)
-        self.platform, self._constants = platform, self._with_wrench(platform)
+        self.platform, self._constants = platform, self._plant_constants(platform)
 
-    def _with_wrench(self, platform: Platform) -> np.ndarray:
-        """The kernels' constants of the platform with the current external wrench and the joints'
-        friction (a private copy)."""
+    def _plant_constants(self, platform: Platform) -> np.ndarray:
+        """The kernels' constants of the simulated plant: the platform, the current external wrench and
+        the joints' friction (a private copy)."""
         on_base = self.wrench_frame == "base"
         constants = with_wrench(packed_constants(platform), self.wrench if on_base else None, None if on_base else self.wrench)
         config = self.config
@@ -186,7 +186,7 @@ class Simulation:
             self.reject_wrench(reason)
             raise ValueError(reason)
         self.wrench, self.wrench_frame, self.wrench_time_ns = wrench, frame, self.time_ns
-        self._constants = self._with_wrench(self.platform)
+        self._constants = self._plant_constants(self.platform)
         self.counts["wrenches_received"] += 1
 
     def reject_wrench(self, reason: str) -> None:
@@ -199,7 +199,7 @@ class Simulation:
         if timeout > 0 and self.wrench_time_ns is not None and self.time_ns - self.wrench_time_ns > round(timeout * 1e9):
             self.log("info", f"external wrench older than wrench_timeout {timeout} s: removed")
             self.wrench, self.wrench_time_ns = np.zeros(6), None
-            self._constants = self._with_wrench(self.platform)
+            self._constants = self._plant_constants(self.platform)
 
     def _reset_motion(self) -> None:
         self._x[:] = self.initial_state.packed()
