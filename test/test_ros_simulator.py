@@ -295,8 +295,9 @@ def test_in_process_lockstep_leaves_the_executor_time_for_the_other_timers(monke
 
     from stewart_ros.ros.diagnostics import Diagnostics
     from stewart_ros.ros.node_main import make_executor
-    from stewart_ros.ros.simulator_node import executor_for
+    from stewart_ros.ros.simulator_node import executor_for, warm_up
 
+    warm_up()  # as the node's main does before it starts: no compiler inside the measured window
     checks = []
     update = Diagnostics.update
     monkeypatch.setattr(Diagnostics, "update", lambda self: (checks.append(time.monotonic()), update(self)))

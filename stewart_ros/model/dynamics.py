@@ -323,11 +323,12 @@ WRENCH_SLICE = slice(57, 69)  # of packed_constants: [f; n] in {A}, then [f; n] 
 
 
 def with_wrench(constants: np.ndarray, base=None, body=None) -> np.ndarray:
-    """A writable copy of packed constants with an external wrench [fx, fy, fz, nx, ny, nz] (N, N*m)
+    """A (read-only) copy of packed constants with an external wrench [fx, fy, fz, nx, ny, nz] (N, N*m)
     at {B}'s origin: ``base`` given in {A}, ``body`` in {B} (it turns with the platform); None = zero."""
     out = np.array(constants, dtype=float)
     out[WRENCH_SLICE] = np.concatenate([np.zeros(6) if base is None else np.asarray(base, dtype=float),
                                         np.zeros(6) if body is None else np.asarray(body, dtype=float)])  # fmt: skip
+    out.setflags(write=False)  # numba types a read-only array apart: one compiled kernel for all constants
     return out
 
 
@@ -335,12 +336,13 @@ FRICTION_SLICE = slice(69, 72)  # of packed_constants: viscous b, Coulomb F_c, i
 
 
 def with_friction(constants: np.ndarray, viscous: float = 0.0, coulomb: float = 0.0, coulomb_velocity: float = 1e-3) -> np.ndarray:
-    """A writable copy of packed constants with friction in every leg's prismatic joint: a force
+    """A (read-only) copy of packed constants with friction in every leg's prismatic joint: a force
     b l' + F_c tanh(l' / v_c) against the leg's rate l' (N; b in N*s/m, F_c in N, v_c in m/s > 0)."""
     if not coulomb_velocity > 0:
         raise ValueError(f"coulomb_velocity must be positive, got {coulomb_velocity!r}")
     out = np.array(constants, dtype=float)
     out[FRICTION_SLICE] = (viscous, coulomb, coulomb_velocity)
+    out.setflags(write=False)
     return out
 
 

@@ -51,6 +51,7 @@ def compile_kernels(integrators=("rk4", "semi-implicit", "paper-euler")) -> floa
     controller.set_trajectory(trajectory, 0)
     controller.update(0, state.packed())
     controller.update(1_000_000, None)
+    controller.check_state(state.packed())  # what the inverse-dynamics node does with each measured state
     for integrator in integrators:
         simulation = Simulation(platform, SimulationConfig(integrator=integrator, commands_expire=False))
         controller = Controller(platform)
