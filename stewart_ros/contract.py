@@ -23,10 +23,11 @@ class Qos:
     depth: int
 
 
-# A burst of commands is queued, not dropped, and a slow subscriber (a monitor, a bag recorder on a
-# loaded machine) gets 0.1 s of a 1 kHz stream before the writer overwrites what it has not
-# acknowledged.
-STREAM = Qos("reliable", "volatile", 100)
+# A burst of commands is queued, not dropped, and a sample the transport lost can be sent again for
+# a second of a 1 kHz stream before the writer overwrites it. (With 0.1 s, a lockstep loop at several
+# times real time on a loaded machine overwrote samples the shared-memory transport had dropped
+# before their repair: rerun_viz's .rrd had gaps of 55 ms.)
+STREAM = Qos("reliable", "volatile", 1000)
 # The latest one for a subscriber that joins later (a trajectory, the URDF).
 LATCHED = Qos("reliable", "transient_local", 1)
 # Low-rate topics: /clock (also read by rclpy's best-effort time source), /diagnostics, the viewers'.
