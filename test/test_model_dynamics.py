@@ -113,6 +113,27 @@ def potential_energy_13(platform, p, R):
     )
 
 
+def energy_along(platform, trajectory, times):
+    """dt -> total energy (kinetic and potential, 13 bodies and a payload), J, along ``trajectory`` at
+    ``times`` + dt: what the power balances differentiate."""
+
+    def energy(dt):
+        s = trajectory(times + dt)
+        return kinetic_energy_13(platform, s.position, s.rotation, s.velocity, s.angular_velocity) + potential_energy_13(
+            platform, s.position, s.rotation
+        )
+
+    return energy
+
+
+def virtual_work(platform, p, R):
+    """(grad V (6,), J (6, 6)) at a pose, by central differences along the twist coordinates: at rest
+    the leg forces satisfy J^T tau = grad V (less any external wrench)."""
+    gradient = np.array([derivative(lambda h: potential_energy_13(platform, *perturb(p, R, h * e)), 1e-3) for e in np.eye(6)])
+    J = np.array([derivative(lambda h: legs(platform, *perturb(p, R, h * e))[1], 1e-4) for e in np.eye(6)]).T
+    return gradient, J
+
+
 def leg_rates_13(platform, p, R, v, w):
     return body_velocities(platform, p, R, v, w)[3]
 
@@ -265,11 +286,7 @@ def test_actuator_power_equals_the_rate_of_change_of_the_total_energy(platform, 
     tau = inverse_dynamics(platform, *sample)
     power = np.sum(tau * leg_rates_13(platform, sample.position, sample.rotation, sample.velocity, sample.angular_velocity), axis=-1)
 
-    def energy(dt):
-        s = trajectory(times + dt)
-        return kinetic_energy_13(platform, s.position, s.rotation, s.velocity, s.angular_velocity) + potential_energy_13(
-            platform, s.position, s.rotation
-        )
+    energy = energy_along(platform, trajectory, times)
 
     # E ~ 27 J: rounding of the sixth-order stencil ~ 1.8 eps E / h ~ 1e-12 W at h = 5 ms; the motions
     # vary on a 1 s scale, so truncation h^6 E^(7) / 140 is smaller still. The power RMS is ~1 W.
@@ -353,8 +370,7 @@ def test_static_forces_with_the_legs_follow_from_virtual_work(platform):
     # At rest, tau . dl = dV for every virtual displacement: tau = J^-T grad V.
     rng = np.random.default_rng(4)
     p, R, _, _ = random_state(rng)
-    gradient = np.array([derivative(lambda h: potential_energy_13(platform, *perturb(p, R, h * e)), 1e-3) for e in np.eye(6)])
-    J = np.array([derivative(lambda h: legs(platform, *perturb(p, R, h * e))[1], 1e-4) for e in np.eye(6)]).T
+    gradient, J = virtual_work(platform, p, R)
     tau = inverse_dynamics(platform, p, R, np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3))
     assert_allclose(tau, np.linalg.solve(J.T, gradient), rtol=1e-8)
 
@@ -504,8 +520,7 @@ def test_held_at_rest_under_a_wrench_the_legs_balance_it_and_gravity(platform):
     """Statics by virtual work: J^T tau = grad V - w, with J and V from first principles."""
     rng = np.random.default_rng(21)
     p, R, _, _ = random_state(rng)
-    gradient = np.array([derivative(lambda h: potential_energy_13(platform, *perturb(p, R, h * e)), 1e-3) for e in np.eye(6)])
-    J = np.array([derivative(lambda h: legs(platform, *perturb(p, R, h * e))[1], 1e-4) for e in np.eye(6)]).T
+    gradient, J = virtual_work(platform, p, R)
     z = np.zeros(3)
     tau = inverse_dynamics(platform, p, R, z, z, z, z, wrench=WRENCH)
     assert_allclose(tau, np.linalg.solve(J.T, gradient - WRENCH), rtol=1e-8, atol=1e-9)
@@ -523,11 +538,7 @@ def test_actuator_and_wrench_power_equal_the_rate_of_change_of_the_total_energy(
     rates = leg_rates_13(platform, sample.position, sample.rotation, sample.velocity, sample.angular_velocity)
     power = np.sum(tau * rates, axis=-1) + sample.velocity @ WRENCH[:3] + sample.angular_velocity @ WRENCH[3:]
 
-    def energy(dt):
-        s = trajectory(times + dt)
-        return kinetic_energy_13(platform, s.position, s.rotation, s.velocity, s.angular_velocity) + potential_energy_13(
-            platform, s.position, s.rotation
-        )
+    energy = energy_along(platform, trajectory, times)
 
     error = np.abs(power - derivative6(energy, 5e-3)).max() / np.sqrt(np.mean(power**2))
     assert error <= 1e-9, error
@@ -575,11 +586,7 @@ def test_joint_friction_dissipates_what_the_power_balance_says():
     rates = leg_rates_13(PLATFORM, sample.position, sample.rotation, sample.velocity, sample.angular_velocity)
     friction = viscous * rates + coulomb * np.tanh(rates / velocity)
 
-    def energy(dt):
-        s = trajectory(times + dt)
-        return kinetic_energy_13(PLATFORM, s.position, s.rotation, s.velocity, s.angular_velocity) + potential_energy_13(
-            PLATFORM, s.position, s.rotation
-        )
+    energy = energy_along(PLATFORM, trajectory, times)
 
     rate = derivative6(energy, 5e-3)
     power = np.sum(tau * rates, axis=-1)
