@@ -90,7 +90,9 @@ class RerunVizNode(Node):
         self.desired_twists: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self.logged: set[int] = set()
         self.twists_logged: set[tuple[int, bool]] = set()  # (stamp, desired)
-        self.commands = rerun_logging.CommandPlacer(self.platform.max_force)
+        # Commands and joint states come through queues of queue_depth each: one topic can lag the
+        # other by that much, and a placer that kept fewer would lose the match for good.
+        self.commands = rerun_logging.CommandPlacer(self.platform.max_force, keep=max(200, p["queue_depth"]))
         self.last_command_ns = None  # stamp the last logged command was placed at
         self.joints_seen = -1e9
         self.last_logged_ns = None
