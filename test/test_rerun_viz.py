@@ -14,7 +14,7 @@ import pyarrow as pa
 import pytest
 from PIL import Image
 
-from stewart_ros import demo, rerun_logging
+from stewart_ros import demo, rerun_logging, screenshot
 from stewart_ros.model.kinematics import leg_lengths
 from stewart_ros.model.platform import paper_platform
 from stewart_ros.model.rotations import matrix_to_euler, quaternion_to_matrix
@@ -27,21 +27,25 @@ def demo_run(tmp_path_factory):
     from stewart_ros import cli
 
     out = tmp_path_factory.mktemp("demo")
-    servers_before = _rerun_servers()
-    returned = []
+    returned, servers = [], []
 
     def run_demo(*args, **kwargs):
         returned.append(real_run_demo(*args, **kwargs))
         return returned[-1]
 
-    real_run_demo, printed = demo.run_demo, io.StringIO()
+    def stop_rerun_server(server):
+        servers.append(_process_tree(server.pid))  # as it runs, before it is told to stop
+        real_stop_rerun_server(server)
+
+    real_run_demo, real_stop_rerun_server, printed = demo.run_demo, screenshot.stop_rerun_server, io.StringIO()
     with pytest.MonkeyPatch.context() as patch, contextlib.redirect_stdout(printed):
         patch.setattr(demo, "run_demo", run_demo)
+        patch.setattr(screenshot, "stop_rerun_server", stop_rerun_server)
         code = cli.main(["demo", "-o", str(out), "--no-feedforward"])
     (results, files), = returned
     assert len(results) == 1 and results[0].exit_codes == [0, 0, 0, 0, 0], results[0].failures()
     assert code == 0, (files.problems, printed.getvalue()[-3000:])
-    return results[0], files, servers_before, printed.getvalue()
+    return results[0], files, servers, printed.getvalue()
 
 
 @pytest.fixture(scope="module")
@@ -174,10 +178,21 @@ def test_rrd_holds_the_run(demo_run):
     assert max(chunks.values()) <= 4, sorted(chunks.items(), key=lambda kv: -kv[1])[:5]
 
 
-def _rerun_servers() -> set[int]:
+def _process_tree(pid: int) -> list:
+    """The process pid and its descendants (psutil.Process, which tells a reused PID apart)."""
     import psutil
 
-    return {p.pid for p in psutil.process_iter(["cmdline"]) if "--serve-web" in (p.info["cmdline"] or [])}
+    root = psutil.Process(pid)
+    return [root, *root.children(recursive=True)]
+
+
+def _alive(process) -> bool:
+    import psutil
+
+    try:
+        return process.is_running() and process.status() != psutil.STATUS_ZOMBIE
+    except psutil.NoSuchProcess:
+        return False
 
 
 def _series_rows(image: Image.Image, box) -> int:
@@ -204,9 +219,11 @@ def _plot_boxes(width: int, height: int) -> list[tuple[int, int, int, int]]:
 def test_web_viewer_shows_the_whole_run(demo_run):
     """The demo's screenshot of the web viewer (headless Chromium) showing its .rrd: taken with the
     whole recording loaded and the time cursor at its end, data in every plot, no error."""
-    _, files, servers_before, _ = demo_run
+    _, files, servers, _ = demo_run
     assert files.problems == [] and files.screenshot.exists(), files.problems
-    assert _rerun_servers() <= servers_before  # the viewer binary (a child of the rerun wrapper) is gone too
+    # The screenshot's `rerun --serve-web` and the viewer binary its wrapper started are gone.
+    assert len(servers) == 1 and len(servers[0]) >= 2, servers
+    assert not [p for p in servers[0] if _alive(p)], servers
     state = files.viewer_state
     data, _ = _columns(files.rrd)
     last = max(max(times) for times, _ in data.values())  # ns: the recording's end, read from the file

@@ -229,12 +229,16 @@ def _timer_driven_run(log_dir: pathlib.Path) -> dict[int, tuple[np.ndarray, np.n
     processes = Processes(log_dir)
     try:
         platform = paper_platform()
-        controller = TimerDrivenPD(ros, default_platform_path(), platform.home_position + [0.0, 0.0, 0.005],
-                                   kp=3000.0, kd=75.0)  # fmt: skip
         observer = ros.node("observer")
         poses = TopicLog(observer, PoseStamped, "platform/pose")
-        ros.add(controller.node, observer)
+        ros.add(observer)
         processes.start("simulator", {"mode": "lockstep"})
+        # The simulator advances as soon as it sees the controller: the observer must hear it first
+        # (a state of t = 0, re-sent while it waits), or the first periods may go by unrecorded.
+        poses.wait_for(timeout=STARTUP_TIMEOUT, what="the state at t = 0")
+        controller = TimerDrivenPD(ros, default_platform_path(), platform.home_position + [0.0, 0.0, 0.005],
+                                   kp=3000.0, kd=75.0)  # fmt: skip
+        ros.add(controller.node)
         try:
             poses.wait_for(lambda m: stamp_ns(m.header.stamp) >= 500 * MS, 180.0, what="0.5 s of simulation")
         except AssertionError as error:
@@ -254,8 +258,8 @@ def test_a_timer_driven_controller_on_simulation_time_runs_in_lockstep(tmp_path)
     listens to /clock exists, then advances one period held, so that the controller's first tick
     comes; from then on each tick's command advances one period. Two runs are bit-identical."""
     runs = [_timer_driven_run(tmp_path / f"run{k}") for k in range(2)]
-    stamps = sorted(t for t in runs[0] if MS <= t <= 500 * MS)  # (t = 0 is sent before the observer may listen)
-    assert stamps == [k * MS for k in range(1, 501)], stamps[:5]  # every period once, none skipped
+    stamps = sorted(t for t in runs[0] if t <= 500 * MS)
+    assert stamps == [k * MS for k in range(501)], stamps[:5]  # every period once, none skipped
     target = paper_platform().home_position + [0.0, 0.0, 0.005]
     assert np.linalg.norm(runs[0][500 * MS][0] - target) < 1e-4  # it rose to the commanded pose
     for t in stamps:
