@@ -1,6 +1,8 @@
 """The shipped parameter files (config/<node>.yaml) state exactly the nodes' defaults, under a key
 that applies to the node in any namespace."""
 
+import re
+
 import pytest
 import rclpy
 import yaml
@@ -45,8 +47,66 @@ def test_config_file_applies_under_a_namespace(repo_root, tmp_path, name, module
         context.try_shutdown()
 
 
-def test_msg_docs_names_every_parameter(repo_root):
-    text = (repo_root / "msg_docs" / "README.md").read_text()
-    for module in (simulator_node, inverse_dynamics_node, trajectory_publisher_node, rerun_viz_node):
-        for p in module.PARAMETERS:
-            assert f"`{p.name}`" in text, f"{p.name} of {module.__name__} is not in msg_docs/README.md"
+def _msg_docs_parameter_rows(text: str) -> dict[str, list[tuple[list[str], str, str]]]:
+    """Per node (its '## Node `name`' section): the rows of its parameter table as (names, type
+    cell, default cell), read from the markdown alone."""
+    tables: dict[str, list] = {}
+    node, in_table = None, False
+    for line in text.splitlines():
+        heading = re.match(r"## Node `(\w+)`", line)
+        if line.startswith("## "):
+            node, in_table = (heading.group(1) if heading else None), False
+            continue
+        if node and line.startswith("| parameter | type | default |"):
+            in_table = True
+            continue
+        if in_table and not line.startswith("|"):
+            in_table = False
+        if in_table and line.startswith("| `"):
+            cells = [c.strip() for c in re.split(r"(?<!\\)\|", line.strip().strip("|"))]
+            tables.setdefault(node, []).append((re.findall(r"`(\w+)`", cells[0]), cells[1], cells[2]))
+    return tables
+
+
+def _documented_type(p) -> str:
+    if isinstance(p.default, list):
+        return f"double[{p.length}]" if p.length else "double[]"
+    return {str: "string", bool: "bool", int: "int", float: "double"}[type(p.default)]
+
+
+def _documented_default(p) -> str:
+    """How the table writes a default: as YAML would (`true`, `0.0`, `""`, `[0, 0, 0, 1]`)."""
+    value = p.default
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return value if value else '""'
+    if isinstance(value, list):
+        return "[" + ", ".join(f"{v:g}" for v in value) + "]"
+    return repr(value)
+
+
+def test_msg_docs_parameter_tables_state_each_type_and_default(repo_root):
+    """Each node's table in msg_docs gives every parameter the node declares, once, with its type and
+    default (a default may be explained after ` = `); a row 'as `node`' says the parameters are
+    another node's, and then they are, type and default."""
+    tables = _msg_docs_parameter_rows((repo_root / "msg_docs" / "README.md").read_text())
+    declared = {name: {p.name: p for p in module.PARAMETERS} for name, module in NODES}
+    assert set(tables) == set(declared)
+    for node, rows in tables.items():
+        documented = [name for names, _, _ in rows for name in names]
+        assert sorted(documented) == sorted(declared[node]), (node, set(documented) ^ set(declared[node]))
+        for names, type_cell, default_cell in rows:
+            other = re.fullmatch(r"as `(\w+)`", default_cell)
+            if other:
+                for name in names:
+                    theirs = declared[other.group(1)][name]
+                    assert (declared[node][name].default, _documented_type(declared[node][name])) == (
+                        theirs.default, _documented_type(theirs)), (node, name)
+                continue
+            shown = re.findall(r"`([^`]*)`", default_cell.split(" = ")[0])
+            assert len(shown) in (1, len(names)), (node, names, default_cell)
+            for name, value in zip(names, shown * len(names) if len(shown) == 1 else shown):
+                p = declared[node][name]
+                assert type_cell == _documented_type(p), (node, name, type_cell, _documented_type(p))
+                assert value == _documented_default(p), (node, name, value, _documented_default(p))
