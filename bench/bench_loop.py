@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from stewart_ros.processes import start_node, start_process, stop_processes
+from stewart_ros.ros.session import Session
 
 REPO = Path(__file__).resolve().parent.parent
 OUT = REPO / "out" / "bench_loop"
@@ -106,19 +107,13 @@ def floor_seconds() -> tuple[float, float]:
     return best_of(lambda: rk4_step(platform, state, 0.0, 1e-3, lambda t: tau)), best_of(lambda: inverse_dynamics(platform, *sample))
 
 
-class Graph:
+class Graph(Session):
     """rclpy in this process, reading /diagnostics."""
 
     def __init__(self, domain: int):
-        import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
 
-        self.rclpy = rclpy
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=domain)
-        self.node = rclpy.create_node("bench_loop", context=self.context)
-        self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
+        super().__init__("bench_loop", environment={"ROS_DOMAIN_ID": str(domain)})
         self.status: dict[str, dict] = {}
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 100)
 
@@ -131,23 +126,22 @@ class Graph:
             self.status[status.name] = values
 
     def spin_until(self, predicate, timeout: float):
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            value = predicate()
-            if value:
-                return value
-            self.executor.spin_once(timeout_sec=0.05)
-        raise RuntimeError("timed out")
+        """predicate()'s first true value; RuntimeError after timeout s."""
+        found = []
+
+        def holds() -> bool:
+            found.append(predicate())
+            return bool(found[-1])
+
+        if not super().spin_until(holds, timeout):
+            raise RuntimeError("timed out")
+        return found[-1]
 
     def fresh_status(self, name: str, timeout: float = 30.0) -> dict:
         """A status of `name` received after now."""
         since = time.monotonic()
         return self.spin_until(lambda: (s := self.status.get(name)) and s["_received"] > since and s, timeout)
 
-    def close(self) -> None:
-        self.executor.shutdown(timeout_sec=1.0)
-        self.node.destroy_node()
-        self.rclpy.shutdown(context=self.context)
 
 
 def environment(domain: int, section: str) -> tuple[dict, Path]:

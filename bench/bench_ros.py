@@ -38,6 +38,7 @@ from stewart_ros.model.platform import default_platform_path, paper_platform
 from stewart_ros.model.rotations import rotation_angle_between
 from stewart_ros.model.trajectories import PaperSectionIV
 from stewart_ros.processes import die_with_parent, start_node, stop_processes
+from stewart_ros.ros.session import Session as RclpySession
 
 REPO = Path(__file__).resolve().parent.parent
 OUT = REPO / "out" / "bench_ros"
@@ -105,22 +106,14 @@ def percentiles(values, qs=(50, 90, 99)) -> list[float]:
     return [float(np.percentile(values, q)) for q in qs]
 
 
-class Session:
+class Session(RclpySession):
     """rclpy in this process for one section: a node that always records /diagnostics (the nodes
     publish it anyway, so it costs them nothing), plus whatever a section subscribes."""
 
     def __init__(self, env: dict, name: str):
-        os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR")})
-        import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.node import Node
 
-        self.rclpy = rclpy
-        rclpy.init(args=[], domain_id=int(env["ROS_DOMAIN_ID"]))
-        self.node = Node(name)
-        self.executor = SingleThreadedExecutor()
-        self.executor.add_node(self.node)
+        super().__init__(name, environment=env)
         self.diagnostics: dict[str, list[tuple[float, float, dict]]] = {}  # name: [(stamp wall s, receipt, values)]
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 100)
 
@@ -135,24 +128,6 @@ class Session:
     def latest(self, name: str) -> dict | None:
         entries = self.diagnostics.get(name)
         return entries[-1][2] if entries else None
-
-    def spin_for(self, seconds: float) -> None:
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=min(0.05, max(end - time.monotonic(), 0.0)))
-
-    def spin_until(self, predicate, timeout: float) -> bool:
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            if predicate():
-                return True
-            self.executor.spin_once(timeout_sec=0.05)
-        return predicate()
-
-    def close(self) -> None:
-        self.executor.shutdown(timeout_sec=1.0)
-        self.node.destroy_node()
-        self.rclpy.shutdown()
 
 
 def check_alive(processes, names, log_dir: Path) -> None:

@@ -35,6 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from stewart_ros.processes import start_node, stop_processes
+from stewart_ros.ros.session import Session
 
 REPO = Path(__file__).resolve().parent.parent
 OUT = REPO / "out" / "soak"
@@ -51,24 +52,16 @@ def load() -> str:
     return f"load average {one:.2f} {five:.2f} {fifteen:.2f} on {os.cpu_count()} cores"
 
 
-class Monitor:
+class Monitor(Session):
     """rclpy in this process: /diagnostics always, leg_forces + joint_states in latency windows."""
 
     def __init__(self, env: dict):
-        os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR")})
-        import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.node import Node
         from trajectory_msgs.msg import MultiDOFJointTrajectory
 
         from stewart_ros.ros.topics import TRAJECTORY_QOS
 
-        self.rclpy = rclpy
-        rclpy.init(args=[])
-        self.node = Node("soak_monitor")
-        self.executor = SingleThreadedExecutor()
-        self.executor.add_node(self.node)
+        super().__init__("soak_monitor", environment=env)
         self.statuses: dict[str, list[tuple[float, float, dict]]] = {SIM_STATUS: [], ID_STATUS: []}
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 100)
         self.trajectory_publisher = self.node.create_publisher(MultiDOFJointTrajectory, "platform/trajectory",
@@ -86,19 +79,6 @@ class Monitor:
                 level = status.level[0] if isinstance(status.level, bytes) else int(status.level)
                 values["_level"], values["_message"] = level, status.message
                 self.statuses[status.name].append((stamp, received, values))
-
-    def spin_for(self, seconds: float) -> None:
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=min(0.05, max(end - time.monotonic(), 0.0)))
-
-    def spin_until(self, predicate, timeout: float) -> bool:
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            if predicate():
-                return True
-            self.executor.spin_once(timeout_sec=0.05)
-        return predicate()
 
     def latest(self, name: str) -> dict | None:
         entries = self.statuses[name]
@@ -164,11 +144,6 @@ class Monitor:
 
     def publish_trajectory(self, message) -> None:
         self.trajectory_publisher.publish(message)
-
-    def close(self) -> None:
-        self.executor.shutdown(timeout_sec=1.0)
-        self.node.destroy_node()
-        self.rclpy.shutdown()
 
 
 def section3_message():

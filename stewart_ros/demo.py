@@ -8,7 +8,6 @@ Children are started and stopped by stewart_ros.processes: none outlives this pr
 
 from __future__ import annotations
 
-import os
 import shutil
 import subprocess
 import sys
@@ -49,17 +48,14 @@ class Monitor:
     before the motion starts, so it is created before the nodes it watches)."""
 
     def __init__(self, env: dict):
-        os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR")})
-        import rclpy
         from geometry_msgs.msg import PoseStamped
-        from rclpy.node import Node
         from sensor_msgs.msg import JointState
 
+        from stewart_ros.ros.session import Session
         from stewart_ros.ros.topics import STATE_QOS
 
-        self.rclpy = rclpy
-        rclpy.init(args=[])
-        self.node = Node("demo_monitor")
+        self.session = Session("demo_monitor", environment=env)
+        self.node = self.session.node
         self.recording = Recording()
         self.walls: list[float] = []
         self.node.create_subscription(PoseStamped, "platform/pose", self._on_pose, STATE_QOS)
@@ -83,7 +79,7 @@ class Monitor:
         nodes' 'publishers TOPIC' and 'subscribers TOPIC': both ends of a topic matched)."""
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
-            self.rclpy.spin_once(self.node, timeout_sec=0.05)
+            self.session.spin_once(0.05)
             if all(int(self.statuses.get(name, {}).get(key, 0)) >= count
                    for name, counts in wanted.items() for key, count in counts.items()):  # fmt: skip
                 return True
@@ -109,21 +105,19 @@ class Monitor:
         and platform/pose has its subscribers (this monitor, a visualiser, a recorder)."""
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
-            self.rclpy.spin_once(self.node, timeout_sec=0.05)
+            self.session.spin_once(0.05)
             if (self.node.count_publishers("platform/pose") and self.node.count_publishers("joint_states")
                     and self.node.count_subscribers("platform/odom") >= 1
                     and self.node.count_subscribers("platform/pose") >= pose_subscribers):
-                # Discovery is symmetric but not simultaneous: give the publishers' side a moment too.
-                end = time.monotonic() + 0.5
-                while time.monotonic() < end:
-                    self.rclpy.spin_once(self.node, timeout_sec=0.05)
-                return True
+                # Each side's discovery of the other completes on its own: this monitor has matched
+                # the simulator once a state has come (the lockstep simulator re-sends the state of t = 0).
+                return self.session.spin_until(lambda: bool(self.recording.pose_ns), deadline - time.monotonic())
         return False
 
     def spin_until(self, sim_seconds: float, timeout: float) -> None:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
-            self.rclpy.spin_once(self.node, timeout_sec=0.05)
+            self.session.spin_once(0.05)
             if self.recording.pose_ns and self.recording.pose_ns[-1] >= sim_seconds * 1e9:
                 return
 
@@ -134,7 +128,7 @@ class Monitor:
         target = round((sim_seconds - interval) * 1e9)
         last, moved = self.viewer_logged_ns, time.monotonic()
         while time.monotonic() - moved < stall:
-            self.rclpy.spin_once(self.node, timeout_sec=0.05)
+            self.session.spin_once(0.05)
             if self.viewer_logged_ns is not None and self.viewer_logged_ns >= target:
                 return True
             if self.viewer_logged_ns != last:
@@ -147,8 +141,7 @@ class Monitor:
         return moving[-1] - moving[0] if len(moving) > 1 else 0.0
 
     def close(self) -> None:
-        self.node.destroy_node()
-        self.rclpy.shutdown()
+        self.session.close()
 
 
 @dataclass

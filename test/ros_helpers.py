@@ -1,8 +1,7 @@
 """Shared helpers of the ROS 2 tests (test_ros_*.py): real DDS, no mocks.
 
-* ``RosSession``: rclpy in the test process, on its own context, with one executor spinning in a
-  thread, shut down in the order that does not abort the process (stop the spin loop and join it,
-  then the executor, the nodes, the context).
+* ``RosSession``: rclpy in the test process (``stewart_ros.ros.session.Session``, the one way the
+  demo, the benchmarks and the tests run it), spinning in a thread.
 * ``TopicLog``: a subscription that keeps every message, with waits that poll under a condition.
 * ``NodeProcess``: a node started as its own process (``python -m stewart_ros.ros.<node>_node``
   or an executable), output to a log file, stopped with SIGINT then SIGKILL.
@@ -25,15 +24,12 @@ from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.context import Context
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 
 from stewart_ros.processes import NODE_MODULES, die_with_parent, kill_with_stacks, node_command, parameter_text  # noqa: F401
+from stewart_ros.ros.session import Session
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 BIN = Path(sys.executable).parent  # the console scripts of the editable install
@@ -70,42 +66,22 @@ def stamp_ns(stamp) -> int:
 # -- rclpy in the test process -----------------------------------------------------------------
 
 
-class RosSession:
-    """An rclpy context of its own with one executor spinning in a background thread.
+class RosSession(Session):
+    """stewart_ros.ros.session.Session spinning in a background thread from the start.
 
     Create nodes with ``context=session.context`` (and their subscriptions) before ``add``-ing
     them: then nothing is created while the executor iterates. ``close`` stops the spin loop and
-    joins it before the executor and rclpy go away (a spin thread alive at exit aborts the process).
+    joins it before the executor and rclpy go away (a spin thread alive at exit aborts the process),
+    and raises what a callback raised.
     """
 
     def __init__(self):
-        self.context = Context()
-        # No rclpy signal handlers: pytest keeps its own Ctrl-C handling.
-        rclpy.init(args=[], context=self.context, signal_handler_options=SignalHandlerOptions.NO)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.nodes: list[Node] = []
-        self.error: BaseException | None = None
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._spin, name="test-executor", daemon=True)
-        self._thread.start()
-
-    def _spin(self) -> None:
-        try:
-            while not self._stop.is_set() and self.context.ok():
-                self.executor.spin_once(timeout_sec=0.05)
-        except ExternalShutdownException:
-            pass
-        except BaseException as error:  # a callback raised: keep it for close() and the waits
-            self.error = error
+        super().__init__()  # no rclpy signal handlers: pytest keeps its own Ctrl-C handling
+        self.spin_in_background()
 
     def node(self, name: str, **kwargs) -> Node:
         """A plain node on this context (not yet spinning: call add())."""
-        return Node(name, context=self.context, **kwargs)
-
-    def add(self, *nodes: Node) -> None:
-        for node in nodes:
-            self.nodes.append(node)
-            self.executor.add_node(node)
+        return self.create_node(name, **kwargs)
 
     def check(self) -> None:
         if self.error is not None:
@@ -126,16 +102,7 @@ class RosSession:
         return future.result()
 
     def close(self) -> None:
-        self._stop.set()
-        self._thread.join(10.0)
-        assert not self._thread.is_alive(), "the test executor thread did not stop"
-        for node in self.nodes:
-            if hasattr(node, "stop"):
-                node.stop()  # a node's own threads (the simulator's physics loop)
-        self.executor.shutdown(timeout_sec=5.0)
-        for node in self.nodes:
-            node.destroy_node()
-        self.context.try_shutdown()
+        super().close()
         self.check()
 
 

@@ -147,7 +147,7 @@ def replayed(recorded, tmp_path_factory):
                        and n.count_subscribers('platform/trajectory') >= 1
                        and n.count_publishers('leg_forces') >= 1, 'the simulator and the controller', processes)
         poses.wait_for(timeout=60.0, what='the first state')
-        time.sleep(0.5)  # discovery is not simultaneous on both sides
+        time.sleep(0.5)  # half a second without a trajectory (the player below waits for its own matches)
         # No trajectory, no motion: the lockstep simulation waits at t = 0.
         assert {stamp_ns(m.header.stamp) for m in poses.snapshot()} == {0}
         code, stdout, stderr, _ = run_command([*PLAY, bag, '--topics', '/platform/trajectory',
@@ -259,7 +259,7 @@ def test_played_with_the_clock_rerun_viz_shows_the_run(recorded, tmp_path):
         wait_for_graph(node, lambda n: all(n.count_subscribers(t) >= 1 for t in
                                            ('platform/pose', 'joint_states', 'platform/desired_pose', '/clock')),
                        'rerun_viz', processes)
-        time.sleep(0.5)
+        # The player waits for its subscribers to match (--wait-for-subscribers), each side of each topic.
         code, stdout, stderr, _ = run_command([*PLAY, bag, '--clock', '--topics', 'platform/pose', 'joint_states',
                                                'platform/desired_pose', '/clock', '--wait-for-subscribers', '30'],
                                               timeout=120.0)
@@ -314,7 +314,6 @@ def test_a_looped_bag_makes_the_nodes_say_time_jumped_back_and_carry_on(recorded
                        and n.count_subscribers('joint_states') >= 1 and n.count_subscribers('/clock') >= 3
                        and n.count_subscribers('platform/trajectory') >= 1, 'inverse_dynamics and rerun_viz',
                        processes)
-        time.sleep(0.5)
         # Twice as fast: two passes of the bag (1.2 s of simulated time).
         player = NodeProcess([*PLAY, str(bag), '--clock', '--loop', '--rate', '2', '--topics', 'platform/pose',
                               'platform/twist', 'joint_states', 'platform/trajectory', '--wait-for-subscribers', '30'],

@@ -26,18 +26,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import rclpy
 import yaml
 from geometry_msgs.msg import PoseStamped
 from rclpy.duration import Duration
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray, String
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
 from stewart_ros import cli, processes
+from stewart_ros.ros.session import Session, acknowledged
 from stewart_ros.ros.stamps import stamp_to_ns
 from stewart_ros.ros.topics import STATE_QOS, TRAJECTORY_QOS
 
@@ -86,30 +84,6 @@ def stop(process: subprocess.Popen, signum=signal.SIGINT, timeout: float = 20.0)
         process.kill()
         process.wait()
         pytest.fail(f'{process.args} did not stop within {timeout} s of {signal.Signals(signum).name}')
-
-
-class Probe:
-    """An rclpy node of the test process, in its own context."""
-
-    def __init__(self, name: str):
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        self.node = Node(name, context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-
-    def spin_until(self, condition, timeout: float) -> bool:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if condition():
-                return True
-            self.executor.spin_once(timeout_sec=0.02)
-        return condition()
-
-    def close(self) -> None:
-        self.executor.shutdown(timeout_sec=1.0)
-        self.node.destroy_node()
-        self.context.try_shutdown()
 
 
 def run_main(capsys, *args):
@@ -188,7 +162,7 @@ def real_run(tmp_path_factory) -> RealRun:
     recorder = start_recorder(bag, log=out / 'record.log', env=env)
     sim_recorder = start_recorder(sim_time_bag, 'platform/pose', '/clock', '--use-sim-time',
                                   log=out / 'record_sim_time.log', env=env)
-    monitor = Probe('bag_test_monitor')
+    monitor = Session('bag_test_monitor')
     poses = []
     monitor.node.create_subscription(PoseStamped, 'platform/pose', lambda m: poses.append(stamp_to_ns(m.header.stamp)),
                                      STATE_QOS)
@@ -383,7 +357,7 @@ def trajectory_message(points: int) -> MultiDOFJointTrajectory:
 def test_sigterm_leaves_a_complete_bag_without_losing_a_received_message(tmp_path):
     env = environment(tmp_path)
     bag = tmp_path / 'probe'
-    probe = Probe('bag_test_probe')
+    probe = Session('bag_test_probe')
     try:
         # Published before the recorder exists: transient local must still bring it in.
         latched = probe.node.create_publisher(MultiDOFJointTrajectory, 'platform/trajectory', TRAJECTORY_QOS)
@@ -396,12 +370,13 @@ def test_sigterm_leaves_a_complete_bag_without_losing_a_received_message(tmp_pat
                                   env=env)
         assert probe.spin_until(lambda: commands.get_subscription_count() and extra.get_subscription_count(), 20), \
             (tmp_path / 'log').read_text()
-        probe.spin_until(lambda: False, 0.3)
         count = 2000
         for k in range(count):
             commands.publish(Float64MultiArray(data=[float(k)] * 6))
             if k % 100 == 0:
                 extra.publish(String(data=str(k)))
+            if k == 0:  # both ends of each topic matched: extra keeps only its last 10 messages
+                assert acknowledged(commands, 20.0) and acknowledged(extra, 20.0)
         assert commands.wait_for_all_acked(Duration(seconds=20))
         assert extra.wait_for_all_acked(Duration(seconds=5))
         type_hash = str(probe.node.get_publishers_info_by_topic('leg_forces')[0].topic_type_hash)
@@ -458,14 +433,13 @@ def test_record_without_an_output_names_the_bag_as_rosbag2_does(tmp_path, monkey
 def test_record_all_takes_every_published_topic_but_hidden_ones(tmp_path):
     env = environment(tmp_path)
     bag = tmp_path / 'everything'
-    probe = Probe('bag_test_everything')
+    probe = Session('bag_test_everything')
     try:
         visible = probe.node.create_publisher(String, 'bag_test/visible',
                                               QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
         hidden = probe.node.create_publisher(String, 'bag_test/_hidden', 10)
         recorder = start_recorder(bag, '-a', log=tmp_path / 'log', env=env)
         assert probe.spin_until(lambda: visible.get_subscription_count() > 0, 30), (tmp_path / 'log').read_text()
-        probe.spin_until(lambda: False, 0.3)  # discovery is not simultaneous on both sides
         for k in range(5):
             visible.publish(String(data=str(k)))
             hidden.publish(String(data=str(k)))
@@ -506,7 +480,7 @@ def test_a_failing_recording_never_leaves_a_half_written_bag(tmp_path, monkeypat
     monkeypatch.setattr(Writer, 'write', failing_write)
     if failure.endswith('close'):
         monkeypatch.setattr(Writer, 'close', failing_close)
-    probe = Probe('bag_test_feeder')
+    probe = Session('bag_test_feeder')
     publisher = probe.node.create_publisher(Float64MultiArray, 'leg_forces', 100)
     done = threading.Event()
 
@@ -603,7 +577,7 @@ def test_play_loops_at_the_rate_from_the_start_offset_and_publishes_the_clock(tm
     count, spacing, start, skipped = 20, 10_000_000, 5_000_000_000, 5
     write_pose_bag(bag, count, spacing, start)
     played = count - skipped
-    probe = Probe('bag_test_listener')
+    probe = Session('bag_test_listener')
     poses, clocks = [], []
     try:
         # Deep queues and the middleware's reception times: a busy test process must neither drop

@@ -366,6 +366,7 @@ FLOOD_SCRIPT = textwrap.dedent("""
     # that it does not share the test's GIL. Prints its publishing window (CLOCK_MONOTONIC) as JSON.
     import json, sys, time
     import rclpy
+    from rclpy.duration import Duration
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Float64MultiArray
 
@@ -377,8 +378,10 @@ FLOOD_SCRIPT = textwrap.dedent("""
     deadline = time.monotonic() + 60.0
     while publisher.get_subscription_count() == 0 and time.monotonic() < deadline:
         time.sleep(0.01)
-    time.sleep(0.5)  # discovery is not simultaneous on both sides
     messages = [Float64MultiArray(data=[v, -v, v, -v, v, -v]) for v in (1e-3, -1e-3)]  # no net push
+    # Its acknowledgement: the simulator's side has matched too (each side discovers the other on its own).
+    publisher.publish(messages[1])
+    publisher.wait_for_all_acked(Duration(seconds=60.0))
     sent, start = 0, time.monotonic()
     while True:
         elapsed = time.monotonic() - start
@@ -451,14 +454,14 @@ def phase_figures(observer: Observer, window: dict, cpu_seconds: float) -> dict:
 
 
 def test_command_flood_at_10_khz_leaves_the_simulator_running(ros, processes, tmp_path):
-    import psutil
-
-    observer = Observer(ros)
-    observer.start()
     """A 10 kHz flood of valid commands: the simulator keeps stepping (at least half the real-time
     factor it keeps under a 1 kHz stream: a bound on stalling, not a measure of real time, which
     bench/ measures), keeps publishing its state, takes the commands and refuses none, and never
     faults (README, "Tests")."""
+    import psutil
+
+    observer = Observer(ros)
+    observer.start()
     simulator = processes.start("simulator", {"mode": "realtime", "real_time_factor": REAL_TIME_FACTOR,
                                               "platform_file": str(zero_gravity_platform(tmp_path))})  # fmt: skip
     observer.wait(lambda: len(observer.joints) > 100 and observer.status_values(SIM_STATUS), STARTUP_TIMEOUT,
@@ -991,8 +994,9 @@ def test_bag_record_stopped_while_messages_flow_keeps_every_received_message(ros
     try:
         wait_until(lambda: "recording to" in recorder.output() or not recorder.running(), STARTUP_TIMEOUT,
                    "the recorder")  # fmt: skip
+        # Matched on this side; KEEP_ALL and reliable: what goes out before the recorder's side has
+        # matched is repaired once it has.
         ros.wait_until(lambda: publisher.get_subscription_count() >= 1, STARTUP_TIMEOUT, "the recorder subscribed")
-        time.sleep(0.3)  # discovery is not simultaneous on both sides
         sent = {"n": 0}
         stop = threading.Event()
 

@@ -64,6 +64,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
+from stewart_ros.ros.session import Session
+
 from reference import CONTRACT, legs_and_condition, legs_and_conditions
 from ros_helpers import BIN, LATCHED, STARTUP_TIMEOUT, Processes, RosSession, TopicLog, stamp_ns, wait_for_graph, wait_until
 
@@ -799,40 +801,26 @@ class InProcessController:
     own (so that its callbacks do not wait on the test's). Stopped (thread joined) before rclpy goes."""
 
     def __init__(self, ros: RosSession, namespace: str):
-        from rclpy.executors import SingleThreadedExecutor
         from rclpy.parameter import Parameter
 
         from stewart_ros.ros.inverse_dynamics_node import InverseDynamicsNode
 
-        self.node = InverseDynamicsNode(context=ros.context, namespace=namespace,
-                                        parameter_overrides=[Parameter("trigger", value="state"),
-                                                             Parameter("state_topic", value="pose_twist")])  # fmt: skip
-        self.executor = SingleThreadedExecutor(context=ros.context)
-        self.executor.add_node(self.node)
-        self.error: BaseException | None = None
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._spin, name="fz_ida", daemon=True)
-        self._thread.start()
-
-    def _spin(self) -> None:
-        try:
-            while not self._stop.is_set():
-                self.executor.spin_once(timeout_sec=0.05)
-        except BaseException as error:  # a callback raised: the node would have crashed
-            import traceback
-
-            self.error = error
-            self.traceback = "".join(traceback.format_exception(error))
+        self.session = Session(context=ros.context)
+        self.node = self.session.add(InverseDynamicsNode(
+            context=ros.context, namespace=namespace,
+            parameter_overrides=[Parameter("trigger", value="state"), Parameter("state_topic", value="pose_twist")]))  # fmt: skip
+        self.session.spin_in_background()
 
     def check(self) -> None:
-        if self.error is not None:
-            raise AssertionError(f"the state controller raised (a node process would exit 1): {self.traceback}")
+        error = self.session.error
+        if error is not None:
+            import traceback
+
+            raise AssertionError("the state controller raised (a node process would exit 1): "
+                                 + "".join(traceback.format_exception(error)))  # fmt: skip
 
     def close(self) -> None:
-        self._stop.set()
-        self._thread.join(10.0)
-        self.executor.shutdown(timeout_sec=5.0)
-        self.node.destroy_node()
+        self.session.close()
 
 
 class Fuzzer:
