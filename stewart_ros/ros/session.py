@@ -29,7 +29,7 @@ ROS_ENVIRONMENT = ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DI
 
 
 class Session:
-    """A context, an executor and (with a name) one node of that name, already added."""
+    """A context, an executor and (with a name) `node`, a node of that name already added."""
 
     def __init__(self, name: str | None = None, *, environment: Mapping[str, str] | None = None,
                  args: Iterable[str] = (), signal_handlers: bool = False, context: Context | None = None):  # fmt: skip
@@ -50,7 +50,8 @@ class Session:
         self.error: BaseException | None = None  # what a callback raised in the background thread
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
-        self.node = self.add(self.create_node(name)) if name is not None else None
+        if name is not None:  # without a name there is no `node` (a subclass may call a method so)
+            self.node = self.add(self.create_node(name))
 
     def create_node(self, name: str, **kwargs) -> Node:
         """A node on this context, not yet spinning (add() it once its endpoints are created)."""
