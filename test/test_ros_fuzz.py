@@ -871,7 +871,21 @@ class Fuzzer:
                     and all(self.status(m.hardware_id) is not None for m in self.motion))
 
         wait_until(ready, STARTUP_TIMEOUT * 2, "the fuzzed nodes and their topics")
-        time.sleep(0.5)  # discovery is not simultaneous on both sides
+        # Matched on this side is not yet on the nodes' (each side discovers the other on its own):
+        # the first examples would be lost. The nodes say what their subscriptions have matched.
+        state_topics = {f"{NAMESPACES['state_controller']}/platform/{t}" for t in ("pose", "twist")}
+        heard = {f"{NAMESPACES['simulator']}/simulator": ["leg_forces"], f"{NAMESPACES['viz']}/rerun_viz": list(VIZ_TOPICS),
+                 **{m.hardware_id: ["platform/trajectory", "platform/pose_setpoint"] for m in self.motion}}  # fmt: skip
+
+        def matched():
+            self.check_alive()
+            statuses = {name: self.status(name) for name in heard}
+            return (all(values is not None and all(int(values.get(f"publishers {t}", 0)) >= 1 for t in heard[name])
+                        for name, values in statuses.items())
+                    and all(s.get_publisher_count() >= 1 for s in self.controller.node.subscriptions
+                            if s.topic_name in state_topics))  # fmt: skip
+
+        wait_until(matched, STARTUP_TIMEOUT, "every fuzzed subscription matched on the nodes' side")
 
     def check_alive(self) -> None:
         self.controller.check()

@@ -68,3 +68,28 @@ def test_the_environment_of_the_nodes_is_applied_before_rclpy_starts(monkeypatch
             assert session.context.get_domain_id() == 57
     finally:
         session.close()
+
+
+@pytest.mark.parametrize("namespace", ["/", "/lab/cell_2"])
+def test_matched_publishers_names_topics_as_the_contract_and_counts_on_the_subscribing_side(namespace):
+    """stewart_ros.ros.diagnostics.matched_publishers, the 'publishers TOPIC' values of the nodes'
+    diagnostics: relative topics without the namespace, /clock from the root; a subscription with no
+    publisher counts 0, one with two counts 2."""
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Float64MultiArray
+
+    from stewart_ros.ros.diagnostics import matched_publishers
+
+    session = Session()
+    try:
+        node = session.add(session.create_node("subscriber", namespace=namespace))
+        for message_type, topic in ((Float64MultiArray, "leg_forces"), (Clock, "/clock"), (Float64MultiArray, "unheard")):
+            node.create_subscription(message_type, topic, lambda m: None, 10)
+        talker = session.add(session.create_node("talker", namespace=namespace))
+        talker.create_publisher(Float64MultiArray, "leg_forces", 10)
+        talker.create_publisher(Float64MultiArray, "leg_forces", 10)
+        talker.create_publisher(Clock, "/clock", 10)
+        wanted = {"publishers leg_forces": 2, "publishers /clock": 1, "publishers unheard": 0}
+        assert session.spin_until(lambda: matched_publishers(node) == wanted, 20.0), matched_publishers(node)
+    finally:
+        session.close()

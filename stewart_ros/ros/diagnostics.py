@@ -32,6 +32,25 @@ class StepTimes:
         return {f"step_us_{phase}": f"{totals[phase] / steps * 1e6:.1f}" if steps else "none" for phase in self.phases}
 
 
+# Contract topics named from the root: they keep their name under a namespace.
+GLOBAL_TOPICS = ("/clock", "/diagnostics")
+
+
+def matched_publishers(node: Node) -> dict[str, int]:
+    """'publishers TOPIC': the publishers each of the node's subscriptions has matched, counted on the
+    subscribing side (the graph shows a publisher before this side has matched it, so a client that
+    must be heard from its first message waits for these). TOPIC as the contract names it: relative
+    to the node's namespace, the global topics from the root."""
+    prefix = node.get_namespace().rstrip("/") + "/"
+    counts = {}
+    for subscription in node.subscriptions:
+        name = subscription.topic_name
+        if name not in GLOBAL_TOPICS and name.startswith(prefix):
+            name = name[len(prefix):]
+        counts[f"publishers {name}"] = subscription.get_publisher_count()
+    return counts
+
+
 class Diagnostics:
     """One DiagnosticStatus of a node, published once a second and at once when its level changes.
 

@@ -16,7 +16,7 @@ from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
 from stewart_ros.ros import conversions
-from stewart_ros.ros.diagnostics import Diagnostics, StepTimes
+from stewart_ros.ros.diagnostics import Diagnostics, StepTimes, matched_publishers
 from stewart_ros.ros.motion_input import (
     CONTROLLER_LIVE_PARAMETERS,
     CONTROLLER_PARAMETERS,
@@ -344,6 +344,7 @@ class InverseDynamicsNode(Node):
         # Matched on the publishing side (the graph shows a subscription before this has matched it).
         values.update({f"subscribers {p.topic}": p.subscribers
                        for p in (self.force_publisher, self.desired_pose_publisher, self.desired_twist_publisher)})  # fmt: skip
+        values.update(matched_publishers(self))
         if self.clock_problem and time.monotonic() - self._clock_problem_wall < 2.0:
             return "ERROR", self.clock_problem, values
         if self.falling_behind:

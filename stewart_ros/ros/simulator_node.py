@@ -22,7 +22,7 @@ from std_srvs.srv import Trigger
 
 from stewart_ros.model.integrators import PlatformState
 from stewart_ros.ros import conversions
-from stewart_ros.ros.diagnostics import Diagnostics, StepTimes
+from stewart_ros.ros.diagnostics import Diagnostics, StepTimes, matched_publishers
 from stewart_ros.ros.inverse_dynamics_node import node_logger
 from stewart_ros.ros.motion_input import (
     CONTROLLER_LIVE_PARAMETERS,
@@ -477,7 +477,8 @@ class SimulatorNode(Node):
                               position_error_mm=f"{self.controller.errors[0]:.6f}",
                               orientation_error_deg=f"{self.controller.errors[1]:.6f}")  # fmt: skip
         values = dict(mode=self.params["mode"], controller=self.params["controller"],
-                      real_time_factor=f"{self.measured_rtf:.4f}", **values, **self._step_report)  # fmt: skip
+                      real_time_factor=f"{self.measured_rtf:.4f}", **values, **self._step_report,
+                      **matched_publishers(self))  # fmt: skip
         return level, message, values
 
     def on_reset(self, request, response):
