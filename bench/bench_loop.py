@@ -243,7 +243,7 @@ def twonode(domain: int, seconds: float, floor: float, executor: str) -> float:
         graph.close()
 
 
-def rcl_floor(domain: int) -> float | None:
+def rcl_floor(domain: int, floor: float) -> float | None:
     """The bare exchange of one state and one command with no executor and no computation (bench/
     rcl_floor.py, the loop's message pattern): the fastest a two-process lockstep goes; x real time."""
     sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -253,9 +253,13 @@ def rcl_floor(domain: int) -> float | None:
     if found is None:
         row("bare rcl exchange (state + command, no executor)", "did not run")
         return None
-    median, p90 = found
+    median, p90, cpu = found
     row("bare rcl exchange (state + command, no executor): round trip", f"median {median * 1e6:.0f} us, p90 {p90 * 1e6:.0f} us",
         f"at most {1e-3 / median:.2f} x real time")
+    # What two processes spend per step on the exchange alone, in units of the floor: the least R
+    # a two-node loop can reach with these messages, this middleware and rclpy.
+    row("bare rcl exchange: CPU per round trip, both processes", f"{cpu * 1e6:.0f} us", f"floor {floor * 1e6:.1f} us",
+        f"R of the exchange alone = {cpu / floor:.1f}")
     return 1e-3 / median
 
 
@@ -360,7 +364,7 @@ def main() -> None:
     if "inprocess" in sections:
         inprocess(args.domain_base, args.seconds, floor)
     if "twonode" in sections:
-        fastest = rcl_floor(args.domain_base + 5)
+        fastest = rcl_floor(args.domain_base + 5, floor)
         speeds = {executor: twonode(args.domain_base + 1 + k, args.seconds, floor, executor)
                   for k, executor in enumerate(("single", "events"))}  # fmt: skip
         if fastest:

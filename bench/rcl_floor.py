@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 REPO = Path(__file__).resolve().parent.parent
+WARM_UP = 100  # round trips left out of the figures
 
 
 def node_side(role: str, rounds: int) -> None:
@@ -58,6 +59,7 @@ def node_side(role: str, rounds: int) -> None:
         state = node.create_subscription(Odometry, "floor/odom", ignore, STATE_QOS)
         wait = waiter([state])
         deadline = time.monotonic() + 120.0
+        answered, cpu_start = 0, None
         while rclpy.ok() and time.monotonic() < deadline:
             wait()
             newest = None
@@ -65,6 +67,11 @@ def node_side(role: str, rounds: int) -> None:
                 newest = struct.unpack_from("<I", message, 8)[0]  # header.stamp.nanosec
             if newest is not None:
                 publisher.publish(b"\x00\x01\x00\x00" + struct.pack("<III4x6d", 0, 0, 6, *([float(newest)] * 6)))
+                answered += 1
+                if newest == WARM_UP + 1:
+                    cpu_start = time.process_time()
+                if newest == rounds and cpu_start is not None:
+                    print(f"cpu {(time.process_time() - cpu_start) / (rounds - WARM_UP - 1):.9f}", flush=True)
         return
     state_publisher = node.create_publisher(Odometry, "floor/odom", STATE_QOS)
     commands = node.create_subscription(Float64MultiArray, "floor/command", ignore, COMMAND_QOS)
@@ -76,7 +83,10 @@ def node_side(role: str, rounds: int) -> None:
         time.sleep(0.05)
     time.sleep(0.5)  # discovery is not simultaneous on both sides
     wait, times = waiter([commands]), []
+    cpu_start = 0.0
     for n in range(1, rounds + 1):
+        if n == WARM_UP + 2:
+            cpu_start = time.process_time()
         odometry = Odometry()
         odometry.header.stamp.nanosec = n
         state_publisher.publish(odometry)
@@ -86,20 +96,22 @@ def node_side(role: str, rounds: int) -> None:
             while (message := take(commands)) is not None:
                 answered = answered or int(struct.unpack_from("<d", message, 20)[0]) == n
         times.append(time.perf_counter())
-    steps = np.diff(times)[100:]  # after a warm-up
-    print(f"{np.median(steps):.9f} {np.percentile(steps, 90):.9f}", flush=True)
+    cpu = (time.process_time() - cpu_start) / (rounds - WARM_UP - 1)
+    steps = np.diff(times)[WARM_UP:]
+    print(f"{np.median(steps):.9f} {np.percentile(steps, 90):.9f} {cpu:.9f}", flush=True)
 
 
-def measure(rounds: int, domain: int) -> tuple[float, float] | None:
-    """(median, p90) round trip in seconds, or None when the exchange did not run."""
+def measure(rounds: int, domain: int) -> tuple[float, float, float] | None:
+    """(median, p90) round trip in seconds and the CPU seconds per round trip of both processes
+    together (after the warm-up), or None when the exchange did not run."""
     log_dir = REPO / "out" / "rcl_floor"
     log_dir.mkdir(parents=True, exist_ok=True)
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                ROS_LOG_DIR=str(log_dir / "ros_log"))  # fmt: skip
     script = str(Path(__file__).resolve())
     with open(log_dir / "controller.log", "w") as log:
-        controller = subprocess.Popen([sys.executable, script, "--role", "controller"], env=env, stdout=log,
-                                      stderr=subprocess.STDOUT)  # fmt: skip
+        controller = subprocess.Popen([sys.executable, script, "--role", "controller", "--rounds", str(rounds)], env=env,
+                                      stdout=log, stderr=subprocess.STDOUT)  # fmt: skip
     try:
         result = subprocess.run([sys.executable, script, "--role", "simulator", "--rounds", str(rounds)], env=env,
                                 capture_output=True, text=True, timeout=120)  # fmt: skip
@@ -107,10 +119,12 @@ def measure(rounds: int, domain: int) -> tuple[float, float] | None:
         controller.terminate()
         controller.wait(10)
     try:
-        median, p90 = (float(v) for v in result.stdout.split())
+        median, p90, cpu = (float(v) for v in result.stdout.split())
+        (controller_cpu,) = [float(line.split()[1]) for line in (log_dir / "controller.log").read_text().splitlines()
+                             if line.startswith("cpu ")]  # fmt: skip
     except ValueError:
         return None
-    return median, p90
+    return median, p90, cpu + controller_cpu
 
 
 def main() -> None:
@@ -127,10 +141,10 @@ def main() -> None:
         if found is None:
             print(f"run {attempt}: the exchange did not run (logs in out/rcl_floor/)")
             continue
-        median, p90 = found
+        median, p90, cpu = found
         print(f"run {attempt}: round trip median {median * 1e6:.0f} us, p90 {p90 * 1e6:.0f} us = at most "
-              f"{1e-3 / median:.2f}x real time at a 1 ms control period, with no computation at all "
-              f"(load {os.getloadavg()[0]:.2f})")
+              f"{1e-3 / median:.2f}x real time at a 1 ms control period, with no computation at all; "
+              f"CPU per round trip, both processes: {cpu * 1e6:.0f} us (load {os.getloadavg()[0]:.2f})")
 
 
 if __name__ == "__main__":
