@@ -45,6 +45,7 @@ from stewart_ros.model.platform import default_platform_path, paper_platform
 from stewart_ros.model.rotations import exp_so3
 from stewart_ros.ros import conversions
 
+import reference
 from ros_helpers import (
     BIN,
     COMMANDS,
@@ -957,8 +958,10 @@ def test_trajectory_through_a_singularity_is_rejected(ros, processes, platform):
     status = wait_for_status(observer.diagnostics, ID_STATUS, lambda s: int(s.values["trajectories_received"])
                              + int(s.values["trajectories_rejected"]) >= 1, 30.0,
                              what="the trajectory taken")  # fmt: skip
-    time.sleep(1.0)  # the 0.5 s motion and the hold after it
-    peak = max(np.abs(m.data).max() for m in forces.snapshot(start))
+    # As long as the refused motion would have lasted, at 1 kHz.
+    wait_until(lambda: len(forces) - start >= 500 or not controller.running(), 30.0, "0.5 s of commands")
+    commanded = np.array([m.data for m in forces.snapshot(start)])
+    peak = np.abs(commanded).max()
     print(f"\ntrajectory 80 -> 100 deg about z (cond(J) {ends.round(0).tolist()} at the points, "
           f"{jacobian_condition(jacobian(inverse_kinematics(platform, middle.position, middle.rotation))):.3g} in the "
           f"middle): received {status.values['trajectories_received']}, rejected "
@@ -967,6 +970,9 @@ def test_trajectory_through_a_singularity_is_rejected(ros, processes, platform):
     assert controller.running(), controller.describe()
     assert status.values["trajectories_rejected"] == "1" and status.values["trajectories_received"] == "0", status
     assert status.level == WARN and "singular" in status.values["last_error"], status
+    # Refused, the motion never starts: every command is the holding force at the hold pose (home),
+    # here from the platform file alone (test/reference.py), no trace of the path towards the singularity.
+    np.testing.assert_allclose(commanded, np.tile(reference.holding_forces(home), (len(commanded), 1)), rtol=0, atol=1e-6)
 
 
 # -- a recorder killed while messages flow -------------------------------------------------------

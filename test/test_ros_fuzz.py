@@ -1268,10 +1268,14 @@ def test_rerun_viz_reports_in_diagnostics(tmp_path):
         wait_until(lambda: poses.get_subscription_count() or not viz.running(), STARTUP_TIMEOUT, "rerun_viz")
         poses.publish(pose_message([math.nan, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0], (1, 0)))  # ignored by rerun_viz
         wait_until(lambda: "ignored" in viz.output() or not viz.running(), 30.0, "rerun_viz ignoring the pose")
-        time.sleep(3.0)  # three periods of a once-a-second status
+        # The first status that counts it (published within a second), then the newest after a second more.
+        counted, _ = diagnostics.find(lambda a: any(s.hardware_id == "/rerun_viz" and any(
+            kv.key == "messages_ignored" and kv.value != "0" for kv in s.values) for s in a.status), 30.0,
+            what="rerun_viz counting the ignored pose")  # fmt: skip
+        diagnostics.wait_for(lambda a: any(s.hardware_id == "/rerun_viz" for s in a.status), 30.0, counted + 1,
+                             what="a later status")  # fmt: skip
         found = [s for a in diagnostics.snapshot() for s in a.status if s.hardware_id == "/rerun_viz"]
         assert viz.running(), viz.describe()
-        assert found, "no /diagnostics status from rerun_viz"
         values = {kv.key: kv.value for kv in found[-1].values}
         assert values["messages_ignored"] == "1" and values["states_logged"] == "0", values
     finally:
