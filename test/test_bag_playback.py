@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 import pytest
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -35,7 +36,7 @@ from stewart_ros.model.rotations import rotation_angle_between
 from stewart_ros.model.trajectories import PaperSectionIV
 from stewart_ros.ros.conversions import quaternion_xyzw_to_matrix
 
-from ros_helpers import BIN, DEEP, NodeProcess, Processes, RosSession, TopicLog, run_command, stamp_ns, wait_for_graph, wait_until
+from ros_helpers import BIN, DEEP, NodeProcess, Processes, RosSession, TopicLog, run_command, stamp_ns, wait_for_graph, wait_for_status, wait_until
 
 PLAY = [str(BIN / 'stewart-ros'), 'bag', 'play']
 LOCKSTEP = {'mode': 'lockstep', 'control_period': 0.001, 'physics_step': 0.001}
@@ -254,6 +255,7 @@ def test_played_with_the_clock_rerun_viz_shows_the_run(recorded, tmp_path):
     processes = node_processes(tmp_path)
     try:
         node = session.node('playback_probe')
+        diagnostics = TopicLog(node, DiagnosticArray, '/diagnostics')
         session.add(node)
         viz = start(processes, 'rerun_viz', rerun_parameters(rrd))
         wait_for_graph(node, lambda n: all(n.count_subscribers(t) >= 1 for t in
@@ -265,7 +267,11 @@ def test_played_with_the_clock_rerun_viz_shows_the_run(recorded, tmp_path):
                                               timeout=120.0)
         assert code == 0, stdout + stderr
         assert 'played 1 pass(es)' in stdout, stdout
-        time.sleep(1.0)  # the player waited for the acknowledgements; let rerun_viz log the last ones
+        # The player waited for the acknowledgements (the messages are in rerun_viz's queue); rerun_viz
+        # says when it has logged up to the end (it logs a state at most every 10 ms of the run).
+        end = max(original) - 20_000_000
+        wait_for_status(diagnostics, 'rerun_viz: logging', lambda s: s.values.get('last_logged_stamp', 'none') != 'none'
+                        and round(float(s.values['last_logged_stamp']) * 1e9) >= end, 60.0, what='logged to the end')  # fmt: skip
         assert viz.running(), viz.describe()
         exit_code, _ = viz.signal_and_wait(signal.SIGINT, timeout=20.0)
         assert exit_code == 0, viz.describe()

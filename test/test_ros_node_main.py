@@ -27,6 +27,7 @@ HANGING_NODE = textwrap.dedent('''
                 self.create_timer(0.2, self.stuck)
 
         def stuck(self):
+            print("stuck", flush=True)
             while True:
                 time.sleep(0.01)
 
@@ -68,8 +69,8 @@ def test_a_node_stuck_in_a_callback_says_where_before_it_is_killed(tmp_path):
     process = subprocess.Popen([sys.executable, str(script), "in_callback"], stdout=subprocess.PIPE,
                                stderr=subprocess.PIPE, text=True)  # fmt: skip
     try:
-        assert process.stdout.readline().strip() == "spinning", process.stderr.read()
-        time.sleep(0.5)
+        lines = iter(process.stdout.readline, "")
+        assert "stuck" in (line.strip() for line in lines), process.stderr.read()  # inside the callback now
         process.send_signal(signal.SIGINT)
         with pytest.raises(subprocess.TimeoutExpired):
             process.wait(timeout=3.0)  # past the 1 s watchdog: it never got armed
