@@ -263,11 +263,15 @@ def rcl_floor(domain: int, floor: float) -> float | None:
     return 1e-3 / median
 
 
-def realtime(domain: int, seconds: float, floor: float) -> None:
+def realtime(domain: int, seconds: float, floor: float, two_node: bool = False) -> None:
+    """60 s (seconds) of the realtime loop with rerun_viz and a 1 kHz observer: the simulator with its
+    in-process controller, or (two_node) the simulator and inverse_dynamics with their default
+    parameters, as `ros2 run` starts them: the real-time factor, the CPU and the tracking of Section IV."""
     from stewart_ros.model.platform import paper_platform
     from stewart_ros.model.trajectories import PaperSectionIV
 
-    env, log_dir = environment(domain, "realtime")
+    shape = "two nodes" if two_node else "in-process"
+    env, log_dir = environment(domain, "realtime_two_node" if two_node else "realtime")
     graph = Graph(domain)
     processes = []
     try:
@@ -282,10 +286,14 @@ def realtime(domain: int, seconds: float, floor: float) -> None:
             poses.append((stamp, np.array([p.x, p.y, p.z]), np.array([o.x, o.y, o.z, o.w])))
 
         graph.node.create_subscription(PoseStamped, "platform/pose", on_pose, QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
-        simulator = start_node("simulator", {"mode": "realtime", "controller": "computed_torque"}, log_dir / "simulator.log", env)
+        if two_node:
+            controller = start_node("inverse_dynamics", {}, log_dir / "inverse_dynamics.log", env)
+            simulator = start_node("simulator", {}, log_dir / "simulator.log", env)
+        else:
+            simulator = start_node("simulator", {"mode": "realtime", "controller": "computed_torque"}, log_dir / "simulator.log", env)
         viz = start_node("rerun_viz", {"output": "save", "rrd_path": str(log_dir / "run.rrd")}, log_dir / "rerun_viz.log", env)
         observer = start_process([sys.executable, "-c", OBSERVER, "state"], log_dir / "observer.log", env)
-        processes += [simulator, viz, observer]
+        processes += [simulator, viz, observer] + ([controller] if two_node else [])
         graph.fresh_status("simulator: state", timeout=120.0)
         # rerun_viz takes the desired motion; the pose goes to it, the observer and this process.
         graph.spin_until(lambda: graph.node.count_subscribers("platform/desired_pose") >= 1
@@ -294,7 +302,7 @@ def realtime(domain: int, seconds: float, floor: float) -> None:
         publisher = start_node("trajectory_publisher", {"trajectory": "section4", "stamp_zero": False, "use_sim_time": True,
                                                         "start_delay": 1.0}, log_dir / "trajectory_publisher.log", env)  # fmt: skip
         processes.append(publisher)
-        pids = [simulator.pid, viz.pid, observer.pid]
+        pids = [simulator.pid, viz.pid, observer.pid] + ([controller.pid] if two_node else [])
         first = graph.fresh_status("simulator: state")
         cpu0, wall0 = [cpu_seconds(pid) for pid in pids], time.monotonic()
         end = time.monotonic() + seconds
@@ -304,9 +312,10 @@ def realtime(domain: int, seconds: float, floor: float) -> None:
         wall = last["_stamp"] - first["_stamp"]
         rtf = (float(last["sim_time"]) - float(first["sim_time"])) / wall
         cpu = [cpu_seconds(pid) - c for pid, c in zip(pids, cpu0)]
-        row(f"realtime in-process, {seconds:.0f} s, with rerun_viz and a 1 kHz observer: real-time factor", f"{rtf:.4f}",
+        row(f"realtime {shape}, {seconds:.0f} s, with rerun_viz and a 1 kHz observer: real-time factor", f"{rtf:.4f}",
             "target 1.00 +- 0.01", "met" if abs(rtf - 1) <= 0.01 else "MISSED")
-        row("  CPU share (simulator, rerun_viz, observer)", ", ".join(f"{c / (time.monotonic() - wall0):.0%}" for c in cpu))
+        row("  CPU share (simulator, rerun_viz, observer" + (", controller)" if two_node else ")"),
+            ", ".join(f"{c / (time.monotonic() - wall0):.0%}" for c in cpu))
         simulated_ms = (float(last["sim_time"]) - float(first["sim_time"])) * 1e3
         row("  simulator CPU per simulated ms (states at 1 kHz to rerun_viz, the observer and this process)",
             f"{cpu[0] / simulated_ms * 1e6:.1f} us", f"floor {floor * 1e6:.1f} us", f"R = {cpu[0] / simulated_ms / floor:.2f}")
@@ -327,7 +336,7 @@ def realtime(domain: int, seconds: float, floor: float) -> None:
                 trajectory_start = stamp - low * 1e9
                 break
         if trajectory_start is None or not len(stamps):
-            row("realtime in-process tracking", "the motion was not seen", "", "MISSED")
+            row(f"realtime {shape} tracking", "the motion was not seen", "", "MISSED")
             return
         errors, angles = [], []
         from scipy.spatial.transform import Rotation
@@ -340,7 +349,7 @@ def realtime(domain: int, seconds: float, floor: float) -> None:
                 relative = Rotation.from_matrix(desired.rotation).inv() * Rotation.from_quat(quaternion)
                 angles.append(np.degrees(relative.magnitude()))
         worst, worst_angle = max(errors) * 1e3, max(angles)
-        row("realtime in-process, Section IV: max tracking error", f"{worst:.3f} mm, {worst_angle:.4f} deg",
+        row(f"realtime {shape}, Section IV: max tracking error", f"{worst:.3f} mm, {worst_angle:.4f} deg",
             "target <= 0.5 mm, <= 0.1 deg", "met" if worst <= 0.5 and worst_angle <= 0.1 else "MISSED")
     finally:
         stop_processes(processes)
@@ -351,7 +360,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=10.0, help="wall seconds per measurement window")
     parser.add_argument("--realtime-seconds", type=float, default=60.0)
-    parser.add_argument("--only", default="inprocess,twonode,realtime")
+    parser.add_argument("--only", default="inprocess,twonode,realtime,realtime-two-node")
     parser.add_argument("--domain-base", type=int, default=171)
     args = parser.parse_args()
     sections = set(args.only.split(","))
@@ -374,6 +383,8 @@ def main() -> None:
                     "target >= 0.8", "met" if ratio >= 0.8 else "MISSED")
     if "realtime" in sections:
         realtime(args.domain_base + 2, args.realtime_seconds, floor)
+    if "realtime-two-node" in sections:
+        realtime(args.domain_base + 3, args.realtime_seconds, floor, two_node=True)
     rk4_again, inverse_again = floor_seconds()
     print(f"\nfloor measured again at the end: {(rk4_again + inverse_again) * 1e6:.1f} us; load average {load()}")
     width = max(len(r[0]) for r in ROWS)
