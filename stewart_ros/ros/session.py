@@ -13,7 +13,7 @@ from __future__ import annotations
 import os
 import threading
 import time
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import rclpy
@@ -32,18 +32,17 @@ class Session:
     """A context, an executor and (with a name) `node`, a node of that name already added."""
 
     def __init__(self, name: str | None = None, *, environment: Mapping[str, str] | None = None,
-                 args: Iterable[str] = (), signal_handlers: bool = False, context: Context | None = None):  # fmt: skip
+                 context: Context | None = None):  # fmt: skip
         """environment: the ROS_* variables (ROS_ENVIRONMENT) of the nodes to join, applied to this
-        process first. signal_handlers: rclpy's SIGINT/SIGTERM handlers (off: Ctrl-C stays Python's
-        KeyboardInterrupt, which the caller handles). context: another session's, for an executor
-        of its own on it (its callbacks do not wait on the other's); that session shuts it down."""
+        process first. context: another session's, for an executor of its own on it (its callbacks
+        do not wait on the other's); that session shuts it down. No rclpy signal handlers: Ctrl-C
+        stays Python's KeyboardInterrupt, which the caller handles (and pytest its own way)."""
         if environment is not None:
             os.environ.update({k: environment[k] for k in ROS_ENVIRONMENT if k in environment})
         self._owns_context = context is None
         if context is None:
             context = Context()
-            options = SignalHandlerOptions.ALL if signal_handlers else SignalHandlerOptions.NO
-            rclpy.init(args=list(args), context=context, signal_handler_options=options)
+            rclpy.init(args=[], context=context, signal_handler_options=SignalHandlerOptions.NO)
         self.context = context
         self.executor = SingleThreadedExecutor(context=self.context)
         self.nodes: list[Node] = []
