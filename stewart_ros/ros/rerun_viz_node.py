@@ -9,7 +9,6 @@ import numpy as np
 import rerun as rr
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from rclpy.clock import Clock, ClockType
-from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -18,7 +17,7 @@ from std_msgs.msg import Float64MultiArray
 from stewart_ros import rerun_logging
 from stewart_ros.model.control import pose_error
 from stewart_ros.ros import conversions
-from stewart_ros.ros.diagnostics import Diagnostics
+from stewart_ros.ros.diagnostics import Diagnostics, matched_publishers
 from stewart_ros.ros.node_main import run
 from stewart_ros.ros.parameters import ConfigError, Param, declare_parameters, load_platform_parameter, watch_parameters
 from stewart_ros.screenshot import _free_port, _wait_for_port, start_rerun_server, stop_rerun_server
@@ -98,7 +97,6 @@ class RerunVizNode(Node):
         self.last_logged_ns = None
         self._pruned_at: int | None = None  # stamp of the last look for what to forget
         self.newest_ns: dict[str, int] = {}
-        self.matched_publishers: dict[str, int] = {}  # topic -> publishers matched by its subscription
         self.counts = {"states_logged": 0, "messages_received": 0, "messages_ignored": 0, "messages_missed": 0,
                        "time_jumps": 0}  # fmt: skip
         self.sequences: dict[str, int] = {}
@@ -144,13 +142,7 @@ class RerunVizNode(Node):
                 self.get_logger().warning(f"{topic} ignored: {error}", throttle_duration_sec=1.0)
                 self.counts["messages_ignored"] += 1
 
-        self.matched_publishers[topic] = 0
-
-        def matched(info) -> None:
-            self.matched_publishers[topic] = info.current_count
-
-        self.create_subscription(message_type, topic, receive, qos, raw=True,
-                                 event_callbacks=SubscriptionEventCallbacks(matched=matched))  # fmt: skip
+        self.create_subscription(message_type, topic, receive, qos, raw=True)
 
     def _may_log(self, stamp: int) -> bool:
         """False for a stamp _log_state will never log: less than 1/max_rate after the last logged
@@ -312,9 +304,7 @@ class RerunVizNode(Node):
     def diagnostic_status(self, full_period: bool) -> tuple[str, str, dict]:
         last = "none" if self.last_logged_ns is None else f"{self.last_logged_ns * 1e-9:.9f}"
         values = dict(self.counts, output=self.params["output"], last_logged_stamp=last)
-        # Matched here, on the subscribing side: what a run that must be seen from its first message
-        # waits for (the graph shows a subscription before it has matched the publisher).
-        values.update({f"publishers {topic}": count for topic, count in self.matched_publishers.items()})
+        values.update(matched_publishers(self))
         # WARN while messages were missed in the current second (the status's window, as the simulator's)
         missed = self.counts["messages_missed"] - self._missed_reported
         if full_period:
