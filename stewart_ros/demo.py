@@ -77,13 +77,9 @@ class Monitor:
     def wait_for_matches(self, wanted: dict[str, dict[str, int]], timeout: float) -> bool:
         """Wait until each status (by name) reports at least the given count for each key (the
         nodes' 'publishers TOPIC' and 'subscribers TOPIC': both ends of a topic matched)."""
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            self.session.spin_once(0.05)
-            if all(int(self.statuses.get(name, {}).get(key, 0)) >= count
-                   for name, counts in wanted.items() for key, count in counts.items()):  # fmt: skip
-                return True
-        return False
+        return self.session.spin_until(lambda: all(int(self.statuses.get(name, {}).get(key, 0)) >= count
+                                                   for name, counts in wanted.items() for key, count in counts.items()),
+                                       timeout)  # fmt: skip
 
     def _on_pose(self, message) -> None:
         from stewart_ros.ros.stamps import stamp_to_ns
@@ -115,11 +111,7 @@ class Monitor:
         return False
 
     def spin_until(self, sim_seconds: float, timeout: float) -> None:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            self.session.spin_once(0.05)
-            if self.recording.pose_ns and self.recording.pose_ns[-1] >= sim_seconds * 1e9:
-                return
+        self.session.spin_until(lambda: self.recording.pose_ns and self.recording.pose_ns[-1] >= sim_seconds * 1e9, timeout)
 
     def wait_for_viewer(self, sim_seconds: float, interval: float, stall: float = 10.0) -> bool:
         """Wait until rerun_viz has logged the states up to sim_seconds (it logs one every interval s
