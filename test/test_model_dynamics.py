@@ -547,14 +547,15 @@ def test_actuator_and_wrench_power_equal_the_rate_of_change_of_the_total_energy(
 
 
 def test_a_wrench_given_in_the_platform_frame_turns_with_it():
-    from stewart_ros.model.dynamics import _inverse_dynamics_batch, packed_constants, with_wrench
+    from stewart_ros.model.dynamics import _inverse_dynamics_batch, packed_constants
+    from stewart_ros.model.layout import pack_loads
 
     rng = np.random.default_rng(22)
     p, R, v, w = random_state(rng)
     a, alpha = rng.uniform(-2, 2, 3), rng.uniform(-10, 10, 3)
     body = np.concatenate([R.T @ WRENCH[:3], R.T @ WRENCH[3:]])  # the same wrench, in {B}
     tau = np.empty((1, 6))
-    _inverse_dynamics_batch(with_wrench(packed_constants(PLATFORM), body=body), p[None], R[None], v[None], w[None],
+    _inverse_dynamics_batch(packed_constants(PLATFORM), pack_loads(body_wrench=body), p[None], R[None], v[None], w[None],
                             np.concatenate([a, alpha])[None], tau)  # fmt: skip
     assert_allclose(tau[0], inverse_dynamics(PLATFORM, p, R, v, w, a, alpha, wrench=WRENCH), rtol=1e-12, atol=1e-12)
 
@@ -562,13 +563,13 @@ def test_a_wrench_given_in_the_platform_frame_turns_with_it():
 # -- friction in the legs' joints --------------------------------------------------------------------
 
 
-def _inverse_with(constants, sample) -> np.ndarray:
-    from stewart_ros.model.dynamics import _inverse_dynamics_batch
+def _inverse_with(loads, sample) -> np.ndarray:
+    from stewart_ros.model.dynamics import _inverse_dynamics_batch, packed_constants
 
     n = np.shape(sample.position)[0]
     tau = np.empty((n, 6))
     accelerations = np.concatenate([sample.acceleration, sample.angular_acceleration], axis=-1)
-    _inverse_dynamics_batch(constants, *(np.ascontiguousarray(x, dtype=float) for x in (sample.position, sample.rotation,
+    _inverse_dynamics_batch(packed_constants(PLATFORM), loads, *(np.ascontiguousarray(x, dtype=float) for x in (sample.position, sample.rotation,
                             sample.velocity, sample.angular_velocity, accelerations)), tau)  # fmt: skip
     return tau
 
@@ -576,13 +577,13 @@ def _inverse_with(constants, sample) -> np.ndarray:
 def test_joint_friction_dissipates_what_the_power_balance_says():
     """P_actuators - sum_i f_i l_i' = dE/dt, with f_i = b l_i' + F_c tanh(l_i' / v_c) from the rates of
     first principles: the legs' friction takes exactly its own power."""
-    from stewart_ros.model.dynamics import packed_constants, with_friction
+    from stewart_ros.model.layout import pack_loads
 
     viscous, coulomb, velocity = 30.0, 2.0, 0.01
     trajectory = PaperSectionIV(HOME)
     times = np.linspace(0.02, 0.98, 97)
     sample = trajectory(times)
-    tau = _inverse_with(with_friction(packed_constants(PLATFORM), viscous, coulomb, velocity), sample)
+    tau = _inverse_with(pack_loads(viscous_friction=viscous, coulomb_friction=coulomb, coulomb_velocity=velocity), sample)
     rates = leg_rates_13(PLATFORM, sample.position, sample.rotation, sample.velocity, sample.angular_velocity)
     friction = viscous * rates + coulomb * np.tanh(rates / velocity)
 
@@ -593,4 +594,4 @@ def test_joint_friction_dissipates_what_the_power_balance_says():
     assert np.abs(power - np.sum(friction * rates, axis=-1) - rate).max() <= 1e-9 * np.sqrt(np.mean(power**2))
     assert np.abs(power - rate).max() > 1e-2  # the friction is not negligible here
     # Off, nothing changes bit for bit.
-    assert np.array_equal(_inverse_with(with_friction(packed_constants(PLATFORM)), sample), inverse_dynamics(PLATFORM, *sample))
+    assert np.array_equal(_inverse_with(pack_loads(), sample), inverse_dynamics(PLATFORM, *sample))

@@ -196,13 +196,14 @@ def test_inverse_dynamics_under_an_external_wrench_agrees_with_mujoco(platform, 
 
 
 def test_inverse_dynamics_with_viscous_joint_friction_agrees_with_mujoco_damping(platform):
-    from stewart_ros.model.dynamics import _inverse_dynamics_batch, packed_constants, with_friction
+    from stewart_ros.model.dynamics import _inverse_dynamics_batch, packed_constants
+    from stewart_ros.model.layout import pack_loads
 
     viscous = 30.0  # N s/m
     states = _random_states(platform)
     result = mujoco_inverse_dynamics_full(platform, build_model(platform, slide_damping=viscous), states)
     ours = np.empty((len(states.position), 6))
-    _inverse_dynamics_batch(with_friction(packed_constants(platform), viscous=viscous), states.position, states.rotation,
+    _inverse_dynamics_batch(packed_constants(platform), pack_loads(viscous_friction=viscous), states.position, states.rotation,
                             states.velocity, states.angular_velocity,
                             np.concatenate([states.acceleration, states.angular_acceleration], axis=1), ours)  # fmt: skip
     error = np.max(np.abs(ours - result.tau))

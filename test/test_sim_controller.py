@@ -16,6 +16,7 @@ from test_sim_simulation import holding_forces
 
 from stewart_ros.model.integrators import PlatformState
 from stewart_ros.model.kinematics import leg_lengths
+from stewart_ros.model.layout import SAMPLE
 from stewart_ros.model.platform import paper_platform, payload_fields
 from stewart_ros.model.rotations import exp_so3
 from stewart_ros.model.trajectories import SampledTrajectory
@@ -103,13 +104,13 @@ def test_a_trajectory_waits_for_its_start_then_ends_in_a_hold():
     controller.set_trajectory(line(HOME, velocity, 0.5), start_ns=100 * MS)
     controller.update(50 * MS)
     assert controller.mode == "hold" and controller.pending is not None
-    np.testing.assert_array_equal(controller.desired[0:3], HOME)
+    np.testing.assert_array_equal(controller.desired[SAMPLE.position], HOME)
     controller.update(300 * MS)
     assert controller.mode == "trajectory" and controller.pending is None
-    np.testing.assert_allclose(controller.desired[0:3], HOME + 0.2 * velocity, atol=1e-12)
-    np.testing.assert_allclose(controller.desired[12:15], velocity, atol=1e-12)
+    np.testing.assert_allclose(controller.desired[SAMPLE.position], HOME + 0.2 * velocity, atol=1e-12)
+    np.testing.assert_allclose(controller.desired[SAMPLE.velocity], velocity, atol=1e-12)
     controller.update(900 * MS)  # after its end: the last pose, at rest
-    np.testing.assert_allclose(controller.desired[0:3], HOME + 0.5 * velocity, atol=1e-12)
+    np.testing.assert_allclose(controller.desired[SAMPLE.position], HOME + 0.5 * velocity, atol=1e-12)
     np.testing.assert_array_equal(controller.desired[12:], np.zeros(12))
 
 
@@ -120,9 +121,9 @@ def test_setpoints_on_a_straight_line_give_its_velocity():
         controller.add_setpoint(k * 10 * MS, HOME + velocity * k * 0.01, np.eye(3))
     assert controller.mode == "setpoint" and controller.counts["setpoints_received"] == 5
     controller.update(45 * MS)
-    np.testing.assert_allclose(controller.desired[0:3], HOME + velocity * 0.045, atol=1e-12)
-    np.testing.assert_allclose(controller.desired[12:15], velocity, atol=1e-10)
-    np.testing.assert_allclose(controller.desired[18:21], 0.0, atol=1e-7)
+    np.testing.assert_allclose(controller.desired[SAMPLE.position], HOME + velocity * 0.045, atol=1e-12)
+    np.testing.assert_allclose(controller.desired[SAMPLE.velocity], velocity, atol=1e-10)
+    np.testing.assert_allclose(controller.desired[SAMPLE.acceleration], 0.0, atol=1e-7)
     with pytest.raises(Rejected, match="does not increase"):
         controller.add_setpoint(40 * MS, HOME, np.eye(3))
     with pytest.raises(Rejected, match="stroke limits"):
@@ -137,11 +138,11 @@ def test_time_going_back_holds_the_pose_being_tracked_and_forgets_the_rest():
     velocity = np.array([0.0, 0.01, 0.0])
     controller.set_trajectory(line(HOME, velocity, 1.0), start_ns=0)
     controller.update(400 * MS, at_rest(HOME))
-    tracked = controller.desired[0:3].copy()
+    tracked = controller.desired[SAMPLE.position].copy()
     assert not controller.time_jumped
     assert controller.update(100 * MS, at_rest(HOME))
     assert controller.time_jumped and controller.mode == "hold" and not controller.used_feedback
-    np.testing.assert_allclose(controller.desired[0:3], tracked, atol=1e-15)
+    np.testing.assert_allclose(controller.desired[SAMPLE.position], tracked, atol=1e-15)
     np.testing.assert_array_equal(controller.desired[12:], np.zeros(12))
 
 

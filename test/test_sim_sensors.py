@@ -8,6 +8,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 from test_sim_simulation import holding_forces
 
+from stewart_ros.model.layout import STATE
 from stewart_ros.model.platform import paper_platform
 from stewart_ros.sim.closed_loop import ClosedLoop
 from stewart_ros.sim.controller import Controller
@@ -37,14 +38,15 @@ def test_noise_has_the_configured_standard_deviation_per_channel():
     x, xm, l, lm, r, rm = readings(config)
     # 2000 samples per channel: the sample deviation is within 5 % of sigma with overwhelming odds
     # (its relative error is ~1/sqrt(2 n) = 1.6 %); and the seed makes this run the same run every time.
-    for error, sigma in ((lm - l, 1e-5), (rm - r, 2e-4), (xm[:, 0:3] - x[:, 0:3], 3e-5), (xm[:, 12:15] - x[:, 12:15], 5e-4),
-                         (xm[:, 15:18] - x[:, 15:18], 2e-3)):  # fmt: skip
+    for error, sigma in ((lm - l, 1e-5), (rm - r, 2e-4), (xm[:, STATE.position] - x[:, STATE.position], 3e-5),
+                         (xm[:, STATE.velocity] - x[:, STATE.velocity], 5e-4),
+                         (xm[:, STATE.angular_velocity] - x[:, STATE.angular_velocity], 2e-3)):  # fmt: skip
         assert np.std(error, axis=0) == pytest.approx(np.full(error.shape[1], sigma), rel=0.05)
         assert np.abs(np.mean(error, axis=0)).max() < 4 * sigma / np.sqrt(len(error))
     # The orientation: a small rotation of the true one, of the configured size per axis, still a rotation.
-    turns = Rotation.from_matrix(xm[:, 3:12].reshape(-1, 3, 3) @ np.swapaxes(x[:, 3:12].reshape(-1, 3, 3), 1, 2)).as_rotvec()
+    turns = Rotation.from_matrix(xm[:, STATE.rotation].reshape(-1, 3, 3) @ np.swapaxes(x[:, STATE.rotation].reshape(-1, 3, 3), 1, 2)).as_rotvec()
     assert np.std(turns, axis=0) == pytest.approx(np.full(3, 1e-4), rel=0.05)
-    R = xm[:, 3:12].reshape(-1, 3, 3)
+    R = xm[:, STATE.rotation].reshape(-1, 3, 3)
     np.testing.assert_allclose(R @ np.swapaxes(R, 1, 2), np.broadcast_to(np.eye(3), R.shape), atol=1e-14)
 
 
@@ -80,5 +82,5 @@ def test_the_in_process_controller_acts_on_the_measurement():
         loop = ClosedLoop(sim, Controller(PLATFORM), MS)
         for _ in range(200):
             loop.step()
-        errors.append(np.abs(sim.packed_state[0:3] - HOME).max())
+        errors.append(np.abs(sim.packed_state[STATE.position] - HOME).max())
     assert errors[0] < 1e-8 and 1e-7 < errors[1] < 1e-3, errors

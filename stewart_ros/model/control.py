@@ -17,9 +17,10 @@ import numpy as np
 from stewart_ros.model.dynamics import inverse_dynamics_into, packed_constants, unpack_state
 from stewart_ros.model.integrators import PlatformState
 from stewart_ros.model.jit import njit
+from stewart_ros.model.layout import SAMPLE, SAMPLE_SIZE, STATE_SIZE, no_loads, pack_fields
 from stewart_ros.model.platform import Platform
 from stewart_ros.model.rotations import log_so3, log_so3_into
-from stewart_ros.model.trajectories import SAMPLE_SIZE, TrajectorySample
+from stewart_ros.model.trajectories import TrajectorySample
 
 
 def pose_error(desired_position, desired_rotation, position, rotation) -> np.ndarray:
@@ -28,22 +29,26 @@ def pose_error(desired_position, desired_rotation, position, rotation) -> np.nda
 
 
 @njit
-def computed_torque_into(constants, desired, measured, kp, kd, tau, error):
-    """tau (6) <- the leg forces (N) of the law above for a packed desired sample (24: pose, twist,
-    and the twist's derivative) and a packed measured state (18), and error (6) <- x_d (-) x (m, rad).
-    With kp = kd = 0, ``measured`` is not read (feed-forward) and error is left as it is. Returns
-    whether the forces are finite (a state whose dynamics overflow gives none); raises LinAlgError
-    where J is singular."""
+def computed_torque_into(constants, loads, desired, measured, kp, kd, tau, error):
+    """tau (6) <- the leg forces (N) of the law above for a packed desired sample (layout.SAMPLE: pose,
+    twist, and the twist's derivative) and a packed measured state (layout.STATE), and error (6) <-
+    x_d (-) x (m, rad); ``loads`` (layout.LOADS) the loads the forces leave to them (a known external
+    wrench). With kp = kd = 0, ``measured`` is not read (feed-forward) and error is left as it is.
+    Returns whether the forces are finite (a state whose dynamics overflow gives none); raises
+    LinAlgError where J is singular."""
     M, C, G, J = np.empty((6, 6)), np.empty(6), np.empty(6), np.empty((6, 6))
     command = np.empty(6)
+    acceleration, angular_acceleration = desired[SAMPLE.acceleration], desired[SAMPLE.angular_acceleration]
     if kp == 0.0 and kd == 0.0:
-        p, R, v, w = unpack_state(desired[0:18])
-        for a in range(6):
-            command[a] = desired[18 + a]
-        inverse_dynamics_into(constants, p, R, v, w, command, M, C, G, J, tau)
+        p, R, v, w = unpack_state(desired[:STATE_SIZE])  # a sample starts with a state
+        for a in range(3):
+            command[a] = acceleration[a]
+            command[3 + a] = angular_acceleration[a]
+        inverse_dynamics_into(constants, loads, p, R, v, w, command, M, C, G, J, tau)
         return _finite(tau)
     p, R, v, w = unpack_state(measured)
-    p_d, R_d = desired[0:3], desired[3:12].reshape((3, 3))
+    p_d, R_d = desired[SAMPLE.position], desired[SAMPLE.rotation].reshape((3, 3))
+    v_d, w_d = desired[SAMPLE.velocity], desired[SAMPLE.angular_velocity]
     relative = np.empty((3, 3))
     for a in range(3):
         for c in range(3):
@@ -51,9 +56,9 @@ def computed_torque_into(constants, desired, measured, kp, kd, tau, error):
     log_so3_into(relative, error[3:6])
     for a in range(3):
         error[a] = p_d[a] - p[a]
-        command[a] = desired[18 + a] + kd * (desired[12 + a] - v[a]) + kp * error[a]
-        command[3 + a] = desired[21 + a] + kd * (desired[15 + a] - w[a]) + kp * error[3 + a]
-    inverse_dynamics_into(constants, p, R, v, w, command, M, C, G, J, tau)
+        command[a] = acceleration[a] + kd * (v_d[a] - v[a]) + kp * error[a]
+        command[3 + a] = angular_acceleration[a] + kd * (w_d[a] - w[a]) + kp * error[3 + a]
+    inverse_dynamics_into(constants, loads, p, R, v, w, command, M, C, G, J, tau)
     return _finite(tau)
 
 
@@ -72,10 +77,8 @@ def computed_torque(
     feedback = kp != 0 or kd != 0
     if feedback and measured is None:
         raise ValueError("feedback gains are set but there is no measured state")
-    packed = np.empty(SAMPLE_SIZE)
-    packed[0:3], packed[3:12], packed[12:15] = desired.position, np.ravel(desired.rotation), desired.velocity
-    packed[15:18], packed[18:21], packed[21:24] = desired.angular_velocity, desired.acceleration, desired.angular_acceleration
-    state = measured.packed() if feedback else packed[:18]
+    packed = pack_fields(np.empty(SAMPLE_SIZE), SAMPLE, desired)
+    state = measured.packed() if feedback else packed[:STATE_SIZE]
     tau = np.empty(6)
-    computed_torque_into(packed_constants(platform), packed, state, float(kp), float(kd), tau, np.empty(6))
+    computed_torque_into(packed_constants(platform), no_loads(), packed, state, float(kp), float(kd), tau, np.empty(6))
     return tau

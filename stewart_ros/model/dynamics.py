@@ -13,9 +13,10 @@ derivatives. SI units throughout. The model follows the paper's Newton-Euler / T
 
 A payload fixed to the platform (Platform.payload_*) moves the centre of mass of the platform's rigid
 body off {B}'s origin; the twist coordinates stay those of {B}'s origin, and eq. (9) gains the offset
-terms derived in docs/payload.md. An external wrench at {B}'s origin (with_wrench) and friction in
-the legs' prismatic joints (with_friction) ride in the kernels' constants: zero for a Platform's own
-(packed_constants), set by the simulation that applies them.
+terms derived in docs/payload.md. An external wrench at {B}'s origin and friction in the legs'
+prismatic joints are the kernels' ``loads`` (stewart_ros.model.layout.LOADS), an input of every call
+beside the platform's constants (packed_constants): a simulation that applies them writes them, and
+the constants stay the platform's.
 
 The per-leg loop is compiled with numba (a numpy evaluation of one state costs ~50 numpy calls of
 ~1 us each, too slow for a 1 kHz simulator stepping RK4); without numba it runs as plain Python.
@@ -31,6 +32,7 @@ import numpy as np
 
 from stewart_ros.model.jit import njit
 from stewart_ros.model.kinematics import LegGeometry, inverse_kinematics
+from stewart_ros.model.layout import LOADS, PLATFORM, PLATFORM_SIZE, STATE, no_loads, pack_loads
 from stewart_ros.model.platform import Platform
 
 
@@ -61,27 +63,25 @@ def _add_leg_wrench(wrench, b0, b1, b2, f0, f1, f2):
 
 
 @njit
-def unpack_constants(constants):
-    """Views (A_i, B_i, B_I_p, g, (m, m1, m2, c1, c2, I_xx), B_h, (A_w, B_w), (b, F_c, v_c)) of
-    packed_constants(platform)."""
-    return (constants[0:18].reshape((6, 3)), constants[18:36].reshape((6, 3)), constants[36:45].reshape((3, 3)),
-            constants[45:48], constants[48:54], constants[54:57], constants[57:69], constants[69:72])  # fmt: skip
-
-
-@njit
 def unpack_state(x):
-    """Views (p, R, v, w) of a packed state x (18,): position, rotation (row major), velocity and
-    angular velocity, as PlatformState holds them."""
-    return x[0:3], x[3:12].reshape((3, 3)), x[12:15], x[15:18]
+    """Views (p, R, v, w) of a packed state x (layout.STATE): position, rotation, velocity and angular
+    velocity, as PlatformState holds them."""
+    return x[STATE.position], x[STATE.rotation].reshape((3, 3)), x[STATE.velocity], x[STATE.angular_velocity]
 
 
 @njit
-def _dynamics_terms_kernel(constants, p, R, v, w, M, coriolis, grav, J):
-    """Fill M, C x', G and J (eqs. 9, 14-21) for one state."""
-    base_points, platform_points, inertia_body, gravity, scalars, moment_body, wrenches, friction = unpack_constants(constants)
-    viscous, coulomb, coulomb_velocity = friction[0], friction[1], friction[2]
+def _dynamics_terms_kernel(constants, loads, p, R, v, w, M, coriolis, grav, J):
+    """Fill M, C x', G and J (eqs. 9, 14-21) for one state, with the platform's constants (layout.PLATFORM)
+    and the loads on it (layout.LOADS)."""
+    base_points = constants[PLATFORM.base_points].reshape((6, 3))
+    platform_points = constants[PLATFORM.platform_points].reshape((6, 3))
+    inertia_body = constants[PLATFORM.inertia].reshape((3, 3))
+    gravity, moment_body = constants[PLATFORM.gravity], constants[PLATFORM.mass_moment]
+    m, m1, m2 = constants[PLATFORM.mass], constants[PLATFORM.cylinder_mass], constants[PLATFORM.piston_mass]
+    c1, c2 = constants[PLATFORM.cylinder_com_distance], constants[PLATFORM.piston_com_distance]
+    ixx = constants[PLATFORM.leg_transverse_inertia]
+    viscous, coulomb, coulomb_velocity = loads[LOADS.viscous_friction], loads[LOADS.coulomb_friction], loads[LOADS.coulomb_velocity]
     rubbing = viscous != 0.0 or coulomb != 0.0
-    m, m1, m2, c1, c2, ixx = scalars[0], scalars[1], scalars[2], scalars[3], scalars[4], scalars[5]
     w0, w1, w2 = w[0], w[1], w[2]
 
     # Moving platform, eq. (9): M_p = diag(m E, A_I_p), C_p x' = [0; w x A_I_p w], G_p = [-m g; 0],
@@ -124,15 +124,16 @@ def _dynamics_terms_kernel(constants, p, R, v, w, M, coriolis, grav, J):
         grav[3] = -(h1 * g2 - h2 * g1)
         grav[4] = -(h2 * g0 - h0 * g2)
         grav[5] = -(h0 * g1 - h1 * g0)
+    base_wrench, body_wrench = loads[LOADS.base_wrench], loads[LOADS.body_wrench]
     applied = False
-    for k in range(12):
-        applied = applied or wrenches[k] != 0.0
+    for k in range(6):
+        applied = applied or base_wrench[k] != 0.0 or body_wrench[k] != 0.0
     if applied:
         # An external wrench [f; n] at {B}'s origin, given in {A} (A_w) and in {B} (B_w, turned into {A}
         # by R), moves to the right-hand side of eq. (20): M x'' + C x' + (G - w) = J^T tau.
         for a in range(3):
-            force = wrenches[a] + R[a, 0] * wrenches[6] + R[a, 1] * wrenches[7] + R[a, 2] * wrenches[8]
-            moment = wrenches[3 + a] + R[a, 0] * wrenches[9] + R[a, 1] * wrenches[10] + R[a, 2] * wrenches[11]
+            force = base_wrench[a] + R[a, 0] * body_wrench[0] + R[a, 1] * body_wrench[1] + R[a, 2] * body_wrench[2]
+            moment = base_wrench[3 + a] + R[a, 0] * body_wrench[3] + R[a, 1] * body_wrench[4] + R[a, 2] * body_wrench[5]
             grav[a] -= force
             grav[3 + a] -= moment
 
@@ -251,16 +252,16 @@ def solve_in_place(A, x):
 
 
 @njit
-def _dynamics_terms_batch(constants, P, R, V, W, M, C, G, J):
+def _dynamics_terms_batch(constants, loads, P, R, V, W, M, C, G, J):
     for n in range(P.shape[0]):
-        _dynamics_terms_kernel(constants, P[n], R[n], V[n], W[n], M[n], C[n], G[n], J[n])
+        _dynamics_terms_kernel(constants, loads, P[n], R[n], V[n], W[n], M[n], C[n], G[n], J[n])
 
 
 @njit
-def inverse_dynamics_into(constants, p, R, v, w, acc, M, C, G, J, tau):
+def inverse_dynamics_into(constants, loads, p, R, v, w, acc, M, C, G, J, tau):
     """tau <- J^-T [M x'' + C x' + G] (eq. 22) for one state, acc = x'' = [a; w'], with M, C, G, J as
     scratch space (J is left transposed)."""
-    _dynamics_terms_kernel(constants, p, R, v, w, M, C, G, J)
+    _dynamics_terms_kernel(constants, loads, p, R, v, w, M, C, G, J)
     for a in range(6):
         total = C[a] + G[a]
         for c in range(6):
@@ -273,16 +274,16 @@ def inverse_dynamics_into(constants, p, R, v, w, acc, M, C, G, J, tau):
 
 
 @njit
-def _inverse_dynamics_batch(constants, P, R, V, W, A, tau):
+def _inverse_dynamics_batch(constants, loads, P, R, V, W, A, tau):
     M, C, G, J = np.empty((6, 6)), np.empty(6), np.empty(6), np.empty((6, 6))
     for n in range(P.shape[0]):
-        inverse_dynamics_into(constants, P[n], R[n], V[n], W[n], A[n], M, C, G, J, tau[n])
+        inverse_dynamics_into(constants, loads, P[n], R[n], V[n], W[n], A[n], M, C, G, J, tau[n])
 
 
 @njit
-def acceleration_into(constants, p, R, v, w, tau, M, C, G, J, acc):
+def acceleration_into(constants, loads, p, R, v, w, tau, M, C, G, J, acc):
     """acc <- [a; w'] = M^-1 [J^T tau - C x' - G] (eq. 24), with M, C, G, J as scratch space."""
-    _dynamics_terms_kernel(constants, p, R, v, w, M, C, G, J)
+    _dynamics_terms_kernel(constants, loads, p, R, v, w, M, C, G, J)
     for a in range(6):
         total = -C[a] - G[a]
         for i in range(6):
@@ -292,10 +293,10 @@ def acceleration_into(constants, p, R, v, w, tau, M, C, G, J, acc):
 
 
 @njit
-def _forward_acceleration_batch(constants, P, R, V, W, tau, A):
+def _forward_acceleration_batch(constants, loads, P, R, V, W, tau, A):
     M, C, G, J = np.empty((6, 6)), np.empty(6), np.empty(6), np.empty((6, 6))
     for n in range(P.shape[0]):
-        acceleration_into(constants, P[n], R[n], V[n], W[n], tau[n], M, C, G, J, A[n])
+        acceleration_into(constants, loads, P[n], R[n], V[n], W[n], tau[n], M, C, G, J, A[n])
 
 
 # -- the public, batch-aware functions ----------------------------------------------------------
@@ -303,51 +304,36 @@ def _forward_acceleration_batch(constants, P, R, V, W, tau, A):
 
 @functools.lru_cache(maxsize=32)
 def packed_constants(platform: Platform) -> np.ndarray:
-    """The platform as the compiled kernels take it, one array (72,): A_i (18), B_i (18), B_I_p (9),
-    g (3), (m, m1, m2, c1, c2, I_xx) (6), B_h (3), an external wrench at {B}'s origin, [f; n] in N
-    and N*m, given in {A} (6) and in {B} (6), zero here (with_wrench), and the legs' joint friction
-    (b N*s/m, F_c N, v_c m/s), none here (with_friction). With a payload, m, B_I_p and B_h
-    are those of platform and payload together: mass, inertia about {B}'s origin and first moment of
-    mass (zero without one). One array, because numba's cost of a call grows with the number of
-    arguments (~0.3 us each). Read-only: the cache shares it."""
-    scalars = [platform.rigid_mass, platform.cylinder_mass, platform.piston_mass, platform.cylinder_com_distance,
-               platform.piston_com_distance, platform.leg_transverse_inertia]  # fmt: skip
-    packed = np.concatenate([np.ravel(platform.base_points), np.ravel(platform.platform_points),
-                             np.ravel(platform.rigid_inertia), np.ravel(platform.gravity), scalars,
-                             platform.rigid_mass_moment, np.zeros(12), [0.0, 0.0, 1.0]]).astype(float)  # fmt: skip
-    packed.setflags(write=False)
+    """The platform as the compiled kernels take it, one array in the layout of layout.PLATFORM: hinge
+    points, inertia, gravity, masses, first moment of mass, stroke limits and force limit. With a
+    payload, the mass, the inertia (about {B}'s origin) and the first moment of mass are those of
+    platform and payload together (zero moment without one). One array, because numba's cost of a
+    call grows with the number of arguments (~0.3 us each). Read-only: the cache shares it."""
+    packed = np.empty(PLATFORM_SIZE)
+    packed[PLATFORM.base_points] = np.ravel(platform.base_points)
+    packed[PLATFORM.platform_points] = np.ravel(platform.platform_points)
+    packed[PLATFORM.inertia] = np.ravel(platform.rigid_inertia)
+    packed[PLATFORM.gravity] = platform.gravity
+    packed[PLATFORM.mass] = platform.rigid_mass
+    packed[PLATFORM.cylinder_mass] = platform.cylinder_mass
+    packed[PLATFORM.piston_mass] = platform.piston_mass
+    packed[PLATFORM.cylinder_com_distance] = platform.cylinder_com_distance
+    packed[PLATFORM.piston_com_distance] = platform.piston_com_distance
+    packed[PLATFORM.leg_transverse_inertia] = platform.leg_transverse_inertia
+    packed[PLATFORM.mass_moment] = platform.rigid_mass_moment
+    packed[PLATFORM.min_leg_length] = platform.min_leg_length
+    packed[PLATFORM.max_leg_length] = platform.max_leg_length
+    packed[PLATFORM.max_force] = platform.max_force
+    packed.setflags(write=False)  # numba types a read-only array apart: one compiled kernel for all platforms
     return packed
 
 
-WRENCH_SLICE = slice(57, 69)  # of packed_constants: [f; n] in {A}, then [f; n] in {B}
+# The loads of the functions below without a wrench: never written (the kernels only read their loads).
+_NO_LOADS = no_loads()
 
 
-def with_wrench(constants: np.ndarray, base=None, body=None) -> np.ndarray:
-    """A (read-only) copy of packed constants with an external wrench [fx, fy, fz, nx, ny, nz] (N, N*m)
-    at {B}'s origin: ``base`` given in {A}, ``body`` in {B} (it turns with the platform); None = zero."""
-    out = np.array(constants, dtype=float)
-    out[WRENCH_SLICE] = np.concatenate([np.zeros(6) if base is None else np.asarray(base, dtype=float),
-                                        np.zeros(6) if body is None else np.asarray(body, dtype=float)])  # fmt: skip
-    out.setflags(write=False)  # numba types a read-only array apart: one compiled kernel for all constants
-    return out
-
-
-FRICTION_SLICE = slice(69, 72)  # of packed_constants: viscous b, Coulomb F_c, its velocity scale v_c
-
-
-def with_friction(constants: np.ndarray, viscous: float = 0.0, coulomb: float = 0.0, coulomb_velocity: float = 1e-3) -> np.ndarray:
-    """A (read-only) copy of packed constants with friction in every leg's prismatic joint: a force
-    b l' + F_c tanh(l' / v_c) against the leg's rate l' (N; b in N*s/m, F_c in N, v_c in m/s > 0)."""
-    if not coulomb_velocity > 0:
-        raise ValueError(f"coulomb_velocity must be positive, got {coulomb_velocity!r}")
-    out = np.array(constants, dtype=float)
-    out[FRICTION_SLICE] = (viscous, coulomb, coulomb_velocity)
-    out.setflags(write=False)
-    return out
-
-
-def _constants(platform: Platform, wrench) -> np.ndarray:
-    return packed_constants(platform) if wrench is None else with_wrench(packed_constants(platform), base=wrench)
+def _loads(wrench) -> np.ndarray:
+    return _NO_LOADS if wrench is None else pack_loads(base_wrench=wrench)
 
 
 def _flatten(*arrays_and_tails):
@@ -367,7 +353,7 @@ def dynamics_terms(platform: Platform, position, rotation, velocity, angular_vel
     )
     n = P.shape[0]
     M, C, G, J = np.empty((n, 6, 6)), np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6, 6))
-    _dynamics_terms_batch(packed_constants(platform), P, R, V, W, M, C, G, J)
+    _dynamics_terms_batch(packed_constants(platform), _NO_LOADS, P, R, V, W, M, C, G, J)
     return DynamicsTerms(
         M.reshape(leading + (6, 6)), C.reshape(leading + (6,)), G.reshape(leading + (6,)), J.reshape(leading + (6, 6))
     )
@@ -384,14 +370,14 @@ def inverse_dynamics(
         P, R, V, W = (np.ascontiguousarray(x, dtype=float) for x in (position, rotation, velocity, angular_velocity))
         A = np.concatenate([acceleration, angular_acceleration]).astype(float)
         tau = np.empty((1, 6))
-        _inverse_dynamics_batch(_constants(platform, wrench), P[None], R[None], V[None], W[None], A[None], tau)
+        _inverse_dynamics_batch(packed_constants(platform), _loads(wrench), P[None], R[None], V[None], W[None], A[None], tau)
         return tau[0]
     accelerations = np.concatenate(np.broadcast_arrays(acceleration, angular_acceleration), axis=-1)
     leading, (P, R, V, W, A) = _flatten(
         (position, (3,)), (rotation, (3, 3)), (velocity, (3,)), (angular_velocity, (3,)), (accelerations, (6,))
     )
     tau = np.empty((P.shape[0], 6))
-    _inverse_dynamics_batch(_constants(platform, wrench), P, R, V, W, A, tau)
+    _inverse_dynamics_batch(packed_constants(platform), _loads(wrench), P, R, V, W, A, tau)
     return tau.reshape(leading + (6,))
 
 
@@ -404,13 +390,13 @@ def forward_acceleration(
         P, R, V, W, T = (np.ascontiguousarray(x, dtype=float)[None]
                          for x in (position, rotation, velocity, angular_velocity, leg_forces))  # fmt: skip
         acc = np.empty((1, 6))
-        _forward_acceleration_batch(_constants(platform, wrench), P, R, V, W, T, acc)
+        _forward_acceleration_batch(packed_constants(platform), _loads(wrench), P, R, V, W, T, acc)
         return acc[0, :3], acc[0, 3:]
     leading, (P, R, V, W, T) = _flatten(
         (position, (3,)), (rotation, (3, 3)), (velocity, (3,)), (angular_velocity, (3,)), (leg_forces, (6,))
     )
     A = np.empty((P.shape[0], 6))
-    _forward_acceleration_batch(_constants(platform, wrench), P, R, V, W, T, A)
+    _forward_acceleration_batch(packed_constants(platform), _loads(wrench), P, R, V, W, T, A)
     A = A.reshape(leading + (6,))
     return A[..., :3], A[..., 3:]
 

@@ -23,6 +23,7 @@ import numpy as np
 
 from stewart_ros.model.dynamics import acceleration_into, forward_acceleration, packed_constants, unpack_state
 from stewart_ros.model.jit import njit
+from stewart_ros.model.layout import STATE, STATE_SIZE, fields, no_loads
 from stewart_ros.model.platform import Platform
 from stewart_ros.model.rotations import euler_to_matrix, exp_so3_times, matrix_to_euler
 
@@ -50,15 +51,14 @@ class PlatformState(NamedTuple):
         return bool(all(np.all(np.isfinite(x)) for x in self))
 
     def packed(self) -> np.ndarray:
-        """The state as one array (18,): position, rotation (row major), velocity, angular velocity:
-        what the compiled kernels take."""
+        """The state as one array in the layout of layout.STATE (its fields in this order, the rotation
+        row major): what the compiled kernels take."""
         return np.concatenate([np.ravel(x) for x in self]).astype(float)
 
     @classmethod
     def from_packed(cls, x: np.ndarray) -> "PlatformState":
-        """A state of its own (copies) from a packed one."""
-        x = np.array(x, dtype=float)
-        return cls(x[0:3], x[3:12].reshape(3, 3), x[12:15], x[15:18])
+        """A state of its own (copies) from a packed one (..., STATE_SIZE), any leading dimensions."""
+        return cls(*fields(np.array(x, dtype=float), STATE))
 
 
 Forces = Callable[[float], np.ndarray]
@@ -76,9 +76,10 @@ def _dexp_inv_into(theta, w, out):
 
 
 @njit
-def rk4_into(constants, x, tau0, tau_half, tau1, h, out):
-    """out <- one RK4 step of h seconds from the packed state x (18,), with the leg forces tau0 at its
-    start, tau_half at its middle and tau1 at its end. Stages k = 1..4 evaluate eq. (24) at
+def rk4_into(constants, loads, x, tau0, tau_half, tau1, h, out):
+    """out <- one RK4 step of h seconds from the packed state x (layout.STATE) of the platform of
+    ``constants`` under ``loads`` (layout.PLATFORM, layout.LOADS; the loads held over the step), with
+    the leg forces tau0 at its start, tau_half at its middle and tau1 at its end. Stages k = 1..4 evaluate eq. (24) at
     p + c dp_(k-1), exp(c theta_(k-1)) R, v + c dv_(k-1), w + c dw_(k-1) (c = 0, h/2, h/2, h), with
     theta_k = dexp^-1(c theta_(k-1), w_k)."""
     p, R, v, w = unpack_state(x)
@@ -88,7 +89,7 @@ def rk4_into(constants, x, tau0, tau_half, tau1, h, out):
     turn = np.empty((4, 3))  # d theta / dt of each stage
     ps, vs, ws, th = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
     Rs = np.empty((3, 3))
-    acceleration_into(constants, p, R, v, w, tau0, M, C, G, J, acc[0])
+    acceleration_into(constants, loads, p, R, v, w, tau0, M, C, G, J, acc[0])
     for a in range(3):
         rate[0, a] = v[a]
         turn[0, a] = w[a]
@@ -100,7 +101,7 @@ def rk4_into(constants, x, tau0, tau_half, tau1, h, out):
             vs[a] = v[a] + c * acc[k - 1, a]
             ws[a] = w[a] + c * acc[k - 1, 3 + a]
         exp_so3_times(th[0], th[1], th[2], R, Rs)
-        acceleration_into(constants, ps, Rs, vs, ws, tau1 if k == 3 else tau_half, M, C, G, J, acc[k])
+        acceleration_into(constants, loads, ps, Rs, vs, ws, tau1 if k == 3 else tau_half, M, C, G, J, acc[k])
         for a in range(3):
             rate[k, a] = vs[a]
         _dexp_inv_into(th, ws, turn[k])
@@ -115,12 +116,12 @@ def rk4_into(constants, x, tau0, tau_half, tau1, h, out):
 
 
 @njit
-def semi_implicit_euler_into(constants, x, tau, h, out):
-    """out <- one semi-implicit Euler step from the packed state x: velocities first, then the pose
-    with the new velocities."""
+def semi_implicit_euler_into(constants, loads, x, tau, h, out):
+    """out <- one semi-implicit Euler step from the packed state x (as rk4_into): velocities first,
+    then the pose with the new velocities."""
     p, R, v, w = unpack_state(x)
     acc = np.empty(6)
-    acceleration_into(constants, p, R, v, w, tau, np.empty((6, 6)), np.empty(6), np.empty(6), np.empty((6, 6)), acc)
+    acceleration_into(constants, loads, p, R, v, w, tau, np.empty((6, 6)), np.empty(6), np.empty(6), np.empty((6, 6)), acc)
     p_new, R_new, v_new, w_new = unpack_state(out)
     for a in range(3):
         v_new[a] = v[a] + h * acc[a]
@@ -130,15 +131,19 @@ def semi_implicit_euler_into(constants, x, tau, h, out):
 
 
 def _unpacked(x: np.ndarray) -> PlatformState:
-    return PlatformState(x[0:3], x[3:12].reshape(3, 3), x[12:15], x[15:18])
+    return PlatformState(*fields(x, STATE))
+
+
+# The loads of the steps below: none (never written; the kernels only read their loads).
+_NO_LOADS = no_loads()
 
 
 def rk4_step(platform: Platform, state: PlatformState, t: float, dt: float, forces: Forces) -> PlatformState:
     """One RK4 (Munthe-Kaas on SO(3)) step of dt seconds from time t."""
     taus = np.empty((3, 6))
     taus[0], taus[1], taus[2] = forces(t), forces(t + 0.5 * dt), forces(t + dt)
-    out = np.empty(18)
-    rk4_into(packed_constants(platform), state.packed(), taus[0], taus[1], taus[2], float(dt), out)
+    out = np.empty(STATE_SIZE)
+    rk4_into(packed_constants(platform), _NO_LOADS, state.packed(), taus[0], taus[1], taus[2], float(dt), out)
     return _unpacked(out)
 
 
@@ -146,8 +151,8 @@ def semi_implicit_euler_step(
     platform: Platform, state: PlatformState, t: float, dt: float, forces: Forces
 ) -> PlatformState:
     """One semi-implicit Euler step: velocities first, then the pose with the new velocities."""
-    out = np.empty(18)
-    semi_implicit_euler_into(packed_constants(platform), state.packed(), np.asarray(forces(t), dtype=float), float(dt), out)
+    out = np.empty(STATE_SIZE)
+    semi_implicit_euler_into(packed_constants(platform), _NO_LOADS, state.packed(), np.asarray(forces(t), dtype=float), float(dt), out)
     return _unpacked(out)
 
 

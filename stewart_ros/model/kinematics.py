@@ -14,6 +14,7 @@ from typing import NamedTuple
 import numpy as np
 
 from stewart_ros.model.jit import njit
+from stewart_ros.model.layout import PLATFORM, STATE
 from stewart_ros.model.platform import Platform
 from stewart_ros.model.rotations import exp_so3
 
@@ -130,21 +131,23 @@ def forward_kinematics(
 
 @njit
 def legs_into(constants, x, lengths, rates):
-    """lengths (6) <- l_i (m, eq. 3) and rates (6) <- l_i' (m/s, eqs. 5-6) of the packed state x (18:
-    position, rotation row major, velocity, angular velocity); constants as packed_constants."""
+    """lengths (6) <- l_i (m, eq. 3) and rates (6) <- l_i' (m/s, eqs. 5-6) of the packed state x
+    (layout.STATE); constants as packed_constants (layout.PLATFORM)."""
+    p, R, v, w = x[STATE.position], x[STATE.rotation].reshape((3, 3)), x[STATE.velocity], x[STATE.angular_velocity]
+    base_points, platform_points = constants[PLATFORM.base_points], constants[PLATFORM.platform_points]
     for i in range(6):
-        q0, q1, q2 = constants[18 + 3 * i], constants[19 + 3 * i], constants[20 + 3 * i]  # B_i in {B}
-        b0 = x[3] * q0 + x[4] * q1 + x[5] * q2
-        b1 = x[6] * q0 + x[7] * q1 + x[8] * q2
-        b2 = x[9] * q0 + x[10] * q1 + x[11] * q2
-        d0 = x[0] + b0 - constants[3 * i]
-        d1 = x[1] + b1 - constants[3 * i + 1]
-        d2 = x[2] + b2 - constants[3 * i + 2]
+        q0, q1, q2 = platform_points[3 * i], platform_points[3 * i + 1], platform_points[3 * i + 2]  # B_i in {B}
+        b0 = R[0, 0] * q0 + R[0, 1] * q1 + R[0, 2] * q2
+        b1 = R[1, 0] * q0 + R[1, 1] * q1 + R[1, 2] * q2
+        b2 = R[2, 0] * q0 + R[2, 1] * q1 + R[2, 2] * q2
+        d0 = p[0] + b0 - base_points[3 * i]
+        d1 = p[1] + b1 - base_points[3 * i + 1]
+        d2 = p[2] + b2 - base_points[3 * i + 2]
         l = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-        w0, w1, w2 = x[15], x[16], x[17]
-        v0 = x[12] + w1 * b2 - w2 * b1
-        v1 = x[13] + w2 * b0 - w0 * b2
-        v2 = x[14] + w0 * b1 - w1 * b0
+        w0, w1, w2 = w[0], w[1], w[2]
+        v0 = v[0] + w1 * b2 - w2 * b1
+        v1 = v[1] + w2 * b0 - w0 * b2
+        v2 = v[2] + w0 * b1 - w1 * b0
         lengths[i] = l
         rates[i] = (d0 * v0 + d1 * v1 + d2 * v2) / l
 
@@ -156,16 +159,17 @@ def first_pose_outside(constants, positions, rotations, min_length, max_length, 
     length) for a leg, (-1, cond(J)) for a singularity. Compiled without the interpreter lock: a
     long trajectory is checked beside a running control loop."""
     J = np.empty((6, 6))
+    base_points, platform_points = constants[PLATFORM.base_points], constants[PLATFORM.platform_points]
     for n in range(positions.shape[0]):
         p, R = positions[n], rotations[n]
         for i in range(6):
-            q0, q1, q2 = constants[18 + 3 * i], constants[19 + 3 * i], constants[20 + 3 * i]
+            q0, q1, q2 = platform_points[3 * i], platform_points[3 * i + 1], platform_points[3 * i + 2]
             b0 = R[0, 0] * q0 + R[0, 1] * q1 + R[0, 2] * q2
             b1 = R[1, 0] * q0 + R[1, 1] * q1 + R[1, 2] * q2
             b2 = R[2, 0] * q0 + R[2, 1] * q1 + R[2, 2] * q2
-            d0 = p[0] + b0 - constants[3 * i]
-            d1 = p[1] + b1 - constants[3 * i + 1]
-            d2 = p[2] + b2 - constants[3 * i + 2]
+            d0 = p[0] + b0 - base_points[3 * i]
+            d1 = p[1] + b1 - base_points[3 * i + 1]
+            d2 = p[2] + b2 - base_points[3 * i + 2]
             l = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
             if not (l >= min_length and l <= max_length):
                 info[0], info[1] = i, l

@@ -13,6 +13,7 @@ from typing import NamedTuple
 import numpy as np
 
 from stewart_ros.model.jit import njit
+from stewart_ros.model.layout import POINT, POINT_SIZE, SAMPLE, SAMPLE_SIZE, fields
 from stewart_ros.model.rotations import exp_so3, exp_so3_times, left_jacobian_into, log_so3, log_so3_into
 
 
@@ -156,13 +157,9 @@ def _skew(v):
 
 
 # -- compiled sampling ----------------------------------------------------------------------------
-# A sample is packed as 24 numbers: position (3), rotation (9, row major), velocity (3), angular
-# velocity (3), acceleration (3), angular acceleration (3); a trajectory's points as 25: the time,
-# then the same fields. The controllers sample once per control period, where numpy's per-call cost
-# (~1 us a call, ~100 calls) was most of the loop's time.
-
-SAMPLE_SIZE = 24
-POINT_SIZE = 25
+# A sample is packed as layout.SAMPLE (pose, twist and the twist's derivative), a trajectory's points as
+# layout.POINT (the time, then a sample). The controllers sample once per control period, where
+# numpy's per-call cost (~1 us a call, ~100 calls) was most of the loop's time.
 _JACOBIAN_STEP = 1e-6  # of the central difference that gives d/dt J_l(r) along r'
 
 
@@ -184,8 +181,9 @@ def _quintic(p0, v0, a0, p1, v1, a1, T, tau):
 
 @njit
 def _angular_motion_into(r, dr, ddr, out):
-    """out[15:18], out[21:24] <- w = J_l(r) r', w' = J_l(r) r'' + (d/dt J_l(r)) r' (base frame), the
-    derivative of J_l by a central difference along r'."""
+    """The angular velocity and acceleration of the sample out <- w = J_l(r) r', w' = J_l(r) r'' +
+    (d/dt J_l(r)) r' (base frame), the derivative of J_l by a central difference along r'."""
+    angular_velocity, angular_acceleration = out[SAMPLE.angular_velocity], out[SAMPLE.angular_acceleration]
     jl, plus, minus = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
     left_jacobian_into(r[0], r[1], r[2], jl)
     h = _JACOBIAN_STEP
@@ -197,8 +195,8 @@ def _angular_motion_into(r, dr, ddr, out):
         for c in range(3):
             w += jl[a, c] * dr[c]
             dw += jl[a, c] * ddr[c] + (plus[a, c] - minus[a, c]) / (2.0 * h) * dr[c]
-        out[15 + a] = w
-        out[21 + a] = dw
+        angular_velocity[a] = w
+        angular_acceleration[a] = dw
 
 
 @njit
@@ -222,31 +220,34 @@ def _solve3(A, b, out):
 
 @njit
 def sample_points_into(points, t, out):
-    """out (24) <- the sample at time t (s) of the trajectory through ``points`` (n, 25); see
-    SampledTrajectory for the interpolation."""
+    """out (layout.SAMPLE) <- the sample at time t (s) of the trajectory through ``points`` (n,
+    layout.POINT); see SampledTrajectory for the interpolation."""
     n = points.shape[0]
-    if n == 1 or t < points[0, 0] or t >= points[n - 1, 0]:
-        k = 0 if t < points[0, 0] else n - 1
-        for a in range(12):
-            out[a] = points[k, 1 + a]
-        for a in range(12, 24):
-            out[a] = 0.0
+    time = POINT.time
+    if n == 1 or t < points[0, time] or t >= points[n - 1, time]:
+        k = 0 if t < points[0, time] else n - 1
+        out[SAMPLE.position] = points[k, POINT.position]
+        out[SAMPLE.rotation] = points[k, POINT.rotation]
+        for at_rest in (SAMPLE.velocity, SAMPLE.angular_velocity, SAMPLE.acceleration, SAMPLE.angular_acceleration):
+            out[at_rest] = 0.0
         return
-    low, high = 0, n - 1  # points[low, 0] <= t < points[high, 0]
+    low, high = 0, n - 1  # points[low].time <= t < points[high].time
     while high - low > 1:
         middle = (low + high) // 2
-        if points[middle, 0] <= t:
+        if points[middle, time] <= t:
             low = middle
         else:
             high = middle
     k0, k1 = points[low], points[low + 1]
-    T, tau = k1[0] - k0[0], t - k0[0]
+    T, tau = k1[time] - k0[time], t - k0[time]
+    p0, v0, a0 = k0[POINT.position], k0[POINT.velocity], k0[POINT.acceleration]
+    p1, v1, a1 = k1[POINT.position], k1[POINT.velocity], k1[POINT.acceleration]
+    position, velocity, acceleration = out[SAMPLE.position], out[SAMPLE.velocity], out[SAMPLE.acceleration]
     for a in range(3):
-        out[a], out[12 + a], out[18 + a] = _quintic(k0[1 + a], k0[13 + a], k0[19 + a], k1[1 + a], k1[13 + a],
-                                                    k1[19 + a], T, tau)  # fmt: skip
+        position[a], velocity[a], acceleration[a] = _quintic(p0[a], v0[a], a0[a], p1[a], v1[a], a1[a], T, tau)
     # The rotation vector r(tau) of R(t) R_k^T: from 0 with the start's w, w' to rho = log(R_k+1 R_k^T)
     # with J_l(rho)^-1 applied to the end's w, w'.
-    R0, R1 = k0[4:13].reshape((3, 3)), k1[4:13].reshape((3, 3))
+    R0, R1 = k0[POINT.rotation].reshape((3, 3)), k1[POINT.rotation].reshape((3, 3))
     relative = np.empty((3, 3))
     for a in range(3):
         for c in range(3):
@@ -254,12 +255,13 @@ def sample_points_into(points, t, out):
     rho, rho_rate, rho_acceleration, jl = np.empty(3), np.empty(3), np.empty(3), np.empty((3, 3))
     log_so3_into(relative, rho)
     left_jacobian_into(rho[0], rho[1], rho[2], jl)
-    _solve3(jl, k1[16:19], rho_rate)
-    _solve3(jl, k1[22:25], rho_acceleration)
+    _solve3(jl, k1[POINT.angular_velocity], rho_rate)
+    _solve3(jl, k1[POINT.angular_acceleration], rho_acceleration)
+    w0, dw0 = k0[POINT.angular_velocity], k0[POINT.angular_acceleration]
     r, dr, ddr = np.empty(3), np.empty(3), np.empty(3)
     for a in range(3):
-        r[a], dr[a], ddr[a] = _quintic(0.0, k0[16 + a], k0[22 + a], rho[a], rho_rate[a], rho_acceleration[a], T, tau)
-    exp_so3_times(r[0], r[1], r[2], R0, out[3:12].reshape((3, 3)))
+        r[a], dr[a], ddr[a] = _quintic(0.0, w0[a], dw0[a], rho[a], rho_rate[a], rho_acceleration[a], T, tau)
+    exp_so3_times(r[0], r[1], r[2], R0, out[SAMPLE.rotation].reshape((3, 3)))
     _angular_motion_into(r, dr, ddr, out)
 
 
@@ -270,10 +272,8 @@ def _sample_points_many(points, times, out):
 
 
 def unpack_samples(packed: np.ndarray) -> TrajectorySample:
-    """The TrajectorySample (views) of packed samples (..., 24)."""
-    lead = packed.shape[:-1]
-    return TrajectorySample(packed[..., 0:3], packed[..., 3:12].reshape(lead + (3, 3)), packed[..., 12:15],
-                            packed[..., 15:18], packed[..., 18:21], packed[..., 21:24])  # fmt: skip
+    """The TrajectorySample (views) of packed samples (..., layout.SAMPLE)."""
+    return TrajectorySample(*fields(packed, SAMPLE))
 
 
 class SampledTrajectory:
@@ -304,20 +304,20 @@ class SampledTrajectory:
         if n > 1 and np.any(np.diff(times) <= 0):
             raise ValueError("trajectory times must strictly increase")
         self.points = points = np.zeros((n, POINT_SIZE))
-        points[:, 0] = times
-        points[:, 1:4] = np.asarray(positions, dtype=float).reshape(n, 3)
-        points[:, 4:13] = np.asarray(rotations, dtype=float).reshape(n, 9)
-        positions, rotations = points[:, 1:4], points[:, 4:13].reshape(n, 3, 3)
+        points[:, POINT.time] = times
+        points[:, POINT.position] = np.asarray(positions, dtype=float).reshape(n, 3)
+        points[:, POINT.rotation] = np.asarray(rotations, dtype=float).reshape(n, 9)
+        positions, rotations = self.positions, self.rotations
         if n >= 2 and (velocities is None or accelerations is None):
             spline = CubicSpline(times, positions, axis=0, bc_type="not-a-knot" if n >= 4 else "natural")
         if velocities is not None:
-            points[:, 13:16] = np.asarray(velocities, dtype=float).reshape(n, 3)
+            points[:, POINT.velocity] = np.asarray(velocities, dtype=float).reshape(n, 3)
         elif n >= 2:
-            points[:, 13:16] = spline(times, 1)
+            points[:, POINT.velocity] = spline(times, 1)
         if accelerations is not None:
-            points[:, 19:22] = np.asarray(accelerations, dtype=float).reshape(n, 3)
+            points[:, POINT.acceleration] = np.asarray(accelerations, dtype=float).reshape(n, 3)
         elif n >= 2:
-            points[:, 19:22] = spline(times, 2)
+            points[:, POINT.acceleration] = spline(times, 2)
         if n >= 2 and (angular_velocities is None or angular_accelerations is None):
             # A not-a-knot spline through the rotation vectors relative to the first point (valid while
             # the motion stays within pi of it): w = J_l(r) r', w' = J_l(r) r'' + (J_l(r))' r'.
@@ -326,29 +326,29 @@ class SampledTrajectory:
             r, dr, ddr = (rotation_spline(times, order) for order in range(3))
             estimated_w, estimated_dw = _angular_motion(r, dr, ddr)
         if angular_velocities is not None:
-            points[:, 16:19] = np.asarray(angular_velocities, dtype=float).reshape(n, 3)
+            points[:, POINT.angular_velocity] = np.asarray(angular_velocities, dtype=float).reshape(n, 3)
         elif n >= 2:
-            points[:, 16:19] = estimated_w
+            points[:, POINT.angular_velocity] = estimated_w
         if angular_accelerations is not None:
-            points[:, 22:25] = np.asarray(angular_accelerations, dtype=float).reshape(n, 3)
+            points[:, POINT.angular_acceleration] = np.asarray(angular_accelerations, dtype=float).reshape(n, 3)
         elif n >= 2:
-            points[:, 22:25] = estimated_dw
+            points[:, POINT.angular_acceleration] = estimated_dw
 
-    times = property(lambda self: self.points[:, 0])
-    positions = property(lambda self: self.points[:, 1:4])
-    rotations = property(lambda self: self.points[:, 4:13].reshape(-1, 3, 3))
-    velocities = property(lambda self: self.points[:, 13:16])
-    angular_velocities = property(lambda self: self.points[:, 16:19])
-    accelerations = property(lambda self: self.points[:, 19:22])
-    angular_accelerations = property(lambda self: self.points[:, 22:25])
+    times = property(lambda self: self.points[:, POINT.time])
+    positions = property(lambda self: self.points[:, POINT.position])
+    rotations = property(lambda self: self.points[:, POINT.rotation].reshape(-1, 3, 3))
+    velocities = property(lambda self: self.points[:, POINT.velocity])
+    angular_velocities = property(lambda self: self.points[:, POINT.angular_velocity])
+    accelerations = property(lambda self: self.points[:, POINT.acceleration])
+    angular_accelerations = property(lambda self: self.points[:, POINT.angular_acceleration])
 
     @property
     def start_time(self) -> float:
-        return float(self.points[0, 0])
+        return float(self.points[0, POINT.time])
 
     @property
     def end_time(self) -> float:
-        return float(self.points[-1, 0])
+        return float(self.points[-1, POINT.time])
 
     def sample_into(self, t: float, out: np.ndarray) -> None:
         """out (24,) <- the packed sample at t (s): what a control loop calls, with no allocation."""
@@ -410,7 +410,9 @@ class SetpointEstimator:
             raise ValueError("no setpoint yet")
         newest_t, newest_p, newest_R = self.times[-1], self.positions[-1], self.rotations[-1]
         if len(self.times) == 1 or t - newest_t > self.horizon:
-            out[0:3], out[3:12], out[12:] = newest_p, newest_R.ravel(), 0.0
+            out[SAMPLE.position], out[SAMPLE.rotation] = newest_p, newest_R.ravel()
+            for at_rest in (SAMPLE.velocity, SAMPLE.angular_velocity, SAMPLE.acceleration, SAMPLE.angular_acceleration):
+                out[at_rest] = 0.0
             return
         _setpoint_sample_into(self._coefficients(), newest_R, t - newest_t, out)
 
@@ -431,10 +433,12 @@ def _setpoint_sample_into(coefficients, newest_rotation, u, out):
         rate[a] = coefficients[1, a] + 2.0 * coefficients[2, a] * u
     jl = np.empty((3, 3))
     left_jacobian_into(value[3], value[4], value[5], jl)
+    position, velocity, acceleration = out[SAMPLE.position], out[SAMPLE.velocity], out[SAMPLE.acceleration]
+    angular_velocity, angular_acceleration = out[SAMPLE.angular_velocity], out[SAMPLE.angular_acceleration]
     for a in range(3):
-        out[a] = value[a]
-        out[12 + a] = rate[a]
-        out[18 + a] = 2.0 * coefficients[2, a]
-        out[15 + a] = jl[a, 0] * rate[3] + jl[a, 1] * rate[4] + jl[a, 2] * rate[5]
-        out[21 + a] = 2.0 * (jl[a, 0] * coefficients[2, 3] + jl[a, 1] * coefficients[2, 4] + jl[a, 2] * coefficients[2, 5])
-    exp_so3_times(value[3], value[4], value[5], newest_rotation, out[3:12].reshape((3, 3)))
+        position[a] = value[a]
+        velocity[a] = rate[a]
+        acceleration[a] = 2.0 * coefficients[2, a]
+        angular_velocity[a] = jl[a, 0] * rate[3] + jl[a, 1] * rate[4] + jl[a, 2] * rate[5]
+        angular_acceleration[a] = 2.0 * (jl[a, 0] * coefficients[2, 3] + jl[a, 1] * coefficients[2, 4] + jl[a, 2] * coefficients[2, 5])
+    exp_so3_times(value[3], value[4], value[5], newest_rotation, out[SAMPLE.rotation].reshape((3, 3)))

@@ -1,7 +1,7 @@
 """The legs' actuators, between the command and the leg: a transport delay, a first-order force
 response with a rate limit, and force limits per leg. No ROS; SI units; everything off by default,
 and then the command acts unchanged. (Friction in the legs' joints is the dynamics' own:
-stewart_ros.model.dynamics.with_friction.)
+the loads of stewart_ros.model.layout.LOADS.)
 
 Per leg i, with c(t) the command in effect (after the simulator's timeout policy):
 

@@ -23,8 +23,9 @@ import numpy as np
 
 from stewart_ros.model.dynamics import forward_acceleration
 from stewart_ros.model.integrators import PlatformState
+from stewart_ros.model.layout import SAMPLE, SAMPLE_SIZE, STATE, STATE_SIZE, fields, pack_fields
 from stewart_ros.model.platform import Platform, default_platform_path, load_platform
-from stewart_ros.model.trajectories import SAMPLE_SIZE, SampledTrajectory, TrajectorySample, unpack_samples
+from stewart_ros.model.trajectories import SampledTrajectory, TrajectorySample, unpack_samples
 from stewart_ros.sim.closed_loop import ClosedLoop, ControlLaw
 from stewart_ros.sim.controller import PATH_CHECK_STEP, Controller, ControllerConfig, Rejected, check_poses
 from stewart_ros.sim.simulation import Simulation, SimulationConfig
@@ -62,9 +63,7 @@ class _SampledCallable:
         self.function = function
 
     def sample_into(self, t: float, out: np.ndarray) -> None:
-        s = self.function(t)
-        out[0:3], out[3:12], out[12:15] = s.position, np.ravel(s.rotation), s.velocity
-        out[15:18], out[18:21], out[21:24] = s.angular_velocity, s.acceleration, s.angular_acceleration
+        pack_fields(out, SAMPLE, self.function(t))
 
 
 def _duration_of(trajectory) -> float | None:
@@ -101,7 +100,7 @@ def simulate(trajectory=None, *, controller: ControlLaw | None = None, duration:
     if initial_state is None and motion is not None:  # where the motion starts, moving as it does
         start = np.empty(SAMPLE_SIZE)
         motion.sample_into(0.0, start)
-        initial_state = PlatformState.from_packed(start[:18])
+        initial_state = PlatformState.from_packed(start[:STATE_SIZE])  # a sample begins with a state
     initial = initial_state or PlatformState.at_rest(platform.home_position)
     simulation = Simulation(platform, SimulationConfig(physics_step=physics_step, integrator=integrator,
                                                        commands_expire=False, force_limit_policy=force_limit_policy),
@@ -116,7 +115,7 @@ def simulate(trajectory=None, *, controller: ControlLaw | None = None, duration:
         law = controller
     loop = ClosedLoop(simulation, law, round(control_period * 1e9))
     count = int(np.floor(duration / control_period + 1e-9)) + 1
-    states, forces, applied, lengths = np.empty((count, 18)), np.empty((count, 6)), np.empty((count, 6)), np.empty((count, 6))
+    states, forces, applied, lengths = np.empty((count, STATE_SIZE)), np.empty((count, 6)), np.empty((count, 6)), np.empty((count, 6))
     desired = np.empty((count, SAMPLE_SIZE)) if controller is None else None
     rows = 0
     for k in range(count):
@@ -133,7 +132,7 @@ def simulate(trajectory=None, *, controller: ControlLaw | None = None, duration:
         if simulation.fault is not None:
             break
     states, forces, applied, lengths = states[:rows], forces[:rows], applied[:rows], lengths[:rows]
-    state = PlatformState(states[:, 0:3], states[:, 3:12].reshape(-1, 3, 3), states[:, 12:15], states[:, 15:18])
+    state = PlatformState(*fields(states, STATE))
     acceleration, angular_acceleration = forward_acceleration(platform, *state, applied)
     return Run(np.arange(rows) * (round(control_period * 1e9) * 1e-9), *state, acceleration, angular_acceleration,
                forces, applied, lengths, unpack_samples(desired[:rows]) if desired is not None else None,

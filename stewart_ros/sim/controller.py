@@ -16,11 +16,12 @@ from typing import Callable
 import numpy as np
 
 from stewart_ros.model.control import computed_torque_into
-from stewart_ros.model.dynamics import packed_constants, with_wrench
+from stewart_ros.model.dynamics import packed_constants
 from stewart_ros.model.jit import njit
 from stewart_ros.model.kinematics import first_pose_outside, inverse_kinematics, legs_into
+from stewart_ros.model.layout import LOADS, SAMPLE, SAMPLE_SIZE, STATE, no_loads
 from stewart_ros.model.platform import Platform, same_geometry
-from stewart_ros.model.trajectories import SAMPLE_SIZE, SampledTrajectory, SetpointEstimator, stationary
+from stewart_ros.model.trajectories import SampledTrajectory, SetpointEstimator, stationary
 
 # A trajectory's path is checked at least this finely (s of trajectory time) where its points are
 # sparser: the finest control period in use here; at most PATH_CHECK_MAX_SAMPLES poses.
@@ -108,8 +109,9 @@ def _state_outside(constants, x, low, high, max_speed, max_turn):
     for i in range(6):
         if not (lengths[i] >= low and lengths[i] <= high):
             return 1
-    speed = np.sqrt(x[12] ** 2 + x[13] ** 2 + x[14] ** 2)
-    turn = np.sqrt(x[15] ** 2 + x[16] ** 2 + x[17] ** 2)
+    v, w = x[STATE.velocity], x[STATE.angular_velocity]
+    speed = np.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2)
+    turn = np.sqrt(w[0] ** 2 + w[1] ** 2 + w[2] ** 2)
     if not (speed <= max_speed and turn <= max_turn):
         return 2
     return 0
@@ -132,6 +134,7 @@ class Controller:
         self.log = log
         self.wrench = np.zeros(6)  # known external wrench, feed-forward (set_wrench)
         self._constants = packed_constants(platform)
+        self._loads = no_loads()  # layout.LOADS: the known wrench, written in place by set_wrench
         position = platform.home_position if hold_position is None else hold_position
         rotation = np.eye(3) if hold_rotation is None else hold_rotation
         self.hold_pose = (np.array(position, dtype=float), np.array(rotation, dtype=float))
@@ -153,7 +156,7 @@ class Controller:
         """Go on with other mass properties (a payload grasped or let go) from the next step; the
         geometry must stay the same (ValueError otherwise)."""
         same_geometry(self.platform, platform)
-        self.platform, self._constants = platform, with_wrench(packed_constants(platform), self.wrench)
+        self.platform, self._constants = platform, packed_constants(platform)
 
     def set_wrench(self, wrench) -> None:
         """A known external wrench [fx, fy, fz, nx, ny, nz] (N, N*m) at {B}'s origin, base frame, that
@@ -163,7 +166,7 @@ class Controller:
         if wrench.shape != (6,) or not np.all(np.isfinite(wrench)):
             raise ValueError(f"wrench: expected 6 finite numbers, got {wrench.ravel().tolist()}")
         self.wrench = wrench
-        self._constants = with_wrench(packed_constants(self.platform), wrench)
+        self._loads[LOADS.base_wrench] = wrench
 
     # -- desired motion ------------------------------------------------------------------------
 
@@ -205,15 +208,15 @@ class Controller:
     # -- measured state ------------------------------------------------------------------------
 
     def check_state(self, x: np.ndarray) -> None:
-        """check_pose and check_twist at once for a packed state (18,), compiled: what a 1 kHz
+        """check_pose and check_twist at once for a packed state (layout.STATE), compiled: what a 1 kHz
         controller does for every state."""
         code = _state_outside(self._constants, x, self.platform.min_leg_length - STATE_LENGTH_MARGIN,
                               self.platform.max_leg_length + STATE_LENGTH_MARGIN, self.config.max_state_speed,
                               self.config.max_state_angular_speed)  # fmt: skip
         if code == 1:
-            self.check_pose(x[0:3], x[3:12].reshape(3, 3))  # refuses with the reason
+            self.check_pose(x[STATE.position], x[STATE.rotation].reshape(3, 3))  # refuses with the reason
         elif code == 2:
-            self.check_twist(x[12:15], x[15:18])
+            self.check_twist(x[STATE.velocity], x[STATE.angular_velocity])
 
     def check_pose(self, position, rotation) -> None:
         """A measured pose the mechanism can be in: legs within the stroke limits (+-
@@ -243,7 +246,7 @@ class Controller:
                             "forgetting setpoints and measurements")  # fmt: skip
         if self.mode != "setpoint":
             self.motion.sample_into((self.last_time_ns - self.motion_start_ns) * 1e-9, self.desired)
-            pose = (self.desired[0:3].copy(), self.desired[3:12].reshape(3, 3).copy())
+            pose = (self.desired[SAMPLE.position].copy(), self.desired[SAMPLE.rotation].reshape(3, 3).copy())
         else:
             pose = self.hold_pose
         self.motion, self.motion_start_ns, self.mode, self.pending = stationary(*pose), 0, "hold", None
@@ -264,7 +267,7 @@ class Controller:
         """The command at t_ns into ``forces`` (and the desired sample into ``desired``): True, or
         False when there are no finite forces (counted as commands_withheld; nothing to send).
 
-        ``measured``: the packed state (18,) measured at measured_ns (default t_ns); used with
+        ``measured``: the packed state (layout.STATE) measured at measured_ns (default t_ns); used with
         feedback on when not older than state_timeout, else the command is feed-forward."""
         self.time_jumped = self.last_time_ns is not None and t_ns < self.last_time_ns
         if self.time_jumped:
@@ -278,13 +281,13 @@ class Controller:
         self.used_feedback = config.feedback and measured is not None
         try:
             if self.used_feedback:
-                finite = computed_torque_into(self._constants, desired, measured, config.kp, config.kd, self.forces,
-                                              self._error)  # fmt: skip
+                finite = computed_torque_into(self._constants, self._loads, desired, measured, config.kp, config.kd,
+                                              self.forces, self._error)  # fmt: skip
                 e = self._error
                 self.errors = (math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]) * 1e3,
                                math.degrees(math.sqrt(e[3] * e[3] + e[4] * e[4] + e[5] * e[5])))  # fmt: skip
             else:
-                finite = computed_torque_into(self._constants, desired, desired, 0.0, 0.0, self.forces, self._error)
+                finite = computed_torque_into(self._constants, self._loads, desired, desired, 0.0, 0.0, self.forces, self._error)
         except np.linalg.LinAlgError:  # J singular at the measured state
             finite = False
         if not finite:

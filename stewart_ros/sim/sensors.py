@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from stewart_ros.model.layout import STATE
 from stewart_ros.model.rotations import exp_so3
 
 
@@ -63,19 +64,19 @@ class Sensors:
         self._current: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     def measure(self, t_ns: int, state: np.ndarray, lengths: np.ndarray, rates: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(packed state (18,), leg lengths (6,), leg rates (6,)) as measured at t_ns, of the true
+        """(packed state (layout.STATE), leg lengths (6,), leg rates (6,)) as measured at t_ns, of the true
         packed state, lengths and rates at t_ns. Call once per new state."""
         c = self._rng.standard_normal
         config = self.config
         x = np.array(state, dtype=float)
         if config.position_noise:
-            x[0:3] += config.position_noise * c(3)
+            x[STATE.position] += config.position_noise * c(3)
         if config.orientation_noise:
-            x[3:12] = (exp_so3(config.orientation_noise * c(3)) @ x[3:12].reshape(3, 3)).ravel()
+            x[STATE.rotation] = (exp_so3(config.orientation_noise * c(3)) @ x[STATE.rotation].reshape(3, 3)).ravel()
         if config.velocity_noise:
-            x[12:15] += config.velocity_noise * c(3)
+            x[STATE.velocity] += config.velocity_noise * c(3)
         if config.angular_velocity_noise:
-            x[15:18] += config.angular_velocity_noise * c(3)
+            x[STATE.angular_velocity] += config.angular_velocity_noise * c(3)
         measured_lengths = np.array(lengths, dtype=float)
         if config.length_bias:
             measured_lengths += np.asarray(config.length_bias)

@@ -13,7 +13,7 @@ from typing import Callable
 
 import numpy as np
 
-from stewart_ros.model.dynamics import packed_constants, with_friction, with_wrench
+from stewart_ros.model.dynamics import packed_constants
 from stewart_ros.model.integrators import (
     PaperEulerState,
     PlatformState,
@@ -23,6 +23,7 @@ from stewart_ros.model.integrators import (
 )
 from stewart_ros.model.jit import njit
 from stewart_ros.model.kinematics import inverse_kinematics, jacobian, jacobian_condition, legs_into
+from stewart_ros.model.layout import LOADS_SIZE, PLATFORM, STATE, STATE_SIZE, pack_loads
 from stewart_ros.model.platform import Platform, same_geometry
 from stewart_ros.model.stroke_limits import enforce_stroke_limits
 from stewart_ros.sim.actuators import ActuatorConfig, Actuators
@@ -39,19 +40,21 @@ _METHODS = {"rk4": 0, "semi-implicit": 1}
 
 
 @njit
-def _physics_step(constants, method, x, tau0, tau1, tau2, h, min_length, max_length, out, lengths, rates):
-    """out <- one step of h s from the packed state x under the forces tau0, tau1, tau2 at its start,
+def _physics_step(constants, loads, method, x, tau0, tau1, tau2, h, out, lengths, rates):
+    """out <- one step of h s from the packed state x (layout.STATE) of the platform of ``constants``
+    (layout.PLATFORM) under ``loads`` (layout.LOADS) and the leg forces tau0, tau1, tau2 at its start,
     middle and end (semi-implicit Euler takes tau0); lengths and rates of the legs at out. Returns
-    _NONFINITE, _AT_LIMIT (a leg within LIMIT_TOLERANCE of a limit or past it: the caller applies the
-    end stop) or _OK."""
+    _NONFINITE, _AT_LIMIT (a leg within LIMIT_TOLERANCE of a stroke limit or past it: the caller applies
+    the end stop) or _OK."""
     if method == 0:
-        rk4_into(constants, x, tau0, tau1, tau2, h, out)
+        rk4_into(constants, loads, x, tau0, tau1, tau2, h, out)
     else:
-        semi_implicit_euler_into(constants, x, tau0, h, out)
-    for a in range(18):
+        semi_implicit_euler_into(constants, loads, x, tau0, h, out)
+    for a in range(STATE_SIZE):
         if not np.isfinite(out[a]):
             return _NONFINITE
     legs_into(constants, out, lengths, rates)
+    min_length, max_length = constants[PLATFORM.min_leg_length], constants[PLATFORM.max_leg_length]
     for i in range(6):
         if not (np.isfinite(lengths[i]) and np.isfinite(rates[i])):
             return _NONFINITE
@@ -137,11 +140,15 @@ class Simulation:
         self.sensors = None if self.config.sensors.ideal else Sensors(self.config.sensors)
         self._measured_key = None
         self._resets = 0
-        self._constants = self._plant_constants(platform)
+        self._constants = packed_constants(platform)
+        # The loads on the plant (layout.LOADS): the external wrench and the joints' friction, written in
+        # place when the wrench changes; the constants stay the platform's.
+        self._loads = np.zeros(LOADS_SIZE)
+        self._write_loads()
         state = initial_state or PlatformState.at_rest(platform.home_position)
         self.initial_state = PlatformState.from_packed(state.packed())
         self._x = state.packed()
-        self._next = np.empty(18)
+        self._next = np.empty(STATE_SIZE)
         self._lengths, self._rates = np.empty(6), np.empty(6)
         self._next_lengths, self._next_rates = np.empty(6), np.empty(6)
         legs_into(self._constants, self._x, self._lengths, self._rates)
@@ -158,15 +165,15 @@ class Simulation:
         """Go on with other mass properties (a payload grasped or let go) from the next step; the
         geometry must stay the same (ValueError otherwise)."""
         same_geometry(self.platform, platform)
-        self.platform, self._constants = platform, self._plant_constants(platform)
+        self.platform, self._constants = platform, packed_constants(platform)
 
-    def _plant_constants(self, platform: Platform) -> np.ndarray:
-        """The kernels' constants of the simulated plant: the platform, the current external wrench and
-        the joints' friction (a private copy)."""
+    def _write_loads(self) -> None:
+        """The kernels' loads of the simulated plant <- the current external wrench (in its frame) and the
+        joints' friction."""
         on_base = self.wrench_frame == "base"
-        constants = with_wrench(packed_constants(platform), self.wrench if on_base else None, None if on_base else self.wrench)
         config = self.config
-        return with_friction(constants, config.viscous_friction, config.coulomb_friction, config.coulomb_velocity)
+        pack_loads(self.wrench if on_base else None, None if on_base else self.wrench, config.viscous_friction,
+                   config.coulomb_friction, config.coulomb_velocity, out=self._loads)  # fmt: skip
 
     def set_wrench(self, wrench, frame: str = "base") -> None:
         """Apply an external wrench [fx, fy, fz, nx, ny, nz] (N, N*m) at {B}'s origin from the next step
@@ -186,7 +193,7 @@ class Simulation:
             self.reject_wrench(reason)
             raise ValueError(reason)
         self.wrench, self.wrench_frame, self.wrench_time_ns = wrench, frame, self.time_ns
-        self._constants = self._plant_constants(self.platform)
+        self._write_loads()
         self.counts["wrenches_received"] += 1
 
     def reject_wrench(self, reason: str) -> None:
@@ -199,7 +206,7 @@ class Simulation:
         if timeout > 0 and self.wrench_time_ns is not None and self.time_ns - self.wrench_time_ns > round(timeout * 1e9):
             self.log("info", f"external wrench older than wrench_timeout {timeout} s: removed")
             self.wrench, self.wrench_time_ns = np.zeros(6), None
-            self._constants = self._plant_constants(self.platform)
+            self._write_loads()
 
     def _reset_motion(self) -> None:
         self._x[:] = self.initial_state.packed()
@@ -224,7 +231,7 @@ class Simulation:
 
     @property
     def packed_state(self) -> np.ndarray:
-        """The current state as the kernels take it (18,): read it, do not keep or change it."""
+        """The current state as the kernels take it (layout.STATE): read it, do not keep or change it."""
         return self._x
 
     def _measurement(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -238,7 +245,7 @@ class Simulation:
 
     @property
     def measured_state(self) -> np.ndarray:
-        """The packed state (18,) as the pose and twist sensor reads it (the state itself without a
+        """The packed state (layout.STATE) as the pose and twist sensor reads it (the state itself without a
         sensor model): read it, do not keep or change it."""
         return self._x if self.sensors is None else self._measurement()[0]
 
@@ -263,7 +270,7 @@ class Simulation:
         return self._rates
 
     def jacobian_condition(self) -> float:
-        legs = inverse_kinematics(self.platform, self._x[0:3], self._x[3:12].reshape(3, 3))
+        legs = inverse_kinematics(self.platform, self._x[STATE.position], self._x[STATE.rotation].reshape(3, 3))
         return float(jacobian_condition(jacobian(legs)))
 
     # -- commands ------------------------------------------------------------------------------
@@ -345,8 +352,7 @@ class Simulation:
             if method is None:  # the paper's scheme, for reproduction only
                 status = self._paper_euler_step(t, step_ns, forces)
             else:
-                status = _physics_step(self._constants, method, self._x, *stages, step_ns * 1e-9,
-                                       self.platform.min_leg_length, self.platform.max_leg_length, self._next,
+                status = _physics_step(self._constants, self._loads, method, self._x, *stages, step_ns * 1e-9, self._next,
                                        self._next_lengths, self._next_rates)  # fmt: skip
         except np.linalg.LinAlgError:  # a singular mass matrix or Jacobian: the state left the geometry
             self._set_fault("the dynamics became singular")
