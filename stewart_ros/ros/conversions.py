@@ -15,7 +15,9 @@ from geometry_msgs.msg import Pose, PoseStamped, Transform, Twist, TwistStamped
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
+from stewart_ros.model.integrators import PlatformState
 from stewart_ros.model.jit import njit
+from stewart_ros.model.layout import STATE
 from stewart_ros.model.rotations import matrix_to_quaternion, quaternion_to_matrix
 from stewart_ros.model.trajectories import TrajectorySample
 from stewart_ros.ros.stamps import ns_to_stamp, stamp_fields, stamp_to_ns
@@ -202,13 +204,13 @@ def _unit_quaternion_matrix(qx: float, qy: float, qz: float, qw: float, what: st
 
 
 def odometry_state_from_cdr(data: bytes) -> tuple[int, str, np.ndarray]:
-    """(stamp ns, frame_id, packed state (18,): position, rotation row major, and the base-frame
+    """(stamp ns, frame_id, packed state (layout.STATE): position, rotation row major, and the base-frame
     velocity and angular velocity) of a serialized nav_msgs/Odometry, as odometry_from_cdr reads it
     and with its refusals, in plain floats: ~10 us where the general decoder's small numpy calls
     took ~70, on every state of a 1 kHz loop. Little-endian messages only; others go the general way."""
     if len(data) < 16 or data[0] != 0 or data[1] != 1:
         stamp, frame_id, _, p, R, v, w = odometry_from_cdr(data)
-        return stamp, frame_id, np.concatenate([p, R.ravel(), v, w])
+        return stamp, frame_id, PlatformState(p, R, v, w).packed()
     try:
         sec, nanosec, length = struct.unpack_from("<iII", data, 4)
         end = 16 + length
@@ -226,7 +228,9 @@ def odometry_state_from_cdr(data: bytes) -> tuple[int, str, np.ndarray]:
     if not all(math.isfinite(v) for v in values):
         raise MessageError(f"odometry: not finite: {[x, y, z]} {[vx, vy, vz, wx, wy, wz]}")
     r = _unit_quaternion_matrix(qx, qy, qz, qw, "odometry")
-    state = np.array([x, y, z, *r,  # the twist from the child (platform) frame into the base frame
+    # Packed as layout.STATE, written out (this runs for every state of a 1 kHz loop): the twist from the
+    # child (platform) frame into the base frame.
+    state = np.array([x, y, z, *r,
                       r[0] * vx + r[1] * vy + r[2] * vz, r[3] * vx + r[4] * vy + r[5] * vz, r[6] * vx + r[7] * vy + r[8] * vz,
                       r[0] * wx + r[1] * wy + r[2] * wz, r[3] * wx + r[4] * wy + r[5] * wz, r[6] * wx + r[7] * wy + r[8] * wz])  # fmt: skip
     return sec * 1_000_000_000 + nanosec, frame_id, state
@@ -286,7 +290,7 @@ def _quaternion_xyzw(r: list) -> tuple[float, float, float, float]:
 
 
 class StateMessages:
-    """The simulator's state messages serialized from a packed state (18,), for fixed frame ids: the
+    """The simulator's state messages serialized from a packed state (layout.STATE), for fixed frame ids: the
     layout is worked out once, each message is then one struct.pack (~5 us against ~15-60 us).
     The same bytes as pose_stamped_cdr, twist_stamped_cdr, odometry_cdr, joint_state_cdr."""
 
@@ -308,21 +312,28 @@ class StateMessages:
         return struct.pack("<iI", *stamp_fields(stamp_ns))
 
     def pose(self, x: np.ndarray, stamp_ns: int) -> bytes:
-        values = x[0:12].tolist()
-        return CDR_HEADER + self._stamp(stamp_ns) + self._base_tail + self._pose.pack(*values[:3], *_quaternion_xyzw(values[3:]))
+        """PoseStamped of a packed state (layout.STATE, or a sample: layout.SAMPLE begins with one)."""
+        values = x.tolist()
+        return CDR_HEADER + self._stamp(stamp_ns) + self._base_tail + self._pose.pack(*values[STATE.position],
+                                                                                      *_quaternion_xyzw(values[STATE.rotation]))  # fmt: skip
 
     def twist(self, x: np.ndarray, stamp_ns: int) -> bytes:
-        return CDR_HEADER + self._stamp(stamp_ns) + self._base_tail + self._twist.pack(*x[12:18].tolist())
+        """TwistStamped of a packed state (or sample), base frame."""
+        values = x.tolist()
+        return CDR_HEADER + self._stamp(stamp_ns) + self._base_tail + self._twist.pack(*values[STATE.velocity],
+                                                                                       *values[STATE.angular_velocity])  # fmt: skip
 
     def odometry(self, x: np.ndarray, stamp_ns: int) -> bytes:
+        """Odometry of a packed state: the twist turned into the platform frame (child_frame_id)."""
         values = x.tolist()
-        r = values[3:12]
-        vx, vy, vz, wx, wy, wz = values[12:18]
+        r = values[STATE.rotation]
+        vx, vy, vz = values[STATE.velocity]
+        wx, wy, wz = values[STATE.angular_velocity]
         body_twist = (r[0] * vx + r[3] * vy + r[6] * vz, r[1] * vx + r[4] * vy + r[7] * vz, r[2] * vx + r[5] * vy + r[8] * vz,
                       r[0] * wx + r[3] * wy + r[6] * wz, r[1] * wx + r[4] * wy + r[7] * wz, r[2] * wx + r[5] * wy + r[8] * wz)  # fmt: skip
         message = self._odometry
         struct.pack_into("<iI", message, 4, *stamp_fields(stamp_ns))
-        self._pose.pack_into(message, self._odometry_pose_at, *values[:3], *_quaternion_xyzw(r))
+        self._pose.pack_into(message, self._odometry_pose_at, *values[STATE.position], *_quaternion_xyzw(r))
         self._twist.pack_into(message, self._odometry_pose_at + 43 * 8, *body_twist)
         return bytes(message)
 

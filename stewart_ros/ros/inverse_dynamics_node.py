@@ -15,6 +15,7 @@ from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
+from stewart_ros.model.integrators import PlatformState
 from stewart_ros.ros import conversions
 from stewart_ros.ros.diagnostics import Diagnostics, StepTimes, matched_publishers
 from stewart_ros.ros.motion_input import (
@@ -217,7 +218,7 @@ class InverseDynamicsNode(Node):
         pose, twist = self.pose, self.twist
         if pose is None or twist is None or pose[0] != twist[0]:
             return None
-        return np.concatenate([pose[1], pose[2].ravel(), twist[1], twist[2]]), pose[0]
+        return PlatformState(pose[1], pose[2], twist[1], twist[2]).packed(), pose[0]
 
     def _newest_stamp(self) -> int | None:
         """The stamp of the newest complete measured state, or None."""

@@ -21,6 +21,7 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from stewart_ros.model.integrators import PlatformState
+from stewart_ros.model.layout import SAMPLE
 from stewart_ros.ros import conversions
 from stewart_ros.ros.diagnostics import Diagnostics, StepTimes, matched_publishers
 from stewart_ros.ros.inverse_dynamics_node import node_logger
@@ -443,7 +444,7 @@ class SimulatorNode(Node):
             if not self.loop.commanded:
                 return None
             desired = self.controller.desired
-            return desired[0:3].copy(), desired[3:12].reshape(3, 3).copy()
+            return desired[SAMPLE.position].copy(), desired[SAMPLE.rotation].reshape(3, 3).copy()
 
     def _publish_command(self, t_ns: int) -> None:
         """The in-process controller's command and desired motion at t_ns, as the inverse-dynamics

@@ -29,6 +29,7 @@ from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
 from stewart_ros.description.urdf import joint_state, robot_description
+from stewart_ros.model.layout import STATE, fields
 from stewart_ros.model.platform import Platform
 from stewart_ros.ros import conversions
 from stewart_ros.ros.markers import platform_markers
@@ -36,8 +37,8 @@ from stewart_ros.ros.topics import BEST_EFFORT_NEWEST_QOS, ListenedPublisher, co
 
 
 class Snapshot(NamedTuple):
-    """One instant of the simulation: stamp (ns of simulation time), packed state (18,) (position m,
-    rotation row major, velocity m/s and angular velocity rad/s, all in the base frame), the applied
+    """One instant of the simulation: stamp (ns of simulation time), packed state (layout.STATE:
+    position m, rotation, velocity m/s and angular velocity rad/s, all in the base frame), the applied
     leg forces (6,) N, and which legs are at a stroke limit (6,) bool."""
 
     stamp_ns: int
@@ -72,9 +73,9 @@ class ViewerTopics:
         if not (want_markers or self.joint_publisher.subscribers):
             return
         now = self.snapshot()
-        position, rotation = now.state[0:3], now.state[3:12].reshape(3, 3)
+        position, rotation, velocity, angular_velocity = fields(now.state, STATE)
         if self.joint_publisher.subscribers:
-            names, positions, velocities = joint_state(self.platform, position, rotation, now.state[12:15], now.state[15:18])
+            names, positions, velocities = joint_state(self.platform, position, rotation, velocity, angular_velocity)
             message = JointState(name=list(names), position=positions.tolist(), velocity=velocities.tolist(),
                                  effort=np.concatenate([now.forces, np.zeros(len(names) - 6)]).tolist())  # fmt: skip
             message.header.stamp = conversions.ns_to_stamp(now.stamp_ns, Time)
