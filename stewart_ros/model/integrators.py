@@ -23,7 +23,7 @@ import numpy as np
 
 from stewart_ros.model.dynamics import acceleration_into, forward_acceleration, packed_constants, unpack_state
 from stewart_ros.model.jit import njit
-from stewart_ros.model.layout import STATE, STATE_SIZE, fields, no_loads
+from stewart_ros.model.layout import STATE, STATE_SIZE, no_loads
 from stewart_ros.model.platform import Platform
 from stewart_ros.model.rotations import euler_to_matrix, exp_so3_times, matrix_to_euler
 
@@ -57,8 +57,8 @@ class PlatformState(NamedTuple):
 
     @classmethod
     def from_packed(cls, x: np.ndarray) -> "PlatformState":
-        """A state of its own (copies) from a packed one (..., STATE_SIZE), any leading dimensions."""
-        return cls(*fields(np.array(x, dtype=float), STATE))
+        """A state of its own (copies) from a packed one (layout.STATE)."""
+        return _unpacked(np.array(x, dtype=float))
 
 
 Forces = Callable[[float], np.ndarray]
@@ -131,7 +131,9 @@ def semi_implicit_euler_into(constants, loads, x, tau, h, out):
 
 
 def _unpacked(x: np.ndarray) -> PlatformState:
-    return PlatformState(*fields(x, STATE))
+    """The state (views) of a packed one (layout.STATE), written out: layout.fields costs ~2 us more a
+    call, a seventh of an RK4 step."""
+    return PlatformState(x[STATE.position], x[STATE.rotation].reshape(3, 3), x[STATE.velocity], x[STATE.angular_velocity])
 
 
 # The loads of the steps below: none (never written; the kernels only read their loads).
