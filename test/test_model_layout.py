@@ -118,6 +118,43 @@ def test_numba_compiles_the_names_to_the_literal_indices():
     assert read(constants, x) == expected
 
 
+def test_a_batch_is_the_layout_with_a_leading_axis():
+    """Per-run parameters as packed arrays (B, SIZE): row b of the constants and the loads is run b's,
+    the view a single-run kernel takes. A loop over the rows, compiled, steps three platforms (payloads
+    apart) under three loads (none; a wrench in {A}; one in {B} and friction) as three simulations
+    stepped one by one do, bit for bit. (Plumbing: the same kernel, fed by rows instead of objects.)"""
+    from stewart_ros.model.integrators import rk4_into
+    from stewart_ros.model.jit import njit
+
+    @njit(cache=False)  # a test's kernel calls the package's: numba's cache would not see those change
+    def batch_rk4(constants, loads, states, forces, h, out):
+        for b in range(states.shape[0]):
+            rk4_into(constants[b], loads[b], states[b], forces[b], forces[b], forces[b], h, out[b])
+
+    base = paper_platform()
+    platforms = [base, dataclasses.replace(base, **payload_fields(0.5, (0.01, 0.0, 0.02))),
+                 dataclasses.replace(base, **payload_fields(1.0, (0.0, 0.01, 0.03)))]  # fmt: skip
+    wrenches = [(None, "base"), ([1.0, 0.0, -2.0, 0.0, 0.1, 0.0], "base"), ([0.0, 1.0, 0.0, 0.02, 0.0, 0.0], "platform")]
+    frictions = [0.0, 0.0, 20.0]
+    constants = np.stack([packed_constants(p) for p in platforms])
+    constants.setflags(write=False)
+    loads = np.stack([pack_loads(w if frame == "base" else None, w if frame == "platform" else None, viscous_friction=f)
+                      for (w, frame), f in zip(wrenches, frictions)])  # fmt: skip
+    states = np.stack([PlatformState.at_rest(base.home_position + [0.0, 0.0, 0.01 * b]).packed() for b in range(3)])
+    forces = np.array([np.full(6, 3.0), np.full(6, 3.5), np.linspace(2.0, 4.0, 6)])
+    out = np.empty_like(states)
+    batch_rk4(constants, loads, states, forces, 1e-3, out)
+    for b, platform in enumerate(platforms):
+        simulation = Simulation(platform, SimulationConfig(viscous_friction=frictions[b], commands_expire=False),
+                                PlatformState.from_packed(states[b]))  # fmt: skip
+        if wrenches[b][0] is not None:
+            simulation.set_wrench(*wrenches[b])
+        simulation.set_command(forces[b])
+        simulation.step(1_000_000)
+        assert np.array_equal(simulation.packed_state, out[b]), b
+    assert not np.array_equal(out[0], out[1]) and not np.array_equal(out[1], out[2])
+
+
 # -- no literal offsets of the packed arrays outside the layout module -------------------------------
 
 # Slices and offsets that are fields of a packed state, sample or point, and indexing of the constants
