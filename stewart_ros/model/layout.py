@@ -23,7 +23,13 @@ global tuples as compile-time constants, so ``x[STATE.rotation]``, ``constants[P
 ``constants[PLATFORM.base_points.start + 3 * i]`` compile to the code of the literal indices (numba 0.68).
 
 For a batch of runs each of these is a 2-D C-contiguous array (B, SIZE): row b is run b's array,
-the view a single-run kernel takes (``constants[b]``, ``loads[b]``, ``states[b]``).
+the view a single-run kernel takes (``constants[b]``, ``loads[b]``, ``states[b]``). numba compiles a
+kernel once per argument type, and a read-only array is a type of its own: constants are read-only
+(packed_constants' cached arrays; a batch's after ``setflags(write=False)``), loads and states
+writable, so that every caller runs the specializations the warm-up has compiled.
+
+``fields`` (views of every field, any leading dimensions) loops over the layout in Python, ~2 us a
+call: a path that runs every step indexes the fields it needs by name instead.
 """
 
 from __future__ import annotations
