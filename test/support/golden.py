@@ -106,14 +106,35 @@ def differences(expected: dict[str, np.ndarray], actual: dict[str, np.ndarray]) 
     return lines
 
 
+# On another kind of machine than the one that recorded a trace the last bits may differ (see the
+# module's notes): there the trace is held to this relative tolerance instead, which still fails on
+# any change of the physics, and the bit-for-bit check waits for a trace recorded on that machine.
+# The paper's platform is open-loop unstable (e-fold in 0.114 s): over the traces' few seconds a
+# last-bit difference grows by up to ~1e4.
+OTHER_MACHINE_RTOL = 1e-9
+
+
 def assert_matches(name: str, actual: dict[str, np.ndarray]) -> None:
-    """The trace equals the stored one, bit for bit; else AssertionError listing what differs."""
+    """The trace equals the stored one, bit for bit (to OTHER_MACHINE_RTOL on another kind of
+    machine than the one that recorded it); else AssertionError listing what differs."""
     expected, meta = load(name)
     lines = differences(expected, actual)
-    if lines:
-        here = machine()
-        where = "" if meta.get("machine") == here else f"\nrecorded on {meta.get('machine')}, run on {here}"
-        raise AssertionError(f"golden trace {name} (commit {meta.get('commit')}) not reproduced:\n  " + "\n  ".join(lines) + where)
+    if not lines:
+        return
+    here = machine()
+    if meta.get("machine") != here:
+        close = [k for k in expected if k in actual and expected[k].shape == actual[k].shape
+                 and expected[k].dtype.kind == "f"
+                 and np.allclose(actual[k], expected[k], rtol=OTHER_MACHINE_RTOL,
+                                 atol=OTHER_MACHINE_RTOL * max(1.0, float(np.nanmax(np.abs(expected[k]), initial=0.0))),
+                                 equal_nan=True)]
+        lines = [line for line in lines if line.split(":", 1)[0] not in close]
+        if not lines:
+            print(f"golden trace {name}: recorded on {meta.get('machine')}, run on {here}: within "
+                  f"{OTHER_MACHINE_RTOL:g} relative, not bit for bit (record it here: tools/record_golden.py)")
+            return
+    where = "" if meta.get("machine") == here else f"\nrecorded on {meta.get('machine')}, run on {here}"
+    raise AssertionError(f"golden trace {name} (commit {meta.get('commit')}) not reproduced:\n  " + "\n  ".join(lines) + where)
 
 
 # -- offline cases ------------------------------------------------------------------------------
