@@ -113,6 +113,29 @@ def test_a_trajectory_waits_for_its_start_then_ends_in_a_hold():
     np.testing.assert_array_equal(controller.desired[12:], np.zeros(12))
 
 
+def test_the_end_of_a_trajectory_is_said_once_at_its_last_point():
+    """A user watching a run learns from the log that the motion is over (msg_docs: after a
+    trajectory ends the node holds its final pose)."""
+    heard = []
+    controller = Controller(PLATFORM, ControllerConfig(kp=0.0, kd=0.0), log=lambda level, text: heard.append((level, text)))
+    controller.set_trajectory(line(HOME, [0.0, 0.0, 0.01], 0.5), start_ns=100 * MS)
+    for t_ms in range(0, 600, 1):  # the motion runs from 100 ms to 600 ms
+        controller.update(t_ms * MS)
+    assert heard == []
+    for t_ms in range(600, 800, 1):
+        controller.update(t_ms * MS)
+    assert heard == [("info", "trajectory complete at t = 0.600 s: holding its final pose")]
+    controller.set_trajectory(line(HOME, [0.0, 0.01, 0.0], 0.2), start_ns=900 * MS)  # a new one is said again
+    for t_ms in range(800, 1200, 1):
+        controller.update(t_ms * MS)
+    assert heard[1:] == [("info", "trajectory complete at t = 1.100 s: holding its final pose")]
+    controller.set_trajectory(line(HOME, [0.0, 0.01, 0.0], 0.2), start_ns=1300 * MS)
+    controller.update(1400 * MS)
+    controller.update(1000 * MS)  # time went back before its end: that trajectory never completes
+    controller.update(2000 * MS)
+    assert [level for level, _ in heard[2:]] == ["warning"] and "jumped back" in heard[2][1]
+
+
 def test_setpoints_on_a_straight_line_give_its_velocity():
     controller = Controller(PLATFORM, ControllerConfig(kp=0.0, kd=0.0))
     velocity = np.array([0.004, -0.002, 0.003])

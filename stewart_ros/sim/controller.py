@@ -137,6 +137,9 @@ class Controller:
         self.hold_pose = (np.array(position, dtype=float), np.array(rotation, dtype=float))
         self.motion, self.motion_start_ns, self.mode = stationary(*self.hold_pose), 0, "hold"
         self.pending: tuple[SampledTrajectory, int] | None = None
+        # ns on the controller's clock when the active trajectory reaches its last point, until that
+        # is said (once: a user watching a run learns from it that the motion is over).
+        self._completion_ns: int | None = None
         self.setpoints = SetpointEstimator(window=self.config.setpoint_window)
         self.last_time_ns: int | None = None
         self.time_jumped = False  # the last update found time gone back (the caller forgets its measurements)
@@ -247,6 +250,7 @@ class Controller:
         else:
             pose = self.hold_pose
         self.motion, self.motion_start_ns, self.mode, self.pending = stationary(*pose), 0, "hold", None
+        self._completion_ns = None
         self.setpoints.clear()
 
     def desired_at(self, t_ns: int) -> np.ndarray:
@@ -254,6 +258,10 @@ class Controller:
         over first."""
         if self.pending is not None and t_ns >= self.pending[1]:
             (self.motion, self.motion_start_ns), self.pending, self.mode = self.pending, None, "trajectory"
+            self._completion_ns = self.motion_start_ns + round(self.motion.end_time * 1e9)
+        if self._completion_ns is not None and t_ns >= self._completion_ns and self.mode == "trajectory":
+            self._completion_ns = None
+            self.log("info", f"trajectory complete at t = {t_ns * 1e-9:.3f} s: holding its final pose")
         if self.mode == "setpoint" and len(self.setpoints):
             self.setpoints.sample_into(t_ns * 1e-9, self.desired)
         else:
