@@ -41,8 +41,15 @@ def _with_lengths(columns: dict, platform, sample: TrajectorySample) -> dict:
 
 
 def command_inverse(args) -> int:
+    from stewart_ros.sim.controller import Rejected, check_poses
+
     platform = _platform(args)
     times, sample = csv_io.read_trajectory(args.trajectory)
+    if not args.allow_outside_stroke:  # as simulate and the controller refuse such a pose
+        try:
+            check_poses(platform, sample.position, sample.rotation, math.inf, lambda k: f"{args.trajectory}: line {k + 2}")
+        except Rejected as error:
+            raise csv_io.CsvError(f"{error} (--allow-outside-stroke computes its forces all the same)") from None
     forces = inverse_dynamics(platform, *sample)
     if not np.all(np.isfinite(forces)):
         bad = int(np.flatnonzero(~np.all(np.isfinite(forces), axis=1))[0])
@@ -80,7 +87,7 @@ def command_simulate(args) -> int:
     platform = _platform(args)
     times, sample = csv_io.read_trajectory(args.trajectory)
     if times[0] < 0.0:
-        raise csv_io.CsvError(f"{args.trajectory}: line 2, column t: the trajectory starts before t = 0 ({times[0]!r})")
+        raise csv_io.CsvError(f"{args.trajectory}: line 2, column t: the trajectory starts before t = 0 ({float(times[0])!r})")
     try:
         trajectory = SampledTrajectory(times, *sample)
         run = simulate(trajectory, platform=platform, kp=args.kp, kd=args.kd, control_period=args.control_period,
@@ -207,9 +214,14 @@ def build_parser() -> argparse.ArgumentParser:
 
     inverse = commands.add_parser("inverse", parents=[params], help="leg forces of a trajectory (eq. 22)",
                                   description="Leg forces (N) that produce each row of a trajectory CSV, by "
-                                  "inverse dynamics (paper eq. 22). Writes t,f1..f6 and leg lengths l1..l6 (m).")
+                                  "inverse dynamics (paper eq. 22). Writes t,f1..f6 and leg lengths l1..l6 (m). "
+                                  "Exit code 2 for a pose whose legs are outside the platform's stroke limits, "
+                                  "naming the line and the leg.")
     inverse.add_argument("trajectory", metavar="TRAJ.csv", help="trajectory CSV (pose, twist, accelerations)")
     inverse.add_argument("-o", "--output", required=True, metavar="FORCES.csv", help="output force CSV")
+    inverse.add_argument("--allow-outside-stroke", action="store_true",
+                         help="compute the forces of poses whose legs are outside the stroke limits too (refused by "
+                         "default, as simulate and the nodes refuse them)")  # fmt: skip
     inverse.set_defaults(run=command_inverse)
 
     forward = commands.add_parser("forward", parents=[params], help="platform motion under leg forces (eq. 24)",

@@ -57,6 +57,11 @@ def read_columns(path: str | Path, columns: Sequence[str]) -> dict[str, np.ndarr
     header = [name.strip() for name in rows[0]]
     missing = [name for name in columns if name not in header]
     if missing:
+        separator = next((s for s in (";", "\t") if len(header) == 1 and s in header[0]), None)
+        if separator is not None:  # a spreadsheet's export in a locale whose list separator is not a comma
+            name = "semicolon" if separator == ";" else "tab"
+            raise CsvError(f"{path}: line 1: the fields are {name}-separated; this format needs commas between "
+                           f"fields and a decimal point in numbers (header {','.join(columns)})")  # fmt: skip
         raise CsvError(f"{path}: line 1: missing column(s) {', '.join(missing)}; expected {','.join(columns)}")
     duplicated = sorted({name for name in header if header.count(name) > 1 and name in columns})
     if duplicated:
@@ -83,8 +88,8 @@ def read_columns(path: str | Path, columns: Sequence[str]) -> dict[str, np.ndarr
         bad = np.flatnonzero(steps <= 0)
         if bad.size:
             line = bad[0] + 3
-            raise CsvError(f"{path}: line {line}, column t: time must strictly increase ({data['t'][bad[0] + 1]!r} "
-                           f"after {data['t'][bad[0]]!r})")
+            raise CsvError(f"{path}: line {line}, column t: time must strictly increase ({float(data['t'][bad[0] + 1])!r} "
+                           f"after {float(data['t'][bad[0]])!r})")
     return data
 
 
@@ -118,7 +123,7 @@ def read_trajectory(path: str | Path) -> tuple[np.ndarray, TrajectorySample]:
     norms = np.linalg.norm(quaternions, axis=1)
     far = np.flatnonzero(np.abs(norms - 1.0) > QUATERNION_NORM_TOLERANCE)
     if far.size:
-        raise CsvError(f"{path}: line {far[0] + 2}, columns qw..qz: quaternion norm {norms[far[0]]!r} is not 1")
+        raise CsvError(f"{path}: line {far[0] + 2}, columns qw..qz: quaternion norm {float(norms[far[0]])!r} is not 1")
     stack = lambda *names: np.column_stack([data[name] for name in names])  # noqa: E731
     sample = TrajectorySample(
         stack("x", "y", "z"),

@@ -242,7 +242,7 @@ BAD_INPUTS = {
         'forward', 'line 2', 'column t'),
     'repeated t': (
         lambda d, s: _forces_file(d, [FORCE_HEADER] + _force_rows()[:3] + ['0.002,1,2,3,4,5,6']),
-        'forward', 'line 5', 'column t'),
+        'forward', 'line 5', 'column t: time must strictly increase (0.002 after 0.002)'),
     'decreasing t': (
         lambda d, s: _trajectory_file(d, s, lambda lines: _set_field(lines, 4, 't', '0.0005')),
         'inverse', 'line 4', 'column t'),
@@ -256,11 +256,17 @@ BAD_INPUTS = {
     'header only': (lambda d, s: _forces_file(d, [FORCE_HEADER]), 'forward', 'no data rows', None),
     'quaternion far from unit norm': (
         lambda d, s: _trajectory_file(d, s, lambda lines: _set_field(lines, 3, 'qw', '0.999')),
-        'inverse', 'line 3', 'qw'),
+        'inverse', 'line 3', 'qw..qz: quaternion norm 0.999'),
     'non-finite trajectory value': (
         lambda d, s: _trajectory_file(d, s, lambda lines: _set_field(lines, 5, 'alx', 'NaN')),
         'inverse', 'line 5', 'column alx'),
     'missing input file': (lambda d, s: d / 'no_such_file.csv', 'forward', 'cannot read', None),
+    'pose outside the stroke': (  # legs of 839 mm against a 270-420 mm stroke, as simulate refuses
+        lambda d, s: _trajectory_file(d, s, lambda lines: _set_field(lines, 4, 'z', '0.9')),
+        'inverse', 'line 4', 'leg_1 length 0.8'),
+    'semicolon-separated': (  # a spreadsheet's export in a locale whose list separator is ';'
+        lambda d, s: _forces_file(d, [FORCE_HEADER.replace(',', ';')] + [r.replace(',', ';') for r in _force_rows()]),
+        'forward', 'line 1', 'semicolon-separated'),
     'bad initial state': (
         lambda d, s: _trajectory_file(d, s, lambda lines: _set_field(lines, 2, 'qz', '0.5')),
         'initial-state', 'line 2', 'qw..qz'),
@@ -290,8 +296,20 @@ def test_bad_input(case, section4, tmp_path, capsys):
     if column:
         assert column in err, err
     assert 'Traceback' not in err
+    assert 'np.' not in err  # plain numbers, not numpy reprs
     assert not output.exists()
     assert list(outputs.iterdir()) == []  # no temporary either
+
+
+def test_inverse_computes_poses_outside_the_stroke_when_told_to(section4, platform, tmp_path, capsys):
+    high = _trajectory_file(tmp_path, section4, lambda lines: _set_field(lines, 4, 'z', '0.9'))
+    output = tmp_path / 'forces.csv'
+    code, out, err = run_main(capsys, 'inverse', high, '-o', output, '--allow-outside-stroke')
+    assert code == 0, err
+    times, sample = csv_io.read_trajectory(high)
+    lengths = csv_io.read_columns(output, csv_io.LENGTH_COLUMNS)
+    assert lengths['l1'][2] > platform.max_leg_length  # the row at z = 0.9 m is there, as asked
+    np.testing.assert_allclose(csv_io.read_forces(output)[1], inverse_dynamics(platform, *sample), rtol=1e-12, atol=1e-12)
 
 
 def test_bad_input_through_the_console_script(section4, tmp_path):

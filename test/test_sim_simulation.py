@@ -294,6 +294,21 @@ def test_per_leg_force_limits_bound_what_acts():
     np.testing.assert_array_equal(applied[-1], np.array(high))
 
 
+def test_refused_actuator_and_sensor_settings_are_said_in_plain_numbers():
+    """The nodes give the cores numpy arrays (their array parameters): the messages show numbers."""
+    from stewart_ros.sim.sensors import SensorConfig
+
+    refusals = []
+    for make in (lambda: ActuatorConfig(min_force=tuple(np.full(6, 5.0)), max_force=tuple(np.full(6, 1.0))),
+                 lambda: ActuatorConfig(max_force=tuple(np.full(5, 1.0))),
+                 lambda: SensorConfig(length_bias=tuple(np.full(4, 1e-3)))):  # fmt: skip
+        with pytest.raises(ValueError) as refused:
+            make()
+        refusals.append(str(refused.value))
+    assert refusals[0] == "min_force [5.0, 5.0, 5.0, 5.0, 5.0, 5.0] above max_force [1.0, 1.0, 1.0, 1.0, 1.0, 1.0] for some leg"
+    assert all("np." not in text for text in refusals), refusals
+
+
 def test_ideal_actuators_and_no_friction_change_nothing_bit_for_bit():
     """Plumbing: the model switched off is skipped, not evaluated as the identity."""
     runs = []

@@ -35,13 +35,18 @@ PLANT_PARAMETERS = [
 ]  # fmt: skip
 
 
+def _floats(values) -> tuple[float, ...]:
+    """Plain floats of a parameter's array (messages then show numbers, not numpy reprs)."""
+    return tuple(float(v) for v in values)
+
+
 def plant_config(p: dict) -> dict:
     """The SimulationConfig fields of these parameters (ValueError for values the cores refuse)."""
     actuators = ActuatorConfig(delay=p["actuator_delay"], time_constant=p["actuator_time_constant"],
-                               rate_limit=p["actuator_rate_limit"], min_force=tuple(p["actuator_min_force"]),
-                               max_force=tuple(p["actuator_max_force"]))  # fmt: skip
+                               rate_limit=p["actuator_rate_limit"], min_force=_floats(p["actuator_min_force"]),
+                               max_force=_floats(p["actuator_max_force"]))  # fmt: skip
     sensors = SensorConfig(seed=p["sensor_seed"], length_noise=p["sensor_length_noise"],
-                           length_bias=tuple(p["sensor_length_bias"]), length_quantum=p["sensor_length_quantum"],
+                           length_bias=_floats(p["sensor_length_bias"]), length_quantum=p["sensor_length_quantum"],
                            rate_noise=p["sensor_rate_noise"], position_noise=p["sensor_position_noise"],
                            orientation_noise=p["sensor_orientation_noise"], velocity_noise=p["sensor_velocity_noise"],
                            angular_velocity_noise=p["sensor_angular_velocity_noise"], delay=p["sensor_delay"])  # fmt: skip

@@ -40,9 +40,10 @@ class ActuatorConfig:
         for name in ("min_force", "max_force"):
             value = getattr(self, name)
             if len(value) not in (0, 6) or not all(math.isfinite(v) for v in value):
-                raise ValueError(f"{name} must be empty or 6 finite forces, got {list(value)!r}")
+                raise ValueError(f"{name} must be empty or 6 finite forces, got {[float(v) for v in value]!r}")
         if self.min_force and self.max_force and any(lo > hi for lo, hi in zip(self.min_force, self.max_force)):
-            raise ValueError(f"min_force {list(self.min_force)} above max_force {list(self.max_force)} for some leg")
+            raise ValueError(f"min_force {[float(v) for v in self.min_force]} above max_force {[float(v) for v in self.max_force]} "
+                             "for some leg")
 
     @property
     def ideal(self) -> bool:

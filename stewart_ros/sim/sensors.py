@@ -44,7 +44,7 @@ class SensorConfig:
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"{name} must be finite and not negative, got {value!r}")
         if len(self.length_bias) not in (0, 6) or not all(math.isfinite(v) for v in self.length_bias):
-            raise ValueError(f"length_bias must be empty or 6 finite lengths, got {list(self.length_bias)!r}")
+            raise ValueError(f"length_bias must be empty or 6 finite lengths, got {[float(v) for v in self.length_bias]!r}")
 
     @property
     def ideal(self) -> bool:
