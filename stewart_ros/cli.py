@@ -325,8 +325,10 @@ def build_parser() -> argparse.ArgumentParser:
     workspace.set_defaults(run=command_workspace)
 
     from stewart_ros.bag_cli import add_bag_commands
+    from stewart_ros.ros_cli import add_ros_commands
 
     add_bag_commands(commands)
+    add_ros_commands(commands)
     return parser
 
 

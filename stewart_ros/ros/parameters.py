@@ -236,7 +236,8 @@ def watch_parameters(node: Node, table: list[Param], live: set[str], apply: Call
         except ConfigError as error:
             return SetParametersResult(successful=False, reason=str(error))
         if changes:
-            node.get_logger().info(f"parameters changed: {changes}")
+            said = ", ".join(f"{name} {_plain(value)!r}" for name, value in changes.items())
+            node.get_logger().info(f"parameters changed: {said}")
         return SetParametersResult(successful=True)
 
     node.add_on_set_parameters_callback(callback)
