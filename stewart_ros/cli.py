@@ -178,6 +178,27 @@ def command_geometry(args) -> int:
     return 0
 
 
+def command_platform(args) -> int:
+    from stewart_ros import platform_report
+    from stewart_ros.model.rotations import quaternion_to_matrix
+
+    platform = _platform(args)
+    position = None if args.position is None else np.array(args.position, dtype=float)
+    rotation = None
+    if args.orientation is not None:
+        x, y, z, w = args.orientation
+        norm = math.sqrt(x * x + y * y + z * z + w * w)
+        if not (np.all(np.isfinite(args.orientation)) and abs(norm - 1.0) <= 1e-3):
+            print(f"error: --orientation must be a unit quaternion x y z w, got norm {norm:g}", file=sys.stderr)
+            return 2
+        rotation = quaternion_to_matrix(np.array([w, x, y, z]) / norm)
+    if position is not None and not np.all(np.isfinite(position)):
+        print("error: --position must be three finite numbers (m)", file=sys.stderr)
+        return 2
+    print(platform_report.report(platform, args.params or "the paper's platform", position, rotation))
+    return 0
+
+
 def command_workspace(args) -> int:
     from stewart_ros import workspace_report
     from stewart_ros.model.workspace import constant_orientation_workspace
@@ -310,6 +331,17 @@ def build_parser() -> argparse.ArgumentParser:
         geometry.add_argument(f"--{name.replace('_', '-')}", dest=name, type=float, default=None,
                               help="SI units, as in the platform file (default: from --params)")
     geometry.set_defaults(run=command_geometry)
+
+    platform = commands.add_parser(
+        "platform", parents=[params], help="what a controller needs of a platform: pose, legs, holding forces",
+        description="Print, as YAML, what a controller's author needs of a platform file at a pose (default: home): "
+        "the pose, the six leg lengths, the stroke, the leg forces that hold the platform at rest there, max_force, "
+        "cond(J) and the masses. SI units, base frame, legs leg_1..leg_6 in the order of the file's base_points.")
+    platform.add_argument("--position", type=float, nargs=3, metavar=("X", "Y", "Z"),
+                          help="m, the platform frame's origin in base (default: the file's home_position)")
+    platform.add_argument("--orientation", type=float, nargs=4, metavar=("X", "Y", "Z", "W"),
+                          help="unit quaternion (default: 0 0 0 1)")
+    platform.set_defaults(run=command_platform)
 
     workspace = commands.add_parser(
         "workspace", parents=[params], help="where the platform can go, and at what cost",

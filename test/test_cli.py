@@ -312,6 +312,31 @@ def test_inverse_computes_poses_outside_the_stroke_when_told_to(section4, platfo
     np.testing.assert_allclose(csv_io.read_forces(output)[1], inverse_dynamics(platform, *sample), rtol=1e-12, atol=1e-12)
 
 
+@pytest.mark.parametrize('pose', [[], ['--position', '0.01', '-0.005', '0.39', '--orientation', '0', '0', '0.0871557', '0.9961947']],
+                         ids=['home', 'moved and turned'])
+def test_platform_prints_the_legs_and_the_holding_forces_of_virtual_work(pose, capsys):
+    """The figures a controller needs (msg_docs), against the test reference's geometry and virtual
+    work on the platform file read as YAML."""
+    import yaml
+    from scipy.spatial.transform import Rotation
+
+    import reference
+
+    code, out, err = run_main(capsys, 'platform', *pose)
+    assert code == 0, err
+    shown = yaml.safe_load(out)
+    position = np.array(shown['pose']['position'], dtype=float)
+    rotation = Rotation.from_quat(shown['pose']['orientation']).as_matrix()
+    if not pose:
+        np.testing.assert_array_equal(position, reference.CONTRACT.home)
+        np.testing.assert_array_equal(rotation, np.eye(3))
+    lengths, condition = reference.legs_and_condition(position, rotation)
+    np.testing.assert_allclose(shown['leg_lengths'], lengths, rtol=1e-6)
+    np.testing.assert_allclose(shown['holding_forces'], reference.holding_forces(position, rotation), rtol=1e-6)
+    assert shown['stroke'] == [reference.CONTRACT.min_length, reference.CONTRACT.max_length]
+    assert shown['within_stroke'] is True and shown['jacobian_condition'] == pytest.approx(condition, rel=1e-3)
+
+
 def test_bad_input_through_the_console_script(section4, tmp_path):
     bad = _forces_file(tmp_path, [FORCE_HEADER] + _force_rows()[:1] + ['0.001,1,2,3,x,5,6'])
     output = tmp_path / 'out.csv'
