@@ -333,8 +333,12 @@ def startup_runs(executable: str, bad_parameters, directory: Path) -> dict:
 
 
 def assert_help_lists(result, executable: str, names) -> None:
+    """--help of BIN/executable: exit 0, the usage line names the program as it was started (not the
+    ros2 run form), and every name is listed."""
     code, out, err, _ = result
     assert code == 0, err
+    usage = out.splitlines()[0]
+    assert usage in (f"usage: {program} [--help] [--ros-args ...]" for program in (BIN / executable, executable)), usage
     for name in names:
         assert name in out, f"{name} missing from {executable} --help:\n{out}"
 

@@ -323,6 +323,7 @@ def test_bag_info_prints_what_ros2_bag_info_does(real_run, capsys):
         start, end = min(times), max(times)
         (mcap,) = bag.glob('*.mcap')
         assert fields['Files'] == mcap.name and fields['Storage id'] == 'mcap'
+        assert fields['ROS Distro'] == 'jazzy'  # the messages' distribution, as rosbag2 writes it
         size = mcap.stat().st_size
         assert fields['Bag size'] == (f'{size / 1024:.1f} KiB' if size < 1024 ** 2 else f'{size / 1024 ** 2:.1f} MiB')
         assert fields['Messages'] == str(len(times))
@@ -341,6 +342,7 @@ def test_bag_info_prints_what_ros2_bag_info_does(real_run, capsys):
     sim = info_fields(run_main(capsys, 'bag', 'info', real_run.sim_time_bag)[1])[0]
     sim_start, sim_duration = float(sim['Start'].split('(')[1].rstrip(')')), float(sim['Duration'].rstrip('s'))
     assert 0 <= sim_start < 0.1 and SIM_SECONDS <= sim_start + sim_duration < SIM_SECONDS + 2.0, sim
+    assert sim['Start'].startswith('simulation time ') and '1970' not in sim['End'], sim  # not a date in 1970
     wall = info_fields(run_main(capsys, 'bag', 'info', real_run.bag)[1])[0]
     assert abs(float(wall['Start'].split('(')[1].rstrip(')')) - time.time()) < 600
 

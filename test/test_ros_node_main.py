@@ -80,3 +80,15 @@ def test_a_node_stuck_in_a_callback_says_where_before_it_is_killed(tmp_path):
             process.kill()
     err = process.stderr.read()
     assert "most recent call first" in err and "in stuck" in err, err
+
+
+@pytest.mark.parametrize("argv0, shown", [
+    ("/ws/install/stewart_ros/lib/stewart_ros/simulator", "ros2 run stewart_ros simulator"),  # what ros2 run starts
+    (".venv/bin/simulator", ".venv/bin/simulator"),  # as typed
+    ("/no/such/venv/bin/simulator", "/no/such/venv/bin/simulator"),  # not what PATH finds
+    ("/src/stewart_ros/ros/simulator_node.py", "python -m stewart_ros.ros.simulator_node"),  # python -m
+])  # fmt: skip
+def test_the_usage_line_shows_the_program_as_it_was_started(argv0, shown):
+    from stewart_ros.ros.node_main import program_name
+
+    assert program_name(argv0, "simulator") == shown

@@ -94,6 +94,7 @@ def test_colcon_built_executables_start_and_publish(installed, ros, processes):
     helps = run_commands({name: [executables / name, "--help"] for name in NODES}, env=env, cwd=ws)
     for name, (code, out, err, _) in helps.items():
         assert code == 0 and "parameters:" in out, (name, code, out, err)
+        assert out.startswith(f"usage: ros2 run stewart_ros {name} [--help]"), out  # started as ros2 run starts it
 
     # The installed nodes publish. (Those that need no numba kernel to do so: the installed copy has
     # no compiled cache yet, and inverse_dynamics' first command compiles the dynamics, ~9 s here

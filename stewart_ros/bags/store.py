@@ -7,7 +7,8 @@ The bags are rosbag2 bags: a directory with one MCAP file (profile ``ros2``, CDR
 the publishers, as rosbag2 serialises them, and the ``type_description_hash``), meant for ``ros2 bag
 play/info`` on a full ROS install (not tried here: rosbag2 is not installable from PyPI). Unlike
 rosbag2, the MCAP channels carry no ``topic_type_hash`` (rosbags does not write it; rosbag2 treats
-it as optional) and ``ros_distro`` reads ``rosbags``. stewart_ros.bags.writer writes them.
+it as optional) and the MCAP's own ``ros_distro`` record reads ``rosbags`` (metadata.yaml's reads
+``jazzy``, the message set). stewart_ros.bags.writer writes them.
 """
 
 from __future__ import annotations
@@ -130,8 +131,15 @@ def _format_size(size: int) -> str:
     return f"{value:.{0 if unit == 0 else 1}f} {('B', 'KiB', 'MiB', 'GiB', 'TiB')[unit]}"
 
 
-def _format_time(ns: int) -> str:
+# Bag times before this (s since the epoch: 2001-09-09) are not dates: a bag stamped on simulation
+# time (`bag record --use-sim-time`) starts near 0, where a date would read January 1970.
+DATE_THRESHOLD_S = 1_000_000_000
+
+
+def _format_time(ns: int, simulation_time: bool = False) -> str:
     seconds, fraction = divmod(int(ns), 1_000_000_000)
+    if simulation_time or seconds < DATE_THRESHOLD_S:
+        return f"simulation time {seconds}.{fraction:09d} s ({seconds}.{fraction:09d})"
     return f"{time.strftime('%b %e %Y %H:%M:%S', time.localtime(seconds))}.{fraction:09d} ({seconds}.{fraction:09d})"
 
 
@@ -160,9 +168,12 @@ def info(bag_path) -> str:
             files, storage = list(metadata["relative_file_paths"]), metadata["storage_identifier"]
             start = int(metadata["starting_time"]["nanoseconds_since_epoch"])
             duration = int(metadata["duration"]["nanoseconds"])
+            # What stewart-ros bag record says of its clock (stewart_ros.ros.bag_recorder).
+            simulation_time = str((metadata.get("custom_data") or {}).get("stewart_ros.time", "")).startswith("sim_time")
         else:
             files, storage = [path.name], path.suffix.lstrip(".")
             start, duration = reader.start_time, reader.duration
+            simulation_time = False
         count = reader.message_count
         if count == 0:  # rosbags reports a sentinel start for an empty bag
             start = duration = 0
@@ -182,7 +193,8 @@ def info(bag_path) -> str:
     lines += [f"Bag size:          {_format_size(size)}", f"Storage id:        {storage}",
               f"ROS Distro:        {distro}",
               f"Duration:          {duration // 1_000_000_000}.{duration % 1_000_000_000:09d}s",
-              f"Start:             {_format_time(start)}", f"End:               {_format_time(start + duration)}",
+              f"Start:             {_format_time(start, simulation_time)}",
+              f"End:               {_format_time(start + duration, simulation_time)}",
               f"Messages:          {count}"]  # fmt: skip
     rows = [f"Topic: {name} | Type: {msgtype} | Count: {n} | Serialization Format: {serialization} | "
             f"QoS: {_format_qos(offers)}" for name, (msgtype, n, serialization, offers) in topics.items()]  # fmt: skip

@@ -13,6 +13,7 @@ from stewart_ros.bags.checksums import write_chunk_crcs
 from stewart_ros.bags.store import BagError, BagFailure
 
 BAG_VERSION = 9  # rosbag2 Jazzy's metadata version
+ROS_DISTRO = "jazzy"  # the message set of the bags (the PyPI wheels are Jazzy's)
 
 
 def open_bag(out: Path, custom_data: dict[str, str]):
@@ -47,6 +48,7 @@ def close_bag(out: Path, writer, total: int, failure) -> bool:
         writer.close()
         for mcap in out.glob("*.mcap"):
             write_chunk_crcs(mcap)
+        _name_the_distro(out / "metadata.yaml")
         return True
     except Exception as error:
         writer.abort()
@@ -57,3 +59,14 @@ def close_bag(out: Path, writer, total: int, failure) -> bool:
         except OSError:
             where = f"the partial data is in {out}, which is not a complete bag"
         raise BagFailure(f"{out}: the bag could not be closed ({error}); {where}") from None
+
+
+def _name_the_distro(metadata: Path) -> None:
+    """metadata.yaml's ros_distro as rosbag2 writes it, the distribution of the messages: rosbags
+    writes its own name there (ros2 bag info and stewart-ros bag info print it)."""
+    text = metadata.read_text()
+    named = text.replace("\n  ros_distro: rosbags\n", f"\n  ros_distro: {ROS_DISTRO}\n", 1)
+    if named != text:
+        temporary = metadata.with_name(metadata.name + ".tmp")
+        temporary.write_text(named)
+        os.replace(temporary, metadata)

@@ -6,10 +6,12 @@ from __future__ import annotations
 import argparse
 import faulthandler
 import os
+import shutil
 import signal
 import sys
 import threading
 import time
+from pathlib import Path
 from typing import Callable
 
 import rclpy
@@ -69,12 +71,13 @@ def run(node_factory: Callable[[], Node], node_name: str, summary: str, table: l
     kills a node that does not stop. Meant as a process's main, not to be called twice in one process."""
     argv = sys.argv if argv is None else argv
     non_ros = rclpy.utilities.remove_ros_args(argv)[1:]
-    parser = argparse.ArgumentParser(prog=f"ros2 run stewart_ros {node_name}", add_help=False)
+    program = program_name(argv[0] if argv else "", node_name)
+    parser = argparse.ArgumentParser(prog=program, add_help=False)
     parser.add_argument("-h", "--help", action="store_true")
     known, unknown = parser.parse_known_args(non_ros)
     if known.help:
         try:
-            print(help_text(node_name, summary, table, live))
+            print(help_text(node_name, summary, table, live, program))
         except BrokenPipeError:  # `--help | head`
             pass
         return 0
@@ -139,6 +142,22 @@ def run(node_factory: Callable[[], Node], node_name: str, summary: str, table: l
             sys.stderr.flush()
             os._exit(0)
     return 0
+
+
+def program_name(argv0: str, node_name: str) -> str:
+    """How the node was started, for its usage line: the ros2 run form for the executable ros2 run
+    starts (<prefix>/lib/stewart_ros/NAME), ``python -m MODULE`` for a module, else the command as
+    typed (its bare name when that is what PATH finds)."""
+    path = Path(argv0)
+    if path.parent.name == "stewart_ros" and path.parent.parent.name == "lib":
+        return f"ros2 run stewart_ros {node_name}"
+    if path.suffix == ".py":
+        parts = path.resolve().with_suffix("").parts
+        if "stewart_ros" in parts:
+            return f"python -m {'.'.join(parts[len(parts) - 1 - parts[::-1].index('stewart_ros'):])}"
+    if path.is_absolute() and (found := shutil.which(path.name)) and Path(found).resolve() == path.resolve():
+        return path.name
+    return argv0 or node_name
 
 
 class _WarmUp(threading.Thread):

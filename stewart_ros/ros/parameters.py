@@ -166,8 +166,11 @@ TYPE_NAMES = {Parameter.Type.BOOL: "bool", Parameter.Type.INTEGER: "int", Parame
               Parameter.Type.STRING: "string", Parameter.Type.DOUBLE_ARRAY: "double[]"}  # msg_docs' names
 
 
-def help_text(node_name: str, summary: str, table: list[Param], live: set[str] = frozenset()) -> str:
-    lines = [f"usage: ros2 run stewart_ros {node_name} [--help] [--ros-args ...]", "", summary, "", "parameters:"]
+def help_text(node_name: str, summary: str, table: list[Param], live: set[str] = frozenset(),
+              program: str | None = None) -> str:  # fmt: skip
+    """The node's --help: ``program`` is how it was started (default: the ros2 run form)."""
+    program = program or f"ros2 run stewart_ros {node_name}"
+    lines = [f"usage: {program} [--help] [--ros-args ...]", "", summary, "", "parameters:"]
     for p in table:
         details = [TYPE_NAMES[parameter_type(p)], f"default: {p.default!r}", constraints(p),
                    "changes at run time" if p.name in live else "read-only"]  # fmt: skip
