@@ -134,6 +134,16 @@ def test_the_end_of_a_trajectory_is_said_once_at_its_last_point():
     controller.update(1000 * MS)  # time went back before its end: that trajectory never completes
     controller.update(2000 * MS)
     assert [level for level, _ in heard[2:]] == ["warning"] and "jumped back" in heard[2][1]
+    # A motion given as a function (stewart_ros.simulate's) ends at its duration.
+    from stewart_ros.model.trajectories import PaperSectionIV
+    from stewart_ros.sim.api import _SampledCallable
+
+    heard.clear()
+    controller = Controller(PLATFORM, ControllerConfig(kp=0.0, kd=0.0), log=lambda level, text: heard.append((level, text)))
+    controller.pending = (_SampledCallable(PaperSectionIV(HOME)), 0)
+    for t_ms in range(0, 1100, 10):
+        controller.update(t_ms * MS)
+    assert heard == [("info", "trajectory complete at t = 1.000 s: holding its final pose")]
 
 
 def test_setpoints_on_a_straight_line_give_its_velocity():

@@ -60,6 +60,7 @@ class _SampledCallable:
 
     def __init__(self, function: Callable[[float], TrajectorySample]):
         self.function = function
+        self.end_time = float(getattr(function, "duration", np.inf))  # s: where the motion ends, if it says
 
     def sample_into(self, t: float, out: np.ndarray) -> None:
         s = self.function(t)

@@ -258,7 +258,8 @@ class Controller:
         over first."""
         if self.pending is not None and t_ns >= self.pending[1]:
             (self.motion, self.motion_start_ns), self.pending, self.mode = self.pending, None, "trajectory"
-            self._completion_ns = self.motion_start_ns + round(self.motion.end_time * 1e9)
+            end = getattr(self.motion, "end_time", math.inf)  # a motion given as a function may have none
+            self._completion_ns = self.motion_start_ns + round(end * 1e9) if math.isfinite(end) else None
         if self._completion_ns is not None and t_ns >= self._completion_ns and self.mode == "trajectory":
             self._completion_ns = None
             self.log("info", f"trajectory complete at t = {t_ns * 1e-9:.3f} s: holding its final pose")
