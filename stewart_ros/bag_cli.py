@@ -105,7 +105,8 @@ def add_bag_commands(commands) -> None:
     record.add_argument("-o", "--output", metavar="DIR",
                         help="the new bag directory, which must not exist (default: rosbag2_YYYY_MM_DD-HH_MM_SS)")
     record.add_argument("topics", nargs="*", metavar="TOPIC",
-                        help="topics to record (default: every topic of the contract); names outside the "
+                        help="topics to record (default: the contract's topics but platform/odom, ground_truth/platform/odom and the viewers' "
+                        "robot_description, description/joint_states and platform/markers); names outside the "
                         "contract are recorded once a publisher appears")  # fmt: skip
     record.add_argument("-a", "--all", action="store_true",
                         help="record every topic that has a publisher, also those that appear later "

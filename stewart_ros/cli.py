@@ -1,12 +1,14 @@
-"""``stewart-ros``: the offline command line (no ROS needed).
+"""``stewart-ros``: the offline command line (no ROS needed), and the demo, the bag verbs (bag_cli.py) and
+the ROS tools (ros_cli.py), which start rclpy.
 
-    stewart-ros inverse TRAJ.csv -o FORCES.csv [--params PLATFORM.yaml]
+    stewart-ros inverse TRAJ.csv -o FORCES.csv [--params PLATFORM.yaml] [--allow-outside-stroke]
     stewart-ros forward FORCES.csv -o TRAJ.csv [--params ...] [--initial-state TRAJ.csv]
                         [--integrator rk4|semi-implicit|paper-euler] [--dt S] [--interp cubic|linear|zoh]
     stewart-ros simulate TRAJ.csv -o RUN.csv [--params ...] [--kp KP] [--kd KD] [--control-period S]
                          [--physics-step S] [--integrator ...] [--duration S]
     stewart-ros paper [-o DIR]
     stewart-ros urdf [--params PLATFORM.yaml] [-o FILE.urdf] [--base-frame F] [--platform-frame F]
+    stewart-ros geometry -o PLATFORM.yaml [...] | platform [--params ...] | workspace [...] | demo [...]
 
 Exit codes: 0 success, 2 bad input (the message names the file, line and column), 1 other failure.
 """
@@ -22,25 +24,28 @@ from pathlib import Path
 
 import numpy as np
 
-from stewart_ros import csv_io
-from stewart_ros.model.dynamics import inverse_dynamics
-from stewart_ros.model.integrators import INTEGRATORS, INTERPOLATIONS, PlatformState, integrate, interpolated_forces
-from stewart_ros.model.kinematics import leg_lengths
-from stewart_ros.model.platform import PlatformError, default_platform_path, load_platform
-from stewart_ros.model.trajectories import TrajectorySample
+# The model (numba, scipy) is imported where a command needs it: the ROS tools, which do not, start
+# 1.5 s sooner (stewart_ros.ros_cli).
 
 
 def _platform(args):
+    from stewart_ros.model.platform import default_platform_path, load_platform
+
     return load_platform(args.params or default_platform_path())
 
 
-def _with_lengths(columns: dict, platform, sample: TrajectorySample) -> dict:
+def _with_lengths(columns: dict, platform, sample) -> dict:
+    from stewart_ros import csv_io
+    from stewart_ros.model.kinematics import leg_lengths
+
     lengths = leg_lengths(platform, sample.position, sample.rotation)
     columns.update({name: lengths[:, k] for k, name in enumerate(csv_io.LENGTH_COLUMNS)})
     return columns
 
 
 def command_inverse(args) -> int:
+    from stewart_ros import csv_io
+    from stewart_ros.model.dynamics import inverse_dynamics
     from stewart_ros.sim.controller import Rejected, check_poses
 
     platform = _platform(args)
@@ -60,6 +65,10 @@ def command_inverse(args) -> int:
 
 
 def command_forward(args) -> int:
+    from stewart_ros import csv_io
+    from stewart_ros.model.integrators import PlatformState, integrate, interpolated_forces
+    from stewart_ros.model.trajectories import TrajectorySample
+
     platform = _platform(args)
     times, forces = csv_io.read_forces(args.forces)
     if args.initial_state:
@@ -80,6 +89,7 @@ def command_forward(args) -> int:
 
 
 def command_simulate(args) -> int:
+    from stewart_ros import csv_io
     from stewart_ros.model.rotations import rotation_angle_between
     from stewart_ros.model.trajectories import SampledTrajectory
     from stewart_ros.sim.api import simulate
@@ -161,6 +171,7 @@ def command_urdf(args) -> int:
 def command_geometry(args) -> int:
     from stewart_ros.bags.outputs import write_bytes_atomically
     from stewart_ros.model.geometry import SymmetricLayout, platform_yaml, symmetric_platform
+    from stewart_ros.model.platform import load_platform
 
     template = _platform(args)
     layout = SymmetricLayout(base_radius=args.base_radius, platform_radius=args.platform_radius,
@@ -222,10 +233,15 @@ GEOMETRY_OPTIONS = ("platform_mass", "cylinder_mass", "piston_mass", "cylinder_c
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from stewart_ros import csv_io
+    from stewart_ros.model.integrators import INTEGRATORS, INTERPOLATIONS
+
     parser = argparse.ArgumentParser(
         prog="stewart-ros",
-        description="Offline tools of stewart_ros: inverse and forward dynamics of a Stewart platform on "
-        "CSV files (SI units), and the reproduction of Jing & Li (2022).",
+        description="The stewart_ros command: offline tools (inverse and forward dynamics and the closed loop of "
+        "a Stewart platform on CSV files, SI units; the reproduction of Jing & Li (2022); platform files), the "
+        "demo over ROS 2, bags without rosbag2, and topic, param, service and diagnostics tools for "
+        "installations without the ros2 CLI.",
         epilog="CSV contract: trajectory columns " + ",".join(csv_io.TRAJECTORY_COLUMNS)
         + "; force columns " + ",".join(csv_io.FORCE_COLUMNS) + ". Extra columns are allowed.",
     )
@@ -365,11 +381,19 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    from stewart_ros import ros_cli
+
+    argv = sys.argv[1:] if argv is None else argv
     try:  # stacks on demand, as the nodes have them (a hung `bag record`)
         faulthandler.register(signal.SIGUSR1, all_threads=True)
     except ValueError:  # io.UnsupportedOperation: called in-process with a stderr that has no file
         pass
+    if argv[:1] in ([name] for name in ros_cli.COMMANDS):
+        return ros_cli.main(argv)  # without the model's imports
+    from stewart_ros import csv_io
+    from stewart_ros.model.platform import PlatformError
+
+    args = build_parser().parse_args(argv)
     for option in ("dt", "control_period", "physics_step", "duration"):
         value = getattr(args, option, None)
         if value is not None and not (np.isfinite(value) and value > 0):

@@ -106,6 +106,18 @@ def _diagnostics(args) -> int:
     return diagnostics(args.once, args.timeout, args.keys)
 
 
+COMMANDS = ("topic", "param", "service", "diagnostics")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``stewart-ros COMMAND ...`` for these commands alone: stewart_ros.cli.main hands them here, so
+    that they start without the model's imports."""
+    parser = argparse.ArgumentParser(prog="stewart-ros")
+    add_ros_commands(parser.add_subparsers(dest="command", required=True, metavar="COMMAND"))
+    args = parser.parse_args(argv)
+    return args.run(args)
+
+
 WITHOUT_ROS2 = "for installations without the ros2 CLI (it is not on PyPI); with it, `ros2 {}` does the same"
 
 
@@ -161,7 +173,7 @@ def add_ros_commands(commands) -> None:
                           "ros2 topic hz.")  # fmt: skip
     hz.add_argument("topic", metavar="TOPIC")
     hz.add_argument("-w", "--window", type=int, default=10000, metavar="N", help="messages (default: %(default)s)")
-    hz.add_argument("--duration", type=float, default=None, metavar="S",
+    hz.add_argument("--duration", type=_positive, default=None, metavar="S",
                     help="end after S s (exit 1 if fewer than two messages came; default: at Ctrl-C)")
     hz.set_defaults(run=_tool(_hz))
 
