@@ -6,7 +6,8 @@ How a block is read: each line is one command (``\\`` joins lines); a line endin
 background job (numbered from 1 in its block, its output in a log); ``kill %1 %2`` stops those jobs
 (SIGTERM, or the signal given) and each must exit 0; a comment ``# wait for NODE to log "TEXT"``
 waits until that job's log says TEXT; a viewer (``.venv/bin/rerun FILE.rrd``, which needs a display)
-is not opened, its file is checked with ``rerun rrd verify`` instead. Every other line must exit 0.
+is not opened, its file is checked with ``rerun rrd verify`` instead. Every other line must exit 0,
+and nothing may log an error or a traceback.
 A ``python`` block runs as a script; a number it prints must be the figure its comment quotes. The
 ROS parts run the simulator in lockstep, so they end. No job may outlive its block.
 """
@@ -56,6 +57,7 @@ class Shell:
         self.folder = folder
         self.env = child_environment()
         self.jobs: dict[int, Job] = {}
+        self.started = 0  # jobs of every block, for the names of their logs
         self.transcript: list[str] = []
         self.timings: list[tuple[float, str]] = []  # s per line, for the report
 
@@ -72,6 +74,8 @@ class Shell:
                 self.run_line(line)
             assert not [n for n, j in self.jobs.items() if j.process.poll() is None], \
                 f"jobs still running at the end of the block:\n{self.describe()}"  # fmt: skip
+            for job in self.jobs.values():  # what a newcomer reads in the terminal: no error
+                assert "[ERROR]" not in job.output() and "Traceback" not in job.output(), self.describe()
             self.jobs = {}
         else:
             raise AssertionError(f"the tour has a {language} block, which this test cannot run")
@@ -109,11 +113,13 @@ class Shell:
         done = subprocess.run(words, cwd=self.folder, env=self.env, capture_output=True, text=True, timeout=COMMAND_TIMEOUT)
         self.transcript.append(done.stdout[-2000:] + done.stderr[-2000:])
         assert done.returncode == 0, f"{' '.join(words)}: exit {done.returncode}\n{self.describe()}"
+        assert "Traceback" not in done.stderr and "[ERROR]" not in done.stderr, f"{' '.join(words)}:\n{done.stderr}"
         return done.stdout
 
     def start(self, words: list[str]) -> None:
         number = len(self.jobs) + 1
-        log = self.folder / f".job{number}_{Path(words[0]).name}.log"
+        self.started += 1
+        log = self.folder / f".job{self.started:02d}_{Path(words[0]).name}.log"
         with open(log, "w") as output:
             process = subprocess.Popen(words, cwd=self.folder, env=self.env, stdout=output, stderr=subprocess.STDOUT)
         self.jobs[number] = Job(words, log, process)
