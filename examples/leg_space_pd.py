@@ -32,10 +32,14 @@ Parameters (``--ros-args -p name:=value``): ``leg_lengths`` (m, six, the referen
 
 from __future__ import annotations
 
+import signal
+import threading
+
 import rclpy
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
@@ -81,15 +85,20 @@ class LegSpacePD(Node):
 
 
 def main() -> None:
-    rclpy.init()
+    # Ctrl-C and SIGTERM end the loop between two callbacks. rclpy's own handlers would shut the
+    # context down at once, under a callback that is still running: it fails (RCLError), exit 1.
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
     node = LegSpacePD()
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    while not stop.is_set():
+        executor.spin_once(timeout_sec=0.1)
+    executor.shutdown()
+    node.destroy_node()
+    rclpy.shutdown()
 
 
 if __name__ == "__main__":

@@ -36,15 +36,18 @@ six), ``kp_linear`` (N/m), ``kd_linear`` (N*s/m), ``kp_angular`` (N*m/rad), ``kd
 
 from __future__ import annotations
 
+import signal
+import threading
 from pathlib import Path
 
 import numpy as np
 import rclpy
 import yaml
 from nav_msgs.msg import Odometry
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Float64MultiArray
 
 PAPER_PLATFORM = Path(__file__).resolve().parent.parent / "config" / "paper_platform.yaml"
@@ -128,15 +131,19 @@ class PoseSpacePD(Node):
 
 
 def main() -> None:
-    rclpy.init()
+    # Ctrl-C and SIGTERM end the loop between two callbacks (see leg_space_pd.py).
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
     node = PoseSpacePD()
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    while not stop.is_set():
+        executor.spin_once(timeout_sec=0.1)
+    executor.shutdown()
+    node.destroy_node()
+    rclpy.shutdown()
 
 
 if __name__ == "__main__":

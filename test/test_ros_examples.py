@@ -1,7 +1,7 @@
 """ROS tests (real DDS, node processes): the controllers of examples/, written from the contract alone,
 run as a user runs them (``python examples/NAME.py``) against the lockstep simulator. Each holds the
 platform at home, takes a push (a 2 N, 0.05 s pulse on platform/wrench along +x) and recovers; and
-ends with exit 0 on Ctrl-C.
+ends with exit 0 on Ctrl-C or SIGTERM.
 
 Oracles: the contract (msg_docs: the home pose, the wrench's frame and its hold for
 wrench_timeout) and the physics (a +x push moves the platform towards +x before the feedback
@@ -33,8 +33,9 @@ def compiled_kernels():
     warm_numba_cache()
 
 
-@pytest.mark.parametrize("example", ["leg_space_pd.py", "pose_space_pd.py"])
-def test_an_example_controller_holds_the_platform_and_recovers_from_a_push(example, ros, processes):
+@pytest.mark.parametrize("example, stop", [("leg_space_pd.py", signal.SIGINT), ("pose_space_pd.py", signal.SIGTERM)],
+                         ids=["leg_space_pd-SIGINT", "pose_space_pd-SIGTERM"])
+def test_an_example_controller_holds_the_platform_and_recovers_from_a_push(example, stop, ros, processes):
     home = paper_platform().home_position
     observer = ros.node("example_observer")
     poses = TopicLog(observer, PoseStamped, "platform/pose")
@@ -70,5 +71,5 @@ def test_an_example_controller_holds_the_platform_and_recovers_from_a_push(examp
     assert np.abs(offset[held]).max() < 1e-4 and tilt[held].max() < 0.01  # holds home to 0.1 mm, 0.01 deg
     assert offset[after, 0].max() > 3e-4  # the push moved it along +x ...
     assert np.abs(offset[settled]).max() < 5e-5 and tilt[settled].max() < 0.01  # ... and it came back
-    code, seconds = controller.signal_and_wait(signal.SIGINT, timeout=15.0)
+    code, seconds = controller.signal_and_wait(stop, timeout=15.0)  # Ctrl-C, or kill as the README's tour does
     assert code == 0 and seconds < PROMPT_EXIT_S, (code, seconds, controller.describe())

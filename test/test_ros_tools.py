@@ -125,6 +125,19 @@ def test_service_call_resets_the_simulator(system):
     assert "reset to the initial pose at rest" in system["processes"].started[0].output()
 
 
+def test_pub_streams_setpoints_that_the_controller_follows(system):
+    """A stream of poses on platform/pose_setpoint (zero stamps: the time of receipt, msg_docs), 5 mm
+    above home: the simulator's in-process controller takes the platform there."""
+    poses = system["poses"]
+    start = len(poses)
+    code, out, err = _run("topic", "pub", "-t", "25", "-r", "50", "platform/pose_setpoint", "geometry_msgs/msg/PoseStamped",
+                          "{header: {frame_id: base}, pose: {position: {z: 0.3875}, orientation: {w: 1.0}}}")  # fmt: skip
+    assert code == 0 and "publishing #25:" in out and "publishing #26" not in out, (out, err)
+    target = paper_platform().home_position + [0.0, 0.0, 0.005]
+    poses.wait_for(lambda m: np.allclose(pose_arrays(m)[0], target, atol=1e-4), timeout=30.0, start=start,
+                   what="the platform at the setpoint")  # fmt: skip
+
+
 @pytest.mark.parametrize("args, says", [
     (["topic", "pub", "--once", "platform/wrench", "geometry_msgs/msg/NoSuchMessage"], "unknown type"),
     (["topic", "pub", "--once", "platform/wrench", "geometry_msgs/msg/WrenchStamped", "{wrench: {forc: {x: 1.0}}}"],

@@ -1,6 +1,6 @@
 """ROS messages to and from the YAML that `ros2 topic pub` takes and `ros2 topic echo` prints, for the
 `stewart-ros topic` and `service` verbs (rosidl_runtime_py, which ros2cli uses for this, is not on
-PyPI).
+PyPI): from the field types each message class names (get_fields_and_field_types).
 
 * ``message_class("geometry_msgs/msg/WrenchStamped")``: the rclpy class of a type name (``/srv/``
   names give the service class).
@@ -22,10 +22,13 @@ from typing import Any
 
 import numpy as np
 import yaml
-from rosidl_parser.definition import AbstractNestedType, AbstractString, BasicType, NamespacedType
 
 FLOATING = ("float", "double", "long double")
-INTEGER = ("char", "octet", "int8", "uint8", "int16", "uint16", "int32", "uint32", "int64", "uint64")
+# The range of each integer type (the generated setters check the type, not always the range).
+INTEGER = {"char": (0, 255), "octet": (0, 255), "byte": (0, 255),
+           **{f"int{bits}": (-(2 ** (bits - 1)), 2 ** (bits - 1) - 1) for bits in (8, 16, 32, 64)},
+           **{f"uint{bits}": (0, 2**bits - 1) for bits in (8, 16, 32, 64)}}  # fmt: skip
+TIME, HEADER = "builtin_interfaces/Time", "std_msgs/Header"
 
 
 class MessageFieldError(ValueError):
@@ -47,12 +50,15 @@ def message_class(type_name: str):
         raise MessageFieldError(f"unknown type {type_name} (is the package {package} installed?)") from None
 
 
-def _namespaced_class(slot: NamespacedType):
-    return getattr(importlib.import_module(".".join(slot.namespaces)), slot.name)
-
-
-def _is_type(slot, full_name: str) -> bool:
-    return isinstance(slot, NamespacedType) and "/".join((*slot.namespaces, slot.name)) == full_name
+def element_type(field_type: str) -> tuple[str, bool]:
+    """(the type of one element, whether the field is a sequence or an array) of a field's type as
+    get_fields_and_field_types() names it: ``double``, ``string<8>``, ``sequence<double>``,
+    ``sequence<pkg/Name, 1>``, ``double[36]``, ``pkg/Name``."""
+    if field_type.startswith("sequence<"):
+        return field_type[len("sequence<"):-1].split(",")[0].strip(), True
+    if field_type.endswith("]"):
+        return field_type[:field_type.rindex("[")], True
+    return field_type, False
 
 
 def fill_message(message, values: Any, now: Callable[[], Any] | None = None, path: str = ""):
@@ -61,16 +67,15 @@ def fill_message(message, values: Any, now: Callable[[], Any] | None = None, pat
     if values is None:
         return message
     if not isinstance(values, dict):
-        raise MessageFieldError(f"{path or 'the message'}: expected a mapping of field names (YAML {{field: value}}), "
+        raise MessageFieldError(f"{path.rstrip('.') or 'the message'}: expected a mapping of field names (YAML {{field: value}}), "
                                 f"got {values!r}")  # fmt: skip
-    fields = list(message.get_fields_and_field_types())
+    fields = message.get_fields_and_field_types()
     for name, value in values.items():
         where = f"{path}{name}"
         if name not in fields:
             raise MessageFieldError(f"{where}: {type(message).__name__} has no such field (it has {', '.join(fields)})")
-        slot = message.SLOT_TYPES[fields.index(name)]
         try:
-            setattr(message, name, _value(slot, getattr(message, name), value, now, where))
+            setattr(message, name, _value(fields[name], getattr(message, name), value, now, where))
         except (AssertionError, TypeError, ValueError, OverflowError) as error:
             if isinstance(error, MessageFieldError):
                 raise
@@ -78,44 +83,46 @@ def fill_message(message, values: Any, now: Callable[[], Any] | None = None, pat
     return message
 
 
-def _value(slot, current, value, now, where: str):
-    if isinstance(slot, NamespacedType):
-        if value == "now" and _is_type(slot, "builtin_interfaces/msg/Time"):
+def _value(field_type: str, current, value, now, where: str):
+    element, nested = element_type(field_type)
+    if nested:
+        if not isinstance(value, list):
+            raise MessageFieldError(f"{where}: expected a list, got {value!r}")
+        if "/" in element:
+            cls = message_class(element)
+            return [fill_message(cls(), item, now, f"{where}[{k}].") for k, item in enumerate(value)]
+        return [_scalar(element, item, f"{where}[{k}]") for k, item in enumerate(value)]
+    if "/" in element:
+        if value == "now" and element == TIME:
             return _now(now, where)
-        if value == "auto" and _is_type(slot, "std_msgs/msg/Header"):
+        if value == "auto" and element == HEADER:
             current.stamp, current.frame_id = _now(now, where), ""
             return current
         return fill_message(current, value, now, where + ".")
-    if isinstance(slot, AbstractNestedType):
-        if not isinstance(value, list):
-            raise MessageFieldError(f"{where}: expected a list, got {value!r}")
-        element = slot.value_type
-        if isinstance(element, NamespacedType):
-            cls = _namespaced_class(element)
-            return [fill_message(cls(), item, now, f"{where}[{k}].") for k, item in enumerate(value)]
-        return [_scalar(element, item, f"{where}[{k}]") for k, item in enumerate(value)]
-    return _scalar(slot, value, where)
+    return _scalar(element, value, where)
 
 
-def _scalar(slot, value, where: str):
-    if isinstance(slot, AbstractString):
+def _scalar(element: str, value, where: str):
+    if element.startswith(("string", "wstring")):
         if not isinstance(value, str):
             raise MessageFieldError(f"{where}: expected a string, got {value!r}")
         return value
-    if isinstance(slot, BasicType):
-        if slot.typename == "boolean":
-            if not isinstance(value, bool):
-                raise MessageFieldError(f"{where}: expected true or false, got {value!r}")
-            return value
-        if slot.typename in FLOATING:
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise MessageFieldError(f"{where}: expected a number, got {value!r}")
-            return float(value)
-        if slot.typename in INTEGER:
-            if isinstance(value, bool) or not isinstance(value, int):
-                raise MessageFieldError(f"{where}: expected an integer, got {value!r}")
-            return value
-    raise MessageFieldError(f"{where}: fields of this kind ({type(slot).__name__}) cannot be given")
+    if element == "boolean":
+        if not isinstance(value, bool):
+            raise MessageFieldError(f"{where}: expected true or false, got {value!r}")
+        return value
+    if element in FLOATING:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise MessageFieldError(f"{where}: expected a number, got {value!r}")
+        return float(value)
+    if element in INTEGER:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise MessageFieldError(f"{where}: expected an integer, got {value!r}")
+        low, high = INTEGER[element]
+        if not low <= value <= high:
+            raise MessageFieldError(f"{where}: {value} does not fit this field ({element}: {low} to {high})")
+        return value
+    raise MessageFieldError(f"{where}: fields of type {element} cannot be given")
 
 
 def _now(now, where: str):
