@@ -104,6 +104,11 @@ def round_trip_errors(section4):
     (['forward'], ['FORCES.csv', '--output', '--params', '--initial-state', '--integrator', '--dt',
                    '--interp', 'rk4', 'semi-implicit', 'paper-euler', 'cubic', 'linear', 'zoh']),
     (['paper'], ['--output', '--dt', '--params', 'out/paper']),
+    (['inverse'], ['--allow-outside-stroke']),
+    (['platform'], ['--params', '--position', '--orientation', 'forces that hold the platform at rest']),
+    ([], ['topic', 'param', 'service', 'diagnostics', 'without the ros2 CLI']),
+    (['topic', 'pub'], ['TOPIC', 'TYPE', 'VALUES', '--once', '--times', '--rate', '--wait-matching-subscriptions', 'YAML']),
+    (['param', 'set'], ['NODE', 'NAME', 'VALUE', 'YAML']),
 ])
 def test_help(command, expected):
     result = run_script(*command, '--help')
