@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_contract import markdown_table
 
 from stewart_ros import cli, contract
 from stewart_ros.ros import inverse_dynamics_node, rerun_viz_node, simulator_node, topics
@@ -79,7 +80,7 @@ def test_the_platform_figures_are_those_of_first_principles():
     lengths, _ = reference.legs_and_condition(home, np.eye(3))
     forces = reference.holding_forces(home, np.eye(3))
     assert np.ptp(lengths) < 1e-9 and np.ptp(forces) < 1e-6  # one figure for every leg: the layout is symmetric
-    rows = dict(row[:2] for row in _table(MSG_DOCS, "| what | value |"))
+    rows = dict(row[:2] for row in markdown_table(MSG_DOCS, "| what | value |"))
     assert rows["home pose"] == f"position (0, 0, {home[2]:g}) m in `base`, orientation (0, 0, 0, 1)" and not home[:2].any()
     assert rows["leg lengths at home"] == f"{lengths[0]:.7g} m, every leg"
     assert rows["forces that hold it at rest at home"] == f"{forces[0]:.7g} N, every leg (+ = extension)"
@@ -92,17 +93,6 @@ def test_the_platform_figures_are_those_of_first_principles():
     quoted((REPO_ROOT / "examples" / "leg_space_pd.py").read_text(), "HOME_LEG_LENGTH = {} # m", f"{lengths[0]:.7g}")
     tour = section(README, "## A five-minute tour")
     assert f"return {forces[0]:.7g} + 3000.0 * ({lengths[0]:.7g} - legs.lengths)" in flat(tour)  # the tour's Python law
-
-
-def _table(text: str, header: str) -> list[list[str]]:
-    lines = text.splitlines()
-    start = next(i for i, line in enumerate(lines) if line.startswith(header))
-    rows = []
-    for line in lines[start + 2:]:
-        if not line.startswith("|"):
-            break
-        rows.append([c.strip() for c in line.strip().strip("|").split("|")])
-    return rows
 
 
 def test_the_command_line_reference_lists_every_subcommand():
