@@ -23,7 +23,19 @@ from rclpy.parameter import Parameter
 from stewart_ros import cli
 from stewart_ros.model.platform import paper_platform
 
-from ros_helpers import BIN, STARTUP_TIMEOUT, Processes, RosSession, TopicLog, pose_arrays, run_command, run_commands, wait_for_status, warm_numba_cache
+from ros_helpers import (
+    BIN,
+    STARTUP_TIMEOUT,
+    Processes,
+    RosSession,
+    TopicLog,
+    pose_arrays,
+    run_command,
+    run_commands,
+    statuses,
+    wait_for_status,
+    warm_numba_cache,
+)
 
 STATUS = "simulator: state"
 STEWART_ROS = BIN / "stewart-ros"
@@ -134,8 +146,13 @@ def test_pub_streams_setpoints_that_the_controller_follows(system):
                           "{header: {frame_id: base}, pose: {position: {z: 0.3875}, orientation: {w: 1.0}}}")  # fmt: skip
     assert code == 0 and "publishing #25:" in out and "publishing #26" not in out, (out, err)
     target = paper_platform().home_position + [0.0, 0.0, 0.005]
-    poses.wait_for(lambda m: np.allclose(pose_arrays(m)[0], target, atol=1e-4), timeout=30.0, start=start,
-                   what="the platform at the setpoint")  # fmt: skip
+    try:
+        poses.wait_for(lambda m: np.allclose(pose_arrays(m)[0], target, atol=1e-4), timeout=30.0, start=start,
+                       what="the platform at the setpoint")  # fmt: skip
+    except AssertionError as error:
+        said = statuses(system["diagnostics"], STATUS)[-1:]
+        raise AssertionError(f"{error}; last pose {pose_arrays(poses.latest())[0]}, the simulator's last status "
+                             f"{said}\n{out}\n{system['processes'].describe()}") from None  # fmt: skip
 
 
 @pytest.mark.parametrize("args, says", [

@@ -29,6 +29,10 @@ from stewart_ros.ros.message_yaml import MessageFieldError, fill_message, load_v
 from stewart_ros.ros.session import Session, acknowledged
 from stewart_ros.ros.topics import qos_profile
 
+# s to wait, once a publisher sees its subscriptions, for them to match it too (as bag play
+# --wait-for-subscribers does).
+MATCH_SETTLE = 0.5
+
 
 class ToolError(ValueError):
     """Bad input to a tool (exit code 2); the message says what is wrong."""
@@ -129,7 +133,7 @@ def list_topics(show_types: bool, spin_time: float) -> int:
 def publish(topic: str, type_name: str, values_text: str, rate: float, times: int, wait_matching: int,
             qos: dict) -> int:  # fmt: skip
     """`ros2 topic pub`: the message of ``values_text`` (YAML) at ``rate`` Hz, ``times`` times (0:
-    until Ctrl-C), once ``wait_matching`` subscriptions have matched. With the contract's QoS for
+    until Ctrl-C), once ``wait_matching`` subscriptions have matched (and MATCH_SETTLE s more). With the contract's QoS for
     the contract's topics (what the nodes' subscriptions expect), else reliable, volatile, depth 10;
     ``qos`` overrides reliability and durability. A run of a given count ends when every
     subscriber has acknowledged it (reliable), so no message is lost by exiting."""
@@ -159,6 +163,10 @@ def publish(topic: str, type_name: str, values_text: str, rate: float, times: in
             _say(f"waiting for {wait_matching} matching subscription(s) on {resolved} ...")
             while publisher.get_subscription_count() < wait_matching:
                 session.spin_once(0.1)
+            # This side sees the subscription before the subscription's side has matched this
+            # publisher, and a volatile subscription drops what comes before that: a loaded machine
+            # lost a whole stream of setpoints so (and acknowledged it). The bag player waits as long.
+            session.spin_for(MATCH_SETTLE)
         count, next_due, period = 0, time.monotonic(), 1.0 / rate
         while times == 0 or count < times:
             left = next_due - time.monotonic()
