@@ -130,11 +130,11 @@ def add_ros_commands(commands) -> None:
                                 + WITHOUT_ROS2.format("topic") + ".")  # fmt: skip
     verbs = topic.add_subparsers(dest="topic_command", required=True, metavar="VERB")
 
-    listing = verbs.add_parser("list", help="the topics seen", description="Print the topics seen in the graph, once "
-                               "discovery has settled.")  # fmt: skip
+    listing = verbs.add_parser("list", help="the topics seen", description="Print the topics seen in the graph after "
+                               "--spin-time s of discovery.")  # fmt: skip
     listing.add_argument("-t", "--show-types", action="store_true", help="with their types")
-    listing.add_argument("--spin-time", type=_positive, default=3.0, metavar="S",
-                         help="s to wait for discovery at most (default: %(default)s)")
+    listing.add_argument("--spin-time", type=_positive, default=2.0, metavar="S",
+                         help="s of discovery before listing (default: %(default)s; more on a loaded machine)")
     listing.set_defaults(run=_tool(_list))
 
     pub = verbs.add_parser("pub", help="publish a message given as YAML",

@@ -77,7 +77,7 @@ def test_echo_hz_and_list_show_the_contract_topics(system):
         "urdf": [STEWART_ROS, "topic", "echo", "robot_description", "--once"],  # transient local: still there
         "legs": [STEWART_ROS, "topic", "echo", "joint_states", "--once", "--field", "position"],
         "hz": [STEWART_ROS, "topic", "hz", "platform/pose", "--duration", "4"],
-        "list": [STEWART_ROS, "topic", "list", "-t"],
+        "list": [STEWART_ROS, "topic", "list", "-t", "--spin-time", "5"],  # beside hz's 4 s: discovery on a loaded machine
     })  # fmt: skip
     for name, (code, out, err, _) in results.items():
         assert code == 0, (name, out, err, system["processes"].describe())

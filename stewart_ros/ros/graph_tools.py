@@ -108,21 +108,13 @@ def _subscribe(session: Session, topic: str, type_name: str, callback, depth: in
 
 
 def list_topics(show_types: bool, spin_time: float) -> int:
-    """`ros2 topic list [-t]`: the topics seen, once discovery has settled (the set unchanged for
-    0.5 s) or after spin_time s."""
+    """`ros2 topic list [-t]` without a daemon: the topics seen after spin_time s of discovery (as
+    ros2's --spin-time: a node's endpoints are discovered one by one, seconds apart on a loaded
+    machine, so an early list misses some)."""
     session = _session()
     try:
-        node, seen, settled = session.node, {}, [time.monotonic(), None]
-
-        def stable() -> bool:
-            now = {name: types for name, types in node.get_topic_names_and_types()}
-            if now != seen:
-                seen.clear()
-                seen.update(now)
-                settled[0] = time.monotonic()
-            return bool(seen) and time.monotonic() - settled[0] > 0.5
-
-        session.spin_until(stable, spin_time)
+        session.spin_for(spin_time)
+        seen = dict(session.node.get_topic_names_and_types())
         for name in sorted(seen):
             _say(f"{name} [{', '.join(seen[name])}]" if show_types else name)
         return 0
