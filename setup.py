@@ -1,7 +1,12 @@
 """Build script of the stewart_ros ament_python package."""
+import importlib.util
+import os
+import subprocess
+import sys
 from glob import glob
 
 from setuptools import find_packages, setup
+from setuptools.command.build_py import build_py
 
 PACKAGE_NAME = 'stewart_ros'
 
@@ -16,6 +21,38 @@ CONSOLE_SCRIPTS = [
     'trajectory_publisher = stewart_ros.ros.trajectory_publisher_node:main',
     'rerun_viz = stewart_ros.ros.rerun_viz_node:main',
 ]
+
+
+
+class BuildPyWithKernels(build_py):
+    """build_py, then the numba kernels compiled into the built package's __pycache__ dirs, which
+    `install` (colcon build's `setup.py ... build install`) and a wheel (pip) copy along with the
+    sources: the first start of a node then loads them (~1 s) instead of compiling them (~25-40 s).
+
+    numba keys its cache on each source's content and on this machine's CPU, so the cache made
+    here serves wherever the built files are installed on this machine. Skipped (with a note) where
+    numba is not importable, as in pip's isolated build environment: the nodes then compile at
+    their first start, and say so. STEWART_ROS_BUILD_KERNELS=0 skips it too."""
+
+    def run(self) -> None:
+        super().run()
+        # An editable install (make venv, pip -e) runs from the source tree, where `make venv` warms it.
+        if os.environ.get('STEWART_ROS_BUILD_KERNELS', '1') == '0' or self.dry_run or getattr(self, 'editable_mode', False):
+            return
+        missing = [m for m in ('numba', 'numpy', 'yaml') if importlib.util.find_spec(m) is None]
+        if missing:
+            print(f'stewart_ros: numba kernels not compiled at build time ({", ".join(missing)} not importable '
+                  'here); the nodes compile them at their first start, or run '
+                  '`python -m stewart_ros.sim.warmup` once after installing', file=sys.stderr)
+            return
+        build_lib = os.path.abspath(self.build_lib)
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join([build_lib, *filter(None, [os.environ.get('PYTHONPATH')])]))
+        env.pop('NUMBA_CACHE_DIR', None)  # the cache goes next to the built sources
+        print(f'stewart_ros: compiling the numba kernels into {build_lib} (~25-40 s the first time)')
+        subprocess.run([sys.executable, '-m', 'stewart_ros.sim.warmup',
+                        os.path.abspath(os.path.join('config', 'paper_platform.yaml'))],
+                       cwd=build_lib, env=env, check=True)
+
 
 setup(
     name=PACKAGE_NAME,
@@ -44,4 +81,5 @@ setup(
     entry_points={
         'console_scripts': CONSOLE_SCRIPTS,
     },
+    cmdclass={'build_py': BuildPyWithKernels},
 )

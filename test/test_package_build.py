@@ -10,6 +10,7 @@ import pathlib
 import shutil
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -78,10 +79,13 @@ def colcon_build(repo_root, tmp_path_factory):
                     f'{str(src / PACKAGE)!r})\n'
                     'print(d.name, f"({d.type})")'],
                    cwd=ws, env=env).stdout
+    started = time.monotonic()
+    # The build compiles the numba kernels (setup.py's build_py): ~40 s of it on an idle day here.
     build = _run(_colcon() + ['build', '--base-paths', src,
                               '--build-base', ws / 'build',
                               '--install-base', ws / 'install'],
-                 cwd=ws, env=env, timeout=300).stdout
+                 cwd=ws, env=env, timeout=900).stdout
+    print(f'\ncolcon build: {time.monotonic() - started:.1f} s')
     return {
         'ws': ws, 'src': src / PACKAGE, 'env': env,
         'listing': listing, 'build': build,
@@ -164,3 +168,52 @@ def test_share_path_prefers_installed_data(colcon_build):
                 'print(share_path("package.xml"))'],
                cwd=ws, env=env).stdout.strip()
     assert pathlib.Path(out) == prefix / 'share' / PACKAGE / 'package.xml'
+
+
+def test_the_first_start_after_colcon_build_loads_every_kernel_from_the_cache(colcon_build, tmp_path):
+    """A fresh `colcon build` leaves the numba kernels compiled in the install tree (setup.py's build
+    step): the first start of the simulator and the inverse-dynamics node loads every kernel from
+    that cache and compiles none (numba's dispatcher statistics, as each node logs them), and the
+    first platform/pose comes within seconds. The time goes in the output: discovery alone takes
+    0-3 s here, and the machine's speed changes from day to day."""
+    import re
+
+    from geometry_msgs.msg import PoseStamped
+
+    from stewart_ros import processes
+    from stewart_ros.ros.session import Session
+    from stewart_ros.ros.topics import STATE_QOS
+
+    prefix = colcon_build['prefix']
+    site = _site_packages(prefix)
+    cached = sorted(p.relative_to(site) for p in site.glob(f'{PACKAGE}/*/__pycache__/*.nbi'))
+    assert cached, f'no numba cache index in the install tree {site}:\n{colcon_build["build"][-3000:]}'
+    env = processes.ros_environment(tmp_path / 'ros_log')
+    env.update(AMENT_PREFIX_PATH=str(prefix), PYTHONPATH=str(site))
+    env.pop('NUMBA_CACHE_DIR', None)
+    session = Session('first_start_probe', environment=env)
+    poses = []
+    session.node.create_subscription(PoseStamped, 'platform/pose', lambda m: poses.append(time.monotonic()), STATE_QOS)
+    started = time.monotonic()
+    nodes = {name: processes.start_process([str(prefix / 'lib' / PACKAGE / name)], tmp_path / f'{name}.log', env)
+             for name in ('simulator', 'inverse_dynamics')}
+    try:
+        logs = {name: tmp_path / f'{name}.log' for name in nodes}
+
+        def reported() -> bool:
+            return all('numba kernels:' in path.read_text() for path in logs.values())
+
+        session.spin_until(lambda: poses and reported() or any(p.poll() is not None for p in nodes.values()), 120)
+    finally:
+        codes = processes.stop_processes(list(nodes.values()))
+        session.close()
+    text = {name: path.read_text() for name, path in logs.items()}
+    assert poses, f'no platform/pose within 120 s of the start; logs:\n{text}'
+    print(f'\nfirst platform/pose {poses[0] - started:.2f} s after starting the nodes from a fresh colcon build')
+    for name, log in text.items():
+        found = re.search(r'numba kernels: (\d+) loaded from the cache, (\d+) compiled, in ([\d.]+) s', log)
+        assert found, f'{name} did not report its kernels:\n{log}'
+        loaded, compiled, seconds = int(found[1]), int(found[2]), float(found[3])
+        print(f'{name}: {loaded} kernels loaded from the cache, {compiled} compiled, in {seconds:.1f} s')
+        assert compiled == 0 and loaded > 0, f'{name} compiled kernels at its first start:\n{log}'
+    assert codes == [0, 0], text

@@ -2,12 +2,18 @@
 
 Every kernel is compiled with ``cache=True`` (the machine code is kept next to the source, so a
 process loads it in well under a second) and ``nogil=True`` (a thread computing a kernel, e.g. one
-checking a long trajectory, leaves the interpreter to the control loop).
+checking a long trajectory, leaves the interpreter to the control loop). Every kernel made here is
+listed in KERNELS; ``cache_report`` says which of them were loaded from the cache and which
+compiled, and why the cache could not serve those.
 """
 
 from __future__ import annotations
 
 import hashlib
+import io
+import os
+import pickle
+from dataclasses import dataclass, field
 from pathlib import Path
 
 # The modules with kernels. numba keys a cached kernel on its own file only: one that calls a kernel of
@@ -18,23 +24,43 @@ _PACKAGE = Path(__file__).resolve().parent.parent
 _KERNEL_DIRECTORIES = (_PACKAGE / "model", _PACKAGE / "sim", _PACKAGE / "ros")
 
 
-def _drop_stale_caches() -> None:
+def _drop_stale_caches() -> bool:
+    """Remove every cache file of the kernel modules when any of their sources changed; True when
+    it did."""
     sources = sorted(path for directory in _KERNEL_DIRECTORIES for path in directory.glob("*.py"))
     digest = hashlib.sha1(b"".join(path.read_bytes() for path in sources)).hexdigest()
     stamp = _PACKAGE / "model" / "__pycache__" / "numba_sources.sha1"
     try:
         if stamp.exists() and stamp.read_text() == digest:
-            return
+            return False
+        dropped = False
         for directory in _KERNEL_DIRECTORIES:
             for cached in (directory / "__pycache__").glob("*.nb[ic]"):
                 cached.unlink(missing_ok=True)
+                dropped = True
         stamp.parent.mkdir(exist_ok=True)
         stamp.write_text(digest)
+        return dropped
     except OSError:  # a read-only install: numba keeps its caches elsewhere then
-        pass
+        return False
 
 
-_drop_stale_caches()
+def _read_indexes() -> dict[str, bytes]:
+    """The kernels' cache index files next to their sources (path: bytes)."""
+    indexes = {}
+    for directory in _KERNEL_DIRECTORIES:
+        for path in (directory / "__pycache__").glob("*.nbi"):
+            try:
+                indexes[str(path)] = path.read_bytes()
+            except OSError:
+                pass
+    return indexes
+
+
+_DROPPED_STALE = _drop_stale_caches()
+# The cache indexes as they were before any kernel loaded (a compile rewrites its index): what
+# cache_report reads to say why a kernel was compiled. A few kB, read in ~1 ms.
+_INDEXES_AT_START = _read_indexes()
 
 try:
     from numba import njit as _numba_njit
@@ -45,9 +71,105 @@ except ImportError:  # pragma: no cover - numba is a dependency; this keeps the 
     _numba_njit = None
 
 
+KERNELS: list = []  # every numba dispatcher made by njit, in the order of their modules' imports
+
+
 def njit(function=None, **options):
     """``numba.njit(cache=True, nogil=True, **options)``; the function unchanged without numba."""
     if _numba_njit is None:
         return function if function is not None else (lambda f: f)
     options = {"cache": True, "nogil": True, **options}
-    return _numba_njit(**options)(function) if function is not None else _numba_njit(**options)
+
+    def compiled(python_function):
+        dispatcher = _numba_njit(**options)(python_function)
+        KERNELS.append(dispatcher)
+        return dispatcher
+
+    return compiled(function) if function is not None else compiled
+
+
+@dataclass
+class CacheReport:
+    """What the kernels called so far in this process cost: each a ``module.function`` name. A
+    kernel called only from other kernels is linked into their machine code and loaded with it, so it
+    counts only when it was compiled."""
+
+    loaded: list[str] = field(default_factory=list)  # signatures loaded from numba's on-disk cache
+    compiled: list[str] = field(default_factory=list)  # signatures compiled in this process
+    reasons: list[str] = field(default_factory=list)  # why the cache could not serve the compiled ones
+    cache_directories: list[str] = field(default_factory=list)
+
+    def summary(self, seconds: float) -> str:
+        """One line for a log: ``numba kernels: 15 loaded from the cache, 0 compiled, in 1.3 s``, and
+        for compiled kernels which and why."""
+        line = f"numba kernels: {len(self.loaded)} loaded from the cache, {len(self.compiled)} compiled, in {seconds:.1f} s"
+        if self.compiled:
+            shown = ", ".join(self.compiled[:6]) + (f" and {len(self.compiled) - 6} more" if len(self.compiled) > 6 else "")
+            line += (f" (compiled: {shown}; why: {'; '.join(self.reasons) or 'unknown'}; cache: "
+                     f"{', '.join(self.cache_directories)})")  # fmt: skip
+        return line
+
+
+def _name(dispatcher) -> str:
+    function = dispatcher.py_func
+    return f"{function.__module__.rsplit('.', 1)[-1]}.{function.__name__}"
+
+
+def cache_report() -> CacheReport:
+    """Which kernels this process has loaded from the cache and which it compiled (numba's dispatcher
+    statistics, counted per signature), and why the cache could not serve the compiled ones."""
+    report = CacheReport()
+    directories, reasons = set(), {}
+    for dispatcher in KERNELS:
+        stats = dispatcher.stats
+        if stats.cache_hits or stats.cache_misses:
+            directories.add(str(stats.cache_path))
+        report.loaded += [_name(dispatcher)] * sum(stats.cache_hits.values())
+        misses = sum(stats.cache_misses.values())
+        if misses:
+            report.compiled += [_name(dispatcher)] * misses
+            reason = _why_not_cached(dispatcher)
+            reasons.setdefault(reason, []).append(_name(dispatcher))
+    report.cache_directories = sorted(directories)
+    report.reasons = list(reasons)
+    return report
+
+
+def _why_not_cached(dispatcher) -> str:
+    """Why numba's cache had no machine code for a kernel it compiled: where it looked, and what its
+    index there (numba's own pickle: version, then source hash and entries) held."""
+    cache_path = Path(dispatcher.stats.cache_path)
+    source = Path(dispatcher.py_func.__code__.co_filename)
+    in_tree = source.parent / "__pycache__"
+    if cache_path != in_tree:
+        if os.environ.get("NUMBA_CACHE_DIR"):
+            return "NUMBA_CACHE_DIR is set, so numba caches there, not next to the installed sources"
+        return ("the installed package's __pycache__ is not writable, so numba caches in the user's cache "
+                "directory instead (a later start loads from there)")  # fmt: skip
+    if _DROPPED_STALE:
+        return "the sources changed since the cache was made, so it was dropped"
+    try:
+        cache = dispatcher._cache._cache_file  # numba's IndexDataCacheFile (an internal of numba 0.68)
+        data = _INDEXES_AT_START.get(str(cache._index_path))
+        if data is None:
+            return "no cache yet (the install did not warm it; `python -m stewart_ros.sim.warmup` does)"
+        stream = io.BytesIO(data)
+        version = pickle.load(stream)
+        data = stream.read()
+    except Exception:  # another numba: its internals differ
+        return "the cache could not be read"
+    if version != cache._version:
+        return f"the cache is of numba {version}, this is numba {cache._version}"
+    try:
+        stamp, overloads = pickle.loads(data)
+    except Exception:
+        return "the cache could not be read"
+    if stamp != cache._source_stamp:
+        return "the cache is of other sources"
+    from numba.core.registry import cpu_target
+
+    machine = cpu_target.target_context.codegen().magic_tuple()
+    machines = {key[1] for key in overloads if isinstance(key, tuple) and len(key) > 1}
+    if machines and machine not in machines:
+        return f"the cache is for another CPU ({', '.join(sorted(m[1] for m in machines))}, this is {machine[1]})"
+    return "the cache has no entry for that signature"

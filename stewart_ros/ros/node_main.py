@@ -147,6 +147,8 @@ class _WarmUp(threading.Thread):
         self.warm_up, self.node_name, self.error = warm_up, node_name, None
 
     def run(self) -> None:
+        from stewart_ros.model.jit import cache_report
+
         logger = rclpy.logging.get_logger(self.node_name)
         started = time.monotonic()
         logger.info("compiling or loading the numba kernels")
@@ -155,7 +157,11 @@ class _WarmUp(threading.Thread):
         except BaseException as error:  # raised again in the main thread
             self.error = error
             return
-        logger.info(f"numba kernels ready in {time.monotonic() - started:.1f} s")
+        # Loaded or compiled, how many and why: a cache that cannot serve (a read-only install,
+        # another CPU, changed sources) costs tens of seconds at each start, and says so.
+        report = cache_report()
+        summary = report.summary(time.monotonic() - started)
+        (logger.warning if report.compiled else logger.info)(summary)
 
 
 def _start_warm_up(warm_up: Callable[[], float], node_name: str) -> _WarmUp:

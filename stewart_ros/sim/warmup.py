@@ -1,20 +1,25 @@
 """Compile the numba kernels, or load them from their on-disk cache: ``python -m stewart_ros.sim.warmup``.
 
-`make venv` runs this once; every node calls ``compile_kernels`` before it subscribes to anything, so
-that no kernel is compiled (tens of seconds on a slow machine) inside a callback of a running loop.
+Installing the package runs this on the built package (setup.py's build_py step, so `colcon build`,
+`pip install --no-build-isolation` and `make venv` leave a warm cache next to the installed sources);
+every node calls ``compile_kernels`` before it subscribes to anything, so that no kernel is compiled
+(tens of seconds on a slow machine) inside a callback of a running loop, and logs what
+stewart_ros.model.jit.cache_report says: how many kernels were loaded and how many compiled, and why.
 Each signature the package calls is exercised, by running the code that calls it.
 """
 
 from __future__ import annotations
 
+import sys
 import time
 
 import numpy as np
 
 
-def compile_kernels(integrators=("rk4", "semi-implicit", "paper-euler")) -> float:
+def compile_kernels(integrators=("rk4", "semi-implicit", "paper-euler"), platform_file=None) -> float:
     """Compile or load every kernel (of the simulation only for the given integrators); returns the
-    seconds it took."""
+    seconds it took. ``platform_file``: the platform YAML to run them on (default: the installed
+    paper platform; the build gives the source tree's, whose share directory is not installed yet)."""
     started = time.perf_counter()
     from stewart_ros.model.dynamics import dynamics_terms, forward_acceleration, inverse_dynamics
     from stewart_ros.model.integrators import PaperEulerState, PlatformState, paper_euler_step, rk4_step, semi_implicit_euler_step
@@ -25,7 +30,12 @@ def compile_kernels(integrators=("rk4", "semi-implicit", "paper-euler")) -> floa
     from stewart_ros.sim.controller import Controller, check_poses
     from stewart_ros.sim.simulation import Simulation, SimulationConfig
 
-    platform = paper_platform()
+    if platform_file is None:
+        platform = paper_platform()
+    else:
+        from stewart_ros.model.platform import load_platform
+
+        platform = load_platform(platform_file)
     state = PlatformState.at_rest(platform.home_position)
     zero = np.zeros(3)
     tau = inverse_dynamics(platform, *state, zero, zero)
@@ -62,5 +72,23 @@ def compile_kernels(integrators=("rk4", "semi-implicit", "paper-euler")) -> floa
     return time.perf_counter() - started
 
 
+def main(argv: list[str]) -> int:
+    """``python -m stewart_ros.sim.warmup [PLATFORM.yaml]``: compile or load every kernel, say which."""
+    from stewart_ros.model.jit import HAVE_NUMBA, cache_report
+
+    if not HAVE_NUMBA:
+        print("numba is not installed: nothing to compile")
+        return 3  # what setup.py's build step tells from a failure
+    seconds = compile_kernels(platform_file=argv[0] if argv else None)
+    try:  # the nodes' message decoders (stewart_ros.ros needs the ROS message packages)
+        from stewart_ros.ros.conversions import warm_up_decoders
+    except ImportError as error:
+        print(f"the ROS message decoders' kernel is not compiled ({error}): the nodes compile it at their first start")
+    else:
+        seconds += warm_up_decoders()
+    print(cache_report().summary(seconds))
+    return 0
+
+
 if __name__ == "__main__":
-    print(f"numba kernels compiled and cached ({compile_kernels():.1f} s)")
+    raise SystemExit(main(sys.argv[1:]))
