@@ -5,9 +5,11 @@ Recording subscribes to the serialized messages (``raw=True``: the CDR bytes are
 arrive, never converted) with QoS that matches the publishers (reliable; transient local for
 ``platform/trajectory``, so a trajectory published before the recorder started is still recorded)
 and ``keep all`` history (as rosbag2 does for publishers that do not report a depth). A message's
-bag time is its receive time on the node clock: the middleware's reception time of the system
-clock, or with ``use_sim_time`` the simulation clock (/clock) at the callback. SIGINT/SIGTERM stop
-it: the messages already delivered are taken and written, and the bag is closed. A failure before
+bag time is its receive time on the system clock (the middleware's reception time), or with
+``use_sim_time`` the simulated time at its publication: its source timestamp placed between those
+of the /clock messages (stewart_ros.bags.sim_time), so that neither the order in which the callbacks
+take messages nor the recorder's lag moves it. SIGINT/SIGTERM stop it: the messages already
+delivered are taken and written, those held for a later /clock too, and the bag is closed. A failure before
 the first message removes the bag directory; a bag that cannot be closed is renamed
 ``OUT.incomplete`` (never a half-written bag under the requested name).
 """
@@ -27,6 +29,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
 from stewart_ros import contract
+from stewart_ros.bags.sim_time import SimTimeStamper
 from stewart_ros.bags.store import BagError, BagFailure, typestore
 from stewart_ros.bags.writer import close_bag, open_bag
 from stewart_ros.ros.bag_common import StopSignals, init_ros, message_class
@@ -36,7 +39,7 @@ from stewart_ros.ros.topics import qos_profile
 # Recorded when no topic is named: the contract's (stewart_ros.contract) recorded topics.
 DEFAULT_TOPICS = [t.name for t in contract.TOPICS if t.recorded]
 DISCOVERY_PERIOD = 0.5  # s between graph look-ups for topics outside the contract
-DRAIN_IDLE = 0.1  # s without a delivered message that ends the drain after a stop signal
+DRAIN_IDLE = 0.1  # s without taking a message received before the stop signal that ends the drain
 DRAIN_LIMIT = 5.0  # s at most spent draining
 
 
@@ -53,18 +56,21 @@ class _Recorder:
         self.writer = None
         self.connections = {}
         self.counts: dict[str, int] = {}
+        self.received: set[str] = set()
+        # After a stop signal (its time, ns of the system clock, the middleware's reception clock):
+        # what was received before it is still taken, what was received after it is not recorded,
+        # so that a publisher that goes on does not keep the drain going.
+        self.stop_ns: int | None = None
+        self.taken_before_stop = 0
         self.total = 0
         self.subscriptions = {}
+        self.takers: list[tuple] = []  # (subscription, its callback): what take_all takes from
         self.skipped: set[str] = set()
-        self.sim_time_ns = 0  # the newest /clock taken, in order with the recorded messages
-        if use_sim_time:
-            # Its own deep /clock queue rather than the node clock: rclpy's time source keeps only the
-            # newest /clock, so a recorder working off a backlog (a lockstep run faster than real time)
-            # would stamp old states with the newest time. Best effort takes any publisher's clock.
-            clock_qos = QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT)
-            node.create_subscription(Clock, "/clock", self._on_clock, clock_qos, raw=True)
-        # The contract's topics are subscribed at once, with the type and the QoS it gives them.
+        self.stamper = SimTimeStamper() if use_sim_time else None
+        self.started = False
+        # The contract's topics are subscribed at the start, with the type and the QoS it gives them.
         known = {node.resolve_topic_name(t.name): t for t in contract.TOPICS}
+        self.planned = {}  # resolved topic of the contract: (type, QoS)
         self.pending = []  # resolved topics outside the contract: subscribed once a publisher appears
         self.fallback_qos = {}
         for name in requested:
@@ -72,17 +78,34 @@ class _Recorder:
                 resolved = node.resolve_topic_name(name)
             except Exception as error:
                 raise BagError(f"topic {name!r}: not a valid topic name: {error}") from None
-            if resolved in self.subscriptions or resolved in self.pending:
+            if resolved in self.planned or resolved in self.pending:
                 continue
             if resolved in known:
                 publisher_qos = qos_profile(known[resolved].qos)
                 self.fallback_qos[resolved] = publisher_qos
-                self._subscribe(resolved, known[resolved].type, subscription_qos([publisher_qos]))
+                self.planned[resolved] = (known[resolved].type, subscription_qos([publisher_qos]))
             else:
                 self.pending.append(resolved)
-        if self.pending or every_topic:
+        if use_sim_time:
+            # Its own deep /clock queue rather than the node clock: rclpy's time source keeps only the
+            # newest /clock. Best effort takes any publisher's clock. The recorded topics are
+            # subscribed once the first /clock has come (rosbag2 waits for it too): a message taken
+            # before the clock's subscription had matched its publisher could only be guessed at.
+            clock_qos = QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT)
+            clock = node.create_subscription(Clock, "/clock", self._on_clock, clock_qos, raw=True)
+            self.takers.append((clock, self._on_clock))
+            node.create_timer(0.1, self._release_overdue)
+        else:
+            self.start()
+
+    def start(self) -> None:
+        """Subscribe to the recorded topics (and look for those outside the contract)."""
+        self.started = True
+        for topic, (msgtype, qos) in self.planned.items():
+            self._subscribe(topic, msgtype, qos)
+        if self.pending or self.every_topic:
             self.discover()
-            node.create_timer(DISCOVERY_PERIOD, self.discover)
+            self.node.create_timer(DISCOVERY_PERIOD, self.discover)
 
     def _subscribe(self, topic: str, msgtype: str, qos) -> None:
         if msgtype not in typestore().types:
@@ -95,8 +118,24 @@ class _Recorder:
             self.say(f"warning: {topic}: {error}; not recorded")
             self.skipped.add(topic)
             return
-        self.subscriptions[topic] = self.node.create_subscription(
-            cls, topic, self._callback(topic, msgtype), qos, raw=True)  # fmt: skip
+        callback = self._callback(topic, msgtype)
+        self.subscriptions[topic] = self.node.create_subscription(cls, topic, callback, qos, raw=True)
+        self.takers.append((self.subscriptions[topic], callback))
+
+    def take_all(self, most: int = 200) -> int:
+        """Take up to ``most`` queued messages of each subscription and handle them; how many. Ten
+        1 kHz topics are more than rclpy's executor takes one at a time (~100 us of CPU each, a core
+        on this machine): its wait-set and task per message are skipped here."""
+        taken = 0
+        for subscription, callback in self.takers:
+            with subscription.handle:
+                for _ in range(most):
+                    message = subscription.handle.take_message(subscription.msg_type, True)
+                    if message is None:
+                        break
+                    callback(*message)
+                    taken += 1
+        return taken
 
     def discover(self) -> None:
         if self.every_topic:
@@ -130,25 +169,48 @@ class _Recorder:
             if topic in self.subscriptions:
                 self.say(f"recording {topic} ({types[0]})")
 
-    def _on_clock(self, data: bytes) -> None:
+    def _on_clock(self, data: bytes, info) -> None:
         if len(data) >= 12 and data[1] == 1:  # little-endian CDR: int32 sec, uint32 nanosec
             sec, nanosec = struct.unpack_from("<iI", data, 4)
-            self.sim_time_ns = sec * 1_000_000_000 + nanosec
+            source = int(info.get("source_timestamp") or 0) or time.time_ns()
+            self._write(self.stamper.add_clock(source, sec * 1_000_000_000 + nanosec, time.time_ns()))
+            if not self.started:
+                self.say(f"first /clock ({sec}.{nanosec:09d} s): subscribing to the recorded topics")
+                self.start()
 
-    def _callback(self, topic: str, msgtype: str):
-        def on_message(data: bytes, info) -> None:
-            if self.use_sim_time:
-                stamp = self.sim_time_ns
-            else:  # the middleware's reception time, on the system clock = ROS time without sim time
-                stamp = int(info.get("received_timestamp") or 0) or time.time_ns()
+    def _release_overdue(self) -> None:
+        self._write(self.stamper.release_overdue(time.time_ns()))
+
+    def flush(self) -> None:
+        """Write every message still held for a later /clock (at a stop)."""
+        if self.stamper is not None:
+            self._write(self.stamper.flush(time.time_ns()))
+
+    def _write(self, released) -> None:
+        for stamp, (topic, msgtype, data) in released:
             connection = self.connections.get(topic)
             if connection is None:
                 connection = self._add_connection(topic, msgtype)
-                # What a supervisor waits for before it stops the recorder (stewart_ros.demo).
-                self.say(f"first message on {topic}")
             self.writer.write(connection, stamp, data)
             self.counts[topic] = self.counts.get(topic, 0) + 1
             self.total += 1
+
+    def _callback(self, topic: str, msgtype: str):
+        def on_message(data: bytes, info) -> None:
+            received = int(info.get("received_timestamp") or 0) or time.time_ns()
+            if self.stop_ns is not None:
+                if received > self.stop_ns:
+                    return
+                self.taken_before_stop += 1
+            if topic not in self.received:
+                self.received.add(topic)
+                # What a supervisor waits for before it stops the recorder (stewart_ros.demo).
+                self.say(f"first message on {topic}")
+            if self.stamper is not None:
+                source = int(info.get("source_timestamp") or 0) or time.time_ns()
+                self._write(self.stamper.add_message(source, (topic, msgtype, data), time.time_ns()))
+            else:  # the middleware's reception time, on the system clock = ROS time without sim time
+                self._write([(received, (topic, msgtype, data))])
 
         return on_message
 
@@ -195,18 +257,27 @@ def record(out, topics: Iterable[str] = (), use_sim_time: bool = False, ros_args
             recorder.writer = writer = open_bag(out, custom_data)  # an empty, valid bag if nothing arrives
             executor = SingleThreadedExecutor(context=context)
             executor.add_node(node)
-            listed = sorted(recorder.subscriptions) + [f"{t} (once published)" for t in recorder.pending]
+            listed = sorted(recorder.planned) + [f"{t} (once published)" for t in recorder.pending]
             if every_topic:
                 listed.append("every other topic once published")
-            say(f"recording to {out}: {', '.join(listed)}")
+            say(f"recording to {out}: {', '.join(listed)}" + (" (once the first /clock has come)" if use_sim_time else ""))
+            spin_due = 0.0
             while not stop.event.is_set():
-                executor.spin_once(timeout_sec=0.1)
-            # Take what the middleware has already delivered, until it has been quiet for DRAIN_IDLE.
-            deadline, quiet_since, before = time.monotonic() + DRAIN_LIMIT, time.monotonic(), recorder.total
+                if not recorder.take_all():
+                    executor.spin_once(timeout_sec=0.1)  # until something comes (handled there too)
+                elif time.monotonic() >= spin_due:  # the timers (discovery, held messages), now and then
+                    executor.spin_once(timeout_sec=0.0)
+                    spin_due = time.monotonic() + 0.01
+            # Take what the middleware had received before the signal, until none of it has come for
+            # DRAIN_IDLE; then write what is held for a later /clock.
+            recorder.stop_ns = time.time_ns()
+            deadline, quiet_since, before = time.monotonic() + DRAIN_LIMIT, time.monotonic(), 0
             while time.monotonic() < deadline and time.monotonic() - quiet_since < DRAIN_IDLE:
-                executor.spin_once(timeout_sec=0.02)
-                if recorder.total != before:
-                    before, quiet_since = recorder.total, time.monotonic()
+                if not recorder.take_all():
+                    executor.spin_once(timeout_sec=0.02)
+                if recorder.taken_before_stop != before:
+                    before, quiet_since = recorder.taken_before_stop, time.monotonic()
+            recorder.flush()
         except BaseException as error:  # noqa: B036 - the bag must be closed whatever stops us
             failure = error
         finally:
