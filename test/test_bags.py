@@ -397,6 +397,45 @@ def test_sigterm_leaves_a_complete_bag_without_losing_a_received_message(tmp_pat
     assert topics['/platform/trajectory']['offered_qos_profiles'][0]['durability'] == 'transient_local'
 
 
+def test_record_stops_soon_after_sigint_while_a_topic_goes_on(tmp_path):
+    """A 1 kHz topic goes on publishing: the recorder takes what it had received before the signal,
+    writes the bag and exits, instead of draining until it is quiet (it never is) or 5 s have passed
+    (what it did). Exact figures: bench/bench_bags.py."""
+    import threading
+
+    env = environment(tmp_path)
+    bag, log = tmp_path / 'ongoing', tmp_path / 'log'
+    probe = Session('bag_stop_probe')
+    running = threading.Event()
+    try:
+        publisher = probe.node.create_publisher(Float64MultiArray, 'leg_forces', QoSProfile(depth=1000))
+
+        def publish() -> None:
+            k = 0
+            while not running.is_set():
+                publisher.publish(Float64MultiArray(data=[float(k)] * 6))
+                k += 1
+                time.sleep(0.001)
+
+        thread = threading.Thread(target=publish, daemon=True)
+        thread.start()
+        recorder = start_recorder(bag, 'leg_forces', log=log, env=env)
+        wait_for_text(log, 'first message on /leg_forces', recorder)
+        time.sleep(1.0)
+        signalled = time.monotonic()
+        code = stop(recorder)
+        stop_s = time.monotonic() - signalled
+    finally:
+        running.set()
+        thread.join()
+        probe.close()
+    print(f'\nbag record exited {stop_s:.2f} s after SIGINT while leg_forces went on at ~1 kHz')
+    assert code == 0 and 'stopped by SIGINT' in log.read_text(), log.read_text()
+    values = [m.data[0] for _, _, m in read_mcap(bag)[2]['/leg_forces']]
+    assert len(values) > 200 and values == sorted(values) and len(set(values)) == len(values)
+    assert stop_s < 3.0, log.read_text()
+
+
 def test_record_refuses_an_existing_output_and_leaves_nothing_for_a_bad_topic(tmp_path):
     existing = tmp_path / 'existing'
     existing.mkdir()
@@ -545,8 +584,9 @@ def test_played_back_bag_records_to_the_same_messages_and_timing(real_run, tmp_p
     assert durability['/platform/trajectory'] == 'transient_local' and durability['/platform/pose'] == 'volatile'
 
 
-def write_pose_bag(path: Path, count: int, spacing_ns: int, start_ns: int = 5_000_000_000) -> None:
-    """A small bag written with rosbags directly: count poses, x = index, stamp = bag time."""
+def write_pose_bag(path: Path, count: int, spacing_ns: int, start_ns: int = 5_000_000_000,
+                   topics: tuple[str, ...] = ('/platform/pose',)) -> None:  # fmt: skip
+    """A small bag written with rosbags directly: count poses on each topic, x = index, stamp = bag time."""
     from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
     from rosbags.rosbag2 import StoragePlugin, Writer
 
@@ -558,8 +598,8 @@ def write_pose_bag(path: Path, count: int, spacing_ns: int, start_ns: int = 5_00
     qos = Qos(QosHistory.UNKNOWN, 0, QosReliability.RELIABLE, QosDurability.VOLATILE, infinite, infinite,
               QosLiveliness.AUTOMATIC, infinite, False)
     with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
-        connection = writer.add_connection('/platform/pose', 'geometry_msgs/msg/PoseStamped', typestore=store,
-                                           offered_qos_profiles=[qos])
+        connections = [writer.add_connection(topic, 'geometry_msgs/msg/PoseStamped', typestore=store,
+                                             offered_qos_profiles=[qos]) for topic in topics]  # fmt: skip
         for k in range(count):
             t = start_ns + k * spacing_ns
             message = types['geometry_msgs/msg/PoseStamped'](
@@ -568,7 +608,8 @@ def write_pose_bag(path: Path, count: int, spacing_ns: int, start_ns: int = 5_00
                 pose=types['geometry_msgs/msg/Pose'](
                     position=types['geometry_msgs/msg/Point'](x=float(k), y=0.0, z=0.0),
                     orientation=types['geometry_msgs/msg/Quaternion'](x=0.0, y=0.0, z=0.0, w=1.0)))
-            writer.write(connection, t, store.serialize_cdr(message, 'geometry_msgs/msg/PoseStamped'))
+            for connection in connections:
+                writer.write(connection, t, store.serialize_cdr(message, 'geometry_msgs/msg/PoseStamped'))
 
 
 def test_play_loops_at_the_rate_from_the_start_offset_and_publishes_the_clock(tmp_path):
@@ -612,6 +653,52 @@ def test_play_loops_at_the_rate_from_the_start_offset_and_publishes_the_clock(tm
     # --clock alone is 40 Hz of wall time (rosbag2's default): ticks at 0, 25 and 50 ms of the 70 ms
     # pass, and one before each message.
     assert played + 2 <= len(first_pass) <= played + 6, len(first_pass) - played
+
+
+def test_play_keeps_the_bags_pace_and_leaves_once_the_last_messages_are_acknowledged(tmp_path):
+    """4 topics at 1 kHz for 3 s into a reliable keep-all subscriber (as a recorder's): every message,
+    at the bag's pace (exact figures: bench/bench_bags.py), and the player gone soon after the last
+    one. Fast DDS has such a reader acknowledge in answer to the writer's heartbeat (every 3 s by
+    default): waiting for that per topic kept the player up to 2 s a topic after the end."""
+    env = environment(tmp_path)
+    bag = tmp_path / 'poses'
+    topics = tuple(f'/pace/pose_{k}' for k in range(4))
+    count, spacing = 3000, 1_000_000
+    write_pose_bag(bag, count, spacing, topics=topics)
+    probe = Session('bag_pace_listener')
+    received = {topic: [] for topic in topics}
+    try:
+        for topic in topics:
+            probe.node.create_subscription(PoseStamped, topic,
+                                           lambda m, info, topic=topic: received[topic].append(
+                                               (info['received_timestamp'], m.pose.position.x)),
+                                           QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=5000,
+                                                      reliability=ReliabilityPolicy.RELIABLE))  # fmt: skip
+        player = subprocess.Popen([*BAG, 'play', str(bag), '--wait-for-subscribers', '30'], stdout=subprocess.PIPE,
+                                  stderr=subprocess.PIPE, text=True, env=env)
+        exited = []
+
+        def done() -> bool:
+            if not exited and player.poll() is not None:
+                exited.append(time.time_ns())
+            return bool(exited) and all(len(messages) == count for messages in received.values())
+
+        probe.spin_until(done, 120)  # the probe may take the messages later than they arrived
+        probe.spin_until(lambda: player.poll() is not None, 30)
+        stdout, stderr = player.communicate(timeout=30)
+        exited = exited[0] if exited else time.time_ns()
+    finally:
+        probe.close()
+    assert player.returncode == 0, stderr
+    for topic, messages in received.items():
+        assert [x for _, x in messages] == [float(k) for k in range(count)], topic  # all, in order
+    arrivals = np.array([w for messages in received.values() for w, _ in messages])
+    span_s, tail_s = (arrivals.max() - arrivals.min()) * 1e-9, (exited - arrivals.max()) * 1e-9
+    bag_s = (count - 1) * spacing * 1e-9
+    print(f'\n{stdout.strip()}\narrivals over {span_s:.3f} s for {bag_s:.3f} s of bag; '
+          f'the player exited {tail_s:.3f} s after the last')
+    assert 0.99 * bag_s <= span_s <= 1.5 * bag_s  # not faster than the bag; on a loaded day, not much slower
+    assert tail_s < 2.0  # with 3 s heartbeats: 2 s at most per topic, typically several seconds for four
 
 
 def test_play_refuses_a_start_offset_past_the_end(tmp_path, capsys):

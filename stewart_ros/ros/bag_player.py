@@ -4,8 +4,11 @@ time, as ``ros2 bag play`` does."""
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
 import signal
+import tempfile
 import time
 from typing import Callable, Iterable
 
@@ -20,6 +23,39 @@ from stewart_ros.ros.bag_common import StopSignals, init_ros, message_class
 from stewart_ros.ros.bag_qos import playback_qos
 
 MATCH_SETTLE = 0.5  # s played later once every topic has a subscriber (play --wait-for-subscribers)
+ACK_WAIT = 2.0  # s at most, for all topics together, for the subscribers to acknowledge the last messages
+
+# Fast DDS (the rmw of the ROS 2 wheels) sends a reliable writer's heartbeat every 3 s, and readers
+# acknowledge what they got only in answer to one: waiting for the acknowledgements of the last
+# messages took 0-3 s per topic. The player's writers beat every 50 ms instead.
+_FAST_HEARTBEATS = """<?xml version="1.0" encoding="UTF-8" ?>
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <data_writer profile_name="stewart_ros_bag_player" is_default_profile="true">
+    <times><heartbeatPeriod><sec>0</sec><nanosec>50000000</nanosec></heartbeatPeriod></times>
+  </data_writer>
+</profiles>
+"""
+_PROFILE_VARIABLES = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
+
+
+@contextlib.contextmanager
+def fast_heartbeats():
+    """While rclpy starts in this block: Fast DDS's default writer profile with 50 ms heartbeats,
+    unless the user gives Fast DDS profiles of their own (or another rmw is used)."""
+    if any(os.environ.get(name) for name in _PROFILE_VARIABLES) or \
+            os.environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") != "rmw_fastrtps_cpp":
+        yield
+        return
+    with tempfile.NamedTemporaryFile("w", suffix=".xml", prefix="stewart_ros_bag_player_") as profile:
+        profile.write(_FAST_HEARTBEATS)
+        profile.flush()
+        for name in _PROFILE_VARIABLES:
+            os.environ[name] = profile.name
+        try:
+            yield
+        finally:
+            for name in _PROFILE_VARIABLES:
+                os.environ.pop(name, None)
 
 
 def play(bag_path, rate: float = 1.0, loop: bool = False, clock_hz: float | None = None,
@@ -57,10 +93,12 @@ def play(bag_path, rate: float = 1.0, loop: bool = False, clock_hz: float | None
         return 0
 
     with StopSignals() as stop:
-        context = init_ros(ros_args, "stewart-ros-bag-play")
-        node = None
+        with fast_heartbeats():
+            context = init_ros(ros_args, "stewart-ros-bag-play")
+            node = None
         try:
-            node = Node("stewart_bag_player", context=context)
+            with fast_heartbeats():  # the participant may be made with the first node
+                node = Node("stewart_bag_player", context=context)
             publishers = {name: node.create_publisher(cls, name, playback_qos(bag.topics[name].offered_qos))
                           for name, cls in classes.items()}  # fmt: skip
             clock_publisher = None
@@ -106,12 +144,16 @@ def play(bag_path, rate: float = 1.0, loop: bool = False, clock_hz: float | None
                         publish_clock(stamp)
                     publishers[topic].publish(data)
                 passes += 1
+                played_s = time.monotonic() - start
                 if not loop:
                     break
             if not stop.event.is_set():  # reliable subscribers get the last messages before we leave
+                deadline = time.monotonic() + ACK_WAIT
                 for publisher in publishers.values():
-                    publisher.wait_for_all_acked(Duration(seconds=2))
-            say(f"played {passes} pass(es)" + (f", stopped by {signal.Signals(stop.received).name}" if stop.received else ""))
+                    publisher.wait_for_all_acked(Duration(seconds=max(deadline - time.monotonic(), 0.0)))
+            span = (messages[-1][1] - t0) * 1e-9 / rate
+            say(f"played {passes} pass(es)" + (f", stopped by {signal.Signals(stop.received).name}" if stop.received else "")
+                + (f"; the last in {played_s:.3f} s for {span:.3f} s of bag time at rate {rate:g}" if passes else ""))
         finally:
             if node is not None:
                 node.destroy_node()
