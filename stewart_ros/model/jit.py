@@ -45,22 +45,22 @@ def _drop_stale_caches() -> bool:
         return False
 
 
-def _read_indexes() -> dict[str, bytes]:
-    """The kernels' cache index files next to their sources (path: bytes)."""
-    indexes = {}
-    for directory in _KERNEL_DIRECTORIES:
-        for path in (directory / "__pycache__").glob("*.nbi"):
-            try:
-                indexes[str(path)] = path.read_bytes()
-            except OSError:
-                pass
-    return indexes
-
-
 _DROPPED_STALE = _drop_stale_caches()
-# The cache indexes as they were before any kernel loaded (a compile rewrites its index): what
-# cache_report reads to say why a kernel was compiled. A few kB, read in ~1 ms.
-_INDEXES_AT_START = _read_indexes()
+# Each kernel's cache index as it was when the kernel was made, before it could load or compile (a
+# compile rewrites it): what cache_report reads to say why a kernel was compiled.
+_INDEXES_AT_START: dict[str, bytes | None] = {}
+
+
+def _note_index(dispatcher) -> None:
+    try:
+        path = str(dispatcher._cache._cache_file._index_path)  # numba's IndexDataCacheFile (numba 0.68)
+    except AttributeError:
+        return
+    try:
+        _INDEXES_AT_START[path] = Path(path).read_bytes()
+    except OSError:
+        _INDEXES_AT_START[path] = None
+
 
 try:
     from numba import njit as _numba_njit
@@ -83,6 +83,7 @@ def njit(function=None, **options):
     def compiled(python_function):
         dispatcher = _numba_njit(**options)(python_function)
         KERNELS.append(dispatcher)
+        _note_index(dispatcher)
         return dispatcher
 
     return compiled(function) if function is not None else compiled

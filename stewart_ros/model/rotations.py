@@ -20,9 +20,16 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from stewart_ros.model.jit import njit
+
+
+def _rotation():
+    """scipy's Rotation, imported at the first batch conversion: scipy.spatial takes ~1 s to import
+    here, which every node's start and `--help` would otherwise pay."""
+    from scipy.spatial.transform import Rotation
+
+    return Rotation
 
 
 def skew(v: np.ndarray) -> np.ndarray:
@@ -80,7 +87,7 @@ def log_so3(rotation: np.ndarray) -> np.ndarray:
         # 2 atan2(|v|, w) is accurate at every angle (arccos of the trace is not near 0 and pi).
         scale = 2.0 * math.atan2(vector_norm, w) / vector_norm
         return np.array([x * scale, y * scale, z * scale])
-    return Rotation.from_matrix(rotation).as_rotvec()
+    return _rotation().from_matrix(rotation).as_rotvec()
 
 
 def quaternion_to_matrix(quaternion: np.ndarray) -> np.ndarray:
@@ -94,7 +101,7 @@ def quaternion_to_matrix(quaternion: np.ndarray) -> np.ndarray:
             [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
             [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
         ])  # fmt: skip
-    return Rotation.from_quat(q, scalar_first=True).as_matrix()
+    return _rotation().from_quat(q, scalar_first=True).as_matrix()
 
 
 def _matrix_to_quaternion_single(r: np.ndarray) -> tuple[float, float, float, float]:
@@ -123,17 +130,17 @@ def matrix_to_quaternion(rotation: np.ndarray) -> np.ndarray:
     rotation = np.asarray(rotation, dtype=float)
     if rotation.ndim == 2:
         return np.array(_matrix_to_quaternion_single(rotation))
-    return Rotation.from_matrix(rotation).as_quat(canonical=True, scalar_first=True)
+    return _rotation().from_matrix(rotation).as_quat(canonical=True, scalar_first=True)
 
 
 def euler_to_matrix(euler: np.ndarray) -> np.ndarray:
     """The paper's Euler angles (alpha, beta, gamma), rad, -> R = Rz(gamma) Ry(beta) Rx(alpha)."""
-    return Rotation.from_euler("xyz", np.asarray(euler, dtype=float)).as_matrix()
+    return _rotation().from_euler("xyz", np.asarray(euler, dtype=float)).as_matrix()
 
 
 def matrix_to_euler(rotation: np.ndarray) -> np.ndarray:
     """R -> the paper's Euler angles (alpha, beta, gamma), rad; beta in [-pi/2, pi/2]."""
-    return Rotation.from_matrix(np.asarray(rotation, dtype=float)).as_euler("xyz")
+    return _rotation().from_matrix(np.asarray(rotation, dtype=float)).as_euler("xyz")
 
 
 def axis_angle_to_matrix(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
