@@ -148,6 +148,12 @@ def bench_record_and_play(seconds: float) -> None:
     ROWS.append(("  of which the exit (after 'played')", f"{total - ended:.2f} s", "", ""))
 
 
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a process so far."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def lockstep_rate(env: dict, out: Path, in_process: bool, recorder: bool, seconds: float) -> float:
     """Simulated seconds per wall second of a lockstep loop (the simulator's own real_time_factor in
     /diagnostics, median over the last ``seconds``), with or without `bag record` of the contract's
@@ -189,12 +195,19 @@ def lockstep_rate(env: dict, out: Path, in_process: bool, recorder: bool, second
         session.spin_for(3.0)  # the motion started, discovery settled
         factors.clear()
         session.spin_for(seconds)
+        recorder_cpu = cpu_seconds(bag_process.pid) if bag_process is not None else 0.0
     finally:
         if bag_process is not None:
             bag_process.send_signal(signal.SIGINT)
             bag_process.wait(60)
         session.close()
         processes.stop_processes(nodes)
+    if bag_process is not None:
+        written = re.search(r"wrote (\d+) messages", (out / f"record_{tag}.log").read_text())
+        if written and int(written[1]):
+            ROWS.append((f"  bag record's CPU per message ({'in-process' if in_process else 'two nodes'}, "
+                         f"{written[1]} messages, start-up included)", f"{recorder_cpu / int(written[1]) * 1e6:.0f} us",
+                         "", ""))  # fmt: skip
     return statistics.median(factors) if factors else float("nan")
 
 
@@ -203,9 +216,10 @@ def bench_lockstep(seconds: float) -> None:
     out = OUT / "lockstep"
     for in_process in (True, False):
         name = "in-process controller" if in_process else "two nodes over DDS"
+        mark = len(ROWS)
         bare = lockstep_rate(env, out, in_process, False, seconds)
         recorded = lockstep_rate(env, out, in_process, True, seconds)
-        ROWS.append((f"lockstep, {name}, with bag record: x real time", f"{recorded:.2f}", f"without {bare:.2f}",
+        ROWS.insert(mark, (f"lockstep, {name}, with bag record: x real time", f"{recorded:.2f}", f"without {bare:.2f}",
                      f"{recorded / bare:.2f}"))  # fmt: skip
 
 
