@@ -123,9 +123,9 @@ class _Recorder:
         self.takers.append((self.subscriptions[topic], callback))
 
     def take_all(self, most: int = 200) -> int:
-        """Take up to ``most`` queued messages of each subscription and handle them; how many. Ten
-        1 kHz topics are more than rclpy's executor takes one at a time (~100 us of CPU each, a core
-        on this machine): its wait-set and task per message are skipped here."""
+        """Take up to ``most`` queued messages of each subscription and handle them; how many.
+        rclpy's executor builds a wait set and a task for each message: taking them here doubled the
+        rate a recorder keeps up with (bench/bench_bags.py), which ten 1 kHz topics need."""
         taken = 0
         for subscription, callback in self.takers:
             with subscription.handle:
