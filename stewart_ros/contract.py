@@ -30,8 +30,12 @@ class Qos:
 STREAM = Qos("reliable", "volatile", 1000)
 # The latest one for a subscriber that joins later (a trajectory, the URDF).
 LATCHED = Qos("reliable", "transient_local", 1)
-# Low-rate topics: /clock (also read by rclpy's best-effort time source), /diagnostics, the viewers'.
+# Low-rate topics: /diagnostics, the viewers'.
 SHALLOW = Qos("reliable", "volatile", 10)
+# /clock: one a step, read by rclpy's best-effort time source and by recorders that place every
+# message between two of them (`bag record --use-sim-time`); a reliable reader a second behind still
+# gets every one.
+CLOCK = Qos("reliable", "volatile", 1000)
 
 
 @dataclass(frozen=True)
@@ -69,7 +73,7 @@ TOPICS = (
     Topic("robot_description", "std_msgs/msg/String", LATCHED, (SIMULATOR,), False),
     Topic("description/joint_states", "sensor_msgs/msg/JointState", SHALLOW, (SIMULATOR,), False),
     Topic("platform/markers", "visualization_msgs/msg/MarkerArray", SHALLOW, (SIMULATOR,), False),
-    Topic("/clock", "rosgraph_msgs/msg/Clock", SHALLOW, (SIMULATOR,), True),
+    Topic("/clock", "rosgraph_msgs/msg/Clock", CLOCK, (SIMULATOR,), True),
     # trajectory_publisher publishes once and is done: it has nothing to report.
     Topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", SHALLOW, (SIMULATOR, CONTROLLER, VIEWER), True),
 )

@@ -12,8 +12,14 @@ oracles do not use the recorder's mapping:
 * platform/pose carries its own stamp: the simulated time it was published at.
 * leg_forces has no header. In lockstep, time stands at the pose's stamp until the command for it
   comes: that stamp is the command's simulated time. In realtime the simulated time runs with the
-  wall clock: the pose's stamp plus the wall time from the pose's publication (its source
-  timestamp) to the command's, as the controller measures it (commands answered within 2 ms).
+  wall clock: the controller notes the wall time at which it publishes each command (before and
+  after the call; not placed when the call took over 1 ms: the thread was descheduled), and the
+  simulated time then is interpolated between the two poses of consecutive steps it received
+  around it (their stamps at their source timestamps; commands between poses further apart, where
+  this process fell behind and lost some, are not placed). That is the recorder's principle,
+  computed here on the poses' own stamps instead of /clock; where the machine let the controller
+  answer within 2 ms, the command is also checked against the pose's stamp plus that delay, which
+  needs no interpolation.
 
 The whole distribution is checked (99th percentile and maximum), and the first messages.
 
@@ -41,7 +47,8 @@ TOLERANCE_NS = 2_000_000  # the target: 99 % of the messages, and the first ones
 # step (the realtime simulator then runs late steps in a burst): bounded well below the ~0.2 s the
 # recorder was off when it stamped with its newest /clock.
 WORST_NS = 50_000_000
-RECORD_SECONDS = 4.0  # of wall time
+RECORD_SECONDS = 4.0  # of wall time at least
+RECORD_COMMANDS = 600  # commands sent while recording, at least (a loaded machine runs lockstep slowly)
 
 
 # -- the core on made-up timestamps ----------------------------------------------------------------
@@ -176,7 +183,9 @@ class NumberedController:
         node = self.session.node
         self.publisher = node.create_publisher(Float64MultiArray, 'leg_forces', COMMAND_QOS)
         self.message, self.dimension = Float64MultiArray, MultiArrayDimension
-        self.sent: dict[int, tuple[int, int]] = {}  # number -> (pose stamp ns, wall ns pose -> command)
+        # number -> (pose stamp, its source timestamp, system clock before and after the publication) ns
+        self.sent: dict[int, tuple[int, int, int, int]] = {}
+        self.poses: list[tuple[int, int]] = []  # (source timestamp, stamp) ns of every pose received
         self.last_stamp = None
         state_qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         from geometry_msgs.msg import PoseStamped
@@ -187,27 +196,31 @@ class NumberedController:
     def on_pose(self, data: bytes, info) -> None:
         sec, nanosec = np.frombuffer(data, dtype='<i4', count=2, offset=4)  # CDR: header.stamp first
         stamp = int(sec) * 1_000_000_000 + int(np.uint32(nanosec))
+        self.poses.append((int(info['source_timestamp']), stamp))
         if stamp == self.last_stamp or self.publisher.get_subscription_count() == 0:
             return  # a re-sent state is answered once; nobody to command yet (a lockstep re-send comes)
         self.last_stamp = stamp
         number = len(self.sent)
         message = self.message(data=self.forces)
         message.layout.dim = [self.dimension(label=str(number), size=6, stride=6)]
-        self.sent[number] = (stamp, time.time_ns() - int(info['source_timestamp']))
+        before = time.time_ns()
         self.publisher.publish(message)
+        self.sent[number] = (stamp, int(info['source_timestamp']), before, time.time_ns())
 
     def close(self) -> None:
         self.session.close()
 
 
-def record_run(out: Path, mode: str) -> tuple[dict, dict]:
+def record_run(out: Path, mode: str) -> tuple[dict, NumberedController]:
     """The simulator in ``mode`` driven by a NumberedController, `bag record --use-sim-time` of
     pose, joint_states, leg_forces and /clock started while they run, recorded for RECORD_SECONDS;
     the bag's messages by topic, and what the controller sent."""
     from stewart_ros.bags.store import read_bag
 
     env = processes.ros_environment(out / 'ros_log')
-    simulator = processes.start_node('simulator', {'mode': mode}, out / 'simulator.log', env)
+    # A command that comes late (this process is not a realtime controller) holds the last one
+    # rather than dropping the platform onto its end stops.
+    simulator = processes.start_node('simulator', {'mode': mode, 'timeout_policy': 'hold'}, out / 'simulator.log', env)
     bag, log = out / 'bag', out / 'record.log'
     controller = None
     try:
@@ -219,7 +232,10 @@ def record_run(out: Path, mode: str) -> tuple[dict, dict]:
                                         preexec_fn=processes.die_with_parent)  # fmt: skip
         for topic in ('/platform/pose', '/clock', '/leg_forces'):
             wait_for_text(log, f'first message on {topic}', recorder, 120)
+        sent, deadline = len(controller.sent), time.monotonic() + 120
         time.sleep(RECORD_SECONDS)
+        while len(controller.sent) < sent + RECORD_COMMANDS and time.monotonic() < deadline:
+            time.sleep(0.1)
         recorder.send_signal(signal.SIGINT)
         assert recorder.wait(30) == 0, log.read_text()
     finally:
@@ -229,7 +245,7 @@ def record_run(out: Path, mode: str) -> tuple[dict, dict]:
     messages = {}
     for topic, log_ns, data in read_bag(bag).messages:
         messages.setdefault(topic, []).append((log_ns, data))
-    return messages, controller.sent
+    return messages, controller
 
 
 def header_stamps(messages, msgtype: str) -> tuple[np.ndarray, np.ndarray]:
@@ -244,28 +260,46 @@ def header_stamps(messages, msgtype: str) -> tuple[np.ndarray, np.ndarray]:
     return np.array(logged, dtype=np.int64), np.array(stamps, dtype=np.int64)
 
 
-def command_oracle(messages: dict, sent: dict, mode: str) -> tuple[np.ndarray, np.ndarray]:
-    """(bag time, simulated time at publication) of each recorded leg_forces: in lockstep the stamp of
-    the pose it answers, in realtime that plus the wall time the controller took (those answered
-    within 2 ms)."""
+def command_oracle(messages: dict, controller: NumberedController, mode: str, quick_ns: int | None = None):
+    """(bag time, earliest and latest simulated time of the publication) of each recorded leg_forces:
+    in lockstep the stamp of the pose it answers; in realtime the poses' stamps interpolated at the
+    system clock before and after the publication; with ``quick_ns`` only the commands answered
+    within that many ns of their pose's publication, at the pose's stamp plus that delay."""
     from stewart_ros.bags import typestore
 
     store = typestore()
-    logged, oracle = [], []
+    sources, stamps = (np.array(v, dtype=np.int64) for v in zip(*sorted(controller.poses)))
+    logged, earliest, latest = [], [], []
     for log_ns, data in messages['/leg_forces']:
         number = int(store.deserialize_cdr(data, 'std_msgs/msg/Float64MultiArray').layout.dim[0].label)
-        stamp, latency = sent[number]
+        stamp, pose_source, before, after = controller.sent[number]
         if mode == 'lockstep':
-            logged.append(log_ns)
-            oracle.append(stamp)
-        elif latency <= 2_000_000:
-            logged.append(log_ns)
-            oracle.append(stamp + latency)
-    return np.array(logged, dtype=np.int64), np.array(oracle, dtype=np.int64)
+            window = (stamp, stamp)
+        elif after - before > 1_000_000:
+            continue  # this thread was descheduled during the publication
+        elif quick_ns is not None:
+            if after - pose_source > quick_ns:
+                continue
+            window = (stamp + before - pose_source, stamp + after - pose_source)
+        else:
+            # Between two poses of consecutive steps only: where this process fell behind, the
+            # simulator's writer dropped poses it had not taken, and a wider interval would be a guess.
+            first, last = np.searchsorted(sources, before), np.searchsorted(sources, after)
+            if not 0 < first <= last < len(sources) or stamps[last] - stamps[first - 1] > 2 * STEP_NS:
+                continue
+            window = tuple(round(np.interp(t, sources[first - 1:last + 1], stamps[first - 1:last + 1]))
+                           for t in (before, after))  # fmt: skip
+        logged.append(log_ns)
+        earliest.append(window[0])
+        latest.append(window[1])
+    return (np.array(logged, dtype=np.int64), np.array(earliest, dtype=np.int64), np.array(latest, dtype=np.int64))
 
 
-def check(name: str, logged: np.ndarray, truth: np.ndarray, worst_ns: int = WORST_NS) -> None:
-    error = logged - truth
+def check(name: str, logged: np.ndarray, earliest: np.ndarray, latest: np.ndarray | None = None,
+          worst_ns: int = WORST_NS) -> None:  # fmt: skip
+    """The bag times against the simulated times (or the window [earliest, latest] the truth is in)."""
+    latest = earliest if latest is None else latest
+    error = np.where(logged < earliest, logged - earliest, np.where(logged > latest, logged - latest, 0))
     size = np.abs(error)
     p99 = np.percentile(size, 99)
     print(f'\n{name}: {len(error)} messages, bag time - simulated time: median {np.median(error) * 1e-6:.3f} ms, '
@@ -297,9 +331,17 @@ def test_a_stamped_message_is_logged_at_its_stamp(run):
 
 
 def test_a_message_without_a_header_is_logged_at_its_publication(run):
-    mode, (messages, sent) = run
-    logged, oracle = command_oracle(messages, sent, mode)
+    mode, (messages, controller) = run
+    logged, earliest, latest = command_oracle(messages, controller, mode)
     print(f'\n{mode}: {len(logged)} of {len(messages["/leg_forces"])} recorded leg_forces placed by the oracle '
-          f'({len(sent)} sent)')
-    assert len(logged) >= 0.5 * len(messages['/leg_forces']) >= 200, mode
-    check(f'{mode} leg_forces', logged, oracle)
+          f'({len(controller.sent)} sent)')
+    if mode == 'lockstep':
+        assert len(logged) == len(messages['/leg_forces']) >= 150, mode
+    else:  # this process drops poses while it falls behind: only commands between consecutive ones count
+        assert len(logged) >= 100, mode
+    check(f'{mode} leg_forces', logged, earliest, latest)
+    if mode == 'realtime':
+        quick = command_oracle(messages, controller, mode, quick_ns=2_000_000)
+        print(f'{len(quick[0])} of them answered within 2 ms of their pose')
+        if len(quick[0]) >= 50:  # a machine that lets this process answer in time
+            check(f'{mode} leg_forces answered within 2 ms, at stamp + delay', *quick)

@@ -58,9 +58,14 @@ class SimTimeStamper:
         return len(self._sources)
 
     def add_clock(self, source_ns: int, value_ns: int, received_ns: int) -> list[tuple[int, Any]]:
-        """A /clock message (its source timestamp and its time); the held messages it releases."""
-        if self._sources and source_ns < self._sources[-1]:  # another publisher's, or a reordered one
-            index = bisect.bisect_right(self._sources, source_ns)
+        """A /clock message (its source timestamp and its time); the held messages it releases. A
+        second copy (the same source timestamp and time, from a second subscription) changes nothing."""
+        if self._sources and source_ns <= self._sources[-1]:  # a copy, another publisher's, or a reordered one
+            index = bisect.bisect_left(self._sources, source_ns)
+            while index < len(self._sources) and self._sources[index] == source_ns:
+                if self._values[index] == value_ns:
+                    return []
+                index += 1
             self._sources.insert(index, source_ns)
             self._values.insert(index, value_ns)
         else:

@@ -15,12 +15,12 @@ from typing import Callable, Iterable
 from builtin_interfaces.msg import Time
 from rclpy.duration import Duration
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
 from stewart_ros.bags.store import BagError, read_bag
 from stewart_ros.ros.bag_common import StopSignals, init_ros, message_class
 from stewart_ros.ros.bag_qos import playback_qos
+from stewart_ros.ros.topics import CLOCK_QOS
 
 MATCH_SETTLE = 0.5  # s played later once every topic has a subscriber (play --wait-for-subscribers)
 ACK_WAIT = 2.0  # s at most, for all topics together, for the subscribers to acknowledge the last messages
@@ -103,7 +103,7 @@ def play(bag_path, rate: float = 1.0, loop: bool = False, clock_hz: float | None
                           for name, cls in classes.items()}  # fmt: skip
             clock_publisher = None
             if clock_hz is not None:
-                clock_publisher = node.create_publisher(Clock, "/clock", QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+                clock_publisher = node.create_publisher(Clock, "/clock", CLOCK_QOS)
             if wait_for_subscribers > 0:
                 deadline = time.monotonic() + wait_for_subscribers
                 while time.monotonic() < deadline and not stop.event.is_set():

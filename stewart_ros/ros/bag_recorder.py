@@ -87,13 +87,16 @@ class _Recorder:
             else:
                 self.pending.append(resolved)
         if use_sim_time:
-            # Its own deep /clock queue rather than the node clock: rclpy's time source keeps only the
-            # newest /clock. Best effort takes any publisher's clock. The recorded topics are
-            # subscribed once the first /clock has come (rosbag2 waits for it too): a message taken
-            # before the clock's subscription had matched its publisher could only be guessed at.
-            clock_qos = QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT)
-            clock = node.create_subscription(Clock, "/clock", self._on_clock, clock_qos, raw=True)
-            self.takers.append((clock, self._on_clock))
+            # Its own deep /clock queues rather than the node clock: rclpy's time source keeps only
+            # the newest /clock. A reliable one gets every /clock of a reliable publisher (a lost one
+            # would widen the interval a message is placed in), a best-effort one takes any
+            # publisher's; the stamper drops the second copy. The recorded topics are subscribed once
+            # the first /clock has come (rosbag2 waits for it too): a message taken before the
+            # clock's subscription had matched its publisher could only be guessed at.
+            for reliability in (ReliabilityPolicy.RELIABLE, ReliabilityPolicy.BEST_EFFORT):
+                clock_qos = QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=1000, reliability=reliability)
+                clock = node.create_subscription(Clock, "/clock", self._on_clock, clock_qos, raw=True)
+                self.takers.append((clock, self._on_clock))
             node.create_timer(0.1, self._release_overdue)
         else:
             self.start()

@@ -27,7 +27,7 @@ def publisher_qos(topic: str) -> QoSProfile:
 STATE_QOS = qos_profile(contract.STREAM)
 COMMAND_QOS = qos_profile(contract.STREAM)
 TRAJECTORY_QOS = qos_profile(contract.LATCHED)
-CLOCK_QOS = qos_profile(contract.SHALLOW)
+CLOCK_QOS = qos_profile(contract.CLOCK)
 # A controller answering each state: every state counts, but only the newest is worth answering.
 RELIABLE_NEWEST_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
 # Subscriptions to a stream of which only the newest sample matters (leg_forces in realtime, the state
