@@ -234,8 +234,9 @@ def record_run(out: Path, mode: str) -> tuple[dict, NumberedController]:
             wait_for_text(log, f'first message on {topic}', recorder, 120)
         sent, deadline = len(controller.sent), time.monotonic() + 120
         time.sleep(RECORD_SECONDS)
-        while len(controller.sent) < sent + RECORD_COMMANDS and time.monotonic() < deadline:
-            time.sleep(0.1)
+        while time.monotonic() < deadline and (len(controller.sent) < sent + RECORD_COMMANDS
+                                               or mode == 'realtime' and placeable(controller, sent) < 300):
+            time.sleep(0.5)
         recorder.send_signal(signal.SIGINT)
         assert recorder.wait(30) == 0, log.read_text()
     finally:
@@ -246,6 +247,23 @@ def record_run(out: Path, mode: str) -> tuple[dict, NumberedController]:
     for topic, log_ns, data in read_bag(bag).messages:
         messages.setdefault(topic, []).append((log_ns, data))
     return messages, controller
+
+
+def placeable(controller: NumberedController, first: int) -> int:
+    """How many commands from number ``first`` on the realtime oracle of command_oracle can place so
+    far (their publish call within 1 ms, between poses of consecutive steps)."""
+    poses = sorted(controller.poses)
+    sent = [controller.sent[n] for n in range(first, len(controller.sent))]
+    if len(poses) < 2 or not sent:
+        return 0
+    sources, stamps = (np.array(v, dtype=np.int64) for v in zip(*poses))
+    _, _, before, after = (np.array(v, dtype=np.int64) for v in zip(*sent))
+    quick = after - before <= 1_000_000
+    low, high = np.searchsorted(sources, before), np.searchsorted(sources, after)
+    inside = (low > 0) & (high < len(sources))
+    low, high = np.clip(low, 1, len(sources) - 1), np.clip(high, 0, len(sources) - 1)
+    dense = stamps[high] - stamps[low - 1] <= 2 * STEP_NS
+    return int(np.sum(quick & inside & dense))
 
 
 def header_stamps(messages, msgtype: str) -> tuple[np.ndarray, np.ndarray]:
