@@ -314,8 +314,9 @@ def command_oracle(messages: dict, controller: NumberedController, mode: str, qu
 
 
 def check(name: str, logged: np.ndarray, earliest: np.ndarray, latest: np.ndarray | None = None,
-          worst_ns: int = WORST_NS) -> None:  # fmt: skip
-    """The bag times against the simulated times (or the window [earliest, latest] the truth is in)."""
+          worst_ns: int = WORST_NS, first_ones: bool = True) -> None:  # fmt: skip
+    """The bag times against the simulated times (or the window [earliest, latest] the truth is in);
+    ``first_ones``: the first ten messages within the tolerance too."""
     latest = earliest if latest is None else latest
     error = np.where(logged < earliest, logged - earliest, np.where(logged > latest, logged - latest, 0))
     size = np.abs(error)
@@ -324,7 +325,7 @@ def check(name: str, logged: np.ndarray, earliest: np.ndarray, latest: np.ndarra
           f'99 % within {p99 * 1e-6:.3f} ms, max {size.max() * 1e-6:.3f} ms, first 10 within '
           f'{size[:10].max() * 1e-6:.3f} ms, {np.mean(size > TOLERANCE_NS) * 100:.2f} % beyond 2 ms')
     assert p99 <= TOLERANCE_NS, name
-    assert size[:10].max() <= TOLERANCE_NS, f'{name}: the first messages {error[:10]}'
+    assert not first_ones or size[:10].max() <= TOLERANCE_NS, f'{name}: the first messages {error[:10]}'
     assert size.max() <= worst_ns, name
 
 
@@ -362,4 +363,7 @@ def test_a_message_without_a_header_is_logged_at_its_publication(run):
         quick = command_oracle(messages, controller, mode, quick_ns=2_000_000)
         print(f'{len(quick[0])} of them answered within 2 ms of their pose')
         if len(quick[0]) >= 50:  # a machine that lets this process answer in time
-            check(f'{mode} leg_forces answered within 2 ms, at stamp + delay', *quick)
+            # This window assumes simulated time ran at wall speed since the pose went out; a realtime
+            # loop catching up after its start does not, so the first commands are held by the
+            # interpolated oracle above, not by this one.
+            check(f'{mode} leg_forces answered within 2 ms, at stamp + delay', *quick, first_ones=False)

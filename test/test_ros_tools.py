@@ -142,9 +142,11 @@ def test_pub_streams_setpoints_that_the_controller_follows(system):
     above home: the simulator's in-process controller takes the platform there."""
     poses = system["poses"]
     start = len(poses)
-    code, out, err = _run("topic", "pub", "-t", "25", "-r", "50", "platform/pose_setpoint", "geometry_msgs/msg/PoseStamped",
+    # 2 s of setpoints: the simulator's side may match this publisher a while after this side has seen
+    # its subscription (discovery takes up to 3 s here), and what it gets before that is lost.
+    code, out, err = _run("topic", "pub", "-t", "100", "-r", "50", "platform/pose_setpoint", "geometry_msgs/msg/PoseStamped",
                           "{header: {frame_id: base}, pose: {position: {z: 0.3875}, orientation: {w: 1.0}}}")  # fmt: skip
-    assert code == 0 and "publishing #25:" in out and "publishing #26" not in out, (out, err)
+    assert code == 0 and "publishing #100:" in out and "publishing #101" not in out, (out, err)
     target = paper_platform().home_position + [0.0, 0.0, 0.005]
     try:
         poses.wait_for(lambda m: np.allclose(pose_arrays(m)[0], target, atol=1e-4), timeout=30.0, start=start,

@@ -26,6 +26,7 @@ from rclpy.signals import SignalHandlerOptions
 # What rcl reads from the environment when a context starts: a session joins the nodes it watches
 # by taking these from their environment.
 ROS_ENVIRONMENT = ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR")
+ACK_POLL_S = 0.002  # s between polls of a publisher's acknowledgements
 
 
 class Session:
@@ -115,5 +116,14 @@ class Session:
 def acknowledged(publisher, timeout: float) -> bool:
     """Whether every subscriber matched to a reliable publisher has acknowledged what it published,
     within timeout s: proof that both ends of the topic have matched (each side's discovery of the
-    other completes on its own, so a publisher that sees a subscriber may not be seen by it yet)."""
-    return publisher.wait_for_all_acked(Duration(seconds=timeout))
+    other completes on its own, so a publisher that sees a subscriber may not be seen by it yet).
+
+    Polled rather than one blocking wait: rclpy's wait holds the GIL, and an acknowledgement can take
+    a heartbeat period (3 s in Fast DDS), during which this process's other subscriptions would stall
+    and a keep-last writer at 1 kHz would overwrite what they have not taken."""
+    deadline = time.monotonic() + timeout
+    while not publisher.wait_for_all_acked(Duration(nanoseconds=0)):
+        if time.monotonic() >= deadline:
+            return False
+        time.sleep(ACK_POLL_S)
+    return True
