@@ -206,8 +206,13 @@ class Simulation:
         legs_into(self._constants, self._x, self._lengths, self._rates)
         self._last_good = self._x.copy()
         self.command = np.zeros(6)
+        self.received_command = np.zeros(6)  # the held command as it came, before clamping (N)
         self.command_time_ns: int | None = None
         self.applied = np.zeros(6)
+        # The last step: its start (ns) and the command it applied, as it came (N), or None where it
+        # applied none (held, stopped on a fault, or a stale command replaced by zero forces).
+        self.step_start_ns: int | None = None
+        self.step_command: np.ndarray | None = None
         self.actuators.reset()
         self.fault: str | None = None
         self.at_min = self.at_max = np.zeros(6, dtype=bool)
@@ -273,6 +278,7 @@ class Simulation:
         clamped to max_force; raises CommandRejected (and counts it) for forces that are not six
         finite numbers, or beyond max_force under the reject policy."""
         forces = np.array(forces, dtype=float)  # a copy: the caller's buffer may change
+        received = forces
         verdict = _check_forces(forces.reshape(-1), self.platform.max_force) if forces.shape == (6,) else _NONFINITE
         if verdict == _NONFINITE:
             self._reject(f"expected 6 finite forces, got {forces.ravel().tolist()}")
@@ -283,7 +289,7 @@ class Simulation:
                 self._reject(f"|force| {np.abs(forces).max():.6g} N beyond max_force {limit} N")
             forces = np.clip(forces, -limit, limit)
             self.counts["commands_clamped"] += 1
-        self.command = forces
+        self.command, self.received_command = forces, received
         self.command_time_ns = self.time_ns
         self.counts["commands_received"] += 1
         self.holding = False
@@ -329,11 +335,14 @@ class Simulation:
         simulation only advances its time."""
         t = self.time_ns
         self.time_ns += step_ns
+        self.step_start_ns, self.step_command = t, None
         if self.fault is not None or self.holding:
             if self.holding:
                 self.applied = np.zeros(6)
             return
         forces = self.forces_now()
+        if forces is self.command:  # not a stale one replaced by zero forces
+            self.step_command = self.received_command
         if self.config.actuators.ideal:
             stages = (forces, forces, forces)
         else:
