@@ -19,3 +19,4 @@
     max_state_angular_speed: 1000.0  # rad/s: a measured state turning faster is refused
     feedforward_wrench: []  # known external wrench on the platform, [fx, fy, fz (N), nx, ny, nz (N*m)] at the platform frame's origin in the base frame, left to itself by the forces; empty = none
     base_frame: "base"  # frame id of the published desired pose and twist, and of the motion it takes
+    viewer_stream_rate: 100.0  # Hz of simulation time: viewer/platform/desired_pose and desired_twist (the desired motion for rerun_viz), while subscribed; 0 = off

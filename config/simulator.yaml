@@ -52,3 +52,4 @@
     base_frame: "base"  # frame id of the base
     platform_frame: "platform"  # frame id of the platform
     viewer_rate: 20.0  # Hz of wall time: platform/markers and description/joint_states for RViz and Foxglove, while subscribed; 0 = off
+    viewer_stream_rate: 100.0  # Hz of simulation time: the viewer/ topics (the state, the commands applied and, with controller computed_torque, the desired motion, for rerun_viz), while subscribed; 0 = off

@@ -32,6 +32,8 @@ STREAM = Qos("reliable", "volatile", 1000)
 LATCHED = Qos("reliable", "transient_local", 1)
 # Low-rate topics: /clock (also read by rclpy's best-effort time source), /diagnostics, the viewers'.
 SHALLOW = Qos("reliable", "volatile", 10)
+# The viewers' streams, at viewer_stream_rate (100 Hz of simulation time by default): a second of it.
+VIEWER_STREAM = Qos("reliable", "volatile", 100)
 
 
 @dataclass(frozen=True)
@@ -66,6 +68,17 @@ TOPICS = (
     Topic("platform/wrench", "geometry_msgs/msg/WrenchStamped", SHALLOW, (), True),
     Topic("platform/desired_pose", "geometry_msgs/msg/PoseStamped", STREAM, (CONTROLLER, SIMULATOR), True),
     Topic("platform/desired_twist", "geometry_msgs/msg/TwistStamped", STREAM, (CONTROLLER, SIMULATOR), True),
+    # The viewers' stream (stewart_ros.ros.viewer_stream): the state, the commands the simulator
+    # applied and the desired motion, thinned by their publishers to one stamp per 1/viewer_stream_rate
+    # of simulation time. rerun_viz takes these instead of the 1 kHz topics above, which would cost it
+    # ten times the messages it logs.
+    Topic("viewer/platform/pose", "geometry_msgs/msg/PoseStamped", VIEWER_STREAM, (SIMULATOR,), False),
+    Topic("viewer/platform/twist", "geometry_msgs/msg/TwistStamped", VIEWER_STREAM, (SIMULATOR,), False),
+    Topic("viewer/joint_states", "sensor_msgs/msg/JointState", VIEWER_STREAM, (SIMULATOR,), False),
+    Topic("viewer/leg_force_commands", "sensor_msgs/msg/JointState", VIEWER_STREAM, (SIMULATOR,), False),
+    Topic("viewer/platform/desired_pose", "geometry_msgs/msg/PoseStamped", VIEWER_STREAM, (CONTROLLER, SIMULATOR), False),
+    Topic("viewer/platform/desired_twist", "geometry_msgs/msg/TwistStamped", VIEWER_STREAM, (CONTROLLER, SIMULATOR),
+          False),
     Topic("robot_description", "std_msgs/msg/String", LATCHED, (SIMULATOR,), False),
     Topic("description/joint_states", "sensor_msgs/msg/JointState", SHALLOW, (SIMULATOR,), False),
     Topic("platform/markers", "visualization_msgs/msg/MarkerArray", SHALLOW, (SIMULATOR,), False),

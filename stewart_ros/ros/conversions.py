@@ -140,6 +140,14 @@ def joint_state_cdr(lengths, rates, forces, stamp_ns: int) -> bytes:
     return CDR_HEADER + body
 
 
+def leg_efforts_cdr(forces, stamp_ns: int) -> bytes:
+    """A serialized JointState of the six legs with only efforts (6,) N: no frame_id, no positions
+    or velocities (the simulator's viewer/leg_force_commands)."""
+    sec, nanosec = stamp_fields(stamp_ns)
+    body = struct.pack("<iII", sec, nanosec, 1) + b"\0" + bytes(3) + _LEG_NAMES_CDR + struct.pack("<III", 0, 0, 6)
+    return CDR_HEADER + body + bytes(-len(body) % 8) + struct.pack("<6d", *forces)
+
+
 def _string_cdr(text: str, offset: int) -> bytes:
     """A CDR string at body offset ``offset`` (a multiple of 4): uint32 length with its NUL, bytes, NUL."""
     name = text.encode() + b"\0"

@@ -36,6 +36,7 @@ from stewart_ros.ros.parameters import (
 )
 from stewart_ros.ros.stamps import stamp_to_ns
 from stewart_ros.ros.topics import BEST_EFFORT_NEWEST_QOS, RELIABLE_NEWEST_QOS, ListenedPublisher
+from stewart_ros.ros.viewer_stream import DesiredStream
 from stewart_ros.sim.controller import Rejected
 
 PARAMETERS = [
@@ -48,6 +49,8 @@ PARAMETERS = [
     Param("rate", 1000.0, "Hz, command rate for trigger timer (node clock, sim time aware)", minimum=0.0),
     *CONTROLLER_PARAMETERS,
     Param("base_frame", "base", "frame id of the published desired pose and twist, and of the motion it takes"),
+    Param("viewer_stream_rate", 100.0, "Hz of simulation time: viewer/platform/desired_pose and desired_twist (the "
+          "desired motion for rerun_viz), while subscribed; 0 = off", at_least=0.0),
 ]  # fmt: skip
 
 LIVE_PARAMETERS = {"payload", *CONTROLLER_LIVE_PARAMETERS}
@@ -99,6 +102,7 @@ class InverseDynamicsNode(Node):
         self.force_publisher = ListenedPublisher(self, Float64MultiArray, "leg_forces")
         self.desired_pose_publisher = ListenedPublisher(self, PoseStamped, "platform/desired_pose")
         self.desired_twist_publisher = ListenedPublisher(self, TwistStamped, "platform/desired_twist")
+        self.desired_stream = DesiredStream(self, p["viewer_stream_rate"])
         self.motion_input = None
         self.measuring = self.controller.config.feedback or p["trigger"] == "state"
         watch_parameters(self, PARAMETERS, LIVE_PARAMETERS, self._apply_parameters)
@@ -278,6 +282,7 @@ class InverseDynamicsNode(Node):
             outgoing.append((self.desired_pose_publisher, self.state_messages.pose(desired, t_ns)))
         if self.desired_twist_publisher.subscribers:
             outgoing.append((self.desired_twist_publisher, self.state_messages.twist(desired, t_ns)))
+        self.desired_stream.pack(outgoing, self.state_messages, desired, t_ns)
         publishing = time.perf_counter()
         for publisher, message in outgoing:
             publisher.publish(message)
@@ -343,7 +348,8 @@ class InverseDynamicsNode(Node):
             values.update(self._step_report)
         # Matched on the publishing side (the graph shows a subscription before this has matched it).
         values.update({f"subscribers {p.topic}": p.subscribers
-                       for p in (self.force_publisher, self.desired_pose_publisher, self.desired_twist_publisher)})  # fmt: skip
+                       for p in (self.force_publisher, self.desired_pose_publisher, self.desired_twist_publisher,
+                                 *self.desired_stream.publishers)})
         values.update(matched_publishers(self))
         if self.clock_problem and time.monotonic() - self._clock_problem_wall < 2.0:
             return "ERROR", self.clock_problem, values

@@ -44,6 +44,7 @@ from stewart_ros.ros.parameters import (
 )
 from stewart_ros.ros.plant_parameters import PLANT_PARAMETERS, plant_config
 from stewart_ros.ros.topics import BEST_EFFORT_COMMAND_QOS, COMMAND_QOS, ListenedPublisher
+from stewart_ros.ros.viewer_stream import DesiredStream, StateStream
 from stewart_ros.ros.viewer_topics import Snapshot, ViewerTopics
 from stewart_ros.sim.closed_loop import ClosedLoop
 from stewart_ros.sim.simulation import INTEGRATORS, CommandRejected, Simulation, SimulationConfig
@@ -80,6 +81,9 @@ PARAMETERS = [
     Param("platform_frame", "platform", "frame id of the platform"),
     Param("viewer_rate", 20.0, "Hz of wall time: platform/markers and description/joint_states for RViz and "
           "Foxglove, while subscribed; 0 = off", at_least=0.0),
+    Param("viewer_stream_rate", 100.0, "Hz of simulation time: the viewer/ topics (the state, the commands applied "
+          "and, with controller computed_torque, the desired motion, for rerun_viz), while subscribed; 0 = off",
+          at_least=0.0),
 ]  # fmt: skip
 
 # s of wall time a lockstep batch of in-process control steps runs before the executor's other work.
@@ -135,6 +139,7 @@ class SimulatorNode(Node):
                                  ListenedPublisher(self, Odometry, "ground_truth/platform/odom"),
                                  ListenedPublisher(self, PoseStamped, "ground_truth/platform/pose"),
                                  ListenedPublisher(self, TwistStamped, "ground_truth/platform/twist"))  # fmt: skip
+        self.viewer_stream = StateStream(self, p["viewer_stream_rate"])
         self.loop = self.motion_input = None
         if self.in_process:
             self.controller = make_controller(self.platform, p, log)
@@ -142,6 +147,7 @@ class SimulatorNode(Node):
             self.force_publisher = ListenedPublisher(self, Float64MultiArray, "leg_forces")
             self.desired_pose_publisher = ListenedPublisher(self, PoseStamped, "platform/desired_pose")
             self.desired_twist_publisher = ListenedPublisher(self, TwistStamped, "platform/desired_twist")
+            self.desired_stream = DesiredStream(self, p["viewer_stream_rate"])
         self.viewer_topics = ViewerTopics(self, self.platform, p["base_frame"], p["platform_frame"], p["viewer_rate"],
                                           self._snapshot, self._desired_pose if self.in_process else None)  # fmt: skip
         self._thread = None
@@ -408,6 +414,9 @@ class SimulatorNode(Node):
                     simulation.measured_leg_lengths, simulation.measured_leg_rates, simulation.applied, stamp)))
             if simulation.sensors is not None:
                 self._truth(outgoing, stamp)
+            self.viewer_stream.pack(outgoing, messages, x, stamp, simulation.measured_leg_lengths,
+                                    simulation.measured_leg_rates, simulation.applied, simulation.step_start_ns,
+                                    simulation.step_command)
             # The state of a step before its time: a timer-driven controller on sim time that wakes
             # at the tick finds the state of that tick (in lockstep the command then advances it).
             if self.clock_publisher is not None and self.clock_publisher.subscribers:
@@ -455,6 +464,10 @@ class SimulatorNode(Node):
             self.desired_pose_publisher.publish(self.state_messages.pose(desired, t_ns))
         if self.desired_twist_publisher.subscribers:
             self.desired_twist_publisher.publish(self.state_messages.twist(desired, t_ns))
+        outgoing = []
+        self.desired_stream.pack(outgoing, self.state_messages, desired, t_ns)
+        for publisher, data in outgoing:
+            publisher.publish(data)
 
     def diagnostic_status(self, full_period: bool) -> tuple[str, str, dict]:
         """Level, message and values; full_period: a second has passed since the last publication, so
