@@ -196,7 +196,8 @@ def run_closed_loop(platform: Platform, out: Path, kp: float, kd: float, label: 
         if bag is not None:
             recorder_log = launch("bag_record", [sys.executable, "-m", "stewart_ros.cli", "bag", "record", "-o", str(bag),
                                   "--use-sim-time"])
-        subscribers = 1 + (rrd is not None) + (bag is not None)
+        # platform/pose: this monitor and the recorder (rerun_viz takes the simulator's viewer stream).
+        subscribers = 1 + (bag is not None)
         if not watcher.wait_for_publishers(timeout=60.0, pose_subscribers=subscribers):
             raise RuntimeError(f"the simulator did not come up; see the logs in {out}")
         # Discovery is not simultaneous on both sides: a subscriber in the graph may not have matched the
@@ -205,16 +206,19 @@ def run_closed_loop(platform: Platform, out: Path, kp: float, kd: float, label: 
         # are matched.
         if rrd is not None and not watcher.wait_for_viewer(1.0 / VIEWER_RATE, 1.0 / VIEWER_RATE, stall=RECORDER_MATCH_TIMEOUT):
             say(f"{label}: warning: rerun_viz has not logged the state at t = 0")
-        # The commands and the desired motion come from the inverse-dynamics node, from the first step
-        # on: rerun_viz logs them from t = 0 once both ends of each topic have matched.
-        # Their subscribers: rerun_viz, the recorder, and for the commands the simulator.
-        commands = ("leg_forces", "platform/desired_pose", "platform/desired_twist")
-        listeners = {topic: 1 + (bag is not None) + (topic == "leg_forces") for topic in commands}
+        # The desired motion comes from the inverse-dynamics node from the first step on, on its own
+        # viewer stream (stewart_ros.ros.viewer_stream), and the commands the simulator applied on the
+        # simulator's: rerun_viz logs them from t = 0 once both ends of each topic have matched. The
+        # 1 kHz commands and desired motion have the simulator (leg_forces) and the recorder.
+        streamed = {"viewer/platform/desired_pose": "inverse_dynamics", "viewer/platform/desired_twist": "inverse_dynamics",
+                    "viewer/leg_force_commands": "simulator"}
+        listeners = {f"subscribers {topic}": n for topic, n in (("leg_forces", 1 + (bag is not None)),
+                     ("platform/desired_pose", bag is not None), ("platform/desired_twist", bag is not None),
+                     ("viewer/platform/desired_pose", 1), ("viewer/platform/desired_twist", 1)) if n}
         if rrd is not None and not watcher.wait_for_matches(
-                {"rerun_viz: logging": {f"publishers {topic}": 1 for topic in commands},
-                 "inverse_dynamics: controller": {f"subscribers {topic}": n for topic, n in listeners.items()}},
-                RECORDER_MATCH_TIMEOUT):  # fmt: skip
-            say(f"{label}: warning: rerun_viz has not matched the inverse-dynamics node's topics")
+                {"rerun_viz: logging": {f"publishers {topic}": 1 for topic in streamed},
+                 "inverse_dynamics: controller": listeners}, RECORDER_MATCH_TIMEOUT):
+            say(f"{label}: warning: rerun_viz has not matched the inverse-dynamics node's and the simulator's topics")
         if bag is not None and not all(_wait_for_text(recorder_log, f"first message on {topic}", RECORDER_MATCH_TIMEOUT)
                                        for topic in ("/platform/pose", "/joint_states")):  # fmt: skip
             say(f"{label}: warning: the bag recorder has not received the state at t = 0")

@@ -619,10 +619,17 @@ class CommandPlacer:
 class PathTrail:
     """The path of a point as one line strip, growing with each sample (up to the last ``max_points``).
     The whole strip is added to the batch every ``every`` samples (the 1st, the every+1-th, ...) rather
-    than at each: a strip logged per sample would store the path again at every sample."""
+    than at each: a strip logged per sample would store the path again at every sample.
 
-    def __init__(self, entity: str, color, every: int = 10, max_points: int = 5000):
+    With ``segments``, each strip added is only the path since the one before (from its last point
+    on), so that a recording holds each point once, however long the run: a view shows the path as
+    the strips within a time range (``default_blueprint``'s ``trail_window``). A live run logs this
+    way: whole strips of 5000 points ten times a second were ~40 MB of .rrd a minute."""
+
+    def __init__(self, entity: str, color, every: int = 10, max_points: int = 5000, segments: bool = False):
         self.entity, self.color, self.every, self.max_points = entity, color, every, max_points
+        self.segments = segments
+        self._added_at = 0  # the sample (1, 2, ...) the last strip added ends with
         # The newest points are _buffer[_start:_end]; twice max_points long, so that a full trail
         # moves its points to the front once per max_points samples rather than at each.
         self._buffer = np.empty((2 * max_points, 3))
@@ -645,15 +652,23 @@ class PathTrail:
         self._start = max(self._start, self._end - self.max_points)
         self.samples += 1
         if (self.samples - 1) % self.every == 0:
-            batch.add_strip(self.entity, t, self.points.copy(), self.color)
+            points = self.points
+            if self.segments and self._added_at:
+                points = points[-min(len(points), self.samples - self._added_at + 1) :]
+            batch.add_strip(self.entity, t, points.copy(), self.color)
+            self._added_at = self.samples
 
     def clear(self) -> None:
-        self._start = self._end = self.samples = 0
+        self._start = self._end = self.samples = self._added_at = 0
 
 
-def trails() -> tuple[PathTrail, PathTrail]:
-    """The actual (platform colour) and desired (green) paths of the platform origin."""
-    return PathTrail(ENTITIES["actual_path"], PLATFORM_COLOR), PathTrail(ENTITIES["desired_path"], DESIRED_COLOR)
+TRAIL_WINDOW_S = 50.0  # s of simulation time of path a live view shows (5000 points at 100 Hz)
+
+
+def trails(segments: bool = False) -> tuple[PathTrail, PathTrail]:
+    """The actual (platform colour) and desired (green) paths of the platform origin (PathTrail)."""
+    return (PathTrail(ENTITIES["actual_path"], PLATFORM_COLOR, segments=segments),
+            PathTrail(ENTITIES["desired_path"], DESIRED_COLOR, segments=segments))
 
 
 CAMERA_AZIMUTH = np.radians(-60.0)  # of the eye about z, from +x: in front (-y) and to the right
@@ -673,13 +688,16 @@ def camera(platform: Platform) -> rrb.EyeControls3D:
                              look_target=centre, eye_up=[0.0, 0.0, 1.0])  # fmt: skip
 
 
-def default_blueprint(platform: Platform | None = None, end_time: float | None = None) -> rrb.Blueprint:
+def default_blueprint(platform: Platform | None = None, end_time: float | None = None,
+                      trail_window: float | None = None) -> rrb.Blueprint:
     """The 3D view of the platform beside the plots: leg forces (applied, commanded), leg lengths and
     the pose, velocities, tracking error; a row of tabs each.
 
     The camera is placed for platform (default: the paper's). The time cursor follows the newest
     data, so a recording opens at its end and a live run shows its latest state. With end_time (s)
-    the plots' time axis spans 0 .. end_time, else the data they hold."""
+    the plots' time axis spans 0 .. end_time, else the data they hold. With trail_window (s), the 3D
+    view draws every path strip of the last trail_window before the cursor (paths logged as
+    segments, PathTrail), else the latest strip of each."""
     if platform is None:
         from stewart_ros.model.platform import paper_platform
 
@@ -689,9 +707,14 @@ def default_blueprint(platform: Platform | None = None, end_time: float | None =
         boundary = rrb.TimeRangeBoundary.absolute
         axis = rrb.TimeAxis(view_range=rrb.TimeRange(start=boundary(seconds=0.0), end=boundary(seconds=float(end_time))))
     plot = lambda key, name: rrb.TimeSeriesView(origin=ENTITIES.get(key, key), name=name, axis_x=axis)  # noqa: E731
+    overrides = {}
+    if trail_window is not None:
+        boundary = rrb.TimeRangeBoundary.cursor_relative
+        window = rrb.VisibleTimeRanges(timeline=TIMELINE, start=boundary(seconds=-float(trail_window)), end=boundary())
+        overrides = {ENTITIES["actual_path"]: window, ENTITIES["desired_path"]: window}
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Spatial3DView(origin="world", name="platform", eye_controls=camera(platform)),
+            rrb.Spatial3DView(origin="world", name="platform", eye_controls=camera(platform), overrides=overrides),
             rrb.Vertical(
                 rrb.Tabs(plot("leg_forces", "leg forces (N)"), plot("leg_force_commands", "commanded (N)")),
                 rrb.Tabs(plot("leg_lengths", "leg lengths (mm)"), plot("pose_position", "position (m)"),

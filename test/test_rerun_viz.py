@@ -165,9 +165,15 @@ def test_rrd_holds_the_run(demo_run):
     np.testing.assert_allclose(np.array(series, dtype=float), positions, atol=1e-6)
     _, angles = data[("/plots/pose/orientation", "Scalars:scalars")]
     np.testing.assert_allclose(np.array(angles, dtype=float), np.degrees(matrix_to_euler(rotations)), atol=1e-4)
-    # The actual path is the platform origin's positions so far, in order.
-    _, strips = data[("/world/paths/actual", "LineStrips3D:strips")]
-    path = np.array(strips[-1][0], dtype=float)
+    # The actual path is the platform origin's positions so far, in order: logged live as segments
+    # (rerun_logging.PathTrail), each from the last point of the one before, which the 3D view shows
+    # together; joined, they are the logged positions, every one once.
+    strip_t, strips = data[("/world/paths/actual", "LineStrips3D:strips")]
+    segments = [np.array(strip[0], dtype=float) for _, strip in sorted(zip(strip_t, strips), key=lambda ts: ts[0])]
+    for before, after in zip(segments, segments[1:]):
+        np.testing.assert_array_equal(after[0], before[-1])
+    path = np.concatenate([segments[0]] + [segment[1:] for segment in segments[1:]])
+    assert len(path) > 0.9 * len(positions) - 10, (len(path), len(positions))
     np.testing.assert_allclose(path, positions[: len(path)], atol=1e-6)
     # Compacted before it was written: a few chunks per entity, not one per logged state.
     from rerun.chunk import RrdReader
@@ -400,8 +406,10 @@ def test_states_go_to_rerun_in_batches_and_none_waits_long(tmp_path):
 
     ros, rrd = RosSession(), tmp_path / "batched.rrd"
     try:
+        # A live viewer's flush_period (to a file the default is longer, SAVE_FLUSH_AGE_S).
         node = RerunVizNode(context=ros.context, parameter_overrides=[
-            Parameter("output", value="save"), Parameter("rrd_path", value=str(rrd)), Parameter("batch", value=3)])
+            Parameter("output", value="save"), Parameter("rrd_path", value=str(rrd)), Parameter("batch", value=3),
+            Parameter("flush_period", value=FLUSH_AGE_S)])
         on_pose = next(s for s in node.subscriptions if s.topic_name == "/platform/pose").callback
         home = paper_platform().home_position
         flushes = []

@@ -114,7 +114,7 @@ LIVE = {
     "inverse_dynamics": {"payload", "feedforward_wrench", "kp", "kd", "state_timeout", "max_jacobian_condition", "max_state_speed",
                          "max_state_angular_speed"},
     "trajectory_publisher": set(),
-    "rerun_viz": {"max_rate", "batch"},
+    "rerun_viz": {"max_rate", "batch", "flush_period"},
 }  # fmt: skip
 # ... and representative parameters: (type, range (from, to) or None, additional_constraints).
 DOUBLE, INTEGER, STRING, BOOL, DOUBLES = (ParameterType.PARAMETER_DOUBLE, ParameterType.PARAMETER_INTEGER,

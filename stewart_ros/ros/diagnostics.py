@@ -60,7 +60,9 @@ class Diagnostics:
     LEVELS = {"OK": DiagnosticStatus.OK, "WARN": DiagnosticStatus.WARN, "ERROR": DiagnosticStatus.ERROR}
     CHECK_PERIOD = 0.05  # s of wall time: "at once" means within this
 
-    def __init__(self, node: Node, name: str, status: Callable[[], tuple[str, str, dict]]):
+    def __init__(self, node: Node, name: str, status: Callable[[], tuple[str, str, dict]], timer: bool = True):
+        """timer: check every CHECK_PERIOD on a timer of its own; without, the node calls update()
+        (each timer of a node costs a turn of rclpy's executor, ~0.3-1 ms of Python)."""
         self.node = node
         self.name = f"{node.get_name()}: {name}"
         self.publisher = contract_publisher(node, DiagnosticArray, "/diagnostics")
@@ -68,7 +70,8 @@ class Diagnostics:
         self.last_publish = -1e9
         self.status = status
         # Steady time: diagnostics go on also while a simulation clock stands still.
-        self.timer = node.create_timer(self.CHECK_PERIOD, self.update, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        if timer:
+            self.timer = node.create_timer(self.CHECK_PERIOD, self.update, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def update(self) -> None:
         now = time.monotonic()

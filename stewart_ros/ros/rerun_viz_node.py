@@ -1,13 +1,24 @@
 """``ros2 run stewart_ros rerun_viz``: logs the platform's state, commands and desired motion to Rerun,
-on the timeline of the message stamps (simulation time), so a live run and its bag look the same."""
+on the timeline of the message stamps (simulation time), so a live run and its bag look the same.
+
+What it reads (``source``): the viewers' stream (stewart_ros.ros.viewer_stream: the ``viewer/``
+topics, 100 messages per simulated second and topic), or the 1 kHz topics of the contract, which a
+played-back bag or another simulator offers; ``auto`` takes the stream when it has a publisher. The
+messages are taken off their queues in batches by a timer (``POLL_PERIOD_S``), not by the executor
+one callback each (~120 us per message in rclpy's SingleThreadedExecutor, against ~7 us to take it)."""
 
 from __future__ import annotations
 
+import os
+import socket
+import subprocess
+import sys
 import time
 
 import numpy as np
 import rerun as rr
 from geometry_msgs.msg import PoseStamped, TwistStamped
+from rclpy.callback_groups import CallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -20,27 +31,47 @@ from stewart_ros.ros import conversions
 from stewart_ros.ros.diagnostics import Diagnostics, matched_publishers
 from stewart_ros.ros.node_main import run
 from stewart_ros.ros.parameters import ConfigError, Param, declare_parameters, load_platform_parameter, watch_parameters
-from stewart_ros.screenshot import _free_port, _wait_for_port, start_rerun_server, stop_rerun_server
+from stewart_ros.screenshot import _free_port, _wait_for_port, rerun_executable, start_rerun_server, stop_rerun_server
 
 FLUSH_TIMEOUT_S = 5.0
 FLUSH_AGE_S = 0.1  # s of wall time a logged row waits for its batch at most: a live viewer updates at ~10 Hz
+# To a file, rows wait longer: Rerun's file writer keeps ~1 KB per chunk it wrote (the index it
+# writes at the end of the file) until the file is closed, and each send is a chunk per entity
+# (~17): every 0.1 s that would be ~100 MB an hour, every 5 s ~2 MB.
+SAVE_FLUSH_AGE_S = 5.0
+# s of wall time between two takes of every queued message (and looks at the diagnostics): each turn
+# of rclpy's executor costs ~0.3-1 ms of Python here, whatever it does.
+POLL_PERIOD_S = 0.1
+SPAWN_PORT = 9876  # the native viewer's (Rerun's default)
+SPAWN_TIMEOUT_S = 30.0  # s for a spawned viewer to listen
+WARN_EVERY_S = 1.0  # s between two warnings of one kind
+# s of wall time the 1 kHz topics have had a publisher, and the viewers' stream none, before auto takes
+# them: one node's endpoints are not all matched at once. Their queues keep what comes meanwhile.
+SOURCE_GRACE_S = 0.5
 PRUNE_EVERY_NS = 100_000_000  # ns of simulation time between two looks for stored messages to forget
 # Rerun stores float32 (at most 3.4e38), and the plots scale some values by up to 57.3 (rad to deg):
 # a finite value beyond this would be written as inf.
 SHOWABLE = 1e30
 
 PARAMETERS = [
-    Param("output", "save", "spawn: a native viewer; save: an .rrd file; connect: a running viewer at url; "
-          "serve: a web viewer on 127.0.0.1 (web_port)", choices=("spawn", "save", "connect", "serve")),
+    Param("output", "save", "spawn: a native viewer (needs a display); save: an .rrd file; connect: a running viewer "
+          "at url; serve: a web viewer on 127.0.0.1 (web_port)", choices=("spawn", "save", "connect", "serve")),
     Param("rrd_path", "stewart_ros.rrd", "file for output save"),
     Param("url", "rerun+http://127.0.0.1:9876/proxy", "viewer for output connect"),
     Param("web_port", 9090, "port of the web viewer for output serve (127.0.0.1)", minimum=0, maximum=65535),
     Param("platform_file", "", "platform YAML (hinge points, limits); empty = the installed paper platform"),
-    Param("max_rate", 100.0, "Hz of simulation time: states logged at most this often (0 < rate)", minimum=0.0),
+    Param("source", "auto", "viewer: the viewers' stream (viewer/ topics, at the publishers' viewer_stream_rate); "
+          "full: the 1 kHz topics (platform/pose, joint_states, leg_forces, ...: a played-back bag, another "
+          "simulator); auto: the stream when it has a publisher, else the 1 kHz topics",
+          choices=("auto", "viewer", "full")),
+    Param("max_rate", 100.0, "Hz of simulation time: states logged at most this often, the first of each 1/max_rate "
+          "(0 < rate)", minimum=0.0),
     # A rr.log per entity and state costs 0.1-0.5 ms of CPU (~1 s per simulated second at 100 Hz); a
     # chunk of columns per entity costs about as much as three rows, whatever its length.
-    Param("batch", 20, "states sent to Rerun together, as a chunk of columns per entity (1 <= batch); held at most "
-          f"{FLUSH_AGE_S:g} s of wall time", minimum=0),
+    Param("batch", 1000, "states sent to Rerun together at most, as a chunk of columns per entity (1 <= batch)",
+          minimum=0),
+    Param("flush_period", 0.0, f"s of wall time a logged state waits at most before it is sent; 0 = by output: "
+          f"{FLUSH_AGE_S:g} (a live viewer), {SAVE_FLUSH_AGE_S:g} for save", at_least=0.0),
     Param("application_id", "stewart_ros", "Rerun application id"),
     # A visualiser lags behind a 1 kHz loop at times (a Rerun flush, a busy machine); depth 100 lost
     # 10-30 ms stretches of demo runs.
@@ -48,10 +79,48 @@ PARAMETERS = [
           "can absorb before messages are missed", at_least=1),
 ]  # fmt: skip
 
-LIVE_PARAMETERS = {"max_rate", "batch"}
+LIVE_PARAMETERS = {"max_rate", "batch", "flush_period"}
 
 SUMMARY = ("Logs the state (platform/pose, platform/twist, joint_states), the commands (leg_forces) and the "
-           "desired motion (platform/desired_pose, platform/desired_twist) to Rerun (3D view and plots).")
+           "desired motion (platform/desired_pose, platform/desired_twist) to Rerun (3D view and plots), from the "
+           "viewers' stream of these (viewer/...) where there is one.")
+
+# What the node logs, by role, from each source: (message type, topic). The state's roles come from
+# one source together (placing a leg_forces command takes every joint state's effort); the desired
+# motion's from its own (a controller of the user's may publish only the 1 kHz topics).
+STATE_ROLES, DESIRED_ROLES = ("pose", "twist", "joints", "commands"), ("desired", "desired_twist")
+TOPICS = {
+    "viewer": {"pose": (PoseStamped, "viewer/platform/pose"), "twist": (TwistStamped, "viewer/platform/twist"),
+               "joints": (JointState, "viewer/joint_states"), "commands": (JointState, "viewer/leg_force_commands"),
+               "desired": (PoseStamped, "viewer/platform/desired_pose"),
+               "desired_twist": (TwistStamped, "viewer/platform/desired_twist")},
+    "full": {"pose": (PoseStamped, "platform/pose"), "twist": (TwistStamped, "platform/twist"),
+             "joints": (JointState, "joint_states"), "commands": (Float64MultiArray, "leg_forces"),
+             "desired": (PoseStamped, "platform/desired_pose"), "desired_twist": (TwistStamped, "platform/desired_twist")},
+}
+
+
+class Polled(CallbackGroup):
+    """A callback group no executor runs: its subscriptions' messages are taken by their node (take_all)."""
+
+    def can_execute(self, entity) -> bool:
+        return False
+
+    def beginning_execution(self, entity) -> bool:
+        return False
+
+    def ending_execution(self, entity) -> None:
+        pass
+
+
+def take_all(subscription) -> list[tuple]:
+    """Every message queued on a subscription of a Polled group, oldest first: (message, info) each,
+    as rclpy's executor would pass them to the callback (as rclpy.wait_for_message takes them)."""
+    taken = []
+    with subscription.handle:
+        while (message := subscription.handle.take_message(subscription.msg_type, subscription.raw)) is not None:
+            taken.append(message)
+    return taken
 
 
 class RerunVizNode(Node):
@@ -59,29 +128,15 @@ class RerunVizNode(Node):
         super().__init__("rerun_viz", **kwargs)
         p = self.params = declare_parameters(self, PARAMETERS, LIVE_PARAMETERS)
         self.platform = load_platform_parameter(p["platform_file"])
-        self.min_interval_ns = round(1e9 / p["max_rate"])
+        self.interval_ns = round(1e9 / p["max_rate"])
         self.recording = rr.RecordingStream(p["application_id"])
         # Only the stamps' timeline: a live run and its bag converted with `bag to-rrd` look the same.
         rr.set_log_time_enabled(False, recording=self.recording)
-        self._server = None
-        blueprint = rerun_logging.default_blueprint()
-        if p["output"] == "save":
-            self.recording.save(p["rrd_path"], default_blueprint=blueprint)
-        elif p["output"] == "spawn":
-            self.recording.spawn(default_blueprint=blueprint)
-        elif p["output"] == "connect":
-            self.recording.connect_grpc(p["url"], default_blueprint=blueprint)
-        else:  # serve: the rerun CLI binds the web viewer and its gRPC proxy to loopback only
-            grpc_port = _free_port()
-            self._server = start_rerun_server(["--web-viewer-port", str(p["web_port"]), "--port", str(grpc_port)])
-            if not _wait_for_port(grpc_port, 30.0):
-                raise ConfigError("parameter output serve: rerun --serve-web did not start")
-            self.recording.connect_grpc(f"rerun+http://127.0.0.1:{grpc_port}/proxy", default_blueprint=blueprint)
-            self.get_logger().info(f"web viewer at http://127.0.0.1:{p['web_port']}/?url=rerun%2Bhttp%3A%2F%2F"
-                                   f"127.0.0.1%3A{grpc_port}%2Fproxy")
+        self._server = self._viewer = None
+        self._open_output(p)
         rerun_logging.log_static_scene(self.platform, recording=self.recording)
         self.batch = rerun_logging.StateBatch(self.platform, recording=self.recording)
-        self.actual_path, self.desired_path = rerun_logging.trails()
+        self.actual_path, self.desired_path = rerun_logging.trails(segments=True)
         self.poses: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self.joints: dict[int, tuple[np.ndarray, np.ndarray | None]] = {}  # stamp -> lengths (6,) m, forces (6,) N
         self.desired: dict[int, tuple[np.ndarray, np.ndarray]] = {}
@@ -101,54 +156,162 @@ class RerunVizNode(Node):
                        "time_jumps": 0}  # fmt: skip
         self.sequences: dict[str, int] = {}
         self._missed_reported = 0
-        self.diagnostics = Diagnostics(self, "logging", self.diagnostic_status)
-        # Every message comes in raw and is read from its bytes (conversions.*_from_cdr): rclpy would
-        # build a Python message of each in 40-80 us, at 1 kHz on four topics. Every message is read
-        # and checked (what the contract refuses is counted), then a state between two logged stamps is
-        # dropped. Placing a command takes every step's effort.
-        self._subscribe(PoseStamped, "platform/pose", self.on_pose)
-        self._subscribe(JointState, "joint_states", self.on_joints)
-        self._subscribe(PoseStamped, "platform/desired_pose", self.on_desired)
-        self._subscribe(TwistStamped, "platform/twist", self.on_twist)
-        self._subscribe(TwistStamped, "platform/desired_twist", self.on_desired_twist)
-        self._subscribe(Float64MultiArray, "leg_forces", self.on_leg_forces)
+        self._warned: dict[str, float] = {}  # kind -> time.monotonic() of its last warning
+        self.diagnostics = Diagnostics(self, "logging", self.diagnostic_status, timer=False)  # looked at by poll
+        # The subscriptions, by (source, role), raw: every message is read from its bytes
+        # (conversions.*_from_cdr; rclpy would build a Python message of each in 40-80 us), checked
+        # (what the contract refuses is counted), and then a state between two logged stamps is
+        # dropped. Placing a 1 kHz command takes every step's effort. Until a source is chosen
+        # (auto: the first to have a publisher), both are subscribed; nothing comes before then.
+        self._polled = Polled()
+        self.subscribed: dict[tuple[str, str], object] = {}
+        self.source = {"state": None, "desired": None}  # the source each group of roles is taken from
+        self._heard_since: dict[tuple[str, str], float] = {}  # (group, source) -> time.monotonic()
+        sources = ("viewer", "full") if p["source"] == "auto" else (p["source"],)
+        for source in sources:
+            for role in STATE_ROLES + DESIRED_ROLES:
+                self._subscribe(source, role)
         watch_parameters(self, PARAMETERS, LIVE_PARAMETERS, self._apply_parameters)
         # On the steady clock, not the node's: with use_sim_time a paused /clock would hold the rows.
-        self.create_timer(FLUSH_AGE_S / 2, self._flush_when_due, clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self.get_logger().info(f"logging to Rerun ({p['output']})")
+        self.create_timer(POLL_PERIOD_S, self.poll, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.get_logger().info(f"logging to Rerun ({p['output']}), from "
+                               + {"auto": "the viewers' stream (viewer/...) or else the 1 kHz topics",
+                                  "viewer": "the viewers' stream (viewer/...)",
+                                  "full": "the 1 kHz topics"}[p["source"]])
 
-    def _apply_parameters(self, changes: dict) -> None:
-        self.params.update(changes)
-        self.min_interval_ns = round(1e9 / self.params["max_rate"])
+    # -- where the recording goes -------------------------------------------------------------------
 
-    def _flush_when_due(self) -> None:
-        """Send the batch once it holds `batch` states or its oldest row has waited FLUSH_AGE_S."""
-        held_since = self.batch.held_since
-        if held_since is not None and (len(self.batch) >= self.params["batch"]
-                                       or time.monotonic() - held_since >= FLUSH_AGE_S):  # fmt: skip
-            self.batch.flush()
+    def _open_output(self, p: dict) -> None:
+        blueprint = rerun_logging.default_blueprint(trail_window=rerun_logging.TRAIL_WINDOW_S)
+        if p["output"] == "save":
+            self.recording.save(p["rrd_path"], default_blueprint=blueprint)
+        elif p["output"] == "spawn":
+            self._spawn_viewer(blueprint)
+        elif p["output"] == "connect":
+            self.recording.connect_grpc(p["url"], default_blueprint=blueprint)
+        else:  # serve: the rerun CLI binds the web viewer and its gRPC proxy to loopback only
+            grpc_port = _free_port()
+            self._server = start_rerun_server(["--web-viewer-port", str(p["web_port"]), "--port", str(grpc_port)])
+            if not _wait_for_port(grpc_port, 30.0):
+                raise ConfigError("parameter output serve: rerun --serve-web did not start")
+            self.recording.connect_grpc(f"rerun+http://127.0.0.1:{grpc_port}/proxy", default_blueprint=blueprint)
+            self.get_logger().info(f"web viewer at http://127.0.0.1:{p['web_port']}/?url=rerun%2Bhttp%3A%2F%2F"
+                                   f"127.0.0.1%3A{grpc_port}%2Fproxy")
 
-    def _subscribe(self, message_type, topic: str, callback) -> None:
-        """A raw subscription: callback(bytes) reads the message, and raises MessageError for one the
-        contract refuses (or bytes that do not decode), which is counted and ignored."""
+    def _spawn_viewer(self, blueprint) -> None:
+        """A native viewer (the `rerun` of this environment, as `rerun --port 9876` would start it),
+        or the one already listening on its port; ConfigError where none can open a window."""
+        instead = (f"use output:=serve (a web viewer at http://127.0.0.1:{self.params['web_port']} for a browser) "
+                   f"or output:=save (an .rrd file, rrd_path, to open with rerun later)")
+        if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+            raise ConfigError(f"parameter output spawn: no display for a viewer window (DISPLAY and WAYLAND_DISPLAY "
+                              f"are not set); {instead}")
+        url = f"rerun+http://127.0.0.1:{SPAWN_PORT}/proxy"
+        if not _listening(SPAWN_PORT):
+            executable = rerun_executable()
+            try:
+                # Its own session: the viewer stays open when the node stops, as with rerun.spawn.
+                self._viewer = subprocess.Popen([executable, "--port", str(SPAWN_PORT), "--expect-data-soon"],
+                                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                                start_new_session=True)
+            except OSError as error:
+                raise ConfigError(f"parameter output spawn: cannot start the Rerun viewer {executable!r} ({error}): "
+                                  f"it comes with rerun-sdk, found beside {sys.executable} or on PATH; "
+                                  f"{instead}") from None
+            deadline = time.monotonic() + SPAWN_TIMEOUT_S
+            while not _wait_for_port(SPAWN_PORT, 0.2):
+                if self._viewer.poll() is not None or time.monotonic() > deadline:
+                    raise ConfigError(f"parameter output spawn: the Rerun viewer {executable} "
+                                      + (f"exited with {self._viewer.returncode}" if self._viewer.poll() is not None
+                                         else f"did not listen on port {SPAWN_PORT} in {SPAWN_TIMEOUT_S:g} s")
+                                      + f" (no usable display?); {instead}")
+        self.recording.connect_grpc(url, default_blueprint=blueprint)
+
+    def _viewer_gone(self) -> bool:
+        """The viewer this node spawned has exited (its window closed, or it could not open one)."""
+        return self._viewer is not None and self._viewer.poll() is not None
+
+    # -- taking the messages ----------------------------------------------------------------------
+
+    def _subscribe(self, source: str, role: str) -> None:
+        """A raw subscription of the Polled group: the poll calls receive(bytes, info) for each
+        message, which reads it (the role's handler) and counts and ignores one the contract refuses
+        (MessageError: or bytes that do not decode)."""
+        message_type, topic = TOPICS[source][role]
+        handler = getattr(self, f"_on_{role}" if (source, role) != ("viewer", "commands") else "_on_stamped_commands")
         qos = QoSProfile(depth=self.params["queue_depth"], reliability=ReliabilityPolicy.RELIABLE)
 
-        def receive(data: bytes, info) -> None:  # two arguments: rclpy passes the message info
+        def receive(data: bytes, info) -> None:  # two arguments: as rclpy passes the message info
             self.counts["messages_received"] += 1
             self._count_missed(topic, info.get("publication_sequence_number"))
             try:
-                callback(data)
+                handler(data, topic)
             except conversions.MessageError as error:
-                self.get_logger().warning(f"{topic} ignored: {error}", throttle_duration_sec=1.0)
+                self._warn(f"ignored {topic}", f"{topic} ignored: {error}")
                 self.counts["messages_ignored"] += 1
 
-        self.create_subscription(message_type, topic, receive, qos, raw=True)
+        self.subscribed[(source, role)] = self.create_subscription(message_type, topic, receive, qos, raw=True,
+                                                                   callback_group=self._polled)
 
-    def _may_log(self, stamp: int) -> bool:
-        """False for a stamp _log_state will never log: less than 1/max_rate after the last logged
-        one. (A stamp before it is time going back, which _check_time handles.)"""
-        last = self.last_logged_ns
-        return last is None or not 0 < stamp - last < self.min_interval_ns
+    def _choose_sources(self) -> None:
+        """Auto: take each group of roles from the viewers' stream when one of its topics has a
+        publisher, else from the 1 kHz topics when one of those has; drop the other's subscriptions.
+        A source whose publishers are all gone is given up, and both are subscribed again."""
+        if self.params["source"] != "auto":
+            self.source = {"state": self.params["source"], "desired": self.params["source"]}
+            return
+        now = time.monotonic()
+        for group, roles in (("state", STATE_ROLES), ("desired", DESIRED_ROLES)):
+            chosen = self.source[group]
+            # By the state's own topics: the 1 kHz commands come from the controller, which may be up
+            # long before the simulator.
+            deciding = [role for role in roles if role != "commands"]
+            heard = {source: any(sub.get_publisher_count() for (s, role), sub in self.subscribed.items()
+                                 if s == source and role in deciding) for source in ("viewer", "full")}
+            for source, yes in heard.items():
+                if yes:
+                    self._heard_since.setdefault((group, source), now)
+                else:
+                    self._heard_since.pop((group, source), None)
+            if chosen is not None and heard[chosen]:
+                continue
+            full_long = heard["full"] and now - self._heard_since[(group, "full")] >= SOURCE_GRACE_S
+            new = "viewer" if heard["viewer"] else "full" if full_long else None
+            if new == chosen:
+                continue
+            self.source[group] = new
+            for source in ("viewer", "full"):
+                for role in roles:
+                    if (source, role) in self.subscribed and new is not None and source != new:
+                        self.destroy_subscription(self.subscribed.pop((source, role)))
+                    elif (source, role) not in self.subscribed and (new is None or source == new):
+                        self._subscribe(source, role)
+            if new is not None:
+                what = "the viewers' stream" if new == "viewer" else "the 1 kHz topics"
+                self.get_logger().info(f"{'state and commands' if group == 'state' else 'desired motion'} from "
+                                       f"{what}: {', '.join(TOPICS[new][role][1] for role in roles)}")
+
+    def poll(self) -> None:
+        """Take every queued message of the chosen sources, in the order the simulator publishes a
+        state (pose, twist, joint state, command), then the desired motion; send what is due."""
+        self._choose_sources()
+        for group, roles in (("state", STATE_ROLES), ("desired", DESIRED_ROLES)):
+            source = self.source[group]
+            for role in roles if source is not None else ():
+                subscription = self.subscribed.get((source, role))
+                if subscription is not None:
+                    for data, info in take_all(subscription):
+                        subscription.callback(data, info)
+        self._flush_when_due()
+        self.diagnostics.update()
+
+    def _warn(self, kind: str, text: str) -> None:
+        """A warning at most every WARN_EVERY_S per kind, decided before rclpy's logger is called: its
+        own throttle inspects the caller's frame first (~0.1 ms a call)."""
+        now = time.monotonic()
+        if now - self._warned.get(kind, -1e9) >= WARN_EVERY_S:
+            self._warned[kind] = now
+            self.get_logger().warning(text)
 
     def _count_missed(self, topic: str, sequence: int | None) -> None:
         """Messages lost on the way (our queue overflowed): gaps in the publisher's sequence numbers.
@@ -161,9 +324,38 @@ class RerunVizNode(Node):
         if last is None or sequence <= last + 1 or self.count_publishers(topic) != 1:
             return
         self.counts["messages_missed"] += sequence - last - 1
-        self.get_logger().warning(f"{topic}: {sequence - last - 1} messages missed (queue_depth "
-                                  f"{self.params['queue_depth']} overflowed: logging fell behind)",
-                                  throttle_duration_sec=1.0)  # fmt: skip
+        self._warn(f"missed {topic}", f"{topic}: {sequence - last - 1} messages missed (queue_depth "
+                                      f"{self.params['queue_depth']} overflowed: logging fell behind)")
+
+    # -- what is logged, and when ---------------------------------------------------------------------
+
+    def _apply_parameters(self, changes: dict) -> None:
+        self.params.update(changes)
+        self.interval_ns = round(1e9 / self.params["max_rate"])
+
+    def _flush_age(self) -> float:
+        if self.params["flush_period"] > 0:
+            return self.params["flush_period"]
+        return SAVE_FLUSH_AGE_S if self.params["output"] == "save" else FLUSH_AGE_S
+
+    def _flush_when_due(self) -> None:
+        """Send the batch once it holds `batch` states or its oldest row has waited flush_period."""
+        held_since = self.batch.held_since
+        if held_since is not None and (len(self.batch) >= self.params["batch"]
+                                       or time.monotonic() - held_since >= self._flush_age()):
+            self.batch.flush()
+
+    def _slot(self, stamp: int) -> int:
+        return stamp // self.interval_ns
+
+    def _due(self, stamp: int, last: int | None) -> bool:
+        """A stamp in a later 1/max_rate slot than the last logged one: the first of its slot."""
+        return last is None or self._slot(stamp) > self._slot(last)
+
+    def _may_log(self, stamp: int) -> bool:
+        """False for a stamp _log_state will never log: neither logged nor the first of a new slot.
+        (A stamp before the last logged one is time going back, which _check_time handles.)"""
+        return stamp in self.logged or self._due(stamp, self.last_logged_ns)
 
     def _check_time(self, topic: str, stamp: int) -> None:
         """A stamp older than the newest seen on the same topic (topics are not ordered among each
@@ -181,16 +373,16 @@ class RerunVizNode(Node):
             self.newest_ns.clear()
         self.newest_ns[topic] = stamp
 
-    def on_pose(self, data: bytes) -> None:
-        stamp, position, rotation = conversions.pose_stamped_from_cdr(data, "platform/pose")
-        _showable("platform/pose position", position)
+    def _on_pose(self, data: bytes, topic: str) -> None:
+        stamp, position, rotation = conversions.pose_stamped_from_cdr(data, topic)
+        _showable(f"{topic} position", position)
         self._check_time("pose", stamp)
         if not self._may_log(stamp):
             return
         self.poses[stamp] = position, rotation
         self._log_state(stamp)
 
-    def on_joints(self, data: bytes) -> None:
+    def _on_joints(self, data: bytes, topic: str) -> None:
         stamp, names, position, _, effort = conversions.joint_state_from_cdr(data)
         if len(position) != 6 or len(effort) not in (0, 6):
             raise conversions.MessageError("expected 6 legs")
@@ -198,52 +390,62 @@ class RerunVizNode(Node):
             raise conversions.MessageError(f"joint names {names}, expected {conversions.LEG_NAMES}")
         if not (np.isfinite(position).all() and np.isfinite(effort).all()):
             raise conversions.MessageError("non-finite leg lengths or forces")
-        _showable("joint_states", position, effort)
+        _showable(topic, position, effort)
         self._check_time("joints", stamp)
         self.joints[stamp] = position, effort if len(effort) == 6 else None
         self.joints_seen = time.monotonic()
         self._log_state(stamp)
-        if len(effort) == 6:
+        if len(effort) == 6 and topic == TOPICS["full"]["joints"][1]:
             self._log_command(self.commands.joint_state(stamp, effort))
 
-    def on_desired(self, data: bytes) -> None:
-        stamp, position, rotation = conversions.pose_stamped_from_cdr(data, "platform/desired_pose")
-        _showable("platform/desired_pose position", position)
+    def _on_desired(self, data: bytes, topic: str) -> None:
+        stamp, position, rotation = conversions.pose_stamped_from_cdr(data, topic)
+        _showable(f"{topic} position", position)
         if not self._may_log(stamp):
             return
         self.desired[stamp] = position, rotation
         self._log_error(stamp)
 
-    def on_twist(self, data: bytes) -> None:
-        stamp, linear, angular = conversions.twist_stamped_from_cdr(data, "platform/twist")
-        _showable("platform/twist", linear, angular)
+    def _on_twist(self, data: bytes, topic: str) -> None:
+        stamp, linear, angular = conversions.twist_stamped_from_cdr(data, topic)
+        _showable(topic, linear, angular)
         self._check_time("twist", stamp)
         if not self._may_log(stamp):
             return
         self.twists[stamp] = linear, angular
         self._log_twists(stamp)
 
-    def on_desired_twist(self, data: bytes) -> None:
-        stamp, linear, angular = conversions.twist_stamped_from_cdr(data, "platform/desired_twist")
-        _showable("platform/desired_twist", linear, angular)
+    def _on_desired_twist(self, data: bytes, topic: str) -> None:
+        stamp, linear, angular = conversions.twist_stamped_from_cdr(data, topic)
+        _showable(topic, linear, angular)
         if not self._may_log(stamp):
             return
         self.desired_twists[stamp] = linear, angular
         self._log_twists(stamp)
 
-    def on_leg_forces(self, data: bytes) -> None:
-        """A command has no stamp: it is logged where the simulator's joint states show it applied
-        (rerun_logging.CommandPlacer), at most max_rate."""
+    def _on_commands(self, data: bytes, topic: str) -> None:
+        """A leg_forces command has no stamp: it is logged where the simulator's joint states show it
+        applied (rerun_logging.CommandPlacer), at most max_rate."""
         forces = conversions.leg_forces_from_cdr(data)
-        _showable("leg_forces", forces)
+        _showable(topic, forces)
         self._log_command(self.commands.command(forces))
+
+    def _on_stamped_commands(self, data: bytes, topic: str) -> None:
+        """The simulator's viewer/leg_force_commands: the command applied over the step from the stamp."""
+        stamp, names, _, _, effort = conversions.joint_state_from_cdr(data)
+        if len(effort) != 6 or names not in ([], conversions.LEG_NAMES):
+            raise conversions.MessageError(f"expected the efforts of {conversions.LEG_NAMES}")
+        if not np.isfinite(effort).all():
+            raise conversions.MessageError("non-finite leg forces")
+        _showable(topic, effort)
+        self._check_time("commands", stamp)
+        self._log_command((stamp, effort))
 
     def _log_command(self, placed: tuple[int, np.ndarray] | None) -> None:
         if placed is None:
             return
         stamp, forces = placed
-        last = self.last_command_ns
-        if last is not None and 0 <= stamp - last < self.min_interval_ns:
+        if not self._due(stamp, self.last_command_ns):
             return
         self.batch.add_leg_force_commands(np.timedelta64(stamp, "ns"), forces)
         self.last_command_ns = stamp
@@ -263,7 +465,7 @@ class RerunVizNode(Node):
         joints_flowing = time.monotonic() - self.joints_seen < 1.0
         if stamp not in self.poses or (joints_flowing and stamp not in self.joints) or stamp in self.logged:
             return
-        if self.last_logged_ns is not None and 0 <= stamp - self.last_logged_ns < self.min_interval_ns:
+        if not self._due(stamp, self.last_logged_ns):
             return
         position, rotation = self.poses[stamp]
         lengths, forces = self.joints.get(stamp, (None, None))
@@ -275,7 +477,8 @@ class RerunVizNode(Node):
         self._log_error(stamp)
         self._log_twists(stamp)
         self._prune(stamp)
-        self._flush_when_due()
+        if len(self.batch) >= self.params["batch"]:
+            self.batch.flush()
 
     def _log_error(self, stamp: int) -> None:
         """The desired pose and the tracking error at a logged stamp, once both poses are here."""
@@ -303,7 +506,9 @@ class RerunVizNode(Node):
 
     def diagnostic_status(self, full_period: bool) -> tuple[str, str, dict]:
         last = "none" if self.last_logged_ns is None else f"{self.last_logged_ns * 1e-9:.9f}"
-        values = dict(self.counts, output=self.params["output"], last_logged_stamp=last)
+        values = dict(self.counts, output=self.params["output"], last_logged_stamp=last,
+                      source_state=self.source["state"] or "none", source_desired=self.source["desired"] or "none",
+                      max_rate=f"{self.params['max_rate']:g}")
         values.update(matched_publishers(self))
         # WARN while messages were missed in the current second (the status's window, as the simulator's)
         missed = self.counts["messages_missed"] - self._missed_reported
@@ -311,19 +516,30 @@ class RerunVizNode(Node):
             self._missed_reported = self.counts["messages_missed"]
         if missed:
             return "WARN", f"{missed} messages missed (queue_depth overflowed)", values
+        if self._viewer_gone():
+            return "WARN", f"the viewer it spawned has exited; {self.counts['states_logged']} states logged", values
         return "OK", f"{self.counts['states_logged']} states logged", values
 
     def stop(self) -> None:
         # Bounded, and under run()'s shutdown watchdog: a viewer that has gone away must not keep
         # the node from closing the file or exiting.
+        if self.context.ok():
+            self.poll()  # what is queued: taken and logged before the end
         self.batch.flush()
-        try:
-            self.recording.flush(timeout_sec=FLUSH_TIMEOUT_S)
-        except Exception as error:  # rerun raises when the timeout is reached
-            self.get_logger().error(f"Rerun did not take every logged state within {FLUSH_TIMEOUT_S} s: {error}")
+        if not self._viewer_gone():
+            try:
+                self.recording.flush(timeout_sec=FLUSH_TIMEOUT_S)
+            except Exception as error:  # rerun raises when the timeout is reached
+                self.get_logger().error(f"Rerun did not take every logged state within {FLUSH_TIMEOUT_S} s: {error}")
         self.recording.disconnect()
         if self._server is not None:
             stop_rerun_server(self._server)
+
+
+def _listening(port: int) -> bool:
+    """Something accepts connections on 127.0.0.1:port."""
+    with socket.socket() as probe:
+        return probe.connect_ex(("127.0.0.1", port)) == 0
 
 
 def _showable(what: str, *values) -> None:
