@@ -128,6 +128,30 @@ def test_forces_beyond_max_force_are_clamped_or_refused():
     assert strict.counts["commands_rejected"] == 1 and strict.counts["commands_received"] == 1
 
 
+def test_each_step_says_which_command_it_applied_as_it_came():
+    """step_command: the command the last step applied, before clamping; None where it applied none
+    (held before the first command, a stale command replaced by zero forces); step_start_ns: when
+    that step began."""
+    limit = PLATFORM.max_force
+    sim = simulation(command_timeout=0.005, timeout_policy="zero")
+    sim.advance(2 * MS)
+    assert sim.step_command is None and sim.step_start_ns == MS  # held: no command yet
+    over = np.array([limit * 2, 1.0, 2.0, 3.0, 4.0, 5.0])
+    sim.set_command(over)
+    sim.advance(MS)
+    np.testing.assert_array_equal(sim.step_command, over)  # as it came; applied clamped
+    np.testing.assert_array_equal(sim.applied, np.clip(over, -limit, limit))
+    assert sim.step_start_ns == 2 * MS and sim.time_ns == 3 * MS
+    sim.advance(10 * MS)  # older than command_timeout: zero forces, no command applied
+    assert sim.stale and sim.step_command is None and np.array_equal(sim.applied, np.zeros(6))
+    held = simulation(command_timeout=0.005, timeout_policy="hold")
+    held.set_command(np.ones(6))
+    held.advance(10 * MS)  # stale but held: still applied
+    assert held.stale and np.array_equal(held.step_command, np.ones(6))
+    held.reset()
+    assert held.step_command is None and held.step_start_ns is None
+
+
 @pytest.mark.parametrize("bad", [[1.0] * 5, [1.0] * 7, [np.nan] + [1.0] * 5, [np.inf] * 6])
 def test_commands_that_are_not_six_finite_forces_are_refused(bad):
     sim = simulation()

@@ -78,7 +78,9 @@ class StateStream:
         (stewart_ros.ros.viewer_topics.Snapshot), leg lengths (6,) m, rates (6,) m/s, the forces
         applied over the step that ends at stamp_ns (6,) N, and that step's start (ns) and command
         as it came (6,) N or None (Simulation.step_start_ns, step_command)."""
-        if not any(p.subscribers for p in self.publishers) or not self.slots.take(stamp_ns):
+        # Every stamp goes through the slots, listened to or not: a subscriber that comes mid-period
+        # gets the next period's first, not a stamp of its middle.
+        if not self.slots.take(stamp_ns) or not any(p.subscribers for p in self.publishers):
             return
         if self.pose.subscribers:
             outgoing.append((self.pose, messages.pose(state, stamp_ns)))
@@ -104,7 +106,7 @@ class DesiredStream:
     def pack(self, outgoing: list, messages: conversions.StateMessages, desired: np.ndarray, stamp_ns: int) -> None:
         """Append (publisher, bytes) to outgoing for a desired motion the stream carries: desired
         packed as a state (18,), in the base frame, at stamp_ns (the state the command answers)."""
-        if not any(p.subscribers for p in self.publishers) or not self.slots.take(stamp_ns):
+        if not self.slots.take(stamp_ns) or not any(p.subscribers for p in self.publishers):
             return
         if self.pose.subscribers:
             outgoing.append((self.pose, messages.pose(desired, stamp_ns)))
