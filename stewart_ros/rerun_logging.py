@@ -68,6 +68,7 @@ import rerun.blueprint as rrb
 
 from stewart_ros.model.kinematics import inverse_kinematics
 from stewart_ros.model.platform import Platform
+from stewart_ros.model.rotations import rotation_angle_between
 
 TIMELINE = "sim_time"
 LEG_NAMES = [f"leg_{i}" for i in range(1, 7)]
@@ -368,6 +369,7 @@ class StateBatch:
         self._scalars: dict[str, tuple[list[int], list[np.ndarray]]] = {}
         self._transforms: dict[str, tuple[list[int], list[tuple[np.ndarray, np.ndarray]]]] = {}
         self._strips: dict[str, tuple[list[int], list[tuple[np.ndarray, tuple]]]] = {}
+        self._pose_errors: list[tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
         self.rows = 0  # add_* calls held
         self.held_since: float | None = None  # time.monotonic() (s) of the oldest row held
         self._time_columns: dict[tuple, rr.TimeColumn] = {}  # of the flush going on, by its times (ns)
@@ -443,6 +445,15 @@ class StateBatch:
         self._append(self._scalars, ENTITIES["position_error"], t_ns, np.array([[float(mm)]]))
         self._append(self._scalars, ENTITIES["orientation_error"], t_ns, np.array([[float(deg)]]))
 
+    def add_pose_error(self, t, desired_position, desired_rotation, position, rotation) -> None:
+        """The tracking error of a measured pose against the desired one, as add_tracking_error logs
+        it (position error mm, angle of R_d R^T deg), computed at the flush for the whole batch (a
+        rotation's log costs ~40 us one at a time): positions (3,) m, rotations (3, 3), base frame."""
+        self._count_row()
+        self._pose_errors.append((_nanoseconds(t), np.asarray(desired_position, dtype=float),
+                                  np.asarray(desired_rotation, dtype=float), np.asarray(position, dtype=float),
+                                  np.asarray(rotation, dtype=float)))
+
     def add_strip(self, entity: str, t, points, color) -> None:
         """One line strip through points (k, 3) m, in the base frame (a path so far, ``PathTrail``)."""
         self._count_row()
@@ -451,11 +462,20 @@ class StateBatch:
     def flush(self) -> None:
         """Send every row held to the recording (a chunk per entity) and hold none."""
         states, scalars, transforms, strips = self._states, self._scalars, self._transforms, self._strips
+        pose_errors, self._pose_errors = self._pose_errors, []
         self._states, self._scalars, self._transforms, self._strips = [], {}, {}, {}
         self.rows, self.held_since = 0, None
         self._time_columns = {}  # most entities of a batch share their times
         if states:
             self._send_states(states, scalars)
+        if pose_errors:
+            times = [e[0] for e in pose_errors]
+            desired_p, desired_r, p, r = (np.array([e[k] for e in pose_errors]) for k in range(1, 5))
+            for key, values in (("position_error", np.linalg.norm(desired_p - p, axis=1) * 1e3),
+                                ("orientation_error", np.degrees(rotation_angle_between(r, desired_r)))):
+                held_times, held_blocks = scalars.setdefault(ENTITIES[key], ([], []))
+                held_times.extend(times)
+                held_blocks.append(values.reshape(-1, 1))
         for entity, (times, blocks) in scalars.items():
             values = np.concatenate(blocks)
             self._send(entity, times, _column("Scalars", "scalars", values.ravel(), values.shape[1]))

@@ -632,14 +632,40 @@ def _leg_forces_from_cdr(data: bytes) -> np.ndarray:
 # bytes: rclpy builds a Python message of one in ~40-80 us, these read the fields in a few.
 
 
+_HEADER_FIELDS = struct.Struct("<iII")  # stamp sec, nanosec, and the frame_id's length (with its NUL)
+_POSE_FIELDS = struct.Struct("<7d")
+_TWIST_FIELDS = struct.Struct("<6d")
+
+
+def _header_and_doubles(data: bytes, fields: struct.Struct) -> tuple[int, int, tuple] | None:
+    """(sec, nanosec, the doubles) of a little-endian message of a Header and then doubles only,
+    read in place; None for anything else (the general reader then reads it, and refuses what does
+    not decode). ~2 us, against ~15-30 us through _CdrReader: rerun_viz reads every message."""
+    if len(data) < 16 or data[:4] != CDR_HEADER:
+        return None
+    sec, nanosec, length = _HEADER_FIELDS.unpack_from(data, 4)
+    start = 12 + length  # in the body, after the frame_id; the doubles are aligned to 8 from the body's start
+    start += -start % 8
+    if length == 0 or 4 + start + fields.size > len(data) or data[15 + length] != 0:
+        return None
+    try:
+        data[16 : 15 + length].decode()
+    except UnicodeDecodeError:
+        return None
+    return sec, nanosec, fields.unpack_from(data, 4 + start)
+
+
 def pose_stamped_from_cdr(data: bytes, what: str = "pose") -> tuple[int, np.ndarray, np.ndarray]:
     """(stamp ns, position (3,) m, rotation (3, 3)) of a serialized geometry_msgs/PoseStamped, with
     the refusals of pose_to_arrays (MessageError), and truncated bytes refused; in plain floats (the
     small numpy calls of pose_to_arrays cost ~50 us)."""
-    reader = _CdrReader(data)
-    sec, nanosec = reader.unpack("iI")
-    reader.string()  # frame_id
-    x, y, z, qx, qy, qz, qw = reader.unpack("7d")
+    read = _header_and_doubles(data, _POSE_FIELDS)
+    if read is None:
+        reader = _CdrReader(data)
+        sec, nanosec = reader.unpack("iI")
+        reader.string()  # frame_id
+        read = sec, nanosec, reader.unpack("7d")
+    sec, nanosec, (x, y, z, qx, qy, qz, qw) = read
     if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
         raise MessageError(f"{what}: position is not finite: {[x, y, z]}")
     rotation = np.array(_unit_quaternion_matrix(qx, qy, qz, qw, what)).reshape(3, 3)
@@ -649,10 +675,13 @@ def pose_stamped_from_cdr(data: bytes, what: str = "pose") -> tuple[int, np.ndar
 def twist_stamped_from_cdr(data: bytes, what: str = "twist") -> tuple[int, np.ndarray, np.ndarray]:
     """(stamp ns, linear (3,), angular (3,)) of a serialized geometry_msgs/TwistStamped, with the
     refusals of twist_to_arrays (MessageError), and truncated bytes refused."""
-    reader = _CdrReader(data)
-    sec, nanosec = reader.unpack("iI")
-    reader.string()  # frame_id
-    values = reader.unpack("6d")
+    read = _header_and_doubles(data, _TWIST_FIELDS)
+    if read is None:
+        reader = _CdrReader(data)
+        sec, nanosec = reader.unpack("iI")
+        reader.string()  # frame_id
+        read = sec, nanosec, reader.unpack("6d")
+    sec, nanosec, values = read
     if not all(math.isfinite(v) for v in values):
         raise MessageError(f"{what}: not finite: {list(values[:3])} {list(values[3:])}")
     return sec * 1_000_000_000 + nanosec, np.array(values[:3]), np.array(values[3:])
@@ -662,6 +691,7 @@ def twist_stamped_from_cdr(data: bytes, what: str = "twist") -> tuple[int, np.nd
 # names, then, from body offset 92, three sequences of six doubles.
 _JOINT_STATE_NAMES_CDR = struct.pack("<I", 1) + bytes(4) + _LEG_NAMES_CDR
 _JOINT_STATE_ARRAYS = struct.Struct("<I6dI4x6dI4x6d")
+_EFFORTS_ONLY = struct.Struct("<III6d")  # no positions, no velocities, six efforts
 
 
 def joint_state_from_cdr(data: bytes) -> tuple[int, list[str], np.ndarray, np.ndarray, np.ndarray]:
@@ -674,6 +704,11 @@ def joint_state_from_cdr(data: bytes) -> tuple[int, list[str], np.ndarray, np.nd
             sec, nanosec = struct.unpack_from("<iI", data, 4)
             return (sec * 1_000_000_000 + nanosec, list(LEG_NAMES), np.array(values[1:7]), np.array(values[8:14]),
                     np.array(values[15:21]))  # fmt: skip
+    if len(data) == 96 + _EFFORTS_ONLY.size and data[:4] == CDR_HEADER and data[12:96] == _JOINT_STATE_NAMES_CDR:
+        counts_and_values = _EFFORTS_ONLY.unpack_from(data, 96)  # what leg_efforts_cdr writes
+        if counts_and_values[:3] == (0, 0, 6):
+            sec, nanosec = struct.unpack_from("<iI", data, 4)
+            return sec * 1_000_000_000 + nanosec, list(LEG_NAMES), np.zeros(0), np.zeros(0), np.array(counts_and_values[3:])
     reader = _CdrReader(data)
     sec, nanosec = reader.unpack("iI")
     reader.string()  # frame_id

@@ -14,6 +14,7 @@ import socket
 import subprocess
 import sys
 import time
+import urllib.parse
 
 import numpy as np
 import rerun as rr
@@ -26,7 +27,6 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from stewart_ros import rerun_logging
-from stewart_ros.model.control import pose_error
 from stewart_ros.ros import conversions
 from stewart_ros.ros.diagnostics import Diagnostics, matched_publishers
 from stewart_ros.ros.node_main import run
@@ -35,19 +35,22 @@ from stewart_ros.screenshot import _free_port, _wait_for_port, rerun_executable,
 
 FLUSH_TIMEOUT_S = 5.0
 FLUSH_AGE_S = 0.1  # s of wall time a logged row waits for its batch at most: a live viewer updates at ~10 Hz
-# To a file, rows wait longer: Rerun's file writer keeps ~1 KB per chunk it wrote (the index it
+# To a file, rows wait longer: Rerun's file writer keeps ~2 KB per chunk it wrote (the index it
 # writes at the end of the file) until the file is closed, and each send is a chunk per entity
-# (~17): every 0.1 s that would be ~100 MB an hour, every 5 s ~2 MB.
-SAVE_FLUSH_AGE_S = 5.0
+# (18): every 0.1 s that grew the RSS by ~7 MB a minute, every 10 s it is ~0.2 MB.
+SAVE_FLUSH_AGE_S = 10.0
 # s of wall time between two takes of every queued message (and looks at the diagnostics): each turn
 # of rclpy's executor costs ~0.3-1 ms of Python here, whatever it does.
 POLL_PERIOD_S = 0.1
-SPAWN_PORT = 9876  # the native viewer's (Rerun's default)
 SPAWN_TIMEOUT_S = 30.0  # s for a spawned viewer to listen
+SPAWN_SETTLE_S = 1.5  # s a spawned viewer must stay up once it listens (it opens its window then)
 WARN_EVERY_S = 1.0  # s between two warnings of one kind
 # s of wall time the 1 kHz topics have had a publisher, and the viewers' stream none, before auto takes
 # them: one node's endpoints are not all matched at once. Their queues keep what comes meanwhile.
 SOURCE_GRACE_S = 0.5
+# s of wall time between two looks whether the chosen sources still have publishers (and between two
+# counts of the matched publishers for the diagnostics): a subscription's count costs ~20 us.
+SOURCE_CHECK_S = 1.0
 PRUNE_EVERY_NS = 100_000_000  # ns of simulation time between two looks for stored messages to forget
 # Rerun stores float32 (at most 3.4e38), and the plots scale some values by up to 57.3 (rad to deg):
 # a finite value beyond this would be written as inf.
@@ -57,7 +60,8 @@ PARAMETERS = [
     Param("output", "save", "spawn: a native viewer (needs a display); save: an .rrd file; connect: a running viewer "
           "at url; serve: a web viewer on 127.0.0.1 (web_port)", choices=("spawn", "save", "connect", "serve")),
     Param("rrd_path", "stewart_ros.rrd", "file for output save"),
-    Param("url", "rerun+http://127.0.0.1:9876/proxy", "viewer for output connect"),
+    Param("url", "rerun+http://127.0.0.1:9876/proxy", "viewer for output connect; for spawn, its port is the new "
+          "viewer's"),
     Param("web_port", 9090, "port of the web viewer for output serve (127.0.0.1)", minimum=0, maximum=65535),
     Param("platform_file", "", "platform YAML (hinge points, limits); empty = the installed paper platform"),
     Param("source", "auto", "viewer: the viewers' stream (viewer/ topics, at the publishers' viewer_stream_rate); "
@@ -87,8 +91,10 @@ SUMMARY = ("Logs the state (platform/pose, platform/twist, joint_states), the co
 
 # What the node logs, by role, from each source: (message type, topic). The state's roles come from
 # one source together (placing a leg_forces command takes every joint state's effort); the desired
-# motion's from its own (a controller of the user's may publish only the 1 kHz topics).
-STATE_ROLES, DESIRED_ROLES = ("pose", "twist", "joints", "commands"), ("desired", "desired_twist")
+# motion's from its own (a controller of the user's may publish only the 1 kHz topics). A poll takes
+# them in this order: the joint states before the poses, so that a state logged once its pose is
+# here has its joint state (forces) from the same batch.
+STATE_ROLES, DESIRED_ROLES = ("joints", "pose", "twist", "commands"), ("desired", "desired_twist")
 TOPICS = {
     "viewer": {"pose": (PoseStamped, "viewer/platform/pose"), "twist": (TwistStamped, "viewer/platform/twist"),
                "joints": (JointState, "viewer/joint_states"), "commands": (JointState, "viewer/leg_force_commands"),
@@ -167,6 +173,8 @@ class RerunVizNode(Node):
         self.subscribed: dict[tuple[str, str], object] = {}
         self.source = {"state": None, "desired": None}  # the source each group of roles is taken from
         self._heard_since: dict[tuple[str, str], float] = {}  # (group, source) -> time.monotonic()
+        self._sources_checked = -1e9  # time.monotonic() of the last look, once both groups are chosen
+        self._matched: dict[str, int] = {}  # matched_publishers, counted at most every SOURCE_CHECK_S
         sources = ("viewer", "full") if p["source"] == "auto" else (p["source"],)
         for source in sources:
             for role in STATE_ROLES + DESIRED_ROLES:
@@ -199,19 +207,24 @@ class RerunVizNode(Node):
                                    f"127.0.0.1%3A{grpc_port}%2Fproxy")
 
     def _spawn_viewer(self, blueprint) -> None:
-        """A native viewer (the `rerun` of this environment, as `rerun --port 9876` would start it),
-        or the one already listening on its port; ConfigError where none can open a window."""
+        """A native viewer listening on url's port (the `rerun` of this environment, as `rerun --port
+        PORT` would start it), or the one already listening there; ConfigError where none can open a
+        window: no display, or a viewer that exits within SPAWN_SETTLE_S of listening."""
         instead = (f"use output:=serve (a web viewer at http://127.0.0.1:{self.params['web_port']} for a browser) "
                    f"or output:=save (an .rrd file, rrd_path, to open with rerun later)")
         if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
             raise ConfigError(f"parameter output spawn: no display for a viewer window (DISPLAY and WAYLAND_DISPLAY "
                               f"are not set); {instead}")
-        url = f"rerun+http://127.0.0.1:{SPAWN_PORT}/proxy"
-        if not _listening(SPAWN_PORT):
+        url = urllib.parse.urlsplit(self.params["url"].replace("rerun+http", "http", 1))
+        if url.hostname not in ("127.0.0.1", "localhost") or url.port is None:
+            raise ConfigError(f"parameter url {self.params['url']!r}: output spawn starts a viewer on this machine, at "
+                              f"url's port (rerun+http://127.0.0.1:PORT/proxy)")
+        port = url.port
+        if not _listening(port):
             executable = rerun_executable()
             try:
                 # Its own session: the viewer stays open when the node stops, as with rerun.spawn.
-                self._viewer = subprocess.Popen([executable, "--port", str(SPAWN_PORT), "--expect-data-soon"],
+                self._viewer = subprocess.Popen([executable, "--port", str(port), "--expect-data-soon"],
                                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                                                 start_new_session=True)
             except OSError as error:
@@ -219,13 +232,23 @@ class RerunVizNode(Node):
                                   f"it comes with rerun-sdk, found beside {sys.executable} or on PATH; "
                                   f"{instead}") from None
             deadline = time.monotonic() + SPAWN_TIMEOUT_S
-            while not _wait_for_port(SPAWN_PORT, 0.2):
-                if self._viewer.poll() is not None or time.monotonic() > deadline:
-                    raise ConfigError(f"parameter output spawn: the Rerun viewer {executable} "
-                                      + (f"exited with {self._viewer.returncode}" if self._viewer.poll() is not None
-                                         else f"did not listen on port {SPAWN_PORT} in {SPAWN_TIMEOUT_S:g} s")
-                                      + f" (no usable display?); {instead}")
-        self.recording.connect_grpc(url, default_blueprint=blueprint)
+            while not _wait_for_port(port, 0.2) and self._viewer.poll() is None and time.monotonic() < deadline:
+                pass
+            listened = _listening(port)
+            # It listens before it opens its window: one that cannot open it exits right after.
+            settled = time.monotonic() + SPAWN_SETTLE_S
+            while listened and self._viewer.poll() is None and time.monotonic() < settled and _listening(port):
+                time.sleep(0.05)
+            if self._viewer.poll() is not None or not _listening(port):
+                try:  # the wrapper (bin/rerun) exits just after the viewer it runs
+                    code = self._viewer.wait(1.0)
+                    how = f"exited with {code}"
+                except subprocess.TimeoutExpired:
+                    how = "stopped listening at once" if listened else f"did not listen within {SPAWN_TIMEOUT_S:g} s"
+                stop_rerun_server(self._viewer)
+                raise ConfigError(f"parameter output spawn: the Rerun viewer {executable} {how} (no usable display "
+                                  f"{os.environ.get('DISPLAY') or os.environ.get('WAYLAND_DISPLAY')}?); {instead}")
+        self.recording.connect_grpc(self.params["url"], default_blueprint=blueprint)
 
     def _viewer_gone(self) -> bool:
         """The viewer this node spawned has exited (its window closed, or it could not open one)."""
@@ -261,6 +284,9 @@ class RerunVizNode(Node):
             self.source = {"state": self.params["source"], "desired": self.params["source"]}
             return
         now = time.monotonic()
+        if None not in self.source.values() and now - self._sources_checked < SOURCE_CHECK_S:
+            return
+        self._sources_checked = now
         for group, roles in (("state", STATE_ROLES), ("desired", DESIRED_ROLES)):
             chosen = self.source[group]
             # By the state's own topics: the 1 kHz commands come from the controller, which may be up
@@ -292,8 +318,8 @@ class RerunVizNode(Node):
                                        f"{what}: {', '.join(TOPICS[new][role][1] for role in roles)}")
 
     def poll(self) -> None:
-        """Take every queued message of the chosen sources, in the order the simulator publishes a
-        state (pose, twist, joint state, command), then the desired motion; send what is due."""
+        """Take every queued message of the chosen sources (STATE_ROLES, then DESIRED_ROLES, each
+        role's in the order sent) and send what is due."""
         self._choose_sources()
         for group, roles in (("state", STATE_ROLES), ("desired", DESIRED_ROLES)):
             source = self.source[group]
@@ -303,6 +329,9 @@ class RerunVizNode(Node):
                     for data, info in take_all(subscription):
                         subscription.callback(data, info)
         self._flush_when_due()
+        if self._viewer_gone() and not self._warned.get("viewer gone"):
+            self._warn("viewer gone", f"the Rerun viewer exited ({self._viewer.returncode}): nothing logged from now "
+                                      "on is shown")
         self.diagnostics.update()
 
     def _warn(self, kind: str, text: str) -> None:
@@ -488,8 +517,7 @@ class RerunVizNode(Node):
         (d_position, d_rotation), (position, rotation) = self.desired.pop(stamp), self.poses[stamp]
         self.batch.add_desired(t, d_position, d_rotation)
         self.desired_path.add(t, d_position, self.batch)
-        error = pose_error(d_position, d_rotation, position, rotation)
-        self.batch.add_tracking_error(t, np.linalg.norm(error[:3]) * 1e3, np.degrees(np.linalg.norm(error[3:])))
+        self.batch.add_pose_error(t, d_position, d_rotation, position, rotation)
 
     def _prune(self, stamp: int) -> None:
         """Forget what is more than a second of simulation time older than the newest logged state;
@@ -509,7 +537,9 @@ class RerunVizNode(Node):
         values = dict(self.counts, output=self.params["output"], last_logged_stamp=last,
                       source_state=self.source["state"] or "none", source_desired=self.source["desired"] or "none",
                       max_rate=f"{self.params['max_rate']:g}")
-        values.update(matched_publishers(self))
+        if full_period or not self._matched:
+            self._matched = matched_publishers(self)
+        values.update(self._matched)
         # WARN while messages were missed in the current second (the status's window, as the simulator's)
         missed = self.counts["messages_missed"] - self._missed_reported
         if full_period:
@@ -544,8 +574,8 @@ def _listening(port: int) -> bool:
 
 def _showable(what: str, *values) -> None:
     """MessageError for a finite value Rerun cannot store (beyond SHOWABLE)."""
-    for array in values:
-        if np.abs(np.asarray(array, dtype=float)).max(initial=0.0) > SHOWABLE:
+    for array in values:  # a few numbers each: plain floats (numpy's reductions cost ~5 us a call)
+        if max(map(abs, np.asarray(array, dtype=float).ravel().tolist()), default=0.0) > SHOWABLE:
             raise conversions.MessageError(f"{what}: beyond +-{SHOWABLE:g}, which Rerun's float32 cannot show")
 
 
