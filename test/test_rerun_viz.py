@@ -432,3 +432,175 @@ def test_states_go_to_rerun_in_batches_and_none_waits_long(tmp_path):
         ros.close()
     data, _ = _columns(rrd)
     assert data[("/world/platform", "Transform3D:translation")][0] == [(k + 1) * 10_000_000 for k in range(7)]
+
+
+# -- the live view: what it promises, and its memory ------------------------------------------------
+
+
+def test_a_live_view_of_a_realtime_loop_logs_every_state_it_promises(tmp_path):
+    """rerun_viz on its defaults (output save, max_rate 100 Hz, source auto) beside the simulator and
+    inverse_dynamics on theirs (realtime, 1 kHz): read back from its .rrd (Rerun's own reader, not the
+    node's counters), it logged a state at every 10 ms of simulation time from its first to its last,
+    no gap wider and none between, each a stamp the simulator published (a probe's record of
+    platform/pose). The commands are logged at the start of the step that ends at a logged state, the
+    desired motion at logged states."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import PoseStamped
+
+    from ros_helpers import BIN, STARTUP_TIMEOUT, Processes, RosSession, TopicLog, stamp_ns, wait_until, warm_numba_cache
+
+    warm_numba_cache()
+    ros, processes, rrd = RosSession(), Processes(tmp_path), tmp_path / "live.rrd"
+    try:
+        probe = ros.node("live_probe")
+        poses = TopicLog(probe, PoseStamped, "platform/pose")
+        diagnostics = TopicLog(probe, DiagnosticArray, "/diagnostics")
+        ros.add(probe)
+        viz = processes.start("rerun_viz", {"output": "save", "rrd_path": str(rrd)}, executable=BIN / "rerun_viz")
+        processes.start("simulator", {})
+        processes.start("inverse_dynamics", {})
+
+        def viewer() -> dict:
+            found = [s for a in diagnostics.snapshot() for s in a.status if s.name == "rerun_viz: logging"]
+            return {kv.key: kv.value for kv in found[-1].values} if found else {}
+
+        def logged_s() -> float:
+            stamp = viewer().get("last_logged_stamp", "none")
+            return float(stamp) if stamp != "none" else -1.0
+
+        # The controller comes up last (it loads its kernels): from its first command on, 3 s more.
+        wait_until(lambda: viewer().get("source_desired") == "viewer" or not viz.running(), STARTUP_TIMEOUT,
+                   f"rerun_viz taking the desired motion:\n{viz.describe()}")
+        assert viewer()["source_state"] == "viewer", viewer()
+        start = max(logged_s(), 0.0)
+        wait_until(lambda: logged_s() >= start + 3.0 or not viz.running(), 120.0, f"3 s logged:\n{viz.describe()}")
+        code = viz.stop(timeout=15.0)
+        assert code == 0, viz.describe()
+        published = {stamp_ns(m.header.stamp) for m in poses.snapshot()}
+    finally:
+        processes.close()
+        ros.close()
+    data, _ = _columns(rrd)
+    times = np.array(sorted(data[("/world/platform", "Transform3D:translation")][0]))
+    assert times.size >= 300 and len(set(times.tolist())) == times.size, times.size
+    np.testing.assert_array_equal(np.diff(times), 10_000_000)  # every 10 ms: nothing missed, no extra
+    assert np.all(times % 10_000_000 == 0)  # the first of each 10 ms of a 1 ms stream
+    assert set(times.tolist()) <= published, sorted(set(times.tolist()) - published)[:5]
+    for entity in ("/plots/leg_lengths", "/plots/leg_forces", "/plots/pose/position", "/world/legs"):
+        key = next(k for k in data if k[0] == entity)
+        assert sorted(data[key][0]) == times.tolist(), entity
+    logged = set(times.tolist())
+    command_times = data[("/plots/leg_force_commands", "Scalars:scalars")][0]
+    assert {t + 1_000_000 for t in command_times} <= logged and len(command_times) >= 0.5 * times.size
+    desired_times = data[("/world/desired", "Transform3D:translation")][0]
+    assert set(desired_times) <= logged and len(desired_times) >= 0.5 * times.size
+
+
+def test_the_viewer_memory_stays_flat_over_a_long_run(tmp_path, monkeypatch):
+    """rerun_viz in this process on its defaults (output save), fed six minutes of simulation time of
+    the viewers' stream at 100 Hz through its subscriptions (the bytes the simulator and the controller
+    send), on a clock that runs with the stamps: it batches as in a live run, a chunk per entity every
+    flush_period. Its resident memory (psutil) grows by at most 3 MB from the first minute to the last,
+    the issue's bound of 5 MB from minute 1 to 10 over five minutes (bench/soak.py --viewer measures a
+    live run's ten). Rerun's file writer keeps an index of every chunk until the file is closed: sent
+    every 0.1 s, that grew by ~7 MB a minute."""
+    import types
+
+    import psutil
+    from rclpy.parameter import Parameter
+
+    from stewart_ros.ros import conversions, rerun_viz_node
+    from stewart_ros.ros.rerun_viz_node import RerunVizNode
+
+    from ros_helpers import RosSession
+
+    clock = [0.0]  # s: the stream's own pace, 100 states a second
+    fake_time = types.SimpleNamespace(monotonic=lambda: clock[0], sleep=time.sleep)
+    monkeypatch.setattr(rerun_viz_node, "time", fake_time)
+    monkeypatch.setattr(rerun_logging, "time", fake_time)
+    platform, rss, process = paper_platform(), [], psutil.Process()
+    ros = RosSession()
+    try:
+        node = RerunVizNode(context=ros.context, parameter_overrides=[Parameter("rrd_path", value=str(tmp_path / "long.rrd"))])
+        receive = {s.topic_name.lstrip("/"): s.callback for s in node.subscriptions}
+        states = conversions.StateMessages("base", "platform")
+        minutes = 6
+        for k in range(minutes * 60 * 100):
+            t, clock[0] = k * 10_000_000, k * 0.01
+            phase = 2 * np.pi * k * 0.01  # a 1 Hz circle of 5 mm: every state differs
+            x = np.concatenate([platform.home_position + [0.005 * np.cos(phase), 0.005 * np.sin(phase), 0.0],
+                                np.eye(3).ravel(), [-0.03 * np.sin(phase), 0.03 * np.cos(phase), 0.0], np.zeros(3)])
+            forces = np.full(6, 3.0) + 0.1 * np.sin(phase + np.arange(6))
+            receive["viewer/platform/pose"](states.pose(x, t), {})
+            receive["viewer/platform/twist"](states.twist(x, t), {})
+            receive["viewer/joint_states"](conversions.joint_state_cdr(np.full(6, 0.33), np.zeros(6), forces, t), {})
+            receive["viewer/leg_force_commands"](conversions.leg_efforts_cdr(forces, t - 1_000_000), {})
+            receive["viewer/platform/desired_pose"](states.pose(x, t), {})
+            receive["viewer/platform/desired_twist"](states.twist(x, t), {})
+            if k % 10 == 0:
+                node.poll()  # the node's timer: sends what is due
+            if k % 6000 == 0:
+                rss.append(process.memory_info().rss / 2**20)
+        rss.append(process.memory_info().rss / 2**20)
+        assert node.counts["states_logged"] == minutes * 60 * 100 and node.counts["messages_ignored"] == 0
+        node.stop()
+        node.destroy_node()
+    finally:
+        ros.close()
+    growth = rss[-1] - rss[1]
+    print(f"\nrerun_viz RSS by simulated minute (MB): {[round(v, 1) for v in rss]}; from minute 1 to {minutes}: "
+          f"{growth:+.2f} MB")
+    assert growth <= 3.0, rss
+
+
+# -- output spawn where there is no viewer window to open ------------------------------------------
+
+
+def _spawn_run(tmp_path, display: str | None):
+    """rerun_viz -p output:=spawn as the tour starts it from .venv/bin with the venv not activated
+    (PATH without it), on a free port: (exit code, stderr, seconds)."""
+    import shutil
+    import socket
+
+    from ros_helpers import BIN, child_environment, run_command
+
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    env = child_environment(PATH="/usr/bin:/bin")
+    for name in ("DISPLAY", "WAYLAND_DISPLAY"):
+        env.pop(name, None)
+    if display is not None:
+        env["DISPLAY"] = display
+    assert shutil.which("rerun", path=env["PATH"]) is None  # only the environment's own viewer can be found
+    code, _, stderr, seconds = run_command([BIN / "rerun_viz", "--ros-args", "-p", "output:=spawn",
+                                            "-p", f"url:=rerun+http://127.0.0.1:{port}/proxy"], timeout=90.0, env=env, cwd=tmp_path)
+    return code, stderr, seconds
+
+
+def test_spawn_without_a_display_exits_2_and_says_what_to_use():
+    """msg_docs (rerun_viz, output spawn): no DISPLAY or WAYLAND_DISPLAY: exit 2 (a node that cannot
+    start), one line naming output:=serve and output:=save; no traceback, no viewer started."""
+    import tempfile
+    from pathlib import Path
+
+    with tempfile.TemporaryDirectory() as folder:
+        code, stderr, seconds = _spawn_run(Path(folder), None)
+    lines = [line for line in stderr.splitlines() if line.strip()]
+    assert code == 2 and len(lines) == 1, (code, stderr)
+    assert "no display" in lines[0] and "output:=serve" in lines[0] and "output:=save" in lines[0], lines[0]
+    assert "Traceback" not in stderr and seconds < 30.0, (stderr, seconds)
+
+
+def test_spawn_finds_the_viewer_of_its_own_environment_and_exits_2_when_it_cannot_open_a_window(tmp_path):
+    """With a DISPLAY no X server answers, the node starts the `rerun` beside its own Python (PATH
+    does not have it: the error would say it cannot start it otherwise), sees it exit, and exits 2 with
+    one line naming output:=serve and output:=save, promptly: nothing is logged into a dead viewer."""
+    from pathlib import Path
+
+    display = next(f":{n}" for n in range(7531, 7600) if not Path(f"/tmp/.X11-unix/X{n}").exists())
+    code, stderr, seconds = _spawn_run(tmp_path, display)
+    lines = [line for line in stderr.splitlines() if line.strip() and "rerun_viz:" in line]
+    assert code == 2 and len(lines) == 1, (code, stderr[-3000:])
+    assert "exited with" in lines[0] and "output:=serve" in lines[0] and "output:=save" in lines[0], lines[0]
+    assert "Traceback" not in stderr and seconds < 60.0, (stderr[-3000:], seconds)

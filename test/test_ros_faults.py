@@ -292,8 +292,9 @@ def test_restarted_simulator_is_controlled_again_without_restarting_the_other_no
     first = processes.start("simulator", REALTIME, tag="simulator_1")
     wait_for_loop(observer, [first, controller, viz], home)
     # rerun_viz is the slowest to start (it imports rerun): 2 s more of the first run once it listens.
-    observer.wait(lambda: observer.node.count_subscribers("joint_states") >= 2, RECOVERY_TIMEOUT,
-                  "rerun_viz subscribed", [first, controller, viz])  # fmt: skip
+    # (It takes the simulator's viewers' stream, stewart_ros.ros.viewer_stream.)
+    observer.wait(lambda: observer.node.count_subscribers("viewer/joint_states") >= 1, RECOVERY_TIMEOUT,
+                  "rerun_viz subscribed", [first, controller, viz])
     start = len(observer.poses)
     # And at least FIRST_RUN: rerun_viz sees the time jump only if it discovers the new simulator before
     # that one's clock passes the first run's last stamp. Under the full suite it once took over 4 s.
