@@ -295,9 +295,10 @@ def realtime(domain: int, seconds: float, floor: float, two_node: bool = False) 
         observer = start_process([sys.executable, "-c", OBSERVER, "state"], log_dir / "observer.log", env)
         processes += [simulator, viz, observer] + ([controller] if two_node else [])
         graph.fresh_status("simulator: state", timeout=120.0)
-        # rerun_viz takes the desired motion; the pose goes to it, the observer and this process.
-        graph.spin_until(lambda: graph.node.count_subscribers("platform/desired_pose") >= 1
-                         and graph.node.count_subscribers("platform/pose") >= 3, 60.0)
+        # rerun_viz takes the viewers' stream (the desired motion's from the controller); the 1 kHz pose
+        # goes to the observer and this process.
+        graph.spin_until(lambda: graph.node.count_subscribers("viewer/platform/desired_pose") >= 1
+                         and graph.node.count_subscribers("platform/pose") >= 2, 60.0)
         time.sleep(2.0)
         publisher = start_node("trajectory_publisher", {"trajectory": "section4", "stamp_zero": False, "use_sim_time": True,
                                                         "start_delay": 1.0}, log_dir / "trajectory_publisher.log", env)  # fmt: skip
@@ -317,7 +318,7 @@ def realtime(domain: int, seconds: float, floor: float, two_node: bool = False) 
         row("  CPU share (simulator, rerun_viz, observer" + (", controller)" if two_node else ")"),
             ", ".join(f"{c / (time.monotonic() - wall0):.0%}" for c in cpu))
         simulated_ms = (float(last["sim_time"]) - float(first["sim_time"])) * 1e3
-        row("  simulator CPU per simulated ms (states at 1 kHz to rerun_viz, the observer and this process)",
+        row("  simulator CPU per simulated ms (states at 1 kHz to the observer and this process, at 100 Hz to rerun_viz)",
             f"{cpu[0] / simulated_ms * 1e6:.1f} us", f"floor {floor * 1e6:.1f} us", f"R = {cpu[0] / simulated_ms / floor:.2f}")
         home = paper_platform().home_position
         motion = PaperSectionIV(home)

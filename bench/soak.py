@@ -1,6 +1,20 @@
 """Soak test of the realtime closed loop (issue 5, "Reliability"): prints figures, asserts nothing.
 
     .venv/bin/python bench/soak.py [--minutes 10] [--quick] [--domain 61] [--trigger state|timer]
+    .venv/bin/python bench/soak.py --viewer [--minutes 10] [--quick] [--domain 61]
+
+``--viewer``: the live view beside the loop (issue 24). simulator, inverse_dynamics and rerun_viz
+(output save) on their defaults, realtime, holding home, and a 1 kHz platform/pose observer in a
+separate Python process, as a user's monitor would be (this script with --observe, recording every
+pose it gets). Every 60 s (15 s with --quick) this process sends the paper's Section IV motion out
+and back (1 s up 30 mm and 10 deg about x, 1 s held, 1 s back), stamped to start 1 s of simulation
+time later; its tracking is the observer's poses against the model's motion at their stamps. Per
+period: the real-time factor, the CPU of each process (and rerun_viz's beside the simulator's), the
+RSS of each, what rerun_viz logged and missed. At the end: the same over the run against the
+targets (rerun_viz CPU <= 0.25x the simulator's; no state missed, read back from the .rrd: a state
+every 10 ms of simulation time from its first to its last; rerun_viz RSS growth <= 5 MB from
+minute 1 on, the others flat; no "falls behind" ERROR; RTF 1.00 +- 0.01; tracking within 0.5 mm
+and 0.1 deg), with the date and the load.
 
 The loop: the simulator in realtime mode (physics 1 kHz, states and /clock 1 kHz) and inverse_dynamics
 with ``trigger: state`` (one command per state; ``--trigger timer``: a 1 kHz timer on ``use_sim_time``,
@@ -210,6 +224,241 @@ def print_period(f: dict) -> None:
           + (f"  FAULTS {f['faults']}" if f["faults"] else ""), flush=True)  # fmt: skip
 
 
+OBSERVED = np.dtype([("stamp", "<i8"), ("position", "<f8", 3), ("quaternion", "<f8", 4)])
+
+
+def observe(path: Path) -> None:
+    """--observe: a user's 1 kHz monitor of platform/pose (rclpy's defaults: typed messages, the
+    SingleThreadedExecutor), writing every pose it gets to path (OBSERVED records) until SIGINT."""
+    import signal
+
+    import rclpy
+    from geometry_msgs.msg import PoseStamped
+    from rclpy.executors import ExternalShutdownException
+
+    from stewart_ros.ros.topics import STATE_QOS
+
+    rclpy.init()
+    node = rclpy.create_node("pose_observer")
+    out = open(path, "wb")
+
+    def on_pose(message) -> None:
+        record = np.zeros(1, OBSERVED)
+        record["stamp"] = message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec
+        p, q = message.pose.position, message.pose.orientation
+        record["position"], record["quaternion"] = (p.x, p.y, p.z), (q.x, q.y, q.z, q.w)
+        out.write(record.tobytes())
+
+    node.create_subscription(PoseStamped, "platform/pose", on_pose, STATE_QOS)
+    signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt))
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        out.close()
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+SECTION4_EVERY_S = 60.0  # s of wall time between two Section IV motions (15 with --quick)
+MOTION_LEAD_NS = 1_000_000_000  # a motion starts this long (simulation time) after it is sent
+
+
+def section4_out_and_back(home: np.ndarray):
+    """The Section IV motion up (1 s), held (1 s) and back (1 s): t (s) -> TrajectorySample, from the
+    model (stewart_ros.model.trajectories.PaperSectionIV), the oracle of the tracking figures too."""
+    from stewart_ros.model.trajectories import PaperSectionIV, TrajectorySample
+
+    up = PaperSectionIV(home)
+
+    def sample(t) -> TrajectorySample:
+        t = np.asarray(t, dtype=float)
+        back = t > 2.0
+        s = up(np.where(back, 3.0 - t, np.minimum(t, 1.0)))
+        sign = np.where(back, -1.0, np.where(t <= 1.0, 1.0, 0.0))[..., None]
+        moving = (t <= 1.0) | back  # held: no velocity, no acceleration
+        return TrajectorySample(s.position, s.rotation, s.velocity * sign, s.angular_velocity * sign,
+                                s.acceleration * moving[..., None], s.angular_acceleration * moving[..., None])
+
+    return sample, 3.0
+
+
+def rrd_states(rrd: Path) -> np.ndarray:
+    """The stamps (ns) of the states in rerun_viz's .rrd (its /world/platform transforms), read back
+    with Rerun's reader."""
+    import pyarrow as pa
+    from rerun.chunk import RrdReader
+
+    stamps = []
+    for chunk in RrdReader(rrd).stream():
+        if chunk.entity_path == "/world/platform" and not chunk.is_static:
+            stamps += chunk.to_record_batch().column("sim_time").cast(pa.int64()).to_pylist()
+    return np.unique(np.array(stamps, dtype=np.int64))
+
+
+def tracking(observed: np.ndarray, motions: list[int], sample, duration: float) -> list[tuple[float, float, int]]:
+    """Per motion started at stamp t0 (ns): (max position error mm, max orientation error deg, poses
+    compared) of the observed poses within [t0, t0 + duration + 0.2 s] against the model's motion."""
+    from stewart_ros.model.rotations import quaternion_to_matrix, rotation_angle_between
+
+    results = []
+    for t0 in motions:
+        inside = observed[(observed["stamp"] >= t0) & (observed["stamp"] <= t0 + round((duration + 0.2) * 1e9))]
+        if not inside.size:
+            results.append((float("nan"), float("nan"), 0))
+            continue
+        desired = sample((inside["stamp"] - t0) * 1e-9)
+        xyzw = inside["quaternion"]
+        rotations = quaternion_to_matrix(xyzw[:, [3, 0, 1, 2]] / np.linalg.norm(xyzw, axis=1, keepdims=True))
+        position = np.linalg.norm(inside["position"] - desired.position, axis=1).max() * 1e3
+        angle = np.degrees(rotation_angle_between(desired.rotation, rotations)).max()
+        results.append((float(position), float(angle), int(inside.size)))
+    return results
+
+
+def viewer_soak(args) -> None:
+    """--viewer: see the module's docstring."""
+    import datetime
+
+    import psutil
+
+    from stewart_ros.model.platform import paper_platform
+    from stewart_ros.processes import start_process
+    from stewart_ros.ros.conversions import trajectory_message
+
+    minutes = 1.0 if args.quick else args.minutes
+    period = 15.0 if args.quick else 60.0
+    every = 15.0 if args.quick else SECTION4_EVERY_S
+    out = OUT / "viewer"
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "ros_log").mkdir(exist_ok=True)
+    rrd, observed_path = out / "viewer.rrd", out / "observed_poses.bin"
+    env = dict(os.environ, ROS_DOMAIN_ID=str(args.domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+               ROS_LOG_DIR=str(out / "ros_log"), PYTHONUNBUFFERED="1")
+    print(f"soak --viewer: {minutes:g} min, {datetime.datetime.now():%Y-%m-%d %H:%M}, Python {sys.version.split()[0]}, "
+          f"domain {args.domain}, logs in {out.relative_to(REPO)} ({load()})", flush=True)
+    sample, duration = section4_out_and_back(paper_platform().home_position)
+    times = np.arange(round(duration * 1000) + 1) * 1_000_000
+    monitor = Monitor(env)
+    viz_status = "rerun_viz: logging"
+    monitor.statuses[viz_status] = []
+    names = ["simulator", "inverse_dynamics", "rerun_viz", "observer"]
+    processes = []
+    try:
+        processes.append(start_node("simulator", {}, out / "simulator.log", env))
+        processes.append(start_node("inverse_dynamics", {}, out / "inverse_dynamics.log", env))
+        processes.append(start_node("rerun_viz", {"output": "save", "rrd_path": str(rrd)}, out / "rerun_viz.log", env))
+        processes.append(start_process([sys.executable, __file__, "--observe", str(observed_path)], out / "observer.log", env))
+
+        def running() -> bool:
+            viz, ctl = monitor.latest(viz_status), monitor.latest(ID_STATUS)
+            return (viz is not None and viz.get("source_desired") == "viewer" and viz.get("last_logged_stamp") != "none"
+                    and ctl is not None and int(ctl["commands_published"]) > 0
+                    and monitor.trajectory_publisher.get_subscription_count() > 0)
+
+        if not monitor.spin_until(running, 120.0):
+            raise SystemExit(f"the loop did not start; see {out}")
+        monitor.spin_for(5.0)  # warm-up
+        watched = {name: psutil.Process(p.pid) for name, p in zip(names, processes)}
+        rss = {name: [] for name in watched}
+        rss_times: list[float] = []
+        motions: list[int] = []
+        start = time.monotonic()
+        end = start + minutes * 60.0
+        next_sample, next_motion, period_start = start, start + 5.0, start
+        cpu0 = {name: cpu_seconds(p) for name, p in watched.items()}
+        cpu_start = dict(cpu0)
+        periods = []
+        print(f"{'period':>8s} {'RTF':>7s} {'RTF/s min..max':>15s} {'CPU % sim/id/viz/obs':>22s} {'viz/sim':>7s} "
+              f"{'RSS MB sim/id/viz':>19s} {'logged':>7s} {'missed':>6s}")
+        while time.monotonic() < end:
+            now = time.monotonic()
+            for process, name in zip(processes, names):
+                if process.poll() is not None:
+                    raise SystemExit(f"{name} exited with {process.returncode} after {now - start:.0f} s; see {out}")
+            if now >= next_motion:
+                sim = monitor.statuses[SIM_STATUS][-1]
+                sim_now = float(sim[2]["sim_time"]) + (time.monotonic() - sim[1])  # realtime: it runs on
+                t0 = round(sim_now * 1e9) // 1_000_000 * 1_000_000 + MOTION_LEAD_NS
+                monitor.publish_trajectory(trajectory_message(times, sample(times * 1e-9), stamp_ns=t0))
+                motions.append(t0)
+                next_motion += every
+            if now >= next_sample:
+                rss_times.append(now - start)
+                for name, process in watched.items():
+                    rss[name].append(rss_mb(process))
+                next_sample += SAMPLE_PERIOD
+            if now >= period_start + period or (now >= end - 0.05 and now - period_start >= 1.0):
+                period_end = min(now, end)
+                figures = period_figures(monitor, period_start, period_end)
+                cpu = {n: (cpu_seconds(p) - cpu0[n]) / (period_end - period_start) * 100 for n, p in watched.items()}
+                cpu0 = {n: cpu_seconds(p) for n, p in watched.items()}
+                viz = monitor.latest(viz_status) or {}
+                periods.append(dict(figures, cpu=cpu))
+                print(f"{period_start - start:3.0f}-{period_end - start:3.0f}s {figures['rtf']:7.4f} "
+                      f"{figures['rtf_min']:7.3f}..{figures['rtf_max']:5.3f} "
+                      f"{cpu['simulator']:5.1f}/{cpu['inverse_dynamics']:4.1f}/{cpu['rerun_viz']:4.1f}/{cpu['observer']:4.1f} "
+                      f"{cpu['rerun_viz'] / max(cpu['simulator'], 1e-9):7.3f} "
+                      f"{rss['simulator'][-1]:6.1f}/{rss['inverse_dynamics'][-1]:5.1f}/{rss['rerun_viz'][-1]:5.1f} "
+                      f"{viz.get('states_logged', '?'):>7s} {viz.get('messages_missed', '?'):>6s}", flush=True)
+                period_start = period_end
+                continue
+            monitor.spin_for(min(0.1, max(min(next_sample, next_motion, period_start + period, end) - now, 0.0)))
+        elapsed = time.monotonic() - start
+        cpu_total = {n: (cpu_seconds(p) - cpu_start[n]) / elapsed * 100 for n, p in watched.items()}
+        rss_times.append(elapsed)
+        for name, process in watched.items():
+            rss[name].append(rss_mb(process))
+        monitor.spin_for(2.0)  # the last motion's end, and rerun_viz's status after it
+        viz = monitor.latest(viz_status) or {}
+    finally:
+        # rerun_viz first, while the others still run: it takes what is queued and closes the file.
+        codes = stop_processes(processes[2:3]) + stop_processes(processes[:2] + processes[3:])
+        monitor.close()
+    codes = dict(zip(["rerun_viz", "simulator", "inverse_dynamics", "observer"], codes))
+    print(f"\nafter {elapsed / 60:.1f} min ({datetime.datetime.now():%Y-%m-%d %H:%M}, {load()}; the machine is shared: "
+          f"other processes' load is in it); exit codes on SIGINT {codes}")
+    ratio = cpu_total["rerun_viz"] / cpu_total["simulator"]
+    print(f"CPU over the run, % of a core: simulator {cpu_total['simulator']:.1f}, inverse_dynamics "
+          f"{cpu_total['inverse_dynamics']:.1f}, rerun_viz {cpu_total['rerun_viz']:.1f}, observer {cpu_total['observer']:.1f}; "
+          f"rerun_viz / simulator = {ratio:.3f} (target <= 0.25: {'met' if ratio <= 0.25 else 'NOT MET'})")
+    stamps = rrd_states(rrd)
+    gaps = np.diff(stamps)
+    slots = (stamps[-1] - stamps[0]) // 10_000_000 + 1 if stamps.size else 0
+    print(f"rerun_viz: {viz.get('states_logged')} states logged, {viz.get('messages_received')} messages received, "
+          f"{viz.get('messages_missed')} missed, {viz.get('messages_ignored')} ignored (its diagnostics); the .rrd "
+          f"({rrd.stat().st_size / 2**20:.1f} MB) holds {stamps.size} states from {stamps[0] * 1e-9:.3f} to "
+          f"{stamps[-1] * 1e-9:.3f} s: {slots - stamps.size} of the {slots} 10 ms slots between without one, largest "
+          f"gap {gaps.max() * 1e-6:.1f} ms (target: none missed, gap 10 ms: "
+          f"{'met' if slots == stamps.size and gaps.max() == 10_000_000 and viz.get('messages_missed') == '0' else 'NOT MET'})")
+    times_min = np.array(rss_times) / 60.0
+    later = times_min >= 1.0
+    print(f"memory (RSS, every {SAMPLE_PERIOD:g} s, {len(rss_times)} samples), from minute 1 to the end:")
+    for name, values in rss.items():
+        v = np.array(values)
+        growth = v[-1] - v[later][0] if later.any() else float("nan")
+        slope = np.polyfit(times_min[later], v[later], 1)[0] if later.sum() >= 3 else float("nan")
+        verdict = f" (target <= 5 MB: {'met' if growth <= 5.0 else 'NOT MET'})" if name == "rerun_viz" else ""
+        print(f"  {name:17s} first {v[0]:7.1f} MB, at minute 1 {v[later][0] if later.any() else float('nan'):7.1f}, "
+              f"last {v[-1]:7.1f}, max {v.max():7.1f}; growth {growth:+6.2f} MB (trend {slope:+.3f} MB/min){verdict}")
+    behind = (out / "inverse_dynamics.log").read_text(errors="replace").count("falls behind")
+    print(f"inverse_dynamics \"falls behind\" ERRORs: {behind} (target 0: {'met' if behind == 0 else 'NOT MET'})")
+    rtfs = [p["rtf"] for p in periods if np.isfinite(p["rtf"])]
+    if rtfs:
+        print(f"real-time factor per period: min {min(rtfs):.4f}, max {max(rtfs):.4f} (target 1.00 +- 0.01: "
+              f"{'met' if min(rtfs) >= 0.99 and max(rtfs) <= 1.01 else 'NOT MET'})")
+    observed = np.fromfile(observed_path, dtype=OBSERVED)
+    results = tracking(observed, motions, sample, duration)
+    done = [r for r in results if r[2]]
+    if done:
+        worst_mm, worst_deg = max(r[0] for r in done), max(r[1] for r in done)
+        print(f"Section IV out and back, {len(done)} of {len(motions)} motions seen by the observer "
+              f"({min(r[2] for r in done)}-{max(r[2] for r in done)} poses each): max position error {worst_mm:.4f} mm, "
+              f"max orientation error {worst_deg:.5f} deg (target 0.5 mm, 0.1 deg: "
+              f"{'met' if worst_mm <= 0.5 and worst_deg <= 0.1 else 'NOT MET'})")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--minutes", type=float, default=10.0, help="length of the measured run (default 10)")
@@ -218,7 +467,14 @@ def main() -> None:
     parser.add_argument("--trigger", choices=("state", "timer"), default="state",
                         help="inverse_dynamics answers each state (default; what bench_ros's realtime targets "
                              "are met with) or runs a 1 kHz timer on /clock (use_sim_time)")
+    parser.add_argument("--viewer", action="store_true", help="the live view beside the loop: rerun_viz and a 1 kHz "
+                        "observer with the two nodes on their defaults, Section IV sent every minute (issue 24)")
+    parser.add_argument("--observe", type=Path, help=argparse.SUPPRESS)  # the observer process of --viewer
     args = parser.parse_args()
+    if args.observe is not None:
+        return observe(args.observe)
+    if args.viewer:
+        return viewer_soak(args)
     import psutil
 
     minutes = 1.0 if args.quick else args.minutes
