@@ -63,7 +63,7 @@ FIGURES = [
     (MSG_DOCS, "`/clock` is published `reliable`, depth {}", lambda: contract.topic("/clock").qos.depth),
     (MSG_DOCS, "`platform/twist`; depth {})", lambda: topics.BEST_EFFORT_NEWEST_QOS.depth),
     (MSG_DOCS, "the default), depth {} (a controller acts on the newest state", lambda: topics.RELIABLE_NEWEST_QOS.depth),
-    (MSG_DOCS, "depth `queue_depth` ({}, a second of a 1 kHz loop", lambda: default(rerun_viz_node, "queue_depth")),
+    (MSG_DOCS, "depth `queue_depth` ({}: ten seconds of the stream, a second of a 1 kHz loop", lambda: default(rerun_viz_node, "queue_depth")),
 ]
 
 

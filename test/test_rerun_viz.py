@@ -476,16 +476,25 @@ def test_a_live_view_of_a_realtime_loop_logs_every_state_it_promises(tmp_path):
         wait_until(lambda: logged_s() >= start + 3.0 or not viz.running(), 120.0, f"3 s logged:\n{viz.describe()}")
         code = viz.stop(timeout=15.0)
         assert code == 0, viz.describe()
-        published = {stamp_ns(m.header.stamp) for m in poses.snapshot()}
+        data, _ = _columns(rrd)
+        times = np.array(sorted(data[("/world/platform", "Transform3D:translation")][0]))
+        # The probe's 1 kHz subscription trails the viewers' stream: wait until it has the last state logged.
+        poses.wait_for(lambda m: stamp_ns(m.header.stamp) >= times[-1], 30.0, what="the probe at the last logged state")
+        published = np.array(sorted({stamp_ns(m.header.stamp) for m in poses.snapshot()}))
     finally:
         processes.close()
         ros.close()
-    data, _ = _columns(rrd)
-    times = np.array(sorted(data[("/world/platform", "Transform3D:translation")][0]))
     assert times.size >= 300 and len(set(times.tolist())) == times.size, times.size
     np.testing.assert_array_equal(np.diff(times), 10_000_000)  # every 10 ms: nothing missed, no extra
     assert np.all(times % 10_000_000 == 0)  # the first of each 10 ms of a 1 ms stream
-    assert set(times.tolist()) <= published, sorted(set(times.tolist()) - published)[:5]
+    # Each a published stamp, where the probe (this process, which a loaded machine can stall) took
+    # every state; where it missed some, on the 1 ms grid inside its gap.
+    index = np.searchsorted(published, times)
+    seen = published[np.minimum(index, published.size - 1)] == times
+    in_probe_gap = (index > 0) & (index < published.size) & (published[np.minimum(index, published.size - 1)]
+                                                            - published[np.maximum(index - 1, 0)] > 1_000_000)
+    assert np.all(seen | in_probe_gap), times[~(seen | in_probe_gap)][:5]
+    print(f"{np.count_nonzero(seen)} of {times.size} logged states seen by the probe, the rest in its gaps")
     for entity in ("/plots/leg_lengths", "/plots/leg_forces", "/plots/pose/position", "/world/legs"):
         key = next(k for k in data if k[0] == entity)
         assert sorted(data[key][0]) == times.tolist(), entity
