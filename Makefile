@@ -8,7 +8,7 @@ STAMP   := $(VENV)/.installed
 # apt-get needs root: through sudo when make is not run as root.
 SUDO    := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
-.PHONY: all venv browser test demo bench bench-ros bench-loop clean
+.PHONY: all venv browser test test-fast demo bench bench-ros bench-loop clean
 all: test
 
 venv: $(STAMP)
@@ -45,6 +45,11 @@ tools/browser/node_modules/.installed: tools/browser/package.json tools/browser/
 
 test: venv browser
 	ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST $(PY) -m pytest -q --durations=15 test
+
+# The fast tier: every test that starts neither rclpy nor a process (test/support/tiers.py), < 60 s
+# with a warm numba cache; it stops at the first failure.
+test-fast: venv
+	$(PY) -m pytest -q -x -m "not dds" --durations=5 test
 
 # The main job: the paper's experiments offline, then its Section IV example over ROS 2.
 demo: venv browser

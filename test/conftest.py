@@ -92,3 +92,36 @@ def require(capability: str, missing: str | None) -> None:
         pytest.skip(f'{EXCLUDABLE[capability]} excluded by STEWART_ROS_EXCLUDE: {missing}')
     pytest.fail(f'{EXCLUDABLE[capability]}: {missing}. Run as root with iproute2, or exclude them with '
                 f'STEWART_ROS_EXCLUDE={capability}', pytrace=False)
+
+
+def pytest_configure(config):
+    config.addinivalue_line('markers', 'dds: starts rclpy or a process (DDS, node processes); applied by '
+                                       'test/support/tiers.py, left out by make test-fast')
+
+
+def pytest_collection_modifyitems(config, items):
+    """The dds marker on every test that starts rclpy or a process; in the fast tier (-m 'not dds')
+    whatever slips through that reading fails when it starts one."""
+    from support.tiers import guard_fast_tier, in_dds_tier
+
+    for item in items:
+        if in_dds_tier(item):
+            item.add_marker(pytest.mark.dds)
+    if ' '.join(config.option.markexpr.split()) == 'not dds':
+        guard_fast_tier()
+
+
+def pytest_terminal_summary(terminalreporter, exitstatus, config):
+    """Which numba kernels this run compiled: after an edit of a kernel module the fast tier is slower
+    by the compile, and says so."""
+    import sys
+
+    if 'stewart_ros.model.jit' not in sys.modules:
+        return
+    report = sys.modules['stewart_ros.model.jit'].cache_report()
+    if report.compiled:
+        names = sorted(set(report.compiled))
+        terminalreporter.write_line(f'numba compiled {len(report.compiled)} kernel signature(s) in this run: '
+                                    f'{", ".join(names)} (why: {"; ".join(report.reasons)})')
+    else:
+        terminalreporter.write_line(f'numba: {len(report.loaded)} kernel signature(s) loaded from the cache, none compiled')

@@ -139,6 +139,8 @@ def cache_report() -> CacheReport:
 def _why_not_cached(dispatcher) -> str:
     """Why numba's cache had no machine code for a kernel it compiled: where it looked, and what its
     index there (numba's own pickle: version, then source hash and entries) held."""
+    if dispatcher.stats.cache_path is None:
+        return "compiled without a cache (cache=False)"
     cache_path = Path(dispatcher.stats.cache_path)
     source = Path(dispatcher.py_func.__code__.co_filename)
     in_tree = source.parent / "__pycache__"
