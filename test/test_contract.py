@@ -14,21 +14,9 @@ from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 from stewart_ros import contract
 
 from ros_helpers import RosSession, wait_for_graph, warm_numba_cache
+from support.markdown import markdown_table
 
 MSG_DOCS = Path(__file__).resolve().parent.parent / "msg_docs" / "README.md"
-
-
-def markdown_table(text: str, header: str) -> list[list[str]]:
-    """The rows (cells stripped of their backticks) of the table whose header row starts with header."""
-    lines = text.splitlines()
-    start = next(i for i, line in enumerate(lines) if line.startswith(header))
-    rows = []
-    for line in lines[start + 2:]:
-        if not line.startswith("|"):
-            break
-        cells = [c.strip() for c in re.split(r"(?<!\\)\|", line.strip().strip("|"))]
-        rows.append(cells)
-    return rows
 
 
 def names(cell: str) -> set[str]:

@@ -11,12 +11,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_contract import markdown_table
 
 from stewart_ros import cli, contract
 from stewart_ros.ros import inverse_dynamics_node, rerun_viz_node, simulator_node, topics
 
 import reference
+from support.markdown import markdown_table
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 README = (REPO_ROOT / "README.md").read_text()

@@ -1,7 +1,7 @@
 """The closed-form dynamics (stewart_ros.model.dynamics) against first principles.
 
-Every reference here is written out in this file from the model interpretation, not taken from the
-code under test: the kinetic and potential energy of the 13 bodies (platform, six cylinders, six
+Every reference is written out here and in test/support/thirteen_bodies.py from the model
+interpretation, not taken from the code under test: the kinetic and potential energy of the 13 bodies (platform, six cylinders, six
 pistons), and from them the mass matrix (the Hessian of the kinetic energy in the twist), the gravity
 term (the gradient of the potential energy) and the Coriolis term (the Boltzmann-Hamel equations in
 twist coordinates). Along the paper's trajectories the actuator power must equal the rate of change
@@ -33,6 +33,8 @@ from stewart_ros.model.integrators import PlatformState, integrate
 from stewart_ros.model.platform import paper_platform
 from stewart_ros.model.trajectories import PaperSectionIV, PaperSinusoid
 
+from support.thirteen_bodies import body_velocities, kinetic_energy_13, legs, potential_energy_13
+
 PLATFORM = paper_platform()
 HOME = PLATFORM.home_position
 # 2.5 times the platform's mass, off-centre in all three axes, with an inertia of no symmetry.
@@ -52,65 +54,6 @@ def rotvec(phi) -> np.ndarray:
 def perturb(p, R, delta):
     """The pose moved by the twist-coordinate displacement delta = [dp; dphi]."""
     return p + delta[:3], rotvec(delta[3:]) @ R
-
-
-def legs(platform, p, R):
-    """b_i = R B_i, A_i, l_i and s_i for a pose (batch over leading axes)."""
-    b = np.einsum("...jk,ik->...ij", R, platform.platform_points)
-    d = np.asarray(p)[..., None, :] + b - platform.base_points
-    length = np.linalg.norm(d, axis=-1)
-    return b, length, d / length[..., None]
-
-
-def body_velocities(platform, p, R, v, w):
-    """Velocities of the 13 bodies: (v, w) of the platform; per leg the cylinder's centre of mass
-    velocity, the piston's, the leg's angular velocity and the leg's rate of extension."""
-    b, length, s = legs(platform, p, R)
-    hinge = np.asarray(v)[..., None, :] + np.cross(np.asarray(w)[..., None, :], b)  # dB_i/dt
-    rate = np.sum(hinge * s, axis=-1)  # l_i'
-    s_dot = (hinge - rate[..., None] * s) / length[..., None]  # d/dt (d_i / l_i)
-    leg_w = np.cross(s, s_dot)  # no spin about the leg axis
-    v_cylinder = platform.cylinder_com_distance * s_dot  # d/dt (A_i + c1 s_i)
-    v_piston = rate[..., None] * s + (length - platform.piston_com_distance)[..., None] * s_dot
-    return v_cylinder, v_piston, leg_w, rate
-
-
-def kinetic_energy_13(platform, p, R, v, w):
-    """Total kinetic energy of the platform, six cylinders and six pistons, J."""
-    v, w = np.asarray(v, dtype=float), np.asarray(w, dtype=float)
-    inertia = R @ platform.platform_inertia @ np.swapaxes(R, -1, -2)
-    platform_ke = 0.5 * platform.platform_mass * np.sum(v * v, axis=-1) + 0.5 * np.einsum(
-        "...i,...ij,...j->...", w, inertia, w
-    )
-    # The payload: a rigid body at R c from the origin, inertia about its centre of mass.
-    r = np.einsum("...jk,k->...j", R, platform.payload_com)
-    v_payload = v + np.cross(w, r)
-    payload_inertia = R @ platform.payload_inertia @ np.swapaxes(R, -1, -2)
-    payload_ke = 0.5 * platform.payload_mass * np.sum(v_payload * v_payload, axis=-1) + 0.5 * np.einsum(
-        "...i,...ij,...j->...", w, payload_inertia, w
-    )
-    v_cylinder, v_piston, leg_w, _ = body_velocities(platform, p, R, v, w)
-    leg_ke = (
-        0.5 * platform.cylinder_mass * np.sum(v_cylinder**2, axis=-1)
-        + 0.5 * platform.piston_mass * np.sum(v_piston**2, axis=-1)
-        + 0.5 * platform.leg_transverse_inertia * np.sum(leg_w**2, axis=-1)
-    )
-    return platform_ke + payload_ke + np.sum(leg_ke, axis=-1)
-
-
-def potential_energy_13(platform, p, R):
-    """Gravitational potential energy of the 13 bodies, J, zero at the base origin."""
-    _, length, s = legs(platform, p, R)
-    A = platform.base_points
-    cylinders = A + platform.cylinder_com_distance * s
-    pistons = A + (length - platform.piston_com_distance)[..., None] * s
-    g = platform.gravity
-    payload = np.asarray(p) + np.einsum("...jk,k->...j", R, platform.payload_com)
-    return -(
-        platform.platform_mass * np.asarray(p) @ g
-        + platform.payload_mass * payload @ g
-        + np.sum(platform.cylinder_mass * cylinders @ g + platform.piston_mass * pistons @ g, axis=-1)
-    )
 
 
 def energy_along(platform, trajectory, times):

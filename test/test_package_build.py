@@ -8,47 +8,17 @@ installed, or executables not where `ros2 run` looks for them.
 import os
 import pathlib
 import shutil
-import subprocess
 import sys
 import time
 
 import pytest
 
-PACKAGE = 'stewart_ros'
-
-# Generated or heavy things that must not be copied into the workspace.
-_IGNORE = shutil.ignore_patterns(
-    '.git', '.venv', 'build', 'install', 'log', 'out', '.test_artifacts',
-    '.pytest_cache', '__pycache__', '*.egg-info', '*.pyc')
-
-
-def _colcon() -> list[str]:
-    """colcon from the same environment as the running interpreter."""
-    exe = pathlib.Path(sys.executable).parent / 'colcon'
-    if exe.exists():
-        return [str(exe)]
-    return [sys.executable, '-c',
-            'import sys; from colcon_core.command import main; sys.exit(main())']
-
-
-def _run(cmd, *, cwd, env, timeout=120) -> subprocess.CompletedProcess:
-    proc = subprocess.run([str(c) for c in cmd], cwd=cwd, env=env, text=True,
-                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                          timeout=timeout)
-    assert proc.returncode == 0, (
-        f'{" ".join(map(str, cmd))} exited {proc.returncode}:\n{proc.stdout}')
-    return proc
-
-
-def _clean_env(ws: pathlib.Path) -> dict:
-    """The test environment without anything that could leak a sourced ROS
-    workspace or a user's colcon configuration into the build."""
-    env = {k: v for k, v in os.environ.items()
-           if k not in ('AMENT_PREFIX_PATH', 'COLCON_PREFIX_PATH',
-                        'CMAKE_PREFIX_PATH', 'PYTHONPATH', 'COLCON_HOME')}
-    env['COLCON_HOME'] = str(ws / 'colcon_home')
-    env['COLCON_LOG_PATH'] = str(ws / 'log')
-    return env
+from support.workspace import IGNORE as _IGNORE
+from support.workspace import PACKAGE
+from support.workspace import clean_env as _clean_env
+from support.workspace import colcon as _colcon
+from support.workspace import run as _run
+from support.workspace import site_packages as _site_packages
 
 
 def _declared_console_scripts(src: pathlib.Path, env: dict) -> list[str]:
@@ -125,12 +95,6 @@ def test_install_layout(colcon_build):
         assert exe.is_file() and os.access(exe, os.X_OK), (
             f'console script {name!r} not installed as {exe} (where ros2 run '
             f'looks); check setup.cfg install_scripts')
-
-
-def _site_packages(prefix: pathlib.Path) -> pathlib.Path:
-    found = sorted(prefix.glob('lib/python3*/site-packages'))
-    assert found, f'no lib/python3*/site-packages under {prefix}'
-    return found[0]
 
 
 def test_executable_runs_like_ros2_run(colcon_build):

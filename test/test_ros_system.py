@@ -23,7 +23,6 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
-from test_package_build import _IGNORE, PACKAGE, _clean_env, _colcon, _run, _site_packages
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from stewart_ros.model.platform import default_platform_path, paper_platform
@@ -52,6 +51,12 @@ from ros_helpers import (
     wait_for_status,
     warm_numba_cache,
 )
+from support.workspace import IGNORE as _IGNORE
+from support.workspace import PACKAGE
+from support.workspace import clean_env as _clean_env
+from support.workspace import colcon as _colcon
+from support.workspace import run as _run
+from support.workspace import site_packages as _site_packages
 
 MS = 1_000_000  # ns
 NODES = ("simulator", "inverse_dynamics", "trajectory_publisher")

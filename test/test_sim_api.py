@@ -13,12 +13,13 @@ import sys
 
 import numpy as np
 import pytest
-from test_sim_simulation import holding_forces
 
 import stewart_ros
 from stewart_ros.model.integrators import PlatformState
 from stewart_ros.model.platform import paper_platform
 from stewart_ros.model.trajectories import PaperSectionIV, SampledTrajectory
+
+from support.statics import holding_forces
 
 PLATFORM = paper_platform()
 HOME = PLATFORM.home_position

@@ -12,7 +12,6 @@ import math
 
 import numpy as np
 import pytest
-from test_sim_simulation import holding_forces
 
 from stewart_ros.model.integrators import PlatformState
 from stewart_ros.model.kinematics import leg_lengths
@@ -31,6 +30,7 @@ from stewart_ros.sim.controller import (
 from stewart_ros.sim.simulation import Simulation, SimulationConfig
 
 import reference
+from support.statics import holding_forces
 
 PLATFORM = paper_platform()
 HOME = PLATFORM.home_position

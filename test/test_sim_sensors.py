@@ -6,7 +6,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
-from test_sim_simulation import holding_forces
 
 from stewart_ros.model.layout import STATE
 from stewart_ros.model.platform import paper_platform
@@ -14,6 +13,8 @@ from stewart_ros.sim.closed_loop import ClosedLoop
 from stewart_ros.sim.controller import Controller
 from stewart_ros.sim.sensors import SensorConfig
 from stewart_ros.sim.simulation import Simulation, SimulationConfig
+
+from support.statics import holding_forces
 
 PLATFORM = paper_platform()
 HOME = PLATFORM.home_position

@@ -19,16 +19,11 @@ from stewart_ros.sim.actuators import ActuatorConfig
 from stewart_ros.sim.simulation import CommandRejected, Simulation, SimulationConfig
 
 import reference
+from support.statics import holding_forces
 
 PLATFORM = paper_platform()
 HOME = PLATFORM.home_position
 MS = 1_000_000
-
-
-def holding_forces(platform, position, rotation=np.eye(3)) -> np.ndarray:
-    """Leg forces that hold the platform at rest (reference: virtual work on the platform file)."""
-    assert platform.max_force == reference.CONTRACT.max_force  # the platform of config/paper_platform.yaml
-    return reference.holding_forces(position, rotation)
 
 
 def simulation(**config) -> Simulation:
@@ -359,7 +354,7 @@ def test_joint_friction_slows_a_free_fall_of_the_legs():
 def test_friction_alone_only_takes_energy():
     """No gravity, no leg force, the platform set moving: under joint friction its kinetic energy (of
     the 13 bodies, test_model_dynamics' first-principles sum) never rises, and falls."""
-    from test_model_dynamics import kinetic_energy_13
+    from support.thirteen_bodies import kinetic_energy_13
 
     weightless = PLATFORM.replace(gravity=np.zeros(3))
     start = PlatformState(HOME.copy(), np.eye(3), np.array([0.02, -0.01, 0.015]), np.array([0.12, -0.1, 0.3]))
