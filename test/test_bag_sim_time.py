@@ -47,6 +47,7 @@ TOLERANCE_NS = 2_000_000  # the target: 99 % of the messages, and the first ones
 # step (the realtime simulator then runs late steps in a burst): bounded well below the ~0.2 s the
 # recorder was off when it stamped with its newest /clock.
 WORST_NS = 50_000_000
+PACE_NS = 500_000  # ns: simulated against wall time over a pose-to-command interval, to call it wall speed
 RECORD_SECONDS = 4.0  # of wall time at least
 RECORD_COMMANDS = 600  # commands sent while recording, at least (a loaded machine runs lockstep slowly)
 
@@ -297,6 +298,11 @@ def command_oracle(messages: dict, controller: NumberedController, mode: str, qu
             continue  # this thread was descheduled during the publication
         elif quick_ns is not None:
             if after - pose_source > quick_ns:
+                continue
+            # The window assumes simulated time ran at wall speed from the pose to the command: only
+            # where the next pose after the command shows it did (a loop that lags or catches up does not).
+            following = np.searchsorted(sources, after)
+            if following >= len(sources) or abs((stamps[following] - stamp) - (sources[following] - pose_source)) > PACE_NS:
                 continue
             window = (stamp + before - pose_source, stamp + after - pose_source)
         else:

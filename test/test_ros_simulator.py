@@ -211,7 +211,7 @@ def test_with_a_sensor_model_the_state_topics_carry_the_measurement_and_ground_t
     truth_joints = TopicLog(probe.node, JointState, "ground_truth/joint_states")
     truth_poses = TopicLog(probe.node, PoseStamped, "ground_truth/platform/pose")
     probe.first_state()
-    ros.wait_until(lambda: simulator.truth_publishers[0].subscribers and simulator.truth_publishers[2].subscribers,
+    ros.wait_until(lambda: simulator.output.truth[0].subscribers and simulator.output.truth[2].subscribers,
                    STARTUP_TIMEOUT, "the ground-truth subscriptions")  # fmt: skip
     home, command = platform.home_position, static_forces(platform, platform.home_position)
     for _ in range(3):

@@ -27,7 +27,9 @@ _KERNEL_DIRECTORIES = (_PACKAGE / "model", _PACKAGE / "sim", _PACKAGE / "ros")
 def _drop_stale_caches() -> bool:
     """Remove every cache file of the kernel modules when any of their sources changed; True when
     it did."""
-    sources = sorted(path for directory in _KERNEL_DIRECTORIES for path in directory.glob("*.py"))
+    # Only the files that make kernels: an edit of a node or a docstring elsewhere keeps the caches.
+    sources = sorted(path for directory in _KERNEL_DIRECTORIES for path in directory.glob("*.py")
+                     if b"njit" in path.read_bytes())
     digest = hashlib.sha1(b"".join(path.read_bytes() for path in sources)).hexdigest()
     stamp = _PACKAGE / "model" / "__pycache__" / "numba_sources.sha1"
     try:
