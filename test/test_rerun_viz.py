@@ -446,6 +446,7 @@ def test_a_live_view_of_a_realtime_loop_logs_every_state_it_promises(tmp_path):
     desired motion at logged states."""
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import PoseStamped
+    from sensor_msgs.msg import JointState
 
     from ros_helpers import BIN, STARTUP_TIMEOUT, Processes, RosSession, TopicLog, stamp_ns, wait_until, warm_numba_cache
 
@@ -455,10 +456,19 @@ def test_a_live_view_of_a_realtime_loop_logs_every_state_it_promises(tmp_path):
         probe = ros.node("live_probe")
         poses = TopicLog(probe, PoseStamped, "platform/pose")
         diagnostics = TopicLog(probe, DiagnosticArray, "/diagnostics")
+        # What the viewers' stream offered it: a loaded machine's controller skips periods, and what is
+        # not offered cannot be logged.
+        offered_commands = TopicLog(probe, JointState, "viewer/leg_force_commands")
+        offered_desired = TopicLog(probe, PoseStamped, "viewer/platform/desired_pose")
         ros.add(probe)
-        viz = processes.start("rerun_viz", {"output": "save", "rrd_path": str(rrd)}, executable=BIN / "rerun_viz")
-        processes.start("simulator", {})
+        simulator = processes.start("simulator", {})
         processes.start("inverse_dynamics", {})
+        # The viewer last, as a user opens it on a running loop: it then finds the stream and the 1 kHz
+        # topics of the simulator together (with the viewer first, slow discovery on a loaded machine
+        # can show it the 1 kHz topics long enough before the stream that it takes them).
+        wait_until(lambda: any(s.name == "simulator: state" for a in diagnostics.snapshot() for s in a.status)
+                   or not simulator.running(), STARTUP_TIMEOUT, "the simulator's first status")
+        viz = processes.start("rerun_viz", {"output": "save", "rrd_path": str(rrd)}, executable=BIN / "rerun_viz")
 
         def viewer() -> dict:
             found = [s for a in diagnostics.snapshot() for s in a.status if s.name == "rerun_viz: logging"]
@@ -469,8 +479,9 @@ def test_a_live_view_of_a_realtime_loop_logs_every_state_it_promises(tmp_path):
             return float(stamp) if stamp != "none" else -1.0
 
         # The controller comes up last (it loads its kernels): from its first command on, 3 s more.
-        wait_until(lambda: viewer().get("source_desired") == "viewer" or not viz.running(), STARTUP_TIMEOUT,
-                   f"rerun_viz taking the desired motion:\n{viz.describe()}")
+        # Each source is chosen once its publishers matched: the state's and the desired motion's apart.
+        wait_until(lambda: (viewer().get("source_desired") == viewer().get("source_state") == "viewer") or not viz.running(),
+                   STARTUP_TIMEOUT, f"rerun_viz taking the state and the desired motion:\n{viz.describe()}")
         assert viewer()["source_state"] == "viewer", viewer()
         start = max(logged_s(), 0.0)
         wait_until(lambda: logged_s() >= start + 3.0 or not viz.running(), 120.0, f"3 s logged:\n{viz.describe()}")
@@ -478,9 +489,15 @@ def test_a_live_view_of_a_realtime_loop_logs_every_state_it_promises(tmp_path):
         assert code == 0, viz.describe()
         data, _ = _columns(rrd)
         times = np.array(sorted(data[("/world/platform", "Transform3D:translation")][0]))
+        # From the state logged when both sources were the stream on: before that the viewer takes
+        # whichever publisher it sees first.
+        times = times[times >= round(start * 1e9)]
+        begin = times[0]
         # The probe's 1 kHz subscription trails the viewers' stream: wait until it has the last state logged.
         poses.wait_for(lambda m: stamp_ns(m.header.stamp) >= times[-1], 30.0, what="the probe at the last logged state")
         published = np.array(sorted({stamp_ns(m.header.stamp) for m in poses.snapshot()}))
+        commands_offered = {stamp_ns(m.header.stamp) for m in offered_commands.snapshot()}
+        desired_offered = {stamp_ns(m.header.stamp) for m in offered_desired.snapshot()}
     finally:
         processes.close()
         ros.close()
@@ -493,16 +510,23 @@ def test_a_live_view_of_a_realtime_loop_logs_every_state_it_promises(tmp_path):
     seen = published[np.minimum(index, published.size - 1)] == times
     in_probe_gap = (index > 0) & (index < published.size) & (published[np.minimum(index, published.size - 1)]
                                                             - published[np.maximum(index - 1, 0)] > 1_000_000)
+    in_probe_gap |= times < published[0]  # before the probe's subscription matched
     assert np.all(seen | in_probe_gap), times[~(seen | in_probe_gap)][:5]
     print(f"{np.count_nonzero(seen)} of {times.size} logged states seen by the probe, the rest in its gaps")
     for entity in ("/plots/leg_lengths", "/plots/leg_forces", "/plots/pose/position", "/world/legs"):
         key = next(k for k in data if k[0] == entity)
-        assert sorted(data[key][0]) == times.tolist(), entity
+        assert sorted(t for t in data[key][0] if t >= begin) == times.tolist(), entity
     logged = set(times.tolist())
-    command_times = data[("/plots/leg_force_commands", "Scalars:scalars")][0]
-    assert {t + 1_000_000 for t in command_times} <= logged and len(command_times) >= 0.5 * times.size
-    desired_times = data[("/world/desired", "Transform3D:translation")][0]
-    assert set(desired_times) <= logged and len(desired_times) >= 0.5 * times.size
+    command_times = [t for t in data[("/plots/leg_force_commands", "Scalars:scalars")][0] if t + 1_000_000 >= begin]
+    assert {t + 1_000_000 for t in command_times} <= logged
+    # Of the commands offered for a logged state's step (as the probe saw them), nearly all logged.
+    loggable = {t for t in commands_offered if t + 1_000_000 in logged and t + 1_000_000 >= begin}
+    assert loggable and len(loggable & set(command_times)) >= 0.9 * len(loggable), (len(loggable), len(command_times))
+    desired_times = [t for t in data[("/world/desired", "Transform3D:translation")][0] if t >= begin]
+    assert set(desired_times) <= logged
+    loggable = {t for t in desired_offered & logged if t >= begin}
+    assert loggable and len(loggable & set(desired_times)) >= 0.9 * len(loggable), (len(loggable), len(desired_times))
+    print(f"commands logged {len(command_times)}, desired poses logged {len(desired_times)}, of {times.size} states")
 
 
 def test_the_viewer_memory_stays_flat_over_a_long_run(tmp_path, monkeypatch):
