@@ -15,6 +15,13 @@ arguments, and a batch is then a 2-D array with one row per run). Their layouts:
   step: an external wrench at {B}'s origin, [f; n] (N, N*m), given in {A} and in {B} (turning with the
   platform), and the friction in the legs' prismatic joints, b l' + F_c tanh(l' / v_c). A change of
   wrench writes these numbers and repacks nothing else (pack_loads, or the fields in place).
+* ``ACTUATOR`` (ACTUATOR_SIZE = 15): the legs' actuators between command and leg
+  (stewart_ros.sim.actuators): transport delay, first-order time constant, rate limit, force limits.
+* ``SENSOR`` (SENSOR_SIZE = 14): what the sensors add to the true state (stewart_ros.sim.sensors):
+  delay, the noise's standard deviations, the length sensors' bias and resolution. The noise itself
+  is drawn outside the kernels, from each run's numpy Generator, and passed to them.
+* ``CONTROL`` (CONTROL_SIZE = 5): a closed-loop run's timing and gains (stewart_ros.sim.batch):
+  control period, physics step, the computed-torque gains and what beyond max_force does.
 
 Each layout is a NamedTuple of its fields, in order: a ``slice`` for a vector or a matrix (flat, row
 major; ``shape`` says its shape), an ``int`` index for a scalar. The same names index numpy arrays
@@ -122,6 +129,41 @@ class LoadsLayout(NamedTuple):
     coulomb_velocity: int  # v_c, m/s (> 0): F_c tanh(l' / v_c)
 
 
+class ActuatorLayout(NamedTuple):
+    """Of packed actuator parameters (ACTUATOR_SIZE), as ActuatorConfig holds them (pack_actuators)."""
+
+    delay_ns: int  # transport delay of the command, ns (a whole number: round(delay * 1e9))
+    time_constant: int  # s, of the first-order force response; 0 = at once
+    rate_limit: int  # N/s, fastest change of a leg's force; 0 = none
+    min_force: slice  # (6,) N per leg, the least force; -inf = none
+    max_force: slice  # (6,) N per leg, the greatest force; +inf = none
+
+
+class SensorLayout(NamedTuple):
+    """Of packed sensor parameters (SENSOR_SIZE), as SensorConfig holds them (pack_sensors); standard
+    deviations of Gaussian noise, 0 = none."""
+
+    delay_ns: int  # age of the measurement, ns (a whole number: round(delay * 1e9))
+    position_noise: int  # m, per axis
+    orientation_noise: int  # rad, per axis of the small rotation exp([n]x) R
+    velocity_noise: int  # m/s, per axis
+    angular_velocity_noise: int  # rad/s, per axis
+    length_bias: slice  # (6,) m per leg, added to the measured lengths
+    length_noise: int  # m
+    length_quantum: int  # m, resolution of the measured lengths; 0 = none
+    rate_noise: int  # m/s
+
+
+class ControlLayout(NamedTuple):
+    """Of a closed-loop run's packed timing and gains (CONTROL_SIZE)."""
+
+    control_period_ns: int  # ns between commands, each held over its period (a whole number)
+    physics_step_ns: int  # ns, the integrator's step (a whole number; the last of a period shortened)
+    kp: int  # 1/s^2, proportional gain of the computed-torque law (kp = kd = 0: feed-forward)
+    kd: int  # 1/s, derivative gain
+    reject_beyond_limit: int  # 1: a command beyond max_force is refused (the last one holds); 0: clamped
+
+
 STATE, STATE_SIZE = _laid_out(StateLayout, position=3, rotation=9, velocity=3, angular_velocity=3)
 SAMPLE, SAMPLE_SIZE = _laid_out(SampleLayout, position=3, rotation=9, velocity=3, angular_velocity=3, acceleration=3,
                                 angular_acceleration=3)  # fmt: skip
@@ -133,6 +175,10 @@ PLATFORM, PLATFORM_SIZE = _laid_out(PlatformLayout, base_points=18, platform_poi
                                     max_force=1)  # fmt: skip
 LOADS, LOADS_SIZE = _laid_out(LoadsLayout, base_wrench=6, body_wrench=6, viscous_friction=1, coulomb_friction=1,
                               coulomb_velocity=1)  # fmt: skip
+ACTUATOR, ACTUATOR_SIZE = _laid_out(ActuatorLayout, delay_ns=1, time_constant=1, rate_limit=1, min_force=6, max_force=6)
+SENSOR, SENSOR_SIZE = _laid_out(SensorLayout, delay_ns=1, position_noise=1, orientation_noise=1, velocity_noise=1,
+                                angular_velocity_noise=1, length_bias=6, length_noise=1, length_quantum=1, rate_noise=1)
+CONTROL, CONTROL_SIZE = _laid_out(ControlLayout, control_period_ns=1, physics_step_ns=1, kp=1, kd=1, reject_beyond_limit=1)
 
 # The fields that are matrices, by name (all others are vectors or scalars).
 SHAPES = {"rotation": (3, 3), "inertia": (3, 3), "base_points": (6, 3), "platform_points": (6, 3)}

@@ -198,6 +198,21 @@ def exp_so3_times(x, y, z, R, out):
 
 
 @njit
+def exp_so3_into(x, y, z, out):
+    """out (3, 3) <- exp([phi]x) for the rotation vector phi = (x, y, z), rad: exp_so3's formulas for one
+    rotation vector, operation for operation (so the same bits)."""
+    t2 = x * x + y * y + z * z
+    if t2 < 1e-8:
+        a, b = 1.0 - t2 / 6.0 + t2 * t2 / 120.0, 0.5 - t2 / 24.0 + t2 * t2 / 720.0
+    else:
+        t = np.sqrt(t2)
+        a, b = np.sin(t) / t, (1.0 - np.cos(t)) / t2
+    out[0, 0], out[0, 1], out[0, 2] = 1 - b * (y * y + z * z), b * x * y - a * z, b * x * z + a * y
+    out[1, 0], out[1, 1], out[1, 2] = b * x * y + a * z, 1 - b * (x * x + z * z), b * y * z - a * x
+    out[2, 0], out[2, 1], out[2, 2] = b * x * z - a * y, b * y * z + a * x, 1 - b * (x * x + y * y)
+
+
+@njit
 def log_so3_into(R, out):
     """out <- the rotation vector (rad, angle in [0, pi]) of R: Shepperd's quaternion, then
     2 atan2(|v|, w) v / |v| (accurate at every angle)."""

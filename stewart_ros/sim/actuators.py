@@ -17,11 +17,13 @@ without a time constant; with one, it caps the exponential response (which is st
 
 from __future__ import annotations
 
-import collections
 import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from stewart_ros.model.jit import njit
+from stewart_ros.model.layout import ACTUATOR, ACTUATOR_SIZE
 
 
 @dataclass(frozen=True)
@@ -50,46 +52,109 @@ class ActuatorConfig:
         return not (self.delay or self.time_constant or self.rate_limit or self.min_force or self.max_force)
 
 
+def pack_actuators(config: ActuatorConfig, out: np.ndarray | None = None) -> np.ndarray:
+    """The actuator parameters (layout.ACTUATOR) as the kernels take them: no force limit is -inf / +inf."""
+    out = np.empty(ACTUATOR_SIZE) if out is None else out
+    out[ACTUATOR.delay_ns] = round(config.delay * 1e9)
+    out[ACTUATOR.time_constant] = config.time_constant
+    out[ACTUATOR.rate_limit] = config.rate_limit
+    out[ACTUATOR.min_force] = config.min_force if config.min_force else -np.inf
+    out[ACTUATOR.max_force] = config.max_force if config.max_force else np.inf
+    return out
+
+
+def line_capacity(delay_ns: int, shortest_step_ns: int) -> int:
+    """Commands a delay line holds at most when steps are never shorter than shortest_step_ns (ns):
+    those of the last delay_ns, the one that takes effect, and the one pushed."""
+    return 0 if delay_ns == 0 else delay_ns // max(int(shortest_step_ns), 1) + 3
+
+
+@njit
+def actuator_stages_into(params, state, line_times, line_commands, ring, t_ns, h_ns, command, stages):
+    """stages (3, 6) <- the forces (N) at t, t + h/2 and t + h of the step of h_ns from t_ns under
+    ``command`` (6, N, in effect from t_ns on), for actuators of ``params`` (layout.ACTUATOR) in
+    ``state`` (12: the force each exerts, then the delayed command in effect); the state then holds
+    the force at t + h. The delay line is a ring of line_times (ns) and line_commands (capacity, 6),
+    ``ring`` = [first, count]; a full ring returns False and changes nothing (grow it and call again)."""
+    delay_ns = int(params[ACTUATOR.delay_ns])
+    if delay_ns == 0:
+        target = command
+    else:
+        capacity = line_times.shape[0]
+        if ring[1] == capacity:
+            return False
+        slot = (ring[0] + ring[1]) % capacity
+        line_times[slot] = t_ns
+        line_commands[slot, :] = command
+        ring[1] += 1
+        while ring[1] > 0 and line_times[ring[0]] <= t_ns - delay_ns:
+            state[6:12] = line_commands[ring[0]]
+            ring[0] = (ring[0] + 1) % capacity
+            ring[1] -= 1
+        target = state[6:12]
+    time_constant, rate_limit = params[ACTUATOR.time_constant], params[ACTUATOR.rate_limit]
+    low, high = params[ACTUATOR.min_force], params[ACTUATOR.max_force]
+    h = h_ns * 1e-9
+    for k in range(3):
+        tau = 0.0 if k == 0 else (0.5 * h if k == 1 else h)
+        decay = math.exp(-tau / time_constant) if time_constant > 0 else 0.0
+        for i in range(6):
+            f0 = state[i]
+            f = target[i] + (f0 - target[i]) * decay if time_constant > 0 else target[i]
+            if rate_limit > 0:
+                # np.clip's order, as the interpreter had it: max with the low bound, then min with
+                # the high one (a NaN passes through).
+                change, lowest, highest = f - f0, -rate_limit * tau, rate_limit * tau
+                if change < lowest:
+                    change = lowest
+                if change > highest:
+                    change = highest
+                f = f0 + change
+            if f < low[i]:
+                f = low[i]
+            if f > high[i]:
+                f = high[i]
+            stages[k, i] = f
+    state[0:6] = stages[2]
+    return True
+
+
 class Actuators:
-    """The six actuators' state: the force each one exerts, and the delay line of the commands."""
+    """The six actuators' state: the force each one exerts, and the delay line of the commands; stepped
+    by the compiled actuator_stages_into, as the batch kernels step theirs."""
 
     def __init__(self, config: ActuatorConfig):
         self.config = config
-        self.force = np.zeros(6)  # N, what each actuator exerts now
-        self._line: collections.deque[tuple[int, np.ndarray]] = collections.deque()  # (t ns, command in effect)
-        self._delayed = np.zeros(6)
-        self._low = np.asarray(config.min_force, dtype=float) if config.min_force else np.full(6, -np.inf)
-        self._high = np.asarray(config.max_force, dtype=float) if config.max_force else np.full(6, np.inf)
+        self.params = pack_actuators(config)
+        self._state = np.zeros(12)  # the force each exerts now, then the delayed command in effect
+        self._stages = np.empty((3, 6))
+        self._ring = np.zeros(2, dtype=np.int64)
+        self._grow(line_capacity(int(self.params[ACTUATOR.delay_ns]), 1_000_000))
+
+    @property
+    def force(self) -> np.ndarray:
+        """N, what each actuator exerts now (a copy)."""
+        return self._state[:6].copy()
+
+    def _grow(self, capacity: int) -> None:
+        """A delay line of ``capacity`` commands with the pending ones in order from its start."""
+        times, commands = np.zeros(capacity, dtype=np.int64), np.zeros((capacity, 6))
+        if self._ring[1]:
+            order = (self._ring[0] + np.arange(self._ring[1])) % len(self._line_times)
+            times[: len(order)], commands[: len(order)] = self._line_times[order], self._line_commands[order]
+        self._line_times, self._line_commands = times, commands
+        self._ring[0] = 0
 
     def reset(self) -> None:
-        self.force = np.zeros(6)
-        self._line.clear()
-        self._delayed = np.zeros(6)
+        self._state[:] = 0.0
+        self._ring[:] = 0
 
     def step(self, t_ns: int, h_ns: int, command: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The forces (N) at t, t + h/2 and t + h of the step from t_ns under ``command`` (in effect
         from t_ns on); afterwards ``force`` is the one at t + h."""
-        config = self.config
-        target = self._delay(t_ns, command)
-        f0, h = self.force, h_ns * 1e-9
-        stages = []
-        for tau in (0.0, 0.5 * h, h):
-            if config.time_constant > 0:
-                f = target + (f0 - target) * math.exp(-tau / config.time_constant)
-            else:
-                f = target
-            if config.rate_limit > 0:
-                f = f0 + np.clip(f - f0, -config.rate_limit * tau, config.rate_limit * tau)
-            stages.append(np.clip(f, self._low, self._high))
-        self.force = stages[2].copy()
+        command = np.asarray(command, dtype=float)
+        while not actuator_stages_into(self.params, self._state, self._line_times, self._line_commands, self._ring,
+                                       t_ns, h_ns, command, self._stages):
+            self._grow(2 * len(self._line_times))  # steps shorter than the line was made for
+        stages = self._stages.copy()
         return stages[0], stages[1], stages[2]
-
-    def _delay(self, t_ns: int, command: np.ndarray) -> np.ndarray:
-        """The command in effect delay s before t_ns (zero before the first)."""
-        delay_ns = round(self.config.delay * 1e9)
-        if delay_ns == 0:
-            return command
-        self._line.append((t_ns, np.array(command, dtype=float)))
-        while self._line and self._line[0][0] <= t_ns - delay_ns:
-            self._delayed = self._line.popleft()[1]
-        return self._delayed
