@@ -25,7 +25,7 @@ from stewart_ros.model.jit import njit
 from stewart_ros.model.kinematics import inverse_kinematics, jacobian, jacobian_condition, legs_into
 from stewart_ros.model.layout import LOADS_SIZE, PLATFORM, STATE, STATE_SIZE, pack_loads
 from stewart_ros.model.platform import Platform, same_geometry
-from stewart_ros.model.stroke_limits import enforce_stroke_limits
+from stewart_ros.model.stroke_limits import LIMITS_FAILED, LIMITS_SINGULAR, enforce_stroke_limits_into
 from stewart_ros.sim.actuators import ActuatorConfig, Actuators
 from stewart_ros.sim.sensors import SensorConfig, Sensors
 
@@ -75,6 +75,39 @@ def _check_forces(forces, limit):
             return _NONFINITE
         beyond = beyond or abs(value) > limit
     return _BEYOND if beyond else _OK
+
+
+_SINGULAR = 4
+END_STOP_FAULTS = {_NONFINITE: "forward kinematics failed at the stroke limits (pose outside the workspace)",
+                   _SINGULAR: "the dynamics became singular"}
+
+
+@njit
+def _physics_step_or_singular(constants, loads, method, x, tau0, tau1, tau2, h, out, lengths, rates):
+    """_physics_step, or _SINGULAR where a mass matrix is singular (the state left the geometry)."""
+    try:
+        return _physics_step(constants, loads, method, x, tau0, tau1, tau2, h, out, lengths, rates)
+    except Exception:  # numba catches no narrower class; solve_in_place raises only LinAlgError
+        return _SINGULAR
+
+
+@njit
+def _end_stop_into(constants, stepped, x, lengths, rates, at_min, at_max):
+    """x <- the stepped state with the stroke limits enforced (enforce_stroke_limits_into), lengths and
+    rates <- its legs', at_min, at_max <- the legs at their limits: _OK; or _NONFINITE (the projection
+    failed or is not finite) or _SINGULAR, x unchanged."""
+    projected = np.empty(STATE_SIZE)
+    status = enforce_stroke_limits_into(constants, stepped, projected, at_min, at_max)
+    if status == LIMITS_SINGULAR:
+        return _SINGULAR
+    if status == LIMITS_FAILED:
+        return _NONFINITE
+    for a in range(STATE_SIZE):
+        if not np.isfinite(projected[a]):
+            return _NONFINITE
+    x[:] = projected
+    legs_into(constants, x, lengths, rates)
+    return _OK
 
 
 class CommandRejected(ValueError):
@@ -159,6 +192,7 @@ class Simulation:
         self.counts = {"steps": 0, "commands_received": 0, "commands_rejected": 0, "commands_clamped": 0,
                        "wrenches_received": 0, "wrenches_rejected": 0}  # fmt: skip
         self.last_rejection = ""
+        self.end_stop_contacts = 0  # times a leg has reached a stroke limit (an end stop), over the run
         self._reset_motion()
 
     def set_platform(self, platform: Platform) -> None:
@@ -352,9 +386,11 @@ class Simulation:
             if method is None:  # the paper's scheme, for reproduction only
                 status = self._paper_euler_step(t, step_ns, forces)
             else:
-                status = _physics_step(self._constants, self._loads, method, self._x, *stages, step_ns * 1e-9, self._next,
-                                       self._next_lengths, self._next_rates)  # fmt: skip
+                status = _physics_step_or_singular(self._constants, self._loads, method, self._x, *stages, step_ns * 1e-9,
+                                                   self._next, self._next_lengths, self._next_rates)
         except np.linalg.LinAlgError:  # a singular mass matrix or Jacobian: the state left the geometry
+            status = _SINGULAR
+        if status == _SINGULAR:
             self._set_fault("the dynamics became singular")
             return
         if status == _NONFINITE:
@@ -388,18 +424,18 @@ class Simulation:
     def _end_stop(self) -> bool:
         """Apply the stroke limits to the stepped state in self._next (stroke_limits: the pose
         projected onto the limit, the velocity into it removed). False on a fault."""
-        limited = enforce_stroke_limits(self.platform, PlatformState.from_packed(self._next))
-        if not limited.ok or not limited.state.is_finite():
-            self._set_fault("forward kinematics failed at the stroke limits (pose outside the workspace)")
+        at_min, at_max = np.empty(6, dtype=bool), np.empty(6, dtype=bool)
+        status = _end_stop_into(self._constants, self._next, self._x, self._lengths, self._rates, at_min, at_max)
+        if status != _OK:
+            self._set_fault(END_STOP_FAULTS[status])
             return False
-        at_limit = limited.at_min | limited.at_max
+        at_limit = at_min | at_max
         if np.any(at_limit & ~(self.at_min | self.at_max)):
-            legs = ", ".join(f"leg_{i + 1} ({'min' if limited.at_min[i] else 'max'})" for i in np.flatnonzero(at_limit))
+            legs = ", ".join(f"leg_{i + 1} ({'min' if at_min[i] else 'max'})" for i in np.flatnonzero(at_limit))
             self.log("warning", f"stroke limit reached: {legs}")
-        self.at_min, self.at_max = limited.at_min, limited.at_max
+            self.end_stop_contacts += int(np.count_nonzero(at_limit & ~(self.at_min | self.at_max)))
+        self.at_min, self.at_max = at_min, at_max
         self._at_limit = bool(np.any(at_limit))
-        self._x[:] = limited.state.packed()
-        legs_into(self._constants, self._x, self._lengths, self._rates)
         return True
 
     def _set_fault(self, reason: str) -> None:

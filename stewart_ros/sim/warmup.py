@@ -16,13 +16,16 @@ def compile_kernels(integrators=("rk4", "semi-implicit", "paper-euler")) -> floa
     """Compile or load every kernel (of the simulation only for the given integrators); returns the
     seconds it took."""
     started = time.perf_counter()
-    from stewart_ros.model.dynamics import dynamics_terms, forward_acceleration, inverse_dynamics
+    from stewart_ros.model.dynamics import dynamics_terms, forward_acceleration, inverse_dynamics, packed_constants
     from stewart_ros.model.integrators import PaperEulerState, PlatformState, paper_euler_step, rk4_step, semi_implicit_euler_step
+    from stewart_ros.model.layout import STATE, STATE_SIZE
     from stewart_ros.model.platform import paper_platform
-    from stewart_ros.model.stroke_limits import enforce_stroke_limits
+    from stewart_ros.model.stroke_limits import enforce_stroke_limits, enforce_stroke_limits_into
     from stewart_ros.model.trajectories import SampledTrajectory, SetpointEstimator
+    from stewart_ros.sim.actuators import ActuatorConfig
     from stewart_ros.sim.closed_loop import ClosedLoop
     from stewart_ros.sim.controller import Controller, check_poses
+    from stewart_ros.sim.sensors import SensorConfig
     from stewart_ros.sim.simulation import Simulation, SimulationConfig
 
     platform = paper_platform()
@@ -52,6 +55,17 @@ def compile_kernels(integrators=("rk4", "semi-implicit", "paper-euler")) -> floa
     controller.update(0, state.packed())
     controller.update(1_000_000, None)
     controller.check_state(state.packed())  # what the inverse-dynamics node does with each measured state
+    # The plant models and the end stops, whose kernels the simulation calls only with them on.
+    plant = SimulationConfig(commands_expire=False, actuators=ActuatorConfig(delay=1e-3, time_constant=1e-3, rate_limit=1e4),
+                             sensors=SensorConfig(position_noise=1e-6, orientation_noise=1e-6, length_quantum=1e-6, delay=1e-3))
+    simulation = Simulation(platform, plant)
+    simulation.set_command(np.full(6, platform.max_force))
+    simulation.advance(5_000_000)
+    assert simulation.measured_state.shape == (STATE_SIZE,)
+    at_limit = state.packed()
+    at_limit[STATE.position] += [0.0, 0.0, 1.0]
+    enforce_stroke_limits_into(packed_constants(platform), at_limit, np.empty(STATE_SIZE), np.empty(6, dtype=bool),
+                               np.empty(6, dtype=bool))
     for integrator in integrators:
         simulation = Simulation(platform, SimulationConfig(integrator=integrator, commands_expire=False))
         controller = Controller(platform)
