@@ -382,21 +382,25 @@ def inverse_dynamics(
 
 
 def forward_acceleration(
-    platform: Platform, position, rotation, velocity, angular_velocity, leg_forces, wrench=None
+    platform: Platform, position, rotation, velocity, angular_velocity, leg_forces, wrench=None, loads=None
 ) -> tuple[np.ndarray, np.ndarray]:
     """Linear and angular acceleration (m/s^2, rad/s^2, base frame) under leg forces tau (N), eq. (24):
-    x'' = M^-1 [J^T tau + w - C x' - G], ``wrench`` w as for inverse_dynamics."""
+    x'' = M^-1 [J^T tau + w - C x' - G], ``wrench`` w as for inverse_dynamics; or, instead of it,
+    ``loads`` (layout.LOADS: wrenches in either frame and joint friction, as a simulation has them)."""
+    if loads is not None and wrench is not None:
+        raise ValueError("give a wrench or loads, not both")
+    loads = _loads(wrench) if loads is None else np.array(loads, dtype=float)  # writable: the kernels compiled for it
     if np.ndim(position) == 1 and np.ndim(rotation) == 2:  # one state: skip the batch handling
         P, R, V, W, T = (np.ascontiguousarray(x, dtype=float)[None]
                          for x in (position, rotation, velocity, angular_velocity, leg_forces))  # fmt: skip
         acc = np.empty((1, 6))
-        _forward_acceleration_batch(packed_constants(platform), _loads(wrench), P, R, V, W, T, acc)
+        _forward_acceleration_batch(packed_constants(platform), loads, P, R, V, W, T, acc)
         return acc[0, :3], acc[0, 3:]
     leading, (P, R, V, W, T) = _flatten(
         (position, (3,)), (rotation, (3, 3)), (velocity, (3,)), (angular_velocity, (3,)), (leg_forces, (6,))
     )
     A = np.empty((P.shape[0], 6))
-    _forward_acceleration_batch(packed_constants(platform), _loads(wrench), P, R, V, W, T, A)
+    _forward_acceleration_batch(packed_constants(platform), loads, P, R, V, W, T, A)
     A = A.reshape(leading + (6,))
     return A[..., :3], A[..., 3:]
 

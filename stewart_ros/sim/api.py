@@ -17,6 +17,7 @@ computed torque, so a lockstep ROS run gives the same numbers.
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Callable, NamedTuple
 
 import numpy as np
@@ -26,8 +27,10 @@ from stewart_ros.model.integrators import PlatformState
 from stewart_ros.model.layout import SAMPLE, SAMPLE_SIZE, STATE, STATE_SIZE, fields, pack_fields
 from stewart_ros.model.platform import Platform, default_platform_path, load_platform
 from stewart_ros.model.trajectories import SampledTrajectory, TrajectorySample, unpack_samples
+from stewart_ros.sim.actuators import ActuatorConfig
 from stewart_ros.sim.closed_loop import ClosedLoop, ControlLaw
 from stewart_ros.sim.controller import PATH_CHECK_STEP, Controller, ControllerConfig, Rejected, check_poses
+from stewart_ros.sim.sensors import SensorConfig
 from stewart_ros.sim.simulation import Simulation, SimulationConfig
 
 
@@ -47,6 +50,7 @@ class Run(NamedTuple):
     leg_lengths: np.ndarray  # (N, 6) m
     desired: TrajectorySample | None  # (N, ...) the desired motion, for the computed-torque controller
     fault: str | None  # why the simulation stopped early, or None
+    end_stop_contacts: int = 0  # times a leg reached a stroke limit (an end stop)
 
     @property
     def sample(self) -> TrajectorySample:
@@ -75,7 +79,10 @@ def _duration_of(trajectory) -> float | None:
 def simulate(trajectory=None, *, controller: ControlLaw | None = None, duration: float | None = None,
              platform: Platform | None = None, kp: float = 2500.0, kd: float = 100.0, control_period: float = 1e-3,
              physics_step: float = 1e-3, integrator: str = "rk4", initial_state: PlatformState | None = None,
-             force_limit_policy: str = "clamp") -> Run:  # fmt: skip
+             force_limit_policy: str = "clamp", controller_platform: Platform | None = None,
+             actuators: ActuatorConfig | None = None, sensors: SensorConfig | None = None, viscous_friction: float = 0.0,
+             coulomb_friction: float = 0.0, coulomb_velocity: float = 1e-3, wrench=None, wrench_frame: str = "base",
+             feedforward_wrench=None, seed: int | np.random.SeedSequence | None = None) -> Run:  # fmt: skip
     """Simulate ``duration`` s (default: the trajectory's end) in closed loop.
 
     trajectory: the desired motion for the computed-torque controller (gains kp 1/s^2, kd 1/s; 0, 0
@@ -85,8 +92,20 @@ def simulate(trajectory=None, *, controller: ControlLaw | None = None, duration:
     controller: instead, a law (t, PlatformState) -> 6 leg forces (N) of your own.
     The platform starts at initial_state (default: the trajectory's state at t = 0, or home at rest). Rows are 0, control_period, ...,
     up to duration; a fault (the platform driven out of its workspace) ends the run early, and
-    ``Run.fault`` says why."""
+    ``Run.fault`` says why.
+
+    The plant beyond the paper's ideal mechanism (all off by default; the simulator node's parameters
+    of the same meaning, msg_docs/README.md): ``platform`` with its payload; ``actuators`` between
+    command and leg; ``sensors``, what the controller measures of the state (its noise drawn from
+    ``np.random.default_rng(seed)``, ``seed`` replacing the sensors' own: an int or a
+    numpy.random.SeedSequence, e.g. run i of a batch, stewart_ros.sim.batch.run_seed); friction in the
+    legs' prismatic joints, b l' + F_c tanh(l' / v_c) (N*s/m, N, m/s); an external ``wrench`` [f; n]
+    (N, N*m) at {B}'s origin, in the base frame or (``wrench_frame`` "platform") turning with the
+    platform, held over the run. The controller models the platform as ``controller_platform``
+    (default: the platform itself; another payload is an uncertain one) and leaves
+    ``feedforward_wrench`` (base frame), a wrench it knows of, to itself."""
     platform = platform or load_platform(default_platform_path())
+    controller_platform = controller_platform or platform
     if controller is not None and trajectory is not None:
         raise ValueError("give a trajectory (for the computed-torque controller) or a controller, not both")
     duration = _duration_of(trajectory) if duration is None else duration
@@ -102,14 +121,23 @@ def simulate(trajectory=None, *, controller: ControlLaw | None = None, duration:
         motion.sample_into(0.0, start)
         initial_state = PlatformState.from_packed(start[:STATE_SIZE])  # a sample begins with a state
     initial = initial_state or PlatformState.at_rest(platform.home_position)
-    simulation = Simulation(platform, SimulationConfig(physics_step=physics_step, integrator=integrator,
-                                                       commands_expire=False, force_limit_policy=force_limit_policy),
-                            initial)  # fmt: skip
+    sensors = sensors or SensorConfig()
+    if seed is not None:
+        sensors = dataclasses.replace(sensors, seed=seed)
+    config = SimulationConfig(physics_step=physics_step, integrator=integrator, commands_expire=False,
+                              force_limit_policy=force_limit_policy, actuators=actuators or ActuatorConfig(),
+                              viscous_friction=viscous_friction, coulomb_friction=coulomb_friction,
+                              coulomb_velocity=coulomb_velocity, sensors=sensors)  # fmt: skip
+    simulation = Simulation(platform, config, initial)
+    if wrench is not None:
+        simulation.set_wrench(wrench, wrench_frame)
     law: Controller | ControlLaw
     if controller is None:
-        law = Controller(platform, ControllerConfig(kp=kp, kd=kd), initial.position, initial.rotation)
+        law = Controller(controller_platform, ControllerConfig(kp=kp, kd=kd), initial.position, initial.rotation)
+        if feedforward_wrench is not None:
+            law.set_wrench(feedforward_wrench)
         if motion is not None:
-            _check_motion(platform, motion, duration, law.config.max_jacobian_condition)
+            _check_motion(controller_platform, motion, duration, law.config.max_jacobian_condition)
             law.pending = (motion, 0)
     else:
         law = controller
@@ -133,10 +161,11 @@ def simulate(trajectory=None, *, controller: ControlLaw | None = None, duration:
             break
     states, forces, applied, lengths = states[:rows], forces[:rows], applied[:rows], lengths[:rows]
     state = PlatformState(*fields(states, STATE))
-    acceleration, angular_acceleration = forward_acceleration(platform, *state, applied)
+    # Under the loads the plant had (its wrench and friction): none, unless given.
+    acceleration, angular_acceleration = forward_acceleration(platform, *state, applied, loads=simulation.loads)
     return Run(np.arange(rows) * (round(control_period * 1e9) * 1e-9), *state, acceleration, angular_acceleration,
                forces, applied, lengths, unpack_samples(desired[:rows]) if desired is not None else None,
-               simulation.fault)  # fmt: skip
+               simulation.fault, simulation.end_stop_contacts)  # fmt: skip
 
 
 def _check_motion(platform: Platform, motion, duration: float, max_condition: float) -> None:

@@ -27,7 +27,7 @@ from stewart_ros.model.rotations import exp_so3_into
 
 @dataclass(frozen=True)
 class SensorConfig:
-    seed: int = 0
+    seed: int | np.random.SeedSequence = 0  # of the noise's generator, np.random.default_rng(seed)
     length_noise: float = 0.0  # m, standard deviation
     length_bias: tuple[float, ...] = ()  # m per leg (6); () = none
     length_quantum: float = 0.0  # m, resolution; 0 = none

@@ -77,9 +77,15 @@ def _check_forces(forces, limit):
     return _BEYOND if beyond else _OK
 
 
-_SINGULAR = 4
-END_STOP_FAULTS = {_NONFINITE: "forward kinematics failed at the stroke limits (pose outside the workspace)",
-                   _SINGULAR: "the dynamics became singular"}
+_SINGULAR, _END_STOP_FAILED = 4, 5
+# Why a simulation stops, by the status that stopped it (also the batch kernels' fault codes).
+FAULT_REASONS = {_NONFINITE: "the state became non-finite", _SINGULAR: "the dynamics became singular",
+                 _END_STOP_FAILED: "forward kinematics failed at the stroke limits (pose outside the workspace)"}
+
+
+def fault_message(status: int, time_ns: int) -> str:
+    """Simulation.fault for a stop by ``status`` (FAULT_REASONS) with the clock at time_ns."""
+    return f"{FAULT_REASONS[status]} at t = {time_ns * 1e-9:.6f} s; stopped, call ~/reset"
 
 
 @njit
@@ -94,17 +100,17 @@ def _physics_step_or_singular(constants, loads, method, x, tau0, tau1, tau2, h, 
 @njit
 def _end_stop_into(constants, stepped, x, lengths, rates, at_min, at_max):
     """x <- the stepped state with the stroke limits enforced (enforce_stroke_limits_into), lengths and
-    rates <- its legs', at_min, at_max <- the legs at their limits: _OK; or _NONFINITE (the projection
-    failed or is not finite) or _SINGULAR, x unchanged."""
+    rates <- its legs', at_min, at_max <- the legs at their limits: _OK; or _END_STOP_FAILED (the
+    projection failed or is not finite) or _SINGULAR, x unchanged."""
     projected = np.empty(STATE_SIZE)
     status = enforce_stroke_limits_into(constants, stepped, projected, at_min, at_max)
     if status == LIMITS_SINGULAR:
         return _SINGULAR
     if status == LIMITS_FAILED:
-        return _NONFINITE
+        return _END_STOP_FAILED
     for a in range(STATE_SIZE):
         if not np.isfinite(projected[a]):
-            return _NONFINITE
+            return _END_STOP_FAILED
     x[:] = projected
     legs_into(constants, x, lengths, rates)
     return _OK
@@ -264,6 +270,11 @@ class Simulation:
         return PlatformState.from_packed(self._x)
 
     @property
+    def loads(self) -> np.ndarray:
+        """The loads on the plant now (layout.LOADS: the external wrench, the joints' friction), a copy."""
+        return self._loads.copy()
+
+    @property
     def packed_state(self) -> np.ndarray:
         """The current state as the kernels take it (layout.STATE): read it, do not keep or change it."""
         return self._x
@@ -390,11 +401,8 @@ class Simulation:
                                                    self._next, self._next_lengths, self._next_rates)
         except np.linalg.LinAlgError:  # a singular mass matrix or Jacobian: the state left the geometry
             status = _SINGULAR
-        if status == _SINGULAR:
-            self._set_fault("the dynamics became singular")
-            return
-        if status == _NONFINITE:
-            self._set_fault("the state became non-finite")
+        if status in (_SINGULAR, _NONFINITE):
+            self._set_fault(status)
             return
         if status == _AT_LIMIT:
             if not self._end_stop():
@@ -427,7 +435,7 @@ class Simulation:
         at_min, at_max = np.empty(6, dtype=bool), np.empty(6, dtype=bool)
         status = _end_stop_into(self._constants, self._next, self._x, self._lengths, self._rates, at_min, at_max)
         if status != _OK:
-            self._set_fault(END_STOP_FAULTS[status])
+            self._set_fault(status)
             return False
         at_limit = at_min | at_max
         if np.any(at_limit & ~(self.at_min | self.at_max)):
@@ -438,8 +446,8 @@ class Simulation:
         self._at_limit = bool(np.any(at_limit))
         return True
 
-    def _set_fault(self, reason: str) -> None:
-        self.fault = f"{reason} at t = {self.time_ns * 1e-9:.6f} s; stopped, call ~/reset"
+    def _set_fault(self, status: int) -> None:
+        self.fault = fault_message(status, self.time_ns)
         self._x[:] = self._last_good
         legs_into(self._constants, self._x, self._lengths, self._rates)
         self.log("error", self.fault)
