@@ -1,11 +1,13 @@
 """Stewart platform simulation with ROS 2 Jazzy interfaces (Jing & Li, IEEE Access 2022).
 
 Without ROS: ``stewart_ros.simulate(trajectory)`` runs the platform under the computed-torque
-controller (or ``controller=`` a law of your own) and returns arrays; ``stewart_ros.load_platform()``
-reads a platform file (the paper's by default). The model itself is in ``stewart_ros.model``.
+controller (or ``controller=`` a law of your own) and returns arrays; ``stewart_ros.simulate_batch``
+runs many such runs at once, ``stewart_ros.rollout`` many platforms open loop (stewart_ros.sim.batch);
+``stewart_ros.load_platform()`` reads a platform file (the paper's by default). The model itself is in
+``stewart_ros.model``.
 """
 
-__all__ = ["Run", "load_platform", "simulate"]
+__all__ = ["BatchRun", "Rollout", "Run", "load_platform", "rollout", "run_seed", "simulate", "simulate_batch"]
 
 
 def __getattr__(name: str):
@@ -15,6 +17,10 @@ def __getattr__(name: str):
         from stewart_ros.sim import api
 
         return getattr(api, name)
+    if name in ("rollout", "simulate_batch", "run_seed", "Rollout", "BatchRun"):
+        from stewart_ros.sim import batch
+
+        return getattr(batch, name)
     if name == "load_platform":
         from stewart_ros.model.platform import default_platform_path, load_platform
 

@@ -164,6 +164,7 @@ class Sensors:
         self._draws = noise_count(self.params)
         self._rng = np.random.default_rng(config.seed)
         self._measured = np.empty(MEASUREMENT_SIZE)
+        self._current = np.empty(MEASUREMENT_SIZE)  # the measurement in effect (delay_measurement's)
         self._ring = np.zeros(3, dtype=np.int64)
         self._line_times, self._line_values = np.zeros(0, dtype=np.int64), np.zeros((0, MEASUREMENT_SIZE))
         self._grow(max(int(self.params[SENSOR.delay_ns]) // 1_000_000 + 3, 4))
@@ -182,8 +183,8 @@ class Sensors:
         packed state, lengths and rates at t_ns. Call once per new state."""
         noise = self._rng.standard_normal(self._draws)  # one call: the numbers of separate calls, in order
         measure_into(self.params, noise, state, lengths, rates, self._measured)
-        current = np.empty(MEASUREMENT_SIZE)
         while not delay_measurement(int(self.params[SENSOR.delay_ns]), t_ns, self._measured, self._line_times,
-                                    self._line_values, self._ring, current):
+                                    self._line_values, self._ring, self._current):
             self._grow(2 * len(self._line_times))
+        current = self._current.copy()  # the caller keeps it; the buffer moves on with the next
         return current[:STATE_SIZE], current[_LENGTHS], current[_RATES]

@@ -66,6 +66,11 @@ def compile_kernels(integrators=("rk4", "semi-implicit", "paper-euler")) -> floa
     at_limit[STATE.position] += [0.0, 0.0, 1.0]
     enforce_stroke_limits_into(packed_constants(platform), at_limit, np.empty(STATE_SIZE), np.empty(6, dtype=bool),
                                np.empty(6, dtype=bool))
+    # The batch kernels (rollout and closed loop, with and without plant models: one signature each).
+    from stewart_ros.sim.batch import rollout, simulate_batch
+
+    rollout([platform, platform], state, np.full((2, 3, 6), 1.0), actuators=[ActuatorConfig(), plant.actuators])
+    simulate_batch(trajectory, duration=0.003, sensors=[SensorConfig(), plant.sensors], actuators=plant.actuators)
     for integrator in integrators:
         simulation = Simulation(platform, SimulationConfig(integrator=integrator, commands_expire=False))
         controller = Controller(platform)
