@@ -16,15 +16,10 @@ from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
 from stewart_ros.model.integrators import PlatformState
+from stewart_ros.node_parameters import CONTROLLER_LIVE_PARAMETERS, CONTROLLER_PARAMETERS
 from stewart_ros.ros import conversions
 from stewart_ros.ros.diagnostics import Diagnostics, StepTimes, matched_publishers
-from stewart_ros.ros.motion_input import (
-    CONTROLLER_LIVE_PARAMETERS,
-    CONTROLLER_PARAMETERS,
-    MotionInput,
-    apply_controller_parameters,
-    make_controller,
-)
+from stewart_ros.ros.motion_input import MotionInput, apply_controller_parameters, make_controller
 from stewart_ros.ros.node_main import run
 from stewart_ros.ros.parameters import (
     PLATFORM_PARAMETERS,

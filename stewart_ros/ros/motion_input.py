@@ -21,32 +21,11 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from stewart_ros.model.platform import Platform
+from stewart_ros.node_parameters import ConfigError
 from stewart_ros.ros import conversions
-from stewart_ros.ros.parameters import ConfigError, Param
 from stewart_ros.ros.stamps import stamp_to_ns
 from stewart_ros.ros.topics import STATE_QOS
 from stewart_ros.sim.controller import Controller, ControllerConfig, Rejected
-
-CONTROLLER_PARAMETERS = [
-    Param("kp", 2500.0, "1/s^2, proportional gain of the computed-torque law (0 with kd 0: feed-forward only)",
-          at_least=0.0),
-    Param("kd", 100.0, "1/s, derivative gain", at_least=0.0),
-    Param("hold_position", [], "m, pose held before the first trajectory; empty = home", length=3),
-    Param("hold_orientation", [0.0, 0.0, 0.0, 1.0], "quaternion x, y, z, w of the held pose", length=4),
-    Param("setpoint_window", 5, "pose_setpoint samples fitted to estimate velocity and acceleration", minimum=0),
-    Param("state_timeout", 0.1, "s: an older measured state is not used (feed-forward fallback)", minimum=0.0),
-    Param("wait_for_trajectory", False, "lockstep: no step (no command) until a trajectory or setpoint has arrived, "
-          "so that a lockstep simulation starts with the motion, deterministically"),
-    Param("max_jacobian_condition", 500.0, "trajectories through poses with cond(J) above this are rejected "
-          "(the paper's motions: 35-39; singular at a 90 deg turn about z)", minimum=1.0),
-    Param("max_state_speed", 100.0, "m/s: a measured state moving faster is refused as a broken measurement "
-          "(no platform of this kind moves so; under max_force for its whole stroke it reaches a few m/s)", minimum=0.0),
-    Param("max_state_angular_speed", 1000.0, "rad/s: a measured state turning faster is refused", minimum=0.0),
-    Param("feedforward_wrench", [], "known external wrench on the platform, [fx, fy, fz (N), nx, ny, nz (N*m)] at "
-          "the platform frame's origin in the base frame, left to itself by the forces; empty = none", length=6),
-]  # fmt: skip
-CONTROLLER_LIVE_PARAMETERS = {"kp", "kd", "state_timeout", "max_jacobian_condition", "max_state_speed",
-                              "max_state_angular_speed", "feedforward_wrench"}  # fmt: skip
 
 # Transient local, so that a late-joining controller still gets the latest trajectory from a
 # transient-local publisher (trajectory_publisher); beside it a volatile subscription, which is what

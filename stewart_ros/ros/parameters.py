@@ -4,7 +4,6 @@ start-up and at run time the same way, and the ``--help`` text made from the sam
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import Any, Callable
 
 import numpy as np
@@ -13,29 +12,10 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from stewart_ros.model.platform import Platform, PlatformError, default_platform_path, load_platform, payload_from_values
+from stewart_ros.node_parameters import PLATFORM_PARAMETERS, ConfigError, Param, check_parameter, constraints
 
-
-class ConfigError(ValueError):
-    """A parameter or parameter file that makes the node unable to start; the message names it."""
-
-
-@dataclass(frozen=True)
-class Param:
-    name: str
-    default: Any
-    description: str
-    choices: tuple = ()
-    minimum: float | None = None  # exclusive lower bound for numbers
-    at_least: float | None = None  # inclusive lower bound for numbers
-    maximum: float | None = None  # inclusive upper bound for numbers
-    length: int | None = None  # required length of an array (empty allowed when default is empty)
-    array_type: type = float  # element type of an array: what an empty default is declared as
-
-    def __post_init__(self):
-        # check_parameter reads every array as numbers: double arrays only, until a table needs more.
-        if isinstance(self.default, list) and (self.array_type is not float
-                                               or not all(isinstance(v, float) for v in self.default)):  # fmt: skip
-            raise TypeError(f"parameter {self.name}: only double arrays are supported")
+__all__ = ["PLATFORM_PARAMETERS", "ConfigError", "Param", "check_parameter", "constraints", "declare_parameters",
+           "help_text", "load_platform_parameter", "watch_parameters", "with_payload", "describe_payload"]
 
 
 INT64_MIN, INT64_MAX = -(2**63), 2**63 - 1
@@ -45,16 +25,6 @@ def parameter_type(p: Param) -> Parameter.Type:
     if isinstance(p.default, list):
         return Parameter.Type.DOUBLE_ARRAY  # the only array_type (see Param)
     return Parameter.Type.from_parameter_value(p.default)
-
-
-def constraints(p: Param) -> str:
-    """What check_parameter enforces beyond the type, in words (a descriptor's additional_constraints)."""
-    parts = [f"one of: {', '.join(p.choices)}"] if p.choices else []
-    parts += [f"{sign} {bound:g}" for sign, bound in ((">", p.minimum), (">=", p.at_least), ("<=", p.maximum))
-              if bound is not None]  # fmt: skip
-    if p.length is not None:
-        parts.append(f"{p.length} numbers" + (", or empty" if p.default == [] else ""))
-    return "; ".join(parts)
 
 
 def value_range(p: Param) -> dict:
@@ -117,51 +87,6 @@ def _as_declared(types: dict, parameter: Parameter) -> Parameter:
     return parameter
 
 
-def check_parameter(p: Param, value):
-    """The value, converted and checked against the table entry; ConfigError names what is wrong."""
-    if isinstance(p.default, bool):
-        if not isinstance(value, bool):
-            raise ConfigError(f"parameter {p.name}: expected true or false, got {value!r}")
-        return value
-    if isinstance(p.default, float):
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
-            raise ConfigError(f"parameter {p.name}: expected a finite number, got {value!r}")
-        _check_bounds(p, value)
-        return float(value)
-    if isinstance(p.default, int):
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f"parameter {p.name}: expected an integer, got {value!r}")
-        _check_bounds(p, value)
-        return value
-    if isinstance(p.default, str):
-        if not isinstance(value, str):
-            raise ConfigError(f"parameter {p.name}: expected a string, got {value!r}")
-        if p.choices and value not in p.choices:
-            raise ConfigError(f"parameter {p.name}: expected one of {', '.join(p.choices)}, got {value!r}")
-        return value
-    # Arrays: of doubles (see Param), given as numbers.
-    if value is not None and (isinstance(value, (str, bytes)) or not hasattr(value, "__len__")):
-        raise ConfigError(f"parameter {p.name}: expected a list of numbers, got {value!r}")
-    try:
-        array = np.asarray(list(value) if value is not None else [], dtype=float)
-    except (TypeError, ValueError):
-        raise ConfigError(f"parameter {p.name}: expected a list of numbers, got {value!r}") from None
-    if array.size and (p.length is not None and array.size != p.length):
-        raise ConfigError(f"parameter {p.name}: expected {p.length} numbers, got {list(value)!r}")
-    if not np.all(np.isfinite(array)):
-        raise ConfigError(f"parameter {p.name}: every value must be finite, got {list(value)!r}")
-    return array
-
-
-def _check_bounds(p: Param, value) -> None:
-    if p.minimum is not None and not value > p.minimum:
-        raise ConfigError(f"parameter {p.name}: must be greater than {p.minimum}, got {value!r}")
-    if p.at_least is not None and not value >= p.at_least:
-        raise ConfigError(f"parameter {p.name}: must be at least {p.at_least}, got {value!r}")
-    if p.maximum is not None and not value <= p.maximum:
-        raise ConfigError(f"parameter {p.name}: must be at most {p.maximum}, got {value!r}")
-
-
 TYPE_NAMES = {Parameter.Type.BOOL: "bool", Parameter.Type.INTEGER: "int", Parameter.Type.DOUBLE: "double",
               Parameter.Type.STRING: "string", Parameter.Type.DOUBLE_ARRAY: "double[]"}  # msg_docs' names
 
@@ -182,15 +107,6 @@ def load_platform_parameter(path: str) -> Platform:
         return load_platform(path or default_platform_path())
     except (PlatformError, FileNotFoundError) as error:
         raise ConfigError(f"parameter platform_file: {error}") from None
-
-
-# The platform of a node: its file, and a payload that replaces the file's (a load grasped or let go).
-PLATFORM_PARAMETERS = [
-    Param("platform_file", "", "platform YAML file; empty = the installed config/paper_platform.yaml"),
-    Param("payload", [], "payload fixed to the platform: [mass kg, cx, cy, cz m in the platform frame], optionally "
-          "followed by [Ixx, Iyy, Izz, Ixy, Ixz, Iyz] kg*m^2 about its centre of mass; empty = the platform file's; "
-          "[0, 0, 0, 0] = none (docs/payload.md)"),
-]  # fmt: skip
 
 
 def with_payload(platform: Platform, values) -> Platform:

@@ -22,73 +22,35 @@ from std_srvs.srv import Trigger
 
 from stewart_ros.model.integrators import PlatformState
 from stewart_ros.model.layout import SAMPLE
+from stewart_ros.node_parameters import (
+    CONTROLLER_LIVE_PARAMETERS,
+    SIMULATOR_LIVE_PARAMETERS,
+    SIMULATOR_PARAMETERS,
+    plant_config,
+)
 from stewart_ros.ros import conversions
 from stewart_ros.ros.diagnostics import Diagnostics, StepTimes, matched_publishers
 from stewart_ros.ros.inverse_dynamics_node import node_logger
-from stewart_ros.ros.motion_input import (
-    CONTROLLER_LIVE_PARAMETERS,
-    CONTROLLER_PARAMETERS,
-    MotionInput,
-    apply_controller_parameters,
-    make_controller,
-)
+from stewart_ros.ros.motion_input import MotionInput, apply_controller_parameters, make_controller
 from stewart_ros.ros.node_main import join_quietly, run
 from stewart_ros.ros.parameters import (
-    PLATFORM_PARAMETERS,
     ConfigError,
-    Param,
     declare_parameters,
     describe_payload,
     load_platform_parameter,
     watch_parameters,
     with_payload,
 )
-from stewart_ros.ros.plant_parameters import PLANT_PARAMETERS, plant_config
 from stewart_ros.ros.topics import BEST_EFFORT_COMMAND_QOS, COMMAND_QOS, ListenedPublisher
 from stewart_ros.ros.viewer_topics import Snapshot, ViewerTopics
 from stewart_ros.sim.closed_loop import ClosedLoop
-from stewart_ros.sim.simulation import INTEGRATORS, CommandRejected, Simulation, SimulationConfig
+from stewart_ros.sim.simulation import CommandRejected, Simulation, SimulationConfig
 
-PARAMETERS = [
-    *PLATFORM_PARAMETERS,
-    Param("initial_position", [], "m, platform origin in the base frame; empty = the platform's home", length=3),
-    Param("initial_orientation", [0.0, 0.0, 0.0, 1.0], "quaternion x, y, z, w", length=4),
-    Param("mode", "realtime", "realtime: paced by the wall clock; lockstep: one control_period per leg_forces message "
-          "(or, with controller computed_torque, as fast as it goes)", choices=("realtime", "lockstep")),
-    Param("controller", "external", "external: leg_forces from another node; computed_torque: the inverse-dynamics "
-          "controller in this process (its parameters below), taking platform/trajectory and platform/pose_setpoint",
-          choices=("external", "computed_torque")),
-    Param("physics_step", 0.001, "s, fixed integration step", minimum=0.0),
-    Param("integrator", "rk4", "integration scheme", choices=INTEGRATORS),
-    Param("control_period", 0.001, "s, simulated time advanced per command (lockstep; the in-process controller's "
-          "period)", minimum=0.0),
-    Param("publish_rate", 1000.0, "Hz, state publishing in realtime mode", minimum=0.0),
-    Param("real_time_factor", 1.0, "simulated seconds per wall-clock second (realtime mode)", minimum=0.0),
-    Param("command_timeout", 0.1, "s of simulated time after which a command is stale (realtime mode)", minimum=0.0),
-    Param("wrench_timeout", 0.0, "s of simulated time a platform/wrench is applied; 0 = until the next one",
-          at_least=0.0),
-    Param("timeout_policy", "zero", "forces when the command is stale", choices=("zero", "hold")),
-    Param("force_limit_policy", "clamp", "a force beyond the platform's max_force", choices=("clamp", "reject")),
-    Param("hold_until_first_command", True, "keep the platform locked at its initial pose until the first valid "
-          "command (realtime: simulated time runs; lockstep: it advances one held period at a time for a controller "
-          "on simulation time)"),
-    *PLANT_PARAMETERS,
-    Param("publish_clock", True, "publish /clock with the simulation time"),
-    Param("lockstep_resend_period", 0.2, "s of wall time: lockstep re-sends the state while no command arrives",
-          minimum=0.0),
-    *CONTROLLER_PARAMETERS,
-    Param("base_frame", "base", "frame id of the base"),
-    Param("platform_frame", "platform", "frame id of the platform"),
-    Param("viewer_rate", 20.0, "Hz of wall time: platform/markers and description/joint_states for RViz and "
-          "Foxglove, while subscribed; 0 = off", at_least=0.0),
-]  # fmt: skip
+PARAMETERS = SIMULATOR_PARAMETERS  # written in stewart_ros.node_parameters, with no ROS (the sweeps read it)
+LIVE_PARAMETERS = SIMULATOR_LIVE_PARAMETERS
 
 # s of wall time a lockstep batch of in-process control steps runs before the executor's other work.
 LOCKSTEP_BATCH_S = 0.005
-
-# What can change while the simulation runs; the rest needs a restart.
-LIVE_PARAMETERS = {"command_timeout", "wrench_timeout", "timeout_policy", "force_limit_policy", "real_time_factor", "publish_rate",
-                   "payload", *CONTROLLER_LIVE_PARAMETERS}  # fmt: skip
 
 SUMMARY = "Simulates the Stewart platform: subscribes leg_forces (or runs the computed-torque controller itself), " \
           "publishes joint_states, platform/odom, platform/pose, platform/twist and /clock."
