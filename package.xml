@@ -38,6 +38,10 @@
   <exec_depend>python3-numba-pip</exec_depend>
   <exec_depend>python3-rerun-sdk-pip</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
+  <!-- stewart-ros sweep: Dask's scheduler and workers (one release of both), and its progress bar -->
+  <exec_depend>python3-dask-pip</exec_depend>
+  <exec_depend>python3-distributed-pip</exec_depend>
+  <exec_depend>python3-tqdm-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-setuptools</test_depend>

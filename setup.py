@@ -32,7 +32,8 @@ setup(
         ('share/' + PACKAGE_NAME + '/browser', ['tools/browser/screenshot.js', 'tools/browser/package.json',
                                                 'tools/browser/package-lock.json']),
     ],
-    install_requires=['numpy', 'numba', 'scipy', 'pyyaml', 'matplotlib', 'rerun-sdk', 'rosbags'],
+    install_requires=['numpy', 'numba', 'scipy', 'pyyaml', 'matplotlib', 'rerun-sdk', 'rosbags', 'dask',
+                      'distributed', 'tqdm'],
     # setuptools ignores tests_require; `pip install .[test]` uses this.
     extras_require={'test': ['pytest', 'hypothesis', 'mujoco', 'mcap', 'mcap-ros2-support', 'psutil',
                              'yourdfpy']},

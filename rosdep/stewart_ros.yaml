@@ -1,8 +1,39 @@
 # rosdep keys that stewart_ros's package.xml uses and rosdistro does not define (or, for numba, does
-# not define for Ubuntu noble): each installs the PyPI package of requirements.txt with pip.
+# not define for Ubuntu noble; for dask and distributed, which must be one release, and tqdm, not at
+# the pinned versions): each installs the PyPI package of requirements.txt with pip.
 # Register once, then `rosdep install` resolves them:
 #   echo "yaml file://$PWD/rosdep/stewart_ros.yaml" | sudo tee /etc/ros/rosdep/sources.list.d/50-stewart-ros.list
 #   rosdep update
+python3-dask-pip:
+  debian:
+    pip:
+      packages: [dask]
+  fedora:
+    pip:
+      packages: [dask]
+  ubuntu:
+    pip:
+      packages: [dask]
+python3-distributed-pip:
+  debian:
+    pip:
+      packages: [distributed]
+  fedora:
+    pip:
+      packages: [distributed]
+  ubuntu:
+    pip:
+      packages: [distributed]
+python3-tqdm-pip:
+  debian:
+    pip:
+      packages: [tqdm]
+  fedora:
+    pip:
+      packages: [tqdm]
+  ubuntu:
+    pip:
+      packages: [tqdm]
 python3-mcap-pip:
   debian:
     pip:

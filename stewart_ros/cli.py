@@ -7,6 +7,7 @@
                          [--physics-step S] [--integrator ...] [--duration S]
     stewart-ros paper [-o DIR]
     stewart-ros urdf [--params PLATFORM.yaml] [-o FILE.urdf] [--base-frame F] [--platform-frame F]
+    stewart-ros sweep SPEC.yaml -o DIR [--dask ADDRESS | --dask local[:N]] [--resume] [--replay I]
 
 Exit codes: 0 success, 2 bad input (the message names the file, line and column), 1 other failure.
 """
@@ -313,8 +314,10 @@ def build_parser() -> argparse.ArgumentParser:
     workspace.set_defaults(run=command_workspace)
 
     from stewart_ros.bag_cli import add_bag_commands
+    from stewart_ros.sweep.cli import add_sweep_command
 
     add_bag_commands(commands)
+    add_sweep_command(commands)
     return parser
 
 

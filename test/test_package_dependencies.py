@@ -33,9 +33,13 @@ MODULE_KEYS = {
     'pytest': 'python3-pytest',
     'hypothesis': 'python3-hypothesis',
     'numba': 'python3-numba-pip',  # rosdistro's python3-numba has no Ubuntu noble package
+    'llvmlite': 'python3-numba-pip',  # numba's compiler, installed with it (and pinned by it)
     'rerun': 'python3-rerun-sdk-pip',
     'pyarrow': 'python3-rerun-sdk-pip',  # installed with rerun-sdk, which reads recordings through it
     'rosbags': 'python3-rosbags-pip',
+    'dask': 'python3-dask-pip',
+    'distributed': 'python3-distributed-pip',
+    'tqdm': 'python3-tqdm-pip',
     'mujoco': 'python3-mujoco-pip',
     'mcap': 'python3-mcap-pip',
     'mcap_ros2': 'python3-mcap-ros2-support-pip',

@@ -79,9 +79,13 @@ class Platform:
         return self.platform_inertia + self.payload_inertia + self.payload_mass * (c @ c * np.eye(3) - np.outer(c, c))
 
     def replace(self, **changes) -> "Platform":
-        """A copy with some fields changed, validated again."""
+        """A copy with some fields changed, validated again (a new payload alone: only the payload, the
+        rest of the platform being valid and unchanged)."""
         platform = dataclasses.replace(self, **changes)
-        validate(platform)
+        if set(changes) <= {"payload_mass", "payload_com", "payload_inertia"}:
+            _check_payload(platform)
+        else:
+            validate(platform)
         return platform
 
 

@@ -112,6 +112,33 @@ class QuinticMove:
         return _fixed_axis_motion(t, self.start_position, self.start_rotation, self.displacement, self.axis_angle, profile)
 
 
+# The analytic motions the trajectory publisher offers by name (its ``trajectory`` parameter).
+BUILT_IN = ("section3", "section4", "quintic")
+
+
+def built_in_motion(name: str, home_position, duration: float = 1.0, target_position=None, target_rotation=None):
+    """(motion, duration s) of a built-in motion by name, from the platform's home: "section3" (eq. 23)
+    and "section4" (eqs. 27-28), 1 s each, or "quintic", a rest-to-rest move of ``duration`` s to the
+    target pose (default: home). ValueError for another name."""
+    home = np.asarray(home_position, dtype=float)
+    if name == "quintic":
+        target = home if target_position is None else np.asarray(target_position, dtype=float)
+        motion = QuinticMove(home, np.eye(3), target, np.eye(3) if target_rotation is None else target_rotation, duration)
+        return motion, float(duration)
+    if name in ("section3", "section4"):
+        motion = PaperSinusoid(home) if name == "section3" else PaperSectionIV(home)
+        return motion, motion.duration
+    raise ValueError(f"trajectory {name!r}: expected one of {', '.join(BUILT_IN)}, or a CSV file")
+
+
+def sample_motion(motion, duration: float, sample_period: float) -> tuple[np.ndarray, TrajectorySample]:
+    """(times (N + 1,) s, samples) of a motion at N = round(duration / sample_period) equal steps, as the
+    trajectory publisher sends it."""
+    count = max(int(round(duration / sample_period)), 1)
+    times = np.arange(count + 1) * (duration / count)
+    return times, motion(times)
+
+
 def stationary(position, rotation) -> "SampledTrajectory":
     """A pose held at rest, forever."""
     return SampledTrajectory(np.zeros(1), np.asarray(position, dtype=float)[None], np.asarray(rotation, dtype=float)[None])

@@ -13,14 +13,14 @@ from rclpy.node import Node
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from stewart_ros import csv_io
-from stewart_ros.model.trajectories import PaperSectionIV, PaperSinusoid, QuinticMove, SampledTrajectory
+from stewart_ros.model.trajectories import BUILT_IN, SampledTrajectory, built_in_motion, sample_motion
 from stewart_ros.ros import conversions
 from stewart_ros.ros.node_main import NodeExit, run
 from stewart_ros.ros.parameters import ConfigError, Param, declare_parameters, load_platform_parameter
 from stewart_ros.ros.topics import contract_publisher
 
 PARAMETERS = [
-    Param("trajectory", "section4", "which motion", choices=("section3", "section4", "quintic", "file")),
+    Param("trajectory", "section4", "which motion", choices=(*BUILT_IN, "file")),
     Param("file", "", "for trajectory file: a CSV (the stewart-ros CSV contract) or YAML list of points"),
     Param("platform_file", "", "platform YAML (its home pose starts the analytic motions); empty = the paper's"),
     Param("sample_period", 0.001, "s between trajectory points of the analytic motions", minimum=0.0),
@@ -82,20 +82,15 @@ class TrajectoryPublisherNode(Node):
         if kind == "file":
             times, sample = load_trajectory_file(p["file"])
         else:
+            rotation = None
             if kind == "quintic":
-                target = p["target_position"] if p["target_position"].size else home
                 try:
                     rotation = conversions.quaternion_xyzw_to_matrix(p["target_orientation"], "target_orientation")
                 except conversions.MessageError as error:
                     raise ConfigError(f"parameter {error}") from None
-                trajectory = QuinticMove(home, np.eye(3), target, rotation, p["duration"])
-                duration = p["duration"]
-            else:
-                trajectory = PaperSinusoid(home) if kind == "section3" else PaperSectionIV(home)
-                duration = trajectory.duration
-            count = int(round(duration / p["sample_period"]))
-            times = np.arange(count + 1) * (duration / count)
-            sample = trajectory(times)
+            target = p["target_position"] if p["target_position"].size else home
+            trajectory, duration = built_in_motion(kind, home, p["duration"], target, rotation)
+            times, sample = sample_motion(trajectory, duration, p["sample_period"])
         self.kind, self.times_ns, self.sample = kind, np.round((times - times[0]) * 1e9).astype(np.int64), sample
         self.publisher = contract_publisher(self, MultiDOFJointTrajectory, "platform/trajectory")
         self._seen_subscriber_at = None
