@@ -8,27 +8,33 @@ import sys
 import time
 from pathlib import Path
 
-SPEC_HELP = """The spec (YAML) names the platform file, the trajectory (section3, section4, quintic or a CSV file)
+SPEC_HELP = """Run a parameter sweep or a Monte Carlo of the closed loop (the simulator with its computed-torque
+controller) in chunks on the batch kernels: in this process, or on a Dask cluster.
+
+The spec (YAML) names the platform file, the trajectory (section3, section4, quintic or a CSV file)
 and the duration; grid: (every combination of the listed values) and/or random: (n samples, each
 parameter {uniform: [lo, hi]} or {normal: [mu, sigma]}) with a seed; fixed: values of every run;
 metrics: by name. Parameters: any of the simulator's and its controller's by their node names (kp,
 actuator_time_constant, sensor_position_noise, ...), wrench and wrench_frame, and the platform file's
 fields by dotted path (payload.mass, payload.com.x, ...; plant.payload.mass for the simulated platform
 alone). DIR gets results.parquet and results.csv (one row per run: its parameters, seed index and
-metrics), spec.yaml (the spec resolved) and summary.png. The README has a worked example."""
+metrics), spec.yaml (the spec resolved) and summary.png. The README has worked examples.
+
+Exit codes: 0 done, 2 a bad spec or option (the message names the key), 1 a run or the engine failed,
+130 interrupted (the chunks done are kept: --resume goes on)."""
 
 
 def add_sweep_command(commands) -> None:
     sweep = commands.add_parser("sweep", help="many closed-loop runs: a parameter grid, a Monte Carlo, on Dask",
-                                description="Run a parameter sweep or Monte Carlo of the closed loop (the simulator with "
-                                "its computed-torque controller), in chunks on the batch kernels: in this process, or on "
-                                "a Dask cluster. " + SPEC_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+                                description=SPEC_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
     sweep.add_argument("spec", metavar="SPEC.yaml", help="the sweep's spec")
     sweep.add_argument("-o", "--output", metavar="DIR", help="output folder (needed unless --replay)")
     sweep.add_argument("--dask", metavar="ADDRESS", help="run on Dask: local or local:N (a LocalCluster of N worker "
                        "processes, default one per core), or tcp://HOST:PORT of a running scheduler (dask scheduler; "
                        "dask worker tcp://HOST:PORT --nthreads 1); default: in this process")
     sweep.add_argument("--resume", action="store_true", help="go on with an interrupted sweep in DIR (its chunks are kept)")
+    sweep.add_argument("--chunk", type=int, metavar="RUNS", help="runs per chunk (default: about a second of work each, "
+                       "and a few chunks per Dask worker); each chunk is written when it is done")
     sweep.add_argument("--replay", type=int, metavar="I", help="run I alone (stewart_ros.simulate) and print its row; with "
                        "-o, compare it with the table's")
     sweep.set_defaults(run=command_sweep)
@@ -49,6 +55,9 @@ def command_sweep(args) -> int:
             return _replay(sweep, args)
         if not args.output:
             print("error: -o DIR is needed (where the results go)", file=sys.stderr)
+            return 2
+        if args.chunk is not None and args.chunk < 1:
+            print(f"error: --chunk must be at least 1 run, got {args.chunk}", file=sys.stderr)
             return 2
         return _run(sweep, args)
     except (SweepError, SpecError) as error:
@@ -108,7 +117,7 @@ def _run(sweep, args) -> int:
         bar.refresh()
 
     try:
-        timings = engine.run_sweep(sweep, out, client=client, resume=args.resume, on_chunk=on_chunk)
+        timings = engine.run_sweep(sweep, out, client=client, resume=args.resume, on_chunk=on_chunk, runs_per_chunk=args.chunk)
     except KeyboardInterrupt:
         bar.close()
         print(f"interrupted: the chunks done are in {out / engine.CHUNKS}; `stewart-ros sweep {args.spec} -o {out} --resume` "

@@ -123,6 +123,23 @@ def resolve_key(text: str) -> Key:
                     "platform_mass, max_force, ...)")
 
 
+_PLATFORM_UNITS = {"platform_mass": "kg", "cylinder_mass": "kg", "piston_mass": "kg", "payload.mass": "kg",
+                   "cylinder_com_distance": "m", "piston_com_distance": "m", "leg_transverse_inertia": "kg*m^2",
+                   "min_leg_length": "m", "max_leg_length": "m", "max_force": "N", "base_points": "m", "platform_points": "m",
+                   "platform_inertia": "kg*m^2", "gravity": "m/s^2", "home_position": "m", "payload.com": "m",
+                   "payload.inertia": "kg*m^2"}
+_DESCRIBED_UNIT = re.compile(r"^(N\*s/m|N\*m|N/s|N|m/s|m|s|rad/s|rad|Hz|1/s\^2|1/s|kg)\b")
+
+
+def unit(key: Key) -> str:
+    """The key's unit (SI), from the platform file's fields or the node's description; "" for none."""
+    if key.kind == "platform":
+        return _PLATFORM_UNITS.get(key.name, "")
+    param = (SWEEP_ONLY if key.kind == "sweep" else node_table())[key.name]
+    match = _DESCRIBED_UNIT.match(param.description)
+    return match.group(1) if match else ""
+
+
 def _element(text: str, element: str, length: int) -> int:
     names = _COMPONENTS.get(length, ())
     if element in names:
@@ -296,4 +313,4 @@ def _field_of(platform: Platform, name: str):
     return getattr(platform, name)
 
 
-__all__ = ["Key", "PlatformError", "RunBuilder", "RunInputs", "SpecError", "check_value", "node_table", "resolve_key"]
+__all__ = ["Key", "PlatformError", "RunBuilder", "RunInputs", "SpecError", "check_value", "node_table", "resolve_key", "unit"]

@@ -10,15 +10,17 @@ from __future__ import annotations
 
 import json
 import math
+import warnings
 from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq
 
 from stewart_ros.sweep.metrics import UNITS
+from stewart_ros.sweep.parameters import unit
 from stewart_ros.sweep.spec import Sweep
 
-MAX_METRICS = 6
+MAX_METRICS = 9
 MAX_LINES = 8
 
 
@@ -30,9 +32,10 @@ def _numbers(column) -> np.ndarray | None:
     return None
 
 
-def _label(name: str) -> str:
-    unit = UNITS.get(name, "")
-    return f"{name} ({unit})" if unit else name
+def _label(name: str, units: dict[str, str]) -> str:
+    """The axis label of a metric or a parameter, with its unit."""
+    text = UNITS.get(name) or units.get(name, "")
+    return f"{name} ({text})" if text else name
 
 
 def write_summary(sweep: Sweep, results: Path, out: Path) -> None:
@@ -41,6 +44,7 @@ def write_summary(sweep: Sweep, results: Path, out: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    units = {key.text: unit(key) for key in sweep.keys}
     plotted = [m for m in sweep.metrics if m != "failed"][:MAX_METRICS]
     table = pq.read_table(results, columns=sorted({"run", *(k.text for k in sweep.keys), *plotted,
                                                    *(["failed"] if "failed" in sweep.metrics else [])}))
@@ -48,12 +52,9 @@ def write_summary(sweep: Sweep, results: Path, out: Path) -> None:
     title = f"sweep of {sweep.runs} runs ({sweep.duration:g} s each)" + (f", {int(failed.sum())} failed" if failed.any() else "")
     grid_keys = [key.text for key, _ in sweep.grid]
     random_keys = [key.text for key, *_ in sweep.random]
-    if grid_keys:
-        figure = _grid_figure(plt, table, plotted, grid_keys, sweep, failed)
-    elif random_keys:
-        figure = _random_figure(plt, table, plotted, random_keys, failed)
-    else:
-        figure = _single_figure(plt, table, plotted, failed)
+    with warnings.catch_warnings():  # a metric that is NaN for every run of a group (settling_time: never) is left blank
+        warnings.simplefilter("ignore", RuntimeWarning)
+        figure = _figure(plt, table, plotted, grid_keys, random_keys, sweep, failed, units)
     figure.suptitle(title)
     out.parent.mkdir(parents=True, exist_ok=True)
     temporary = out.with_name(f".{out.name}.tmp.png")
@@ -62,7 +63,17 @@ def write_summary(sweep: Sweep, results: Path, out: Path) -> None:
     temporary.replace(out)
 
 
-def _grid_figure(plt, table, plotted, grid_keys, sweep: Sweep, failed):
+def _figure(plt, table, plotted, grid_keys, random_keys, sweep: Sweep, failed, units):
+    if grid_keys:
+        figure = _grid_figure(plt, table, plotted, grid_keys, sweep, failed, units)
+    elif random_keys:
+        figure = _random_figure(plt, table, plotted, random_keys, failed, units)
+    else:
+        figure = _single_figure(plt, table, plotted, failed, units)
+    return figure
+
+
+def _grid_figure(plt, table, plotted, grid_keys, sweep: Sweep, failed, units):
     first, others = grid_keys[0], grid_keys[1:]
     x_values = [_value(v) for v in table.column(first).to_pylist()]
     numeric = all(isinstance(v, (int, float)) for v in x_values)
@@ -88,8 +99,8 @@ def _grid_figure(plt, table, plotted, grid_keys, sweep: Sweep, failed):
             if sweep.samples > 1:
                 panel.fill_between([positions[x] for x in xs], [np.nanmin(by_x[x]) for x in xs], [np.nanmax(by_x[x]) for x in xs],
                                    color=line.get_color(), alpha=0.2)
-        panel.set_xlabel(_label(first))
-        panel.set_ylabel(_label(name) + (f", mean of {sweep.samples} samples, band: their range" if sweep.samples > 1 else ""))
+        panel.set_xlabel(_label(first, units))
+        panel.set_ylabel(_label(name, units) + (f", mean of {sweep.samples} samples, band: their range" if sweep.samples > 1 else ""))
         if not numeric:
             panel.set_xticks(range(len(choices)), [str(c) for c in choices])
         if others and len(groups) <= MAX_LINES:
@@ -100,7 +111,7 @@ def _grid_figure(plt, table, plotted, grid_keys, sweep: Sweep, failed):
     return figure
 
 
-def _random_figure(plt, table, plotted, random_keys, failed):
+def _random_figure(plt, table, plotted, random_keys, failed, units):
     keys = random_keys[:3]
     columns = 1 + len(keys)
     figure, axes = plt.subplots(max(len(plotted), 1), columns, figsize=(4.2 * columns, 3.2 * max(len(plotted), 1)), squeeze=False)
@@ -108,23 +119,23 @@ def _random_figure(plt, table, plotted, random_keys, failed):
         y = np.array([np.nan if v is None else float(v) for v in table.column(name).to_pylist()])
         good = ~failed & np.isfinite(y)
         axes[row, 0].hist(y[good], bins=min(40, max(5, int(np.sqrt(good.sum())))), color="#4c72b0")
-        axes[row, 0].set_xlabel(_label(name))
+        axes[row, 0].set_xlabel(_label(name, units))
         axes[row, 0].set_ylabel("runs")
         for column, key in enumerate(keys, start=1):
             x = _numbers(table.column(key))
             panel = axes[row, column]
             if x is not None:
                 panel.scatter(x[good], y[good], s=6, alpha=0.6)
-            panel.set_xlabel(_label(key))
-            panel.set_ylabel(_label(name))
+            panel.set_xlabel(_label(key, units))
+            panel.set_ylabel(_label(name, units))
     figure.tight_layout(rect=(0, 0, 1, 0.95))
     return figure
 
 
-def _single_figure(plt, table, plotted, failed):
+def _single_figure(plt, table, plotted, failed, units):
     figure, panel = plt.subplots(figsize=(6.0, 0.5 + 0.35 * max(len(plotted), 1)))
     panel.axis("off")
-    lines = [f"{_label(name)}: {table.column(name)[0].as_py()!r}" for name in plotted]
+    lines = [f"{_label(name, units)}: {table.column(name)[0].as_py()!r}" for name in plotted]
     panel.text(0.0, 1.0, "\n".join(lines) or "no metrics", va="top", family="monospace")
     return figure
 
