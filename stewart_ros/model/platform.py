@@ -244,7 +244,8 @@ def _check_payload(p: Platform) -> None:
     if p.payload_mass < 0:
         raise PlatformError(f"payload.mass: must not be negative, got {p.payload_mass!r}")
     inertia = p.payload_inertia
-    if not np.allclose(inertia, inertia.T, rtol=1e-9, atol=1e-15):
+    # np.allclose(inertia, inertia.T, rtol=1e-9, atol=1e-15), written out (a sweep checks one payload a run).
+    if not np.all(np.abs(inertia - inertia.T) <= 1e-15 + 1e-9 * np.abs(inertia.T)):
         raise PlatformError(f"payload.inertia: must be symmetric, got {inertia.tolist()}")
     if p.payload_mass == 0:
         if np.any(inertia != 0):

@@ -18,9 +18,10 @@
     settle_tolerance: {position: 1e-4, orientation: 1e-3}   # m, rad, of settling_time
 
 Runs: every grid combination (the last key fastest) times every random sample: run i is combination
-i // n, sample i % n (n = 1 without random:). Sample j, its seed index, is drawn from
-SeedSequence(seed, spawn_key=(j, 0)) and its sensors' noise from SeedSequence(seed, spawn_key=(j, 1)):
-every grid point sees the same n samples (common random numbers), and any run is made again alone.
+i // n, sample i % n (n = 1 without random:). Sample j, its seed index, takes the uniforms j K .. j K +
+K - 1 of one PCG64 stream of SeedSequence(seed) (K its parameters; Sweep._draws), and its sensors'
+noise comes from SeedSequence(seed).spawn(n)[j] (stewart_ros.sim.batch.run_seed): every grid point
+sees the same n samples (common random numbers), and any run is made again alone.
 Parameter names: stewart_ros.sweep.parameters.
 """
 
@@ -39,6 +40,7 @@ from stewart_ros import csv_io
 from stewart_ros.model.platform import Platform, PlatformError, default_platform_path, load_platform
 from stewart_ros.model.rotations import quaternion_to_matrix
 from stewart_ros.model.trajectories import BUILT_IN, SampledTrajectory, built_in_motion, sample_motion
+from stewart_ros.sim.batch import run_seed
 from stewart_ros.sweep.metrics import METRICS
 from stewart_ros.sweep.parameters import Key, RunBuilder, SpecError, check_value, resolve_key
 
@@ -82,27 +84,65 @@ class Sweep:
         return run % self.samples
 
     def noise_seed(self, run: int) -> np.random.SeedSequence:
-        """The seed of run's sensors' noise (of its sample)."""
-        return np.random.SeedSequence(self.seed, spawn_key=(self.seed_index(run), 1))
+        """The seed of run's sensors' noise: that of its sample j, SeedSequence(seed).spawn(n)[j]."""
+        return run_seed(self.seed, self.seed_index(run))
 
     def values(self, run: int) -> dict[Key, Any]:
         """Run's parameter values by Key (SpecError for a random sample its parameter refuses)."""
         if not 0 <= run < self.runs:
             raise SpecError(f"run {run}: the sweep has runs 0 to {self.runs - 1}")
-        values = dict(self.fixed)
-        combination, sample = divmod(run, self.samples)
-        for key, choices in reversed(self.grid):
-            combination, k = divmod(combination, len(choices))
-            values[key] = choices[k]
+        return self.rows(run, run + 1)[0]
+
+    def rows(self, start: int, stop: int) -> list[dict[Key, Any]]:
+        """The parameter values of runs start .. stop - 1 (their random samples drawn together)."""
+        samples = {}
         if self.random:
-            rng = np.random.default_rng(np.random.SeedSequence(self.seed, spawn_key=(sample, 0)))
-            for key, distribution, a, b in self.random:
-                drawn = float(rng.uniform(a, b) if distribution == "uniform" else rng.normal(a, b))
+            wanted = sorted({run % self.samples for run in range(start, stop)})
+            for first, last in _segments(wanted):
+                for j, drawn in zip(range(first, last + 1), self._draws(first, last + 1 - first)):
+                    samples[j] = drawn
+        out = []
+        for run in range(start, stop):
+            values = dict(self.fixed)
+            combination, sample = divmod(run, self.samples)
+            for key, choices in reversed(self.grid):
+                combination, k = divmod(combination, len(choices))
+                values[key] = choices[k]
+            for (key, *_), drawn in zip(self.random, samples.get(sample, ())):
                 try:
-                    values[key] = check_value(key, drawn)
+                    values[key] = check_value(key, float(drawn))
                 except SpecError as error:
-                    raise SpecError(f"random: run {run} (sample {sample}) drew {key.text} = {drawn!r}: {error}") from None
-        return {key: values[key] for key in self.keys}
+                    raise SpecError(f"random: run {run} (sample {sample}) drew {key.text} = {float(drawn)!r}: {error}") from None
+            out.append({key: values[key] for key in self.keys})
+        return out
+
+    def _draws(self, first: int, count: int) -> np.ndarray:
+        """Samples first .. first + count - 1 of the random block, (count, its parameters): sample j is
+        outputs j K .. j K + K - 1 of PCG64(SeedSequence(seed)) as uniforms u in (0, 1), K the number of
+        parameters, in the spec's order; a parameter's value is low + (high - low) u (uniform) or
+        mean + sigma Phi^-1(u) (normal). So any sample is drawn alone, by jumping the stream to it."""
+        from scipy.special import ndtri
+
+        width = len(self.random)
+        bits = np.random.PCG64(np.random.SeedSequence(self.seed))
+        bits.advance(first * width)
+        u = np.random.Generator(bits).random((count, width))
+        u[u == 0.0] = 2.0**-54  # Phi^-1(0) would be -inf
+        out = np.empty_like(u)
+        for k, (_, distribution, a, b) in enumerate(self.random):
+            out[:, k] = a + (b - a) * u[:, k] if distribution == "uniform" else a + b * ndtri(u[:, k])
+        return out
+
+
+def _segments(indices: list[int]) -> list[tuple[int, int]]:
+    """Runs of consecutive numbers in sorted ``indices``, as (first, last)."""
+    segments = []
+    for index in indices:
+        if segments and index == segments[-1][1] + 1:
+            segments[-1] = (segments[-1][0], index)
+        else:
+            segments.append((index, index))
+    return segments
 
 
 def load(path: str | Path) -> Sweep:
