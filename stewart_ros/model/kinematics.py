@@ -153,6 +153,13 @@ def legs_into(constants, x, lengths, rates):
 
 
 @njit
+def legs_of_states(constants, states, lengths, rates):
+    """lengths, rates (N, 6) <- legs_into of each packed state of states (N, layout.STATE)."""
+    for k in range(states.shape[0]):
+        legs_into(constants, states[k], lengths[k], rates[k])
+
+
+@njit
 def first_pose_outside(constants, positions, rotations, min_length, max_length, max_condition, info):
     """The index of the first pose (positions (n, 3), rotations (n, 3, 3)) with a leg outside
     [min_length, max_length] or with cond(J) > max_condition, or -1. info <- (leg index, its

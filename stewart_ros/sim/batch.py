@@ -68,8 +68,9 @@ from stewart_ros.sim.simulation import _METHODS, SimulationConfig, fault_message
 # What a rollout can record, and a closed-loop batch.
 ROLLOUT_ARRAYS = ("position", "rotation", "velocity", "angular_velocity", "leg_lengths")
 BATCH_ARRAYS = ("position", "rotation", "velocity", "angular_velocity", "acceleration", "angular_acceleration", "forces",
-                "applied", "leg_lengths", "desired")
+                "applied", "leg_lengths", "leg_rates", "desired")
 _STATE_ARRAYS = ("position", "rotation", "velocity", "angular_velocity")
+_SENSOR_FIELDS = tuple(f.name for f in dataclasses.fields(SensorConfig) if f.name != "seed")
 
 
 def run_seed(root: int | np.random.SeedSequence, index: int) -> np.random.SeedSequence:
@@ -100,7 +101,8 @@ class Rollout(NamedTuple):
 class BatchRun(NamedTuple):
     """The rows of B closed-loop runs, as stewart_ros.simulate's Run has them, at every ``every``-th control
     period (row j is period j * every); a run's rows beyond ``rows[i]`` (it ended, or a shorter run) are
-    NaN. Base frame, SI units; None where not recorded."""
+    NaN, but the desired motion's, which goes on to the run's end. Base frame, SI units; None where not
+    recorded."""
 
     times: np.ndarray  # (B, N) s
     rows: np.ndarray  # (B,) int, the rows each run recorded
@@ -113,7 +115,8 @@ class BatchRun(NamedTuple):
     forces: np.ndarray | None  # (B, N, 6) N, commanded (before the clamp to max_force)
     applied: np.ndarray | None  # (B, N, 6) N, the command held over the period (clamped)
     leg_lengths: np.ndarray | None  # (B, N, 6) m
-    desired: Any  # TrajectorySample (B, N, ...) of the desired motion, or None
+    leg_rates: np.ndarray | None  # (B, N, 6) m/s
+    desired: Any  # TrajectorySample (B, N, ...), the desired motion at the rows' times (read-only), or None
     ok: np.ndarray  # (B,) bool: the run went to its end
     failed_step: np.ndarray  # (B,) int: the control period (from 0) whose step faulted, -1 for none
     reason: np.ndarray  # (B,) str: Run.fault of the run, "" for none
@@ -352,6 +355,28 @@ class _Desired:
             self.alive.append(motion)
         return self.keys[key]
 
+    def configs(self, physics_step, integrator, force_limit_policy, actuators, viscous, coulomb, coulomb_velocity, sensors,
+                kp, kd) -> tuple:
+        """(SimulationConfig, ControllerConfig, packed sensor parameters) of these values, checked as simulate
+        checks them (ValueError), once per distinct set (the runs of a sweep share a few)."""
+        key = ("configs", physics_step, integrator, force_limit_policy, actuators, viscous, coulomb, coulomb_velocity,
+               tuple(getattr(sensors, name) for name in _SENSOR_FIELDS), kp, kd)  # the seed is each run's own
+        if key not in self.keys:
+            config = SimulationConfig(physics_step=physics_step, integrator=integrator, commands_expire=False,
+                                      force_limit_policy=force_limit_policy, actuators=actuators, viscous_friction=viscous,
+                                      coulomb_friction=coulomb, coulomb_velocity=coulomb_velocity, sensors=sensors)
+            self.keys[key] = (config, ControllerConfig(kp=kp, kd=kd), pack_sensors(sensors))
+        return self.keys[key]
+
+    def start(self, key, motion) -> np.ndarray:
+        """The packed state where the motion starts (simulate's initial state without one given)."""
+        if ("start", key) not in self.keys:
+            start = np.empty(SAMPLE_SIZE)
+            motion.sample_into(0.0, start)
+            self.keys[("start", key)] = start[:STATE_SIZE].copy()  # a sample begins with a state
+            self.alive.append(motion)
+        return self.keys[("start", key)]
+
     def check(self, key, motion, platform: Platform, duration: float, max_condition: float) -> None:
         """simulate's check of the motion against the controller's platform's workspace, once per geometry."""
         geometry = (key, duration, max_condition, platform.base_points.tobytes(), platform.platform_points.tobytes(),
@@ -446,10 +471,11 @@ def simulate_batch(trajectory=None, *, duration=None, platform=None, controller_
     capacity = max((int(r["sensor_params"][SENSOR.delay_ns]) // r["control_ns"] + 3 for r in runs if r["noise"] is not None),
                    default=0)
     sensor_times, sensor_values = np.zeros((size, capacity), dtype=np.int64), np.zeros((size, capacity, MEASUREMENT_SIZE))
-    states_out = np.full((size, n if names & {*_STATE_ARRAYS, "acceleration", "angular_acceleration"} else 0, STATE_SIZE), np.nan)
-    lengths_out = np.full((size, n if "leg_lengths" in names else 0, 6), np.nan)
-    forces_out = np.full((size, n if "forces" in names else 0, 6), np.nan)
-    applied_out = np.full((size, n if names & {"applied", "acceleration", "angular_acceleration"} else 0, 6), np.nan)
+    # Filled by the kernel up to each run's rows, and with NaN past them below.
+    states_out = np.empty((size, n if names & {*_STATE_ARRAYS, "acceleration", "angular_acceleration"} else 0, STATE_SIZE))
+    legs_out = np.empty((size, n if names & {"leg_lengths", "leg_rates"} else 0, 12))
+    forces_out = np.empty((size, n if "forces" in names else 0, 6))
+    applied_out = np.empty((size, n if names & {"applied", "acceleration", "angular_acceleration"} else 0, 6))
     status = np.zeros((size, STATUS_SIZE), dtype=np.int64)
     constants = _readonly_rows([r["constants"] for r in runs])
     controller_constants = _readonly_rows([r["controller_constants"] for r in runs])
@@ -463,29 +489,37 @@ def simulate_batch(trajectory=None, *, duration=None, platform=None, controller_
     with _threads(threads):
         closed_loop_batch(constants, loads, controller_constants, controller_loads, control, methods, counts, initial,
                           actuator_params, actuator_on, actuator_times, actuator_commands, sensor_params, sensor_on, noise,
-                          sensor_times, sensor_values, table, desired_index, every, states_out, lengths_out, forces_out,
+                          sensor_times, sensor_values, table, desired_index, every, states_out, legs_out, forces_out,
                           applied_out, status)
         acceleration = None
         if names & {"acceleration", "angular_acceleration"}:
-            acceleration = np.full((size, n, 6), np.nan)
+            acceleration = np.empty((size, n, 6))
             accelerations_batch(constants, loads, states_out, applied_out, status[:, ROWS].copy(), acceleration)
     rows = status[:, ROWS].copy()
+    for b in np.flatnonzero(rows < n):  # a shorter run, or one that stopped
+        for array in (states_out, legs_out, forces_out, applied_out, acceleration):
+            if array is not None and array.shape[1]:
+                array[b, rows[b]:] = np.nan
     times = np.full((size, n), np.nan)
     for b, r in enumerate(runs):
         times[b, : rows[b]] = np.arange(rows[b]) * every * (r["control_ns"] * 1e-9)
     state_fields = dict(zip(STATE._fields, fields(states_out, STATE))) if states_out.shape[1] else {}
     recorded_desired = None
     if "desired" in names:
-        picked = np.full((size, n, SAMPLE_SIZE), np.nan)
-        for b in range(size):
-            picked[b, : rows[b]] = table[desired_index[b], : rows[b] * every : every]
+        if len(table) == 1 and total == int(counts.min()):  # one motion: a view of it for every run
+            picked = np.broadcast_to(table[0, ::every][:n], (size, n, SAMPLE_SIZE))
+        else:
+            picked = np.full((size, n, SAMPLE_SIZE), np.nan)
+            for b in range(size):
+                picked[b, : -(-counts[b] // every)] = table[desired_index[b], : counts[b] : every]
         recorded_desired = unpack_samples(picked)
     ok = status[:, FAULT] == 0
     return BatchRun(times, rows, *(state_fields.get(k) if k in names else None for k in _STATE_ARRAYS),
                     acceleration[..., :3] if "acceleration" in names else None,
                     acceleration[..., 3:] if "angular_acceleration" in names else None,
                     forces_out if "forces" in names else None, applied_out if "applied" in names else None,
-                    lengths_out if "leg_lengths" in names else None, recorded_desired, ok,
+                    legs_out[..., :6] if "leg_lengths" in names else None, legs_out[..., 6:] if "leg_rates" in names else None,
+                    recorded_desired, ok,
                     np.where(ok, -1, status[:, FAILED_AT]), _fault_texts(status), status[:, CONTACTS].copy())
 
 
@@ -509,13 +543,12 @@ def _closed_loop_inputs(b: int, value: dict, plant: Platform, wrench, known, see
             seed_of_run = value["seed"]  # the run's own, or None: its sensors' seed
         else:
             seed_of_run = run_seed(seed, b)  # a root: one child per run
-        if seed_of_run is not None:
-            sensors = dataclasses.replace(sensors, seed=seed_of_run)
-        config = SimulationConfig(physics_step=physics_step, integrator=value["integrator"], commands_expire=False,
-                                  force_limit_policy=value["force_limit_policy"], actuators=value["actuators"] or ActuatorConfig(),
-                                  viscous_friction=value["viscous_friction"], coulomb_friction=value["coulomb_friction"],
-                                  coulomb_velocity=value["coulomb_velocity"], sensors=sensors)
-        controller = ControllerConfig(kp=value["kp"], kd=value["kd"])
+        if seed_of_run is None:
+            seed_of_run = sensors.seed
+        config, controller, sensor_params = desired.configs(physics_step, value["integrator"], value["force_limit_policy"],
+                                                           value["actuators"] or ActuatorConfig(), value["viscous_friction"],
+                                                           value["coulomb_friction"], value["coulomb_velocity"], sensors,
+                                                           value["kp"], value["kd"])
         if value["wrench_frame"] not in ("base", "platform"):
             raise ValueError(f"wrench_frame {value['wrench_frame']!r}: expected base or platform")
         motion = None
@@ -524,16 +557,15 @@ def _closed_loop_inputs(b: int, value: dict, plant: Platform, wrench, known, see
             desired.check(id(trajectory), motion, model, duration, controller.max_jacobian_condition)
         initial = value["initial_state"]
         if initial is None and motion is not None:
-            start = np.empty(SAMPLE_SIZE)
-            motion.sample_into(0.0, start)
-            initial = PlatformState.from_packed(start[:STATE_SIZE])
-        initial = initial or PlatformState.at_rest(plant.home_position)
-        packed_initial = _packed_state("initial_state", initial)
+            packed_initial = desired.start(id(trajectory), motion)
+        else:
+            initial = initial or PlatformState.at_rest(plant.home_position)
+            packed_initial = _packed_state("initial_state", initial)
         constants = packed_constants(plant)
         _check_stroke("initial_state", constants, packed_initial, plant)
         if motion is None:  # the controller holds its hold pose, the start
             key, motion = ("hold", packed_initial[STATE.position].tobytes() + packed_initial[STATE.rotation].tobytes()), \
-                stationary(initial.position, initial.rotation)
+                stationary(packed_initial[STATE.position], packed_initial[STATE.rotation].reshape(3, 3))
         else:
             key = id(trajectory)
     except ValueError as error:
@@ -545,10 +577,9 @@ def _closed_loop_inputs(b: int, value: dict, plant: Platform, wrench, known, see
     control[CONTROL.control_period_ns], control[CONTROL.physics_step_ns] = control_ns, round(physics_step * 1e9)
     control[CONTROL.kp], control[CONTROL.kd] = controller.kp, controller.kd
     control[CONTROL.reject_beyond_limit] = config.force_limit_policy == "reject"
-    sensor_params = pack_sensors(config.sensors)
     noise = None
     if not config.sensors.ideal:
-        noise = np.random.default_rng(config.sensors.seed).standard_normal((count, noise_count(sensor_params)))
+        noise = np.random.default_rng(seed_of_run).standard_normal((count, noise_count(sensor_params)))
     return {
         "count": count, "control_ns": control_ns, "physics_ns": round(physics_step * 1e9), "control": control,
         "method": _METHODS[config.integrator], "initial": packed_initial, "constants": constants,

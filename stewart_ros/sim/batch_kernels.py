@@ -130,7 +130,7 @@ def _rollout_run(b, constants, loads, forces, initial, methods, step_ns, actuato
 def rollout_batch(constants, loads, forces, initial, methods, step_ns, actuator_params, actuator_on, actuator_times,
                   actuator_commands, every, states_out, lengths_out, status):
     """Open loop: run b from initial[b] under forces[b] (or forces[0]; (T, 6), N, each held over a step of
-    step_ns, clamped to max_force) and loads[b] (or loads[0]; (1 or T, LOADS_SIZE)), as a Simulation
+    step_ns, clamped to max_force) and loads[b] (or the first run's; (1 or T, LOADS_SIZE)), as a Simulation
     stepped by hand with set_command and step. Records every ``every``-th state from step 0 (states_out
     (B, rows, STATE_SIZE) and lengths_out (B, rows, 6); a second axis of 0 records none)."""
     for b in prange(initial.shape[0]):  # prange's index is unsigned, and uint64 with int64 would make a float
@@ -154,7 +154,7 @@ def _command_of(constants, loads, desired, measured, kp, kd, forces):
 @njit
 def _closed_loop_run(b, constants, loads, controller_constants, controller_loads, control, methods, counts, initial,
                      actuator_params, actuator_on, actuator_times, actuator_commands, sensor_params, sensor_on, noise,
-                     sensor_times, sensor_values, desired, desired_index, every, states_out, lengths_out, forces_out,
+                     sensor_times, sensor_values, desired, desired_index, every, states_out, legs_out, forces_out,
                      applied_out, status):
     """Run b of closed_loop_batch: stewart_ros.simulate's loop."""
     x, stepped = initial[b].copy(), np.empty(STATE_SIZE)
@@ -180,8 +180,9 @@ def _closed_loop_run(b, constants, loads, controller_constants, controller_loads
         if recorded:
             if states_out.shape[1]:
                 states_out[b, row] = x
-            if lengths_out.shape[1]:
-                lengths_out[b, row] = lengths
+            if legs_out.shape[1]:
+                legs_out[b, row, :6] = lengths
+                legs_out[b, row, 6:] = rates
             status[b, ROWS] = row + 1
         if sensor_on[b]:
             measure_into(sensor_params[b], noise[b, k], x, lengths, rates, measurement)
@@ -217,7 +218,7 @@ def _closed_loop_run(b, constants, loads, controller_constants, controller_loads
 @njit(parallel=True)
 def closed_loop_batch(constants, loads, controller_constants, controller_loads, control, methods, counts, initial,
                       actuator_params, actuator_on, actuator_times, actuator_commands, sensor_params, sensor_on, noise,
-                      sensor_times, sensor_values, desired, desired_index, every, states_out, lengths_out, forces_out,
+                      sensor_times, sensor_values, desired, desired_index, every, states_out, legs_out, forces_out,
                       applied_out, status):
     """Closed loop: run b for counts[b] control periods from initial[b], the computed-torque controller
     (its model controller_constants[b] and known wrench controller_loads[b]; gains, periods and the
@@ -225,12 +226,12 @@ def closed_loop_batch(constants, loads, controller_constants, controller_loads, 
     desired sample at each control period, (count, SAMPLE_SIZE)) on what the sensors measure
     (sensor_params[b] where sensor_on[b], drawing noise[b, k] at period k), the plant constants[b]
     under loads[b] with its actuators (actuator_params[b] where actuator_on[b]). Records every
-    ``every``-th period's state, leg lengths, commanded forces and the command held (after the clamp),
-    as stewart_ros.simulate's rows."""
+    ``every``-th period's state, leg lengths and rates (legs_out (B, rows, 12)), commanded forces and the
+    command held (after the clamp), as stewart_ros.simulate's rows."""
     for b in prange(initial.shape[0]):
         _closed_loop_run(np.int64(b), constants, loads, controller_constants, controller_loads, control, methods, counts, initial,
                          actuator_params, actuator_on, actuator_times, actuator_commands, sensor_params, sensor_on, noise,
-                         sensor_times, sensor_values, desired, desired_index, every, states_out, lengths_out, forces_out,
+                         sensor_times, sensor_values, desired, desired_index, every, states_out, legs_out, forces_out,
                          applied_out, status)
 
 

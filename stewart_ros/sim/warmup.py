@@ -71,6 +71,12 @@ def compile_kernels(integrators=("rk4", "semi-implicit", "paper-euler")) -> floa
 
     rollout([platform, platform], state, np.full((2, 3, 6), 1.0), actuators=[ActuatorConfig(), plant.actuators])
     simulate_batch(trajectory, duration=0.003, sensors=[SensorConfig(), plant.sensors], actuators=plant.actuators)
+    # A sweep's figures of its rows, and the leg rates of a replayed run's states.
+    from stewart_ros.model.kinematics import legs_of_states
+    from stewart_ros.model.tracking import warm_tracking
+
+    warm_tracking()
+    legs_of_states(packed_constants(platform), state.packed()[None], np.empty((1, 6)), np.empty((1, 6)))
     for integrator in integrators:
         simulation = Simulation(platform, SimulationConfig(integrator=integrator, commands_expire=False))
         controller = Controller(platform)

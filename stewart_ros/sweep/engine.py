@@ -39,7 +39,7 @@ RESULTS, CSV, SPEC, SUMMARY, CHUNKS = "results.parquet", "results.csv", "spec.ya
 CHUNK_SECONDS = 1.0
 STEP_SECONDS = 15e-6
 MAX_CHUNK_RUNS = 512  # and the chunk's recorded rows stay a few tens of MB
-_RECORD = ("position", "rotation", "velocity", "angular_velocity", "applied", "desired")
+_RECORD = ("position", "rotation", "applied", "leg_rates", "desired")
 _CHUNK_NAME = re.compile(r"runs-(\d{9})-(\d{9})\.parquet")
 # simulate's defaults, for the runs of a chunk that leave a parameter to them.
 _DEFAULTS = {"kp": 2500.0, "kd": 100.0, "control_period": 1e-3, "physics_step": 1e-3, "integrator": "rk4",
@@ -81,13 +81,11 @@ def run_chunk(sweep: Sweep, start: int, stop: int, threads: int | None = None) -
     builder = RunBuilder(sweep.platform)
     runs = range(start, stop)
     inputs = []
-    for run in runs:
-        values = sweep.values(run)
+    for run, values in zip(runs, sweep.rows(start, stop)):
         try:
             inputs.append((values, builder.build(values)))
         except (PlatformError, ValueError) as error:
-            described = ", ".join(f"{key.text} = {value!r}" for key, value in values.items())
-            raise SweepError(f"run {run} ({described}): {error}") from None
+            raise SweepError(f"run {run} ({_described(values)}): {error}") from None
     arguments = {name: [run_inputs.simulate.get(name, default) for _, run_inputs in inputs] for name, default in _DEFAULTS.items()}
     known = [run_inputs.simulate.get("feedforward_wrench") for _, run_inputs in inputs]
     wrench = [run_inputs.wrench for _, run_inputs in inputs]
@@ -103,32 +101,28 @@ def run_chunk(sweep: Sweep, start: int, stop: int, threads: int | None = None) -
         match = re.match(r"run (\d+): (.*)", str(error), re.S)
         if match:
             run = start + int(match.group(1))
-            raise SweepError(f"run {run} ({', '.join(f'{k.text} = {v!r}' for k, v in sweep.values(run).items())}): "
-                             f"{match.group(2)}") from None
+            raise SweepError(f"run {run} ({_described(sweep.values(run))}): {match.group(2)}") from None
         raise SweepError(str(error)) from None
-    rows = metrics.Rows(batch.times, batch.position, batch.rotation, batch.velocity, batch.angular_velocity, batch.applied,
-                        batch.desired.position, batch.desired.rotation)
-    geometry = [(r.platform.base_points, r.platform.platform_points) for _, r in inputs]
-    base_points = np.stack([g[0] for g in geometry])[:, None]
-    platform_points = np.stack([g[1] for g in geometry])[:, None]
-    per_row = metrics.elementwise(rows, base_points, platform_points)
+    rows = metrics.Rows(batch.times, batch.position, batch.rotation, batch.applied, batch.leg_rates, batch.desired.position,
+                        batch.desired.rotation)
     table: dict[str, list] = {"run": list(runs), "seed_index": [sweep.seed_index(run) for run in runs]}
     for key in sweep.keys:
         table[key.text] = [_value_text(values[key]) for values, _ in inputs]
-    for name in metrics.columns(sweep.metrics):
-        table[name] = []
-    for b in range(len(inputs)):
-        run_rows = metrics.Rows(*(x[b] for x in rows))
-        run_per_row = metrics.Elementwise(*(x[b] for x in per_row))
-        row = metrics.reduce_run(sweep.metrics, run_rows, run_per_row, int(batch.rows[b]), sweep.reference_end,
-                                 sweep.settle_tolerance, int(batch.end_stop_contacts[b]), batch.reason[b])
-        for name, value in row.items():
-            table[name].append(value)
+    table.update(metrics.compute(sweep.metrics, rows, batch.rows, sweep.reference_end, sweep.settle_tolerance,
+                                 batch.end_stop_contacts, list(batch.reason)))
     return table
+
+
+def _described(values: dict) -> str:
+    return ", ".join(f"{key.text} = {value!r}" for key, value in values.items())
 
 
 def replay(sweep: Sweep, run: int) -> dict:
     """Run ``run`` alone, by stewart_ros.simulate (the single-run reference, not the batch): its row."""
+    from stewart_ros.model.dynamics import packed_constants
+    from stewart_ros.model.integrators import PlatformState
+    from stewart_ros.model.kinematics import legs_of_states
+    from stewart_ros.model.layout import STATE, STATE_SIZE, pack_fields
     from stewart_ros.sim.api import simulate
 
     values = sweep.values(run)
@@ -137,12 +131,17 @@ def replay(sweep: Sweep, run: int) -> dict:
         result = simulate(sweep.trajectory, duration=sweep.duration, seed=sweep.noise_seed(run), **inputs.arguments())
     except (PlatformError, ValueError) as error:
         raise SweepError(f"run {run}: {error}") from None
-    rows = metrics.Rows(result.times, result.position, result.rotation, result.velocity, result.angular_velocity,
-                        result.applied, result.desired.position, result.desired.rotation)
-    per_row = metrics.elementwise(rows, inputs.platform.base_points, inputs.platform.platform_points)
+    n = len(result.times)
+    states = pack_fields(np.empty((n, STATE_SIZE)), STATE, PlatformState(result.position, result.rotation, result.velocity,
+                                                                         result.angular_velocity))
+    lengths, rates = np.empty((n, 6)), np.empty((n, 6))
+    legs_of_states(packed_constants(inputs.platform), states, lengths, rates)  # the rates the kernels record, by legs_into
+    rows = metrics.Rows(*(x[None] for x in (result.times, result.position, result.rotation, result.applied, rates,
+                                            result.desired.position, result.desired.rotation)))
     row = {"run": run, "seed_index": sweep.seed_index(run), **{key.text: _value_text(values[key]) for key in sweep.keys}}
-    row.update(metrics.reduce_run(sweep.metrics, rows, per_row, len(result.times), sweep.reference_end,
-                                  sweep.settle_tolerance, result.end_stop_contacts, result.fault or ""))
+    figures = metrics.compute(sweep.metrics, rows, [n], sweep.reference_end, sweep.settle_tolerance, [result.end_stop_contacts],
+                              [result.fault or ""])
+    row.update({name: values[0] for name, values in figures.items()})
     return row
 
 
@@ -155,6 +154,9 @@ def warm_worker() -> float:
 
     simulate_batch(stationary(np.array([0.0, 0.0, 0.3825]), np.eye(3)), duration=0.002, sensors=[SensorConfig(), SensorConfig(delay=1e-3)],
                    threads=1)
+    from stewart_ros.model.tracking import warm_tracking
+
+    warm_tracking()
     return time.perf_counter() - started
 
 
@@ -357,7 +359,7 @@ def open_cluster(address: str):
         if count and not (count.isdigit() and int(count) >= 1):
             raise SpecError(f"--dask {address}: expected local or local:N with N >= 1 workers")
         cluster = LocalCluster(n_workers=int(count) if count else os.cpu_count() or 1, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=logging.ERROR)
+                               dashboard_address=":0", silence_logs=logging.ERROR)  # any free port: others may run one
         client = Client(cluster)
     else:
         client = Client(address, timeout=30)
