@@ -165,12 +165,29 @@ def test_an_interrupted_sweep_resumed_gives_the_uninterrupted_table(tmp_path, un
     assert _table(out / engine.RESULTS) == _table(uninterrupted / engine.RESULTS)
 
 
+# The command line, stopping itself (SIGSTOP) once its first chunk is written: the kill then finds it with
+# that chunk alone written, however fast the machine (otherwise the sweep may end before the kill).
+_STOP_AFTER_FIRST_CHUNK = """
+import os, signal, sys
+from stewart_ros import cli
+from stewart_ros.sweep import engine
+written = engine.write_chunk
+def write_then_stop(*args):
+    written(*args)
+    os.kill(os.getpid(), signal.SIGSTOP)
+engine.write_chunk = write_then_stop
+sys.exit(cli.main(sys.argv[1:]))
+"""
+
+
 def test_a_killed_sweep_resumed_gives_the_uninterrupted_table(tmp_path, uninterrupted):
     """The command line killed (SIGKILL) once its first chunk is written, then run again with --resume."""
     spec = _spec(tmp_path, SMALL)
     out = tmp_path / "out"
-    command = [*STEWART_ROS, "sweep", str(spec), "-o", str(out), "--chunk", "1"]
-    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+    arguments = ["sweep", str(spec), "-o", str(out), "--chunk", "1"]
+    command = [*STEWART_ROS, *arguments]
+    process = subprocess.Popen([sys.executable, "-c", _STOP_AFTER_FIRST_CHUNK, *arguments], stdout=subprocess.DEVNULL,
+                               stderr=subprocess.PIPE, start_new_session=True)
     try:
         while process.poll() is None and not any((out / engine.CHUNKS).glob("runs-*.parquet")):
             try:
@@ -181,7 +198,7 @@ def test_a_killed_sweep_resumed_gives_the_uninterrupted_table(tmp_path, uninterr
     finally:
         process.wait(timeout=60)
     written = list((out / engine.CHUNKS).glob("runs-*.parquet"))
-    assert written and len(written) < 10 and not (out / engine.RESULTS).exists()
+    assert len(written) == 1 and not (out / engine.RESULTS).exists()
     done = subprocess.run([*command, "--resume"], capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     assert _table(out / engine.RESULTS) == _table(uninterrupted / engine.RESULTS)
