@@ -80,7 +80,7 @@ def compile_kernels(integrators=("rk4", "semi-implicit", "paper-euler"), platfor
     from stewart_ros.sim.batch import rollout, simulate_batch
 
     rollout([platform, platform], state, np.full((2, 3, 6), 1.0), actuators=[ActuatorConfig(), plant.actuators])
-    simulate_batch(trajectory, duration=0.003, sensors=[SensorConfig(), plant.sensors], actuators=plant.actuators)
+    simulate_batch(trajectory, duration=0.003, platform=platform, sensors=[SensorConfig(), plant.sensors], actuators=plant.actuators)
     # A sweep's figures of its rows, and the leg rates of a replayed run's states.
     from stewart_ros.model.kinematics import legs_of_states
     from stewart_ros.model.tracking import warm_tracking
