@@ -239,3 +239,38 @@ def test_the_sweep_needs_no_ros():
             "print(bad); sys.exit(1 if bad else 0)")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stdout + done.stderr
+
+
+def test_the_metrics_follow_their_definitions():
+    """Two runs of made-up rows (one of 5 rows, one of 4 of its 5): each metric against its README
+    definition written here in numpy, the angle of R_d R^T by scipy's Rotation."""
+    from scipy.spatial.transform import Rotation
+
+    from stewart_ros.sweep import metrics
+
+    rng = np.random.default_rng(3)
+    runs, n, counts = 2, 5, [5, 4]
+    times = np.tile(np.arange(n) * 0.1, (runs, 1))
+    position, desired_position = rng.normal(0.0, 1e-3, (runs, n, 3)), rng.normal(0.0, 1e-3, (1, n, 3))
+    rotation = Rotation.from_rotvec(rng.normal(0.0, 0.02, (runs * n, 3))).as_matrix().reshape(runs, n, 3, 3)
+    desired_rotation = Rotation.from_rotvec(rng.normal(0.0, 0.02, (n, 3))).as_matrix()[None]
+    applied, rates = rng.normal(0.0, 50.0, (runs, n, 6)), rng.normal(0.0, 0.1, (runs, n, 6))
+    # Run 0 is within the tolerance from row 3 on: it settles 0.1 s after the motion's end at 0.2 s.
+    position[0, 3:], rotation[0, 3:] = desired_position[0, 3:], desired_rotation[0, 3:]
+    rows = metrics.Rows(times, position, rotation, applied, rates, np.broadcast_to(desired_position, (runs, n, 3)),
+                        np.broadcast_to(desired_rotation, (runs, n, 3, 3)))
+    got = metrics.compute(metrics.METRICS, rows, counts, 0.2, (1e-4, 1e-3), [0, 3], ["", ""])
+    for b, m in enumerate(counts):
+        e_p = np.linalg.norm(desired_position[0, :m] - position[b, :m], axis=1)
+        e_o = Rotation.from_matrix(desired_rotation[0, :m] @ np.swapaxes(rotation[b, :m], 1, 2)).magnitude()
+        tau = applied[b, :m]
+        expected = {"max_position_error": e_p.max(), "rms_position_error": np.sqrt(np.mean(e_p**2)),
+                    "max_orientation_error": e_o.max(), "rms_orientation_error": np.sqrt(np.mean(e_o**2)),
+                    "peak_force": np.abs(tau).max(), "rms_force": np.sqrt(np.mean(tau**2)),
+                    "peak_power": np.abs(tau * rates[b, :m]).sum(axis=1).max(),
+                    **{f"peak_force_{i + 1}": np.abs(tau[:, i]).max() for i in range(6)}}
+        for name, value in expected.items():
+            assert got[name][b] == pytest.approx(value, rel=1e-12, abs=1e-15), (b, name)
+    assert got["settling_time"][0] == pytest.approx(0.1, abs=1e-12)
+    assert math.isnan(got["settling_time"][1])  # its last row is outside: it never settles within the run
+    assert got["end_stop_contacts"] == [0, 3] and got["failed"] == [False, False]

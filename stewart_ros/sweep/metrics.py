@@ -17,12 +17,11 @@ reduction per run, so a run's figures are the same bits from a batch and from it
 
 from __future__ import annotations
 
-import math
 from typing import NamedTuple
 
 import numpy as np
 
-from stewart_ros.model.tracking import tracking_figures_into
+from stewart_ros.model.tracking import FIGURES, FIGURES_SIZE, run_figures_into
 
 METRICS = ("max_position_error", "rms_position_error", "max_orientation_error", "rms_orientation_error", "peak_force",
            "rms_force", "peak_power", "end_stop_contacts", "settling_time", "failed")
@@ -54,82 +53,52 @@ class Rows(NamedTuple):
     desired_rotation: np.ndarray  # (B, N, 3, 3)
 
 
-def per_row(rows: Rows) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(position error m, orientation error rad, power W), (B, N) each: tracking_figures_into on the rows."""
-    shape = rows.times.shape
-    n = int(np.prod(shape))
+def _rows_array(array: np.ndarray, tail: tuple[int, ...]) -> np.ndarray:
+    """C order, float64 and writable: the one type run_figures_into is compiled for."""
+    return np.require(array, dtype=float, requirements=("C", "W")).reshape(array.shape[:2] + tail)
 
-    def flat(array, tail):  # C order and writable: the one type the kernel is compiled for
-        return np.require(np.broadcast_to(array, shape + tail).reshape((n,) + tail), dtype=float, requirements=("C", "W"))
 
-    figures = np.empty((3, n))
-    tracking_figures_into(flat(rows.position, (3,)), flat(rows.rotation, (3, 3)), flat(rows.desired_position, (3,)),
-                          flat(rows.desired_rotation, (3, 3)), flat(rows.applied, (6,)), flat(rows.leg_rates, (6,)),
-                          figures[0], figures[1], figures[2])
-    return figures[0].reshape(shape), figures[1].reshape(shape), figures[2].reshape(shape)
+def _desired(array: np.ndarray) -> np.ndarray:
+    """One motion broadcast over the runs as that one motion (1, N, ...): not copied B times."""
+    return array[:1] if array.shape[0] > 1 and array.strides[0] == 0 else array
 
 
 def compute(names, rows: Rows, counts, reference_end: float, tolerance: tuple[float, float], contacts, failures) -> dict[str, list]:
     """The metrics (columns(names)) of B runs: run b from its first counts[b] rows, with its end-stop
-    contacts and failure ("" for none). Runs of one count are reduced together, one reduction along
-    the rows for each: the same bits as a run alone (B = 1)."""
-    counts = np.asarray(counts)
-    failed = np.array([bool(f) for f in failures])
-    position, orientation, power = per_row(rows)
-    out: dict[str, list] = {name: [None] * len(counts) for name in columns(names)}
-    for n in np.unique(counts):
-        runs = np.flatnonzero(counts == n)
-        n = int(n)
-        figures = _reduced(names, n, position[runs, :n], orientation[runs, :n], power[runs, :n],
-                           np.ascontiguousarray(rows.applied[runs, :n]), rows.times[runs, :n], reference_end, tolerance,
-                           failed[runs])
-        for name, values in figures.items():
-            for b, value in zip(runs, values):
-                out[name][b] = value
+    contacts and failure ("" for none). One pass of run_figures_into over each run's rows, in order:
+    the same bits for a run in a batch and alone (B = 1)."""
+    counts = np.ascontiguousarray(counts, dtype=np.int64)
+    failed = np.array([bool(f) for f in failures], dtype=bool)
+    figures = np.empty((len(counts), FIGURES_SIZE))
+    run_figures_into(_rows_array(rows.times, ()), _rows_array(rows.position, (3,)), _rows_array(rows.rotation, (3, 3)),
+                     _rows_array(_desired(rows.desired_position), (3,)), _rows_array(_desired(rows.desired_rotation), (3, 3)),
+                     _rows_array(rows.applied, (6,)), _rows_array(rows.leg_rates, (6,)), counts, float(reference_end),
+                     float(tolerance[0]), float(tolerance[1]), failed, figures)
+    n = counts.astype(float)
+    out: dict[str, list] = {}
+    with np.errstate(invalid="ignore", divide="ignore"):  # a run with no rows: NaN already
+        for name in names:
+            if name == "max_position_error":
+                out[name] = figures[:, FIGURES.max_position]
+            elif name == "rms_position_error":
+                out[name] = np.sqrt(figures[:, FIGURES.sum_position] / n)
+            elif name == "max_orientation_error":
+                out[name] = figures[:, FIGURES.max_orientation]
+            elif name == "rms_orientation_error":
+                out[name] = np.sqrt(figures[:, FIGURES.sum_orientation] / n)
+            elif name == "peak_force":
+                legs = figures[:, FIGURES.peak_force:FIGURES.peak_force + 6]
+                out[name] = np.max(legs, axis=1)
+                out.update({f"peak_force_{i + 1}": legs[:, i] for i in range(6)})
+            elif name == "rms_force":
+                out[name] = np.sqrt(figures[:, FIGURES.sum_force] / (6.0 * n))
+            elif name == "peak_power":
+                out[name] = figures[:, FIGURES.max_power]
+            elif name == "settling_time":
+                out[name] = figures[:, FIGURES.settling_time]
+    result: dict[str, list] = {name: [float(v) for v in values] for name, values in out.items()}
     if "end_stop_contacts" in names:
-        out["end_stop_contacts"] = [int(c) for c in contacts]
+        result["end_stop_contacts"] = [int(c) for c in contacts]
     if "failed" in names:
-        out["failed"], out["failure"] = failed.tolist(), list(failures)
-    return out
-
-
-def _reduced(names, n: int, position, orientation, power, applied, times, reference_end, tolerance, failed) -> dict:
-    """The figures of runs that all have n rows: (runs, n) arrays, one reduction along axis 1 each."""
-    count = len(position)
-    if n == 0:
-        nan = [math.nan] * count
-        return {name: nan for name in columns(names) if name not in ("end_stop_contacts", "failed", "failure")}
-    out = {}
-    for name in names:
-        if name == "max_position_error":
-            out[name] = np.max(position, axis=1)
-        elif name == "rms_position_error":
-            out[name] = np.sqrt(np.mean(position * position, axis=1))
-        elif name == "max_orientation_error":
-            out[name] = np.max(orientation, axis=1)
-        elif name == "rms_orientation_error":
-            out[name] = np.sqrt(np.mean(orientation * orientation, axis=1))
-        elif name == "peak_force":
-            legs = np.max(np.abs(applied), axis=1)
-            out[name] = np.max(legs, axis=1)
-            out.update({f"peak_force_{i + 1}": legs[:, i] for i in range(6)})
-        elif name == "rms_force":
-            out[name] = np.sqrt(np.mean((applied * applied).reshape(count, n * 6), axis=1))
-        elif name == "peak_power":
-            out[name] = np.max(power, axis=1)
-        elif name == "settling_time":
-            out[name] = _settling_times(times, position, orientation, reference_end, tolerance, failed)
-    return {name: [float(v) for v in values] for name, values in out.items()}
-
-
-def _settling_times(times, position, orientation, reference_end, tolerance, failed) -> np.ndarray:
-    """s from the desired motion's end to the first row after which every row is within the tolerance;
-    0 where all are from the end on; NaN where the last row is not, no row is after the end, or the run
-    stopped early."""
-    n = times.shape[1]
-    after = times >= reference_end - 1e-9
-    outside = after & ((position > tolerance[0]) | (orientation > tolerance[1]))
-    last = np.where(outside.any(axis=1), n - 1 - np.argmax(outside[:, ::-1], axis=1), -1)
-    settled = np.where(last < 0, 0.0, times[np.arange(len(times)), np.minimum(last + 1, n - 1)] - reference_end)
-    never = failed | ~after.any(axis=1) | (last == n - 1)
-    return np.where(never, math.nan, settled)
+        result["failed"], result["failure"] = failed.tolist(), list(failures)
+    return {name: result[name] for name in columns(names)}
