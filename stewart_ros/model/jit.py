@@ -74,14 +74,21 @@ except ImportError:  # pragma: no cover - numba is a dependency; this keeps the 
 KERNELS: list = []  # every numba dispatcher made by njit, in the order of their modules' imports
 
 
-def njit(function=None, **options):
-    """``numba.njit(cache=True, nogil=True, **options)``; the function unchanged without numba."""
+def njit(function=None, *, signature=None, **options):
+    """``numba.njit(cache=True, nogil=True, **options)``; the function unchanged without numba.
+    ``signature``: a function of numba.types giving the one signature to compile (at import, or load
+    from the cache), for a kernel that takes arrays of any layout: it then compiles nothing more."""
     if _numba_njit is None:
         return function if function is not None else (lambda f: f)
     options = {"cache": True, "nogil": True, **options}
 
     def compiled(python_function):
-        dispatcher = _numba_njit(**options)(python_function)
+        if signature is not None:
+            from numba import types
+
+            dispatcher = _numba_njit(signature(types), **options)(python_function)
+        else:
+            dispatcher = _numba_njit(**options)(python_function)
         KERNELS.append(dispatcher)
         _note_index(dispatcher)
         return dispatcher

@@ -54,8 +54,8 @@ class Rows(NamedTuple):
 
 
 def _rows_array(array: np.ndarray, tail: tuple[int, ...]) -> np.ndarray:
-    """C order, float64 and writable: the one type run_figures_into is compiled for."""
-    return np.require(array, dtype=float, requirements=("C", "W")).reshape(array.shape[:2] + tail)
+    """float64 (B, N, *tail), a view where it can be: run_figures_into takes any layout."""
+    return np.asarray(array, dtype=float).reshape(array.shape[:2] + tail)
 
 
 def _desired(array: np.ndarray) -> np.ndarray:
