@@ -51,9 +51,13 @@ demo: venv browser
 	$(VENV)/bin/stewart-ros paper -o out/paper
 	ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST $(VENV)/bin/stewart-ros demo -o out/demo
 
-# The model against MuJoCo on the same mechanism: tables, and out/bench/model_cost_accuracy.png.
+# The model against MuJoCo on the same mechanism: tables, and out/bench/model_cost_accuracy.png; then
+# many runs at once: rollout against mujoco.rollout, batches against one run's compiled loop, threads,
+# the sweep's overhead on its kernels (in process and on a LocalCluster) and its peak RSS
+# (BENCH_ARGS=--quick for smaller batches).
 bench: venv
 	$(PY) bench/bench_model.py --png out/bench/model_cost_accuracy.png
+	$(PY) bench/bench_batch.py $(BENCH_ARGS)
 
 # The ROS 2 system: lockstep speed, tracking, realtime RTF and latency (BENCH_ARGS=--quick for a short run).
 bench-ros: venv
