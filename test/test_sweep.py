@@ -274,3 +274,13 @@ def test_the_metrics_follow_their_definitions():
     assert got["settling_time"][0] == pytest.approx(0.1, abs=1e-12)
     assert math.isnan(got["settling_time"][1])  # its last row is outside: it never settles within the run
     assert got["end_stop_contacts"] == [0, 3] and got["failed"] == [False, False]
+
+
+def test_a_spec_file_reads_1e_5_as_a_number(tmp_path):
+    """PyYAML reads 1e-5 (no dot) as a string; a spec file takes it as the number anyone means."""
+    path = tmp_path / "noise.yaml"
+    path.write_text("trajectory: {name: quintic, duration: 0.02}\nduration: 0.02\n"
+                    "random: {n: 2, sensor_position_noise: {uniform: [0.0, 1e-5]}}\nfixed: {kd: 2e1}\n")
+    sweep = load(path)
+    assert sweep.random[0][1:] == ("uniform", 0.0, 1e-5)
+    assert [values for key, values in sweep.fixed.items() if key.text == "kd"] == [20.0]

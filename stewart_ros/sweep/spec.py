@@ -30,6 +30,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import math
+import re
 from pathlib import Path
 from typing import Any
 
@@ -145,11 +146,23 @@ def _segments(indices: list[int]) -> list[tuple[int, int]]:
     return segments
 
 
+class _SpecLoader(yaml.SafeLoader):
+    """YAML 1.1's safe loader, with YAML 1.2's floats: 1e-5 (no dot) is a number, not the string PyYAML
+    makes of it (a noise of 1e-5 is how anyone writes it)."""
+
+
+_SpecLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*\.[0-9_]*(?:[eE][-+]?[0-9]+)?|[0-9][0-9_]*[eE][-+]?[0-9]+|\.[0-9_]+(?:[eE][-+]?[0-9]+)?"
+               r"|\.(?:inf|Inf|INF))$|^\.(?:nan|NaN|NAN)$"),
+    list("-+0123456789."))
+
+
 def load(path: str | Path) -> Sweep:
     """The Sweep of a spec file; SpecError (naming the key) or PlatformError for what is wrong."""
     path = Path(path)
     try:
-        document = yaml.safe_load(path.read_text())
+        document = yaml.load(path.read_text(), Loader=_SpecLoader)
     except OSError as error:
         raise SpecError(f"{path}: cannot read the spec: {error.strerror}") from None
     except yaml.YAMLError as error:
