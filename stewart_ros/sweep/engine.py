@@ -344,25 +344,35 @@ def _take(iterator, count: int) -> list:
     return items
 
 
+# The Dask settings of a LocalCluster the sweep starts (and of its client): see open_cluster.
+QUIET_DASK = {"distributed.worker.profile.enabled": False, "distributed.admin.tick.interval": "1s",
+              "distributed.admin.system-monitor.interval": "5s"}
+
+
 def open_cluster(address: str):
     """(client, close, start-up seconds) of --dask ADDRESS: "local" or "local:N" starts a LocalCluster of N
     worker processes (default: one per core), one thread each; another address is an existing
     scheduler's (tcp://HOST:PORT). The workers load the batch kernels before the first chunk."""
     import logging
 
+    import dask
     from distributed import Client, LocalCluster
 
     started = time.perf_counter()
     cluster = None
-    if address == "local" or address.startswith("local:"):
-        count = address.partition(":")[2]
-        if count and not (count.isdigit() and int(count) >= 1):
-            raise SpecError(f"--dask {address}: expected local or local:N with N >= 1 workers")
-        cluster = LocalCluster(n_workers=int(count) if count else os.cpu_count() or 1, threads_per_worker=1, processes=True,
-                               dashboard_address=":0", silence_logs=logging.ERROR)  # any free port: others may run one
-        client = Client(cluster)
-    else:
-        client = Client(address, timeout=30)
+    # Dask's housekeeping costs CPU beside the kernels: its statistical profiler samples each worker's
+    # task thread every 10 ms, and the event loops tick every 20 ms (together 5-7 % of a core per
+    # process here, idle). A sweep's tasks are long and opaque: neither tells anything about them.
+    with dask.config.set(QUIET_DASK):
+        if address == "local" or address.startswith("local:"):
+            count = address.partition(":")[2]
+            if count and not (count.isdigit() and int(count) >= 1):
+                raise SpecError(f"--dask {address}: expected local or local:N with N >= 1 workers")
+            cluster = LocalCluster(n_workers=int(count) if count else os.cpu_count() or 1, threads_per_worker=1, processes=True,
+                                   dashboard_address=":0", silence_logs=logging.ERROR)  # any free port: others may run one
+            client = Client(cluster)
+        else:
+            client = Client(address, timeout=30)
     client.run(warm_worker)
 
     def close() -> None:
