@@ -100,7 +100,7 @@ def _one_run_closed_loop(constants, loads, x, desired, kp, kd, h, out):
     out[:] = state
 
 
-def peer(quick: bool) -> list[str]:
+def peer(quick: bool, folder: Path) -> list[str]:
     """rollout against mujoco.rollout, one thread each, CPU time per step."""
     import mujoco
     from mujoco import rollout as mujoco_rollout
@@ -127,7 +127,7 @@ def peer(quick: bool) -> list[str]:
             f"{ratio:.1f}x its throughput (target >= {TARGETS['peer']:g}x: {verdict(ratio >= TARGETS['peer'])})"]
 
 
-def floors(quick: bool) -> list[str]:
+def floors(quick: bool, folder: Path) -> list[str]:
     """The per-run step of a batch of 256 against one run's physics looped in a compiled kernel."""
     platform = paper_platform()
     constants, loads = packed_constants(platform), no_loads()
@@ -160,7 +160,7 @@ def floors(quick: bool) -> list[str]:
     return lines
 
 
-def threads(quick: bool) -> list[str]:
+def threads(quick: bool, folder: Path) -> list[str]:
     platform = paper_platform()
     state = PlatformState.at_rest(platform.home_position)
     from stewart_ros.model.dynamics import inverse_dynamics
@@ -239,7 +239,6 @@ def sweep_overhead(quick: bool, folder: Path) -> list[str]:
         lines.append(_overhead_line(f"sweep of {which.runs} runs of {which.duration:g} s in this process (2 kernel threads)",
                                     wall, *_read_kernel_clock()[:1], cpu, _read_kernel_clock()[1],
                                     f" (the table and summary.png {timings['assemble']:.1f} s of wall time)"))
-        say(lines[-1])
     client, close, startup = engine.open_cluster("local:2")
     try:
         client.run(_install_kernel_clock)
@@ -278,20 +277,21 @@ def peak_rss(quick: bool, folder: Path) -> list[str]:
             f"{large_rss / small_rss:.2f}; exit codes {a}, {b})"]
 
 
+PARTS = {"peer": peer, "floors": floors, "threads": threads, "sweep": sweep_overhead, "rss": peak_rss}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="smaller batches and sweeps")
+    parser.add_argument("--part", action="append", choices=PARTS, help="measure only this (repeatable; default: all)")
     args = parser.parse_args()
     say(f"bench_batch: {measured_when()}; python {host.python_version()}, numpy {np.__version__}")
     lines = []
-    for part in (peer, floors, threads):
-        lines += part(args.quick)
-        say(lines[-1])
     with tempfile.TemporaryDirectory() as directory:
-        lines += sweep_overhead(args.quick, Path(directory))
-        say(lines[-1])
-        lines += peak_rss(args.quick, Path(directory))
-        say(lines[-1])
+        for name in args.part or PARTS:
+            for line in PARTS[name](args.quick, Path(directory)):
+                lines.append(line)
+                say(line)
     say("")
     say(f"summary ({measured_when()}; this process's CPU {resource.getrusage(resource.RUSAGE_SELF).ru_utime:.0f} s):")
     for line in lines:
