@@ -9,6 +9,7 @@ the ROS tools (ros_cli.py), which start rclpy.
     stewart-ros paper [-o DIR]
     stewart-ros urdf [--params PLATFORM.yaml] [-o FILE.urdf] [--base-frame F] [--platform-frame F]
     stewart-ros geometry -o PLATFORM.yaml [...] | platform [--params ...] | workspace [...] | demo [...]
+    stewart-ros sweep SPEC.yaml -o DIR [--dask ADDRESS | --dask local[:N]] [--resume] [--replay I]
 
 Exit codes: 0 success, 2 bad input (the message names the file, line and column), 1 other failure.
 """
@@ -374,9 +375,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     from stewart_ros.bag_cli import add_bag_commands
     from stewart_ros.ros_cli import add_ros_commands
+    from stewart_ros.sweep.cli import add_sweep_command
 
     add_bag_commands(commands)
     add_ros_commands(commands)
+    add_sweep_command(commands)
     return parser
 
 
