@@ -42,6 +42,8 @@
   <exec_depend>python3-dask-pip</exec_depend>
   <exec_depend>python3-distributed-pip</exec_depend>
   <exec_depend>python3-tqdm-pip</exec_depend>
+  <!-- stewart_ros.envs: the Gymnasium environments -->
+  <exec_depend>python3-gymnasium-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-setuptools</test_depend>

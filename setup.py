@@ -33,7 +33,7 @@ setup(
                                                 'tools/browser/package-lock.json']),
     ],
     install_requires=['numpy', 'numba', 'scipy', 'pyyaml', 'matplotlib', 'rerun-sdk', 'rosbags', 'dask',
-                      'distributed', 'tqdm'],
+                      'distributed', 'tqdm', 'gymnasium'],
     # setuptools ignores tests_require; `pip install .[test]` uses this.
     extras_require={'test': ['pytest', 'hypothesis', 'mujoco', 'mcap', 'mcap-ros2-support', 'psutil',
                              'yourdfpy']},
@@ -44,5 +44,8 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': CONSOLE_SCRIPTS,
+        # The environment-plugin group of gym 0.22+ and gymnasium before 1.0 (gymnasium 1.x does not read
+        # it: `import stewart_ros.envs`, or make("stewart_ros.envs:stewart_ros/Track-v0"), registers them).
+        'gymnasium.envs': ['stewart_ros = stewart_ros.envs.registration:register_envs'],
     },
 )

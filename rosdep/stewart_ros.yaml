@@ -1,6 +1,6 @@
 # rosdep keys that stewart_ros's package.xml uses and rosdistro does not define (or, for numba, does
 # not define for Ubuntu noble; for dask and distributed, which must be one release, and tqdm, not at
-# the pinned versions): each installs the PyPI package of requirements.txt with pip.
+# the pinned versions; for gymnasium, not at all): each installs the PyPI package of requirements.txt with pip.
 # Register once, then `rosdep install` resolves them:
 #   echo "yaml file://$PWD/rosdep/stewart_ros.yaml" | sudo tee /etc/ros/rosdep/sources.list.d/50-stewart-ros.list
 #   rosdep update
@@ -34,6 +34,16 @@ python3-tqdm-pip:
   ubuntu:
     pip:
       packages: [tqdm]
+python3-gymnasium-pip:
+  debian:
+    pip:
+      packages: [gymnasium]
+  fedora:
+    pip:
+      packages: [gymnasium]
+  ubuntu:
+    pip:
+      packages: [gymnasium]
 python3-mcap-pip:
   debian:
     pip:

@@ -40,6 +40,7 @@ MODULE_KEYS = {
     'dask': 'python3-dask-pip',
     'distributed': 'python3-distributed-pip',
     'tqdm': 'python3-tqdm-pip',
+    'gymnasium': 'python3-gymnasium-pip',
     'mujoco': 'python3-mujoco-pip',
     'mcap': 'python3-mcap-pip',
     'mcap_ros2': 'python3-mcap-ros2-support-pip',

@@ -12,9 +12,9 @@ import time
 import numpy as np
 
 
-def compile_kernels(integrators=("rk4", "semi-implicit", "paper-euler")) -> float:
-    """Compile or load every kernel (of the simulation only for the given integrators); returns the
-    seconds it took."""
+def compile_kernels(integrators=("rk4", "semi-implicit", "paper-euler"), envs: bool = False) -> float:
+    """Compile or load every kernel (of the simulation only for the given integrators; those of the
+    Gymnasium environments, stewart_ros.envs, with ``envs``); returns the seconds it took."""
     started = time.perf_counter()
     from stewart_ros.model.dynamics import dynamics_terms, forward_acceleration, inverse_dynamics, packed_constants
     from stewart_ros.model.integrators import PaperEulerState, PlatformState, paper_euler_step, rk4_step, semi_implicit_euler_step
@@ -78,8 +78,24 @@ def compile_kernels(integrators=("rk4", "semi-implicit", "paper-euler")) -> floa
         loop = ClosedLoop(simulation, controller, 1_000_000)
         for _ in range(3):
             loop.step()
+    if envs:
+        _compile_env_kernels()
     return time.perf_counter() - started
 
 
+def _compile_env_kernels() -> None:
+    """The environments' step, serial and parallel, with and without plant models (one signature each)."""
+    from stewart_ros.envs.single import HoldEnv
+    from stewart_ros.envs.vector import TrackVectorEnv
+
+    for threads in (1, None):
+        envs = TrackVectorEnv(2, duration=0.002, threads=threads)
+        envs.reset(seed=0)
+        envs.step(np.zeros((2, 6)))
+    env = HoldEnv(duration=0.002)
+    env.reset(seed=0)
+    env.step(np.zeros(6))
+
+
 if __name__ == "__main__":
-    print(f"numba kernels compiled and cached ({compile_kernels():.1f} s)")
+    print(f"numba kernels compiled and cached ({compile_kernels(envs=True):.1f} s)")
