@@ -14,8 +14,8 @@ from gymnasium.utils.env_checker import check_env
 import stewart_ros
 import stewart_ros.envs  # noqa: F401  (registers the environments)
 from stewart_ros.envs.options import RANDOMIZATION
-from stewart_ros.envs.spaces import OBSERVATION
 from stewart_ros.envs.single import HoldEnv, TrackEnv
+from stewart_ros.envs.spaces import OBSERVATION
 from stewart_ros.model.dynamics import inverse_dynamics
 from stewart_ros.model.integrators import PlatformState
 from stewart_ros.model.trajectories import PaperSectionIV
@@ -136,11 +136,12 @@ def test_holding_forces_hold_home_and_end_stops_terminate():
     assert truncated and not terminated and reward > 0.999  # at rest in equilibrium, up to the effort term
     assert np.abs(observation[OBSERVATION.position_error]).max() < 1e-9
     env.reset(seed=0)
-    for step in range(500):
+    steps = 0
+    terminated = False
+    while not terminated and steps < 500:
         _, _, terminated, truncated, info = env.step(np.full(6, platform.max_force))  # all legs out: to the stops
-        if terminated:
-            break
-    assert terminated and not truncated and info["end_stop_contacts"] > 0 and step < 200
+        steps += 1
+    assert terminated and not truncated and info["end_stop_contacts"] > 0 and steps < 200
 
 
 def test_hold_draws_payload_wrench_and_randomisation_from_its_seed():
