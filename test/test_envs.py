@@ -197,3 +197,38 @@ def test_rgb_array_draws_the_legs_coloured_by_force():
     assert image.shape == (240, 320, 3) and image.dtype == np.uint8
     colours = {tuple(c) for c in image.reshape(-1, 3)}
     assert (220, 30, 30) in colours and (30, 90, 230) in colours  # full red and blue legs at 0.1 max_force
+
+
+def _readme_table(heading: str) -> list[list[str]]:
+    """The rows (cells) of the first table after the line that starts with ``heading`` in the README."""
+    lines = (stewart_ros_root() / "README.md").read_text().splitlines()
+    start = next(k for k, line in enumerate(lines) if line.startswith(heading))
+    first = next(k for k in range(start, len(lines)) if lines[k].startswith("|"))
+    rows = []
+    for line in lines[first + 2:]:
+        if not line.startswith("|"):
+            break
+        rows.append([cell.strip() for cell in line.strip("|").split("|")])
+    return rows
+
+
+def stewart_ros_root():
+    from pathlib import Path
+
+    return Path(__file__).resolve().parent.parent
+
+
+def test_the_readme_tables_are_the_spaces_and_the_options():
+    import dataclasses
+
+    from stewart_ros.envs.options import EnvOptions
+    from stewart_ros.envs.spaces import UNITS
+
+    rows = _readme_table("The observation (36 numbers")
+    assert [row[1].strip("`") for row in rows] == list(OBSERVATION._fields)
+    for elements, name, unit, _ in rows:
+        index = getattr(OBSERVATION, name.strip("`"))
+        first, last = (int(v) for v in elements.split("-"))
+        assert (first, last + 1) == (index.start, index.stop) and unit == UNITS[name.strip("`")], name
+    documented = {name.strip("` ") for row in _readme_table("The options (keyword arguments") for name in row[0].split(",")}
+    assert documented == {f.name for f in dataclasses.fields(EnvOptions)} - {"task"} | {"autoreset_mode", "threads"}
