@@ -1,12 +1,14 @@
-"""``stewart-ros``: the offline command line (no ROS needed).
+"""``stewart-ros``: the offline command line (no ROS needed), and the demo, the bag verbs (bag_cli.py) and
+the ROS tools (ros_cli.py), which start rclpy.
 
-    stewart-ros inverse TRAJ.csv -o FORCES.csv [--params PLATFORM.yaml]
+    stewart-ros inverse TRAJ.csv -o FORCES.csv [--params PLATFORM.yaml] [--allow-outside-stroke]
     stewart-ros forward FORCES.csv -o TRAJ.csv [--params ...] [--initial-state TRAJ.csv]
                         [--integrator rk4|semi-implicit|paper-euler] [--dt S] [--interp cubic|linear|zoh]
     stewart-ros simulate TRAJ.csv -o RUN.csv [--params ...] [--kp KP] [--kd KD] [--control-period S]
                          [--physics-step S] [--integrator ...] [--duration S]
     stewart-ros paper [-o DIR]
     stewart-ros urdf [--params PLATFORM.yaml] [-o FILE.urdf] [--base-frame F] [--platform-frame F]
+    stewart-ros geometry -o PLATFORM.yaml [...] | platform [--params ...] | workspace [...] | demo [...]
     stewart-ros sweep SPEC.yaml -o DIR [--dask ADDRESS | --dask local[:N]] [--resume] [--replay I]
 
 Exit codes: 0 success, 2 bad input (the message names the file, line and column), 1 other failure.
@@ -23,27 +25,37 @@ from pathlib import Path
 
 import numpy as np
 
-from stewart_ros import csv_io
-from stewart_ros.model.dynamics import inverse_dynamics
-from stewart_ros.model.integrators import INTEGRATORS, INTERPOLATIONS, PlatformState, integrate, interpolated_forces
-from stewart_ros.model.kinematics import leg_lengths
-from stewart_ros.model.platform import PlatformError, default_platform_path, load_platform
-from stewart_ros.model.trajectories import TrajectorySample
+# The model (numba, scipy) is imported where a command needs it: the ROS tools, which do not, start
+# 1.5 s sooner (stewart_ros.ros_cli).
 
 
 def _platform(args):
+    from stewart_ros.model.platform import default_platform_path, load_platform
+
     return load_platform(args.params or default_platform_path())
 
 
-def _with_lengths(columns: dict, platform, sample: TrajectorySample) -> dict:
+def _with_lengths(columns: dict, platform, sample) -> dict:
+    from stewart_ros import csv_io
+    from stewart_ros.model.kinematics import leg_lengths
+
     lengths = leg_lengths(platform, sample.position, sample.rotation)
     columns.update({name: lengths[:, k] for k, name in enumerate(csv_io.LENGTH_COLUMNS)})
     return columns
 
 
 def command_inverse(args) -> int:
+    from stewart_ros import csv_io
+    from stewart_ros.model.dynamics import inverse_dynamics
+    from stewart_ros.sim.controller import Rejected, check_poses
+
     platform = _platform(args)
     times, sample = csv_io.read_trajectory(args.trajectory)
+    if not args.allow_outside_stroke:  # as simulate and the controller refuse such a pose
+        try:
+            check_poses(platform, sample.position, sample.rotation, math.inf, lambda k: f"{args.trajectory}: line {k + 2}")
+        except Rejected as error:
+            raise csv_io.CsvError(f"{error} (--allow-outside-stroke computes its forces all the same)") from None
     forces = inverse_dynamics(platform, *sample)
     if not np.all(np.isfinite(forces)):
         bad = int(np.flatnonzero(~np.all(np.isfinite(forces), axis=1))[0])
@@ -54,6 +66,10 @@ def command_inverse(args) -> int:
 
 
 def command_forward(args) -> int:
+    from stewart_ros import csv_io
+    from stewart_ros.model.integrators import PlatformState, integrate, interpolated_forces
+    from stewart_ros.model.trajectories import TrajectorySample
+
     platform = _platform(args)
     times, forces = csv_io.read_forces(args.forces)
     if args.initial_state:
@@ -74,6 +90,7 @@ def command_forward(args) -> int:
 
 
 def command_simulate(args) -> int:
+    from stewart_ros import csv_io
     from stewart_ros.model.rotations import rotation_angle_between
     from stewart_ros.model.trajectories import SampledTrajectory
     from stewart_ros.sim.api import simulate
@@ -81,7 +98,7 @@ def command_simulate(args) -> int:
     platform = _platform(args)
     times, sample = csv_io.read_trajectory(args.trajectory)
     if times[0] < 0.0:
-        raise csv_io.CsvError(f"{args.trajectory}: line 2, column t: the trajectory starts before t = 0 ({times[0]!r})")
+        raise csv_io.CsvError(f"{args.trajectory}: line 2, column t: the trajectory starts before t = 0 ({float(times[0])!r})")
     try:
         trajectory = SampledTrajectory(times, *sample)
         run = simulate(trajectory, platform=platform, kp=args.kp, kd=args.kd, control_period=args.control_period,
@@ -155,6 +172,7 @@ def command_urdf(args) -> int:
 def command_geometry(args) -> int:
     from stewart_ros.bags.outputs import write_bytes_atomically
     from stewart_ros.model.geometry import SymmetricLayout, platform_yaml, symmetric_platform
+    from stewart_ros.model.platform import load_platform
 
     template = _platform(args)
     layout = SymmetricLayout(base_radius=args.base_radius, platform_radius=args.platform_radius,
@@ -169,6 +187,27 @@ def command_geometry(args) -> int:
     write_bytes_atomically(Path(args.output), platform_yaml(platform, header).encode())
     load_platform(args.output)  # read back: what the nodes will read
     print(f"wrote {args.output}")
+    return 0
+
+
+def command_platform(args) -> int:
+    from stewart_ros import platform_report
+    from stewart_ros.model.rotations import quaternion_to_matrix
+
+    platform = _platform(args)
+    position = None if args.position is None else np.array(args.position, dtype=float)
+    rotation = None
+    if args.orientation is not None:
+        x, y, z, w = args.orientation
+        norm = math.sqrt(x * x + y * y + z * z + w * w)
+        if not (np.all(np.isfinite(args.orientation)) and abs(norm - 1.0) <= 1e-3):
+            print(f"error: --orientation must be a unit quaternion x y z w, got norm {norm:g}", file=sys.stderr)
+            return 2
+        rotation = quaternion_to_matrix(np.array([w, x, y, z]) / norm)
+    if position is not None and not np.all(np.isfinite(position)):
+        print("error: --position must be three finite numbers (m)", file=sys.stderr)
+        return 2
+    print(platform_report.report(platform, args.params or "the paper's platform", position, rotation))
     return 0
 
 
@@ -195,10 +234,15 @@ GEOMETRY_OPTIONS = ("platform_mass", "cylinder_mass", "piston_mass", "cylinder_c
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from stewart_ros import csv_io
+    from stewart_ros.model.integrators import INTEGRATORS, INTERPOLATIONS
+
     parser = argparse.ArgumentParser(
         prog="stewart-ros",
-        description="Offline tools of stewart_ros: inverse and forward dynamics of a Stewart platform on "
-        "CSV files (SI units), and the reproduction of Jing & Li (2022).",
+        description="The stewart_ros command: offline tools (inverse and forward dynamics and the closed loop of "
+        "a Stewart platform on CSV files, SI units; the reproduction of Jing & Li (2022); platform files), the "
+        "demo over ROS 2, bags without rosbag2, and topic, param, service and diagnostics tools for "
+        "installations without the ros2 CLI.",
         epilog="CSV contract: trajectory columns " + ",".join(csv_io.TRAJECTORY_COLUMNS)
         + "; force columns " + ",".join(csv_io.FORCE_COLUMNS) + ". Extra columns are allowed.",
     )
@@ -208,9 +252,14 @@ def build_parser() -> argparse.ArgumentParser:
 
     inverse = commands.add_parser("inverse", parents=[params], help="leg forces of a trajectory (eq. 22)",
                                   description="Leg forces (N) that produce each row of a trajectory CSV, by "
-                                  "inverse dynamics (paper eq. 22). Writes t,f1..f6 and leg lengths l1..l6 (m).")
+                                  "inverse dynamics (paper eq. 22). Writes t,f1..f6 and leg lengths l1..l6 (m). "
+                                  "Exit code 2 for a pose whose legs are outside the platform's stroke limits, "
+                                  "naming the line and the leg.")
     inverse.add_argument("trajectory", metavar="TRAJ.csv", help="trajectory CSV (pose, twist, accelerations)")
     inverse.add_argument("-o", "--output", required=True, metavar="FORCES.csv", help="output force CSV")
+    inverse.add_argument("--allow-outside-stroke", action="store_true",
+                         help="compute the forces of poses whose legs are outside the stroke limits too (refused by "
+                         "default, as simulate and the nodes refuse them)")  # fmt: skip
     inverse.set_defaults(run=command_inverse)
 
     forward = commands.add_parser("forward", parents=[params], help="platform motion under leg forces (eq. 24)",
@@ -300,6 +349,17 @@ def build_parser() -> argparse.ArgumentParser:
                               help="SI units, as in the platform file (default: from --params)")
     geometry.set_defaults(run=command_geometry)
 
+    platform = commands.add_parser(
+        "platform", parents=[params], help="what a controller needs of a platform: pose, legs, holding forces",
+        description="Print, as YAML, what a controller's author needs of a platform file at a pose (default: home): "
+        "the pose, the six leg lengths, the stroke, the leg forces that hold the platform at rest there, max_force, "
+        "cond(J) and the masses. SI units, base frame, legs leg_1..leg_6 in the order of the file's base_points.")
+    platform.add_argument("--position", type=float, nargs=3, metavar=("X", "Y", "Z"),
+                          help="m, the platform frame's origin in base (default: the file's home_position)")
+    platform.add_argument("--orientation", type=float, nargs=4, metavar=("X", "Y", "Z", "W"),
+                          help="unit quaternion (default: 0 0 0 1)")
+    platform.set_defaults(run=command_platform)
+
     workspace = commands.add_parser(
         "workspace", parents=[params], help="where the platform can go, and at what cost",
         description="The constant-orientation workspace at the home orientation (stewart_ros/model/workspace.py): "
@@ -314,19 +374,29 @@ def build_parser() -> argparse.ArgumentParser:
     workspace.set_defaults(run=command_workspace)
 
     from stewart_ros.bag_cli import add_bag_commands
+    from stewart_ros.ros_cli import add_ros_commands
     from stewart_ros.sweep.cli import add_sweep_command
 
     add_bag_commands(commands)
+    add_ros_commands(commands)
     add_sweep_command(commands)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    from stewart_ros import ros_cli
+
+    argv = sys.argv[1:] if argv is None else argv
     try:  # stacks on demand, as the nodes have them (a hung `bag record`)
         faulthandler.register(signal.SIGUSR1, all_threads=True)
     except ValueError:  # io.UnsupportedOperation: called in-process with a stderr that has no file
         pass
+    if argv[:1] in ([name] for name in ros_cli.COMMANDS):
+        return ros_cli.main(argv)  # without the model's imports
+    from stewart_ros import csv_io
+    from stewart_ros.model.platform import PlatformError
+
+    args = build_parser().parse_args(argv)
     for option in ("dt", "control_period", "physics_step", "duration"):
         value = getattr(args, option, None)
         if value is not None and not (np.isfinite(value) and value > 0):

@@ -6,10 +6,12 @@ from __future__ import annotations
 import argparse
 import faulthandler
 import os
+import shutil
 import signal
 import sys
 import threading
 import time
+from pathlib import Path
 from typing import Callable
 
 import rclpy
@@ -69,12 +71,13 @@ def run(node_factory: Callable[[], Node], node_name: str, summary: str, table: l
     kills a node that does not stop. Meant as a process's main, not to be called twice in one process."""
     argv = sys.argv if argv is None else argv
     non_ros = rclpy.utilities.remove_ros_args(argv)[1:]
-    parser = argparse.ArgumentParser(prog=f"ros2 run stewart_ros {node_name}", add_help=False)
+    program = program_name(argv[0] if argv else "", node_name)
+    parser = argparse.ArgumentParser(prog=program, add_help=False)
     parser.add_argument("-h", "--help", action="store_true")
     known, unknown = parser.parse_known_args(non_ros)
     if known.help:
         try:
-            print(help_text(node_name, summary, table, live))
+            print(help_text(node_name, summary, table, live, program))
         except BrokenPipeError:  # `--help | head`
             pass
         return 0
@@ -141,12 +144,30 @@ def run(node_factory: Callable[[], Node], node_name: str, summary: str, table: l
     return 0
 
 
+def program_name(argv0: str, node_name: str) -> str:
+    """How the node was started, for its usage line: the ros2 run form for the executable ros2 run
+    starts (<prefix>/lib/stewart_ros/NAME), ``python -m MODULE`` for a module, else the command as
+    typed (its bare name when that is what PATH finds)."""
+    path = Path(argv0)
+    if path.parent.name == "stewart_ros" and path.parent.parent.name == "lib":
+        return f"ros2 run stewart_ros {node_name}"
+    if path.suffix == ".py":
+        parts = path.resolve().with_suffix("").parts
+        if "stewart_ros" in parts:
+            return f"python -m {'.'.join(parts[len(parts) - 1 - parts[::-1].index('stewart_ros'):])}"
+    if path.is_absolute() and (found := shutil.which(path.name)) and Path(found).resolve() == path.resolve():
+        return path.name
+    return argv0 or node_name
+
+
 class _WarmUp(threading.Thread):
     def __init__(self, warm_up: Callable[[], float], node_name: str):
         super().__init__(name="warm-up", daemon=True)
         self.warm_up, self.node_name, self.error = warm_up, node_name, None
 
     def run(self) -> None:
+        from stewart_ros.model.jit import cache_report
+
         logger = rclpy.logging.get_logger(self.node_name)
         started = time.monotonic()
         logger.info("compiling or loading the numba kernels")
@@ -155,7 +176,11 @@ class _WarmUp(threading.Thread):
         except BaseException as error:  # raised again in the main thread
             self.error = error
             return
-        logger.info(f"numba kernels ready in {time.monotonic() - started:.1f} s")
+        # Loaded or compiled, how many and why: a cache that cannot serve (a read-only install,
+        # another CPU, changed sources) costs tens of seconds at each start, and says so.
+        report = cache_report()
+        summary = report.summary(time.monotonic() - started)
+        (logger.warning if report.compiled else logger.info)(summary)
 
 
 def _start_warm_up(warm_up: Callable[[], float], node_name: str) -> _WarmUp:

@@ -42,6 +42,7 @@ from stewart_ros.ros.parameters import (
     with_payload,
 )
 from stewart_ros.ros.topics import BEST_EFFORT_COMMAND_QOS, COMMAND_QOS, ListenedPublisher
+from stewart_ros.ros.viewer_stream import DesiredStream, StateStream
 from stewart_ros.ros.viewer_topics import Snapshot, ViewerTopics
 from stewart_ros.sim.closed_loop import ClosedLoop
 from stewart_ros.sim.simulation import CommandRejected, Simulation, SimulationConfig
@@ -98,6 +99,7 @@ class SimulatorNode(Node):
                                  ListenedPublisher(self, Odometry, "ground_truth/platform/odom"),
                                  ListenedPublisher(self, PoseStamped, "ground_truth/platform/pose"),
                                  ListenedPublisher(self, TwistStamped, "ground_truth/platform/twist"))  # fmt: skip
+        self.viewer_stream = StateStream(self, p["viewer_stream_rate"])
         self.loop = self.motion_input = None
         if self.in_process:
             self.controller = make_controller(self.platform, p, log)
@@ -105,6 +107,7 @@ class SimulatorNode(Node):
             self.force_publisher = ListenedPublisher(self, Float64MultiArray, "leg_forces")
             self.desired_pose_publisher = ListenedPublisher(self, PoseStamped, "platform/desired_pose")
             self.desired_twist_publisher = ListenedPublisher(self, TwistStamped, "platform/desired_twist")
+            self.desired_stream = DesiredStream(self, p["viewer_stream_rate"])
         self.viewer_topics = ViewerTopics(self, self.platform, p["base_frame"], p["platform_frame"], p["viewer_rate"],
                                           self._snapshot, self._desired_pose if self.in_process else None)  # fmt: skip
         self._thread = None
@@ -371,6 +374,9 @@ class SimulatorNode(Node):
                     simulation.measured_leg_lengths, simulation.measured_leg_rates, simulation.applied, stamp)))
             if simulation.sensors is not None:
                 self._truth(outgoing, stamp)
+            self.viewer_stream.pack(outgoing, messages, x, stamp, simulation.measured_leg_lengths,
+                                    simulation.measured_leg_rates, simulation.applied, simulation.step_start_ns,
+                                    simulation.step_command)
             # The state of a step before its time: a timer-driven controller on sim time that wakes
             # at the tick finds the state of that tick (in lockstep the command then advances it).
             if self.clock_publisher is not None and self.clock_publisher.subscribers:
@@ -418,6 +424,10 @@ class SimulatorNode(Node):
             self.desired_pose_publisher.publish(self.state_messages.pose(desired, t_ns))
         if self.desired_twist_publisher.subscribers:
             self.desired_twist_publisher.publish(self.state_messages.twist(desired, t_ns))
+        outgoing = []
+        self.desired_stream.pack(outgoing, self.state_messages, desired, t_ns)
+        for publisher, data in outgoing:
+            publisher.publish(data)
 
     def diagnostic_status(self, full_period: bool) -> tuple[str, str, dict]:
         """Level, message and values; full_period: a second has passed since the last publication, so

@@ -1,20 +1,26 @@
 """Compile the numba kernels, or load them from their on-disk cache: ``python -m stewart_ros.sim.warmup``.
 
-`make venv` runs this once; every node calls ``compile_kernels`` before it subscribes to anything, so
-that no kernel is compiled (tens of seconds on a slow machine) inside a callback of a running loop.
+Installing the package runs this on the built package (setup.py's build_py step, so `colcon build`,
+`pip install --no-build-isolation` and `make venv` leave a warm cache next to the installed sources);
+every node calls ``compile_kernels`` before it subscribes to anything, so that no kernel is compiled
+(tens of seconds on a slow machine) inside a callback of a running loop, and logs what
+stewart_ros.model.jit.cache_report says: how many kernels were loaded and how many compiled, and why.
 Each signature the package calls is exercised, by running the code that calls it.
 """
 
 from __future__ import annotations
 
+import sys
 import time
 
 import numpy as np
 
 
-def compile_kernels(integrators=("rk4", "semi-implicit", "paper-euler"), envs: bool = False) -> float:
+def compile_kernels(integrators=("rk4", "semi-implicit", "paper-euler"), platform_file=None, envs: bool = False) -> float:
     """Compile or load every kernel (of the simulation only for the given integrators; those of the
-    Gymnasium environments, stewart_ros.envs, with ``envs``); returns the seconds it took."""
+    Gymnasium environments, stewart_ros.envs, with ``envs``); returns the seconds it took.
+    ``platform_file``: the platform YAML to run them on (default: the installed paper platform; the
+    build gives the source tree's, whose share directory is not installed yet)."""
     started = time.perf_counter()
     from stewart_ros.model.dynamics import dynamics_terms, forward_acceleration, inverse_dynamics, packed_constants
     from stewart_ros.model.integrators import PaperEulerState, PlatformState, paper_euler_step, rk4_step, semi_implicit_euler_step
@@ -28,7 +34,12 @@ def compile_kernels(integrators=("rk4", "semi-implicit", "paper-euler"), envs: b
     from stewart_ros.sim.sensors import SensorConfig
     from stewart_ros.sim.simulation import Simulation, SimulationConfig
 
-    platform = paper_platform()
+    if platform_file is None:
+        platform = paper_platform()
+    else:
+        from stewart_ros.model.platform import load_platform
+
+        platform = load_platform(platform_file)
     state = PlatformState.at_rest(platform.home_position)
     zero = np.zeros(3)
     tau = inverse_dynamics(platform, *state, zero, zero)
@@ -70,7 +81,13 @@ def compile_kernels(integrators=("rk4", "semi-implicit", "paper-euler"), envs: b
     from stewart_ros.sim.batch import rollout, simulate_batch
 
     rollout([platform, platform], state, np.full((2, 3, 6), 1.0), actuators=[ActuatorConfig(), plant.actuators])
-    simulate_batch(trajectory, duration=0.003, sensors=[SensorConfig(), plant.sensors], actuators=plant.actuators)
+    simulate_batch(trajectory, duration=0.003, platform=platform, sensors=[SensorConfig(), plant.sensors], actuators=plant.actuators)
+    # A sweep's figures of its rows, and the leg rates of a replayed run's states.
+    from stewart_ros.model.kinematics import legs_of_states
+    from stewart_ros.model.tracking import warm_tracking
+
+    warm_tracking()
+    legs_of_states(packed_constants(platform), state.packed()[None], np.empty((1, 6)), np.empty((1, 6)))
     for integrator in integrators:
         simulation = Simulation(platform, SimulationConfig(integrator=integrator, commands_expire=False))
         controller = Controller(platform)
@@ -79,23 +96,48 @@ def compile_kernels(integrators=("rk4", "semi-implicit", "paper-euler"), envs: b
         for _ in range(3):
             loop.step()
     if envs:
-        _compile_env_kernels()
+        _compile_env_kernels(platform)
     return time.perf_counter() - started
 
 
-def _compile_env_kernels() -> None:
+def _compile_env_kernels(platform) -> None:
     """The environments' step, serial and parallel, with and without plant models (one signature each)."""
     from stewart_ros.envs.single import HoldEnv
     from stewart_ros.envs.vector import TrackVectorEnv
 
     for threads in (1, None):
-        envs = TrackVectorEnv(2, duration=0.002, threads=threads)
+        envs = TrackVectorEnv(2, duration=0.002, threads=threads, platform=platform)
         envs.reset(seed=0)
         envs.step(np.zeros((2, 6)))
-    env = HoldEnv(duration=0.002)
+    env = HoldEnv(duration=0.002, platform=platform)
     env.reset(seed=0)
     env.step(np.zeros(6))
 
 
+def main(argv: list[str]) -> int:
+    """``python -m stewart_ros.sim.warmup [PLATFORM.yaml]``: compile or load every kernel, say which."""
+    from stewart_ros.model.jit import HAVE_NUMBA, cache_report
+
+    if not HAVE_NUMBA:
+        print("numba is not installed: nothing to compile")
+        return 3  # what setup.py's build step tells from a failure
+    try:  # the environments' kernels (stewart_ros.envs needs gymnasium, which a build may not have yet)
+        import gymnasium  # noqa: F401
+    except ImportError as error:
+        print(f"the environments' kernels are not compiled ({error}): the first environment compiles them")
+        envs = False
+    else:
+        envs = True
+    seconds = compile_kernels(platform_file=argv[0] if argv else None, envs=envs)
+    try:  # the nodes' message decoders (stewart_ros.ros needs the ROS message packages)
+        from stewart_ros.ros.conversions import warm_up_decoders
+    except ImportError as error:
+        print(f"the ROS message decoders' kernel is not compiled ({error}): the nodes compile it at their first start")
+    else:
+        seconds += warm_up_decoders()
+    print(cache_report().summary(seconds))
+    return 0
+
+
 if __name__ == "__main__":
-    print(f"numba kernels compiled and cached ({compile_kernels(envs=True):.1f} s)")
+    raise SystemExit(main(sys.argv[1:]))

@@ -17,16 +17,16 @@ reduction per run, so a run's figures are the same bits from a batch and from it
 
 from __future__ import annotations
 
-import math
 from typing import NamedTuple
 
 import numpy as np
+
+from stewart_ros.model.tracking import FIGURES, FIGURES_SIZE, run_figures_into
 
 METRICS = ("max_position_error", "rms_position_error", "max_orientation_error", "rms_orientation_error", "peak_force",
            "rms_force", "peak_power", "end_stop_contacts", "settling_time", "failed")
 UNITS = {"max_position_error": "m", "rms_position_error": "m", "max_orientation_error": "rad", "rms_orientation_error": "rad",
          "peak_force": "N", "rms_force": "N", "peak_power": "W", "end_stop_contacts": "", "settling_time": "s", "failed": ""}
-_SQRT8 = math.sqrt(8.0)
 
 
 def columns(names) -> list[str]:
@@ -42,111 +42,63 @@ def columns(names) -> list[str]:
 
 
 class Rows(NamedTuple):
-    """What the figures are computed from, a leading axis of rows (or (runs, rows) for the elementwise
-    part): base frame, SI units."""
+    """What the figures are computed from, (runs, rows, ...) arrays: base frame, SI units."""
 
-    times: np.ndarray  # s
-    position: np.ndarray  # (..., 3)
-    rotation: np.ndarray  # (..., 3, 3)
-    velocity: np.ndarray  # (..., 3)
-    angular_velocity: np.ndarray  # (..., 3)
-    applied: np.ndarray  # (..., 6) N
-    desired_position: np.ndarray  # (..., 3)
-    desired_rotation: np.ndarray  # (..., 3, 3)
+    times: np.ndarray  # (B, N) s
+    position: np.ndarray  # (B, N, 3)
+    rotation: np.ndarray  # (B, N, 3, 3)
+    applied: np.ndarray  # (B, N, 6) N
+    leg_rates: np.ndarray  # (B, N, 6) m/s
+    desired_position: np.ndarray  # (B, N, 3)
+    desired_rotation: np.ndarray  # (B, N, 3, 3)
 
 
-def position_errors(rows: Rows) -> np.ndarray:
-    """|p_d - p| per row, m (sums written out: the same bits for any leading shape)."""
-    d = rows.desired_position - rows.position
-    return np.sqrt(d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1] + d[..., 2] * d[..., 2])
+def _rows_array(array: np.ndarray, tail: tuple[int, ...]) -> np.ndarray:
+    """C order, float64 and writable: the one type run_figures_into is compiled for."""
+    return np.require(array, dtype=float, requirements=("C", "W")).reshape(array.shape[:2] + tail)
 
 
-def orientation_errors(rows: Rows) -> np.ndarray:
-    """The angle of R_d R^T per row, rad: 2 asin(|R_d - R|_F / sqrt(8)), exact to the last bits near 0."""
-    d = (rows.desired_rotation - rows.rotation).reshape(rows.rotation.shape[:-2] + (9,))
-    total = d[..., 0] * d[..., 0]
-    for k in range(1, 9):
-        total = total + d[..., k] * d[..., k]
-    return 2.0 * np.arcsin(np.minimum(np.sqrt(total) / _SQRT8, 1.0))
+def _desired(array: np.ndarray) -> np.ndarray:
+    """One motion broadcast over the runs as that one motion (1, N, ...): not copied B times."""
+    return array[:1] if array.shape[0] > 1 and array.strides[0] == 0 else array
 
 
-def leg_rates(rows: Rows, base_points: np.ndarray, platform_points: np.ndarray) -> np.ndarray:
-    """l_i' (..., 6), m/s: s_i . (v + w x b_i), b_i = R B_i, s_i along p + b_i - A_i (eqs. 1-6), for the
-    hinge points (..., 6, 3) broadcast against the rows."""
-    R = rows.rotation[..., None, :, :]
-    B, A = platform_points, base_points
-    b = [R[..., a, 0] * B[..., 0] + R[..., a, 1] * B[..., 1] + R[..., a, 2] * B[..., 2] for a in range(3)]
-    p, v, w = (x[..., None, :] for x in (rows.position, rows.velocity, rows.angular_velocity))
-    d = [p[..., a] + b[a] - A[..., a] for a in range(3)]
-    length = np.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
-    hinge = [v[..., 0] + (w[..., 1] * b[2] - w[..., 2] * b[1]), v[..., 1] + (w[..., 2] * b[0] - w[..., 0] * b[2]),
-             v[..., 2] + (w[..., 0] * b[1] - w[..., 1] * b[0])]
-    return (d[0] * hinge[0] + d[1] * hinge[1] + d[2] * hinge[2]) / length
-
-
-def powers(rows: Rows, rates: np.ndarray) -> np.ndarray:
-    """sum_i |tau_i l_i'| per row, W."""
-    terms = np.abs(rows.applied * rates)
-    total = terms[..., 0]
-    for i in range(1, 6):
-        total = total + terms[..., i]
-    return total
-
-
-class Elementwise(NamedTuple):
-    """The per-row figures a run's metrics reduce."""
-
-    position: np.ndarray
-    orientation: np.ndarray
-    power: np.ndarray
-
-
-def elementwise(rows: Rows, base_points: np.ndarray, platform_points: np.ndarray) -> Elementwise:
-    return Elementwise(position_errors(rows), orientation_errors(rows), powers(rows, leg_rates(rows, base_points, platform_points)))
-
-
-def reduce_run(names, rows: Rows, per_row: Elementwise, count: int, reference_end: float, tolerance: tuple[float, float],
-               contacts: int, failure: str) -> dict:
-    """The metrics of one run from its first ``count`` rows (``rows`` and ``per_row`` of this run alone)."""
-    n = count
-    out: dict = {}
-    position, orientation = per_row.position[:n], per_row.orientation[:n]
-    applied = np.ascontiguousarray(rows.applied[:n])
-    for name in names:
-        if name == "max_position_error":
-            out[name] = float(np.max(position)) if n else math.nan
-        elif name == "rms_position_error":
-            out[name] = float(np.sqrt(np.mean(position * position))) if n else math.nan
-        elif name == "max_orientation_error":
-            out[name] = float(np.max(orientation)) if n else math.nan
-        elif name == "rms_orientation_error":
-            out[name] = float(np.sqrt(np.mean(orientation * orientation))) if n else math.nan
-        elif name == "peak_force":
-            legs = np.max(np.abs(applied), axis=0) if n else np.full(6, math.nan)
-            out[name] = float(np.max(legs))
-            out.update({f"peak_force_{i + 1}": float(legs[i]) for i in range(6)})
-        elif name == "rms_force":
-            out[name] = float(np.sqrt(np.mean(applied * applied))) if n else math.nan
-        elif name == "peak_power":
-            out[name] = float(np.max(per_row.power[:n])) if n else math.nan
-        elif name == "end_stop_contacts":
-            out[name] = int(contacts)
-        elif name == "settling_time":
-            out[name] = _settling_time(rows.times[:n], position, orientation, reference_end, tolerance, bool(failure))
-        elif name == "failed":
-            out[name], out["failure"] = bool(failure), failure
-    return out
-
-
-def _settling_time(times, position, orientation, reference_end, tolerance, failed: bool) -> float:
-    """s from the desired motion's end to the first row after which every row is within the tolerance;
-    0 where all are from the end on; NaN where the last row is not, no row is after the end, or the run
-    stopped early."""
-    after = times >= reference_end - 1e-9
-    if failed or not after.any():
-        return math.nan
-    outside = after & ((position > tolerance[0]) | (orientation > tolerance[1]))
-    if not outside.any():
-        return 0.0
-    last = int(np.flatnonzero(outside)[-1])
-    return math.nan if last + 1 == len(times) else float(times[last + 1] - reference_end)
+def compute(names, rows: Rows, counts, reference_end: float, tolerance: tuple[float, float], contacts, failures) -> dict[str, list]:
+    """The metrics (columns(names)) of B runs: run b from its first counts[b] rows, with its end-stop
+    contacts and failure ("" for none). One pass of run_figures_into over each run's rows, in order:
+    the same bits for a run in a batch and alone (B = 1)."""
+    counts = np.ascontiguousarray(counts, dtype=np.int64)
+    failed = np.array([bool(f) for f in failures], dtype=bool)
+    figures = np.empty((len(counts), FIGURES_SIZE))
+    run_figures_into(_rows_array(rows.times, ()), _rows_array(rows.position, (3,)), _rows_array(rows.rotation, (3, 3)),
+                     _rows_array(_desired(rows.desired_position), (3,)), _rows_array(_desired(rows.desired_rotation), (3, 3)),
+                     _rows_array(rows.applied, (6,)), _rows_array(rows.leg_rates, (6,)), counts, float(reference_end),
+                     float(tolerance[0]), float(tolerance[1]), failed, figures)
+    n = counts.astype(float)
+    out: dict[str, list] = {}
+    with np.errstate(invalid="ignore", divide="ignore"):  # a run with no rows: NaN already
+        for name in names:
+            if name == "max_position_error":
+                out[name] = figures[:, FIGURES.max_position]
+            elif name == "rms_position_error":
+                out[name] = np.sqrt(figures[:, FIGURES.sum_position] / n)
+            elif name == "max_orientation_error":
+                out[name] = figures[:, FIGURES.max_orientation]
+            elif name == "rms_orientation_error":
+                out[name] = np.sqrt(figures[:, FIGURES.sum_orientation] / n)
+            elif name == "peak_force":
+                legs = figures[:, FIGURES.peak_force:FIGURES.peak_force + 6]
+                out[name] = np.max(legs, axis=1)
+                out.update({f"peak_force_{i + 1}": legs[:, i] for i in range(6)})
+            elif name == "rms_force":
+                out[name] = np.sqrt(figures[:, FIGURES.sum_force] / (6.0 * n))
+            elif name == "peak_power":
+                out[name] = figures[:, FIGURES.max_power]
+            elif name == "settling_time":
+                out[name] = figures[:, FIGURES.settling_time]
+    result: dict[str, list] = {name: [float(v) for v in values] for name, values in out.items()}
+    if "end_stop_contacts" in names:
+        result["end_stop_contacts"] = [int(c) for c in contacts]
+    if "failed" in names:
+        result["failed"], result["failure"] = failed.tolist(), list(failures)
+    return {name: result[name] for name in columns(names)}
