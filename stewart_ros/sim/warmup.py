@@ -115,19 +115,17 @@ def _compile_env_kernels(platform) -> None:
 
 
 def main(argv: list[str]) -> int:
-    """``python -m stewart_ros.sim.warmup [PLATFORM.yaml]``: compile or load every kernel, say which."""
+    """``python -m stewart_ros.sim.warmup [--envs] [PLATFORM.yaml]``: compile or load every kernel (with
+    --envs also those of the Gymnasium environments), say which."""
     from stewart_ros.model.jit import HAVE_NUMBA, cache_report
 
     if not HAVE_NUMBA:
         print("numba is not installed: nothing to compile")
         return 3  # what setup.py's build step tells from a failure
-    try:  # the environments' kernels (stewart_ros.envs needs gymnasium, which a build may not have yet)
-        import gymnasium  # noqa: F401
-    except ImportError as error:
-        print(f"the environments' kernels are not compiled ({error}): the first environment compiles them")
-        envs = False
-    else:
-        envs = True
+    # The environments' kernels (~1-2 min to compile) only when asked (`make venv`): a package build
+    # leaves them to the first environment, as a build may not have gymnasium.
+    envs = "--envs" in argv
+    argv = [a for a in argv if a != "--envs"]
     seconds = compile_kernels(platform_file=argv[0] if argv else None, envs=envs)
     try:  # the nodes' message decoders (stewart_ros.ros needs the ROS message packages)
         from stewart_ros.ros.conversions import warm_up_decoders
