@@ -156,15 +156,23 @@ class Engine:
             count = max(int(periods[b]), 1)
             noise[b, :count, : self.draws[b]] = rngs[b].standard_normal((count, int(self.draws[b])))
         kernel = step_envs_serial if self.threads == 1 else step_envs
-        if self.threads not in (None, 1):
+        arguments = (self._constants_view, self.loads, self._controller_view, self.controller_loads, self.control,
+                     self.methods, self.actuator_params, self.actuator_on, self.actuator_state, self.actuator_times,
+                     self.actuator_commands, self.actuator_ring, self.sensor_params, self.sensor_on, self.sensor_times,
+                     self.sensor_values, self.sensor_ring, self.x, self.legs, self.limits, self.clock, self.status,
+                     self.measured, self.feedback, self.command, self.desired, self.rows, forces, self.residual, periods,
+                     noise, self.observation, self.terms)
+        if self.threads in (None, 1):
+            kernel(*arguments)
+        else:  # numba's thread count is the process's: set for this call only
             import numba
 
+            before = numba.get_num_threads()
             numba.set_num_threads(self.threads)
-        kernel(self._constants_view, self.loads, self._controller_view, self.controller_loads, self.control, self.methods,
-               self.actuator_params, self.actuator_on, self.actuator_state, self.actuator_times, self.actuator_commands,
-               self.actuator_ring, self.sensor_params, self.sensor_on, self.sensor_times, self.sensor_values,
-               self.sensor_ring, self.x, self.legs, self.limits, self.clock, self.status, self.measured, self.feedback,
-               self.command, self.desired, self.rows, forces, self.residual, periods, noise, self.observation, self.terms)
+            try:
+                kernel(*arguments)
+            finally:
+                numba.set_num_threads(before)
         if np.any(self.status[:, FAULT] == LINE_FULL):
             raise RuntimeError("a delay line was sized too small for the steps (a bug)")
         self.steps[stepped] += 1

@@ -52,7 +52,8 @@ def forces_of(actions, shape: tuple[int, ...], action: str, max_force: float) ->
                          f"got {array.shape}")
     if not np.all(np.isfinite(array)):
         raise ValueError(f"action: not finite: {array.tolist()}")
-    return array * max_force if action == "normalized" else array
+    # C order, float64: the layout the kernel was compiled for (another would compile it again)
+    return np.ascontiguousarray(array * max_force if action == "normalized" else array, dtype=np.float64)
 
 
 def render_fps(options: EnvOptions) -> float:
