@@ -14,10 +14,11 @@ from gymnasium.utils.env_checker import check_env
 import stewart_ros
 import stewart_ros.envs  # noqa: F401  (registers the environments)
 from stewart_ros.envs.options import RANDOMIZATION
-from stewart_ros.envs.single import HoldEnv, TrackEnv
+from stewart_ros.envs.single import ROW, HoldEnv, TrackEnv
 from stewart_ros.envs.spaces import OBSERVATION
 from stewart_ros.model.dynamics import inverse_dynamics
 from stewart_ros.model.integrators import PlatformState
+from stewart_ros.model.layout import SAMPLE, STATE
 from stewart_ros.model.trajectories import PaperSectionIV
 
 IDS = ("stewart_ros/Track-v0", "stewart_ros/Hold-v0")
@@ -96,16 +97,16 @@ def test_the_observation_holds_what_its_table_says():
         observation, *_ = env.step(np.full(6, 3.0))
     engine = env.engine
     x, desired = engine.x[0], engine.desired[0, engine.rows[0]]
-    rotation, desired_rotation = x[3:12].reshape(3, 3), desired[3:12].reshape(3, 3)
-    assert np.allclose(observation[OBSERVATION.position_error], desired[:3] - x[:3], atol=1e-15)
+    rotation, desired_rotation = x[STATE.rotation].reshape(3, 3), desired[SAMPLE.rotation].reshape(3, 3)
+    assert np.allclose(observation[OBSERVATION.position_error], desired[SAMPLE.position] - x[STATE.position], atol=1e-15)
     from scipy.spatial.transform import Rotation
     turn = Rotation.from_matrix(desired_rotation @ rotation.T).as_rotvec()
     assert np.allclose(observation[OBSERVATION.orientation_error], turn, atol=1e-12)
-    assert np.array_equal(observation[OBSERVATION.velocity], x[12:15])
+    assert np.array_equal(observation[OBSERVATION.velocity], x[STATE.velocity])
     platform = env.options.platform
     legs = x[:3] + platform.platform_points @ rotation.T - platform.base_points
     assert np.allclose(observation[OBSERVATION.leg_lengths], np.linalg.norm(legs, axis=1), atol=1e-15)
-    assert np.array_equal(observation[OBSERVATION.reference_acceleration], desired[18:21])
+    assert np.array_equal(observation[OBSERVATION.reference_acceleration], desired[SAMPLE.acceleration])
 
 
 def test_zero_residual_tracks_as_simulate_does():
@@ -148,12 +149,16 @@ def test_hold_draws_payload_wrench_and_randomisation_from_its_seed():
     env = HoldEnv(duration=0.01)
     env.reset(seed=11)
     engine = env.engine
-    first = (engine.constants[0].copy(), engine.loads[0].copy(), engine.actuator_params[0].copy(), engine.sensor_params[0].copy())
+
+    def rows():
+        return tuple(array[ROW].copy() for array in (engine.constants, engine.loads, engine.actuator_params,
+                                                     engine.sensor_params))
+
+    first = rows()
     env.reset(seed=12)
-    second = (engine.constants[0].copy(), engine.loads[0].copy(), engine.actuator_params[0].copy(), engine.sensor_params[0].copy())
+    second = rows()
     env.reset(seed=11)
-    assert all(np.array_equal(a, b) for a, b in zip(first, (engine.constants[0], engine.loads[0], engine.actuator_params[0],
-                                                            engine.sensor_params[0])))
+    assert all(np.array_equal(a, b) for a, b in zip(first, rows()))
     assert all(not np.array_equal(a, b) for a, b in zip(first, second))
     assert np.any(first[1][:6] != 0) and engine.sensor_on[0] and engine.actuator_on[0]
     # the controller's model stays the nominal platform: the payload is unknown to it

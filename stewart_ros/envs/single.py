@@ -31,6 +31,7 @@ from stewart_ros.envs.spaces import action_space, observation_space
 from stewart_ros.sim.env_kernels import ORIENTATION_ERROR, POSITION_ERROR, STOPPED
 
 RENDER_MODES = ["rgb_array"]
+ROW = 0  # the single environment is the engine's only row
 RESET_OPTIONS = ("reference",)
 
 
@@ -107,7 +108,7 @@ class StewartEnv(gymnasium.Env):
         if self.render_mode != "rgb_array":
             return None
         engine = self.engine
-        return draw_platform(engine.constants[0], engine.x[0], engine.command[0], engine.max_force)
+        return draw_platform(engine.constants[ROW], engine.x[ROW], engine.command[ROW], engine.max_force)
 
 
 class TrackEnv(StewartEnv):

@@ -28,36 +28,16 @@ simulator clamps a command.
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
 import numpy as np
 from gymnasium import spaces
 
-from stewart_ros.model.layout import _laid_out
-from stewart_ros.sim.env_kernels import OBSERVATION_SIZE
+from stewart_ros.sim.env_kernels import OBSERVATION, OBSERVATION_SIZE
 
 ACTIONS = ("force", "normalized")
 
 
-class ObservationLayout(NamedTuple):
-    """Of an observation (OBSERVATION_SIZE), base frame, SI units (the table of the module docstring)."""
-
-    position_error: slice  # (3,) m, p_d - p
-    orientation_error: slice  # (3,) rad, log(R_d R^T)
-    velocity: slice  # (3,) m/s
-    angular_velocity: slice  # (3,) rad/s
-    leg_lengths: slice  # (6,) m
-    leg_rates: slice  # (6,) m/s
-    reference_velocity: slice  # (3,) m/s
-    reference_angular_velocity: slice  # (3,) rad/s
-    reference_acceleration: slice  # (3,) m/s^2
-    reference_angular_acceleration: slice  # (3,) rad/s^2
-
-
-OBSERVATION, _SIZE = _laid_out(ObservationLayout, position_error=3, orientation_error=3, velocity=3, angular_velocity=3,
-                               leg_lengths=6, leg_rates=6, reference_velocity=3, reference_angular_velocity=3,
-                               reference_acceleration=3, reference_angular_acceleration=3)
-assert _SIZE == OBSERVATION_SIZE, "the kernel writes the observation in this layout"
+# The observation's fields by name (the kernel's layout, which writes them): OBSERVATION.velocity, ...
+__all__ = ["ACTIONS", "BOUNDS", "OBSERVATION", "OBSERVATION_SIZE", "UNITS", "action_space", "observation_space"]
 
 # The unit of each field, for the docs and the tables (msg_docs style).
 UNITS = {"position_error": "m", "orientation_error": "rad", "velocity": "m/s", "angular_velocity": "rad/s",

@@ -14,11 +14,13 @@ environment keeps between steps (its state, actuator and sensor lines, clock) ar
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import prange
 
 from stewart_ros.model.jit import njit
-from stewart_ros.model.layout import CONTROL, PLATFORM, SAMPLE, SENSOR, STATE, STATE_SIZE
+from stewart_ros.model.layout import CONTROL, PLATFORM, SAMPLE, SENSOR, STATE, STATE_SIZE, _laid_out
 from stewart_ros.model.rotations import log_so3_into
 from stewart_ros.sim.batch_kernels import CONTACTS, FAILED_AT, FAULT, FAULT_TIME_NS, LINE_FULL, _clamped, _command_of, _step
 from stewart_ros.sim.sensors import MEASUREMENT_SIZE, delay_measurement, measure_into
@@ -27,7 +29,29 @@ from stewart_ros.sim.simulation import _OK
 # The columns of ``terms``: the reward's inputs at the end of a step, and whether it ends the episode.
 POSITION_ERROR, ORIENTATION_ERROR, EFFORT, STOPPED = range(4)
 TERMS_SIZE = 4
-OBSERVATION_SIZE = 36
+
+
+class ObservationLayout(NamedTuple):
+    """Of an observation (OBSERVATION_SIZE), base frame, SI units (stewart_ros.envs.spaces documents it)."""
+
+    position_error: slice  # (3,) m, p_d - p
+    orientation_error: slice  # (3,) rad, log(R_d R^T)
+    velocity: slice  # (3,) m/s
+    angular_velocity: slice  # (3,) rad/s
+    leg_lengths: slice  # (6,) m
+    leg_rates: slice  # (6,) m/s
+    reference_velocity: slice  # (3,) m/s
+    reference_angular_velocity: slice  # (3,) rad/s
+    reference_acceleration: slice  # (3,) m/s^2
+    reference_angular_acceleration: slice  # (3,) rad/s^2
+
+
+OBSERVATION, OBSERVATION_SIZE = _laid_out(ObservationLayout, position_error=3, orientation_error=3, velocity=3,
+                                          angular_velocity=3, leg_lengths=6, leg_rates=6, reference_velocity=3,
+                                          reference_angular_velocity=3, reference_acceleration=3,
+                                          reference_angular_acceleration=3)
+# A measurement (sensors.MEASUREMENT_SIZE): the state, then the leg lengths, then the leg rates.
+_LENGTHS, _RATES = STATE_SIZE, STATE_SIZE + 6
 
 # ``periods[b]``: SKIP leaves environment b alone; OBSERVE (a reset one) measures and observes only.
 SKIP, OBSERVE = -1, 0
@@ -50,19 +74,19 @@ def _observe(b, measured, desired, row, controller_constants, controller_loads, 
     position_error, orientation_error = 0.0, 0.0
     for a in range(3):
         e = sample[SAMPLE.position.start + a] - p[a]
-        obs[a] = e
-        obs[3 + a] = turn[a]
+        obs[OBSERVATION.position_error.start + a] = e
+        obs[OBSERVATION.orientation_error.start + a] = turn[a]
         position_error += e * e
         orientation_error += turn[a] * turn[a]
-        obs[6 + a] = m[STATE.velocity.start + a]
-        obs[9 + a] = m[STATE.angular_velocity.start + a]
-        obs[24 + a] = sample[SAMPLE.velocity.start + a]
-        obs[27 + a] = sample[SAMPLE.angular_velocity.start + a]
-        obs[30 + a] = sample[SAMPLE.acceleration.start + a]
-        obs[33 + a] = sample[SAMPLE.angular_acceleration.start + a]
+        obs[OBSERVATION.velocity.start + a] = m[STATE.velocity.start + a]
+        obs[OBSERVATION.angular_velocity.start + a] = m[STATE.angular_velocity.start + a]
+        obs[OBSERVATION.reference_velocity.start + a] = sample[SAMPLE.velocity.start + a]
+        obs[OBSERVATION.reference_angular_velocity.start + a] = sample[SAMPLE.angular_velocity.start + a]
+        obs[OBSERVATION.reference_acceleration.start + a] = sample[SAMPLE.acceleration.start + a]
+        obs[OBSERVATION.reference_angular_acceleration.start + a] = sample[SAMPLE.angular_acceleration.start + a]
     for i in range(6):
-        obs[12 + i] = m[STATE_SIZE + i]
-        obs[18 + i] = m[STATE_SIZE + 6 + i]
+        obs[OBSERVATION.leg_lengths.start + i] = m[_LENGTHS + i]
+        obs[OBSERVATION.leg_rates.start + i] = m[_RATES + i]
     terms[b, POSITION_ERROR] = np.sqrt(position_error)
     terms[b, ORIENTATION_ERROR] = np.sqrt(orientation_error)
     answer = np.empty(6)
@@ -77,7 +101,7 @@ def _measure(b, x, legs, sensor_params, sensor_on, noise, j, t_ns, sensor_times,
     sensors), drawing noise[b, j]. False when the sensor's delay line is full (a caller's bug)."""
     if not sensor_on[b]:
         measured[b, :STATE_SIZE] = x[b]
-        measured[b, STATE_SIZE:] = legs[b]
+        measured[b, _LENGTHS:] = legs[b]
         return True
     taken = np.empty(MEASUREMENT_SIZE)
     measure_into(sensor_params[b], noise[b, j], x[b], legs[b, :6], legs[b, 6:], taken)
