@@ -16,10 +16,11 @@ import time
 import numpy as np
 
 
-def compile_kernels(integrators=("rk4", "semi-implicit", "paper-euler"), platform_file=None) -> float:
-    """Compile or load every kernel (of the simulation only for the given integrators); returns the
-    seconds it took. ``platform_file``: the platform YAML to run them on (default: the installed
-    paper platform; the build gives the source tree's, whose share directory is not installed yet)."""
+def compile_kernels(integrators=("rk4", "semi-implicit", "paper-euler"), platform_file=None, envs: bool = False) -> float:
+    """Compile or load every kernel (of the simulation only for the given integrators; those of the
+    Gymnasium environments, stewart_ros.envs, with ``envs``); returns the seconds it took.
+    ``platform_file``: the platform YAML to run them on (default: the installed paper platform; the
+    build gives the source tree's, whose share directory is not installed yet)."""
     started = time.perf_counter()
     from stewart_ros.model.dynamics import dynamics_terms, forward_acceleration, inverse_dynamics, packed_constants
     from stewart_ros.model.integrators import PaperEulerState, PlatformState, paper_euler_step, rk4_step, semi_implicit_euler_step
@@ -94,17 +95,38 @@ def compile_kernels(integrators=("rk4", "semi-implicit", "paper-euler"), platfor
         loop = ClosedLoop(simulation, controller, 1_000_000)
         for _ in range(3):
             loop.step()
+    if envs:
+        _compile_env_kernels(platform)
     return time.perf_counter() - started
 
 
+def _compile_env_kernels(platform) -> None:
+    """The environments' step, serial and parallel, with and without plant models (one signature each)."""
+    from stewart_ros.envs.single import HoldEnv
+    from stewart_ros.envs.vector import TrackVectorEnv
+
+    for threads in (1, None):
+        envs = TrackVectorEnv(2, duration=0.002, threads=threads, platform=platform)
+        envs.reset(seed=0)
+        envs.step(np.zeros((2, 6)))
+    env = HoldEnv(duration=0.002, platform=platform)
+    env.reset(seed=0)
+    env.step(np.zeros(6))
+
+
 def main(argv: list[str]) -> int:
-    """``python -m stewart_ros.sim.warmup [PLATFORM.yaml]``: compile or load every kernel, say which."""
+    """``python -m stewart_ros.sim.warmup [--envs] [PLATFORM.yaml]``: compile or load every kernel (with
+    --envs also those of the Gymnasium environments), say which."""
     from stewart_ros.model.jit import HAVE_NUMBA, cache_report
 
     if not HAVE_NUMBA:
         print("numba is not installed: nothing to compile")
         return 3  # what setup.py's build step tells from a failure
-    seconds = compile_kernels(platform_file=argv[0] if argv else None)
+    # The environments' kernels (~1-2 min to compile) only when asked (`make venv`): a package build
+    # leaves them to the first environment, as a build may not have gymnasium.
+    envs = "--envs" in argv
+    argv = [a for a in argv if a != "--envs"]
+    seconds = compile_kernels(platform_file=argv[0] if argv else None, envs=envs)
     try:  # the nodes' message decoders (stewart_ros.ros needs the ROS message packages)
         from stewart_ros.ros.conversions import warm_up_decoders
     except ImportError as error:
