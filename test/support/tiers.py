@@ -18,9 +18,11 @@ from pathlib import Path
 TEST_DIR = Path(__file__).resolve().parent.parent
 
 # Modules whose use puts a test in the dds tier; and names that do so wherever they come from.
-STARTING_MODULES = ("rclpy", "subprocess", "multiprocessing", "stewart_ros.ros.session", "stewart_ros.ros.node_main",
-                    "stewart_ros.demo")
-STARTING_NAMES = frozenset({"Popen", "run_command", "run_commands", "NodeProcess", "Processes", "RosSession"})
+STARTING_MODULES = ("rclpy", "subprocess", "multiprocessing", "dask", "distributed", "stewart_ros.ros.session",
+                    "stewart_ros.ros.node_main", "stewart_ros.demo")
+# Names that start one wherever they come from; with the package's functions that start processes
+# (a Dask cluster: a thread of its own would wait for ever on the refused worker).
+STARTING_NAMES = frozenset({"Popen", "run_command", "run_commands", "NodeProcess", "Processes", "RosSession", "open_cluster"})
 
 
 class _Module:
