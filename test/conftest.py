@@ -36,6 +36,17 @@ def repo_root() -> pathlib.Path:
     return REPO_ROOT
 
 
+@pytest.fixture(scope='session')
+def colcon_workspace(tmp_path_factory):
+    """stewart_ros built with colcon into a fresh workspace, once for the whole run: the packaging
+    tests and the system tests of the built executables share it (a build takes a minute or two)."""
+    from support.workspace import build_workspace
+
+    built = build_workspace(REPO_ROOT, tmp_path_factory.mktemp('colcon_ws'))
+    print(f"\ncolcon build: {built['seconds']:.1f} s")
+    return built
+
+
 @pytest.fixture
 def tmp_workspace(tmp_path: pathlib.Path) -> pathlib.Path:
     """A fresh colcon workspace directory with an empty src/ in it."""

@@ -7,16 +7,12 @@ installed, or executables not where `ros2 run` looks for them.
 """
 import os
 import pathlib
-import shutil
 import sys
 import time
 
 import pytest
 
-from support.workspace import IGNORE as _IGNORE
 from support.workspace import PACKAGE
-from support.workspace import clean_env as _clean_env
-from support.workspace import colcon as _colcon
 from support.workspace import run as _run
 from support.workspace import site_packages as _site_packages
 
@@ -34,34 +30,9 @@ def _declared_console_scripts(src: pathlib.Path, env: dict) -> list[str]:
 
 
 @pytest.fixture(scope='module')
-def colcon_build(repo_root, tmp_path_factory):
-    ws = tmp_path_factory.mktemp('colcon_ws')
-    src = ws / 'src'
-    shutil.copytree(repo_root, src / PACKAGE, ignore=_IGNORE)
-    env = _clean_env(ws)
-    # `colcon list` lives in colcon-package-information, which is not
-    # installed; ask colcon's own package identification (what `colcon list`
-    # and `colcon build` use) for "<name> <type>" instead.
-    listing = _run([sys.executable, '-c',
-                    'from colcon_core.package_identification import '
-                    'get_package_identification_extensions, identify\n'
-                    f'd = identify(get_package_identification_extensions(), '
-                    f'{str(src / PACKAGE)!r})\n'
-                    'print(d.name, f"({d.type})")'],
-                   cwd=ws, env=env).stdout
-    started = time.monotonic()
-    # The build compiles the numba kernels (setup.py's build_py): ~40 s of it on an idle day here.
-    build = _run(_colcon() + ['build', '--base-paths', src,
-                              '--build-base', ws / 'build',
-                              '--install-base', ws / 'install'],
-                 cwd=ws, env=env, timeout=900).stdout
-    print(f'\ncolcon build: {time.monotonic() - started:.1f} s')
-    return {
-        'ws': ws, 'src': src / PACKAGE, 'env': env,
-        'listing': listing, 'build': build,
-        # colcon's default (isolated) layout: one prefix per package.
-        'prefix': ws / 'install' / PACKAGE,
-    }
+def colcon_build(colcon_workspace):
+    """The run's colcon workspace (conftest.colcon_workspace: built once, shared with test_ros_system)."""
+    return colcon_workspace
 
 
 def test_colcon_identifies_ament_python_package(colcon_build):

@@ -12,7 +12,6 @@
 from __future__ import annotations
 
 import pathlib
-import shutil
 import signal
 import sys
 
@@ -51,10 +50,7 @@ from ros_helpers import (
     wait_for_status,
     warm_numba_cache,
 )
-from support.workspace import IGNORE as _IGNORE
 from support.workspace import PACKAGE
-from support.workspace import clean_env as _clean_env
-from support.workspace import colcon as _colcon
 from support.workspace import run as _run
 from support.workspace import site_packages as _site_packages
 
@@ -72,16 +68,11 @@ def compiled_kernels():
 
 
 @pytest.fixture(scope="module")
-def installed(repo_root, tmp_path_factory):
-    """stewart_ros built with colcon into a temporary workspace, once; the environment that
-    `source install/setup.bash` would give (AMENT_PREFIX_PATH, PYTHONPATH) plus this run's ROS
-    domain and log directory."""
-    ws = tmp_path_factory.mktemp("colcon_ws")
-    shutil.copytree(repo_root, ws / "src" / PACKAGE, ignore=_IGNORE)
-    env = _clean_env(ws)
-    _run(_colcon() + ["build", "--base-paths", ws / "src", "--build-base", ws / "build",
-                      "--install-base", ws / "install"], cwd=ws, env=env, timeout=300)  # fmt: skip
-    prefix = ws / "install" / PACKAGE
+def installed(colcon_workspace):
+    """stewart_ros built with colcon (the run's workspace, conftest.colcon_workspace); the environment
+    that `source install/setup.bash` would give (AMENT_PREFIX_PATH, PYTHONPATH)."""
+    ws, prefix = colcon_workspace["ws"], colcon_workspace["prefix"]
+    env = dict(colcon_workspace["env"])
     env.update(AMENT_PREFIX_PATH=str(prefix), PYTHONPATH=str(_site_packages(prefix)), PYTHONUNBUFFERED="1")
     return {"ws": ws, "prefix": prefix, "env": env}
 

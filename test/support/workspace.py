@@ -47,3 +47,27 @@ def site_packages(prefix: pathlib.Path) -> pathlib.Path:
     found = sorted(prefix.glob('lib/python3*/site-packages'))
     assert found, f'no lib/python3*/site-packages under {prefix}'
     return found[0]
+
+
+def build_workspace(repo_root: pathlib.Path, ws: pathlib.Path) -> dict:
+    """The package copied into ws/src and built there with colcon (``colcon build``'s default,
+    isolated layout): the workspace, the copied source, the clean environment, colcon's
+    identification of the package ("<name> (<type>)"), the build's output, its seconds and the
+    package's install prefix."""
+    import time
+
+    src = ws / 'src'
+    shutil.copytree(repo_root, src / PACKAGE, ignore=IGNORE)
+    env = clean_env(ws)
+    # `colcon list` lives in colcon-package-information, which is not installed; ask colcon's own
+    # package identification (what `colcon list` and `colcon build` use) instead.
+    listing = run([sys.executable, '-c',
+                   'from colcon_core.package_identification import get_package_identification_extensions, identify\n'
+                   f'd = identify(get_package_identification_extensions(), {str(src / PACKAGE)!r})\n'
+                   'print(d.name, f"({d.type})")'], cwd=ws, env=env).stdout
+    started = time.monotonic()
+    # The build compiles the numba kernels (setup.py's build_py).
+    build = run(colcon() + ['build', '--base-paths', src, '--build-base', ws / 'build', '--install-base', ws / 'install'],
+                cwd=ws, env=env, timeout=900).stdout
+    return {'ws': ws, 'src': src / PACKAGE, 'env': env, 'listing': listing, 'build': build,
+            'seconds': time.monotonic() - started, 'prefix': ws / 'install' / PACKAGE}
