@@ -113,5 +113,5 @@ def test_each_viewer_topic_is_its_1khz_topic_thinned(ros):
         applied = np.array(by_stamp["joint_states"][s].effort)  # over the step (s - 1 ms, s]
         np.testing.assert_array_equal(commands[s - MS], applied)
         assert tuple(commands[s - MS]) in sent  # ... and it is a command the controller sent
-    controller.destroy_node()
-    simulator.destroy_node()
+    # Not destroyed here: a callback the executor had taken before remove_node may still run, and
+    # would publish through a destroyed handle. The session's close stops the executor first.
