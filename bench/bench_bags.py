@@ -56,8 +56,9 @@ def timed(command: list, env: dict | None = None, runs: int = 5) -> float:
     times = []
     for _ in range(runs):
         started = time.monotonic()
-        subprocess.run([str(c) for c in command], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env,
-                       check=True)  # fmt: skip
+        subprocess.run(
+            [str(c) for c in command], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env, check=True
+        )
         times.append(time.monotonic() - started)
     return statistics.median(times)
 
@@ -85,21 +86,27 @@ def bench_record_and_play(seconds: float) -> None:
     out = OUT / "record"
     for old in out.glob("bag*"):
         shutil.rmtree(old)
-    nodes = [processes.start_node("simulator", {}, out / "simulator.log", env),
-             processes.start_node("inverse_dynamics", {}, out / "inverse_dynamics.log", env),
-             processes.start_node("trajectory_publisher", {"trajectory": "section4"}, out / "trajectory.log", env)]
+    nodes = [
+        processes.start_node("simulator", {}, out / "simulator.log", env),
+        processes.start_node("inverse_dynamics", {}, out / "inverse_dynamics.log", env),
+        processes.start_node("trajectory_publisher", {"trajectory": "section4"}, out / "trajectory.log", env),
+    ]
     record = [sys.executable, "-m", "stewart_ros.cli", "bag", "record"]
     try:
         for name in ("simulator", "inverse_dynamics"):
             wait_for(out / f"{name}.log", "numba kernels:")
         stops = {}
-        for label, arguments in (("idle (no topic published)", ["idle/none"]), ("busy", []),
-                                 ("busy, --use-sim-time", ["--use-sim-time"])):  # fmt: skip
+        for label, arguments in (
+            ("idle (no topic published)", ["idle/none"]),
+            ("busy", []),
+            ("busy, --use-sim-time", ["--use-sim-time"]),
+        ):
             bag = out / f"bag_{len(stops)}"
             log = out / f"record_{len(stops)}.log"
             with open(log, "w") as stream:
-                recorder = subprocess.Popen([*record, "-o", str(bag), *arguments], stdout=stream,
-                                            stderr=subprocess.STDOUT, env=env)  # fmt: skip
+                recorder = subprocess.Popen(
+                    [*record, "-o", str(bag), *arguments], stdout=stream, stderr=subprocess.STDOUT, env=env
+                )
             wait_for(log, "recording to")
             if label != "idle (no topic published)":
                 wait_for(log, "first message on /platform/pose")
@@ -110,8 +117,14 @@ def bench_record_and_play(seconds: float) -> None:
             stops[label] = time.monotonic() - started
         idle = stops.pop("idle (no topic published)")
         for label, stop_s in stops.items():
-            ROWS.append((f"bag record stop after SIGINT, {label}", f"{stop_s:.2f} s", f"idle recorder {idle:.2f} s",
-                         f"{stop_s / idle:.1f}"))  # fmt: skip
+            ROWS.append(
+                (
+                    f"bag record stop after SIGINT, {label}",
+                    f"{stop_s:.2f} s",
+                    f"idle recorder {idle:.2f} s",
+                    f"{stop_s / idle:.1f}",
+                )
+            )
     finally:
         processes.stop_processes(nodes)
     bag = out / "bag_1"
@@ -120,12 +133,17 @@ def bench_record_and_play(seconds: float) -> None:
     env = environment("play")
     log = out / "replay.log"
     with open(log, "w") as stream:
-        recorder = subprocess.Popen([*record, "-o", str(out / "bag_replay")], stdout=stream, stderr=subprocess.STDOUT,
-                                    env=env)  # fmt: skip
+        recorder = subprocess.Popen(
+            [*record, "-o", str(out / "bag_replay")], stdout=stream, stderr=subprocess.STDOUT, env=env
+        )
     wait_for(log, "recording to")
     started = time.monotonic()
-    player = subprocess.Popen([BIN / "stewart-ros", "bag", "play", str(bag), "--wait-for-subscribers", "20"],
-                              stdout=subprocess.PIPE, text=True, env=env)  # fmt: skip
+    player = subprocess.Popen(
+        [BIN / "stewart-ros", "bag", "play", str(bag), "--wait-for-subscribers", "20"],
+        stdout=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
     lines = []
     for line in player.stdout:  # each line with the time it came
         lines.append((time.monotonic() - started, line))
@@ -139,10 +157,17 @@ def bench_record_and_play(seconds: float) -> None:
     playing = next((t for t, line in lines if line.startswith("playing")), float("nan"))
     ended = next((t for t, line in lines if line.startswith("played")), float("nan"))
     count = len(recorded.messages)
-    ROWS.append((f"bag play, rate 1, {count} messages on {len(recorded.topics)} topics: the pass", f"{played:.3f} s",
-                 f"bag duration {duration:.3f} s", f"{played / duration:.4f}"))  # fmt: skip
-    ROWS.append(("bag play: the whole command", f"{total:.2f} s", f"bag duration {duration:.3f} s",
-                 f"{total / duration:.2f}"))  # fmt: skip
+    ROWS.append(
+        (
+            f"bag play, rate 1, {count} messages on {len(recorded.topics)} topics: the pass",
+            f"{played:.3f} s",
+            f"bag duration {duration:.3f} s",
+            f"{played / duration:.4f}",
+        )
+    )
+    ROWS.append(
+        ("bag play: the whole command", f"{total:.2f} s", f"bag duration {duration:.3f} s", f"{total / duration:.2f}")
+    )
     ROWS.append(("  of which start-up and matching the subscriber (to 'playing')", f"{playing:.2f} s", "", ""))
     ROWS.append(("  of which acknowledgements (pass end to 'played')", f"{ended - playing - played:.2f} s", "", ""))
     ROWS.append(("  of which the exit (after 'played')", f"{total - ended:.2f} s", "", ""))
@@ -186,12 +211,16 @@ def lockstep_rate(env: dict, out: Path, in_process: bool, recorder: bool, second
             log = out / f"record_{tag}.log"
             shutil.rmtree(out / f"bag_{tag}", ignore_errors=True)
             with open(log, "w") as stream:
-                bag_process = subprocess.Popen([sys.executable, "-m", "stewart_ros.cli", "bag", "record", "-o",
-                                                str(out / f"bag_{tag}")], stdout=stream, stderr=subprocess.STDOUT,
-                                               env=env)  # fmt: skip
+                bag_process = subprocess.Popen(
+                    [sys.executable, "-m", "stewart_ros.cli", "bag", "record", "-o", str(out / f"bag_{tag}")],
+                    stdout=stream,
+                    stderr=subprocess.STDOUT,
+                    env=env,
+                )
             wait_for(log, "recording to")
-        nodes.append(processes.start_node("trajectory_publisher", {"trajectory": "section4"}, out / f"trajectory_{tag}.log",
-                                          env))  # fmt: skip
+        nodes.append(
+            processes.start_node("trajectory_publisher", {"trajectory": "section4"}, out / f"trajectory_{tag}.log", env)
+        )
         session.spin_for(3.0)  # the motion started, discovery settled
         factors.clear()
         session.spin_for(seconds)
@@ -205,9 +234,15 @@ def lockstep_rate(env: dict, out: Path, in_process: bool, recorder: bool, second
     if bag_process is not None:
         written = re.search(r"wrote (\d+) messages", (out / f"record_{tag}.log").read_text())
         if written and int(written[1]):
-            ROWS.append((f"  bag record's CPU per message ({'in-process' if in_process else 'two nodes'}, "
-                         f"{written[1]} messages, start-up included)", f"{recorder_cpu / int(written[1]) * 1e6:.0f} us",
-                         "", ""))  # fmt: skip
+            ROWS.append(
+                (
+                    f"  bag record's CPU per message ({'in-process' if in_process else 'two nodes'}, "
+                    f"{written[1]} messages, start-up included)",
+                    f"{recorder_cpu / int(written[1]) * 1e6:.0f} us",
+                    "",
+                    "",
+                )
+            )
     return statistics.median(factors) if factors else float("nan")
 
 
@@ -219,8 +254,15 @@ def bench_lockstep(seconds: float) -> None:
         mark = len(ROWS)
         bare = lockstep_rate(env, out, in_process, False, seconds)
         recorded = lockstep_rate(env, out, in_process, True, seconds)
-        ROWS.insert(mark, (f"lockstep, {name}, with bag record: x real time", f"{recorded:.2f}", f"without {bare:.2f}",
-                     f"{recorded / bare:.2f}"))  # fmt: skip
+        ROWS.insert(
+            mark,
+            (
+                f"lockstep, {name}, with bag record: x real time",
+                f"{recorded:.2f}",
+                f"without {bare:.2f}",
+                f"{recorded / bare:.2f}",
+            ),
+        )
 
 
 def first_start(prefix: Path, env: dict, out: Path) -> tuple[float, str]:
@@ -236,8 +278,10 @@ def first_start(prefix: Path, env: dict, out: Path) -> tuple[float, str]:
     poses = []
     session.node.create_subscription(PoseStamped, "platform/pose", lambda m: poses.append(time.monotonic()), STATE_QOS)
     started = time.monotonic()
-    nodes = [processes.start_process([str(prefix / "lib" / "stewart_ros" / name)], out / f"{name}.log", env)
-             for name in ("simulator", "inverse_dynamics")]  # fmt: skip
+    nodes = [
+        processes.start_process([str(prefix / "lib" / "stewart_ros" / name)], out / f"{name}.log", env)
+        for name in ("simulator", "inverse_dynamics")
+    ]
     try:
         session.spin_until(lambda: bool(poses), 300)
     finally:
@@ -255,24 +299,56 @@ def bench_build() -> None:
     for label, kernels in (("kernels built", "1"), ("kernels not built", "0")):
         workspace = OUT / f"colcon_{kernels}"
         shutil.rmtree(workspace, ignore_errors=True)
-        shutil.copytree(REPO, workspace / "src" / "stewart_ros", ignore=shutil.ignore_patterns(
-            ".git", ".venv", "build", "install", "log", "out", ".test_artifacts", ".pytest_cache", "__pycache__",
-            "*.egg-info", "node_modules"))  # fmt: skip
+        shutil.copytree(
+            REPO,
+            workspace / "src" / "stewart_ros",
+            ignore=shutil.ignore_patterns(
+                ".git",
+                ".venv",
+                "build",
+                "install",
+                "log",
+                "out",
+                ".test_artifacts",
+                ".pytest_cache",
+                "__pycache__",
+                "*.egg-info",
+                "node_modules",
+            ),
+        )
         env = {k: v for k, v in os.environ.items() if k not in ("AMENT_PREFIX_PATH", "PYTHONPATH", "NUMBA_CACHE_DIR")}
         env.update(COLCON_HOME=str(workspace / "colcon_home"), STEWART_ROS_BUILD_KERNELS=kernels)
         started = time.monotonic()
-        subprocess.run([BIN / "colcon", "build"], cwd=workspace, env=env, check=True, stdout=subprocess.DEVNULL,
-                       stderr=subprocess.DEVNULL)  # fmt: skip
+        subprocess.run(
+            [BIN / "colcon", "build"],
+            cwd=workspace,
+            env=env,
+            check=True,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
         build = time.monotonic() - started
         prefix = workspace / "install" / "stewart_ros"
         run_env = environment(f"first_start_{kernels}")
         run_env.update(AMENT_PREFIX_PATH=str(prefix), PYTHONPATH=str(prefix / site))
         results[label] = (build, *first_start(prefix, run_env, OUT / f"first_start_{kernels}"))
     (build_with, start_with, report_with), (build_without, start_without, report_without) = results.values()
-    ROWS.append(("colcon build, fresh workspace, kernels compiled into the install", f"{build_with:.1f} s",
-                 f"without {build_without:.1f} s", f"+{build_with - build_without:.1f} s"))  # fmt: skip
-    ROWS.append(("first platform/pose after starting the nodes of that install", f"{start_with:.2f} s",
-                 f"without {start_without:.2f} s", f"{start_with / start_without:.2f}"))  # fmt: skip
+    ROWS.append(
+        (
+            "colcon build, fresh workspace, kernels compiled into the install",
+            f"{build_with:.1f} s",
+            f"without {build_without:.1f} s",
+            f"+{build_with - build_without:.1f} s",
+        )
+    )
+    ROWS.append(
+        (
+            "first platform/pose after starting the nodes of that install",
+            f"{start_with:.2f} s",
+            f"without {start_without:.2f} s",
+            f"{start_with / start_without:.2f}",
+        )
+    )
     ROWS.append((f"  simulator: {report_with}", "", "", ""))
     ROWS.append((f"  without: {report_without}", "", "", ""))
 

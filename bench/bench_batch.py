@@ -49,8 +49,10 @@ TARGETS = {"peer": 6.0, "floor": 1.25, "threads": 1.6, "overhead": 0.10}
 def measured_when() -> str:
     load = os.getloadavg()
     now = datetime.datetime.now(datetime.timezone.utc).astimezone()
-    return (f"{now:%Y-%m-%d %H:%M %Z}, {os.cpu_count()} cores, load average {load[0]:.2f} / {load[1]:.2f} / "
-            f"{load[2]:.2f} (1, 5, 15 min)")
+    return (
+        f"{now:%Y-%m-%d %H:%M %Z}, {os.cpu_count()} cores, load average {load[0]:.2f} / {load[1]:.2f} / "
+        f"{load[2]:.2f} (1, 5, 15 min)"
+    )
 
 
 def say(text: str) -> None:
@@ -119,12 +121,16 @@ def peer(quick: bool, folder: Path) -> list[str]:
     forces = np.ascontiguousarray(controls[..., run.addresses.actuators])
     start = trajectory(0.0)
     state = PlatformState(start.position, start.rotation, start.velocity, start.angular_velocity)
-    theirs = best(lambda: mujoco_rollout.rollout(model, data, np.tile(initial, (runs, 1)), controls), 3) / (runs * steps)
+    theirs = best(lambda: mujoco_rollout.rollout(model, data, np.tile(initial, (runs, 1)), controls), 3) / (
+        runs * steps
+    )
     ours = best(lambda: rollout(platform, state, forces, 1e-3, threads=1), 3) / (runs * steps)
     ratio = theirs / ours
-    return [f"rollout, one thread, {runs} runs x {steps} RK4 steps of 1 ms: {ours * 1e6:.2f} us per step; mujoco.rollout "
-            f"(mujoco {mujoco.__version__}, its twin: 24 dof, 18 loop constraints) {theirs * 1e6:.2f} us per step: "
-            f"{ratio:.1f}x its throughput (target >= {TARGETS['peer']:g}x: {verdict(ratio >= TARGETS['peer'])})"]
+    return [
+        f"rollout, one thread, {runs} runs x {steps} RK4 steps of 1 ms: {ours * 1e6:.2f} us per step; mujoco.rollout "
+        f"(mujoco {mujoco.__version__}, its twin: 24 dof, 18 loop constraints) {theirs * 1e6:.2f} us per step: "
+        f"{ratio:.1f}x its throughput (target >= {TARGETS['peer']:g}x: {verdict(ratio >= TARGETS['peer'])})"
+    ]
 
 
 def floors(quick: bool, folder: Path) -> list[str]:
@@ -142,21 +148,36 @@ def floors(quick: bool, folder: Path) -> list[str]:
     forces = np.ascontiguousarray(inverse_dynamics(platform, *trajectory(times + 0.5e-3)))
     x, out = state.packed(), np.empty(STATE_SIZE)
     single = best(lambda: _one_run_rk4(constants, loads, x, forces, 1e-3, out), 5) / steps
-    batched = best(lambda: rollout(platform, state, np.broadcast_to(forces, (runs, steps, 6)), 1e-3, threads=1), 3) / (runs * steps)
+    batched = best(lambda: rollout(platform, state, np.broadcast_to(forces, (runs, steps, 6)), 1e-3, threads=1), 3) / (
+        runs * steps
+    )
     desired = np.empty((steps, SAMPLE_SIZE))
     for k, t in enumerate(times):
         sampled.sample_into(float(t), desired[k])
     single_loop = best(lambda: _one_run_closed_loop(constants, loads, x, desired, 2500.0, 100.0, 1e-3, out), 5) / steps
     duration = (steps - 1) * 1e-3
     # The rows a sweep keeps (its metrics need no accelerations, which cost a forward dynamics a row after the loop).
-    loop = best(lambda: simulate_batch(sampled, duration=duration, platform=[platform] * runs, threads=1,
-                                       record=("position", "rotation", "applied", "leg_rates")), 3) / (runs * steps)
+    loop = best(
+        lambda: simulate_batch(
+            sampled,
+            duration=duration,
+            platform=[platform] * runs,
+            threads=1,
+            record=("position", "rotation", "applied", "leg_rates"),
+        ),
+        3,
+    ) / (runs * steps)
     lines = []
-    for what, ours, floor in (("open loop (rollout)", batched, single), ("closed loop (simulate_batch)", loop, single_loop)):
+    for what, ours, floor in (
+        ("open loop (rollout)", batched, single),
+        ("closed loop (simulate_batch)", loop, single_loop),
+    ):
         ratio = ours / floor
-        lines.append(f"{what}, {runs} runs x {steps} steps, one thread: {ours * 1e6:.2f} us per run-step; one run looped in a "
-                     f"compiled kernel {floor * 1e6:.2f} us: {ratio:.2f}x (target <= {TARGETS['floor']:g}x: "
-                     f"{verdict(ratio <= TARGETS['floor'])})")
+        lines.append(
+            f"{what}, {runs} runs x {steps} steps, one thread: {ours * 1e6:.2f} us per run-step; one run looped in a "
+            f"compiled kernel {floor * 1e6:.2f} us: {ratio:.2f}x (target <= {TARGETS['floor']:g}x: "
+            f"{verdict(ratio <= TARGETS['floor'])})"
+        )
     return lines
 
 
@@ -174,10 +195,13 @@ def threads(quick: bool, folder: Path) -> list[str]:
     load_after = os.getloadavg()[0]
     ratio = one / two
     quiet = max(load_before, load_after) < 0.5
-    return [f"rollout, {runs} runs x {steps} steps, wall time: 1 thread {one:.3f} s, 2 threads {two:.3f} s: {ratio:.2f}x the "
-            f"throughput (target >= {TARGETS['threads']:g}x at a load average below 0.5: {verdict(ratio >= TARGETS['threads'])}"
-            f"; the load average was {load_before:.2f} before and {load_after:.2f} after"
-            + ("" if quiet else ", so the machine was not quiet: rerun on a quiet one") + ")"]
+    return [
+        f"rollout, {runs} runs x {steps} steps, wall time: 1 thread {one:.3f} s, 2 threads {two:.3f} s: {ratio:.2f}x the "
+        f"throughput (target >= {TARGETS['threads']:g}x at a load average below 0.5: {verdict(ratio >= TARGETS['threads'])}"
+        f"; the load average was {load_before:.2f} before and {load_after:.2f} after"
+        + ("" if quiet else ", so the machine was not quiet: rerun on a quiet one")
+        + ")"
+    ]
 
 
 def _install_kernel_clock() -> None:
@@ -206,16 +230,26 @@ def _process_cpu() -> float:
     return time.process_time()
 
 
-SWEEP_SPEC = {"trajectory": "section4", "duration": 1.0, "grid": {"kp": [400.0, 900.0, 2500.0, 4000.0]},
-              "random": {"n": 2500, "plant.payload.mass": {"uniform": [0.0, 1.0]}, "sensor_position_noise": {"uniform": [0.0, 2e-6]}},
-              "seed": 1}
+SWEEP_SPEC = {
+    "trajectory": "section4",
+    "duration": 1.0,
+    "grid": {"kp": [400.0, 900.0, 2500.0, 4000.0]},
+    "random": {
+        "n": 2500,
+        "plant.payload.mass": {"uniform": [0.0, 1.0]},
+        "sensor_position_noise": {"uniform": [0.0, 2e-6]},
+    },
+    "seed": 1,
+}
 
 
 def _overhead_line(what: str, wall: float, kernel_wall: float, cpu: float, kernel_cpu: float, extra: str = "") -> str:
     overhead, wall_overhead = cpu / kernel_cpu - 1.0, wall / kernel_wall - 1.0
-    return (f"{what}: CPU {cpu:.1f} s{extra}, of which the batch kernels {kernel_cpu:.1f} s: overhead {100 * overhead:.1f} % "
-            f"(target <= {100 * TARGETS['overhead']:g} %: {verdict(overhead <= TARGETS['overhead'])}); wall {wall:.1f} s "
-            f"against the kernels' {kernel_wall:.1f} s: {100 * wall_overhead:+.1f} %")
+    return (
+        f"{what}: CPU {cpu:.1f} s{extra}, of which the batch kernels {kernel_cpu:.1f} s: overhead {100 * overhead:.1f} % "
+        f"(target <= {100 * TARGETS['overhead']:g} %: {verdict(overhead <= TARGETS['overhead'])}); wall {wall:.1f} s "
+        f"against the kernels' {kernel_wall:.1f} s: {100 * wall_overhead:+.1f} %"
+    )
 
 
 def sweep_overhead(quick: bool, folder: Path) -> list[str]:
@@ -236,9 +270,16 @@ def sweep_overhead(quick: bool, folder: Path) -> list[str]:
         wall_start, cpu_start = time.perf_counter(), time.process_time()
         timings = engine.run_sweep(which, folder / name)
         wall, cpu = time.perf_counter() - wall_start, time.process_time() - cpu_start
-        lines.append(_overhead_line(f"sweep of {which.runs} runs of {which.duration:g} s in this process (2 kernel threads)",
-                                    wall, *_read_kernel_clock()[:1], cpu, _read_kernel_clock()[1],
-                                    f" (the table and summary.png {timings['assemble']:.1f} s of wall time)"))
+        lines.append(
+            _overhead_line(
+                f"sweep of {which.runs} runs of {which.duration:g} s in this process (2 kernel threads)",
+                wall,
+                *_read_kernel_clock()[:1],
+                cpu,
+                _read_kernel_clock()[1],
+                f" (the table and summary.png {timings['assemble']:.1f} s of wall time)",
+            )
+        )
     client, close, startup = engine.open_cluster("local:2")
     try:
         client.run(_install_kernel_clock)
@@ -253,10 +294,18 @@ def sweep_overhead(quick: bool, folder: Path) -> list[str]:
     workers_cpu = sum(workers_after[a] - workers_before[a] for a in workers_after)
     kernel_wall = max(k[0] for k in kernels.values())  # the workers run side by side
     kernel_cpu = sum(k[1] for k in kernels.values())
-    lines.append(_overhead_line(f"the {sweep.runs} runs of {sweep.duration:g} s on a LocalCluster of 2 worker processes "
-                                "(1 kernel thread each)", wall, kernel_wall, client_cpu + workers_cpu, kernel_cpu,
-                                f" (client and scheduler {client_cpu:.1f} s, workers {workers_cpu:.1f} s) after a start-up of "
-                                f"{startup:.1f} s wall (the workers loading the cached kernels)"))
+    lines.append(
+        _overhead_line(
+            f"the {sweep.runs} runs of {sweep.duration:g} s on a LocalCluster of 2 worker processes "
+            "(1 kernel thread each)",
+            wall,
+            kernel_wall,
+            client_cpu + workers_cpu,
+            kernel_cpu,
+            f" (client and scheduler {client_cpu:.1f} s, workers {workers_cpu:.1f} s) after a start-up of "
+            f"{startup:.1f} s wall (the workers loading the cached kernels)",
+        )
+    )
     return lines
 
 
@@ -267,14 +316,19 @@ def peak_rss(quick: bool, folder: Path) -> list[str]:
     for runs in sizes:
         spec = folder / f"rss_{runs}.yaml"
         spec.write_text(yaml.safe_dump(dict(SWEEP_SPEC, duration=0.2, random=dict(SWEEP_SPEC["random"], n=runs // 4))))
-        process = subprocess.Popen([sys.executable, "-m", "stewart_ros.cli", "sweep", str(spec), "-o", str(folder / f"rss_{runs}")],
-                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        process = subprocess.Popen(
+            [sys.executable, "-m", "stewart_ros.cli", "sweep", str(spec), "-o", str(folder / f"rss_{runs}")],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
         _, status, usage = os.wait4(process.pid, 0)
         process.returncode = os.waitstatus_to_exitcode(status)
         figures.append((runs, usage.ru_maxrss / 1024.0, process.returncode))
     (small, small_rss, a), (large, large_rss, b) = figures
-    return [f"peak RSS of `stewart-ros sweep`: {small} runs {small_rss:.0f} MB, {large} runs {large_rss:.0f} MB (ratio "
-            f"{large_rss / small_rss:.2f}; exit codes {a}, {b})"]
+    return [
+        f"peak RSS of `stewart-ros sweep`: {small} runs {small_rss:.0f} MB, {large} runs {large_rss:.0f} MB (ratio "
+        f"{large_rss / small_rss:.2f}; exit codes {a}, {b})"
+    ]
 
 
 PARTS = {"peer": peer, "floors": floors, "threads": threads, "sweep": sweep_overhead, "rss": peak_rss}

@@ -53,12 +53,21 @@ def row(figure: str, value: str, peer: str, ratio: str) -> None:
 def vector_against_batch(n: int, steps: int) -> float:
     platform = stewart_ros.load_platform()
     motion = PaperSectionIV(platform.home_position)
-    stewart_ros.simulate_batch(motion, duration=0.002, platform=[platform] * 2, record=(), threads=1)  # loads the kernels
-    short = _best(lambda: stewart_ros.simulate_batch(motion, duration=0.1, platform=[platform] * n, record=(), threads=1))
-    long = _best(lambda: stewart_ros.simulate_batch(motion, duration=0.1 + steps * 1e-3, platform=[platform] * n, record=(),
-                                                    threads=1))
+    stewart_ros.simulate_batch(
+        motion, duration=0.002, platform=[platform] * 2, record=(), threads=1
+    )  # loads the kernels
+    short = _best(
+        lambda: stewart_ros.simulate_batch(motion, duration=0.1, platform=[platform] * n, record=(), threads=1)
+    )
+    long = _best(
+        lambda: stewart_ros.simulate_batch(
+            motion, duration=0.1 + steps * 1e-3, platform=[platform] * n, record=(), threads=1
+        )
+    )
     batch = (long - short) / (steps * n)
-    envs = gymnasium.make_vec("stewart_ros/Track-v0", num_envs=n, vectorization_mode="vector_entry_point", duration=10.0)
+    envs = gymnasium.make_vec(
+        "stewart_ros/Track-v0", num_envs=n, vectorization_mode="vector_entry_point", duration=10.0
+    )
     holding = np.tile(LegFeedback(platform).holding, (n, 1))
 
     def run():
@@ -68,8 +77,12 @@ def vector_against_batch(n: int, steps: int) -> float:
     envs.reset(seed=0)  # episodes of 10 s: the rounds below stay within one, with no reset
     envs.step(holding)
     native = _best(run, rounds=3) / (steps * n)
-    row(f"native vector env, N = {n}: CPU per env-step", f"{native * 1e6:.2f} us",
-        f"batch per run-step {batch * 1e6:.2f} us", f"{native / batch:.2f} (<= 1.5)")
+    row(
+        f"native vector env, N = {n}: CPU per env-step",
+        f"{native * 1e6:.2f} us",
+        f"batch per run-step {batch * 1e6:.2f} us",
+        f"{native / batch:.2f} (<= 1.5)",
+    )
     return native
 
 
@@ -81,8 +94,12 @@ def vector_against_sync(n: int, steps: int, native: float) -> None:
     sync.step(holding)
     count = max(steps // 10, 5)
     cost = _best(lambda: [sync.step(holding) for _ in range(count)], rounds=2) / (count * n)
-    row(f"native vector env, N = {n}: env-steps/s (CPU)", f"{1 / native:,.0f}", f"SyncVectorEnv {1 / cost:,.0f}",
-        f"{cost / native:.1f}x (>= 20)")
+    row(
+        f"native vector env, N = {n}: env-steps/s (CPU)",
+        f"{1 / native:,.0f}",
+        f"SyncVectorEnv {1 / cost:,.0f}",
+        f"{cost / native:.1f}x (>= 20)",
+    )
 
 
 def single_against_simulate(steps: int) -> None:
@@ -90,9 +107,14 @@ def single_against_simulate(steps: int) -> None:
     motion = PaperSectionIV(platform.home_position, duration=steps * 1e-3)
     stewart_ros.simulate(motion, duration=0.01)
     simulate = _best(lambda: stewart_ros.simulate(motion)) / steps
-    for name, env in (("single env (unwrapped)", TrackEnv(duration=steps * 1e-3, reference=motion)),
-                      ("single env via gymnasium.make", gymnasium.make("stewart_ros/Track-v0", duration=steps * 1e-3,
-                                                                        reference=motion))):
+    for name, env in (
+        ("single env (unwrapped)", TrackEnv(duration=steps * 1e-3, reference=motion)),
+        (
+            "single env via gymnasium.make",
+            gymnasium.make("stewart_ros/Track-v0", duration=steps * 1e-3, reference=motion),
+        ),
+    ):
+
         def episode():
             _, info = env.reset(seed=0)
             truncated = False
@@ -102,7 +124,12 @@ def single_against_simulate(steps: int) -> None:
         episode()
         reset = _best(lambda: env.reset(seed=0))
         cost = (_best(episode) - reset) / steps
-        row(f"{name}: CPU per step", f"{cost * 1e6:.2f} us", f"simulate {simulate * 1e6:.2f} us", f"{cost / simulate:.2f} (<= 3)")
+        row(
+            f"{name}: CPU per step",
+            f"{cost * 1e6:.2f} us",
+            f"simulate {simulate * 1e6:.2f} us",
+            f"{cost / simulate:.2f} (<= 3)",
+        )
 
 
 def learning() -> None:
@@ -118,8 +145,12 @@ def learning() -> None:
         started = time.perf_counter()
         result = cross_entropy_search(envs, platform, seeds, iterations=iterations, population=population)
         took = time.perf_counter() - started
-        row(f"{task}: CEM best return ({iterations} iterations, {took:.0f} s)", f"{result.best_return:.1f}",
-            f"R0 {r0:.1f}, R_CT {r_ct:.1f}", f"{(result.best_return - r0) / (r_ct - r0):.2f} of gap (>= 0.8)")
+        row(
+            f"{task}: CEM best return ({iterations} iterations, {took:.0f} s)",
+            f"{result.best_return:.1f}",
+            f"R0 {r0:.1f}, R_CT {r_ct:.1f}",
+            f"{(result.best_return - r0) / (r_ct - r0):.2f} of gap (>= 0.8)",
+        )
 
 
 def main() -> None:
@@ -128,8 +159,10 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=200)
     parser.add_argument("--learn", action="store_true", help="also the learning table (about a minute)")
     args = parser.parse_args()
-    print(f"bench_envs {datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC, load average "
-          f"{' '.join(f'{x:.2f}' for x in os.getloadavg())}, {os.cpu_count()} cores")
+    print(
+        f"bench_envs {datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC, load average "
+        f"{' '.join(f'{x:.2f}' for x in os.getloadavg())}, {os.cpu_count()} cores"
+    )
     native = vector_against_batch(args.envs, args.steps)
     vector_against_sync(args.envs, args.steps, native)
     single_against_simulate(1000)

@@ -104,7 +104,9 @@ def floor_seconds() -> tuple[float, float]:
     sample = PaperSectionIV(platform.home_position)(0.5)
     state = PlatformState(sample.position, sample.rotation, sample.velocity, sample.angular_velocity)
     tau = inverse_dynamics(platform, *sample)
-    return best_of(lambda: rk4_step(platform, state, 0.0, 1e-3, lambda t: tau)), best_of(lambda: inverse_dynamics(platform, *sample))
+    return best_of(lambda: rk4_step(platform, state, 0.0, 1e-3, lambda t: tau)), best_of(
+        lambda: inverse_dynamics(platform, *sample)
+    )
 
 
 class Graph(Session):
@@ -143,12 +145,16 @@ class Graph(Session):
         return self.spin_until(lambda: (s := self.status.get(name)) and s["_received"] > since and s, timeout)
 
 
-
 def environment(domain: int, section: str) -> tuple[dict, Path]:
     log_dir = OUT / section
     (log_dir / "ros_log").mkdir(parents=True, exist_ok=True)
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-               ROS_LOG_DIR=str(log_dir / "ros_log"), PYTHONUNBUFFERED="1")  # fmt: skip
+    env = dict(
+        os.environ,
+        ROS_DOMAIN_ID=str(domain),
+        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+        ROS_LOG_DIR=str(log_dir / "ros_log"),
+        PYTHONUNBUFFERED="1",
+    )
     return env, log_dir
 
 
@@ -174,33 +180,52 @@ def inprocess(domain: int, seconds: float, floor: float) -> None:
     graph = Graph(domain)
     processes = []
     try:
-        simulator = start_node("simulator", {"mode": "lockstep", "controller": "computed_torque"}, log_dir / "simulator.log", env)
+        simulator = start_node(
+            "simulator", {"mode": "lockstep", "controller": "computed_torque"}, log_dir / "simulator.log", env
+        )
         processes.append(simulator)
         graph.fresh_status("simulator: state", timeout=120.0)
         time.sleep(1.0)
         sim_s, (cpu,) = measure_window(graph, "simulator: state", [simulator.pid], seconds)
         ratio = cpu / (sim_s * 1e3) / floor
-        row("in-process lockstep, no subscriber: CPU per simulated ms", f"{cpu / (sim_s * 1e3) * 1e6:.1f} us",
-            f"floor {floor * 1e6:.1f} us", f"R = {ratio:.2f} (target <= 1.5: {'met' if ratio <= 1.5 else 'MISSED'})")
+        row(
+            "in-process lockstep, no subscriber: CPU per simulated ms",
+            f"{cpu / (sim_s * 1e3) * 1e6:.1f} us",
+            f"floor {floor * 1e6:.1f} us",
+            f"R = {ratio:.2f} (target <= 1.5: {'met' if ratio <= 1.5 else 'MISSED'})",
+        )
         row("in-process lockstep, no subscriber: speed", f"{sim_s / seconds:.2f} x real time")
         for topics, target in (("state", 3.0), ("all", None)):
             observer = start_process([sys.executable, "-c", OBSERVER, topics], log_dir / f"observer_{topics}.log", env)
             processes.append(observer)
             graph.spin_until(lambda: graph.node.count_subscribers("joint_states") >= 1, 60.0)
             time.sleep(3.0)  # discovery of every topic
-            what = "every state topic (pose, twist, joint_states, odom, /clock)" if topics == "state" else \
-                "every topic, commands and desired motion too"  # fmt: skip
+            what = (
+                "every state topic (pose, twist, joint_states, odom, /clock)"
+                if topics == "state"
+                else "every topic, commands and desired motion too"
+            )
             # Two windows: a reliable reader that cannot keep up (a Python observer of a loop that runs
             # many times faster than real time) costs the writer more once its backlog has built up.
             for window in ("first", "second"):
-                sim_s, (cpu, cpu_observer) = measure_window(graph, "simulator: state", [simulator.pid, observer.pid], seconds)
+                sim_s, (cpu, cpu_observer) = measure_window(
+                    graph, "simulator: state", [simulator.pid, observer.pid], seconds
+                )
                 ratio = cpu / (sim_s * 1e3) / floor
                 both = (cpu + cpu_observer) / (sim_s * 1e3) / floor
-                verdict = f"R = {ratio:.2f}" + (f" (target <= {target:g}: {'met' if ratio <= target else 'MISSED'})" if target else "")
-                row(f"in-process lockstep, an observer of {what}, {window} {seconds:g} s: simulator CPU per simulated ms",
-                    f"{cpu / (sim_s * 1e3) * 1e6:.1f} us", f"floor {floor * 1e6:.1f} us",
-                    f"{verdict}; with the observer's own CPU R = {both:.2f}")
-                row(f"  step us ({breakdown(graph.status.get('simulator: state', {}))}); speed", f"{sim_s / seconds:.2f} x real time")
+                verdict = f"R = {ratio:.2f}" + (
+                    f" (target <= {target:g}: {'met' if ratio <= target else 'MISSED'})" if target else ""
+                )
+                row(
+                    f"in-process lockstep, an observer of {what}, {window} {seconds:g} s: simulator CPU per simulated ms",
+                    f"{cpu / (sim_s * 1e3) * 1e6:.1f} us",
+                    f"floor {floor * 1e6:.1f} us",
+                    f"{verdict}; with the observer's own CPU R = {both:.2f}",
+                )
+                row(
+                    f"  step us ({breakdown(graph.status.get('simulator: state', {}))}); speed",
+                    f"{sim_s / seconds:.2f} x real time",
+                )
             stop_processes([observer])
             graph.spin_until(lambda: graph.node.count_subscribers("joint_states") == 0, 60.0)
     finally:
@@ -227,11 +252,16 @@ def twonode(domain: int, seconds: float, floor: float, executor: str) -> float:
         sim_s, (cpu_sim, cpu_ctl) = measure_window(graph, "simulator: state", [simulator.pid, controller.pid], seconds)
         per_ms = lambda cpu: cpu / (sim_s * 1e3) * 1e6  # noqa: E731 (us per simulated ms)
         ratio = (cpu_sim + cpu_ctl) / (sim_s * 1e3) / floor
-        row(f"two-node lockstep ({executor} executor): CPU per simulated ms, simulator + controller",
+        row(
+            f"two-node lockstep ({executor} executor): CPU per simulated ms, simulator + controller",
             f"{per_ms(cpu_sim + cpu_ctl):.0f} us ({per_ms(cpu_sim):.0f} + {per_ms(cpu_ctl):.0f})",
-            f"floor {floor * 1e6:.1f} us", f"R = {ratio:.1f} (target <= 6: {'met' if ratio <= 6 else 'MISSED'})")
-        for name, status_name, cpu in (("simulator", "simulator: state", cpu_sim),
-                                       ("controller", "inverse_dynamics: controller", cpu_ctl)):  # fmt: skip
+            f"floor {floor * 1e6:.1f} us",
+            f"R = {ratio:.1f} (target <= 6: {'met' if ratio <= 6 else 'MISSED'})",
+        )
+        for name, status_name, cpu in (
+            ("simulator", "simulator: state", cpu_sim),
+            ("controller", "inverse_dynamics: controller", cpu_ctl),
+        ):
             status = graph.status.get(status_name, {})
             inside = sum(float(status.get(f"step_us_{k}", "nan")) for k in ("decode", "compute", "encode", "publish"))
             row(f"  {name} per step, us", breakdown(status), f"executor, take and the rest {per_ms(cpu) - inside:.0f}")
@@ -254,12 +284,19 @@ def rcl_floor(domain: int, floor: float) -> float | None:
         row("bare rcl exchange (state + command, no executor)", "did not run")
         return None
     median, p90, cpu = found
-    row("bare rcl exchange (state + command, no executor): round trip", f"median {median * 1e6:.0f} us, p90 {p90 * 1e6:.0f} us",
-        f"at most {1e-3 / median:.2f} x real time")
+    row(
+        "bare rcl exchange (state + command, no executor): round trip",
+        f"median {median * 1e6:.0f} us, p90 {p90 * 1e6:.0f} us",
+        f"at most {1e-3 / median:.2f} x real time",
+    )
     # What two processes spend per step on the exchange alone, in units of the floor: the least R
     # a two-node loop can reach with these messages, this middleware and rclpy.
-    row("bare rcl exchange: CPU per round trip, both processes", f"{cpu * 1e6:.0f} us", f"floor {floor * 1e6:.1f} us",
-        f"R of the exchange alone = {cpu / floor:.1f}")
+    row(
+        "bare rcl exchange: CPU per round trip, both processes",
+        f"{cpu * 1e6:.0f} us",
+        f"floor {floor * 1e6:.1f} us",
+        f"R of the exchange alone = {cpu / floor:.1f}",
+    )
     return 1e-3 / median
 
 
@@ -285,23 +322,38 @@ def realtime(domain: int, seconds: float, floor: float, two_node: bool = False) 
             p, o = message.pose.position, message.pose.orientation
             poses.append((stamp, np.array([p.x, p.y, p.z]), np.array([o.x, o.y, o.z, o.w])))
 
-        graph.node.create_subscription(PoseStamped, "platform/pose", on_pose, QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+        graph.node.create_subscription(
+            PoseStamped, "platform/pose", on_pose, QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        )
         if two_node:
             controller = start_node("inverse_dynamics", {}, log_dir / "inverse_dynamics.log", env)
             simulator = start_node("simulator", {}, log_dir / "simulator.log", env)
         else:
-            simulator = start_node("simulator", {"mode": "realtime", "controller": "computed_torque"}, log_dir / "simulator.log", env)
-        viz = start_node("rerun_viz", {"output": "save", "rrd_path": str(log_dir / "run.rrd")}, log_dir / "rerun_viz.log", env)
+            simulator = start_node(
+                "simulator", {"mode": "realtime", "controller": "computed_torque"}, log_dir / "simulator.log", env
+            )
+        viz = start_node(
+            "rerun_viz", {"output": "save", "rrd_path": str(log_dir / "run.rrd")}, log_dir / "rerun_viz.log", env
+        )
         observer = start_process([sys.executable, "-c", OBSERVER, "state"], log_dir / "observer.log", env)
         processes += [simulator, viz, observer] + ([controller] if two_node else [])
         graph.fresh_status("simulator: state", timeout=120.0)
         # rerun_viz takes the viewers' stream (the desired motion's from the controller); the 1 kHz pose
         # goes to the observer and this process.
-        graph.spin_until(lambda: graph.node.count_subscribers("viewer/platform/desired_pose") >= 1
-                         and graph.node.count_subscribers("platform/pose") >= 2, 60.0)
+        graph.spin_until(
+            lambda: (
+                graph.node.count_subscribers("viewer/platform/desired_pose") >= 1
+                and graph.node.count_subscribers("platform/pose") >= 2
+            ),
+            60.0,
+        )
         time.sleep(2.0)
-        publisher = start_node("trajectory_publisher", {"trajectory": "section4", "stamp_zero": False, "use_sim_time": True,
-                                                        "start_delay": 1.0}, log_dir / "trajectory_publisher.log", env)  # fmt: skip
+        publisher = start_node(
+            "trajectory_publisher",
+            {"trajectory": "section4", "stamp_zero": False, "use_sim_time": True, "start_delay": 1.0},
+            log_dir / "trajectory_publisher.log",
+            env,
+        )
         processes.append(publisher)
         pids = [simulator.pid, viz.pid, observer.pid] + ([controller.pid] if two_node else [])
         first = graph.fresh_status("simulator: state")
@@ -313,13 +365,23 @@ def realtime(domain: int, seconds: float, floor: float, two_node: bool = False) 
         wall = last["_stamp"] - first["_stamp"]
         rtf = (float(last["sim_time"]) - float(first["sim_time"])) / wall
         cpu = [cpu_seconds(pid) - c for pid, c in zip(pids, cpu0)]
-        row(f"realtime {shape}, {seconds:.0f} s, with rerun_viz and a 1 kHz observer: real-time factor", f"{rtf:.4f}",
-            "target 1.00 +- 0.01", "met" if abs(rtf - 1) <= 0.01 else "MISSED")
-        row("  CPU share (simulator, rerun_viz, observer" + (", controller)" if two_node else ")"),
-            ", ".join(f"{c / (time.monotonic() - wall0):.0%}" for c in cpu))
+        row(
+            f"realtime {shape}, {seconds:.0f} s, with rerun_viz and a 1 kHz observer: real-time factor",
+            f"{rtf:.4f}",
+            "target 1.00 +- 0.01",
+            "met" if abs(rtf - 1) <= 0.01 else "MISSED",
+        )
+        row(
+            "  CPU share (simulator, rerun_viz, observer" + (", controller)" if two_node else ")"),
+            ", ".join(f"{c / (time.monotonic() - wall0):.0%}" for c in cpu),
+        )
         simulated_ms = (float(last["sim_time"]) - float(first["sim_time"])) * 1e3
-        row("  simulator CPU per simulated ms (states at 1 kHz to the observer and this process, at 100 Hz to rerun_viz)",
-            f"{cpu[0] / simulated_ms * 1e6:.1f} us", f"floor {floor * 1e6:.1f} us", f"R = {cpu[0] / simulated_ms / floor:.2f}")
+        row(
+            "  simulator CPU per simulated ms (states at 1 kHz to the observer and this process, at 100 Hz to rerun_viz)",
+            f"{cpu[0] / simulated_ms * 1e6:.1f} us",
+            f"floor {floor * 1e6:.1f} us",
+            f"R = {cpu[0] / simulated_ms / floor:.2f}",
+        )
         home = paper_platform().home_position
         motion = PaperSectionIV(home)
         stamps = np.array([p[0] for p in poses])
@@ -350,8 +412,12 @@ def realtime(domain: int, seconds: float, floor: float, two_node: bool = False) 
                 relative = Rotation.from_matrix(desired.rotation).inv() * Rotation.from_quat(quaternion)
                 angles.append(np.degrees(relative.magnitude()))
         worst, worst_angle = max(errors) * 1e3, max(angles)
-        row(f"realtime {shape}, Section IV: max tracking error", f"{worst:.3f} mm, {worst_angle:.4f} deg",
-            "target <= 0.5 mm, <= 0.1 deg", "met" if worst <= 0.5 and worst_angle <= 0.1 else "MISSED")
+        row(
+            f"realtime {shape}, Section IV: max tracking error",
+            f"{worst:.3f} mm, {worst_angle:.4f} deg",
+            "target <= 0.5 mm, <= 0.1 deg",
+            "met" if worst <= 0.5 and worst_angle <= 0.1 else "MISSED",
+        )
     finally:
         stop_processes(processes)
         graph.close()
@@ -367,21 +433,32 @@ def main() -> None:
     sections = set(args.only.split(","))
     rk4, inverse = floor_seconds()
     floor = rk4 + inverse
-    print(f"bench_loop {datetime.datetime.now().isoformat(timespec='seconds')}, load average {load()} on "
-          f"{os.cpu_count()} cores")
-    row("floor: one RK4 step + one inverse-dynamics evaluation", f"{floor * 1e6:.1f} us",
-        f"({rk4 * 1e6:.1f} + {inverse * 1e6:.1f} us)")
+    print(
+        f"bench_loop {datetime.datetime.now().isoformat(timespec='seconds')}, load average {load()} on "
+        f"{os.cpu_count()} cores"
+    )
+    row(
+        "floor: one RK4 step + one inverse-dynamics evaluation",
+        f"{floor * 1e6:.1f} us",
+        f"({rk4 * 1e6:.1f} + {inverse * 1e6:.1f} us)",
+    )
     if "inprocess" in sections:
         inprocess(args.domain_base, args.seconds, floor)
     if "twonode" in sections:
         fastest = rcl_floor(args.domain_base + 5, floor)
-        speeds = {executor: twonode(args.domain_base + 1 + k, args.seconds, floor, executor)
-                  for k, executor in enumerate(("single", "events"))}  # fmt: skip
+        speeds = {
+            executor: twonode(args.domain_base + 1 + k, args.seconds, floor, executor)
+            for k, executor in enumerate(("single", "events"))
+        }
         if fastest:
             for executor, speed in speeds.items():
                 ratio = speed / fastest
-                row(f"two-node lockstep ({executor}) against the bare exchange", f"{ratio:.2f}",
-                    "target >= 0.8", "met" if ratio >= 0.8 else "MISSED")
+                row(
+                    f"two-node lockstep ({executor}) against the bare exchange",
+                    f"{ratio:.2f}",
+                    "target >= 0.8",
+                    "met" if ratio >= 0.8 else "MISSED",
+                )
     if "realtime" in sections:
         realtime(args.domain_base + 2, args.realtime_seconds, floor)
     if "realtime-two-node" in sections:

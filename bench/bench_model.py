@@ -40,8 +40,11 @@ RK4_TARGET = 0.5  # ours / MuJoCo's, one RK4 step each
 BATCH_TARGET = 200_000  # samples/s
 DURATION = 0.5  # s of Section IV for the accuracy sweep (the mechanism is open-loop unstable: errors grow)
 # Our integrators at a few steps each: RK4 is fourth order, the Euler schemes first.
-OUR_TIMESTEPS = {"rk4": (5e-3, 2e-3, 1e-3, 5e-4), "semi-implicit": (1e-3, 5e-4, 2e-4, 1e-4),
-                 "paper-euler": (1e-3, 5e-4, 2e-4, 1e-4)}  # fmt: skip
+OUR_TIMESTEPS = {
+    "rk4": (5e-3, 2e-3, 1e-3, 5e-4),
+    "semi-implicit": (1e-3, 5e-4, 2e-4, 1e-4),
+    "paper-euler": (1e-3, 5e-4, 2e-4, 1e-4),
+}
 QUICK_TIMESTEPS = {"rk4": (2e-3, 1e-3), "semi-implicit": (1e-3, 2e-4), "paper-euler": (1e-3, 2e-4)}
 MUJOCO_QUICK_TIMESTEPS = (1e-3, 1e-4, 2e-5)
 
@@ -66,7 +69,9 @@ def table(headers: list[str], rows: list[list], right: set[int] | None = None) -
     widths = [max(len(row[k]) for row in cells) for k in range(len(headers))]
     lines = []
     for n, row in enumerate(cells):
-        lines.append("  ".join(c.rjust(w) if k in right else c.ljust(w) for k, (c, w) in enumerate(zip(row, widths))).rstrip())
+        lines.append(
+            "  ".join(c.rjust(w) if k in right else c.ljust(w) for k, (c, w) in enumerate(zip(row, widths))).rstrip()
+        )
         if n == 0:
             lines.append("  ".join("-" * w for w in widths))
     return "\n".join(lines)
@@ -88,8 +93,10 @@ def measured_when() -> str:
     """The date and the machine's load, which the figures depend on."""
     load = os.getloadavg()
     now = datetime.datetime.now(datetime.timezone.utc).astimezone()
-    return (f"{now:%Y-%m-%d %H:%M %Z}, {os.cpu_count()} cores, load average {load[0]:.2f} / {load[1]:.2f} / "
-            f"{load[2]:.2f} (1, 5, 15 min)")  # fmt: skip
+    return (
+        f"{now:%Y-%m-%d %H:%M %Z}, {os.cpu_count()} cores, load average {load[0]:.2f} / {load[1]:.2f} / "
+        f"{load[2]:.2f} (1, 5, 15 min)"
+    )
 
 
 def versions() -> str:
@@ -115,8 +122,9 @@ class MujocoPeers:
         self.version = mujoco.__version__
         run = mm.driven_run(platform, trajectory, DURATION, 1e-3)  # RK4, forces at the step midpoints
         model, data = run.model, mujoco.MjData(run.model)
-        qpos, qvel, qacc = mm.mechanism_state(mm.leg_layout(platform), run.addresses, model.nq, model.nv,
-                                              platform.platform_points, *sample)  # fmt: skip
+        qpos, qvel, qacc = mm.mechanism_state(
+            mm.leg_layout(platform), run.addresses, model.nq, model.nv, platform.platform_points, *sample
+        )
         data.qpos[:], data.qvel[:] = qpos, qvel
         mujoco.mj_forward(model, data)
         self.forward = best_of(lambda: mujoco.mj_forward(model, data), repeats)
@@ -137,8 +145,9 @@ def cost_table(platform, trajectory, sample, repeats: int, say) -> tuple[str, di
         "forward": best_of(lambda: forward_acceleration(platform, *state, tau), repeats),
         "rk4": best_of(lambda: rk4_step(platform, state, 0.0, 1e-3, constant), repeats),
         "semi-implicit": best_of(lambda: semi_implicit_euler_step(platform, state, 0.0, 1e-3, constant), repeats),
-        "paper-euler": best_of(lambda: paper_euler_step(platform, PaperEulerState.from_state(state), 0.0, 1e-3,
-                                                        constant), repeats),  # fmt: skip
+        "paper-euler": best_of(
+            lambda: paper_euler_step(platform, PaperEulerState.from_state(state), 0.0, 1e-3, constant), repeats
+        ),
     }
     say("timed our calls")
     try:
@@ -168,12 +177,31 @@ def cost_table(platform, trajectory, sample, repeats: int, say) -> tuple[str, di
         row("semi-implicit Euler step", "semi-implicit", "MuJoCo mj_step, Euler", "euler_step"),
         row("paper's Euler step (eqs. 25-26)", "paper-euler", "MuJoCo mj_step, Euler", "euler_step"),
     ]
-    costs = table(["figure (one call, best of 5 rounds)", "ours (us)", "peer, same mechanism, same run", "peer (us)",
-                   "ours / peer", "target"], rows, right={1, 3, 4})  # fmt: skip
-    batch_rows = [[f"batched inverse dynamics, {n} samples", f"{batched:,.0f}", "one state per call, in a loop",
-                   f"{looped:,.0f}", f"{batched / looped:.1f}", f">= {BATCH_TARGET:,}/s: {_verdict(batched >= BATCH_TARGET)}"]]  # fmt: skip
-    throughput = table(["figure", "samples/s", "peer, same run", "samples/s", "speed-up", "target"], batch_rows,
-                       right={1, 3, 4})  # fmt: skip
+    costs = table(
+        [
+            "figure (one call, best of 5 rounds)",
+            "ours (us)",
+            "peer, same mechanism, same run",
+            "peer (us)",
+            "ours / peer",
+            "target",
+        ],
+        rows,
+        right={1, 3, 4},
+    )
+    batch_rows = [
+        [
+            f"batched inverse dynamics, {n} samples",
+            f"{batched:,.0f}",
+            "one state per call, in a loop",
+            f"{looped:,.0f}",
+            f"{batched / looped:.1f}",
+            f">= {BATCH_TARGET:,}/s: {_verdict(batched >= BATCH_TARGET)}",
+        ]
+    ]
+    throughput = table(
+        ["figure", "samples/s", "peer, same run", "samples/s", "speed-up", "target"], batch_rows, right={1, 3, 4}
+    )
     return costs + "\n\n" + throughput, ours, peers
 
 
@@ -188,8 +216,14 @@ def our_accuracy(platform, trajectory, method: str, dt: float) -> float:
     forces of the trajectory at every stage time, against the trajectory."""
     times = np.arange(int(round(DURATION / max(dt, 1e-3))) + 1) * max(dt, 1e-3)
     start = trajectory(0.0)
-    solution = integrate(platform, PlatformState(start.position, start.rotation, start.velocity, start.angular_velocity),
-                         lambda t: inverse_dynamics(platform, *trajectory(t)), times, dt=dt, method=method)  # fmt: skip
+    solution = integrate(
+        platform,
+        PlatformState(start.position, start.rotation, start.velocity, start.angular_velocity),
+        lambda t: inverse_dynamics(platform, *trajectory(t)),
+        times,
+        dt=dt,
+        method=method,
+    )
     return float(np.max(np.linalg.norm(solution.position - trajectory(times).position, axis=1)))
 
 
@@ -199,7 +233,9 @@ def accuracy_sweep(platform, trajectory, step_costs: dict, quick: bool, say) -> 
     points = []
     for method, steps in (QUICK_TIMESTEPS if quick else OUR_TIMESTEPS).items():
         for dt in steps:
-            points.append((f"ours, {method}", dt, our_accuracy(platform, trajectory, method, dt), step_costs[method] * 1e-3 / dt))
+            points.append(
+                (f"ours, {method}", dt, our_accuracy(platform, trajectory, method, dt), step_costs[method] * 1e-3 / dt)
+            )
         say(f"accuracy of our {method} at dt = {', '.join(f'{dt:g}' for dt in steps)} s")
     report = None
     try:
@@ -208,17 +244,31 @@ def accuracy_sweep(platform, trajectory, step_costs: dict, quick: bool, say) -> 
         options = {"timesteps": MUJOCO_QUICK_TIMESTEPS} if quick else {}
         report = mujoco_step_benchmark(platform, duration=DURATION, **options)
         for row in report["rows"]:
-            points.append(("MuJoCo, RK4", row["timestep"], row["position_error_m"],
-                           row["mj_step_us"] * 1e-6 * 1e-3 / row["timestep"]))  # fmt: skip
+            points.append(
+                (
+                    "MuJoCo, RK4",
+                    row["timestep"],
+                    row["position_error_m"],
+                    row["mj_step_us"] * 1e-6 * 1e-3 / row["timestep"],
+                )
+            )
         say(f"accuracy and cost of MuJoCo's RK4 at {len(report['rows'])} timesteps")
     except ImportError as error:
         say(f"MuJoCo sweep skipped: {error}")
     floor = np.finfo(float).eps * np.abs(trajectory(np.linspace(0, DURATION, 11)).position).max()
-    rows = [[name, f"{dt:.0e}", f"{error:.2e}", f"{error / floor:.1e}", f"{cost * 1e6:,.1f}"] for name, dt, error, cost in points]
-    text = table(["simulator", "dt (s)", "max position error (m)", "error / floor", "cost per simulated ms (us)"], rows,
-                 right={1, 2, 3, 4})  # fmt: skip
-    text += (f"\n(Sec. IV over {DURATION} s, forces from our inverse dynamics; floor = double precision of the position, "
-             f"eps |p| = {floor:.1e} m; MuJoCo's forces held over each step at its midpoint)")  # fmt: skip
+    rows = [
+        [name, f"{dt:.0e}", f"{error:.2e}", f"{error / floor:.1e}", f"{cost * 1e6:,.1f}"]
+        for name, dt, error, cost in points
+    ]
+    text = table(
+        ["simulator", "dt (s)", "max position error (m)", "error / floor", "cost per simulated ms (us)"],
+        rows,
+        right={1, 2, 3, 4},
+    )
+    text += (
+        f"\n(Sec. IV over {DURATION} s, forces from our inverse dynamics; floor = double precision of the position, "
+        f"eps |p| = {floor:.1e} m; MuJoCo's forces held over each step at its midpoint)"
+    )
     if report is not None:
         text += "\n" + equal_accuracy(report, step_costs["rk4"])
     return text, points, report
@@ -231,14 +281,18 @@ def equal_accuracy(report: dict, our_rk4_step: float) -> str:
     if report["target_reached"]:
         dt = report["needed_timestep"]
         mujoco = report["us_per_step_at_needed_timestep"] * 1e-3 / dt
-        return (f"at our RK4's accuracy at 1 ms ({target:.1e} m) MuJoCo needs dt = {dt:.0e} s: {mujoco:,.0f} us per "
-                f"simulated ms against our {ours:.1f} us, {mujoco / ours:,.0f} x ours")  # fmt: skip
+        return (
+            f"at our RK4's accuracy at 1 ms ({target:.1e} m) MuJoCo needs dt = {dt:.0e} s: {mujoco:,.0f} us per "
+            f"simulated ms against our {ours:.1f} us, {mujoco / ours:,.0f} x ours"
+        )
     best, fitted = report["selected"], report["fitted_timestep"]
     per_ms_best = best["mj_step_us"] * 1e-3 / best["timestep"]
-    return (f"no listed MuJoCo timestep reaches our RK4's accuracy ({target:.1e} m); at its most accurate "
-            f"({best['timestep']:.0e} s, {best['position_error_m']:.1e} m) MuJoCo costs {per_ms_best:,.0f} us per "
-            f"simulated ms, >= {per_ms_best / ours:,.0f} x ours; the fitted error law needs dt = {fitted:.1e} s, "
-            f"about {best['mj_step_us'] * 1e-3 / fitted / ours:,.0f} x ours")  # fmt: skip
+    return (
+        f"no listed MuJoCo timestep reaches our RK4's accuracy ({target:.1e} m); at its most accurate "
+        f"({best['timestep']:.0e} s, {best['position_error_m']:.1e} m) MuJoCo costs {per_ms_best:,.0f} us per "
+        f"simulated ms, >= {per_ms_best / ours:,.0f} x ours; the fitted error law needs dt = {fitted:.1e} s, "
+        f"about {best['mj_step_us'] * 1e-3 / fitted / ours:,.0f} x ours"
+    )
 
 
 def plot(points: list, floor: float, title: str, path: Path) -> None:
@@ -246,8 +300,12 @@ def plot(points: list, floor: float, title: str, path: Path) -> None:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    styles = {"ours, rk4": ("tab:blue", "o"), "ours, semi-implicit": ("tab:green", "s"),
-              "ours, paper-euler": ("tab:red", "^"), "MuJoCo, RK4": ("black", "D")}  # fmt: skip
+    styles = {
+        "ours, rk4": ("tab:blue", "o"),
+        "ours, semi-implicit": ("tab:green", "s"),
+        "ours, paper-euler": ("tab:red", "^"),
+        "MuJoCo, RK4": ("black", "D"),
+    }
     figure = Figure(figsize=(10, 6.5))
     ax = figure.subplots()
     for name in dict.fromkeys(p[0] for p in points):
@@ -257,13 +315,25 @@ def plot(points: list, floor: float, title: str, path: Path) -> None:
         costs = [p[3] * 1e6 for p in rows]
         ax.loglog(errors, costs, marker=marker, color=colour, label=name, lw=1.4, ms=6)
         for (_, dt, _, _), x, y in zip(rows, errors, costs):
-            ax.annotate(f"{dt * 1e3:g} ms", (x, y), textcoords="offset points", xytext=(5, 4), fontsize="x-small",
-                        color=colour)  # fmt: skip
+            ax.annotate(
+                f"{dt * 1e3:g} ms", (x, y), textcoords="offset points", xytext=(5, 4), fontsize="x-small", color=colour
+            )
     ax.axvline(floor, color="0.45", ls=":", lw=1.0)
-    ax.text(floor, ax.get_ylim()[1], f" double-precision floor of the position ({floor:.0e} m)", rotation=90,
-            va="top", ha="right", fontsize="x-small", color="0.3")  # fmt: skip
-    ax.set(xlabel="max position error over Sec. IV, 0.5 s (m)", ylabel="wall time per simulated millisecond (\u00b5s)",
-           title=title)  # fmt: skip
+    ax.text(
+        floor,
+        ax.get_ylim()[1],
+        f" double-precision floor of the position ({floor:.0e} m)",
+        rotation=90,
+        va="top",
+        ha="right",
+        fontsize="x-small",
+        color="0.3",
+    )
+    ax.set(
+        xlabel="max position error over Sec. IV, 0.5 s (m)",
+        ylabel="wall time per simulated millisecond (\u00b5s)",
+        title=title,
+    )
     ax.grid(True, which="both", alpha=0.25)
     ax.legend(title="dt next to each point; lower left is better", fontsize="small")
     FigureCanvasAgg(figure)
@@ -275,8 +345,12 @@ def plot(points: list, floor: float, title: str, path: Path) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer repetitions and timesteps")
-    parser.add_argument("--png", type=Path, default=Path("out/bench/model_cost_accuracy.png"),
-                        help="the cost-against-accuracy plot (default: %(default)s)")  # fmt: skip
+    parser.add_argument(
+        "--png",
+        type=Path,
+        default=Path("out/bench/model_cost_accuracy.png"),
+        help="the cost-against-accuracy plot (default: %(default)s)",
+    )
     args = parser.parse_args()
     repeats = 300 if args.quick else 3000
     say = Progress(stream=sys.stderr)  # stdout holds the tables only
@@ -291,8 +365,13 @@ def main() -> None:
     sweep, points, _ = accuracy_sweep(platform, trajectory, ours, args.quick, say)
     print(sweep, flush=True)
     floor = np.finfo(float).eps * np.abs(trajectory(np.linspace(0, DURATION, 11)).position).max()
-    plot(points, floor, f"Cost against accuracy: the paper's Sec. IV example, {DURATION} s, forces from our inverse "
-         f"dynamics\nmeasured {measured}", args.png)  # fmt: skip
+    plot(
+        points,
+        floor,
+        f"Cost against accuracy: the paper's Sec. IV example, {DURATION} s, forces from our inverse "
+        f"dynamics\nmeasured {measured}",
+        args.png,
+    )
     print(f"\nwrote {args.png}", flush=True)
     say("done")
 

@@ -30,17 +30,22 @@ from stewart_ros.ros.rerun_viz_node import PARAMETERS, RerunVizNode
 def feed(bag: Bag, max_rate: float, batch: int | None, rrd: Path) -> tuple[float, float, float, float, int]:
     """(CPU s of the process, of its main thread, of the main thread in batch flushes, simulated s,
     states logged) of one pass of the bag through a new rerun_viz."""
-    overrides = [Parameter("output", value="save"), Parameter("rrd_path", value=str(rrd)),
-                 Parameter("max_rate", value=float(max_rate))]  # fmt: skip
+    overrides = [
+        Parameter("output", value="save"),
+        Parameter("rrd_path", value=str(rrd)),
+        Parameter("max_rate", value=float(max_rate)),
+    ]
     if batch is not None:
         overrides.append(Parameter("batch", value=int(batch)))
     node = RerunVizNode(parameter_overrides=overrides)
     try:
         by_topic = {sub.topic_name: sub for sub in node.subscriptions}
         # (callback, CDR bytes, the message class to decode them with first or None for a raw subscription)
-        calls = [(by_topic[topic].callback, data,
-                  None if by_topic[topic].raw else message_class(bag.topics[topic].msgtype))
-                 for topic, _, data in bag.messages if topic in by_topic]  # fmt: skip
+        calls = [
+            (by_topic[topic].callback, data, None if by_topic[topic].raw else message_class(bag.topics[topic].msgtype))
+            for topic, _, data in bag.messages
+            if topic in by_topic
+        ]
         in_flush = [0.0]
         if hasattr(node, "batch"):
             flush = node.batch.flush
@@ -83,9 +88,11 @@ def main() -> None:
     load = ", ".join(f"{x:.2f}" for x in os.getloadavg())
     print(f"bag {args.bag}: max_rate {args.max_rate:g} Hz, batch {args.batch}, load average {load}")
     for cpu, main, in_flush, simulated, logged in results:
-        print(f"  {cpu:6.3f} s CPU for {simulated:.3f} s simulated ({logged} states logged): "
-              f"{cpu / simulated:.3f} CPU s per simulated s; main thread {main:.3f} s, of it {in_flush:.3f} s "
-              "in batch flushes")  # fmt: skip
+        print(
+            f"  {cpu:6.3f} s CPU for {simulated:.3f} s simulated ({logged} states logged): "
+            f"{cpu / simulated:.3f} CPU s per simulated s; main thread {main:.3f} s, of it {in_flush:.3f} s "
+            "in batch flushes"
+        )
     best = min(cpu / simulated for cpu, _, _, simulated, _ in results)
     print(f"best: {best:.3f} CPU s per simulated s")
 

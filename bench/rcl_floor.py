@@ -106,22 +106,38 @@ def measure(rounds: int, domain: int) -> tuple[float, float, float] | None:
     together (after the warm-up), or None when the exchange did not run."""
     log_dir = REPO / "out" / "rcl_floor"
     log_dir.mkdir(parents=True, exist_ok=True)
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-               ROS_LOG_DIR=str(log_dir / "ros_log"))  # fmt: skip
+    env = dict(
+        os.environ,
+        ROS_DOMAIN_ID=str(domain),
+        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+        ROS_LOG_DIR=str(log_dir / "ros_log"),
+    )
     script = str(Path(__file__).resolve())
     with open(log_dir / "controller.log", "w") as log:
-        controller = subprocess.Popen([sys.executable, script, "--role", "controller", "--rounds", str(rounds)], env=env,
-                                      stdout=log, stderr=subprocess.STDOUT)  # fmt: skip
+        controller = subprocess.Popen(
+            [sys.executable, script, "--role", "controller", "--rounds", str(rounds)],
+            env=env,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+        )
     try:
-        result = subprocess.run([sys.executable, script, "--role", "simulator", "--rounds", str(rounds)], env=env,
-                                capture_output=True, text=True, timeout=120)  # fmt: skip
+        result = subprocess.run(
+            [sys.executable, script, "--role", "simulator", "--rounds", str(rounds)],
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
     finally:
         controller.terminate()
         controller.wait(10)
     try:
         median, p90, cpu = (float(v) for v in result.stdout.split())
-        (controller_cpu,) = [float(line.split()[1]) for line in (log_dir / "controller.log").read_text().splitlines()
-                             if line.startswith("cpu ")]  # fmt: skip
+        (controller_cpu,) = [
+            float(line.split()[1])
+            for line in (log_dir / "controller.log").read_text().splitlines()
+            if line.startswith("cpu ")
+        ]
     except ValueError:
         return None
     return median, p90, cpu + controller_cpu
@@ -142,9 +158,11 @@ def main() -> None:
             print(f"run {attempt}: the exchange did not run (logs in out/rcl_floor/)")
             continue
         median, p90, cpu = found
-        print(f"run {attempt}: round trip median {median * 1e6:.0f} us, p90 {p90 * 1e6:.0f} us = at most "
-              f"{1e-3 / median:.2f}x real time at a 1 ms control period, with no computation at all; "
-              f"CPU per round trip, both processes: {cpu * 1e6:.0f} us (load {os.getloadavg()[0]:.2f})")
+        print(
+            f"run {attempt}: round trip median {median * 1e6:.0f} us, p90 {p90 * 1e6:.0f} us = at most "
+            f"{1e-3 / median:.2f}x real time at a 1 ms control period, with no computation at all; "
+            f"CPU per round trip, both processes: {cpu * 1e6:.0f} us (load {os.getloadavg()[0]:.2f})"
+        )
 
 
 if __name__ == "__main__":

@@ -60,11 +60,14 @@ class LegSpacePD(Node):
             raise ValueError("leg_lengths and holding_forces take six numbers, in the order leg_1..leg_6")
         # The contract's QoS: reliable. Depth 1: act on the newest state; an older one is of no use.
         self.publisher = self.create_publisher(Float64MultiArray, "leg_forces", QoSProfile(depth=10))
-        self.create_subscription(JointState, "joint_states", self.on_state,
-                                 QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
+        self.create_subscription(
+            JointState, "joint_states", self.on_state, QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+        )
         self.answered = None  # the stamp of the last state answered
-        self.get_logger().info(f"leg-space PD, kp {self.kp:g} N/m, kd {self.kd:g} N*s/m: holding legs at "
-                               f"{[round(length, 6) for length in self.reference]} m")
+        self.get_logger().info(
+            f"leg-space PD, kp {self.kp:g} N/m, kd {self.kd:g} N*s/m: holding legs at "
+            f"{[round(length, 6) for length in self.reference]} m"
+        )
 
     def on_state(self, state: JointState) -> None:
         stamp = (state.header.stamp.sec, state.header.stamp.nanosec)
@@ -78,8 +81,10 @@ class LegSpacePD(Node):
         if list(state.name) != LEG_NAMES:
             self.get_logger().error(f"joint_states names {list(state.name)}, expected {LEG_NAMES}")
             return
-        forces = [f + self.kp * (l_ref - l) - self.kd * rate
-                  for f, l_ref, l, rate in zip(self.holding, self.reference, state.position, state.velocity)]
+        forces = [
+            f + self.kp * (l_ref - l) - self.kd * rate
+            for f, l_ref, l, rate in zip(self.holding, self.reference, state.position, state.velocity)
+        ]
         self.publisher.publish(Float64MultiArray(data=forces))
         self.answered = stamp
 

@@ -57,9 +57,13 @@ HOME_HOLDING_FORCE = 3.010725  # N per leg, the paper platform at home (msg_docs
 def rotation_matrix(q) -> np.ndarray:
     """R of a unit quaternion (x, y, z, w)."""
     x, y, z, w = q
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 def rotation_vector(R: np.ndarray) -> np.ndarray:
@@ -91,9 +95,11 @@ def pose_space_forces(platform: dict, reference, gains, position, R, velocity, a
 
 def load_platform_points(path) -> dict:
     data = yaml.safe_load(Path(path).read_text())["platform"]
-    return {"base_points": np.array(data["base_points"], dtype=float),
-            "platform_points": np.array(data["platform_points"], dtype=float),
-            "home_position": np.array(data["home_position"], dtype=float)}
+    return {
+        "base_points": np.array(data["base_points"], dtype=float),
+        "platform_points": np.array(data["platform_points"], dtype=float),
+        "home_position": np.array(data["home_position"], dtype=float),
+    }
 
 
 class PoseSpacePD(Node):
@@ -105,12 +111,15 @@ class PoseSpacePD(Node):
         holding = self.declare_parameter("holding_forces", [HOME_HOLDING_FORCE] * 6).value
         # Stiffness and damping at the platform, far above what its open-loop instability (8.75 1/s)
         # needs: on the paper platform they take a 2 mm, 1 deg error to 0.03 mm, 0.01 deg in 0.2 s.
-        self.gains = tuple(self.declare_parameter(name, default).value for name, default in
-                           (("kp_linear", 1500.0), ("kd_linear", 80.0), ("kp_angular", 20.0), ("kd_angular", 0.8)))
+        self.gains = tuple(
+            self.declare_parameter(name, default).value
+            for name, default in (("kp_linear", 1500.0), ("kd_linear", 80.0), ("kp_angular", 20.0), ("kd_angular", 0.8))
+        )
         self.reference = (np.array(position, dtype=float), rotation_matrix(orientation), np.array(holding, dtype=float))
         self.publisher = self.create_publisher(Float64MultiArray, "leg_forces", QoSProfile(depth=10))
-        self.create_subscription(Odometry, "platform/odom", self.on_state,
-                                 QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
+        self.create_subscription(
+            Odometry, "platform/odom", self.on_state, QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+        )
         self.answered = None
         self.get_logger().info(f"pose-space PD, gains {self.gains}: holding the platform at {list(position)} m")
 
@@ -124,8 +133,9 @@ class PoseSpacePD(Node):
         v, w = odom.twist.twist.linear, odom.twist.twist.angular
         # The odometry twist is in the platform frame (child_frame_id); the law works in the base frame.
         velocity, angular_velocity = R @ [v.x, v.y, v.z], R @ [w.x, w.y, w.z]
-        forces = pose_space_forces(self.platform, self.reference, self.gains, np.array([p.x, p.y, p.z]), R,
-                                   velocity, angular_velocity)
+        forces = pose_space_forces(
+            self.platform, self.reference, self.gains, np.array([p.x, p.y, p.z]), R, velocity, angular_velocity
+        )
         self.publisher.publish(Float64MultiArray(data=forces.tolist()))
         self.answered = stamp
 

@@ -59,8 +59,10 @@ def main() -> None:
 
     forces = LegFeedback(raw.unwrapped.options.platform).holding  # the static forces at home
     still = mean_return(raw, lambda o: forces, seeds)
-    print(f"mean return over {len(seeds)} episodes: PPO residual {learned:.1f}, zero residual (computed torque) "
-          f"{zero:.1f}, holding forces {still:.1f} (at most {env.unwrapped.options.horizon} per episode)")
+    print(
+        f"mean return over {len(seeds)} episodes: PPO residual {learned:.1f}, zero residual (computed torque) "
+        f"{zero:.1f}, holding forces {still:.1f} (at most {env.unwrapped.options.horizon} per episode)"
+    )
 
 
 if __name__ == "__main__":

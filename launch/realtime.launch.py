@@ -4,6 +4,7 @@ rate, trajectory_publisher sending one of the paper's motions; rerun_viz and the
     ros2 launch stewart_ros realtime.launch.py [trajectory:=section3] [namespace:=stewart]
         [platform_file:=/path/platform.yaml] [rerun:=true] [viewer:=true]
 """
+
 from launch.actions import DeclareLaunchArgument, IncludeLaunchDescription
 from launch.conditions import IfCondition
 from launch.launch_description_sources import PythonLaunchDescriptionSource
@@ -14,11 +15,11 @@ from launch_ros.substitutions import FindPackageShare
 
 from launch import LaunchDescription
 
-PACKAGE = 'stewart_ros'
+PACKAGE = "stewart_ros"
 
 
 def config(name):
-    return PathJoinSubstitution([FindPackageShare(PACKAGE), 'config', f'{name}.yaml'])
+    return PathJoinSubstitution([FindPackageShare(PACKAGE), "config", f"{name}.yaml"])
 
 
 def text(argument):
@@ -27,30 +28,69 @@ def text(argument):
 
 
 def generate_launch_description():
-    namespace = LaunchConfiguration('namespace')
-    platform = {'platform_file': text('platform_file')}
-    return LaunchDescription([
-        DeclareLaunchArgument('namespace', default_value='', description='namespace of every node'),
-        DeclareLaunchArgument('platform_file', default_value='',
-                              description='platform YAML file; empty = the installed paper platform'),
-        DeclareLaunchArgument('trajectory', default_value='section4',
-                              description='trajectory_publisher motion: section3, section4, quintic or file'),
-        DeclareLaunchArgument('rerun', default_value='false', description='also start rerun_viz (a native viewer)'),
-        DeclareLaunchArgument('viewer', default_value='false',
-                              description='also start robot_state_publisher and RViz (viewer.launch.py)'),
-        Node(package=PACKAGE, executable='simulator', name='simulator', namespace=namespace, output='screen',
-             parameters=[config('simulator'), {'mode': 'realtime', **platform}]),
-        Node(package=PACKAGE, executable='inverse_dynamics', name='inverse_dynamics', namespace=namespace,
-             output='screen', parameters=[config('inverse_dynamics'), {'trigger': 'timer', **platform}]),
-        Node(package=PACKAGE, executable='trajectory_publisher', name='trajectory_publisher', namespace=namespace,
-             output='screen',
-             parameters=[config('trajectory_publisher'), {'trajectory': text('trajectory'), **platform}]),
-        Node(package=PACKAGE, executable='rerun_viz', name='rerun_viz', namespace=namespace, output='screen',
-             parameters=[config('rerun_viz'), {'output': 'spawn', **platform}],
-             condition=IfCondition(LaunchConfiguration('rerun'))),
-        IncludeLaunchDescription(
-            PythonLaunchDescriptionSource(PathJoinSubstitution([FindPackageShare(PACKAGE), 'launch',
-                                                                'viewer.launch.py'])),
-            launch_arguments={'namespace': namespace, 'platform_file': LaunchConfiguration('platform_file')}.items(),
-            condition=IfCondition(LaunchConfiguration('viewer'))),
-    ])
+    namespace = LaunchConfiguration("namespace")
+    platform = {"platform_file": text("platform_file")}
+    return LaunchDescription(
+        [
+            DeclareLaunchArgument("namespace", default_value="", description="namespace of every node"),
+            DeclareLaunchArgument(
+                "platform_file",
+                default_value="",
+                description="platform YAML file; empty = the installed paper platform",
+            ),
+            DeclareLaunchArgument(
+                "trajectory",
+                default_value="section4",
+                description="trajectory_publisher motion: section3, section4, quintic or file",
+            ),
+            DeclareLaunchArgument("rerun", default_value="false", description="also start rerun_viz (a native viewer)"),
+            DeclareLaunchArgument(
+                "viewer",
+                default_value="false",
+                description="also start robot_state_publisher and RViz (viewer.launch.py)",
+            ),
+            Node(
+                package=PACKAGE,
+                executable="simulator",
+                name="simulator",
+                namespace=namespace,
+                output="screen",
+                parameters=[config("simulator"), {"mode": "realtime", **platform}],
+            ),
+            Node(
+                package=PACKAGE,
+                executable="inverse_dynamics",
+                name="inverse_dynamics",
+                namespace=namespace,
+                output="screen",
+                parameters=[config("inverse_dynamics"), {"trigger": "timer", **platform}],
+            ),
+            Node(
+                package=PACKAGE,
+                executable="trajectory_publisher",
+                name="trajectory_publisher",
+                namespace=namespace,
+                output="screen",
+                parameters=[config("trajectory_publisher"), {"trajectory": text("trajectory"), **platform}],
+            ),
+            Node(
+                package=PACKAGE,
+                executable="rerun_viz",
+                name="rerun_viz",
+                namespace=namespace,
+                output="screen",
+                parameters=[config("rerun_viz"), {"output": "spawn", **platform}],
+                condition=IfCondition(LaunchConfiguration("rerun")),
+            ),
+            IncludeLaunchDescription(
+                PythonLaunchDescriptionSource(
+                    PathJoinSubstitution([FindPackageShare(PACKAGE), "launch", "viewer.launch.py"])
+                ),
+                launch_arguments={
+                    "namespace": namespace,
+                    "platform_file": LaunchConfiguration("platform_file"),
+                }.items(),
+                condition=IfCondition(LaunchConfiguration("viewer")),
+            ),
+        ]
+    )

@@ -80,9 +80,12 @@ TOPICS = (
     Topic("viewer/platform/twist", "geometry_msgs/msg/TwistStamped", VIEWER_STREAM, (SIMULATOR,), False),
     Topic("viewer/joint_states", "sensor_msgs/msg/JointState", VIEWER_STREAM, (SIMULATOR,), False),
     Topic("viewer/leg_force_commands", "sensor_msgs/msg/JointState", VIEWER_STREAM, (SIMULATOR,), False),
-    Topic("viewer/platform/desired_pose", "geometry_msgs/msg/PoseStamped", VIEWER_STREAM, (CONTROLLER, SIMULATOR), False),
-    Topic("viewer/platform/desired_twist", "geometry_msgs/msg/TwistStamped", VIEWER_STREAM, (CONTROLLER, SIMULATOR),
-          False),
+    Topic(
+        "viewer/platform/desired_pose", "geometry_msgs/msg/PoseStamped", VIEWER_STREAM, (CONTROLLER, SIMULATOR), False
+    ),
+    Topic(
+        "viewer/platform/desired_twist", "geometry_msgs/msg/TwistStamped", VIEWER_STREAM, (CONTROLLER, SIMULATOR), False
+    ),
     Topic("robot_description", "std_msgs/msg/String", LATCHED, (SIMULATOR,), False),
     Topic("description/joint_states", "sensor_msgs/msg/JointState", SHALLOW, (SIMULATOR,), False),
     Topic("platform/markers", "visualization_msgs/msg/MarkerArray", SHALLOW, (SIMULATOR,), False),

@@ -25,9 +25,27 @@ from stewart_ros.model.rotations import matrix_to_quaternion, quaternion_to_matr
 from stewart_ros.model.trajectories import TrajectorySample
 
 TRAJECTORY_COLUMNS = (
-    "t", "x", "y", "z", "qw", "qx", "qy", "qz", "vx", "vy", "vz", "wx", "wy", "wz",
-    "ax", "ay", "az", "alx", "aly", "alz",
-)  # fmt: skip
+    "t",
+    "x",
+    "y",
+    "z",
+    "qw",
+    "qx",
+    "qy",
+    "qz",
+    "vx",
+    "vy",
+    "vz",
+    "wx",
+    "wy",
+    "wz",
+    "ax",
+    "ay",
+    "az",
+    "alx",
+    "aly",
+    "alz",
+)
 FORCE_COLUMNS = ("t", "f1", "f2", "f3", "f4", "f5", "f6")
 LENGTH_COLUMNS = ("l1", "l2", "l3", "l4", "l5", "l6")
 # A quaternion this close to unit norm is normalised; further off, the row is refused.
@@ -60,8 +78,10 @@ def read_columns(path: str | Path, columns: Sequence[str]) -> dict[str, np.ndarr
         separator = next((s for s in (";", "\t") if len(header) == 1 and s in header[0]), None)
         if separator is not None:  # a spreadsheet's export in a locale whose list separator is not a comma
             name = "semicolon" if separator == ";" else "tab"
-            raise CsvError(f"{path}: line 1: the fields are {name}-separated; this format needs commas between "
-                           f"fields and a decimal point in numbers (header {','.join(columns)})")  # fmt: skip
+            raise CsvError(
+                f"{path}: line 1: the fields are {name}-separated; this format needs commas between "
+                f"fields and a decimal point in numbers (header {','.join(columns)})"
+            )
         raise CsvError(f"{path}: line 1: missing column(s) {', '.join(missing)}; expected {','.join(columns)}")
     duplicated = sorted({name for name in header if header.count(name) > 1 and name in columns})
     if duplicated:
@@ -88,8 +108,10 @@ def read_columns(path: str | Path, columns: Sequence[str]) -> dict[str, np.ndarr
         bad = np.flatnonzero(steps <= 0)
         if bad.size:
             line = bad[0] + 3
-            raise CsvError(f"{path}: line {line}, column t: time must strictly increase ({float(data['t'][bad[0] + 1])!r} "
-                           f"after {float(data['t'][bad[0]])!r})")
+            raise CsvError(
+                f"{path}: line {line}, column t: time must strictly increase ({float(data['t'][bad[0] + 1])!r} "
+                f"after {float(data['t'][bad[0]])!r})"
+            )
     return data
 
 
@@ -140,9 +162,16 @@ def trajectory_columns(times: np.ndarray, sample: TrajectorySample) -> dict[str,
     """The trajectory CSV columns of sampled motion (rotation matrices become w-first quaternions)."""
     quaternion = matrix_to_quaternion(sample.rotation)
     values = np.column_stack(
-        [np.asarray(times)[:, None], sample.position, quaternion, sample.velocity, sample.angular_velocity,
-         sample.acceleration, sample.angular_acceleration]
-    )  # fmt: skip
+        [
+            np.asarray(times)[:, None],
+            sample.position,
+            quaternion,
+            sample.velocity,
+            sample.angular_velocity,
+            sample.acceleration,
+            sample.angular_acceleration,
+        ]
+    )
     return {name: values[:, k] for k, name in enumerate(TRAJECTORY_COLUMNS)}
 
 

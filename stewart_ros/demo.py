@@ -77,9 +77,14 @@ class Monitor:
     def wait_for_matches(self, wanted: dict[str, dict[str, int]], timeout: float) -> bool:
         """Wait until each status (by name) reports at least the given count for each key (the
         nodes' 'publishers TOPIC' and 'subscribers TOPIC': both ends of a topic matched)."""
-        return self.session.spin_until(lambda: all(int(self.statuses.get(name, {}).get(key, 0)) >= count
-                                                   for name, counts in wanted.items() for key, count in counts.items()),
-                                       timeout)  # fmt: skip
+        return self.session.spin_until(
+            lambda: all(
+                int(self.statuses.get(name, {}).get(key, 0)) >= count
+                for name, counts in wanted.items()
+                for key, count in counts.items()
+            ),
+            timeout,
+        )
 
     def _on_pose(self, message) -> None:
         from stewart_ros.ros.stamps import stamp_to_ns
@@ -102,16 +107,21 @@ class Monitor:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             self.session.spin_once(0.05)
-            if (self.node.count_publishers("platform/pose") and self.node.count_publishers("joint_states")
-                    and self.node.count_subscribers("platform/odom") >= 1
-                    and self.node.count_subscribers("platform/pose") >= pose_subscribers):
+            if (
+                self.node.count_publishers("platform/pose")
+                and self.node.count_publishers("joint_states")
+                and self.node.count_subscribers("platform/odom") >= 1
+                and self.node.count_subscribers("platform/pose") >= pose_subscribers
+            ):
                 # Each side's discovery of the other completes on its own: this monitor has matched
                 # the simulator once a state has come (the lockstep simulator re-sends the state of t = 0).
                 return self.session.spin_until(lambda: bool(self.recording.pose_ns), deadline - time.monotonic())
         return False
 
     def spin_until(self, sim_seconds: float, timeout: float) -> None:
-        self.session.spin_until(lambda: self.recording.pose_ns and self.recording.pose_ns[-1] >= sim_seconds * 1e9, timeout)
+        self.session.spin_until(
+            lambda: self.recording.pose_ns and self.recording.pose_ns[-1] >= sim_seconds * 1e9, timeout
+        )
 
     def wait_for_viewer(self, sim_seconds: float, interval: float, stall: float = 10.0) -> bool:
         """Wait until rerun_viz has logged the states up to sim_seconds (it logs one every interval s
@@ -159,9 +169,19 @@ class RunResult:
         return "\n".join(parts)
 
 
-def run_closed_loop(platform: Platform, out: Path, kp: float, kd: float, label: str, tag: str,
-                    hold_after: float = 0.2, domain_id: int | None = None, rrd: Path | None = None,
-                    bag: Path | None = None, say: Callable = quiet) -> RunResult:  # fmt: skip
+def run_closed_loop(
+    platform: Platform,
+    out: Path,
+    kp: float,
+    kd: float,
+    label: str,
+    tag: str,
+    hold_after: float = 0.2,
+    domain_id: int | None = None,
+    rrd: Path | None = None,
+    bag: Path | None = None,
+    say: Callable = quiet,
+) -> RunResult:
     """One lockstep run of the Section IV example over DDS; with rrd, rerun_viz records it to that
     file, with bag, `stewart-ros bag record` records every topic of the contract to that folder.
     say(line) reports each stage."""
@@ -182,8 +202,11 @@ def run_closed_loop(platform: Platform, out: Path, kp: float, kd: float, label: 
         return logs[-1]
 
     watcher = Monitor(env)
-    say(f"{label}: starting the nodes" + (", rerun_viz" if rrd is not None else "")
-        + (" and a bag recorder" if bag is not None else ""))
+    say(
+        f"{label}: starting the nodes"
+        + (", rerun_viz" if rrd is not None else "")
+        + (" and a bag recorder" if bag is not None else "")
+    )
     try:
         launch("inverse_dynamics", {"trigger": "state", "kp": float(kp), "kd": float(kd), "wait_for_trajectory": True})
         launch("simulator", {"mode": "lockstep", "control_period": CONTROL_PERIOD, "physics_step": CONTROL_PERIOD})
@@ -194,8 +217,10 @@ def run_closed_loop(platform: Platform, out: Path, kp: float, kd: float, label: 
             queue = round(2 * duration / CONTROL_PERIOD)
             launch("rerun_viz", {"output": "save", "rrd_path": str(rrd), "max_rate": VIEWER_RATE, "queue_depth": queue})
         if bag is not None:
-            recorder_log = launch("bag_record", [sys.executable, "-m", "stewart_ros.cli", "bag", "record", "-o", str(bag),
-                                  "--use-sim-time"])
+            recorder_log = launch(
+                "bag_record",
+                [sys.executable, "-m", "stewart_ros.cli", "bag", "record", "-o", str(bag), "--use-sim-time"],
+            )
         # platform/pose: this monitor and the recorder (rerun_viz takes the simulator's viewer stream).
         subscribers = 1 + (bag is not None)
         if not watcher.wait_for_publishers(timeout=60.0, pose_subscribers=subscribers):
@@ -204,23 +229,42 @@ def run_closed_loop(platform: Platform, out: Path, kp: float, kd: float, label: 
         # simulator yet, and would miss the start of the run. The lockstep simulator re-sends its state
         # at t = 0 until the trajectory comes; once rerun_viz has logged it and the recorder has it, both
         # are matched.
-        if rrd is not None and not watcher.wait_for_viewer(1.0 / VIEWER_RATE, 1.0 / VIEWER_RATE, stall=RECORDER_MATCH_TIMEOUT):
+        if rrd is not None and not watcher.wait_for_viewer(
+            1.0 / VIEWER_RATE, 1.0 / VIEWER_RATE, stall=RECORDER_MATCH_TIMEOUT
+        ):
             say(f"{label}: warning: rerun_viz has not logged the state at t = 0")
         # The desired motion comes from the inverse-dynamics node from the first step on, on its own
         # viewer stream (stewart_ros.ros.viewer_stream), and the commands the simulator applied on the
         # simulator's: rerun_viz logs them from t = 0 once both ends of each topic have matched. The
         # 1 kHz commands and desired motion have the simulator (leg_forces) and the recorder.
-        streamed = {"viewer/platform/desired_pose": "inverse_dynamics", "viewer/platform/desired_twist": "inverse_dynamics",
-                    "viewer/leg_force_commands": "simulator"}
-        listeners = {f"subscribers {topic}": n for topic, n in (("leg_forces", 1 + (bag is not None)),
-                     ("platform/desired_pose", bag is not None), ("platform/desired_twist", bag is not None),
-                     ("viewer/platform/desired_pose", 1), ("viewer/platform/desired_twist", 1)) if n}
+        streamed = {
+            "viewer/platform/desired_pose": "inverse_dynamics",
+            "viewer/platform/desired_twist": "inverse_dynamics",
+            "viewer/leg_force_commands": "simulator",
+        }
+        listeners = {
+            f"subscribers {topic}": n
+            for topic, n in (
+                ("leg_forces", 1 + (bag is not None)),
+                ("platform/desired_pose", bag is not None),
+                ("platform/desired_twist", bag is not None),
+                ("viewer/platform/desired_pose", 1),
+                ("viewer/platform/desired_twist", 1),
+            )
+            if n
+        }
         if rrd is not None and not watcher.wait_for_matches(
-                {"rerun_viz: logging": {f"publishers {topic}": 1 for topic in streamed},
-                 "inverse_dynamics: controller": listeners}, RECORDER_MATCH_TIMEOUT):
+            {
+                "rerun_viz: logging": {f"publishers {topic}": 1 for topic in streamed},
+                "inverse_dynamics: controller": listeners,
+            },
+            RECORDER_MATCH_TIMEOUT,
+        ):
             say(f"{label}: warning: rerun_viz has not matched the inverse-dynamics node's and the simulator's topics")
-        if bag is not None and not all(_wait_for_text(recorder_log, f"first message on {topic}", RECORDER_MATCH_TIMEOUT)
-                                       for topic in ("/platform/pose", "/joint_states")):  # fmt: skip
+        if bag is not None and not all(
+            _wait_for_text(recorder_log, f"first message on {topic}", RECORDER_MATCH_TIMEOUT)
+            for topic in ("/platform/pose", "/joint_states")
+        ):
             say(f"{label}: warning: the bag recorder has not received the state at t = 0")
         # The inverse-dynamics node holds the lockstep simulation at t = 0 until the trajectory arrives.
         say(f"{label}: nodes up; publishing the trajectory, running {duration:.1f} s of simulated time")
@@ -234,7 +278,9 @@ def run_closed_loop(platform: Platform, out: Path, kp: float, kd: float, label: 
             logged = watcher.wait_for_viewer(duration, 1.0 / VIEWER_RATE)
             at = (watcher.viewer_logged_ns or 0) * 1e-9
             say(f"{label}: rerun_viz logged up to t = {at:.3f} s" + ("" if logged else ", and stopped there"))
-        if bag is not None and not _wait_for_text(recorder_log, "first message on /platform/trajectory", RECORDER_MATCH_TIMEOUT):
+        if bag is not None and not _wait_for_text(
+            recorder_log, "first message on /platform/trajectory", RECORDER_MATCH_TIMEOUT
+        ):
             # The trajectory publisher's transient-local writer reaches the recorder once discovery
             # between the two completes: seconds on a loaded machine, maybe after the run ended.
             say(f"{label}: warning: the bag recorder has not received the trajectory")
@@ -272,22 +318,33 @@ def _wait_for_text(path: Path, text: str, timeout: float) -> bool:
 
 
 def summary(results: list[RunResult]) -> str:
-    lines = ["Paper Section IV over ROS 2: simulator, inverse_dynamics and trajectory_publisher as separate "
-             "processes, lockstep, control period 1 ms"]  # fmt: skip
+    lines = [
+        "Paper Section IV over ROS 2: simulator, inverse_dynamics and trajectory_publisher as separate "
+        "processes, lockstep, control period 1 ms"
+    ]
     lines.append(f"  {'run':34s} {'max position error':>20s} {'max orientation error':>23s} {'speed':>8s}  exit codes")
     for r in results:
-        lines.append(f"  {r.label:34s} {r.position_error.max() * 1e3:17.3e} mm {np.degrees(r.orientation_error.max()):19.3e} deg"
-                     f" {r.speed:6.2f}x  {r.exit_codes}")
+        lines.append(
+            f"  {r.label:34s} {r.position_error.max() * 1e3:17.3e} mm {np.degrees(r.orientation_error.max()):19.3e} deg"
+            f" {r.speed:6.2f}x  {r.exit_codes}"
+        )
     for r in results:
-        lines.append(f"{r.label}: leg forces applied (N) and difference to the offline inverse dynamics of the desired motion")
+        lines.append(
+            f"{r.label}: leg forces applied (N) and difference to the offline inverse dynamics of the desired motion"
+        )
         lines.append("  leg      min       max   max |tau - tau_offline|")
         for leg in range(6):
             f = r.forces[:, leg]
-            lines.append(f"  {leg + 1:3d} {f.min():8.4f}  {f.max():8.4f}   {np.abs(f - r.offline_forces[:, leg]).max():12.3e}")
+            lines.append(
+                f"  {leg + 1:3d} {f.min():8.4f}  {f.max():8.4f}   {np.abs(f - r.offline_forces[:, leg]).max():12.3e}"
+            )
         if "feed-forward" in r.label:
             marks = [0.25, 0.5, 0.75, 1.0, r.times[-1]]
-            growth = ", ".join(f"{t:.2f} s: {np.interp(t, r.times, r.position_error) * 1e3:.3g} mm / "
-                               f"{np.degrees(np.interp(t, r.times, r.orientation_error)):.3g} deg" for t in marks)
+            growth = ", ".join(
+                f"{t:.2f} s: {np.interp(t, r.times, r.position_error) * 1e3:.3g} mm / "
+                f"{np.degrees(np.interp(t, r.times, r.orientation_error)):.3g} deg"
+                for t in marks
+            )
             lines.append(f"  error growth without feedback: {growth}")
     return "\n".join(lines)
 
@@ -303,8 +360,15 @@ class DemoFiles:
     notes: list = field(default_factory=list)  # what is missing for a reason that is not a failure
 
 
-def run_demo(platform: Platform, out: Path, kp: float, kd: float, feedforward: bool = True,
-             record: bool = True, say: Callable = quiet) -> tuple[list[RunResult], DemoFiles]:  # fmt: skip
+def run_demo(
+    platform: Platform,
+    out: Path,
+    kp: float,
+    kd: float,
+    feedforward: bool = True,
+    record: bool = True,
+    say: Callable = quiet,
+) -> tuple[list[RunResult], DemoFiles]:
     """The feedback run (recorded to a bag and an .rrd, with a screenshot of the web viewer and an
     overview figure), then the feed-forward run. say(line) reports each stage."""
     files = DemoFiles()
@@ -315,13 +379,15 @@ def run_demo(platform: Platform, out: Path, kp: float, kd: float, feedforward: b
         for path in (files.rrd, live):
             path.unlink(missing_ok=True)
     label = f"computed torque kp={kp:g} kd={kd:g}"
-    results = [run_closed_loop(platform, out, kp, kd, label, "feedback", rrd=live if record else None,
-                               bag=files.bag, say=say)]  # fmt: skip
+    results = [
+        run_closed_loop(platform, out, kp, kd, label, "feedback", rrd=live if record else None, bag=files.bag, say=say)
+    ]
     if record:
         _finish_recording(files, live, out, label, say)
     if feedforward:
-        results.append(run_closed_loop(platform, out, 0.0, 0.0, "feed-forward only (kp = kd = 0)", "feedforward",
-                                       say=say))  # fmt: skip
+        results.append(
+            run_closed_loop(platform, out, 0.0, 0.0, "feed-forward only (kp = kd = 0)", "feedforward", say=say)
+        )
     return results, files
 
 
@@ -350,8 +416,11 @@ def _finish_recording(files: DemoFiles, live: Path, out: Path, label: str, say: 
     except (ScreenshotError, OSError, subprocess.TimeoutExpired) as error:
         files.problems.append(f"no screenshot: {error}")
     try:
-        files.overview = overview(files.bag, out / "section4_overview.png",
-                                  f"stewart-ros demo: the paper's Sec. IV example over ROS 2 ({label}, lockstep 1 ms)")  # fmt: skip
+        files.overview = overview(
+            files.bag,
+            out / "section4_overview.png",
+            f"stewart-ros demo: the paper's Sec. IV example over ROS 2 ({label}, lockstep 1 ms)",
+        )
         say(f"overview figure written: {files.overview}")
     except (BagError, OSError) as error:
         files.problems.append(f"no overview figure: {error}")
@@ -360,8 +429,10 @@ def _finish_recording(files: DemoFiles, live: Path, out: Path, label: str, say: 
 def files_text(files: DemoFiles) -> str:
     lines = []
     if files.bag is not None:
-        lines.append(f"bag (MCAP, ROS 2 Jazzy): {files.bag}/   play: stewart-ros bag play {files.bag} --clock"
-                     f"   report: stewart-ros bag report {files.bag}")  # fmt: skip
+        lines.append(
+            f"bag (MCAP, ROS 2 Jazzy): {files.bag}/   play: stewart-ros bag play {files.bag} --clock"
+            f"   report: stewart-ros bag report {files.bag}"
+        )
     if files.rrd is not None:
         lines.append(f"Rerun recording: {files.rrd}   open: .venv/bin/rerun {files.rrd}")
     if files.screenshot is not None:

@@ -61,8 +61,7 @@ def forward_round_trip(platform: Platform, trajectory, times: np.ndarray, method
     )
 
 
-def run_paper(platform: Platform, sample_period: float = 1e-3, dt: float = 1e-3,
-              say: Callable = quiet) -> PaperResults:  # fmt: skip
+def run_paper(platform: Platform, sample_period: float = 1e-3, dt: float = 1e-3, say: Callable = quiet) -> PaperResults:
     """Both sections on one time grid; say(line) reports each stage."""
     times = np.round(np.arange(0.0, 1.0 + sample_period / 2, sample_period), 12)
     sinusoid, example = PaperSinusoid(platform.home_position), PaperSectionIV(platform.home_position)
@@ -83,8 +82,10 @@ def summary_table(results: PaperResults) -> str:
     add = lines.append
     r = results
     add("Section III: z = z0 + 5 mm sin(2 pi t), 1 s (paper Figs. 7 and 11)")
-    add(f"  leg length        {r.section3_lengths.min() * 1e3:9.4f} .. {r.section3_lengths.max() * 1e3:9.4f} mm"
-        f"  (all six legs equal to {np.ptp(r.section3_lengths, axis=1).max():.1e} m)")
+    add(
+        f"  leg length        {r.section3_lengths.min() * 1e3:9.4f} .. {r.section3_lengths.max() * 1e3:9.4f} mm"
+        f"  (all six legs equal to {np.ptp(r.section3_lengths, axis=1).max():.1e} m)"
+    )
     add(f"  leg force         {r.section3_forces.min():9.4f} .. {r.section3_forces.max():9.4f} N")
     add("Section IV: z + 30 mm and 10 deg about x in 1 s (eqs. 27-28)")
     add("  leg   force min (N)  force max (N)  length min (mm)  length max (mm)")
@@ -95,8 +96,10 @@ def summary_table(results: PaperResults) -> str:
     add("  integrator     dt (ms)   max position error (mm)   max orientation error (deg)   final z error (mm)")
     for run in r.forward_runs:
         z_error = (run.solution.position[-1, 2] - r.section4.position[-1, 2]) * 1e3
-        add(f"  {run.method:13s} {run.dt * 1e3:7.3f}   {run.position_error.max() * 1e3:23.3e}"
-            f"   {np.degrees(run.orientation_error.max()):27.3e}   {z_error:17.3e}")
+        add(
+            f"  {run.method:13s} {run.dt * 1e3:7.3f}   {run.position_error.max() * 1e3:23.3e}"
+            f"   {np.degrees(run.orientation_error.max()):27.3e}   {z_error:17.3e}"
+        )
     return "\n".join(lines)
 
 

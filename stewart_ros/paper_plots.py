@@ -39,8 +39,14 @@ def section3_figure(times, lengths, forces):
     figure = Figure(figsize=(11, 4.6))
     axes = figure.subplots(1, 2)
     _legs(axes[0], times, np.asarray(lengths) * 1e3, "leg length (mm)", "leg lengths (paper Fig. 7)", SECTION3_SYMMETRY)
-    _legs(axes[1], times, forces, "leg force (N)", "inverse-dynamics leg forces, eq. 22 (paper Fig. 11)",
-          SECTION3_SYMMETRY)  # fmt: skip
+    _legs(
+        axes[1],
+        times,
+        forces,
+        "leg force (N)",
+        "inverse-dynamics leg forces, eq. 22 (paper Fig. 11)",
+        SECTION3_SYMMETRY,
+    )
     figure.suptitle(f"{PAPER} {SECTION3}", fontsize="medium")
     return figure
 
@@ -77,10 +83,12 @@ def section4_forward_figure(results: PaperResults, platform: Platform):
         label = f"{run.method}, dt = {run.dt * 1e3:g} ms"
         axes[0, 0].plot(t, (run.solution.position[:, 2] - z0) * 1e3, color=colour, ls=style, label=label)
         axes[0, 1].plot(t, np.degrees(rotation_about_x(run.solution.rotation)), color=colour, ls=style, label=label)
-        axes[1, 0].semilogy(t, clip_to_floor(run.position_error * 1e3, position_floor), color=colour, ls=style,
-                            label=label)  # fmt: skip
-        axes[1, 1].semilogy(t, clip_to_floor(np.degrees(run.orientation_error), orientation_floor), color=colour,
-                            ls=style, label=label)  # fmt: skip
+        axes[1, 0].semilogy(
+            t, clip_to_floor(run.position_error * 1e3, position_floor), color=colour, ls=style, label=label
+        )
+        axes[1, 1].semilogy(
+            t, clip_to_floor(np.degrees(run.orientation_error), orientation_floor), color=colour, ls=style, label=label
+        )
     axes[0, 0].set(ylabel="z - z0 (mm)", title="platform height (paper Fig. 14)")
     axes[0, 1].set(ylabel="rotation about x (deg)", title="platform attitude (paper Fig. 15)")
     axes[1, 0].set(ylabel="|position error| (mm)", title="position error vs the given motion (paper Fig. 17)")
@@ -91,8 +99,11 @@ def section4_forward_figure(results: PaperResults, platform: Platform):
         ax.set_xlabel("t (s)")
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize="small", loc="upper left")
-    figure.suptitle(f"{PAPER} {SECTION4}:\nits inverse-dynamics forces integrated forward from the initial state "
-                    "(eq. 24), the paper's Euler scheme (eqs. 25-26) and RK4", fontsize="medium")  # fmt: skip
+    figure.suptitle(
+        f"{PAPER} {SECTION4}:\nits inverse-dynamics forces integrated forward from the initial state "
+        "(eq. 24), the paper's Euler scheme (eqs. 25-26) and RK4",
+        fontsize="medium",
+    )
     return figure
 
 
@@ -130,5 +141,7 @@ def write_outputs(results: PaperResults, platform: Platform, out: Path) -> list[
 
     save(section4_forward_figure(r, platform), "section4_forward.png")
     for run in r.forward_runs:
-        save_csv(f"section4_forward_{run.method}.csv", csv_io.trajectory_columns(t, TrajectorySample(*run.solution[1:])))
+        save_csv(
+            f"section4_forward_{run.method}.csv", csv_io.trajectory_columns(t, TrajectorySample(*run.solution[1:]))
+        )
     return written

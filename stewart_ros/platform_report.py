@@ -21,8 +21,10 @@ def holding_forces(platform: Platform, position, rotation) -> np.ndarray:
     """N per leg, + = extension: the forces that hold the platform at rest at the pose (eq. 22 with no
     motion: gravity on the platform, its payload and the legs)."""
     zero = np.zeros(3)
-    return np.asarray(inverse_dynamics(platform, np.asarray(position, float), np.asarray(rotation, float), zero, zero,
-                                       zero, zero), dtype=float)  # fmt: skip
+    return np.asarray(
+        inverse_dynamics(platform, np.asarray(position, float), np.asarray(rotation, float), zero, zero, zero, zero),
+        dtype=float,
+    )
 
 
 def report(platform: Platform, name: str, position=None, rotation=None) -> str:
@@ -48,5 +50,5 @@ def report(platform: Platform, name: str, position=None, rotation=None) -> str:
         f"max_force: {platform.max_force:.7g}  # N per leg",
         f"jacobian_condition: {float(jacobian_condition(jacobian(legs))):.4g}  # cond(J); the nodes refuse poses above 500",
         f"mass: {{platform: {platform.platform_mass:.7g}, payload: {platform.payload_mass:.7g}, legs: {leg_mass:.7g}}}  # kg",
-    ]  # fmt: skip
+    ]
     return "\n".join(lines)

@@ -49,8 +49,16 @@ def plot_legs(ax, times, values, why: str = "", **line) -> list[list[int]]:
         for k, leg in enumerate(group):
             width = LEG_WIDTH + step * (len(group) - 1 - k)
             label = f"leg {leg + 1}" + (f" (= leg {group[0] + 1})" if k else "")
-            ax.plot(times, values[:, leg], color=LEG_COLOURS[leg], lw=width, label=label,
-                    zorder=2 + k / 10, solid_capstyle="butt", **line)  # fmt: skip
+            ax.plot(
+                times,
+                values[:, leg],
+                color=LEG_COLOURS[leg],
+                lw=width,
+                label=label,
+                zorder=2 + k / 10,
+                solid_capstyle="butt",
+                **line,
+            )
     shared = describe_groups(groups)
     if shared:
         note = "\n".join(textwrap.wrap(f"{shared} coincide" + (f" ({why})" if why else "") + ": drawn as bands", 60))
@@ -62,8 +70,16 @@ def precision_floor(ax, floor: float, unit: str, what: str) -> None:
     """Mark the floor of a log-scale error axis: errors below floor (a few units in the last place
     of the quantity) are rounding, not the method's; they are drawn on the floor line."""
     ax.axhline(floor, color="0.45", lw=1.0, ls=":", zorder=1)
-    ax.text(0.99, floor, f"floor: double precision of {what} ({floor:.0e} {unit}); smaller errors drawn on it",
-            transform=ax.get_yaxis_transform(), ha="right", va="bottom", fontsize="x-small", color="0.3")
+    ax.text(
+        0.99,
+        floor,
+        f"floor: double precision of {what} ({floor:.0e} {unit}); smaller errors drawn on it",
+        transform=ax.get_yaxis_transform(),
+        ha="right",
+        va="bottom",
+        fontsize="x-small",
+        color="0.3",
+    )
     ax.set_ylim(bottom=floor / 5)
 
 

@@ -168,8 +168,10 @@ def _scales_of(forces: np.ndarray, given: float | None, recording) -> tuple[np.n
 
 
 def _legend_text(scale: float) -> str:
-    return (f"leg colour and arrow: red push, blue pull, grey 0; full colour and a "
-            f"{ARROW_LENGTH_AT_SCALE * 1e3:.0f} mm arrow = {scale:g} N")
+    return (
+        f"leg colour and arrow: red push, blue pull, grey 0; full colour and a "
+        f"{ARROW_LENGTH_AT_SCALE * 1e3:.0f} mm arrow = {scale:g} N"
+    )
 
 
 def log_static_scene(platform: Platform, recording: rr.RecordingStream | None = None) -> None:
@@ -179,8 +181,10 @@ def log_static_scene(platform: Platform, recording: rr.RecordingStream | None = 
     # The base frame and the platform frame (it moves with the platform's Transform3D) as axes.
     log(ENTITIES["world"], rr.TransformAxes3D(axis_length=0.08))
     log(ENTITIES["platform"], rr.TransformAxes3D(axis_length=0.05))
-    log(ENTITIES["base_plate"], rr.LineStrips3D([_hinge_polygon(platform.base_points)], colors=[BASE_COLOR],
-                                                radii=[0.002]))  # fmt: skip
+    log(
+        ENTITIES["base_plate"],
+        rr.LineStrips3D([_hinge_polygon(platform.base_points)], colors=[BASE_COLOR], radii=[0.002]),
+    )
     # The hinges in the colours of their legs' plot series; unlabelled, as labels at both ends of
     # each leg and at its middle overlap in most views.
     log(ENTITIES["base_hinges"], rr.Points3D(platform.base_points, radii=0.005, colors=LEG_COLORS))
@@ -193,12 +197,16 @@ def log_static_scene(platform: Platform, recording: rr.RecordingStream | None = 
     log(ENTITIES["leg_forces"], rr.SeriesLines(names=LEG_NAMES, **legs))
     log(ENTITIES["leg_force_commands"], rr.SeriesLines(names=[f"{n} command" for n in LEG_NAMES], **legs))
     log(ENTITIES["pose_position"], rr.SeriesLines(names=["x", "y", "z"], colors=AXIS_COLORS))
-    log(ENTITIES["pose_orientation"], rr.SeriesLines(names=["alpha (roll)", "beta (pitch)", "gamma (yaw)"],
-                                                     colors=AXIS_COLORS))  # fmt: skip
-    for key, names, colors in (("linear_velocity", ["vx", "vy", "vz"], AXIS_COLORS),
-                               ("desired_linear_velocity", ["vx desired", "vy desired", "vz desired"], DESIRED_AXIS_COLORS),
-                               ("angular_velocity", ["wx", "wy", "wz"], AXIS_COLORS),
-                               ("desired_angular_velocity", ["wx desired", "wy desired", "wz desired"], DESIRED_AXIS_COLORS)):  # fmt: skip
+    log(
+        ENTITIES["pose_orientation"],
+        rr.SeriesLines(names=["alpha (roll)", "beta (pitch)", "gamma (yaw)"], colors=AXIS_COLORS),
+    )
+    for key, names, colors in (
+        ("linear_velocity", ["vx", "vy", "vz"], AXIS_COLORS),
+        ("desired_linear_velocity", ["vx desired", "vy desired", "vz desired"], DESIRED_AXIS_COLORS),
+        ("angular_velocity", ["wx", "wy", "wz"], AXIS_COLORS),
+        ("desired_angular_velocity", ["wx desired", "wy desired", "wz desired"], DESIRED_AXIS_COLORS),
+    ):
         log(ENTITIES[key], rr.SeriesLines(names=names, colors=colors))
     log(ENTITIES["position_error"], rr.SeriesLines(names=["position error (mm)"], colors=[(230, 25, 75)]))
     log(ENTITIES["orientation_error"], rr.SeriesLines(names=["orientation error (deg)"], colors=[(0, 130, 200)]))
@@ -276,10 +284,12 @@ def _rgba32(colors) -> np.ndarray:
 _COMPONENT_SAMPLES = {
     "Scalars": lambda: rr.Scalars.columns(scalars=[0.0]),
     "Transform3D": lambda: rr.Transform3D.columns(translation=[[0.0, 0.0, 0.0]], quaternion=[[0.0, 0.0, 0.0, 1.0]]),
-    "LineStrips3D": lambda: rr.LineStrips3D.columns(strips=[[[0.0, 0.0, 0.0], [1.0, 1.0, 1.0]]], colors=[[0, 0, 0]],
-                                                    labels=["leg_1"], radii=[0.0]),  # fmt: skip
-    "Arrows3D": lambda: rr.Arrows3D.columns(origins=[[0.0, 0.0, 0.0]], vectors=[[1.0, 0.0, 0.0]], colors=[[0, 0, 0]],
-                                            radii=[0.0]),  # fmt: skip
+    "LineStrips3D": lambda: rr.LineStrips3D.columns(
+        strips=[[[0.0, 0.0, 0.0], [1.0, 1.0, 1.0]]], colors=[[0, 0, 0]], labels=["leg_1"], radii=[0.0]
+    ),
+    "Arrows3D": lambda: rr.Arrows3D.columns(
+        origins=[[0.0, 0.0, 0.0]], vectors=[[1.0, 0.0, 0.0]], colors=[[0, 0, 0]], radii=[0.0]
+    ),
 }
 
 
@@ -321,8 +331,9 @@ def _column(archetype: str, field: str, values, per_row: int = 1) -> rr.Componen
             points_per_strip = np.array([len(strip) for strip in values])
             values = np.concatenate(values) if len(values) else np.zeros((0, 3))
         strip_offsets = np.concatenate([[0], np.cumsum(points_per_strip)]).astype(np.int32)
-        array = pa.ListArray.from_arrays(pa.array(strip_offsets), _points_array(values, arrow_type.value_type),
-                                         type=arrow_type)  # fmt: skip
+        array = pa.ListArray.from_arrays(
+            pa.array(strip_offsets), _points_array(values, arrow_type.value_type), type=arrow_type
+        )
     elif pa.types.is_fixed_size_list(arrow_type):
         array = _points_array(values, arrow_type)
     elif pa.types.is_string(arrow_type):
@@ -360,8 +371,13 @@ class StateBatch:
     needed for ``add_state``; force_scale (N) as in the module's notes. With max_rows, an add that
     finds max_rows rows held flushes them first (a bound on the memory held)."""
 
-    def __init__(self, platform: Platform | None = None, recording: rr.RecordingStream | None = None,
-                 force_scale: float | None = None, max_rows: int | None = None):  # fmt: skip
+    def __init__(
+        self,
+        platform: Platform | None = None,
+        recording: rr.RecordingStream | None = None,
+        force_scale: float | None = None,
+        max_rows: int | None = None,
+    ):
         self.platform, self.recording, self.force_scale, self.max_rows = platform, recording, force_scale, max_rows
         self._states: list[_State] = []
         # entity -> times (ns) and the rows: scalars (blocks of rows, 2-D arrays), transforms
@@ -402,11 +418,16 @@ class StateBatch:
         if self.platform is None:
             raise ValueError("add_state needs the platform (its hinge points)")
         self._count_row()
-        self._states.append(_State(_nanoseconds(t), np.asarray(position, dtype=float),
-                                   np.asarray(rotation, dtype=float),
-                                   None if lengths is None else np.asarray(lengths, dtype=float),
-                                   None if forces is None else np.asarray(forces, dtype=float),
-                                   None if at_limit is None else np.asarray(at_limit, dtype=bool)))  # fmt: skip
+        self._states.append(
+            _State(
+                _nanoseconds(t),
+                np.asarray(position, dtype=float),
+                np.asarray(rotation, dtype=float),
+                None if lengths is None else np.asarray(lengths, dtype=float),
+                None if forces is None else np.asarray(forces, dtype=float),
+                None if at_limit is None else np.asarray(at_limit, dtype=bool),
+            )
+        )
 
     def add_leg_series(self, t, lengths=None, forces=None) -> None:
         """Only the series of leg lengths (given in m, plotted in mm) and/or forces (N), e.g. a joint
@@ -435,8 +456,12 @@ class StateBatch:
         """The desired pose of the platform in the base frame (a ghost outline): position (3,) m,
         rotation (3, 3)."""
         self._count_row()
-        self._append(self._transforms, ENTITIES["desired"], _nanoseconds(t),
-                     (np.asarray(position, dtype=float), np.asarray(rotation, dtype=float)))  # fmt: skip
+        self._append(
+            self._transforms,
+            ENTITIES["desired"],
+            _nanoseconds(t),
+            (np.asarray(position, dtype=float), np.asarray(rotation, dtype=float)),
+        )
 
     def add_tracking_error(self, t, mm: float, deg: float) -> None:
         """Position error (mm) and orientation error (deg) of the measured pose against the desired one."""
@@ -450,9 +475,15 @@ class StateBatch:
         it (position error mm, angle of R_d R^T deg), computed at the flush for the whole batch (a
         rotation's log costs ~40 us one at a time): positions (3,) m, rotations (3, 3), base frame."""
         self._count_row()
-        self._pose_errors.append((_nanoseconds(t), np.asarray(desired_position, dtype=float),
-                                  np.asarray(desired_rotation, dtype=float), np.asarray(position, dtype=float),
-                                  np.asarray(rotation, dtype=float)))
+        self._pose_errors.append(
+            (
+                _nanoseconds(t),
+                np.asarray(desired_position, dtype=float),
+                np.asarray(desired_rotation, dtype=float),
+                np.asarray(position, dtype=float),
+                np.asarray(rotation, dtype=float),
+            )
+        )
 
     def add_strip(self, entity: str, t, points, color) -> None:
         """One line strip through points (k, 3) m, in the base frame (a path so far, ``PathTrail``)."""
@@ -471,8 +502,10 @@ class StateBatch:
         if pose_errors:
             times = [e[0] for e in pose_errors]
             desired_p, desired_r, p, r = (np.array([e[k] for e in pose_errors]) for k in range(1, 5))
-            for key, values in (("position_error", np.linalg.norm(desired_p - p, axis=1) * 1e3),
-                                ("orientation_error", np.degrees(rotation_angle_between(r, desired_r)))):
+            for key, values in (
+                ("position_error", np.linalg.norm(desired_p - p, axis=1) * 1e3),
+                ("orientation_error", np.degrees(rotation_angle_between(r, desired_r))),
+            ):
                 held_times, held_blocks = scalars.setdefault(ENTITIES[key], ([], []))
                 held_times.extend(times)
                 held_blocks.append(values.reshape(-1, 1))
@@ -480,12 +513,20 @@ class StateBatch:
             values = np.concatenate(blocks)
             self._send(entity, times, _column("Scalars", "scalars", values.ravel(), values.shape[1]))
         for entity, (times, rows) in transforms.items():
-            self._send(entity, times, _column("Transform3D", "translation", np.array([p for p, _ in rows])),
-                       _column("Transform3D", "quaternion", _quaternions_xyzw(np.array([r for _, r in rows]))))
+            self._send(
+                entity,
+                times,
+                _column("Transform3D", "translation", np.array([p for p, _ in rows])),
+                _column("Transform3D", "quaternion", _quaternions_xyzw(np.array([r for _, r in rows]))),
+            )
         for entity, (times, rows) in strips.items():
-            self._send(entity, times, _column("LineStrips3D", "strips", [points for points, _ in rows]),
-                       _column("LineStrips3D", "colors", _rgba32([color for _, color in rows])),
-                       _column("LineStrips3D", "radii", np.full(len(rows), 0.0008)))
+            self._send(
+                entity,
+                times,
+                _column("LineStrips3D", "strips", [points for points, _ in rows]),
+                _column("LineStrips3D", "colors", _rgba32([color for _, color in rows])),
+                _column("LineStrips3D", "radii", np.full(len(rows), 0.0008)),
+            )
 
     def _send(self, entity: str, times: list[int], *columns: rr.ComponentColumn) -> None:
         key = tuple(times)
@@ -513,33 +554,62 @@ class StateBatch:
             colors[forced] = force_colors(forces, scales[:, None])
         rgba = _rgba32(colors.reshape(6 * n, 3)).reshape(n, 6)
         labels = np.where(at_limit, _AT_LIMIT_LABELS, LEG_NAMES).ravel().tolist()
-        self._send(ENTITIES["platform"], times, _column("Transform3D", "translation", positions),
-                   _column("Transform3D", "quaternion", _quaternions_xyzw(rotations)))
-        self._send(ENTITIES["legs"], times, _column("LineStrips3D", "strips", strips, 6),
-                   _column("LineStrips3D", "colors", rgba, 6), _column("LineStrips3D", "labels", labels, 6),
-                   _column("LineStrips3D", "radii", np.where(at_limit, AT_LIMIT_RADIUS, LEG_RADIUS), 6))
-        series = [("leg_lengths", times, lengths * 1e3), ("pose_position", times, positions),
-                  ("pose_orientation", times, _euler_degrees(rotations))]  # fmt: skip
+        self._send(
+            ENTITIES["platform"],
+            times,
+            _column("Transform3D", "translation", positions),
+            _column("Transform3D", "quaternion", _quaternions_xyzw(rotations)),
+        )
+        self._send(
+            ENTITIES["legs"],
+            times,
+            _column("LineStrips3D", "strips", strips, 6),
+            _column("LineStrips3D", "colors", rgba, 6),
+            _column("LineStrips3D", "labels", labels, 6),
+            _column("LineStrips3D", "radii", np.where(at_limit, AT_LIMIT_RADIUS, LEG_RADIUS), 6),
+        )
+        series = [
+            ("leg_lengths", times, lengths * 1e3),
+            ("pose_position", times, positions),
+            ("pose_orientation", times, _euler_degrees(rotations)),
+        ]
         if forced:
             forced_times = [times[k] for k in forced]
             arrows = legs.directions[forced] * (forces * (ARROW_LENGTH_AT_SCALE / scales[:, None]))[..., None]
-            self._send(ENTITIES["leg_force_arrows"], forced_times, _column("Arrows3D", "origins", tops[forced], 6),
-                       _column("Arrows3D", "vectors", arrows, 6), _column("Arrows3D", "colors", rgba[forced], 6),
-                       _column("Arrows3D", "radii", np.full(len(forced), 0.002)))
+            self._send(
+                ENTITIES["leg_force_arrows"],
+                forced_times,
+                _column("Arrows3D", "origins", tops[forced], 6),
+                _column("Arrows3D", "vectors", arrows, 6),
+                _column("Arrows3D", "colors", rgba[forced], 6),
+                _column("Arrows3D", "radii", np.full(len(forced), 0.002)),
+            )
             series.append(("leg_forces", forced_times, forces))
             if rescaled.any():  # rare: a new scale
                 said = np.flatnonzero(rescaled)
-                legend = rr.Points3D.columns(positions=np.tile(_legend_position(platform), (len(said), 1)),
-                                             radii=np.zeros(len(said)), labels=[_legend_text(scales[k]) for k in said],
-                                             colors=np.tile(np.array([90, 90, 90], np.uint8), (len(said), 1)))
+                legend = rr.Points3D.columns(
+                    positions=np.tile(_legend_position(platform), (len(said), 1)),
+                    radii=np.zeros(len(said)),
+                    labels=[_legend_text(scales[k]) for k in said],
+                    colors=np.tile(np.array([90, 90, 90], np.uint8), (len(said), 1)),
+                )
                 self._send(ENTITIES["legend"], [forced_times[k] for k in said], *legend)
         for key, key_times, values in series:
             held_times, held_blocks = scalars.pop(ENTITIES[key], ([], []))
             scalars[ENTITIES[key]] = (key_times + held_times, [values] + held_blocks)
 
 
-def log_state(t, position, rotation, lengths=None, forces=None, at_limit=None, platform: Platform | None = None,
-              recording: rr.RecordingStream | None = None, force_scale: float | None = None) -> None:  # fmt: skip
+def log_state(
+    t,
+    position,
+    rotation,
+    lengths=None,
+    forces=None,
+    at_limit=None,
+    platform: Platform | None = None,
+    recording: rr.RecordingStream | None = None,
+    force_scale: float | None = None,
+) -> None:
     """One measured state (``StateBatch.add_state``), logged now. platform is required (the hinge
     points). force_scale (N) is the force drawn as full colour and a full arrow (see the module's
     notes on the default)."""
@@ -687,8 +757,10 @@ TRAIL_WINDOW_S = 50.0  # s of simulation time of path a live view shows (5000 po
 
 def trails(segments: bool = False) -> tuple[PathTrail, PathTrail]:
     """The actual (platform colour) and desired (green) paths of the platform origin (PathTrail)."""
-    return (PathTrail(ENTITIES["actual_path"], PLATFORM_COLOR, segments=segments),
-            PathTrail(ENTITIES["desired_path"], DESIRED_COLOR, segments=segments))
+    return (
+        PathTrail(ENTITIES["actual_path"], PLATFORM_COLOR, segments=segments),
+        PathTrail(ENTITIES["desired_path"], DESIRED_COLOR, segments=segments),
+    )
 
 
 CAMERA_AZIMUTH = np.radians(-60.0)  # of the eye about z, from +x: in front (-y) and to the right
@@ -702,14 +774,24 @@ def camera(platform: Platform) -> rrb.EyeControls3D:
     points = np.vstack([platform.base_points, platform.platform_points + platform.home_position])
     centre = (points.min(axis=0) + points.max(axis=0)) / 2
     radius = np.linalg.norm(points - centre, axis=1).max()
-    direction = np.array([np.cos(CAMERA_ELEVATION) * np.cos(CAMERA_AZIMUTH),
-                          np.cos(CAMERA_ELEVATION) * np.sin(CAMERA_AZIMUTH), np.sin(CAMERA_ELEVATION)])  # fmt: skip
-    return rrb.EyeControls3D(kind=rrb.Eye3DKind.Orbital, position=centre + CAMERA_DISTANCE * radius * direction,
-                             look_target=centre, eye_up=[0.0, 0.0, 1.0])  # fmt: skip
+    direction = np.array(
+        [
+            np.cos(CAMERA_ELEVATION) * np.cos(CAMERA_AZIMUTH),
+            np.cos(CAMERA_ELEVATION) * np.sin(CAMERA_AZIMUTH),
+            np.sin(CAMERA_ELEVATION),
+        ]
+    )
+    return rrb.EyeControls3D(
+        kind=rrb.Eye3DKind.Orbital,
+        position=centre + CAMERA_DISTANCE * radius * direction,
+        look_target=centre,
+        eye_up=[0.0, 0.0, 1.0],
+    )
 
 
-def default_blueprint(platform: Platform | None = None, end_time: float | None = None,
-                      trail_window: float | None = None) -> rrb.Blueprint:
+def default_blueprint(
+    platform: Platform | None = None, end_time: float | None = None, trail_window: float | None = None
+) -> rrb.Blueprint:
     """The 3D view of the platform beside the plots: leg forces (applied, commanded), leg lengths and
     the pose, velocities, tracking error; a row of tabs each.
 
@@ -725,7 +807,9 @@ def default_blueprint(platform: Platform | None = None, end_time: float | None =
     axis = None
     if end_time is not None:
         boundary = rrb.TimeRangeBoundary.absolute
-        axis = rrb.TimeAxis(view_range=rrb.TimeRange(start=boundary(seconds=0.0), end=boundary(seconds=float(end_time))))
+        axis = rrb.TimeAxis(
+            view_range=rrb.TimeRange(start=boundary(seconds=0.0), end=boundary(seconds=float(end_time)))
+        )
     plot = lambda key, name: rrb.TimeSeriesView(origin=ENTITIES.get(key, key), name=name, axis_x=axis)  # noqa: E731
     overrides = {}
     if trail_window is not None:
@@ -737,10 +821,15 @@ def default_blueprint(platform: Platform | None = None, end_time: float | None =
             rrb.Spatial3DView(origin="world", name="platform", eye_controls=camera(platform), overrides=overrides),
             rrb.Vertical(
                 rrb.Tabs(plot("leg_forces", "leg forces (N)"), plot("leg_force_commands", "commanded (N)")),
-                rrb.Tabs(plot("leg_lengths", "leg lengths (mm)"), plot("pose_position", "position (m)"),
-                         plot("pose_orientation", "orientation (deg)")),  # fmt: skip
-                rrb.Tabs(plot("plots/velocity/linear", "velocity (m/s)"),
-                         plot("plots/velocity/angular", "angular velocity (deg/s)")),  # fmt: skip
+                rrb.Tabs(
+                    plot("leg_lengths", "leg lengths (mm)"),
+                    plot("pose_position", "position (m)"),
+                    plot("pose_orientation", "orientation (deg)"),
+                ),
+                rrb.Tabs(
+                    plot("plots/velocity/linear", "velocity (m/s)"),
+                    plot("plots/velocity/angular", "angular velocity (deg/s)"),
+                ),
                 plot("plots/tracking_error", "tracking error (mm, deg)"),
             ),
             column_shares=[3, 2],
@@ -755,7 +844,11 @@ def optimize_rrd(source: Path, destination: Path) -> None:
     state holds a chunk per entity and state, which the viewer then loads one by one."""
     from stewart_ros.screenshot import rerun_executable
 
-    result = subprocess.run([rerun_executable(), "rrd", "optimize", str(source), "-o", str(destination)],
-                            capture_output=True, text=True, timeout=300)  # fmt: skip
+    result = subprocess.run(
+        [rerun_executable(), "rrd", "optimize", str(source), "-o", str(destination)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     if result.returncode != 0 or not Path(destination).exists():
         raise RuntimeError(f"rerun rrd optimize {source} failed: {result.stderr[-2000:]}")

@@ -5,12 +5,13 @@ The same code runs from a colcon install (data under
 ``sys.prefix/share/stewart_ros``) and from a source checkout or editable
 install (data next to the ``stewart_ros`` package directory).
 """
+
 from __future__ import annotations
 
 import pathlib
 import sys
 
-PACKAGE_NAME = 'stewart_ros'
+PACKAGE_NAME = "stewart_ros"
 
 
 def _candidate_roots() -> tuple[list[tuple[str, pathlib.Path]], list[str]]:
@@ -21,19 +22,16 @@ def _candidate_roots() -> tuple[list[tuple[str, pathlib.Path]], list[str]]:
     try:
         from ament_index_python.packages import get_package_share_directory
     except ImportError:
-        skipped.append('ament index (ament_index_python not importable)')
+        skipped.append("ament index (ament_index_python not importable)")
     else:
         try:
-            roots.append(('ament index share directory',
-                          pathlib.Path(get_package_share_directory(PACKAGE_NAME))))
+            roots.append(("ament index share directory", pathlib.Path(get_package_share_directory(PACKAGE_NAME))))
         except (LookupError, OSError, ValueError) as exc:
             # PackageNotFoundError is a KeyError; an unset AMENT_PREFIX_PATH
             # (a plain venv) gives OSError.
-            skipped.append(f'ament index ({exc})')
-    roots.append(('sys.prefix share directory',
-                  pathlib.Path(sys.prefix) / 'share' / PACKAGE_NAME))
-    roots.append(('source tree',
-                  pathlib.Path(__file__).resolve().parent.parent))
+            skipped.append(f"ament index ({exc})")
+    roots.append(("sys.prefix share directory", pathlib.Path(sys.prefix) / "share" / PACKAGE_NAME))
+    roots.append(("source tree", pathlib.Path(__file__).resolve().parent.parent))
     return roots, skipped
 
 
@@ -53,7 +51,6 @@ def share_path(*parts: str) -> pathlib.Path:
         candidate = root.joinpath(*parts)
         if candidate.exists():
             return candidate
-        looked.append(f'{candidate} ({description})')
-    what = '/'.join(parts) if parts else 'share directory'
-    raise FileNotFoundError(
-        f'{PACKAGE_NAME}: {what} not found; looked in: ' + '; '.join(looked))
+        looked.append(f"{candidate} ({description})")
+    what = "/".join(parts) if parts else "share directory"
+    raise FileNotFoundError(f"{PACKAGE_NAME}: {what} not found; looked in: " + "; ".join(looked))

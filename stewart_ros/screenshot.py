@@ -49,9 +49,11 @@ def browser_directory() -> Path:
         for directory in candidates:
             if (directory / "screenshot.js").is_file() and (directory / "node_modules" / "playwright-core").is_dir():
                 return directory
-    raise BrowserMissing(f"node and playwright-core are needed (looked in {', '.join(map(str, candidates))}): run "
-                         f"`make browser` in the source tree, or `npm ci` in the installed share/stewart_ros/browser, "
-                         f"or set {BROWSER_ENV} to a directory with screenshot.js and node_modules")
+    raise BrowserMissing(
+        f"node and playwright-core are needed (looked in {', '.join(map(str, candidates))}): run "
+        f"`make browser` in the source tree, or `npm ci` in the installed share/stewart_ros/browser, "
+        f"or set {BROWSER_ENV} to a directory with screenshot.js and node_modules"
+    )
 
 
 class Screenshot(NamedTuple):
@@ -129,7 +131,9 @@ class _FileServer:
         self.thread.join()
 
 
-def screenshot_rrd(rrd: Path, out_png: Path, timeout: float = 240.0, width: int = 1600, height: int = 900) -> Screenshot:
+def screenshot_rrd(
+    rrd: Path, out_png: Path, timeout: float = 240.0, width: int = 1600, height: int = 900
+) -> Screenshot:
     """Open rrd in the web viewer on loopback, wait (up to timeout s) until it has loaded the whole
     recording and shows its end, and save a screenshot to out_png."""
     tools = browser_directory()
@@ -150,11 +154,26 @@ def screenshot_rrd(rrd: Path, out_png: Path, timeout: float = 240.0, width: int 
         with tempfile.TemporaryDirectory() as folder:
             state_path = Path(folder) / "state.json"
             result = subprocess.run(
-                [node, str(tools / "screenshot.js"), url, str(out_png), "--end-ns", str(end_ns),
-                 "--state", str(state_path), "--timeout-ms", str(int(timeout * 1e3)),
-                 "--width", str(width), "--height", str(height)],
-                capture_output=True, text=True, timeout=timeout + 180,
-            )  # fmt: skip
+                [
+                    node,
+                    str(tools / "screenshot.js"),
+                    url,
+                    str(out_png),
+                    "--end-ns",
+                    str(end_ns),
+                    "--state",
+                    str(state_path),
+                    "--timeout-ms",
+                    str(int(timeout * 1e3)),
+                    "--width",
+                    str(width),
+                    "--height",
+                    str(height),
+                ],
+                capture_output=True,
+                text=True,
+                timeout=timeout + 180,
+            )
             if result.returncode != 0 or not out_png.exists() or not state_path.exists():
                 raise ScreenshotError(f"the browser failed: {result.stderr[-3000:]}")
             return Screenshot(out_png, json.loads(state_path.read_text()))
@@ -166,8 +185,12 @@ def screenshot_rrd(rrd: Path, out_png: Path, timeout: float = 240.0, width: int 
 def start_rerun_server(arguments: list[str]) -> subprocess.Popen:
     """``rerun --serve-web`` bound to 127.0.0.1, in a process group of its own: the ``rerun`` on PATH
     is a Python wrapper that runs the viewer binary as a child, and only the group takes both down."""
-    return subprocess.Popen([rerun_executable(), "--serve-web", "--bind", "127.0.0.1", *arguments],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)  # fmt: skip
+    return subprocess.Popen(
+        [rerun_executable(), "--serve-web", "--bind", "127.0.0.1", *arguments],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
 
 
 def stop_rerun_server(server: subprocess.Popen) -> None:

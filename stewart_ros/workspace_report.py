@@ -15,8 +15,10 @@ from stewart_ros.model.workspace import Workspace
 def summary(workspace: Workspace, platform_name: str) -> str:
     extent = workspace.extent() * 1e3
     forces = np.abs(workspace.holding_forces[workspace.reachable])
-    lines = [f"constant-orientation workspace of {platform_name} (grid {workspace.step * 1e3:g} mm; legs within their "
-             f"stroke, cond(J) <= {workspace.max_condition:g}, platform above its base hinges):"]  # fmt: skip
+    lines = [
+        f"constant-orientation workspace of {platform_name} (grid {workspace.step * 1e3:g} mm; legs within their "
+        f"stroke, cond(J) <= {workspace.max_condition:g}, platform above its base hinges):"
+    ]
     lines += [f"  {axis}: {low:9.1f} .. {high:7.1f} mm" for axis, (low, high) in zip("xyz", extent)]
     lines.append(f"  volume: {workspace.volume * 1e6:.4g} cm^3 ({workspace.reachable.sum()} grid points)")
     lines.append(f"  cond(J): {np.nanmin(workspace.condition):.4g} .. {np.nanmax(workspace.condition):.4g}")
@@ -27,9 +29,18 @@ def summary(workspace: Workspace, platform_name: str) -> str:
 def _slices(workspace: Workspace, home: np.ndarray):
     """(title, horizontal axis name, vertical axis name, h (m), v (m), index) of the three slices."""
     i, j, k = (int(np.argmin(np.abs(axis - home[n]))) for n, axis in enumerate((workspace.x, workspace.y, workspace.z)))
-    return [(f"z = {workspace.z[k] * 1e3:.1f} mm (home height)", "x", "y", workspace.x, workspace.y, (slice(None), slice(None), k)),
-            (f"y = {workspace.y[j] * 1e3:.1f} mm", "x", "z", workspace.x, workspace.z, (slice(None), j, slice(None))),
-            (f"x = {workspace.x[i] * 1e3:.1f} mm", "y", "z", workspace.y, workspace.z, (i, slice(None), slice(None)))]  # fmt: skip
+    return [
+        (
+            f"z = {workspace.z[k] * 1e3:.1f} mm (home height)",
+            "x",
+            "y",
+            workspace.x,
+            workspace.y,
+            (slice(None), slice(None), k),
+        ),
+        (f"y = {workspace.y[j] * 1e3:.1f} mm", "x", "z", workspace.x, workspace.z, (slice(None), j, slice(None))),
+        (f"x = {workspace.x[i] * 1e3:.1f} mm", "y", "z", workspace.y, workspace.z, (i, slice(None), slice(None))),
+    ]
 
 
 def figure(workspace: Workspace, home: np.ndarray, title: str):
@@ -63,7 +74,14 @@ def write(workspace: Workspace, home: np.ndarray, out: Path, title: str) -> list
     fig.tight_layout()
     png, data = out / "workspace.png", out / "workspace.npz"
     fig.savefig(png, dpi=100)
-    np.savez_compressed(data, x=workspace.x, y=workspace.y, z=workspace.z, rotation=workspace.rotation,
-                        reachable=workspace.reachable, condition=workspace.condition,
-                        holding_forces=workspace.holding_forces)  # fmt: skip
+    np.savez_compressed(
+        data,
+        x=workspace.x,
+        y=workspace.y,
+        z=workspace.z,
+        rotation=workspace.rotation,
+        reachable=workspace.reachable,
+        condition=workspace.condition,
+        holding_forces=workspace.holding_forces,
+    )
     return [png, data]

@@ -10,39 +10,40 @@ every subprocess a test starts):
 * ROS_LOG_DIR: inside the work tree (.test_artifacts/ros_log), not ~/.ros.
 * ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST: DDS discovery stays on loopback.
 """
+
 import os
 import pathlib
 
 import pytest
 
 REPO_ROOT = pathlib.Path(__file__).resolve().parent.parent
-ARTIFACTS = REPO_ROOT / '.test_artifacts'
+ARTIFACTS = REPO_ROOT / ".test_artifacts"
 
-if 'STEWART_ROS_TEST_DOMAIN_ID' in os.environ:
+if "STEWART_ROS_TEST_DOMAIN_ID" in os.environ:
     # Lets a caller pin the domain explicitly without touching ROS_DOMAIN_ID.
-    os.environ['ROS_DOMAIN_ID'] = os.environ['STEWART_ROS_TEST_DOMAIN_ID']
+    os.environ["ROS_DOMAIN_ID"] = os.environ["STEWART_ROS_TEST_DOMAIN_ID"]
 else:
     # 1..101: valid for any DDS implementation (0 is the default domain that
     # everything else on the machine uses).
-    os.environ['ROS_DOMAIN_ID'] = str(1 + os.getpid() % 101)
-os.environ['ROS_LOG_DIR'] = str(ARTIFACTS / 'ros_log')
-os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-os.makedirs(os.environ['ROS_LOG_DIR'], exist_ok=True)
+    os.environ["ROS_DOMAIN_ID"] = str(1 + os.getpid() % 101)
+os.environ["ROS_LOG_DIR"] = str(ARTIFACTS / "ros_log")
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+os.makedirs(os.environ["ROS_LOG_DIR"], exist_ok=True)
 
 
-@pytest.fixture(scope='session')
+@pytest.fixture(scope="session")
 def repo_root() -> pathlib.Path:
     """Root of the source tree (the directory holding package.xml)."""
     return REPO_ROOT
 
 
-@pytest.fixture(scope='session')
+@pytest.fixture(scope="session")
 def colcon_workspace(tmp_path_factory):
     """stewart_ros built with colcon into a fresh workspace, once for the whole run: the packaging
     tests and the system tests of the built executables share it (a build takes a minute or two)."""
     from support.workspace import build_workspace
 
-    built = build_workspace(REPO_ROOT, tmp_path_factory.mktemp('colcon_ws'))
+    built = build_workspace(REPO_ROOT, tmp_path_factory.mktemp("colcon_ws"))
     print(f"\ncolcon build: {built['seconds']:.1f} s")
     return built
 
@@ -50,9 +51,8 @@ def colcon_workspace(tmp_path_factory):
 @pytest.fixture
 def tmp_workspace(tmp_path: pathlib.Path) -> pathlib.Path:
     """A fresh colcon workspace directory with an empty src/ in it."""
-    (tmp_path / 'src').mkdir()
+    (tmp_path / "src").mkdir()
     return tmp_path
-
 
 
 @pytest.fixture
@@ -90,7 +90,7 @@ def interpreter_settings_restored():
 # the reason where it is missing: a machine that should run them (CI runs as root) then says so
 # instead of passing without them. A caller who knows a machine lacks it excludes them by name, here
 # and only here: STEWART_ROS_EXCLUDE=netns (README, "Set up and run").
-EXCLUDABLE = {'netns': 'the lossy-link tests: a veth pair between network namespaces, shaped by tc'}
+EXCLUDABLE = {"netns": "the lossy-link tests: a veth pair between network namespaces, shaped by tc"}
 
 
 def require(capability: str, missing: str | None) -> None:
@@ -98,16 +98,22 @@ def require(capability: str, missing: str | None) -> None:
     assert capability in EXCLUDABLE, capability
     if missing is None:
         return
-    excluded = os.environ.get('STEWART_ROS_EXCLUDE', '').replace(',', ' ').split()
+    excluded = os.environ.get("STEWART_ROS_EXCLUDE", "").replace(",", " ").split()
     if capability in excluded:
-        pytest.skip(f'{EXCLUDABLE[capability]} excluded by STEWART_ROS_EXCLUDE: {missing}')
-    pytest.fail(f'{EXCLUDABLE[capability]}: {missing}. Run as root with iproute2, or exclude them with '
-                f'STEWART_ROS_EXCLUDE={capability}', pytrace=False)
+        pytest.skip(f"{EXCLUDABLE[capability]} excluded by STEWART_ROS_EXCLUDE: {missing}")
+    pytest.fail(
+        f"{EXCLUDABLE[capability]}: {missing}. Run as root with iproute2, or exclude them with "
+        f"STEWART_ROS_EXCLUDE={capability}",
+        pytrace=False,
+    )
 
 
 def pytest_configure(config):
-    config.addinivalue_line('markers', 'dds: starts rclpy or a process (DDS, node processes); applied by '
-                                       'test/support/tiers.py, left out by make test-fast')
+    config.addinivalue_line(
+        "markers",
+        "dds: starts rclpy or a process (DDS, node processes); applied by "
+        "test/support/tiers.py, left out by make test-fast",
+    )
 
 
 def pytest_collection_modifyitems(config, items):
@@ -118,7 +124,7 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         if in_dds_tier(item):
             item.add_marker(pytest.mark.dds)
-    if ' '.join(config.option.markexpr.split()) == 'not dds':
+    if " ".join(config.option.markexpr.split()) == "not dds":
         guard_fast_tier()
 
 
@@ -127,12 +133,16 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config):
     by the compile, and says so."""
     import sys
 
-    if 'stewart_ros.model.jit' not in sys.modules:
+    if "stewart_ros.model.jit" not in sys.modules:
         return
-    report = sys.modules['stewart_ros.model.jit'].cache_report()
+    report = sys.modules["stewart_ros.model.jit"].cache_report()
     if report.compiled:
         names = sorted(set(report.compiled))
-        terminalreporter.write_line(f'numba compiled {len(report.compiled)} kernel signature(s) in this run: '
-                                    f'{", ".join(names)} (why: {"; ".join(report.reasons)})')
+        terminalreporter.write_line(
+            f"numba compiled {len(report.compiled)} kernel signature(s) in this run: "
+            f"{', '.join(names)} (why: {'; '.join(report.reasons)})"
+        )
     else:
-        terminalreporter.write_line(f'numba: {len(report.loaded)} kernel signature(s) loaded from the cache, none compiled')
+        terminalreporter.write_line(
+            f"numba: {len(report.loaded)} kernel signature(s) loaded from the cache, none compiled"
+        )

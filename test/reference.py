@@ -33,7 +33,11 @@ class Contract:
         self.home = np.array(data["home_position"], dtype=float)
         self.max_force = float(data["max_force"])
         self.gravity = np.array(data["gravity"], dtype=float)
-        self.platform_mass, self.cylinder_mass, self.piston_mass = data["platform_mass"], data["cylinder_mass"], data["piston_mass"]
+        self.platform_mass, self.cylinder_mass, self.piston_mass = (
+            data["platform_mass"],
+            data["cylinder_mass"],
+            data["piston_mass"],
+        )
         self.c1, self.c2 = data["cylinder_com_distance"], data["piston_com_distance"]
         payload = data.get("payload", {})
         self.payload_mass = float(payload.get("mass", 0.0))
@@ -97,8 +101,11 @@ def potential_energy(position, rotation, contract: Contract = CONTRACT) -> float
     pistons = contract.base_points + (lengths - contract.c2)[:, None] * directions
     g = contract.gravity
     payload = np.asarray(position, float) + np.asarray(rotation, float) @ contract.payload_com
-    return -float(contract.platform_mass * np.asarray(position, float) @ g + contract.payload_mass * payload @ g
-                  + np.sum(contract.cylinder_mass * cylinders @ g + contract.piston_mass * pistons @ g))  # fmt: skip
+    return -float(
+        contract.platform_mass * np.asarray(position, float) @ g
+        + contract.payload_mass * payload @ g
+        + np.sum(contract.cylinder_mass * cylinders @ g + contract.piston_mass * pistons @ g)
+    )
 
 
 def holding_forces(position, rotation=np.eye(3), contract: Contract = CONTRACT, wrench=None) -> np.ndarray:

@@ -134,13 +134,23 @@ class TopicLog:
         with self._condition:
             return self.messages[-1] if self.messages else None
 
-    def wait_for(self, predicate: Callable[[Any], bool] = lambda m: True, timeout: float = 10.0,
-                 start: int = 0, what: str | None = None):  # fmt: skip
+    def wait_for(
+        self,
+        predicate: Callable[[Any], bool] = lambda m: True,
+        timeout: float = 10.0,
+        start: int = 0,
+        what: str | None = None,
+    ):
         """The first message at index >= start that satisfies predicate (waiting for it)."""
         return self.find(predicate, timeout, start, what)[1]
 
-    def find(self, predicate: Callable[[Any], bool] = lambda m: True, timeout: float = 10.0,
-             start: int = 0, what: str | None = None) -> tuple[int, Any]:  # fmt: skip
+    def find(
+        self,
+        predicate: Callable[[Any], bool] = lambda m: True,
+        timeout: float = 10.0,
+        start: int = 0,
+        what: str | None = None,
+    ) -> tuple[int, Any]:
         """(index, message) of the first message at index >= start that satisfies predicate."""
         deadline = time.monotonic() + timeout
         index = start
@@ -152,8 +162,10 @@ class TopicLog:
                     index += 1
                 left = deadline - time.monotonic()
                 if left <= 0:
-                    raise AssertionError(f"timed out after {timeout:g} s waiting for {what or 'a message'} on "
-                                         f"{self.topic} ({len(self.messages)} messages seen)")  # fmt: skip
+                    raise AssertionError(
+                        f"timed out after {timeout:g} s waiting for {what or 'a message'} on "
+                        f"{self.topic} ({len(self.messages)} messages seen)"
+                    )
                 self._condition.wait(min(left, 0.1))
 
     def wait_count(self, count: int, timeout: float = 10.0) -> None:
@@ -177,8 +189,11 @@ def statuses(log: TopicLog, name: str, start: int = 0) -> list[Status]:
     for array in log.snapshot(start):
         for status in array.status:
             if status.name == name:
-                found.append(Status(_level(status.level), status.name, status.message,
-                                    {kv.key: kv.value for kv in status.values}))  # fmt: skip
+                found.append(
+                    Status(
+                        _level(status.level), status.name, status.message, {kv.key: kv.value for kv in status.values}
+                    )
+                )
     return found
 
 
@@ -189,13 +204,19 @@ def _level(level) -> int:
 OK, WARN, ERROR = 0, 1, 2
 
 
-def wait_for_status(log: TopicLog, name: str, predicate: Callable[[Status], bool], timeout: float = 10.0,
-                    start: int = 0, what: str = "") -> Status:  # fmt: skip
+def wait_for_status(
+    log: TopicLog, name: str, predicate: Callable[[Status], bool], timeout: float = 10.0, start: int = 0, what: str = ""
+) -> Status:
     """The first status `name` (in messages from index `start` on) satisfying predicate."""
 
     def match(array: DiagnosticArray) -> bool:
-        return any(status.name == name and predicate(Status(_level(status.level), status.name, status.message,
-                   {kv.key: kv.value for kv in status.values})) for status in array.status)  # fmt: skip
+        return any(
+            status.name == name
+            and predicate(
+                Status(_level(status.level), status.name, status.message, {kv.key: kv.value for kv in status.values})
+            )
+            for status in array.status
+        )
 
     log.wait_for(match, timeout, start, what=f"diagnostics '{name}' {what}")
     return [s for s in statuses(log, name, start) if predicate(s)][0]
@@ -219,9 +240,13 @@ class NodeProcess:
         self.log_path = Path(log_path)
         self.log_path.parent.mkdir(parents=True, exist_ok=True)
         self._log = open(self.log_path, "w")
-        self.popen = subprocess.Popen(command, stdout=self._log, stderr=subprocess.STDOUT,
-                                      env=env if env is not None else child_environment(),
-                                      preexec_fn=die_with_parent)  # fmt: skip
+        self.popen = subprocess.Popen(
+            command,
+            stdout=self._log,
+            stderr=subprocess.STDOUT,
+            env=env if env is not None else child_environment(),
+            preexec_fn=die_with_parent,
+        )
 
     @property
     def pid(self) -> int:
@@ -272,8 +297,15 @@ class Processes:
         self.log_dir = Path(log_dir)
         self.started: list[NodeProcess] = []
 
-    def start(self, name: str, parameters: dict | None = None, ros_args=(), executable=None, tag: str = "",
-              env: dict | None = None) -> NodeProcess:  # fmt: skip
+    def start(
+        self,
+        name: str,
+        parameters: dict | None = None,
+        ros_args=(),
+        executable=None,
+        tag: str = "",
+        env: dict | None = None,
+    ) -> NodeProcess:
         log = self.log_dir / f"{tag or name}.log"
         process = NodeProcess(node_command(name, parameters, ros_args, executable), log, env)
         self.started.append(process)
@@ -290,8 +322,14 @@ class Processes:
 def run_command(command: list, timeout: float = 60.0, env: dict | None = None, cwd=None):
     """Run to completion: (exit code, stdout, stderr, seconds)."""
     start = time.monotonic()
-    done = subprocess.run([str(c) for c in command], capture_output=True, text=True, timeout=timeout,
-                          env=env if env is not None else child_environment(), cwd=cwd)  # fmt: skip
+    done = subprocess.run(
+        [str(c) for c in command],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=env if env is not None else child_environment(),
+        cwd=cwd,
+    )
     return done.returncode, done.stdout, done.stderr, time.monotonic() - start
 
 
@@ -349,19 +387,28 @@ def assert_refused_at_start(result, name: str) -> None:
     assert code == 2, (code, out, err)
     assert name in err, err
     assert "Traceback" not in err, err
-    assert seconds < 30.0, seconds  # fails at start-up, does not hang (~1 s alone, more run in parallel on a busy machine)
+    assert seconds < 30.0, (
+        seconds
+    )  # fails at start-up, does not hang (~1 s alone, more run in parallel on a busy machine)
 
 
-def wait_for_graph(node: Node, predicate: Callable[[Node], bool], what: str, processes: Processes | None = None,
-                   timeout: float = STARTUP_TIMEOUT) -> None:  # fmt: skip
+def wait_for_graph(
+    node: Node,
+    predicate: Callable[[Node], bool],
+    what: str,
+    processes: Processes | None = None,
+    timeout: float = STARTUP_TIMEOUT,
+) -> None:
     """Wait for a graph condition (publishers/subscribers seen by `node`); a dead process fails at once."""
 
     def check():
         if processes is not None:
             for process in processes.started:
                 if process.popen.poll() is not None:
-                    raise AssertionError(f"a node process exited with {process.popen.returncode} while waiting "
-                                         f"for {what}:\n{process.describe()}")  # fmt: skip
+                    raise AssertionError(
+                        f"a node process exited with {process.popen.returncode} while waiting "
+                        f"for {what}:\n{process.describe()}"
+                    )
         return predicate(node)
 
     try:

@@ -25,6 +25,7 @@ The whole distribution is checked (99th percentile and maximum), and the first m
 
 ROS_DOMAIN_ID comes from conftest (one per test run).
 """
+
 from __future__ import annotations
 
 import random
@@ -40,7 +41,7 @@ import pytest
 from stewart_ros import processes
 from stewart_ros.bags.sim_time import EXTRAPOLATION_LIMIT_NS, HOLD_LIMIT_NS, SimTimeStamper
 
-BAG = [sys.executable, '-m', 'stewart_ros.cli', 'bag', 'record']
+BAG = [sys.executable, "-m", "stewart_ros.cli", "bag", "record"]
 STEP_NS = 1_000_000  # the simulator's physics step and control period (its defaults)
 TOLERANCE_NS = 2_000_000  # the target: 99 % of the messages, and the first ones, within 2 ms
 # The worst message may be further off only where the machine stalled a process for longer than a
@@ -61,8 +62,8 @@ def clock_events(steps: int, period_ns: int = 1_000_000, start_ns: int = 7_000_0
     events = []
     for k in range(steps):
         source, value = start_ns + k * period_ns, k * STEP_NS
-        events.append(('state', source, value))
-        events.append(('clock', source + 20_000, value))
+        events.append(("state", source, value))
+        events.append(("clock", source + 20_000, value))
     return events
 
 
@@ -71,8 +72,7 @@ def replay(events, stamper: SimTimeStamper | None = None) -> dict:
     stamper = stamper or SimTimeStamper()
     logged = {}
     for kind, source, value in events:
-        released = (stamper.add_clock(source, value, 0) if kind == 'clock'
-                    else stamper.add_message(source, value, 0))  # fmt: skip
+        released = stamper.add_clock(source, value, 0) if kind == "clock" else stamper.add_message(source, value, 0)
         logged.update({item: stamp for stamp, item in released})
     logged.update({item: stamp for stamp, item in stamper.flush()})
     return logged
@@ -85,8 +85,8 @@ def test_a_state_is_logged_at_its_own_stamp_whatever_order_the_callbacks_take_it
     assert max(abs(stamp - value) for value, stamp in in_order.items()) <= 20_000  # 20 us before its /clock
     # Callbacks of different subscriptions run in any order: each topic in its own order, but the
     # states taken up to 300 events late against the clocks, or clocks late against the states.
-    states = [e for e in events if e[0] == 'state']
-    clocks = [e for e in events if e[0] == 'clock']
+    states = [e for e in events if e[0] == "state"]
+    clocks = [e for e in events if e[0] == "clock"]
     for seed in range(5):
         rng = random.Random(seed)
         merged, i, j = [], 0, 0
@@ -104,9 +104,9 @@ def test_messages_before_the_first_clock_are_held_and_logged_at_it():
     """The recorder subscribes once the first /clock has come, so only a latched message (published
     before the recorder started) is older than it: it is logged at the first /clock's time."""
     stamper = SimTimeStamper()
-    assert stamper.add_message(5_000_000, 'latched', 0) == []
+    assert stamper.add_message(5_000_000, "latched", 0) == []
     assert stamper.held == 1
-    assert stamper.add_clock(8_000_000, 100_000_000, 0) == [(100_000_000, 'latched')]
+    assert stamper.add_clock(8_000_000, 100_000_000, 0) == [(100_000_000, "latched")]
     assert stamper.sim_time(0) == 100_000_000
 
 
@@ -127,16 +127,16 @@ def test_a_stop_writes_every_held_message_and_an_overdue_one_is_not_held_for_eve
     stamper = SimTimeStamper()
     stamper.add_clock(1_000_000, 10_000_000, 0)
     stamper.add_clock(2_000_000, 11_000_000, 0)
-    assert stamper.add_message(2_500_000, 'a', received_ns=0) == []
+    assert stamper.add_message(2_500_000, "a", received_ns=0) == []
     assert stamper.release_overdue(HOLD_LIMIT_NS // 2) == []
-    assert stamper.release_overdue(HOLD_LIMIT_NS + 1) == [(11_500_000, 'a')]
-    stamper.add_message(2_600_000, 'b', received_ns=0)
-    stamper.add_message(2_700_000, 'c', received_ns=0)
-    assert stamper.flush() == [(11_600_000, 'b'), (11_700_000, 'c')] and stamper.held == 0
+    assert stamper.release_overdue(HOLD_LIMIT_NS + 1) == [(11_500_000, "a")]
+    stamper.add_message(2_600_000, "b", received_ns=0)
+    stamper.add_message(2_700_000, "c", received_ns=0)
+    assert stamper.flush() == [(11_600_000, "b"), (11_700_000, "c")] and stamper.held == 0
     # No /clock at all: logged at time 0 rather than lost.
     lone = SimTimeStamper()
-    lone.add_message(5, 'x', 0)
-    assert lone.release_overdue(10 * HOLD_LIMIT_NS) == [] and lone.flush() == [(0, 'x')]
+    lone.add_message(5, "x", 0)
+    assert lone.release_overdue(10 * HOLD_LIMIT_NS) == [] and lone.flush() == [(0, "x")]
 
 
 def test_a_paused_clock_and_a_jump_back_keep_the_time_of_the_clock():
@@ -158,9 +158,9 @@ def wait_for_text(path: Path, text: str, process: subprocess.Popen, timeout: flo
     while time.monotonic() < deadline:
         if path.exists() and text in path.read_text():
             return
-        assert process.poll() is None, f'{process.args} exited with {process.returncode}:\n{path.read_text()}'
+        assert process.poll() is None, f"{process.args} exited with {process.returncode}:\n{path.read_text()}"
         time.sleep(0.05)
-    pytest.fail(f'no {text!r} from {process.args} within {timeout} s:\n{path.read_text()}')
+    pytest.fail(f"no {text!r} from {process.args} within {timeout} s:\n{path.read_text()}")
 
 
 class NumberedController:
@@ -180,9 +180,9 @@ class NumberedController:
 
         platform = paper_platform()
         self.forces = [float(f) for f in static_forces(platform, platform.home_position)]
-        self.session = Session('numbered_controller', environment=env)
+        self.session = Session("numbered_controller", environment=env)
         node = self.session.node
-        self.publisher = node.create_publisher(Float64MultiArray, 'leg_forces', COMMAND_QOS)
+        self.publisher = node.create_publisher(Float64MultiArray, "leg_forces", COMMAND_QOS)
         self.message, self.dimension = Float64MultiArray, MultiArrayDimension
         # number -> (pose stamp, its source timestamp, system clock before and after the publication) ns
         self.sent: dict[int, tuple[int, int, int, int]] = {}
@@ -191,13 +191,13 @@ class NumberedController:
         state_qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         from geometry_msgs.msg import PoseStamped
 
-        node.create_subscription(PoseStamped, 'platform/pose', self.on_pose, state_qos, raw=True)
+        node.create_subscription(PoseStamped, "platform/pose", self.on_pose, state_qos, raw=True)
         self.session.spin_in_background()
 
     def on_pose(self, data: bytes, info) -> None:
-        sec, nanosec = np.frombuffer(data, dtype='<i4', count=2, offset=4)  # CDR: header.stamp first
+        sec, nanosec = np.frombuffer(data, dtype="<i4", count=2, offset=4)  # CDR: header.stamp first
         stamp = int(sec) * 1_000_000_000 + int(np.uint32(nanosec))
-        self.poses.append((int(info['source_timestamp']), stamp))
+        self.poses.append((int(info["source_timestamp"]), stamp))
         if stamp == self.last_stamp or self.publisher.get_subscription_count() == 0:
             return  # a re-sent state is answered once; nobody to command yet (a lockstep re-send comes)
         self.last_stamp = stamp
@@ -206,7 +206,7 @@ class NumberedController:
         message.layout.dim = [self.dimension(label=str(number), size=6, stride=6)]
         before = time.time_ns()
         self.publisher.publish(message)
-        self.sent[number] = (stamp, int(info['source_timestamp']), before, time.time_ns())
+        self.sent[number] = (stamp, int(info["source_timestamp"]), before, time.time_ns())
 
     def close(self) -> None:
         self.session.close()
@@ -218,25 +218,30 @@ def record_run(out: Path, mode: str) -> tuple[dict, NumberedController]:
     the bag's messages by topic, and what the controller sent."""
     from stewart_ros.bags.store import read_bag
 
-    env = processes.ros_environment(out / 'ros_log')
+    env = processes.ros_environment(out / "ros_log")
     # A command that comes late (this process is not a realtime controller) holds the last one
     # rather than dropping the platform onto its end stops.
-    simulator = processes.start_node('simulator', {'mode': mode, 'timeout_policy': 'hold'}, out / 'simulator.log', env)
-    bag, log = out / 'bag', out / 'record.log'
+    simulator = processes.start_node("simulator", {"mode": mode, "timeout_policy": "hold"}, out / "simulator.log", env)
+    bag, log = out / "bag", out / "record.log"
     controller = None
     try:
-        wait_for_text(out / 'simulator.log', 'numba kernels:', simulator, 120)
+        wait_for_text(out / "simulator.log", "numba kernels:", simulator, 120)
         controller = NumberedController(env)
-        with open(log, 'w') as stream:
-            recorder = subprocess.Popen([*BAG, '-o', str(bag), '--use-sim-time', 'platform/pose', 'joint_states',
-                                         'leg_forces', '/clock'], stdout=stream, stderr=subprocess.STDOUT, env=env,
-                                        preexec_fn=processes.die_with_parent)  # fmt: skip
-        for topic in ('/platform/pose', '/clock', '/leg_forces'):
-            wait_for_text(log, f'first message on {topic}', recorder, 120)
+        with open(log, "w") as stream:
+            recorder = subprocess.Popen(
+                [*BAG, "-o", str(bag), "--use-sim-time", "platform/pose", "joint_states", "leg_forces", "/clock"],
+                stdout=stream,
+                stderr=subprocess.STDOUT,
+                env=env,
+                preexec_fn=processes.die_with_parent,
+            )
+        for topic in ("/platform/pose", "/clock", "/leg_forces"):
+            wait_for_text(log, f"first message on {topic}", recorder, 120)
         sent, deadline = len(controller.sent), time.monotonic() + 120
         time.sleep(RECORD_SECONDS)
-        while time.monotonic() < deadline and (len(controller.sent) < sent + RECORD_COMMANDS
-                                               or mode == 'realtime' and placeable(controller, sent) < 300):
+        while time.monotonic() < deadline and (
+            len(controller.sent) < sent + RECORD_COMMANDS or mode == "realtime" and placeable(controller, sent) < 300
+        ):
             time.sleep(0.5)
         recorder.send_signal(signal.SIGINT)
         assert recorder.wait(30) == 0, log.read_text()
@@ -289,10 +294,10 @@ def command_oracle(messages: dict, controller: NumberedController, mode: str, qu
     store = typestore()
     sources, stamps = (np.array(v, dtype=np.int64) for v in zip(*sorted(controller.poses)))
     logged, earliest, latest = [], [], []
-    for log_ns, data in messages['/leg_forces']:
-        number = int(store.deserialize_cdr(data, 'std_msgs/msg/Float64MultiArray').layout.dim[0].label)
+    for log_ns, data in messages["/leg_forces"]:
+        number = int(store.deserialize_cdr(data, "std_msgs/msg/Float64MultiArray").layout.dim[0].label)
         stamp, pose_source, before, after = controller.sent[number]
-        if mode == 'lockstep':
+        if mode == "lockstep":
             window = (stamp, stamp)
         elif after - before > 1_000_000:
             continue  # this thread was descheduled during the publication
@@ -302,7 +307,10 @@ def command_oracle(messages: dict, controller: NumberedController, mode: str, qu
             # The window assumes simulated time ran at wall speed from the pose to the command: only
             # where the next pose after the command shows it did (a loop that lags or catches up does not).
             following = np.searchsorted(sources, after)
-            if following >= len(sources) or abs((stamps[following] - stamp) - (sources[following] - pose_source)) > PACE_NS:
+            if (
+                following >= len(sources)
+                or abs((stamps[following] - stamp) - (sources[following] - pose_source)) > PACE_NS
+            ):
                 continue
             window = (stamp + before - pose_source, stamp + after - pose_source)
         else:
@@ -311,65 +319,77 @@ def command_oracle(messages: dict, controller: NumberedController, mode: str, qu
             first, last = np.searchsorted(sources, before), np.searchsorted(sources, after)
             if not 0 < first <= last < len(sources) or stamps[last] - stamps[first - 1] > 2 * STEP_NS:
                 continue
-            window = tuple(round(np.interp(t, sources[first - 1:last + 1], stamps[first - 1:last + 1]))
-                           for t in (before, after))  # fmt: skip
+            window = tuple(
+                round(np.interp(t, sources[first - 1 : last + 1], stamps[first - 1 : last + 1]))
+                for t in (before, after)
+            )
         logged.append(log_ns)
         earliest.append(window[0])
         latest.append(window[1])
     return (np.array(logged, dtype=np.int64), np.array(earliest, dtype=np.int64), np.array(latest, dtype=np.int64))
 
 
-def check(name: str, logged: np.ndarray, earliest: np.ndarray, latest: np.ndarray | None = None,
-          worst_ns: int = WORST_NS, first_ones: bool = True) -> None:  # fmt: skip
+def check(
+    name: str,
+    logged: np.ndarray,
+    earliest: np.ndarray,
+    latest: np.ndarray | None = None,
+    worst_ns: int = WORST_NS,
+    first_ones: bool = True,
+) -> None:
     """The bag times against the simulated times (or the window [earliest, latest] the truth is in);
     ``first_ones``: the first ten messages within the tolerance too."""
     latest = earliest if latest is None else latest
     error = np.where(logged < earliest, logged - earliest, np.where(logged > latest, logged - latest, 0))
     size = np.abs(error)
     p99 = np.percentile(size, 99)
-    print(f'\n{name}: {len(error)} messages, bag time - simulated time: median {np.median(error) * 1e-6:.3f} ms, '
-          f'99 % within {p99 * 1e-6:.3f} ms, max {size.max() * 1e-6:.3f} ms, first 10 within '
-          f'{size[:10].max() * 1e-6:.3f} ms, {np.mean(size > TOLERANCE_NS) * 100:.2f} % beyond 2 ms')
+    print(
+        f"\n{name}: {len(error)} messages, bag time - simulated time: median {np.median(error) * 1e-6:.3f} ms, "
+        f"99 % within {p99 * 1e-6:.3f} ms, max {size.max() * 1e-6:.3f} ms, first 10 within "
+        f"{size[:10].max() * 1e-6:.3f} ms, {np.mean(size > TOLERANCE_NS) * 100:.2f} % beyond 2 ms"
+    )
     assert p99 <= TOLERANCE_NS, name
-    assert not first_ones or size[:10].max() <= TOLERANCE_NS, f'{name}: the first messages {error[:10]}'
+    assert not first_ones or size[:10].max() <= TOLERANCE_NS, f"{name}: the first messages {error[:10]}"
     assert size.max() <= worst_ns, name
 
 
-@pytest.fixture(scope='module', params=['realtime', 'lockstep'])
+@pytest.fixture(scope="module", params=["realtime", "lockstep"])
 def run(request, tmp_path_factory):
-    return request.param, record_run(tmp_path_factory.mktemp(f'sim_time_{request.param}'), request.param)
+    return request.param, record_run(tmp_path_factory.mktemp(f"sim_time_{request.param}"), request.param)
 
 
 def test_a_stamped_message_is_logged_at_its_stamp(run):
     mode, (messages, _) = run
-    logged, stamps = header_stamps(messages['/platform/pose'], 'geometry_msgs/msg/PoseStamped')
-    assert len(logged) >= 500, f'{mode}: only {len(logged)} poses'
-    check(f'{mode} platform/pose', logged, stamps)
+    logged, stamps = header_stamps(messages["/platform/pose"], "geometry_msgs/msg/PoseStamped")
+    assert len(logged) >= 500, f"{mode}: only {len(logged)} poses"
+    check(f"{mode} platform/pose", logged, stamps)
     clock_logged, clock_values = [], []
     from stewart_ros.bags import typestore
 
-    for log_ns, data in messages['/clock']:
-        clock = typestore().deserialize_cdr(data, 'rosgraph_msgs/msg/Clock').clock
+    for log_ns, data in messages["/clock"]:
+        clock = typestore().deserialize_cdr(data, "rosgraph_msgs/msg/Clock").clock
         clock_logged.append(log_ns)
         clock_values.append(clock.sec * 1_000_000_000 + clock.nanosec)
-    check(f'{mode} /clock', np.array(clock_logged), np.array(clock_values))
+    check(f"{mode} /clock", np.array(clock_logged), np.array(clock_values))
 
 
 def test_a_message_without_a_header_is_logged_at_its_publication(run):
     mode, (messages, controller) = run
     logged, earliest, latest = command_oracle(messages, controller, mode)
-    print(f'\n{mode}: {len(logged)} of {len(messages["/leg_forces"])} recorded leg_forces placed by the oracle '
-          f'({len(controller.sent)} sent)')
-    if mode == 'lockstep':
-        assert len(logged) == len(messages['/leg_forces']) >= 150, mode
+    print(
+        f"\n{mode}: {len(logged)} of {len(messages['/leg_forces'])} recorded leg_forces placed by the oracle "
+        f"({len(controller.sent)} sent)"
+    )
+    if mode == "lockstep":
+        assert len(logged) == len(messages["/leg_forces"]) >= 150, mode
     else:  # this process drops poses while it falls behind: only commands between consecutive ones count
         assert len(logged) >= 100, mode
-    check(f'{mode} leg_forces', logged, earliest, latest)
-    if mode == 'realtime':
+    check(f"{mode} leg_forces", logged, earliest, latest)
+    if mode == "realtime":
         quick = command_oracle(messages, controller, mode, quick_ns=2_000_000)
-        print(f'{len(quick[0])} of them answered within 2 ms of their pose')
+        print(f"{len(quick[0])} of them answered within 2 ms of their pose")
         if len(quick[0]) >= 50:  # a machine that lets this process answer in time
             # This window assumes simulated time ran at wall speed since the pose went out; a realtime
             # loop catching up after its start does not, so the first commands are held by the
             # interpolated oracle above, not by this one.
-            check(f'{mode} leg_forces answered within 2 ms, at stamp + delay', *quick, first_ones=False)
+            check(f"{mode} leg_forces answered within 2 ms, at stamp + delay", *quick, first_ones=False)

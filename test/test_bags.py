@@ -13,6 +13,7 @@ message naming the bag, and no output.
 
 ROS_DOMAIN_ID comes from conftest (one per test run).
 """
+
 import dataclasses
 import math
 import os
@@ -39,9 +40,9 @@ from stewart_ros.ros.session import Session, acknowledged
 from stewart_ros.ros.stamps import stamp_to_ns
 from stewart_ros.ros.topics import STATE_QOS, TRAJECTORY_QOS
 
-BAG = [sys.executable, '-m', 'stewart_ros.cli', 'bag']
+BAG = [sys.executable, "-m", "stewart_ros.cli", "bag"]
 SIM_SECONDS = 0.6  # of the Section IV motion (1 s): enough for every check, and the file stays quick
-PNG_SIGNATURE = b'\x89PNG\r\n\x1a\n'
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 # Round trip (play + record again) against the original recording, after removing the constant
 # offset. Measured on a 2-core machine: 0.3 ms median, 11 ms worst when idle; 0.4-2.4 ms median,
 # 50 ms at 90 %, 0.3-1.2 s worst (the processes descheduled) at a load of 8-9 (other test runs).
@@ -53,7 +54,7 @@ TIMING_MAX_MS = 3000.0
 
 
 def environment(folder: Path) -> dict:
-    return processes.ros_environment(folder / 'ros_log')  # keeps conftest's ROS_DOMAIN_ID
+    return processes.ros_environment(folder / "ros_log")  # keeps conftest's ROS_DOMAIN_ID
 
 
 def wait_for_text(path: Path, text: str, process: subprocess.Popen, timeout: float = 30.0) -> None:
@@ -62,17 +63,22 @@ def wait_for_text(path: Path, text: str, process: subprocess.Popen, timeout: flo
         if path.exists() and text in path.read_text():
             return
         if process.poll() is not None:
-            pytest.fail(f'{process.args} exited with {process.returncode}:\n{path.read_text()}')
+            pytest.fail(f"{process.args} exited with {process.returncode}:\n{path.read_text()}")
         time.sleep(0.05)
     process.kill()
-    pytest.fail(f'no {text!r} from {process.args} within {timeout} s:\n{path.read_text()}')
+    pytest.fail(f"no {text!r} from {process.args} within {timeout} s:\n{path.read_text()}")
 
 
 def start_recorder(out: Path, *args, log: Path, env: dict) -> subprocess.Popen:
     """`bag record` as its own process, returned once its subscriptions exist."""
-    process = subprocess.Popen([*BAG, 'record', '-o', str(out), *map(str, args)], stdout=open(log, 'w'),
-                               stderr=subprocess.STDOUT, env=env, preexec_fn=processes.die_with_parent)
-    wait_for_text(log, 'recording to', process)
+    process = subprocess.Popen(
+        [*BAG, "record", "-o", str(out), *map(str, args)],
+        stdout=open(log, "w"),
+        stderr=subprocess.STDOUT,
+        env=env,
+        preexec_fn=processes.die_with_parent,
+    )
+    wait_for_text(log, "recording to", process)
     return process
 
 
@@ -83,7 +89,7 @@ def stop(process: subprocess.Popen, signum=signal.SIGINT, timeout: float = 20.0)
     except subprocess.TimeoutExpired:
         process.kill()
         process.wait()
-        pytest.fail(f'{process.args} did not stop within {timeout} s of {signal.Signals(signum).name}')
+        pytest.fail(f"{process.args} did not stop within {timeout} s of {signal.Signals(signum).name}")
 
 
 def run_main(capsys, *args):
@@ -113,10 +119,10 @@ def read_mcap(bag: Path):
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
 
-    files = sorted(bag.glob('*.mcap'))
+    files = sorted(bag.glob("*.mcap"))
     assert len(files) == 1, files
     messages = {}
-    with open(files[0], 'rb') as stream:
+    with open(files[0], "rb") as stream:
         reader = make_reader(stream, decoder_factories=[DecoderFactory()], validate_crcs=True)
         header, summary = reader.get_header(), reader.get_summary()
         for _schema, channel, message, decoded in reader.iter_decoded_messages(log_time_order=True):
@@ -127,7 +133,7 @@ def read_mcap(bag: Path):
 def same_message(a, b) -> bool:
     """A rosbags message (dataclass) and an mcap_ros2 one: every field equal."""
     if dataclasses.is_dataclass(a):  # rosbags lists the constants (DiagnosticStatus.OK) as fields too
-        names = [f.name for f in dataclasses.fields(a) if f.name != '__msgtype__' and not f.name.isupper()]
+        names = [f.name for f in dataclasses.fields(a) if f.name != "__msgtype__" and not f.name.isupper()]
         return names == list(b.__slots__) and all(same_message(getattr(a, n), getattr(b, n)) for n in names)
     if isinstance(a, (np.ndarray, list, tuple)):
         return len(a) == len(b) and all(same_message(x, y) for x, y in zip(a, b))
@@ -154,76 +160,97 @@ class RealRun:
     log: str
 
 
-@pytest.fixture(scope='module')
+@pytest.fixture(scope="module")
 def real_run(tmp_path_factory) -> RealRun:
-    out = tmp_path_factory.mktemp('real_run')
+    out = tmp_path_factory.mktemp("real_run")
     env = environment(out)
-    bag, sim_time_bag = out / 'run', out / 'run_sim_time'
-    recorder = start_recorder(bag, log=out / 'record.log', env=env)
-    sim_recorder = start_recorder(sim_time_bag, 'platform/pose', '/clock', '--use-sim-time',
-                                  log=out / 'record_sim_time.log', env=env)
-    monitor = Session('bag_test_monitor')
+    bag, sim_time_bag = out / "run", out / "run_sim_time"
+    recorder = start_recorder(bag, log=out / "record.log", env=env)
+    sim_recorder = start_recorder(
+        sim_time_bag, "platform/pose", "/clock", "--use-sim-time", log=out / "record_sim_time.log", env=env
+    )
+    monitor = Session("bag_test_monitor")
     poses = []
-    monitor.node.create_subscription(PoseStamped, 'platform/pose', lambda m: poses.append(stamp_to_ns(m.header.stamp)),
-                                     STATE_QOS)
+    monitor.node.create_subscription(
+        PoseStamped, "platform/pose", lambda m: poses.append(stamp_to_ns(m.header.stamp)), STATE_QOS
+    )
     nodes = []
     try:
-        nodes.append(processes.start_node('inverse_dynamics', {'trigger': 'state', 'wait_for_trajectory': True},
-                                     out / 'inverse_dynamics.log', env))
-        nodes.append(processes.start_node('simulator', {'mode': 'lockstep'}, out / 'simulator.log', env))
-        assert monitor.spin_until(lambda: monitor.node.count_publishers('platform/pose') > 0, 60), 'no simulator'
+        nodes.append(
+            processes.start_node(
+                "inverse_dynamics", {"trigger": "state", "wait_for_trajectory": True}, out / "inverse_dynamics.log", env
+            )
+        )
+        nodes.append(processes.start_node("simulator", {"mode": "lockstep"}, out / "simulator.log", env))
+        assert monitor.spin_until(lambda: monitor.node.count_publishers("platform/pose") > 0, 60), "no simulator"
         # Discovery of a new participant takes 0-3 s here and is not simultaneous on both sides: a
         # recorder that the simulator has not matched yet misses its states. The simulator re-sends
         # its start state (lockstep, every 0.2 s) until the trajectory comes.
         monitor.spin_until(lambda: False, 3.0)
-        nodes.append(processes.start_node('trajectory_publisher', {'trajectory': 'section4'},
-                                     out / 'trajectory_publisher.log', env))
-        assert monitor.spin_until(lambda: poses and poses[-1] >= SIM_SECONDS * 1e9, 120), \
-            f'the closed loop did not run (last stamp {poses[-1:]}); logs in {out}'
+        nodes.append(
+            processes.start_node(
+                "trajectory_publisher", {"trajectory": "section4"}, out / "trajectory_publisher.log", env
+            )
+        )
+        assert monitor.spin_until(lambda: poses and poses[-1] >= SIM_SECONDS * 1e9, 120), (
+            f"the closed loop did not run (last stamp {poses[-1:]}); logs in {out}"
+        )
         # The trajectory publisher's latched message reaches the recorder once those two have
         # discovered each other, which on a loaded machine can be after the short run has ended.
-        wait_for_text(out / 'record.log', 'first message on /platform/trajectory', recorder)
+        wait_for_text(out / "record.log", "first message on /platform/trajectory", recorder)
     finally:
         processes.stop_processes(nodes)
         monitor.close()
     codes = (stop(recorder), stop(sim_recorder))
-    return RealRun(bag, sim_time_bag, poses, codes, (out / 'record.log').read_text())
+    return RealRun(bag, sim_time_bag, poses, codes, (out / "record.log").read_text())
 
 
 def test_sigint_closes_a_bag_that_rosbags_and_mcap_read_alike(real_run):
     assert real_run.exit_codes == (0, 0), real_run.log
-    assert 'stopped by SIGINT' in real_run.log
+    assert "stopped by SIGINT" in real_run.log
     by_rosbags = read_rosbags(real_run.bag)
     header, summary, by_mcap = read_mcap(real_run.bag)
-    assert header.profile == 'ros2'
-    assert set(by_rosbags) == set(by_mcap) >= {'/platform/pose', '/platform/twist', '/joint_states', '/leg_forces',
-                                              '/platform/desired_pose', '/platform/desired_twist', '/clock',
-                                              '/platform/trajectory', '/diagnostics'}
+    assert header.profile == "ros2"
+    assert (
+        set(by_rosbags)
+        == set(by_mcap)
+        >= {
+            "/platform/pose",
+            "/platform/twist",
+            "/joint_states",
+            "/leg_forces",
+            "/platform/desired_pose",
+            "/platform/desired_twist",
+            "/clock",
+            "/platform/trajectory",
+            "/diagnostics",
+        }
+    )
     from stewart_ros.bags import typestore
 
     for topic, messages in by_rosbags.items():
         assert [(t, data) for t, data, _ in by_mcap[topic]] == messages, topic
         msgtype = next(c.schema_id for c in summary.channels.values() if c.topic == topic)
         msgtype = summary.schemas[msgtype].name
-        for (_, data, decoded) in by_mcap[topic]:
+        for _, data, decoded in by_mcap[topic]:
             assert same_message(typestore().deserialize_cdr(data, msgtype), decoded), topic
     assert summary.statistics.message_count == sum(map(len, by_rosbags.values()))
     # Every state the monitor saw from the bag's first on is in the bag (the recorder was stopped
     # after the nodes). Before it: a state published before the simulator had matched the recorder
     # never reached it (volatile QoS).
-    bag_stamps = {stamp(m) for _, _, m in by_mcap['/platform/pose']}
+    bag_stamps = {stamp(m) for _, _, m in by_mcap["/platform/pose"]}
     assert {s for s in real_run.monitor_pose_stamps if s >= min(bag_stamps)} <= bag_stamps
     assert min(bag_stamps) < 1e9  # the recorder was there for all but the start
     assert max(bag_stamps) >= SIM_SECONDS * 1e9
     # The trajectory, published once (transient local), and one command per state.
-    (trajectory,) = [m for _, _, m in by_mcap['/platform/trajectory']]
-    assert trajectory.joint_names == ['platform'] and len(trajectory.points) == 1001
-    assert len(by_mcap['/leg_forces']) >= SIM_SECONDS * 1000
+    (trajectory,) = [m for _, _, m in by_mcap["/platform/trajectory"]]
+    assert trajectory.joint_names == ["platform"] and len(trajectory.points) == 1001
+    assert len(by_mcap["/leg_forces"]) >= SIM_SECONDS * 1000
     # Bag time = receive time on the system clock: near now, in receive order on a topic with one
     # publisher (/diagnostics has three, whose samples need not be taken in reception order).
     for topic, messages in by_rosbags.items():
         times = np.array([t for t, _ in messages])
-        assert topic == '/diagnostics' or np.all(np.diff(times) >= 0), topic
+        assert topic == "/diagnostics" or np.all(np.diff(times) >= 0), topic
         assert abs(times[-1] - time.time_ns()) < 600e9
 
 
@@ -236,25 +263,27 @@ def test_every_chunk_carries_its_checksum(real_run):
     from mcap.stream_reader import StreamReader
 
     for bag in (real_run.bag, real_run.sim_time_bag):
-        with open(next(bag.glob('*.mcap')), 'rb') as stream:
+        with open(next(bag.glob("*.mcap")), "rb") as stream:
             chunks = [r for r in StreamReader(stream, emit_chunks=True).records if isinstance(r, Chunk)]
         assert chunks, bag
         for chunk in chunks:
-            assert chunk.compression == '' and chunk.uncompressed_crc != 0, (bag, chunk.compression)
+            assert chunk.compression == "" and chunk.uncompressed_crc != 0, (bag, chunk.compression)
             assert chunk.uncompressed_crc == zlib.crc32(chunk.data), bag
 
 
 def test_use_sim_time_stamps_with_the_simulation_clock(real_run):
     messages = read_mcap(real_run.sim_time_bag)[2]
-    assert set(messages) == {'/platform/pose', '/clock'}
+    assert set(messages) == {"/platform/pose", "/clock"}
     # The bag time is the recorder's sim clock at the callback (as rosbag2's node->now()). Its time
     # source keeps only the latest /clock, so while the recorder works off a backlog (a stall of the
     # machine) the bag time runs ahead of the stamps; otherwise it is the stamp, to a step or two.
-    for topic, message_stamp in (('/clock', lambda m: stamp_to_ns(m.clock)), ('/platform/pose', stamp)):
+    for topic, message_stamp in (("/clock", lambda m: stamp_to_ns(m.clock)), ("/platform/pose", stamp)):
         difference = np.array([t - message_stamp(m) for t, _, m in messages[topic]])
-        print(f'\n{topic}: bag time - stamp: median {np.median(difference) * 1e-6:.3f} ms, 75% within '
-              f'{np.percentile(np.abs(difference), 75) * 1e-6:.3f} ms, range {difference.min() * 1e-6:.3f} .. '
-              f'{difference.max() * 1e-6:.3f} ms')
+        print(
+            f"\n{topic}: bag time - stamp: median {np.median(difference) * 1e-6:.3f} ms, 75% within "
+            f"{np.percentile(np.abs(difference), 75) * 1e-6:.3f} ms, range {difference.min() * 1e-6:.3f} .. "
+            f"{difference.max() * 1e-6:.3f} ms"
+        )
         assert abs(np.median(difference)) <= 1_000_000, topic
         assert np.percentile(np.abs(difference), 75) <= 2_000_000, topic
         assert np.all(difference >= -20_000_000) and np.all(difference <= SIM_SECONDS * 1e9), topic
@@ -263,92 +292,106 @@ def test_use_sim_time_stamps_with_the_simulation_clock(real_run):
 def test_metadata_yaml_has_the_rosbag2_jazzy_fields(real_run):
     from stewart_ros.bags import typestore
 
-    info = yaml.safe_load((real_run.bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
-    assert info['version'] == 9 and info['storage_identifier'] == 'mcap'
-    assert info['compression_format'] == '' and info['compression_mode'] == ''
-    assert [(real_run.bag / p).is_file() for p in info['relative_file_paths']] == [True]
+    info = yaml.safe_load((real_run.bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert info["version"] == 9 and info["storage_identifier"] == "mcap"
+    assert info["compression_format"] == "" and info["compression_mode"] == ""
+    assert [(real_run.bag / p).is_file() for p in info["relative_file_paths"]] == [True]
     messages = read_rosbags(real_run.bag)
     times = [t for topic in messages.values() for t, _ in topic]
-    assert info['message_count'] == len(times) == info['files'][0]['message_count']
-    assert info['starting_time']['nanoseconds_since_epoch'] == min(times)
-    assert info['duration']['nanoseconds'] == max(times) - min(times)
-    topics = {t['topic_metadata']['name']: t for t in info['topics_with_message_count']}
+    assert info["message_count"] == len(times) == info["files"][0]["message_count"]
+    assert info["starting_time"]["nanoseconds_since_epoch"] == min(times)
+    assert info["duration"]["nanoseconds"] == max(times) - min(times)
+    topics = {t["topic_metadata"]["name"]: t for t in info["topics_with_message_count"]}
     assert set(topics) == set(messages)
-    infinite = {'sec': 9223372036, 'nsec': 854775807}  # RMW_DURATION_INFINITE, as rosbag2 writes it
+    infinite = {"sec": 9223372036, "nsec": 854775807}  # RMW_DURATION_INFINITE, as rosbag2 writes it
     for name, entry in topics.items():
-        meta = entry['topic_metadata']
-        assert entry['message_count'] == len(messages[name])
-        assert meta['serialization_format'] == 'cdr'
-        assert meta['type_description_hash'] == typestore().hash_rihs01(meta['type'])
-        assert re.fullmatch(r'RIHS01_[0-9a-f]{64}', meta['type_description_hash'])
+        meta = entry["topic_metadata"]
+        assert entry["message_count"] == len(messages[name])
+        assert meta["serialization_format"] == "cdr"
+        assert meta["type_description_hash"] == typestore().hash_rihs01(meta["type"])
+        assert re.fullmatch(r"RIHS01_[0-9a-f]{64}", meta["type_description_hash"])
         # One per publisher known at the topic's first message (/diagnostics has one per node).
-        offers = meta['offered_qos_profiles']
-        assert 1 <= len(offers) <= (3 if name == '/diagnostics' else 1), offers
+        offers = meta["offered_qos_profiles"]
+        assert 1 <= len(offers) <= (3 if name == "/diagnostics" else 1), offers
         offer = offers[0]
-        assert set(offer) == {'history', 'depth', 'reliability', 'durability', 'deadline', 'lifespan', 'liveliness',
-                              'liveliness_lease_duration', 'avoid_ros_namespace_conventions'}
-        assert offer['reliability'] == 'reliable'
-        assert offer['durability'] == ('transient_local' if name == '/platform/trajectory' else 'volatile')
-        assert offer['liveliness'] == 'automatic' and offer['deadline'] == infinite == offer['lifespan']
+        assert set(offer) == {
+            "history",
+            "depth",
+            "reliability",
+            "durability",
+            "deadline",
+            "lifespan",
+            "liveliness",
+            "liveliness_lease_duration",
+            "avoid_ros_namespace_conventions",
+        }
+        assert offer["reliability"] == "reliable"
+        assert offer["durability"] == ("transient_local" if name == "/platform/trajectory" else "volatile")
+        assert offer["liveliness"] == "automatic" and offer["deadline"] == infinite == offer["lifespan"]
     # The MCAP channels carry the same QoS (rosbag2's mcap plugin reads it from there).
     _, summary, _ = read_mcap(real_run.bag)
     for channel in summary.channels.values():
-        assert channel.message_encoding == 'cdr'
-        assert yaml.safe_load(channel.metadata['offered_qos_profiles']) == \
-            topics[channel.topic]['topic_metadata']['offered_qos_profiles']
-    assert {s.encoding for s in summary.schemas.values()} == {'ros2msg'}
+        assert channel.message_encoding == "cdr"
+        assert (
+            yaml.safe_load(channel.metadata["offered_qos_profiles"])
+            == topics[channel.topic]["topic_metadata"]["offered_qos_profiles"]
+        )
+    assert {s.encoding for s in summary.schemas.values()} == {"ros2msg"}
 
 
 def info_fields(text: str) -> tuple[dict, dict]:
     """`bag info`'s "Field: value" lines, and its topic rows as topic -> {Type, Count, ...}."""
     fields, topics = {}, {}
     for line in text.splitlines():
-        row = line.split('Topic information: ', 1)[-1].strip()
-        if row.startswith('Topic: '):
-            cells = dict(cell.split(': ', 1) for cell in row.split(' | '))
-            topics[cells.pop('Topic')] = cells
-        elif ': ' in line:
-            key, value = line.split(':', 1)
+        row = line.split("Topic information: ", 1)[-1].strip()
+        if row.startswith("Topic: "):
+            cells = dict(cell.split(": ", 1) for cell in row.split(" | "))
+            topics[cells.pop("Topic")] = cells
+        elif ": " in line:
+            key, value = line.split(":", 1)
             fields[key] = value.strip()
     return fields, topics
 
 
 def test_bag_info_prints_what_ros2_bag_info_does(real_run, capsys):
     for bag in (real_run.bag, real_run.sim_time_bag):
-        code, stdout, stderr = run_main(capsys, 'bag', 'info', bag)
+        code, stdout, stderr = run_main(capsys, "bag", "info", bag)
         assert code == 0, stderr
         fields, topics = info_fields(stdout)
         _, summary, messages = read_mcap(bag)
         times = [t for topic in messages.values() for t, _, _ in topic]
         start, end = min(times), max(times)
-        (mcap,) = bag.glob('*.mcap')
-        assert fields['Files'] == mcap.name and fields['Storage id'] == 'mcap'
-        assert fields['ROS Distro'] == 'jazzy'  # the messages' distribution, as rosbag2 writes it
+        (mcap,) = bag.glob("*.mcap")
+        assert fields["Files"] == mcap.name and fields["Storage id"] == "mcap"
+        assert fields["ROS Distro"] == "jazzy"  # the messages' distribution, as rosbag2 writes it
         size = mcap.stat().st_size
-        assert fields['Bag size'] == (f'{size / 1024:.1f} KiB' if size < 1024 ** 2 else f'{size / 1024 ** 2:.1f} MiB')
-        assert fields['Messages'] == str(len(times))
-        assert fields['Duration'] == f'{(end - start) // 10**9}.{(end - start) % 10**9:09d}s'
-        assert fields['Start'].endswith(f'({start // 10**9}.{start % 10**9:09d})')
-        assert fields['End'].endswith(f'({end // 10**9}.{end % 10**9:09d})')
+        assert fields["Bag size"] == (f"{size / 1024:.1f} KiB" if size < 1024**2 else f"{size / 1024**2:.1f} MiB")
+        assert fields["Messages"] == str(len(times))
+        assert fields["Duration"] == f"{(end - start) // 10**9}.{(end - start) % 10**9:09d}s"
+        assert fields["Start"].endswith(f"({start // 10**9}.{start % 10**9:09d})")
+        assert fields["End"].endswith(f"({end // 10**9}.{end % 10**9:09d})")
         channels = {c.topic: c for c in summary.channels.values()}
         assert set(topics) == set(messages) == set(channels)
         for name, row in topics.items():
-            offers = yaml.safe_load(channels[name].metadata['offered_qos_profiles'])  # one per publisher
-            assert row == {'Type': summary.schemas[channels[name].schema_id].name, 'Count': str(len(messages[name])),
-                           'Serialization Format': 'cdr',
-                           'QoS': '; '.join(f"{o['reliability']}, {o['durability']}" for o in offers)}, name
+            offers = yaml.safe_load(channels[name].metadata["offered_qos_profiles"])  # one per publisher
+            assert row == {
+                "Type": summary.schemas[channels[name].schema_id].name,
+                "Count": str(len(messages[name])),
+                "Serialization Format": "cdr",
+                "QoS": "; ".join(f"{o['reliability']}, {o['durability']}" for o in offers),
+            }, name
     # The --use-sim-time bag spans the simulated run from t = 0 (the sim clock), not the wall time it
     # took; the other one starts at the system time of the recording.
-    sim = info_fields(run_main(capsys, 'bag', 'info', real_run.sim_time_bag)[1])[0]
-    sim_start, sim_duration = float(sim['Start'].split('(')[1].rstrip(')')), float(sim['Duration'].rstrip('s'))
+    sim = info_fields(run_main(capsys, "bag", "info", real_run.sim_time_bag)[1])[0]
+    sim_start, sim_duration = float(sim["Start"].split("(")[1].rstrip(")")), float(sim["Duration"].rstrip("s"))
     assert 0 <= sim_start < 0.1 and SIM_SECONDS <= sim_start + sim_duration < SIM_SECONDS + 2.0, sim
-    assert sim['Start'].startswith('simulation time ') and '1970' not in sim['End'], sim  # not a date in 1970
-    wall = info_fields(run_main(capsys, 'bag', 'info', real_run.bag)[1])[0]
-    assert abs(float(wall['Start'].split('(')[1].rstrip(')')) - time.time()) < 600
+    assert sim["Start"].startswith("simulation time ") and "1970" not in sim["End"], sim  # not a date in 1970
+    wall = info_fields(run_main(capsys, "bag", "info", real_run.bag)[1])[0]
+    assert abs(float(wall["Start"].split("(")[1].rstrip(")")) - time.time()) < 600
 
 
 def trajectory_message(points: int) -> MultiDOFJointTrajectory:
-    message = MultiDOFJointTrajectory(joint_names=['platform'])
+    message = MultiDOFJointTrajectory(joint_names=["platform"])
     for k in range(points):
         point = MultiDOFJointTrajectoryPoint()
         point.time_from_start.nanosec = k * 1_000_000
@@ -358,20 +401,24 @@ def trajectory_message(points: int) -> MultiDOFJointTrajectory:
 
 def test_sigterm_leaves_a_complete_bag_without_losing_a_received_message(tmp_path):
     env = environment(tmp_path)
-    bag = tmp_path / 'probe'
-    probe = Session('bag_test_probe')
+    bag = tmp_path / "probe"
+    probe = Session("bag_test_probe")
     try:
         # Published before the recorder exists: transient local must still bring it in.
-        latched = probe.node.create_publisher(MultiDOFJointTrajectory, 'platform/trajectory', TRAJECTORY_QOS)
+        latched = probe.node.create_publisher(MultiDOFJointTrajectory, "platform/trajectory", TRAJECTORY_QOS)
         latched.publish(trajectory_message(3))
-        commands = probe.node.create_publisher(Float64MultiArray, 'leg_forces',
-                                               QoSProfile(history=HistoryPolicy.KEEP_ALL,
-                                                          reliability=ReliabilityPolicy.RELIABLE))
-        extra = probe.node.create_publisher(String, 'bag_test/extra', 10)  # outside the contract
-        recorder = start_recorder(bag, 'leg_forces', 'platform/trajectory', 'bag_test/extra', log=tmp_path / 'log',
-                                  env=env)
-        assert probe.spin_until(lambda: commands.get_subscription_count() and extra.get_subscription_count(), 20), \
-            (tmp_path / 'log').read_text()
+        commands = probe.node.create_publisher(
+            Float64MultiArray,
+            "leg_forces",
+            QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE),
+        )
+        extra = probe.node.create_publisher(String, "bag_test/extra", 10)  # outside the contract
+        recorder = start_recorder(
+            bag, "leg_forces", "platform/trajectory", "bag_test/extra", log=tmp_path / "log", env=env
+        )
+        assert probe.spin_until(lambda: commands.get_subscription_count() and extra.get_subscription_count(), 20), (
+            tmp_path / "log"
+        ).read_text()
         count = 2000
         for k in range(count):
             commands.publish(Float64MultiArray(data=[float(k)] * 6))
@@ -381,22 +428,22 @@ def test_sigterm_leaves_a_complete_bag_without_losing_a_received_message(tmp_pat
                 assert acknowledged(commands, 20.0) and acknowledged(extra, 20.0)
         assert commands.wait_for_all_acked(Duration(seconds=20))
         assert extra.wait_for_all_acked(Duration(seconds=5))
-        type_hash = str(probe.node.get_publishers_info_by_topic('leg_forces')[0].topic_type_hash)
+        type_hash = str(probe.node.get_publishers_info_by_topic("leg_forces")[0].topic_type_hash)
         # Acknowledged = in the recorder's middleware queue, not necessarily written yet.
         assert stop(recorder, signal.SIGTERM) == 0
     finally:
         probe.close()
-    log = (tmp_path / 'log').read_text()
-    assert 'stopped by SIGTERM' in log and f'/leg_forces: {count} messages' in log, log
+    log = (tmp_path / "log").read_text()
+    assert "stopped by SIGTERM" in log and f"/leg_forces: {count} messages" in log, log
     _, _, messages = read_mcap(bag)
-    assert [m.data[0] for _, _, m in messages['/leg_forces']] == list(map(float, range(count)))
-    assert [m.data for _, _, m in messages['/bag_test/extra']] == [str(k) for k in range(0, count, 100)]
-    assert [len(m.points) for _, _, m in messages['/platform/trajectory']] == [3]
-    info = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
-    topics = {t['topic_metadata']['name']: t['topic_metadata'] for t in info['topics_with_message_count']}
-    assert topics['/leg_forces']['type_description_hash'] == type_hash  # what ROS itself reports
-    assert topics['/bag_test/extra']['type'] == 'std_msgs/msg/String'
-    assert topics['/platform/trajectory']['offered_qos_profiles'][0]['durability'] == 'transient_local'
+    assert [m.data[0] for _, _, m in messages["/leg_forces"]] == list(map(float, range(count)))
+    assert [m.data for _, _, m in messages["/bag_test/extra"]] == [str(k) for k in range(0, count, 100)]
+    assert [len(m.points) for _, _, m in messages["/platform/trajectory"]] == [3]
+    info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    topics = {t["topic_metadata"]["name"]: t["topic_metadata"] for t in info["topics_with_message_count"]}
+    assert topics["/leg_forces"]["type_description_hash"] == type_hash  # what ROS itself reports
+    assert topics["/bag_test/extra"]["type"] == "std_msgs/msg/String"
+    assert topics["/platform/trajectory"]["offered_qos_profiles"][0]["durability"] == "transient_local"
 
 
 def test_record_stops_soon_after_sigint_while_a_topic_goes_on(tmp_path):
@@ -406,11 +453,11 @@ def test_record_stops_soon_after_sigint_while_a_topic_goes_on(tmp_path):
     import threading
 
     env = environment(tmp_path)
-    bag, log = tmp_path / 'ongoing', tmp_path / 'log'
-    probe = Session('bag_stop_probe')
+    bag, log = tmp_path / "ongoing", tmp_path / "log"
+    probe = Session("bag_stop_probe")
     running = threading.Event()
     try:
-        publisher = probe.node.create_publisher(Float64MultiArray, 'leg_forces', QoSProfile(depth=1000))
+        publisher = probe.node.create_publisher(Float64MultiArray, "leg_forces", QoSProfile(depth=1000))
 
         def publish() -> None:
             k = 0
@@ -421,8 +468,8 @@ def test_record_stops_soon_after_sigint_while_a_topic_goes_on(tmp_path):
 
         thread = threading.Thread(target=publish, daemon=True)
         thread.start()
-        recorder = start_recorder(bag, 'leg_forces', log=log, env=env)
-        wait_for_text(log, 'first message on /leg_forces', recorder)
+        recorder = start_recorder(bag, "leg_forces", log=log, env=env)
+        wait_for_text(log, "first message on /leg_forces", recorder)
         time.sleep(1.0)
         signalled = time.monotonic()
         code = stop(recorder)
@@ -431,28 +478,30 @@ def test_record_stops_soon_after_sigint_while_a_topic_goes_on(tmp_path):
         running.set()
         thread.join()
         probe.close()
-    print(f'\nbag record exited {stop_s:.2f} s after SIGINT while leg_forces went on at ~1 kHz')
-    assert code == 0 and 'stopped by SIGINT' in log.read_text(), log.read_text()
-    values = [m.data[0] for _, _, m in read_mcap(bag)[2]['/leg_forces']]
+    print(f"\nbag record exited {stop_s:.2f} s after SIGINT while leg_forces went on at ~1 kHz")
+    assert code == 0 and "stopped by SIGINT" in log.read_text(), log.read_text()
+    values = [m.data[0] for _, _, m in read_mcap(bag)[2]["/leg_forces"]]
     assert len(values) > 200 and values == sorted(values) and len(set(values)) == len(values)
     assert stop_s < 3.0, log.read_text()
 
 
 def test_record_refuses_an_existing_output_and_leaves_nothing_for_a_bad_topic(tmp_path):
-    existing = tmp_path / 'existing'
+    existing = tmp_path / "existing"
     existing.mkdir()
-    (existing / 'keep').write_text('mine')
-    result = subprocess.run([*BAG, 'record', '-o', str(existing)], capture_output=True, text=True, timeout=60)
-    assert result.returncode == 2 and f'{existing}: exists already' in result.stderr
-    assert [p.name for p in existing.iterdir()] == ['keep']
-    bad = tmp_path / 'bad'
-    result = subprocess.run([*BAG, 'record', '-o', str(bad), 'leg_forces', 'bad topic!'], capture_output=True,
-                            text=True, timeout=60)
+    (existing / "keep").write_text("mine")
+    result = subprocess.run([*BAG, "record", "-o", str(existing)], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2 and f"{existing}: exists already" in result.stderr
+    assert [p.name for p in existing.iterdir()] == ["keep"]
+    bad = tmp_path / "bad"
+    result = subprocess.run(
+        [*BAG, "record", "-o", str(bad), "leg_forces", "bad topic!"], capture_output=True, text=True, timeout=60
+    )
     assert result.returncode == 2 and "topic 'bad topic!': not a valid topic name" in result.stderr
     assert not bad.exists()
-    result = subprocess.run([*BAG, 'record', '-o', str(bad), '-a', 'leg_forces'], capture_output=True, text=True,
-                            timeout=60)
-    assert result.returncode == 2 and 'topics or --all, not both' in result.stderr
+    result = subprocess.run(
+        [*BAG, "record", "-o", str(bad), "-a", "leg_forces"], capture_output=True, text=True, timeout=60
+    )
+    assert result.returncode == 2 and "topics or --all, not both" in result.stderr
     assert not bad.exists()
 
 
@@ -460,27 +509,30 @@ def test_record_without_an_output_names_the_bag_as_rosbag2_does(tmp_path, monkey
     from stewart_ros.ros import bag_recorder
 
     calls = []
-    monkeypatch.setattr(bag_recorder, 'record', lambda out, topics, **options: calls.append((out, topics, options)) or 0)
+    monkeypatch.setattr(
+        bag_recorder, "record", lambda out, topics, **options: calls.append((out, topics, options)) or 0
+    )
     monkeypatch.chdir(tmp_path)
     before = time.time()
-    code, _, stderr = run_main(capsys, 'bag', 'record', '-a', '--use-sim-time')
+    code, _, stderr = run_main(capsys, "bag", "record", "-a", "--use-sim-time")
     assert code == 0, stderr
     ((out, topics, options),) = calls
-    assert topics == [] and options['every_topic'] and options['use_sim_time']
+    assert topics == [] and options["every_topic"] and options["use_sim_time"]
     # rosbag2_YYYY_MM_DD-HH_MM_SS of the local time, within the second the command ran.
-    assert any(out == time.strftime('rosbag2_%Y_%m_%d-%H_%M_%S', time.localtime(t)) for t in (before, time.time()))
+    assert any(out == time.strftime("rosbag2_%Y_%m_%d-%H_%M_%S", time.localtime(t)) for t in (before, time.time()))
 
 
 def test_record_all_takes_every_published_topic_but_hidden_ones(tmp_path):
     env = environment(tmp_path)
-    bag = tmp_path / 'everything'
-    probe = Session('bag_test_everything')
+    bag = tmp_path / "everything"
+    probe = Session("bag_test_everything")
     try:
-        visible = probe.node.create_publisher(String, 'bag_test/visible',
-                                              QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
-        hidden = probe.node.create_publisher(String, 'bag_test/_hidden', 10)
-        recorder = start_recorder(bag, '-a', log=tmp_path / 'log', env=env)
-        assert probe.spin_until(lambda: visible.get_subscription_count() > 0, 30), (tmp_path / 'log').read_text()
+        visible = probe.node.create_publisher(
+            String, "bag_test/visible", QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        )
+        hidden = probe.node.create_publisher(String, "bag_test/_hidden", 10)
+        recorder = start_recorder(bag, "-a", log=tmp_path / "log", env=env)
+        assert probe.spin_until(lambda: visible.get_subscription_count() > 0, 30), (tmp_path / "log").read_text()
         for k in range(5):
             visible.publish(String(data=str(k)))
             hidden.publish(String(data=str(k)))
@@ -490,11 +542,11 @@ def test_record_all_takes_every_published_topic_but_hidden_ones(tmp_path):
     finally:
         probe.close()
     _, _, messages = read_mcap(bag)
-    assert [m.data for _, _, m in messages['/bag_test/visible']] == ['0', '1', '2', '3', '4']
-    assert '/bag_test/_hidden' not in messages and not subscribed_to_hidden
+    assert [m.data for _, _, m in messages["/bag_test/visible"]] == ["0", "1", "2", "3", "4"]
+    assert "/bag_test/_hidden" not in messages and not subscribed_to_hidden
 
 
-@pytest.mark.parametrize('failure', ['first write', 'sixth write', 'sixth write and close'])
+@pytest.mark.parametrize("failure", ["first write", "sixth write", "sixth write and close"])
 def test_a_failing_recording_never_leaves_a_half_written_bag(tmp_path, monkeypatch, failure):
     """In-process, with the bag writer made to fail (a full disk): before the first message there is
     no bag at all; after it, the bag is closed with what was written; a bag that cannot be closed is
@@ -507,22 +559,22 @@ def test_a_failing_recording_never_leaves_a_half_written_bag(tmp_path, monkeypat
     from stewart_ros.ros.bag_recorder import record
 
     written = [0]
-    write, limit = Writer.write, 0 if failure == 'first write' else 5
+    write, limit = Writer.write, 0 if failure == "first write" else 5
 
     def failing_write(self, connection, timestamp, data):
         if written[0] >= limit:
-            raise OSError(28, 'No space left on device')
+            raise OSError(28, "No space left on device")
         written[0] += 1
         return write(self, connection, timestamp, data)
 
     def failing_close(self):
-        raise OSError(28, 'No space left on device')
+        raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(Writer, 'write', failing_write)
-    if failure.endswith('close'):
-        monkeypatch.setattr(Writer, 'close', failing_close)
-    probe = Session('bag_test_feeder')
-    publisher = probe.node.create_publisher(Float64MultiArray, 'leg_forces', 100)
+    monkeypatch.setattr(Writer, "write", failing_write)
+    if failure.endswith("close"):
+        monkeypatch.setattr(Writer, "close", failing_close)
+    probe = Session("bag_test_feeder")
+    publisher = probe.node.create_publisher(Float64MultiArray, "leg_forces", 100)
     done = threading.Event()
 
     def feed():
@@ -533,27 +585,27 @@ def test_a_failing_recording_never_leaves_a_half_written_bag(tmp_path, monkeypat
 
     feeder = threading.Thread(target=feed, daemon=True)
     feeder.start()
-    out = tmp_path / 'bag'
+    out = tmp_path / "bag"
     try:
         with pytest.raises(BagFailure) as raised:
-            record(out, ['leg_forces'], say=lambda text: None)
+            record(out, ["leg_forces"], say=lambda text: None)
     finally:
         done.set()
         feeder.join()
         probe.close()
     message = str(raised.value)
-    assert message.startswith(f'{out}: ') and 'No space left on device' in message
-    if failure == 'first write':
-        assert not out.exists() and 'no bag was kept' in message
-    elif failure == 'sixth write':
-        assert 'the bag holds what was received before' in message
+    assert message.startswith(f"{out}: ") and "No space left on device" in message
+    if failure == "first write":
+        assert not out.exists() and "no bag was kept" in message
+    elif failure == "sixth write":
+        assert "the bag holds what was received before" in message
         _, _, messages = read_mcap(out)
-        values = [m.data[0] for _, _, m in messages['/leg_forces']]
+        values = [m.data[0] for _, _, m in messages["/leg_forces"]]
         assert len(values) == 5 and values == sorted(values)
     else:
-        incomplete = tmp_path / 'bag.incomplete'
+        incomplete = tmp_path / "bag.incomplete"
         assert not out.exists() and incomplete.is_dir() and str(incomplete) in message
-    assert {p.name for p in tmp_path.iterdir()} <= {'bag', 'bag.incomplete'}  # nothing else, no temporaries
+    assert {p.name for p in tmp_path.iterdir()} <= {"bag", "bag.incomplete"}  # nothing else, no temporaries
 
 
 # -- play ------------------------------------------------------------------------------------------
@@ -561,10 +613,15 @@ def test_a_failing_recording_never_leaves_a_half_written_bag(tmp_path, monkeypat
 
 def test_played_back_bag_records_to_the_same_messages_and_timing(real_run, tmp_path):
     env = environment(tmp_path)
-    again = tmp_path / 'again'
-    recorder = start_recorder(again, log=tmp_path / 'record.log', env=env)
-    player = subprocess.run([*BAG, 'play', str(real_run.bag), '--wait-for-subscribers', '20'], capture_output=True,
-                            text=True, env=env, timeout=120)
+    again = tmp_path / "again"
+    recorder = start_recorder(again, log=tmp_path / "record.log", env=env)
+    player = subprocess.run(
+        [*BAG, "play", str(real_run.bag), "--wait-for-subscribers", "20"],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=120,
+    )
     assert player.returncode == 0, player.stderr
     assert stop(recorder) == 0
     original, played = read_rosbags(real_run.bag), read_rosbags(again)
@@ -576,18 +633,27 @@ def test_played_back_bag_records_to_the_same_messages_and_timing(real_run, tmp_p
     # Each message's time in the new bag minus its time in the original: a constant (the start of the
     # playback) and the timing error of playing and recording again.
     error_ms = np.abs(np.array(offsets) - np.median(offsets)) * 1e-6
-    print(f'\nround-trip timing: median {np.median(error_ms):.3f} ms, 90% {np.percentile(error_ms, 90):.3f} ms, '
-          f'99% {np.percentile(error_ms, 99):.3f} ms, max {error_ms.max():.3f} ms over {error_ms.size} messages')
+    print(
+        f"\nround-trip timing: median {np.median(error_ms):.3f} ms, 90% {np.percentile(error_ms, 90):.3f} ms, "
+        f"99% {np.percentile(error_ms, 99):.3f} ms, max {error_ms.max():.3f} ms over {error_ms.size} messages"
+    )
     assert np.median(error_ms) < TIMING_MEDIAN_MS and error_ms.max() < TIMING_MAX_MS
     # The QoS of the replayed topics is the recorded one (transient local stays transient local).
-    info = yaml.safe_load((again / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
-    durability = {t['topic_metadata']['name']: t['topic_metadata']['offered_qos_profiles'][0]['durability']
-                  for t in info['topics_with_message_count']}
-    assert durability['/platform/trajectory'] == 'transient_local' and durability['/platform/pose'] == 'volatile'
+    info = yaml.safe_load((again / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    durability = {
+        t["topic_metadata"]["name"]: t["topic_metadata"]["offered_qos_profiles"][0]["durability"]
+        for t in info["topics_with_message_count"]
+    }
+    assert durability["/platform/trajectory"] == "transient_local" and durability["/platform/pose"] == "volatile"
 
 
-def write_pose_bag(path: Path, count: int, spacing_ns: int, start_ns: int = 5_000_000_000,
-                   topics: tuple[str, ...] = ('/platform/pose',)) -> None:  # fmt: skip
+def write_pose_bag(
+    path: Path,
+    count: int,
+    spacing_ns: int,
+    start_ns: int = 5_000_000_000,
+    topics: tuple[str, ...] = ("/platform/pose",),
+) -> None:
     """A small bag written with rosbags directly: count poses on each topic, x = index, stamp = bag time."""
     from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
     from rosbags.rosbag2 import StoragePlugin, Writer
@@ -597,52 +663,89 @@ def write_pose_bag(path: Path, count: int, spacing_ns: int, start_ns: int = 5_00
     store = typestore()
     types = store.types
     infinite = QosTime(9223372036, 854775807)
-    qos = Qos(QosHistory.UNKNOWN, 0, QosReliability.RELIABLE, QosDurability.VOLATILE, infinite, infinite,
-              QosLiveliness.AUTOMATIC, infinite, False)
+    qos = Qos(
+        QosHistory.UNKNOWN,
+        0,
+        QosReliability.RELIABLE,
+        QosDurability.VOLATILE,
+        infinite,
+        infinite,
+        QosLiveliness.AUTOMATIC,
+        infinite,
+        False,
+    )
     with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
-        connections = [writer.add_connection(topic, 'geometry_msgs/msg/PoseStamped', typestore=store,
-                                             offered_qos_profiles=[qos]) for topic in topics]  # fmt: skip
+        connections = [
+            writer.add_connection(topic, "geometry_msgs/msg/PoseStamped", typestore=store, offered_qos_profiles=[qos])
+            for topic in topics
+        ]
         for k in range(count):
             t = start_ns + k * spacing_ns
-            message = types['geometry_msgs/msg/PoseStamped'](
-                header=types['std_msgs/msg/Header'](stamp=types['builtin_interfaces/msg/Time'](*divmod(t, 10**9)),
-                                                    frame_id='base'),
-                pose=types['geometry_msgs/msg/Pose'](
-                    position=types['geometry_msgs/msg/Point'](x=float(k), y=0.0, z=0.0),
-                    orientation=types['geometry_msgs/msg/Quaternion'](x=0.0, y=0.0, z=0.0, w=1.0)))
+            message = types["geometry_msgs/msg/PoseStamped"](
+                header=types["std_msgs/msg/Header"](
+                    stamp=types["builtin_interfaces/msg/Time"](*divmod(t, 10**9)), frame_id="base"
+                ),
+                pose=types["geometry_msgs/msg/Pose"](
+                    position=types["geometry_msgs/msg/Point"](x=float(k), y=0.0, z=0.0),
+                    orientation=types["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
+                ),
+            )
             for connection in connections:
-                writer.write(connection, t, store.serialize_cdr(message, 'geometry_msgs/msg/PoseStamped'))
+                writer.write(connection, t, store.serialize_cdr(message, "geometry_msgs/msg/PoseStamped"))
 
 
 def test_play_loops_at_the_rate_from_the_start_offset_and_publishes_the_clock(tmp_path):
     env = environment(tmp_path)
-    bag = tmp_path / 'poses'
+    bag = tmp_path / "poses"
     count, spacing, start, skipped = 20, 10_000_000, 5_000_000_000, 5
     write_pose_bag(bag, count, spacing, start)
     played = count - skipped
-    probe = Session('bag_test_listener')
+    probe = Session("bag_test_listener")
     poses, clocks = [], []
     try:
         # Deep queues and the middleware's reception times: a busy test process must neither drop
         # messages nor blur their timing.
-        probe.node.create_subscription(PoseStamped, 'platform/pose',
-                                       lambda m, info: poses.append((info['received_timestamp'], m.pose.position.x)),
-                                       QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
-        probe.node.create_subscription(Clock, '/clock', lambda m: clocks.append(stamp_to_ns(m.clock)),
-                                       QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+        probe.node.create_subscription(
+            PoseStamped,
+            "platform/pose",
+            lambda m, info: poses.append((info["received_timestamp"], m.pose.position.x)),
+            QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE),
+        )
+        probe.node.create_subscription(
+            Clock,
+            "/clock",
+            lambda m: clocks.append(stamp_to_ns(m.clock)),
+            QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE),
+        )
         # rosbag2's short options; the offset skips the first five messages of every pass.
-        player = subprocess.Popen([*BAG, 'play', str(bag), '--clock', '-r', '2', '-l',
-                                   '--start-offset', str(skipped * spacing * 1e-9), '--wait-for-subscribers', '20'],
-                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+        player = subprocess.Popen(
+            [
+                *BAG,
+                "play",
+                str(bag),
+                "--clock",
+                "-r",
+                "2",
+                "-l",
+                "--start-offset",
+                str(skipped * spacing * 1e-9),
+                "--wait-for-subscribers",
+                "20",
+            ],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=env,
+        )
         assert probe.spin_until(lambda: len(poses) >= 3 * played, 30), (len(poses), player.poll())
         assert stop(player) == 0
         stdout, _ = player.communicate()
     finally:
         probe.close()
-    assert 'stopped by SIGINT' in stdout
+    assert "stopped by SIGINT" in stdout
     values = [x for _, x in poses]
-    assert values[:3 * played] == [float(k) for k in range(skipped, count)] * 3  # every pass in order, nothing lost
-    arrivals = np.array([w for w, _ in poses[:3 * played]]).reshape(3, played)
+    assert values[: 3 * played] == [float(k) for k in range(skipped, count)] * 3  # every pass in order, nothing lost
+    arrivals = np.array([w for w, _ in poses[: 3 * played]]).reshape(3, played)
     steps_ms = np.diff(arrivals, axis=1) * 1e-6
     assert abs(np.median(steps_ms) - spacing * 1e-6 / 2) < 1.0, steps_ms  # rate 2: half the recorded spacing
     clocks = np.array(clocks)
@@ -650,7 +753,7 @@ def test_play_loops_at_the_rate_from_the_start_offset_and_publishes_the_clock(tm
     assert np.all((clocks >= first) & (clocks <= last))
     jumps = np.flatnonzero(np.diff(clocks) < 0)
     assert len(jumps) >= 2  # back to the offset at each loop, monotonic in between
-    first_pass = clocks[:jumps[0] + 1]
+    first_pass = clocks[: jumps[0] + 1]
     assert np.all(np.diff(first_pass) >= 0) and first_pass[0] == first and first_pass[-1] == last
     # --clock alone is 40 Hz of wall time (rosbag2's default): ticks at 0, 25 and 50 ms of the 70 ms
     # pass, and one before each message.
@@ -663,21 +766,27 @@ def test_play_keeps_the_bags_pace_and_leaves_once_the_last_messages_are_acknowle
     one. Fast DDS has such a reader acknowledge in answer to the writer's heartbeat (every 3 s by
     default): waiting for that per topic kept the player up to 2 s a topic after the end."""
     env = environment(tmp_path)
-    bag = tmp_path / 'poses'
-    topics = tuple(f'/pace/pose_{k}' for k in range(4))
+    bag = tmp_path / "poses"
+    topics = tuple(f"/pace/pose_{k}" for k in range(4))
     count, spacing = 3000, 1_000_000
     write_pose_bag(bag, count, spacing, topics=topics)
-    probe = Session('bag_pace_listener')
+    probe = Session("bag_pace_listener")
     received = {topic: [] for topic in topics}
     try:
         for topic in topics:
-            probe.node.create_subscription(PoseStamped, topic,
-                                           lambda m, info, topic=topic: received[topic].append(
-                                               (info['received_timestamp'], m.pose.position.x)),
-                                           QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=5000,
-                                                      reliability=ReliabilityPolicy.RELIABLE))  # fmt: skip
-        player = subprocess.Popen([*BAG, 'play', str(bag), '--wait-for-subscribers', '30'], stdout=subprocess.PIPE,
-                                  stderr=subprocess.PIPE, text=True, env=env)
+            probe.node.create_subscription(
+                PoseStamped,
+                topic,
+                lambda m, info, topic=topic: received[topic].append((info["received_timestamp"], m.pose.position.x)),
+                QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=5000, reliability=ReliabilityPolicy.RELIABLE),
+            )
+        player = subprocess.Popen(
+            [*BAG, "play", str(bag), "--wait-for-subscribers", "30"],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=env,
+        )
         exited = []
 
         def done() -> bool:
@@ -697,19 +806,21 @@ def test_play_keeps_the_bags_pace_and_leaves_once_the_last_messages_are_acknowle
     arrivals = np.array([w for messages in received.values() for w, _ in messages])
     span_s, tail_s = (arrivals.max() - arrivals.min()) * 1e-9, (exited - arrivals.max()) * 1e-9
     bag_s = (count - 1) * spacing * 1e-9
-    print(f'\n{stdout.strip()}\narrivals over {span_s:.3f} s for {bag_s:.3f} s of bag; '
-          f'the player exited {tail_s:.3f} s after the last')
+    print(
+        f"\n{stdout.strip()}\narrivals over {span_s:.3f} s for {bag_s:.3f} s of bag; "
+        f"the player exited {tail_s:.3f} s after the last"
+    )
     assert 0.99 * bag_s <= span_s <= 1.5 * bag_s  # not faster than the bag; on a loaded day, not much slower
     assert tail_s < 2.0  # with 3 s heartbeats: 2 s at most per topic, typically several seconds for four
 
 
 def test_play_refuses_a_start_offset_past_the_end(tmp_path, capsys):
-    bag = tmp_path / 'poses'
+    bag = tmp_path / "poses"
     write_pose_bag(bag, 3, 10_000_000)
-    code, _, stderr = run_main(capsys, 'bag', 'play', bag, '--start-offset', '0.5')
-    assert code == 2 and stderr.startswith(f'error: {bag}: --start-offset 0.5 s is past the end of the bag'), stderr
-    code, _, stderr = run_main(capsys, 'bag', 'play', bag, '--start-offset', '-1')
-    assert code == 2 and '--start-offset must be' in stderr, stderr
+    code, _, stderr = run_main(capsys, "bag", "play", bag, "--start-offset", "0.5")
+    assert code == 2 and stderr.startswith(f"error: {bag}: --start-offset 0.5 s is past the end of the bag"), stderr
+    code, _, stderr = run_main(capsys, "bag", "play", bag, "--start-offset", "-1")
+    assert code == 2 and "--start-offset must be" in stderr, stderr
 
 
 # -- offline: to-rrd and report ----------------------------------------------------------------------
@@ -719,12 +830,12 @@ def test_to_rrd_logs_the_run_on_the_message_stamps(real_run, tmp_path, capsys):
     import pyarrow as pa
     from rerun.chunk import RrdReader
 
-    out = tmp_path / 'run.rrd'
-    code, stdout, stderr = run_main(capsys, 'bag', 'to-rrd', real_run.bag, out)
+    out = tmp_path / "run.rrd"
+    code, stdout, stderr = run_main(capsys, "bag", "to-rrd", real_run.bag, out)
     assert code == 0, stderr
-    stages = re.findall(r'^\[ *\d+\.\d s\] (.*)$', stdout, flags=re.MULTILINE)
-    assert [s.split()[0] for s in stages] == ['read', 'logged', 'compacted'], stdout
-    assert sorted(p.name for p in tmp_path.iterdir()) == ['run.rrd']  # no temporary left
+    stages = re.findall(r"^\[ *\d+\.\d s\] (.*)$", stdout, flags=re.MULTILINE)
+    assert [s.split()[0] for s in stages] == ["read", "logged", "compacted"], stdout
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.rrd"]  # no temporary left
     reader = RrdReader(out)
     assert len(reader.recordings()) == 1 and len(reader.blueprints()) == 1
     static, times, chunks = set(), {}, {}
@@ -733,37 +844,53 @@ def test_to_rrd_logs_the_run_on_the_message_stamps(real_run, tmp_path, capsys):
         if chunk.is_static:
             static.add(chunk.entity_path)
             continue
-        assert chunk.timeline_names == ['sim_time']  # no wall-clock log_time
-        column = chunk.to_record_batch().column('sim_time').cast(pa.int64()).to_pylist()
+        assert chunk.timeline_names == ["sim_time"]  # no wall-clock log_time
+        column = chunk.to_record_batch().column("sim_time").cast(pa.int64()).to_pylist()
         times.setdefault(chunk.entity_path, []).extend(column)
-    assert {'/world', '/world/base/plate', '/world/base/hinges', '/world/platform/plate',
-            '/world/platform/hinges'} <= static
+    assert {
+        "/world",
+        "/world/base/plate",
+        "/world/base/hinges",
+        "/world/platform/plate",
+        "/world/platform/hinges",
+    } <= static
     _, _, messages = read_mcap(real_run.bag)
-    poses = unique_stamps(m for _, _, m in messages['/platform/pose'])
-    joints = unique_stamps(m for _, _, m in messages['/joint_states'])
-    desired = unique_stamps(m for _, _, m in messages['/platform/desired_pose'])
-    twists = unique_stamps(m for _, _, m in messages['/platform/twist'])
-    desired_twists = unique_stamps(m for _, _, m in messages['/platform/desired_twist'])
-    joint_efforts = {stamp(m): tuple(m.effort) for _, _, m in messages['/joint_states']}
-    commands = {tuple(m.data) for _, _, m in messages['/leg_forces']}
+    poses = unique_stamps(m for _, _, m in messages["/platform/pose"])
+    joints = unique_stamps(m for _, _, m in messages["/joint_states"])
+    desired = unique_stamps(m for _, _, m in messages["/platform/desired_pose"])
+    twists = unique_stamps(m for _, _, m in messages["/platform/twist"])
+    desired_twists = unique_stamps(m for _, _, m in messages["/platform/desired_twist"])
+    joint_efforts = {stamp(m): tuple(m.effort) for _, _, m in messages["/joint_states"]}
+    commands = {tuple(m.data) for _, _, m in messages["/leg_forces"]}
     # Forces come from joint_states (a pose without one has no arrows); leg lengths from joint_states
     # or, for a pose without one, from the pose's inverse kinematics.
-    expected = {'/world/platform': poses, '/world/legs': poses, '/world/legs/force': np.intersect1d(poses, joints),
-                '/plots/leg_lengths': np.union1d(poses, joints), '/plots/leg_forces': joints, '/world/desired': desired,
-                '/plots/tracking_error/position': np.intersect1d(poses, desired),
-                '/plots/tracking_error/orientation': np.intersect1d(poses, desired),
-                # The paths so far, logged every 10th sample (rerun_logging.PathTrail).
-                '/world/paths/actual': poses[::10], '/world/paths/desired': desired[::10],
-                '/plots/pose/position': poses, '/plots/pose/orientation': poses,
-                '/plots/velocity/linear/actual': twists, '/plots/velocity/angular/actual': twists,
-                '/plots/velocity/linear/desired': desired_twists, '/plots/velocity/angular/desired': desired_twists,
-                # In lockstep the joint state at t reports the command applied over (t - 1 ms, t]: a
-                # command is placed at the start of its step, the stamp of the state it answers, when
-                # the bag holds it (a recorder on a loaded machine can lose some).
-                '/plots/leg_force_commands': np.array(sorted(t - 1_000_000 for t in joints[1:] if joint_efforts[t] in commands),
-                                                      dtype=np.int64),
-                # The force scale of the whole bag, said once: with the first state that has forces.
-                '/world/legend': np.intersect1d(poses, joints)[:1]}
+    expected = {
+        "/world/platform": poses,
+        "/world/legs": poses,
+        "/world/legs/force": np.intersect1d(poses, joints),
+        "/plots/leg_lengths": np.union1d(poses, joints),
+        "/plots/leg_forces": joints,
+        "/world/desired": desired,
+        "/plots/tracking_error/position": np.intersect1d(poses, desired),
+        "/plots/tracking_error/orientation": np.intersect1d(poses, desired),
+        # The paths so far, logged every 10th sample (rerun_logging.PathTrail).
+        "/world/paths/actual": poses[::10],
+        "/world/paths/desired": desired[::10],
+        "/plots/pose/position": poses,
+        "/plots/pose/orientation": poses,
+        "/plots/velocity/linear/actual": twists,
+        "/plots/velocity/angular/actual": twists,
+        "/plots/velocity/linear/desired": desired_twists,
+        "/plots/velocity/angular/desired": desired_twists,
+        # In lockstep the joint state at t reports the command applied over (t - 1 ms, t]: a
+        # command is placed at the start of its step, the stamp of the state it answers, when
+        # the bag holds it (a recorder on a loaded machine can lose some).
+        "/plots/leg_force_commands": np.array(
+            sorted(t - 1_000_000 for t in joints[1:] if joint_efforts[t] in commands), dtype=np.int64
+        ),
+        # The force scale of the whole bag, said once: with the first state that has forces.
+        "/world/legend": np.intersect1d(poses, joints)[:1],
+    }
     assert set(times) == set(expected)
     for entity, stamps in expected.items():
         assert sorted(times[entity]) == stamps.tolist(), entity
@@ -778,8 +905,8 @@ def quaternion_angle_deg(a, b) -> float:
 
 
 def test_report_prints_the_tracking_error_and_writes_plots(real_run, tmp_path, capsys):
-    out = tmp_path / 'report'
-    code, stdout, stderr = run_main(capsys, 'bag', 'report', real_run.bag, '-o', out)
+    out = tmp_path / "report"
+    code, stdout, stderr = run_main(capsys, "bag", "report", real_run.bag, "-o", out)
     assert code == 0, stderr
     _, _, messages = read_mcap(real_run.bag)
 
@@ -790,26 +917,26 @@ def test_report_prints_the_tracking_error_and_writes_plots(real_run, tmp_path, c
             table.setdefault(stamp(m), ((p.x, p.y, p.z), (o.x, o.y, o.z, o.w)))
         return table
 
-    actual, desired = by_stamp('/platform/pose'), by_stamp('/platform/desired_pose')
+    actual, desired = by_stamp("/platform/pose"), by_stamp("/platform/desired_pose")
     common = sorted(set(actual) & set(desired))
     position_mm = [1e3 * math.dist(actual[s][0], desired[s][0]) for s in common]
     angle_deg = [quaternion_angle_deg(actual[s][1], desired[s][1]) for s in common]
-    match = re.search(r'(\d+) stamps matched', stdout)
+    match = re.search(r"(\d+) stamps matched", stdout)
     assert match and int(match.group(1)) == len(common), stdout
-    numbers = lambda line: [float(x) for x in re.findall(r'[-+]?\d+(?:\.\d*)?(?:e[-+]?\d+)?', line)]  # noqa: E731
-    position_line = next(line for line in stdout.splitlines() if line.strip().startswith('position'))
-    orientation_line = next(line for line in stdout.splitlines() if line.strip().startswith('orientation'))
+    numbers = lambda line: [float(x) for x in re.findall(r"[-+]?\d+(?:\.\d*)?(?:e[-+]?\d+)?", line)]  # noqa: E731
+    position_line = next(line for line in stdout.splitlines() if line.strip().startswith("position"))
+    orientation_line = next(line for line in stdout.splitlines() if line.strip().startswith("orientation"))
     rms = lambda v: math.sqrt(sum(x * x for x in v) / len(v))  # noqa: E731
     assert numbers(position_line) == pytest.approx([max(position_mm), rms(position_mm)], rel=1e-3)
     # acos loses digits near 0: the independent angle is good to ~1e-6 deg.
     assert numbers(orientation_line) == pytest.approx([max(angle_deg), rms(angle_deg)], rel=1e-3, abs=2e-6)
-    efforts = np.array([m.effort for _, _, m in messages['/joint_states']])
+    efforts = np.array([m.effort for _, _, m in messages["/joint_states"]])
     for leg in range(6):
-        line = next(line for line in stdout.splitlines() if re.match(rf'\s+{leg + 1}\s', line))
+        line = next(line for line in stdout.splitlines() if re.match(rf"\s+{leg + 1}\s", line))
         low, high = numbers(line)[1:3]
         assert (low, high) == pytest.approx((efforts[:, leg].min(), efforts[:, leg].max()), abs=1e-4)
     files = sorted(p.name for p in out.iterdir())
-    assert files == ['leg_forces.png', 'overview.png', 'pose.png', 'tracking_error.png']
+    assert files == ["leg_forces.png", "overview.png", "pose.png", "tracking_error.png"]
     for name in files:
         assert (out / name).read_bytes()[:8] == PNG_SIGNATURE
 
@@ -819,34 +946,33 @@ def test_report_prints_the_tracking_error_and_writes_plots(real_run, tmp_path, c
 
 def bad_bag(kind: str, good: Path, folder: Path) -> Path:
     path = folder / kind
-    if kind == 'missing':
+    if kind == "missing":
         return path
-    if kind == 'not_a_bag':
+    if kind == "not_a_bag":
         path.mkdir()
-        (path / 'notes.txt').write_text('hello')
+        (path / "notes.txt").write_text("hello")
         return path
     shutil.copytree(good, path)
-    mcap = next(path.glob('*.mcap'))
-    if kind == 'bad_metadata':
-        (path / 'metadata.yaml').write_text('rosbag2_bagfile_information: [\n')
-    elif kind == 'truncated':
+    mcap = next(path.glob("*.mcap"))
+    if kind == "bad_metadata":
+        (path / "metadata.yaml").write_text("rosbag2_bagfile_information: [\n")
+    elif kind == "truncated":
         os.truncate(mcap, mcap.stat().st_size // 2)
-    elif kind == 'garbage_inside':  # the structure survives, chunks do not
+    elif kind == "garbage_inside":  # the structure survives, chunks do not
         data = bytearray(mcap.read_bytes())
         third = len(data) // 3
-        data[third:third + 20000] = np.random.default_rng(1).integers(0, 256, 20000, dtype=np.uint8).tobytes()
+        data[third : third + 20000] = np.random.default_rng(1).integers(0, 256, 20000, dtype=np.uint8).tobytes()
         mcap.write_bytes(bytes(data))
     return path
 
 
-@pytest.mark.parametrize('kind', ['missing', 'not_a_bag', 'bad_metadata', 'truncated', 'garbage_inside'])
+@pytest.mark.parametrize("kind", ["missing", "not_a_bag", "bad_metadata", "truncated", "garbage_inside"])
 def test_bad_bags_fail_naming_the_bag_and_write_nothing(real_run, tmp_path, capsys, kind):
     bag = bad_bag(kind, real_run.bag, tmp_path)
-    outputs = tmp_path / 'outputs'
+    outputs = tmp_path / "outputs"
     outputs.mkdir()
-    for command in (['to-rrd', bag, outputs / 'run.rrd'], ['report', bag, '-o', outputs / 'report'],
-                    ['play', bag]):
-        code, stdout, stderr = run_main(capsys, 'bag', *command)
+    for command in (["to-rrd", bag, outputs / "run.rrd"], ["report", bag, "-o", outputs / "report"], ["play", bag]):
+        code, stdout, stderr = run_main(capsys, "bag", *command)
         assert code == 2, (command, stdout, stderr)
-        assert stderr.startswith(f'error: {bag}: '), stderr
+        assert stderr.startswith(f"error: {bag}: "), stderr
         assert list(outputs.iterdir()) == [], command

@@ -59,9 +59,14 @@ def test_the_running_nodes_publish_what_the_contract_says(ros: RosSession):
     def overrides(**values):
         return [Parameter(k, value=v) for k, v in values.items()]
 
-    nodes = [SimulatorNode(context=ros.context, parameter_overrides=overrides(mode="lockstep", controller="computed_torque",
-                                                                               wait_for_trajectory=True)),
-             InverseDynamicsNode(context=ros.context), TrajectoryPublisherNode(context=ros.context)]  # fmt: skip
+    nodes = [
+        SimulatorNode(
+            context=ros.context,
+            parameter_overrides=overrides(mode="lockstep", controller="computed_torque", wait_for_trajectory=True),
+        ),
+        InverseDynamicsNode(context=ros.context),
+        TrajectoryPublisherNode(context=ros.context),
+    ]
     ros.add(*nodes)
     probe = ros.node("contract_probe")
     ours = {node.get_name() for node in nodes}

@@ -59,11 +59,23 @@ FIGURES = [
     (README, "critically damped at {} rad/s", lambda: default(inverse_dynamics_node, "kp") ** 0.5),
     (README, "`command_timeout` ({} s of simulated time)", lambda: default(simulator_node, "command_timeout")),
     (MSG_DOCS, "Depth {} for the streams", lambda: contract.STREAM.depth),
-    (MSG_DOCS, "gets a {} of a 1 kHz stream", lambda: {1000: "second"}.get(contract.STREAM.depth, contract.STREAM.depth)),
+    (
+        MSG_DOCS,
+        "gets a {} of a 1 kHz stream",
+        lambda: {1000: "second"}.get(contract.STREAM.depth, contract.STREAM.depth),
+    ),
     (MSG_DOCS, "`/clock` is published `reliable`, depth {}", lambda: contract.topic("/clock").qos.depth),
     (MSG_DOCS, "`platform/twist`; depth {})", lambda: topics.BEST_EFFORT_NEWEST_QOS.depth),
-    (MSG_DOCS, "the default), depth {} (a controller acts on the newest state", lambda: topics.RELIABLE_NEWEST_QOS.depth),
-    (MSG_DOCS, "depth `queue_depth` ({}: ten seconds of the stream, a second of a 1 kHz loop", lambda: default(rerun_viz_node, "queue_depth")),
+    (
+        MSG_DOCS,
+        "the default), depth {} (a controller acts on the newest state",
+        lambda: topics.RELIABLE_NEWEST_QOS.depth,
+    ),
+    (
+        MSG_DOCS,
+        "depth `queue_depth` ({}: ten seconds of the stream, a second of a 1 kHz loop",
+        lambda: default(rerun_viz_node, "queue_depth"),
+    ),
 ]
 
 
@@ -81,7 +93,10 @@ def test_the_platform_figures_are_those_of_first_principles():
     forces = reference.holding_forces(home, np.eye(3))
     assert np.ptp(lengths) < 1e-9 and np.ptp(forces) < 1e-6  # one figure for every leg: the layout is symmetric
     rows = dict(row[:2] for row in markdown_table(MSG_DOCS, "| what | value |"))
-    assert rows["home pose"] == f"position (0, 0, {home[2]:g}) m in `base`, orientation (0, 0, 0, 1)" and not home[:2].any()
+    assert (
+        rows["home pose"] == f"position (0, 0, {home[2]:g}) m in `base`, orientation (0, 0, 0, 1)"
+        and not home[:2].any()
+    )
     assert rows["leg lengths at home"] == f"{lengths[0]:.7g} m, every leg"
     assert rows["forces that hold it at rest at home"] == f"{forces[0]:.7g} N, every leg (+ = extension)"
     assert rows["stroke"] == f"{reference.CONTRACT.min_length:g} to {reference.CONTRACT.max_length:g} m per leg"

@@ -38,8 +38,13 @@ point.load()()
 assert gymnasium.make("stewart_ros/Hold-v0", duration=0.01).reset(seed=1)[0].shape == (36,)
 print("made")
 """
-    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=600,
-                          env={**os.environ, "PYTHONWARNINGS": "ignore"})
+    done = subprocess.run(
+        [sys.executable, "-c", script],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env={**os.environ, "PYTHONWARNINGS": "ignore"},
+    )
     assert done.returncode == 0 and done.stdout.strip() == "made", done.stdout + done.stderr
 
 
@@ -98,8 +103,11 @@ def test_the_observation_holds_what_its_table_says():
     engine = env.engine
     x, desired = engine.x[0], engine.desired[0, engine.rows[0]]
     rotation, desired_rotation = x[STATE.rotation].reshape(3, 3), desired[SAMPLE.rotation].reshape(3, 3)
-    assert np.allclose(observation[OBSERVATION.position_error], desired[SAMPLE.position] - x[STATE.position], atol=1e-15)
+    assert np.allclose(
+        observation[OBSERVATION.position_error], desired[SAMPLE.position] - x[STATE.position], atol=1e-15
+    )
     from scipy.spatial.transform import Rotation
+
     turn = Rotation.from_matrix(desired_rotation @ rotation.T).as_rotvec()
     assert np.allclose(observation[OBSERVATION.orientation_error], turn, atol=1e-12)
     assert np.array_equal(observation[OBSERVATION.velocity], x[STATE.velocity])
@@ -124,13 +132,17 @@ def test_zero_residual_tracks_as_simulate_does():
     # simulate's own tolerance of its trajectory (the same controller, plant and step; the desired
     # samples are the motion's at the same times)
     assert np.max(np.abs(np.array(positions) - run.position)) < 1e-12
-    assert info["position_error"] == pytest.approx(np.linalg.norm(run.desired.position[-1] - run.position[-1]), abs=1e-12)
+    assert info["position_error"] == pytest.approx(
+        np.linalg.norm(run.desired.position[-1] - run.position[-1]), abs=1e-12
+    )
 
 
 def test_holding_forces_hold_home_and_end_stops_terminate():
     platform = stewart_ros.load_platform()
     hold = inverse_dynamics(platform, *PlatformState.at_rest(platform.home_position), np.zeros(3), np.zeros(3))
-    env = HoldEnv(duration=0.5, disturbance_force=0.0, disturbance_torque=0.0, payload_mass=(0.0, 0.0), randomization={})
+    env = HoldEnv(
+        duration=0.5, disturbance_force=0.0, disturbance_torque=0.0, payload_mass=(0.0, 0.0), randomization={}
+    )
     env.reset(seed=0)
     for _ in range(500):
         observation, reward, terminated, truncated, _ = env.step(hold)
@@ -151,8 +163,10 @@ def test_hold_draws_payload_wrench_and_randomisation_from_its_seed():
     engine = env.engine
 
     def rows():
-        return tuple(array[ROW].copy() for array in (engine.constants, engine.loads, engine.actuator_params,
-                                                     engine.sensor_params))
+        return tuple(
+            array[ROW].copy()
+            for array in (engine.constants, engine.loads, engine.actuator_params, engine.sensor_params)
+        )
 
     first = rows()
     env.reset(seed=12)
@@ -165,8 +179,10 @@ def test_hold_draws_payload_wrench_and_randomisation_from_its_seed():
     assert np.array_equal(engine.controller_constants[0], engine.nominal_constants)
 
 
-@pytest.mark.parametrize("action", [np.zeros(5), np.zeros((1, 6)), [1.0, 2.0], np.array([0, 0, np.nan, 0, 0, 0]),
-                                    np.array([np.inf, 0, 0, 0, 0, 0])])
+@pytest.mark.parametrize(
+    "action",
+    [np.zeros(5), np.zeros((1, 6)), [1.0, 2.0], np.array([0, 0, np.nan, 0, 0, 0]), np.array([np.inf, 0, 0, 0, 0, 0])],
+)
 def test_a_bad_action_is_a_value_error_naming_it(action):
     env = TrackEnv(**SHORT)
     env.reset(seed=0)
@@ -174,12 +190,20 @@ def test_a_bad_action_is_a_value_error_naming_it(action):
         env.step(action)
 
 
-@pytest.mark.parametrize("options, name", [
-    (dict(gain=1.0), "gain"), (dict(frame_skip=0), "frame_skip"), (dict(action="torque"), "action"),
-    (dict(control_period=-1e-3), "control_period"), (dict(randomization={"wind": (0, 1)}), "wind"),
-    (dict(payload_mass=(2.0, 1.0)), "payload_mass"), (dict(position_scale=0.0), "position_scale"),
-    (dict(residual="yes"), "residual"), (dict(integrator="paper-euler"), "integrator"),
-])
+@pytest.mark.parametrize(
+    "options, name",
+    [
+        (dict(gain=1.0), "gain"),
+        (dict(frame_skip=0), "frame_skip"),
+        (dict(action="torque"), "action"),
+        (dict(control_period=-1e-3), "control_period"),
+        (dict(randomization={"wind": (0, 1)}), "wind"),
+        (dict(payload_mass=(2.0, 1.0)), "payload_mass"),
+        (dict(position_scale=0.0), "position_scale"),
+        (dict(residual="yes"), "residual"),
+        (dict(integrator="paper-euler"), "integrator"),
+    ],
+)
 def test_unknown_or_bad_options_are_rejected_by_name(options, name):
     with pytest.raises(ValueError, match=name):
         TrackEnv(**options)
@@ -210,7 +234,7 @@ def _readme_table(heading: str) -> list[list[str]]:
     start = next(k for k, line in enumerate(lines) if line.startswith(heading))
     first = next(k for k in range(start, len(lines)) if lines[k].startswith("|"))
     rows = []
-    for line in lines[first + 2:]:
+    for line in lines[first + 2 :]:
         if not line.startswith("|"):
             break
         rows.append([cell.strip() for cell in line.strip("|").split("|")])
@@ -235,5 +259,7 @@ def test_the_readme_tables_are_the_spaces_and_the_options():
         index = getattr(OBSERVATION, name.strip("`"))
         first, last = (int(v) for v in elements.split("-"))
         assert (first, last + 1) == (index.start, index.stop) and unit == UNITS[name.strip("`")], name
-    documented = {name.strip("` ") for row in _readme_table("The options (keyword arguments") for name in row[0].split(",")}
+    documented = {
+        name.strip("` ") for row in _readme_table("The options (keyword arguments") for name in row[0].split(",")
+    }
     assert documented == {f.name for f in dataclasses.fields(EnvOptions)} - {"task"} | {"autoreset_mode", "threads"}

@@ -32,7 +32,9 @@ def test_a_cross_entropy_search_learns_most_of_what_computed_torque_does():
     print(f"R0 {r0:.1f}, R_CT {r_ct:.1f}, learned {result.best_return:.1f} ({[round(h) for h in result.history]})")
     assert result.best_return >= r0 + 0.8 * (r_ct - r0), (r0, r_ct, result)
     # The best candidate's return is its own, again, on the same episodes.
-    again = episode_returns(few, SEEDS, lambda observations, _: _policy_forces(platform, observations, result.parameters))
+    again = episode_returns(
+        few, SEEDS, lambda observations, _: _policy_forces(platform, observations, result.parameters)
+    )
     assert again.mean() == result.best_return
 
 

@@ -17,10 +17,12 @@ PUSH = np.array([3.0, 200.0, 3.0, 200.0])[:, None] * np.ones(6)
 
 
 def _pair(env_id, mode, **options):
-    native = gymnasium.make_vec(env_id, num_envs=N, vectorization_mode="vector_entry_point", autoreset_mode=mode,
-                                **OPTIONS, **options)
-    sync = gymnasium.make_vec(env_id, num_envs=N, vectorization_mode="sync", vector_kwargs={"autoreset_mode": mode},
-                              **OPTIONS, **options)
+    native = gymnasium.make_vec(
+        env_id, num_envs=N, vectorization_mode="vector_entry_point", autoreset_mode=mode, **OPTIONS, **options
+    )
+    sync = gymnasium.make_vec(
+        env_id, num_envs=N, vectorization_mode="sync", vector_kwargs={"autoreset_mode": mode}, **OPTIONS, **options
+    )
     return native, sync
 
 
@@ -64,7 +66,12 @@ def test_both_ends_happen_in_that_run():
         _, _, terminated, truncated, _ = native.step(PUSH)
         seen_terminated |= terminated
         seen_truncated |= truncated
-    assert seen_terminated.tolist() == [False, True, False, True] and seen_truncated.tolist() == [True, False, True, False]
+    assert seen_terminated.tolist() == [False, True, False, True] and seen_truncated.tolist() == [
+        True,
+        False,
+        True,
+        False,
+    ]
 
 
 def test_env_i_under_seed_s_is_the_single_env_under_seed_s_plus_i():
@@ -87,8 +94,9 @@ def test_env_i_under_seed_s_is_the_single_env_under_seed_s_plus_i():
 def test_threads_give_the_same_numbers_and_a_seed_the_same_run():
     runs = []
     for threads in (1, None, 1):
-        envs = gymnasium.make_vec("stewart_ros/Hold-v0", num_envs=8, vectorization_mode="vector_entry_point",
-                                  duration=0.02, threads=threads)
+        envs = gymnasium.make_vec(
+            "stewart_ros/Hold-v0", num_envs=8, vectorization_mode="vector_entry_point", duration=0.02, threads=threads
+        )
         rows = [envs.reset(seed=5)[0]]
         for _ in range(30):
             rows.append(envs.step(np.full((8, 6), 4.0))[0])
@@ -97,7 +105,9 @@ def test_threads_give_the_same_numbers_and_a_seed_the_same_run():
 
 
 def test_bad_actions_and_options_are_value_errors_naming_them():
-    envs = gymnasium.make_vec("stewart_ros/Track-v0", num_envs=2, vectorization_mode="vector_entry_point", duration=0.01)
+    envs = gymnasium.make_vec(
+        "stewart_ros/Track-v0", num_envs=2, vectorization_mode="vector_entry_point", duration=0.01
+    )
     envs.reset(seed=0)
     with pytest.raises(ValueError, match="action"):
         envs.step(np.zeros(6))
@@ -106,14 +116,21 @@ def test_bad_actions_and_options_are_value_errors_naming_them():
     with pytest.raises(ValueError, match="colour"):
         envs.reset(options={"colour": 1})
     with pytest.raises(ValueError, match="autoreset_mode"):
-        gymnasium.make_vec("stewart_ros/Track-v0", num_envs=2, vectorization_mode="vector_entry_point", autoreset_mode="Never")
+        gymnasium.make_vec(
+            "stewart_ros/Track-v0", num_envs=2, vectorization_mode="vector_entry_point", autoreset_mode="Never"
+        )
     with pytest.raises(ValueError, match="gain"):
         gymnasium.make_vec("stewart_ros/Track-v0", num_envs=2, vectorization_mode="vector_entry_point", gain=2)
 
 
 def test_rgb_array_frames_of_every_environment():
-    envs = gymnasium.make_vec("stewart_ros/Track-v0", num_envs=2, vectorization_mode="vector_entry_point", duration=0.01,
-                              render_mode="rgb_array")
+    envs = gymnasium.make_vec(
+        "stewart_ros/Track-v0",
+        num_envs=2,
+        vectorization_mode="vector_entry_point",
+        duration=0.01,
+        render_mode="rgb_array",
+    )
     envs.reset(seed=0)
     frames = envs.render()
     assert len(frames) == 2 and all(f.shape == (240, 320, 3) for f in frames)

@@ -24,11 +24,24 @@ from stewart_ros.description.urdf import robot_description
 from stewart_ros.model.platform import paper_platform
 
 REPO = Path(__file__).resolve().parent.parent
-LAUNCH_FILES = sorted((REPO / 'launch').glob('*.launch.py'))
-EXTERNAL_EXECUTABLES = {('robot_state_publisher', 'robot_state_publisher'), ('rviz2', 'rviz2')}
-EXECUTE_PROCESS_OPTIONS = {'output', 'condition', 'emulate_tty', 'respawn', 'respawn_delay', 'additional_env',
-                           'sigterm_timeout', 'sigkill_timeout', 'prefix', 'cwd', 'env', 'log_cmd', 'on_exit'}
-STANDARD_PARAMETERS = {'use_sim_time'}  # every rclpy node declares it
+LAUNCH_FILES = sorted((REPO / "launch").glob("*.launch.py"))
+EXTERNAL_EXECUTABLES = {("robot_state_publisher", "robot_state_publisher"), ("rviz2", "rviz2")}
+EXECUTE_PROCESS_OPTIONS = {
+    "output",
+    "condition",
+    "emulate_tty",
+    "respawn",
+    "respawn_delay",
+    "additional_env",
+    "sigterm_timeout",
+    "sigkill_timeout",
+    "prefix",
+    "cwd",
+    "env",
+    "log_cmd",
+    "on_exit",
+}
+STANDARD_PARAMETERS = {"use_sim_time"}  # every rclpy node declares it
 
 
 # -- the stand-in ------------------------------------------------------------------------------
@@ -36,7 +49,7 @@ STANDARD_PARAMETERS = {'use_sim_time'}  # every rclpy node declares it
 
 class Recorded:
     def __repr__(self):
-        return f'{type(self).__name__}({vars(self)})'
+        return f"{type(self).__name__}({vars(self)})"
 
 
 class LaunchDescription(Recorded):
@@ -74,11 +87,23 @@ class GroupAction(Action):
 
 
 class Node(Action):
-    def __init__(self, *, executable, package=None, name=None, namespace=None, exec_name=None, parameters=None,
-                 remappings=None, ros_arguments=None, arguments=None, **kwargs):
+    def __init__(
+        self,
+        *,
+        executable,
+        package=None,
+        name=None,
+        namespace=None,
+        exec_name=None,
+        parameters=None,
+        remappings=None,
+        ros_arguments=None,
+        arguments=None,
+        **kwargs,
+    ):
         unknown = set(kwargs) - EXECUTE_PROCESS_OPTIONS
-        assert not unknown, f'Node({executable}): no such option(s) {unknown}'
-        super().__init__(condition=kwargs.get('condition'))
+        assert not unknown, f"Node({executable}): no such option(s) {unknown}"
+        super().__init__(condition=kwargs.get("condition"))
         self.executable, self.package, self.name, self.namespace = executable, package, name, namespace
         self.parameters, self.arguments = list(parameters or []), list(arguments or [])
 
@@ -121,16 +146,17 @@ class ParameterValue(Recorded):
 
 
 STAND_IN = {
-    'launch': {'LaunchDescription': LaunchDescription},
-    'launch.actions': {c.__name__: c for c in (DeclareLaunchArgument, IncludeLaunchDescription, OpaqueFunction,
-                                               GroupAction)},
-    'launch.conditions': {'IfCondition': IfCondition, 'UnlessCondition': UnlessCondition},
-    'launch.substitutions': {'LaunchConfiguration': LaunchConfiguration, 'PathJoinSubstitution': PathJoinSubstitution},
-    'launch.launch_description_sources': {'PythonLaunchDescriptionSource': PythonLaunchDescriptionSource},
-    'launch_ros': {},
-    'launch_ros.actions': {'Node': Node},
-    'launch_ros.substitutions': {'FindPackageShare': FindPackageShare},
-    'launch_ros.parameter_descriptions': {'ParameterValue': ParameterValue},
+    "launch": {"LaunchDescription": LaunchDescription},
+    "launch.actions": {
+        c.__name__: c for c in (DeclareLaunchArgument, IncludeLaunchDescription, OpaqueFunction, GroupAction)
+    },
+    "launch.conditions": {"IfCondition": IfCondition, "UnlessCondition": UnlessCondition},
+    "launch.substitutions": {"LaunchConfiguration": LaunchConfiguration, "PathJoinSubstitution": PathJoinSubstitution},
+    "launch.launch_description_sources": {"PythonLaunchDescriptionSource": PythonLaunchDescriptionSource},
+    "launch_ros": {},
+    "launch_ros.actions": {"Node": Node},
+    "launch_ros.substitutions": {"FindPackageShare": FindPackageShare},
+    "launch_ros.parameter_descriptions": {"ParameterValue": ParameterValue},
 }
 
 
@@ -142,7 +168,7 @@ def launch_api(monkeypatch):
         for key, value in members.items():
             setattr(module, key, value)
         monkeypatch.setitem(sys.modules, name, module)
-        parent, _, child = name.rpartition('.')
+        parent, _, child = name.rpartition(".")
         if parent:
             setattr(sys.modules[parent], child, module)
 
@@ -153,14 +179,15 @@ class LoadedFile:
 
     def __init__(self, path: Path):
         LaunchConfiguration.used = set()
-        spec = importlib.util.spec_from_file_location(path.name.replace('.', '_'), path)
+        spec = importlib.util.spec_from_file_location(path.name.replace(".", "_"), path)
         module = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(module)
         self.path = path
         self.description = module.generate_launch_description()
         assert isinstance(self.description, LaunchDescription), path
-        self.declared = {e.name: e.default_value for e in self.description.entities
-                         if isinstance(e, DeclareLaunchArgument)}
+        self.declared = {
+            e.name: e.default_value for e in self.description.entities if isinstance(e, DeclareLaunchArgument)
+        }
         self.entities = list(self._walk(self.description.entities))
         self.used = set(LaunchConfiguration.used)
 
@@ -189,13 +216,13 @@ def resolve(value, arguments: dict) -> str:
     if isinstance(value, LaunchConfiguration):
         return arguments[value.name]
     if isinstance(value, FindPackageShare):
-        assert value.package == 'stewart_ros', f'a file of another package: {value.package}'
+        assert value.package == "stewart_ros", f"a file of another package: {value.package}"
         return str(REPO)
     if isinstance(value, PathJoinSubstitution):
         return os.path.join(*(resolve(part, arguments) for part in value.parts))
     if isinstance(value, (list, tuple)):
-        return ''.join(resolve(part, arguments) for part in value)
-    raise AssertionError(f'cannot resolve {value!r}')
+        return "".join(resolve(part, arguments) for part in value)
+    raise AssertionError(f"cannot resolve {value!r}")
 
 
 # -- what the package provides ----------------------------------------------------------------------
@@ -203,11 +230,15 @@ def resolve(value, arguments: dict) -> str:
 
 def console_scripts() -> dict[str, str]:
     """name -> module of setup.py's CONSOLE_SCRIPTS, read without running setup.py."""
-    tree = ast.parse((REPO / 'setup.py').read_text())
-    (value,) = [node.value for node in tree.body if isinstance(node, ast.Assign)
-                and any(isinstance(t, ast.Name) and t.id == 'CONSOLE_SCRIPTS' for t in node.targets)]
+    tree = ast.parse((REPO / "setup.py").read_text())
+    (value,) = [
+        node.value
+        for node in tree.body
+        if isinstance(node, ast.Assign)
+        and any(isinstance(t, ast.Name) and t.id == "CONSOLE_SCRIPTS" for t in node.targets)
+    ]
     entries = ast.literal_eval(value)
-    return {name.strip(): target.split(':')[0].strip() for name, target in (e.split('=') for e in entries)}
+    return {name.strip(): target.split(":")[0].strip() for name, target in (e.split("=") for e in entries)}
 
 
 def installed_files(monkeypatch) -> dict[Path, Path]:
@@ -216,8 +247,8 @@ def installed_files(monkeypatch) -> dict[Path, Path]:
     from distutils.core import run_setup
 
     monkeypatch.chdir(REPO)
-    distribution = run_setup('setup.py', stop_after='init')
-    share = Path('share') / 'stewart_ros'
+    distribution = run_setup("setup.py", stop_after="init")
+    share = Path("share") / "stewart_ros"
     files = {}
     for destination, sources in distribution.data_files:
         destination = Path(destination)
@@ -235,9 +266,9 @@ def parameter_names(executable: str) -> set[str]:
 def share_file(value, arguments, installed) -> Path:
     """The file a substitution names under stewart_ros's share directory: it exists and is installed."""
     path = Path(resolve(value, arguments))
-    assert path.is_file(), f'{path} does not exist'
+    assert path.is_file(), f"{path} does not exist"
     relative = path.relative_to(REPO)
-    assert relative in installed, f'{relative} is not installed by setup.py (data_files)'
+    assert relative in installed, f"{relative} is not installed by setup.py (data_files)"
     return path
 
 
@@ -245,61 +276,64 @@ def share_file(value, arguments, installed) -> Path:
 
 
 def test_there_are_the_three_launch_files():
-    assert [p.name for p in LAUNCH_FILES] == ['lockstep.launch.py', 'realtime.launch.py', 'viewer.launch.py']
+    assert [p.name for p in LAUNCH_FILES] == ["lockstep.launch.py", "realtime.launch.py", "viewer.launch.py"]
 
 
 def test_every_launch_file_and_rviz_config_is_installed(monkeypatch):
     installed = installed_files(monkeypatch)
-    for path in LAUNCH_FILES + sorted((REPO / 'rviz').glob('*.rviz')):
+    for path in LAUNCH_FILES + sorted((REPO / "rviz").glob("*.rviz")):
         assert path.relative_to(REPO) in installed, path
 
 
-@pytest.mark.parametrize('path', LAUNCH_FILES, ids=lambda p: p.name)
+@pytest.mark.parametrize("path", LAUNCH_FILES, ids=lambda p: p.name)
 def test_everything_a_launch_file_names_exists(launch_api, monkeypatch, path):
     installed = installed_files(monkeypatch)
     scripts = console_scripts()
     loaded = LoadedFile(path)
-    assert loaded.used <= set(loaded.declared), f'undeclared launch arguments {loaded.used - set(loaded.declared)}'
-    assert loaded.nodes(), 'starts no node'
+    assert loaded.used <= set(loaded.declared), f"undeclared launch arguments {loaded.used - set(loaded.declared)}"
+    assert loaded.nodes(), "starts no node"
     for node in loaded.nodes():
-        if node.package != 'stewart_ros':
+        if node.package != "stewart_ros":
             assert (node.package, node.executable) in EXTERNAL_EXECUTABLES, (node.package, node.executable)
         else:
-            assert node.executable in scripts, f'{node.executable} is not in setup.py CONSOLE_SCRIPTS'
+            assert node.executable in scripts, f"{node.executable} is not in setup.py CONSOLE_SCRIPTS"
             assert node.name == node.executable  # the name the parameter files and msg_docs use
             known = parameter_names(node.executable) | STANDARD_PARAMETERS
             for entry in node.parameters:
                 if isinstance(entry, dict):
-                    assert set(entry) <= known, f'{node.executable}: no parameter(s) {set(entry) - known}'
+                    assert set(entry) <= known, f"{node.executable}: no parameter(s) {set(entry) - known}"
                     continue
                 document = yaml.safe_load(share_file(entry, loaded.declared, installed).read_text())
-                assert list(document) == [f'/**/{node.name}'], f'{entry} is not the parameter file of {node.name}'
-                assert set(document[f'/**/{node.name}']['ros__parameters']) <= known
+                assert list(document) == [f"/**/{node.name}"], f"{entry} is not the parameter file of {node.name}"
+                assert set(document[f"/**/{node.name}"]["ros__parameters"]) <= known
         for argument in node.arguments:
             if isinstance(argument, PathJoinSubstitution):
                 share_file(argument, loaded.declared, installed)
     for include in (e for e in loaded.entities if isinstance(e, IncludeLaunchDescription)):
         included = LoadedFile(share_file(include.source.path, loaded.declared, installed))
         passed = {name for name, _ in include.launch_arguments}
-        assert passed <= set(included.declared), f'{included.path.name} declares no {passed - set(included.declared)}'
+        assert passed <= set(included.declared), f"{included.path.name} declares no {passed - set(included.declared)}"
 
 
 def test_the_system_launch_files_run_the_mode_they_are_named_after(launch_api):
     modes = {}
-    for name in ('realtime', 'lockstep'):
-        nodes = {n.executable: n for n in LoadedFile(REPO / 'launch' / f'{name}.launch.py').nodes()}
-        assert {'simulator', 'inverse_dynamics', 'trajectory_publisher', 'rerun_viz'} <= set(nodes)
-        overrides = {k: v for entry in nodes['simulator'].parameters if isinstance(entry, dict) for k, v in entry.items()}
-        control = {k: v for entry in nodes['inverse_dynamics'].parameters if isinstance(entry, dict)
-                   for k, v in entry.items()}
-        modes[name] = (overrides['mode'], control['trigger'])
-        assert isinstance(nodes['rerun_viz'].condition, IfCondition)  # optional
-    assert modes == {'realtime': ('realtime', 'timer'), 'lockstep': ('lockstep', 'state')}
+    for name in ("realtime", "lockstep"):
+        nodes = {n.executable: n for n in LoadedFile(REPO / "launch" / f"{name}.launch.py").nodes()}
+        assert {"simulator", "inverse_dynamics", "trajectory_publisher", "rerun_viz"} <= set(nodes)
+        overrides = {
+            k: v for entry in nodes["simulator"].parameters if isinstance(entry, dict) for k, v in entry.items()
+        }
+        control = {
+            k: v for entry in nodes["inverse_dynamics"].parameters if isinstance(entry, dict) for k, v in entry.items()
+        }
+        modes[name] = (overrides["mode"], control["trigger"])
+        assert isinstance(nodes["rerun_viz"].condition, IfCondition)  # optional
+    assert modes == {"realtime": ("realtime", "timer"), "lockstep": ("lockstep", "state")}
 
 
 def test_the_viewer_gives_robot_state_publisher_the_platforms_urdf(launch_api):
-    nodes = {n.executable: n for n in LoadedFile(REPO / 'launch' / 'viewer.launch.py').nodes()}
-    (parameters,) = nodes['robot_state_publisher'].parameters
-    description = parameters['robot_description']
+    nodes = {n.executable: n for n in LoadedFile(REPO / "launch" / "viewer.launch.py").nodes()}
+    (parameters,) = nodes["robot_state_publisher"].parameters
+    description = parameters["robot_description"]
     assert description.value_type is str and description.value == robot_description(paper_platform())
-    assert nodes['rviz2'].arguments[0] == '-d'
+    assert nodes["rviz2"].arguments[0] == "-d"

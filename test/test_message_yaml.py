@@ -12,13 +12,25 @@ from nav_msgs.msg import Odometry
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from stewart_ros.ros.message_yaml import MessageFieldError, element_type, fill_message, load_values, message_class, message_to_data, to_yaml
+from stewart_ros.ros.message_yaml import (
+    MessageFieldError,
+    element_type,
+    fill_message,
+    load_values,
+    message_class,
+    message_to_data,
+    to_yaml,
+)
 
 
 def test_nested_fields_sequences_and_integers_for_floats():
-    message = fill_message(MultiDOFJointTrajectory(), load_values(
-        "{header: {frame_id: base}, joint_names: [platform], points: [{transforms: [{translation: {z: 0.39}, "
-        "rotation: {w: 1}}], time_from_start: {sec: 1}}]}"))  # fmt: skip
+    message = fill_message(
+        MultiDOFJointTrajectory(),
+        load_values(
+            "{header: {frame_id: base}, joint_names: [platform], points: [{transforms: [{translation: {z: 0.39}, "
+            "rotation: {w: 1}}], time_from_start: {sec: 1}}]}"
+        ),
+    )
     assert message.header.frame_id == "base" and list(message.joint_names) == ["platform"]
     point = message.points[0]
     assert point.transforms[0].translation.z == 0.39 and point.transforms[0].rotation.w == 1.0
@@ -33,16 +45,19 @@ def test_now_and_auto_take_the_clock():
     assert fill_message(WrenchStamped(), {"header": "auto"}, now=lambda: stamp).header.stamp == stamp
 
 
-@pytest.mark.parametrize("values, says", [
-    ({"wrench": {"forc": {"x": 1.0}}}, "wrench.forc: Wrench has no such field (it has force, torque)"),
-    ({"wrench": {"force": {"x": "fast"}}}, "wrench.force.x: expected a number"),
-    ({"wrench": {"force": {"x": True}}}, "wrench.force.x: expected a number"),
-    ({"header": {"stamp": {"sec": 1.5}}}, "header.stamp.sec: expected an integer"),
-    ({"header": {"stamp": {"sec": 2**40}}}, "header.stamp.sec: 1099511627776 does not fit this field"),
-    ({"header": {"frame_id": 3}}, "header.frame_id: expected a string"),
-    ({"wrench": 5}, "wrench: expected a mapping"),
-    ({"header": "now"}, "header: expected a mapping"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "values, says",
+    [
+        ({"wrench": {"forc": {"x": 1.0}}}, "wrench.forc: Wrench has no such field (it has force, torque)"),
+        ({"wrench": {"force": {"x": "fast"}}}, "wrench.force.x: expected a number"),
+        ({"wrench": {"force": {"x": True}}}, "wrench.force.x: expected a number"),
+        ({"header": {"stamp": {"sec": 1.5}}}, "header.stamp.sec: expected an integer"),
+        ({"header": {"stamp": {"sec": 2**40}}}, "header.stamp.sec: 1099511627776 does not fit this field"),
+        ({"header": {"frame_id": 3}}, "header.frame_id: expected a string"),
+        ({"wrench": 5}, "wrench: expected a mapping"),
+        ({"header": "now"}, "header: expected a mapping"),
+    ],
+)
 def test_values_that_do_not_fit_name_the_field(values, says):
     with pytest.raises(MessageFieldError) as refused:
         fill_message(WrenchStamped(), values)

@@ -38,8 +38,11 @@ from support.thirteen_bodies import body_velocities, kinetic_energy_13, legs, po
 PLATFORM = paper_platform()
 HOME = PLATFORM.home_position
 # 2.5 times the platform's mass, off-centre in all three axes, with an inertia of no symmetry.
-PAYLOADED = PLATFORM.replace(payload_mass=2.0, payload_com=np.array([0.03, -0.02, 0.06]),
-                             payload_inertia=np.array([[3e-3, 4e-4, -2e-4], [4e-4, 2e-3, 1e-4], [-2e-4, 1e-4, 4e-3]]))  # fmt: skip
+PAYLOADED = PLATFORM.replace(
+    payload_mass=2.0,
+    payload_com=np.array([0.03, -0.02, 0.06]),
+    payload_inertia=np.array([[3e-3, 4e-4, -2e-4], [4e-4, 2e-3, 1e-4], [-2e-4, 1e-4, 4e-3]]),
+)
 PLATFORMS = pytest.mark.parametrize("platform", [PLATFORM, PAYLOADED], ids=["paper", "payload"])
 
 
@@ -62,9 +65,9 @@ def energy_along(platform, trajectory, times):
 
     def energy(dt):
         s = trajectory(times + dt)
-        return kinetic_energy_13(platform, s.position, s.rotation, s.velocity, s.angular_velocity) + potential_energy_13(
-            platform, s.position, s.rotation
-        )
+        return kinetic_energy_13(
+            platform, s.position, s.rotation, s.velocity, s.angular_velocity
+        ) + potential_energy_13(platform, s.position, s.rotation)
 
     return energy
 
@@ -72,7 +75,9 @@ def energy_along(platform, trajectory, times):
 def virtual_work(platform, p, R):
     """(grad V (6,), J (6, 6)) at a pose, by central differences along the twist coordinates: at rest
     the leg forces satisfy J^T tau = grad V (less any external wrench)."""
-    gradient = np.array([derivative(lambda h: potential_energy_13(platform, *perturb(p, R, h * e)), 1e-3) for e in np.eye(6)])
+    gradient = np.array(
+        [derivative(lambda h: potential_energy_13(platform, *perturb(p, R, h * e)), 1e-3) for e in np.eye(6)]
+    )
     J = np.array([derivative(lambda h: legs(platform, *perturb(p, R, h * e))[1], 1e-4) for e in np.eye(6)]).T
     return gradient, J
 
@@ -227,7 +232,10 @@ def test_actuator_power_equals_the_rate_of_change_of_the_total_energy(platform, 
     times = np.linspace(0.02, 0.98, 97)  # interior: the stencil stays inside the smooth part
     sample = trajectory(times)
     tau = inverse_dynamics(platform, *sample)
-    power = np.sum(tau * leg_rates_13(platform, sample.position, sample.rotation, sample.velocity, sample.angular_velocity), axis=-1)
+    power = np.sum(
+        tau * leg_rates_13(platform, sample.position, sample.rotation, sample.velocity, sample.angular_velocity),
+        axis=-1,
+    )
 
     energy = energy_along(platform, trajectory, times)
 
@@ -252,16 +260,22 @@ def test_free_motion_without_gravity_conserves_kinetic_energy(platform):
     start = PlatformState(HOME.copy(), np.eye(3), np.array([0.02, -0.01, 0.015]), np.array([0.12, -0.1, 0.3]))
     times = np.linspace(0.0, 2.0, 41)
     solution = integrate(weightless, start, lambda t: np.zeros(6), times, dt=1e-3, method="rk4")
-    energy = kinetic_energy_13(weightless, solution.position, solution.rotation, solution.velocity, solution.angular_velocity)
+    energy = kinetic_energy_13(
+        weightless, solution.position, solution.rotation, solution.velocity, solution.angular_velocity
+    )
     drift = np.abs(energy / energy[0] - 1).max()
     lengths = legs(weightless, solution.position, solution.rotation)[1]
-    print(f"free motion, 2 s RK4 at 1 ms: relative kinetic-energy drift {drift:.2e}; legs {lengths.min():.4f}-{lengths.max():.4f} m")
+    print(
+        f"free motion, 2 s RK4 at 1 ms: relative kinetic-energy drift {drift:.2e}; legs {lengths.min():.4f}-{lengths.max():.4f} m"
+    )
     assert weightless.min_leg_length < lengths.min() and lengths.max() < weightless.max_leg_length
     assert np.linalg.norm(solution.position[-1] - HOME) > 5e-3  # it really moved
     # Energy really flows between the bodies (the Coriolis terms matter): the legs' share changes by
     # more than a percent of the total.
     legless = weightless.replace(cylinder_mass=1e-12, piston_mass=1e-12, leg_transverse_inertia=0.0)
-    rigid = kinetic_energy_13(legless, solution.position, solution.rotation, solution.velocity, solution.angular_velocity)
+    rigid = kinetic_energy_13(
+        legless, solution.position, solution.rotation, solution.velocity, solution.angular_velocity
+    )
     assert np.ptp(energy - rigid) > 0.01 * energy[0]
     assert drift <= 1e-9
 
@@ -284,7 +298,9 @@ def test_inverse_dynamics_and_forward_acceleration_are_inverses(platform):
     assert_allclose(inverse_dynamics(platform, P[3], R[3], V[3], W[3], A[3], Alpha[3]), tau[3], rtol=1e-14, atol=1e-14)
     # And the forces reproduce the equation of motion M x'' + C x' + G = J^T tau term by term.
     terms = dynamics_terms(platform, P, R, V, W)
-    lhs = np.einsum("nij,nj->ni", terms.mass_matrix, np.concatenate([A, Alpha], axis=1)) + terms.coriolis + terms.gravity
+    lhs = (
+        np.einsum("nij,nj->ni", terms.mass_matrix, np.concatenate([A, Alpha], axis=1)) + terms.coriolis + terms.gravity
+    )
     assert_allclose(np.einsum("nji,nj->ni", terms.jacobian, tau), lhs, rtol=1e-12, atol=1e-12)
 
 
@@ -303,8 +319,9 @@ def test_with_massless_legs_the_static_forces_carry_the_platform_weight(platform
         wrench = np.concatenate([np.sum(tau[:, None] * s, axis=0), np.sum(tau[:, None] * np.cross(b, s), axis=0)])
         # The payload's weight acts at its centre of mass, R c from the origin.
         payload_weight = light.payload_mass * light.gravity
-        weight = np.concatenate([-light.platform_mass * light.gravity - payload_weight,
-                                 -np.cross(R @ light.payload_com, payload_weight)])  # fmt: skip
+        weight = np.concatenate(
+            [-light.platform_mass * light.gravity - payload_weight, -np.cross(R @ light.payload_com, payload_weight)]
+        )
         assert_allclose(wrench, weight, rtol=0, atol=1e-9 * np.linalg.norm(weight))
 
 
@@ -405,7 +422,12 @@ def leg_mass_matrix_13(platform, A, B):
         )
 
     e = np.eye(3)
-    return np.array([[energy(e[j] + e[k]) - energy(e[j]) - energy(e[k]) if j != k else 2 * energy(e[j]) for k in range(3)] for j in range(3)])
+    return np.array(
+        [
+            [energy(e[j] + e[k]) - energy(e[j]) - energy(e[k]) if j != k else 2 * energy(e[j]) for k in range(3)]
+            for j in range(3)
+        ]
+    )
 
 
 def test_printed_appendix_m_ce_does_not_give_the_leg_kinetic_energy():
@@ -498,8 +520,16 @@ def test_a_wrench_given_in_the_platform_frame_turns_with_it():
     a, alpha = rng.uniform(-2, 2, 3), rng.uniform(-10, 10, 3)
     body = np.concatenate([R.T @ WRENCH[:3], R.T @ WRENCH[3:]])  # the same wrench, in {B}
     tau = np.empty((1, 6))
-    _inverse_dynamics_batch(packed_constants(PLATFORM), pack_loads(body_wrench=body), p[None], R[None], v[None], w[None],
-                            np.concatenate([a, alpha])[None], tau)  # fmt: skip
+    _inverse_dynamics_batch(
+        packed_constants(PLATFORM),
+        pack_loads(body_wrench=body),
+        p[None],
+        R[None],
+        v[None],
+        w[None],
+        np.concatenate([a, alpha])[None],
+        tau,
+    )
     assert_allclose(tau[0], inverse_dynamics(PLATFORM, p, R, v, w, a, alpha, wrench=WRENCH), rtol=1e-12, atol=1e-12)
 
 
@@ -512,8 +542,15 @@ def _inverse_with(loads, sample) -> np.ndarray:
     n = np.shape(sample.position)[0]
     tau = np.empty((n, 6))
     accelerations = np.concatenate([sample.acceleration, sample.angular_acceleration], axis=-1)
-    _inverse_dynamics_batch(packed_constants(PLATFORM), loads, *(np.ascontiguousarray(x, dtype=float) for x in (sample.position, sample.rotation,
-                            sample.velocity, sample.angular_velocity, accelerations)), tau)  # fmt: skip
+    _inverse_dynamics_batch(
+        packed_constants(PLATFORM),
+        loads,
+        *(
+            np.ascontiguousarray(x, dtype=float)
+            for x in (sample.position, sample.rotation, sample.velocity, sample.angular_velocity, accelerations)
+        ),
+        tau,
+    )
     return tau
 
 
@@ -526,7 +563,9 @@ def test_joint_friction_dissipates_what_the_power_balance_says():
     trajectory = PaperSectionIV(HOME)
     times = np.linspace(0.02, 0.98, 97)
     sample = trajectory(times)
-    tau = _inverse_with(pack_loads(viscous_friction=viscous, coulomb_friction=coulomb, coulomb_velocity=velocity), sample)
+    tau = _inverse_with(
+        pack_loads(viscous_friction=viscous, coulomb_friction=coulomb, coulomb_velocity=velocity), sample
+    )
     rates = leg_rates_13(PLATFORM, sample.position, sample.rotation, sample.velocity, sample.angular_velocity)
     friction = viscous * rates + coulomb * np.tanh(rates / velocity)
 

@@ -21,8 +21,14 @@ def paper_layout() -> geometry.SymmetricLayout:
     """The paper's numbers: A_1 = (45, -167.94, 30.25) mm, B_3 = (-100, -26.79, -36.5) mm, pairs
     +-15 degrees: circles of 45 / sin 15 deg and 100 / cos 15 deg."""
     a = math.radians(15.0)
-    return geometry.SymmetricLayout(base_radius=0.045 / math.sin(a), platform_radius=0.100 / math.cos(a),
-                                    base_angle=a, platform_angle=a, base_z=0.03025, platform_z=-0.0365)
+    return geometry.SymmetricLayout(
+        base_radius=0.045 / math.sin(a),
+        platform_radius=0.100 / math.cos(a),
+        base_angle=a,
+        platform_angle=a,
+        base_z=0.03025,
+        platform_z=-0.0365,
+    )
 
 
 def test_the_papers_platform_comes_back_from_its_own_parameters():
@@ -79,8 +85,13 @@ def test_the_command_writes_a_file_the_nodes_read(tmp_path, capsys):
     assert cli.main(["geometry", "-o", str(out)]) == 0
     written, paper = load_platform(out), paper_platform()
     for name in paper.__dataclass_fields__:
-        np.testing.assert_allclose(np.asarray(getattr(written, name), dtype=float),
-                                   np.asarray(getattr(paper, name), dtype=float), rtol=0, atol=TOLERANCE_M, err_msg=name)
+        np.testing.assert_allclose(
+            np.asarray(getattr(written, name), dtype=float),
+            np.asarray(getattr(paper, name), dtype=float),
+            rtol=0,
+            atol=TOLERANCE_M,
+            err_msg=name,
+        )
     assert cli.main(["geometry", "-o", str(tmp_path / "heavy.yaml"), "--cylinder-mass", "2.5", "--height", "0.40"]) == 0
     heavy = load_platform(tmp_path / "heavy.yaml")
     assert heavy.cylinder_mass == 2.5 and heavy.home_position[2] == 0.40

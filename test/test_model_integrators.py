@@ -51,8 +51,10 @@ def section_iv_rk4():
 
 def test_rk4_reproduces_the_section_iv_motion_from_its_inverse_dynamics_forces(section_iv_rk4):
     position, angle = pose_errors(section_iv_rk4, SECTION_IV)
-    print(f"Section IV round trip, RK4 at 1 ms: max position error {position.max() * 1e3:.2e} mm, "
-          f"max angle error {np.degrees(angle.max()):.2e} deg")
+    print(
+        f"Section IV round trip, RK4 at 1 ms: max position error {position.max() * 1e3:.2e} mm, "
+        f"max angle error {np.degrees(angle.max()):.2e} deg"
+    )
     assert position.max() <= 1e-7  # 1e-4 mm
     assert np.degrees(angle.max()) <= 1e-4
     # The motion is the paper's: 30 mm up and 10 degrees about x at t = 1 s.
@@ -65,8 +67,10 @@ def test_paper_euler_scheme_drifts_on_the_section_iv_round_trip(section_iv_rk4):
     solution = integrate(PLATFORM, initial_state(SECTION_IV), section_iv_forces, times, dt=1e-3, method="paper-euler")
     position, angle = pose_errors(solution, SECTION_IV)
     rk4_position, rk4_angle = pose_errors(section_iv_rk4, SECTION_IV)
-    print(f"Section IV round trip, paper's Euler at 1 ms: max position error {position.max() * 1e3:.3f} mm, "
-          f"max angle error {np.degrees(angle.max()):.3f} deg")
+    print(
+        f"Section IV round trip, paper's Euler at 1 ms: max position error {position.max() * 1e3:.3f} mm, "
+        f"max angle error {np.degrees(angle.max()):.3f} deg"
+    )
     assert np.all(np.isfinite(position)) and np.all(np.isfinite(angle))
     assert position.max() > 10 * rk4_position.max() and angle.max() > 10 * rk4_angle.max()
     assert 0.1e-3 <= position.max() <= 2e-3
@@ -84,8 +88,12 @@ def smooth_forces(t):
     return STATIC + 0.3 * np.sin(2 * np.pi * 1.5 * t + PHASES)
 
 
-START = PlatformState(HOME + np.array([0.002, -0.001, 0.003]), Rotation.from_rotvec([0.02, -0.03, 0.05]).as_matrix(),
-                      np.array([0.01, 0.02, -0.01]), np.array([0.1, -0.2, 0.15]))
+START = PlatformState(
+    HOME + np.array([0.002, -0.001, 0.003]),
+    Rotation.from_rotvec([0.02, -0.03, 0.05]).as_matrix(),
+    np.array([0.01, 0.02, -0.01]),
+    np.array([0.1, -0.2, 0.15]),
+)
 DURATION = 0.3
 
 
@@ -120,7 +128,9 @@ def end_error(method, dt, reference):
 def test_rk4_is_fourth_order(reference_end_state):
     errors = [end_error("rk4", dt, reference_end_state) for dt in (0.02, 0.01, 0.005)]
     ratios = [errors[0] / errors[1], errors[1] / errors[2]]
-    print(f"RK4 end errors at dt = 20, 10, 5 ms: {errors[0]:.2e}, {errors[1]:.2e}, {errors[2]:.2e}; ratios {ratios[0]:.1f}, {ratios[1]:.1f}")
+    print(
+        f"RK4 end errors at dt = 20, 10, 5 ms: {errors[0]:.2e}, {errors[1]:.2e}, {errors[2]:.2e}; ratios {ratios[0]:.1f}, {ratios[1]:.1f}"
+    )
     assert errors[2] > 1e-13  # still above the reference's own error
     for ratio in ratios:
         assert 13 < ratio < 19  # 2^4 = 16
@@ -129,7 +139,9 @@ def test_rk4_is_fourth_order(reference_end_state):
 def test_semi_implicit_euler_is_first_order(reference_end_state):
     errors = [end_error("semi-implicit", dt, reference_end_state) for dt in (0.002, 0.001, 0.0005)]
     ratios = [errors[0] / errors[1], errors[1] / errors[2]]
-    print(f"semi-implicit Euler end errors at dt = 2, 1, 0.5 ms: {errors[0]:.2e}, {errors[1]:.2e}, {errors[2]:.2e}; ratios {ratios[0]:.2f}, {ratios[1]:.2f}")
+    print(
+        f"semi-implicit Euler end errors at dt = 2, 1, 0.5 ms: {errors[0]:.2e}, {errors[1]:.2e}, {errors[2]:.2e}; ratios {ratios[0]:.2f}, {ratios[1]:.2f}"
+    )
     for ratio in ratios:
         assert 1.8 < ratio < 2.2
 

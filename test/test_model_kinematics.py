@@ -30,9 +30,7 @@ def rotvec(phi):
 
 def lengths_by_hand(p, R):
     """|p + R B_i - A_i|, one leg at a time."""
-    return np.array(
-        [np.linalg.norm(p + R @ PLATFORM.platform_points[i] - PLATFORM.base_points[i]) for i in range(6)]
-    )
+    return np.array([np.linalg.norm(p + R @ PLATFORM.platform_points[i] - PLATFORM.base_points[i]) for i in range(6)])
 
 
 def derivative(f, h):
@@ -69,7 +67,9 @@ def test_jacobian_is_the_derivative_of_the_leg_lengths(seed):
     J = jacobian(inverse_kinematics(PLATFORM, p, R))
     # Column k: d l / d(twist coordinate k). h = 1e-4: truncation ~ h^4 l^(5) / 30 ~ 1e-16 / (0.3 m)^4
     # rounding ~ eps * 0.3 / h ~ 1e-12; entries are ~0.1-1.
-    numeric = np.array([derivative(lambda h: lengths_by_hand(*((p + h * e[:3]), rotvec(h * e[3:]) @ R)), 1e-4) for e in np.eye(6)]).T
+    numeric = np.array(
+        [derivative(lambda h: lengths_by_hand(*((p + h * e[:3]), rotvec(h * e[3:]) @ R)), 1e-4) for e in np.eye(6)]
+    ).T
     assert_allclose(J, numeric, rtol=0, atol=1e-10)
 
 
@@ -94,7 +94,9 @@ def test_leg_rates_are_the_time_derivative_of_the_leg_lengths_along_trajectories
         assert_allclose(rates, numeric, rtol=0, atol=1e-10)
         # leg_rates is J @ twist.
         J = jacobian(inverse_kinematics(PLATFORM, s.position, s.rotation))
-        assert_allclose(rates, np.einsum("nij,nj->ni", J, np.concatenate([s.velocity, s.angular_velocity], axis=1)), atol=1e-15)
+        assert_allclose(
+            rates, np.einsum("nij,nj->ni", J, np.concatenate([s.velocity, s.angular_velocity], axis=1)), atol=1e-15
+        )
 
 
 def test_forward_kinematics_inverts_inverse_kinematics():
@@ -132,8 +134,10 @@ def test_forward_kinematics_reports_failure_instead_of_raising():
     for result in (flat, turned, far, negative, nan, wrong_shape):
         assert result.converged is False
         assert not result.residual <= 1e-12
-    print(f"FK failures: flat guess residual {flat.residual:.1e} m after {flat.iterations} iterations, "
-          f"turned guess {turned.residual:.1e} m, unreachable lengths {far.residual:.1e} m")
+    print(
+        f"FK failures: flat guess residual {flat.residual:.1e} m after {flat.iterations} iterations, "
+        f"turned guess {turned.residual:.1e} m, unreachable lengths {far.residual:.1e} m"
+    )
 
 
 def test_forward_kinematics_convergence_is_honest_on_another_branch():

@@ -23,7 +23,13 @@ from stewart_ros.model.trajectories import PaperSectionIV, SampledTrajectory, Tr
 from stewart_ros.sim.simulation import Simulation, SimulationConfig
 
 REPO = Path(__file__).resolve().parent.parent
-LAYOUTS = {"STATE": (STATE, 18), "SAMPLE": (SAMPLE, 24), "POINT": (POINT, 25), "PLATFORM": (PLATFORM, 60), "LOADS": (LOADS, 15)}
+LAYOUTS = {
+    "STATE": (STATE, 18),
+    "SAMPLE": (SAMPLE, 24),
+    "POINT": (POINT, 25),
+    "PLATFORM": (PLATFORM, 60),
+    "LOADS": (LOADS, 15),
+}
 
 
 @pytest.mark.parametrize("name", sorted(LAYOUTS))
@@ -45,34 +51,54 @@ def test_a_packed_state_is_platform_state_in_its_order():
         assert np.array_equal(view, getattr(state, name)), name
     assert np.array_equal(packed[STATE.rotation], state.rotation.ravel())  # row major
     batch = np.stack([packed, 2 * packed])
-    assert np.array_equal(PlatformState(*fields(batch, STATE)).rotation[1], 2 * state.rotation)  # any leading dimensions
+    assert np.array_equal(
+        PlatformState(*fields(batch, STATE)).rotation[1], 2 * state.rotation
+    )  # any leading dimensions
 
 
 def test_a_sample_begins_with_a_state_and_a_point_with_its_time():
     assert SAMPLE._fields == TrajectorySample._fields
     assert all(getattr(SAMPLE, name) == getattr(STATE, name) for name in STATE._fields)
-    assert POINT.time == 0 and all(getattr(POINT, name) == slice(s.start + 1, s.stop + 1) for name, s in SAMPLE._asdict().items())
+    assert POINT.time == 0 and all(
+        getattr(POINT, name) == slice(s.start + 1, s.stop + 1) for name, s in SAMPLE._asdict().items()
+    )
     home = paper_platform().home_position
     sample = PaperSectionIV(home)(np.array(0.4))
     packed = pack_fields(np.empty(layout.SAMPLE_SIZE), SAMPLE, sample)
     for name in SAMPLE._fields:
-        assert np.array_equal(np.reshape(packed[getattr(SAMPLE, name)], np.shape(getattr(sample, name))), getattr(sample, name))
+        assert np.array_equal(
+            np.reshape(packed[getattr(SAMPLE, name)], np.shape(getattr(sample, name))), getattr(sample, name)
+        )
     times = np.array([0.0, 0.5, 1.0])
     trajectory = SampledTrajectory(times, *PaperSectionIV(home)(times))
     assert np.array_equal(trajectory.points[:, POINT.time], times)
-    assert np.array_equal(trajectory.points[1, POINT.rotation].reshape(3, 3), PaperSectionIV(home)(np.array(0.5)).rotation)
+    assert np.array_equal(
+        trajectory.points[1, POINT.rotation].reshape(3, 3), PaperSectionIV(home)(np.array(0.5)).rotation
+    )
 
 
 def test_the_platform_constants_are_the_platforms_numbers():
-    platform = dataclasses.replace(paper_platform(), **payload_fields(0.5, (0.01, 0.02, 0.03), np.diag([1e-3, 2e-3, 3e-3])))
+    platform = dataclasses.replace(
+        paper_platform(), **payload_fields(0.5, (0.01, 0.02, 0.03), np.diag([1e-3, 2e-3, 3e-3]))
+    )
     constants = packed_constants(platform)
     assert constants.shape == (layout.PLATFORM_SIZE,) and not constants.flags.writeable
-    expected = {"base_points": platform.base_points, "platform_points": platform.platform_points, "inertia": platform.rigid_inertia,
-                "gravity": platform.gravity, "mass": platform.platform_mass + 0.5, "cylinder_mass": platform.cylinder_mass,
-                "piston_mass": platform.piston_mass, "cylinder_com_distance": platform.cylinder_com_distance,
-                "piston_com_distance": platform.piston_com_distance, "leg_transverse_inertia": platform.leg_transverse_inertia,
-                "mass_moment": 0.5 * np.array([0.01, 0.02, 0.03]), "min_leg_length": platform.min_leg_length,
-                "max_leg_length": platform.max_leg_length, "max_force": platform.max_force}  # fmt: skip
+    expected = {
+        "base_points": platform.base_points,
+        "platform_points": platform.platform_points,
+        "inertia": platform.rigid_inertia,
+        "gravity": platform.gravity,
+        "mass": platform.platform_mass + 0.5,
+        "cylinder_mass": platform.cylinder_mass,
+        "piston_mass": platform.piston_mass,
+        "cylinder_com_distance": platform.cylinder_com_distance,
+        "piston_com_distance": platform.piston_com_distance,
+        "leg_transverse_inertia": platform.leg_transverse_inertia,
+        "mass_moment": 0.5 * np.array([0.01, 0.02, 0.03]),
+        "min_leg_length": platform.min_leg_length,
+        "max_leg_length": platform.max_leg_length,
+        "max_force": platform.max_force,
+    }
     assert set(expected) == set(PLATFORM._fields)
     for name, value in expected.items():
         assert np.array_equal(layout.field(constants, PLATFORM, name), value), name
@@ -108,8 +134,12 @@ def test_numba_compiles_the_names_to_the_literal_indices():
 
     @njit(cache=False)
     def read(constants, x):
-        return (constants[PLATFORM.mass] + constants[PLATFORM.base_points.start + 4] + x[STATE.rotation].reshape((3, 3))[2, 1]
-                + x[STATE.velocity][1])  # fmt: skip
+        return (
+            constants[PLATFORM.mass]
+            + constants[PLATFORM.base_points.start + 4]
+            + x[STATE.rotation].reshape((3, 3))[2, 1]
+            + x[STATE.velocity][1]
+        )
 
     constants, x = np.arange(60.0), np.arange(18.0)
     expected = 48.0 + 4.0 + 10.0 + 13.0
@@ -132,21 +162,35 @@ def test_a_batch_is_the_layout_with_a_leading_axis():
             rk4_into(constants[b], loads[b], states[b], forces[b], forces[b], forces[b], h, out[b])
 
     base = paper_platform()
-    platforms = [base, dataclasses.replace(base, **payload_fields(0.5, (0.01, 0.0, 0.02))),
-                 dataclasses.replace(base, **payload_fields(1.0, (0.0, 0.01, 0.03)))]  # fmt: skip
-    wrenches = [(None, "base"), ([1.0, 0.0, -2.0, 0.0, 0.1, 0.0], "base"), ([0.0, 1.0, 0.0, 0.02, 0.0, 0.0], "platform")]
+    platforms = [
+        base,
+        dataclasses.replace(base, **payload_fields(0.5, (0.01, 0.0, 0.02))),
+        dataclasses.replace(base, **payload_fields(1.0, (0.0, 0.01, 0.03))),
+    ]
+    wrenches = [
+        (None, "base"),
+        ([1.0, 0.0, -2.0, 0.0, 0.1, 0.0], "base"),
+        ([0.0, 1.0, 0.0, 0.02, 0.0, 0.0], "platform"),
+    ]
     frictions = [0.0, 0.0, 20.0]
     constants = np.stack([packed_constants(p) for p in platforms])
     constants.setflags(write=False)
-    loads = np.stack([pack_loads(w if frame == "base" else None, w if frame == "platform" else None, viscous_friction=f)
-                      for (w, frame), f in zip(wrenches, frictions)])  # fmt: skip
+    loads = np.stack(
+        [
+            pack_loads(w if frame == "base" else None, w if frame == "platform" else None, viscous_friction=f)
+            for (w, frame), f in zip(wrenches, frictions)
+        ]
+    )
     states = np.stack([PlatformState.at_rest(base.home_position + [0.0, 0.0, 0.01 * b]).packed() for b in range(3)])
     forces = np.array([np.full(6, 3.0), np.full(6, 3.5), np.linspace(2.0, 4.0, 6)])
     out = np.empty_like(states)
     batch_rk4(constants, loads, states, forces, 1e-3, out)
     for b, platform in enumerate(platforms):
-        simulation = Simulation(platform, SimulationConfig(viscous_friction=frictions[b], commands_expire=False),
-                                PlatformState.from_packed(states[b]))  # fmt: skip
+        simulation = Simulation(
+            platform,
+            SimulationConfig(viscous_friction=frictions[b], commands_expire=False),
+            PlatformState.from_packed(states[b]),
+        )
         if wrenches[b][0] is not None:
             simulation.set_wrench(*wrenches[b])
         simulation.set_command(forces[b])
@@ -159,12 +203,16 @@ def test_a_batch_is_the_layout_with_a_leading_axis():
 
 # Slices and offsets that are fields of a packed state, sample or point, and indexing of the constants
 # and loads by number. (A 6-vector's halves, [:3] and [3:], are not among them: a twist or a wrench.)
-LITERAL = re.compile("|".join([
-    r"\[(?:\.\.\., |:, )?(?:0:3|3:12|12:15|15:18|18:21|21:24|0:12|12:18|18:24|:18|:24)\]",  # x[3:12], x[:, 12:15], x[:18]
-    r"\b(?:12|15|18|21) \+ (?:a|i|k)\b",  # out[18 + a]
-    r"\bconstants\[\d",  # constants[48]
-    r"\bloads\[\d",
-]))  # fmt: skip
+LITERAL = re.compile(
+    "|".join(
+        [
+            r"\[(?:\.\.\., |:, )?(?:0:3|3:12|12:15|15:18|18:21|21:24|0:12|12:18|18:24|:18|:24)\]",  # x[3:12], x[:, 12:15], x[:18]
+            r"\b(?:12|15|18|21) \+ (?:a|i|k)\b",  # out[18 + a]
+            r"\bconstants\[\d",  # constants[48]
+            r"\bloads\[\d",
+        ]
+    )
+)
 SCANNED = ("stewart_ros", "bench", "test", "tools")
 ALLOWED = {"stewart_ros/model/layout.py", "test/test_model_layout.py"}
 
@@ -183,7 +231,14 @@ def test_no_literal_offsets_of_the_packed_arrays_outside_the_layout():
 
 
 def test_the_scan_finds_literal_offsets():
-    for line in ("p = x[0:3]", "R = x[:, 3:12]", "out[18 + a] = 0.0", "m = constants[48]", "s = x[..., 12:15]", "y = x[:18]"):
+    for line in (
+        "p = x[0:3]",
+        "R = x[:, 3:12]",
+        "out[18 + a] = 0.0",
+        "m = constants[48]",
+        "s = x[..., 12:15]",
+        "y = x[:18]",
+    ):
         assert LITERAL.search(line), line
     for line in ("linear, angular = twist[:3], twist[3:]", "x[STATE.rotation]", "acc[0, :3]", "blob[:12]"):
         assert not LITERAL.search(line), line

@@ -90,9 +90,7 @@ def test_mujoco_mechanism_has_the_platform_geometry_and_masses(platform, model):
     assert np.sum(model.body_mass) == pytest.approx(expected_mass, rel=1e-12)
 
     pose = PaperSectionIV(platform.home_position)(0.7)  # risen 23 mm, turned 7.8 deg
-    qpos, _, _ = mechanism_state(
-        leg_layout(platform), adr, model.nq, model.nv, platform.platform_points, *pose
-    )
+    qpos, _, _ = mechanism_state(leg_layout(platform), adr, model.nq, model.nv, platform.platform_points, *pose)
     data.qpos[:] = qpos
     mujoco.mj_kinematics(model, data)
     A = platform.base_points
@@ -153,19 +151,32 @@ def test_inverse_dynamics_agrees_with_mujoco_on_general_states(platform, model):
     print(f"  axial inertia effect at 1e-12 kg m^2: {effect_at_default:.1e} N")
     assert effect_at_default < 1e-9
 
-    for parameter in ["platform_mass", "cylinder_mass", "piston_mass", "cylinder_com_distance",
-                      "piston_com_distance", "leg_transverse_inertia", "platform_inertia_xy", "platform_inertia_z"]:
+    for parameter in [
+        "platform_mass",
+        "cylinder_mass",
+        "piston_mass",
+        "cylinder_com_distance",
+        "piston_com_distance",
+        "leg_transverse_inertia",
+        "platform_inertia_xy",
+        "platform_inertia_z",
+    ]:
         factor = 0.99 if parameter == "platform_inertia_z" else 1.01  # I_z = I_x + I_y: a flat disc
         wrong = inverse_dynamics(_scaled(platform, parameter, factor), *states)
         assert np.max(np.abs(wrong - result.tau)) > 100 * FORCE_TOLERANCE, parameter
 
 
 def test_inverse_dynamics_with_a_payload_agrees_with_mujoco(platform):
-    payload = dict(payload_mass=2.0, payload_com=np.array([0.03, -0.02, 0.06]),
-                   payload_inertia=np.array([[3e-3, 4e-4, -2e-4], [4e-4, 2e-3, 1e-4], [-2e-4, 1e-4, 4e-3]]))  # fmt: skip
+    payload = dict(
+        payload_mass=2.0,
+        payload_com=np.array([0.03, -0.02, 0.06]),
+        payload_inertia=np.array([[3e-3, 4e-4, -2e-4], [4e-4, 2e-3, 1e-4], [-2e-4, 1e-4, 4e-3]]),
+    )
     loaded = platform.replace(**payload)
     model = build_model(loaded)
-    assert np.sum(model.body_mass) == pytest.approx(platform.platform_mass + 2.0 + 6 * (platform.cylinder_mass + platform.piston_mass))
+    assert np.sum(model.body_mass) == pytest.approx(
+        platform.platform_mass + 2.0 + 6 * (platform.cylinder_mass + platform.piston_mass)
+    )
     home = platform.home_position
     move = QuinticMove(home, np.eye(3), home + [0.02, -0.015, 0.03], exp_so3(np.array([0.15, -0.1, 0.2])), 1.0)
     for name, states in (("random states", _random_states(platform)), ("6-DOF move", move(TIMES))):
@@ -177,8 +188,11 @@ def test_inverse_dynamics_with_a_payload_agrees_with_mujoco(platform):
         assert error <= FORCE_TOLERANCE
         # It can fail: without the payload, or with its centre of mass or inertia 1 % off.
         inertia = payload["payload_inertia"] * np.array([[1.01, 1, 1], [1, 1, 1], [1, 1, 1]])
-        for wrong in (platform, loaded.replace(payload_com=payload["payload_com"] * 1.01),
-                      loaded.replace(payload_inertia=inertia)):  # fmt: skip
+        for wrong in (
+            platform,
+            loaded.replace(payload_com=payload["payload_com"] * 1.01),
+            loaded.replace(payload_inertia=inertia),
+        ):
             assert np.max(np.abs(inverse_dynamics(wrong, *states) - result.tau)) > 100 * FORCE_TOLERANCE
 
 
@@ -203,9 +217,16 @@ def test_inverse_dynamics_with_viscous_joint_friction_agrees_with_mujoco_damping
     states = _random_states(platform)
     result = mujoco_inverse_dynamics_full(platform, build_model(platform, slide_damping=viscous), states)
     ours = np.empty((len(states.position), 6))
-    _inverse_dynamics_batch(packed_constants(platform), pack_loads(viscous_friction=viscous), states.position, states.rotation,
-                            states.velocity, states.angular_velocity,
-                            np.concatenate([states.acceleration, states.angular_acceleration], axis=1), ours)  # fmt: skip
+    _inverse_dynamics_batch(
+        packed_constants(platform),
+        pack_loads(viscous_friction=viscous),
+        states.position,
+        states.rotation,
+        states.velocity,
+        states.angular_velocity,
+        np.concatenate([states.acceleration, states.angular_acceleration], axis=1),
+        ours,
+    )
     error = np.max(np.abs(ours - result.tau))
     print(f"\nviscous joint friction, random states: max |tau_ours - tau_mujoco| = {error:.2e} N")
     assert error <= FORCE_TOLERANCE
@@ -219,15 +240,22 @@ def test_forward_mujoco_run_driven_by_our_forces_follows_section_iv(platform):
     trajectory = PaperSectionIV(platform.home_position)
     run = simulate_forward(platform, trajectory, duration=0.5, timestep=1e-4)
     position, orientation = run.position_error.max(), run.orientation_error.max()
-    print(f"\nforward run, 0.5 s at 0.1 ms: position error {position * 1e3:.2e} mm, orientation error "
-          f"{np.degrees(orientation):.2e} deg, loop closure {run.closure_violation.max() * 1e3:.2e} mm")
+    print(
+        f"\nforward run, 0.5 s at 0.1 ms: position error {position * 1e3:.2e} mm, orientation error "
+        f"{np.degrees(orientation):.2e} deg, loop closure {run.closure_violation.max() * 1e3:.2e} mm"
+    )
     assert position <= POSITION_TOLERANCE
     assert orientation <= ORIENTATION_TOLERANCE
     assert run.closure_violation.max() < 1e-9
 
     # It can fail: forces for 1 % heavier pistons drive the platform off by far more.
-    wrong = simulate_forward(platform, trajectory, duration=0.5, timestep=1e-4,
-                             force_platform=platform.replace(piston_mass=platform.piston_mass * 1.01))
+    wrong = simulate_forward(
+        platform,
+        trajectory,
+        duration=0.5,
+        timestep=1e-4,
+        force_platform=platform.replace(piston_mass=platform.piston_mass * 1.01),
+    )
     assert wrong.position_error.max() > 100 * POSITION_TOLERANCE
 
     # The zero-order hold matters at this tolerance: forces at the step starts lag by dt/2.

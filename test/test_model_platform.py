@@ -109,8 +109,14 @@ CASES = {
     "inf in a hinge": (set_point("base_points", 2, [0.1, float("inf"), 0.03]), "base_points"),
     "zero mass": (set_field("piston_mass", 0.0), "piston_mass"),
     "negative mass": (set_field("cylinder_mass", -0.88), "cylinder_mass"),
-    "non-symmetric inertia": (set_field("platform_inertia", [[4e-3, 1e-3, 0], [0, 4e-3, 0], [0, 0, 8e-3]]), "platform_inertia"),
-    "indefinite inertia": (set_field("platform_inertia", [[4e-3, 0, 0], [0, -4e-3, 0], [0, 0, 8e-3]]), "platform_inertia"),
+    "non-symmetric inertia": (
+        set_field("platform_inertia", [[4e-3, 1e-3, 0], [0, 4e-3, 0], [0, 0, 8e-3]]),
+        "platform_inertia",
+    ),
+    "indefinite inertia": (
+        set_field("platform_inertia", [[4e-3, 0, 0], [0, -4e-3, 0], [0, 0, 8e-3]]),
+        "platform_inertia",
+    ),
     "coincident hinges": (set_point("platform_points", 1, [0.07320508076, -0.07320508076, -0.0365]), "platform_points"),
     "collinear hinges": (line_of_points, "base_points"),
     "c1 beyond min length": (set_field("min_leg_length", 0.05), "cylinder_com_distance"),
@@ -125,12 +131,18 @@ CASES = {
     "text in an array": (set_point("platform_points", 0, ["x", 0.0, 0.0]), "platform_points"),
     "negative payload mass": (set_field("payload", {"mass": -1.0}), "payload.mass"),
     "payload com of two values": (set_field("payload", {"mass": 1.0, "com": [0.0, 0.1]}), "payload.com"),
-    "non-symmetric payload inertia": (set_field("payload", {"mass": 1.0, "inertia": [[1e-3, 1e-4, 0], [0, 1e-3, 0], [0, 0, 1e-3]]}),
-                                      "payload.inertia"),  # fmt: skip
-    "indefinite payload inertia": (set_field("payload", {"mass": 1.0, "inertia": [[1e-3, 0, 0], [0, -1e-3, 0], [0, 0, 1e-3]]}),
-                                   "payload.inertia"),  # fmt: skip
-    "payload inertia with no mass": (set_field("payload", {"inertia": [[1e-3, 0, 0], [0, 1e-3, 0], [0, 0, 1e-3]]}),
-                                     "payload.inertia"),  # fmt: skip
+    "non-symmetric payload inertia": (
+        set_field("payload", {"mass": 1.0, "inertia": [[1e-3, 1e-4, 0], [0, 1e-3, 0], [0, 0, 1e-3]]}),
+        "payload.inertia",
+    ),
+    "indefinite payload inertia": (
+        set_field("payload", {"mass": 1.0, "inertia": [[1e-3, 0, 0], [0, -1e-3, 0], [0, 0, 1e-3]]}),
+        "payload.inertia",
+    ),
+    "payload inertia with no mass": (
+        set_field("payload", {"inertia": [[1e-3, 0, 0], [0, 1e-3, 0], [0, 0, 1e-3]]}),
+        "payload.inertia",
+    ),
     "unknown payload key": (set_field("payload", {"mass": 1.0, "colour": "red"}), "colour"),
     "payload not a mapping": (set_field("payload", [1.0, 0.0]), "payload"),
 }
@@ -194,7 +206,9 @@ def test_a_payload_is_read_and_combined_with_the_platform_about_the_frame_origin
     assert_allclose(loaded.rigid_mass_moment, [0.0, 0.2, 0.4], rtol=1e-15)
     # By hand, parallel axes: 2 kg at (0, 0.1, 0.2) m adds m (y^2 + z^2) = 0.1 to I_xx, m (x^2 + z^2)
     # = 0.08 to I_yy, m (x^2 + y^2) = 0.02 to I_zz, and -m y z = -0.04 to I_yz.
-    expected = np.array([[4.038e-3 + 1e-3 + 0.1, 0, 0], [0, 4.038e-3 + 2e-3 + 0.08, -0.04], [0, -0.04, 8.076e-3 + 3e-3 + 0.02]])
+    expected = np.array(
+        [[4.038e-3 + 1e-3 + 0.1, 0, 0], [0, 4.038e-3 + 2e-3 + 0.08, -0.04], [0, -0.04, 8.076e-3 + 3e-3 + 0.02]]
+    )
     assert_allclose(loaded.rigid_inertia, expected, rtol=1e-14, atol=1e-17)
     # Without the key, there is no payload.
     assert paper_platform().payload_mass == 0.0 and not np.any(paper_platform().rigid_mass_moment)

@@ -55,7 +55,9 @@ def quaternion_matrix_by_hand(q):
 
 RNG = np.random.default_rng(1)
 # Angles up to just below pi (log returns angles in [0, pi]).
-ROTATION_VECTORS = [angle * axis / np.linalg.norm(axis) for angle, axis in zip((0.1, 1.0, 2.5, 3.1), RNG.normal(size=(4, 3)))]
+ROTATION_VECTORS = [
+    angle * axis / np.linalg.norm(axis) for angle, axis in zip((0.1, 1.0, 2.5, 3.1), RNG.normal(size=(4, 3)))
+]
 
 
 def test_skew_is_the_cross_product():
@@ -168,8 +170,9 @@ def test_single_rotation_fast_paths_equal_the_batch_paths():
     rng = np.random.default_rng(7)
     axes = rng.normal(size=(40, 3))
     axes /= np.linalg.norm(axes, axis=1, keepdims=True)
-    angles = np.concatenate([rng.uniform(0, np.pi, 30), [0.0, 1e-9, 1e-5, np.pi - 1e-9, np.pi - 1e-5, np.pi,
-                                                          1e-3, 2.0, 3.0, 3.1]])  # fmt: skip
+    angles = np.concatenate(
+        [rng.uniform(0, np.pi, 30), [0.0, 1e-9, 1e-5, np.pi - 1e-9, np.pi - 1e-5, np.pi, 1e-3, 2.0, 3.0, 3.1]]
+    )
     vectors = axes * angles[:, None]
     batch_R = exp_so3(vectors)
     for k, vector in enumerate(vectors):

@@ -17,7 +17,12 @@ from stewart_ros.model.integrators import PlatformState
 from stewart_ros.model.kinematics import forward_kinematics, inverse_kinematics
 from stewart_ros.model.platform import paper_platform, payload_fields
 from stewart_ros.model.rotations import exp_so3
-from stewart_ros.model.stroke_limits import LIMITS_FREE, LIMITS_PROJECTED, enforce_stroke_limits, enforce_stroke_limits_into
+from stewart_ros.model.stroke_limits import (
+    LIMITS_FREE,
+    LIMITS_PROJECTED,
+    enforce_stroke_limits,
+    enforce_stroke_limits_into,
+)
 
 import reference
 
@@ -28,7 +33,11 @@ def _states_at_the_limits(count: int, seed: int = 2):
     rng = np.random.default_rng(seed)
     base = paper_platform()
     while count:
-        platform = base if count % 2 else dataclasses.replace(base, **payload_fields(rng.uniform(0, 2), rng.normal(size=3) * 0.02))
+        platform = (
+            base
+            if count % 2
+            else dataclasses.replace(base, **payload_fields(rng.uniform(0, 2), rng.normal(size=3) * 0.02))
+        )
         rotation, position = exp_so3(rng.normal(size=3) * 0.1), base.home_position + rng.normal(size=3) * 0.03
         target = inverse_kinematics(platform, position, rotation).lengths
         for i in rng.choice(6, rng.integers(1, 4), replace=False):
@@ -58,7 +67,10 @@ def test_the_projection_lands_on_the_limit_and_stops_the_legs_there():
     checked = 0
     for platform, state in _states_at_the_limits(60, seed=5):
         out, at_min, at_max = np.empty(18), np.empty(6, dtype=bool), np.empty(6, dtype=bool)
-        if enforce_stroke_limits_into(packed_constants(platform), state.packed(), out, at_min, at_max) != LIMITS_PROJECTED:
+        if (
+            enforce_stroke_limits_into(packed_constants(platform), state.packed(), out, at_min, at_max)
+            != LIMITS_PROJECTED
+        ):
             continue
         projected = PlatformState.from_packed(out)
         lengths, _ = reference.legs_and_condition(projected.position, projected.rotation)
@@ -72,7 +84,9 @@ def test_the_projection_lands_on_the_limit_and_stops_the_legs_there():
         stopped = (at_max & (J @ before > 0)) | (at_min & (J @ before < 0))
         assert np.all(np.abs((J @ twist)[stopped]) < 1e-12 * max(1.0, np.abs(before).max()))
         # The change of twist is M^-1 J_L^T lambda: M times it lies in the span of the stopped legs' rows.
-        terms = dynamics_terms(platform, projected.position, projected.rotation, projected.velocity, projected.angular_velocity)
+        terms = dynamics_terms(
+            platform, projected.position, projected.rotation, projected.velocity, projected.angular_velocity
+        )
         change = terms.mass_matrix @ (twist - before)
         rows = J[stopped]
         fitted, *_ = np.linalg.lstsq(rows.T, change, rcond=None) if len(rows) else (np.zeros(0),)

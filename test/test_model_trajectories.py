@@ -19,7 +19,9 @@ START_ROTATION = Rotation.from_rotvec([0.05, 0.02, -0.1]).as_matrix()
 TRAJECTORIES = {
     "section-IV": PaperSectionIV(HOME),
     "sinusoid": PaperSinusoid(HOME),
-    "quintic": QuinticMove(HOME + [0.003, 0, 0], START_ROTATION, HOME + [0.01, -0.02, 0.015], END_ROTATION, duration=0.8, start_time=0.1),
+    "quintic": QuinticMove(
+        HOME + [0.003, 0, 0], START_ROTATION, HOME + [0.01, -0.02, 0.015], END_ROTATION, duration=0.8, start_time=0.1
+    ),
 }
 
 
@@ -44,7 +46,9 @@ def test_derivatives_match_finite_differences_of_the_pose(name):
     # Fourth-order first and second central differences; the motions vary on a ~1 s scale, so the
     # truncation (~h^4) and rounding (~eps * 0.4 m / h^2 ~ 1e-10) both stay below 1e-8.
     velocity = (8 * (position(h) - position(-h)) - (position(2 * h) - position(-2 * h))) / (12 * h)
-    acceleration = (-position(2 * h) + 16 * position(h) - 30 * position(0) + 16 * position(-h) - position(-2 * h)) / (12 * h * h)
+    acceleration = (-position(2 * h) + 16 * position(h) - 30 * position(0) + 16 * position(-h) - position(-2 * h)) / (
+        12 * h * h
+    )
     assert_allclose(s.velocity, velocity, rtol=0, atol=1e-10)
     assert_allclose(s.acceleration, acceleration, rtol=0, atol=1e-7)
 
@@ -56,7 +60,9 @@ def test_derivatives_match_finite_differences_of_the_pose(name):
     assert_allclose(s.angular_velocity, angular_velocity, rtol=0, atol=1e-9)
     assert_allclose(s.angular_acceleration, angular_acceleration, rtol=0, atol=1e-6)
     # The rotations are rotations.
-    assert_allclose(np.swapaxes(s.rotation, -1, -2) @ s.rotation, np.broadcast_to(np.eye(3), s.rotation.shape), atol=1e-14)
+    assert_allclose(
+        np.swapaxes(s.rotation, -1, -2) @ s.rotation, np.broadcast_to(np.eye(3), s.rotation.shape), atol=1e-14
+    )
 
 
 def test_section_iv_is_the_papers_cubic():

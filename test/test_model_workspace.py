@@ -30,8 +30,11 @@ def test_reachable_is_what_the_reference_says(workspace):
     lengths, condition = reference.legs_and_conditions(points, np.broadcast_to(np.eye(3), (len(points), 3, 3)))
     contract = reference.CONTRACT
     above = points[:, 2] > np.max(contract.base_points[:, 2] - contract.platform_points[:, 2])
-    expected = (np.all((lengths >= contract.min_length) & (lengths <= contract.max_length), axis=1)
-                & (condition <= workspace.max_condition) & above)  # fmt: skip
+    expected = (
+        np.all((lengths >= contract.min_length) & (lengths <= contract.max_length), axis=1)
+        & (condition <= workspace.max_condition)
+        & above
+    )
     assert expected.sum() > 1000
     np.testing.assert_array_equal(workspace.reachable.reshape(-1), expected)
     np.testing.assert_allclose(workspace.condition.reshape(-1)[expected], condition[expected], rtol=1e-9)
@@ -57,16 +60,20 @@ def test_the_holding_forces_are_those_of_virtual_work(workspace):
 
 def test_home_is_inside_and_a_tighter_stroke_shrinks_the_region(workspace):
     platform = paper_platform()
-    home = [int(np.argmin(np.abs(axis - platform.home_position[n]))) for n, axis in
-            enumerate((workspace.x, workspace.y, workspace.z))]  # fmt: skip
+    home = [
+        int(np.argmin(np.abs(axis - platform.home_position[n])))
+        for n, axis in enumerate((workspace.x, workspace.y, workspace.z))
+    ]
     assert workspace.reachable[tuple(home)]
     lows, highs = workspace.extent().T
     assert np.all(lows < platform.home_position) and np.all(platform.home_position < highs)
     tighter = constant_orientation_workspace(platform.replace(max_leg_length=0.38), step=STEP)
     assert tighter.volume < workspace.volume
+
     # Both grids are aligned on home with one step: their points are nodes of one lattice.
     def nodes(w):
         return {tuple(n) for n in np.round((w.points() - platform.home_position) / STEP).astype(int)}
+
     assert nodes(tighter) < nodes(workspace)
 
 

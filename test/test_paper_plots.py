@@ -33,7 +33,12 @@ def _leg_lines(ax) -> dict[int, object]:
 def _section4():
     platform = paper_platform()
     sample = PaperSectionIV(platform.home_position)(TIMES)
-    return platform, sample, leg_lengths(platform, sample.position, sample.rotation), inverse_dynamics(platform, *sample)
+    return (
+        platform,
+        sample,
+        leg_lengths(platform, sample.position, sample.rotation),
+        inverse_dynamics(platform, *sample),
+    )
 
 
 def test_the_paper_platform_has_the_mirror_pairs_the_tests_assume():
@@ -122,8 +127,13 @@ def test_errors_on_a_log_axis_sit_on_a_labelled_floor():
     assert "Jing & Li" in figure._suptitle.get_text() and "Sec. IV" in figure._suptitle.get_text()
 
 
-@pytest.mark.parametrize("groups, text", [([[0, 1], [2, 5], [3, 4]], "legs 1 = 2, 3 = 6, 4 = 5"),
-                                          ([[0], [1], [2], [3], [4], [5]], ""),
-                                          ([[0, 1, 2, 3, 4, 5]], "all 6 legs")])  # fmt: skip
+@pytest.mark.parametrize(
+    "groups, text",
+    [
+        ([[0, 1], [2, 5], [3, 4]], "legs 1 = 2, 3 = 6, 4 = 5"),
+        ([[0], [1], [2], [3], [4], [5]], ""),
+        ([[0, 1, 2, 3, 4, 5]], "all 6 legs"),
+    ],
+)
 def test_describe_groups(groups, text):
     assert plot_style.describe_groups(groups) == text

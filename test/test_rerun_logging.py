@@ -30,10 +30,14 @@ def lockstep_run(steps: int, seed: int):
 
 
 @settings(max_examples=200, deadline=None)
-@given(seed=st.integers(0, 2**32 - 1), steps=st.integers(2, 60), lag=st.integers(-8, 8),
-       jitter=st.integers(0, 4), lost=st.sets(st.integers(2, 59), max_size=5))  # fmt: skip
-def test_a_command_is_placed_at_the_step_it_was_applied_over_whatever_the_arrival_order(seed, steps, lag, jitter,
-                                                                                       lost):  # fmt: skip
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    steps=st.integers(2, 60),
+    lag=st.integers(-8, 8),
+    jitter=st.integers(0, 4),
+    lost=st.sets(st.integers(2, 59), max_size=5),
+)
+def test_a_command_is_placed_at_the_step_it_was_applied_over_whatever_the_arrival_order(seed, steps, lag, jitter, lost):
     """Each topic keeps its own order; between them any interleaving (a command up to 8 states early
     or late, with jitter), and some joint states lost after the first two (the step is learnt from
     two consecutive ones). Every placement is right, and every command whose joint state arrived is
@@ -45,8 +49,10 @@ def test_a_command_is_placed_at_the_step_it_was_applied_over_whatever_the_arriva
     arrivals.sort(key=lambda a: (a[0], a[1]))
     # Per-topic order must hold (DDS keeps a writer's order): sort each topic's events back in order.
     events = [e for *_, e in arrivals]
-    order = {"command": iter(sorted(k for kind, k in events if kind == "command")),
-             "joint": iter(sorted(k for kind, k in events if kind == "joint"))}
+    order = {
+        "command": iter(sorted(k for kind, k in events if kind == "command")),
+        "joint": iter(sorted(k for kind, k in events if kind == "joint")),
+    }
     events = [(kind, next(order[kind])) for kind, _ in events]
     placer, placed = CommandPlacer(MAX_FORCE), []
     for kind, k in events:
@@ -136,8 +142,9 @@ def test_pose_and_twist_series_are_in_the_documented_units(recording):
     platform = paper_platform()
     angle = np.radians(5.0)
     rotation = np.array([[1, 0, 0], [0, np.cos(angle), -np.sin(angle)], [0, np.sin(angle), np.cos(angle)]])  # about x
-    rerun_logging.log_state(np.timedelta64(7, "ms"), platform.home_position, rotation, platform=platform,
-                            recording=stream)  # fmt: skip
+    rerun_logging.log_state(
+        np.timedelta64(7, "ms"), platform.home_position, rotation, platform=platform, recording=stream
+    )
     rerun_logging.log_twist(np.timedelta64(7, "ms"), [0.1, 0.0, 0.0], [0.0, 0.0, np.pi], recording=stream)
     stream.flush()
     stream.disconnect()
@@ -158,17 +165,21 @@ def test_forces_are_drawn_to_the_scale_of_the_forces_present_and_the_legend_says
     small = np.array([3.9, 2.5, -1.0, 0.0, 2.0, 3.0])  # largest 3.9 N: scale 5 N
     large = np.array([12.0, 2.5, -1.0, 0.0, 2.0, 3.0])  # 12 N: scale 20 N
     for k, forces in enumerate((small, small, large)):
-        rerun_logging.log_state(0.1 * k, platform.home_position, rotation, forces=forces, platform=platform,
-                                recording=stream)  # fmt: skip
+        rerun_logging.log_state(
+            0.1 * k, platform.home_position, rotation, forces=forces, platform=platform, recording=stream
+        )
     given = rr.RecordingStream("test_rerun_logging_given")
     given_rrd = rrd.with_name("given.rrd")
     given.save(given_rrd)
-    rerun_logging.log_state(0.0, platform.home_position, rotation, forces=large, platform=platform,
-                            recording=given, force_scale=50.0)  # fmt: skip
+    rerun_logging.log_state(
+        0.0, platform.home_position, rotation, forces=large, platform=platform, recording=given, force_scale=50.0
+    )
     for s in (stream, given):
         s.flush()
         s.disconnect()
-    arrows = [np.linalg.norm(np.array(v, dtype=float), axis=1) for v in _logged(rrd, "/world/legs/force", "Arrows3D:vectors")]
+    arrows = [
+        np.linalg.norm(np.array(v, dtype=float), axis=1) for v in _logged(rrd, "/world/legs/force", "Arrows3D:vectors")
+    ]
     np.testing.assert_allclose(arrows[0], 0.1 * np.abs(small) / 5.0, rtol=1e-6)
     np.testing.assert_allclose(arrows[2], 0.1 * np.abs(large) / 20.0, rtol=1e-6)
     legends = _logged(rrd, "/world/legend", "Points3D:labels")
@@ -179,8 +190,11 @@ def test_forces_are_drawn_to_the_scale_of_the_forces_present_and_the_legend_says
     red, blue = colours[0] >> 24 & 0xFF, colours[0] >> 8 & 0xFF
     assert red[3] == blue[3] == 150
     assert red[0] > red[1] > 150 and blue[2] > 150 and red[2] < 150
-    np.testing.assert_allclose(np.linalg.norm(np.array(_logged(given_rrd, "/world/legs/force", "Arrows3D:vectors")[0],
-                                                        dtype=float), axis=1), 0.1 * np.abs(large) / 50.0, rtol=1e-6)  # fmt: skip
+    np.testing.assert_allclose(
+        np.linalg.norm(np.array(_logged(given_rrd, "/world/legs/force", "Arrows3D:vectors")[0], dtype=float), axis=1),
+        0.1 * np.abs(large) / 50.0,
+        rtol=1e-6,
+    )
     assert "= 50 N" in _logged(given_rrd, "/world/legend", "Points3D:labels")[0][0]
 
 
@@ -217,7 +231,8 @@ def _rows(rrd) -> dict:
         for name in batch.schema.names:
             if ":" in name:
                 rows.setdefault((chunk.entity_path, name), []).extend(
-                    (t, v) for t, v in zip(times, batch.column(name).to_pylist()) if v is not None)
+                    (t, v) for t, v in zip(times, batch.column(name).to_pylist()) if v is not None
+                )
     return rows
 
 
@@ -232,8 +247,19 @@ def test_a_batch_logs_the_rows_of_the_functions_for_one_state(tmp_path):
         lengths = rng.uniform(0.3, 0.4, 6) if k % 4 == 0 else None
         at_limit = rng.uniform(size=6) > 0.5 if k % 6 == 0 else None
         rotation = euler_to_matrix(rng.normal(0.0, 0.05, 3))
-        states.append((np.timedelta64(k * 5, "ms"), platform.home_position + rng.normal(0, 0.01, 3), rotation,
-                       lengths, forces, at_limit, rng.normal(size=3), rng.normal(size=3), rng.normal(size=6)))  # fmt: skip
+        states.append(
+            (
+                np.timedelta64(k * 5, "ms"),
+                platform.home_position + rng.normal(0, 0.01, 3),
+                rotation,
+                lengths,
+                forces,
+                at_limit,
+                rng.normal(size=3),
+                rng.normal(size=3),
+                rng.normal(size=6),
+            )
+        )
     one, batched = tmp_path / "one.rrd", tmp_path / "batched.rrd"
     streams = []
     for rrd in (one, batched):

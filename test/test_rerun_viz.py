@@ -42,7 +42,7 @@ def demo_run(tmp_path_factory):
         patch.setattr(demo, "run_demo", run_demo)
         patch.setattr(screenshot, "stop_rerun_server", stop_rerun_server)
         code = cli.main(["demo", "-o", str(out), "--no-feedforward"])
-    (results, files), = returned
+    ((results, files),) = returned
     assert len(results) == 1 and results[0].exit_codes == [0, 0, 0, 0, 0], results[0].failures()
     assert code == 0, (files.problems, printed.getvalue()[-3000:])
     return results[0], files, servers, printed.getvalue()
@@ -86,9 +86,16 @@ def test_demo_prints_its_stages_as_it_goes(demo_run):
     """A line per stage, with the seconds since the start, in the order the demo runs them."""
     *_, printed = demo_run
     stages = [(float(m.group(1)), m.group(2)) for m in re.finditer(r"^\[ *(\d+\.\d) s\] (.*)$", printed, re.MULTILINE)]
-    expected = ["starting the nodes, rerun_viz and a bag recorder", "nodes up; publishing the trajectory",
-                "reached t = ", "nodes stopped, exit codes [0, 0, 0, 0, 0]", "Rerun recording compacted",
-                "screenshot: opening the recording", "screenshot taken", "overview figure written"]  # fmt: skip
+    expected = [
+        "starting the nodes, rerun_viz and a bag recorder",
+        "nodes up; publishing the trajectory",
+        "reached t = ",
+        "nodes stopped, exit codes [0, 0, 0, 0, 0]",
+        "Rerun recording compacted",
+        "screenshot: opening the recording",
+        "screenshot taken",
+        "overview figure written",
+    ]
     found = []
     for fragment in expected:
         found.append(next(k for k, (_, text) in enumerate(stages) if fragment in text))
@@ -125,11 +132,24 @@ def test_rrd_holds_the_run(demo_run):
     data, static = _columns(rrd)
     assert {"/world/base/plate", "/world/base/hinges", "/world/platform/plate"} <= static
     entities = {entity for entity, _ in data}
-    assert {"/world/platform", "/world/legs", "/world/legs/force", "/plots/leg_lengths", "/plots/leg_forces",
-            "/world/desired", "/plots/tracking_error/position", "/world/paths/actual",
-            "/world/paths/desired", "/plots/pose/position", "/plots/pose/orientation", "/plots/leg_force_commands",
-            "/plots/velocity/linear/actual", "/plots/velocity/angular/actual", "/plots/velocity/linear/desired",
-            "/plots/velocity/angular/desired"} <= entities  # fmt: skip
+    assert {
+        "/world/platform",
+        "/world/legs",
+        "/world/legs/force",
+        "/plots/leg_lengths",
+        "/plots/leg_forces",
+        "/world/desired",
+        "/plots/tracking_error/position",
+        "/world/paths/actual",
+        "/world/paths/desired",
+        "/plots/pose/position",
+        "/plots/pose/orientation",
+        "/plots/leg_force_commands",
+        "/plots/velocity/linear/actual",
+        "/plots/velocity/angular/actual",
+        "/plots/velocity/linear/desired",
+        "/plots/velocity/angular/desired",
+    } <= entities
     platform = paper_platform()
     pose_t, translations = data[("/world/platform", "Transform3D:translation")]
     _, quaternions = data[("/world/platform", "Transform3D:quaternion")]
@@ -144,8 +164,12 @@ def test_rrd_holds_the_run(demo_run):
     # Nothing lost on the way: the demo logs at most VIEWER_RATE of 1 ms states, so one per 1/VIEWER_RATE.
     # A rerun_viz busy for longer than its queue holds would leave gaps (depth 100 did: 20-30 ms), and one
     # stopped before it had logged the run would end early.
-    for key in (("/world/platform", "Transform3D:translation"), ("/plots/leg_forces", "Scalars:scalars"),
-                ("/plots/leg_force_commands", "Scalars:scalars"), ("/world/desired", "Transform3D:translation")):
+    for key in (
+        ("/world/platform", "Transform3D:translation"),
+        ("/plots/leg_forces", "Scalars:scalars"),
+        ("/plots/leg_force_commands", "Scalars:scalars"),
+        ("/world/desired", "Transform3D:translation"),
+    ):
         times = np.array(sorted(t for t in data[key][0] if t <= seen[-1]))
         gaps = np.diff(times)
         assert gaps.max() <= round(1e9 / demo.VIEWER_RATE), (key[0], times[np.argmax(gaps)] * 1e-9, gaps.max())
@@ -218,8 +242,15 @@ TOP, BOTTOM, PLOTS_LEFT = 0.04, 0.965, 0.6
 def _plot_boxes(width: int, height: int) -> list[tuple[int, int, int, int]]:
     """The inner part of each of the four plot panels: below the tab bar, right of the legend."""
     row = (BOTTOM - TOP) / 4
-    return [(int(0.72 * width), int((TOP + (k + 0.2) * row) * height), int(0.98 * width),
-             int((TOP + (k + 0.9) * row) * height)) for k in range(4)]  # fmt: skip
+    return [
+        (
+            int(0.72 * width),
+            int((TOP + (k + 0.2) * row) * height),
+            int(0.98 * width),
+            int((TOP + (k + 0.9) * row) * height),
+        )
+        for k in range(4)
+    ]
 
 
 def test_web_viewer_shows_the_whole_run(demo_run):
@@ -241,7 +272,8 @@ def test_web_viewer_shows_the_whole_run(demo_run):
     assert recording["play_state"] == "following"  # the blueprint's: a recording opens at its end
     assert all(view["reports"] == [] for view in state["views"]), [v for v in state["views"] if v["reports"]]
     assert {"platform", "leg forces (N)", "leg lengths (mm)", "tracking error (mm, deg)"} <= {
-        view["name"] for view in state["views"] if view["visible"]}
+        view["name"] for view in state["views"] if view["visible"]
+    }
 
     image = Image.open(files.screenshot)
     width, height = image.size
@@ -259,8 +291,15 @@ def test_web_viewer_shows_the_whole_run(demo_run):
     legs = _leg_pixels(image, box, _leg_colours_at_end(data))
     rows, columns = np.nonzero(legs)
     assert rows.size >= 6 * 200, rows.size  # six legs, each hundreds of pixels long and a few wide
-    assert np.ptp(rows) >= 0.4 * legs.shape[0] and np.ptp(columns) >= 0.2 * legs.shape[1], (np.ptp(rows), np.ptp(columns), legs.shape)
-    plate = np.abs(np.asarray(image.convert("RGB").crop(box), dtype=int) - rerun_logging.PLATFORM_COLOR).max(axis=-1) <= COLOUR_TOLERANCE
+    assert np.ptp(rows) >= 0.4 * legs.shape[0] and np.ptp(columns) >= 0.2 * legs.shape[1], (
+        np.ptp(rows),
+        np.ptp(columns),
+        legs.shape,
+    )
+    plate = (
+        np.abs(np.asarray(image.convert("RGB").crop(box), dtype=int) - rerun_logging.PLATFORM_COLOR).max(axis=-1)
+        <= COLOUR_TOLERANCE
+    )
     assert np.count_nonzero(plate) >= 100, np.count_nonzero(plate)  # the platform's outline
 
 
@@ -345,10 +384,15 @@ def test_messages_lost_to_a_full_queue_are_counted_and_warned(tmp_path):
     try:
         node = ros.node("burst_probe")
         diagnostics = TopicLog(node, DiagnosticArray, "/diagnostics")
-        joints = node.create_publisher(JointState, "joint_states", QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE))
+        joints = node.create_publisher(
+            JointState, "joint_states", QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
+        )
         ros.add(node)
-        viz = processes.start("rerun_viz", {"output": "save", "rrd_path": str(tmp_path / "viz.rrd"), "queue_depth": 2},
-                              executable=BIN / "rerun_viz")  # fmt: skip
+        viz = processes.start(
+            "rerun_viz",
+            {"output": "save", "rrd_path": str(tmp_path / "viz.rrd"), "queue_depth": 2},
+            executable=BIN / "rerun_viz",
+        )
         wait_until(lambda: joints.get_subscription_count() or not viz.running(), STARTUP_TIMEOUT, "rerun_viz")
 
         def send(k: int) -> None:
@@ -383,8 +427,12 @@ def test_messages_lost_to_a_full_queue_are_counted_and_warned(tmp_path):
         assert viz.running(), viz.describe()
         assert int(values["messages_missed"]) > 0, values
         assert total() == before + burst + 1, (before, values)
-        warned = [s for a in diagnostics.snapshot() for s in a.status
-                  if s.hardware_id == "/rerun_viz" and s.level == DiagnosticStatus.WARN]  # fmt: skip
+        warned = [
+            s
+            for a in diagnostics.snapshot()
+            for s in a.status
+            if s.hardware_id == "/rerun_viz" and s.level == DiagnosticStatus.WARN
+        ]
         assert warned and "missed" in warned[0].message, warned
         assert "messages missed" in viz.output(), viz.output()[-2000:]
     finally:
@@ -407,9 +455,15 @@ def test_states_go_to_rerun_in_batches_and_none_waits_long(tmp_path):
     ros, rrd = RosSession(), tmp_path / "batched.rrd"
     try:
         # A live viewer's flush_period (to a file the default is longer, SAVE_FLUSH_AGE_S).
-        node = RerunVizNode(context=ros.context, parameter_overrides=[
-            Parameter("output", value="save"), Parameter("rrd_path", value=str(rrd)), Parameter("batch", value=3),
-            Parameter("flush_period", value=FLUSH_AGE_S)])
+        node = RerunVizNode(
+            context=ros.context,
+            parameter_overrides=[
+                Parameter("output", value="save"),
+                Parameter("rrd_path", value=str(rrd)),
+                Parameter("batch", value=3),
+                Parameter("flush_period", value=FLUSH_AGE_S),
+            ],
+        )
         on_pose = next(s for s in node.subscriptions if s.topic_name == "/platform/pose").callback
         home = paper_platform().home_position
         flushes = []
@@ -448,7 +502,16 @@ def test_a_live_view_of_a_realtime_loop_logs_every_state_it_promises(tmp_path):
     from geometry_msgs.msg import PoseStamped
     from sensor_msgs.msg import JointState
 
-    from ros_helpers import BIN, STARTUP_TIMEOUT, Processes, RosSession, TopicLog, stamp_ns, wait_until, warm_numba_cache
+    from ros_helpers import (
+        BIN,
+        STARTUP_TIMEOUT,
+        Processes,
+        RosSession,
+        TopicLog,
+        stamp_ns,
+        wait_until,
+        warm_numba_cache,
+    )
 
     warm_numba_cache()
     ros, processes, rrd = RosSession(), Processes(tmp_path), tmp_path / "live.rrd"
@@ -466,8 +529,14 @@ def test_a_live_view_of_a_realtime_loop_logs_every_state_it_promises(tmp_path):
         # The viewer last, as a user opens it on a running loop: it then finds the stream and the 1 kHz
         # topics of the simulator together (with the viewer first, slow discovery on a loaded machine
         # can show it the 1 kHz topics long enough before the stream that it takes them).
-        wait_until(lambda: any(s.name == "simulator: state" for a in diagnostics.snapshot() for s in a.status)
-                   or not simulator.running(), STARTUP_TIMEOUT, "the simulator's first status")
+        wait_until(
+            lambda: (
+                any(s.name == "simulator: state" for a in diagnostics.snapshot() for s in a.status)
+                or not simulator.running()
+            ),
+            STARTUP_TIMEOUT,
+            "the simulator's first status",
+        )
         viz = processes.start("rerun_viz", {"output": "save", "rrd_path": str(rrd)}, executable=BIN / "rerun_viz")
 
         def viewer() -> dict:
@@ -480,8 +549,11 @@ def test_a_live_view_of_a_realtime_loop_logs_every_state_it_promises(tmp_path):
 
         # The controller comes up last (it loads its kernels): from its first command on, 3 s more.
         # Each source is chosen once its publishers matched: the state's and the desired motion's apart.
-        wait_until(lambda: (viewer().get("source_desired") == viewer().get("source_state") == "viewer") or not viz.running(),
-                   STARTUP_TIMEOUT, f"rerun_viz taking the state and the desired motion:\n{viz.describe()}")
+        wait_until(
+            lambda: (viewer().get("source_desired") == viewer().get("source_state") == "viewer") or not viz.running(),
+            STARTUP_TIMEOUT,
+            f"rerun_viz taking the state and the desired motion:\n{viz.describe()}",
+        )
         assert viewer()["source_state"] == "viewer", viewer()
         start = max(logged_s(), 0.0)
         wait_until(lambda: logged_s() >= start + 3.0 or not viz.running(), 120.0, f"3 s logged:\n{viz.describe()}")
@@ -508,8 +580,11 @@ def test_a_live_view_of_a_realtime_loop_logs_every_state_it_promises(tmp_path):
     # every state; where it missed some, on the 1 ms grid inside its gap.
     index = np.searchsorted(published, times)
     seen = published[np.minimum(index, published.size - 1)] == times
-    in_probe_gap = (index > 0) & (index < published.size) & (published[np.minimum(index, published.size - 1)]
-                                                            - published[np.maximum(index - 1, 0)] > 1_000_000)
+    in_probe_gap = (
+        (index > 0)
+        & (index < published.size)
+        & (published[np.minimum(index, published.size - 1)] - published[np.maximum(index - 1, 0)] > 1_000_000)
+    )
     in_probe_gap |= times < published[0]  # before the probe's subscription matched
     assert np.all(seen | in_probe_gap), times[~(seen | in_probe_gap)][:5]
     print(f"{np.count_nonzero(seen)} of {times.size} logged states seen by the probe, the rest in its gaps")
@@ -554,15 +629,23 @@ def test_the_viewer_memory_stays_flat_over_a_long_run(tmp_path, monkeypatch):
     platform, rss, process = paper_platform(), [], psutil.Process()
     ros = RosSession()
     try:
-        node = RerunVizNode(context=ros.context, parameter_overrides=[Parameter("rrd_path", value=str(tmp_path / "long.rrd"))])
+        node = RerunVizNode(
+            context=ros.context, parameter_overrides=[Parameter("rrd_path", value=str(tmp_path / "long.rrd"))]
+        )
         receive = {s.topic_name.lstrip("/"): s.callback for s in node.subscriptions}
         states = conversions.StateMessages("base", "platform")
         minutes = 6
         for k in range(minutes * 60 * 100):
             t, clock[0] = k * 10_000_000, k * 0.01
             phase = 2 * np.pi * k * 0.01  # a 1 Hz circle of 5 mm: every state differs
-            x = np.concatenate([platform.home_position + [0.005 * np.cos(phase), 0.005 * np.sin(phase), 0.0],
-                                np.eye(3).ravel(), [-0.03 * np.sin(phase), 0.03 * np.cos(phase), 0.0], np.zeros(3)])
+            x = np.concatenate(
+                [
+                    platform.home_position + [0.005 * np.cos(phase), 0.005 * np.sin(phase), 0.0],
+                    np.eye(3).ravel(),
+                    [-0.03 * np.sin(phase), 0.03 * np.cos(phase), 0.0],
+                    np.zeros(3),
+                ]
+            )
             forces = np.full(6, 3.0) + 0.1 * np.sin(phase + np.arange(6))
             receive["viewer/platform/pose"](states.pose(x, t), {})
             receive["viewer/platform/twist"](states.twist(x, t), {})
@@ -581,8 +664,10 @@ def test_the_viewer_memory_stays_flat_over_a_long_run(tmp_path, monkeypatch):
     finally:
         ros.close()
     growth = rss[-1] - rss[1]
-    print(f"\nrerun_viz RSS by simulated minute (MB): {[round(v, 1) for v in rss]}; from minute 1 to {minutes}: "
-          f"{growth:+.2f} MB")
+    print(
+        f"\nrerun_viz RSS by simulated minute (MB): {[round(v, 1) for v in rss]}; from minute 1 to {minutes}: "
+        f"{growth:+.2f} MB"
+    )
     assert growth <= 3.0, rss
 
 
@@ -606,8 +691,12 @@ def _spawn_run(tmp_path, display: str | None):
     if display is not None:
         env["DISPLAY"] = display
     assert shutil.which("rerun", path=env["PATH"]) is None  # only the environment's own viewer can be found
-    code, _, stderr, seconds = run_command([BIN / "rerun_viz", "--ros-args", "-p", "output:=spawn",
-                                            "-p", f"url:=rerun+http://127.0.0.1:{port}/proxy"], timeout=90.0, env=env, cwd=tmp_path)
+    code, _, stderr, seconds = run_command(
+        [BIN / "rerun_viz", "--ros-args", "-p", "output:=spawn", "-p", f"url:=rerun+http://127.0.0.1:{port}/proxy"],
+        timeout=90.0,
+        env=env,
+        cwd=tmp_path,
+    )
     return code, stderr, seconds
 
 

@@ -11,8 +11,12 @@ from rclpy.node import Node
 from stewart_ros.ros import inverse_dynamics_node, rerun_viz_node, simulator_node, trajectory_publisher_node
 from stewart_ros.ros.parameter_files import parameter_file
 
-NODES = [("simulator", simulator_node), ("inverse_dynamics", inverse_dynamics_node),
-         ("trajectory_publisher", trajectory_publisher_node), ("rerun_viz", rerun_viz_node)]  # fmt: skip
+NODES = [
+    ("simulator", simulator_node),
+    ("inverse_dynamics", inverse_dynamics_node),
+    ("trajectory_publisher", trajectory_publisher_node),
+    ("rerun_viz", rerun_viz_node),
+]
 
 
 @pytest.mark.parametrize("name, module", NODES)
@@ -102,7 +106,9 @@ def test_msg_docs_parameter_tables_state_each_type_and_default(repo_root):
                 for name in names:
                     theirs = declared[other.group(1)][name]
                     assert (declared[node][name].default, _documented_type(declared[node][name])) == (
-                        theirs.default, _documented_type(theirs)), (node, name)
+                        theirs.default,
+                        _documented_type(theirs),
+                    ), (node, name)
                 continue
             shown = re.findall(r"`([^`]*)`", default_cell.split(" = ")[0])
             assert len(shown) in (1, len(names)), (node, names, default_cell)

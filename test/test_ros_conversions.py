@@ -21,8 +21,14 @@ from stewart_ros.ros.conversions import (
 
 floats = st.floats(allow_nan=True, allow_infinity=True, width=64)
 dimensions = st.lists(
-    st.builds(MultiArrayDimension, label=st.text(max_size=12), size=st.sampled_from([0, 1, 6, 7, 2**32 - 1]),
-              stride=st.integers(0, 2**32 - 1)), max_size=3)  # fmt: skip
+    st.builds(
+        MultiArrayDimension,
+        label=st.text(max_size=12),
+        size=st.sampled_from([0, 1, 6, 7, 2**32 - 1]),
+        stride=st.integers(0, 2**32 - 1),
+    ),
+    max_size=3,
+)
 
 
 @settings(max_examples=400, deadline=None)
@@ -41,7 +47,9 @@ def test_decoder_agrees_with_the_message_path(data, dims, offset):
         np.testing.assert_array_equal(leg_forces_from_cdr(serialize_message(message)), expected)
 
 
-@pytest.mark.parametrize("data", [b"", b"\x00\x01\x00\x00", b"\x00\x01\x00\x00\x05\x00\x00\x00", b"\x01\x02\x03\x04" * 8])
+@pytest.mark.parametrize(
+    "data", [b"", b"\x00\x01\x00\x00", b"\x00\x01\x00\x00\x05\x00\x00\x00", b"\x01\x02\x03\x04" * 8]
+)
 def test_garbage_is_refused(data):
     with pytest.raises(MessageError):
         leg_forces_from_cdr(data)
@@ -71,8 +79,12 @@ def same_as_rclpy(message, raw: bytes) -> None:
 
 
 @settings(max_examples=200, deadline=None)
-@given(position=st.lists(FINITE, min_size=3, max_size=3), rotation_vector=st.lists(st.floats(-3, 3), min_size=3,
-       max_size=3), stamp=STAMPS, frame=FRAMES)  # fmt: skip
+@given(
+    position=st.lists(FINITE, min_size=3, max_size=3),
+    rotation_vector=st.lists(st.floats(-3, 3), min_size=3, max_size=3),
+    stamp=STAMPS,
+    frame=FRAMES,
+)
 def test_serialized_pose_is_the_message(position, rotation_vector, stamp, frame):
     from stewart_ros.model.rotations import exp_so3
     from stewart_ros.ros.conversions import pose_stamped, pose_stamped_cdr
@@ -86,8 +98,9 @@ def test_serialized_pose_is_the_message(position, rotation_vector, stamp, frame)
 def test_serialized_twist_is_the_message(values, stamp, frame):
     from stewart_ros.ros.conversions import twist_stamped, twist_stamped_cdr
 
-    same_as_rclpy(twist_stamped(values[:3], values[3:], stamp, frame),
-                  twist_stamped_cdr(values[:3], values[3:], stamp, frame))  # fmt: skip
+    same_as_rclpy(
+        twist_stamped(values[:3], values[3:], stamp, frame), twist_stamped_cdr(values[:3], values[3:], stamp, frame)
+    )
 
 
 @settings(max_examples=200, deadline=None)
@@ -123,9 +136,12 @@ def mostly(good, bad):
 
 
 ANY_FLOAT = mostly(st.floats(-2, 2), floats)
-NEAR_UNIT = mostly(st.sampled_from([(0.0, 0.0, 0.0, 1.0), (0.0, 0.0, 0.0, 1.0005), (0.0, 0.6, 0.0, 0.8)]),
-                   st.sampled_from([(0.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.01), (1e300, 1e300, 0.0, 0.0),
-                                    (float("nan"), 0.0, 0.0, 1.0)]))  # fmt: skip
+NEAR_UNIT = mostly(
+    st.sampled_from([(0.0, 0.0, 0.0, 1.0), (0.0, 0.0, 0.0, 1.0005), (0.0, 0.6, 0.0, 0.8)]),
+    st.sampled_from(
+        [(0.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.01), (1e300, 1e300, 0.0, 0.0), (float("nan"), 0.0, 0.0, 1.0)]
+    ),
+)
 
 
 @st.composite
@@ -134,7 +150,10 @@ def trajectories(draw):
     point count, per-point counts of transforms/velocities/accelerations, times, values."""
     names = draw(mostly(st.just(["platform"]), st.sampled_from([[], ["leg_1"], ["platform", "platform"]])))
     message = MultiDOFJointTrajectory(joint_names=names)
-    message.header.stamp.sec, message.header.stamp.nanosec = draw(st.integers(0, 2**31 - 1)), draw(st.integers(0, 10**9 - 1))
+    message.header.stamp.sec, message.header.stamp.nanosec = (
+        draw(st.integers(0, 2**31 - 1)),
+        draw(st.integers(0, 10**9 - 1)),
+    )
     message.header.frame_id = draw(FRAMES)
     counts = draw(st.sampled_from([(1, 1, 1), (1, 0, 0), (1, 1, 0), (1, 0, 1)]))
     time = draw(mostly(st.integers(0, 10**9), st.integers(-(10**9), -1)))
@@ -150,7 +169,9 @@ def trajectories(draw):
 
         def twist() -> Twist:
             t = Twist()
-            t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z = (draw(ANY_FLOAT) for _ in range(6))
+            t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z = (
+                draw(ANY_FLOAT) for _ in range(6)
+            )
             return t
 
         point.transforms = [transform() for _ in range(c[0])]
@@ -176,8 +197,15 @@ def test_trajectory_decoder_agrees_with_the_message_path(message):
         return
     decoded = trajectory_from_cdr(raw)
     assert decoded.stamp_ns == expected.stamp_ns
-    for name in ("times_ns", "positions", "rotations", "velocities", "angular_velocities", "accelerations",
-                 "angular_accelerations"):  # fmt: skip
+    for name in (
+        "times_ns",
+        "positions",
+        "rotations",
+        "velocities",
+        "angular_velocities",
+        "accelerations",
+        "angular_accelerations",
+    ):
         np.testing.assert_array_equal(getattr(decoded, name), getattr(expected, name), err_msg=name)
 
 
@@ -266,10 +294,17 @@ def odometry_message(stamp, frame, child, position, quaternion, linear, angular)
 
 
 @settings(max_examples=300, deadline=None)
-@given(position=st.lists(FINITE, min_size=3, max_size=3), rotation_vector=st.lists(st.floats(-3, 3), min_size=3,
-       max_size=3), twist=st.lists(FINITE, min_size=6, max_size=6), stamp=STAMPS, frame=FRAMES, child=FRAMES)  # fmt: skip
-def test_serialized_odometry_is_the_message_with_the_twist_in_the_child_frame(position, rotation_vector, twist, stamp,
-                                                                              frame, child):
+@given(
+    position=st.lists(FINITE, min_size=3, max_size=3),
+    rotation_vector=st.lists(st.floats(-3, 3), min_size=3, max_size=3),
+    twist=st.lists(FINITE, min_size=6, max_size=6),
+    stamp=STAMPS,
+    frame=FRAMES,
+    child=FRAMES,
+)
+def test_serialized_odometry_is_the_message_with_the_twist_in_the_child_frame(
+    position, rotation_vector, twist, stamp, frame, child
+):
     """REP 105: the twist of an Odometry is in child_frame_id. The state's twist is in the base
     frame, so the message carries R^T v and R^T w."""
     from scipy.spatial.transform import Rotation
@@ -279,8 +314,9 @@ def test_serialized_odometry_is_the_message_with_the_twist_in_the_child_frame(po
     rotation = Rotation.from_rotvec(rotation_vector).as_matrix()
     x, y, z, w = Rotation.from_matrix(rotation).as_quat(canonical=True)
     velocity, angular_velocity = np.array(twist[:3]), np.array(twist[3:])
-    message = odometry_message(stamp, frame, child, position, [x, y, z, w], rotation.T @ velocity,
-                               rotation.T @ angular_velocity)  # fmt: skip
+    message = odometry_message(
+        stamp, frame, child, position, [x, y, z, w], rotation.T @ velocity, rotation.T @ angular_velocity
+    )
     raw = odometry_cdr(position, rotation, velocity, angular_velocity, stamp, frame, child)
     from nav_msgs.msg import Odometry
     from rclpy.serialization import deserialize_message
@@ -288,20 +324,35 @@ def test_serialized_odometry_is_the_message_with_the_twist_in_the_child_frame(po
     back = deserialize_message(raw, Odometry)
     assert len(raw) == len(serialize_message(message))
     assert (back.header, back.child_frame_id) == (message.header, message.child_frame_id)
-    got = [back.pose.pose.position.x, back.pose.pose.position.y, back.pose.pose.position.z, back.pose.pose.orientation.x,
-           back.pose.pose.orientation.y, back.pose.pose.orientation.z, back.pose.pose.orientation.w,
-           back.twist.twist.linear.x, back.twist.twist.linear.y, back.twist.twist.linear.z,
-           back.twist.twist.angular.x, back.twist.twist.angular.y, back.twist.twist.angular.z]  # fmt: skip
+    got = [
+        back.pose.pose.position.x,
+        back.pose.pose.position.y,
+        back.pose.pose.position.z,
+        back.pose.pose.orientation.x,
+        back.pose.pose.orientation.y,
+        back.pose.pose.orientation.z,
+        back.pose.pose.orientation.w,
+        back.twist.twist.linear.x,
+        back.twist.twist.linear.y,
+        back.twist.twist.linear.z,
+        back.twist.twist.angular.x,
+        back.twist.twist.angular.y,
+        back.twist.twist.angular.z,
+    ]
     want = [*position, x, y, z, w, *(rotation.T @ velocity), *(rotation.T @ angular_velocity)]
     np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
     assert not any(back.pose.covariance) and not any(back.twist.covariance)
 
 
 @settings(max_examples=400, deadline=None)
-@given(position=st.lists(st.one_of(FINITE, st.sampled_from([np.nan, np.inf])), min_size=3, max_size=3),
-       quaternion=st.lists(QUATERNION_PARTS, min_size=4, max_size=4),
-       twist=st.lists(st.one_of(FINITE, st.sampled_from([np.nan, -np.inf])), min_size=6, max_size=6), stamp=STAMPS,
-       frame=FRAMES, child=FRAMES)  # fmt: skip
+@given(
+    position=st.lists(st.one_of(FINITE, st.sampled_from([np.nan, np.inf])), min_size=3, max_size=3),
+    quaternion=st.lists(QUATERNION_PARTS, min_size=4, max_size=4),
+    twist=st.lists(st.one_of(FINITE, st.sampled_from([np.nan, -np.inf])), min_size=6, max_size=6),
+    stamp=STAMPS,
+    frame=FRAMES,
+    child=FRAMES,
+)
 def test_odometry_decoder_agrees_with_rclpys_message(position, quaternion, twist, stamp, frame, child):
     """The raw decoder against rclpy's own deserialisation of the same bytes: the same state (twist
     turned into the base frame) or a refusal where the contract refuses (not finite, quaternion norm
@@ -313,8 +364,12 @@ def test_odometry_decoder_agrees_with_rclpys_message(position, quaternion, twist
     raw = serialize_message(odometry_message(stamp, frame, child, position, quaternion, twist[:3], twist[3:]))
     q = np.array(quaternion, dtype=float)
     with np.errstate(invalid="ignore", over="ignore"):
-        acceptable = (np.all(np.isfinite(position)) and np.all(np.isfinite(twist)) and np.all(np.isfinite(q))
-                      and abs(np.linalg.norm(q) - 1.0) <= 1e-3)  # fmt: skip
+        acceptable = (
+            np.all(np.isfinite(position))
+            and np.all(np.isfinite(twist))
+            and np.all(np.isfinite(q))
+            and abs(np.linalg.norm(q) - 1.0) <= 1e-3
+        )
     if not acceptable:
         with pytest.raises(MessageError):
             odometry_from_cdr(raw)
@@ -329,8 +384,14 @@ def test_odometry_decoder_agrees_with_rclpys_message(position, quaternion, twist
 
 
 @settings(max_examples=200, deadline=None)
-@given(position=st.lists(FINITE, min_size=3, max_size=3), rotation_vector=st.lists(st.floats(-3, 3), min_size=3,
-       max_size=3), twist=st.lists(FINITE, min_size=6, max_size=6), stamp=STAMPS, frame=FRAMES, child=FRAMES)  # fmt: skip
+@given(
+    position=st.lists(FINITE, min_size=3, max_size=3),
+    rotation_vector=st.lists(st.floats(-3, 3), min_size=3, max_size=3),
+    twist=st.lists(FINITE, min_size=6, max_size=6),
+    stamp=STAMPS,
+    frame=FRAMES,
+    child=FRAMES,
+)
 def test_the_simulators_message_templates_are_the_messages(position, rotation_vector, twist, stamp, frame, child):
     """StateMessages (the simulator's packing for fixed frames) against rclpy reading the bytes back
     as the messages the general functions build."""
@@ -349,16 +410,23 @@ def test_the_simulators_message_templates_are_the_messages(position, rotation_ve
     got = deserialize_message(messages.odometry(x, stamp), Odometry)
     want = deserialize_message(odometry_cdr(position, rotation, twist[:3], twist[3:], stamp, frame, child), Odometry)
     assert (got.header, got.child_frame_id) == (want.header, want.child_frame_id)
-    np.testing.assert_allclose([got.pose.pose.orientation.w, got.twist.twist.linear.x, got.twist.twist.angular.z],
-                               [want.pose.pose.orientation.w, want.twist.twist.linear.x, want.twist.twist.angular.z],
-                               rtol=1e-12, atol=1e-12)  # fmt: skip
+    np.testing.assert_allclose(
+        [got.pose.pose.orientation.w, got.twist.twist.linear.x, got.twist.twist.angular.z],
+        [want.pose.pose.orientation.w, want.twist.twist.linear.x, want.twist.twist.angular.z],
+        rtol=1e-12,
+        atol=1e-12,
+    )
 
 
 @settings(max_examples=300, deadline=None)
-@given(position=st.lists(st.one_of(FINITE, st.sampled_from([np.nan, np.inf])), min_size=3, max_size=3),
-       quaternion=st.lists(QUATERNION_PARTS, min_size=4, max_size=4),
-       twist=st.lists(st.one_of(FINITE, st.sampled_from([np.nan, -np.inf])), min_size=6, max_size=6), stamp=STAMPS,
-       frame=FRAMES, child=FRAMES)  # fmt: skip
+@given(
+    position=st.lists(st.one_of(FINITE, st.sampled_from([np.nan, np.inf])), min_size=3, max_size=3),
+    quaternion=st.lists(QUATERNION_PARTS, min_size=4, max_size=4),
+    twist=st.lists(st.one_of(FINITE, st.sampled_from([np.nan, -np.inf])), min_size=6, max_size=6),
+    stamp=STAMPS,
+    frame=FRAMES,
+    child=FRAMES,
+)
 def test_the_fast_odometry_decoder_agrees_with_the_general_one(position, quaternion, twist, stamp, frame, child):
     from stewart_ros.ros.conversions import MessageError, odometry_from_cdr, odometry_state_from_cdr
 
@@ -371,8 +439,9 @@ def test_the_fast_odometry_decoder_agrees_with_the_general_one(position, quatern
         return
     stamp_ns, got_frame, state = odometry_state_from_cdr(raw)
     assert (stamp_ns, got_frame) == general[:2]
-    np.testing.assert_allclose(state, np.concatenate([general[3], general[4].ravel(), general[5], general[6]]),
-                               rtol=1e-12, atol=1e-12)  # fmt: skip
+    np.testing.assert_allclose(
+        state, np.concatenate([general[3], general[4].ravel(), general[5], general[6]]), rtol=1e-12, atol=1e-12
+    )
     for cut in (len(raw) - 1, len(raw) // 2, 20):  # truncated: refused, as the general decoder does
         with pytest.raises(MessageError):
             odometry_state_from_cdr(raw[:cut])
@@ -382,10 +451,13 @@ def test_the_fast_odometry_decoder_agrees_with_the_general_one(position, quatern
 
 
 @settings(max_examples=300, deadline=None)
-@given(position=st.lists(st.one_of(FINITE, st.sampled_from([np.nan, np.inf])), min_size=3, max_size=3),
-       quaternion=st.lists(QUATERNION_PARTS, min_size=4, max_size=4),
-       twist=st.lists(st.one_of(FINITE, st.sampled_from([np.nan, -np.inf])), min_size=6, max_size=6), stamp=STAMPS,
-       frame=FRAMES)  # fmt: skip
+@given(
+    position=st.lists(st.one_of(FINITE, st.sampled_from([np.nan, np.inf])), min_size=3, max_size=3),
+    quaternion=st.lists(QUATERNION_PARTS, min_size=4, max_size=4),
+    twist=st.lists(st.one_of(FINITE, st.sampled_from([np.nan, -np.inf])), min_size=6, max_size=6),
+    stamp=STAMPS,
+    frame=FRAMES,
+)
 def test_the_stamped_state_decoders_agree_with_the_message_path(position, quaternion, twist, stamp, frame):
     """pose_stamped_from_cdr and twist_stamped_from_cdr against rclpy's message of the same bytes
     through pose_to_arrays and twist_to_arrays: the same arrays, or a refusal of both."""
@@ -408,8 +480,10 @@ def test_the_stamped_state_decoders_agree_with_the_message_path(position, quater
     twisted = TwistStamped(header=pose.header)
     t = twisted.twist
     t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z = (float(v) for v in twist)
-    for message, decode, reference in ((pose, pose_stamped_from_cdr, lambda m: pose_to_arrays(m.pose)),
-                                       (twisted, twist_stamped_from_cdr, lambda m: twist_to_arrays(m.twist))):  # fmt: skip
+    for message, decode, reference in (
+        (pose, pose_stamped_from_cdr, lambda m: pose_to_arrays(m.pose)),
+        (twisted, twist_stamped_from_cdr, lambda m: twist_to_arrays(m.twist)),
+    ):
         raw = serialize_message(message)
         try:
             expected = reference(deserialize_message(raw, type(message)))
@@ -427,9 +501,12 @@ def test_the_stamped_state_decoders_agree_with_the_message_path(position, quater
 
 
 @settings(max_examples=300, deadline=None)
-@given(names=st.one_of(st.just([f"leg_{i}" for i in range(1, 7)]), st.lists(FRAMES, max_size=7)),
-       arrays=st.tuples(*[st.lists(st.one_of(FINITE, st.sampled_from([np.nan, np.inf])), max_size=8)] * 3),
-       stamp=STAMPS, frame=st.one_of(st.just(""), FRAMES))  # fmt: skip
+@given(
+    names=st.one_of(st.just([f"leg_{i}" for i in range(1, 7)]), st.lists(FRAMES, max_size=7)),
+    arrays=st.tuples(*[st.lists(st.one_of(FINITE, st.sampled_from([np.nan, np.inf])), max_size=8)] * 3),
+    stamp=STAMPS,
+    frame=st.one_of(st.just(""), FRAMES),
+)
 def test_the_joint_state_decoder_agrees_with_rclpys_message(names, arrays, stamp, frame):
     from rclpy.serialization import deserialize_message
     from sensor_msgs.msg import JointState

@@ -22,7 +22,17 @@ from stewart_ros.model.rotations import rotation_angle_between
 from stewart_ros.ros.conversions import quaternion_xyzw_to_matrix
 from stewart_ros.ros.session import acknowledged
 
-from ros_helpers import PROMPT_EXIT_S, REPO_ROOT, STARTUP_TIMEOUT, NodeProcess, TopicLog, pose_arrays, stamp_ns, wait_for_graph, warm_numba_cache
+from ros_helpers import (
+    PROMPT_EXIT_S,
+    REPO_ROOT,
+    STARTUP_TIMEOUT,
+    NodeProcess,
+    TopicLog,
+    pose_arrays,
+    stamp_ns,
+    wait_for_graph,
+    warm_numba_cache,
+)
 
 MS = 1_000_000  # ns
 PUSH_N, PUSH_S = 2.0, 0.05
@@ -33,8 +43,11 @@ def compiled_kernels():
     warm_numba_cache()
 
 
-@pytest.mark.parametrize("example, stop", [("leg_space_pd.py", signal.SIGINT), ("pose_space_pd.py", signal.SIGTERM)],
-                         ids=["leg_space_pd-SIGINT", "pose_space_pd-SIGTERM"])
+@pytest.mark.parametrize(
+    "example, stop",
+    [("leg_space_pd.py", signal.SIGINT), ("pose_space_pd.py", signal.SIGTERM)],
+    ids=["leg_space_pd-SIGINT", "pose_space_pd-SIGTERM"],
+)
 def test_an_example_controller_holds_the_platform_and_recovers_from_a_push(example, stop, ros, processes):
     home = paper_platform().home_position
     observer = ros.node("example_observer")
@@ -46,9 +59,12 @@ def test_an_example_controller_holds_the_platform_and_recovers_from_a_push(examp
     controller = NodeProcess([sys.executable, REPO_ROOT / "examples" / example], processes.log_dir / f"{example}.log")
     processes.started.append(controller)  # stopped with the simulator, whatever happens here
     try:
-        poses.wait_for(lambda m: stamp_ns(m.header.stamp) >= 300 * MS, 120.0, what=f"0.3 s of simulation under {example}")
-        wait_for_graph(observer, lambda n: wrenches.get_subscription_count() >= 1, "the simulator's wrench subscription",
-                       processes)  # fmt: skip
+        poses.wait_for(
+            lambda m: stamp_ns(m.header.stamp) >= 300 * MS, 120.0, what=f"0.3 s of simulation under {example}"
+        )
+        wait_for_graph(
+            observer, lambda n: wrenches.get_subscription_count() >= 1, "the simulator's wrench subscription", processes
+        )
         pushed_at = stamp_ns(poses.latest().header.stamp)
         push = WrenchStamped()
         push.header.frame_id = "base"
@@ -65,8 +81,10 @@ def test_an_example_controller_holds_the_platform_and_recovers_from_a_push(examp
     held = (stamps >= 100 * MS) & (stamps <= pushed_at)
     after = stamps > pushed_at
     settled = stamps >= pushed_at + 1000 * MS
-    print(f"{example}: held to {np.abs(offset[held]).max() * 1e3:.2e} mm, pushed {offset[after, 0].max() * 1e3:.3f} mm "
-          f"along x, after 1 s {np.abs(offset[settled]).max() * 1e3:.2e} mm, {tilt[settled].max():.2e} deg")
+    print(
+        f"{example}: held to {np.abs(offset[held]).max() * 1e3:.2e} mm, pushed {offset[after, 0].max() * 1e3:.3f} mm "
+        f"along x, after 1 s {np.abs(offset[settled]).max() * 1e3:.2e} mm, {tilt[settled].max():.2e} deg"
+    )
     assert np.all(np.diff(stamps) == MS)  # one period per command: it answered every state once
     assert np.abs(offset[held]).max() < 1e-4 and tilt[held].max() < 0.01  # holds home to 0.1 mm, 0.01 deg
     assert offset[after, 0].max() > 3e-4  # the push moved it along +x ...

@@ -96,7 +96,11 @@ class LossyLink:
             return f"ip netns add failed: {done.stderr.strip()}"
         try:
             link = LossyLink()
-            link.namespace, link.root_device, link.ns_device = probe, f"stwpr{os.getpid() % 10000}", f"stwpc{os.getpid() % 10000}"
+            link.namespace, link.root_device, link.ns_device = (
+                probe,
+                f"stwpr{os.getpid() % 10000}",
+                f"stwpc{os.getpid() % 10000}",
+            )
             try:
                 link._create()
                 link.set_loss(20.0)
@@ -126,10 +130,12 @@ class LossyLink:
         self._check(self._in_ns("ip", "link", "set", self.ns_device, "up"))
         self._check(self._in_ns("ip", "link", "set", "lo", "up"))
         for device, wrap in ((self.root_device, list), (self.ns_device, lambda c: self._in_ns(*c))):
-            for command in (["tc", "qdisc", "add", "dev", device, "root", "handle", "1:", "htb", "default", "10"],
-                            ["tc", "class", "add", "dev", device, "parent", "1:", "classid", "1:10", "htb", "rate", "10gbit"],
-                            ["tc", "class", "add", "dev", device, "parent", "1:", "classid", "1:20", "htb", "rate", "8bit"],
-                            ["tc", "qdisc", "add", "dev", device, "parent", "1:20", "handle", "20:", "pfifo", "limit", "0"]):  # fmt: skip
+            for command in (
+                ["tc", "qdisc", "add", "dev", device, "root", "handle", "1:", "htb", "default", "10"],
+                ["tc", "class", "add", "dev", device, "parent", "1:", "classid", "1:10", "htb", "rate", "10gbit"],
+                ["tc", "class", "add", "dev", device, "parent", "1:", "classid", "1:20", "htb", "rate", "8bit"],
+                ["tc", "qdisc", "add", "dev", device, "parent", "1:20", "handle", "20:", "pfifo", "limit", "0"],
+            ):
                 self._check(wrap(command))
 
     def __enter__(self) -> "LossyLink":
@@ -148,10 +154,31 @@ class LossyLink:
             if percent > 0:
                 # A = random u32; A > threshold: the drop class (-1 = the filter's flowid), else no match.
                 threshold = min(int((1 - percent / 100) * 2**32), 2**32 - 1)
-                code = "1,6 0 0 4294967295" if percent >= 100 else \
-                    f"4,32 0 0 4294963256,37 0 1 {threshold},6 0 0 4294967295,6 0 0 0"  # fmt: skip
-                self._check(wrap(["tc", "filter", "add", "dev", device, "parent", "1:", "prio", "1", "bpf",
-                                  "bytecode", code, "flowid", "1:20"]))  # fmt: skip
+                code = (
+                    "1,6 0 0 4294967295"
+                    if percent >= 100
+                    else f"4,32 0 0 4294963256,37 0 1 {threshold},6 0 0 4294967295,6 0 0 0"
+                )
+                self._check(
+                    wrap(
+                        [
+                            "tc",
+                            "filter",
+                            "add",
+                            "dev",
+                            device,
+                            "parent",
+                            "1:",
+                            "prio",
+                            "1",
+                            "bpf",
+                            "bytecode",
+                            code,
+                            "flowid",
+                            "1:20",
+                        ]
+                    )
+                )
             self.loss[device] = percent
 
     def dropped(self) -> dict[str, tuple[int, int]]:
@@ -187,6 +214,8 @@ def netns():
     from conftest import require
 
     require("netns", LossyLink.unavailable() if sys.platform.startswith("linux") else "Linux only")
+
+
 LOSSY_SECONDS = 5.0  # s of wall time at 20 % loss
 # s of 100 % loss: longer than the 1 s period of /diagnostics, which is all the simulator publishes
 # (test_short_outage_... below is the short case, reported only by a status at the change of level).
@@ -250,9 +279,16 @@ class LinkPhases:
         poses = self.observer.poses.snapshot(pose)
         errors = position_errors(poses, self.target)
         stale = [s for s in self.observer.status_values(SIM_STATUS, diag) if s.values.get("stale_commands") == "True"]
-        phase = dict(label=label, joint=joint, pose=pose, diag=diag, errors=errors,
-                     stamps=np.array([stamp_ns(m.header.stamp) for m in poses], dtype=np.int64),
-                     stale=stale_runs(self.observer.joints.snapshot(), joint), stale_statuses=stale)  # fmt: skip
+        phase = dict(
+            label=label,
+            joint=joint,
+            pose=pose,
+            diag=diag,
+            errors=errors,
+            stamps=np.array([stamp_ns(m.header.stamp) for m in poses], dtype=np.int64),
+            stale=stale_runs(self.observer.joints.snapshot(), joint),
+            stale_statuses=stale,
+        )
         self.phases.append(phase)
         return phase
 
@@ -260,10 +296,12 @@ class LinkPhases:
         lines = []
         for p in self.phases:
             e = p["errors"]
-            lines.append(f"  {p['label']:34s}: {e.size} states, position error median {np.median(e) * 1e3:.3f} mm, "
-                         f"max {e.max() * 1e3:.2f} mm; {len(p['stale'])} stale episode(s) "
-                         f"{episodes_ms(p['stale'])[:12]} ms (simulation time); {len(p['stale_statuses'])} "
-                         f"status(es) reporting stale_commands")  # fmt: skip
+            lines.append(
+                f"  {p['label']:34s}: {e.size} states, position error median {np.median(e) * 1e3:.3f} mm, "
+                f"max {e.max() * 1e3:.2f} mm; {len(p['stale'])} stale episode(s) "
+                f"{episodes_ms(p['stale'])[:12]} ms (simulation time); {len(p['stale_statuses'])} "
+                f"status(es) reporting stale_commands"
+            )
         return "\n".join(lines)
 
 
@@ -275,7 +313,9 @@ def test_lossy_link_between_namespaces_outage_reported_and_tracking_recovers(net
     observer = Observer(ros)
     observer.start()
     with LossyLink() as link:
-        simulator = NodeProcess(node_command("simulator", REALTIME), tmp_path / "simulator.log", link.root_environment())
+        simulator = NodeProcess(
+            node_command("simulator", REALTIME), tmp_path / "simulator.log", link.root_environment()
+        )
         controller = link.node("inverse_dynamics", CONTROLLER, tmp_path / "inverse_dynamics.log")
         processes.started += [simulator, controller]
         alive = [simulator, controller]
@@ -290,21 +330,33 @@ def test_lossy_link_between_namespaces_outage_reported_and_tracking_recovers(net
         tracked = observer.tracking_index(home, restored, RECOVERY_TIMEOUT, alive)
         after = observer.joints.snapshot(outage["joint"])
         outage_stale = stale_runs(after)
-        status = wait_for_status(observer.diagnostics, SIM_STATUS, lambda s: s.values.get("stale_commands") == "True",
-                                 30.0, outage["diag"], "a status reporting the outage's stale commands")  # fmt: skip
+        status = wait_for_status(
+            observer.diagnostics,
+            SIM_STATUS,
+            lambda s: s.values.get("stale_commands") == "True",
+            30.0,
+            outage["diag"],
+            "a status reporting the outage's stale commands",
+        )
     assert all(p.running() for p in alive), "\n".join(p.describe() for p in alive)
 
     def loss_text(counts):
-        return ", ".join(f"{'to the controller' if d == link.root_device else 'to the simulator'} "
-                         f"{dropped / max(passed + dropped, 1) * 100:.1f}% of {passed + dropped} packets"
-                         for d, (passed, dropped) in counts.items())  # fmt: skip
+        return ", ".join(
+            f"{'to the controller' if d == link.root_device else 'to the simulator'} "
+            f"{dropped / max(passed + dropped, 1) * 100:.1f}% of {passed + dropped} packets"
+            for d, (passed, dropped) in counts.items()
+        )
 
-    print("\nlossy link between network namespaces (loss by a BPF classifier; no added delay: no netem in this kernel):")
+    print(
+        "\nlossy link between network namespaces (loss by a BPF classifier; no added delay: no netem in this kernel):"
+    )
     print(phases.text())
     print(f"  20% phase, measured loss: {loss_text(lossy_counts)}")
-    print(f"  outage: stale episodes from its start {episodes_ms(outage_stale)[:5]} ms; reported as {status.message!r}; "
-          f"link clean again: within {TRACKING * 1e3:g} mm for {TRACKED} states after "
-          f"{observer.poses.arrivals[tracked] - restored_wall:.1f} s (wall)")
+    print(
+        f"  outage: stale episodes from its start {episodes_ms(outage_stale)[:5]} ms; reported as {status.message!r}; "
+        f"link clean again: within {TRACKING * 1e3:g} mm for {TRACKED} states after "
+        f"{observer.poses.arrivals[tracked] - restored_wall:.1f} s (wall)"
+    )
     # The loss was real in both directions (the classifier dropped 13-15 % of what it saw at a setting
     # of 20 %: it also sees discovery and heartbeat traffic), and the platform held through it.
     for device, (passed, dropped) in lossy_counts.items():
@@ -325,12 +377,16 @@ def test_loop_holds_the_platform_with_1_percent_packet_loss(netns, ros, processe
     observer = Observer(ros)
     observer.start()
     with LossyLink() as link:
-        simulator = NodeProcess(node_command("simulator", REALTIME), tmp_path / "simulator.log", link.root_environment())
+        simulator = NodeProcess(
+            node_command("simulator", REALTIME), tmp_path / "simulator.log", link.root_environment()
+        )
         controller = link.node("inverse_dynamics", CONTROLLER, tmp_path / "inverse_dynamics.log")
         processes.started += [simulator, controller]
         wait_for_loop(observer, [simulator, controller], home)
         phases = LinkPhases(observer, home)
-        phase = phases.run("1% packet loss each way", LOSSY_SECONDS, [simulator, controller], lambda: link.set_loss(1.0))
+        phase = phases.run(
+            "1% packet loss each way", LOSSY_SECONDS, [simulator, controller], lambda: link.set_loss(1.0)
+        )
     print(f"\n{phases.text()}")
     assert_held_through(phase, "at 1 % loss")
 
@@ -344,9 +400,14 @@ class CommandRelay:
 
     def __init__(self, log_path: Path, seed: int = 5):
         self.log = open(log_path, "w")
-        self.popen = subprocess.Popen([sys.executable, str(Path(__file__).with_name("lossy_relay.py")), str(seed)],
-                                      stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self.log, text=True,
-                                      env=child_environment())  # fmt: skip
+        self.popen = subprocess.Popen(
+            [sys.executable, str(Path(__file__).with_name("lossy_relay.py")), str(seed)],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=self.log,
+            text=True,
+            env=child_environment(),
+        )
         assert self._reply(60.0) == "ready", "the relay did not start"
 
     def _reply(self, timeout: float) -> str:
@@ -408,17 +469,27 @@ def test_lossy_link_shim_outage_reported_and_tracking_recovers(ros, processes, p
         lossy()
         tracked = observer.tracking_index(home, restored, RECOVERY_TIMEOUT, alive)
         recovery = observer.poses.arrivals[tracked] - restored_wall
-        status = wait_for_status(observer.diagnostics, SIM_STATUS, lambda s: s.values.get("stale_commands") == "True",
-                                 30.0, outage["diag"], "a status reporting the outage's stale commands")  # fmt: skip
+        status = wait_for_status(
+            observer.diagnostics,
+            SIM_STATUS,
+            lambda s: s.values.get("stale_commands") == "True",
+            30.0,
+            outage["diag"],
+            "a status reporting the outage's stale commands",
+        )
         outage_stale = stale_runs(observer.joints.snapshot(), outage["joint"])
     finally:
         relay.close()
-    print(f"\nlossy link shim (relay process): {counts['received']} commands, {counts['dropped']} dropped "
-          f"({counts['dropped'] / max(counts['received'], 1) * 100:.1f}%) in the 20% phase")
+    print(
+        f"\nlossy link shim (relay process): {counts['received']} commands, {counts['dropped']} dropped "
+        f"({counts['dropped'] / max(counts['received'], 1) * 100:.1f}%) in the 20% phase"
+    )
     print(phases.text())
-    print(f"  outage: stale episodes from its start {episodes_ms(outage_stale)[:5]} ms; reported as {status.message!r}; "
-          f"back within {TRACKING * 1e3:g} mm for {TRACKED} states (20% drops, 5 ms delay) {recovery:.1f} s (wall) "
-          f"after the link came back")
+    print(
+        f"  outage: stale episodes from its start {episodes_ms(outage_stale)[:5]} ms; reported as {status.message!r}; "
+        f"back within {TRACKING * 1e3:g} mm for {TRACKED} states (20% drops, 5 ms delay) {recovery:.1f} s (wall) "
+        f"after the link came back"
+    )
     assert counts["received"] >= 500 and 0.1 <= counts["dropped"] / counts["received"] <= 0.3, counts  # 20 %, seeded
     assert_held_through(lossy_phase, "at 20 % drops")
     assert all(p.running() for p in alive), "\n".join(p.describe() for p in alive)
@@ -426,5 +497,3 @@ def test_lossy_link_shim_outage_reported_and_tracking_recovers(ros, processes, p
     assert status.level == WARN and "stale" in status.message, status
     assert "leg_forces stale" in simulator.output() and "leg_forces fresh again" in simulator.output()
     assert_no_traceback(simulator, controller)
-
-

@@ -87,12 +87,19 @@ def test_killed_controller_zeroes_forces_reports_stale_and_a_new_one_takes_over(
     assert controller.popen.wait(10.0) == -signal.SIGKILL
 
     # Zero forces once the last command is older than command_timeout (simulation time).
-    zero_index, zero = observer.joints.find(lambda m: not any(m.effort), RECOVERY_TIMEOUT, kill_joint,
-                                            "zero forces after the controller died")  # fmt: skip
+    zero_index, zero = observer.joints.find(
+        lambda m: not any(m.effort), RECOVERY_TIMEOUT, kill_joint, "zero forces after the controller died"
+    )
     zero_wall = observer.joints.arrivals[zero_index]
-    history = observer.joints.snapshot(0)[: zero_index]
-    status = wait_for_status(observer.diagnostics, SIM_STATUS, lambda s: s.values.get("stale_commands") == "True",
-                             30.0, kill_diag, "reporting the stale command")  # fmt: skip
+    history = observer.joints.snapshot(0)[:zero_index]
+    status = wait_for_status(
+        observer.diagnostics,
+        SIM_STATUS,
+        lambda s: s.values.get("stale_commands") == "True",
+        30.0,
+        kill_diag,
+        "reporting the stale command",
+    )
     assert status.level == WARN and "stale" in status.message, status
     # When the last command arrived, by the simulator's clock. The states cannot tell: a held command
     # and a new one of the same value (a timer-driven controller that got no new state) look alike.
@@ -104,8 +111,10 @@ def test_killed_controller_zeroes_forces_reports_stale_and_a_new_one_takes_over(
     held = [m for m in history if any(m.effort)]
     held_at_least = (stamp_ns(held[-1].header.stamp) - last_command_ns) * 1e-9
     held_at_most = (stamp_ns(zero.header.stamp) - last_command_ns) * 1e-9
-    print(f"\ncontroller SIGKILLed: last command held {held_at_least * 1e3:.1f}..{held_at_most * 1e3:.1f} ms of "
-          f"simulation time, then zero forces ({(zero_wall - kill_wall) * 1e3:.0f} ms of wall time after the kill)")
+    print(
+        f"\ncontroller SIGKILLed: last command held {held_at_least * 1e3:.1f}..{held_at_most * 1e3:.1f} ms of "
+        f"simulation time, then zero forces ({(zero_wall - kill_wall) * 1e3:.0f} ms of wall time after the kill)"
+    )
     assert held_at_least <= COMMAND_TIMEOUT + period, held_at_least  # not held beyond the timeout
     assert held_at_most >= COMMAND_TIMEOUT, held_at_most  # not zeroed before it
     # The states before agree: the last command (or one of equal value) was applied until then.
@@ -114,27 +123,42 @@ def test_killed_controller_zeroes_forces_reports_stale_and_a_new_one_takes_over(
     wait_until(lambda: "leg_forces stale" in simulator.output(), 30.0, "the simulator's stale warning in its log")
 
     # Without forces the platform falls onto its end stops; the simulator goes on (no fault).
-    fallen = observer.wait(lambda: [s for s in observer.status_values(SIM_STATUS, kill_diag)
-                                    if s.values.get("legs_at_limit", "none") != "none"], 30.0,
-                           "the platform resting on its end stops", [simulator])  # fmt: skip
+    fallen = observer.wait(
+        lambda: [
+            s for s in observer.status_values(SIM_STATUS, kill_diag) if s.values.get("legs_at_limit", "none") != "none"
+        ],
+        30.0,
+        "the platform resting on its end stops",
+        [simulator],
+    )
     lowest = min(pose_arrays(m)[0][2] for m in observer.poses.snapshot(0)[-200:])
-    print(f"platform fell to z = {lowest * 1e3:.1f} mm (home {home[2] * 1e3:.1f} mm); simulator: "
-          f"{fallen[0].message!r}")
+    print(f"platform fell to z = {lowest * 1e3:.1f} mm (home {home[2] * 1e3:.1f} mm); simulator: {fallen[0].message!r}")
 
     restart_joint, restart_diag, restart_pose = len(observer.joints), len(observer.diagnostics), len(observer.poses)
     restart_wall = time.monotonic()
     replacement = processes.start("inverse_dynamics", CONTROLLER, tag="inverse_dynamics_2")
-    fresh_index, _ = observer.joints.find(lambda m: any(m.effort), RECOVERY_TIMEOUT, restart_joint,
-                                          "forces from the new controller")  # fmt: skip
+    fresh_index, _ = observer.joints.find(
+        lambda m: any(m.effort), RECOVERY_TIMEOUT, restart_joint, "forces from the new controller"
+    )
     fresh_wall = observer.joints.arrivals[fresh_index]
-    status = wait_for_status(observer.diagnostics, SIM_STATUS, lambda s: s.values.get("stale_commands") == "False",
-                             RECOVERY_TIMEOUT, restart_diag, "commands fresh again")  # fmt: skip
+    status = wait_for_status(
+        observer.diagnostics,
+        SIM_STATUS,
+        lambda s: s.values.get("stale_commands") == "False",
+        RECOVERY_TIMEOUT,
+        restart_diag,
+        "commands fresh again",
+    )
     tracked = observer.tracking_index(home, restart_pose, RECOVERY_TIMEOUT, [simulator, replacement])
-    settle = (stamp_ns(observer.poses.snapshot(tracked)[0].header.stamp)
-              - stamp_ns(observer.joints.snapshot(fresh_index)[0].header.stamp)) * 1e-9  # fmt: skip
-    print(f"new controller: first command {fresh_wall - restart_wall:.2f} s (wall) after its start, back within "
-          f"{TRACKING * 1e3:g} mm of home for {TRACKED} states {settle:.2f} s (simulation time) after its first "
-          f"command; simulator status {status.message!r}")
+    settle = (
+        stamp_ns(observer.poses.snapshot(tracked)[0].header.stamp)
+        - stamp_ns(observer.joints.snapshot(fresh_index)[0].header.stamp)
+    ) * 1e-9
+    print(
+        f"new controller: first command {fresh_wall - restart_wall:.2f} s (wall) after its start, back within "
+        f"{TRACKING * 1e3:g} mm of home for {TRACKED} states {settle:.2f} s (simulation time) after its first "
+        f"command; simulator status {status.message!r}"
+    )
     assert simulator.running() and replacement.running()
     assert not [s for s in observer.status_values(SIM_STATUS) if s.level > WARN], "the simulator faulted"
     assert "leg_forces fresh again" in simulator.output()
@@ -164,8 +188,7 @@ def rrd_translations(rrd: Path) -> tuple[np.ndarray, np.ndarray]:
 FIRST_RUN = 15_000 * MS  # simulation time of the first simulator's run
 
 
-def test_restarted_simulator_is_controlled_again_without_restarting_the_other_nodes(ros, processes, platform,
-                                                                                   tmp_path):  # fmt: skip
+def test_restarted_simulator_is_controlled_again_without_restarting_the_other_nodes(ros, processes, platform, tmp_path):
     """SIGINT the simulator and start a new one (whose clock starts again at 0, with the platform 5 mm
     above home): inverse_dynamics and rerun_viz notice the time jump, say so and go on; the new run is
     controlled (commands again, the platform pulled back to the held pose, home)."""
@@ -175,20 +198,26 @@ def test_restarted_simulator_is_controlled_again_without_restarting_the_other_no
     observer = Observer(ros)
     observer.start()
     controller = processes.start("inverse_dynamics", CONTROLLER)
-    viz = processes.start("rerun_viz", {"output": "save", "rrd_path": str(rrd), "max_rate": 100.0},
-                          executable=BIN / "rerun_viz")  # fmt: skip
+    viz = processes.start(
+        "rerun_viz", {"output": "save", "rrd_path": str(rrd), "max_rate": 100.0}, executable=BIN / "rerun_viz"
+    )
     first = processes.start("simulator", REALTIME, tag="simulator_1")
     wait_for_loop(observer, [first, controller, viz], home)
     # rerun_viz is the slowest to start (it imports rerun): 2 s more of the first run once it listens.
     # (It takes the simulator's viewers' stream, stewart_ros.ros.viewer_stream.)
-    observer.wait(lambda: observer.node.count_subscribers("viewer/joint_states") >= 1, RECOVERY_TIMEOUT,
-                  "rerun_viz subscribed", [first, controller, viz])
+    observer.wait(
+        lambda: observer.node.count_subscribers("viewer/joint_states") >= 1,
+        RECOVERY_TIMEOUT,
+        "rerun_viz subscribed",
+        [first, controller, viz],
+    )
     start = len(observer.poses)
     # And at least FIRST_RUN: rerun_viz sees the time jump only if it discovers the new simulator before
     # that one's clock passes the first run's last stamp. Under the full suite it once took over 4 s.
     end_of_first = max(stamp_ns(observer.poses.latest().header.stamp) + 2_000 * MS, FIRST_RUN)
-    observer.poses.wait_for(lambda m: stamp_ns(m.header.stamp) >= end_of_first, RECOVERY_TIMEOUT, start,
-                            "2 s more of the first run")  # fmt: skip
+    observer.poses.wait_for(
+        lambda m: stamp_ns(m.header.stamp) >= end_of_first, RECOVERY_TIMEOUT, start, "2 s more of the first run"
+    )
     code, seconds = first.signal_and_wait(signal.SIGINT)
     assert code == 0, first.describe()
     first_last = stamp_ns(observer.poses.latest().header.stamp)
@@ -202,33 +231,57 @@ def test_restarted_simulator_is_controlled_again_without_restarting_the_other_no
     controller.popen.send_signal(signal.SIGSTOP)
     try:
         restart_wall = time.monotonic()
-        second = processes.start("simulator", dict(REALTIME, initial_position=(home + offset).tolist()),
-                                 tag="simulator_2")  # fmt: skip
+        second = processes.start(
+            "simulator", dict(REALTIME, initial_position=(home + offset).tolist()), tag="simulator_2"
+        )
         alive = [second, controller, viz]
         # The new run's poses are those whose clock started again (stamps before the first run's last).
-        observer.wait(lambda: [m for m in observer.poses.snapshot(restart_pose) if stamp_ns(m.header.stamp) < first_last],
-                      RECOVERY_TIMEOUT, "a pose of the new simulator", alive)  # fmt: skip
-        wait_for_status(observer.diagnostics, VIZ_STATUS,
-                        lambda s: int(s.values["time_jumps"]) > viz_jumps and s.values["last_logged_stamp"] != "none"
-                        and float(s.values["last_logged_stamp"]) * 1e9 < first_last, RECOVERY_TIMEOUT, restart_diag,
-                        "rerun_viz logging the new run")  # fmt: skip
+        observer.wait(
+            lambda: [m for m in observer.poses.snapshot(restart_pose) if stamp_ns(m.header.stamp) < first_last],
+            RECOVERY_TIMEOUT,
+            "a pose of the new simulator",
+            alive,
+        )
+        wait_for_status(
+            observer.diagnostics,
+            VIZ_STATUS,
+            lambda s: (
+                int(s.values["time_jumps"]) > viz_jumps
+                and s.values["last_logged_stamp"] != "none"
+                and float(s.values["last_logged_stamp"]) * 1e9 < first_last
+            ),
+            RECOVERY_TIMEOUT,
+            restart_diag,
+            "rerun_viz logging the new run",
+        )
     finally:
         controller.popen.send_signal(signal.SIGCONT)
-    observer.wait(lambda: [s for s in observer.status_values(SIM_STATUS, restart_diag)
-                            if s.values.get("holding") == "False"], RECOVERY_TIMEOUT,
-                  "the new simulator released by a command", alive)  # fmt: skip
+    observer.wait(
+        lambda: [s for s in observer.status_values(SIM_STATUS, restart_diag) if s.values.get("holding") == "False"],
+        RECOVERY_TIMEOUT,
+        "the new simulator released by a command",
+        alive,
+    )
     tracked = observer.tracking_index(home, restart_pose, RECOVERY_TIMEOUT, alive)
     second_poses = [m for m in observer.poses.snapshot(restart_pose) if stamp_ns(m.header.stamp) < first_last]
     start_error = np.linalg.norm(pose_arrays(second_poses[0])[0] - home)
     tracked_stamp = stamp_ns(observer.poses.snapshot(tracked)[0].header.stamp)
-    print(f"\nsimulator restarted (first run ended at t = {first_last * 1e-9:.3f} s, SIGINT exit {code} in "
-          f"{seconds:.2f} s); the new one started {start_error * 1e3:.2f} mm from home, back within "
-          f"{TRACKING * 1e3:g} mm for {TRACKED} states at t = {tracked_stamp * 1e-9:.3f} s, "
-          f"{observer.poses.arrivals[tracked] - restart_wall:.1f} s (wall) after its start")
+    print(
+        f"\nsimulator restarted (first run ended at t = {first_last * 1e-9:.3f} s, SIGINT exit {code} in "
+        f"{seconds:.2f} s); the new one started {start_error * 1e3:.2f} mm from home, back within "
+        f"{TRACKING * 1e3:g} mm for {TRACKED} states at t = {tracked_stamp * 1e-9:.3f} s, "
+        f"{observer.poses.arrivals[tracked] - restart_wall:.1f} s (wall) after its start"
+    )
     assert start_error >= 4e-3  # the platform did start where the new simulator put it
 
-    controller_status = wait_for_status(observer.diagnostics, ID_STATUS, lambda s: True, RECOVERY_TIMEOUT,
-                                        restart_diag, "the controller's diagnostics on the new clock")  # fmt: skip
+    controller_status = wait_for_status(
+        observer.diagnostics,
+        ID_STATUS,
+        lambda s: True,
+        RECOVERY_TIMEOUT,
+        restart_diag,
+        "the controller's diagnostics on the new clock",
+    )
     assert int(controller_status.values["commands_published"]) > 0 and controller_status.values["mode"] == "hold"
     wait_until(lambda: "time jumped back" in controller.output(), 30.0, "inverse_dynamics logging the time jump")
     wait_until(lambda: "time jumped back" in viz.output(), 30.0, "rerun_viz logging the time jump")
@@ -241,8 +294,10 @@ def test_restarted_simulator_is_controlled_again_without_restarting_the_other_no
     assert times.size, "rerun_viz logged nothing"
     back = np.flatnonzero(np.diff(times) < 0)
     lifted = translations[:, 2] > home[2] + 2e-3
-    print(f"rerun_viz .rrd: {times.size} platform poses, {back.size} jump(s) back in sim_time, {lifted.sum()} "
-          f"logged poses more than 2 mm above home (the second run's start)")
+    print(
+        f"rerun_viz .rrd: {times.size} platform poses, {back.size} jump(s) back in sim_time, {lifted.sum()} "
+        f"logged poses more than 2 mm above home (the second run's start)"
+    )
     assert lifted.any(), "the .rrd has nothing of the second run's start"
     assert back.size >= 1, "the .rrd's sim_time never goes back: the second run is missing"
     assert_no_traceback(second, controller, viz)
@@ -304,8 +359,13 @@ def zero_gravity_platform(folder: Path) -> Path:
 def run_publisher(rate: float, seconds: float, log: Path) -> dict:
     import json
 
-    done = subprocess.run([sys.executable, "-c", FLOOD_SCRIPT, str(rate), str(seconds)], capture_output=True,
-                          text=True, timeout=seconds + 120, env=child_environment())  # fmt: skip
+    done = subprocess.run(
+        [sys.executable, "-c", FLOOD_SCRIPT, str(rate), str(seconds)],
+        capture_output=True,
+        text=True,
+        timeout=seconds + 120,
+        env=child_environment(),
+    )
     log.write_text(done.stdout + done.stderr)
     assert done.returncode == 0, done.stdout + done.stderr
     return json.loads(done.stdout.strip().splitlines()[-1])
@@ -323,8 +383,13 @@ def phase_figures(observer: Observer, window: dict, cpu_seconds: float) -> dict:
     values it measured), states received here per wall second and gaps in their stamps."""
     start, end = window["start"], window["end"]
     arrays, arrivals = logged(observer.diagnostics)
-    entries = [(array, status) for array, a in zip(arrays, arrivals) if start <= a <= end
-               for status in array.status if status.name == SIM_STATUS]  # fmt: skip
+    entries = [
+        (array, status)
+        for array, a in zip(arrays, arrivals)
+        if start <= a <= end
+        for status in array.status
+        if status.name == SIM_STATUS
+    ]
     values = [{kv.key: kv.value for kv in status.values} for _, status in entries]
     rtf = float("nan")
     if len(entries) >= 2:
@@ -336,11 +401,18 @@ def phase_figures(observer: Observer, window: dict, cpu_seconds: float) -> dict:
     stamps = np.array([stamp_ns(m.header.stamp) for m, keep in zip(joints, inside) if keep], dtype=np.int64)
     per_wall_second = np.bincount(np.floor(arrivals[inside] - start).astype(int), minlength=int(math.ceil(end - start)))
     received = [int(v["commands_received"]) for v in values]
-    return dict(rtf=rtf, per_second=per_second, states=int(inside.sum()), state_rate=inside.sum() / (end - start),
-                states_per_second=per_wall_second.tolist(), sim_span=(stamps[-1] - stamps[0]) * 1e-9 if stamps.size else 0.0,
-                missing=int(np.sum(np.maximum(np.round(np.diff(stamps) / MS) - 1, 0))) if stamps.size > 1 else 0,
-                commands=(received[-1] - received[0]) if len(received) >= 2 else 0,
-                cpu=cpu_seconds / (end - start), load=os.getloadavg()[0])  # fmt: skip
+    return dict(
+        rtf=rtf,
+        per_second=per_second,
+        states=int(inside.sum()),
+        state_rate=inside.sum() / (end - start),
+        states_per_second=per_wall_second.tolist(),
+        sim_span=(stamps[-1] - stamps[0]) * 1e-9 if stamps.size else 0.0,
+        missing=int(np.sum(np.maximum(np.round(np.diff(stamps) / MS) - 1, 0))) if stamps.size > 1 else 0,
+        commands=(received[-1] - received[0]) if len(received) >= 2 else 0,
+        cpu=cpu_seconds / (end - start),
+        load=os.getloadavg()[0],
+    )
 
 
 def test_command_flood_at_10_khz_leaves_the_simulator_running(ros, processes, tmp_path):
@@ -352,10 +424,20 @@ def test_command_flood_at_10_khz_leaves_the_simulator_running(ros, processes, tm
 
     observer = Observer(ros)
     observer.start()
-    simulator = processes.start("simulator", {"mode": "realtime", "real_time_factor": REAL_TIME_FACTOR,
-                                              "platform_file": str(zero_gravity_platform(tmp_path))})  # fmt: skip
-    observer.wait(lambda: len(observer.joints) > 100 and observer.status_values(SIM_STATUS), STARTUP_TIMEOUT,
-                  "the simulator publishing", [simulator])  # fmt: skip
+    simulator = processes.start(
+        "simulator",
+        {
+            "mode": "realtime",
+            "real_time_factor": REAL_TIME_FACTOR,
+            "platform_file": str(zero_gravity_platform(tmp_path)),
+        },
+    )
+    observer.wait(
+        lambda: len(observer.joints) > 100 and observer.status_values(SIM_STATUS),
+        STARTUP_TIMEOUT,
+        "the simulator publishing",
+        [simulator],
+    )
     process = psutil.Process(simulator.pid)
     results = {}
     for label, rate in (("baseline", 1000.0), ("flood", 10000.0)):
@@ -368,17 +450,23 @@ def test_command_flood_at_10_khz_leaves_the_simulator_running(ros, processes, tm
     observer.joints.wait_count(after + 100, timeout=30.0)  # still publishing after the flood
     final = observer.status_values(SIM_STATUS)[-1]
 
-    print(f"\ncommand flood ({FLOOD_SECONDS:g} s per phase; simulator realtime, physics 1 kHz, states 1 kHz; "
-          f"zero-gravity platform, no controller):")
+    print(
+        f"\ncommand flood ({FLOOD_SECONDS:g} s per phase; simulator realtime, physics 1 kHz, states 1 kHz; "
+        f"zero-gravity platform, no controller):"
+    )
     for label, r in results.items():
-        print(f"  {label:8s}: {r['sent']} leg_forces sent at {r['rate']:.0f}/s, {r['commands']} counted by the "
-              f"simulator; RTF {r['rtf']:.3f} (per second {min(r['per_second'], default=float('nan')):.3f}.."
-              f"{max(r['per_second'], default=float('nan')):.3f}); states received here {r['state_rate']:.0f}/s "
-              f"({r['states']} covering {r['sim_span']:.2f} s simulated, {r['missing']} missing, per wall second "
-              f"min {min(r['states_per_second'])}); simulator CPU <= {r['cpu'] * 100:.0f}%; load {r['load']:.1f}")
+        print(
+            f"  {label:8s}: {r['sent']} leg_forces sent at {r['rate']:.0f}/s, {r['commands']} counted by the "
+            f"simulator; RTF {r['rtf']:.3f} (per second {min(r['per_second'], default=float('nan')):.3f}.."
+            f"{max(r['per_second'], default=float('nan')):.3f}); states received here {r['state_rate']:.0f}/s "
+            f"({r['states']} covering {r['sim_span']:.2f} s simulated, {r['missing']} missing, per wall second "
+            f"min {min(r['states_per_second'])}); simulator CPU <= {r['cpu'] * 100:.0f}%; load {r['load']:.1f}"
+        )
     ratio = results["flood"]["rtf"] / results["baseline"]["rtf"]
-    print(f"  RTF flood / baseline = {ratio:.3f}; simulator at the end: {final.message!r}, "
-          f"{final.values['commands_received']} commands received, {final.values['commands_rejected']} rejected")
+    print(
+        f"  RTF flood / baseline = {ratio:.3f}; simulator at the end: {final.message!r}, "
+        f"{final.values['commands_received']} commands received, {final.values['commands_rejected']} rejected"
+    )
     assert simulator.running(), simulator.describe()
     assert results["flood"]["states"] > 0, "no state published during the flood"
     assert ratio >= 0.5, results
@@ -400,8 +488,9 @@ def test_short_outage_between_two_periodic_statuses_is_reported(ros, processes, 
     observer = Observer(ros)
     publisher = observer.node.create_publisher(Float64MultiArray, "leg_forces", COMMANDS)
     observer.start()
-    simulator = processes.start("simulator", {"mode": "realtime", "publish_rate": 200.0,
-                                              "platform_file": str(zero_gravity_platform(tmp_path))})  # fmt: skip
+    simulator = processes.start(
+        "simulator", {"mode": "realtime", "publish_rate": 200.0, "platform_file": str(zero_gravity_platform(tmp_path))}
+    )
     import threading
 
     paused = threading.Event()
@@ -421,9 +510,15 @@ def test_short_outage_between_two_periodic_statuses_is_reported(ros, processes, 
     offset = time.time() - time.monotonic()  # the statuses are stamped with the simulator's system clock
     verdicts = []
     try:
-        observer.wait(lambda: any(s.values.get("holding") == "False" and s.values.get("stale_commands") == "False"
-                                  for s in observer.status_values(SIM_STATUS)), STARTUP_TIMEOUT,
-                      "the simulator running on fresh commands", [simulator])  # fmt: skip
+        observer.wait(
+            lambda: any(
+                s.values.get("holding") == "False" and s.values.get("stale_commands") == "False"
+                for s in observer.status_values(SIM_STATUS)
+            ),
+            STARTUP_TIMEOUT,
+            "the simulator running on fresh commands",
+            [simulator],
+        )
         for attempt in range(3):
             count = len(observer.diagnostics)
             array = observer.diagnostics.wait_for(lambda a: any(s.name == SIM_STATUS for s in a.status), 10.0, count)
@@ -435,8 +530,9 @@ def test_short_outage_between_two_periodic_statuses_is_reported(ros, processes, 
             paused.clear()
             end_index = len(observer.diagnostics)
             observer.diagnostics.wait_for(lambda a: any(s.name == SIM_STATUS for s in a.status), 10.0, end_index)
-            observer.diagnostics.wait_for(lambda a: any(s.name == SIM_STATUS for s in a.status), 10.0,
-                                          len(observer.diagnostics))  # fmt: skip
+            observer.diagnostics.wait_for(
+                lambda a: any(s.name == SIM_STATUS for s in a.status), 10.0, len(observer.diagnostics)
+            )
             joints, arrivals = logged(observer.joints)
             zero = [a for m, a in zip(joints[joint:], arrivals[joint:]) if not any(m.effort)]
             if not zero:
@@ -444,14 +540,20 @@ def test_short_outage_between_two_periodic_statuses_is_reported(ros, processes, 
                 continue
             window = (zero[0] - 0.03, zero[-1] + 0.03)  # the episode as seen here, with some slack
             arrays, _ = logged(observer.diagnostics)
-            published = [(stamp_ns(a.header.stamp) * 1e-9 - offset, {kv.key: kv.value for kv in s.values})
-                         for a in arrays[count:] for s in a.status if s.name == SIM_STATUS]  # fmt: skip
+            published = [
+                (stamp_ns(a.header.stamp) * 1e-9 - offset, {kv.key: kv.value for kv in s.values})
+                for a in arrays[count:]
+                for s in a.status
+                if s.name == SIM_STATUS
+            ]
             inside = [(t, v) for t, v in published if window[0] <= t <= window[1]]
             on_grid = [t for t, _ in inside if abs(((t - tick + 0.5) % 1.0) - 0.5) < 0.1]
             reported = [t for t, v in inside if v.get("stale_commands") == "True"]
-            print(f"attempt {attempt + 1}: zero forces for {(zero[-1] - zero[0]) * 1e3:.0f} ms (as received here), "
-                  f"from {zero[0] - tick:.3f} s after the periodic status; statuses inside: {len(inside)} "
-                  f"({len(on_grid)} on the 1 s grid), reporting stale: {len(reported)}")
+            print(
+                f"attempt {attempt + 1}: zero forces for {(zero[-1] - zero[0]) * 1e3:.0f} ms (as received here), "
+                f"from {zero[0] - tick:.3f} s after the periodic status; statuses inside: {len(inside)} "
+                f"({len(on_grid)} on the 1 s grid), reporting stale: {len(reported)}"
+            )
             if on_grid:
                 verdicts.append("a periodic status fell inside the episode: inconclusive")
                 continue
@@ -490,28 +592,38 @@ def test_trajectory_through_a_singularity_is_rejected(ros, processes, platform):
     # Alone, on the wall clock (no simulator): the trajectory starts on receipt; at 1 kHz the node
     # samples the path 250 times on the way to the singular pose.
     controller = processes.start("inverse_dynamics", {"trigger": "timer", "rate": 1000.0})
-    observer.wait(lambda: trajectories.get_subscription_count() and forces.latest() is not None, STARTUP_TIMEOUT,
-                  "the controller publishing", [controller])  # fmt: skip
+    observer.wait(
+        lambda: trajectories.get_subscription_count() and forces.latest() is not None,
+        STARTUP_TIMEOUT,
+        "the controller publishing",
+        [controller],
+    )
     sample = path(np.array([0.0, 0.5]))
     start = len(forces)
     trajectories.publish(conversions.trajectory_message([0, 500 * MS], sample))
-    status = wait_for_status(observer.diagnostics, ID_STATUS, lambda s: int(s.values["trajectories_received"])
-                             + int(s.values["trajectories_rejected"]) >= 1, 30.0,
-                             what="the trajectory taken")  # fmt: skip
+    status = wait_for_status(
+        observer.diagnostics,
+        ID_STATUS,
+        lambda s: int(s.values["trajectories_received"]) + int(s.values["trajectories_rejected"]) >= 1,
+        30.0,
+        what="the trajectory taken",
+    )
     # As long as the refused motion would have lasted, at 1 kHz.
     wait_until(lambda: len(forces) - start >= 500 or not controller.running(), 30.0, "0.5 s of commands")
     commanded = np.array([m.data for m in forces.snapshot(start)])
     peak = np.abs(commanded).max()
-    print(f"\ntrajectory 80 -> 100 deg about z (cond(J) {ends.round(0).tolist()} at the points, "
-          f"{jacobian_condition(jacobian(inverse_kinematics(platform, middle.position, middle.rotation))):.3g} in the "
-          f"middle): received {status.values['trajectories_received']}, rejected "
-          f"{status.values['trajectories_rejected']}; largest commanded leg force {peak:.3g} N "
-          f"(max_force {platform.max_force:g} N); status {status.message!r}")
+    print(
+        f"\ntrajectory 80 -> 100 deg about z (cond(J) {ends.round(0).tolist()} at the points, "
+        f"{jacobian_condition(jacobian(inverse_kinematics(platform, middle.position, middle.rotation))):.3g} in the "
+        f"middle): received {status.values['trajectories_received']}, rejected "
+        f"{status.values['trajectories_rejected']}; largest commanded leg force {peak:.3g} N "
+        f"(max_force {platform.max_force:g} N); status {status.message!r}"
+    )
     assert controller.running(), controller.describe()
     assert status.values["trajectories_rejected"] == "1" and status.values["trajectories_received"] == "0", status
     assert status.level == WARN and "singular" in status.values["last_error"], status
     # Refused, the motion never starts: every command is the holding force at the hold pose (home),
     # here from the platform file alone (test/reference.py), no trace of the path towards the singularity.
-    np.testing.assert_allclose(commanded, np.tile(reference.holding_forces(home), (len(commanded), 1)), rtol=0, atol=1e-6)
-
-
+    np.testing.assert_allclose(
+        commanded, np.tile(reference.holding_forces(home), (len(commanded), 1)), rtol=0, atol=1e-6
+    )

@@ -35,14 +35,18 @@ def test_bag_record_stopped_while_messages_flow_keeps_every_received_message(ros
     from stewart_ros.bags import typestore
 
     node = ros.node("bag_flow")
-    publisher = node.create_publisher(Float64MultiArray, "leg_forces",
-                                      QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE))
+    publisher = node.create_publisher(
+        Float64MultiArray,
+        "leg_forces",
+        QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE),
+    )
     ros.add(node)
     bag, log = tmp_path / "flow", tmp_path / "record.log"
     recorder = NodeProcess([str(BIN / "stewart-ros"), "bag", "record", "-o", str(bag), "leg_forces"], log)
     try:
-        wait_until(lambda: "recording to" in recorder.output() or not recorder.running(), STARTUP_TIMEOUT,
-                   "the recorder")  # fmt: skip
+        wait_until(
+            lambda: "recording to" in recorder.output() or not recorder.running(), STARTUP_TIMEOUT, "the recorder"
+        )
         # Matched on this side; KEEP_ALL and reliable: what goes out before the recorder's side has
         # matched is repaired once it has.
         ros.wait_until(lambda: publisher.get_subscription_count() >= 1, STARTUP_TIMEOUT, "the recorder subscribed")
@@ -72,10 +76,11 @@ def test_bag_record_stopped_while_messages_flow_keeps_every_received_message(ros
     logged_count = int(output.split("/leg_forces: ")[1].split(" messages")[0])
     store = typestore()
     with Reader(bag) as reader:
-        values = [store.deserialize_cdr(data, connection.msgtype).data[0]
-                  for connection, _, data in reader.messages()]  # fmt: skip
-    print(f"\nbag record {signum.name} while {at_signal} messages had been sent at ~1 kHz: exited {code} after "
-          f"{seconds:.2f} s; {sent['n']} sent in all, {logged_count} received and {len(values)} in the bag")
+        values = [store.deserialize_cdr(data, connection.msgtype).data[0] for connection, _, data in reader.messages()]
+    print(
+        f"\nbag record {signum.name} while {at_signal} messages had been sent at ~1 kHz: exited {code} after "
+        f"{seconds:.2f} s; {sent['n']} sent in all, {logged_count} received and {len(values)} in the bag"
+    )
     assert len(values) == logged_count > 0
     # From the first one the recorder got (one sent before it had matched this node is lost on the
     # way, not by the recorder) to the last, none missing.

@@ -71,8 +71,14 @@ def fuzz(tmp_path_factory):
 def test_fuzz_every_subscribed_topic(fuzz):
     started = time.monotonic()
 
-    @settings(max_examples=EXAMPLES, deadline=None, phases=[Phase.explicit, Phase.generate], database=None,
-              suppress_health_check=list(HealthCheck), print_blob=True)  # fmt: skip
+    @settings(
+        max_examples=EXAMPLES,
+        deadline=None,
+        phases=[Phase.explicit, Phase.generate],
+        database=None,
+        suppress_health_check=list(HealthCheck),
+        print_blob=True,
+    )
     @given(batch=batches())
     def run(batch):
         fuzz.run(batch)
@@ -84,33 +90,53 @@ def test_fuzz_every_subscribed_topic(fuzz):
 
     def totals():
         start = fuzz.seen_diag
-        found = [fuzz.status(h, start) for h in ["/fz_sim/simulator", "/fz_ida/inverse_dynamics"]
-                 + [m.hardware_id for m in fuzz.motion]]  # fmt: skip
+        found = [
+            fuzz.status(h, start)
+            for h in ["/fz_sim/simulator", "/fz_ida/inverse_dynamics"] + [m.hardware_id for m in fuzz.motion]
+        ]
         return found if all(found) else None
 
     sim, ida, *motion = fuzz.wait(totals, "the final statuses")
     # rerun_viz takes its (reliable, depth-100) bursts in its own time: wait until it has counted them all.
-    viz = fuzz.wait(lambda: (v := fuzz.status(f"{NAMESPACES['viz']}/rerun_viz")) is not None
-                    and int(v["messages_ignored"]) >= e.viz_ignored and v, "rerun_viz counting what it ignored")  # fmt: skip
+    viz = fuzz.wait(
+        lambda: (
+            (v := fuzz.status(f"{NAMESPACES['viz']}/rerun_viz")) is not None
+            and int(v["messages_ignored"]) >= e.viz_ignored
+            and v
+        ),
+        "rerun_viz counting what it ignored",
+    )
     c = e.commands
-    print(f"\nfuzz: {fuzz.examples} examples in {fuzz_seconds:.1f} s; messages sent: {e.sent} "
-          f"({sum(e.sent.values())} in all, plus {c['markers']} marker commands); "
-          f"{fuzz.resets} resets of the faulted simulator; {fuzz.deferred} trajectories not sent (the last one not counted yet)")
-    print(f"  simulator: contract: valid {c['valid']} (+{c['markers']} markers), clamped {c['clamped']}, rejected "
-          f"{c['rejected']}; its diagnostics: received {sim['commands_received']}, clamped {sim['commands_clamped']}, "
-          f"rejected {sim['commands_rejected']}")
-    print(f"  state controller: states rejected: contract {e.states_rejected}, diagnostics {ida['states_rejected']}; "
-          f"commands withheld (no finite forces): contract 0, diagnostics {ida['commands_withheld']}; "
-          f"{ida['commands_published']} commands published")
+    print(
+        f"\nfuzz: {fuzz.examples} examples in {fuzz_seconds:.1f} s; messages sent: {e.sent} "
+        f"({sum(e.sent.values())} in all, plus {c['markers']} marker commands); "
+        f"{fuzz.resets} resets of the faulted simulator; {fuzz.deferred} trajectories not sent (the last one not counted yet)"
+    )
+    print(
+        f"  simulator: contract: valid {c['valid']} (+{c['markers']} markers), clamped {c['clamped']}, rejected "
+        f"{c['rejected']}; its diagnostics: received {sim['commands_received']}, clamped {sim['commands_clamped']}, "
+        f"rejected {sim['commands_rejected']}"
+    )
+    print(
+        f"  state controller: states rejected: contract {e.states_rejected}, diagnostics {ida['states_rejected']}; "
+        f"commands withheld (no finite forces): contract 0, diagnostics {ida['commands_withheld']}; "
+        f"{ida['commands_published']} commands published"
+    )
     for target, values in zip(fuzz.motion, motion):
-        print(f"  motion controller {target.namespace}: contract: trajectories {target.trajectories}, setpoints "
-              f"{target.setpoints}; diagnostics: trajectories {values['trajectories_received']}/"
-              f"{values['trajectories_rejected']}, setpoints {values['setpoints_received']}/"
-              f"{values['setpoints_rejected']}; {values['commands_published']} commands published")
-    print(f"  rerun_viz: ignored: contract {e.viz_ignored}, diagnostics {viz['messages_ignored']}; "
-          f"{viz['states_logged']} states logged")
-    print(f"  outputs checked: {sum(fuzz.outputs.counts.values())} messages {fuzz.outputs.counts}; largest finite "
-          f"leg force published {fuzz.outputs.peak_force:.3g} N")
+        print(
+            f"  motion controller {target.namespace}: contract: trajectories {target.trajectories}, setpoints "
+            f"{target.setpoints}; diagnostics: trajectories {values['trajectories_received']}/"
+            f"{values['trajectories_rejected']}, setpoints {values['setpoints_received']}/"
+            f"{values['setpoints_rejected']}; {values['commands_published']} commands published"
+        )
+    print(
+        f"  rerun_viz: ignored: contract {e.viz_ignored}, diagnostics {viz['messages_ignored']}; "
+        f"{viz['states_logged']} states logged"
+    )
+    print(
+        f"  outputs checked: {sum(fuzz.outputs.counts.values())} messages {fuzz.outputs.counts}; largest finite "
+        f"leg force published {fuzz.outputs.peak_force:.3g} N"
+    )
     print(f"  time spent waiting for the nodes: { {k: round(v, 1) for k, v in fuzz.sync_seconds.items()} } s")
     if fuzz.diag_numbers:
         print(f"  non-finite numbers in /diagnostics: {sorted(set(fuzz.diag_numbers))[:10]}")
@@ -133,7 +159,9 @@ def test_fuzz_every_subscribed_topic(fuzz):
         assert code == 0, f"{tag}: exit {code}\n{output[-3000:]}"
         assert "Traceback" not in output, f"{tag}:\n{output[-3000:]}"
     rows, nonfinite, poses = rrd_contents(fuzz.rrd)
-    print(f"  rerun_viz .rrd: {rows} logged rows readable, {poses} poses; non-finite values logged: {nonfinite or 'none'}")
+    print(
+        f"  rerun_viz .rrd: {rows} logged rows readable, {poses} poses; non-finite values logged: {nonfinite or 'none'}"
+    )
     assert not nonfinite, nonfinite  # msg_docs: what is not finite is ignored, not logged
     # Every state its last status counted is in the file (a few more may have come before SIGINT).
     assert poses >= int(viz["states_logged"]) > 0, (poses, viz)

@@ -31,8 +31,14 @@ def test_state_controller_refuses_a_twist_that_would_overflow_the_dynamics(tmp_p
         diagnostics = TopicLog(node, DiagnosticArray, "/diagnostics")
         ros.add(node)
         processes.start("inverse_dynamics", {"trigger": "state", "state_topic": "pose_twist"})
-        wait_for_graph(node, lambda n: poses.get_subscription_count() and twists.get_subscription_count()
-                       and n.count_publishers("leg_forces"), "the controller", processes)  # fmt: skip
+        wait_for_graph(
+            node,
+            lambda n: (
+                poses.get_subscription_count() and twists.get_subscription_count() and n.count_publishers("leg_forces")
+            ),
+            "the controller",
+            processes,
+        )
 
         def send(k: int, twist) -> None:  # states 1 ms apart, as from a 1 kHz simulator
             poses.publish(pose_message(HOME, [0.0, 0.0, 0.0, 1.0], (0, k * MS)))
@@ -40,11 +46,19 @@ def test_state_controller_refuses_a_twist_that_would_overflow_the_dynamics(tmp_p
 
         def counted(key: str, at_least: int) -> dict:  # this node's status (the fuzz's controllers run in namespaces)
             def values(array):
-                return next(({kv.key: kv.value for kv in s.values} for s in array.status
-                             if s.hardware_id == "/inverse_dynamics" and int(dict((kv.key, kv.value) for kv in s.values)[key]) >= at_least),
-                            None)  # fmt: skip
+                return next(
+                    (
+                        {kv.key: kv.value for kv in s.values}
+                        for s in array.status
+                        if s.hardware_id == "/inverse_dynamics"
+                        and int(dict((kv.key, kv.value) for kv in s.values)[key]) >= at_least
+                    ),
+                    None,
+                )
 
-            return values(diagnostics.wait_for(lambda a: values(a) is not None, SYNC_TIMEOUT, what=f"{key} >= {at_least}"))
+            return values(
+                diagnostics.wait_for(lambda a: values(a) is not None, SYNC_TIMEOUT, what=f"{key} >= {at_least}")
+            )
 
         # Until the controller has matched this subscriber it answers nothing (discovery is not
         # simultaneous on both sides): the state at rest again until it is answered, once per stamp.
@@ -54,9 +68,15 @@ def test_state_controller_refuses_a_twist_that_would_overflow_the_dynamics(tmp_p
         send(3, [0.0] * 6)
         forces.wait_count(2, SYNC_TIMEOUT)
         values = counted("commands_published", 2)
-        assert (values["commands_published"], values["commands_withheld"], values["states_rejected"]) == ("2", "0", "1"), values
+        assert (values["commands_published"], values["commands_withheld"], values["states_rejected"]) == (
+            "2",
+            "0",
+            "1",
+        ), values
         answers = forces.snapshot()
-        assert len(answers) == 2 and all(np.all(np.isfinite(m.data)) for m in answers), answers  # none for the refused state
+        assert len(answers) == 2 and all(np.all(np.isfinite(m.data)) for m in answers), (
+            answers
+        )  # none for the refused state
         assert processes.started[0].running(), processes.describe()
     finally:
         processes.close()
@@ -71,17 +91,25 @@ def test_rerun_viz_reports_in_diagnostics(tmp_path):
         diagnostics = TopicLog(node, DiagnosticArray, "/diagnostics")
         poses = node.create_publisher(PoseStamped, "platform/pose", reliable(DEPTH["state"]))
         ros.add(node)
-        viz = processes.start("rerun_viz", {"output": "save", "rrd_path": str(tmp_path / "viz.rrd")},
-                              executable=BIN / "rerun_viz")  # fmt: skip
+        viz = processes.start(
+            "rerun_viz", {"output": "save", "rrd_path": str(tmp_path / "viz.rrd")}, executable=BIN / "rerun_viz"
+        )
         wait_until(lambda: poses.get_subscription_count() or not viz.running(), STARTUP_TIMEOUT, "rerun_viz")
         poses.publish(pose_message([math.nan, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0], (1, 0)))  # ignored by rerun_viz
         wait_until(lambda: "ignored" in viz.output() or not viz.running(), 30.0, "rerun_viz ignoring the pose")
         # The first status that counts it (published within a second), then the newest after a second more.
-        counted, _ = diagnostics.find(lambda a: any(s.hardware_id == "/rerun_viz" and any(
-            kv.key == "messages_ignored" and kv.value != "0" for kv in s.values) for s in a.status), 30.0,
-            what="rerun_viz counting the ignored pose")  # fmt: skip
-        diagnostics.wait_for(lambda a: any(s.hardware_id == "/rerun_viz" for s in a.status), 30.0, counted + 1,
-                             what="a later status")  # fmt: skip
+        counted, _ = diagnostics.find(
+            lambda a: any(
+                s.hardware_id == "/rerun_viz"
+                and any(kv.key == "messages_ignored" and kv.value != "0" for kv in s.values)
+                for s in a.status
+            ),
+            30.0,
+            what="rerun_viz counting the ignored pose",
+        )
+        diagnostics.wait_for(
+            lambda a: any(s.hardware_id == "/rerun_viz" for s in a.status), 30.0, counted + 1, what="a later status"
+        )
         found = [s for a in diagnostics.snapshot() for s in a.status if s.hardware_id == "/rerun_viz"]
         assert viz.running(), viz.describe()
         values = {kv.key: kv.value for kv in found[-1].values}
@@ -100,7 +128,9 @@ def test_leg_forces_with_a_layout_dimension_of_size_0_is_rejected(tmp_path):
         commands = node.create_publisher(Float64MultiArray, "leg_forces", reliable(DEPTH["commands"]))
         ros.add(node)
         simulator = processes.start("simulator", {"mode": "lockstep"}, executable=BIN / "simulator")
-        wait_until(lambda: commands.get_subscription_count() or not simulator.running(), STARTUP_TIMEOUT, "the simulator")
+        wait_until(
+            lambda: commands.get_subscription_count() or not simulator.running(), STARTUP_TIMEOUT, "the simulator"
+        )
         message = Float64MultiArray(data=[1.0, -1.0, 1.0, -1.0, 1.0, -1.0])
         message.layout.dim = [MultiArrayDimension(label="legs", size=0, stride=0)]
 
@@ -155,14 +185,18 @@ def test_rerun_viz_does_not_log_non_finite_joint_states(tmp_path):
         joints = node.create_publisher(JointState, "joint_states", reliable(DEPTH["state"]))
         diagnostics = TopicLog(node, DiagnosticArray, "/diagnostics")
         ros.add(node)
-        viz = processes.start("rerun_viz", {"output": "save", "rrd_path": str(rrd), "max_rate": 1000.0},
-                              executable=BIN / "rerun_viz")  # fmt: skip
+        viz = processes.start(
+            "rerun_viz", {"output": "save", "rrd_path": str(rrd), "max_rate": 1000.0}, executable=BIN / "rerun_viz"
+        )
         lengths = legs_and_condition(HOME, np.eye(3))[0].tolist()
 
         def send(k: int, good: bool) -> None:  # the pose first, as the simulator does
             stamp = (0, k * MS)
-            joint = JointState(name=[f"leg_{i}" for i in range(1, 7)], position=lengths if good else [math.nan] * 6,
-                               effort=[2.5] * 6 if good else [math.nan] * 6)  # fmt: skip
+            joint = JointState(
+                name=[f"leg_{i}" for i in range(1, 7)],
+                position=lengths if good else [math.nan] * 6,
+                effort=[2.5] * 6 if good else [math.nan] * 6,
+            )
             joint.header.stamp.sec, joint.header.stamp.nanosec = stamp
             poses.publish(pose_message(HOME, [0.0, 0.0, 0.0, 1.0], stamp))
             joints.publish(joint)
@@ -176,12 +210,18 @@ def test_rerun_viz_does_not_log_non_finite_joint_states(tmp_path):
         wait_until(handshake, STARTUP_TIMEOUT, "rerun_viz logging a first state", interval=0.2)
         for k, good in ((10, True), (20, False), (30, True)):  # good, NaN, good: 10 ms apart
             send(k, good)
-        wait_until(lambda: _viz_last_logged(diagnostics) == 0.030 or not viz.running(), SYNC_TIMEOUT,
-                   "rerun_viz logging the state at 30 ms", interval=0.05)  # fmt: skip
+        wait_until(
+            lambda: _viz_last_logged(diagnostics) == 0.030 or not viz.running(),
+            SYNC_TIMEOUT,
+            "rerun_viz logging the state at 30 ms",
+            interval=0.05,
+        )
         assert viz.stop() == 0
         rows, nonfinite, _ = rrd_contents(rrd)
         logged = sorted(set(_logged_pose_stamps(rrd)) - {1 * MS})
-        print(f"\nrerun_viz after a NaN joint_states: {rows} rows, poses logged at {logged} ns, non-finite values {nonfinite}")
+        print(
+            f"\nrerun_viz after a NaN joint_states: {rows} rows, poses logged at {logged} ns, non-finite values {nonfinite}"
+        )
         assert logged == [10 * MS, 30 * MS] and not nonfinite, (logged, nonfinite)  # the two good states only
     finally:
         processes.close()

@@ -25,14 +25,17 @@ def compiled_kernels():
     warm_numba_cache()  # node processes then load the kernels instead of compiling them in a callback
 
 
-def _by_stamp(stamps: np.ndarray, rows: np.ndarray, received: dict[int, np.ndarray], what: str) -> dict[str, np.ndarray]:
+def _by_stamp(
+    stamps: np.ndarray, rows: np.ndarray, received: dict[int, np.ndarray], what: str
+) -> dict[str, np.ndarray]:
     """The golden rows and the received ones at the stamps received (all of them golden stamps)."""
     golden_stamps = set(stamps.tolist())
     extra = sorted(set(received) - golden_stamps)
     assert not extra, f"{what}: stamps not in the golden trace: {extra[:5]}"
     seen = sorted(received)
     assert len(seen) >= 0.5 * len(stamps) and seen[0] == stamps[0] and seen[-1] == stamps[-1], (
-        f"{what}: {len(seen)} of {len(stamps)} stamps received, from {seen[:1]} to {seen[-1:]}")
+        f"{what}: {len(seen)} of {len(stamps)} stamps received, from {seen[:1]} to {seen[-1:]}"
+    )
     index = np.searchsorted(stamps, seen)
     return {f"{what}_expected": rows[index], f"{what}_received": np.array([received[t] for t in seen])}
 
@@ -53,4 +56,5 @@ def test_lockstep_reproduces_the_golden_trace(name, tmp_path):
     matched, last = golden.matched_in_order(recording.forces, commands)
     assert last == len(commands) - 1 and matched >= 0.5 * len(commands), (
         f"{name}: leg_forces differ from the golden trace's after {matched} of {len(commands)} matched in order "
-        f"(the last at {last}; {len(recording.forces)} received)")
+        f"(the last at {last}; {len(recording.forces)} received)"
+    )

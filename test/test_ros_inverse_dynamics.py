@@ -52,9 +52,21 @@ from ros_helpers import (
 
 MS = 1_000_000  # ns
 STATUS = "inverse_dynamics: controller"
-CONTRACT_PARAMETERS = ("platform_file", "trigger", "state_topic", "rate", "kp", "kd", "hold_position",
-                       "hold_orientation", "setpoint_window", "state_timeout", "max_state_speed",
-                       "max_state_angular_speed", "base_frame")  # fmt: skip
+CONTRACT_PARAMETERS = (
+    "platform_file",
+    "trigger",
+    "state_topic",
+    "rate",
+    "kp",
+    "kd",
+    "hold_position",
+    "hold_orientation",
+    "setpoint_window",
+    "state_timeout",
+    "max_state_speed",
+    "max_state_angular_speed",
+    "base_frame",
+)
 
 
 @pytest.fixture(scope="module")
@@ -62,10 +74,10 @@ def platform():
     return paper_platform()
 
 
-
 @pytest.fixture(scope="module", autouse=True)
 def compiled_kernels():
     warm_numba_cache()  # node processes then load the dynamics instead of compiling it in a callback
+
 
 def overrides(**parameters) -> list[Parameter]:
     return [Parameter(name, value=value) for name, value in parameters.items()]
@@ -83,15 +95,24 @@ def state_messages(position, quaternion_xyzw, stamp: int):
 def test_in_process_answers_each_state_stamp_once_with_the_holding_forces(ros, platform):
     """trigger state: one leg_forces per new state stamp (pose and twist alike); a re-sent stamp is
     not answered again. At rest at the held pose the command is the static forces there."""
-    node = InverseDynamicsNode(context=ros.context, parameter_overrides=overrides(trigger="state", state_topic="pose_twist"))
+    node = InverseDynamicsNode(
+        context=ros.context, parameter_overrides=overrides(trigger="state", state_topic="pose_twist")
+    )
     probe = ros.node("state_source")
     forces = TopicLog(probe, Float64MultiArray, "leg_forces", COMMANDS)
     desired = TopicLog(probe, PoseStamped, "platform/desired_pose")
     pose_publisher = probe.create_publisher(PoseStamped, "platform/pose", 10)
     twist_publisher = probe.create_publisher(TwistStamped, "platform/twist", 10)
     ros.add(node, probe)
-    ros.wait_until(lambda: pose_publisher.get_subscription_count() and twist_publisher.get_subscription_count()
-                   and probe.count_publishers("leg_forces"), STARTUP_TIMEOUT, "the node's subscriptions")  # fmt: skip
+    ros.wait_until(
+        lambda: (
+            pose_publisher.get_subscription_count()
+            and twist_publisher.get_subscription_count()
+            and probe.count_publishers("leg_forces")
+        ),
+        STARTUP_TIMEOUT,
+        "the node's subscriptions",
+    )
 
     def send(stamp: int) -> None:
         pose, twist = state_messages(platform.home_position, [0, 0, 0, 1], stamp)
@@ -119,7 +140,9 @@ def test_in_process_answers_each_state_stamp_once_with_the_holding_forces(ros, p
     assert result.successful, result.reason
     send(1002 * MS)
     forces.wait_count(3)
-    loaded = reference.holding_forces(platform.home_position, np.eye(3), reference.CONTRACT.with_payload(1.5, [-0.02, 0.03, 0.04]))
+    loaded = reference.holding_forces(
+        platform.home_position, np.eye(3), reference.CONTRACT.with_payload(1.5, [-0.02, 0.03, 0.04])
+    )
     np.testing.assert_allclose(forces.snapshot()[2].data, loaded, rtol=0, atol=1e-6)
     # And a known wrench as feed-forward: the legs carry what the wrench does not.
     wrench = [4.0, -3.0, 6.0, 0.2, -0.1, 0.3]
@@ -127,8 +150,9 @@ def test_in_process_answers_each_state_stamp_once_with_the_holding_forces(ros, p
     assert result.successful, result.reason
     send(1003 * MS)
     forces.wait_count(4)
-    both = reference.holding_forces(platform.home_position, np.eye(3), reference.CONTRACT.with_payload(1.5, [-0.02, 0.03, 0.04]),
-                                    wrench=wrench)  # fmt: skip
+    both = reference.holding_forces(
+        platform.home_position, np.eye(3), reference.CONTRACT.with_payload(1.5, [-0.02, 0.03, 0.04]), wrench=wrench
+    )
     np.testing.assert_allclose(forces.snapshot()[3].data, both, rtol=0, atol=1e-6)
 
 
@@ -154,7 +178,7 @@ def test_in_process_closed_loop_follows_a_trajectory(ros, platform):
     end = stamp_ns(moving.header.stamp) + 400 * MS
     arrived = poses.wait_for(lambda m: stamp_ns(m.header.stamp) >= end, 60.0, start, what="the move done")
     position, quaternion = pose_arrays(arrived)
-    assert np.abs(position - target).max() < 1e-5, (position - target)  # computed torque: well below 0.01 mm
+    assert np.abs(position - target).max() < 1e-5, position - target  # computed torque: well below 0.01 mm
     np.testing.assert_allclose(quaternion, [0, 0, 0, 1], atol=1e-6)
     assert controller.controller.counts["trajectories_received"] == 1
 
@@ -191,8 +215,10 @@ def test_use_sim_time_stamps_follow_the_simulation_clock(ros, processes):
     # How far ahead of the /clock this process had seen on arrival (a lagging reader: positive).
     index = np.searchsorted(clock_walls, walls, side="right") - 1
     lag = (stamps[index >= 0] - clock_values[index[index >= 0]]) * 1e-9
-    print(f"use_sim_time: {len(stamps)} desired_pose stamps, all on the simulator's clock; ahead of the /clock "
-          f"seen here by median {np.median(lag) * 1e3:.1f} ms, max {np.abs(lag).max() * 1e3:.1f} ms")
+    print(
+        f"use_sim_time: {len(stamps)} desired_pose stamps, all on the simulator's clock; ahead of the /clock "
+        f"seen here by median {np.median(lag) * 1e3:.1f} ms, max {np.abs(lag).max() * 1e3:.1f} ms"
+    )
     assert np.abs(lag).max() < 2.0, lag  # s of simulation time: close to the clock
 
 
@@ -206,11 +232,16 @@ def test_trajectory_publisher_on_sim_time_stamps_from_the_first_clock(ros, proce
     trajectories = TopicLog(probe, MultiDOFJointTrajectory, "platform/trajectory", LATCHED)
     clock = probe.create_publisher(Clock, "/clock", QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
     ros.add(probe)
-    publisher = processes.start("trajectory_publisher", {"trajectory": "section4", "use_sim_time": True,
-                                                         "stamp_zero": False, "start_delay": 1.0})  # fmt: skip
+    publisher = processes.start(
+        "trajectory_publisher",
+        {"trajectory": "section4", "use_sim_time": True, "stamp_zero": False, "start_delay": 1.0},
+    )
     now_ns = 5_000_000_000
-    wait_until(lambda: clock.get_subscription_count() > 0 or not publisher.running(), STARTUP_TIMEOUT,
-               "the publisher on /clock")  # fmt: skip
+    wait_until(
+        lambda: clock.get_subscription_count() > 0 or not publisher.running(),
+        STARTUP_TIMEOUT,
+        "the publisher on /clock",
+    )
 
     def tick():
         clock.publish(Clock(clock=Time(sec=now_ns // 1_000_000_000, nanosec=now_ns % 1_000_000_000)))
@@ -240,8 +271,16 @@ def test_feed_forward_forces_equal_the_offline_cli(ros, processes, tmp_path, pla
     ros.add(probe)
     processes.start("simulator", {"mode": "lockstep"})
     processes.start("inverse_dynamics", {"trigger": "state", "kp": 0.0, "kd": 0.0, "wait_for_trajectory": True})
-    wait_for_graph(probe, lambda n: n.count_publishers("leg_forces") and n.count_subscribers("leg_forces")
-                   and trajectory_publisher.get_subscription_count(), "the simulator and the node", processes)  # fmt: skip
+    wait_for_graph(
+        probe,
+        lambda n: (
+            n.count_publishers("leg_forces")
+            and n.count_subscribers("leg_forces")
+            and trajectory_publisher.get_subscription_count()
+        ),
+        "the simulator and the node",
+        processes,
+    )
     joints.wait_for(timeout=STARTUP_TIMEOUT, what="the simulator's first state")
     # The node has spun for a second (its first diagnostics): it has found the simulator by now,
     # so its first command is not lost before the simulator's subscription matches it.
@@ -305,12 +344,21 @@ def _start_in_namespaces(ros, processes, tags, parameters):
     probe = ros.node("signal_probe")
     logs = {tag: TopicLog(probe, Float64MultiArray, f"/{tag}/leg_forces", COMMANDS) for tag in tags}
     ros.add(probe)
-    started = {tag: processes.start("inverse_dynamics", parameters, ["-r", f"__ns:=/{tag}"],
-                                    executable=BIN / "inverse_dynamics", tag=tag) for tag in tags}  # fmt: skip
+    started = {
+        tag: processes.start(
+            "inverse_dynamics", parameters, ["-r", f"__ns:=/{tag}"], executable=BIN / "inverse_dynamics", tag=tag
+        )
+        for tag in tags
+    }
     for tag in tags:
-        wait_for_graph(probe, lambda n, t=tag: n.count_publishers(f"/{t}/leg_forces") >= 1
-                       and n.count_subscribers(f"/{t}/platform/trajectory") >= 1, f"inverse_dynamics /{tag}",
-                       processes)  # fmt: skip
+        wait_for_graph(
+            probe,
+            lambda n, t=tag: (
+                n.count_publishers(f"/{t}/leg_forces") >= 1 and n.count_subscribers(f"/{t}/platform/trajectory") >= 1
+            ),
+            f"inverse_dynamics /{tag}",
+            processes,
+        )
     return started, logs
 
 
@@ -320,8 +368,9 @@ def test_sigint_and_sigterm_exit_0_promptly(ros, processes):
     started, logs = _start_in_namespaces(ros, processes, ("sigint", "sigterm"), {"trigger": "timer"})
     for log in logs.values():
         log.wait_count(100, timeout=STARTUP_TIMEOUT)
-    results = {tag: started[tag].signal_and_wait(sig) for tag, sig in (("sigint", signal.SIGINT),
-                                                                       ("sigterm", signal.SIGTERM))}  # fmt: skip
+    results = {
+        tag: started[tag].signal_and_wait(sig) for tag, sig in (("sigint", signal.SIGINT), ("sigterm", signal.SIGTERM))
+    }
     print(f"inverse_dynamics shutdown: {results}")
     for tag, (code, seconds) in results.items():
         assert code == 0, f"{tag}: exit {code}\n{started[tag].describe()}"

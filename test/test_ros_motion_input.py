@@ -35,7 +35,9 @@ def test_a_long_trajectory_is_checked_beside_the_loop(ros):
     controller = Controller(PLATFORM)
     lock = threading.Lock()
     changes = []
-    motion_input = MotionInput(node, controller, lock, lambda: 7_000_000, lambda: changes.append(time.monotonic()), "base")
+    motion_input = MotionInput(
+        node, controller, lock, lambda: 7_000_000, lambda: changes.append(time.monotonic()), "base"
+    )
     try:
         data = heave(100_000)
         started = time.monotonic()
@@ -50,13 +52,18 @@ def test_a_long_trajectory_is_checked_beside_the_loop(ros):
             updates += 1
             time.sleep(0.001)
         checked = time.monotonic() - started
-        print(f"100,000 points: the callback returned after {returned * 1e3:.1f} ms; checked after {checked:.2f} s, "
-              f"{updates} control updates meanwhile")
+        print(
+            f"100,000 points: the callback returned after {returned * 1e3:.1f} ms; checked after {checked:.2f} s, "
+            f"{updates} control updates meanwhile"
+        )
         assert updates > 0 and changes
         assert controller.counts["trajectories_received"] == 1, controller.last_error
         # A zero stamp starts at the controller's time of acceptance (the updates may have switched to it).
         start_ns = controller.pending[1] if controller.pending else controller.motion_start_ns
-        assert start_ns == 7_000_000 and len(controller.pending[0].times if controller.pending else controller.motion.times) == 100_000
+        assert (
+            start_ns == 7_000_000
+            and len(controller.pending[0].times if controller.pending else controller.motion.times) == 100_000
+        )
         # Its second copy, through the volatile subscription, is dropped; another message is taken.
         motion_input._on_trajectory(data, 1)
         wait_until(lambda: not motion_input.busy(), 60.0, "the copy looked at")

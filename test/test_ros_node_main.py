@@ -8,7 +8,7 @@ import time
 
 import pytest
 
-HANGING_NODE = textwrap.dedent('''
+HANGING_NODE = textwrap.dedent("""
     import atexit
     import sys
     import time
@@ -36,14 +36,16 @@ HANGING_NODE = textwrap.dedent('''
                 time.sleep(60.0)
 
     raise SystemExit(node_main.run(Hangs, "hangs_on_stop", "test node", [], ["hangs_on_stop"]))
-''')
+""")
 
 
 @pytest.mark.parametrize("where", ["in_stop", "at_exit"])
 def test_a_hung_shutdown_prints_every_stack_and_exits_1(tmp_path, where):
     script = tmp_path / "hangs.py"
     script.write_text(HANGING_NODE)
-    process = subprocess.Popen([sys.executable, str(script), where], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    process = subprocess.Popen(
+        [sys.executable, str(script), where], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
     try:
         assert process.stdout.readline().strip() == "spinning", process.stderr.read()
         process.send_signal(signal.SIGINT)
@@ -66,8 +68,9 @@ def test_a_node_stuck_in_a_callback_says_where_before_it_is_killed(tmp_path):
 
     script = tmp_path / "hangs.py"
     script.write_text(HANGING_NODE)
-    process = subprocess.Popen([sys.executable, str(script), "in_callback"], stdout=subprocess.PIPE,
-                               stderr=subprocess.PIPE, text=True)  # fmt: skip
+    process = subprocess.Popen(
+        [sys.executable, str(script), "in_callback"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
     try:
         lines = iter(process.stdout.readline, "")
         assert "stuck" in (line.strip() for line in lines), process.stderr.read()  # inside the callback now
@@ -82,12 +85,15 @@ def test_a_node_stuck_in_a_callback_says_where_before_it_is_killed(tmp_path):
     assert "most recent call first" in err and "in stuck" in err, err
 
 
-@pytest.mark.parametrize("argv0, shown", [
-    ("/ws/install/stewart_ros/lib/stewart_ros/simulator", "ros2 run stewart_ros simulator"),  # what ros2 run starts
-    (".venv/bin/simulator", ".venv/bin/simulator"),  # as typed
-    ("/no/such/venv/bin/simulator", "/no/such/venv/bin/simulator"),  # not what PATH finds
-    ("/src/stewart_ros/ros/simulator_node.py", "python -m stewart_ros.ros.simulator_node"),  # python -m
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "argv0, shown",
+    [
+        ("/ws/install/stewart_ros/lib/stewart_ros/simulator", "ros2 run stewart_ros simulator"),  # what ros2 run starts
+        (".venv/bin/simulator", ".venv/bin/simulator"),  # as typed
+        ("/no/such/venv/bin/simulator", "/no/such/venv/bin/simulator"),  # not what PATH finds
+        ("/src/stewart_ros/ros/simulator_node.py", "python -m stewart_ros.ros.simulator_node"),  # python -m
+    ],
+)
 def test_the_usage_line_shows_the_program_as_it_was_started(argv0, shown):
     from stewart_ros.ros.node_main import program_name
 

@@ -16,8 +16,12 @@ from stewart_ros.ros import inverse_dynamics_node, rerun_viz_node, simulator_nod
 
 from ros_helpers import BIN, STARTUP_TIMEOUT, warm_numba_cache
 
-MODULES = {"simulator": simulator_node, "inverse_dynamics": inverse_dynamics_node,
-           "trajectory_publisher": trajectory_publisher_node, "rerun_viz": rerun_viz_node}  # fmt: skip
+MODULES = {
+    "simulator": simulator_node,
+    "inverse_dynamics": inverse_dynamics_node,
+    "trajectory_publisher": trajectory_publisher_node,
+    "rerun_viz": rerun_viz_node,
+}
 INT64_MAX = 2**63 - 1
 
 
@@ -44,7 +48,7 @@ def test_simulator_refuses_invalid_and_fixed_parameters(ros_context):
             ("mode", "realtime", "Trying to set a read-only parameter: mode"),
             ("physics_step", 0.002, "Trying to set a read-only parameter: physics_step"),
             ("real_time_factor", 0.0, "parameter real_time_factor: must be greater than 0.0"),  # in the inclusive range
-        ]:  # fmt: skip
+        ]:
             result = node.set_parameters([Parameter(name, value=value)])[0]
             assert not result.successful and reason in result.reason, (name, value, result.reason)
         assert node.params == before
@@ -84,8 +88,10 @@ def test_start_up_values_take_the_declared_types(tmp_path):
     from stewart_ros.ros.simulator_node import SimulatorNode
 
     path = tmp_path / "simulator.yaml"
-    path.write_text("/**/simulator:\n  ros__parameters:\n    publish_rate: 500\n    hold_position: [0, 0, 1]\n"
-                    "    initial_position: [0.0, 0.0, 0.4]\n")  # fmt: skip
+    path.write_text(
+        "/**/simulator:\n  ros__parameters:\n    publish_rate: 500\n    hold_position: [0, 0, 1]\n"
+        "    initial_position: [0.0, 0.0, 0.4]\n"
+    )
     context = rclpy.Context()
     rclpy.init(args=["test", "--ros-args", "-p", "real_time_factor:=2", "--params-file", str(path)], context=context)
     try:
@@ -95,9 +101,12 @@ def test_start_up_values_take_the_declared_types(tmp_path):
             p = node.get_parameter(name)
             got[name] = (p.type_, list(p.value) if p.type_ == Parameter.Type.DOUBLE_ARRAY else p.value)
         assert got == {
-            "real_time_factor": (Parameter.Type.DOUBLE, 2.0), "publish_rate": (Parameter.Type.DOUBLE, 500.0),
+            "real_time_factor": (Parameter.Type.DOUBLE, 2.0),
+            "publish_rate": (Parameter.Type.DOUBLE, 500.0),
             "hold_position": (Parameter.Type.DOUBLE_ARRAY, [0.0, 0.0, 1.0]),
-            "initial_position": (Parameter.Type.DOUBLE_ARRAY, [0.0, 0.0, 0.4]), "kp": (Parameter.Type.DOUBLE, 2500.0)}
+            "initial_position": (Parameter.Type.DOUBLE_ARRAY, [0.0, 0.0, 0.4]),
+            "kp": (Parameter.Type.DOUBLE, 2500.0),
+        }
         assert node.params["real_time_factor"] == 2.0 and list(node.params["hold_position"]) == [0.0, 0.0, 1.0]
         node.destroy_node()
     finally:
@@ -108,18 +117,43 @@ def test_start_up_values_take_the_declared_types(tmp_path):
 
 # Written from msg_docs/README.md, not from the nodes' tables: what can change at run time ...
 LIVE = {
-    "simulator": {"command_timeout", "wrench_timeout", "timeout_policy", "force_limit_policy", "real_time_factor",
-                  "publish_rate", "payload", "feedforward_wrench",
-                  "max_jacobian_condition", "kp", "kd", "state_timeout", "max_state_speed", "max_state_angular_speed"},
-    "inverse_dynamics": {"payload", "feedforward_wrench", "kp", "kd", "state_timeout", "max_jacobian_condition", "max_state_speed",
-                         "max_state_angular_speed"},
+    "simulator": {
+        "command_timeout",
+        "wrench_timeout",
+        "timeout_policy",
+        "force_limit_policy",
+        "real_time_factor",
+        "publish_rate",
+        "payload",
+        "feedforward_wrench",
+        "max_jacobian_condition",
+        "kp",
+        "kd",
+        "state_timeout",
+        "max_state_speed",
+        "max_state_angular_speed",
+    },
+    "inverse_dynamics": {
+        "payload",
+        "feedforward_wrench",
+        "kp",
+        "kd",
+        "state_timeout",
+        "max_jacobian_condition",
+        "max_state_speed",
+        "max_state_angular_speed",
+    },
     "trajectory_publisher": set(),
     "rerun_viz": {"max_rate", "batch", "flush_period"},
-}  # fmt: skip
+}
 # ... and representative parameters: (type, range (from, to) or None, additional_constraints).
-DOUBLE, INTEGER, STRING, BOOL, DOUBLES = (ParameterType.PARAMETER_DOUBLE, ParameterType.PARAMETER_INTEGER,
-                                          ParameterType.PARAMETER_STRING, ParameterType.PARAMETER_BOOL,
-                                          ParameterType.PARAMETER_DOUBLE_ARRAY)  # fmt: skip
+DOUBLE, INTEGER, STRING, BOOL, DOUBLES = (
+    ParameterType.PARAMETER_DOUBLE,
+    ParameterType.PARAMETER_INTEGER,
+    ParameterType.PARAMETER_STRING,
+    ParameterType.PARAMETER_BOOL,
+    ParameterType.PARAMETER_DOUBLE_ARRAY,
+)
 EXPECTED = {
     "simulator": {
         "physics_step": (DOUBLE, (0.0, math.inf), "> 0"),  # exclusive: 0 itself refused by the node
@@ -149,8 +183,16 @@ EXPECTED = {
         "output": (STRING, None, "one of: spawn, save, connect, serve"),
     },
 }
-DOC_TYPES = {"double": DOUBLE, "int": INTEGER, "string": STRING, "bool": BOOL, "double[3]": DOUBLES, "double[4]": DOUBLES,
-             "double[6]": DOUBLES, "double[]": DOUBLES}  # fmt: skip
+DOC_TYPES = {
+    "double": DOUBLE,
+    "int": INTEGER,
+    "string": STRING,
+    "bool": BOOL,
+    "double[3]": DOUBLES,
+    "double[4]": DOUBLES,
+    "double[6]": DOUBLES,
+    "double[]": DOUBLES,
+}
 
 
 def documented_types(repo_root) -> dict[str, dict[str, int]]:
@@ -169,15 +211,24 @@ def test_describe_parameters_over_dds(ros, processes, tmp_path, repo_root):
     has one; every parameter of its table described over DDS: typed, read_only unless msg_docs says it
     changes at run time, and the representative ones with their ranges and constraints."""
     warm_numba_cache()  # the nodes answer services once their kernels are loaded
-    overrides = {"simulator": {"mode": "lockstep", "real_time_factor": 2}, "inverse_dynamics": {"kp": 400},
-                 "trajectory_publisher": {}, "rerun_viz": {"rrd_path": str(tmp_path / "viz.rrd")}}  # fmt: skip
+    overrides = {
+        "simulator": {"mode": "lockstep", "real_time_factor": 2},
+        "inverse_dynamics": {"kp": 400},
+        "trajectory_publisher": {},
+        "rerun_viz": {"rrd_path": str(tmp_path / "viz.rrd")},
+    }
     for name, parameters in overrides.items():
         processes.start(name, parameters, executable=BIN / name)
     documented = documented_types(repo_root)
     client = ros.node("describer")
-    services = {name: (client.create_client(DescribeParameters, f"/{name}/describe_parameters"),
-                       client.create_client(GetParameters, f"/{name}/get_parameters"),
-                       client.create_client(SetParameters, f"/{name}/set_parameters")) for name in MODULES}  # fmt: skip
+    services = {
+        name: (
+            client.create_client(DescribeParameters, f"/{name}/describe_parameters"),
+            client.create_client(GetParameters, f"/{name}/get_parameters"),
+            client.create_client(SetParameters, f"/{name}/set_parameters"),
+        )
+        for name in MODULES
+    }
     ros.add(client)
     for name, module in MODULES.items():
         describe, get, _ = services[name]
@@ -203,8 +254,10 @@ def test_describe_parameters_over_dds(ros, processes, tmp_path, repo_root):
         for p, value in zip(module.PARAMETERS, values):
             if p.name in empty:  # a typed empty array, not "not set" or a byte array
                 assert (value.type, list(value.double_array_value)) == (DOUBLES, []), (name, p.name, value)
-    values = {name: ros.call(services[name][1], GetParameters.Request(names=[parameter])).values[0]
-              for name, parameter in (("simulator", "real_time_factor"), ("inverse_dynamics", "kp"))}  # fmt: skip
+    values = {
+        name: ros.call(services[name][1], GetParameters.Request(names=[parameter])).values[0]
+        for name, parameter in (("simulator", "real_time_factor"), ("inverse_dynamics", "kp"))
+    }
     assert [(v.type, v.double_value) for v in values.values()] == [(DOUBLE, 2.0), (DOUBLE, 400.0)]
 
     # Over the service, as `ros2 param set` calls it: a read-only parameter refused by rclpy, a live
@@ -214,7 +267,7 @@ def test_describe_parameters_over_dds(ros, processes, tmp_path, repo_root):
         ("physics_step", ParameterValue(type=DOUBLE, double_value=0.002), False, "read-only parameter: physics_step"),
         ("publish_rate", ParameterValue(type=INTEGER, integer_value=500), True, ""),
         ("publish_rate", ParameterValue(type=DOUBLE, double_value=-5.0), False, "out of range"),
-    ]:  # fmt: skip
+    ]:
         request = SetParameters.Request(parameters=[ParameterMsg(name=parameter, value=value)])
         (result,) = ros.call(set_simulator, request).results
         assert (result.successful, reason in result.reason) == (successful, True), (parameter, result)

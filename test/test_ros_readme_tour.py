@@ -36,7 +36,7 @@ STOP_TIMEOUT = 20.0  # s for a stopped job to exit: rerun_viz finishes its .rrd,
 def tour_blocks() -> list[tuple[str, str]]:
     """(language, text) of each fenced block between the tour's heading and the next section."""
     text = README.read_text()
-    tour = text[text.index("## A five-minute tour"):text.index("\n## ", text.index("## A five-minute tour") + 1)]
+    tour = text[text.index("## A five-minute tour") : text.index("\n## ", text.index("## A five-minute tour") + 1)]
     return re.findall(r"^```(\w+)\n(.*?)^```", tour, re.M | re.S)
 
 
@@ -62,8 +62,10 @@ class Shell:
         self.timings: list[tuple[float, str]] = []  # s per line, for the report
 
     def describe(self) -> str:
-        logs = [f"--- job {n}: {' '.join(j.command)} (exit {j.process.poll()}) ---\n{j.output()[-3000:]}"
-                for n, j in self.jobs.items()]  # fmt: skip
+        logs = [
+            f"--- job {n}: {' '.join(j.command)} (exit {j.process.poll()}) ---\n{j.output()[-3000:]}"
+            for n, j in self.jobs.items()
+        ]
         return "\n".join(self.transcript[-40:] + logs)
 
     def run_block(self, language: str, text: str, index: int) -> None:
@@ -72,8 +74,9 @@ class Shell:
         elif language == "sh":
             for line in self.lines(text):
                 self.run_line(line)
-            assert not [n for n, j in self.jobs.items() if j.process.poll() is None], \
-                f"jobs still running at the end of the block:\n{self.describe()}"  # fmt: skip
+            assert not [n for n, j in self.jobs.items() if j.process.poll() is None], (
+                f"jobs still running at the end of the block:\n{self.describe()}"
+            )
             for job in self.jobs.values():  # what a newcomer reads in the terminal: no error
                 assert "[ERROR]" not in job.output() and "Traceback" not in job.output(), self.describe()
             self.jobs = {}
@@ -110,7 +113,9 @@ class Shell:
 
     def run(self, words: list[str]) -> str:
         assert words[0].startswith(".venv/bin/"), f"{words}: the tour runs the installation's commands"
-        done = subprocess.run(words, cwd=self.folder, env=self.env, capture_output=True, text=True, timeout=COMMAND_TIMEOUT)
+        done = subprocess.run(
+            words, cwd=self.folder, env=self.env, capture_output=True, text=True, timeout=COMMAND_TIMEOUT
+        )
         self.transcript.append(done.stdout[-2000:] + done.stderr[-2000:])
         assert done.returncode == 0, f"{' '.join(words)}: exit {done.returncode}\n{self.describe()}"
         assert "Traceback" not in done.stderr and "[ERROR]" not in done.stderr, f"{' '.join(words)}:\n{done.stderr}"
@@ -125,7 +130,9 @@ class Shell:
         self.jobs[number] = Job(words, log, process)
 
     def wait_for(self, name: str, text: str) -> None:
-        jobs = [j for j in self.jobs.values() if any(Path(w).name == name or w.endswith(f"/{name}.py") for w in j.command)]
+        jobs = [
+            j for j in self.jobs.values() if any(Path(w).name == name or w.endswith(f"/{name}.py") for w in j.command)
+        ]
         assert jobs, f"the tour waits for {name}, which it did not start"
         deadline = time.monotonic() + WAIT_TIMEOUT
         while text not in jobs[0].output():
@@ -158,7 +165,9 @@ class Shell:
         started = time.monotonic()
         printed = self.run([".venv/bin/python", script.name]).splitlines()
         self.timings.append((time.monotonic() - started, f"python block {index}"))
-        quotes = [line.split("#", 1)[1] for line in text.splitlines() if line.strip().startswith("print(") and "#" in line]
+        quotes = [
+            line.split("#", 1)[1] for line in text.splitlines() if line.strip().startswith("print(") and "#" in line
+        ]
         assert len(printed) == len(quotes), (printed, quotes)
         for shown, quote in zip(printed, quotes):
             assert_quotes(shown, quote.split(":", 1)[1])
@@ -198,8 +207,15 @@ def test_every_block_of_the_readme_tour_runs_as_written(shell, tmp_path):
     for index, (language, text) in enumerate(blocks):
         shell.run_block(language, text, index)
     # What the tour says it leaves, where it was run and nowhere else.
-    for written in ("out/paper/section4_trajectory.csv", "forces.csv", "run.csv", "run.rrd", "run_bag/metadata.yaml",
-                    "run_bag_report", "from_bag.rrd"):  # fmt: skip
+    for written in (
+        "out/paper/section4_trajectory.csv",
+        "forces.csv",
+        "run.csv",
+        "run.rrd",
+        "run_bag/metadata.yaml",
+        "run_bag_report",
+        "from_bag.rrd",
+    ):
         assert (tmp_path / written).exists(), f"the tour did not write {written}"
     assert {p.name for p in REPO_ROOT.iterdir()} == before, "the tour wrote into the repository"
     print("\n".join(f"{seconds:6.1f} s  {line[:100]}" for seconds, line in shell.timings))

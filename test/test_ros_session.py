@@ -83,7 +83,11 @@ def test_matched_publishers_names_topics_as_the_contract_and_counts_on_the_subsc
     session = Session()
     try:
         node = session.add(session.create_node("subscriber", namespace=namespace))
-        for message_type, topic in ((Float64MultiArray, "leg_forces"), (Clock, "/clock"), (Float64MultiArray, "unheard")):
+        for message_type, topic in (
+            (Float64MultiArray, "leg_forces"),
+            (Clock, "/clock"),
+            (Float64MultiArray, "unheard"),
+        ):
             node.create_subscription(message_type, topic, lambda m: None, 10)
         talker = session.add(session.create_node("talker", namespace=namespace))
         talker.create_publisher(Float64MultiArray, "leg_forces", 10)

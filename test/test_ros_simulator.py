@@ -52,10 +52,24 @@ from ros_helpers import (
 STATUS = "simulator: state"
 MS = 1_000_000  # ns
 # The parameters of the simulator in the contract (msg_docs/README.md).
-CONTRACT_PARAMETERS = ("platform_file", "initial_position", "initial_orientation", "mode", "physics_step",
-                       "integrator", "control_period", "publish_rate", "real_time_factor", "command_timeout",
-                       "timeout_policy", "force_limit_policy", "publish_clock", "lockstep_resend_period",
-                       "base_frame", "platform_frame")  # fmt: skip
+CONTRACT_PARAMETERS = (
+    "platform_file",
+    "initial_position",
+    "initial_orientation",
+    "mode",
+    "physics_step",
+    "integrator",
+    "control_period",
+    "publish_rate",
+    "real_time_factor",
+    "command_timeout",
+    "timeout_policy",
+    "force_limit_policy",
+    "publish_clock",
+    "lockstep_resend_period",
+    "base_frame",
+    "platform_frame",
+)
 
 
 @pytest.fixture(scope="module")
@@ -63,10 +77,10 @@ def platform():
     return paper_platform()
 
 
-
 @pytest.fixture(scope="module", autouse=True)
 def compiled_kernels():
     warm_numba_cache()  # node processes then load the dynamics instead of compiling it in a callback
+
 
 class SimulatorProbe:
     """The other side of the simulator's topics: records its state and diagnostics, sends leg_forces."""
@@ -87,7 +101,9 @@ class SimulatorProbe:
 
     def first_state(self, timeout: float = STARTUP_TIMEOUT) -> JointState:
         """Wait until both directions are matched: a state has arrived and leg_forces has a subscriber."""
-        self.ros.wait_until(lambda: self.publisher.get_subscription_count() >= 1, timeout, "the simulator's leg_forces subscription")
+        self.ros.wait_until(
+            lambda: self.publisher.get_subscription_count() >= 1, timeout, "the simulator's leg_forces subscription"
+        )
         return self.joints.wait_for(timeout=timeout, what="a first state")
 
     def step(self, forces, timeout: float = 10.0) -> JointState:
@@ -176,8 +192,14 @@ def test_a_wrench_on_platform_wrench_is_carried_and_a_bad_one_refused(ros, platf
     def message(frame: str) -> WrenchStamped:
         wrench = WrenchStamped()
         wrench.header.frame_id = frame
-        (wrench.wrench.force.x, wrench.wrench.force.y, wrench.wrench.force.z,
-         wrench.wrench.torque.x, wrench.wrench.torque.y, wrench.wrench.torque.z) = values  # fmt: skip
+        (
+            wrench.wrench.force.x,
+            wrench.wrench.force.y,
+            wrench.wrench.force.z,
+            wrench.wrench.torque.x,
+            wrench.wrench.torque.y,
+            wrench.wrench.torque.z,
+        ) = values
         return wrench
 
     counts = simulator.simulation.counts  # in this process: what the node's core has taken
@@ -207,12 +229,17 @@ def test_an_actuator_model_reports_the_force_that_acts(ros, platform):
 
 
 def test_with_a_sensor_model_the_state_topics_carry_the_measurement_and_ground_truth_the_state(ros, platform):
-    simulator, probe = start(ros, mode="lockstep", sensor_seed=5, sensor_length_quantum=1e-4, sensor_position_noise=1e-4)
+    simulator, probe = start(
+        ros, mode="lockstep", sensor_seed=5, sensor_length_quantum=1e-4, sensor_position_noise=1e-4
+    )
     truth_joints = TopicLog(probe.node, JointState, "ground_truth/joint_states")
     truth_poses = TopicLog(probe.node, PoseStamped, "ground_truth/platform/pose")
     probe.first_state()
-    ros.wait_until(lambda: simulator.output.truth[0].subscribers and simulator.output.truth[2].subscribers,
-                   STARTUP_TIMEOUT, "the ground-truth subscriptions")  # fmt: skip
+    ros.wait_until(
+        lambda: simulator.output.truth[0].subscribers and simulator.output.truth[2].subscribers,
+        STARTUP_TIMEOUT,
+        "the ground-truth subscriptions",
+    )
     home, command = platform.home_position, static_forces(platform, platform.home_position)
     for _ in range(3):
         state = probe.step(command)
@@ -247,14 +274,23 @@ def test_reset_returns_to_initial_pose_at_rest_and_time_runs_on(ros, platform):
     # The state after the reset: the initial pose, at rest, at the same simulation time (the clock
     # is not set back).
     lengths = inverse_kinematics(platform, initial, np.eye(3)).lengths
-    after = probe.poses.wait_for(lambda m: np.array_equal(pose_arrays(m)[0], initial), start=count,
-                                 what="the initial pose after the reset")  # fmt: skip
+    after = probe.poses.wait_for(
+        lambda m: np.array_equal(pose_arrays(m)[0], initial), start=count, what="the initial pose after the reset"
+    )
     assert stamp_ns(after.header.stamp) == 30 * MS
     np.testing.assert_array_equal(pose_arrays(after)[1], [0.0, 0.0, 0.0, 1.0])
-    probe.joints.wait_for(lambda m: stamp_ns(m.header.stamp) == 30 * MS and list(m.velocity) == [0.0] * 6
-                          and np.allclose(m.position, lengths, atol=1e-12), what="joint_states at rest after the reset")  # fmt: skip
-    probe.twists.wait_for(lambda m: stamp_ns(m.header.stamp) == 30 * MS and m.twist.linear.z == 0.0
-                          and m.twist.angular.x == 0.0, what="a zero twist after the reset")  # fmt: skip
+    probe.joints.wait_for(
+        lambda m: (
+            stamp_ns(m.header.stamp) == 30 * MS
+            and list(m.velocity) == [0.0] * 6
+            and np.allclose(m.position, lengths, atol=1e-12)
+        ),
+        what="joint_states at rest after the reset",
+    )
+    probe.twists.wait_for(
+        lambda m: stamp_ns(m.header.stamp) == 30 * MS and m.twist.linear.z == 0.0 and m.twist.angular.x == 0.0,
+        what="a zero twist after the reset",
+    )
 
     # Going on from rest: one step under the static forces of the initial pose barely moves it
     # (had the velocity of ~0.03 m/s survived the reset, it would be off by ~30 um).
@@ -280,8 +316,12 @@ def test_leg_driven_against_its_stroke_limit_stops_there_and_is_reported(ros, pl
     assert velocities[at_limit, 0].max() <= 1e-9
     assert not at_limit[-1] or positions[-1, 0] <= platform.max_leg_length + 1e-12
 
-    status = wait_for_status(probe.diagnostics, STATUS, lambda s: "leg_1" in s.values.get("legs_at_limit", ""),
-                             what="reporting leg_1 at its limit")  # fmt: skip
+    status = wait_for_status(
+        probe.diagnostics,
+        STATUS,
+        lambda s: "leg_1" in s.values.get("legs_at_limit", ""),
+        what="reporting leg_1 at its limit",
+    )
     assert status.level == WARN, status
     assert "stroke limit" in status.message and status.values["last_error"] == "", status
 
@@ -303,8 +343,10 @@ def test_in_process_lockstep_leaves_the_executor_time_for_the_other_timers(monke
     monkeypatch.setattr(Diagnostics, "update", lambda self: (checks.append(time.monotonic()), update(self)))
     context = Context()
     rclpy.init(args=[], context=context)
-    simulator = SimulatorNode(context=context, parameter_overrides=[
-        Parameter("mode", value="lockstep"), Parameter("controller", value="computed_torque")])  # fmt: skip
+    simulator = SimulatorNode(
+        context=context,
+        parameter_overrides=[Parameter("mode", value="lockstep"), Parameter("controller", value="computed_torque")],
+    )
     executor = make_executor(executor_for(simulator), context)
     try:
         executor.add_node(simulator)
@@ -366,14 +408,19 @@ def test_stale_command_goes_to_zero_forces_and_is_reported(ros, platform):
     index, applied = probe.joints.find(lambda m: _applied(m, tau), start=start, what="the command applied")
     before = probe.joints.snapshot(index - 1)[0]  # the last state before it: held, zero forces
     assert list(before.effort) == [0.0] * 6
-    zero = probe.joints.wait_for(lambda m: list(m.effort) == [0.0] * 6, start=index,
-                                 what="zero forces once the command is stale")
+    zero = probe.joints.wait_for(
+        lambda m: list(m.effort) == [0.0] * 6, start=index, what="zero forces once the command is stale"
+    )
     # In simulation time, not wall time: the command arrived after `before` and no later than
     # `applied`; it is stale once older than 0.1 s.
     assert stamp_ns(zero.header.stamp) - stamp_ns(before.header.stamp) > 100 * MS
     assert stamp_ns(zero.header.stamp) - stamp_ns(applied.header.stamp) < 200 * MS
-    status = wait_for_status(probe.diagnostics, STATUS, lambda s: s.values.get("stale_commands") == "True",
-                             what="reporting the stale command")  # fmt: skip
+    status = wait_for_status(
+        probe.diagnostics,
+        STATUS,
+        lambda s: s.values.get("stale_commands") == "True",
+        what="reporting the stale command",
+    )
     assert status.level == WARN and "stale" in status.message, status
 
 
@@ -383,12 +430,19 @@ def test_stale_command_is_held_with_timeout_policy_hold(ros, platform):
     start = len(probe.joints)
     probe.send(tau)
     index, applied = probe.joints.find(lambda m: _applied(m, tau), start=start, what="the command applied")
-    status = wait_for_status(probe.diagnostics, STATUS, lambda s: s.values.get("stale_commands") == "True",
-                             what="reporting the stale command")  # fmt: skip
+    status = wait_for_status(
+        probe.diagnostics,
+        STATUS,
+        lambda s: s.values.get("stale_commands") == "True",
+        what="reporting the stale command",
+    )
     assert status.level == WARN and "stale" in status.message, status
     # Stamps, not arrival order: a state published before the status can arrive after it.
-    state = probe.joints.wait_for(lambda m: stamp_ns(m.header.stamp) - stamp_ns(applied.header.stamp) > 0.1e9,
-                                  start=index, what="a state after the command went stale")  # fmt: skip
+    state = probe.joints.wait_for(
+        lambda m: stamp_ns(m.header.stamp) - stamp_ns(applied.header.stamp) > 0.1e9,
+        start=index,
+        what="a state after the command went stale",
+    )
     assert _applied(state, tau), list(state.effort)  # held, not zeroed
     assert all(_applied(m, tau) for m in probe.joints.snapshot(index))
 
@@ -398,9 +452,14 @@ def _bad_commands():
     dim.layout.dim = [MultiArrayDimension(label="legs", size=7, stride=7)]
     offset = Float64MultiArray(data=[1.0] * 6)
     offset.layout.data_offset = 1
-    return [Float64MultiArray(data=[1.0] * 5), Float64MultiArray(data=[1.0] * 7),
-            Float64MultiArray(data=[1.0, 1.0, math.nan, 1.0, 1.0, 1.0]),
-            Float64MultiArray(data=[1.0, 1.0, 1.0, math.inf, 1.0, 1.0]), dim, offset]  # fmt: skip
+    return [
+        Float64MultiArray(data=[1.0] * 5),
+        Float64MultiArray(data=[1.0] * 7),
+        Float64MultiArray(data=[1.0, 1.0, math.nan, 1.0, 1.0, 1.0]),
+        Float64MultiArray(data=[1.0, 1.0, 1.0, math.inf, 1.0, 1.0]),
+        dim,
+        offset,
+    ]
 
 
 def test_bad_leg_forces_are_rejected_counted_and_the_previous_command_stays(ros, platform):
@@ -412,8 +471,12 @@ def test_bad_leg_forces_are_rejected_counted_and_the_previous_command_stays(ros,
     bad = _bad_commands()
     for message in bad:
         probe.publisher.publish(message)
-    status = wait_for_status(probe.diagnostics, STATUS, lambda s: s.values.get("commands_rejected") == str(len(bad)),
-                             what=f"counting {len(bad)} rejected commands")  # fmt: skip
+    status = wait_for_status(
+        probe.diagnostics,
+        STATUS,
+        lambda s: s.values.get("commands_rejected") == str(len(bad)),
+        what=f"counting {len(bad)} rejected commands",
+    )
     assert status.values["commands_received"] == "1", status
     assert "leg_forces rejected" in status.values["last_error"], status
     first = [s for s in statuses(probe.diagnostics, STATUS) if s.values["commands_rejected"] != "0"][0]
@@ -428,8 +491,9 @@ def test_reset_in_realtime_forgets_the_command(ros, platform):
     simulator, probe = _realtime(ros, command_timeout=1000.0)
     push = static_forces(platform, platform.home_position) + 2.0
     probe.send(push)
-    probe.poses.wait_for(lambda m: m.pose.position.z > platform.home_position[2] + 1e-3, start=0,
-                         what="the platform rising 1 mm")  # fmt: skip
+    probe.poses.wait_for(
+        lambda m: m.pose.position.z > platform.home_position[2] + 1e-3, start=0, what="the platform rising 1 mm"
+    )
     assert probe.ros.call(probe.reset, Trigger.Request()).success
     count = len(probe.joints)
     before = stamp_ns(probe.joints.latest().header.stamp)
@@ -448,8 +512,11 @@ def test_reset_in_realtime_forgets_the_command(ros, platform):
 
 def test_parameters_from_a_params_file(ros, processes, tmp_path, platform):
     params = tmp_path / "simulator.yaml"
-    params.write_text(yaml.safe_dump({"simulator": {"ros__parameters": {
-        "mode": "lockstep", "physics_step": 0.0005, "control_period": 0.002}}}))  # fmt: skip
+    params.write_text(
+        yaml.safe_dump(
+            {"simulator": {"ros__parameters": {"mode": "lockstep", "physics_step": 0.0005, "control_period": 0.002}}}
+        )
+    )
     process = processes.start("simulator", ros_args=["--params-file", params])
     probe = SimulatorProbe(ros)
     ros.add(probe.node)
@@ -463,8 +530,9 @@ def test_parameters_from_a_params_file(ros, processes, tmp_path, platform):
     tau = static_forces(platform, platform.home_position)
     stamps = [stamp_ns(probe.step(tau).header.stamp) for _ in range(5)]
     assert stamps == [2 * MS * k for k in range(1, 6)], stamps  # control_period 2 ms per command
-    status = wait_for_status(probe.diagnostics, STATUS, lambda s: s.values.get("commands_received") == "5",
-                             what="counting 5 commands")  # fmt: skip
+    status = wait_for_status(
+        probe.diagnostics, STATUS, lambda s: s.values.get("commands_received") == "5", what="counting 5 commands"
+    )
     assert status.values["steps"] == "20", status  # 4 physics steps of 0.5 ms per command
     assert status.values["mode"] == "lockstep"
     assert process.running(), process.describe()
@@ -499,8 +567,10 @@ def test_sigint_and_sigterm_exit_0_promptly(ros, processes):
     probe = ros.node("signal_probe")
     poses = {tag: TopicLog(probe, PoseStamped, f"/{tag}/platform/pose") for tag in ("sigint", "sigterm")}
     ros.add(probe)
-    started = {tag: processes.start("simulator", {}, ["-r", f"__ns:=/{tag}"], executable=BIN / "simulator", tag=tag)
-               for tag in poses}  # fmt: skip
+    started = {
+        tag: processes.start("simulator", {}, ["-r", f"__ns:=/{tag}"], executable=BIN / "simulator", tag=tag)
+        for tag in poses
+    }
     for log in poses.values():
         log.wait_count(100, timeout=STARTUP_TIMEOUT)
     results = {}
@@ -515,8 +585,9 @@ def test_sigint_and_sigterm_exit_0_promptly(ros, processes):
 
 def test_sigterm_during_a_lockstep_step_exits_0(ros, processes):
     """SIGTERM while the simulator is inside a command callback (a long lockstep step) must still exit 0."""
-    process = processes.start("simulator", {"mode": "lockstep", "control_period": 0.5},
-                              executable=BIN / "simulator", tag="busy")  # fmt: skip
+    process = processes.start(
+        "simulator", {"mode": "lockstep", "control_period": 0.5}, executable=BIN / "simulator", tag="busy"
+    )
     probe = SimulatorProbe(ros)
     ros.add(probe.node)
     wait_for_graph(probe.node, lambda n: n.count_publishers("joint_states") >= 1, "the simulator", processes)
@@ -534,8 +605,11 @@ def test_sigint_while_the_kernels_compile_ends_the_node_promptly(processes, tmp_
     compiles before it subscribes, and SIGINT meanwhile ends it at once, exit 0."""
     env = dict(child_environment(), NUMBA_CACHE_DIR=str(tmp_path / "numba_cache"))
     process = processes.start("simulator", {}, executable=BIN / "simulator", env=env, tag="compiling")
-    wait_until(lambda: "compiling or loading the numba kernels" in process.output() or not process.running(),
-               STARTUP_TIMEOUT, "the node's warm-up")  # fmt: skip
+    wait_until(
+        lambda: "compiling or loading the numba kernels" in process.output() or not process.running(),
+        STARTUP_TIMEOUT,
+        "the node's warm-up",
+    )
     time.sleep(1.0)  # into the compilation, which takes tens of seconds from an empty cache
     assert "kernels ready" not in process.output(), process.output()
     code, seconds = process.signal_and_wait(signal.SIGINT)

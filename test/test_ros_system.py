@@ -59,10 +59,10 @@ NODES = ("simulator", "inverse_dynamics", "trajectory_publisher")
 ID_STATUS = "inverse_dynamics: controller"
 
 
-
 @pytest.fixture(scope="module", autouse=True)
 def compiled_kernels():
     warm_numba_cache()  # node processes then load the dynamics instead of compiling it in a callback
+
 
 # -- the colcon-built executables -----------------------------------------------------------------
 
@@ -80,8 +80,15 @@ def installed(colcon_workspace):
 def test_colcon_built_executables_start_and_publish(installed, ros, processes):
     ws, env = installed["ws"], installed["env"]
     # ros2 run: the package prefix from the ament index, then <prefix>/lib/<package>/<executable>.
-    found = _run([sys.executable, "-c", "from ament_index_python.packages import get_package_prefix; "
-                  f"print(get_package_prefix({PACKAGE!r}))"], cwd=ws, env=env).stdout.strip()  # fmt: skip
+    found = _run(
+        [
+            sys.executable,
+            "-c",
+            f"from ament_index_python.packages import get_package_prefix; print(get_package_prefix({PACKAGE!r}))",
+        ],
+        cwd=ws,
+        env=env,
+    ).stdout.strip()
     assert pathlib.Path(found) == installed["prefix"]
     imported = _run([sys.executable, "-c", "import stewart_ros; print(stewart_ros.__file__)"], cwd=ws, env=env)
     assert pathlib.Path(imported.stdout.strip()).is_relative_to(found), imported.stdout  # the installed copy
@@ -102,12 +109,15 @@ def test_colcon_built_executables_start_and_publish(installed, ros, processes):
     trajectories = TopicLog(probe, MultiDOFJointTrajectory, "platform/trajectory", LATCHED)
     ros.add(probe)
     processes.start("simulator", {"mode": "lockstep"}, executable=executables / "simulator", env=env)
-    processes.start("trajectory_publisher", {"trajectory": "section3"}, executable=executables / "trajectory_publisher",
-                    env=env)  # fmt: skip
+    processes.start(
+        "trajectory_publisher", {"trajectory": "section3"}, executable=executables / "trajectory_publisher", env=env
+    )
     try:
         pose = poses.wait_for(timeout=STARTUP_TIMEOUT, what="the installed simulator's state")
         joints.wait_for(timeout=STARTUP_TIMEOUT, what="the installed simulator's joint_states")
-        trajectory = trajectories.wait_for(timeout=STARTUP_TIMEOUT, what="the installed trajectory_publisher's trajectory")
+        trajectory = trajectories.wait_for(
+            timeout=STARTUP_TIMEOUT, what="the installed trajectory_publisher's trajectory"
+        )
     except AssertionError as error:
         raise AssertionError(f"{error}\n{processes.describe()}") from None
     assert stamp_ns(pose.header.stamp) == 0 and pose.header.frame_id == "base"
@@ -158,8 +168,12 @@ def test_third_party_leg_space_pd_holds_a_commanded_pose(ros, processes):
     poses = TopicLog(observer, PoseStamped, "platform/pose")
     ros.add(controller.node, observer)
     processes.start("simulator", {"mode": "lockstep", "control_period": 0.001})
-    wait_for_graph(observer, lambda n: controller.publisher.get_subscription_count() >= 1
-                   and n.count_publishers("joint_states") >= 1, "the simulator", processes)  # fmt: skip
+    wait_for_graph(
+        observer,
+        lambda n: controller.publisher.get_subscription_count() >= 1 and n.count_publishers("joint_states") >= 1,
+        "the simulator",
+        processes,
+    )
     poses.wait_for(timeout=STARTUP_TIMEOUT, what="the first state")
     controller.enabled = True  # answers from the next (re-sent) state on
     try:
@@ -171,8 +185,10 @@ def test_third_party_leg_space_pd_holds_a_commanded_pose(ros, processes):
     error = np.array([np.linalg.norm(by_stamp[t][0] - command) for t in stamps])
     tilt = np.array([rotation_angle_between(np.eye(3), quaternion_xyzw_to_matrix(by_stamp[t][1])) for t in stamps])
     settled = stamps >= 500 * MS
-    print(f"leg-space PD: error at 0.1 s {error[np.searchsorted(stamps, 100 * MS)] * 1e3:.3f} mm, max after 0.5 s "
-          f"{error[settled].max() * 1e3:.3e} mm, at 1 s {error[-1] * 1e3:.3e} mm ({controller.states} commands)")
+    print(
+        f"leg-space PD: error at 0.1 s {error[np.searchsorted(stamps, 100 * MS)] * 1e3:.3f} mm, max after 0.5 s "
+        f"{error[settled].max() * 1e3:.3e} mm, at 1 s {error[-1] * 1e3:.3e} mm ({controller.states} commands)"
+    )
     assert np.all(np.diff(stamps) == MS)  # one control period per command, none lost or doubled
     assert error[settled].max() < 1e-4, error[settled].max()  # within 0.1 mm
     assert np.degrees(tilt[settled].max()) < 0.01
@@ -233,14 +249,16 @@ def _timer_driven_run(log_dir: pathlib.Path) -> dict[int, tuple[np.ndarray, np.n
         # The simulator advances as soon as it sees the controller: the observer must hear it first
         # (a state of t = 0, re-sent while it waits), or the first periods may go by unrecorded.
         poses.wait_for(timeout=STARTUP_TIMEOUT, what="the state at t = 0")
-        controller = TimerDrivenPD(ros, default_platform_path(), platform.home_position + [0.0, 0.0, 0.005],
-                                   kp=3000.0, kd=75.0)  # fmt: skip
+        controller = TimerDrivenPD(
+            ros, default_platform_path(), platform.home_position + [0.0, 0.0, 0.005], kp=3000.0, kd=75.0
+        )
         ros.add(controller.node)
         try:
             poses.wait_for(lambda m: stamp_ns(m.header.stamp) >= 500 * MS, 180.0, what="0.5 s of simulation")
         except AssertionError as error:
-            raise AssertionError(f"{error} ({controller.ticks} ticks, {controller.commands} commands)\n"
-                                 f"{processes.describe()}") from None  # fmt: skip
+            raise AssertionError(
+                f"{error} ({controller.ticks} ticks, {controller.commands} commands)\n{processes.describe()}"
+            ) from None
         recorded = {}
         for message in poses.snapshot():
             recorded.setdefault(stamp_ns(message.header.stamp), pose_arrays(message))
@@ -278,14 +296,24 @@ def _closed_loop_run(log_dir: pathlib.Path, in_process: bool = False) -> dict[in
         diagnostics = TopicLog(recorder, DiagnosticArray, "/diagnostics")
         ros.add(recorder)
         if in_process:
-            processes.start("simulator", {"mode": "lockstep", "controller": "computed_torque", "wait_for_trajectory": True})
+            processes.start(
+                "simulator", {"mode": "lockstep", "controller": "computed_torque", "wait_for_trajectory": True}
+            )
             wait_for_graph(recorder, lambda n: n.count_subscribers("platform/trajectory"), "the simulator", processes)
             poses.wait_for(timeout=STARTUP_TIMEOUT, what="the state at t = 0")
         else:
             processes.start("inverse_dynamics", {"trigger": "state", "wait_for_trajectory": True})
             processes.start("simulator", {"mode": "lockstep", "control_period": 0.001, "physics_step": 0.001})
-            wait_for_graph(recorder, lambda n: n.count_publishers("leg_forces") and n.count_subscribers("leg_forces")
-                           and n.count_subscribers("platform/trajectory"), "the simulator and the controller", processes)  # fmt: skip
+            wait_for_graph(
+                recorder,
+                lambda n: (
+                    n.count_publishers("leg_forces")
+                    and n.count_subscribers("leg_forces")
+                    and n.count_subscribers("platform/trajectory")
+                ),
+                "the simulator and the controller",
+                processes,
+            )
             poses.wait_for(timeout=STARTUP_TIMEOUT, what="the state at t = 0")  # recording before the motion starts
             # The controller has spun for a second (its first diagnostics): it has found the simulator,
             # so its first command is not lost (the simulator would wait forever for it).
@@ -346,8 +374,10 @@ def test_closed_loop_meets_the_paper_example_target(closed_loop_runs):
     rotations = np.array([quaternion_xyzw_to_matrix(recorded[t][1]) for t in stamps])
     position_error = np.linalg.norm(positions - desired.position, axis=1).max()
     orientation_error = np.degrees(rotation_angle_between(desired.rotation, rotations).max())
-    print(f"lockstep closed loop, section4: max position error {position_error * 1e3:.3e} mm, "
-          f"max orientation error {orientation_error:.3e} deg")
+    print(
+        f"lockstep closed loop, section4: max position error {position_error * 1e3:.3e} mm, "
+        f"max orientation error {orientation_error:.3e} deg"
+    )
     assert position_error <= 0.01e-3, position_error
     assert orientation_error <= 0.005, orientation_error
     assert positions[-1][2] - positions[0][2] > 0.029  # it did rise 30 mm
@@ -366,11 +396,15 @@ def test_closed_loop_is_bit_identical_on_two_runs(closed_loop_runs):
 
 def test_namespace_remapping_and_params_file(ros, processes, tmp_path):
     params = tmp_path / "stewart.yaml"
-    params.write_text(yaml.safe_dump({
-        # Node name keys are fully qualified: the namespace is part of the name.
-        "/stewart/simulator": {"ros__parameters": {"mode": "lockstep", "control_period": 0.002}},
-        "/stewart/inverse_dynamics": {"ros__parameters": {"trigger": "state"}},
-    }))  # fmt: skip
+    params.write_text(
+        yaml.safe_dump(
+            {
+                # Node name keys are fully qualified: the namespace is part of the name.
+                "/stewart/simulator": {"ros__parameters": {"mode": "lockstep", "control_period": 0.002}},
+                "/stewart/inverse_dynamics": {"ros__parameters": {"trigger": "state"}},
+            }
+        )
+    )
     arguments = ["--params-file", params, "-r", "__ns:=/stewart", "-r", "leg_forces:=cmd"]
     probe = ros.node("graph_probe")
     poses = TopicLog(probe, PoseStamped, "/stewart/platform/pose")
@@ -378,8 +412,12 @@ def test_namespace_remapping_and_params_file(ros, processes, tmp_path):
     ros.add(probe)
     processes.start("simulator", ros_args=arguments)
     processes.start("inverse_dynamics", ros_args=arguments)
-    wait_for_graph(probe, lambda n: n.count_publishers("/stewart/cmd") and n.count_subscribers("/stewart/cmd"),
-                   "/stewart/cmd", processes)  # fmt: skip
+    wait_for_graph(
+        probe,
+        lambda n: n.count_publishers("/stewart/cmd") and n.count_subscribers("/stewart/cmd"),
+        "/stewart/cmd",
+        processes,
+    )
     try:
         # The loop works under the namespace: 2 ms per command (from the file), holding home.
         last = poses.wait_for(lambda m: stamp_ns(m.header.stamp) >= 200 * MS, 60.0, what="the loop running")
@@ -390,8 +428,15 @@ def test_namespace_remapping_and_params_file(ros, processes, tmp_path):
     np.testing.assert_allclose(pose_arrays(last)[0], paper_platform().home_position, atol=1e-6)
 
     topics = dict(probe.get_topic_names_and_types())
-    for name in ("/stewart/joint_states", "/stewart/platform/pose", "/stewart/platform/twist", "/stewart/cmd",
-                 "/stewart/platform/trajectory", "/clock", "/diagnostics"):  # fmt: skip
+    for name in (
+        "/stewart/joint_states",
+        "/stewart/platform/pose",
+        "/stewart/platform/twist",
+        "/stewart/cmd",
+        "/stewart/platform/trajectory",
+        "/clock",
+        "/diagnostics",
+    ):
         assert name in topics, sorted(topics)
     for name in ("/stewart/leg_forces", "/leg_forces", "/joint_states", "/stewart/clock", "/stewart/diagnostics"):
         assert probe.count_publishers(name) == 0 and probe.count_subscribers(name) == 0, name
@@ -405,8 +450,17 @@ def test_namespace_remapping_and_params_file(ros, processes, tmp_path):
 
 # -- trajectory_publisher: command line and signals ----------------------------------------------------
 
-TRAJECTORY_PARAMETERS = ("trajectory", "file", "sample_period", "start_delay", "stamp_zero", "target_position",
-                         "target_orientation", "duration", "exit_after_publish")  # fmt: skip
+TRAJECTORY_PARAMETERS = (
+    "trajectory",
+    "file",
+    "sample_period",
+    "start_delay",
+    "stamp_zero",
+    "target_position",
+    "target_orientation",
+    "duration",
+    "exit_after_publish",
+)
 BAD_PARAMETERS = {
     "trajectory:=bogus": "trajectory",
     "trajectory:=file": "file",  # without a file
@@ -433,11 +487,19 @@ def test_trajectory_publisher_sigint_and_sigterm_exit_0_promptly(ros, processes)
     probe = ros.node("signal_probe")
     ros.add(probe)
     tags = {"sigint": signal.SIGINT, "sigterm": signal.SIGTERM}
-    started = {tag: processes.start("trajectory_publisher", {}, ["-r", f"__ns:=/{tag}"],
-                                    executable=BIN / "trajectory_publisher", tag=tag) for tag in tags}  # fmt: skip
+    started = {
+        tag: processes.start(
+            "trajectory_publisher", {}, ["-r", f"__ns:=/{tag}"], executable=BIN / "trajectory_publisher", tag=tag
+        )
+        for tag in tags
+    }
     for tag in tags:
-        wait_for_graph(probe, lambda n, t=tag: n.count_publishers(f"/{t}/platform/trajectory") >= 1,
-                       f"trajectory_publisher /{tag}", processes)  # fmt: skip
+        wait_for_graph(
+            probe,
+            lambda n, t=tag: n.count_publishers(f"/{t}/platform/trajectory") >= 1,
+            f"trajectory_publisher /{tag}",
+            processes,
+        )
     results = {tag: started[tag].signal_and_wait(sig) for tag, sig in tags.items()}
     print(f"trajectory_publisher shutdown: {results}")
     for tag, (code, seconds) in results.items():

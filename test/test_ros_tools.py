@@ -55,12 +55,22 @@ def system(tmp_path_factory):
     set_parameters = observer.create_client(SetParameters, "simulator/set_parameters")
     wrenches = observer.create_publisher(WrenchStamped, "platform/wrench", 10)
     ros.add(observer)
-    processes.start("simulator", {"controller": "computed_torque", "real_time_factor": 0.5, "publish_rate": 100.0,
-                                  "viewer_rate": 0.0})  # fmt: skip
+    processes.start(
+        "simulator",
+        {"controller": "computed_torque", "real_time_factor": 0.5, "publish_rate": 100.0, "viewer_rate": 0.0},
+    )
     try:
         poses.wait_for(timeout=STARTUP_TIMEOUT, what="the simulator's state")
-        yield dict(ros=ros, observer=observer, poses=poses, diagnostics=diagnostics, parameters=parameters,
-                   set_parameters=set_parameters, wrenches=wrenches, processes=processes)  # fmt: skip
+        yield dict(
+            ros=ros,
+            observer=observer,
+            poses=poses,
+            diagnostics=diagnostics,
+            parameters=parameters,
+            set_parameters=set_parameters,
+            wrenches=wrenches,
+            processes=processes,
+        )
     finally:
         processes.close()
         ros.close()
@@ -72,13 +82,22 @@ def _run(*args, timeout: float = 60.0):
 
 
 def test_echo_hz_and_list_show_the_contract_topics(system):
-    results = run_commands({
-        "pose": [STEWART_ROS, "topic", "echo", "platform/pose", "--once"],
-        "urdf": [STEWART_ROS, "topic", "echo", "robot_description", "--once"],  # transient local: still there
-        "legs": [STEWART_ROS, "topic", "echo", "joint_states", "--once", "--field", "position"],
-        "hz": [STEWART_ROS, "topic", "hz", "platform/pose", "--duration", "4"],
-        "list": [STEWART_ROS, "topic", "list", "-t", "--spin-time", "5"],  # beside hz's 4 s: discovery on a loaded machine
-    })  # fmt: skip
+    results = run_commands(
+        {
+            "pose": [STEWART_ROS, "topic", "echo", "platform/pose", "--once"],
+            "urdf": [STEWART_ROS, "topic", "echo", "robot_description", "--once"],  # transient local: still there
+            "legs": [STEWART_ROS, "topic", "echo", "joint_states", "--once", "--field", "position"],
+            "hz": [STEWART_ROS, "topic", "hz", "platform/pose", "--duration", "4"],
+            "list": [
+                STEWART_ROS,
+                "topic",
+                "list",
+                "-t",
+                "--spin-time",
+                "5",
+            ],  # beside hz's 4 s: discovery on a loaded machine
+        }
+    )
     for name, (code, out, err, _) in results.items():
         assert code == 0, (name, out, err, system["processes"].describe())
     home = paper_platform().home_position
@@ -94,14 +113,23 @@ def test_echo_hz_and_list_show_the_contract_topics(system):
     assert rates, results["hz"][1]
     assert 0.6 * RATE_HZ < rates[-1] < 1.4 * RATE_HZ, results["hz"][1]  # a wrong count or unit is 2x or 1000x off
     listed = results["list"][1].splitlines()
-    assert "/platform/pose [geometry_msgs/msg/PoseStamped]" in listed and "/joint_states [sensor_msgs/msg/JointState]" in listed
+    assert (
+        "/platform/pose [geometry_msgs/msg/PoseStamped]" in listed
+        and "/joint_states [sensor_msgs/msg/JointState]" in listed
+    )
 
 
 def test_pub_applies_a_wrench_and_diagnostics_reports_it(system):
     poses, log = system["poses"], system["diagnostics"]
     start = len(poses)
-    code, out, err = _run("topic", "pub", "--once", "platform/wrench", "geometry_msgs/msg/WrenchStamped",
-                          "{header: {frame_id: base}, wrench: {force: {x: 5.0}}}")  # fmt: skip
+    code, out, err = _run(
+        "topic",
+        "pub",
+        "--once",
+        "platform/wrench",
+        "geometry_msgs/msg/WrenchStamped",
+        "{header: {frame_id: base}, wrench: {force: {x: 5.0}}}",
+    )
     assert code == 0 and "publishing #1" in out, (out, err)
     # The platform, held at home by computed torque that does not know the push, moves along +x.
     home = paper_platform().home_position
@@ -117,8 +145,12 @@ def test_pub_applies_a_wrench_and_diagnostics_reports_it(system):
 
 def test_param_get_and_set_as_ros2_param(system):
     ros, client = system["ros"], system["parameters"]
-    results = run_commands({"get": [STEWART_ROS, "param", "get", "simulator", "kp"],
-                            "read-only": [STEWART_ROS, "param", "set", "simulator", "mode", "lockstep"]})  # fmt: skip
+    results = run_commands(
+        {
+            "get": [STEWART_ROS, "param", "get", "simulator", "kp"],
+            "read-only": [STEWART_ROS, "param", "set", "simulator", "mode", "lockstep"],
+        }
+    )
     code, out, err, _ = results["get"]
     assert (code, out.strip()) == (0, "Double value is: 2500.0"), err  # the contract's default
     code, out, err, _ = results["read-only"]
@@ -126,7 +158,9 @@ def test_param_get_and_set_as_ros2_param(system):
     code, out, err = _run("param", "set", "simulator", "kp", "400")  # an integer for a double, as ros2 param set
     assert (code, out.strip()) == (0, "Set parameter successful"), err
     assert ros.call(client, GetParameters.Request(names=["kp"])).values[0].double_value == 400.0
-    ros.call(system["set_parameters"], SetParameters.Request(parameters=[Parameter("kp", value=2500.0).to_parameter_msg()]))
+    ros.call(
+        system["set_parameters"], SetParameters.Request(parameters=[Parameter("kp", value=2500.0).to_parameter_msg()])
+    )
 
 
 def test_service_call_resets_the_simulator(system):
@@ -144,28 +178,64 @@ def test_pub_streams_setpoints_that_the_controller_follows(system):
     start = len(poses)
     # 2 s of setpoints: the simulator's side may match this publisher a while after this side has seen
     # its subscription (discovery takes up to 3 s here), and what it gets before that is lost.
-    code, out, err = _run("topic", "pub", "-t", "100", "-r", "50", "platform/pose_setpoint", "geometry_msgs/msg/PoseStamped",
-                          "{header: {frame_id: base}, pose: {position: {z: 0.3875}, orientation: {w: 1.0}}}")  # fmt: skip
+    code, out, err = _run(
+        "topic",
+        "pub",
+        "-t",
+        "100",
+        "-r",
+        "50",
+        "platform/pose_setpoint",
+        "geometry_msgs/msg/PoseStamped",
+        "{header: {frame_id: base}, pose: {position: {z: 0.3875}, orientation: {w: 1.0}}}",
+    )
     assert code == 0 and "publishing #100:" in out and "publishing #101" not in out, (out, err)
     target = paper_platform().home_position + [0.0, 0.0, 0.005]
     try:
-        poses.wait_for(lambda m: np.allclose(pose_arrays(m)[0], target, atol=1e-4), timeout=30.0, start=start,
-                       what="the platform at the setpoint")  # fmt: skip
+        poses.wait_for(
+            lambda m: np.allclose(pose_arrays(m)[0], target, atol=1e-4),
+            timeout=30.0,
+            start=start,
+            what="the platform at the setpoint",
+        )
     except AssertionError as error:
         said = statuses(system["diagnostics"], STATUS)[-1:]
-        raise AssertionError(f"{error}; last pose {pose_arrays(poses.latest())[0]}, the simulator's last status "
-                             f"{said}\n{out}\n{system['processes'].describe()}") from None  # fmt: skip
+        raise AssertionError(
+            f"{error}; last pose {pose_arrays(poses.latest())[0]}, the simulator's last status "
+            f"{said}\n{out}\n{system['processes'].describe()}"
+        ) from None
 
 
-@pytest.mark.parametrize("args, says", [
-    (["topic", "pub", "--once", "platform/wrench", "geometry_msgs/msg/NoSuchMessage"], "unknown type"),
-    (["topic", "pub", "--once", "platform/wrench", "geometry_msgs/msg/WrenchStamped", "{wrench: {forc: {x: 1.0}}}"],
-     "wrench.forc: Wrench has no such field"),
-    (["topic", "pub", "--once", "platform/wrench", "geometry_msgs/msg/WrenchStamped", "{wrench: {force: {x: fast}}}"],
-     "wrench.force.x: expected a number"),
-    (["topic", "pub", "--once", "platform/wrench", "geometry_msgs/msg/PoseStamped"], "the contract's type is"),
-    (["service", "call", "/simulator/reset", "std_srvs/msg/Header"], "unknown type"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "args, says",
+    [
+        (["topic", "pub", "--once", "platform/wrench", "geometry_msgs/msg/NoSuchMessage"], "unknown type"),
+        (
+            [
+                "topic",
+                "pub",
+                "--once",
+                "platform/wrench",
+                "geometry_msgs/msg/WrenchStamped",
+                "{wrench: {forc: {x: 1.0}}}",
+            ],
+            "wrench.forc: Wrench has no such field",
+        ),
+        (
+            [
+                "topic",
+                "pub",
+                "--once",
+                "platform/wrench",
+                "geometry_msgs/msg/WrenchStamped",
+                "{wrench: {force: {x: fast}}}",
+            ],
+            "wrench.force.x: expected a number",
+        ),
+        (["topic", "pub", "--once", "platform/wrench", "geometry_msgs/msg/PoseStamped"], "the contract's type is"),
+        (["service", "call", "/simulator/reset", "std_srvs/msg/Header"], "unknown type"),
+    ],
+)
 def test_bad_input_to_the_verbs_is_refused_with_exit_2(args, says, capsys):
     """Checked before any ROS graph is joined: in this process, no node needed."""
     code = cli.main(args)

@@ -73,35 +73,59 @@ def test_each_viewer_topic_is_its_1khz_topic_thinned(ros):
     from stewart_ros.ros.simulator_node import SimulatorNode
 
     probe = ros.node("stream_probe")
-    logs = {topic: TopicLog(probe, kind, topic) for topic, kind in (
-        ("platform/pose", PoseStamped), ("platform/twist", TwistStamped), ("joint_states", JointState),
-        ("leg_forces", Float64MultiArray), ("platform/desired_pose", PoseStamped),
-        ("platform/desired_twist", TwistStamped), ("viewer/platform/pose", PoseStamped),
-        ("viewer/platform/twist", TwistStamped), ("viewer/joint_states", JointState),
-        ("viewer/leg_force_commands", JointState), ("viewer/platform/desired_pose", PoseStamped),
-        ("viewer/platform/desired_twist", TwistStamped))}
+    logs = {
+        topic: TopicLog(probe, kind, topic)
+        for topic, kind in (
+            ("platform/pose", PoseStamped),
+            ("platform/twist", TwistStamped),
+            ("joint_states", JointState),
+            ("leg_forces", Float64MultiArray),
+            ("platform/desired_pose", PoseStamped),
+            ("platform/desired_twist", TwistStamped),
+            ("viewer/platform/pose", PoseStamped),
+            ("viewer/platform/twist", TwistStamped),
+            ("viewer/joint_states", JointState),
+            ("viewer/leg_force_commands", JointState),
+            ("viewer/platform/desired_pose", PoseStamped),
+            ("viewer/platform/desired_twist", TwistStamped),
+        )
+    }
     ros.add(probe)
     # Started once the probe listens to every topic: the lockstep loop holds at t = 0 until the
     # controller's first command, which waits for the simulator to have matched it.
     ros.wait_until(lambda: probe.count_subscribers("viewer/platform/desired_twist") == 1, 10.0, "the probe")
     simulator = SimulatorNode(context=ros.context, parameter_overrides=[Parameter("mode", value="lockstep")])
     controller = InverseDynamicsNode(context=ros.context)
-    ros.wait_until(lambda: all(log.subscription.get_publisher_count() for log in logs.values()), 30.0,
-                   "every topic matched")
+    ros.wait_until(
+        lambda: all(log.subscription.get_publisher_count() for log in logs.values()), 30.0, "every topic matched"
+    )
     ros.add(simulator, controller)
-    ros.wait_until(lambda: logs["viewer/platform/pose"].messages and
-                   stamp_ns(logs["viewer/platform/pose"].latest().header.stamp) >= 400 * MS, 120.0, "400 ms simulated")
+    ros.wait_until(
+        lambda: (
+            logs["viewer/platform/pose"].messages
+            and stamp_ns(logs["viewer/platform/pose"].latest().header.stamp) >= 400 * MS
+        ),
+        120.0,
+        "400 ms simulated",
+    )
     ros.executor.remove_node(simulator)
     ros.executor.remove_node(controller)
     simulator.stop()
-    by_stamp = {topic: {stamp_ns(m.header.stamp): m for m in log.snapshot()} for topic, log in logs.items()
-                if topic != "leg_forces"}
+    by_stamp = {
+        topic: {stamp_ns(m.header.stamp): m for m in log.snapshot()}
+        for topic, log in logs.items()
+        if topic != "leg_forces"
+    }
     states = sorted(by_stamp["platform/pose"])
     window = [s for s in first_of_each_period(states, 10 * MS) if 10 * MS <= s <= 390 * MS]
     assert window == list(range(10 * MS, 391 * MS, 10 * MS)), window[:5]  # one step per command: every 1 ms
-    for thinned, full in (("viewer/platform/pose", "platform/pose"), ("viewer/platform/twist", "platform/twist"),
-                          ("viewer/joint_states", "joint_states"), ("viewer/platform/desired_pose", "platform/desired_pose"),
-                          ("viewer/platform/desired_twist", "platform/desired_twist")):
+    for thinned, full in (
+        ("viewer/platform/pose", "platform/pose"),
+        ("viewer/platform/twist", "platform/twist"),
+        ("viewer/joint_states", "joint_states"),
+        ("viewer/platform/desired_pose", "platform/desired_pose"),
+        ("viewer/platform/desired_twist", "platform/desired_twist"),
+    ):
         carried = [s for s in sorted(by_stamp[thinned]) if 10 * MS <= s <= 390 * MS]
         assert carried == window, (thinned, sorted(set(carried) ^ set(window))[:5])
         for s in carried:

@@ -37,9 +37,15 @@ def compiled_kernels():
 
 def start_simulator(ros: RosSession) -> SimulatorNode:
     """A lockstep simulator with no controller: it holds its initial pose and re-sends it."""
-    parameters = dict(mode="lockstep", initial_position=POSITION.tolist(), initial_orientation=QUATERNION_XYZW.tolist(),
-                      viewer_rate=50.0)  # fmt: skip
-    simulator = SimulatorNode(context=ros.context, parameter_overrides=[Parameter(k, value=v) for k, v in parameters.items()])
+    parameters = dict(
+        mode="lockstep",
+        initial_position=POSITION.tolist(),
+        initial_orientation=QUATERNION_XYZW.tolist(),
+        viewer_rate=50.0,
+    )
+    simulator = SimulatorNode(
+        context=ros.context, parameter_overrides=[Parameter(k, value=v) for k, v in parameters.items()]
+    )
     ros.add(simulator)
     return simulator
 
@@ -78,7 +84,9 @@ def test_a_late_viewer_gets_the_urdf_and_its_tree_stands_at_the_published_pose(r
         hinge = position + rotation @ platform.platform_points[k]
         piston = robot.get_transform(f"leg_{k + 1}_piston", "base")
         np.testing.assert_allclose(piston[:3, 3], hinge, rtol=0, atol=TOLERANCE_M)
-        assert by_name[f"leg_{k + 1}"] == pytest.approx(np.linalg.norm(hinge - platform.base_points[k]), abs=TOLERANCE_M)
+        assert by_name[f"leg_{k + 1}"] == pytest.approx(
+            np.linalg.norm(hinge - platform.base_points[k]), abs=TOLERANCE_M
+        )
     # The platform is held at rest: every joint rate is zero; the legs carry no applied force yet.
     assert np.all(np.asarray(joints.velocity) == 0.0)
     assert np.all(np.asarray(joints.effort) == 0.0)

@@ -45,8 +45,10 @@ def _spin(ros, seconds: float) -> None:
 def test_the_in_process_loop_compiles_nothing_after_the_warm_up(ros, warmed):
     from stewart_ros.ros.simulator_node import SimulatorNode
 
-    simulator = SimulatorNode(context=ros.context, parameter_overrides=[
-        Parameter("mode", value="lockstep"), Parameter("controller", value="computed_torque")])  # fmt: skip
+    simulator = SimulatorNode(
+        context=ros.context,
+        parameter_overrides=[Parameter("mode", value="lockstep"), Parameter("controller", value="computed_torque")],
+    )
     ros.add(simulator)
     try:
         ros.wait_until(lambda: simulator.simulation.time_ns > 200_000_000, 30.0, "0.2 s of simulation")

@@ -63,7 +63,9 @@ def test_a_control_law_of_ones_own_holds_the_platform():
         offsets = PLATFORM.platform_points @ state.rotation.T
         legs = state.position + offsets - PLATFORM.base_points
         lengths = np.linalg.norm(legs, axis=1)
-        rates = np.einsum("ij,ij->i", legs / lengths[:, None], state.velocity + np.cross(state.angular_velocity, offsets))
+        rates = np.einsum(
+            "ij,ij->i", legs / lengths[:, None], state.velocity + np.cross(state.angular_velocity, offsets)
+        )
         return feed + 4000.0 * (lengths_home - lengths) - 150.0 * rates
 
     start = PlatformState.at_rest(HOME + [0.0, 0.0, 0.002])
@@ -86,8 +88,9 @@ def test_bad_arguments_are_refused():
     with pytest.raises(ValueError, match="not both"):
         stewart_ros.simulate(PaperSectionIV(HOME), controller=lambda t, s: np.zeros(6))
     with pytest.raises(ValueError, match="stroke limits"):
-        stewart_ros.simulate(SampledTrajectory([0.0, 1.0], [HOME, HOME + [0, 0, 0.2]], np.tile(np.eye(3), (2, 1, 1))),
-                             platform=PLATFORM)  # fmt: skip
+        stewart_ros.simulate(
+            SampledTrajectory([0.0, 1.0], [HOME, HOME + [0, 0, 0.2]], np.tile(np.eye(3), (2, 1, 1))), platform=PLATFORM
+        )
 
 
 def test_the_command_line_writes_one_row_per_control_period(tmp_path):
@@ -97,8 +100,22 @@ def test_the_command_line_writes_one_row_per_control_period(tmp_path):
 
     csv_io.write_columns(trajectory, csv_io.trajectory_columns(times, PaperSectionIV(HOME)(times)))
     out = tmp_path / "run.csv"
-    result = subprocess.run([sys.executable, "-m", "stewart_ros.cli", "simulate", str(trajectory), "-o", str(out),
-                             "--control-period", "0.002"], capture_output=True, text=True, timeout=300)  # fmt: skip
+    result = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "stewart_ros.cli",
+            "simulate",
+            str(trajectory),
+            "-o",
+            str(out),
+            "--control-period",
+            "0.002",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert result.returncode == 0, result.stderr
     assert "max tracking error" in result.stdout
     with open(out, newline="") as f:
@@ -107,6 +124,10 @@ def test_the_command_line_writes_one_row_per_control_period(tmp_path):
     assert {"x", "qw", "alz", "f1", "f6", "l1", "l6"} <= set(rows[0])
     z, _ = section_iv_closed_form(np.array([float(r["t"]) for r in rows]))
     assert np.abs(np.array([float(r["z"]) for r in rows]) - z).max() < 1e-5
-    bad = subprocess.run([sys.executable, "-m", "stewart_ros.cli", "simulate", str(trajectory), "-o", str(out),
-                          "--control-period", "0"], capture_output=True, text=True, timeout=300)  # fmt: skip
+    bad = subprocess.run(
+        [sys.executable, "-m", "stewart_ros.cli", "simulate", str(trajectory), "-o", str(out), "--control-period", "0"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert bad.returncode == 2 and "--control-period" in bad.stderr

@@ -45,16 +45,36 @@ def loaded(mass: float, com=(0.01, -0.02, 0.03), inertia=INERTIA):
 HOLD = inverse_dynamics(BASE, HOME, np.eye(3), np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3))
 OPEN_LOOP = [
     (BASE, PlatformState.at_rest(HOME), (None, "base", 0.0, 0.0, 1e-3), ActuatorConfig(), np.linspace(-0.5, 0.5, 6)),
-    (loaded(0.5), PlatformState.at_rest(HOME + [0.0, 0.0, 0.01]), ([0.5, -0.3, -1.2, 0.02, 0.01, -0.015], "base", 0.0, 0.0, 1e-3),
-     ActuatorConfig(time_constant=4e-3), np.full(6, 1.0)),
-    (loaded(1.2, (-0.015, 0.01, 0.04)), PlatformState(HOME, np.eye(3), np.array([0.0, 0.01, 0.0]), np.zeros(3)),
-     ([-0.2, 0.4, 0.3, -0.01, 0.02, 0.005], "platform", 20.0, 0.3, 2e-3),
-     ActuatorConfig(delay=2e-3, time_constant=2e-3, rate_limit=2e3), np.linspace(0.0, 3.0, 6)),
+    (
+        loaded(0.5),
+        PlatformState.at_rest(HOME + [0.0, 0.0, 0.01]),
+        ([0.5, -0.3, -1.2, 0.02, 0.01, -0.015], "base", 0.0, 0.0, 1e-3),
+        ActuatorConfig(time_constant=4e-3),
+        np.full(6, 1.0),
+    ),
+    (
+        loaded(1.2, (-0.015, 0.01, 0.04)),
+        PlatformState(HOME, np.eye(3), np.array([0.0, 0.01, 0.0]), np.zeros(3)),
+        ([-0.2, 0.4, 0.3, -0.01, 0.02, 0.005], "platform", 20.0, 0.3, 2e-3),
+        ActuatorConfig(delay=2e-3, time_constant=2e-3, rate_limit=2e3),
+        np.linspace(0.0, 3.0, 6),
+    ),
     # Pushed out at beyond max_force (clamped) into the end stops.
-    (BASE, PlatformState.at_rest(HOME), (None, "base", 5.0, 0.0, 1e-3), ActuatorConfig(max_force=(150.0,) * 6), np.full(6, 1e4)),
+    (
+        BASE,
+        PlatformState.at_rest(HOME),
+        (None, "base", 5.0, 0.0, 1e-3),
+        ActuatorConfig(max_force=(150.0,) * 6),
+        np.full(6, 1e4),
+    ),
     # Moving at 1e200 m/s: the state becomes non-finite, and the run stops alone.
-    (BASE, PlatformState(HOME, np.eye(3), np.array([1e200, 0.0, 0.0]), np.zeros(3)), (None, "base", 0.0, 0.0, 1e-3),
-     ActuatorConfig(), np.zeros(6)),
+    (
+        BASE,
+        PlatformState(HOME, np.eye(3), np.array([1e200, 0.0, 0.0]), np.zeros(3)),
+        (None, "base", 0.0, 0.0, 1e-3),
+        ActuatorConfig(),
+        np.zeros(6),
+    ),
 ]
 STEPS = 150
 
@@ -72,8 +92,17 @@ def _open_loop_forces() -> np.ndarray:
 def _stepped_by_hand(b: int, forces: np.ndarray):
     """Run b of OPEN_LOOP on a Simulation, set_command and step: (states, leg lengths, fault, contacts)."""
     platform, start, (wrench, frame, viscous, coulomb, velocity), actuators, _ = OPEN_LOOP[b]
-    simulation = Simulation(platform, SimulationConfig(commands_expire=False, actuators=actuators, viscous_friction=viscous,
-                                                       coulomb_friction=coulomb, coulomb_velocity=velocity), start)
+    simulation = Simulation(
+        platform,
+        SimulationConfig(
+            commands_expire=False,
+            actuators=actuators,
+            viscous_friction=viscous,
+            coulomb_friction=coulomb,
+            coulomb_velocity=velocity,
+        ),
+        start,
+    )
     if wrench is not None:
         simulation.set_wrench(wrench, frame)
     states, lengths = [simulation.packed_state.copy()], [simulation.leg_lengths.copy()]
@@ -90,8 +119,16 @@ def _stepped_by_hand(b: int, forces: np.ndarray):
 def _rollout(threads: int, **options):
     platforms, starts = [run[0] for run in OPEN_LOOP], [run[1] for run in OPEN_LOOP]
     loads = np.stack([_loads(*run[2]) for run in OPEN_LOOP])
-    return rollout(platforms, starts, _open_loop_forces(), 1e-3, threads=threads, actuators=[run[3] for run in OPEN_LOOP],
-                   loads=loads, **options)
+    return rollout(
+        platforms,
+        starts,
+        _open_loop_forces(),
+        1e-3,
+        threads=threads,
+        actuators=[run[3] for run in OPEN_LOOP],
+        loads=loads,
+        **options,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -120,16 +157,30 @@ def test_a_rollout_run_is_a_simulation_stepped_by_hand(rollouts, threads):
 
 def test_a_rollout_does_not_depend_on_the_thread_count(rollouts):
     one, two = rollouts[1], rollouts[2]
-    for name in ("position", "rotation", "velocity", "angular_velocity", "leg_lengths", "ok", "failed_step", "reason",
-                 "end_stop_contacts"):
-        assert np.array_equal(getattr(one, name), getattr(two, name), equal_nan=name not in ("ok", "failed_step", "reason",
-                                                                                             "end_stop_contacts")), name
+    for name in (
+        "position",
+        "rotation",
+        "velocity",
+        "angular_velocity",
+        "leg_lengths",
+        "ok",
+        "failed_step",
+        "reason",
+        "end_stop_contacts",
+    ):
+        assert np.array_equal(
+            getattr(one, name),
+            getattr(two, name),
+            equal_nan=name not in ("ok", "failed_step", "reason", "end_stop_contacts"),
+        ), name
 
 
 def test_every_and_record_keep_what_was_asked(rollouts):
     thin = _rollout(2, every=7, record=("position", "leg_lengths"))
     full = rollouts[2]
-    assert thin.position.shape == (len(OPEN_LOOP), STEPS // 7 + 1, 3) and thin.rotation is None and thin.velocity is None
+    assert (
+        thin.position.shape == (len(OPEN_LOOP), STEPS // 7 + 1, 3) and thin.rotation is None and thin.velocity is None
+    )
     assert np.array_equal(thin.position, full.position[:, ::7], equal_nan=True)
     assert np.array_equal(thin.leg_lengths, full.leg_lengths[:, ::7], equal_nan=True)
     assert np.array_equal(thin.times, full.times[::7]) and thin.times[1] == 7e-3
@@ -141,13 +192,15 @@ def test_one_platform_and_one_state_broadcast_over_the_forces():
     result = rollout(BASE, PlatformState.at_rest(HOME), forces)
     assert result.position.shape == (3, 21, 3)
     for b in range(3):
-        single = rollout([BASE], [PlatformState.at_rest(HOME)], forces[b:b + 1])
+        single = rollout([BASE], [PlatformState.at_rest(HOME)], forces[b : b + 1])
         assert np.array_equal(result.position[b], single.position[0])
 
 
 def test_bad_rollout_input_names_what_is_wrong():
     start = PlatformState.at_rest(HOME)
-    with pytest.raises(ValueError, match=r"mismatched batch shapes: platform \(forces has 3, loads has 1, platform has 2"):
+    with pytest.raises(
+        ValueError, match=r"mismatched batch shapes: platform \(forces has 3, loads has 1, platform has 2"
+    ):
         rollout([BASE] * 2, start, np.zeros((3, 5, 6)))
     with pytest.raises(ValueError, match=r"forces: expected shape \(B or 1, T, 6\)"):
         rollout(BASE, start, np.zeros((2, 5, 5)))
@@ -169,29 +222,88 @@ def test_bad_rollout_input_names_what_is_wrong():
 
 # -- closed loop: stewart_ros.simulate ---------------------------------------------------------------
 
-NOISY = SensorConfig(length_noise=1e-6, length_bias=(1e-6, 0.0, -1e-6, 2e-6, 0.0, 0.0), length_quantum=1e-6, rate_noise=1e-5,
-                     position_noise=2e-6, orientation_noise=1e-5, velocity_noise=1e-5, angular_velocity_noise=1e-4)
+NOISY = SensorConfig(
+    length_noise=1e-6,
+    length_bias=(1e-6, 0.0, -1e-6, 2e-6, 0.0, 0.0),
+    length_quantum=1e-6,
+    rate_noise=1e-5,
+    position_noise=2e-6,
+    orientation_noise=1e-5,
+    velocity_noise=1e-5,
+    angular_velocity_noise=1e-4,
+)
 WRENCH = np.array([0.5, -0.3, -1.2, 0.02, 0.01, -0.015])
 DURATION = 0.12
 # Per run, simulate's keyword arguments beyond the trajectory (the batch takes each as one list).
 CLOSED_LOOP = [
-    dict(platform=BASE, controller_platform=BASE, kp=2500.0, kd=100.0, control_period=1e-3, physics_step=1e-3,
-         integrator="rk4", force_limit_policy="clamp", actuators=ActuatorConfig(), sensors=SensorConfig(),
-         viscous_friction=0.0, coulomb_friction=0.0, coulomb_velocity=1e-3, wrench_frame="base"),
+    dict(
+        platform=BASE,
+        controller_platform=BASE,
+        kp=2500.0,
+        kd=100.0,
+        control_period=1e-3,
+        physics_step=1e-3,
+        integrator="rk4",
+        force_limit_policy="clamp",
+        actuators=ActuatorConfig(),
+        sensors=SensorConfig(),
+        viscous_friction=0.0,
+        coulomb_friction=0.0,
+        coulomb_velocity=1e-3,
+        wrench_frame="base",
+    ),
     # An uncertain payload (the controller models none), sensor noise of every kind, and a wrench the
     # controller knows.
-    dict(platform=loaded(0.8), controller_platform=BASE, kp=900.0, kd=60.0, control_period=1e-3, physics_step=1e-3,
-         integrator="rk4", force_limit_policy="clamp", actuators=ActuatorConfig(delay=2e-3, time_constant=4e-3, rate_limit=2e3),
-         sensors=NOISY, viscous_friction=20.0, coulomb_friction=0.3, coulomb_velocity=2e-3, wrench_frame="base"),
+    dict(
+        platform=loaded(0.8),
+        controller_platform=BASE,
+        kp=900.0,
+        kd=60.0,
+        control_period=1e-3,
+        physics_step=1e-3,
+        integrator="rk4",
+        force_limit_policy="clamp",
+        actuators=ActuatorConfig(delay=2e-3, time_constant=4e-3, rate_limit=2e3),
+        sensors=NOISY,
+        viscous_friction=20.0,
+        coulomb_friction=0.3,
+        coulomb_velocity=2e-3,
+        wrench_frame="base",
+    ),
     # A 1.5 ms control period over 1 ms steps (a shortened last step), a delayed sensor, a wrench in {B}.
-    dict(platform=loaded(0.4, (0.0, 0.01, 0.02)), controller_platform=loaded(0.4, (0.0, 0.01, 0.02)), kp=2500.0, kd=100.0,
-         control_period=1.5e-3, physics_step=1e-3, integrator="rk4", force_limit_policy="clamp",
-         actuators=ActuatorConfig(min_force=(-150.0,) * 6, max_force=(150.0,) * 6), sensors=SensorConfig(position_noise=1e-6, delay=2e-3),
-         viscous_friction=0.0, coulomb_friction=0.0, coulomb_velocity=1e-3, wrench_frame="platform"),
+    dict(
+        platform=loaded(0.4, (0.0, 0.01, 0.02)),
+        controller_platform=loaded(0.4, (0.0, 0.01, 0.02)),
+        kp=2500.0,
+        kd=100.0,
+        control_period=1.5e-3,
+        physics_step=1e-3,
+        integrator="rk4",
+        force_limit_policy="clamp",
+        actuators=ActuatorConfig(min_force=(-150.0,) * 6, max_force=(150.0,) * 6),
+        sensors=SensorConfig(position_noise=1e-6, delay=2e-3),
+        viscous_friction=0.0,
+        coulomb_friction=0.0,
+        coulomb_velocity=1e-3,
+        wrench_frame="platform",
+    ),
     # Feed-forward only, semi-implicit Euler, commands beyond max_force refused.
-    dict(platform=loaded(1.5), controller_platform=loaded(1.5), kp=0.0, kd=0.0, control_period=2e-3, physics_step=5e-4,
-         integrator="semi-implicit", force_limit_policy="reject", actuators=ActuatorConfig(), sensors=SensorConfig(),
-         viscous_friction=5.0, coulomb_friction=0.0, coulomb_velocity=1e-3, wrench_frame="base"),
+    dict(
+        platform=loaded(1.5),
+        controller_platform=loaded(1.5),
+        kp=0.0,
+        kd=0.0,
+        control_period=2e-3,
+        physics_step=5e-4,
+        integrator="semi-implicit",
+        force_limit_policy="reject",
+        actuators=ActuatorConfig(),
+        sensors=SensorConfig(),
+        viscous_friction=5.0,
+        coulomb_friction=0.0,
+        coulomb_velocity=1e-3,
+        wrench_frame="base",
+    ),
 ]
 WRENCHES = [np.zeros(6), WRENCH, -0.5 * WRENCH, np.zeros(6)]
 KNOWN = [np.zeros(6), WRENCH, np.zeros(6), np.zeros(6)]
@@ -208,13 +320,27 @@ def _trajectories():
 
 def _simulate_batch(threads: int, **options):
     lists = {name: [run[name] for run in CLOSED_LOOP] for name in CLOSED_LOOP[0]}
-    return simulate_batch(_trajectories(), duration=DURATION, wrench=WRENCHES, feedforward_wrench=KNOWN, seed=ROOT_SEED,
-                          threads=threads, **lists, **options)
+    return simulate_batch(
+        _trajectories(),
+        duration=DURATION,
+        wrench=WRENCHES,
+        feedforward_wrench=KNOWN,
+        seed=ROOT_SEED,
+        threads=threads,
+        **lists,
+        **options,
+    )
 
 
 def _run(b: int):
-    return simulate(_trajectories()[b], duration=DURATION, wrench=WRENCHES[b], feedforward_wrench=KNOWN[b],
-                    seed=run_seed(ROOT_SEED, b), **CLOSED_LOOP[b])
+    return simulate(
+        _trajectories()[b],
+        duration=DURATION,
+        wrench=WRENCHES[b],
+        feedforward_wrench=KNOWN[b],
+        seed=run_seed(ROOT_SEED, b),
+        **CLOSED_LOOP[b],
+    )
 
 
 @pytest.fixture(scope="module")
@@ -254,8 +380,14 @@ def test_a_batch_does_not_depend_on_the_thread_count(batches):
 
 def test_a_batched_run_is_replayed_alone_from_its_seed(batches):
     """Run 1 (noisy sensors) alone, seeded as the batch seeded it: the same rows."""
-    alone = simulate_batch(_trajectories()[1], duration=DURATION, wrench=WRENCHES[1], feedforward_wrench=KNOWN[1],
-                           seed=[run_seed(ROOT_SEED, 1)], **CLOSED_LOOP[1])
+    alone = simulate_batch(
+        _trajectories()[1],
+        duration=DURATION,
+        wrench=WRENCHES[1],
+        feedforward_wrench=KNOWN[1],
+        seed=[run_seed(ROOT_SEED, 1)],
+        **CLOSED_LOOP[1],
+    )
     _assert_same_run(alone.run(0), batches[2].run(1), "alone")
 
 
@@ -301,7 +433,9 @@ def test_random_rollouts_follow_the_mujoco_twin():
         model = mm.build_model(platform, timestep=1e-4)
         data = mujoco.MjData(model)
         adr = mm.addresses(model)
-        qpos, qvel, _ = mm.mechanism_state(mm.leg_layout(platform), adr, model.nq, model.nv, platform.platform_points, *start)
+        qpos, qvel, _ = mm.mechanism_state(
+            mm.leg_layout(platform), adr, model.nq, model.nv, platform.platform_points, *start
+        )
         data.qpos[:], data.qvel[:] = qpos, qvel
         mujoco.mj_forward(model, data)
         spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
@@ -310,7 +444,9 @@ def test_random_rollouts_follow_the_mujoco_twin():
         controls = np.zeros((steps * 10, model.nu))
         controls[:, adr.actuators] = np.repeat(forces[b], 10, axis=0)
         states, _ = mujoco_rollout.rollout(model, data, initial[None], controls[None])
-        position = states[0, 9::10, 1 + adr.platform_qpos:1 + adr.platform_qpos + 3]  # qpos follows the time in the state
+        position = states[
+            0, 9::10, 1 + adr.platform_qpos : 1 + adr.platform_qpos + 3
+        ]  # qpos follows the time in the state
         error = np.abs(position - ours.position[b, 1:]).max()
         assert error < 1e-6, (b, error)
 

@@ -72,7 +72,9 @@ def test_a_known_wrench_is_left_to_itself_by_the_feed_forward():
     wrench = [4.0, -3.0, 6.0, 0.2, -0.1, 0.3]
     controller.set_wrench(wrench)
     assert controller.update(0, at_rest(HOME))
-    np.testing.assert_allclose(controller.forces, reference.holding_forces(HOME, np.eye(3), wrench=wrench), rtol=0, atol=1e-6)
+    np.testing.assert_allclose(
+        controller.forces, reference.holding_forces(HOME, np.eye(3), wrench=wrench), rtol=0, atol=1e-6
+    )
     with pytest.raises(ValueError):
         controller.set_wrench([1.0, float("inf"), 0, 0, 0, 0])
 
@@ -82,8 +84,11 @@ def test_feedback_closes_an_error_as_the_critically_damped_solution():
     e0 (1 + w t) exp(-w t). A 0.1 ms control period keeps the zero-order hold's lag (~T/2) small."""
     w = 50.0
     e0 = -0.002
-    simulation = Simulation(PLATFORM, SimulationConfig(physics_step=1e-4, commands_expire=False),
-                            PlatformState.at_rest(HOME + [0.0, 0.0, e0]))  # fmt: skip
+    simulation = Simulation(
+        PLATFORM,
+        SimulationConfig(physics_step=1e-4, commands_expire=False),
+        PlatformState.at_rest(HOME + [0.0, 0.0, e0]),
+    )
     controller = Controller(PLATFORM, ControllerConfig(kp=w * w, kd=2 * w))
     loop = ClosedLoop(simulation, controller, 100_000)
     errors, times = [], []
@@ -93,7 +98,9 @@ def test_feedback_closes_an_error_as_the_critically_damped_solution():
         errors.append(simulation.state.position[2] - HOME[2])
     times, errors = np.array(times), np.array(errors)
     expected = e0 * (1 + w * times) * np.exp(-w * times)
-    print(f"closed-loop error against the critically damped solution: max {np.abs(errors - expected).max() / abs(e0):.2%} of e0")
+    print(
+        f"closed-loop error against the critically damped solution: max {np.abs(errors - expected).max() / abs(e0):.2%} of e0"
+    )
     assert np.abs(errors - expected).max() < 0.005 * abs(e0)  # a gain 10 % off is several % of e0
     assert np.all(errors < 0)  # critically damped: no overshoot
 
@@ -118,7 +125,9 @@ def test_the_end_of_a_trajectory_is_said_once_at_its_last_point():
     """A user watching a run learns from the log that the motion is over (msg_docs: after a
     trajectory ends the node holds its final pose)."""
     heard = []
-    controller = Controller(PLATFORM, ControllerConfig(kp=0.0, kd=0.0), log=lambda level, text: heard.append((level, text)))
+    controller = Controller(
+        PLATFORM, ControllerConfig(kp=0.0, kd=0.0), log=lambda level, text: heard.append((level, text))
+    )
     controller.set_trajectory(line(HOME, [0.0, 0.0, 0.01], 0.5), start_ns=100 * MS)
     for t_ms in range(0, 600, 1):  # the motion runs from 100 ms to 600 ms
         controller.update(t_ms * MS)
@@ -140,7 +149,9 @@ def test_the_end_of_a_trajectory_is_said_once_at_its_last_point():
     from stewart_ros.sim.api import _SampledCallable
 
     heard.clear()
-    controller = Controller(PLATFORM, ControllerConfig(kp=0.0, kd=0.0), log=lambda level, text: heard.append((level, text)))
+    controller = Controller(
+        PLATFORM, ControllerConfig(kp=0.0, kd=0.0), log=lambda level, text: heard.append((level, text))
+    )
     controller.pending = (_SampledCallable(PaperSectionIV(HOME)), 0)
     for t_ms in range(0, 1100, 10):
         controller.update(t_ms * MS)

@@ -122,8 +122,15 @@ def test_in_process_lockstep_steps_in_batches_publishing_every_state():
 def test_in_process_lockstep_waits_for_a_motion_then_goes_on():
     sim = simulation()
     controller = Controller(PLATFORM, ControllerConfig(), PLATFORM.home_position, np.eye(3))
-    driver = Driver(sim, realtime=False, control_ns=MS, physics_step_ns=MS, loop=ClosedLoop(sim, controller, MS),
-                    wait_for_motion=True, resend_period=0.0)  # fmt: skip
+    driver = Driver(
+        sim,
+        realtime=False,
+        control_ns=MS,
+        physics_step_ns=MS,
+        loop=ClosedLoop(sim, controller, MS),
+        wait_for_motion=True,
+        resend_period=0.0,
+    )
     host = Host(driver)
     driver.start(host)
     batch, resume = host.timers
@@ -141,8 +148,9 @@ def test_in_process_lockstep_waits_for_a_motion_then_goes_on():
 def test_realtime_steps_on_a_thread_and_gives_the_switch_interval_back():
     sim = simulation(expire=True)
     before = sys.getswitchinterval()
-    driver = Driver(sim, realtime=True, control_ns=MS, physics_step_ns=MS, pacing=Pacing(real_time_factor=1.0,
-                                                                                        publish_rate=100.0))  # fmt: skip
+    driver = Driver(
+        sim, realtime=True, control_ns=MS, physics_step_ns=MS, pacing=Pacing(real_time_factor=1.0, publish_rate=100.0)
+    )
     host = Host(driver)
     driver.start(host)
     try:
@@ -164,6 +172,10 @@ def test_realtime_steps_on_a_thread_and_gives_the_switch_interval_back():
 @pytest.mark.parametrize("realtime, loop, publish", [(False, False, True), (False, True, False), (True, False, False)])
 def test_reset_says_whether_the_state_is_due(realtime, loop, publish):
     sim = simulation()
-    closed = ClosedLoop(sim, Controller(PLATFORM, ControllerConfig(), PLATFORM.home_position, np.eye(3)), MS) if loop else None
+    closed = (
+        ClosedLoop(sim, Controller(PLATFORM, ControllerConfig(), PLATFORM.home_position, np.eye(3)), MS)
+        if loop
+        else None
+    )
     driver = Driver(sim, realtime=realtime, control_ns=MS, physics_step_ns=MS, loop=closed)
     assert driver.reset() is publish

@@ -28,24 +28,45 @@ def readings(sensors: SensorConfig, steps: int = 2000):
     out = []
     for _ in range(steps):
         sim.advance(MS)
-        out.append((sim.packed_state.copy(), sim.measured_state.copy(), sim.leg_lengths.copy(), sim.measured_leg_lengths.copy(),
-                    sim.leg_rates.copy(), sim.measured_leg_rates.copy()))  # fmt: skip
+        out.append(
+            (
+                sim.packed_state.copy(),
+                sim.measured_state.copy(),
+                sim.leg_lengths.copy(),
+                sim.measured_leg_lengths.copy(),
+                sim.leg_rates.copy(),
+                sim.measured_leg_rates.copy(),
+            )
+        )
     return [np.array(column) for column in zip(*out)]
 
 
 def test_noise_has_the_configured_standard_deviation_per_channel():
-    config = SensorConfig(seed=3, length_noise=1e-5, rate_noise=2e-4, position_noise=3e-5, orientation_noise=1e-4,
-                          velocity_noise=5e-4, angular_velocity_noise=2e-3)  # fmt: skip
+    config = SensorConfig(
+        seed=3,
+        length_noise=1e-5,
+        rate_noise=2e-4,
+        position_noise=3e-5,
+        orientation_noise=1e-4,
+        velocity_noise=5e-4,
+        angular_velocity_noise=2e-3,
+    )
     x, xm, l, lm, r, rm = readings(config)
     # 2000 samples per channel: the sample deviation is within 5 % of sigma with overwhelming odds
     # (its relative error is ~1/sqrt(2 n) = 1.6 %); and the seed makes this run the same run every time.
-    for error, sigma in ((lm - l, 1e-5), (rm - r, 2e-4), (xm[:, STATE.position] - x[:, STATE.position], 3e-5),
-                         (xm[:, STATE.velocity] - x[:, STATE.velocity], 5e-4),
-                         (xm[:, STATE.angular_velocity] - x[:, STATE.angular_velocity], 2e-3)):  # fmt: skip
+    for error, sigma in (
+        (lm - l, 1e-5),
+        (rm - r, 2e-4),
+        (xm[:, STATE.position] - x[:, STATE.position], 3e-5),
+        (xm[:, STATE.velocity] - x[:, STATE.velocity], 5e-4),
+        (xm[:, STATE.angular_velocity] - x[:, STATE.angular_velocity], 2e-3),
+    ):
         assert np.std(error, axis=0) == pytest.approx(np.full(error.shape[1], sigma), rel=0.05)
         assert np.abs(np.mean(error, axis=0)).max() < 4 * sigma / np.sqrt(len(error))
     # The orientation: a small rotation of the true one, of the configured size per axis, still a rotation.
-    turns = Rotation.from_matrix(xm[:, STATE.rotation].reshape(-1, 3, 3) @ np.swapaxes(x[:, STATE.rotation].reshape(-1, 3, 3), 1, 2)).as_rotvec()
+    turns = Rotation.from_matrix(
+        xm[:, STATE.rotation].reshape(-1, 3, 3) @ np.swapaxes(x[:, STATE.rotation].reshape(-1, 3, 3), 1, 2)
+    ).as_rotvec()
     assert np.std(turns, axis=0) == pytest.approx(np.full(3, 1e-4), rel=0.05)
     R = xm[:, STATE.rotation].reshape(-1, 3, 3)
     np.testing.assert_allclose(R @ np.swapaxes(R, 1, 2), np.broadcast_to(np.eye(3), R.shape), atol=1e-14)
@@ -67,8 +88,9 @@ def test_a_delayed_sensor_reads_the_state_of_delay_earlier():
 
 
 def test_a_seed_repeats_its_run_and_another_seed_does_not():
-    first, again, other = (readings(SensorConfig(seed=s, position_noise=1e-4, length_noise=1e-5), steps=30)
-                           for s in (7, 7, 8))  # fmt: skip
+    first, again, other = (
+        readings(SensorConfig(seed=s, position_noise=1e-4, length_noise=1e-5), steps=30) for s in (7, 7, 8)
+    )
     assert all(np.array_equal(a, b) for a, b in zip(first, again))
     assert not np.array_equal(first[1], other[1])
 

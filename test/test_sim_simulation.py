@@ -56,8 +56,12 @@ def test_one_step_is_the_models_rk4_step_plumbing():
     """Plumbing: the loop calls the model's integrator with the held forces (the model's own tests
     check the integrator against energy, power balance and MuJoCo)."""
     tau = holding_forces(PLATFORM, HOME) + np.array([0.3, -0.2, 0.1, 0.0, 0.2, -0.1])
-    start = PlatformState(HOME + [0.001, 0.0, -0.002], exp_so3(np.array([0.01, 0.0, 0.02])), np.array([0.01, 0, 0]),
-                          np.array([0.0, 0.05, 0.0]))  # fmt: skip
+    start = PlatformState(
+        HOME + [0.001, 0.0, -0.002],
+        exp_so3(np.array([0.01, 0.0, 0.02])),
+        np.array([0.01, 0, 0]),
+        np.array([0.0, 0.05, 0.0]),
+    )
     sim = Simulation(PLATFORM, SimulationConfig(commands_expire=False), start)
     sim.set_command(tau)
     sim.advance(MS)
@@ -225,7 +229,10 @@ def test_a_payload_set_at_run_time_is_carried_from_the_next_step():
     refused."""
     mass, com = 2.0, [0.01, -0.02, 0.05]
     loaded = reference.CONTRACT.with_payload(mass, com)
-    for forces, sinks in ((reference.holding_forces(HOME, np.eye(3), loaded), False), (holding_forces(PLATFORM, HOME), True)):
+    for forces, sinks in (
+        (reference.holding_forces(HOME, np.eye(3), loaded), False),
+        (holding_forces(PLATFORM, HOME), True),
+    ):
         sim = simulation(commands_expire=False)
         sim.set_command(holding_forces(PLATFORM, HOME))
         sim.advance(10 * MS)
@@ -318,13 +325,18 @@ def test_refused_actuator_and_sensor_settings_are_said_in_plain_numbers():
     from stewart_ros.sim.sensors import SensorConfig
 
     refusals = []
-    for make in (lambda: ActuatorConfig(min_force=tuple(np.full(6, 5.0)), max_force=tuple(np.full(6, 1.0))),
-                 lambda: ActuatorConfig(max_force=tuple(np.full(5, 1.0))),
-                 lambda: SensorConfig(length_bias=tuple(np.full(4, 1e-3)))):  # fmt: skip
+    for make in (
+        lambda: ActuatorConfig(min_force=tuple(np.full(6, 5.0)), max_force=tuple(np.full(6, 1.0))),
+        lambda: ActuatorConfig(max_force=tuple(np.full(5, 1.0))),
+        lambda: SensorConfig(length_bias=tuple(np.full(4, 1e-3))),
+    ):
         with pytest.raises(ValueError) as refused:
             make()
         refusals.append(str(refused.value))
-    assert refusals[0] == "min_force [5.0, 5.0, 5.0, 5.0, 5.0, 5.0] above max_force [1.0, 1.0, 1.0, 1.0, 1.0, 1.0] for some leg"
+    assert (
+        refusals[0]
+        == "min_force [5.0, 5.0, 5.0, 5.0, 5.0, 5.0] above max_force [1.0, 1.0, 1.0, 1.0, 1.0, 1.0] for some leg"
+    )
     assert all("np." not in text for text in refusals), refusals
 
 
@@ -358,13 +370,18 @@ def test_friction_alone_only_takes_energy():
 
     weightless = PLATFORM.replace(gravity=np.zeros(3))
     start = PlatformState(HOME.copy(), np.eye(3), np.array([0.02, -0.01, 0.015]), np.array([0.12, -0.1, 0.3]))
-    sim = Simulation(weightless, SimulationConfig(commands_expire=False, viscous_friction=5.0, coulomb_friction=0.5,
-                                                  coulomb_velocity=1e-3), start)  # fmt: skip
+    sim = Simulation(
+        weightless,
+        SimulationConfig(commands_expire=False, viscous_friction=5.0, coulomb_friction=0.5, coulomb_velocity=1e-3),
+        start,
+    )
     sim.set_command(np.zeros(6))
     energy = []
     for _ in range(300):
         state = sim.state
-        energy.append(kinetic_energy_13(weightless, state.position, state.rotation, state.velocity, state.angular_velocity))
+        energy.append(
+            kinetic_energy_13(weightless, state.position, state.rotation, state.velocity, state.angular_velocity)
+        )
         sim.advance(MS)
     energy = np.array(energy)
     assert np.diff(energy).max() <= 1e-12 * energy[0], np.diff(energy).max()

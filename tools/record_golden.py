@@ -51,8 +51,10 @@ def record_lockstep(name: str, log_dir: Path) -> dict[str, np.ndarray]:
         stamps = sorted(recording.states)
         expected = list(range(0, golden.END_NS + 1, golden.MS))
         if stamps != expected or len(recording.forces) < golden.FORCES or recording.resent_differ:
-            raise SystemExit(f"{name}: incomplete run ({len(stamps)} of {len(expected)} states, {len(recording.forces)} "
-                             f"commands, re-sent states that differ: {recording.resent_differ[:5]}); run it again")  # fmt: skip
+            raise SystemExit(
+                f"{name}: incomplete run ({len(stamps)} of {len(expected)} states, {len(recording.forces)} "
+                f"commands, re-sent states that differ: {recording.resent_differ[:5]}); run it again"
+            )
         if recording.desired and sorted(recording.desired) != expected:
             raise SystemExit(f"{name}: {len(recording.desired)} of {len(expected)} desired poses; run it again")
         runs.append(golden.recording_arrays(recording))
@@ -68,7 +70,9 @@ def record_lockstep(name: str, log_dir: Path) -> dict[str, np.ndarray]:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("names", nargs="*", help=f"traces to record (default: all): {', '.join([*golden.OFFLINE, *golden.LOCKSTEP])}")
+    parser.add_argument(
+        "names", nargs="*", help=f"traces to record (default: all): {', '.join([*golden.OFFLINE, *golden.LOCKSTEP])}"
+    )
     parser.add_argument("--offline", action="store_true", help="only the traces that need no ROS")
     args = parser.parse_args(argv)
     names = args.names or [*golden.OFFLINE, *([] if args.offline else golden.LOCKSTEP)]
@@ -80,8 +84,10 @@ def main(argv=None) -> int:
             started = time.monotonic()
             arrays = record_offline(name) if name in golden.OFFLINE else record_lockstep(name, Path(logs))
             path = golden.save(name, arrays)
-            print(f"{path.relative_to(REPO)}: {len(arrays)} arrays, {path.stat().st_size / 1024:.0f} KiB "
-                  f"({time.monotonic() - started:.1f} s)")  # fmt: skip
+            print(
+                f"{path.relative_to(REPO)}: {len(arrays)} arrays, {path.stat().st_size / 1024:.0f} KiB "
+                f"({time.monotonic() - started:.1f} s)"
+            )
     return 0
 
 

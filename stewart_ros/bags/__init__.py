@@ -20,5 +20,21 @@ from stewart_ros.bags.rrd import to_rrd
 from stewart_ros.bags.series import RunSeries, TrackingError, run_series, tracking_error
 from stewart_ros.bags.store import Bag, BagError, BagFailure, BagTopic, info, read_bag, typestore
 
-__all__ = ["Bag", "BagError", "BagFailure", "BagTopic", "RunSeries", "TrackingError", "info", "overview", "read_bag",
-           "report", "report_text", "run_series", "to_rrd", "tracking_error", "typestore", "write_chunk_crcs"]
+__all__ = [
+    "Bag",
+    "BagError",
+    "BagFailure",
+    "BagTopic",
+    "RunSeries",
+    "TrackingError",
+    "info",
+    "overview",
+    "read_bag",
+    "report",
+    "report_text",
+    "run_series",
+    "to_rrd",
+    "tracking_error",
+    "typestore",
+    "write_chunk_crcs",
+]

@@ -43,12 +43,12 @@ def write_chunk_crcs(path: Path) -> int:
                 body = f.read(length)
                 crc = int.from_bytes(body[24:28], "little")
                 compression_length = int.from_bytes(body[28:32], "little")
-                compression = body[32:32 + compression_length]
+                compression = body[32 : 32 + compression_length]
                 at = 32 + compression_length
-                records_length = int.from_bytes(body[at:at + 8], "little")
+                records_length = int.from_bytes(body[at : at + 8], "little")
                 if crc == 0 and compression == b"":
                     f.seek(start + 9 + 24)
-                    f.write(zlib.crc32(body[at + 8:at + 8 + records_length]).to_bytes(4, "little"))
+                    f.write(zlib.crc32(body[at + 8 : at + 8 + records_length]).to_bytes(4, "little"))
                     filled += 1
             f.seek(start + 9 + length)
     return filled

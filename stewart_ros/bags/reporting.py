@@ -19,8 +19,10 @@ def _statistics(values: np.ndarray) -> tuple[float, float]:
 
 
 def report_text(bag: Bag, series: RunSeries, error: TrackingError | None) -> str:
-    lines = [f"bag {bag.path}: {len(bag.messages)} messages, "
-             f"{(bag.messages[-1][1] - bag.messages[0][1]) * 1e-9 if bag.messages else 0.0:.3f} s of bag time"]  # fmt: skip
+    lines = [
+        f"bag {bag.path}: {len(bag.messages)} messages, "
+        f"{(bag.messages[-1][1] - bag.messages[0][1]) * 1e-9 if bag.messages else 0.0:.3f} s of bag time"
+    ]
     lines.append(f"  {'topic':34s} {'type':46s} {'messages':>8s}")
     for topic in sorted(bag.topics.values(), key=lambda t: t.name):
         lines.append(f"  {topic.name:34s} {topic.msgtype:46s} {topic.count:8d}")
@@ -30,11 +32,13 @@ def report_text(bag: Bag, series: RunSeries, error: TrackingError | None) -> str
     else:
         pmax, prms = _statistics(error.position_mm)
         omax, orms = _statistics(error.orientation_deg)
-        lines += [f"tracking error ({series.topics['platform/pose']} vs {series.topics['platform/desired_pose']}, "
-                  f"{error.stamps.size} stamps matched, t = {error.stamps[0] * 1e-9:.3f} .. {error.stamps[-1] * 1e-9:.3f} s):",
-                  f"  {'':12s} {'max':>12s} {'RMS':>12s}",
-                  f"  {'position':12s} {pmax:9.4g} mm {prms:9.4g} mm",
-                  f"  {'orientation':12s} {omax:8.4g} deg {orms:8.4g} deg"]  # fmt: skip
+        lines += [
+            f"tracking error ({series.topics['platform/pose']} vs {series.topics['platform/desired_pose']}, "
+            f"{error.stamps.size} stamps matched, t = {error.stamps[0] * 1e-9:.3f} .. {error.stamps[-1] * 1e-9:.3f} s):",
+            f"  {'':12s} {'max':>12s} {'RMS':>12s}",
+            f"  {'position':12s} {pmax:9.4g} mm {prms:9.4g} mm",
+            f"  {'orientation':12s} {omax:8.4g} deg {orms:8.4g} deg",
+        ]
     lines.append("")
     forces, source = None, None
     if series.efforts is not None and np.all(np.isfinite(series.efforts)):
@@ -44,7 +48,10 @@ def report_text(bag: Bag, series: RunSeries, error: TrackingError | None) -> str
     if forces is None:
         lines.append("leg forces: no joint_states effort or leg_forces in the bag")
     else:
-        lines += [f"leg forces (N, from {source}, {len(forces)} samples):", f"  {'leg':>5s} {'min':>10s} {'max':>10s} {'mean':>10s}"]
+        lines += [
+            f"leg forces (N, from {source}, {len(forces)} samples):",
+            f"  {'leg':>5s} {'min':>10s} {'max':>10s} {'mean':>10s}",
+        ]
         for leg in range(6):
             f = forces[:, leg]
             lines.append(f"  {leg + 1:5d} {f.min():10.4f} {f.max():10.4f} {f.mean():10.4f}")
@@ -66,10 +73,16 @@ def _draw_pose(ax_p, ax_o, series: RunSeries) -> None:
         euler = np.degrees(matrix_to_euler(pose.rotations))
         alpha = 0.45 if what == "desired" else 1.0
         for k, axis in enumerate("xyz"):
-            ax_p.plot(t, (pose.positions[:, k] - origin[k]) * 1e3, style, lw=width, alpha=alpha, color=AXIS_COLOURS[k],
-                      label=f"{axis} {what}")  # fmt: skip
-            ax_o.plot(t, euler[:, k], style, lw=width, alpha=alpha, color=AXIS_COLOURS[k],
-                      label=f"{'αβγ'[k]} {what}")  # fmt: skip
+            ax_p.plot(
+                t,
+                (pose.positions[:, k] - origin[k]) * 1e3,
+                style,
+                lw=width,
+                alpha=alpha,
+                color=AXIS_COLOURS[k],
+                label=f"{axis} {what}",
+            )
+            ax_o.plot(t, euler[:, k], style, lw=width, alpha=alpha, color=AXIS_COLOURS[k], label=f"{'αβγ'[k]} {what}")
     where = ", ".join(f"{v * 1e3:.1f}" for v in origin)
     ax_p.set(ylabel="position - initial (mm)", title=f"platform position in the base frame (initial {where} mm)")
     ax_o.set(xlabel="simulation time (s)", ylabel="Euler angles α, β, γ (deg)", title="platform orientation")
@@ -94,7 +107,11 @@ def _draw_forces(ax_f, series: RunSeries) -> None:
             t, f = t[1:], f[1:]
         ax_f.set_xlabel("simulation time (s)")
     else:
-        t, f, title = (series.command_times - series.command_times[0]) * 1e-9, series.commands, "leg forces (leg_forces)"
+        t, f, title = (
+            (series.command_times - series.command_times[0]) * 1e-9,
+            series.commands,
+            "leg forces (leg_forces)",
+        )
         ax_f.set_xlabel("bag time from the first command (s)")
     ax_f.set(ylabel="leg force (N)", title=title)
     plot_legs(ax_f, t, f)
@@ -163,7 +180,9 @@ def _figures(series: RunSeries, error: TrackingError | None, title: str) -> dict
         ax_f, ax_l = (axes[0], axes[1]) if with_lengths else (axes, None)
         _draw_forces(ax_f, series)
         if with_lengths:
-            ax_l.set(xlabel="simulation time (s)", ylabel="leg length (mm)", title="leg lengths (joint_states position)")
+            ax_l.set(
+                xlabel="simulation time (s)", ylabel="leg length (mm)", title="leg lengths (joint_states position)"
+            )
             plot_legs(ax_l, series.joint_stamps * 1e-9, series.lengths * 1e3)
         render(figure, "leg_forces.png", (ax_f, ax_l) if with_lengths else (ax_f,))
     return files

@@ -63,8 +63,9 @@ def to_rrd(bag_path, out, platform, say: Callable = lambda line: None) -> str:
     say(f"read {len(bag.messages)} messages of {len(bag.topics)} topics")
     series = run_series(bag)
     if series.pose is None and series.joint_stamps is None and series.desired is None:
-        raise BagError(f"{bag.path}: no platform/pose, joint_states or platform/desired_pose messages: "
-                       "nothing to convert")  # fmt: skip
+        raise BagError(
+            f"{bag.path}: no platform/pose, joint_states or platform/desired_pose messages: nothing to convert"
+        )
     out = Path(out)
     if out.is_dir():
         raise BagError(f"{out}: is a directory; expected the path of the .rrd file to write")
@@ -124,7 +125,9 @@ def to_rrd(bag_path, out, platform, say: Callable = lambda line: None) -> str:
         raise
     finally:
         logged.unlink(missing_ok=True)
-    counts = [f"{len(series.pose.stamps) if series.pose else 0} poses",
-              f"{len(series.joint_stamps) if series.joint_stamps is not None else 0} joint states",
-              f"{len(series.desired.stamps) if series.desired else 0} desired poses"]  # fmt: skip
+    counts = [
+        f"{len(series.pose.stamps) if series.pose else 0} poses",
+        f"{len(series.joint_stamps) if series.joint_stamps is not None else 0} joint states",
+        f"{len(series.desired.stamps) if series.desired else 0} desired poses",
+    ]
     return f"wrote {out}: {', '.join(counts)} on the sim_time timeline"

@@ -16,8 +16,10 @@ def deserialize(bag: Bag, topic: str, index: int, timestamp: int, data: bytes):
     try:
         return typestore().deserialize_cdr(data, bag.topics[topic].msgtype)
     except Exception as error:
-        raise BagError(f"{bag.path}: topic {topic}, message {index} (bag time {timestamp} ns): cannot decode "
-                       f"{bag.topics[topic].msgtype}: {error}") from None  # fmt: skip
+        raise BagError(
+            f"{bag.path}: topic {topic}, message {index} (bag time {timestamp} ns): cannot decode "
+            f"{bag.topics[topic].msgtype}: {error}"
+        ) from None
 
 
 def stamp_ns(header) -> int:
@@ -105,8 +107,11 @@ def _poses(bag: Bag, topic: str) -> PoseSeries | None:
     if not stamps:
         return None
     order = np.argsort(np.array(stamps), kind="stable")
-    return PoseSeries(np.array(stamps, dtype=np.int64)[order], np.array(positions)[order],
-                      quaternion_to_matrix(np.array(quaternions)[order]))  # fmt: skip
+    return PoseSeries(
+        np.array(stamps, dtype=np.int64)[order],
+        np.array(positions)[order],
+        quaternion_to_matrix(np.array(quaternions)[order]),
+    )
 
 
 LEG_JOINTS = tuple(f"leg_{i}" for i in range(1, 7))
@@ -124,15 +129,27 @@ def leg_joints(message) -> tuple[np.ndarray, np.ndarray] | None:
     else:
         return None
     positions = np.asarray(message.position, dtype=float)[index]
-    efforts = np.asarray(message.effort, dtype=float)[index] if len(message.effort) == len(message.position) \
-        else np.full(6, np.nan)  # fmt: skip
+    efforts = (
+        np.asarray(message.effort, dtype=float)[index]
+        if len(message.effort) == len(message.position)
+        else np.full(6, np.nan)
+    )
     return positions, efforts
 
 
 def run_series(bag: Bag) -> RunSeries:
     """Decode the poses, desired poses, joint states and leg force commands of a bag."""
-    roles = {role: find_topic(bag, role) for role in ("platform/pose", "platform/desired_pose", "joint_states",
-                                                       "leg_forces", "platform/twist", "platform/desired_twist")}  # fmt: skip
+    roles = {
+        role: find_topic(bag, role)
+        for role in (
+            "platform/pose",
+            "platform/desired_pose",
+            "joint_states",
+            "leg_forces",
+            "platform/twist",
+            "platform/desired_twist",
+        )
+    }
     series = RunSeries(pose=None, desired=None, topics={k: v for k, v in roles.items() if v})
     if roles["platform/pose"]:
         series.pose = _poses(bag, roles["platform/pose"])

@@ -119,7 +119,7 @@ class SimTimeStamper:
             return 0
         index = bisect.bisect_right(sources, source_ns)
         if 0 < index < len(sources):
-            (s0, s1), (v0, v1) = sources[index - 1:index + 1], values[index - 1:index + 1]
+            (s0, s1), (v0, v1) = sources[index - 1 : index + 1], values[index - 1 : index + 1]
             if v1 < v0:  # time jumped back (a looped bag, a reset): the publication belongs to the later /clock
                 return v1
             return v0 + (v1 - v0) * (source_ns - s0) // max(s1 - s0, 1)

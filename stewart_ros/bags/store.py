@@ -88,8 +88,10 @@ def read_bag(path, topics: Iterable[str] | None = None) -> Bag:
         wanted = None if topics is None else set(topics)
         connections = [c for c in reader.connections if wanted is None or c.topic in wanted]
         if wanted is not None and (missing := wanted - {c.topic for c in reader.connections}):
-            raise BagError(f"{path}: no topic(s) {', '.join(sorted(missing))} in the bag "
-                           f"(it has {', '.join(sorted({c.topic for c in reader.connections})) or 'none'})")  # fmt: skip
+            raise BagError(
+                f"{path}: no topic(s) {', '.join(sorted(missing))} in the bag "
+                f"(it has {', '.join(sorted({c.topic for c in reader.connections})) or 'none'})"
+            )
         info: dict[str, BagTopic] = {}
         for c in connections:
             if c.topic in info and info[c.topic].msgtype != c.msgtype:
@@ -107,11 +109,17 @@ def read_bag(path, topics: Iterable[str] | None = None) -> Bag:
         expected: dict[str, int] = {}
         for c in connections:
             expected[c.topic] = expected.get(c.topic, 0) + int(c.msgcount)
-        short = [f"{name}: {info[name].count} of {count}" for name, count in expected.items() if info[name].count != count]
+        short = [
+            f"{name}: {info[name].count} of {count}" for name, count in expected.items() if info[name].count != count
+        ]
         if short:
             raise BagError(f"{path}: corrupt bag, the messages read differ from its index ({'; '.join(short)})")
-        metadata = {"duration": reader.duration, "start_time": reader.start_time, "message_count": reader.message_count,
-                    "ros_distro": getattr(reader, "ros_distro", None)}  # fmt: skip
+        metadata = {
+            "duration": reader.duration,
+            "start_time": reader.start_time,
+            "message_count": reader.message_count,
+            "ros_distro": getattr(reader, "ros_distro", None),
+        }
     except BagError:
         raise
     except Exception as error:
@@ -169,7 +177,9 @@ def info(bag_path) -> str:
             start = int(metadata["starting_time"]["nanoseconds_since_epoch"])
             duration = int(metadata["duration"]["nanoseconds"])
             # What stewart-ros bag record says of its clock (stewart_ros.ros.bag_recorder).
-            simulation_time = str((metadata.get("custom_data") or {}).get("stewart_ros.time", "")).startswith("sim_time")
+            simulation_time = str((metadata.get("custom_data") or {}).get("stewart_ros.time", "")).startswith(
+                "sim_time"
+            )
         else:
             files, storage = [path.name], path.suffix.lstrip(".")
             start, duration = reader.start_time, reader.duration
@@ -190,14 +200,20 @@ def info(bag_path) -> str:
         reader.close()
     pad = " " * 19
     lines = ["", f"Files:             {files[0] if files else ''}"] + [pad + f for f in files[1:]]
-    lines += [f"Bag size:          {_format_size(size)}", f"Storage id:        {storage}",
-              f"ROS Distro:        {distro}",
-              f"Duration:          {duration // 1_000_000_000}.{duration % 1_000_000_000:09d}s",
-              f"Start:             {_format_time(start, simulation_time)}",
-              f"End:               {_format_time(start + duration, simulation_time)}",
-              f"Messages:          {count}"]  # fmt: skip
-    rows = [f"Topic: {name} | Type: {msgtype} | Count: {n} | Serialization Format: {serialization} | "
-            f"QoS: {_format_qos(offers)}" for name, (msgtype, n, serialization, offers) in topics.items()]  # fmt: skip
+    lines += [
+        f"Bag size:          {_format_size(size)}",
+        f"Storage id:        {storage}",
+        f"ROS Distro:        {distro}",
+        f"Duration:          {duration // 1_000_000_000}.{duration % 1_000_000_000:09d}s",
+        f"Start:             {_format_time(start, simulation_time)}",
+        f"End:               {_format_time(start + duration, simulation_time)}",
+        f"Messages:          {count}",
+    ]
+    rows = [
+        f"Topic: {name} | Type: {msgtype} | Count: {n} | Serialization Format: {serialization} | "
+        f"QoS: {_format_qos(offers)}"
+        for name, (msgtype, n, serialization, offers) in topics.items()
+    ]
     lines.append("Topic information: " + (rows[0] if rows else ""))
     lines += [pad + row for row in rows[1:]]
     return "\n".join(lines)

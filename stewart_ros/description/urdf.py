@@ -119,11 +119,14 @@ def _mount_rotations(pitch: np.ndarray, yaw: np.ndarray) -> np.ndarray:
     """(6, 3, 3) Rz(yaw) Ry(pitch)."""
     cp, sp, cy, sy = np.cos(pitch), np.sin(pitch), np.cos(yaw), np.sin(yaw)
     zero = np.zeros_like(pitch)
-    return np.stack([
-        np.stack([cy * cp, -sy, cy * sp], axis=-1),
-        np.stack([sy * cp, cy, sy * sp], axis=-1),
-        np.stack([-sp, zero, cp], axis=-1),
-    ], axis=-2)  # fmt: skip
+    return np.stack(
+        [
+            np.stack([cy * cp, -sy, cy * sp], axis=-1),
+            np.stack([sy * cp, cy, sy * sp], axis=-1),
+            np.stack([-sp, zero, cp], axis=-1),
+        ],
+        axis=-2,
+    )
 
 
 def _number(value: float) -> str:
@@ -147,8 +150,17 @@ def _visual(link: ET.Element, name: str, shape: str, size: dict, material: str, 
     ET.SubElement(visual, "material", name=material)
 
 
-def _joint(robot: ET.Element, name: str, kind: str, parent: str, child: str, axis, xyz=(0.0, 0.0, 0.0),
-           rpy=(0.0, 0.0, 0.0), limit: tuple[float, float, float] | None = None) -> None:  # fmt: skip
+def _joint(
+    robot: ET.Element,
+    name: str,
+    kind: str,
+    parent: str,
+    child: str,
+    axis,
+    xyz=(0.0, 0.0, 0.0),
+    rpy=(0.0, 0.0, 0.0),
+    limit: tuple[float, float, float] | None = None,
+) -> None:
     """limit: (lower, upper, effort); continuous joints have none."""
     joint = ET.SubElement(robot, "joint", name=name, type=kind)
     _origin(joint, xyz, rpy)
@@ -157,12 +169,19 @@ def _joint(robot: ET.Element, name: str, kind: str, parent: str, child: str, axi
     ET.SubElement(joint, "axis", xyz=_vector(axis))
     if limit is not None:
         lower, upper, effort = limit
-        ET.SubElement(joint, "limit", lower=_number(lower), upper=_number(upper), effort=_number(effort),
-                      velocity=_number(VELOCITY_BOUND))  # fmt: skip
+        ET.SubElement(
+            joint,
+            "limit",
+            lower=_number(lower),
+            upper=_number(upper),
+            effort=_number(effort),
+            velocity=_number(VELOCITY_BOUND),
+        )
 
 
-def robot_description(platform: Platform, base_frame: str = "base", platform_frame: str = "platform",
-                      name: str = "stewart_platform") -> str:  # fmt: skip
+def robot_description(
+    platform: Platform, base_frame: str = "base", platform_frame: str = "platform", name: str = "stewart_platform"
+) -> str:
     """The URDF (an XML document as text) of the platform, with the tree of the module docstring.
     ``base_frame`` and ``platform_frame`` name the root link and the platform link (the simulator's
     frame ids); the other links are named after the legs and the platform chain."""
@@ -173,8 +192,14 @@ def robot_description(platform: Platform, base_frame: str = "base", platform_fra
     legs = leg_geometry(platform)
     base = ET.SubElement(robot, "link", name=base_frame)
     plate = plate_geometry(platform.base_points, legs_above=True)
-    _visual(base, "base_plate", "cylinder", {"radius": plate.radius, "length": plate.thickness}, "stewart_base",
-            plate.centre)  # fmt: skip
+    _visual(
+        base,
+        "base_plate",
+        "cylinder",
+        {"radius": plate.radius, "length": plate.thickness},
+        "stewart_base",
+        plate.centre,
+    )
     for i, point in zip(LEGS, platform.base_points):
         _visual(base, f"hinge_A{i}", "sphere", {"radius": legs.hinge_radius}, f"stewart_leg_{i}", point)
 
@@ -183,22 +208,60 @@ def robot_description(platform: Platform, base_frame: str = "base", platform_fra
         cross, cylinder, piston = f"leg_{i}_cross", f"leg_{i}_cylinder", f"leg_{i}_piston"
         ET.SubElement(robot, "link", name=cross)
         tube = ET.SubElement(robot, "link", name=cylinder)
-        _visual(tube, f"leg_{i}_tube", "cylinder", {"radius": legs.tube_radius, "length": legs.tube_length},
-                "stewart_cylinder", (0.0, 0.0, legs.tube_length / 2))  # fmt: skip
+        _visual(
+            tube,
+            f"leg_{i}_tube",
+            "cylinder",
+            {"radius": legs.tube_radius, "length": legs.tube_length},
+            "stewart_cylinder",
+            (0.0, 0.0, legs.tube_length / 2),
+        )
         rod = ET.SubElement(robot, "link", name=piston)
-        _visual(rod, f"leg_{i}_rod", "cylinder", {"radius": legs.rod_radius, "length": legs.rod_length},
-                "stewart_piston", (0.0, 0.0, -legs.rod_length / 2))  # fmt: skip
+        _visual(
+            rod,
+            f"leg_{i}_rod",
+            "cylinder",
+            {"radius": legs.rod_radius, "length": legs.rod_length},
+            "stewart_piston",
+            (0.0, 0.0, -legs.rod_length / 2),
+        )
         quarter = (-math.pi / 2, math.pi / 2, 0.0)
-        _joint(robot, f"leg_{i}_universal_x", "revolute", base_frame, cross, (1, 0, 0),
-               xyz=platform.base_points[k], rpy=(0.0, pitch[k], yaw[k]), limit=quarter)  # fmt: skip
+        _joint(
+            robot,
+            f"leg_{i}_universal_x",
+            "revolute",
+            base_frame,
+            cross,
+            (1, 0, 0),
+            xyz=platform.base_points[k],
+            rpy=(0.0, pitch[k], yaw[k]),
+            limit=quarter,
+        )
         _joint(robot, f"leg_{i}_universal_y", "revolute", cross, cylinder, (0, 1, 0), limit=quarter)
-        _joint(robot, f"leg_{i}", "prismatic", cylinder, piston, (0, 0, 1),
-               limit=(platform.min_leg_length, platform.max_leg_length, platform.max_force))  # fmt: skip
+        _joint(
+            robot,
+            f"leg_{i}",
+            "prismatic",
+            cylinder,
+            piston,
+            (0, 0, 1),
+            limit=(platform.min_leg_length, platform.max_leg_length, platform.max_force),
+        )
 
-    reach = platform.max_leg_length + float(np.max(np.linalg.norm(platform.base_points, axis=1))) \
-        + float(np.max(np.linalg.norm(platform.platform_points, axis=1)))  # fmt: skip
-    chain = [base_frame, "platform_x_link", "platform_y_link", "platform_z_link", "platform_yaw_link",
-             "platform_pitch_link", platform_frame]  # fmt: skip
+    reach = (
+        platform.max_leg_length
+        + float(np.max(np.linalg.norm(platform.base_points, axis=1)))
+        + float(np.max(np.linalg.norm(platform.platform_points, axis=1)))
+    )
+    chain = [
+        base_frame,
+        "platform_x_link",
+        "platform_y_link",
+        "platform_z_link",
+        "platform_yaw_link",
+        "platform_pitch_link",
+        platform_frame,
+    ]
     for link in chain[1:-1]:
         ET.SubElement(robot, "link", name=link)
     top = ET.SubElement(robot, "link", name=platform_frame)
@@ -206,12 +269,25 @@ def robot_description(platform: Platform, base_frame: str = "base", platform_fra
     _origin(inertial)
     ET.SubElement(inertial, "mass", value=_number(platform.platform_mass))
     inertia = platform.platform_inertia
-    ET.SubElement(inertial, "inertia", ixx=_number(inertia[0, 0]), ixy=_number(inertia[0, 1]),
-                  ixz=_number(inertia[0, 2]), iyy=_number(inertia[1, 1]), iyz=_number(inertia[1, 2]),
-                  izz=_number(inertia[2, 2]))  # fmt: skip
+    ET.SubElement(
+        inertial,
+        "inertia",
+        ixx=_number(inertia[0, 0]),
+        ixy=_number(inertia[0, 1]),
+        ixz=_number(inertia[0, 2]),
+        iyy=_number(inertia[1, 1]),
+        iyz=_number(inertia[1, 2]),
+        izz=_number(inertia[2, 2]),
+    )
     plate = plate_geometry(platform.platform_points, legs_above=False)
-    _visual(top, "platform_plate", "cylinder", {"radius": plate.radius, "length": plate.thickness},
-            "stewart_platform", plate.centre)  # fmt: skip
+    _visual(
+        top,
+        "platform_plate",
+        "cylinder",
+        {"radius": plate.radius, "length": plate.thickness},
+        "stewart_platform",
+        plate.centre,
+    )
     for i, point in zip(LEGS, platform.platform_points):
         _visual(top, f"hinge_B{i}", "sphere", {"radius": legs.hinge_radius}, f"stewart_leg_{i}", point)
     axes = [(1, 0, 0), (0, 1, 0), (0, 0, 1), (0, 0, 1), (0, 1, 0), (1, 0, 0)]
@@ -245,7 +321,9 @@ def _to_mounts(platform: Platform) -> np.ndarray:
     """(6, 3, 3) M_i^T, with M_i the frame of leg i's first universal axis in the base frame."""
     to_mounts = _MOUNTS.get(platform)
     if to_mounts is None:
-        to_mounts = _MOUNTS[platform] = np.ascontiguousarray(_mount_rotations(*_home_leg_turn(platform)).transpose(0, 2, 1))
+        to_mounts = _MOUNTS[platform] = np.ascontiguousarray(
+            _mount_rotations(*_home_leg_turn(platform)).transpose(0, 2, 1)
+        )
     return to_mounts
 
 
@@ -292,15 +370,23 @@ def joint_positions(platform: Platform, position, rotation) -> tuple[tuple[str, 
     return JOINT_NAMES, _positions(_legs(platform, position, rotation), position, rotation)
 
 
-def joint_velocities(platform: Platform, position, rotation, velocity, angular_velocity) -> tuple[tuple[str, ...], np.ndarray]:
+def joint_velocities(
+    platform: Platform, position, rotation, velocity, angular_velocity
+) -> tuple[tuple[str, ...], np.ndarray]:
     """Names and rates (m/s or rad/s) of every joint, in the order of :func:`joint_positions`, for
     the twist (velocity (3,) m/s of the platform origin, angular_velocity (3,) rad/s, both in the
     base frame)."""
     return JOINT_NAMES, _velocities(platform, _legs(platform, position, rotation), rotation, velocity, angular_velocity)
 
 
-def joint_state(platform: Platform, position, rotation, velocity, angular_velocity) -> tuple[tuple[str, ...], np.ndarray, np.ndarray]:
+def joint_state(
+    platform: Platform, position, rotation, velocity, angular_velocity
+) -> tuple[tuple[str, ...], np.ndarray, np.ndarray]:
     """(names, positions, velocities) of :func:`joint_positions` and :func:`joint_velocities` with
     one inverse kinematics."""
     legs = _legs(platform, position, rotation)
-    return JOINT_NAMES, _positions(legs, position, rotation), _velocities(platform, legs, rotation, velocity, angular_velocity)
+    return (
+        JOINT_NAMES,
+        _positions(legs, position, rotation),
+        _velocities(platform, legs, rotation, velocity, angular_velocity),
+    )

@@ -74,7 +74,10 @@ class Engine:
         self.sensor_on = np.zeros(n, dtype=bool)
         longest = options.randomization.get("sensor_delay", (0.0, 0.0))[1]
         capacity = round(longest / options.control_period) + 3 if longest else 0
-        self.sensor_times, self.sensor_values = np.zeros((n, capacity), dtype=np.int64), np.zeros((n, capacity, MEASUREMENT_SIZE))
+        self.sensor_times, self.sensor_values = (
+            np.zeros((n, capacity), dtype=np.int64),
+            np.zeros((n, capacity, MEASUREMENT_SIZE)),
+        )
         self.sensor_ring = np.zeros((n, 3), dtype=np.int64)
         self.draws = np.zeros(n, dtype=np.int64)
         self.x = np.zeros((n, STATE_SIZE))
@@ -105,10 +108,12 @@ class Engine:
             check_table(self.nominal, table, options.control_ns)
             if episode.reference is options.reference:  # checked once; a drawn one is checked each time
                 self._checked.add(key)
-        if np.any(np.abs(table[:, SAMPLE.velocity]) > BOUNDS["reference_velocity"]) or \
-                np.any(np.abs(table[:, SAMPLE.angular_velocity]) > BOUNDS["reference_angular_velocity"]) or \
-                np.any(np.abs(table[:, SAMPLE.acceleration]) > BOUNDS["reference_acceleration"]) or \
-                np.any(np.abs(table[:, SAMPLE.angular_acceleration]) > BOUNDS["reference_angular_acceleration"]):
+        if (
+            np.any(np.abs(table[:, SAMPLE.velocity]) > BOUNDS["reference_velocity"])
+            or np.any(np.abs(table[:, SAMPLE.angular_velocity]) > BOUNDS["reference_angular_velocity"])
+            or np.any(np.abs(table[:, SAMPLE.acceleration]) > BOUNDS["reference_acceleration"])
+            or np.any(np.abs(table[:, SAMPLE.angular_acceleration]) > BOUNDS["reference_angular_acceleration"])
+        ):
             raise ValueError("reference: faster than the observation's bounds (stewart_ros.envs.spaces.BOUNDS)")
         self.desired[b] = table
         plant = episode.plant
@@ -129,8 +134,10 @@ class Engine:
         lengths, rates = self.legs[b, :6], self.legs[b, 6:]
         legs_into(self.constants[b], self.x[b], lengths, rates)
         if np.any(lengths < plant.min_leg_length) or np.any(lengths > plant.max_leg_length):
-            raise ValueError(f"reference: its start has leg lengths {np.round(lengths, 5).tolist()} m outside the stroke "
-                             f"limits [{plant.min_leg_length}, {plant.max_leg_length}]")
+            raise ValueError(
+                f"reference: its start has leg lengths {np.round(lengths, 5).tolist()} m outside the stroke "
+                f"limits [{plant.min_leg_length}, {plant.max_leg_length}]"
+            )
         self.limits[b] = False
         self.clock[b] = 0
         self.status[b] = 0
@@ -148,7 +155,9 @@ class Engine:
         periods[observed] = OBSERVE
         beyond = stepped & (self.steps >= self.options.horizon)
         if np.any(beyond):
-            raise RuntimeError(f"environment {int(np.flatnonzero(beyond)[0])}: its episode is over (truncated); call reset()")
+            raise RuntimeError(
+                f"environment {int(np.flatnonzero(beyond)[0])}: its episode is over (truncated); call reset()"
+            )
         noisy = np.flatnonzero(self.sensor_on & (periods != SKIP))
         width = max(int(self.draws.max()), 1) if len(noisy) else 0
         noise = np.zeros((self.size, max(self.options.frame_skip, 1) if len(noisy) else 0, width))
@@ -156,12 +165,41 @@ class Engine:
             count = max(int(periods[b]), 1)
             noise[b, :count, : self.draws[b]] = rngs[b].standard_normal((count, int(self.draws[b])))
         kernel = step_envs_serial if self.threads == 1 else step_envs
-        arguments = (self._constants_view, self.loads, self._controller_view, self.controller_loads, self.control,
-                     self.methods, self.actuator_params, self.actuator_on, self.actuator_state, self.actuator_times,
-                     self.actuator_commands, self.actuator_ring, self.sensor_params, self.sensor_on, self.sensor_times,
-                     self.sensor_values, self.sensor_ring, self.x, self.legs, self.limits, self.clock, self.status,
-                     self.measured, self.feedback, self.command, self.desired, self.rows, forces, self.residual, periods,
-                     noise, self.observation, self.terms)
+        arguments = (
+            self._constants_view,
+            self.loads,
+            self._controller_view,
+            self.controller_loads,
+            self.control,
+            self.methods,
+            self.actuator_params,
+            self.actuator_on,
+            self.actuator_state,
+            self.actuator_times,
+            self.actuator_commands,
+            self.actuator_ring,
+            self.sensor_params,
+            self.sensor_on,
+            self.sensor_times,
+            self.sensor_values,
+            self.sensor_ring,
+            self.x,
+            self.legs,
+            self.limits,
+            self.clock,
+            self.status,
+            self.measured,
+            self.feedback,
+            self.command,
+            self.desired,
+            self.rows,
+            forces,
+            self.residual,
+            periods,
+            noise,
+            self.observation,
+            self.terms,
+        )
         if self.threads in (None, 1):
             kernel(*arguments)
         else:  # numba's thread count is the process's: set for this call only

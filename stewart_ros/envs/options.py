@@ -42,9 +42,16 @@ RANDOMIZATION = {
     "rate_noise": "m/s, of each measured leg rate",
     "sensor_delay": "s, age of the measurement, rounded to whole control periods",
 }
-HOLD_RANDOMIZATION = {"actuator_time_constant": (0.0, 2e-3), "viscous_friction": (0.0, 2.0), "coulomb_friction": (0.0, 0.2),
-                      "position_noise": (0.0, 2e-5), "orientation_noise": (0.0, 1e-4), "velocity_noise": (0.0, 1e-3),
-                      "angular_velocity_noise": (0.0, 1e-2), "sensor_delay": (0.0, 2e-3)}
+HOLD_RANDOMIZATION = {
+    "actuator_time_constant": (0.0, 2e-3),
+    "viscous_friction": (0.0, 2.0),
+    "coulomb_friction": (0.0, 0.2),
+    "position_noise": (0.0, 2e-5),
+    "orientation_noise": (0.0, 1e-4),
+    "velocity_noise": (0.0, 1e-3),
+    "angular_velocity_noise": (0.0, 1e-2),
+    "sensor_delay": (0.0, 2e-3),
+}
 # The payload's inertia about its centre of mass: a uniform cube of this side (m), of the drawn mass.
 PAYLOAD_SIDE = 0.1
 
@@ -95,13 +102,23 @@ class EnvOptions:
 def task_defaults(task: str) -> dict:
     """The options that differ from EnvOptions' defaults for a task."""
     if task == "hold":
-        return {"task": "hold", "disturbance_force": 3.0, "disturbance_torque": 0.2, "payload_mass": (0.0, 1.0),
-                "payload_com": 0.02, "randomization": dict(HOLD_RANDOMIZATION)}
+        return {
+            "task": "hold",
+            "disturbance_force": 3.0,
+            "disturbance_torque": 0.2,
+            "payload_mass": (0.0, 1.0),
+            "payload_com": 0.02,
+            "randomization": dict(HOLD_RANDOMIZATION),
+        }
     return {"task": "track"}
 
 
 def _number(name: str, value, low: float = -math.inf, *, above: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) or not math.isfinite(value):
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, (int, float, np.integer, np.floating))
+        or not math.isfinite(value)
+    ):
         raise ValueError(f"{name}: expected a finite number, got {value!r}")
     if value < low or (above and value == low):
         raise ValueError(f"{name}: expected a number {'>' if above else '>='} {low}, got {value!r}")
@@ -127,16 +144,27 @@ def make_options(task: str, given: dict) -> EnvOptions:
     names = {f.name for f in dataclasses.fields(EnvOptions)} - {"task"}
     unknown = sorted(set(given) - names)
     if unknown:
-        raise ValueError(f"unknown option{'s' if len(unknown) > 1 else ''} {', '.join(unknown)}; "
-                         f"expected some of {', '.join(sorted(names))}")
+        raise ValueError(
+            f"unknown option{'s' if len(unknown) > 1 else ''} {', '.join(unknown)}; "
+            f"expected some of {', '.join(sorted(names))}"
+        )
     values = {**task_defaults(task), **given}
     if task == "hold" and values.get("reference") is not None:
         raise ValueError("reference: Hold-v0 holds the home pose; give a reference to Track-v0")
     for name in ("duration", "control_period", "physics_step", "position_scale", "orientation_scale"):
         if name in values:
             values[name] = _number(name, values[name], 0.0, above=True)
-    for name in ("kp", "kd", "tracking_weight", "effort_weight", "reference_position_amplitude",
-                 "reference_orientation_amplitude", "disturbance_force", "disturbance_torque", "payload_com"):
+    for name in (
+        "kp",
+        "kd",
+        "tracking_weight",
+        "effort_weight",
+        "reference_position_amplitude",
+        "reference_orientation_amplitude",
+        "disturbance_force",
+        "disturbance_torque",
+        "payload_com",
+    ):
         if name in values:
             values[name] = _number(name, values[name], 0.0)
     frame_skip = values.get("frame_skip", 1)
@@ -164,11 +192,14 @@ def make_options(task: str, given: dict) -> EnvOptions:
     unknown = sorted(set(randomization) - set(RANDOMIZATION))
     if unknown:
         raise ValueError(f"randomization: unknown {', '.join(unknown)}; expected some of {', '.join(RANDOMIZATION)}")
-    values["randomization"] = {name: _range(f"randomization {name}", randomization[name]) for name in RANDOMIZATION
-                               if name in randomization}
+    values["randomization"] = {
+        name: _range(f"randomization {name}", randomization[name]) for name in RANDOMIZATION if name in randomization
+    }
     reference = values.get("reference")
     if reference is not None and not callable(reference):
-        raise ValueError(f"reference: expected a motion t -> TrajectorySample or a SampledTrajectory, got {reference!r}")
+        raise ValueError(
+            f"reference: expected a motion t -> TrajectorySample or a SampledTrajectory, got {reference!r}"
+        )
     platform = values.get("platform")
     if platform is None or isinstance(platform, (str, Path)):
         values["platform"] = load_platform(platform or default_platform_path())
@@ -196,27 +227,51 @@ def draw_episode(options: EnvOptions, rng: np.random.Generator, reference=None) 
     low, high = options.payload_mass
     mass = float(rng.uniform(low, high)) if high > 0 else 0.0
     com = rng.uniform(-options.payload_com, options.payload_com, 3) if options.payload_com > 0 else np.zeros(3)
-    force = rng.uniform(-options.disturbance_force, options.disturbance_force, 3) if options.disturbance_force else np.zeros(3)
-    torque = rng.uniform(-options.disturbance_torque, options.disturbance_torque, 3) if options.disturbance_torque \
+    force = (
+        rng.uniform(-options.disturbance_force, options.disturbance_force, 3)
+        if options.disturbance_force
         else np.zeros(3)
+    )
+    torque = (
+        rng.uniform(-options.disturbance_torque, options.disturbance_torque, 3)
+        if options.disturbance_torque
+        else np.zeros(3)
+    )
     plant = platform
     if mass > 0:
-        plant = platform.replace(payload_mass=mass, payload_com=com,
-                                 payload_inertia=np.eye(3) * mass * PAYLOAD_SIDE**2 / 6.0)
-    loads = pack_loads(np.concatenate([force, torque]), None, drawn.get("viscous_friction", 0.0),
-                       drawn.get("coulomb_friction", 0.0))
+        plant = platform.replace(
+            payload_mass=mass, payload_com=com, payload_inertia=np.eye(3) * mass * PAYLOAD_SIDE**2 / 6.0
+        )
+    loads = pack_loads(
+        np.concatenate([force, torque]), None, drawn.get("viscous_friction", 0.0), drawn.get("coulomb_friction", 0.0)
+    )
     actuators = ActuatorConfig(time_constant=drawn.get("actuator_time_constant", 0.0))
     periods = round(drawn.get("sensor_delay", 0.0) / options.control_period)
-    sensors = SensorConfig(**{name: drawn.get(name, 0.0) for name in ("position_noise", "orientation_noise",
-                                                                       "velocity_noise", "angular_velocity_noise",
-                                                                       "length_noise", "rate_noise")},
-                           delay=periods * options.control_ns * 1e-9)
+    sensors = SensorConfig(
+        **{
+            name: drawn.get(name, 0.0)
+            for name in (
+                "position_noise",
+                "orientation_noise",
+                "velocity_noise",
+                "angular_velocity_noise",
+                "length_noise",
+                "rate_noise",
+            )
+        },
+        delay=periods * options.control_ns * 1e-9,
+    )
     reference = reference if reference is not None else options.reference
     if reference is None:
         if options.task == "hold":
             reference = stationary(platform.home_position, np.eye(3))
         else:
-            reference = random_reference(rng, platform.home_position, options.reference_position_amplitude,
-                                         options.reference_orientation_amplitude, options.reference_frequency,
-                                         options.duration)
+            reference = random_reference(
+                rng,
+                platform.home_position,
+                options.reference_position_amplitude,
+                options.reference_orientation_amplitude,
+                options.reference_frequency,
+                options.duration,
+            )
     return Episode(plant, loads, actuators, sensors, reference)

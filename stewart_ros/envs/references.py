@@ -61,12 +61,24 @@ class RandomReference:
         q, dq, ddq = self.coordinates(t)
         r, dr, ddr = q[..., 3:], dq[..., 3:], ddq[..., 3:]
         angular_velocity, angular_acceleration = _angular_motion(r, dr, ddr)
-        return TrajectorySample(self.home_position + q[..., :3], exp_so3(r), dq[..., :3], angular_velocity, ddq[..., :3],
-                                angular_acceleration)
+        return TrajectorySample(
+            self.home_position + q[..., :3],
+            exp_so3(r),
+            dq[..., :3],
+            angular_velocity,
+            ddq[..., :3],
+            angular_acceleration,
+        )
 
 
-def random_reference(rng: np.random.Generator, home_position, position_amplitude: float, orientation_amplitude: float,
-                     frequency_range: tuple[float, float], duration: float) -> RandomReference:
+def random_reference(
+    rng: np.random.Generator,
+    home_position,
+    position_amplitude: float,
+    orientation_amplitude: float,
+    frequency_range: tuple[float, float],
+    duration: float,
+) -> RandomReference:
     """A RandomReference drawn from ``rng``: per coordinate SINES amplitudes summing to the bound
     (position_amplitude m for x, y, z; orientation_amplitude rad for the rotation vector), frequencies
     uniform in frequency_range (Hz), phases uniform in [0, 2 pi)."""
@@ -104,7 +116,12 @@ def check_table(platform: Platform, table: np.ndarray, control_ns: int) -> None:
     positions = table[picked, SAMPLE.position]
     rotations = table[picked, SAMPLE.rotation].reshape(-1, 3, 3)
     try:
-        check_poses(platform, positions, rotations, MAX_JACOBIAN_CONDITION,
-                    lambda k: f"reference at t = {picked[k] * control_ns * 1e-9:.3f} s")
+        check_poses(
+            platform,
+            positions,
+            rotations,
+            MAX_JACOBIAN_CONDITION,
+            lambda k: f"reference at t = {picked[k] * control_ns * 1e-9:.3f} s",
+        )
     except Rejected as error:
         raise ValueError(str(error)) from None

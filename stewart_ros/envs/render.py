@@ -36,8 +36,14 @@ def _segment(image: np.ndarray, start: np.ndarray, end: np.ndarray, colour: np.n
     count = int(np.ceil(np.hypot(*(end - start)))) + 1
     t = np.linspace(0.0, 1.0, count)[:, None]
     centres = np.rint(start + t * (end - start)).astype(int)
-    offsets = np.array([(dx, dy) for dx in range(-radius, radius + 1) for dy in range(-radius, radius + 1)
-                        if dx * dx + dy * dy <= radius * radius])
+    offsets = np.array(
+        [
+            (dx, dy)
+            for dx in range(-radius, radius + 1)
+            for dy in range(-radius, radius + 1)
+            if dx * dx + dy * dy <= radius * radius
+        ]
+    )
     pixels = (centres[:, None, :] + offsets[None]).reshape(-1, 2)
     inside = (pixels[:, 0] >= 0) & (pixels[:, 0] < WIDTH) & (pixels[:, 1] >= 0) & (pixels[:, 1] < HEIGHT)
     pixels = pixels[inside]

@@ -44,5 +44,7 @@ def reward(weights: RewardWeights, terms: np.ndarray) -> np.ndarray:
     """The rewards (N,) of steps whose terms (N, env_kernels.TERMS_SIZE) the kernel wrote."""
     position = terms[:, POSITION_ERROR] / weights.position_scale
     orientation = terms[:, ORIENTATION_ERROR] / weights.orientation_scale
-    return weights.tracking_weight * np.exp(-(position * position) - orientation * orientation) \
+    return (
+        weights.tracking_weight * np.exp(-(position * position) - orientation * orientation)
         - weights.effort_weight * terms[:, EFFORT]
+    )

@@ -38,10 +38,16 @@ class LegFeedback:
 
     def forces(self, observations: np.ndarray, parameters: np.ndarray) -> np.ndarray:
         """(N, 6) leg forces (N) for observations (N, 36) and parameters (N or 1, 12)."""
-        error = np.concatenate([observations[:, OBSERVATION.position_error], observations[:, OBSERVATION.orientation_error]], 1)
-        twist = np.concatenate([observations[:, OBSERVATION.velocity], observations[:, OBSERVATION.angular_velocity]], 1)
-        reference = np.concatenate([observations[:, OBSERVATION.reference_velocity],
-                                    observations[:, OBSERVATION.reference_angular_velocity]], 1)
+        error = np.concatenate(
+            [observations[:, OBSERVATION.position_error], observations[:, OBSERVATION.orientation_error]], 1
+        )
+        twist = np.concatenate(
+            [observations[:, OBSERVATION.velocity], observations[:, OBSERVATION.angular_velocity]], 1
+        )
+        reference = np.concatenate(
+            [observations[:, OBSERVATION.reference_velocity], observations[:, OBSERVATION.reference_angular_velocity]],
+            1,
+        )
         stretch, rate = error @ self.jacobian.T, (reference - twist) @ self.jacobian.T
         return self.holding + K_SCALE * parameters[:, :6] * stretch + D_SCALE * parameters[:, 6:] * rate
 
@@ -67,13 +73,23 @@ class SearchResult(NamedTuple):
     history: list[float]  # the best mean return of each iteration
 
 
-def cross_entropy_search(envs, platform: Platform, seeds: list[int], iterations: int = 10, population: int = 24,
-                         elite: int = 6, seed: int = 0, initial_std: float = 1.0) -> SearchResult:
+def cross_entropy_search(
+    envs,
+    platform: Platform,
+    seeds: list[int],
+    iterations: int = 10,
+    population: int = 24,
+    elite: int = 6,
+    seed: int = 0,
+    initial_std: float = 1.0,
+) -> SearchResult:
     """The search: ``population`` candidates per iteration drawn from a diagonal Gaussian (mean 0 = the
     holding forces, std ``initial_std``), refitted to the ``elite`` best; envs has population *
     len(seeds) environments (autoreset NEXT_STEP)."""
     if envs.num_envs != population * len(seeds):
-        raise ValueError(f"envs: expected population * len(seeds) = {population * len(seeds)} environments, got {envs.num_envs}")
+        raise ValueError(
+            f"envs: expected population * len(seeds) = {population * len(seeds)} environments, got {envs.num_envs}"
+        )
     rng = np.random.default_rng(seed)
     policy = LegFeedback(platform)
     mean, std = np.zeros(PARAMETERS), np.full(PARAMETERS, initial_std)
@@ -81,7 +97,9 @@ def cross_entropy_search(envs, platform: Platform, seeds: list[int], iterations:
     for _ in range(iterations):
         candidates = mean + std * rng.standard_normal((population, PARAMETERS))
         rows = np.repeat(candidates, len(seeds), axis=0)
-        returns = episode_returns(envs, seeds, lambda obs, _infos: policy.forces(obs, rows)).reshape(population, len(seeds))
+        returns = episode_returns(envs, seeds, lambda obs, _infos: policy.forces(obs, rows)).reshape(
+            population, len(seeds)
+        )
         scores = returns.mean(axis=1)
         order = np.argsort(scores)[::-1]
         if scores[order[0]] > best_return:

@@ -40,7 +40,9 @@ def check_reset_options(options: dict | None, allowed=RESET_OPTIONS) -> dict:
     options = dict(options or {})
     unknown = sorted(set(options) - set(allowed))
     if unknown:
-        raise ValueError(f"reset options: unknown {', '.join(map(str, unknown))}; expected some of {', '.join(allowed)}")
+        raise ValueError(
+            f"reset options: unknown {', '.join(map(str, unknown))}; expected some of {', '.join(allowed)}"
+        )
     return options
 
 
@@ -49,8 +51,10 @@ def forces_of(actions, shape: tuple[int, ...], action: str, max_force: float) ->
     or it is not finite."""
     array = np.asarray(actions, dtype=float)
     if array.shape != shape:
-        raise ValueError(f"action: expected shape {shape} (six leg forces{' per environment' if len(shape) > 1 else ''}), "
-                         f"got {array.shape}")
+        raise ValueError(
+            f"action: expected shape {shape} (six leg forces{' per environment' if len(shape) > 1 else ''}), "
+            f"got {array.shape}"
+        )
     if not np.all(np.isfinite(array)):
         raise ValueError(f"action: not finite: {array.tolist()}")
     # C order, float64: the layout the kernel was compiled for (another would compile it again)
@@ -80,9 +84,13 @@ class StewartEnv(gymnasium.Env):
 
     def _info(self) -> dict:
         engine = self.engine
-        return {"computed_torque": engine.feedback[0].copy(), "position_error": float(engine.terms[0, POSITION_ERROR]),
-                "orientation_error": float(engine.terms[0, ORIENTATION_ERROR]), "end_stop_contacts": engine.contacts(0),
-                "fault": engine.fault(0)}
+        return {
+            "computed_torque": engine.feedback[0].copy(),
+            "position_error": float(engine.terms[0, POSITION_ERROR]),
+            "orientation_error": float(engine.terms[0, ORIENTATION_ERROR]),
+            "end_stop_contacts": engine.contacts(0),
+            "fault": engine.fault(0),
+        }
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """A new episode: its plant and reference drawn from the environment's generator (seeded by
@@ -100,8 +108,13 @@ class StewartEnv(gymnasium.Env):
         engine = self.engine
         engine.run(self._forces, self._one, self._none, (self.np_random,))
         value = float(reward(self.options.weights, engine.terms)[0])
-        return (engine.observation[0].copy(), value, bool(engine.terms[0, STOPPED]),
-                bool(engine.steps[0] >= self.options.horizon), self._info())
+        return (
+            engine.observation[0].copy(),
+            value,
+            bool(engine.terms[0, STOPPED]),
+            bool(engine.steps[0] >= self.options.horizon),
+            self._info(),
+        )
 
     def render(self):
         """An RGB image (H, W, 3) of the platform now (stewart_ros.envs.render), for render_mode "rgb_array"."""

@@ -40,9 +40,18 @@ ACTIONS = ("force", "normalized")
 __all__ = ["ACTIONS", "BOUNDS", "OBSERVATION", "OBSERVATION_SIZE", "UNITS", "action_space", "observation_space"]
 
 # The unit of each field, for the docs and the tables (msg_docs style).
-UNITS = {"position_error": "m", "orientation_error": "rad", "velocity": "m/s", "angular_velocity": "rad/s",
-         "leg_lengths": "m", "leg_rates": "m/s", "reference_velocity": "m/s", "reference_angular_velocity": "rad/s",
-         "reference_acceleration": "m/s^2", "reference_angular_acceleration": "rad/s^2"}
+UNITS = {
+    "position_error": "m",
+    "orientation_error": "rad",
+    "velocity": "m/s",
+    "angular_velocity": "rad/s",
+    "leg_lengths": "m",
+    "leg_rates": "m/s",
+    "reference_velocity": "m/s",
+    "reference_angular_velocity": "rad/s",
+    "reference_acceleration": "m/s^2",
+    "reference_angular_acceleration": "rad/s^2",
+}
 
 
 # The bound of each field's magnitude. What the mechanism can do: the workspace is well under a metre
@@ -50,9 +59,18 @@ UNITS = {"position_error": "m", "orientation_error": "rad", "velocity": "m/s", "
 # measured state (ControllerConfig.max_state_speed, max_state_angular_speed), which 200 N actuators on
 # a 0.15 m stroke stay far below; a leg rate is at most |v| + |w| |b_i|. The reference's are checked
 # against them at reset.
-BOUNDS = {"position_error": 1.0, "orientation_error": np.pi, "velocity": 100.0, "angular_velocity": 1000.0,
-          "leg_lengths": 2.0, "leg_rates": 400.0, "reference_velocity": 100.0, "reference_angular_velocity": 1000.0,
-          "reference_acceleration": 1e5, "reference_angular_acceleration": 1e6}
+BOUNDS = {
+    "position_error": 1.0,
+    "orientation_error": np.pi,
+    "velocity": 100.0,
+    "angular_velocity": 1000.0,
+    "leg_lengths": 2.0,
+    "leg_rates": 400.0,
+    "reference_velocity": 100.0,
+    "reference_angular_velocity": 1000.0,
+    "reference_acceleration": 1e5,
+    "reference_angular_acceleration": 1e6,
+}
 
 
 def observation_bounds() -> tuple[np.ndarray, np.ndarray]:

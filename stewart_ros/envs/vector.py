@@ -38,21 +38,34 @@ class StewartVectorEnv(VectorEnv):
     few hundred of them (a few ms) needs on a loaded machine, where the threads of a parallel region
     wait for a core; more, or None (every core), pays on idle cores for large num_envs * frame_skip."""
 
-    def __init__(self, num_envs: int = 1, task: str = "track", autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
-                 render_mode: str | None = None, threads: int | None = 1, **options: Any):
+    def __init__(
+        self,
+        num_envs: int = 1,
+        task: str = "track",
+        autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
+        render_mode: str | None = None,
+        threads: int | None = 1,
+        **options: Any,
+    ):
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs: expected a whole number >= 1, got {num_envs!r}")
         try:
-            self.autoreset_mode = autoreset_mode if isinstance(autoreset_mode, AutoresetMode) else AutoresetMode(autoreset_mode)
+            self.autoreset_mode = (
+                autoreset_mode if isinstance(autoreset_mode, AutoresetMode) else AutoresetMode(autoreset_mode)
+            )
         except ValueError:
-            raise ValueError(f"autoreset_mode: expected one of {', '.join(m.value for m in AutoresetMode)}, "
-                             f"got {autoreset_mode!r}") from None
+            raise ValueError(
+                f"autoreset_mode: expected one of {', '.join(m.value for m in AutoresetMode)}, got {autoreset_mode!r}"
+            ) from None
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(f"render_mode: expected one of {', '.join(RENDER_MODES)} or None, got {render_mode!r}")
         self.options = make_options(task, options)
         self.num_envs, self.render_mode = int(num_envs), render_mode
-        self.metadata = {"render_modes": RENDER_MODES, "render_fps": render_fps(self.options),
-                         "autoreset_mode": self.autoreset_mode}
+        self.metadata = {
+            "render_modes": RENDER_MODES,
+            "render_fps": render_fps(self.options),
+            "autoreset_mode": self.autoreset_mode,
+        }
         self.engine = Engine(self.options, self.num_envs, threads)
         self.single_action_space = action_space(self.options.action, self.engine.max_force)
         self.single_observation_space = observation_space()
@@ -101,17 +114,24 @@ class StewartVectorEnv(VectorEnv):
     def _infos(self) -> dict:
         engine = self.engine
         every = self._everything.copy()
-        return {"computed_torque": engine.feedback.copy(), "_computed_torque": every,
-                "position_error": engine.terms[:, POSITION_ERROR].copy(), "_position_error": every,
-                "orientation_error": engine.terms[:, ORIENTATION_ERROR].copy(), "_orientation_error": every}
+        return {
+            "computed_torque": engine.feedback.copy(),
+            "_computed_torque": every,
+            "position_error": engine.terms[:, POSITION_ERROR].copy(),
+            "_position_error": every,
+            "orientation_error": engine.terms[:, ORIENTATION_ERROR].copy(),
+            "_orientation_error": every,
+        }
 
     def step(self, actions):
         """One step of every environment (see the module docstring for the ended ones)."""
         engine, mode = self.engine, self.autoreset_mode
         forces = forces_of(actions, (self.num_envs, 6), self.options.action, engine.max_force)
         if mode == AutoresetMode.DISABLED and self._ended.any():
-            raise ValueError(f"environment {int(np.flatnonzero(self._ended)[0])} ended: reset it "
-                             "(reset(options={'reset_mask': mask})) before stepping it (autoreset_mode DISABLED)")
+            raise ValueError(
+                f"environment {int(np.flatnonzero(self._ended)[0])} ended: reset it "
+                "(reset(options={'reset_mask': mask})) before stepping it (autoreset_mode DISABLED)"
+            )
         resetting = self._ended if mode == AutoresetMode.NEXT_STEP else self._nothing
         if resetting.any():
             self._load(resetting, [None] * self.num_envs, None)
@@ -146,21 +166,35 @@ class StewartVectorEnv(VectorEnv):
         if self.render_mode != "rgb_array":
             return None
         engine = self.engine
-        return tuple(draw_platform(engine.constants[i], engine.x[i], engine.command[i], engine.max_force)
-                     for i in range(self.num_envs))
+        return tuple(
+            draw_platform(engine.constants[i], engine.x[i], engine.command[i], engine.max_force)
+            for i in range(self.num_envs)
+        )
 
 
 class TrackVectorEnv(StewartVectorEnv):
     """stewart_ros/Track-v0, N at once."""
 
-    def __init__(self, num_envs: int = 1, autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
-                 render_mode: str | None = None, threads: int | None = 1, **options: Any):
+    def __init__(
+        self,
+        num_envs: int = 1,
+        autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
+        render_mode: str | None = None,
+        threads: int | None = 1,
+        **options: Any,
+    ):
         super().__init__(num_envs, "track", autoreset_mode, render_mode, threads, **options)
 
 
 class HoldVectorEnv(StewartVectorEnv):
     """stewart_ros/Hold-v0, N at once."""
 
-    def __init__(self, num_envs: int = 1, autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
-                 render_mode: str | None = None, threads: int | None = 1, **options: Any):
+    def __init__(
+        self,
+        num_envs: int = 1,
+        autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
+        render_mode: str | None = None,
+        threads: int | None = 1,
+        **options: Any,
+    ):
         super().__init__(num_envs, "hold", autoreset_mode, render_mode, threads, **options)

@@ -80,7 +80,11 @@ def _dynamics_terms_kernel(constants, loads, p, R, v, w, M, coriolis, grav, J):
     m, m1, m2 = constants[PLATFORM.mass], constants[PLATFORM.cylinder_mass], constants[PLATFORM.piston_mass]
     c1, c2 = constants[PLATFORM.cylinder_com_distance], constants[PLATFORM.piston_com_distance]
     ixx = constants[PLATFORM.leg_transverse_inertia]
-    viscous, coulomb, coulomb_velocity = loads[LOADS.viscous_friction], loads[LOADS.coulomb_friction], loads[LOADS.coulomb_velocity]
+    viscous, coulomb, coulomb_velocity = (
+        loads[LOADS.viscous_friction],
+        loads[LOADS.coulomb_friction],
+        loads[LOADS.coulomb_velocity],
+    )
     rubbing = viscous != 0.0 or coulomb != 0.0
     w0, w1, w2 = w[0], w[1], w[2]
 
@@ -205,8 +209,15 @@ def _dynamics_terms_kernel(constants, loads, p, R, v, w, M, coriolis, grav, J):
         ce0, ce1, ce2 = w1 * wb2 - w2 * wb1, w2 * wb0 - w0 * wb2, w0 * wb1 - w1 * wb0
         along = mk * (s0 * ce0 + s1 * ce1 + s2 * ce2) + (m2 * c2 / l2) * (t0 * t0 + t1 * t1 + t2 * t2)
         across = (2.0 / l) * m_co * l_dot
-        _add_leg_wrench(coriolis, b0, b1, b2, k * ce0 + along * s0 + across * t0, k * ce1 + along * s1 + across * t1,
-                        k * ce2 + along * s2 + across * t2)  # fmt: skip
+        _add_leg_wrench(
+            coriolis,
+            b0,
+            b1,
+            b2,
+            k * ce0 + along * s0 + across * t0,
+            k * ce1 + along * s1 + across * t1,
+            k * ce2 + along * s2 + across * t2,
+        )
 
         if rubbing:
             # Friction in the prismatic joint, against the leg's rate: b l' + F_c tanh(l' / v_c) (a smooth
@@ -217,8 +228,9 @@ def _dynamics_terms_kernel(constants, loads, p, R, v, w, M, coriolis, grav, J):
         # G_li = J_i^T G_i, G_i = (m_ge [s]x^2 - m2 s s^T) g (eq. 14).
         s_g = s0 * g0 + s1 * g1 + s2 * g2
         along_g = m_ge * s_g - m2 * s_g
-        _add_leg_wrench(grav, b0, b1, b2, -m_ge * g0 + along_g * s0, -m_ge * g1 + along_g * s1,
-                        -m_ge * g2 + along_g * s2)  # fmt: skip
+        _add_leg_wrench(
+            grav, b0, b1, b2, -m_ge * g0 + along_g * s0, -m_ge * g1 + along_g * s1, -m_ge * g2 + along_g * s2
+        )
 
 
 @njit
@@ -348,9 +360,7 @@ def _flatten(*arrays_and_tails):
 
 def dynamics_terms(platform: Platform, position, rotation, velocity, angular_velocity) -> DynamicsTerms:
     """M(x), C(x, x') x', G(x) and J at a state (eqs. 9, 14-21)."""
-    leading, (P, R, V, W) = _flatten(
-        (position, (3,)), (rotation, (3, 3)), (velocity, (3,)), (angular_velocity, (3,))
-    )
+    leading, (P, R, V, W) = _flatten((position, (3,)), (rotation, (3, 3)), (velocity, (3,)), (angular_velocity, (3,)))
     n = P.shape[0]
     M, C, G, J = np.empty((n, 6, 6)), np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6, 6))
     _dynamics_terms_batch(packed_constants(platform), _NO_LOADS, P, R, V, W, M, C, G, J)
@@ -360,7 +370,13 @@ def dynamics_terms(platform: Platform, position, rotation, velocity, angular_vel
 
 
 def inverse_dynamics(
-    platform: Platform, position, rotation, velocity, angular_velocity, acceleration, angular_acceleration,
+    platform: Platform,
+    position,
+    rotation,
+    velocity,
+    angular_velocity,
+    acceleration,
+    angular_acceleration,
     wrench=None,
 ) -> np.ndarray:
     """Leg forces tau (..., 6), N, + = extension, that produce the given motion (eq. 22):
@@ -370,7 +386,9 @@ def inverse_dynamics(
         P, R, V, W = (np.ascontiguousarray(x, dtype=float) for x in (position, rotation, velocity, angular_velocity))
         A = np.concatenate([acceleration, angular_acceleration]).astype(float)
         tau = np.empty((1, 6))
-        _inverse_dynamics_batch(packed_constants(platform), _loads(wrench), P[None], R[None], V[None], W[None], A[None], tau)
+        _inverse_dynamics_batch(
+            packed_constants(platform), _loads(wrench), P[None], R[None], V[None], W[None], A[None], tau
+        )
         return tau[0]
     accelerations = np.concatenate(np.broadcast_arrays(acceleration, angular_acceleration), axis=-1)
     leading, (P, R, V, W, A) = _flatten(
@@ -391,8 +409,10 @@ def forward_acceleration(
         raise ValueError("give a wrench or loads, not both")
     loads = _loads(wrench) if loads is None else np.array(loads, dtype=float)  # writable: the kernels compiled for it
     if np.ndim(position) == 1 and np.ndim(rotation) == 2:  # one state: skip the batch handling
-        P, R, V, W, T = (np.ascontiguousarray(x, dtype=float)[None]
-                         for x in (position, rotation, velocity, angular_velocity, leg_forces))  # fmt: skip
+        P, R, V, W, T = (
+            np.ascontiguousarray(x, dtype=float)[None]
+            for x in (position, rotation, velocity, angular_velocity, leg_forces)
+        )
         acc = np.empty((1, 6))
         _forward_acceleration_batch(packed_constants(platform), loads, P, R, V, W, T, acc)
         return acc[0, :3], acc[0, 3:]

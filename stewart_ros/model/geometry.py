@@ -43,9 +43,14 @@ class SymmetricLayout:
 
 # The paper's platform (Jing & Li 2022, Table 1 and appendix): A_1 = (45, -167.94) mm and
 # B_3 = (-100, -26.79) mm put the circles at 45 / sin 15 deg and 100 / cos 15 deg.
-PAPER = SymmetricLayout(base_radius=0.045 / math.sin(math.radians(15.0)), platform_radius=0.1 / math.cos(math.radians(15.0)),
-                        base_angle=math.radians(15.0), platform_angle=math.radians(15.0), base_z=0.03025,
-                        platform_z=-0.0365)  # fmt: skip
+PAPER = SymmetricLayout(
+    base_radius=0.045 / math.sin(math.radians(15.0)),
+    platform_radius=0.1 / math.cos(math.radians(15.0)),
+    base_angle=math.radians(15.0),
+    platform_angle=math.radians(15.0),
+    base_z=0.03025,
+    platform_z=-0.0365,
+)
 PAPER_HOME_HEIGHT = 0.3825  # m
 
 
@@ -57,8 +62,9 @@ def hinge_points(layout: SymmetricLayout) -> tuple[np.ndarray, np.ndarray]:
             angle = centre + sign * layout.base_angle
             base.append([layout.base_radius * math.cos(angle), layout.base_radius * math.sin(angle), layout.base_z])
             angle = centre + sign * (math.pi / 3 - layout.platform_angle)
-            top.append([layout.platform_radius * math.cos(angle), layout.platform_radius * math.sin(angle),
-                        layout.platform_z])  # fmt: skip
+            top.append(
+                [layout.platform_radius * math.cos(angle), layout.platform_radius * math.sin(angle), layout.platform_z]
+            )
     return np.array(base), np.array(top)
 
 
@@ -67,10 +73,14 @@ def layout_of(platform: Platform) -> SymmetricLayout:
     ValueError if they do not follow one to 1e-9 m."""
     a, b = platform.base_points[0], platform.platform_points[0]
     base_radius, platform_radius = math.hypot(a[0], a[1]), math.hypot(b[0], b[1])
-    layout = SymmetricLayout(base_radius=base_radius, platform_radius=platform_radius,
-                             base_angle=math.atan2(a[1], a[0]) - math.radians(PAIR_CENTRES_DEG[0]),
-                             platform_angle=math.pi / 3 - (math.atan2(b[1], b[0]) - math.radians(PAIR_CENTRES_DEG[0])),
-                             base_z=float(a[2]), platform_z=float(b[2]))  # fmt: skip
+    layout = SymmetricLayout(
+        base_radius=base_radius,
+        platform_radius=platform_radius,
+        base_angle=math.atan2(a[1], a[0]) - math.radians(PAIR_CENTRES_DEG[0]),
+        platform_angle=math.pi / 3 - (math.atan2(b[1], b[0]) - math.radians(PAIR_CENTRES_DEG[0])),
+        base_z=float(a[2]),
+        platform_z=float(b[2]),
+    )
     base, top = hinge_points(layout)
     error = max(np.abs(base - platform.base_points).max(), np.abs(top - platform.platform_points).max())
     if error > 1e-9:
@@ -94,9 +104,16 @@ def platform_yaml(platform: Platform, header: str = "") -> str:
     def plain(value):
         return np.asarray(value, dtype=float).tolist() if isinstance(value, np.ndarray) else float(value)
 
-    fields = {name: plain(getattr(platform, name)) for name in platform.__dataclass_fields__ if not name.startswith("payload_")}
+    fields = {
+        name: plain(getattr(platform, name))
+        for name in platform.__dataclass_fields__
+        if not name.startswith("payload_")
+    }
     if platform.payload_mass:
-        fields["payload"] = {"mass": plain(platform.payload_mass), "com": plain(platform.payload_com),
-                             "inertia": plain(platform.payload_inertia)}  # fmt: skip
+        fields["payload"] = {
+            "mass": plain(platform.payload_mass),
+            "com": plain(platform.payload_com),
+            "inertia": plain(platform.payload_inertia),
+        }
     comment = "".join(f"# {line}\n" if line else "#\n" for line in header.splitlines())
     return comment + yaml.safe_dump({"platform": fields}, sort_keys=False, default_flow_style=None)

@@ -121,7 +121,9 @@ def semi_implicit_euler_into(constants, loads, x, tau, h, out):
     then the pose with the new velocities."""
     p, R, v, w = unpack_state(x)
     acc = np.empty(6)
-    acceleration_into(constants, loads, p, R, v, w, tau, np.empty((6, 6)), np.empty(6), np.empty(6), np.empty((6, 6)), acc)
+    acceleration_into(
+        constants, loads, p, R, v, w, tau, np.empty((6, 6)), np.empty(6), np.empty(6), np.empty((6, 6)), acc
+    )
     p_new, R_new, v_new, w_new = unpack_state(out)
     for a in range(3):
         v_new[a] = v[a] + h * acc[a]
@@ -133,7 +135,9 @@ def semi_implicit_euler_into(constants, loads, x, tau, h, out):
 def _unpacked(x: np.ndarray) -> PlatformState:
     """The state (views) of a packed one (layout.STATE), written out: layout.fields costs ~2 us more a
     call, a seventh of an RK4 step."""
-    return PlatformState(x[STATE.position], x[STATE.rotation].reshape(3, 3), x[STATE.velocity], x[STATE.angular_velocity])
+    return PlatformState(
+        x[STATE.position], x[STATE.rotation].reshape(3, 3), x[STATE.velocity], x[STATE.angular_velocity]
+    )
 
 
 # The loads of the steps below: none (never written; the kernels only read their loads).
@@ -154,7 +158,9 @@ def semi_implicit_euler_step(
 ) -> PlatformState:
     """One semi-implicit Euler step: velocities first, then the pose with the new velocities."""
     out = np.empty(STATE_SIZE)
-    semi_implicit_euler_into(packed_constants(platform), _NO_LOADS, state.packed(), np.asarray(forces(t), dtype=float), float(dt), out)
+    semi_implicit_euler_into(
+        packed_constants(platform), _NO_LOADS, state.packed(), np.asarray(forces(t), dtype=float), float(dt), out
+    )
     return _unpacked(out)
 
 
@@ -168,17 +174,23 @@ class PaperEulerState(NamedTuple):
 
     @classmethod
     def from_state(cls, state: PlatformState) -> "PaperEulerState":
-        return cls(state.position.copy(), matrix_to_euler(state.rotation), state.velocity.copy(), state.angular_velocity.copy())
+        return cls(
+            state.position.copy(), matrix_to_euler(state.rotation), state.velocity.copy(), state.angular_velocity.copy()
+        )
 
     def to_state(self) -> PlatformState:
         return PlatformState(self.position, euler_to_matrix(self.euler), self.velocity, self.euler_rates)
 
 
-def paper_euler_step(platform: Platform, state: PaperEulerState, t: float, dt: float, forces: Forces) -> PaperEulerState:
+def paper_euler_step(
+    platform: Platform, state: PaperEulerState, t: float, dt: float, forces: Forces
+) -> PaperEulerState:
     """One step of the paper's scheme, eqs. (25)-(26), Euler angles as the orientation variable."""
     rotation = np.ascontiguousarray(euler_to_matrix(state.euler))  # Fig. 13, step 2
     # eq. (24), with w = [alpha', beta', gamma']
-    linear, angular = forward_acceleration(platform, state.position, rotation, state.velocity, state.euler_rates, forces(t))
+    linear, angular = forward_acceleration(
+        platform, state.position, rotation, state.velocity, state.euler_rates, forces(t)
+    )
     return PaperEulerState(
         state.position + state.velocity * dt + 0.5 * linear * dt**2,  # eq. (26)
         state.euler + state.euler_rates * dt + 0.5 * angular * dt**2,
@@ -217,7 +229,11 @@ def integrate(
     if not dt > 0:
         raise ValueError(f"dt must be positive, got {dt!r}")
     step = {"rk4": rk4_step, "semi-implicit": semi_implicit_euler_step, "paper-euler": paper_euler_step}[method]
-    state = PaperEulerState.from_state(initial_state) if method == "paper-euler" else PlatformState(*(np.asarray(x, dtype=float) for x in initial_state))
+    state = (
+        PaperEulerState.from_state(initial_state)
+        if method == "paper-euler"
+        else PlatformState(*(np.asarray(x, dtype=float) for x in initial_state))
+    )
     records = []
     t = times[0]
     for index, t_out in enumerate(times):
@@ -231,7 +247,9 @@ def integrate(
         records.append(state.to_state() if method == "paper-euler" else state)
     position, rotation, velocity, angular_velocity = (np.array(x) for x in zip(*records))
     tau = np.array([forces(time) for time in times])
-    acceleration, angular_acceleration = forward_acceleration(platform, position, rotation, velocity, angular_velocity, tau)
+    acceleration, angular_acceleration = forward_acceleration(
+        platform, position, rotation, velocity, angular_velocity, tau
+    )
     return Solution(times, position, rotation, velocity, angular_velocity, acceleration, angular_acceleration)
 
 

@@ -28,8 +28,9 @@ def _drop_stale_caches() -> bool:
     """Remove every cache file of the kernel modules when any of their sources changed; True when
     it did."""
     # Only the files that make kernels: an edit of a node or a docstring elsewhere keeps the caches.
-    sources = sorted(path for directory in _KERNEL_DIRECTORIES for path in directory.glob("*.py")
-                     if b"njit" in path.read_bytes())
+    sources = sorted(
+        path for directory in _KERNEL_DIRECTORIES for path in directory.glob("*.py") if b"njit" in path.read_bytes()
+    )
     digest = hashlib.sha1(b"".join(path.read_bytes() for path in sources)).hexdigest()
     stamp = _PACKAGE / "model" / "__pycache__" / "numba_sources.sha1"
     try:
@@ -114,9 +115,13 @@ class CacheReport:
         for compiled kernels which and why."""
         line = f"numba kernels: {len(self.loaded)} loaded from the cache, {len(self.compiled)} compiled, in {seconds:.1f} s"
         if self.compiled:
-            shown = ", ".join(self.compiled[:6]) + (f" and {len(self.compiled) - 6} more" if len(self.compiled) > 6 else "")
-            line += (f" (compiled: {shown}; why: {'; '.join(self.reasons) or 'unknown'}; cache: "
-                     f"{', '.join(self.cache_directories)})")  # fmt: skip
+            shown = ", ".join(self.compiled[:6]) + (
+                f" and {len(self.compiled) - 6} more" if len(self.compiled) > 6 else ""
+            )
+            line += (
+                f" (compiled: {shown}; why: {'; '.join(self.reasons) or 'unknown'}; cache: "
+                f"{', '.join(self.cache_directories)})"
+            )
         return line
 
 
@@ -156,8 +161,10 @@ def _why_not_cached(dispatcher) -> str:
     if cache_path != in_tree:
         if os.environ.get("NUMBA_CACHE_DIR"):
             return "NUMBA_CACHE_DIR is set, so numba caches there, not next to the installed sources"
-        return ("the installed package's __pycache__ is not writable, so numba caches in the user's cache "
-                "directory instead (a later start loads from there)")  # fmt: skip
+        return (
+            "the installed package's __pycache__ is not writable, so numba caches in the user's cache "
+            "directory instead (a later start loads from there)"
+        )
     if _DROPPED_STALE:
         return "the sources changed since the cache was made, so it was dropped"
     try:

@@ -26,7 +26,9 @@ from stewart_ros.model.jit import njit
 SYMBOL = "stewart_ros_dgesv"
 _INT = types.CPointer(types.int64)
 _DOUBLE = types.CPointer(types.float64)
-_SIGNATURE = types.void(_INT, _INT, _DOUBLE, _INT, _INT, _DOUBLE, _INT, _INT)  # dgesv_(n, nrhs, a, lda, ipiv, b, ldb, info)
+_SIGNATURE = types.void(
+    _INT, _INT, _DOUBLE, _INT, _INT, _DOUBLE, _INT, _INT
+)  # dgesv_(n, nrhs, a, lda, ipiv, b, ldb, info)
 
 
 def _numpy_dgesv() -> int | None:
@@ -93,8 +95,16 @@ def solve_into(A, B, out):
             b[j, i] = B[i, j]
     ints = np.array([n, k, 0], dtype=np.int64)  # n (= lda = ldb), nrhs, info
     pivots = np.empty(n, dtype=np.int64)
-    _dgesv(ints[0:].ctypes, ints[1:].ctypes, a.ctypes, ints[0:].ctypes, pivots.ctypes, b.ctypes, ints[0:].ctypes,
-           ints[2:].ctypes)
+    _dgesv(
+        ints[0:].ctypes,
+        ints[1:].ctypes,
+        a.ctypes,
+        ints[0:].ctypes,
+        pivots.ctypes,
+        b.ctypes,
+        ints[0:].ctypes,
+        ints[2:].ctypes,
+    )
     if ints[2] != 0:
         return False
     for i in range(n):

@@ -165,20 +165,48 @@ class ControlLayout(NamedTuple):
 
 
 STATE, STATE_SIZE = _laid_out(StateLayout, position=3, rotation=9, velocity=3, angular_velocity=3)
-SAMPLE, SAMPLE_SIZE = _laid_out(SampleLayout, position=3, rotation=9, velocity=3, angular_velocity=3, acceleration=3,
-                                angular_acceleration=3)  # fmt: skip
-POINT, POINT_SIZE = _laid_out(PointLayout, time=1, position=3, rotation=9, velocity=3, angular_velocity=3,
-                              acceleration=3, angular_acceleration=3)  # fmt: skip
-PLATFORM, PLATFORM_SIZE = _laid_out(PlatformLayout, base_points=18, platform_points=18, inertia=9, gravity=3, mass=1,
-                                    cylinder_mass=1, piston_mass=1, cylinder_com_distance=1, piston_com_distance=1,
-                                    leg_transverse_inertia=1, mass_moment=3, min_leg_length=1, max_leg_length=1,
-                                    max_force=1)  # fmt: skip
-LOADS, LOADS_SIZE = _laid_out(LoadsLayout, base_wrench=6, body_wrench=6, viscous_friction=1, coulomb_friction=1,
-                              coulomb_velocity=1)  # fmt: skip
+SAMPLE, SAMPLE_SIZE = _laid_out(
+    SampleLayout, position=3, rotation=9, velocity=3, angular_velocity=3, acceleration=3, angular_acceleration=3
+)
+POINT, POINT_SIZE = _laid_out(
+    PointLayout, time=1, position=3, rotation=9, velocity=3, angular_velocity=3, acceleration=3, angular_acceleration=3
+)
+PLATFORM, PLATFORM_SIZE = _laid_out(
+    PlatformLayout,
+    base_points=18,
+    platform_points=18,
+    inertia=9,
+    gravity=3,
+    mass=1,
+    cylinder_mass=1,
+    piston_mass=1,
+    cylinder_com_distance=1,
+    piston_com_distance=1,
+    leg_transverse_inertia=1,
+    mass_moment=3,
+    min_leg_length=1,
+    max_leg_length=1,
+    max_force=1,
+)
+LOADS, LOADS_SIZE = _laid_out(
+    LoadsLayout, base_wrench=6, body_wrench=6, viscous_friction=1, coulomb_friction=1, coulomb_velocity=1
+)
 ACTUATOR, ACTUATOR_SIZE = _laid_out(ActuatorLayout, delay_ns=1, time_constant=1, rate_limit=1, min_force=6, max_force=6)
-SENSOR, SENSOR_SIZE = _laid_out(SensorLayout, delay_ns=1, position_noise=1, orientation_noise=1, velocity_noise=1,
-                                angular_velocity_noise=1, length_bias=6, length_noise=1, length_quantum=1, rate_noise=1)
-CONTROL, CONTROL_SIZE = _laid_out(ControlLayout, control_period_ns=1, physics_step_ns=1, kp=1, kd=1, reject_beyond_limit=1)
+SENSOR, SENSOR_SIZE = _laid_out(
+    SensorLayout,
+    delay_ns=1,
+    position_noise=1,
+    orientation_noise=1,
+    velocity_noise=1,
+    angular_velocity_noise=1,
+    length_bias=6,
+    length_noise=1,
+    length_quantum=1,
+    rate_noise=1,
+)
+CONTROL, CONTROL_SIZE = _laid_out(
+    ControlLayout, control_period_ns=1, physics_step_ns=1, kp=1, kd=1, reject_beyond_limit=1
+)
 
 # The fields that are matrices, by name (all others are vectors or scalars).
 SHAPES = {"rotation": (3, 3), "inertia": (3, 3), "base_points": (6, 3), "platform_points": (6, 3)}
@@ -222,8 +250,14 @@ def pack_fields(out: np.ndarray, layout: tuple, values) -> np.ndarray:
     return out
 
 
-def pack_loads(base_wrench=None, body_wrench=None, viscous_friction: float = 0.0, coulomb_friction: float = 0.0,
-               coulomb_velocity: float = 1e-3, out: np.ndarray | None = None) -> np.ndarray:
+def pack_loads(
+    base_wrench=None,
+    body_wrench=None,
+    viscous_friction: float = 0.0,
+    coulomb_friction: float = 0.0,
+    coulomb_velocity: float = 1e-3,
+    out: np.ndarray | None = None,
+) -> np.ndarray:
     """The loads (LOADS_SIZE,) as the kernels take them: an external wrench [fx, fy, fz, nx, ny, nz] (N,
     N*m) at {B}'s origin, ``base_wrench`` given in {A} and ``body_wrench`` in {B} (None: zero), and
     friction b l' + F_c tanh(l' / v_c) in every leg's prismatic joint (b in N*s/m, F_c in N, v_c in

@@ -144,7 +144,9 @@ def platform_from_dict(data: dict) -> Platform:
     fields = {f.name for f in dataclasses.fields(Platform) if not f.name.startswith("payload_")}
     unknown = sorted(set(data) - fields - {"payload"})
     if unknown:
-        raise PlatformError(f"unknown field(s) {', '.join(unknown)}; expected {', '.join(sorted(fields | {'payload'}))}")
+        raise PlatformError(
+            f"unknown field(s) {', '.join(unknown)}; expected {', '.join(sorted(fields | {'payload'}))}"
+        )
     missing = sorted(fields - set(data))
     if missing:
         raise PlatformError(f"missing field(s): {', '.join(missing)}")
@@ -156,7 +158,15 @@ def platform_from_dict(data: dict) -> Platform:
     return platform
 
 
-_GEOMETRY = ("base_points", "platform_points", "home_position", "min_leg_length", "max_leg_length", "max_force", "gravity")
+_GEOMETRY = (
+    "base_points",
+    "platform_points",
+    "home_position",
+    "min_leg_length",
+    "max_leg_length",
+    "max_force",
+    "gravity",
+)
 
 
 def same_geometry(platform: Platform, other: Platform) -> None:
@@ -178,8 +188,10 @@ def payload_from_values(values) -> dict:
     (inertia in kg*m^2 about the payload's centre of mass, {B}'s axes)."""
     values = [float(v) for v in values]
     if len(values) not in (4, 10):
-        raise PlatformError(f"payload: expected [mass, cx, cy, cz] or those and [Ixx, Iyy, Izz, Ixy, Ixz, Iyz], "
-                            f"got {len(values)} values")  # fmt: skip
+        raise PlatformError(
+            f"payload: expected [mass, cx, cy, cz] or those and [Ixx, Iyy, Izz, Ixy, Ixz, Iyz], "
+            f"got {len(values)} values"
+        )
     inertia = np.zeros((3, 3))
     if len(values) == 10:
         ixx, iyy, izz, ixy, ixz, iyz = values[4:]
@@ -273,15 +285,19 @@ def _check_home(p: Platform) -> None:
     lengths = np.linalg.norm(legs, axis=1)
     for i, length in enumerate(lengths):
         if not p.min_leg_length <= length <= p.max_leg_length:
-            raise PlatformError(f"home_position: leg {i + 1} is {length:.6g} m long there, outside the stroke "
-                                f"[{p.min_leg_length:g}, {p.max_leg_length:g}] m")
+            raise PlatformError(
+                f"home_position: leg {i + 1} is {length:.6g} m long there, outside the stroke "
+                f"[{p.min_leg_length:g}, {p.max_leg_length:g}] m"
+            )
     directions = legs / lengths[:, None]
     jacobian = np.hstack([directions, np.cross(p.platform_points, directions)])
     singular = np.linalg.svd(jacobian, compute_uv=False)
     condition = singular[0] / singular[-1] if singular[-1] > 0 else math.inf
     if condition > SINGULAR_CONDITION:
-        raise PlatformError(f"home_position: the platform is singular there (cond(J) = {condition:.3g}): the legs "
-                            "cannot hold it in every direction")
+        raise PlatformError(
+            f"home_position: the platform is singular there (cond(J) = {condition:.3g}): the legs "
+            "cannot hold it in every direction"
+        )
 
 
 def _check_hinges(name: str, points: np.ndarray) -> None:

@@ -56,11 +56,13 @@ def exp_so3(rotation_vector: np.ndarray) -> np.ndarray:
         else:
             t = math.sqrt(t2)
             a, b = math.sin(t) / t, (1.0 - math.cos(t)) / t2
-        return np.array([
-            [1 - b * (y * y + z * z), b * x * y - a * z, b * x * z + a * y],
-            [b * x * y + a * z, 1 - b * (x * x + z * z), b * y * z - a * x],
-            [b * x * z - a * y, b * y * z + a * x, 1 - b * (x * x + y * y)],
-        ])  # fmt: skip
+        return np.array(
+            [
+                [1 - b * (y * y + z * z), b * x * y - a * z, b * x * z + a * y],
+                [b * x * y + a * z, 1 - b * (x * x + z * z), b * y * z - a * x],
+                [b * x * z - a * y, b * y * z + a * x, 1 - b * (x * x + y * y)],
+            ]
+        )
     theta2 = np.sum(phi * phi, axis=-1)[..., None, None]
     theta = np.sqrt(theta2)
     small = theta2 < 1e-8
@@ -96,11 +98,13 @@ def quaternion_to_matrix(quaternion: np.ndarray) -> np.ndarray:
     if q.ndim == 1:
         n = math.sqrt(float(q @ q))
         w, x, y, z = (float(v) / n for v in q)
-        return np.array([
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ])  # fmt: skip
+        return np.array(
+            [
+                [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+            ]
+        )
     return _rotation().from_quat(q, scalar_first=True).as_matrix()
 
 

@@ -75,7 +75,7 @@ def _legs_in_numpy_order(constants, p, R, offsets, lengths, directions):
     platform_points = constants[PLATFORM.platform_points]
     vector = np.empty(3)
     for i in range(6):
-        offset = np.dot(R, np.ascontiguousarray(platform_points[3 * i:3 * i + 3]))
+        offset = np.dot(R, np.ascontiguousarray(platform_points[3 * i : 3 * i + 3]))
         for a in range(3):
             offsets[i, a] = offset[a]
             vector[a] = (p[a] + offset[a]) - base_points[i, a]
@@ -153,7 +153,9 @@ def enforce_stroke_limits_into(constants, x, out, at_min, at_max):
     if not _forward_kinematics_into(constants, target, p, R):
         return LIMITS_FAILED
     M, C, G, J = np.empty((6, 6)), np.empty(6), np.empty(6), np.empty((6, 6))
-    _dynamics_terms_kernel(constants, np.zeros(LOADS_SIZE), p, R, x[STATE.velocity], x[STATE.angular_velocity], M, C, G, J)
+    _dynamics_terms_kernel(
+        constants, np.zeros(LOADS_SIZE), p, R, x[STATE.velocity], x[STATE.angular_velocity], M, C, G, J
+    )
     twist = np.empty(6)
     twist[:3], twist[3:] = x[STATE.velocity], x[STATE.angular_velocity]
     rates = np.dot(J, twist)

@@ -40,16 +40,43 @@ def _larger(value, than):
 def _signature(types):
     """Arrays of any layout, read-only but the output: the batch's rows are views of its packed
     arrays, and one desired motion is broadcast over the runs (copying them cost more than this)."""
+
     def rows(ndim: int, dtype=types.float64):
         return types.Array(dtype, ndim, "A", readonly=True)
 
-    return types.void(rows(2), rows(3), rows(4), rows(3), rows(4), rows(3), rows(3), rows(1, types.int64), types.float64,
-                      types.float64, types.float64, rows(1, types.boolean), types.Array(types.float64, 2, "C"))
+    return types.void(
+        rows(2),
+        rows(3),
+        rows(4),
+        rows(3),
+        rows(4),
+        rows(3),
+        rows(3),
+        rows(1, types.int64),
+        types.float64,
+        types.float64,
+        types.float64,
+        rows(1, types.boolean),
+        types.Array(types.float64, 2, "C"),
+    )
 
 
 @njit(signature=_signature)
-def run_figures_into(times, position, rotation, desired_position, desired_rotation, applied, rates, counts,
-                     reference_end, position_tolerance, orientation_tolerance, failed, out):
+def run_figures_into(
+    times,
+    position,
+    rotation,
+    desired_position,
+    desired_rotation,
+    applied,
+    rates,
+    counts,
+    reference_end,
+    position_tolerance,
+    orientation_tolerance,
+    failed,
+    out,
+):
     """For each run b of (B, N, ...) arrays (base frame, SI units), from its first counts[b] rows: out[b]
     (FIGURES_SIZE) <- the FIGURES columns. The desired motion is (1 or B, N, ...): one for every run or
     one each. Per row: the position error |p_d - p| (m); the orientation error, the angle of R_d R^T
@@ -106,7 +133,18 @@ def run_figures_into(times, position, rotation, desired_position, desired_rotati
 def warm_tracking() -> None:
     """Load run_figures_into from numba's cache (it is compiled for its one signature at import)."""
     runs, rows = 1, 2
-    run_figures_into(np.zeros((runs, rows)), np.zeros((runs, rows, 3)), np.zeros((runs, rows, 3, 3)), np.zeros((runs, rows, 3)),
-                     np.zeros((runs, rows, 3, 3)), np.zeros((runs, rows, 6)), np.zeros((runs, rows, 6)),
-                     np.full(runs, rows, dtype=np.int64), 0.0, 1e-4, 1e-3, np.zeros(runs, dtype=bool),
-                     np.empty((runs, FIGURES_SIZE)))
+    run_figures_into(
+        np.zeros((runs, rows)),
+        np.zeros((runs, rows, 3)),
+        np.zeros((runs, rows, 3, 3)),
+        np.zeros((runs, rows, 3)),
+        np.zeros((runs, rows, 3, 3)),
+        np.zeros((runs, rows, 6)),
+        np.zeros((runs, rows, 6)),
+        np.full(runs, rows, dtype=np.int64),
+        0.0,
+        1e-4,
+        1e-3,
+        np.zeros(runs, dtype=bool),
+        np.empty((runs, FIGURES_SIZE)),
+    )

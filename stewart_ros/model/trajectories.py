@@ -54,9 +54,15 @@ class PaperSinusoid:
             inside = (t >= 0) & (t <= self.duration)  # the derivatives at the ends are the formula's
             t = np.clip(t, 0.0, self.duration)
             w = 2 * np.pi * self.frequency
-            return np.sin(w * t), np.where(inside, w * np.cos(w * t), 0.0), np.where(inside, -w * w * np.sin(w * t), 0.0)
+            return (
+                np.sin(w * t),
+                np.where(inside, w * np.cos(w * t), 0.0),
+                np.where(inside, -w * w * np.sin(w * t), 0.0),
+            )
 
-        return _fixed_axis_motion(t, self.home_position, np.eye(3), np.array([0.0, 0.0, self.amplitude]), np.zeros(3), profile)
+        return _fixed_axis_motion(
+            t, self.home_position, np.eye(3), np.array([0.0, 0.0, self.amplitude]), np.zeros(3), profile
+        )
 
 
 class PaperSectionIV:
@@ -89,7 +95,9 @@ class QuinticMove:
     rotation about the fixed axis log(R1 R0^T), along u = 10 s^3 - 15 s^4 + 6 s^5 (zero velocity and
     acceleration at both ends)."""
 
-    def __init__(self, start_position, start_rotation, end_position, end_rotation, duration: float, start_time: float = 0.0):
+    def __init__(
+        self, start_position, start_rotation, end_position, end_rotation, duration: float, start_time: float = 0.0
+    ):
         if not duration > 0:
             raise ValueError(f"duration must be positive, got {duration!r}")
         self.start_position = np.asarray(start_position, dtype=float)
@@ -109,7 +117,9 @@ class QuinticMove:
                 (60 * s - 180 * s**2 + 120 * s**3) / T**2,
             )
 
-        return _fixed_axis_motion(t, self.start_position, self.start_rotation, self.displacement, self.axis_angle, profile)
+        return _fixed_axis_motion(
+            t, self.start_position, self.start_rotation, self.displacement, self.axis_angle, profile
+        )
 
 
 # The analytic motions the trajectory publisher offers by name (its ``trajectory`` parameter).
@@ -123,7 +133,9 @@ def built_in_motion(name: str, home_position, duration: float = 1.0, target_posi
     home = np.asarray(home_position, dtype=float)
     if name == "quintic":
         target = home if target_position is None else np.asarray(target_position, dtype=float)
-        motion = QuinticMove(home, np.eye(3), target, np.eye(3) if target_rotation is None else target_rotation, duration)
+        motion = QuinticMove(
+            home, np.eye(3), target, np.eye(3) if target_rotation is None else target_rotation, duration
+        )
         return motion, float(duration)
     if name in ("section3", "section4"):
         motion = PaperSinusoid(home) if name == "section3" else PaperSectionIV(home)
@@ -141,7 +153,9 @@ def sample_motion(motion, duration: float, sample_period: float) -> tuple[np.nda
 
 def stationary(position, rotation) -> "SampledTrajectory":
     """A pose held at rest, forever."""
-    return SampledTrajectory(np.zeros(1), np.asarray(position, dtype=float)[None], np.asarray(rotation, dtype=float)[None])
+    return SampledTrajectory(
+        np.zeros(1), np.asarray(position, dtype=float)[None], np.asarray(rotation, dtype=float)[None]
+    )
 
 
 def _left_jacobian(r: np.ndarray) -> np.ndarray:
@@ -154,11 +168,13 @@ def _left_jacobian(r: np.ndarray) -> np.ndarray:
         else:
             t = math.sqrt(t2)
             a, b = (1.0 - math.cos(t)) / t2, (t - math.sin(t)) / (t * t2)
-        return np.array([
-            [1 - b * (y * y + z * z), b * x * y - a * z, b * x * z + a * y],
-            [b * x * y + a * z, 1 - b * (x * x + z * z), b * y * z - a * x],
-            [b * x * z - a * y, b * y * z + a * x, 1 - b * (x * x + y * y)],
-        ])  # fmt: skip
+        return np.array(
+            [
+                [1 - b * (y * y + z * z), b * x * y - a * z, b * x * z + a * y],
+                [b * x * y + a * z, 1 - b * (x * x + z * z), b * y * z - a * x],
+                [b * x * z - a * y, b * y * z + a * x, 1 - b * (x * x + y * y)],
+            ]
+        )
     theta2 = np.sum(r * r, axis=-1)[..., None, None]
     small = theta2 < 1e-8
     theta = np.sqrt(np.where(small, 1.0, theta2))
@@ -318,8 +334,16 @@ class SampledTrajectory:
     Times in s from the trajectory's start; poses of the platform frame in the base frame, SI units.
     """
 
-    def __init__(self, times, positions, rotations, velocities=None, angular_velocities=None,
-                 accelerations=None, angular_accelerations=None):  # fmt: skip
+    def __init__(
+        self,
+        times,
+        positions,
+        rotations,
+        velocities=None,
+        angular_velocities=None,
+        accelerations=None,
+        angular_accelerations=None,
+    ):
         from scipy.interpolate import CubicSpline
 
         from stewart_ros.model.rotations import log_so3
@@ -467,5 +491,7 @@ def _setpoint_sample_into(coefficients, newest_rotation, u, out):
         velocity[a] = rate[a]
         acceleration[a] = 2.0 * coefficients[2, a]
         angular_velocity[a] = jl[a, 0] * rate[3] + jl[a, 1] * rate[4] + jl[a, 2] * rate[5]
-        angular_acceleration[a] = 2.0 * (jl[a, 0] * coefficients[2, 3] + jl[a, 1] * coefficients[2, 4] + jl[a, 2] * coefficients[2, 5])
+        angular_acceleration[a] = 2.0 * (
+            jl[a, 0] * coefficients[2, 3] + jl[a, 1] * coefficients[2, 4] + jl[a, 2] * coefficients[2, 5]
+        )
     exp_so3_times(value[3], value[4], value[5], newest_rotation, out[SAMPLE.rotation].reshape((3, 3)))

@@ -50,8 +50,9 @@ class Workspace(NamedTuple):
         return np.stack([self.x[i], self.y[j], self.z[k]], axis=1)
 
 
-def constant_orientation_workspace(platform: Platform, rotation=None, step: float = 0.005,
-                                   max_condition: float = 500.0, chunk: int = 200_000) -> Workspace:  # fmt: skip
+def constant_orientation_workspace(
+    platform: Platform, rotation=None, step: float = 0.005, max_condition: float = 500.0, chunk: int = 200_000
+) -> Workspace:
     """The Workspace of the module docstring on a grid of ``step`` m (aligned on the home
     position, so that home is a grid point)."""
     rotation = np.eye(3) if rotation is None else np.asarray(rotation, dtype=float)
@@ -61,15 +62,17 @@ def constant_orientation_workspace(platform: Platform, rotation=None, step: floa
     high = np.min(centres, axis=0) + reach
     low[2] = max(low[2], np.max(platform.base_points[:, 2] - platform.platform_points @ rotation.T[:, 2]))
     home = platform.home_position
-    axes = [home[k] + step * np.arange(np.floor((low[k] - home[k]) / step), np.ceil((high[k] - home[k]) / step) + 1)
-            for k in range(3)]  # fmt: skip
+    axes = [
+        home[k] + step * np.arange(np.floor((low[k] - home[k]) / step), np.ceil((high[k] - home[k]) / step) + 1)
+        for k in range(3)
+    ]
     shape = tuple(len(a) for a in axes)
     grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
     reachable = np.zeros(grid.shape[0], dtype=bool)
     condition = np.full(grid.shape[0], np.nan)
     forces = np.full((grid.shape[0], 6), np.nan)
     for start in range(0, grid.shape[0], chunk):
-        positions = grid[start:start + chunk]
+        positions = grid[start : start + chunk]
         lengths = inverse_kinematics(platform, positions, rotation).lengths
         within = np.all((lengths >= platform.min_leg_length) & (lengths <= platform.max_leg_length), axis=1)
         candidates = start + np.nonzero(within)[0]
@@ -82,7 +85,14 @@ def constant_orientation_workspace(platform: Platform, rotation=None, step: floa
         reachable[chosen] = True
         condition[chosen] = cond[keep]
         zero = np.zeros((chosen.size, 3))
-        forces[chosen] = inverse_dynamics(platform, grid[chosen], np.broadcast_to(rotation, (chosen.size, 3, 3)),
-                                          zero, zero, zero, zero)  # fmt: skip
-    return Workspace(*axes, rotation, reachable.reshape(shape), condition.reshape(shape), forces.reshape(shape + (6,)),
-                     float(max_condition))  # fmt: skip
+        forces[chosen] = inverse_dynamics(
+            platform, grid[chosen], np.broadcast_to(rotation, (chosen.size, 3, 3)), zero, zero, zero, zero
+        )
+    return Workspace(
+        *axes,
+        rotation,
+        reachable.reshape(shape),
+        condition.reshape(shape),
+        forces.reshape(shape + (6,)),
+        float(max_condition),
+    )

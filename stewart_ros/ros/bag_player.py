@@ -42,8 +42,10 @@ _PROFILE_VARIABLES = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILE
 def fast_heartbeats():
     """While rclpy starts in this block: Fast DDS's default writer profile with 50 ms heartbeats,
     unless the user gives Fast DDS profiles of their own (or another rmw is used)."""
-    if any(os.environ.get(name) for name in _PROFILE_VARIABLES) or \
-            os.environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") != "rmw_fastrtps_cpp":
+    if (
+        any(os.environ.get(name) for name in _PROFILE_VARIABLES)
+        or os.environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") != "rmw_fastrtps_cpp"
+    ):
         yield
         return
     with tempfile.NamedTemporaryFile("w", suffix=".xml", prefix="stewart_ros_bag_player_") as profile:
@@ -58,9 +60,18 @@ def fast_heartbeats():
                 os.environ.pop(name, None)
 
 
-def play(bag_path, rate: float = 1.0, loop: bool = False, clock_hz: float | None = None,
-         topics: Iterable[str] | None = None, delay: float = 0.0, wait_for_subscribers: float = 0.0,
-         start_offset: float = 0.0, ros_args=(), say: Callable = print) -> int:  # fmt: skip
+def play(
+    bag_path,
+    rate: float = 1.0,
+    loop: bool = False,
+    clock_hz: float | None = None,
+    topics: Iterable[str] | None = None,
+    delay: float = 0.0,
+    wait_for_subscribers: float = 0.0,
+    start_offset: float = 0.0,
+    ros_args=(),
+    say: Callable = print,
+) -> int:
     """Publish a bag's messages (the recorded bytes) with the recorded timing scaled by 1/rate, until
     the end (or SIGINT/SIGTERM with ``loop``). ``clock_hz``: also publish /clock from the bag time at
     that rate and before each message (a recorded /clock is then not played). ``start_offset``:
@@ -77,16 +88,21 @@ def play(bag_path, rate: float = 1.0, loop: bool = False, clock_hz: float | None
     if clock_hz is not None and any(name == "/clock" for name, _, _ in messages):
         say("note: the bag's own /clock is not played (--clock publishes it from the bag time)")
         messages = [m for m in messages if m[0] != "/clock"]
-    classes = {name: message_class(topic.msgtype) for name, topic in bag.topics.items()
-               if not (clock_hz is not None and name == "/clock")}  # fmt: skip
+    classes = {
+        name: message_class(topic.msgtype)
+        for name, topic in bag.topics.items()
+        if not (clock_hz is not None and name == "/clock")
+    }
     if not messages:
         say(f"{bag.path}: no messages to play")
         return 0
     # As rosbag2: the offset counts from the bag's start, and the playback's time zero is there.
     t0 = bag.messages[0][1] + round(start_offset * 1e9)
     if t0 > bag.messages[-1][1]:
-        raise BagError(f"{bag.path}: --start-offset {start_offset:g} s is past the end of the bag "
-                       f"({(bag.messages[-1][1] - bag.messages[0][1]) * 1e-9:.9f} s)")  # fmt: skip
+        raise BagError(
+            f"{bag.path}: --start-offset {start_offset:g} s is past the end of the bag "
+            f"({(bag.messages[-1][1] - bag.messages[0][1]) * 1e-9:.9f} s)"
+        )
     messages = [m for m in messages if m[1] >= t0]
     if not messages:
         say(f"{bag.path}: no messages to play after --start-offset {start_offset:g} s")
@@ -99,8 +115,10 @@ def play(bag_path, rate: float = 1.0, loop: bool = False, clock_hz: float | None
         try:
             with fast_heartbeats():  # the participant may be made with the first node
                 node = Node("stewart_bag_player", context=context)
-            publishers = {name: node.create_publisher(cls, name, playback_qos(bag.topics[name].offered_qos))
-                          for name, cls in classes.items()}  # fmt: skip
+            publishers = {
+                name: node.create_publisher(cls, name, playback_qos(bag.topics[name].offered_qos))
+                for name, cls in classes.items()
+            }
             clock_publisher = None
             if clock_hz is not None:
                 clock_publisher = node.create_publisher(Clock, "/clock", CLOCK_QOS)
@@ -121,8 +139,10 @@ def play(bag_path, rate: float = 1.0, loop: bool = False, clock_hz: float | None
                 clock_publisher.publish(Clock(clock=Time(sec=sec, nanosec=nanosec)))
 
             period = 1.0 / clock_hz if clock_hz else math.inf
-            say(f"playing {len(messages)} messages on {len(publishers)} topics from {bag.path}"
-                f" (rate {rate:g}{', loop' if loop else ''}{f', /clock at {clock_hz:g} Hz' if clock_hz else ''})")  # fmt: skip
+            say(
+                f"playing {len(messages)} messages on {len(publishers)} topics from {bag.path}"
+                f" (rate {rate:g}{', loop' if loop else ''}{f', /clock at {clock_hz:g} Hz' if clock_hz else ''})"
+            )
             passes = 0
             while not stop.event.is_set():
                 start = time.monotonic()
@@ -152,8 +172,11 @@ def play(bag_path, rate: float = 1.0, loop: bool = False, clock_hz: float | None
                 for publisher in publishers.values():
                     publisher.wait_for_all_acked(Duration(seconds=max(deadline - time.monotonic(), 0.0)))
             span = (messages[-1][1] - t0) * 1e-9 / rate
-            say(f"played {passes} pass(es)" + (f", stopped by {signal.Signals(stop.received).name}" if stop.received else "")
-                + (f"; the last in {played_s:.3f} s for {span:.3f} s of bag time at rate {rate:g}" if passes else ""))
+            say(
+                f"played {passes} pass(es)"
+                + (f", stopped by {signal.Signals(stop.received).name}" if stop.received else "")
+                + (f"; the last in {played_s:.3f} s for {span:.3f} s of bag time at rate {rate:g}" if passes else "")
+            )
         finally:
             if node is not None:
                 node.destroy_node()

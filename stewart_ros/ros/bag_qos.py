@@ -23,11 +23,16 @@ def qos_from_rclpy(profile):
             return kind.UNKNOWN
 
     return Qos(
-        enum(QosHistory, profile.history), int(profile.depth), enum(QosReliability, profile.reliability),
-        enum(QosDurability, profile.durability), duration(profile.deadline), duration(profile.lifespan),
-        enum(QosLiveliness, profile.liveliness), duration(profile.liveliness_lease_duration),
+        enum(QosHistory, profile.history),
+        int(profile.depth),
+        enum(QosReliability, profile.reliability),
+        enum(QosDurability, profile.durability),
+        duration(profile.deadline),
+        duration(profile.lifespan),
+        enum(QosLiveliness, profile.liveliness),
+        duration(profile.liveliness_lease_duration),
         bool(profile.avoid_ros_namespace_conventions),
-    )  # fmt: skip
+    )
 
 
 def subscription_qos(offers) -> object:
@@ -36,9 +41,12 @@ def subscription_qos(offers) -> object:
     all, so a burst is never dropped on the recorder's side."""
     reliable = all(o.reliability == ReliabilityPolicy.RELIABLE for o in offers)
     latched = all(o.durability == DurabilityPolicy.TRANSIENT_LOCAL for o in offers)
-    return QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=1000,
-                      reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)  # fmt: skip
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_ALL,
+        depth=1000,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+    )
 
 
 def playback_qos(offers):

@@ -231,8 +231,14 @@ def default_bag_name(now: float | None = None) -> str:
     return time.strftime("rosbag2_%Y_%m_%d-%H_%M_%S", time.localtime(now))
 
 
-def record(out, topics: Iterable[str] = (), use_sim_time: bool = False, ros_args=(), say: Callable = print,
-           every_topic: bool = False) -> int:  # fmt: skip
+def record(
+    out,
+    topics: Iterable[str] = (),
+    use_sim_time: bool = False,
+    ros_args=(),
+    say: Callable = print,
+    every_topic: bool = False,
+) -> int:
     """Record topics (default: every topic of the contract; ``every_topic``: every topic with a
     publisher, as rosbag2's --all) into a new bag directory ``out`` until SIGINT/SIGTERM. Returns 0
     after a clean stop; raises BagError for a bad output or topic."""
@@ -246,8 +252,10 @@ def record(out, topics: Iterable[str] = (), use_sim_time: bool = False, ros_args
         raise BagError("give topics or --all, not both")
     requested = [] if every_topic else topics or list(DEFAULT_TOPICS)
     writer = None
-    custom_data = {"stewart_ros.recorder": "stewart-ros bag record",
-                   "stewart_ros.time": "sim_time (/clock)" if use_sim_time else "ros_time (system clock)"}  # fmt: skip
+    custom_data = {
+        "stewart_ros.recorder": "stewart-ros bag record",
+        "stewart_ros.time": "sim_time (/clock)" if use_sim_time else "ros_time (system clock)",
+    }
 
     with StopSignals() as stop:
         context = init_ros(ros_args, "stewart-ros-bag-record")
@@ -256,14 +264,19 @@ def record(out, topics: Iterable[str] = (), use_sim_time: bool = False, ros_args
         try:
             overrides = [Parameter("use_sim_time", value=True)] if use_sim_time else []
             node = Node("stewart_bag_recorder", context=context, parameter_overrides=overrides)
-            recorder = _Recorder(node, requested, use_sim_time, say, every_topic)  # checks the topics before the bag exists
+            recorder = _Recorder(
+                node, requested, use_sim_time, say, every_topic
+            )  # checks the topics before the bag exists
             recorder.writer = writer = open_bag(out, custom_data)  # an empty, valid bag if nothing arrives
             executor = SingleThreadedExecutor(context=context)
             executor.add_node(node)
             listed = sorted(recorder.planned) + [f"{t} (once published)" for t in recorder.pending]
             if every_topic:
                 listed.append("every other topic once published")
-            say(f"recording to {out}: {', '.join(listed)}" + (" (once the first /clock has come)" if use_sim_time else ""))
+            say(
+                f"recording to {out}: {', '.join(listed)}"
+                + (" (once the first /clock has come)" if use_sim_time else "")
+            )
             spin_due = 0.0
             while not stop.event.is_set():
                 if not recorder.take_all():
@@ -298,8 +311,10 @@ def record(out, topics: Iterable[str] = (), use_sim_time: bool = False, ros_args
         if recorder is not None and result:
             for topic in sorted(recorder.counts):
                 say(f"  {topic}: {recorder.counts[topic]} messages")
-            say(f"wrote {recorder.total} messages on {len(recorder.counts)} topics to {out}"
-                + (f" (stopped by {signal.Signals(stop.received).name})" if stop.received else ""))  # fmt: skip
+            say(
+                f"wrote {recorder.total} messages on {len(recorder.counts)} topics to {out}"
+                + (f" (stopped by {signal.Signals(stop.received).name})" if stop.received else "")
+            )
             if recorder.total == 0:
                 say("warning: no message was received; the bag is empty")
         return 0

@@ -129,7 +129,8 @@ def twist_stamped_cdr(linear, angular, stamp_ns: int, frame_id: str) -> bytes:
 
 
 _LEG_NAMES_CDR = struct.pack("<I", len(LEG_NAMES)) + b"".join(
-    struct.pack("<I", len(n) + 1) + n.encode() + b"\0" + bytes(-(len(n) + 1) % 4) for n in LEG_NAMES)
+    struct.pack("<I", len(n) + 1) + n.encode() + b"\0" + bytes(-(len(n) + 1) % 4) for n in LEG_NAMES
+)
 
 
 def joint_state_cdr(lengths, rates, forces, stamp_ns: int) -> bytes:
@@ -159,7 +160,9 @@ def _string_cdr(text: str, offset: int) -> bytes:
 _ZERO_COVARIANCE = bytes(36 * 8)
 
 
-def odometry_cdr(position, rotation, velocity, angular_velocity, stamp_ns: int, frame_id: str, child_frame_id: str) -> bytes:
+def odometry_cdr(
+    position, rotation, velocity, angular_velocity, stamp_ns: int, frame_id: str, child_frame_id: str
+) -> bytes:
     """The serialized nav_msgs/Odometry of a state: pose of child_frame_id in frame_id, and (REP 105)
     the twist in child_frame_id, from the base-frame velocity of its origin and angular velocity;
     covariances zero (the simulation's state is exact)."""
@@ -169,8 +172,14 @@ def odometry_cdr(position, rotation, velocity, angular_velocity, stamp_ns: int, 
     body = struct.pack("<iI", sec, nanosec) + _string_cdr(frame_id, 8)
     body += bytes(-len(body) % 4) + _string_cdr(child_frame_id, 0)
     body += bytes(-len(body) % 8)
-    return (CDR_HEADER + body + struct.pack("<7d", *position, *q) + _ZERO_COVARIANCE
-            + struct.pack("<6d", *(rotation.T @ velocity), *(rotation.T @ angular_velocity)) + _ZERO_COVARIANCE)  # fmt: skip
+    return (
+        CDR_HEADER
+        + body
+        + struct.pack("<7d", *position, *q)
+        + _ZERO_COVARIANCE
+        + struct.pack("<6d", *(rotation.T @ velocity), *(rotation.T @ angular_velocity))
+        + _ZERO_COVARIANCE
+    )
 
 
 def odometry_from_cdr(data: bytes) -> tuple[int, str, str, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -188,8 +197,15 @@ def odometry_from_cdr(data: bytes) -> tuple[int, str, str, np.ndarray, np.ndarra
     if not (np.all(np.isfinite(pose[:3])) and np.all(np.isfinite(twist))):
         raise MessageError(f"odometry: not finite: {pose[:3].tolist()} {twist.tolist()}")
     rotation = quaternion_xyzw_to_matrix(pose[3:], "odometry")
-    return (sec * 1_000_000_000 + nanosec, frame_id, child_frame_id, pose[:3], rotation, rotation @ twist[:3],
-            rotation @ twist[3:])  # fmt: skip
+    return (
+        sec * 1_000_000_000 + nanosec,
+        frame_id,
+        child_frame_id,
+        pose[:3],
+        rotation,
+        rotation @ twist[:3],
+        rotation @ twist[3:],
+    )
 
 
 _ODOMETRY_POSE = struct.Struct("<7d")
@@ -206,9 +222,17 @@ def _unit_quaternion_matrix(qx: float, qy: float, qz: float, qw: float, what: st
     if abs(norm - 1.0) > QUATERNION_TOLERANCE:
         raise MessageError(f"{what}: quaternion norm {norm:.6g} is not 1")
     qx, qy, qz, qw = qx / norm, qy / norm, qz / norm, qw / norm
-    return (1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qw * qz), 2 * (qx * qz + qw * qy),
-            2 * (qx * qy + qw * qz), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qw * qx),
-            2 * (qx * qz - qw * qy), 2 * (qy * qz + qw * qx), 1 - 2 * (qx * qx + qy * qy))  # fmt: skip
+    return (
+        1 - 2 * (qy * qy + qz * qz),
+        2 * (qx * qy - qw * qz),
+        2 * (qx * qz + qw * qy),
+        2 * (qx * qy + qw * qz),
+        1 - 2 * (qx * qx + qz * qz),
+        2 * (qy * qz - qw * qx),
+        2 * (qx * qz - qw * qy),
+        2 * (qy * qz + qw * qx),
+        1 - 2 * (qx * qx + qy * qy),
+    )
 
 
 def odometry_state_from_cdr(data: bytes) -> tuple[int, str, np.ndarray]:
@@ -238,9 +262,20 @@ def odometry_state_from_cdr(data: bytes) -> tuple[int, str, np.ndarray]:
     r = _unit_quaternion_matrix(qx, qy, qz, qw, "odometry")
     # Packed as layout.STATE, written out (this runs for every state of a 1 kHz loop): the twist from the
     # child (platform) frame into the base frame.
-    state = np.array([x, y, z, *r,
-                      r[0] * vx + r[1] * vy + r[2] * vz, r[3] * vx + r[4] * vy + r[5] * vz, r[6] * vx + r[7] * vy + r[8] * vz,
-                      r[0] * wx + r[1] * wy + r[2] * wz, r[3] * wx + r[4] * wy + r[5] * wz, r[6] * wx + r[7] * wy + r[8] * wz])  # fmt: skip
+    state = np.array(
+        [
+            x,
+            y,
+            z,
+            *r,
+            r[0] * vx + r[1] * vy + r[2] * vz,
+            r[3] * vx + r[4] * vy + r[5] * vz,
+            r[6] * vx + r[7] * vy + r[8] * vz,
+            r[0] * wx + r[1] * wy + r[2] * wz,
+            r[3] * wx + r[4] * wy + r[5] * wz,
+            r[6] * wx + r[7] * wy + r[8] * wz,
+        ]
+    )
     return sec * 1_000_000_000 + nanosec, frame_id, state
 
 
@@ -314,7 +349,6 @@ class StateMessages:
         self._pose = struct.Struct("<7d")
         self._twist = struct.Struct("<6d")
 
-
     @staticmethod
     def _stamp(stamp_ns: int) -> bytes:
         return struct.pack("<iI", *stamp_fields(stamp_ns))
@@ -322,14 +356,22 @@ class StateMessages:
     def pose(self, x: np.ndarray, stamp_ns: int) -> bytes:
         """PoseStamped of a packed state (layout.STATE, or a sample: layout.SAMPLE begins with one)."""
         values = x.tolist()
-        return CDR_HEADER + self._stamp(stamp_ns) + self._base_tail + self._pose.pack(*values[STATE.position],
-                                                                                      *_quaternion_xyzw(values[STATE.rotation]))  # fmt: skip
+        return (
+            CDR_HEADER
+            + self._stamp(stamp_ns)
+            + self._base_tail
+            + self._pose.pack(*values[STATE.position], *_quaternion_xyzw(values[STATE.rotation]))
+        )
 
     def twist(self, x: np.ndarray, stamp_ns: int) -> bytes:
         """TwistStamped of a packed state (or sample), base frame."""
         values = x.tolist()
-        return CDR_HEADER + self._stamp(stamp_ns) + self._base_tail + self._twist.pack(*values[STATE.velocity],
-                                                                                       *values[STATE.angular_velocity])  # fmt: skip
+        return (
+            CDR_HEADER
+            + self._stamp(stamp_ns)
+            + self._base_tail
+            + self._twist.pack(*values[STATE.velocity], *values[STATE.angular_velocity])
+        )
 
     def odometry(self, x: np.ndarray, stamp_ns: int) -> bytes:
         """Odometry of a packed state: the twist turned into the platform frame (child_frame_id)."""
@@ -337,8 +379,14 @@ class StateMessages:
         r = values[STATE.rotation]
         vx, vy, vz = values[STATE.velocity]
         wx, wy, wz = values[STATE.angular_velocity]
-        body_twist = (r[0] * vx + r[3] * vy + r[6] * vz, r[1] * vx + r[4] * vy + r[7] * vz, r[2] * vx + r[5] * vy + r[8] * vz,
-                      r[0] * wx + r[3] * wy + r[6] * wz, r[1] * wx + r[4] * wy + r[7] * wz, r[2] * wx + r[5] * wy + r[8] * wz)  # fmt: skip
+        body_twist = (
+            r[0] * vx + r[3] * vy + r[6] * vz,
+            r[1] * vx + r[4] * vy + r[7] * vz,
+            r[2] * vx + r[5] * vy + r[8] * vz,
+            r[0] * wx + r[3] * wy + r[6] * wz,
+            r[1] * wx + r[4] * wy + r[7] * wz,
+            r[2] * wx + r[5] * wy + r[8] * wz,
+        )
         message = self._odometry
         struct.pack_into("<iI", message, 4, *stamp_fields(stamp_ns))
         self._pose.pack_into(message, self._odometry_pose_at, *values[STATE.position], *_quaternion_xyzw(r))
@@ -350,8 +398,18 @@ class ParsedTrajectory:
     """A MultiDOFJointTrajectory as arrays: point times in ns relative to the stamp, poses and the
     optional twists and their derivatives."""
 
-    def __init__(self, stamp_ns, times_ns, positions, rotations, velocities, angular_velocities,
-                 accelerations, angular_accelerations, frame_id: str = ""):  # fmt: skip
+    def __init__(
+        self,
+        stamp_ns,
+        times_ns,
+        positions,
+        rotations,
+        velocities,
+        angular_velocities,
+        accelerations,
+        angular_accelerations,
+        frame_id: str = "",
+    ):
         self.stamp_ns = stamp_ns
         self.frame_id = frame_id
         self.times_ns = times_ns
@@ -368,8 +426,9 @@ def parse_trajectory(message: MultiDOFJointTrajectory) -> ParsedTrajectory:
     """Check a trajectory message against the contract and convert it; MessageError says what is wrong."""
     points = message.points
     n = len(points)
-    counts = np.array([(len(p.transforms), len(p.velocities), len(p.accelerations)) for p in points],
-                      dtype=np.int64).reshape(n, 3)  # fmt: skip
+    counts = np.array(
+        [(len(p.transforms), len(p.velocities), len(p.accelerations)) for p in points], dtype=np.int64
+    ).reshape(n, 3)
     transforms, velocities, accelerations = np.zeros((n, 7)), np.zeros((n, 6)), np.zeros((n, 6))
     for k, point in enumerate(points):
         if point.transforms:
@@ -379,8 +438,15 @@ def parse_trajectory(message: MultiDOFJointTrajectory) -> ParsedTrajectory:
             if twists:
                 target[k] = *_vector(twists[0].linear), *_vector(twists[0].angular)
     times = np.array([duration_to_ns(p.time_from_start) for p in points], dtype=np.int64)
-    parsed = _checked_trajectory(stamp_to_ns(message.header.stamp), list(message.joint_names), times, counts,
-                                 transforms, velocities, accelerations)  # fmt: skip
+    parsed = _checked_trajectory(
+        stamp_to_ns(message.header.stamp),
+        list(message.joint_names),
+        times,
+        counts,
+        transforms,
+        velocities,
+        accelerations,
+    )
     parsed.frame_id = message.header.frame_id
     return parsed
 
@@ -404,10 +470,14 @@ def trajectory_from_cdr(data: bytes) -> ParsedTrajectory:
     transforms, velocities, accelerations = np.zeros((n, 7)), np.zeros((n, 6)), np.zeros((n, 6))
     times = np.empty(n, dtype=np.int64)
     words, doubles, length = reader.aligned_views()
-    if _decode_points(words, doubles, length, reader.position, counts, transforms, velocities, accelerations, times) < 0:
+    if (
+        _decode_points(words, doubles, length, reader.position, counts, transforms, velocities, accelerations, times)
+        < 0
+    ):
         raise MessageError("truncated message")
-    parsed = _checked_trajectory(sec * 1_000_000_000 + nanosec, joint_names, times, counts, transforms, velocities,
-                                 accelerations)  # fmt: skip
+    parsed = _checked_trajectory(
+        sec * 1_000_000_000 + nanosec, joint_names, times, counts, transforms, velocities, accelerations
+    )
     parsed.frame_id = frame_id
     return parsed
 
@@ -455,8 +525,15 @@ def _decode_points(words, doubles, length, position, counts, transforms, velocit
     return position
 
 
-def _checked_trajectory(stamp_ns: int, joint_names: list[str], times: np.ndarray, counts: np.ndarray,
-                        transforms: np.ndarray, velocities: np.ndarray, accelerations: np.ndarray) -> ParsedTrajectory:
+def _checked_trajectory(
+    stamp_ns: int,
+    joint_names: list[str],
+    times: np.ndarray,
+    counts: np.ndarray,
+    transforms: np.ndarray,
+    velocities: np.ndarray,
+    accelerations: np.ndarray,
+) -> ParsedTrajectory:
     """The contract's checks on a trajectory given as arrays, one row per point: counts of
     (transforms, velocities, accelerations), the first transform (x y z qx qy qz qw) and the first
     velocity and acceleration (linear, angular) of each point. The first offending point is named."""
@@ -472,14 +549,20 @@ def _checked_trajectory(stamp_ns: int, joint_names: list[str], times: np.ndarray
         raise MessageError("point 0: time_from_start is negative")
     for name, column in (("velocities", counts[:, 1]), ("accelerations", counts[:, 2])):
         if set(column.tolist()) - {0, 1} or len(set(column.tolist())) > 1:
-            raise MessageError(f"{name}: every point must have none or exactly one (got counts "
-                               f"{sorted(set(column.tolist()))})")  # fmt: skip
+            raise MessageError(
+                f"{name}: every point must have none or exactly one (got counts {sorted(set(column.tolist()))})"
+            )
     with_velocities, with_accelerations = bool(counts[0, 1]), bool(counts[0, 2])
     quaternions = transforms[:, 3:]
     with np.errstate(over="ignore", invalid="ignore"):
         norms = np.linalg.norm(quaternions, axis=1)
-    bad = ((counts[:, 0] != 1) | ~np.all(np.isfinite(transforms), axis=1) | ~(np.abs(norms - 1.0) <= QUATERNION_TOLERANCE)
-           | ~np.all(np.isfinite(velocities), axis=1) | ~np.all(np.isfinite(accelerations), axis=1))  # fmt: skip
+    bad = (
+        (counts[:, 0] != 1)
+        | ~np.all(np.isfinite(transforms), axis=1)
+        | ~(np.abs(norms - 1.0) <= QUATERNION_TOLERANCE)
+        | ~np.all(np.isfinite(velocities), axis=1)
+        | ~np.all(np.isfinite(accelerations), axis=1)
+    )
     if np.any(bad):  # the first bad point, checked in the contract's order for the message
         k = int(np.flatnonzero(bad)[0])
         if counts[k, 0] != 1:
@@ -494,15 +577,21 @@ def _checked_trajectory(stamp_ns: int, joint_names: list[str], times: np.ndarray
     x, y, z, w = (quaternions / norms[:, None]).T
     rotations = quaternion_to_matrix(np.stack([w, x, y, z], axis=1))
     positions = transforms[:, :3].copy()
-    return ParsedTrajectory(stamp_ns, times, positions, rotations,
-                            velocities[:, :3].copy() if with_velocities else None,
-                            velocities[:, 3:].copy() if with_velocities else None,
-                            accelerations[:, :3].copy() if with_accelerations else None,
-                            accelerations[:, 3:].copy() if with_accelerations else None)  # fmt: skip
+    return ParsedTrajectory(
+        stamp_ns,
+        times,
+        positions,
+        rotations,
+        velocities[:, :3].copy() if with_velocities else None,
+        velocities[:, 3:].copy() if with_velocities else None,
+        accelerations[:, :3].copy() if with_accelerations else None,
+        accelerations[:, 3:].copy() if with_accelerations else None,
+    )
 
 
-def trajectory_message(times_ns, sample: TrajectorySample, stamp_ns: int = 0, frame_id: str = "base",
-                       with_derivatives: bool = True) -> MultiDOFJointTrajectory:  # fmt: skip
+def trajectory_message(
+    times_ns, sample: TrajectorySample, stamp_ns: int = 0, frame_id: str = "base", with_derivatives: bool = True
+) -> MultiDOFJointTrajectory:
     """A MultiDOFJointTrajectory of sampled motion (times in ns from the stamp)."""
     message = MultiDOFJointTrajectory()
     message.header.stamp = ns_to_stamp(stamp_ns, Time)
@@ -709,17 +798,32 @@ def joint_state_from_cdr(data: bytes) -> tuple[int, list[str], np.ndarray, np.nd
     """(stamp ns, names, position, velocity, effort) of a serialized sensor_msgs/JointState, as
     sent; MessageError for truncated bytes. The simulator's own (joint_state_cdr: no frame_id, the
     six legs) are read by a direct path."""
-    if len(data) == 4 + 92 + _JOINT_STATE_ARRAYS.size and data[:4] == CDR_HEADER and data[12:96] == _JOINT_STATE_NAMES_CDR:
+    if (
+        len(data) == 4 + 92 + _JOINT_STATE_ARRAYS.size
+        and data[:4] == CDR_HEADER
+        and data[12:96] == _JOINT_STATE_NAMES_CDR
+    ):
         values = _JOINT_STATE_ARRAYS.unpack_from(data, 96)
         if values[0] == values[7] == values[14] == 6:
             sec, nanosec = struct.unpack_from("<iI", data, 4)
-            return (sec * 1_000_000_000 + nanosec, list(LEG_NAMES), np.array(values[1:7]), np.array(values[8:14]),
-                    np.array(values[15:21]))  # fmt: skip
+            return (
+                sec * 1_000_000_000 + nanosec,
+                list(LEG_NAMES),
+                np.array(values[1:7]),
+                np.array(values[8:14]),
+                np.array(values[15:21]),
+            )
     if len(data) == 96 + _EFFORTS_ONLY.size and data[:4] == CDR_HEADER and data[12:96] == _JOINT_STATE_NAMES_CDR:
         counts_and_values = _EFFORTS_ONLY.unpack_from(data, 96)  # what leg_efforts_cdr writes
         if counts_and_values[:3] == (0, 0, 6):
             sec, nanosec = struct.unpack_from("<iI", data, 4)
-            return sec * 1_000_000_000 + nanosec, list(LEG_NAMES), np.zeros(0), np.zeros(0), np.array(counts_and_values[3:])
+            return (
+                sec * 1_000_000_000 + nanosec,
+                list(LEG_NAMES),
+                np.zeros(0),
+                np.zeros(0),
+                np.array(counts_and_values[3:]),
+            )
     reader = _CdrReader(data)
     sec, nanosec = reader.unpack("iI")
     reader.string()  # frame_id

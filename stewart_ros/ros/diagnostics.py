@@ -46,7 +46,7 @@ def matched_publishers(node: Node) -> dict[str, int]:
     for subscription in node.subscriptions:
         name = subscription.topic_name
         if name not in GLOBAL_TOPICS and name.startswith(prefix):
-            name = name[len(prefix):]
+            name = name[len(prefix) :]
         counts[f"publishers {name}"] = subscription.get_publisher_count()
     return counts
 
@@ -71,7 +71,9 @@ class Diagnostics:
         self.status = status
         # Steady time: diagnostics go on also while a simulation clock stands still.
         if timer:
-            self.timer = node.create_timer(self.CHECK_PERIOD, self.update, clock=Clock(clock_type=ClockType.STEADY_TIME))
+            self.timer = node.create_timer(
+                self.CHECK_PERIOD, self.update, clock=Clock(clock_type=ClockType.STEADY_TIME)
+            )
 
     def update(self) -> None:
         now = time.monotonic()
@@ -81,8 +83,9 @@ class Diagnostics:
             self.last_publish = now
 
     def publish(self, level: str, message: str, values: dict[str, Any]) -> None:
-        status = DiagnosticStatus(level=self.LEVELS[level], name=self.name, message=message,
-                                  hardware_id=self.node.get_fully_qualified_name())  # fmt: skip
+        status = DiagnosticStatus(
+            level=self.LEVELS[level], name=self.name, message=message, hardware_id=self.node.get_fully_qualified_name()
+        )
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         array = DiagnosticArray(status=[status])
         array.header.stamp = self.node.get_clock().now().to_msg()

@@ -25,7 +25,14 @@ from rclpy.parameter import get_parameter_value, parameter_value_to_python
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from stewart_ros import contract
-from stewart_ros.ros.message_yaml import MessageFieldError, fill_message, load_values, message_class, message_to_data, to_yaml
+from stewart_ros.ros.message_yaml import (
+    MessageFieldError,
+    fill_message,
+    load_values,
+    message_class,
+    message_to_data,
+    to_yaml,
+)
 from stewart_ros.ros.session import Session, acknowledged
 from stewart_ros.ros.topics import qos_profile
 
@@ -93,8 +100,11 @@ def matching_qos(offers, depth: int) -> QoSProfile:
     when nothing is offered yet."""
     reliable = all(o.reliability == ReliabilityPolicy.RELIABLE for o in offers)
     latched = bool(offers) and all(o.durability == DurabilityPolicy.TRANSIENT_LOCAL for o in offers)
-    return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)  # fmt: skip
+    return QoSProfile(
+        depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+    )
 
 
 def _subscribe(session: Session, topic: str, type_name: str, callback, depth: int, raw: bool = False):
@@ -122,8 +132,9 @@ def list_topics(show_types: bool, spin_time: float) -> int:
         session.close()
 
 
-def publish(topic: str, type_name: str, values_text: str, rate: float, times: int, wait_matching: int,
-            qos: dict) -> int:  # fmt: skip
+def publish(
+    topic: str, type_name: str, values_text: str, rate: float, times: int, wait_matching: int, qos: dict
+) -> int:
     """`ros2 topic pub`: the message of ``values_text`` (YAML) at ``rate`` Hz, ``times`` times (0:
     until Ctrl-C), once ``wait_matching`` subscriptions have matched (and MATCH_SETTLE s more). With the contract's QoS for
     the contract's topics (what the nodes' subscriptions expect), else reliable, volatile, depth 10;
@@ -146,10 +157,15 @@ def publish(topic: str, type_name: str, values_text: str, rate: float, times: in
         time_now = lambda: node.get_clock().now().to_msg()  # noqa: E731
         profile = qos_profile(entry.qos) if entry is not None else QoSProfile(depth=10)
         if qos.get("reliability"):
-            profile.reliability = ReliabilityPolicy.RELIABLE if qos["reliability"] == "reliable" else ReliabilityPolicy.BEST_EFFORT
+            profile.reliability = (
+                ReliabilityPolicy.RELIABLE if qos["reliability"] == "reliable" else ReliabilityPolicy.BEST_EFFORT
+            )
         if qos.get("durability"):
-            profile.durability = DurabilityPolicy.TRANSIENT_LOCAL if qos["durability"] == "transient_local" \
-                else DurabilityPolicy.VOLATILE  # fmt: skip
+            profile.durability = (
+                DurabilityPolicy.TRANSIENT_LOCAL
+                if qos["durability"] == "transient_local"
+                else DurabilityPolicy.VOLATILE
+            )
         publisher = node.create_publisher(cls, resolved, profile)
         if wait_matching:
             _say(f"waiting for {wait_matching} matching subscription(s) on {resolved} ...")
@@ -168,7 +184,9 @@ def publish(topic: str, type_name: str, values_text: str, rate: float, times: in
             message = fill_message(cls(), values, now=time_now)  # `now` anew for each message
             publisher.publish(message)
             count += 1
-            _say(f"publishing #{count}: {yaml.safe_dump(message_to_data(message), default_flow_style=True, width=math.inf).strip()}")
+            _say(
+                f"publishing #{count}: {yaml.safe_dump(message_to_data(message), default_flow_style=True, width=math.inf).strip()}"
+            )
             next_due += period
         if publisher.get_subscription_count() and not acknowledged(publisher, 5.0):
             print(f"{resolved}: a subscriber did not acknowledge within 5 s", file=sys.stderr)
@@ -228,13 +246,15 @@ def rate(topic: str, type_name: str | None, window: int, duration: float | None)
                 continue
             next_report += 1.0
             total += len(arrivals) - reported
-            del arrivals[:-window - 1]
+            del arrivals[: -window - 1]
             if len(arrivals) == reported or len(arrivals) < 2:
                 _say("no new messages")
             else:
                 gaps = np.diff(arrivals)
-                _say(f"average rate: {1.0 / gaps.mean():.3f}\n\tmin: {gaps.min():.3f}s max: {gaps.max():.3f}s "
-                     f"std dev: {gaps.std():.5f}s window: {len(arrivals)}")  # fmt: skip
+                _say(
+                    f"average rate: {1.0 / gaps.mean():.3f}\n\tmin: {gaps.min():.3f}s max: {gaps.max():.3f}s "
+                    f"std dev: {gaps.std():.5f}s window: {len(arrivals)}"
+                )
             reported = len(arrivals)
         if total + len(arrivals) - reported < 2:
             print(f"{resolved}: fewer than two messages in {duration:g} s", file=sys.stderr)
@@ -287,12 +307,17 @@ def call_service(name: str, type_name: str, values_text: str, timeout: float) ->
         session.close()
 
 
-TYPE_WORDS = {ParameterType.PARAMETER_BOOL: "Boolean value is", ParameterType.PARAMETER_INTEGER: "Integer value is",
-              ParameterType.PARAMETER_DOUBLE: "Double value is", ParameterType.PARAMETER_STRING: "String value is",
-              ParameterType.PARAMETER_BYTE_ARRAY: "Byte values are", ParameterType.PARAMETER_BOOL_ARRAY: "Boolean values are",
-              ParameterType.PARAMETER_INTEGER_ARRAY: "Integer values are",
-              ParameterType.PARAMETER_DOUBLE_ARRAY: "Double values are",
-              ParameterType.PARAMETER_STRING_ARRAY: "String values are"}  # fmt: skip
+TYPE_WORDS = {
+    ParameterType.PARAMETER_BOOL: "Boolean value is",
+    ParameterType.PARAMETER_INTEGER: "Integer value is",
+    ParameterType.PARAMETER_DOUBLE: "Double value is",
+    ParameterType.PARAMETER_STRING: "String value is",
+    ParameterType.PARAMETER_BYTE_ARRAY: "Byte values are",
+    ParameterType.PARAMETER_BOOL_ARRAY: "Boolean values are",
+    ParameterType.PARAMETER_INTEGER_ARRAY: "Integer values are",
+    ParameterType.PARAMETER_DOUBLE_ARRAY: "Double values are",
+    ParameterType.PARAMETER_STRING_ARRAY: "String values are",
+}
 
 
 def parameter_value(text: str) -> ParameterValue:
@@ -306,15 +331,22 @@ def parameter_value(text: str) -> ParameterValue:
         return value
     if isinstance(loaded, list) and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in loaded):
         if value.type != ParameterType.PARAMETER_INTEGER_ARRAY or not loaded:
-            return ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY, double_array_value=[float(v) for v in loaded])
+            return ParameterValue(
+                type=ParameterType.PARAMETER_DOUBLE_ARRAY, double_array_value=[float(v) for v in loaded]
+            )
     return value
 
 
 def get_parameter(node_name: str, name: str, timeout: float) -> int:
     session = _session()
     try:
-        response = _call(session, GetParameters, f"{_node_name(node_name)}/get_parameters", GetParameters.Request(names=[name]),
-                         timeout)  # fmt: skip
+        response = _call(
+            session,
+            GetParameters,
+            f"{_node_name(node_name)}/get_parameters",
+            GetParameters.Request(names=[name]),
+            timeout,
+        )
         if response is None:
             return 1
         value = response.values[0] if response.values else ParameterValue()
@@ -348,8 +380,9 @@ def set_parameter(node_name: str, name: str, text: str, timeout: float) -> int:
 def list_parameters(node_name: str, timeout: float) -> int:
     session = _session()
     try:
-        response = _call(session, ListParameters, f"{_node_name(node_name)}/list_parameters", ListParameters.Request(),
-                         timeout)  # fmt: skip
+        response = _call(
+            session, ListParameters, f"{_node_name(node_name)}/list_parameters", ListParameters.Request(), timeout
+        )
         if response is None:
             return 1
         for name in sorted(response.result.names):
@@ -398,7 +431,10 @@ def diagnostics(once: bool, timeout: float, keys: list[str] | None = None, say: 
                 session.spin_once(0.1)
 
         def everyone_reported() -> bool:
-            publishers = {f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in node.get_publishers_info_by_topic("/diagnostics")}
+            publishers = {
+                f"{i.node_namespace.rstrip('/')}/{i.node_name}"
+                for i in node.get_publishers_info_by_topic("/diagnostics")
+            }
             return bool(newest) and publishers <= {hardware_id for hardware_id, _ in newest}
 
         session.spin_until(everyone_reported, timeout)

@@ -37,23 +37,40 @@ from stewart_ros.sim.controller import Rejected
 
 PARAMETERS = [
     *PLATFORM_PARAMETERS,
-    Param("trigger", "state", "state: one command per new state stamp, at the state's own time (realtime and "
-          "lockstep, no use_sim_time needed); timer: publish at rate on the node clock (use_sim_time against a "
-          "simulator)", choices=("state", "timer")),
-    Param("state_topic", "odom", "odom: the measured state from platform/odom (one message a state); pose_twist: "
-          "from platform/pose and platform/twist (paired by stamp)", choices=("odom", "pose_twist")),
+    Param(
+        "trigger",
+        "state",
+        "state: one command per new state stamp, at the state's own time (realtime and "
+        "lockstep, no use_sim_time needed); timer: publish at rate on the node clock (use_sim_time against a "
+        "simulator)",
+        choices=("state", "timer"),
+    ),
+    Param(
+        "state_topic",
+        "odom",
+        "odom: the measured state from platform/odom (one message a state); pose_twist: "
+        "from platform/pose and platform/twist (paired by stamp)",
+        choices=("odom", "pose_twist"),
+    ),
     Param("rate", 1000.0, "Hz, command rate for trigger timer (node clock, sim time aware)", minimum=0.0),
     *CONTROLLER_PARAMETERS,
     Param("base_frame", "base", "frame id of the published desired pose and twist, and of the motion it takes"),
-    Param("viewer_stream_rate", 100.0, "Hz of simulation time: viewer/platform/desired_pose and desired_twist (the "
-          "desired motion for rerun_viz), while subscribed; 0 = off", at_least=0.0),
-]  # fmt: skip
+    Param(
+        "viewer_stream_rate",
+        100.0,
+        "Hz of simulation time: viewer/platform/desired_pose and desired_twist (the "
+        "desired motion for rerun_viz), while subscribed; 0 = off",
+        at_least=0.0,
+    ),
+]
 
 LIVE_PARAMETERS = {"payload", *CONTROLLER_LIVE_PARAMETERS}
 
-SUMMARY = "Leg forces by inverse dynamics (paper eq. 22) with computed-torque feedback: subscribes " \
-          "platform/trajectory, platform/pose_setpoint and platform/odom (or platform/pose and platform/twist); " \
-          "publishes leg_forces."
+SUMMARY = (
+    "Leg forces by inverse dynamics (paper eq. 22) with computed-torque feedback: subscribes "
+    "platform/trajectory, platform/pose_setpoint and platform/odom (or platform/pose and platform/twist); "
+    "publishes leg_forces."
+)
 
 
 def node_logger(node: Node):
@@ -108,7 +125,9 @@ class InverseDynamicsNode(Node):
     def start(self) -> None:
         """Subscribe and start the timer (once the kernels are ready)."""
         p = self.params
-        self.motion_input = MotionInput(self, self.controller, self.lock, self._now_ns, self._answer_state, p["base_frame"])
+        self.motion_input = MotionInput(
+            self, self.controller, self.lock, self._now_ns, self._answer_state, p["base_frame"]
+        )
         if self.measuring:
             # Depth 1: a controller acts on the newest state; a backlog of older ones (a loaded machine)
             # would only make it answer late. trigger state answers each state (lockstep): reliable.
@@ -123,8 +142,14 @@ class InverseDynamicsNode(Node):
             self.create_timer(1.0 / p["rate"], self.on_timer)
         self.diagnostics = Diagnostics(self, "controller", self.diagnostic_status)
         feedback = self.controller.config
-        self.get_logger().info(f"trigger {p['trigger']}, " + (f"computed torque kp {feedback.kp:g}, kd {feedback.kd:g}"
-                               if feedback.feedback else "feed-forward only (kp = kd = 0)"))  # fmt: skip
+        self.get_logger().info(
+            f"trigger {p['trigger']}, "
+            + (
+                f"computed torque kp {feedback.kp:g}, kd {feedback.kd:g}"
+                if feedback.feedback
+                else "feed-forward only (kp = kd = 0)"
+            )
+        )
 
     def _apply_parameters(self, changes: dict) -> None:
         platform = with_payload(self.file_platform, changes["payload"]) if "payload" in changes else None
@@ -181,8 +206,9 @@ class InverseDynamicsNode(Node):
         try:
             stamp, frame_id, state = conversions.odometry_state_from_cdr(data)
             if frame_id not in ("", self.params["base_frame"]):
-                raise conversions.MessageError(f"odometry frame_id {frame_id!r}: the state is given in "
-                                               f"{self.params['base_frame']!r}")  # fmt: skip
+                raise conversions.MessageError(
+                    f"odometry frame_id {frame_id!r}: the state is given in {self.params['base_frame']!r}"
+                )
             with self.lock:
                 self.controller.check_state(state)
         except conversions.MessageError as error:
@@ -293,10 +319,12 @@ class InverseDynamicsNode(Node):
         apart = (t_ns - measured_ns) * 1e-9
         if abs(apart) <= max(1.0, 10 * self.controller.config.state_timeout):
             return
-        self.clock_problem = (f"the measured state is stamped {measured_ns * 1e-9:.3f} s, {apart:.1f} s from this node's "
-                              f"clock ({t_ns * 1e-9:.3f} s), so it is never used and the platform is not held: the "
-                              "simulator stamps with simulation time; start this node with use_sim_time:=true, or "
-                              "with trigger:=state")  # fmt: skip
+        self.clock_problem = (
+            f"the measured state is stamped {measured_ns * 1e-9:.3f} s, {apart:.1f} s from this node's "
+            f"clock ({t_ns * 1e-9:.3f} s), so it is never used and the platform is not held: the "
+            "simulator stamps with simulation time; start this node with use_sim_time:=true, or "
+            "with trigger:=state"
+        )
         self._clock_problem_wall = time.monotonic()
         if not self._clock_reported:
             self._clock_reported = True
@@ -311,17 +339,22 @@ class InverseDynamicsNode(Node):
         if start_ns is None or now_ns < start_ns:  # the first period, or time went back: a new start
             return None
         span = (now_ns - start_ns) * 1e-9
-        expected = self.params["rate"] if self.params["trigger"] == "timer" else \
-            (1e9 / self._state_period_ns if self._state_period_ns else None)  # fmt: skip
+        expected = (
+            self.params["rate"]
+            if self.params["trigger"] == "timer"
+            else (1e9 / self._state_period_ns if self._state_period_ns else None)
+        )
         if not expected or span < 0.5:
             return None
         given = (commands - start_commands) / span
         if given >= 0.5 * expected:
             return None
-        return (f"commands at {given:.0f} Hz of simulation time where {expected:.0f} Hz are due: this controller falls "
-                "behind (a loaded machine, or a 1 kHz loop over DDS it cannot keep); lower the simulator's "
-                "publish_rate, run the controller inside the simulator (controller:=computed_torque), or use "
-                "mode:=lockstep")  # fmt: skip
+        return (
+            f"commands at {given:.0f} Hz of simulation time where {expected:.0f} Hz are due: this controller falls "
+            "behind (a loaded machine, or a 1 kHz loop over DDS it cannot keep); lower the simulator's "
+            "publish_rate, run the controller inside the simulator (controller:=computed_torque), or use "
+            "mode:=lockstep"
+        )
 
     def diagnostic_status(self, full_period: bool) -> tuple[str, str, dict]:
         with self.lock:
@@ -343,9 +376,17 @@ class InverseDynamicsNode(Node):
             level, message, values = controller.status(missing, recent)
             values.update(self._step_report)
         # Matched on the publishing side (the graph shows a subscription before this has matched it).
-        values.update({f"subscribers {p.topic}": p.subscribers
-                       for p in (self.force_publisher, self.desired_pose_publisher, self.desired_twist_publisher,
-                                 *self.desired_stream.publishers)})
+        values.update(
+            {
+                f"subscribers {p.topic}": p.subscribers
+                for p in (
+                    self.force_publisher,
+                    self.desired_pose_publisher,
+                    self.desired_twist_publisher,
+                    *self.desired_stream.publishers,
+                )
+            }
+        )
         values.update(matched_publishers(self))
         if self.clock_problem and time.monotonic() - self._clock_problem_wall < 2.0:
             return "ERROR", self.clock_problem, values
@@ -365,8 +406,16 @@ def warm_up() -> float:
 
 
 def main(args=None) -> int:
-    return run(InverseDynamicsNode, "inverse_dynamics", SUMMARY, PARAMETERS, args, warm_up=warm_up, executor="events",
-               live=LIVE_PARAMETERS)
+    return run(
+        InverseDynamicsNode,
+        "inverse_dynamics",
+        SUMMARY,
+        PARAMETERS,
+        args,
+        warm_up=warm_up,
+        executor="events",
+        live=LIVE_PARAMETERS,
+    )
 
 
 if __name__ == "__main__":

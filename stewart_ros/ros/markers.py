@@ -41,7 +41,11 @@ from stewart_ros.model.rotations import matrix_to_quaternion
 
 ARROW_LENGTH_AT_MAX_FORCE = 0.15  # m
 SHORTEST_ARROW = 1e-6  # m: a shorter arrow has no direction a viewer can draw
-GREY, RED, BLUE = np.array([150.0, 150.0, 150.0]) / 255, np.array([220.0, 30.0, 30.0]) / 255, np.array([30.0, 80.0, 220.0]) / 255
+GREY, RED, BLUE = (
+    np.array([150.0, 150.0, 150.0]) / 255,
+    np.array([220.0, 30.0, 30.0]) / 255,
+    np.array([30.0, 80.0, 220.0]) / 255,
+)
 DESIRED_RGBA = (60 / 255, 200 / 255, 90 / 255, 0.35)
 AXIS_RGBA = [(0.9, 0.1, 0.3, 1.0), (0.24, 0.7, 0.3, 1.0), (0.0, 0.5, 0.78, 1.0)]
 AXIS_LENGTH = 0.05  # m
@@ -91,12 +95,28 @@ def _deleted(header: Header, ns: str, id_: int) -> Marker:
 def _plate(header, ns, id_, points, legs_above: bool, position, rotation, rgba) -> Marker:
     plate = plate_geometry(points, legs_above)
     centre = np.asarray(position, dtype=float) + np.asarray(rotation, dtype=float) @ plate.centre
-    return _marker(header, ns, id_, Marker.CYLINDER, pose=_pose(centre, rotation),
-                   scale=Vector3(x=2 * plate.radius, y=2 * plate.radius, z=plate.thickness), color=_rgba(rgba, rgba[3]))
+    return _marker(
+        header,
+        ns,
+        id_,
+        Marker.CYLINDER,
+        pose=_pose(centre, rotation),
+        scale=Vector3(x=2 * plate.radius, y=2 * plate.radius, z=plate.thickness),
+        color=_rgba(rgba, rgba[3]),
+    )
 
 
-def platform_markers(platform: Platform, position, rotation, forces=None, desired_position=None,
-                     desired_rotation=None, stamp_ns: int = 0, frame_id: str = "base", at_limit=None) -> MarkerArray:  # fmt: skip
+def platform_markers(
+    platform: Platform,
+    position,
+    rotation,
+    forces=None,
+    desired_position=None,
+    desired_rotation=None,
+    stamp_ns: int = 0,
+    frame_id: str = "base",
+    at_limit=None,
+) -> MarkerArray:
     """The markers of the module docstring for one state.
 
     position (3,) m and rotation (3, 3) are the platform pose in the base frame; forces (6,) N the
@@ -119,16 +139,43 @@ def platform_markers(platform: Platform, position, rotation, forces=None, desire
     markers = [
         _plate(header, "plates", 0, platform.base_points, True, np.zeros(3), np.eye(3), MATERIALS["stewart_base"]),
         _plate(header, "plates", 1, platform.platform_points, False, position, rotation, MATERIALS["stewart_platform"]),
-        _marker(header, "hinges", 0, Marker.SPHERE_LIST, pose=_pose(np.zeros(3)), scale=hinge_scale,
-                color=_rgba((1.0, 1.0, 1.0)), points=[_point(p) for p in platform.base_points], colors=hinge_colors),
-        _marker(header, "hinges", 1, Marker.SPHERE_LIST, pose=_pose(np.zeros(3)), scale=hinge_scale,
-                color=_rgba((1.0, 1.0, 1.0)), points=[_point(p) for p in tops], colors=hinge_colors),
-    ]  # fmt: skip
+        _marker(
+            header,
+            "hinges",
+            0,
+            Marker.SPHERE_LIST,
+            pose=_pose(np.zeros(3)),
+            scale=hinge_scale,
+            color=_rgba((1.0, 1.0, 1.0)),
+            points=[_point(p) for p in platform.base_points],
+            colors=hinge_colors,
+        ),
+        _marker(
+            header,
+            "hinges",
+            1,
+            Marker.SPHERE_LIST,
+            pose=_pose(np.zeros(3)),
+            scale=hinge_scale,
+            color=_rgba((1.0, 1.0, 1.0)),
+            points=[_point(p) for p in tops],
+            colors=hinge_colors,
+        ),
+    ]
     for k in range(6):
         diameter = 2 * geometry.tube_radius * (2.0 if at_limit[k] else 1.0)
         pose = Pose(position=_point((platform.base_points[k] + tops[k]) / 2), orientation=_along(legs.directions[k]))
-        markers.append(_marker(header, "legs", k, Marker.CYLINDER, pose=pose, color=_rgba(leg_rgb[k]),
-                               scale=Vector3(x=diameter, y=diameter, z=float(legs.lengths[k]))))  # fmt: skip
+        markers.append(
+            _marker(
+                header,
+                "legs",
+                k,
+                Marker.CYLINDER,
+                pose=pose,
+                color=_rgba(leg_rgb[k]),
+                scale=Vector3(x=diameter, y=diameter, z=float(legs.lengths[k])),
+            )
+        )
     scale = ARROW_LENGTH_AT_MAX_FORCE / platform.max_force
     for k in range(6):
         length = None if forces is None else float(forces[k]) * scale
@@ -136,19 +183,40 @@ def platform_markers(platform: Platform, position, rotation, forces=None, desire
             markers.append(_deleted(header, "forces", k))
             continue
         tip = tops[k] + legs.directions[k] * length
-        markers.append(_marker(header, "forces", k, Marker.ARROW, pose=_pose(np.zeros(3)),
-                               points=[_point(tops[k]), _point(tip)], color=_rgba(leg_rgb[k]),
-                               scale=Vector3(x=0.004, y=0.008, z=0.0)))  # fmt: skip
+        markers.append(
+            _marker(
+                header,
+                "forces",
+                k,
+                Marker.ARROW,
+                pose=_pose(np.zeros(3)),
+                points=[_point(tops[k]), _point(tip)],
+                color=_rgba(leg_rgb[k]),
+                scale=Vector3(x=0.004, y=0.008, z=0.0),
+            )
+        )
     if desired_position is None or desired_rotation is None:
         markers += [_deleted(header, "desired", 0), _deleted(header, "desired", 1)]
     else:
         desired_position = np.asarray(desired_position, dtype=float)
         desired_rotation = np.asarray(desired_rotation, dtype=float)
-        markers.append(_plate(header, "desired", 0, platform.platform_points, False, desired_position, desired_rotation,
-                              DESIRED_RGBA))  # fmt: skip
+        markers.append(
+            _plate(
+                header, "desired", 0, platform.platform_points, False, desired_position, desired_rotation, DESIRED_RGBA
+            )
+        )
         ends = [desired_position + AXIS_LENGTH * desired_rotation[:, axis] for axis in range(3)]
-        markers.append(_marker(header, "desired", 1, Marker.LINE_LIST, pose=_pose(np.zeros(3)),
-                               scale=Vector3(x=0.003, y=0.0, z=0.0), color=_rgba((1.0, 1.0, 1.0)),
-                               points=[_point(p) for end in ends for p in (desired_position, end)],
-                               colors=[_rgba(c) for c in AXIS_RGBA for _ in range(2)]))  # fmt: skip
+        markers.append(
+            _marker(
+                header,
+                "desired",
+                1,
+                Marker.LINE_LIST,
+                pose=_pose(np.zeros(3)),
+                scale=Vector3(x=0.003, y=0.0, z=0.0),
+                color=_rgba((1.0, 1.0, 1.0)),
+                points=[_point(p) for end in ends for p in (desired_position, end)],
+                colors=[_rgba(c) for c in AXIS_RGBA for _ in range(2)],
+            )
+        )
     return MarkerArray(markers=markers)

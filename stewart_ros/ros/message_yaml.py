@@ -25,9 +25,13 @@ import yaml
 
 FLOATING = ("float", "double", "long double")
 # The range of each integer type (the generated setters check the type, not always the range).
-INTEGER = {"char": (0, 255), "octet": (0, 255), "byte": (0, 255),
-           **{f"int{bits}": (-(2 ** (bits - 1)), 2 ** (bits - 1) - 1) for bits in (8, 16, 32, 64)},
-           **{f"uint{bits}": (0, 2**bits - 1) for bits in (8, 16, 32, 64)}}  # fmt: skip
+INTEGER = {
+    "char": (0, 255),
+    "octet": (0, 255),
+    "byte": (0, 255),
+    **{f"int{bits}": (-(2 ** (bits - 1)), 2 ** (bits - 1) - 1) for bits in (8, 16, 32, 64)},
+    **{f"uint{bits}": (0, 2**bits - 1) for bits in (8, 16, 32, 64)},
+}
 TIME, HEADER = "builtin_interfaces/Time", "std_msgs/Header"
 
 
@@ -55,9 +59,9 @@ def element_type(field_type: str) -> tuple[str, bool]:
     get_fields_and_field_types() names it: ``double``, ``string<8>``, ``sequence<double>``,
     ``sequence<pkg/Name, 1>``, ``double[36]``, ``pkg/Name``."""
     if field_type.startswith("sequence<"):
-        return field_type[len("sequence<"):-1].split(",")[0].strip(), True
+        return field_type[len("sequence<") : -1].split(",")[0].strip(), True
     if field_type.endswith("]"):
-        return field_type[:field_type.rindex("[")], True
+        return field_type[: field_type.rindex("[")], True
     return field_type, False
 
 
@@ -67,8 +71,10 @@ def fill_message(message, values: Any, now: Callable[[], Any] | None = None, pat
     if values is None:
         return message
     if not isinstance(values, dict):
-        raise MessageFieldError(f"{path.rstrip('.') or 'the message'}: expected a mapping of field names (YAML {{field: value}}), "
-                                f"got {values!r}")  # fmt: skip
+        raise MessageFieldError(
+            f"{path.rstrip('.') or 'the message'}: expected a mapping of field names (YAML {{field: value}}), "
+            f"got {values!r}"
+        )
     fields = message.get_fields_and_field_types()
     for name, value in values.items():
         where = f"{path}{name}"

@@ -31,16 +31,23 @@ from stewart_ros.sim.controller import Controller, ControllerConfig, Rejected
 # transient-local publisher (trajectory_publisher); beside it a volatile subscription, which is what
 # a default-QoS publisher (`ros2 topic pub`, a planner's script) can reach. A transient-local writer
 # matches both, so each of its messages arrives twice, once through each (see _Duplicates).
-LATCHED_TRAJECTORY_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                                    durability=DurabilityPolicy.TRANSIENT_LOCAL)  # fmt: skip
+LATCHED_TRAJECTORY_QOS = QoSProfile(
+    depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+)
 VOLATILE_TRAJECTORY_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 
 
 def controller_config(p: dict) -> ControllerConfig:
     try:
-        return ControllerConfig(kp=p["kp"], kd=p["kd"], state_timeout=p["state_timeout"],
-                                max_jacobian_condition=p["max_jacobian_condition"], setpoint_window=p["setpoint_window"],
-                                max_state_speed=p["max_state_speed"], max_state_angular_speed=p["max_state_angular_speed"])  # fmt: skip
+        return ControllerConfig(
+            kp=p["kp"],
+            kd=p["kd"],
+            state_timeout=p["state_timeout"],
+            max_jacobian_condition=p["max_jacobian_condition"],
+            setpoint_window=p["setpoint_window"],
+            max_state_speed=p["max_state_speed"],
+            max_state_angular_speed=p["max_state_angular_speed"],
+        )
     except ValueError as error:
         raise ConfigError(f"parameters {error}") from None
 
@@ -105,8 +112,15 @@ class MotionInput:
     start on receipt (a zero stamp: they start when accepted); ``on_change()`` runs after each
     accepted or refused input, outside the lock (a lockstep node answers a waiting state)."""
 
-    def __init__(self, node: Node, controller: Controller, lock: threading.Lock, now_ns: Callable[[], int],
-                 on_change: Callable[[], None], base_frame: str):  # fmt: skip
+    def __init__(
+        self,
+        node: Node,
+        controller: Controller,
+        lock: threading.Lock,
+        now_ns: Callable[[], int],
+        on_change: Callable[[], None],
+        base_frame: str,
+    ):
         self.node, self.controller, self.lock = node, controller, lock
         self.now_ns, self.on_change, self.base_frame = now_ns, on_change, base_frame
         self._duplicates = _Duplicates()
@@ -115,8 +129,13 @@ class MotionInput:
         self._worker = threading.Thread(target=self._work, name="trajectory check", daemon=True)
         self._worker.start()
         for index, qos in enumerate((LATCHED_TRAJECTORY_QOS, VOLATILE_TRAJECTORY_QOS)):
-            node.create_subscription(MultiDOFJointTrajectory, "platform/trajectory",
-                                     lambda data, index=index: self._on_trajectory(data, index), qos, raw=True)  # fmt: skip
+            node.create_subscription(
+                MultiDOFJointTrajectory,
+                "platform/trajectory",
+                lambda data, index=index: self._on_trajectory(data, index),
+                qos,
+                raw=True,
+            )
         node.create_subscription(PoseStamped, "platform/pose_setpoint", self._on_setpoint, STATE_QOS)
 
     def _on_trajectory(self, data: bytes, subscription: int) -> None:
@@ -143,9 +162,15 @@ class MotionInput:
             parsed = conversions.trajectory_from_cdr(data)
             if parsed.frame_id not in ("", self.base_frame):
                 raise Rejected(f"frame_id {parsed.frame_id!r}: trajectories are given in {self.base_frame!r}")
-            trajectory = self.controller.prepare(parsed.times, parsed.positions, parsed.rotations, parsed.velocities,
-                                                 parsed.angular_velocities, parsed.accelerations,
-                                                 parsed.angular_accelerations)  # fmt: skip
+            trajectory = self.controller.prepare(
+                parsed.times,
+                parsed.positions,
+                parsed.rotations,
+                parsed.velocities,
+                parsed.angular_velocities,
+                parsed.accelerations,
+                parsed.angular_accelerations,
+            )
         except (conversions.MessageError, Rejected) as error:
             with self.lock:
                 self.controller.refuse("trajectory", str(error))
@@ -154,8 +179,10 @@ class MotionInput:
         with self.lock:
             start_ns = parsed.stamp_ns or self.now_ns()
             self.controller.set_trajectory(trajectory, start_ns)
-        self.node.get_logger().info(f"trajectory of {len(parsed.times_ns)} points, {parsed.times[-1]:.3f} s, "
-                                    f"starting at t = {start_ns * 1e-9:.3f} s")  # fmt: skip
+        self.node.get_logger().info(
+            f"trajectory of {len(parsed.times_ns)} points, {parsed.times[-1]:.3f} s, "
+            f"starting at t = {start_ns * 1e-9:.3f} s"
+        )
         self.on_change()
 
     def _on_setpoint(self, message: PoseStamped) -> None:

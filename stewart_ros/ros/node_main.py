@@ -54,9 +54,16 @@ def make_executor(kind: str, context=None):
     return SingleThreadedExecutor(context=context)
 
 
-def run(node_factory: Callable[[], Node], node_name: str, summary: str, table: list[Param], argv=None,
-        warm_up: Callable[[], float] | None = None, executor: str | Callable[[Node], str] = "single",
-        live: set[str] = frozenset()) -> int:
+def run(
+    node_factory: Callable[[], Node],
+    node_name: str,
+    summary: str,
+    table: list[Param],
+    argv=None,
+    warm_up: Callable[[], float] | None = None,
+    executor: str | Callable[[Node], str] = "single",
+    live: set[str] = frozenset(),
+) -> int:
     """Parse --help, start rclpy, spin the node until SIGINT/SIGTERM and shut down cleanly.
 
     ``node_factory(start=...)`` makes the node; with ``warm_up`` (compile or load the numba kernels;
@@ -154,7 +161,7 @@ def program_name(argv0: str, node_name: str) -> str:
     if path.suffix == ".py":
         parts = path.resolve().with_suffix("").parts
         if "stewart_ros" in parts:
-            return f"python -m {'.'.join(parts[len(parts) - 1 - parts[::-1].index('stewart_ros'):])}"
+            return f"python -m {'.'.join(parts[len(parts) - 1 - parts[::-1].index('stewart_ros') :])}"
     if path.is_absolute() and (found := shutil.which(path.name)) and Path(found).resolve() == path.resolve():
         return path.name
     return argv0 or node_name

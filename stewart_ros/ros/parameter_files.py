@@ -9,8 +9,12 @@ import json
 import sys
 from pathlib import Path
 
-NODES = {"simulator": "stewart_ros.ros.simulator_node", "inverse_dynamics": "stewart_ros.ros.inverse_dynamics_node",
-         "trajectory_publisher": "stewart_ros.ros.trajectory_publisher_node", "rerun_viz": "stewart_ros.ros.rerun_viz_node"}
+NODES = {
+    "simulator": "stewart_ros.ros.simulator_node",
+    "inverse_dynamics": "stewart_ros.ros.inverse_dynamics_node",
+    "trajectory_publisher": "stewart_ros.ros.trajectory_publisher_node",
+    "rerun_viz": "stewart_ros.ros.rerun_viz_node",
+}
 
 
 def _yaml_value(value) -> str:
@@ -26,9 +30,12 @@ def _yaml_value(value) -> str:
 def parameter_file(name: str) -> str:
     """The text of config/<name>.yaml: every parameter of the node at its default, described."""
     table = importlib.import_module(NODES[name]).PARAMETERS
-    lines = [f"# Defaults of the {name} node (ros2 run stewart_ros {name} --ros-args --params-file config/{name}.yaml).",
-             "# Meaning, units and choices: msg_docs/README.md, or --help. Written by python -m stewart_ros.ros.parameter_files.",
-             f"/**/{name}:", "  ros__parameters:"]  # fmt: skip
+    lines = [
+        f"# Defaults of the {name} node (ros2 run stewart_ros {name} --ros-args --params-file config/{name}.yaml).",
+        "# Meaning, units and choices: msg_docs/README.md, or --help. Written by python -m stewart_ros.ros.parameter_files.",
+        f"/**/{name}:",
+        "  ros__parameters:",
+    ]
     for p in table:
         lines.append(f"    {p.name}: {_yaml_value(p.default)}  # {p.description}")
     return "\n".join(lines) + "\n"

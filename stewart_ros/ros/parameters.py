@@ -11,11 +11,28 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from stewart_ros.model.platform import Platform, PlatformError, default_platform_path, load_platform, payload_from_values
+from stewart_ros.model.platform import (
+    Platform,
+    PlatformError,
+    default_platform_path,
+    load_platform,
+    payload_from_values,
+)
 from stewart_ros.node_parameters import PLATFORM_PARAMETERS, ConfigError, Param, check_parameter, constraints
 
-__all__ = ["PLATFORM_PARAMETERS", "ConfigError", "Param", "check_parameter", "constraints", "declare_parameters",
-           "help_text", "load_platform_parameter", "watch_parameters", "with_payload", "describe_payload"]
+__all__ = [
+    "PLATFORM_PARAMETERS",
+    "ConfigError",
+    "Param",
+    "check_parameter",
+    "constraints",
+    "declare_parameters",
+    "help_text",
+    "load_platform_parameter",
+    "watch_parameters",
+    "with_payload",
+    "describe_payload",
+]
 
 
 INT64_MIN, INT64_MAX = -(2**63), 2**63 - 1
@@ -32,8 +49,11 @@ def value_range(p: Param) -> dict:
     minimum is the from_value of a double's range (the exclusion said in additional_constraints and
     enforced by check_parameter), minimum + 1 of an integer's. No bound above: to_value inf (rclpy
     compares with < and isclose, which inf passes) or the int64 maximum. Step 0: any value."""
-    if isinstance(p.default, bool) or not isinstance(p.default, (int, float)) or \
-            (p.minimum, p.at_least, p.maximum) == (None, None, None):
+    if (
+        isinstance(p.default, bool)
+        or not isinstance(p.default, (int, float))
+        or (p.minimum, p.at_least, p.maximum) == (None, None, None)
+    ):
         return {}
     if isinstance(p.default, float):
         low = max((b for b in (p.minimum, p.at_least) if b is not None), default=-math.inf)
@@ -47,8 +67,14 @@ def value_range(p: Param) -> dict:
 
 def parameter_descriptor(p: Param, live: bool) -> ParameterDescriptor:
     """The full descriptor: typed (rclpy enforces the type), ranged, and read_only unless live."""
-    return ParameterDescriptor(name=p.name, type=parameter_type(p).value, description=p.description,
-                               additional_constraints=constraints(p), read_only=not live, **value_range(p))  # fmt: skip
+    return ParameterDescriptor(
+        name=p.name,
+        type=parameter_type(p).value,
+        description=p.description,
+        additional_constraints=constraints(p),
+        read_only=not live,
+        **value_range(p),
+    )
 
 
 def declare_parameters(node: Node, table: list[Param], live: set[str] = frozenset()) -> dict[str, Any]:
@@ -87,21 +113,34 @@ def _as_declared(types: dict, parameter: Parameter) -> Parameter:
     return parameter
 
 
-TYPE_NAMES = {Parameter.Type.BOOL: "bool", Parameter.Type.INTEGER: "int", Parameter.Type.DOUBLE: "double",
-              Parameter.Type.STRING: "string", Parameter.Type.DOUBLE_ARRAY: "double[]"}  # msg_docs' names
+TYPE_NAMES = {
+    Parameter.Type.BOOL: "bool",
+    Parameter.Type.INTEGER: "int",
+    Parameter.Type.DOUBLE: "double",
+    Parameter.Type.STRING: "string",
+    Parameter.Type.DOUBLE_ARRAY: "double[]",
+}  # msg_docs' names
 
 
-def help_text(node_name: str, summary: str, table: list[Param], live: set[str] = frozenset(),
-              program: str | None = None) -> str:  # fmt: skip
+def help_text(
+    node_name: str, summary: str, table: list[Param], live: set[str] = frozenset(), program: str | None = None
+) -> str:
     """The node's --help: ``program`` is how it was started (default: the ros2 run form)."""
     program = program or f"ros2 run stewart_ros {node_name}"
     lines = [f"usage: {program} [--help] [--ros-args ...]", "", summary, "", "parameters:"]
     for p in table:
-        details = [TYPE_NAMES[parameter_type(p)], f"default: {p.default!r}", constraints(p),
-                   "changes at run time" if p.name in live else "read-only"]  # fmt: skip
+        details = [
+            TYPE_NAMES[parameter_type(p)],
+            f"default: {p.default!r}",
+            constraints(p),
+            "changes at run time" if p.name in live else "read-only",
+        ]
         lines.append(f"  {p.name} ({'; '.join(d for d in details if d)})\n      {p.description}")
-    lines += ["", "Set them with --ros-args -p NAME:=VALUE or --params-file FILE.yaml; a read-only one only there, at",
-              "start-up. Topics, frames and units: the installed msg_docs/README.md (share/stewart_ros/msg_docs)."]  # fmt: skip
+    lines += [
+        "",
+        "Set them with --ros-args -p NAME:=VALUE or --params-file FILE.yaml; a read-only one only there, at",
+        "start-up. Topics, frames and units: the installed msg_docs/README.md (share/stewart_ros/msg_docs).",
+    ]
     return "\n".join(lines)
 
 
@@ -125,8 +164,9 @@ def with_payload(platform: Platform, values) -> Platform:
 def describe_payload(platform: Platform) -> str:
     if platform.payload_mass == 0:
         return "no payload"
-    return (f"payload {platform.payload_mass:g} kg at {np.round(platform.payload_com, 6).tolist()} m in the platform "
-            f"frame")  # fmt: skip
+    return (
+        f"payload {platform.payload_mass:g} kg at {np.round(platform.payload_com, 6).tolist()} m in the platform frame"
+    )
 
 
 def watch_parameters(node: Node, table: list[Param], live: set[str], apply: Callable[[dict], None]) -> None:
@@ -144,8 +184,9 @@ def watch_parameters(node: Node, table: list[Param], live: set[str], apply: Call
             if entry is None:
                 continue  # use_sim_time and the like: rclpy's own
             if parameter.name not in live:
-                return SetParametersResult(successful=False,
-                                           reason=f"parameter {parameter.name}: cannot change at run time; restart the node")
+                return SetParametersResult(
+                    successful=False, reason=f"parameter {parameter.name}: cannot change at run time; restart the node"
+                )
             try:
                 changes[parameter.name] = check_parameter(entry, parameter.value)
             except ConfigError as error:

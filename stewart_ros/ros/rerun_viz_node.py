@@ -57,37 +57,64 @@ PRUNE_EVERY_NS = 100_000_000  # ns of simulation time between two looks for stor
 SHOWABLE = 1e30
 
 PARAMETERS = [
-    Param("output", "save", "spawn: a native viewer (needs a display); save: an .rrd file; connect: a running viewer "
-          "at url; serve: a web viewer on 127.0.0.1 (web_port)", choices=("spawn", "save", "connect", "serve")),
+    Param(
+        "output",
+        "save",
+        "spawn: a native viewer (needs a display); save: an .rrd file; connect: a running viewer "
+        "at url; serve: a web viewer on 127.0.0.1 (web_port)",
+        choices=("spawn", "save", "connect", "serve"),
+    ),
     Param("rrd_path", "stewart_ros.rrd", "file for output save"),
-    Param("url", "rerun+http://127.0.0.1:9876/proxy", "viewer for output connect; for spawn, its port is the new "
-          "viewer's"),
+    Param(
+        "url", "rerun+http://127.0.0.1:9876/proxy", "viewer for output connect; for spawn, its port is the new viewer's"
+    ),
     Param("web_port", 9090, "port of the web viewer for output serve (127.0.0.1)", minimum=0, maximum=65535),
     Param("platform_file", "", "platform YAML (hinge points, limits); empty = the installed paper platform"),
-    Param("source", "auto", "viewer: the viewers' stream (viewer/ topics, at the publishers' viewer_stream_rate); "
-          "full: the 1 kHz topics (platform/pose, joint_states, leg_forces, ...: a played-back bag, another "
-          "simulator); auto: the stream when it has a publisher, else the 1 kHz topics",
-          choices=("auto", "viewer", "full")),
-    Param("max_rate", 100.0, "Hz of simulation time: states logged at most this often, the first of each 1/max_rate "
-          "(0 < rate)", minimum=0.0),
+    Param(
+        "source",
+        "auto",
+        "viewer: the viewers' stream (viewer/ topics, at the publishers' viewer_stream_rate); "
+        "full: the 1 kHz topics (platform/pose, joint_states, leg_forces, ...: a played-back bag, another "
+        "simulator); auto: the stream when it has a publisher, else the 1 kHz topics",
+        choices=("auto", "viewer", "full"),
+    ),
+    Param(
+        "max_rate",
+        100.0,
+        "Hz of simulation time: states logged at most this often, the first of each 1/max_rate (0 < rate)",
+        minimum=0.0,
+    ),
     # A rr.log per entity and state costs 0.1-0.5 ms of CPU (~1 s per simulated second at 100 Hz); a
     # chunk of columns per entity costs about as much as three rows, whatever its length.
-    Param("batch", 1000, "states sent to Rerun together at most, as a chunk of columns per entity (1 <= batch)",
-          minimum=0),
-    Param("flush_period", 0.0, f"s of wall time a logged state waits at most before it is sent; 0 = by output: "
-          f"{FLUSH_AGE_S:g} (a live viewer), {SAVE_FLUSH_AGE_S:g} for save", at_least=0.0),
+    Param(
+        "batch", 1000, "states sent to Rerun together at most, as a chunk of columns per entity (1 <= batch)", minimum=0
+    ),
+    Param(
+        "flush_period",
+        0.0,
+        f"s of wall time a logged state waits at most before it is sent; 0 = by output: "
+        f"{FLUSH_AGE_S:g} (a live viewer), {SAVE_FLUSH_AGE_S:g} for save",
+        at_least=0.0,
+    ),
     Param("application_id", "stewart_ros", "Rerun application id"),
     # A visualiser lags behind a 1 kHz loop at times (a Rerun flush, a busy machine); depth 100 lost
     # 10-30 ms stretches of demo runs.
-    Param("queue_depth", 1000, "messages queued per subscribed topic (reliable); what a stall of the logging "
-          "can absorb before messages are missed", at_least=1),
-]  # fmt: skip
+    Param(
+        "queue_depth",
+        1000,
+        "messages queued per subscribed topic (reliable); what a stall of the logging "
+        "can absorb before messages are missed",
+        at_least=1,
+    ),
+]
 
 LIVE_PARAMETERS = {"max_rate", "batch", "flush_period"}
 
-SUMMARY = ("Logs the state (platform/pose, platform/twist, joint_states), the commands (leg_forces) and the "
-           "desired motion (platform/desired_pose, platform/desired_twist) to Rerun (3D view and plots), from the "
-           "viewers' stream of these (viewer/...) where there is one.")
+SUMMARY = (
+    "Logs the state (platform/pose, platform/twist, joint_states), the commands (leg_forces) and the "
+    "desired motion (platform/desired_pose, platform/desired_twist) to Rerun (3D view and plots), from the "
+    "viewers' stream of these (viewer/...) where there is one."
+)
 
 # What the node logs, by role, from each source: (message type, topic). The state's roles come from
 # one source together (placing a leg_forces command takes every joint state's effort); the desired
@@ -96,13 +123,22 @@ SUMMARY = ("Logs the state (platform/pose, platform/twist, joint_states), the co
 # here has its joint state (forces) from the same batch.
 STATE_ROLES, DESIRED_ROLES = ("joints", "pose", "twist", "commands"), ("desired", "desired_twist")
 TOPICS = {
-    "viewer": {"pose": (PoseStamped, "viewer/platform/pose"), "twist": (TwistStamped, "viewer/platform/twist"),
-               "joints": (JointState, "viewer/joint_states"), "commands": (JointState, "viewer/leg_force_commands"),
-               "desired": (PoseStamped, "viewer/platform/desired_pose"),
-               "desired_twist": (TwistStamped, "viewer/platform/desired_twist")},
-    "full": {"pose": (PoseStamped, "platform/pose"), "twist": (TwistStamped, "platform/twist"),
-             "joints": (JointState, "joint_states"), "commands": (Float64MultiArray, "leg_forces"),
-             "desired": (PoseStamped, "platform/desired_pose"), "desired_twist": (TwistStamped, "platform/desired_twist")},
+    "viewer": {
+        "pose": (PoseStamped, "viewer/platform/pose"),
+        "twist": (TwistStamped, "viewer/platform/twist"),
+        "joints": (JointState, "viewer/joint_states"),
+        "commands": (JointState, "viewer/leg_force_commands"),
+        "desired": (PoseStamped, "viewer/platform/desired_pose"),
+        "desired_twist": (TwistStamped, "viewer/platform/desired_twist"),
+    },
+    "full": {
+        "pose": (PoseStamped, "platform/pose"),
+        "twist": (TwistStamped, "platform/twist"),
+        "joints": (JointState, "joint_states"),
+        "commands": (Float64MultiArray, "leg_forces"),
+        "desired": (PoseStamped, "platform/desired_pose"),
+        "desired_twist": (TwistStamped, "platform/desired_twist"),
+    },
 }
 
 
@@ -158,8 +194,13 @@ class RerunVizNode(Node):
         self.last_logged_ns = None
         self._pruned_at: int | None = None  # stamp of the last look for what to forget
         self.newest_ns: dict[str, int] = {}
-        self.counts = {"states_logged": 0, "messages_received": 0, "messages_ignored": 0, "messages_missed": 0,
-                       "time_jumps": 0}  # fmt: skip
+        self.counts = {
+            "states_logged": 0,
+            "messages_received": 0,
+            "messages_ignored": 0,
+            "messages_missed": 0,
+            "time_jumps": 0,
+        }
         self.sequences: dict[str, int] = {}
         self._missed_reported = 0
         self._warned: dict[str, float] = {}  # kind -> time.monotonic() of its last warning
@@ -182,10 +223,14 @@ class RerunVizNode(Node):
         watch_parameters(self, PARAMETERS, LIVE_PARAMETERS, self._apply_parameters)
         # On the steady clock, not the node's: with use_sim_time a paused /clock would hold the rows.
         self.create_timer(POLL_PERIOD_S, self.poll, clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self.get_logger().info(f"logging to Rerun ({p['output']}), from "
-                               + {"auto": "the viewers' stream (viewer/...) or else the 1 kHz topics",
-                                  "viewer": "the viewers' stream (viewer/...)",
-                                  "full": "the 1 kHz topics"}[p["source"]])
+        self.get_logger().info(
+            f"logging to Rerun ({p['output']}), from "
+            + {
+                "auto": "the viewers' stream (viewer/...) or else the 1 kHz topics",
+                "viewer": "the viewers' stream (viewer/...)",
+                "full": "the 1 kHz topics",
+            }[p["source"]]
+        )
 
     # -- where the recording goes -------------------------------------------------------------------
 
@@ -203,34 +248,47 @@ class RerunVizNode(Node):
             if not _wait_for_port(grpc_port, 30.0):
                 raise ConfigError("parameter output serve: rerun --serve-web did not start")
             self.recording.connect_grpc(f"rerun+http://127.0.0.1:{grpc_port}/proxy", default_blueprint=blueprint)
-            self.get_logger().info(f"web viewer at http://127.0.0.1:{p['web_port']}/?url=rerun%2Bhttp%3A%2F%2F"
-                                   f"127.0.0.1%3A{grpc_port}%2Fproxy")
+            self.get_logger().info(
+                f"web viewer at http://127.0.0.1:{p['web_port']}/?url=rerun%2Bhttp%3A%2F%2F"
+                f"127.0.0.1%3A{grpc_port}%2Fproxy"
+            )
 
     def _spawn_viewer(self, blueprint) -> None:
         """A native viewer listening on url's port (the `rerun` of this environment, as `rerun --port
         PORT` would start it), or the one already listening there; ConfigError where none can open a
         window: no display, or a viewer that exits within SPAWN_SETTLE_S of listening."""
-        instead = (f"use output:=serve (a web viewer at http://127.0.0.1:{self.params['web_port']} for a browser) "
-                   f"or output:=save (an .rrd file, rrd_path, to open with rerun later)")
+        instead = (
+            f"use output:=serve (a web viewer at http://127.0.0.1:{self.params['web_port']} for a browser) "
+            f"or output:=save (an .rrd file, rrd_path, to open with rerun later)"
+        )
         if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
-            raise ConfigError(f"parameter output spawn: no display for a viewer window (DISPLAY and WAYLAND_DISPLAY "
-                              f"are not set); {instead}")
+            raise ConfigError(
+                f"parameter output spawn: no display for a viewer window (DISPLAY and WAYLAND_DISPLAY "
+                f"are not set); {instead}"
+            )
         url = urllib.parse.urlsplit(self.params["url"].replace("rerun+http", "http", 1))
         if url.hostname not in ("127.0.0.1", "localhost") or url.port is None:
-            raise ConfigError(f"parameter url {self.params['url']!r}: output spawn starts a viewer on this machine, at "
-                              f"url's port (rerun+http://127.0.0.1:PORT/proxy)")
+            raise ConfigError(
+                f"parameter url {self.params['url']!r}: output spawn starts a viewer on this machine, at "
+                f"url's port (rerun+http://127.0.0.1:PORT/proxy)"
+            )
         port = url.port
         if not _listening(port):
             executable = rerun_executable()
             try:
                 # Its own session: the viewer stays open when the node stops, as with rerun.spawn.
-                self._viewer = subprocess.Popen([executable, "--port", str(port), "--expect-data-soon"],
-                                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                                                start_new_session=True)
+                self._viewer = subprocess.Popen(
+                    [executable, "--port", str(port), "--expect-data-soon"],
+                    stdout=subprocess.DEVNULL,
+                    stderr=subprocess.DEVNULL,
+                    start_new_session=True,
+                )
             except OSError as error:
-                raise ConfigError(f"parameter output spawn: cannot start the Rerun viewer {executable!r} ({error}): "
-                                  f"it comes with rerun-sdk, found beside {sys.executable} or on PATH; "
-                                  f"{instead}") from None
+                raise ConfigError(
+                    f"parameter output spawn: cannot start the Rerun viewer {executable!r} ({error}): "
+                    f"it comes with rerun-sdk, found beside {sys.executable} or on PATH; "
+                    f"{instead}"
+                ) from None
             deadline = time.monotonic() + SPAWN_TIMEOUT_S
             while not _wait_for_port(port, 0.2) and self._viewer.poll() is None and time.monotonic() < deadline:
                 pass
@@ -246,8 +304,10 @@ class RerunVizNode(Node):
                 except subprocess.TimeoutExpired:
                     how = "stopped listening at once" if listened else f"did not listen within {SPAWN_TIMEOUT_S:g} s"
                 stop_rerun_server(self._viewer)
-                raise ConfigError(f"parameter output spawn: the Rerun viewer {executable} {how} (no usable display "
-                                  f"{os.environ.get('DISPLAY') or os.environ.get('WAYLAND_DISPLAY')}?); {instead}")
+                raise ConfigError(
+                    f"parameter output spawn: the Rerun viewer {executable} {how} (no usable display "
+                    f"{os.environ.get('DISPLAY') or os.environ.get('WAYLAND_DISPLAY')}?); {instead}"
+                )
         self.recording.connect_grpc(self.params["url"], default_blueprint=blueprint)
 
     def _viewer_gone(self) -> bool:
@@ -273,8 +333,9 @@ class RerunVizNode(Node):
                 self._warn(f"ignored {topic}", f"{topic} ignored: {error}")
                 self.counts["messages_ignored"] += 1
 
-        self.subscribed[(source, role)] = self.create_subscription(message_type, topic, receive, qos, raw=True,
-                                                                   callback_group=self._polled)
+        self.subscribed[(source, role)] = self.create_subscription(
+            message_type, topic, receive, qos, raw=True, callback_group=self._polled
+        )
 
     def _choose_sources(self) -> None:
         """Auto: take each group of roles from the viewers' stream when one of its topics has a
@@ -292,8 +353,14 @@ class RerunVizNode(Node):
             # By the state's own topics: the 1 kHz commands come from the controller, which may be up
             # long before the simulator.
             deciding = [role for role in roles if role != "commands"]
-            heard = {source: any(sub.get_publisher_count() for (s, role), sub in self.subscribed.items()
-                                 if s == source and role in deciding) for source in ("viewer", "full")}
+            heard = {
+                source: any(
+                    sub.get_publisher_count()
+                    for (s, role), sub in self.subscribed.items()
+                    if s == source and role in deciding
+                )
+                for source in ("viewer", "full")
+            }
             for source, yes in heard.items():
                 if yes:
                     self._heard_since.setdefault((group, source), now)
@@ -314,8 +381,10 @@ class RerunVizNode(Node):
                         self._subscribe(source, role)
             if new is not None:
                 what = "the viewers' stream" if new == "viewer" else "the 1 kHz topics"
-                self.get_logger().info(f"{'state and commands' if group == 'state' else 'desired motion'} from "
-                                       f"{what}: {', '.join(TOPICS[new][role][1] for role in roles)}")
+                self.get_logger().info(
+                    f"{'state and commands' if group == 'state' else 'desired motion'} from "
+                    f"{what}: {', '.join(TOPICS[new][role][1] for role in roles)}"
+                )
 
     def poll(self) -> None:
         """Take every queued message of the chosen sources (STATE_ROLES, then DESIRED_ROLES, each
@@ -330,8 +399,10 @@ class RerunVizNode(Node):
                         subscription.callback(data, info)
         self._flush_when_due()
         if self._viewer_gone() and not self._warned.get("viewer gone"):
-            self._warn("viewer gone", f"the Rerun viewer exited ({self._viewer.returncode}): nothing logged from now "
-                                      "on is shown")
+            self._warn(
+                "viewer gone",
+                f"the Rerun viewer exited ({self._viewer.returncode}): nothing logged from now on is shown",
+            )
         self.diagnostics.update()
 
     def _warn(self, kind: str, text: str) -> None:
@@ -353,8 +424,11 @@ class RerunVizNode(Node):
         if last is None or sequence <= last + 1 or self.count_publishers(topic) != 1:
             return
         self.counts["messages_missed"] += sequence - last - 1
-        self._warn(f"missed {topic}", f"{topic}: {sequence - last - 1} messages missed (queue_depth "
-                                      f"{self.params['queue_depth']} overflowed: logging fell behind)")
+        self._warn(
+            f"missed {topic}",
+            f"{topic}: {sequence - last - 1} messages missed (queue_depth "
+            f"{self.params['queue_depth']} overflowed: logging fell behind)",
+        )
 
     # -- what is logged, and when ---------------------------------------------------------------------
 
@@ -370,8 +444,9 @@ class RerunVizNode(Node):
     def _flush_when_due(self) -> None:
         """Send the batch once it holds `batch` states or its oldest row has waited flush_period."""
         held_since = self.batch.held_since
-        if held_since is not None and (len(self.batch) >= self.params["batch"]
-                                       or time.monotonic() - held_since >= self._flush_age()):
+        if held_since is not None and (
+            len(self.batch) >= self.params["batch"] or time.monotonic() - held_since >= self._flush_age()
+        ):
             self.batch.flush()
 
     def _slot(self, stamp: int) -> int:
@@ -393,8 +468,15 @@ class RerunVizNode(Node):
             self.get_logger().warning(f"time jumped back to {stamp * 1e-9:.3f} s: starting over on the timeline")
             self.counts["time_jumps"] += 1
             self.batch.flush()  # the rows of the old timeline, before the stores are cleared
-            for store in (self.poses, self.joints, self.desired, self.twists, self.desired_twists, self.logged,
-                          self.twists_logged):  # fmt: skip
+            for store in (
+                self.poses,
+                self.joints,
+                self.desired,
+                self.twists,
+                self.desired_twists,
+                self.logged,
+                self.twists_logged,
+            ):
                 store.clear()
             self.actual_path.clear(), self.desired_path.clear()
             self.last_logged_ns = self.last_command_ns = None
@@ -534,9 +616,14 @@ class RerunVizNode(Node):
 
     def diagnostic_status(self, full_period: bool) -> tuple[str, str, dict]:
         last = "none" if self.last_logged_ns is None else f"{self.last_logged_ns * 1e-9:.9f}"
-        values = dict(self.counts, output=self.params["output"], last_logged_stamp=last,
-                      source_state=self.source["state"] or "none", source_desired=self.source["desired"] or "none",
-                      max_rate=f"{self.params['max_rate']:g}")
+        values = dict(
+            self.counts,
+            output=self.params["output"],
+            last_logged_stamp=last,
+            source_state=self.source["state"] or "none",
+            source_desired=self.source["desired"] or "none",
+            max_rate=f"{self.params['max_rate']:g}",
+        )
         if full_period or not self._matched:
             self._matched = matched_publishers(self)
         values.update(self._matched)

@@ -32,8 +32,9 @@ ACK_POLL_S = 0.002  # s between polls of a publisher's acknowledgements
 class Session:
     """A context, an executor and (with a name) `node`, a node of that name already added."""
 
-    def __init__(self, name: str | None = None, *, environment: Mapping[str, str] | None = None,
-                 context: Context | None = None):  # fmt: skip
+    def __init__(
+        self, name: str | None = None, *, environment: Mapping[str, str] | None = None, context: Context | None = None
+    ):
         """environment: the ROS_* variables (ROS_ENVIRONMENT) of the nodes to join, applied to this
         process first. context: another session's, for an executor of its own on it (its callbacks
         do not wait on the other's); that session shuts it down. No rclpy signal handlers: Ctrl-C

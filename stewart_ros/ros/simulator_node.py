@@ -46,8 +46,10 @@ from stewart_ros.sim.simulation import Simulation, SimulationConfig
 PARAMETERS = SIMULATOR_PARAMETERS  # written in stewart_ros.node_parameters, with no ROS (the sweeps read it)
 LIVE_PARAMETERS = SIMULATOR_LIVE_PARAMETERS
 
-SUMMARY = "Simulates the Stewart platform: subscribes leg_forces (or runs the computed-torque controller itself), " \
-          "publishes joint_states, platform/odom, platform/pose, platform/twist and /clock."
+SUMMARY = (
+    "Simulates the Stewart platform: subscribes leg_forces (or runs the computed-torque controller itself), "
+    "publishes joint_states, platform/odom, platform/pose, platform/twist and /clock."
+)
 
 
 class SimulatorNode(Node):
@@ -84,16 +86,36 @@ class SimulatorNode(Node):
         if self.in_process:
             self.controller = make_controller(self.platform, p, log)
             self.loop = ClosedLoop(self.simulation, self.controller, control_ns)
-        self.driver = Driver(self.simulation, realtime=p["mode"] == "realtime", control_ns=control_ns,
-                             physics_step_ns=round(p["physics_step"] * 1e9), loop=self.loop,
-                             resend_period=p["lockstep_resend_period"], wait_for_motion=p["wait_for_trajectory"],
-                             pacing=self._pacing(p), timer=self.step_times)  # fmt: skip
+        self.driver = Driver(
+            self.simulation,
+            realtime=p["mode"] == "realtime",
+            control_ns=control_ns,
+            physics_step_ns=round(p["physics_step"] * 1e9),
+            loop=self.loop,
+            resend_period=p["lockstep_resend_period"],
+            wait_for_motion=p["wait_for_trajectory"],
+            pacing=self._pacing(p),
+            timer=self.step_times,
+        )
         self.lock = self.driver.lock
 
-        self.output = StateOutput(self, p["base_frame"], p["platform_frame"], p["viewer_stream_rate"],
-                                  p["publish_clock"], controller_outputs=self.in_process)  # fmt: skip
-        self.viewer_topics = ViewerTopics(self, self.platform, p["base_frame"], p["platform_frame"], p["viewer_rate"],
-                                          self._snapshot, self._desired_pose if self.in_process else None)  # fmt: skip
+        self.output = StateOutput(
+            self,
+            p["base_frame"],
+            p["platform_frame"],
+            p["viewer_stream_rate"],
+            p["publish_clock"],
+            controller_outputs=self.in_process,
+        )
+        self.viewer_topics = ViewerTopics(
+            self,
+            self.platform,
+            p["base_frame"],
+            p["platform_frame"],
+            p["viewer_rate"],
+            self._snapshot,
+            self._desired_pose if self.in_process else None,
+        )
         watch_parameters(self, PARAMETERS, LIVE_PARAMETERS, self._apply_parameters)
         if start:
             self.start()
@@ -102,8 +124,9 @@ class SimulatorNode(Node):
         """Subscribe, offer ~/reset and start the loop (once the kernels are ready)."""
         p = self.params
         if self.in_process:
-            self.motion_input = MotionInput(self, self.controller, self.lock, lambda: self.simulation.time_ns,
-                                            lambda: None, p["base_frame"])  # fmt: skip
+            self.motion_input = MotionInput(
+                self, self.controller, self.lock, lambda: self.simulation.time_ns, lambda: None, p["base_frame"]
+            )
         else:
             # Serialized (raw) delivery, decoded by hand: a flood of commands then costs the physics
             # little. Realtime needs the newest command; lockstep every one (each advances the simulation).
@@ -121,11 +144,17 @@ class SimulatorNode(Node):
         )
 
     def _simulation_config(self, p: dict) -> SimulationConfig:
-        return SimulationConfig(physics_step=p["physics_step"], integrator=p["integrator"],
-                                command_timeout=p["command_timeout"], timeout_policy=p["timeout_policy"],
-                                commands_expire=p["mode"] == "realtime", force_limit_policy=p["force_limit_policy"],
-                                hold_until_first_command=p["hold_until_first_command"],
-                                wrench_timeout=p["wrench_timeout"], **plant_config(p))  # fmt: skip
+        return SimulationConfig(
+            physics_step=p["physics_step"],
+            integrator=p["integrator"],
+            command_timeout=p["command_timeout"],
+            timeout_policy=p["timeout_policy"],
+            commands_expire=p["mode"] == "realtime",
+            force_limit_policy=p["force_limit_policy"],
+            hold_until_first_command=p["hold_until_first_command"],
+            wrench_timeout=p["wrench_timeout"],
+            **plant_config(p),
+        )
 
     @staticmethod
     def _pacing(p: dict) -> Pacing:
@@ -179,8 +208,10 @@ class SimulatorNode(Node):
         with self.lock:
             try:
                 if frame_id not in frames:
-                    reason = (f"frame_id {frame_id!r}: expected {self.params['base_frame']!r} or "
-                              f"{self.params['platform_frame']!r}")  # fmt: skip
+                    reason = (
+                        f"frame_id {frame_id!r}: expected {self.params['base_frame']!r} or "
+                        f"{self.params['platform_frame']!r}"
+                    )
                     self.simulation.reject_wrench(reason)
                     raise ValueError(reason)
                 self.simulation.set_wrench([f.x, f.y, f.z, n.x, n.y, n.z], frames[frame_id])
@@ -204,8 +235,10 @@ class SimulatorNode(Node):
         controller on simulation time."""
         if not self.output.clock_listened:
             return False
-        commanders = {(i.node_namespace, i.node_name) for i in self.get_publishers_info_by_topic(
-            self.resolve_topic_name("leg_forces"))}  # fmt: skip
+        commanders = {
+            (i.node_namespace, i.node_name)
+            for i in self.get_publishers_info_by_topic(self.resolve_topic_name("leg_forces"))
+        }
         listeners = {(i.node_namespace, i.node_name) for i in self.get_subscriptions_info_by_topic("/clock")}
         return bool(commanders & listeners)
 
@@ -233,8 +266,12 @@ class SimulatorNode(Node):
     def _snapshot(self) -> Snapshot:
         with self.lock:
             simulation = self.simulation
-            return Snapshot(simulation.time_ns, simulation.packed_state.copy(), np.array(simulation.applied, dtype=float),
-                            simulation.at_min | simulation.at_max)  # fmt: skip
+            return Snapshot(
+                simulation.time_ns,
+                simulation.packed_state.copy(),
+                np.array(simulation.applied, dtype=float),
+                simulation.at_min | simulation.at_max,
+            )
 
     def _desired_pose(self) -> tuple | None:
         """The in-process controller's desired pose of its last command, or None before the first."""
@@ -261,16 +298,24 @@ class SimulatorNode(Node):
                 self._rtf_window = (now, simulation.time_ns)
                 self._recent = {"rejected": 0, "clamped": 0}
                 self._step_report = self.step_times.report()
-            level, message, values = simulation.status(self.params["max_jacobian_condition"], recent["rejected"],
-                                                       recent["clamped"])  # fmt: skip
+            level, message, values = simulation.status(
+                self.params["max_jacobian_condition"], recent["rejected"], recent["clamped"]
+            )
             if self.in_process:
-                values.update({f"controller_{k}": v for k, v in self.controller.counts.items()},
-                              controller_mode=self.controller.mode,
-                              position_error_mm=f"{self.controller.errors[0]:.6f}",
-                              orientation_error_deg=f"{self.controller.errors[1]:.6f}")  # fmt: skip
-        values = dict(mode=self.params["mode"], controller=self.params["controller"],
-                      real_time_factor=f"{self.measured_rtf:.4f}", **values, **self._step_report,
-                      **matched_publishers(self))  # fmt: skip
+                values.update(
+                    {f"controller_{k}": v for k, v in self.controller.counts.items()},
+                    controller_mode=self.controller.mode,
+                    position_error_mm=f"{self.controller.errors[0]:.6f}",
+                    orientation_error_deg=f"{self.controller.errors[1]:.6f}",
+                )
+        values = dict(
+            mode=self.params["mode"],
+            controller=self.params["controller"],
+            real_time_factor=f"{self.measured_rtf:.4f}",
+            **values,
+            **self._step_report,
+            **matched_publishers(self),
+        )
         return level, message, values
 
     def on_reset(self, request, response):
@@ -297,8 +342,16 @@ def warm_up() -> float:
 
 
 def main(args=None) -> int:
-    return run(SimulatorNode, "simulator", SUMMARY, PARAMETERS, args, warm_up=warm_up, executor=executor_for,
-               live=LIVE_PARAMETERS)
+    return run(
+        SimulatorNode,
+        "simulator",
+        SUMMARY,
+        PARAMETERS,
+        args,
+        warm_up=warm_up,
+        executor=executor_for,
+        live=LIVE_PARAMETERS,
+    )
 
 
 if __name__ == "__main__":

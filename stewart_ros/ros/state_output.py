@@ -26,8 +26,15 @@ from stewart_ros.sim.simulation import Simulation
 class StateOutput:
     """The publishers of the simulator's outputs (each from the contract), and their packing."""
 
-    def __init__(self, node: Node, base_frame: str, platform_frame: str, viewer_stream_rate: float,
-                 publish_clock: bool, controller_outputs: bool):  # fmt: skip
+    def __init__(
+        self,
+        node: Node,
+        base_frame: str,
+        platform_frame: str,
+        viewer_stream_rate: float,
+        publish_clock: bool,
+        controller_outputs: bool,
+    ):
         self.messages = conversions.StateMessages(base_frame, platform_frame)
         self.odometry = ListenedPublisher(node, Odometry, "platform/odom")
         self.joint_states = ListenedPublisher(node, JointState, "joint_states")
@@ -35,10 +42,12 @@ class StateOutput:
         self.twist = ListenedPublisher(node, TwistStamped, "platform/twist")
         self.clock = ListenedPublisher(node, Clock, "/clock") if publish_clock else None
         # The true state beside the measured one (published with a sensor model only).
-        self.truth = (ListenedPublisher(node, JointState, "ground_truth/joint_states"),
-                      ListenedPublisher(node, Odometry, "ground_truth/platform/odom"),
-                      ListenedPublisher(node, PoseStamped, "ground_truth/platform/pose"),
-                      ListenedPublisher(node, TwistStamped, "ground_truth/platform/twist"))  # fmt: skip
+        self.truth = (
+            ListenedPublisher(node, JointState, "ground_truth/joint_states"),
+            ListenedPublisher(node, Odometry, "ground_truth/platform/odom"),
+            ListenedPublisher(node, PoseStamped, "ground_truth/platform/pose"),
+            ListenedPublisher(node, TwistStamped, "ground_truth/platform/twist"),
+        )
         self.viewer_stream = StateStream(node, viewer_stream_rate)
         self.forces = self.desired_pose = self.desired_twist = self.desired_stream = None
         if controller_outputs:
@@ -65,13 +74,27 @@ class StateOutput:
         if self.twist.subscribers:
             outgoing.append((self.twist, messages.twist(x, stamp)))
         if self.joint_states.subscribers:
-            outgoing.append((self.joint_states, conversions.joint_state_cdr(
-                simulation.measured_leg_lengths, simulation.measured_leg_rates, simulation.applied, stamp)))
+            outgoing.append(
+                (
+                    self.joint_states,
+                    conversions.joint_state_cdr(
+                        simulation.measured_leg_lengths, simulation.measured_leg_rates, simulation.applied, stamp
+                    ),
+                )
+            )
         if simulation.sensors is not None:
             self._pack_truth(outgoing, simulation)
-        self.viewer_stream.pack(outgoing, messages, x, stamp, simulation.measured_leg_lengths,
-                                simulation.measured_leg_rates, simulation.applied, simulation.step_start_ns,
-                                simulation.step_command)  # fmt: skip
+        self.viewer_stream.pack(
+            outgoing,
+            messages,
+            x,
+            stamp,
+            simulation.measured_leg_lengths,
+            simulation.measured_leg_rates,
+            simulation.applied,
+            simulation.step_start_ns,
+            simulation.step_command,
+        )
         # The state of a step before its time: a timer-driven controller on sim time that wakes at the
         # tick finds the state of that tick (in lockstep the command then advances it).
         if self.clock_listened:
@@ -82,8 +105,14 @@ class StateOutput:
         x, stamp, messages = simulation.packed_state, simulation.time_ns, self.messages
         joints, odometry, pose, twist = self.truth
         if joints.subscribers:
-            outgoing.append((joints, conversions.joint_state_cdr(simulation.leg_lengths, simulation.leg_rates,
-                                                                 simulation.applied, stamp)))  # fmt: skip
+            outgoing.append(
+                (
+                    joints,
+                    conversions.joint_state_cdr(
+                        simulation.leg_lengths, simulation.leg_rates, simulation.applied, stamp
+                    ),
+                )
+            )
         for publisher, encode in ((odometry, messages.odometry), (pose, messages.pose), (twist, messages.twist)):
             if publisher.subscribers:
                 outgoing.append((publisher, encode(x, stamp)))

@@ -12,9 +12,13 @@ from stewart_ros import contract
 
 def qos_profile(qos: contract.Qos) -> QoSProfile:
     """The rclpy profile of a QoS of the contract."""
-    return QoSProfile(depth=qos.depth, reliability=ReliabilityPolicy.RELIABLE if qos.reliability == "reliable"
-                      else ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.TRANSIENT_LOCAL
-                      if qos.durability == "transient_local" else DurabilityPolicy.VOLATILE)  # fmt: skip
+    return QoSProfile(
+        depth=qos.depth,
+        reliability=ReliabilityPolicy.RELIABLE if qos.reliability == "reliable" else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL
+        if qos.durability == "transient_local"
+        else DurabilityPolicy.VOLATILE,
+    )
 
 
 def publisher_qos(topic: str) -> QoSProfile:
@@ -61,8 +65,9 @@ class ListenedPublisher:
     def __init__(self, node: Node, message_type, topic: str):
         self.subscribers = 0
         self.topic = topic
-        self.publisher = contract_publisher(node, message_type, topic,
-                                            event_callbacks=PublisherEventCallbacks(matched=self._on_matched))
+        self.publisher = contract_publisher(
+            node, message_type, topic, event_callbacks=PublisherEventCallbacks(matched=self._on_matched)
+        )
         self.subscribers = self.publisher.get_subscription_count()
 
     def _on_matched(self, info) -> None:

@@ -31,7 +31,7 @@ PARAMETERS = [
     Param("start_delay", 0.0, "s after now when stamp_zero is false", at_least=0.0),
     Param("base_frame", "base", "frame id"),
     Param("exit_after_publish", False, "exit once a subscriber has had the trajectory for 2 s"),
-]  # fmt: skip
+]
 
 # Nothing changes at run time: the trajectory is published once, at start-up.
 LIVE_PARAMETERS: set[str] = set()
@@ -57,16 +57,26 @@ def load_trajectory_file(path: str):
     try:
         times = np.array([float(point["t"]) for point in points])
         positions = np.array([point["position"] for point in points], dtype=float).reshape(-1, 3)
-        rotations = np.array([conversions.quaternion_xyzw_to_matrix(point["orientation"], f"point {k}")
-                              for k, point in enumerate(points)])  # fmt: skip
+        rotations = np.array(
+            [
+                conversions.quaternion_xyzw_to_matrix(point["orientation"], f"point {k}")
+                for k, point in enumerate(points)
+            ]
+        )
         have = [("velocity" in point, "acceleration" in point) for point in points]
         velocities = np.array([point["velocity"] for point in points], dtype=float) if all(v for v, _ in have) else None
-        accelerations = np.array([point["acceleration"] for point in points], dtype=float) if all(a for _, a in have) else None
+        accelerations = (
+            np.array([point["acceleration"] for point in points], dtype=float) if all(a for _, a in have) else None
+        )
         trajectory = SampledTrajectory(
-            times, positions, rotations,
-            None if velocities is None else velocities[:, :3], None if velocities is None else velocities[:, 3:],
-            None if accelerations is None else accelerations[:, :3], None if accelerations is None else accelerations[:, 3:],
-        )  # fmt: skip
+            times,
+            positions,
+            rotations,
+            None if velocities is None else velocities[:, :3],
+            None if velocities is None else velocities[:, 3:],
+            None if accelerations is None else accelerations[:, :3],
+            None if accelerations is None else accelerations[:, 3:],
+        )
     except (KeyError, TypeError, ValueError, conversions.MessageError) as error:
         raise ConfigError(f"parameter file: {path}: bad point: {error}") from None
     return times, trajectory(times)
@@ -100,8 +110,9 @@ class TrajectoryPublisherNode(Node):
         # would jump to where it should be by now).
         if not p["stamp_zero"] and self.get_parameter("use_sim_time").value and not self.get_clock().now().nanoseconds:
             self.get_logger().info("waiting for /clock (use_sim_time) to stamp the trajectory")
-            self._waiting_for_clock = self.create_timer(0.01, self._publish_once_clocked,
-                                                        clock=Clock(clock_type=ClockType.STEADY_TIME))  # fmt: skip
+            self._waiting_for_clock = self.create_timer(
+                0.01, self._publish_once_clocked, clock=Clock(clock_type=ClockType.STEADY_TIME)
+            )
         else:
             self._publish()
 
@@ -115,8 +126,11 @@ class TrajectoryPublisherNode(Node):
         stamp_ns = 0 if p["stamp_zero"] else self.get_clock().now().nanoseconds + round(p["start_delay"] * 1e9)
         self.message = conversions.trajectory_message(self.times_ns, self.sample, stamp_ns, p["base_frame"])
         self.publisher.publish(self.message)
-        self.get_logger().info(f"published {self.kind} trajectory: {len(self.times_ns)} points over "
-                               f"{self.times_ns[-1] * 1e-9:.3f} s" + ("" if p["stamp_zero"] else f", starting at t = {stamp_ns * 1e-9:.3f} s"))
+        self.get_logger().info(
+            f"published {self.kind} trajectory: {len(self.times_ns)} points over "
+            f"{self.times_ns[-1] * 1e-9:.3f} s"
+            + ("" if p["stamp_zero"] else f", starting at t = {stamp_ns * 1e-9:.3f} s")
+        )
         if p["exit_after_publish"]:
             self.create_timer(0.1, self._maybe_exit)
 

@@ -71,9 +71,18 @@ class StateStream:
             self.commands = ListenedPublisher(node, JointState, "viewer/leg_force_commands")
             self.publishers = (self.pose, self.twist, self.joints, self.commands)
 
-    def pack(self, outgoing: list, messages: conversions.StateMessages, state: np.ndarray, stamp_ns: int,
-             lengths: np.ndarray, rates: np.ndarray, applied: np.ndarray, step_start_ns: int | None,
-             step_command: np.ndarray | None) -> None:
+    def pack(
+        self,
+        outgoing: list,
+        messages: conversions.StateMessages,
+        state: np.ndarray,
+        stamp_ns: int,
+        lengths: np.ndarray,
+        rates: np.ndarray,
+        applied: np.ndarray,
+        step_start_ns: int | None,
+        step_command: np.ndarray | None,
+    ) -> None:
         """Append (publisher, bytes) to outgoing for a state the stream carries: state packed (18,)
         (stewart_ros.ros.viewer_topics.Snapshot), leg lengths (6,) m, rates (6,) m/s, the forces
         applied over the step that ends at stamp_ns (6,) N, and that step's start (ns) and command

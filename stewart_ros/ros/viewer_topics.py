@@ -53,8 +53,16 @@ class ViewerTopics:
     or None, where the node knows it itself. Without ``desired``, the desired pose is taken from
     ``platform/desired_pose`` (the external controller's), subscribed only while markers are."""
 
-    def __init__(self, node: Node, platform: Platform, base_frame: str, platform_frame: str, rate: float,
-                 snapshot: Callable[[], Snapshot], desired: Callable[[], tuple | None] | None = None):  # fmt: skip
+    def __init__(
+        self,
+        node: Node,
+        platform: Platform,
+        base_frame: str,
+        platform_frame: str,
+        rate: float,
+        snapshot: Callable[[], Snapshot],
+        desired: Callable[[], tuple | None] | None = None,
+    ):
         self.node, self.platform, self.base_frame = node, platform, base_frame
         self.snapshot, self.desired = snapshot, desired
         self.description = robot_description(platform, base_frame=base_frame, platform_frame=platform_frame)
@@ -76,20 +84,36 @@ class ViewerTopics:
         position, rotation, velocity, angular_velocity = fields(now.state, STATE)
         if self.joint_publisher.subscribers:
             names, positions, velocities = joint_state(self.platform, position, rotation, velocity, angular_velocity)
-            message = JointState(name=list(names), position=positions.tolist(), velocity=velocities.tolist(),
-                                 effort=np.concatenate([now.forces, np.zeros(len(names) - 6)]).tolist())  # fmt: skip
+            message = JointState(
+                name=list(names),
+                position=positions.tolist(),
+                velocity=velocities.tolist(),
+                effort=np.concatenate([now.forces, np.zeros(len(names) - 6)]).tolist(),
+            )
             message.header.stamp = conversions.ns_to_stamp(now.stamp_ns, Time)
             self.joint_publisher.publish(message)
         if want_markers:
             desired = self.desired() if self.desired is not None else self._desired_pose
             desired_position, desired_rotation = desired if desired is not None else (None, None)
-            self.marker_publisher.publish(platform_markers(self.platform, position, rotation, now.forces, desired_position,
-                                                           desired_rotation, now.stamp_ns, self.base_frame, now.at_limit))  # fmt: skip
+            self.marker_publisher.publish(
+                platform_markers(
+                    self.platform,
+                    position,
+                    rotation,
+                    now.forces,
+                    desired_position,
+                    desired_rotation,
+                    now.stamp_ns,
+                    self.base_frame,
+                    now.at_limit,
+                )
+            )
 
     def _follow_desired_pose(self, wanted: bool) -> None:
         if wanted and self._desired_subscription is None:
             self._desired_subscription = self.node.create_subscription(
-                PoseStamped, "platform/desired_pose", self._on_desired_pose, BEST_EFFORT_NEWEST_QOS, raw=True)
+                PoseStamped, "platform/desired_pose", self._on_desired_pose, BEST_EFFORT_NEWEST_QOS, raw=True
+            )
         elif not wanted and self._desired_subscription is not None:
             self.node.destroy_subscription(self._desired_subscription)
             self._desired_subscription, self._desired_pose = None, None

@@ -44,8 +44,10 @@ class ActuatorConfig:
             if len(value) not in (0, 6) or not all(math.isfinite(v) for v in value):
                 raise ValueError(f"{name} must be empty or 6 finite forces, got {[float(v) for v in value]!r}")
         if self.min_force and self.max_force and any(lo > hi for lo, hi in zip(self.min_force, self.max_force)):
-            raise ValueError(f"min_force {[float(v) for v in self.min_force]} above max_force {[float(v) for v in self.max_force]} "
-                             "for some leg")
+            raise ValueError(
+                f"min_force {[float(v) for v in self.min_force]} above max_force {[float(v) for v in self.max_force]} "
+                "for some leg"
+            )
 
     @property
     def ideal(self) -> bool:
@@ -154,8 +156,17 @@ class Actuators:
         """The forces (N) at t, t + h/2 and t + h of the step from t_ns under ``command`` (in effect
         from t_ns on); afterwards ``force`` is the one at t + h."""
         command = np.asarray(command, dtype=float)
-        while not actuator_stages_into(self.params, self._state, self._line_times, self._line_commands, self._ring,
-                                       t_ns, h_ns, command, self._stages):
+        while not actuator_stages_into(
+            self.params,
+            self._state,
+            self._line_times,
+            self._line_commands,
+            self._ring,
+            t_ns,
+            h_ns,
+            command,
+            self._stages,
+        ):
             self._grow(2 * len(self._line_times))  # steps shorter than the line was made for
         stages = self._stages.copy()
         return stages[0], stages[1], stages[2]

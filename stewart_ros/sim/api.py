@@ -55,8 +55,14 @@ class Run(NamedTuple):
     @property
     def sample(self) -> TrajectorySample:
         """The simulated motion as a TrajectorySample (for csv_io and the plots)."""
-        return TrajectorySample(self.position, self.rotation, self.velocity, self.angular_velocity, self.acceleration,
-                                self.angular_acceleration)  # fmt: skip
+        return TrajectorySample(
+            self.position,
+            self.rotation,
+            self.velocity,
+            self.angular_velocity,
+            self.acceleration,
+            self.angular_acceleration,
+        )
 
 
 class _SampledCallable:
@@ -77,13 +83,30 @@ def _duration_of(trajectory) -> float | None:
     return getattr(trajectory, "duration", None)
 
 
-def simulate(trajectory=None, *, controller: ControlLaw | None = None, duration: float | None = None,
-             platform: Platform | None = None, kp: float = 2500.0, kd: float = 100.0, control_period: float = 1e-3,
-             physics_step: float = 1e-3, integrator: str = "rk4", initial_state: PlatformState | None = None,
-             force_limit_policy: str = "clamp", controller_platform: Platform | None = None,
-             actuators: ActuatorConfig | None = None, sensors: SensorConfig | None = None, viscous_friction: float = 0.0,
-             coulomb_friction: float = 0.0, coulomb_velocity: float = 1e-3, wrench=None, wrench_frame: str = "base",
-             feedforward_wrench=None, seed: int | np.random.SeedSequence | None = None) -> Run:  # fmt: skip
+def simulate(
+    trajectory=None,
+    *,
+    controller: ControlLaw | None = None,
+    duration: float | None = None,
+    platform: Platform | None = None,
+    kp: float = 2500.0,
+    kd: float = 100.0,
+    control_period: float = 1e-3,
+    physics_step: float = 1e-3,
+    integrator: str = "rk4",
+    initial_state: PlatformState | None = None,
+    force_limit_policy: str = "clamp",
+    controller_platform: Platform | None = None,
+    actuators: ActuatorConfig | None = None,
+    sensors: SensorConfig | None = None,
+    viscous_friction: float = 0.0,
+    coulomb_friction: float = 0.0,
+    coulomb_velocity: float = 1e-3,
+    wrench=None,
+    wrench_frame: str = "base",
+    feedforward_wrench=None,
+    seed: int | np.random.SeedSequence | None = None,
+) -> Run:
     """Simulate ``duration`` s (default: the trajectory's end) in closed loop.
 
     trajectory: the desired motion for the computed-torque controller (gains kp 1/s^2, kd 1/s; 0, 0
@@ -125,10 +148,17 @@ def simulate(trajectory=None, *, controller: ControlLaw | None = None, duration:
     sensors = sensors or SensorConfig()
     if seed is not None:
         sensors = dataclasses.replace(sensors, seed=seed)
-    config = SimulationConfig(physics_step=physics_step, integrator=integrator, commands_expire=False,
-                              force_limit_policy=force_limit_policy, actuators=actuators or ActuatorConfig(),
-                              viscous_friction=viscous_friction, coulomb_friction=coulomb_friction,
-                              coulomb_velocity=coulomb_velocity, sensors=sensors)  # fmt: skip
+    config = SimulationConfig(
+        physics_step=physics_step,
+        integrator=integrator,
+        commands_expire=False,
+        force_limit_policy=force_limit_policy,
+        actuators=actuators or ActuatorConfig(),
+        viscous_friction=viscous_friction,
+        coulomb_friction=coulomb_friction,
+        coulomb_velocity=coulomb_velocity,
+        sensors=sensors,
+    )
     simulation = Simulation(platform, config, initial)
     if wrench is not None:
         simulation.set_wrench(wrench, wrench_frame)
@@ -144,7 +174,12 @@ def simulate(trajectory=None, *, controller: ControlLaw | None = None, duration:
         law = controller
     loop = ClosedLoop(simulation, law, round(control_period * 1e9))
     count = int(np.floor(duration / control_period + 1e-9)) + 1
-    states, forces, applied, lengths = np.empty((count, STATE_SIZE)), np.empty((count, 6)), np.empty((count, 6)), np.empty((count, 6))
+    states, forces, applied, lengths = (
+        np.empty((count, STATE_SIZE)),
+        np.empty((count, 6)),
+        np.empty((count, 6)),
+        np.empty((count, 6)),
+    )
     desired = np.empty((count, SAMPLE_SIZE)) if controller is None else None
     rows = 0
     for k in range(count):
@@ -164,9 +199,18 @@ def simulate(trajectory=None, *, controller: ControlLaw | None = None, duration:
     state = PlatformState(*fields(states, STATE))
     # Under the loads the plant had (its wrench and friction): none, unless given.
     acceleration, angular_acceleration = forward_acceleration(platform, *state, applied, loads=simulation.loads)
-    return Run(np.arange(rows) * (round(control_period * 1e9) * 1e-9), *state, acceleration, angular_acceleration,
-               forces, applied, lengths, unpack_samples(desired[:rows]) if desired is not None else None,
-               simulation.fault, simulation.end_stop_contacts)  # fmt: skip
+    return Run(
+        np.arange(rows) * (round(control_period * 1e9) * 1e-9),
+        *state,
+        acceleration,
+        angular_acceleration,
+        forces,
+        applied,
+        lengths,
+        unpack_samples(desired[:rows]) if desired is not None else None,
+        simulation.fault,
+        simulation.end_stop_contacts,
+    )
 
 
 def _check_motion(platform: Platform, motion, duration: float, max_condition: float) -> None:
@@ -177,6 +221,8 @@ def _check_motion(platform: Platform, motion, duration: float, max_condition: fl
         motion.sample_into(float(t), packed[k])
     sample = unpack_samples(packed)
     try:
-        check_poses(platform, sample.position, sample.rotation, max_condition, lambda k: f"the motion at t = {times[k]:.4f} s")
+        check_poses(
+            platform, sample.position, sample.rotation, max_condition, lambda k: f"the motion at t = {times[k]:.4f} s"
+        )
     except Rejected as error:
         raise ValueError(str(error)) from None

@@ -67,8 +67,19 @@ from stewart_ros.sim.simulation import _METHODS, SimulationConfig, fault_message
 
 # What a rollout can record, and a closed-loop batch.
 ROLLOUT_ARRAYS = ("position", "rotation", "velocity", "angular_velocity", "leg_lengths")
-BATCH_ARRAYS = ("position", "rotation", "velocity", "angular_velocity", "acceleration", "angular_acceleration", "forces",
-                "applied", "leg_lengths", "leg_rates", "desired")
+BATCH_ARRAYS = (
+    "position",
+    "rotation",
+    "velocity",
+    "angular_velocity",
+    "acceleration",
+    "angular_acceleration",
+    "forces",
+    "applied",
+    "leg_lengths",
+    "leg_rates",
+    "desired",
+)
 _STATE_ARRAYS = ("position", "rotation", "velocity", "angular_velocity")
 _SENSOR_FIELDS = tuple(f.name for f in dataclasses.fields(SensorConfig) if f.name != "seed")
 
@@ -130,9 +141,26 @@ class BatchRun(NamedTuple):
             return None if array is None else array[i, :n]
 
         desired = None if self.desired is None else type(self.desired)(*(x[i, :n] for x in self.desired))
-        return Run(self.times[i, :n], *(rows_of(getattr(self, name)) for name in (
-            "position", "rotation", "velocity", "angular_velocity", "acceleration", "angular_acceleration", "forces",
-            "applied", "leg_lengths")), desired, self.reason[i] or None, int(self.end_stop_contacts[i]))
+        return Run(
+            self.times[i, :n],
+            *(
+                rows_of(getattr(self, name))
+                for name in (
+                    "position",
+                    "rotation",
+                    "velocity",
+                    "angular_velocity",
+                    "acceleration",
+                    "angular_acceleration",
+                    "forces",
+                    "applied",
+                    "leg_lengths",
+                )
+            ),
+            desired,
+            self.reason[i] or None,
+            int(self.end_stop_contacts[i]),
+        )
 
 
 # -- arguments, one or B ------------------------------------------------------------------------------
@@ -176,7 +204,9 @@ def _vector_runs(name: str, value, size: int) -> np.ndarray | None:
     if array.ndim == 1:
         array = array[None]
     if array.ndim != 2 or array.shape[1] != size or not np.all(np.isfinite(array)):
-        raise ValueError(f"{name}: expected {size} finite numbers, or one row of them per run, got shape {np.shape(value)}")
+        raise ValueError(
+            f"{name}: expected {size} finite numbers, or one row of them per run, got shape {np.shape(value)}"
+        )
     return array
 
 
@@ -233,8 +263,10 @@ def _check_stroke(name: str, constants: np.ndarray, state: np.ndarray, platform:
     lengths, rates = np.empty(6), np.empty(6)
     legs_into(constants, state, lengths, rates)
     if np.any(lengths < platform.min_leg_length) or np.any(lengths > platform.max_leg_length):
-        raise ValueError(f"{name}: the initial pose has leg lengths {np.round(lengths, 5).tolist()} m outside the stroke "
-                         f"limits [{platform.min_leg_length}, {platform.max_leg_length}]")
+        raise ValueError(
+            f"{name}: the initial pose has leg lengths {np.round(lengths, 5).tolist()} m outside the stroke "
+            f"limits [{platform.min_leg_length}, {platform.max_leg_length}]"
+        )
 
 
 def _actuator_rows(configs: list[ActuatorConfig], shortest_step_ns: list[int]) -> tuple[np.ndarray, ...]:
@@ -248,14 +280,27 @@ def _actuator_rows(configs: list[ActuatorConfig], shortest_step_ns: list[int]) -
 def _fault_texts(status: np.ndarray) -> np.ndarray:
     if np.any(status[:, FAULT] == LINE_FULL):
         raise RuntimeError("a delay line was sized too small for the steps (a bug)")
-    return np.array([fault_message(int(s[FAULT]), int(s[FAULT_TIME_NS])) if s[FAULT] else "" for s in status], dtype=object)
+    return np.array(
+        [fault_message(int(s[FAULT]), int(s[FAULT_TIME_NS])) if s[FAULT] else "" for s in status], dtype=object
+    )
 
 
 # -- open loop ---------------------------------------------------------------------------------------
 
 
-def rollout(platform, initial_state, forces, dt: float = 1e-3, *, integrator: str = "rk4", threads: int | None = None,
-            record=None, every: int = 1, actuators=None, loads=None) -> Rollout:
+def rollout(
+    platform,
+    initial_state,
+    forces,
+    dt: float = 1e-3,
+    *,
+    integrator: str = "rk4",
+    threads: int | None = None,
+    record=None,
+    every: int = 1,
+    actuators=None,
+    loads=None,
+) -> Rollout:
     """Roll B platforms out open loop from their initial states under leg forces held over each step.
 
     platform: one Platform or B of them (geometry, inertias, payload may all differ). initial_state: one
@@ -270,8 +315,11 @@ def rollout(platform, initial_state, forces, dt: float = 1e-3, *, integrator: st
     Run i is a Simulation (stewart_ros.sim.simulation) stepped by hand, bit for bit: set_command(forces[i, k])
     and step(dt) for each k. A run that faults (diverges, leaves its workspace) stops there alone."""
     platforms = _runs("platform", platform, lambda v: isinstance(v, Platform))
-    initial = _runs("initial_state", initial_state,
-                    lambda v: isinstance(v, PlatformState) or (isinstance(v, np.ndarray) and v.ndim == 1))
+    initial = _runs(
+        "initial_state",
+        initial_state,
+        lambda v: isinstance(v, PlatformState) or (isinstance(v, np.ndarray) and v.ndim == 1),
+    )
     actuator_list = _runs("actuators", actuators, lambda v: v is None or isinstance(v, ActuatorConfig))
     forces = np.asarray(forces, dtype=float)
     if forces.ndim == 2:
@@ -284,18 +332,29 @@ def rollout(platform, initial_state, forces, dt: float = 1e-3, *, integrator: st
     elif loads.ndim == 2:
         loads = loads[:, None]
     if loads.ndim != 3 or loads.shape[2] != LOADS_SIZE or loads.shape[1] not in (1, forces.shape[1]):
-        raise ValueError(f"loads: expected shape ({LOADS_SIZE},), (B or 1, {LOADS_SIZE}) or (B or 1, T, {LOADS_SIZE}) "
-                         f"with T = {forces.shape[1]}, got {loads.shape}")
-    size = _batch_size({"platform": platforms, "initial_state": initial, "actuators": actuator_list,
-                        "forces": [None] * forces.shape[0], "loads": [None] * loads.shape[0]})
+        raise ValueError(
+            f"loads: expected shape ({LOADS_SIZE},), (B or 1, {LOADS_SIZE}) or (B or 1, T, {LOADS_SIZE}) "
+            f"with T = {forces.shape[1]}, got {loads.shape}"
+        )
+    size = _batch_size(
+        {
+            "platform": platforms,
+            "initial_state": initial,
+            "actuators": actuator_list,
+            "forces": [None] * forces.shape[0],
+            "loads": [None] * loads.shape[0],
+        }
+    )
     bad = np.argwhere(~np.isfinite(forces).all(axis=2))
     if len(bad):
         raise ValueError(f"forces: not finite at run {bad[0][0]}, step {bad[0][1]}")
     if not np.all(np.isfinite(loads)) or np.any(loads[..., -1] <= 0):
         raise ValueError("loads: must be finite, with a positive coulomb_velocity (layout.LOADS)")
     if integrator not in _METHODS:
-        raise ValueError(f"integrator: expected one of {', '.join(_METHODS)} (the paper's Euler scheme is not batched), "
-                         f"got {integrator!r}")
+        raise ValueError(
+            f"integrator: expected one of {', '.join(_METHODS)} (the paper's Euler scheme is not batched), "
+            f"got {integrator!r}"
+        )
     step_ns = round(dt * 1e9) if np.isfinite(dt) else 0
     if step_ns <= 0:
         raise ValueError(f"dt: expected a positive number of seconds (whole ns), got {dt!r}")
@@ -316,14 +375,33 @@ def rollout(platform, initial_state, forces, dt: float = 1e-3, *, integrator: st
     status = np.zeros((size, STATUS_SIZE), dtype=np.int64)
     methods = np.full(size, _METHODS[integrator], dtype=np.int64)
     with _threads(threads):
-        rollout_batch(constants, np.ascontiguousarray(loads), np.ascontiguousarray(forces), states, methods, step_ns,
-                      actuator_params, actuator_on, actuator_times, actuator_commands, every, states_out, lengths_out,
-                      status)
+        rollout_batch(
+            constants,
+            np.ascontiguousarray(loads),
+            np.ascontiguousarray(forces),
+            states,
+            methods,
+            step_ns,
+            actuator_params,
+            actuator_on,
+            actuator_times,
+            actuator_commands,
+            every,
+            states_out,
+            lengths_out,
+            status,
+        )
     ok = status[:, FAULT] == 0
     state_fields = dict(zip(STATE._fields, fields(states_out, STATE))) if states_out.shape[1] else {}
-    return Rollout(np.arange(n) * every * (step_ns * 1e-9), *(state_fields.get(k) if k in names else None for k in _STATE_ARRAYS),
-                   lengths_out if "leg_lengths" in names else None, ok, np.where(ok, -1, status[:, FAILED_AT]),
-                   _fault_texts(status), status[:, CONTACTS].copy())
+    return Rollout(
+        np.arange(n) * every * (step_ns * 1e-9),
+        *(state_fields.get(k) if k in names else None for k in _STATE_ARRAYS),
+        lengths_out if "leg_lengths" in names else None,
+        ok,
+        np.where(ok, -1, status[:, FAILED_AT]),
+        _fault_texts(status),
+        status[:, CONTACTS].copy(),
+    )
 
 
 # -- closed loop ----------------------------------------------------------------------------------------
@@ -355,16 +433,46 @@ class _Desired:
             self.alive.append(motion)
         return self.keys[key]
 
-    def configs(self, physics_step, integrator, force_limit_policy, actuators, viscous, coulomb, coulomb_velocity, sensors,
-                kp, kd) -> tuple:
+    def configs(
+        self,
+        physics_step,
+        integrator,
+        force_limit_policy,
+        actuators,
+        viscous,
+        coulomb,
+        coulomb_velocity,
+        sensors,
+        kp,
+        kd,
+    ) -> tuple:
         """(SimulationConfig, ControllerConfig, packed sensor parameters) of these values, checked as simulate
         checks them (ValueError), once per distinct set (the runs of a sweep share a few)."""
-        key = ("configs", physics_step, integrator, force_limit_policy, actuators, viscous, coulomb, coulomb_velocity,
-               tuple(getattr(sensors, name) for name in _SENSOR_FIELDS), kp, kd)  # the seed is each run's own
+        key = (
+            "configs",
+            physics_step,
+            integrator,
+            force_limit_policy,
+            actuators,
+            viscous,
+            coulomb,
+            coulomb_velocity,
+            tuple(getattr(sensors, name) for name in _SENSOR_FIELDS),
+            kp,
+            kd,
+        )  # the seed is each run's own
         if key not in self.keys:
-            config = SimulationConfig(physics_step=physics_step, integrator=integrator, commands_expire=False,
-                                      force_limit_policy=force_limit_policy, actuators=actuators, viscous_friction=viscous,
-                                      coulomb_friction=coulomb, coulomb_velocity=coulomb_velocity, sensors=sensors)
+            config = SimulationConfig(
+                physics_step=physics_step,
+                integrator=integrator,
+                commands_expire=False,
+                force_limit_policy=force_limit_policy,
+                actuators=actuators,
+                viscous_friction=viscous,
+                coulomb_friction=coulomb,
+                coulomb_velocity=coulomb_velocity,
+                sensors=sensors,
+            )
             self.keys[key] = (config, ControllerConfig(kp=kp, kd=kd), pack_sensors(sensors))
         return self.keys[key]
 
@@ -379,8 +487,15 @@ class _Desired:
 
     def check(self, key, motion, platform: Platform, duration: float, max_condition: float) -> None:
         """simulate's check of the motion against the controller's platform's workspace, once per geometry."""
-        geometry = (key, duration, max_condition, platform.base_points.tobytes(), platform.platform_points.tobytes(),
-                    platform.min_leg_length, platform.max_leg_length)
+        geometry = (
+            key,
+            duration,
+            max_condition,
+            platform.base_points.tobytes(),
+            platform.platform_points.tobytes(),
+            platform.min_leg_length,
+            platform.max_leg_length,
+        )
         if geometry not in self.checked:
             _check_motion(platform, motion, duration, max_condition)
             self.checked.add(geometry)
@@ -394,11 +509,32 @@ class _Desired:
         return table
 
 
-def simulate_batch(trajectory=None, *, duration=None, platform=None, controller_platform=None, kp=2500.0, kd=100.0,
-                   control_period=1e-3, physics_step=1e-3, integrator="rk4", initial_state=None, force_limit_policy="clamp",
-                   actuators=None, sensors=None, viscous_friction=0.0, coulomb_friction=0.0, coulomb_velocity=1e-3,
-                   wrench=None, wrench_frame="base", feedforward_wrench=None, seed=None, threads: int | None = None,
-                   record=None, every: int = 1) -> BatchRun:
+def simulate_batch(
+    trajectory=None,
+    *,
+    duration=None,
+    platform=None,
+    controller_platform=None,
+    kp=2500.0,
+    kd=100.0,
+    control_period=1e-3,
+    physics_step=1e-3,
+    integrator="rk4",
+    initial_state=None,
+    force_limit_policy="clamp",
+    actuators=None,
+    sensors=None,
+    viscous_friction=0.0,
+    coulomb_friction=0.0,
+    coulomb_velocity=1e-3,
+    wrench=None,
+    wrench_frame="base",
+    feedforward_wrench=None,
+    seed=None,
+    threads: int | None = None,
+    record=None,
+    every: int = 1,
+) -> BatchRun:
     """stewart_ros.simulate for B runs at once, on the batch kernels' threads: the computed-torque
     controller following ``trajectory`` on the simulated platform.
 
@@ -418,8 +554,11 @@ def simulate_batch(trajectory=None, *, duration=None, platform=None, controller_
         "trajectory": _runs("trajectory", trajectory, lambda v: v is None or callable(v)),
         "duration": _runs("duration", duration, lambda v: v is None or scalar(v)),
         "platform": _runs("platform", platform, lambda v: v is None or isinstance(v, Platform)),
-        "controller_platform": _runs("controller_platform", controller_platform, lambda v: v is None or isinstance(v, Platform)),
-        "kp": _runs("kp", kp, scalar), "kd": _runs("kd", kd, scalar),
+        "controller_platform": _runs(
+            "controller_platform", controller_platform, lambda v: v is None or isinstance(v, Platform)
+        ),
+        "kp": _runs("kp", kp, scalar),
+        "kd": _runs("kd", kd, scalar),
         "control_period": _runs("control_period", control_period, scalar),
         "physics_step": _runs("physics_step", physics_step, scalar),
         "integrator": _runs("integrator", integrator, lambda v: isinstance(v, str)),
@@ -434,14 +573,32 @@ def simulate_batch(trajectory=None, *, duration=None, platform=None, controller_
         "seed": _runs("seed", seed, lambda v: v is None or scalar(v) or isinstance(v, np.random.SeedSequence)),
     }
     wrenches, known = _vector_runs("wrench", wrench, 6), _vector_runs("feedforward_wrench", feedforward_wrench, 6)
-    sizes = dict(per_run, wrench=None if wrenches is None else [None] * len(wrenches),
-                 feedforward_wrench=None if known is None else [None] * len(known))
+    sizes = dict(
+        per_run,
+        wrench=None if wrenches is None else [None] * len(wrenches),
+        feedforward_wrench=None if known is None else [None] * len(known),
+    )
     size = _batch_size(sizes)
-    given = dict(trajectory=trajectory, duration=duration, platform=platform, controller_platform=controller_platform, kp=kp,
-                 kd=kd, control_period=control_period, physics_step=physics_step, integrator=integrator,
-                 initial_state=initial_state, force_limit_policy=force_limit_policy, actuators=actuators, sensors=sensors,
-                 viscous_friction=viscous_friction, coulomb_friction=coulomb_friction, coulomb_velocity=coulomb_velocity,
-                 wrench_frame=wrench_frame, seed=seed)
+    given = dict(
+        trajectory=trajectory,
+        duration=duration,
+        platform=platform,
+        controller_platform=controller_platform,
+        kp=kp,
+        kd=kd,
+        control_period=control_period,
+        physics_step=physics_step,
+        integrator=integrator,
+        initial_state=initial_state,
+        force_limit_policy=force_limit_policy,
+        actuators=actuators,
+        sensors=sensors,
+        viscous_friction=viscous_friction,
+        coulomb_friction=coulomb_friction,
+        coulomb_velocity=coulomb_velocity,
+        wrench_frame=wrench_frame,
+        seed=seed,
+    )
     names = _record(record, BATCH_ARRAYS)
     every = _every(every)
     default_platform = None
@@ -453,14 +610,25 @@ def simulate_batch(trajectory=None, *, duration=None, platform=None, controller_
         if plant is None:
             default_platform = default_platform or load_platform(default_platform_path())
             plant = default_platform
-        runs.append(_closed_loop_inputs(b, value, plant, None if wrenches is None else wrenches[b if len(wrenches) > 1 else 0],
-                                        None if known is None else known[b if len(known) > 1 else 0], seed,
-                                        per_run["seed"] is not None, desired))
+        runs.append(
+            _closed_loop_inputs(
+                b,
+                value,
+                plant,
+                None if wrenches is None else wrenches[b if len(wrenches) > 1 else 0],
+                None if known is None else known[b if len(known) > 1 else 0],
+                seed,
+                per_run["seed"] is not None,
+                desired,
+            )
+        )
     counts = np.array([r["count"] for r in runs], dtype=np.int64)
     total = int(counts.max())
     n = -(-total // every)
     shortest = [min(r["physics_ns"], r["control_ns"] % r["physics_ns"] or r["physics_ns"]) for r in runs]
-    actuator_params, actuator_on, actuator_times, actuator_commands = _actuator_rows([r["actuators"] for r in runs], shortest)
+    actuator_params, actuator_on, actuator_times, actuator_commands = _actuator_rows(
+        [r["actuators"] for r in runs], shortest
+    )
     sensor_params = np.stack([r["sensor_params"] for r in runs])
     sensor_on = np.array([r["noise"] is not None for r in runs], dtype=bool)
     draws = max((r["noise"].shape[1] for r in runs if r["noise"] is not None), default=0)
@@ -468,11 +636,18 @@ def simulate_batch(trajectory=None, *, duration=None, platform=None, controller_
     for b, r in enumerate(runs):
         if r["noise"] is not None:
             noise[b, : r["count"], : r["noise"].shape[1]] = r["noise"]
-    capacity = max((int(r["sensor_params"][SENSOR.delay_ns]) // r["control_ns"] + 3 for r in runs if r["noise"] is not None),
-                   default=0)
-    sensor_times, sensor_values = np.zeros((size, capacity), dtype=np.int64), np.zeros((size, capacity, MEASUREMENT_SIZE))
+    capacity = max(
+        (int(r["sensor_params"][SENSOR.delay_ns]) // r["control_ns"] + 3 for r in runs if r["noise"] is not None),
+        default=0,
+    )
+    sensor_times, sensor_values = (
+        np.zeros((size, capacity), dtype=np.int64),
+        np.zeros((size, capacity, MEASUREMENT_SIZE)),
+    )
     # Filled by the kernel up to each run's rows, and with NaN past them below.
-    states_out = np.empty((size, n if names & {*_STATE_ARRAYS, "acceleration", "angular_acceleration"} else 0, STATE_SIZE))
+    states_out = np.empty(
+        (size, n if names & {*_STATE_ARRAYS, "acceleration", "angular_acceleration"} else 0, STATE_SIZE)
+    )
     legs_out = np.empty((size, n if names & {"leg_lengths", "leg_rates"} else 0, 12))
     forces_out = np.empty((size, n if "forces" in names else 0, 6))
     applied_out = np.empty((size, n if names & {"applied", "acceleration", "angular_acceleration"} else 0, 6))
@@ -487,10 +662,33 @@ def simulate_batch(trajectory=None, *, duration=None, platform=None, controller_
     desired_index = np.array([r["desired"] for r in runs], dtype=np.int64)
     table = desired.packed(total)
     with _threads(threads):
-        closed_loop_batch(constants, loads, controller_constants, controller_loads, control, methods, counts, initial,
-                          actuator_params, actuator_on, actuator_times, actuator_commands, sensor_params, sensor_on, noise,
-                          sensor_times, sensor_values, table, desired_index, every, states_out, legs_out, forces_out,
-                          applied_out, status)
+        closed_loop_batch(
+            constants,
+            loads,
+            controller_constants,
+            controller_loads,
+            control,
+            methods,
+            counts,
+            initial,
+            actuator_params,
+            actuator_on,
+            actuator_times,
+            actuator_commands,
+            sensor_params,
+            sensor_on,
+            noise,
+            sensor_times,
+            sensor_values,
+            table,
+            desired_index,
+            every,
+            states_out,
+            legs_out,
+            forces_out,
+            applied_out,
+            status,
+        )
         acceleration = None
         if names & {"acceleration", "angular_acceleration"}:
             acceleration = np.empty((size, n, 6))
@@ -499,7 +697,7 @@ def simulate_batch(trajectory=None, *, duration=None, platform=None, controller_
     for b in np.flatnonzero(rows < n):  # a shorter run, or one that stopped
         for array in (states_out, legs_out, forces_out, applied_out, acceleration):
             if array is not None and array.shape[1]:
-                array[b, rows[b]:] = np.nan
+                array[b, rows[b] :] = np.nan
     times = np.full((size, n), np.nan)
     for b, r in enumerate(runs):
         times[b, : rows[b]] = np.arange(rows[b]) * every * (r["control_ns"] * 1e-9)
@@ -514,16 +712,27 @@ def simulate_batch(trajectory=None, *, duration=None, platform=None, controller_
                 picked[b, : -(-counts[b] // every)] = table[desired_index[b], : counts[b] : every]
         recorded_desired = unpack_samples(picked)
     ok = status[:, FAULT] == 0
-    return BatchRun(times, rows, *(state_fields.get(k) if k in names else None for k in _STATE_ARRAYS),
-                    acceleration[..., :3] if "acceleration" in names else None,
-                    acceleration[..., 3:] if "angular_acceleration" in names else None,
-                    forces_out if "forces" in names else None, applied_out if "applied" in names else None,
-                    legs_out[..., :6] if "leg_lengths" in names else None, legs_out[..., 6:] if "leg_rates" in names else None,
-                    recorded_desired, ok,
-                    np.where(ok, -1, status[:, FAILED_AT]), _fault_texts(status), status[:, CONTACTS].copy())
+    return BatchRun(
+        times,
+        rows,
+        *(state_fields.get(k) if k in names else None for k in _STATE_ARRAYS),
+        acceleration[..., :3] if "acceleration" in names else None,
+        acceleration[..., 3:] if "angular_acceleration" in names else None,
+        forces_out if "forces" in names else None,
+        applied_out if "applied" in names else None,
+        legs_out[..., :6] if "leg_lengths" in names else None,
+        legs_out[..., 6:] if "leg_rates" in names else None,
+        recorded_desired,
+        ok,
+        np.where(ok, -1, status[:, FAILED_AT]),
+        _fault_texts(status),
+        status[:, CONTACTS].copy(),
+    )
 
 
-def _closed_loop_inputs(b: int, value: dict, plant: Platform, wrench, known, seed, per_run_seed: bool, desired: _Desired) -> dict:
+def _closed_loop_inputs(
+    b: int, value: dict, plant: Platform, wrench, known, seed, per_run_seed: bool, desired: _Desired
+) -> dict:
     """Run b's inputs packed for closed_loop_batch, checked as simulate checks them (ValueError naming the run)."""
     where = f"run {b}"
     try:
@@ -536,8 +745,10 @@ def _closed_loop_inputs(b: int, value: dict, plant: Platform, wrench, known, see
         if not control_period > 0:
             raise ValueError(f"control_period must be positive, got {control_period!r}")
         if value["integrator"] not in _METHODS:
-            raise ValueError(f"integrator: expected one of {', '.join(_METHODS)} (the paper's Euler scheme is not batched), "
-                             f"got {value['integrator']!r}")
+            raise ValueError(
+                f"integrator: expected one of {', '.join(_METHODS)} (the paper's Euler scheme is not batched), "
+                f"got {value['integrator']!r}"
+            )
         sensors = value["sensors"] or SensorConfig()
         if per_run_seed or seed is None:
             seed_of_run = value["seed"]  # the run's own, or None: its sensors' seed
@@ -545,10 +756,18 @@ def _closed_loop_inputs(b: int, value: dict, plant: Platform, wrench, known, see
             seed_of_run = run_seed(seed, b)  # a root: one child per run
         if seed_of_run is None:
             seed_of_run = sensors.seed
-        config, controller, sensor_params = desired.configs(physics_step, value["integrator"], value["force_limit_policy"],
-                                                           value["actuators"] or ActuatorConfig(), value["viscous_friction"],
-                                                           value["coulomb_friction"], value["coulomb_velocity"], sensors,
-                                                           value["kp"], value["kd"])
+        config, controller, sensor_params = desired.configs(
+            physics_step,
+            value["integrator"],
+            value["force_limit_policy"],
+            value["actuators"] or ActuatorConfig(),
+            value["viscous_friction"],
+            value["coulomb_friction"],
+            value["coulomb_velocity"],
+            sensors,
+            value["kp"],
+            value["kd"],
+        )
         if value["wrench_frame"] not in ("base", "platform"):
             raise ValueError(f"wrench_frame {value['wrench_frame']!r}: expected base or platform")
         motion = None
@@ -564,8 +783,10 @@ def _closed_loop_inputs(b: int, value: dict, plant: Platform, wrench, known, see
         constants = packed_constants(plant)
         _check_stroke("initial_state", constants, packed_initial, plant)
         if motion is None:  # the controller holds its hold pose, the start
-            key, motion = ("hold", packed_initial[STATE.position].tobytes() + packed_initial[STATE.rotation].tobytes()), \
-                stationary(packed_initial[STATE.position], packed_initial[STATE.rotation].reshape(3, 3))
+            key, motion = (
+                ("hold", packed_initial[STATE.position].tobytes() + packed_initial[STATE.rotation].tobytes()),
+                stationary(packed_initial[STATE.position], packed_initial[STATE.rotation].reshape(3, 3)),
+            )
         else:
             key = id(trajectory)
     except ValueError as error:
@@ -581,12 +802,24 @@ def _closed_loop_inputs(b: int, value: dict, plant: Platform, wrench, known, see
     if not config.sensors.ideal:
         noise = np.random.default_rng(seed_of_run).standard_normal((count, noise_count(sensor_params)))
     return {
-        "count": count, "control_ns": control_ns, "physics_ns": round(physics_step * 1e9), "control": control,
-        "method": _METHODS[config.integrator], "initial": packed_initial, "constants": constants,
-        "controller_constants": packed_constants(model), "actuators": config.actuators, "sensor_params": sensor_params,
-        "noise": noise, "desired": desired.index(key, motion, control_ns, count),
-        "loads": pack_loads(wrench if on_base else None, None if on_base else wrench, config.viscous_friction,
-                            config.coulomb_friction, config.coulomb_velocity),
+        "count": count,
+        "control_ns": control_ns,
+        "physics_ns": round(physics_step * 1e9),
+        "control": control,
+        "method": _METHODS[config.integrator],
+        "initial": packed_initial,
+        "constants": constants,
+        "controller_constants": packed_constants(model),
+        "actuators": config.actuators,
+        "sensor_params": sensor_params,
+        "noise": noise,
+        "desired": desired.index(key, motion, control_ns, count),
+        "loads": pack_loads(
+            wrench if on_base else None,
+            None if on_base else wrench,
+            config.viscous_friction,
+            config.coulomb_friction,
+            config.coulomb_velocity,
+        ),
         "controller_loads": pack_loads(known),
     }
-

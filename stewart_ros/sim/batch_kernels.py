@@ -28,7 +28,15 @@ from stewart_ros.model.kinematics import legs_into
 from stewart_ros.model.layout import CONTROL, PLATFORM, SENSOR, STATE, STATE_SIZE
 from stewart_ros.sim.actuators import actuator_stages_into
 from stewart_ros.sim.sensors import MEASUREMENT_SIZE, delay_measurement, measure_into
-from stewart_ros.sim.simulation import _AT_LIMIT, _BEYOND, _NONFINITE, _OK, _check_forces, _end_stop_into, _physics_step_or_singular
+from stewart_ros.sim.simulation import (
+    _AT_LIMIT,
+    _BEYOND,
+    _NONFINITE,
+    _OK,
+    _check_forces,
+    _end_stop_into,
+    _physics_step_or_singular,
+)
 
 # A run's status row.
 ROWS, FAULT, FAULT_TIME_NS, FAILED_AT, CONTACTS = range(5)
@@ -38,21 +46,64 @@ LINE_FULL = -1
 
 
 @njit
-def _step(constants, loads, method, actuator_params, actuator_on, actuator_state, actuator_times, actuator_commands,
-          actuator_ring, command, t_ns, h_ns, x, stepped, lengths, rates, stepped_lengths, stepped_rates, at_min, at_max,
-          new_min, new_max, stages, status):
+def _step(
+    constants,
+    loads,
+    method,
+    actuator_params,
+    actuator_on,
+    actuator_state,
+    actuator_times,
+    actuator_commands,
+    actuator_ring,
+    command,
+    t_ns,
+    h_ns,
+    x,
+    stepped,
+    lengths,
+    rates,
+    stepped_lengths,
+    stepped_rates,
+    at_min,
+    at_max,
+    new_min,
+    new_max,
+    stages,
+    status,
+):
     """One physics step of h_ns from t_ns under the held ``command``, as Simulation.step: the actuators,
     the integrator, the end stops. x, lengths, rates and at_min, at_max move on in place; a leg newly
     at a limit counts in status[CONTACTS]. Returns _OK or the fault's status (x then unchanged)."""
     if actuator_on:
-        if not actuator_stages_into(actuator_params, actuator_state, actuator_times, actuator_commands, actuator_ring, t_ns,
-                                    h_ns, command, stages):
+        if not actuator_stages_into(
+            actuator_params,
+            actuator_state,
+            actuator_times,
+            actuator_commands,
+            actuator_ring,
+            t_ns,
+            h_ns,
+            command,
+            stages,
+        ):
             return LINE_FULL
     else:
         for k in range(3):
             stages[k, :] = command
-    result = _physics_step_or_singular(constants, loads, method, x, stages[0], stages[1], stages[2], h_ns * 1e-9, stepped,
-                                       stepped_lengths, stepped_rates)
+    result = _physics_step_or_singular(
+        constants,
+        loads,
+        method,
+        x,
+        stages[0],
+        stages[1],
+        stages[2],
+        h_ns * 1e-9,
+        stepped,
+        stepped_lengths,
+        stepped_rates,
+    )
     if result == _AT_LIMIT:
         result = _end_stop_into(constants, stepped, x, lengths, rates, new_min, new_max)
         if result != _OK:
@@ -90,8 +141,23 @@ def _clamped(forces, limit, reject, command):
 
 
 @njit
-def _rollout_run(b, constants, loads, forces, initial, methods, step_ns, actuator_params, actuator_on, actuator_times,
-                 actuator_commands, every, states_out, lengths_out, status):
+def _rollout_run(
+    b,
+    constants,
+    loads,
+    forces,
+    initial,
+    methods,
+    step_ns,
+    actuator_params,
+    actuator_on,
+    actuator_times,
+    actuator_commands,
+    every,
+    states_out,
+    lengths_out,
+    status,
+):
     """Run b of rollout_batch."""
     x, stepped = initial[b].copy(), np.empty(STATE_SIZE)
     lengths, rates, stepped_lengths, stepped_rates = np.empty(6), np.empty(6), np.empty(6), np.empty(6)
@@ -116,10 +182,32 @@ def _rollout_run(b, constants, loads, forces, initial, methods, step_ns, actuato
         if k == steps:
             break
         _clamped(run_forces[k], limit, False, command)
-        result = _step(constants[b], run_loads[k if run_loads.shape[0] > 1 else 0], methods[b], actuator_params[b],
-                       actuator_on[b], actuator_state, actuator_times[b], actuator_commands[b], ring, command, t_ns, step_ns,
-                       x, stepped, lengths, rates, stepped_lengths, stepped_rates, at_min, at_max, new_min, new_max, stages,
-                       status[b])
+        result = _step(
+            constants[b],
+            run_loads[k if run_loads.shape[0] > 1 else 0],
+            methods[b],
+            actuator_params[b],
+            actuator_on[b],
+            actuator_state,
+            actuator_times[b],
+            actuator_commands[b],
+            ring,
+            command,
+            t_ns,
+            step_ns,
+            x,
+            stepped,
+            lengths,
+            rates,
+            stepped_lengths,
+            stepped_rates,
+            at_min,
+            at_max,
+            new_min,
+            new_max,
+            stages,
+            status[b],
+        )
         t_ns += step_ns
         if result != _OK:
             status[b, FAULT], status[b, FAULT_TIME_NS], status[b, FAILED_AT] = result, t_ns, k
@@ -127,15 +215,44 @@ def _rollout_run(b, constants, loads, forces, initial, methods, step_ns, actuato
 
 
 @njit(parallel=True)
-def rollout_batch(constants, loads, forces, initial, methods, step_ns, actuator_params, actuator_on, actuator_times,
-                  actuator_commands, every, states_out, lengths_out, status):
+def rollout_batch(
+    constants,
+    loads,
+    forces,
+    initial,
+    methods,
+    step_ns,
+    actuator_params,
+    actuator_on,
+    actuator_times,
+    actuator_commands,
+    every,
+    states_out,
+    lengths_out,
+    status,
+):
     """Open loop: run b from initial[b] under forces[b] (or forces[0]; (T, 6), N, each held over a step of
     step_ns, clamped to max_force) and loads[b] (or the first run's; (1 or T, LOADS_SIZE)), as a Simulation
     stepped by hand with set_command and step. Records every ``every``-th state from step 0 (states_out
     (B, rows, STATE_SIZE) and lengths_out (B, rows, 6); a second axis of 0 records none)."""
     for b in prange(initial.shape[0]):  # prange's index is unsigned, and uint64 with int64 would make a float
-        _rollout_run(np.int64(b), constants, loads, forces, initial, methods, step_ns, actuator_params, actuator_on, actuator_times,
-                     actuator_commands, every, states_out, lengths_out, status)
+        _rollout_run(
+            np.int64(b),
+            constants,
+            loads,
+            forces,
+            initial,
+            methods,
+            step_ns,
+            actuator_params,
+            actuator_on,
+            actuator_times,
+            actuator_commands,
+            every,
+            states_out,
+            lengths_out,
+            status,
+        )
 
 
 @njit
@@ -152,10 +269,34 @@ def _command_of(constants, loads, desired, measured, kp, kd, forces):
 
 
 @njit
-def _closed_loop_run(b, constants, loads, controller_constants, controller_loads, control, methods, counts, initial,
-                     actuator_params, actuator_on, actuator_times, actuator_commands, sensor_params, sensor_on, noise,
-                     sensor_times, sensor_values, desired, desired_index, every, states_out, legs_out, forces_out,
-                     applied_out, status):
+def _closed_loop_run(
+    b,
+    constants,
+    loads,
+    controller_constants,
+    controller_loads,
+    control,
+    methods,
+    counts,
+    initial,
+    actuator_params,
+    actuator_on,
+    actuator_times,
+    actuator_commands,
+    sensor_params,
+    sensor_on,
+    noise,
+    sensor_times,
+    sensor_values,
+    desired,
+    desired_index,
+    every,
+    states_out,
+    legs_out,
+    forces_out,
+    applied_out,
+    status,
+):
     """Run b of closed_loop_batch: stewart_ros.simulate's loop."""
     x, stepped = initial[b].copy(), np.empty(STATE_SIZE)
     lengths, rates, stepped_lengths, stepped_rates = np.empty(6), np.empty(6), np.empty(6), np.empty(6)
@@ -186,8 +327,9 @@ def _closed_loop_run(b, constants, loads, controller_constants, controller_loads
             status[b, ROWS] = row + 1
         if sensor_on[b]:
             measure_into(sensor_params[b], noise[b, k], x, lengths, rates, measurement)
-            if not delay_measurement(sensor_delay_ns, t_ns, measurement, sensor_times[b], sensor_values[b], sensor_ring,
-                                     measured):
+            if not delay_measurement(
+                sensor_delay_ns, t_ns, measurement, sensor_times[b], sensor_values[b], sensor_ring, measured
+            ):
                 status[b, FAULT] = LINE_FULL
                 return
             state = measured[:STATE_SIZE]
@@ -206,9 +348,32 @@ def _closed_loop_run(b, constants, loads, controller_constants, controller_loads
         end = t_ns + control_ns
         while t_ns < end:
             h_ns = min(physics_ns, end - t_ns)
-            result = _step(plant, loads[b], methods[b], actuator_params[b], actuator_on[b], actuator_state, actuator_times[b],
-                           actuator_commands[b], actuator_ring, command, t_ns, h_ns, x, stepped, lengths, rates,
-                           stepped_lengths, stepped_rates, at_min, at_max, new_min, new_max, stages, status[b])
+            result = _step(
+                plant,
+                loads[b],
+                methods[b],
+                actuator_params[b],
+                actuator_on[b],
+                actuator_state,
+                actuator_times[b],
+                actuator_commands[b],
+                actuator_ring,
+                command,
+                t_ns,
+                h_ns,
+                x,
+                stepped,
+                lengths,
+                rates,
+                stepped_lengths,
+                stepped_rates,
+                at_min,
+                at_max,
+                new_min,
+                new_max,
+                stages,
+                status[b],
+            )
             t_ns += h_ns
             if result != _OK:
                 status[b, FAULT], status[b, FAULT_TIME_NS], status[b, FAILED_AT] = result, t_ns, k
@@ -216,10 +381,33 @@ def _closed_loop_run(b, constants, loads, controller_constants, controller_loads
 
 
 @njit(parallel=True)
-def closed_loop_batch(constants, loads, controller_constants, controller_loads, control, methods, counts, initial,
-                      actuator_params, actuator_on, actuator_times, actuator_commands, sensor_params, sensor_on, noise,
-                      sensor_times, sensor_values, desired, desired_index, every, states_out, legs_out, forces_out,
-                      applied_out, status):
+def closed_loop_batch(
+    constants,
+    loads,
+    controller_constants,
+    controller_loads,
+    control,
+    methods,
+    counts,
+    initial,
+    actuator_params,
+    actuator_on,
+    actuator_times,
+    actuator_commands,
+    sensor_params,
+    sensor_on,
+    noise,
+    sensor_times,
+    sensor_values,
+    desired,
+    desired_index,
+    every,
+    states_out,
+    legs_out,
+    forces_out,
+    applied_out,
+    status,
+):
     """Closed loop: run b for counts[b] control periods from initial[b], the computed-torque controller
     (its model controller_constants[b] and known wrench controller_loads[b]; gains, periods and the
     force-limit policy control[b], layout.CONTROL) following desired[desired_index[b]] (the packed
@@ -229,11 +417,34 @@ def closed_loop_batch(constants, loads, controller_constants, controller_loads, 
     ``every``-th period's state, leg lengths and rates (legs_out (B, rows, 12)), commanded forces and the
     command held (after the clamp), as stewart_ros.simulate's rows."""
     for b in prange(initial.shape[0]):
-        _closed_loop_run(np.int64(b), constants, loads, controller_constants, controller_loads, control, methods, counts, initial,
-                         actuator_params, actuator_on, actuator_times, actuator_commands, sensor_params, sensor_on, noise,
-                         sensor_times, sensor_values, desired, desired_index, every, states_out, legs_out, forces_out,
-                         applied_out, status)
-
+        _closed_loop_run(
+            np.int64(b),
+            constants,
+            loads,
+            controller_constants,
+            controller_loads,
+            control,
+            methods,
+            counts,
+            initial,
+            actuator_params,
+            actuator_on,
+            actuator_times,
+            actuator_commands,
+            sensor_params,
+            sensor_on,
+            noise,
+            sensor_times,
+            sensor_values,
+            desired,
+            desired_index,
+            every,
+            states_out,
+            legs_out,
+            forces_out,
+            applied_out,
+            status,
+        )
 
 
 @njit(parallel=True)
@@ -245,5 +456,17 @@ def accelerations_batch(constants, loads, states, applied, rows, out):
         for j in range(rows[b]):
             x = states[b, j]
             p, R = x[STATE.position], np.ascontiguousarray(x[STATE.rotation]).reshape((3, 3))
-            acceleration_into(constants[b], loads[b], p, R, x[STATE.velocity], x[STATE.angular_velocity], applied[b, j],
-                              M, C, G, J, out[b, j])
+            acceleration_into(
+                constants[b],
+                loads[b],
+                p,
+                R,
+                x[STATE.velocity],
+                x[STATE.angular_velocity],
+                applied[b, j],
+                M,
+                C,
+                G,
+                J,
+                out[b, j],
+            )

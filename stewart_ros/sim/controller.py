@@ -67,27 +67,45 @@ def check_poses(platform: Platform, positions, rotations, max_condition: float, 
     positions = np.ascontiguousarray(np.reshape(positions, (-1, 3)), dtype=float)
     rotations = np.ascontiguousarray(np.reshape(rotations, (-1, 3, 3)), dtype=float)
     info = np.empty(2)
-    k = first_pose_outside(packed_constants(platform), positions, rotations, platform.min_leg_length,
-                           platform.max_leg_length, float(max_condition), info)  # fmt: skip
+    k = first_pose_outside(
+        packed_constants(platform),
+        positions,
+        rotations,
+        platform.min_leg_length,
+        platform.max_leg_length,
+        float(max_condition),
+        info,
+    )
     if k < 0:
         return
     if info[0] >= 0:
-        raise Rejected(f"{where(k)}: leg_{int(info[0]) + 1} length {info[1]:.5f} m is outside the stroke limits "
-                       f"[{platform.min_leg_length}, {platform.max_leg_length}]")  # fmt: skip
+        raise Rejected(
+            f"{where(k)}: leg_{int(info[0]) + 1} length {info[1]:.5f} m is outside the stroke limits "
+            f"[{platform.min_leg_length}, {platform.max_leg_length}]"
+        )
     raise Rejected(f"{where(k)}: near a singularity, cond(J) = {info[1]:.4g} > {max_condition:g}")
 
 
-def prepare_trajectory(platform: Platform, times, positions, rotations, velocities=None, angular_velocities=None,
-                       accelerations=None, angular_accelerations=None,
-                       max_condition: float = 500.0) -> SampledTrajectory:  # fmt: skip
+def prepare_trajectory(
+    platform: Platform,
+    times,
+    positions,
+    rotations,
+    velocities=None,
+    angular_velocities=None,
+    accelerations=None,
+    angular_accelerations=None,
+    max_condition: float = 500.0,
+) -> SampledTrajectory:
     """The SampledTrajectory of the given points (times in s from its start), or Rejected: a point,
     or the interpolated path between points, outside the stroke limits or near a singularity. The
     interpolant between two acceptable points can pass a singular pose (a turn from 80 to 100 deg about
     z passes 90 deg), so the path is also checked on a grid of PATH_CHECK_STEP where the points are
     sparser. Pure: safe to call beside a running control loop (it takes no lock and changes nothing)."""
     try:
-        trajectory = SampledTrajectory(times, positions, rotations, velocities, angular_velocities, accelerations,
-                                       angular_accelerations)  # fmt: skip
+        trajectory = SampledTrajectory(
+            times, positions, rotations, velocities, angular_velocities, accelerations, angular_accelerations
+        )
     except ValueError as error:
         raise Rejected(str(error)) from None
     check_poses(platform, trajectory.positions, trajectory.rotations, max_condition, lambda k: f"point {k}")
@@ -97,7 +115,9 @@ def prepare_trajectory(platform: Platform, times, positions, rotations, velociti
     if count >= len(times):  # points as dense as the grid are the check
         grid = np.linspace(times[0], times[-1], count + 1)
         sample = trajectory(grid)
-        check_poses(platform, sample.position, sample.rotation, max_condition, lambda k: f"the path at t = {grid[k]:.4f} s")
+        check_poses(
+            platform, sample.position, sample.rotation, max_condition, lambda k: f"the path at t = {grid[k]:.4f} s"
+        )
     return trajectory
 
 
@@ -127,8 +147,14 @@ class Controller:
     When time goes back (a restarted simulation, a looped bag) it holds the pose it was tracking and
     forgets setpoints. ``log(level, message)`` hears what a node would log."""
 
-    def __init__(self, platform: Platform, config: ControllerConfig | None = None, hold_position=None,
-                 hold_rotation=None, log: Callable[[str, str], None] = _no_log):  # fmt: skip
+    def __init__(
+        self,
+        platform: Platform,
+        config: ControllerConfig | None = None,
+        hold_position=None,
+        hold_rotation=None,
+        log: Callable[[str, str], None] = _no_log,
+    ):
         self.platform = platform
         self.config = config or ControllerConfig()
         self.log = log
@@ -150,8 +176,15 @@ class Controller:
         self.forces = np.zeros(6)  # N, of the last update that gave a command
         self.used_feedback = False  # whether the last command used a measured state
         self.errors = (0.0, 0.0)  # mm, deg: tracking error at the last update with a measured state
-        self.counts = dict(commands_published=0, trajectories_received=0, trajectories_rejected=0,
-                           setpoints_received=0, setpoints_rejected=0, states_rejected=0, commands_withheld=0)  # fmt: skip
+        self.counts = dict(
+            commands_published=0,
+            trajectories_received=0,
+            trajectories_rejected=0,
+            setpoints_received=0,
+            setpoints_rejected=0,
+            states_rejected=0,
+            commands_withheld=0,
+        )
         self.last_error = ""
         self._error = np.zeros(6)  # x_d (-) x of the last command with feedback, m and rad
 
@@ -175,8 +208,9 @@ class Controller:
 
     def prepare(self, times, positions, rotations, *derivatives) -> SampledTrajectory:
         """prepare_trajectory with this controller's platform and limits (may run in another thread)."""
-        return prepare_trajectory(self.platform, times, positions, rotations, *derivatives,
-                                  max_condition=self.config.max_jacobian_condition)  # fmt: skip
+        return prepare_trajectory(
+            self.platform, times, positions, rotations, *derivatives, max_condition=self.config.max_jacobian_condition
+        )
 
     def set_trajectory(self, trajectory: SampledTrajectory, start_ns: int) -> None:
         """Follow a prepared trajectory from start_ns on (its time 0 there)."""
@@ -185,8 +219,9 @@ class Controller:
 
     def refuse(self, kind: str, reason: str) -> None:
         """Count refused input of a kind ("trajectory", "setpoint", "state") and keep the reason."""
-        self.counts[{"trajectory": "trajectories_rejected", "setpoint": "setpoints_rejected",
-                     "state": "states_rejected"}[kind]] += 1  # fmt: skip
+        self.counts[
+            {"trajectory": "trajectories_rejected", "setpoint": "setpoints_rejected", "state": "states_rejected"}[kind]
+        ] += 1
         self.last_error = f"{kind} rejected: {reason}"
         self.log("warning", self.last_error)
 
@@ -194,8 +229,13 @@ class Controller:
         """A desired pose at t_ns of a setpoint stream; Rejected (and counted) outside the workspace,
         near a singularity, or not later than the last setpoint."""
         try:
-            check_poses(self.platform, np.asarray(position)[None], np.asarray(rotation)[None],
-                        self.config.max_jacobian_condition, lambda k: "the pose")  # fmt: skip
+            check_poses(
+                self.platform,
+                np.asarray(position)[None],
+                np.asarray(rotation)[None],
+                self.config.max_jacobian_condition,
+                lambda k: "the pose",
+            )
             self.setpoints.add(t_ns * 1e-9, position, rotation)
         except ValueError as error:
             self.refuse("setpoint", str(error))
@@ -213,9 +253,14 @@ class Controller:
     def check_state(self, x: np.ndarray) -> None:
         """check_pose and check_twist at once for a packed state (layout.STATE), compiled: what a 1 kHz
         controller does for every state."""
-        code = _state_outside(self._constants, x, self.platform.min_leg_length - STATE_LENGTH_MARGIN,
-                              self.platform.max_leg_length + STATE_LENGTH_MARGIN, self.config.max_state_speed,
-                              self.config.max_state_angular_speed)  # fmt: skip
+        code = _state_outside(
+            self._constants,
+            x,
+            self.platform.min_leg_length - STATE_LENGTH_MARGIN,
+            self.platform.max_leg_length + STATE_LENGTH_MARGIN,
+            self.config.max_state_speed,
+            self.config.max_state_angular_speed,
+        )
         if code == 1:
             self.check_pose(x[STATE.position], x[STATE.rotation].reshape(3, 3))  # refuses with the reason
         elif code == 2:
@@ -225,10 +270,15 @@ class Controller:
         """A measured pose the mechanism can be in: legs within the stroke limits (+-
         STATE_LENGTH_MARGIN); else Rejected (and counted)."""
         legs = inverse_kinematics(self.platform, position, rotation)
-        low, high = self.platform.min_leg_length - STATE_LENGTH_MARGIN, self.platform.max_leg_length + STATE_LENGTH_MARGIN
+        low, high = (
+            self.platform.min_leg_length - STATE_LENGTH_MARGIN,
+            self.platform.max_leg_length + STATE_LENGTH_MARGIN,
+        )
         if not (np.all(legs.lengths >= low) and np.all(legs.lengths <= high)):
-            reason = (f"measured pose with leg lengths {np.round(legs.lengths, 4).tolist()} m, beyond the stroke limits "
-                      f"by more than {STATE_LENGTH_MARGIN} m")  # fmt: skip
+            reason = (
+                f"measured pose with leg lengths {np.round(legs.lengths, 4).tolist()} m, beyond the stroke limits "
+                f"by more than {STATE_LENGTH_MARGIN} m"
+            )
             self.refuse("state", reason)
             raise Rejected(reason)
 
@@ -237,16 +287,21 @@ class Controller:
         (and counted)."""
         speed, turn = float(np.linalg.norm(velocity)), float(np.linalg.norm(angular_velocity))
         if not (speed <= self.config.max_state_speed and turn <= self.config.max_state_angular_speed):
-            reason = (f"measured twist of {speed:.4g} m/s, {turn:.4g} rad/s, beyond max_state_speed "
-                      f"{self.config.max_state_speed:g} m/s or max_state_angular_speed {self.config.max_state_angular_speed:g} rad/s")
+            reason = (
+                f"measured twist of {speed:.4g} m/s, {turn:.4g} rad/s, beyond max_state_speed "
+                f"{self.config.max_state_speed:g} m/s or max_state_angular_speed {self.config.max_state_angular_speed:g} rad/s"
+            )
             self.refuse("state", reason)
             raise Rejected(reason)
 
     # -- the command ---------------------------------------------------------------------------
 
     def _time_jumped_back(self, t_ns: int) -> None:
-        self.log("warning", f"time jumped back to {t_ns * 1e-9:.3f} s: holding the current desired pose, "
-                            "forgetting setpoints and measurements")  # fmt: skip
+        self.log(
+            "warning",
+            f"time jumped back to {t_ns * 1e-9:.3f} s: holding the current desired pose, "
+            "forgetting setpoints and measurements",
+        )
         if self.mode != "setpoint":
             self.motion.sample_into((self.last_time_ns - self.motion_start_ns) * 1e-9, self.desired)
             pose = (self.desired[SAMPLE.position].copy(), self.desired[SAMPLE.rotation].reshape(3, 3).copy())
@@ -290,18 +345,25 @@ class Controller:
         self.used_feedback = config.feedback and measured is not None
         try:
             if self.used_feedback:
-                finite = computed_torque_into(self._constants, self._loads, desired, measured, config.kp, config.kd,
-                                              self.forces, self._error)  # fmt: skip
+                finite = computed_torque_into(
+                    self._constants, self._loads, desired, measured, config.kp, config.kd, self.forces, self._error
+                )
                 e = self._error
-                self.errors = (math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]) * 1e3,
-                               math.degrees(math.sqrt(e[3] * e[3] + e[4] * e[4] + e[5] * e[5])))  # fmt: skip
+                self.errors = (
+                    math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]) * 1e3,
+                    math.degrees(math.sqrt(e[3] * e[3] + e[4] * e[4] + e[5] * e[5])),
+                )
             else:
-                finite = computed_torque_into(self._constants, self._loads, desired, desired, 0.0, 0.0, self.forces, self._error)
+                finite = computed_torque_into(
+                    self._constants, self._loads, desired, desired, 0.0, 0.0, self.forces, self._error
+                )
         except np.linalg.LinAlgError:  # J singular at the measured state
             finite = False
         if not finite:
             self.counts["commands_withheld"] += 1
-            self.last_error = f"no finite forces at t = {t_ns * 1e-9:.6f} s (a singular measured state?); nothing published"
+            self.last_error = (
+                f"no finite forces at t = {t_ns * 1e-9:.6f} s (a singular measured state?); nothing published"
+            )
             self.log("error", self.last_error)
             return False
         self.counts["commands_published"] += 1
@@ -311,8 +373,14 @@ class Controller:
 
     def status(self, feedback_missing: bool, recent_rejections: int) -> tuple[str, str, dict]:
         """(level, message, values) as msg_docs lists them for the inverse-dynamics node."""
-        values = dict(self.counts, mode=self.mode, feedback=self.config.feedback, last_error=self.last_error,
-                      position_error_mm=f"{self.errors[0]:.6f}", orientation_error_deg=f"{self.errors[1]:.6f}")  # fmt: skip
+        values = dict(
+            self.counts,
+            mode=self.mode,
+            feedback=self.config.feedback,
+            last_error=self.last_error,
+            position_error_mm=f"{self.errors[0]:.6f}",
+            orientation_error_deg=f"{self.errors[1]:.6f}",
+        )
         if feedback_missing:
             return "WARN", "no recent measured state: feed-forward only", values
         if recent_rejections:
@@ -321,5 +389,7 @@ class Controller:
 
     def rejections(self) -> int:
         """Everything refused or withheld so far (the node reports recent ones as WARN)."""
-        return sum(self.counts[k] for k in ("trajectories_rejected", "setpoints_rejected", "states_rejected",
-                                            "commands_withheld"))  # fmt: skip
+        return sum(
+            self.counts[k]
+            for k in ("trajectories_rejected", "setpoints_rejected", "states_rejected", "commands_withheld")
+        )

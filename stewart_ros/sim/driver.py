@@ -101,9 +101,19 @@ class Driver:
     command or an in-process control period advances; ``physics_step_ns``: a realtime step under an
     external controller."""
 
-    def __init__(self, simulation: Simulation, *, realtime: bool, control_ns: int, physics_step_ns: int,
-                 loop: ClosedLoop | None = None, resend_period: float = 0.2, wait_for_motion: bool = False,
-                 pacing: Pacing | None = None, timer: StepTimer | None = None):  # fmt: skip
+    def __init__(
+        self,
+        simulation: Simulation,
+        *,
+        realtime: bool,
+        control_ns: int,
+        physics_step_ns: int,
+        loop: ClosedLoop | None = None,
+        resend_period: float = 0.2,
+        wait_for_motion: bool = False,
+        pacing: Pacing | None = None,
+        timer: StepTimer | None = None,
+    ):
         self.simulation, self.loop = simulation, loop
         self.realtime = realtime
         self.control_ns, self.physics_step_ns = int(control_ns), int(physics_step_ns)

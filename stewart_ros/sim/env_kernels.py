@@ -22,7 +22,16 @@ from numba import prange
 from stewart_ros.model.jit import njit
 from stewart_ros.model.layout import CONTROL, PLATFORM, SAMPLE, SENSOR, STATE, STATE_SIZE, _laid_out
 from stewart_ros.model.rotations import log_so3_into
-from stewart_ros.sim.batch_kernels import CONTACTS, FAILED_AT, FAULT, FAULT_TIME_NS, LINE_FULL, _clamped, _command_of, _step
+from stewart_ros.sim.batch_kernels import (
+    CONTACTS,
+    FAILED_AT,
+    FAULT,
+    FAULT_TIME_NS,
+    LINE_FULL,
+    _clamped,
+    _command_of,
+    _step,
+)
 from stewart_ros.sim.sensors import MEASUREMENT_SIZE, delay_measurement, measure_into
 from stewart_ros.sim.simulation import _OK
 
@@ -46,10 +55,19 @@ class ObservationLayout(NamedTuple):
     reference_angular_acceleration: slice  # (3,) rad/s^2
 
 
-OBSERVATION, OBSERVATION_SIZE = _laid_out(ObservationLayout, position_error=3, orientation_error=3, velocity=3,
-                                          angular_velocity=3, leg_lengths=6, leg_rates=6, reference_velocity=3,
-                                          reference_angular_velocity=3, reference_acceleration=3,
-                                          reference_angular_acceleration=3)
+OBSERVATION, OBSERVATION_SIZE = _laid_out(
+    ObservationLayout,
+    position_error=3,
+    orientation_error=3,
+    velocity=3,
+    angular_velocity=3,
+    leg_lengths=6,
+    leg_rates=6,
+    reference_velocity=3,
+    reference_angular_velocity=3,
+    reference_acceleration=3,
+    reference_angular_acceleration=3,
+)
 # A measurement (sensors.MEASUREMENT_SIZE): the state, then the leg lengths, then the leg rates.
 _LENGTHS, _RATES = STATE_SIZE, STATE_SIZE + 6
 
@@ -90,8 +108,15 @@ def _observe(b, measured, desired, row, controller_constants, controller_loads, 
     terms[b, POSITION_ERROR] = np.sqrt(position_error)
     terms[b, ORIENTATION_ERROR] = np.sqrt(orientation_error)
     answer = np.empty(6)
-    if _command_of(controller_constants[b], controller_loads[b], sample, m[:STATE_SIZE], control[b, CONTROL.kp],
-                   control[b, CONTROL.kd], answer):
+    if _command_of(
+        controller_constants[b],
+        controller_loads[b],
+        sample,
+        m[:STATE_SIZE],
+        control[b, CONTROL.kp],
+        control[b, CONTROL.kd],
+        answer,
+    ):
         feedback[b] = answer
 
 
@@ -105,15 +130,54 @@ def _measure(b, x, legs, sensor_params, sensor_on, noise, j, t_ns, sensor_times,
         return True
     taken = np.empty(MEASUREMENT_SIZE)
     measure_into(sensor_params[b], noise[b, j], x[b], legs[b, :6], legs[b, 6:], taken)
-    return delay_measurement(int(sensor_params[b, SENSOR.delay_ns]), t_ns, taken, sensor_times[b], sensor_values[b],
-                             sensor_ring[b], measured[b])
+    return delay_measurement(
+        int(sensor_params[b, SENSOR.delay_ns]),
+        t_ns,
+        taken,
+        sensor_times[b],
+        sensor_values[b],
+        sensor_ring[b],
+        measured[b],
+    )
 
 
 @njit
-def _step_env(b, constants, loads, controller_constants, controller_loads, control, methods, actuator_params, actuator_on,
-              actuator_state, actuator_times, actuator_commands, actuator_ring, sensor_params, sensor_on, sensor_times,
-              sensor_values, sensor_ring, x, legs, limits, clock, status, measured, feedback, command, desired, rows, forces,
-              residual, periods, noise, observation, terms):
+def _step_env(
+    b,
+    constants,
+    loads,
+    controller_constants,
+    controller_loads,
+    control,
+    methods,
+    actuator_params,
+    actuator_on,
+    actuator_state,
+    actuator_times,
+    actuator_commands,
+    actuator_ring,
+    sensor_params,
+    sensor_on,
+    sensor_times,
+    sensor_values,
+    sensor_ring,
+    x,
+    legs,
+    limits,
+    clock,
+    status,
+    measured,
+    feedback,
+    command,
+    desired,
+    rows,
+    forces,
+    residual,
+    periods,
+    noise,
+    observation,
+    terms,
+):
     """Environment b of step_envs."""
     plant = constants[b]
     limit = plant[PLATFORM.max_force]
@@ -132,8 +196,15 @@ def _step_env(b, constants, loads, controller_constants, controller_loads, contr
             break
         if j > 0 and residual[b]:  # the first period's forces were computed with the observation
             answer = np.empty(6)
-            if _command_of(controller_constants[b], controller_loads[b], desired[b, rows[b]], measured[b, :STATE_SIZE],
-                           control[b, CONTROL.kp], control[b, CONTROL.kd], answer):
+            if _command_of(
+                controller_constants[b],
+                controller_loads[b],
+                desired[b, rows[b]],
+                measured[b, :STATE_SIZE],
+                control[b, CONTROL.kp],
+                control[b, CONTROL.kd],
+                answer,
+            ):
                 feedback[b] = answer
         for i in range(6):
             wanted[i] = forces[b, i] + feedback[b, i] if residual[b] else forces[b, i]
@@ -144,9 +215,32 @@ def _step_env(b, constants, loads, controller_constants, controller_loads, contr
         end = t_ns + control_ns
         while t_ns < end:
             h_ns = min(physics_ns, end - t_ns)
-            result = _step(plant, loads[b], methods[b], actuator_params[b], actuator_on[b], actuator_state[b],
-                           actuator_times[b], actuator_commands[b], actuator_ring[b], command[b], t_ns, h_ns, x[b], stepped,
-                           lengths, rates, stepped_lengths, stepped_rates, at_min, at_max, new_min, new_max, stages, status[b])
+            result = _step(
+                plant,
+                loads[b],
+                methods[b],
+                actuator_params[b],
+                actuator_on[b],
+                actuator_state[b],
+                actuator_times[b],
+                actuator_commands[b],
+                actuator_ring[b],
+                command[b],
+                t_ns,
+                h_ns,
+                x[b],
+                stepped,
+                lengths,
+                rates,
+                stepped_lengths,
+                stepped_rates,
+                at_min,
+                at_max,
+                new_min,
+                new_max,
+                stages,
+                status[b],
+            )
             t_ns += h_ns
             if result != _OK:
                 status[b, FAULT], status[b, FAULT_TIME_NS], status[b, FAILED_AT] = result, t_ns, rows[b]
@@ -155,15 +249,19 @@ def _step_env(b, constants, loads, controller_constants, controller_loads, contr
         if status[b, FAULT] != 0:
             break
         rows[b] += 1
-        if not _measure(b, x, legs, sensor_params, sensor_on, noise, j, t_ns, sensor_times, sensor_values, sensor_ring,
-                        measured):
+        if not _measure(
+            b, x, legs, sensor_params, sensor_on, noise, j, t_ns, sensor_times, sensor_values, sensor_ring, measured
+        ):
             status[b, FAULT] = LINE_FULL
             return
-    if count == OBSERVE and not _measure(b, x, legs, sensor_params, sensor_on, noise, 0, clock[b], sensor_times,
-                                         sensor_values, sensor_ring, measured):
+    if count == OBSERVE and not _measure(
+        b, x, legs, sensor_params, sensor_on, noise, 0, clock[b], sensor_times, sensor_values, sensor_ring, measured
+    ):
         status[b, FAULT] = LINE_FULL
         return
-    _observe(b, measured, desired, rows[b], controller_constants, controller_loads, control, feedback, observation, terms)
+    _observe(
+        b, measured, desired, rows[b], controller_constants, controller_loads, control, feedback, observation, terms
+    )
     terms[b, EFFORT] = effort / count if count > 0 else 0.0
     at_stop = status[b, CONTACTS] > contacts
     for i in range(6):
@@ -172,10 +270,41 @@ def _step_env(b, constants, loads, controller_constants, controller_loads, contr
 
 
 @njit(parallel=True)
-def step_envs(constants, loads, controller_constants, controller_loads, control, methods, actuator_params, actuator_on,
-              actuator_state, actuator_times, actuator_commands, actuator_ring, sensor_params, sensor_on, sensor_times,
-              sensor_values, sensor_ring, x, legs, limits, clock, status, measured, feedback, command, desired, rows, forces,
-              residual, periods, noise, observation, terms):
+def step_envs(
+    constants,
+    loads,
+    controller_constants,
+    controller_loads,
+    control,
+    methods,
+    actuator_params,
+    actuator_on,
+    actuator_state,
+    actuator_times,
+    actuator_commands,
+    actuator_ring,
+    sensor_params,
+    sensor_on,
+    sensor_times,
+    sensor_values,
+    sensor_ring,
+    x,
+    legs,
+    limits,
+    clock,
+    status,
+    measured,
+    feedback,
+    command,
+    desired,
+    rows,
+    forces,
+    residual,
+    periods,
+    noise,
+    observation,
+    terms,
+):
     """Step environment b by periods[b] control periods under forces[b] (N, held; plus feedback[b], the
     computed-torque forces, where residual[b]), or only measure and observe it (periods[b] == OBSERVE,
     after a reset), or leave it (SKIP).
@@ -191,23 +320,118 @@ def step_envs(constants, loads, controller_constants, controller_loads, control,
     measurement. Out: observation (N, OBSERVATION_SIZE) and terms (N, TERMS_SIZE)."""
     for b in prange(x.shape[0]):
         if periods[b] != SKIP:
-            _step_env(np.int64(b), constants, loads, controller_constants, controller_loads, control, methods, actuator_params,
-                      actuator_on, actuator_state, actuator_times, actuator_commands, actuator_ring, sensor_params, sensor_on,
-                      sensor_times, sensor_values, sensor_ring, x, legs, limits, clock, status, measured, feedback, command,
-                      desired, rows, forces, residual, periods, noise, observation, terms)
+            _step_env(
+                np.int64(b),
+                constants,
+                loads,
+                controller_constants,
+                controller_loads,
+                control,
+                methods,
+                actuator_params,
+                actuator_on,
+                actuator_state,
+                actuator_times,
+                actuator_commands,
+                actuator_ring,
+                sensor_params,
+                sensor_on,
+                sensor_times,
+                sensor_values,
+                sensor_ring,
+                x,
+                legs,
+                limits,
+                clock,
+                status,
+                measured,
+                feedback,
+                command,
+                desired,
+                rows,
+                forces,
+                residual,
+                periods,
+                noise,
+                observation,
+                terms,
+            )
 
 
 @njit
-def step_envs_serial(constants, loads, controller_constants, controller_loads, control, methods, actuator_params, actuator_on,
-                     actuator_state, actuator_times, actuator_commands, actuator_ring, sensor_params, sensor_on, sensor_times,
-                     sensor_values, sensor_ring, x, legs, limits, clock, status, measured, feedback, command, desired, rows,
-                     forces, residual, periods, noise, observation, terms):
+def step_envs_serial(
+    constants,
+    loads,
+    controller_constants,
+    controller_loads,
+    control,
+    methods,
+    actuator_params,
+    actuator_on,
+    actuator_state,
+    actuator_times,
+    actuator_commands,
+    actuator_ring,
+    sensor_params,
+    sensor_on,
+    sensor_times,
+    sensor_values,
+    sensor_ring,
+    x,
+    legs,
+    limits,
+    clock,
+    status,
+    measured,
+    feedback,
+    command,
+    desired,
+    rows,
+    forces,
+    residual,
+    periods,
+    noise,
+    observation,
+    terms,
+):
     """step_envs on the calling thread: the same numbers. A step of a few hundred environments is a few
     ms of work, which a parallel region's start costs as much as on a loaded machine (its threads wait
     for a core)."""
     for b in range(x.shape[0]):
         if periods[b] != SKIP:
-            _step_env(np.int64(b), constants, loads, controller_constants, controller_loads, control, methods, actuator_params,
-                      actuator_on, actuator_state, actuator_times, actuator_commands, actuator_ring, sensor_params, sensor_on,
-                      sensor_times, sensor_values, sensor_ring, x, legs, limits, clock, status, measured, feedback, command,
-                      desired, rows, forces, residual, periods, noise, observation, terms)
+            _step_env(
+                np.int64(b),
+                constants,
+                loads,
+                controller_constants,
+                controller_loads,
+                control,
+                methods,
+                actuator_params,
+                actuator_on,
+                actuator_state,
+                actuator_times,
+                actuator_commands,
+                actuator_ring,
+                sensor_params,
+                sensor_on,
+                sensor_times,
+                sensor_values,
+                sensor_ring,
+                x,
+                legs,
+                limits,
+                clock,
+                status,
+                measured,
+                feedback,
+                command,
+                desired,
+                rows,
+                forces,
+                residual,
+                periods,
+                noise,
+                observation,
+                terms,
+            )

@@ -39,19 +39,40 @@ class SensorConfig:
     delay: float = 0.0  # s
 
     def __post_init__(self):
-        for name in ("length_noise", "length_quantum", "rate_noise", "position_noise", "orientation_noise",
-                     "velocity_noise", "angular_velocity_noise", "delay"):  # fmt: skip
+        for name in (
+            "length_noise",
+            "length_quantum",
+            "rate_noise",
+            "position_noise",
+            "orientation_noise",
+            "velocity_noise",
+            "angular_velocity_noise",
+            "delay",
+        ):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"{name} must be finite and not negative, got {value!r}")
         if len(self.length_bias) not in (0, 6) or not all(math.isfinite(v) for v in self.length_bias):
-            raise ValueError(f"length_bias must be empty or 6 finite lengths, got {[float(v) for v in self.length_bias]!r}")
+            raise ValueError(
+                f"length_bias must be empty or 6 finite lengths, got {[float(v) for v in self.length_bias]!r}"
+            )
 
     @property
     def ideal(self) -> bool:
         """The measurement is the true state."""
-        return not any((self.length_noise, self.length_bias, self.length_quantum, self.rate_noise, self.position_noise,
-                        self.orientation_noise, self.velocity_noise, self.angular_velocity_noise, self.delay))  # fmt: skip
+        return not any(
+            (
+                self.length_noise,
+                self.length_bias,
+                self.length_quantum,
+                self.rate_noise,
+                self.position_noise,
+                self.orientation_noise,
+                self.velocity_noise,
+                self.angular_velocity_noise,
+                self.delay,
+            )
+        )
 
 
 # A measurement, packed: the state as the pose and twist sensor reads it (layout.STATE), then the leg
@@ -65,8 +86,15 @@ def pack_sensors(config: SensorConfig, out: np.ndarray | None = None) -> np.ndar
     """The sensor parameters (layout.SENSOR) as the kernels take them (no bias: zeros)."""
     out = np.empty(SENSOR_SIZE) if out is None else out
     out[SENSOR.delay_ns] = round(config.delay * 1e9)
-    for name in ("position_noise", "orientation_noise", "velocity_noise", "angular_velocity_noise", "length_noise",
-                 "length_quantum", "rate_noise"):
+    for name in (
+        "position_noise",
+        "orientation_noise",
+        "velocity_noise",
+        "angular_velocity_noise",
+        "length_noise",
+        "length_quantum",
+        "rate_noise",
+    ):
         out[getattr(SENSOR, name)] = getattr(config, name)
     out[SENSOR.length_bias] = config.length_bias if config.length_bias else 0.0
     return out
@@ -76,9 +104,18 @@ def noise_count(params: np.ndarray) -> int:
     """How many standard normal numbers one measurement draws (layout.SENSOR params), in the order
     measure_into takes them: 3 for each of position, orientation, velocity and angular velocity, 6
     for the lengths and 6 for the rates, each only where its noise is on."""
-    return sum(size for name, size in (("position_noise", 3), ("orientation_noise", 3), ("velocity_noise", 3),
-                                       ("angular_velocity_noise", 3), ("length_noise", 6), ("rate_noise", 6))
-               if params[getattr(SENSOR, name)])
+    return sum(
+        size
+        for name, size in (
+            ("position_noise", 3),
+            ("orientation_noise", 3),
+            ("velocity_noise", 3),
+            ("angular_velocity_noise", 3),
+            ("length_noise", 6),
+            ("rate_noise", 6),
+        )
+        if params[getattr(SENSOR, name)]
+    )
 
 
 @njit
@@ -97,7 +134,9 @@ def measure_into(params, noise, x, lengths, rates, out):
     if orientation_noise:
         # exp([n]x) R, the product by BLAS as the interpreter's ``@`` had it.
         turn = np.empty((3, 3))
-        exp_so3_into(orientation_noise * noise[k], orientation_noise * noise[k + 1], orientation_noise * noise[k + 2], turn)
+        exp_so3_into(
+            orientation_noise * noise[k], orientation_noise * noise[k + 1], orientation_noise * noise[k + 2], turn
+        )
         out[STATE.rotation] = np.dot(turn, np.ascontiguousarray(x[STATE.rotation]).reshape((3, 3))).ravel()
         k += 3
     if velocity_noise:
@@ -178,13 +217,22 @@ class Sensors:
         self._line_times, self._line_values = times, values
         self._ring[0] = 0
 
-    def measure(self, t_ns: int, state: np.ndarray, lengths: np.ndarray, rates: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def measure(
+        self, t_ns: int, state: np.ndarray, lengths: np.ndarray, rates: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(packed state (layout.STATE), leg lengths (6,), leg rates (6,)) as measured at t_ns, of the true
         packed state, lengths and rates at t_ns. Call once per new state."""
         noise = self._rng.standard_normal(self._draws)  # one call: the numbers of separate calls, in order
         measure_into(self.params, noise, state, lengths, rates, self._measured)
-        while not delay_measurement(int(self.params[SENSOR.delay_ns]), t_ns, self._measured, self._line_times,
-                                    self._line_values, self._ring, self._current):
+        while not delay_measurement(
+            int(self.params[SENSOR.delay_ns]),
+            t_ns,
+            self._measured,
+            self._line_times,
+            self._line_values,
+            self._ring,
+            self._current,
+        ):
             self._grow(2 * len(self._line_times))
         current = self._current.copy()  # the caller keeps it; the buffer moves on with the next
         return current[:STATE_SIZE], current[_LENGTHS], current[_RATES]

@@ -79,8 +79,11 @@ def _check_forces(forces, limit):
 
 _SINGULAR, _END_STOP_FAILED = 4, 5
 # Why a simulation stops, by the status that stopped it (also the batch kernels' fault codes).
-FAULT_REASONS = {_NONFINITE: "the state became non-finite", _SINGULAR: "the dynamics became singular",
-                 _END_STOP_FAILED: "forward kinematics failed at the stroke limits (pose outside the workspace)"}
+FAULT_REASONS = {
+    _NONFINITE: "the state became non-finite",
+    _SINGULAR: "the dynamics became singular",
+    _END_STOP_FAILED: "forward kinematics failed at the stroke limits (pose outside the workspace)",
+}
 
 
 def fault_message(status: int, time_ns: int) -> str:
@@ -143,17 +146,22 @@ class SimulationConfig:
         if self.integrator not in INTEGRATORS:
             raise ValueError(f"integrator must be one of {', '.join(INTEGRATORS)}, got {self.integrator!r}")
         if self.timeout_policy not in TIMEOUT_POLICIES:
-            raise ValueError(f"timeout_policy must be one of {', '.join(TIMEOUT_POLICIES)}, got {self.timeout_policy!r}")
+            raise ValueError(
+                f"timeout_policy must be one of {', '.join(TIMEOUT_POLICIES)}, got {self.timeout_policy!r}"
+            )
         if self.force_limit_policy not in FORCE_LIMIT_POLICIES:
-            raise ValueError(f"force_limit_policy must be one of {', '.join(FORCE_LIMIT_POLICIES)}, "
-                             f"got {self.force_limit_policy!r}")  # fmt: skip
+            raise ValueError(
+                f"force_limit_policy must be one of {', '.join(FORCE_LIMIT_POLICIES)}, got {self.force_limit_policy!r}"
+            )
         if not self.physics_step > 0 or not self.command_timeout > 0:
             raise ValueError("physics_step and command_timeout must be positive")
         if not self.wrench_timeout >= 0:
             raise ValueError(f"wrench_timeout must not be negative, got {self.wrench_timeout!r}")
         if not (self.viscous_friction >= 0 and self.coulomb_friction >= 0 and self.coulomb_velocity > 0):
-            raise ValueError("viscous_friction and coulomb_friction must not be negative, coulomb_velocity must be "
-                             f"positive; got {self.viscous_friction!r}, {self.coulomb_friction!r}, {self.coulomb_velocity!r}")  # fmt: skip
+            raise ValueError(
+                "viscous_friction and coulomb_friction must not be negative, coulomb_velocity must be "
+                f"positive; got {self.viscous_friction!r}, {self.coulomb_friction!r}, {self.coulomb_velocity!r}"
+            )
         rubbing = self.viscous_friction or self.coulomb_friction
         if self.integrator == "paper-euler" and (rubbing or not self.actuators.ideal):
             raise ValueError("the paper's Euler scheme (integrator paper-euler) takes no actuator model or friction")
@@ -167,8 +175,13 @@ class Simulation:
     """One simulated platform. ``log(level, message)`` hears what a node would log: level one of
     "info", "warning" (repeats, e.g. while a leg stays at a limit: throttle them) and "error"."""
 
-    def __init__(self, platform: Platform, config: SimulationConfig | None = None,
-                 initial_state: PlatformState | None = None, log: Callable[[str, str], None] = _no_log):  # fmt: skip
+    def __init__(
+        self,
+        platform: Platform,
+        config: SimulationConfig | None = None,
+        initial_state: PlatformState | None = None,
+        log: Callable[[str, str], None] = _no_log,
+    ):
         self.platform = platform
         self.config = config or SimulationConfig()
         self.log = log
@@ -192,11 +205,19 @@ class Simulation:
         self._next_lengths, self._next_rates = np.empty(6), np.empty(6)
         legs_into(self._constants, self._x, self._lengths, self._rates)
         if np.any(self._lengths < platform.min_leg_length) or np.any(self._lengths > platform.max_leg_length):
-            raise ValueError(f"the initial pose has leg lengths {np.round(self._lengths, 5).tolist()} m outside the "
-                             f"stroke limits [{platform.min_leg_length}, {platform.max_leg_length}]")  # fmt: skip
+            raise ValueError(
+                f"the initial pose has leg lengths {np.round(self._lengths, 5).tolist()} m outside the "
+                f"stroke limits [{platform.min_leg_length}, {platform.max_leg_length}]"
+            )
         self.time_ns = 0
-        self.counts = {"steps": 0, "commands_received": 0, "commands_rejected": 0, "commands_clamped": 0,
-                       "wrenches_received": 0, "wrenches_rejected": 0}  # fmt: skip
+        self.counts = {
+            "steps": 0,
+            "commands_received": 0,
+            "commands_rejected": 0,
+            "commands_clamped": 0,
+            "wrenches_received": 0,
+            "wrenches_rejected": 0,
+        }
         self.last_rejection = ""
         self.end_stop_contacts = 0  # times a leg has reached a stroke limit (an end stop), over the run
         self._reset_motion()
@@ -212,8 +233,14 @@ class Simulation:
         joints' friction."""
         on_base = self.wrench_frame == "base"
         config = self.config
-        pack_loads(self.wrench if on_base else None, None if on_base else self.wrench, config.viscous_friction,
-                   config.coulomb_friction, config.coulomb_velocity, out=self._loads)  # fmt: skip
+        pack_loads(
+            self.wrench if on_base else None,
+            None if on_base else self.wrench,
+            config.viscous_friction,
+            config.coulomb_friction,
+            config.coulomb_velocity,
+            out=self._loads,
+        )
 
     def set_wrench(self, wrench, frame: str = "base") -> None:
         """Apply an external wrench [fx, fy, fz, nx, ny, nz] (N, N*m) at {B}'s origin from the next step
@@ -243,7 +270,11 @@ class Simulation:
 
     def _expire_wrench(self) -> None:
         timeout = self.config.wrench_timeout
-        if timeout > 0 and self.wrench_time_ns is not None and self.time_ns - self.wrench_time_ns > round(timeout * 1e9):
+        if (
+            timeout > 0
+            and self.wrench_time_ns is not None
+            and self.time_ns - self.wrench_time_ns > round(timeout * 1e9)
+        ):
             self.log("info", f"external wrench older than wrench_timeout {timeout} s: removed")
             self.wrench, self.wrench_time_ns = np.zeros(6), None
             self._write_loads()
@@ -360,12 +391,19 @@ class Simulation:
         """The forces the next step applies: the held command, or zero (or it, by the policy) once it
         is older than command_timeout where commands expire."""
         config = self.config
-        fresh = self.command_time_ns is not None and self.time_ns - self.command_time_ns <= round(config.command_timeout * 1e9)
+        fresh = self.command_time_ns is not None and self.time_ns - self.command_time_ns <= round(
+            config.command_timeout * 1e9
+        )
         stale = config.commands_expire and not fresh
         if stale and not self.stale:
-            last = "none yet" if self.command_time_ns is None else f"the last at t = {self.command_time_ns * 1e-9:.6f} s"
-            self.log("warning", f"leg_forces stale (older than {config.command_timeout} s; {last}): "
-                                f"{'zero forces' if config.timeout_policy == 'zero' else 'holding forces'}")  # fmt: skip
+            last = (
+                "none yet" if self.command_time_ns is None else f"the last at t = {self.command_time_ns * 1e-9:.6f} s"
+            )
+            self.log(
+                "warning",
+                f"leg_forces stale (older than {config.command_timeout} s; {last}): "
+                f"{'zero forces' if config.timeout_policy == 'zero' else 'holding forces'}",
+            )
         elif self.stale and not stale:
             self.log("info", "leg_forces fresh again")
         self.stale = stale
@@ -406,8 +444,17 @@ class Simulation:
             if method is None:  # the paper's scheme, for reproduction only
                 status = self._paper_euler_step(t, step_ns, forces)
             else:
-                status = _physics_step_or_singular(self._constants, self._loads, method, self._x, *stages, step_ns * 1e-9,
-                                                   self._next, self._next_lengths, self._next_rates)
+                status = _physics_step_or_singular(
+                    self._constants,
+                    self._loads,
+                    method,
+                    self._x,
+                    *stages,
+                    step_ns * 1e-9,
+                    self._next,
+                    self._next_lengths,
+                    self._next_rates,
+                )
         except np.linalg.LinAlgError:  # a singular mass matrix or Jacobian: the state left the geometry
             status = _SINGULAR
         if status in (_SINGULAR, _NONFINITE):
@@ -427,15 +474,17 @@ class Simulation:
         self.counts["steps"] += 1
 
     def _paper_euler_step(self, t_ns: int, step_ns: int, forces) -> int:
-        state = paper_euler_step(self.platform, PaperEulerState.from_state(self.state), t_ns * 1e-9, step_ns * 1e-9,
-                                 lambda _t: forces).to_state()  # fmt: skip
+        state = paper_euler_step(
+            self.platform, PaperEulerState.from_state(self.state), t_ns * 1e-9, step_ns * 1e-9, lambda _t: forces
+        ).to_state()
         self._next[:] = state.packed()
         if not np.all(np.isfinite(self._next)):
             return _NONFINITE
         legs_into(self._constants, self._next, self._next_lengths, self._next_rates)
         platform = self.platform
-        at_limit = (self._next_lengths < platform.min_leg_length + LIMIT_TOLERANCE) | \
-            (self._next_lengths > platform.max_leg_length - LIMIT_TOLERANCE)  # fmt: skip
+        at_limit = (self._next_lengths < platform.min_leg_length + LIMIT_TOLERANCE) | (
+            self._next_lengths > platform.max_leg_length - LIMIT_TOLERANCE
+        )
         return _AT_LIMIT if np.any(at_limit) else _OK
 
     def _end_stop(self) -> bool:
@@ -470,24 +519,38 @@ class Simulation:
 
     # -- what the diagnostics report -----------------------------------------------------------
 
-    def status(self, max_jacobian_condition: float, recent_rejected: int = 0, recent_clamped: int = 0) -> tuple[str, str, dict]:
+    def status(
+        self, max_jacobian_condition: float, recent_rejected: int = 0, recent_clamped: int = 0
+    ) -> tuple[str, str, dict]:
         """(level, message, values) as msg_docs lists them for the simulator; recent_*: commands
         rejected and clamped over the caller's last reporting period."""
         at_limit = [f"leg_{i + 1}" for i in np.flatnonzero(self.at_min | self.at_max)]
         condition = self.jacobian_condition()
         values = dict(self.counts)
-        values.update(sim_time=f"{self.time_ns * 1e-9:.6f}", stale_commands=self.stale,
-                      last_command_time="none" if self.command_time_ns is None else f"{self.command_time_ns * 1e-9:.9f}",
-                      legs_at_limit=" ".join(at_limit) or "none", jacobian_condition=f"{condition:.3f}",
-                      holding=self.holding, last_error=self.fault or self.last_rejection,
-                      wrench=f"{np.round(self.wrench, 6).tolist()} in {self.wrench_frame}" if np.any(self.wrench) else "none")  # fmt: skip
+        values.update(
+            sim_time=f"{self.time_ns * 1e-9:.6f}",
+            stale_commands=self.stale,
+            last_command_time="none" if self.command_time_ns is None else f"{self.command_time_ns * 1e-9:.9f}",
+            legs_at_limit=" ".join(at_limit) or "none",
+            jacobian_condition=f"{condition:.3f}",
+            holding=self.holding,
+            last_error=self.fault or self.last_rejection,
+            wrench=f"{np.round(self.wrench, 6).tolist()} in {self.wrench_frame}" if np.any(self.wrench) else "none",
+        )
         singular = condition > max_jacobian_condition
         if self.fault:
             return "ERROR", self.fault, values
-        reasons = [r for r, on in (("command stale", self.stale), (f"at stroke limit: {' '.join(at_limit)}", at_limit),
-                                   (f"near a singularity, cond(J) = {condition:.4g}", singular),
-                                   (f"{recent_rejected} commands rejected", recent_rejected),
-                                   (f"{recent_clamped} commands clamped", recent_clamped)) if on]  # fmt: skip
+        reasons = [
+            r
+            for r, on in (
+                ("command stale", self.stale),
+                (f"at stroke limit: {' '.join(at_limit)}", at_limit),
+                (f"near a singularity, cond(J) = {condition:.4g}", singular),
+                (f"{recent_rejected} commands rejected", recent_rejected),
+                (f"{recent_clamped} commands clamped", recent_clamped),
+            )
+            if on
+        ]
         if reasons:
             return "WARN", "; ".join(reasons), values
         return "OK", "running", values

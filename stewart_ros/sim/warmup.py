@@ -16,14 +16,22 @@ import time
 import numpy as np
 
 
-def compile_kernels(integrators=("rk4", "semi-implicit", "paper-euler"), platform_file=None, envs: bool = False) -> float:
+def compile_kernels(
+    integrators=("rk4", "semi-implicit", "paper-euler"), platform_file=None, envs: bool = False
+) -> float:
     """Compile or load every kernel (of the simulation only for the given integrators; those of the
     Gymnasium environments, stewart_ros.envs, with ``envs``); returns the seconds it took.
     ``platform_file``: the platform YAML to run them on (default: the installed paper platform; the
     build gives the source tree's, whose share directory is not installed yet)."""
     started = time.perf_counter()
     from stewart_ros.model.dynamics import dynamics_terms, forward_acceleration, inverse_dynamics, packed_constants
-    from stewart_ros.model.integrators import PaperEulerState, PlatformState, paper_euler_step, rk4_step, semi_implicit_euler_step
+    from stewart_ros.model.integrators import (
+        PaperEulerState,
+        PlatformState,
+        paper_euler_step,
+        rk4_step,
+        semi_implicit_euler_step,
+    )
     from stewart_ros.model.layout import STATE, STATE_SIZE
     from stewart_ros.model.platform import paper_platform
     from stewart_ros.model.stroke_limits import enforce_stroke_limits, enforce_stroke_limits_into
@@ -67,21 +75,31 @@ def compile_kernels(integrators=("rk4", "semi-implicit", "paper-euler"), platfor
     controller.update(1_000_000, None)
     controller.check_state(state.packed())  # what the inverse-dynamics node does with each measured state
     # The plant models and the end stops, whose kernels the simulation calls only with them on.
-    plant = SimulationConfig(commands_expire=False, actuators=ActuatorConfig(delay=1e-3, time_constant=1e-3, rate_limit=1e4),
-                             sensors=SensorConfig(position_noise=1e-6, orientation_noise=1e-6, length_quantum=1e-6, delay=1e-3))
+    plant = SimulationConfig(
+        commands_expire=False,
+        actuators=ActuatorConfig(delay=1e-3, time_constant=1e-3, rate_limit=1e4),
+        sensors=SensorConfig(position_noise=1e-6, orientation_noise=1e-6, length_quantum=1e-6, delay=1e-3),
+    )
     simulation = Simulation(platform, plant)
     simulation.set_command(np.full(6, platform.max_force))
     simulation.advance(5_000_000)
     assert simulation.measured_state.shape == (STATE_SIZE,)
     at_limit = state.packed()
     at_limit[STATE.position] += [0.0, 0.0, 1.0]
-    enforce_stroke_limits_into(packed_constants(platform), at_limit, np.empty(STATE_SIZE), np.empty(6, dtype=bool),
-                               np.empty(6, dtype=bool))
+    enforce_stroke_limits_into(
+        packed_constants(platform), at_limit, np.empty(STATE_SIZE), np.empty(6, dtype=bool), np.empty(6, dtype=bool)
+    )
     # The batch kernels (rollout and closed loop, with and without plant models: one signature each).
     from stewart_ros.sim.batch import rollout, simulate_batch
 
     rollout([platform, platform], state, np.full((2, 3, 6), 1.0), actuators=[ActuatorConfig(), plant.actuators])
-    simulate_batch(trajectory, duration=0.003, platform=platform, sensors=[SensorConfig(), plant.sensors], actuators=plant.actuators)
+    simulate_batch(
+        trajectory,
+        duration=0.003,
+        platform=platform,
+        sensors=[SensorConfig(), plant.sensors],
+        actuators=plant.actuators,
+    )
     # A sweep's figures of its rows, and the leg rates of a replayed run's states.
     from stewart_ros.model.kinematics import legs_of_states
     from stewart_ros.model.tracking import warm_tracking

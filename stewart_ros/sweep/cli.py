@@ -25,18 +25,37 @@ Exit codes: 0 done, 2 a bad spec or option (the message names the key), 1 a run 
 
 
 def add_sweep_command(commands) -> None:
-    sweep = commands.add_parser("sweep", help="many closed-loop runs: a parameter grid, a Monte Carlo, on Dask",
-                                description=SPEC_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sweep = commands.add_parser(
+        "sweep",
+        help="many closed-loop runs: a parameter grid, a Monte Carlo, on Dask",
+        description=SPEC_HELP,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     sweep.add_argument("spec", metavar="SPEC.yaml", help="the sweep's spec")
     sweep.add_argument("-o", "--output", metavar="DIR", help="output folder (needed unless --replay)")
-    sweep.add_argument("--dask", metavar="ADDRESS", help="run on Dask: local or local:N (a LocalCluster of N worker "
-                       "processes, default one per core), or tcp://HOST:PORT of a running scheduler (dask scheduler; "
-                       "dask worker tcp://HOST:PORT --nthreads 1); default: in this process")
-    sweep.add_argument("--resume", action="store_true", help="go on with an interrupted sweep in DIR (its chunks are kept)")
-    sweep.add_argument("--chunk", type=int, metavar="RUNS", help="runs per chunk (default: about a second of work each, "
-                       "and a few chunks per Dask worker); each chunk is written when it is done")
-    sweep.add_argument("--replay", type=int, metavar="I", help="run I alone (stewart_ros.simulate) and print its row; with "
-                       "-o, compare it with the table's")
+    sweep.add_argument(
+        "--dask",
+        metavar="ADDRESS",
+        help="run on Dask: local or local:N (a LocalCluster of N worker "
+        "processes, default one per core), or tcp://HOST:PORT of a running scheduler (dask scheduler; "
+        "dask worker tcp://HOST:PORT --nthreads 1); default: in this process",
+    )
+    sweep.add_argument(
+        "--resume", action="store_true", help="go on with an interrupted sweep in DIR (its chunks are kept)"
+    )
+    sweep.add_argument(
+        "--chunk",
+        type=int,
+        metavar="RUNS",
+        help="runs per chunk (default: about a second of work each, "
+        "and a few chunks per Dask worker); each chunk is written when it is done",
+    )
+    sweep.add_argument(
+        "--replay",
+        type=int,
+        metavar="I",
+        help="run I alone (stewart_ros.simulate) and print its row; with -o, compare it with the table's",
+    )
     sweep.set_defaults(run=command_sweep)
 
 
@@ -117,17 +136,24 @@ def _run(sweep, args) -> int:
         bar.refresh()
 
     try:
-        timings = engine.run_sweep(sweep, out, client=client, resume=args.resume, on_chunk=on_chunk, runs_per_chunk=args.chunk)
+        timings = engine.run_sweep(
+            sweep, out, client=client, resume=args.resume, on_chunk=on_chunk, runs_per_chunk=args.chunk
+        )
     except KeyboardInterrupt:
         bar.close()
-        print(f"interrupted: the chunks done are in {out / engine.CHUNKS}; `stewart-ros sweep {args.spec} -o {out} --resume` "
-              "goes on from there", file=sys.stderr)
+        print(
+            f"interrupted: the chunks done are in {out / engine.CHUNKS}; `stewart-ros sweep {args.spec} -o {out} --resume` "
+            "goes on from there",
+            file=sys.stderr,
+        )
         return 130
     finally:
         bar.close()
         close()
-    print(f"{sweep.runs} runs in {time.perf_counter() - started:.1f} s (runs {timings['runs']:.1f} s, table and summary "
-          f"{timings['assemble']:.1f} s{f', Dask start-up {startup:.1f} s before' if args.dask else ''})")
+    print(
+        f"{sweep.runs} runs in {time.perf_counter() - started:.1f} s (runs {timings['runs']:.1f} s, table and summary "
+        f"{timings['assemble']:.1f} s{f', Dask start-up {startup:.1f} s before' if args.dask else ''})"
+    )
     for name in (engine.RESULTS, engine.CSV, engine.SPEC, engine.SUMMARY):
         print(f"wrote {out / name}")
     return 0

@@ -42,9 +42,18 @@ MAX_CHUNK_RUNS = 512  # and the chunk's recorded rows stay a few tens of MB
 _RECORD = ("position", "rotation", "applied", "leg_rates", "desired")
 _CHUNK_NAME = re.compile(r"runs-(\d{9})-(\d{9})\.parquet")
 # simulate's defaults, for the runs of a chunk that leave a parameter to them.
-_DEFAULTS = {"kp": 2500.0, "kd": 100.0, "control_period": 1e-3, "physics_step": 1e-3, "integrator": "rk4",
-             "force_limit_policy": "clamp", "viscous_friction": 0.0, "coulomb_friction": 0.0, "coulomb_velocity": 1e-3,
-             "wrench_frame": "base"}
+_DEFAULTS = {
+    "kp": 2500.0,
+    "kd": 100.0,
+    "control_period": 1e-3,
+    "physics_step": 1e-3,
+    "integrator": "rk4",
+    "force_limit_policy": "clamp",
+    "viscous_friction": 0.0,
+    "coulomb_friction": 0.0,
+    "coulomb_velocity": 1e-3,
+    "wrench_frame": "base",
+}
 
 
 class SweepError(RuntimeError):
@@ -86,30 +95,57 @@ def run_chunk(sweep: Sweep, start: int, stop: int, threads: int | None = None) -
             inputs.append((values, builder.build(values)))
         except (PlatformError, ValueError) as error:
             raise SweepError(f"run {run} ({_described(values)}): {error}") from None
-    arguments = {name: [run_inputs.simulate.get(name, default) for _, run_inputs in inputs] for name, default in _DEFAULTS.items()}
+    arguments = {
+        name: [run_inputs.simulate.get(name, default) for _, run_inputs in inputs]
+        for name, default in _DEFAULTS.items()
+    }
     known = [run_inputs.simulate.get("feedforward_wrench") for _, run_inputs in inputs]
     wrench = [run_inputs.wrench for _, run_inputs in inputs]
     try:
-        batch = simulate_batch(sweep.trajectory, duration=sweep.duration, platform=[r.platform for _, r in inputs],
-                               controller_platform=[r.controller_platform for _, r in inputs],
-                               initial_state=[r.initial_state for _, r in inputs], actuators=[r.actuators for _, r in inputs],
-                               sensors=[r.sensors for _, r in inputs], seed=[sweep.noise_seed(run) for run in runs],
-                               wrench=[np.zeros(6) if w is None else w for w in wrench],
-                               feedforward_wrench=[np.zeros(6) if w is None else w for w in known], threads=threads,
-                               record=_RECORD, **arguments)
+        batch = simulate_batch(
+            sweep.trajectory,
+            duration=sweep.duration,
+            platform=[r.platform for _, r in inputs],
+            controller_platform=[r.controller_platform for _, r in inputs],
+            initial_state=[r.initial_state for _, r in inputs],
+            actuators=[r.actuators for _, r in inputs],
+            sensors=[r.sensors for _, r in inputs],
+            seed=[sweep.noise_seed(run) for run in runs],
+            wrench=[np.zeros(6) if w is None else w for w in wrench],
+            feedforward_wrench=[np.zeros(6) if w is None else w for w in known],
+            threads=threads,
+            record=_RECORD,
+            **arguments,
+        )
     except ValueError as error:
         match = re.match(r"run (\d+): (.*)", str(error), re.S)
         if match:
             run = start + int(match.group(1))
             raise SweepError(f"run {run} ({_described(sweep.values(run))}): {match.group(2)}") from None
         raise SweepError(str(error)) from None
-    rows = metrics.Rows(batch.times, batch.position, batch.rotation, batch.applied, batch.leg_rates, batch.desired.position,
-                        batch.desired.rotation)
+    rows = metrics.Rows(
+        batch.times,
+        batch.position,
+        batch.rotation,
+        batch.applied,
+        batch.leg_rates,
+        batch.desired.position,
+        batch.desired.rotation,
+    )
     table: dict[str, list] = {"run": list(runs), "seed_index": [sweep.seed_index(run) for run in runs]}
     for key in sweep.keys:
         table[key.text] = [_value_text(values[key]) for values, _ in inputs]
-    table.update(metrics.compute(sweep.metrics, rows, batch.rows, sweep.reference_end, sweep.settle_tolerance,
-                                 batch.end_stop_contacts, list(batch.reason)))
+    table.update(
+        metrics.compute(
+            sweep.metrics,
+            rows,
+            batch.rows,
+            sweep.reference_end,
+            sweep.settle_tolerance,
+            batch.end_stop_contacts,
+            list(batch.reason),
+        )
+    )
     return table
 
 
@@ -132,15 +168,43 @@ def replay(sweep: Sweep, run: int) -> dict:
     except (PlatformError, ValueError) as error:
         raise SweepError(f"run {run}: {error}") from None
     n = len(result.times)
-    states = pack_fields(np.empty((n, STATE_SIZE)), STATE, PlatformState(result.position, result.rotation, result.velocity,
-                                                                         result.angular_velocity))
+    states = pack_fields(
+        np.empty((n, STATE_SIZE)),
+        STATE,
+        PlatformState(result.position, result.rotation, result.velocity, result.angular_velocity),
+    )
     lengths, rates = np.empty((n, 6)), np.empty((n, 6))
-    legs_of_states(packed_constants(inputs.platform), states, lengths, rates)  # the rates the kernels record, by legs_into
-    rows = metrics.Rows(*(x[None] for x in (result.times, result.position, result.rotation, result.applied, rates,
-                                            result.desired.position, result.desired.rotation)))
-    row = {"run": run, "seed_index": sweep.seed_index(run), **{key.text: _value_text(values[key]) for key in sweep.keys}}
-    figures = metrics.compute(sweep.metrics, rows, [n], sweep.reference_end, sweep.settle_tolerance, [result.end_stop_contacts],
-                              [result.fault or ""])
+    legs_of_states(
+        packed_constants(inputs.platform), states, lengths, rates
+    )  # the rates the kernels record, by legs_into
+    rows = metrics.Rows(
+        *(
+            x[None]
+            for x in (
+                result.times,
+                result.position,
+                result.rotation,
+                result.applied,
+                rates,
+                result.desired.position,
+                result.desired.rotation,
+            )
+        )
+    )
+    row = {
+        "run": run,
+        "seed_index": sweep.seed_index(run),
+        **{key.text: _value_text(values[key]) for key in sweep.keys},
+    }
+    figures = metrics.compute(
+        sweep.metrics,
+        rows,
+        [n],
+        sweep.reference_end,
+        sweep.settle_tolerance,
+        [result.end_stop_contacts],
+        [result.fault or ""],
+    )
     row.update({name: values[0] for name, values in figures.items()})
     return row
 
@@ -152,8 +216,12 @@ def warm_worker() -> float:
     from stewart_ros.sim.batch import simulate_batch
     from stewart_ros.sim.sensors import SensorConfig
 
-    simulate_batch(stationary(np.array([0.0, 0.0, 0.3825]), np.eye(3)), duration=0.002, sensors=[SensorConfig(), SensorConfig(delay=1e-3)],
-                   threads=1)
+    simulate_batch(
+        stationary(np.array([0.0, 0.0, 0.3825]), np.eye(3)),
+        duration=0.002,
+        sensors=[SensorConfig(), SensorConfig(delay=1e-3)],
+        threads=1,
+    )
     from stewart_ros.model.tracking import warm_tracking
 
     warm_tracking()
@@ -186,12 +254,18 @@ def prepare(sweep: Sweep, out: Path, resume: bool) -> list[tuple[int, int]]:
     resolved = yaml.safe_dump(sweep.resolved, sort_keys=False)
     if spec_path.exists():
         if not resume:
-            raise SweepError(f"{out} already holds a sweep ({spec_path}): --resume to go on with it, or choose another -o")
+            raise SweepError(
+                f"{out} already holds a sweep ({spec_path}): --resume to go on with it, or choose another -o"
+            )
         stored = yaml.safe_load(spec_path.read_text())
         if stored != yaml.safe_load(resolved):
-            changed = sorted(k for k in set(stored) | set(sweep.resolved) if stored.get(k) != yaml.safe_load(resolved).get(k))
-            raise SweepError(f"{out} holds another sweep (its {SPEC} differs in {', '.join(changed)}): resume it with its "
-                             f"own spec, or choose another -o")
+            changed = sorted(
+                k for k in set(stored) | set(sweep.resolved) if stored.get(k) != yaml.safe_load(resolved).get(k)
+            )
+            raise SweepError(
+                f"{out} holds another sweep (its {SPEC} differs in {', '.join(changed)}): resume it with its "
+                f"own spec, or choose another -o"
+            )
     elif resume and any(out.iterdir()):
         raise SweepError(f"{out} has no {SPEC}: nothing to resume")
     else:
@@ -229,8 +303,11 @@ def assemble(sweep: Sweep, out: Path) -> None:
     position = 0
     for start, stop in ranges:
         if start != position:
-            raise SweepError(f"runs {position} to {start - 1} are missing" if start > position else
-                             f"runs {start} to {min(stop, position) - 1} are held twice in {out / CHUNKS}")
+            raise SweepError(
+                f"runs {position} to {start - 1} are missing"
+                if start > position
+                else f"runs {start} to {min(stop, position) - 1} are held twice in {out / CHUNKS}"
+            )
         position = stop
     if position != sweep.runs:
         raise SweepError(f"runs {position} to {sweep.runs - 1} are missing")
@@ -266,8 +343,16 @@ def _chunks(missing: list[tuple[int, int]], size: int) -> list[tuple[int, int]]:
     return [(start, min(start + size, stop)) for begin, stop in missing for start in range(begin, stop, size)]
 
 
-def run_sweep(sweep: Sweep, out: str | Path, *, client=None, resume: bool = False, threads: int | None = None,
-              on_chunk: Callable[[int, int], None] | None = None, runs_per_chunk: int | None = None) -> dict:
+def run_sweep(
+    sweep: Sweep,
+    out: str | Path,
+    *,
+    client=None,
+    resume: bool = False,
+    threads: int | None = None,
+    on_chunk: Callable[[int, int], None] | None = None,
+    runs_per_chunk: int | None = None,
+) -> dict:
     """Run the sweep into ``out`` (in this process on the kernels' threads, or on the Dask ``client``'s
     cluster, one kernel thread per task), writing each chunk as it is done, then the table and
     summary.png. ``on_chunk(runs done, runs in all)`` after each chunk. Returns timings (s): "runs"
@@ -323,7 +408,9 @@ def _on_cluster(client, sweep: Sweep, chunks: list[tuple[int, int]], finished, w
             except SweepError:
                 raise
             except Exception as error:  # a task that failed on the cluster: what it raised, named
-                raise SweepError(f"runs {start} to {stop - 1} failed on the cluster: {type(error).__name__}: {error}") from error
+                raise SweepError(
+                    f"runs {start} to {stop - 1} failed on the cluster: {type(error).__name__}: {error}"
+                ) from error
             finished(start, stop, columns)
             del future, columns
             for start, stop in _take(pending, 1):
@@ -345,8 +432,11 @@ def _take(iterator, count: int) -> list:
 
 
 # The Dask settings of a LocalCluster the sweep starts (and of its client): see open_cluster.
-QUIET_DASK = {"distributed.worker.profile.enabled": False, "distributed.admin.tick.interval": "1s",
-              "distributed.admin.system-monitor.interval": "5s"}
+QUIET_DASK = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+}
 
 
 def open_cluster(address: str):
@@ -368,8 +458,13 @@ def open_cluster(address: str):
             count = address.partition(":")[2]
             if count and not (count.isdigit() and int(count) >= 1):
                 raise SpecError(f"--dask {address}: expected local or local:N with N >= 1 workers")
-            cluster = LocalCluster(n_workers=int(count) if count else os.cpu_count() or 1, threads_per_worker=1, processes=True,
-                                   dashboard_address=":0", silence_logs=logging.ERROR)  # any free port: others may run one
+            cluster = LocalCluster(
+                n_workers=int(count) if count else os.cpu_count() or 1,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=":0",
+                silence_logs=logging.ERROR,
+            )  # any free port: others may run one
             client = Client(cluster)
         else:
             client = Client(address, timeout=30)

@@ -23,10 +23,30 @@ import numpy as np
 
 from stewart_ros.model.tracking import FIGURES, FIGURES_SIZE, run_figures_into
 
-METRICS = ("max_position_error", "rms_position_error", "max_orientation_error", "rms_orientation_error", "peak_force",
-           "rms_force", "peak_power", "end_stop_contacts", "settling_time", "failed")
-UNITS = {"max_position_error": "m", "rms_position_error": "m", "max_orientation_error": "rad", "rms_orientation_error": "rad",
-         "peak_force": "N", "rms_force": "N", "peak_power": "W", "end_stop_contacts": "", "settling_time": "s", "failed": ""}
+METRICS = (
+    "max_position_error",
+    "rms_position_error",
+    "max_orientation_error",
+    "rms_orientation_error",
+    "peak_force",
+    "rms_force",
+    "peak_power",
+    "end_stop_contacts",
+    "settling_time",
+    "failed",
+)
+UNITS = {
+    "max_position_error": "m",
+    "rms_position_error": "m",
+    "max_orientation_error": "rad",
+    "rms_orientation_error": "rad",
+    "peak_force": "N",
+    "rms_force": "N",
+    "peak_power": "W",
+    "end_stop_contacts": "",
+    "settling_time": "s",
+    "failed": "",
+}
 
 
 def columns(names) -> list[str]:
@@ -63,17 +83,30 @@ def _desired(array: np.ndarray) -> np.ndarray:
     return array[:1] if array.shape[0] > 1 and array.strides[0] == 0 else array
 
 
-def compute(names, rows: Rows, counts, reference_end: float, tolerance: tuple[float, float], contacts, failures) -> dict[str, list]:
+def compute(
+    names, rows: Rows, counts, reference_end: float, tolerance: tuple[float, float], contacts, failures
+) -> dict[str, list]:
     """The metrics (columns(names)) of B runs: run b from its first counts[b] rows, with its end-stop
     contacts and failure ("" for none). One pass of run_figures_into over each run's rows, in order:
     the same bits for a run in a batch and alone (B = 1)."""
     counts = np.ascontiguousarray(counts, dtype=np.int64)
     failed = np.array([bool(f) for f in failures], dtype=bool)
     figures = np.empty((len(counts), FIGURES_SIZE))
-    run_figures_into(_rows_array(rows.times, ()), _rows_array(rows.position, (3,)), _rows_array(rows.rotation, (3, 3)),
-                     _rows_array(_desired(rows.desired_position), (3,)), _rows_array(_desired(rows.desired_rotation), (3, 3)),
-                     _rows_array(rows.applied, (6,)), _rows_array(rows.leg_rates, (6,)), counts, float(reference_end),
-                     float(tolerance[0]), float(tolerance[1]), failed, figures)
+    run_figures_into(
+        _rows_array(rows.times, ()),
+        _rows_array(rows.position, (3,)),
+        _rows_array(rows.rotation, (3, 3)),
+        _rows_array(_desired(rows.desired_position), (3,)),
+        _rows_array(_desired(rows.desired_rotation), (3, 3)),
+        _rows_array(rows.applied, (6,)),
+        _rows_array(rows.leg_rates, (6,)),
+        counts,
+        float(reference_end),
+        float(tolerance[0]),
+        float(tolerance[1]),
+        failed,
+        figures,
+    )
     n = counts.astype(float)
     out: dict[str, list] = {}
     with np.errstate(invalid="ignore", divide="ignore"):  # a run with no rows: NaN already
@@ -87,7 +120,7 @@ def compute(names, rows: Rows, counts, reference_end: float, tolerance: tuple[fl
             elif name == "rms_orientation_error":
                 out[name] = np.sqrt(figures[:, FIGURES.sum_orientation] / n)
             elif name == "peak_force":
-                legs = figures[:, FIGURES.peak_force:FIGURES.peak_force + 6]
+                legs = figures[:, FIGURES.peak_force : FIGURES.peak_force + 6]
                 out[name] = np.max(legs, axis=1)
                 out.update({f"peak_force_{i + 1}": legs[:, i] for i in range(6)})
             elif name == "rms_force":

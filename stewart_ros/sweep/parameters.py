@@ -47,30 +47,69 @@ def node_table() -> dict[str, Param]:
 
 
 # The node's parameters a run takes, and where they go. The others do nothing offline.
-_SIMULATE = {"kp": "kp", "kd": "kd", "control_period": "control_period", "physics_step": "physics_step",
-             "integrator": "integrator", "force_limit_policy": "force_limit_policy",
-             "joint_viscous_friction": "viscous_friction", "joint_coulomb_friction": "coulomb_friction",
-             "joint_coulomb_velocity": "coulomb_velocity"}
-_ACTUATOR = {"actuator_delay": "delay", "actuator_time_constant": "time_constant", "actuator_rate_limit": "rate_limit",
-             "actuator_min_force": "min_force", "actuator_max_force": "max_force"}
-_SENSOR = {"sensor_length_noise": "length_noise", "sensor_length_bias": "length_bias",
-           "sensor_length_quantum": "length_quantum", "sensor_rate_noise": "rate_noise",
-           "sensor_position_noise": "position_noise", "sensor_orientation_noise": "orientation_noise",
-           "sensor_velocity_noise": "velocity_noise", "sensor_angular_velocity_noise": "angular_velocity_noise",
-           "sensor_delay": "delay"}
+_SIMULATE = {
+    "kp": "kp",
+    "kd": "kd",
+    "control_period": "control_period",
+    "physics_step": "physics_step",
+    "integrator": "integrator",
+    "force_limit_policy": "force_limit_policy",
+    "joint_viscous_friction": "viscous_friction",
+    "joint_coulomb_friction": "coulomb_friction",
+    "joint_coulomb_velocity": "coulomb_velocity",
+}
+_ACTUATOR = {
+    "actuator_delay": "delay",
+    "actuator_time_constant": "time_constant",
+    "actuator_rate_limit": "rate_limit",
+    "actuator_min_force": "min_force",
+    "actuator_max_force": "max_force",
+}
+_SENSOR = {
+    "sensor_length_noise": "length_noise",
+    "sensor_length_bias": "length_bias",
+    "sensor_length_quantum": "length_quantum",
+    "sensor_rate_noise": "rate_noise",
+    "sensor_position_noise": "position_noise",
+    "sensor_orientation_noise": "orientation_noise",
+    "sensor_velocity_noise": "velocity_noise",
+    "sensor_angular_velocity_noise": "angular_velocity_noise",
+    "sensor_delay": "delay",
+}
 _STATE = {"payload", "initial_position", "initial_orientation", "feedforward_wrench"}
 TAKEN = set(_SIMULATE) | set(_ACTUATOR) | set(_SENSOR) | _STATE
-WHY_NOT = {"sensor_seed": "the sweep seeds each run's sensors itself (the spec's seed; see seed_index)",
-           "platform_file": "the spec's platform: names the platform file"}
-SWEEP_ONLY = {"wrench": Param("wrench", [], "N, N*m: external wrench at the platform frame's origin, held over the run",
-                              length=6),
-              "wrench_frame": Param("wrench_frame", "base", "frame of the wrench", choices=("base", "platform"))}
+WHY_NOT = {
+    "sensor_seed": "the sweep seeds each run's sensors itself (the spec's seed; see seed_index)",
+    "platform_file": "the spec's platform: names the platform file",
+}
+SWEEP_ONLY = {
+    "wrench": Param(
+        "wrench", [], "N, N*m: external wrench at the platform frame's origin, held over the run", length=6
+    ),
+    "wrench_frame": Param("wrench_frame", "base", "frame of the wrench", choices=("base", "platform")),
+}
 _COMPONENTS = {3: ("x", "y", "z"), 6: ("fx", "fy", "fz", "nx", "ny", "nz")}
 _INERTIA = {"xx": (0, 0), "yy": (1, 1), "zz": (2, 2), "xy": (0, 1), "xz": (0, 2), "yz": (1, 2)}
-_PLATFORM_SCALARS = ("platform_mass", "cylinder_mass", "piston_mass", "cylinder_com_distance", "piston_com_distance",
-                     "leg_transverse_inertia", "min_leg_length", "max_leg_length", "max_force")
-_PLATFORM_ARRAYS = {"base_points": (6, 3), "platform_points": (6, 3), "platform_inertia": (3, 3), "gravity": (3,),
-                    "home_position": (3,), "payload.com": (3,), "payload.inertia": (3, 3)}
+_PLATFORM_SCALARS = (
+    "platform_mass",
+    "cylinder_mass",
+    "piston_mass",
+    "cylinder_com_distance",
+    "piston_com_distance",
+    "leg_transverse_inertia",
+    "min_leg_length",
+    "max_leg_length",
+    "max_force",
+)
+_PLATFORM_ARRAYS = {
+    "base_points": (6, 3),
+    "platform_points": (6, 3),
+    "platform_inertia": (3, 3),
+    "gravity": (3,),
+    "home_position": (3,),
+    "payload.com": (3,),
+    "payload.inertia": (3, 3),
+}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -100,7 +139,7 @@ def resolve_key(text: str) -> Key:
         raise SpecError(f"parameter names are strings, got {text!r}")
     table = node_table()
     plant_only = text.startswith("plant.")
-    path = text[len("plant."):] if plant_only else text
+    path = text[len("plant.") :] if plant_only else text
     platform = _platform_key(text, path, plant_only)
     if platform is not None:
         return platform
@@ -110,7 +149,9 @@ def resolve_key(text: str) -> Key:
     if name in SWEEP_ONLY or name in table:
         param = SWEEP_ONLY.get(name) or table[name]
         if name in table and name not in TAKEN:
-            why = WHY_NOT.get(name, "it does nothing in an offline run (it is the node's clock, topics, frames or timeouts)")
+            why = WHY_NOT.get(
+                name, "it does nothing in an offline run (it is the node's clock, topics, frames or timeouts)"
+            )
             raise SpecError(f"{text}: the simulator's parameter {name} cannot be swept: {why}")
         index = None
         if element:
@@ -118,16 +159,32 @@ def resolve_key(text: str) -> Key:
                 raise SpecError(f"{text}: {name} is not an array")
             index = _element(text, element, param.length)
         return Key(text, "sweep" if name in SWEEP_ONLY else "node", name, index)
-    raise SpecError(f"unknown parameter {text}: expected a parameter of the simulator ({', '.join(sorted(TAKEN))}), "
-                    "wrench, wrench_frame, or a field of the platform file by its dotted path (payload.mass, payload.com.x, "
-                    "platform_mass, max_force, ...)")
+    raise SpecError(
+        f"unknown parameter {text}: expected a parameter of the simulator ({', '.join(sorted(TAKEN))}), "
+        "wrench, wrench_frame, or a field of the platform file by its dotted path (payload.mass, payload.com.x, "
+        "platform_mass, max_force, ...)"
+    )
 
 
-_PLATFORM_UNITS = {"platform_mass": "kg", "cylinder_mass": "kg", "piston_mass": "kg", "payload.mass": "kg",
-                   "cylinder_com_distance": "m", "piston_com_distance": "m", "leg_transverse_inertia": "kg*m^2",
-                   "min_leg_length": "m", "max_leg_length": "m", "max_force": "N", "base_points": "m", "platform_points": "m",
-                   "platform_inertia": "kg*m^2", "gravity": "m/s^2", "home_position": "m", "payload.com": "m",
-                   "payload.inertia": "kg*m^2"}
+_PLATFORM_UNITS = {
+    "platform_mass": "kg",
+    "cylinder_mass": "kg",
+    "piston_mass": "kg",
+    "payload.mass": "kg",
+    "cylinder_com_distance": "m",
+    "piston_com_distance": "m",
+    "leg_transverse_inertia": "kg*m^2",
+    "min_leg_length": "m",
+    "max_leg_length": "m",
+    "max_force": "N",
+    "base_points": "m",
+    "platform_points": "m",
+    "platform_inertia": "kg*m^2",
+    "gravity": "m/s^2",
+    "home_position": "m",
+    "payload.com": "m",
+    "payload.inertia": "kg*m^2",
+}
 _DESCRIBED_UNIT = re.compile(r"^(N\*s/m|N\*m|N/s|N|m/s|m|s|rad/s|rad|Hz|1/s\^2|1/s|kg)\b")
 
 
@@ -146,7 +203,9 @@ def _element(text: str, element: str, length: int) -> int:
         return names.index(element)
     if re.fullmatch(r"\d+", element) and int(element) < length:
         return int(element)
-    raise SpecError(f"{text}: element {element!r}: expected 0 to {length - 1}" + (f" or {', '.join(names)}" if names else ""))
+    raise SpecError(
+        f"{text}: element {element!r}: expected 0 to {length - 1}" + (f" or {', '.join(names)}" if names else "")
+    )
 
 
 def _platform_key(text: str, path: str, plant_only: bool) -> Key | None:
@@ -156,14 +215,16 @@ def _platform_key(text: str, path: str, plant_only: bool) -> Key | None:
         if path == name:
             return Key(text, "platform", name, None, plant_only)
         if path.startswith(name + "."):
-            rest = path[len(name) + 1:]
+            rest = path[len(name) + 1 :]
             if shape == (3, 3):
                 if rest not in _INERTIA:
                     raise SpecError(f"{text}: element {rest!r}: expected one of {', '.join(_INERTIA)}")
                 return Key(text, "platform", name, _INERTIA[rest], plant_only)
             parts = rest.split(".")
             if len(parts) != len(shape):
-                raise SpecError(f"{text}: {name} has shape {shape}: give {len(shape)} indices (from 0; x, y, z for the last)")
+                raise SpecError(
+                    f"{text}: {name} has shape {shape}: give {len(shape)} indices (from 0; x, y, z for the last)"
+                )
             index = tuple(_element(text, part, size) for part, size in zip(parts, shape))
             return Key(text, "platform", name, index, plant_only)
     return None
@@ -181,7 +242,9 @@ def check_value(key: Key, value) -> Any:
                 return float(value)
             array = np.asarray(value, dtype=float)
             if array.shape != _PLATFORM_ARRAYS[key.name] or not np.all(np.isfinite(array)):
-                raise SpecError(f"{key.text}: expected finite numbers of shape {_PLATFORM_ARRAYS[key.name]}, got {value!r}")
+                raise SpecError(
+                    f"{key.text}: expected finite numbers of shape {_PLATFORM_ARRAYS[key.name]}, got {value!r}"
+                )
             return array.tolist()
         param = (SWEEP_ONLY if key.kind == "sweep" else node_table())[key.name]
         if key.index is not None:
@@ -209,9 +272,16 @@ class RunInputs:
     simulate: dict
 
     def arguments(self) -> dict:
-        return dict(self.simulate, platform=self.platform, controller_platform=self.controller_platform,
-                    initial_state=self.initial_state, actuators=self.actuators, sensors=self.sensors, wrench=self.wrench,
-                    wrench_frame=self.simulate.get("wrench_frame", "base"))
+        return dict(
+            self.simulate,
+            platform=self.platform,
+            controller_platform=self.controller_platform,
+            initial_state=self.initial_state,
+            actuators=self.actuators,
+            sensors=self.sensors,
+            wrench=self.wrench,
+            wrench_frame=self.simulate.get("wrench_frame", "base"),
+        )
 
 
 class RunBuilder:
@@ -229,12 +299,15 @@ class RunBuilder:
             if len(self._platforms) > 256:  # a random sweep: one per run, not to be kept
                 self._platforms.clear()
             fields: dict[str, Any] = {}
-            payload = {"mass": self.platform.payload_mass, "com": np.array(self.platform.payload_com),
-                       "inertia": np.array(self.platform.payload_inertia)}
+            payload = {
+                "mass": self.platform.payload_mass,
+                "com": np.array(self.platform.payload_com),
+                "inertia": np.array(self.platform.payload_inertia),
+            }
             touched_payload = False
             for name, value in changes.items():
                 if name.startswith("payload."):
-                    payload[name[len("payload."):]] = value
+                    payload[name[len("payload.") :]] = value
                     touched_payload = True
                 elif name in _PLATFORM_ARRAYS:
                     array = np.array(value, dtype=float)
@@ -275,7 +348,9 @@ class RunBuilder:
             table = SWEEP_ONLY if name in SWEEP_ONLY else node_table()
             base = list(node.get(name, table[name].default))
             if not base:
-                raise SpecError(f"{name}.{next(iter(items))}: give the whole {name} in fixed: first (its default is empty)")
+                raise SpecError(
+                    f"{name}.{next(iter(items))}: give the whole {name} in fixed: first (its default is empty)"
+                )
             for index, value in items.items():
                 base[index] = value
             node[name] = base
@@ -288,10 +363,20 @@ class RunBuilder:
 
     def _inputs(self, node: dict, plant: Platform, model: Platform) -> RunInputs:
         simulate = {target: node[name] for name, target in _SIMULATE.items() if name in node}
-        actuators = ActuatorConfig(**{target: tuple(node[name]) if isinstance(node[name], list) else node[name]
-                                      for name, target in _ACTUATOR.items() if name in node})
-        sensors = SensorConfig(**{target: tuple(node[name]) if isinstance(node[name], list) else node[name]
-                                  for name, target in _SENSOR.items() if name in node})
+        actuators = ActuatorConfig(
+            **{
+                target: tuple(node[name]) if isinstance(node[name], list) else node[name]
+                for name, target in _ACTUATOR.items()
+                if name in node
+            }
+        )
+        sensors = SensorConfig(
+            **{
+                target: tuple(node[name]) if isinstance(node[name], list) else node[name]
+                for name, target in _SENSOR.items()
+                if name in node
+            }
+        )
         if len(node.get("feedforward_wrench", [])):
             simulate["feedforward_wrench"] = np.array(node["feedforward_wrench"], dtype=float)
         wrench = np.array(node["wrench"], dtype=float) if len(node.get("wrench", [])) else None
@@ -309,8 +394,18 @@ class RunBuilder:
 
 def _field_of(platform: Platform, name: str):
     if name.startswith("payload."):
-        return getattr(platform, "payload_" + name[len("payload."):])
+        return getattr(platform, "payload_" + name[len("payload.") :])
     return getattr(platform, name)
 
 
-__all__ = ["Key", "PlatformError", "RunBuilder", "RunInputs", "SpecError", "check_value", "node_table", "resolve_key", "unit"]
+__all__ = [
+    "Key",
+    "PlatformError",
+    "RunBuilder",
+    "RunInputs",
+    "SpecError",
+    "check_value",
+    "node_table",
+    "resolve_key",
+    "unit",
+]

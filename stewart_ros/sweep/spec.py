@@ -113,7 +113,9 @@ class Sweep:
                 try:
                     values[key] = check_value(key, float(drawn))
                 except SpecError as error:
-                    raise SpecError(f"random: run {run} (sample {sample}) drew {key.text} = {float(drawn)!r}: {error}") from None
+                    raise SpecError(
+                        f"random: run {run} (sample {sample}) drew {key.text} = {float(drawn)!r}: {error}"
+                    ) from None
             out.append({key: values[key] for key in self.keys})
         return out
 
@@ -153,9 +155,12 @@ class _SpecLoader(yaml.SafeLoader):
 
 _SpecLoader.add_implicit_resolver(
     "tag:yaml.org,2002:float",
-    re.compile(r"^[-+]?(?:[0-9][0-9_]*\.[0-9_]*(?:[eE][-+]?[0-9]+)?|[0-9][0-9_]*[eE][-+]?[0-9]+|\.[0-9_]+(?:[eE][-+]?[0-9]+)?"
-               r"|\.(?:inf|Inf|INF))$|^\.(?:nan|NaN|NAN)$"),
-    list("-+0123456789."))
+    re.compile(
+        r"^[-+]?(?:[0-9][0-9_]*\.[0-9_]*(?:[eE][-+]?[0-9]+)?|[0-9][0-9_]*[eE][-+]?[0-9]+|\.[0-9_]+(?:[eE][-+]?[0-9]+)?"
+        r"|\.(?:inf|Inf|INF))$|^\.(?:nan|NaN|NAN)$"
+    ),
+    list("-+0123456789."),
+)
 
 
 def load(path: str | Path) -> Sweep:
@@ -184,7 +189,11 @@ def resolve(document, directory: Path) -> Sweep:
     platform = load_platform(platform_path)
     trajectory, reference_end, described = _trajectory(document.get("trajectory", "section4"), platform, directory)
     duration = document.get("duration", reference_end)
-    if isinstance(duration, bool) or not isinstance(duration, (int, float)) or not (math.isfinite(duration) and duration > 0):
+    if (
+        isinstance(duration, bool)
+        or not isinstance(duration, (int, float))
+        or not (math.isfinite(duration) and duration > 0)
+    ):
         raise SpecError(f"duration: expected a positive number of seconds, got {duration!r}")
     seed = document.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
@@ -193,8 +202,11 @@ def resolve(document, directory: Path) -> Sweep:
     grid = []
     for key, values in _mapping(document, "grid").items():
         if not isinstance(values, list) or not values:
-            raise SpecError(f"grid: {key.text}: expected a non-empty list of values, got {values!r}" if isinstance(values, list)
-                            else f"grid: {key.text}: expected a list of values, got {values!r}")
+            raise SpecError(
+                f"grid: {key.text}: expected a non-empty list of values, got {values!r}"
+                if isinstance(values, list)
+                else f"grid: {key.text}: expected a list of values, got {values!r}"
+            )
         grid.append((key, [_checked(key, value, "grid") for value in values]))
     samples, random = 1, []
     if "random" in document:
@@ -221,18 +233,34 @@ def resolve(document, directory: Path) -> Sweep:
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value > 0):
             raise SpecError(f"settle_tolerance: {name}: expected a positive number, got {value!r}")
         tolerance[name] = float(value)
-    sweep = Sweep(platform, trajectory, reference_end, float(duration), fixed, grid, random, samples, seed,
-                  list(dict.fromkeys(metrics)), (tolerance["position"], tolerance["orientation"]), {})
+    sweep = Sweep(
+        platform,
+        trajectory,
+        reference_end,
+        float(duration),
+        fixed,
+        grid,
+        random,
+        samples,
+        seed,
+        list(dict.fromkeys(metrics)),
+        (tolerance["position"], tolerance["orientation"]),
+        {},
+    )
     if sweep.runs == 0:
         raise SpecError("the sweep has no runs")
     _check_first_run(sweep)
     sweep.resolved = {
         "platform": {"file": str(Path(platform_path).resolve()), "sha1": _sha1(Path(platform_path))},
-        "trajectory": described, "duration": sweep.duration,
+        "trajectory": described,
+        "duration": sweep.duration,
         "fixed": {key.text: value for key, value in fixed.items()},
         "grid": {key.text: values for key, values in grid},
-        "random": {"n": samples, **{key.text: {distribution: [a, b]} for key, distribution, a, b in random}} if random else {},
-        "seed": seed, "metrics": sweep.metrics,
+        "random": {"n": samples, **{key.text: {distribution: [a, b]} for key, distribution, a, b in random}}
+        if random
+        else {},
+        "seed": seed,
+        "metrics": sweep.metrics,
         "settle_tolerance": {"position": sweep.settle_tolerance[0], "orientation": sweep.settle_tolerance[1]},
         "runs": sweep.runs,
     }
@@ -274,10 +302,15 @@ def _random(block) -> tuple[int, list]:
         if not key.scalar:
             raise SpecError(f"random: {key.text}: not a number: draw its elements (e.g. {key.text}.0) instead")
         if not (isinstance(law, dict) and len(law) == 1 and next(iter(law)) in DISTRIBUTIONS):
-            raise SpecError(f"random: {key.text}: expected {{uniform: [low, high]}} or {{normal: [mean, sigma]}}, got {law!r}")
-        (distribution, pair), = law.items()
-        if not (isinstance(pair, list) and len(pair) == 2 and all(isinstance(v, (int, float)) and not isinstance(v, bool)
-                                                                  and math.isfinite(v) for v in pair)):
+            raise SpecError(
+                f"random: {key.text}: expected {{uniform: [low, high]}} or {{normal: [mean, sigma]}}, got {law!r}"
+            )
+        ((distribution, pair),) = law.items()
+        if not (
+            isinstance(pair, list)
+            and len(pair) == 2
+            and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in pair)
+        ):
             raise SpecError(f"random: {key.text}: {distribution}: expected two finite numbers, got {pair!r}")
         a, b = (float(v) for v in pair)
         if distribution == "uniform":
@@ -306,8 +339,10 @@ def _trajectory(given, platform: Platform, directory: Path) -> tuple[SampledTraj
         return trajectory, trajectory.end_time, {"file": str(path.resolve()), "sha1": _sha1(path)}
     options = {"name": given} if isinstance(given, str) else given
     if not isinstance(options, dict) or set(options) - set(_TRAJECTORY_OPTIONS) or "name" not in options:
-        raise SpecError(f"trajectory: expected one of {', '.join(BUILT_IN)}, a CSV file, or a mapping of "
-                        f"{', '.join(_TRAJECTORY_OPTIONS)} (name required), got {given!r}")
+        raise SpecError(
+            f"trajectory: expected one of {', '.join(BUILT_IN)}, a CSV file, or a mapping of "
+            f"{', '.join(_TRAJECTORY_OPTIONS)} (name required), got {given!r}"
+        )
     options = {"duration": 1.0, "sample_period": 0.001, **options}
     for name in ("duration", "sample_period"):
         value = options[name]
@@ -317,11 +352,18 @@ def _trajectory(given, platform: Platform, directory: Path) -> tuple[SampledTraj
     if "target_orientation" in options:
         quaternion = np.asarray(options["target_orientation"], dtype=float)
         if quaternion.shape != (4,) or not math.isclose(np.linalg.norm(quaternion), 1.0, abs_tol=1e-6):
-            raise SpecError(f"trajectory: target_orientation: expected a unit quaternion [x, y, z, w], got {options['target_orientation']!r}")
+            raise SpecError(
+                f"trajectory: target_orientation: expected a unit quaternion [x, y, z, w], got {options['target_orientation']!r}"
+            )
         rotation = quaternion_to_matrix(quaternion[[3, 0, 1, 2]])
     try:
-        motion, end = built_in_motion(options["name"], platform.home_position, float(options["duration"]),
-                                      options.get("target_position"), rotation)
+        motion, end = built_in_motion(
+            options["name"],
+            platform.home_position,
+            float(options["duration"]),
+            options.get("target_position"),
+            rotation,
+        )
     except ValueError as error:
         raise SpecError(str(error)) from None
     times, sample = sample_motion(motion, end, float(options["sample_period"]))

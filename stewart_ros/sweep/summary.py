@@ -46,13 +46,25 @@ def write_summary(sweep: Sweep, results: Path, out: Path) -> None:
 
     units = {key.text: unit(key) for key in sweep.keys}
     plotted = [m for m in sweep.metrics if m != "failed"][:MAX_METRICS]
-    table = pq.read_table(results, columns=sorted({"run", *(k.text for k in sweep.keys), *plotted,
-                                                   *(["failed"] if "failed" in sweep.metrics else [])}))
-    failed = np.array(table.column("failed").to_pylist(), dtype=bool) if "failed" in sweep.metrics else np.zeros(table.num_rows, bool)
-    title = f"sweep of {sweep.runs} runs ({sweep.duration:g} s each)" + (f", {int(failed.sum())} failed" if failed.any() else "")
+    table = pq.read_table(
+        results,
+        columns=sorted(
+            {"run", *(k.text for k in sweep.keys), *plotted, *(["failed"] if "failed" in sweep.metrics else [])}
+        ),
+    )
+    failed = (
+        np.array(table.column("failed").to_pylist(), dtype=bool)
+        if "failed" in sweep.metrics
+        else np.zeros(table.num_rows, bool)
+    )
+    title = f"sweep of {sweep.runs} runs ({sweep.duration:g} s each)" + (
+        f", {int(failed.sum())} failed" if failed.any() else ""
+    )
     grid_keys = [key.text for key, _ in sweep.grid]
     random_keys = [key.text for key, *_ in sweep.random]
-    with warnings.catch_warnings():  # a metric that is NaN for every run of a group (settling_time: never) is left blank
+    with (
+        warnings.catch_warnings()
+    ):  # a metric that is NaN for every run of a group (settling_time: never) is left blank
         warnings.simplefilter("ignore", RuntimeWarning)
         figure = _figure(plt, table, plotted, grid_keys, random_keys, sweep, failed, units)
     figure.suptitle(title)
@@ -97,15 +109,22 @@ def _grid_figure(plt, table, plotted, grid_keys, sweep: Sweep, failed, units):
             text = ", ".join(f"{k} = {v}" for k, v in zip(others, label)) or None
             line = panel.plot([positions[x] for x in xs], means, marker="o", label=text if n < MAX_LINES else None)[0]
             if sweep.samples > 1:
-                panel.fill_between([positions[x] for x in xs], [np.nanmin(by_x[x]) for x in xs], [np.nanmax(by_x[x]) for x in xs],
-                                   color=line.get_color(), alpha=0.2)
+                panel.fill_between(
+                    [positions[x] for x in xs],
+                    [np.nanmin(by_x[x]) for x in xs],
+                    [np.nanmax(by_x[x]) for x in xs],
+                    color=line.get_color(),
+                    alpha=0.2,
+                )
         panel.set_xlabel(_label(first, units))
-        panel.set_ylabel(_label(name, units) + (f", mean of {sweep.samples} samples, band: their range" if sweep.samples > 1 else ""))
+        panel.set_ylabel(
+            _label(name, units) + (f", mean of {sweep.samples} samples, band: their range" if sweep.samples > 1 else "")
+        )
         if not numeric:
             panel.set_xticks(range(len(choices)), [str(c) for c in choices])
         if others and len(groups) <= MAX_LINES:
             panel.legend(fontsize="small")
-    for panel in list(axes.flat)[len(plotted):]:
+    for panel in list(axes.flat)[len(plotted) :]:
         panel.set_visible(False)
     figure.tight_layout(rect=(0, 0, 1, 0.95))
     return figure
@@ -114,7 +133,9 @@ def _grid_figure(plt, table, plotted, grid_keys, sweep: Sweep, failed, units):
 def _random_figure(plt, table, plotted, random_keys, failed, units):
     keys = random_keys[:3]
     columns = 1 + len(keys)
-    figure, axes = plt.subplots(max(len(plotted), 1), columns, figsize=(4.2 * columns, 3.2 * max(len(plotted), 1)), squeeze=False)
+    figure, axes = plt.subplots(
+        max(len(plotted), 1), columns, figsize=(4.2 * columns, 3.2 * max(len(plotted), 1)), squeeze=False
+    )
     for row, name in enumerate(plotted):
         y = np.array([np.nan if v is None else float(v) for v in table.column(name).to_pylist()])
         good = ~failed & np.isfinite(y)

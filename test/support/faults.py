@@ -61,9 +61,11 @@ class Observer:
         def check():
             for process in alive:
                 if not process.running():
-                    raise AssertionError(f"{process.command[2] if len(process.command) > 2 else process.command} "
-                                         f"exited with {process.popen.returncode} while waiting for {what}:\n"
-                                         f"{process.describe()}")  # fmt: skip
+                    raise AssertionError(
+                        f"{process.command[2] if len(process.command) > 2 else process.command} "
+                        f"exited with {process.popen.returncode} while waiting for {what}:\n"
+                        f"{process.describe()}"
+                    )
             return predicate()
 
         try:
@@ -74,8 +76,9 @@ class Observer:
                 raise AssertionError(f"{error}\n{logs}") from None
             raise
 
-    def tracking_index(self, target, start: int, timeout: float, alive=(), tolerance: float = TRACKING,
-                       count: int = TRACKED) -> int:  # fmt: skip
+    def tracking_index(
+        self, target, start: int, timeout: float, alive=(), tolerance: float = TRACKING, count: int = TRACKED
+    ) -> int:
         """Index of the state that completes `count` consecutive states within `tolerance` of
         `target` (position, m), from index `start` on."""
         found = {}
@@ -92,8 +95,13 @@ class Observer:
             found["next"], found["run"] = len(messages), run
             return False
 
-        self.wait(predicate, timeout, f"{count} consecutive states within {tolerance * 1e3:g} mm of "
-                  f"{np.round(np.asarray(target) * 1e3, 3).tolist()} mm", alive)  # fmt: skip
+        self.wait(
+            predicate,
+            timeout,
+            f"{count} consecutive states within {tolerance * 1e3:g} mm of "
+            f"{np.round(np.asarray(target) * 1e3, 3).tolist()} mm",
+            alive,
+        )
         return found["index"]
 
     def status_values(self, name: str, start: int = 0) -> list:
@@ -103,8 +111,12 @@ class Observer:
 def wait_for_loop(observer: Observer, alive, target) -> int:
     """The realtime loop is up (the simulator has left its start-up hold) and the platform settled
     at `target`; the index of the state that completes the settling."""
-    observer.wait(lambda: any(s.values.get("holding") == "False" for s in observer.status_values(SIM_STATUS)),
-                  RECOVERY_TIMEOUT, "the simulator released by a first command", alive)  # fmt: skip
+    observer.wait(
+        lambda: any(s.values.get("holding") == "False" for s in observer.status_values(SIM_STATUS)),
+        RECOVERY_TIMEOUT,
+        "the simulator released by a first command",
+        alive,
+    )
     return observer.tracking_index(target, 0, RECOVERY_TIMEOUT, alive)
 
 
@@ -127,5 +139,3 @@ def log_text(process: NodeProcess) -> str:
 def assert_no_traceback(*processes: NodeProcess) -> None:
     for process in processes:
         assert "Traceback" not in log_text(process), f"{' '.join(process.command)}\n{log_text(process)[-4000:]}"
-
-

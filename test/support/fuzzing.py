@@ -42,13 +42,19 @@ NAMESPACES = {"simulator": "/fz_sim", "state_controller": "/fz_ida", "viz": "/fz
 MOTION_NAMESPACES = ("/fz_idb", "/fz_idc")  # two motion controllers: twice the trajectories per second
 MOTION_RATE = 20.0  # Hz, their command timers (each tick samples the motion; the test process checks every output)
 OUTPUTS = {  # everything the nodes publish, checked float by float
-    "/fz_sim/joint_states": JointState, "/fz_sim/platform/pose": PoseStamped, "/fz_sim/platform/twist": TwistStamped,
-    "/fz_ida/leg_forces": Float64MultiArray, "/fz_ida/platform/desired_pose": PoseStamped,
-    "/fz_ida/platform/desired_twist": TwistStamped, "/fz_idb/leg_forces": Float64MultiArray,
-    "/fz_idb/platform/desired_pose": PoseStamped, "/fz_idb/platform/desired_twist": TwistStamped,
-    "/fz_idc/leg_forces": Float64MultiArray, "/fz_idc/platform/desired_pose": PoseStamped,
+    "/fz_sim/joint_states": JointState,
+    "/fz_sim/platform/pose": PoseStamped,
+    "/fz_sim/platform/twist": TwistStamped,
+    "/fz_ida/leg_forces": Float64MultiArray,
+    "/fz_ida/platform/desired_pose": PoseStamped,
+    "/fz_ida/platform/desired_twist": TwistStamped,
+    "/fz_idb/leg_forces": Float64MultiArray,
+    "/fz_idb/platform/desired_pose": PoseStamped,
+    "/fz_idb/platform/desired_twist": TwistStamped,
+    "/fz_idc/leg_forces": Float64MultiArray,
+    "/fz_idc/platform/desired_pose": PoseStamped,
     "/fz_idc/platform/desired_twist": TwistStamped,
-}  # fmt: skip
+}
 DEPTH = {"commands": 100, "state": 100}  # the nodes' subscription depths (msg_docs: QoS)
 BURST = 30  # at most this many messages on one topic before waiting for the node
 
@@ -84,10 +90,20 @@ def path_in_workspace(message: MultiDOFJointTrajectory) -> bool | None:
     if len(points) < 2:
         return True
     times = np.array([p.time_from_start.sec + p.time_from_start.nanosec * 1e-9 for p in points])
-    positions = np.array([[p.transforms[0].translation.x, p.transforms[0].translation.y, p.transforms[0].translation.z]
-                          for p in points])  # fmt: skip
-    rotations = Rotation.from_quat([[p.transforms[0].rotation.x, p.transforms[0].rotation.y, p.transforms[0].rotation.z,
-                                     p.transforms[0].rotation.w] for p in points])  # fmt: skip
+    positions = np.array(
+        [[p.transforms[0].translation.x, p.transforms[0].translation.y, p.transforms[0].translation.z] for p in points]
+    )
+    rotations = Rotation.from_quat(
+        [
+            [
+                p.transforms[0].rotation.x,
+                p.transforms[0].rotation.y,
+                p.transforms[0].rotation.z,
+                p.transforms[0].rotation.w,
+            ]
+            for p in points
+        ]
+    )
     grid = np.linspace(times[0], times[-1], int(np.ceil((times[-1] - times[0]) / 1e-3)) + 1)
     path_positions = np.column_stack([np.interp(grid, times, positions[:, k]) for k in range(3)])
     path_rotations = Slerp(times, rotations)(grid).as_matrix()
@@ -155,11 +171,12 @@ ODD = st.sampled_from([0.0, -0.0, 5e-324, -5e-324])
 TEXT = st.text(max_size=12)
 
 
-
-
 OK_FORCE = st.one_of(st.floats(-MAX_FORCE + 0.01, MAX_FORCE - 0.01, allow_nan=False), ODD)
-OVER_FORCE = st.builds(lambda sign, v: sign * v, st.sampled_from([1.0, -1.0]),
-                       st.one_of(st.floats(MAX_FORCE + 0.01, 1e6, allow_nan=False), HUGE.map(abs)))  # fmt: skip
+OVER_FORCE = st.builds(
+    lambda sign, v: sign * v,
+    st.sampled_from([1.0, -1.0]),
+    st.one_of(st.floats(MAX_FORCE + 0.01, 1e6, allow_nan=False), HUGE.map(abs)),
+)
 
 
 FORCES = st.one_of(OK_FORCE, OK_FORCE, OK_FORCE, OVER_FORCE, NONFINITE)
@@ -192,8 +209,9 @@ def leg_forces(draw):
         dims = [6, draw(st.integers(0, 7))]
     elif layout == "offset":
         offset = draw(st.integers(1, 2**32 - 1))
-    message.layout.dim = [MultiArrayDimension(label=draw(TEXT), size=size, stride=draw(st.integers(0, 2**32 - 1)))
-                          for size in dims]  # fmt: skip
+    message.layout.dim = [
+        MultiArrayDimension(label=draw(TEXT), size=size, stride=draw(st.integers(0, 2**32 - 1))) for size in dims
+    ]
     message.layout.data_offset = offset
     label = forces_label(message.data, dims, offset)
     raw = draw(st.sampled_from([None] * 12 + ["truncate", "header", "garbage", "counts"]))
@@ -212,8 +230,11 @@ def leg_forces(draw):
     if raw == "counts":  # a dimension or data count beyond the bytes that follow
         count = draw(st.sampled_from([1001, 2**20, 2**31, 2**32 - 1]))
         where = draw(st.sampled_from(["dims", "data"]))
-        body = b"\x00\x01\x00\x00" + struct.pack("<I", count) if where == "dims" else \
-            b"\x00\x01\x00\x00" + struct.pack("<III", 0, 0, count) + b"\x00" * 4  # fmt: skip
+        body = (
+            b"\x00\x01\x00\x00" + struct.pack("<I", count)
+            if where == "dims"
+            else b"\x00\x01\x00\x00" + struct.pack("<III", 0, 0, count) + b"\x00" * 4
+        )
         return body + bytes(draw(st.binary(max_size=64))), "rejected"
     # garbage: random bytes after a valid header; rejected unless they decode to 6 finite forces
     # under an empty layout, which a 12-byte prefix of 0, 0, 6 would need (not drawn: 2**-96).
@@ -263,8 +284,13 @@ def orientations(draw):
 def poses(draw, workspace: bool = False):
     """(position, quaternion, finite-and-unit?). workspace: mostly poses around home, some outside
     the stroke limits and some near the singularity (a 90 degree turn about z)."""
-    kind = draw(st.sampled_from(["home"] * 8 + ["stroke", "singular", "far", "nonfinite"] if workspace
-                                else ["home"] * 6 + ["far", "huge", "nonfinite"]))  # fmt: skip
+    kind = draw(
+        st.sampled_from(
+            ["home"] * 8 + ["stroke", "singular", "far", "nonfinite"]
+            if workspace
+            else ["home"] * 6 + ["far", "huge", "nonfinite"]
+        )
+    )
     if kind == "singular":
         yaw = math.radians(draw(st.floats(88.5, 91.5)))
         return [0.0, 0.0, float(HOME[2])], [0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2)], True
@@ -291,8 +317,11 @@ def twists():
 
 def stamps():
     """(sec, nanosec) of a fuzz message: every stamp is 0 mod 1000 ns (markers are 1 mod 1000)."""
-    return st.one_of(st.just((0, 0)), st.tuples(st.integers(0, 20), st.integers(0, 999_999).map(lambda n: n * 1000)),
-                     st.tuples(st.integers(-2**31, 2**31 - 1), st.integers(0, 4_294_966).map(lambda n: n * 1000)))
+    return st.one_of(
+        st.just((0, 0)),
+        st.tuples(st.integers(0, 20), st.integers(0, 999_999).map(lambda n: n * 1000)),
+        st.tuples(st.integers(-(2**31), 2**31 - 1), st.integers(0, 4_294_966).map(lambda n: n * 1000)),
+    )
 
 
 def pose_message(position, quaternion, stamp) -> PoseStamped:
@@ -358,10 +387,17 @@ def setpoint_specs(draw):
         ok = inside
     # "next": a little after the newest accepted time (a stream that goes on); "now": the wall clock
     # +- a few seconds; "absolute": seconds since 0 (long ago); "repeat"/"before": not increasing.
-    stamp = draw(st.one_of(*[st.tuples(st.just("next"), st.integers(1, 200))] * 3, st.just(("zero",)),
-                           st.just(("zero",)), st.tuples(st.just("now"), st.integers(-100, 500)),
-                           st.tuples(st.just("absolute"), st.integers(0, 100), st.integers(0, 999_999_999)),
-                           st.just(("repeat",)), st.tuples(st.just("before"), st.integers(1, 5000))))  # fmt: skip
+    stamp = draw(
+        st.one_of(
+            *[st.tuples(st.just("next"), st.integers(1, 200))] * 3,
+            st.just(("zero",)),
+            st.just(("zero",)),
+            st.tuples(st.just("now"), st.integers(-100, 500)),
+            st.tuples(st.just("absolute"), st.integers(0, 100), st.integers(0, 999_999_999)),
+            st.just(("repeat",)),
+            st.tuples(st.just("before"), st.integers(1, 5000)),
+        )
+    )
     return SetpointSpec(position, q, ok, stamp)
 
 
@@ -382,7 +418,11 @@ def workspace_pose(draw, broken: bool):
         if inside is None:
             continue  # near a boundary: not generated
         if inside != broken:
-            return position, q, None if ok and inside else "outside the workspace" if ok else "non-finite or non-unit pose"
+            return (
+                position,
+                q,
+                None if ok and inside else "outside the workspace" if ok else "non-finite or non-unit pose",
+            )
         if not broken:  # a good pose is wanted: home it is
             return [float(v) for v in HOME], [0.0, 0.0, 0.0, 1.0], None
 
@@ -393,10 +433,30 @@ def trajectory_specs(draw):
     max_jacobian_condition); ok exactly when no flaw applies."""
     flaws = set()
     if draw(st.booleans()):
-        flaws = draw(st.sets(st.sampled_from(["names", "empty", "repeat", "decrease", "negative", "pose", "transforms",
-                                              "missing", "double", "nonfinite"]), min_size=1, max_size=3))  # fmt: skip
+        flaws = draw(
+            st.sets(
+                st.sampled_from(
+                    [
+                        "names",
+                        "empty",
+                        "repeat",
+                        "decrease",
+                        "negative",
+                        "pose",
+                        "transforms",
+                        "missing",
+                        "double",
+                        "nonfinite",
+                    ]
+                ),
+                min_size=1,
+                max_size=3,
+            )
+        )
     problems = []
-    names = draw(st.sampled_from([[], ["base"], ["platform", "platform"], ["leg_1"]])) if "names" in flaws else ["platform"]
+    names = (
+        draw(st.sampled_from([[], ["base"], ["platform", "platform"], ["leg_1"]])) if "names" in flaws else ["platform"]
+    )
     if "names" in flaws:
         problems.append("joint names")
     n = 0 if "empty" in flaws else draw(st.sampled_from([1, 2, 2, 3, 4, 5, 8]))
@@ -457,7 +517,8 @@ def trajectory_specs(draw):
         def twist() -> Twist:
             t = Twist()
             t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z = (
-                draw(st.floats(-scale, scale)) for _ in range(6))
+                draw(st.floats(-scale, scale)) for _ in range(6)
+            )
             return t
 
         if derivatives in ("velocities", "both"):
@@ -478,15 +539,22 @@ def trajectory_specs(draw):
         point = message.points[draw(st.integers(0, n - 1))]
         if point.velocities or point.accelerations:
             twist = (point.velocities or point.accelerations)[0]
-            setattr(twist.angular if draw(st.booleans()) else twist.linear, draw(st.sampled_from("xyz")), draw(NONFINITE))
+            setattr(
+                twist.angular if draw(st.booleans()) else twist.linear, draw(st.sampled_from("xyz")), draw(NONFINITE)
+            )
             problems.append("non-finite derivative")
     if not problems:
         inside = path_in_workspace(message)
         assume(inside is not None)  # a path near a boundary: not generated
         if not inside:
             problems.append("path outside the workspace")
-    stamp = draw(st.one_of(st.just(("zero",)), st.tuples(st.just("now"), st.integers(-3000, 3000)),
-                           st.tuples(st.just("absolute"), st.integers(1, 10**6))))  # fmt: skip
+    stamp = draw(
+        st.one_of(
+            st.just(("zero",)),
+            st.tuples(st.just("now"), st.integers(-3000, 3000)),
+            st.tuples(st.just("absolute"), st.integers(1, 10**6)),
+        )
+    )
     return TrajectorySpec(message, not problems, ", ".join(sorted(set(problems))) or "ok", stamp)
 
 
@@ -494,18 +562,27 @@ def trajectory_specs(draw):
 def joint_states(draw):
     message = JointState()
     message.header.stamp.sec, message.header.stamp.nanosec = draw(stamps())
-    names = draw(st.sampled_from([[f"leg_{i}" for i in range(1, 7)]] * 4 + [[], ["a"] * 6, [f"leg_{i}" for i in range(6)]]))
+    names = draw(
+        st.sampled_from([[f"leg_{i}" for i in range(1, 7)]] * 4 + [[], ["a"] * 6, [f"leg_{i}" for i in range(6)]])
+    )
     message.name = names
     length = st.one_of(st.floats(0.27, 0.42), NONFINITE, HUGE)
     message.position = draw(st.one_of(*[st.lists(length, min_size=6, max_size=6)] * 3, st.lists(length, max_size=8)))
     message.velocity = draw(st.lists(st.floats(-1, 1), max_size=7))
-    message.effort = draw(st.one_of(st.lists(FORCES, min_size=6, max_size=6), st.just([]),
-                                    st.lists(FORCES, max_size=8)))  # fmt: skip
+    message.effort = draw(
+        st.one_of(st.lists(FORCES, min_size=6, max_size=6), st.just([]), st.lists(FORCES, max_size=8))
+    )
     return message
 
 
-VIZ_TOPICS = {"platform/pose": PoseStamped, "platform/desired_pose": PoseStamped, "joint_states": JointState,
-              "platform/twist": TwistStamped, "platform/desired_twist": TwistStamped, "leg_forces": Float64MultiArray}
+VIZ_TOPICS = {
+    "platform/pose": PoseStamped,
+    "platform/desired_pose": PoseStamped,
+    "joint_states": JointState,
+    "platform/twist": TwistStamped,
+    "platform/desired_twist": TwistStamped,
+    "leg_forces": Float64MultiArray,
+}
 
 
 # msg_docs: rerun_viz also ignores any value beyond +-1e30 (Rerun stores float32).
@@ -534,9 +611,12 @@ def viz_batch(draw):
             batch[topic].append((twist_message(values, draw(stamps())), showable(values)))
         elif topic == "joint_states":
             message = draw(joint_states())
-            good = (len(message.position) == 6 and len(message.effort) in (0, 6)
-                    and list(message.name) in ([], [f"leg_{i}" for i in range(1, 7)])
-                    and showable([*message.position, *message.effort]))  # fmt: skip
+            good = (
+                len(message.position) == 6
+                and len(message.effort) in (0, 6)
+                and list(message.name) in ([], [f"leg_{i}" for i in range(1, 7)])
+                and showable([*message.position, *message.effort])
+            )
             batch[topic].append((message, good))
         else:
             position, q, good = draw(poses())
@@ -549,8 +629,7 @@ def batches(draw):
     """One example: a chunk of commands, a chunk of states, a burst for rerun_viz and, for each
     motion controller, maybe a trajectory and a few setpoints. (Kept small: hypothesis slows down
     badly on large examples; many examples instead.)"""
-    motion = st.tuples(st.one_of(st.none(), trajectory_specs()),
-                       st.lists(setpoint_specs(), min_size=1, max_size=8))  # fmt: skip
+    motion = st.tuples(st.one_of(st.none(), trajectory_specs()), st.lists(setpoint_specs(), min_size=1, max_size=8))
     return dict(
         commands=[draw(st.lists(leg_forces(), min_size=10, max_size=40))],
         states=[draw(state_chunk())],
@@ -591,8 +670,9 @@ class OutputWatch:
         self.peak_force = 0.0
         self.lock = threading.Lock()
         for topic, msg_type in OUTPUTS.items():
-            node.create_subscription(msg_type, topic, self._callback(topic), QoSProfile(
-                depth=1000, reliability=ReliabilityPolicy.RELIABLE))  # fmt: skip
+            node.create_subscription(
+                msg_type, topic, self._callback(topic), QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+            )
 
     def _callback(self, topic):
         def on_message(message):
@@ -644,10 +724,12 @@ class MotionTarget:
 
     def __init__(self, node, namespace: str):
         self.namespace, self.hardware_id = namespace, f"{namespace}/inverse_dynamics"
-        self.trajectory_publisher = node.create_publisher(MultiDOFJointTrajectory, f"{namespace}/platform/trajectory",
-                                                          LATCHED)  # fmt: skip
-        self.setpoint_publisher = node.create_publisher(PoseStamped, f"{namespace}/platform/pose_setpoint",
-                                                        reliable(DEPTH["state"]))  # fmt: skip
+        self.trajectory_publisher = node.create_publisher(
+            MultiDOFJointTrajectory, f"{namespace}/platform/trajectory", LATCHED
+        )
+        self.setpoint_publisher = node.create_publisher(
+            PoseStamped, f"{namespace}/platform/pose_setpoint", reliable(DEPTH["state"])
+        )
         self.trajectories = {"received": 0, "rejected": 0}
         self.setpoints = {"received": 0, "rejected": 0}
         # The newest accepted setpoint time (ns) lies within [lo, hi]: a zero stamp means the node's
@@ -665,8 +747,13 @@ class MotionTarget:
         if trajectory is not None:
             self.sent["trajectory"], self.has_trajectory = trajectory, True
             kind = trajectory.stamp[0]
-            ns = 0 if kind == "zero" else time.time_ns() + trajectory.stamp[1] * MS if kind == "now" \
-                else trajectory.stamp[1] * 10**9  # fmt: skip
+            ns = (
+                0
+                if kind == "zero"
+                else time.time_ns() + trajectory.stamp[1] * MS
+                if kind == "now"
+                else trajectory.stamp[1] * 10**9
+            )
             trajectory.message.header.stamp.sec, trajectory.message.header.stamp.nanosec = divmod(int(ns), 10**9)
             self.trajectory_publisher.publish(trajectory.message)
             self.trajectories["received" if trajectory.ok else "rejected"] += 1
@@ -712,11 +799,13 @@ class MotionTarget:
         """Check what a status has counted in full: the trajectories, the setpoints, or both."""
         if values is None:
             return
-        if self.has_trajectory and int(values["trajectories_received"]) + int(values["trajectories_rejected"]) \
-                >= sum(self.trajectories.values()):  # fmt: skip
+        if self.has_trajectory and int(values["trajectories_received"]) + int(values["trajectories_rejected"]) >= sum(
+            self.trajectories.values()
+        ):
             self.check_trajectories(values)
-        if self.sent["setpoints"] and int(values["setpoints_received"]) + int(values["setpoints_rejected"]) \
-                >= sum(self.setpoints.values()):  # fmt: skip
+        if self.sent["setpoints"] and int(values["setpoints_received"]) + int(values["setpoints_rejected"]) >= sum(
+            self.setpoints.values()
+        ):
             self.check_setpoints(values)
 
     def check_trajectories(self, values: dict) -> None:
@@ -725,14 +814,16 @@ class MotionTarget:
         assert got == self.trajectories, (
             f"{self.namespace}: trajectory counts {got} != the contract's {self.trajectories}; the last one sent: "
             f"{'none' if trajectory is None else (trajectory.why, trajectory.stamp, trajectory.message)}; "
-            f"last_error {values['last_error']!r}")  # fmt: skip
+            f"last_error {values['last_error']!r}"
+        )
         self.sent["trajectory"], self.has_trajectory = None, False
 
     def check_setpoints(self, values: dict) -> None:
         got = {k: int(values[f"setpoints_{k}"]) for k in ("received", "rejected")}
         assert got == self.setpoints, (
             f"{self.namespace}: setpoint counts {got} != the contract's {self.setpoints}; sent since the last check "
-            f"(accepted?, stamp, spec): {self.sent['setpoints']}; last_error {values['last_error']!r}")
+            f"(accepted?, stamp, spec): {self.sent['setpoints']}; last_error {values['last_error']!r}"
+        )
         if self.receipt_pending:  # counted: the receipt is in the past now
             self.window, self.receipt_pending = (self.window[0], time.time_ns()), False
         self.sent["setpoints"] = []
@@ -765,9 +856,13 @@ class InProcessController:
         from stewart_ros.ros.inverse_dynamics_node import InverseDynamicsNode
 
         self.session = Session(context=ros.context)
-        self.node = self.session.add(InverseDynamicsNode(
-            context=ros.context, namespace=namespace,
-            parameter_overrides=[Parameter("trigger", value="state"), Parameter("state_topic", value="pose_twist")]))  # fmt: skip
+        self.node = self.session.add(
+            InverseDynamicsNode(
+                context=ros.context,
+                namespace=namespace,
+                parameter_overrides=[Parameter("trigger", value="state"), Parameter("state_topic", value="pose_twist")],
+            )
+        )
         self.session.spin_in_background()
 
     def check(self) -> None:
@@ -775,8 +870,10 @@ class InProcessController:
         if error is not None:
             import traceback
 
-            raise AssertionError("the state controller raised (a node process would exit 1): "
-                                 + "".join(traceback.format_exception(error)))  # fmt: skip
+            raise AssertionError(
+                "the state controller raised (a node process would exit 1): "
+                + "".join(traceback.format_exception(error))
+            )
 
     def close(self) -> None:
         self.session.close()
@@ -794,7 +891,9 @@ class Fuzzer:
             "twist": node.create_publisher(TwistStamped, f"{ida}/platform/twist", reliable(DEPTH["state"])),
         }
         for topic, msg_type in VIZ_TOPICS.items():
-            self.publishers[f"viz:{topic}"] = node.create_publisher(msg_type, f"{viz}/{topic}", reliable(DEPTH["state"]))
+            self.publishers[f"viz:{topic}"] = node.create_publisher(
+                msg_type, f"{viz}/{topic}", reliable(DEPTH["state"])
+            )
         self.motion = [MotionTarget(node, ns) for ns in MOTION_NAMESPACES]
         self.sim_states = TopicLog(node, JointState, f"{sim}/joint_states")
         self.diagnostics = TopicLog(node, DiagnosticArray, "/diagnostics")
@@ -810,39 +909,52 @@ class Fuzzer:
         self.sync_seconds = {"commands": 0.0, "states": 0.0, "counters": 0.0}
 
     def start(self) -> None:
-        tags = {"simulator": ("simulator", {"mode": "lockstep"}, NAMESPACES["simulator"]),
-                "viz": ("rerun_viz", {"output": "save", "rrd_path": str(self.rrd), "max_rate": 1000.0},
-                        NAMESPACES["viz"])}  # fmt: skip
+        tags = {
+            "simulator": ("simulator", {"mode": "lockstep"}, NAMESPACES["simulator"]),
+            "viz": ("rerun_viz", {"output": "save", "rrd_path": str(self.rrd), "max_rate": 1000.0}, NAMESPACES["viz"]),
+        }
         for k, namespace in enumerate(MOTION_NAMESPACES):
-            tags[f"motion_controller_{k + 1}"] = ("inverse_dynamics", {"trigger": "timer", "rate": MOTION_RATE}, namespace)
+            tags[f"motion_controller_{k + 1}"] = (
+                "inverse_dynamics",
+                {"trigger": "timer", "rate": MOTION_RATE},
+                namespace,
+            )
         self.nodes = {}
         for tag, (name, parameters, namespace) in tags.items():
-            self.nodes[tag] = self.processes.start(name, parameters, ["-r", f"__ns:={namespace}"],
-                                                   executable=BIN / name, tag=tag)  # fmt: skip
+            self.nodes[tag] = self.processes.start(
+                name, parameters, ["-r", f"__ns:={namespace}"], executable=BIN / name, tag=tag
+            )
         self.controller = InProcessController(self.ros, NAMESPACES["state_controller"])
         publishers = list(self.publishers.values()) + [p for m in self.motion for p in m.publishers]
 
         def ready():
             self.check_alive()
-            return (all(p.get_subscription_count() >= 1 for p in publishers)
-                    and all(self.node.count_publishers(t) >= 1 for t in OUTPUTS)
-                    and self.sim_states.latest() is not None
-                    and all(self.status(m.hardware_id) is not None for m in self.motion))
+            return (
+                all(p.get_subscription_count() >= 1 for p in publishers)
+                and all(self.node.count_publishers(t) >= 1 for t in OUTPUTS)
+                and self.sim_states.latest() is not None
+                and all(self.status(m.hardware_id) is not None for m in self.motion)
+            )
 
         wait_until(ready, STARTUP_TIMEOUT * 2, "the fuzzed nodes and their topics")
         # Matched on this side is not yet on the nodes' (each side discovers the other on its own):
         # the first examples would be lost. The nodes say what their subscriptions have matched.
         state_topics = {f"{NAMESPACES['state_controller']}/platform/{t}" for t in ("pose", "twist")}
-        heard = {f"{NAMESPACES['simulator']}/simulator": ["leg_forces"], f"{NAMESPACES['viz']}/rerun_viz": list(VIZ_TOPICS),
-                 **{m.hardware_id: ["platform/trajectory", "platform/pose_setpoint"] for m in self.motion}}  # fmt: skip
+        heard = {
+            f"{NAMESPACES['simulator']}/simulator": ["leg_forces"],
+            f"{NAMESPACES['viz']}/rerun_viz": list(VIZ_TOPICS),
+            **{m.hardware_id: ["platform/trajectory", "platform/pose_setpoint"] for m in self.motion},
+        }
 
         def matched():
             self.check_alive()
             statuses = {name: self.status(name) for name in heard}
-            return (all(values is not None and all(int(values.get(f"publishers {t}", 0)) >= 1 for t in heard[name])
-                        for name, values in statuses.items())
-                    and all(s.get_publisher_count() >= 1 for s in self.controller.node.subscriptions
-                            if s.topic_name in state_topics))  # fmt: skip
+            return all(
+                values is not None and all(int(values.get(f"publishers {t}", 0)) >= 1 for t in heard[name])
+                for name, values in statuses.items()
+            ) and all(
+                s.get_publisher_count() >= 1 for s in self.controller.node.subscriptions if s.topic_name in state_topics
+            )
 
         wait_until(matched, STARTUP_TIMEOUT, "every fuzzed subscription matched on the nodes' side")
 
@@ -925,8 +1037,12 @@ class Fuzzer:
         # Taken once the marker's state is out. (Faulted, the simulator stops applying forces, so its
         # stamp stands for the marker too: a stamp that far counts at least that many accepted.)
         start = getattr(self, "_state_index", 0)
-        index, _ = self.sim_states.find(lambda m: list(m.effort) == marker or stamp_ns(m.header.stamp) >= expected,
-                                        SYNC_TIMEOUT, start, "the simulator's state after the marker")  # fmt: skip
+        index, _ = self.sim_states.find(
+            lambda m: list(m.effort) == marker or stamp_ns(m.header.stamp) >= expected,
+            SYNC_TIMEOUT,
+            start,
+            "the simulator's state after the marker",
+        )
         self.chunks.append((chunk, start, marker))
         self._state_index = index
         self.sync_seconds["commands"] += time.monotonic() - started
@@ -945,8 +1061,10 @@ class Fuzzer:
                     text = f"bytes[{len(payload)}] {payload.hex()}"
                     seen = False
                 else:
-                    text = (f"data {list(payload.data)} dims {[d.size for d in payload.layout.dim]} "
-                            f"offset {payload.layout.data_offset}")  # fmt: skip
+                    text = (
+                        f"data {list(payload.data)} dims {[d.size for d in payload.layout.dim]} "
+                        f"offset {payload.layout.data_offset}"
+                    )
                     clamped = tuple(float(np.clip(v, -MAX_FORCE, MAX_FORCE)) for v in payload.data)
                     seen = clamped in applied
                 if seen != (label != "rejected"):
@@ -956,8 +1074,13 @@ class Fuzzer:
     def _controller_view(self, topic: str) -> tuple:
         node = self.controller.node
         controller = node.controller
-        return (controller.counts["states_rejected"], node.pose if topic == "pose" else node.twist,
-                controller.last_time_ns, controller.counts["commands_published"], controller.last_error)  # fmt: skip
+        return (
+            controller.counts["states_rejected"],
+            node.pose if topic == "pose" else node.twist,
+            controller.last_time_ns,
+            controller.counts["commands_published"],
+            controller.last_error,
+        )
 
     def send_states(self, chunk: dict, rejected: int) -> None:
         """Fuzzed poses and twists one at a time, each taken (rejected: the counter moves; accepted:
@@ -969,16 +1092,21 @@ class Fuzzer:
             before = self._controller_view(topic)
             self.publishers[topic].publish(message)
             if bad:
+
                 def taken(before=before):
                     return counts["states_rejected"] > before[0]
             else:  # its pose or twist is this message, or it answered at once (which may forget them)
+
                 def taken(before=before, topic=topic):
                     now = self._controller_view(topic)
                     return now[1] is not before[1] or now[2:] != before[2:]
+
             try:
                 self.wait(taken, f"the state controller taking a {'bad' if bad else 'good'} {topic}")
             except AssertionError as error:
-                raise AssertionError(f"{error}: {message}; counters {counts}, last_error {node.controller.last_error!r}") from None
+                raise AssertionError(
+                    f"{error}: {message}; counters {counts}, last_error {node.controller.last_error!r}"
+                ) from None
         self.count("platform/pose (controller)", len(chunk["pose"]))
         self.count("platform/twist", len(chunk["twist"]))
         self.expected.states_rejected += rejected
@@ -1004,10 +1132,16 @@ class Fuzzer:
         """The simulator's counters, from a status that counted every command sent."""
         c = self.expected.commands
         got = {k: int(sim[f"commands_{k}"]) for k in ("received", "clamped", "rejected")}
-        want = {"received": c["valid"] + c["clamped"] + c["markers"], "clamped": c["clamped"], "rejected": c["rejected"]}
+        want = {
+            "received": c["valid"] + c["clamped"] + c["markers"],
+            "clamped": c["clamped"],
+            "rejected": c["rejected"],
+        }
         if got != want:
-            raise AssertionError(f"simulator counters {got} != the contract's {want}: {self.explain_commands()}; "
-                                 f"last_error {sim['last_error']!r}")
+            raise AssertionError(
+                f"simulator counters {got} != the contract's {want}: {self.explain_commands()}; "
+                f"last_error {sim['last_error']!r}"
+            )
         self.chunks = []
 
     def poll_counters(self) -> None:
@@ -1020,8 +1154,10 @@ class Fuzzer:
 
     def wait_target(self, target: MotionTarget) -> None:
         started = time.monotonic()
-        values = self.wait(lambda: (lambda v: v if target.caught_up(v) else None)(self.status(target.hardware_id)),
-                           f"{target.namespace}'s counters")  # fmt: skip
+        values = self.wait(
+            lambda: (lambda v: v if target.caught_up(v) else None)(self.status(target.hardware_id)),
+            f"{target.namespace}'s counters",
+        )
         target.check(values)
         self.sync_seconds["counters"] += time.monotonic() - started
 
@@ -1030,8 +1166,12 @@ class Fuzzer:
         their counters split as the contract says."""
         started = time.monotonic()
         sent = self.commands_sent()
-        sim = self.wait(lambda: (lambda v: v if v and int(v["commands_received"]) + int(v["commands_rejected"]) >= sent
-                                 else None)(self.status("/fz_sim/simulator")), "the simulator's counters")  # fmt: skip
+        sim = self.wait(
+            lambda: (lambda v: v if v and int(v["commands_received"]) + int(v["commands_rejected"]) >= sent else None)(
+                self.status("/fz_sim/simulator")
+            ),
+            "the simulator's counters",
+        )
         self.check_commands(sim)
         for target in self.motion:
             self.wait_target(target)
@@ -1065,8 +1205,11 @@ def rrd_contents(rrd) -> tuple[int, dict, int]:
             if ":" not in name:
                 continue
             column = batch.column(name)
-            while pa.types.is_list(column.type) or pa.types.is_fixed_size_list(column.type) or \
-                    pa.types.is_large_list(column.type):  # fmt: skip
+            while (
+                pa.types.is_list(column.type)
+                or pa.types.is_fixed_size_list(column.type)
+                or pa.types.is_large_list(column.type)
+            ):
                 column = pc.list_flatten(column)
             if pa.types.is_floating(column.type):
                 values = np.asarray(column.to_numpy(zero_copy_only=False), dtype=float)
@@ -1075,5 +1218,3 @@ def rrd_contents(rrd) -> tuple[int, dict, int]:
                     key = f"{chunk.entity_path} {name}"
                     nonfinite[key] = nonfinite.get(key, 0) + bad
     return rows, nonfinite, poses
-
-

@@ -59,9 +59,16 @@ def machine() -> str:
 def _commit() -> str:
     try:
         root = Path(__file__).resolve().parent.parent.parent
-        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True, text=True, timeout=10)
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root, capture_output=True,
-                               text=True, timeout=10).stdout.strip()  # fmt: skip
+        head = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True, text=True, timeout=10
+        )
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=root,
+            capture_output=True,
+            text=True,
+            timeout=10,
+        ).stdout.strip()
         return head.stdout.strip() + (" (with uncommitted changes)" if dirty else "")
     except (OSError, subprocess.SubprocessError):
         return "unknown"
@@ -123,18 +130,31 @@ def assert_matches(name: str, actual: dict[str, np.ndarray]) -> None:
         return
     here = machine()
     if meta.get("machine") != here:
-        close = [k for k in expected if k in actual and expected[k].shape == actual[k].shape
-                 and expected[k].dtype.kind == "f"
-                 and np.allclose(actual[k], expected[k], rtol=OTHER_MACHINE_RTOL,
-                                 atol=OTHER_MACHINE_RTOL * max(1.0, float(np.nanmax(np.abs(expected[k]), initial=0.0))),
-                                 equal_nan=True)]
+        close = [
+            k
+            for k in expected
+            if k in actual
+            and expected[k].shape == actual[k].shape
+            and expected[k].dtype.kind == "f"
+            and np.allclose(
+                actual[k],
+                expected[k],
+                rtol=OTHER_MACHINE_RTOL,
+                atol=OTHER_MACHINE_RTOL * max(1.0, float(np.nanmax(np.abs(expected[k]), initial=0.0))),
+                equal_nan=True,
+            )
+        ]
         lines = [line for line in lines if line.split(":", 1)[0] not in close]
         if not lines:
-            print(f"golden trace {name}: recorded on {meta.get('machine')}, run on {here}: within "
-                  f"{OTHER_MACHINE_RTOL:g} relative, not bit for bit (record it here: tools/record_golden.py)")
+            print(
+                f"golden trace {name}: recorded on {meta.get('machine')}, run on {here}: within "
+                f"{OTHER_MACHINE_RTOL:g} relative, not bit for bit (record it here: tools/record_golden.py)"
+            )
             return
     where = "" if meta.get("machine") == here else f"\nrecorded on {meta.get('machine')}, run on {here}"
-    raise AssertionError(f"golden trace {name} (commit {meta.get('commit')}) not reproduced:\n  " + "\n  ".join(lines) + where)
+    raise AssertionError(
+        f"golden trace {name} (commit {meta.get('commit')}) not reproduced:\n  " + "\n  ".join(lines) + where
+    )
 
 
 # -- offline cases ------------------------------------------------------------------------------
@@ -156,8 +176,21 @@ def _loaded_platform(platform=None, mass: float = 0.4, com=(0.01, -0.02, 0.03)):
 
 def _run_arrays(run) -> dict[str, np.ndarray]:
     """The arrays of a stewart_ros.simulate Run (the desired motion packed, 24 per row)."""
-    arrays = {name: np.asarray(getattr(run, name), dtype=float) for name in ("times", "position", "rotation", "velocity",
-              "angular_velocity", "acceleration", "angular_acceleration", "forces", "applied", "leg_lengths")}  # fmt: skip
+    arrays = {
+        name: np.asarray(getattr(run, name), dtype=float)
+        for name in (
+            "times",
+            "position",
+            "rotation",
+            "velocity",
+            "angular_velocity",
+            "acceleration",
+            "angular_acceleration",
+            "forces",
+            "applied",
+            "leg_lengths",
+        )
+    }
     if run.desired is not None:
         arrays["desired"] = np.concatenate([np.reshape(x, (len(run.times), -1)) for x in run.desired], axis=1)
     arrays["fault"] = np.array(run.fault is not None)
@@ -188,8 +221,16 @@ def simulate_section4_feedforward_semi_implicit() -> dict[str, np.ndarray]:
     from stewart_ros.model.trajectories import PaperSectionIV
 
     platform = _platform()
-    return _run_arrays(stewart_ros.simulate(PaperSectionIV(platform.home_position), platform=platform, kp=0.0, kd=0.0,
-                                            integrator="semi-implicit", control_period=2e-3))  # fmt: skip
+    return _run_arrays(
+        stewart_ros.simulate(
+            PaperSectionIV(platform.home_position),
+            platform=platform,
+            kp=0.0,
+            kd=0.0,
+            integrator="semi-implicit",
+            control_period=2e-3,
+        )
+    )
 
 
 def simulate_section4_paper_euler() -> dict[str, np.ndarray]:
@@ -198,8 +239,11 @@ def simulate_section4_paper_euler() -> dict[str, np.ndarray]:
     from stewart_ros.model.trajectories import PaperSectionIV
 
     platform = _platform()
-    return _run_arrays(stewart_ros.simulate(PaperSectionIV(platform.home_position), platform=platform, duration=0.3,
-                                            integrator="paper-euler"))  # fmt: skip
+    return _run_arrays(
+        stewart_ros.simulate(
+            PaperSectionIV(platform.home_position), platform=platform, duration=0.3, integrator="paper-euler"
+        )
+    )
 
 
 def simulate_quintic() -> dict[str, np.ndarray]:
@@ -248,12 +292,24 @@ def plant_models() -> dict[str, np.ndarray]:
 
     platform = _loaded_platform()
     motion = PaperSectionIV(platform.home_position)
-    config = SimulationConfig(commands_expire=False, wrench_timeout=0.05, viscous_friction=20.0, coulomb_friction=0.3,
-                              coulomb_velocity=2e-3,
-                              actuators=ActuatorConfig(delay=2e-3, time_constant=4e-3, rate_limit=2e3),
-                              sensors=SensorConfig(seed=7, length_noise=1e-6, length_quantum=1e-6, rate_noise=1e-5,
-                                                   position_noise=2e-6, orientation_noise=1e-5, velocity_noise=1e-5,
-                                                   angular_velocity_noise=1e-4))  # fmt: skip
+    config = SimulationConfig(
+        commands_expire=False,
+        wrench_timeout=0.05,
+        viscous_friction=20.0,
+        coulomb_friction=0.3,
+        coulomb_velocity=2e-3,
+        actuators=ActuatorConfig(delay=2e-3, time_constant=4e-3, rate_limit=2e3),
+        sensors=SensorConfig(
+            seed=7,
+            length_noise=1e-6,
+            length_quantum=1e-6,
+            rate_noise=1e-5,
+            position_noise=2e-6,
+            orientation_noise=1e-5,
+            velocity_noise=1e-5,
+            angular_velocity_noise=1e-4,
+        ),
+    )
     simulation = Simulation(platform, config, PlatformState.at_rest(platform.home_position))
     controller = Controller(platform, ControllerConfig(kp=900.0, kd=60.0), platform.home_position)
     times = np.linspace(0.0, 1.0, 1001)
@@ -262,8 +318,22 @@ def plant_models() -> dict[str, np.ndarray]:
     base_wrench = np.array([0.5, -0.3, -1.2, 0.02, 0.01, -0.015])
     body_wrench = np.array([-0.2, 0.4, 0.3, -0.01, 0.02, 0.005])
     count = 601
-    rows: dict[str, list] = {k: [] for k in ("state", "measured", "lengths", "rates", "measured_lengths", "measured_rates",
-                                             "forces", "command", "applied", "desired", "wrench")}  # fmt: skip
+    rows: dict[str, list] = {
+        k: []
+        for k in (
+            "state",
+            "measured",
+            "lengths",
+            "rates",
+            "measured_lengths",
+            "measured_rates",
+            "forces",
+            "command",
+            "applied",
+            "desired",
+            "wrench",
+        )
+    }
     for k in range(count):
         if k == 50:
             simulation.set_wrench(base_wrench, "base")
@@ -299,8 +369,20 @@ def model_functions() -> dict[str, np.ndarray]:
     (batched and one state, with and without a wrench), forward acceleration, the dynamics terms,
     kinetic and potential energy, computed torque, and the three integrators."""
     from stewart_ros.model.control import computed_torque
-    from stewart_ros.model.dynamics import dynamics_terms, forward_acceleration, inverse_dynamics, kinetic_energy, potential_energy
-    from stewart_ros.model.integrators import PlatformState, integrate, interpolated_forces, rk4_step, semi_implicit_euler_step
+    from stewart_ros.model.dynamics import (
+        dynamics_terms,
+        forward_acceleration,
+        inverse_dynamics,
+        kinetic_energy,
+        potential_energy,
+    )
+    from stewart_ros.model.integrators import (
+        PlatformState,
+        integrate,
+        interpolated_forces,
+        rk4_step,
+        semi_implicit_euler_step,
+    )
     from stewart_ros.model.trajectories import PaperSectionIV, TrajectorySample
 
     platform = _loaded_platform()
@@ -313,29 +395,53 @@ def model_functions() -> dict[str, np.ndarray]:
     arrays["inverse"] = inverse_dynamics(platform, *sample)
     arrays["inverse_wrench"] = inverse_dynamics(platform, *sample, wrench=wrench)
     arrays["inverse_one"] = np.array([inverse_dynamics(platform, *(x[k] for x in sample)) for k in range(0, 101, 10)])
-    arrays["inverse_one_wrench"] = np.array([inverse_dynamics(platform, *(x[k] for x in sample), wrench=wrench)
-                                             for k in range(0, 101, 10)])  # fmt: skip
+    arrays["inverse_one_wrench"] = np.array(
+        [inverse_dynamics(platform, *(x[k] for x in sample), wrench=wrench) for k in range(0, 101, 10)]
+    )
     tau = arrays["inverse"] + np.linspace(-0.5, 0.5, 6)
     arrays["forward"] = np.concatenate(forward_acceleration(platform, *state, tau), axis=-1)
     arrays["forward_wrench"] = np.concatenate(forward_acceleration(platform, *state, tau, wrench=wrench), axis=-1)
-    arrays["forward_one_wrench"] = np.concatenate(forward_acceleration(platform, *(x[50] for x in state), tau[50], wrench=wrench))
+    arrays["forward_one_wrench"] = np.concatenate(
+        forward_acceleration(platform, *(x[50] for x in state), tau[50], wrench=wrench)
+    )
     terms = dynamics_terms(platform, *state)
     for name in terms._fields:
         arrays[f"terms_{name}"] = getattr(terms, name)
     arrays["kinetic_energy"] = kinetic_energy(platform, *state)
     arrays["potential_energy"] = potential_energy(platform, sample.position, sample.rotation)
-    arrays["computed_torque"] = np.array([computed_torque(platform, TrajectorySample(*(x[k] for x in sample)),
-                                                         PlatformState(*(x[k] + 1e-4 * (j % 3) for j, x in enumerate(state))),
-                                                         2500.0, 100.0) for k in range(0, 101, 10)])  # fmt: skip
-    arrays["feedforward"] = np.array([computed_torque(platform, TrajectorySample(*(x[k] for x in sample)), None, 0.0, 0.0)
-                                      for k in range(0, 101, 10)])  # fmt: skip
+    arrays["computed_torque"] = np.array(
+        [
+            computed_torque(
+                platform,
+                TrajectorySample(*(x[k] for x in sample)),
+                PlatformState(*(x[k] + 1e-4 * (j % 3) for j, x in enumerate(state))),
+                2500.0,
+                100.0,
+            )
+            for k in range(0, 101, 10)
+        ]
+    )
+    arrays["feedforward"] = np.array(
+        [
+            computed_torque(platform, TrajectorySample(*(x[k] for x in sample)), None, 0.0, 0.0)
+            for k in range(0, 101, 10)
+        ]
+    )
     forces = interpolated_forces(times, arrays["inverse"])
     start = PlatformState(*(x[0] for x in state))
     for method in ("rk4", "semi-implicit", "paper-euler"):
         solution = integrate(platform, start, forces, times[:31], dt=1e-3, method=method)
-        arrays[f"integrate_{method}"] = np.concatenate([solution.position, solution.rotation.reshape(-1, 9), solution.velocity,
-                                                        solution.angular_velocity, solution.acceleration,
-                                                        solution.angular_acceleration], axis=1)  # fmt: skip
+        arrays[f"integrate_{method}"] = np.concatenate(
+            [
+                solution.position,
+                solution.rotation.reshape(-1, 9),
+                solution.velocity,
+                solution.angular_velocity,
+                solution.acceleration,
+                solution.angular_acceleration,
+            ],
+            axis=1,
+        )
     middle = PlatformState(*(x[40] for x in state))
     arrays["rk4_step"] = rk4_step(platform, middle, 0.4, 1e-3, forces).packed()
     arrays["semi_implicit_step"] = semi_implicit_euler_step(platform, middle, 0.4, 1e-3, forces).packed()
@@ -359,12 +465,27 @@ OFFLINE: dict[str, Callable[[], dict[str, np.ndarray]]] = {
 # The simulator's parameters of the loaded lockstep run, and the controller's: a payload, friction,
 # actuator lag, sensor noise; the controller knows the wrench that is published before the motion.
 LOADED_WRENCH = (0.4, -0.3, -1.0, 0.02, -0.01, 0.015)
-LOADED_SIMULATOR = {"payload": [0.4, 0.01, -0.02, 0.03], "joint_viscous_friction": 20.0, "joint_coulomb_friction": 0.3,
-                    "joint_coulomb_velocity": 2e-3, "actuator_time_constant": 4e-3, "actuator_delay": 2e-3,
-                    "sensor_seed": 3, "sensor_position_noise": 2e-6, "sensor_orientation_noise": 1e-5,
-                    "sensor_velocity_noise": 1e-5, "sensor_angular_velocity_noise": 1e-4, "sensor_length_noise": 1e-6,
-                    "sensor_rate_noise": 1e-5}  # fmt: skip
-LOADED_CONTROLLER = {"payload": [0.4, 0.01, -0.02, 0.03], "feedforward_wrench": list(LOADED_WRENCH), "kp": 900.0, "kd": 60.0}
+LOADED_SIMULATOR = {
+    "payload": [0.4, 0.01, -0.02, 0.03],
+    "joint_viscous_friction": 20.0,
+    "joint_coulomb_friction": 0.3,
+    "joint_coulomb_velocity": 2e-3,
+    "actuator_time_constant": 4e-3,
+    "actuator_delay": 2e-3,
+    "sensor_seed": 3,
+    "sensor_position_noise": 2e-6,
+    "sensor_orientation_noise": 1e-5,
+    "sensor_velocity_noise": 1e-5,
+    "sensor_angular_velocity_noise": 1e-4,
+    "sensor_length_noise": 1e-6,
+    "sensor_rate_noise": 1e-5,
+}
+LOADED_CONTROLLER = {
+    "payload": [0.4, 0.01, -0.02, 0.03],
+    "feedforward_wrench": list(LOADED_WRENCH),
+    "kp": 900.0,
+    "kd": 60.0,
+}
 
 # name: (in process, simulator parameters, controller parameters, wrench published before the motion)
 LOCKSTEP: dict[str, tuple[bool, dict, dict, tuple | None]] = {
@@ -420,8 +541,11 @@ def recording_arrays(recording: LockstepRecording) -> dict[str, np.ndarray]:
     """The trace of a recording: stamps and state rows in stamp order, the first FORCES leg_forces in
     order, and (in process) the desired poses by stamp."""
     stamps = np.array(sorted(recording.states), dtype=np.int64)
-    arrays = {"stamps": stamps, "states": np.array([recording.states[t] for t in stamps], dtype=float).reshape(-1, STATE_COLUMNS),
-              "forces": np.array(recording.forces[:FORCES], dtype=float).reshape(-1, 6)}  # fmt: skip
+    arrays = {
+        "stamps": stamps,
+        "states": np.array([recording.states[t] for t in stamps], dtype=float).reshape(-1, STATE_COLUMNS),
+        "forces": np.array(recording.forces[:FORCES], dtype=float).reshape(-1, 6),
+    }
     if recording.desired:
         desired_stamps = np.array(sorted(recording.desired), dtype=np.int64)
         arrays["desired_stamps"] = desired_stamps
@@ -439,7 +563,16 @@ def run_lockstep(name: str, log_dir: Path, *, timeout: float = 240.0) -> Lockste
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
-    from ros_helpers import DEEP, STARTUP_TIMEOUT, Processes, RosSession, TopicLog, wait_for_graph, wait_for_status, wait_until
+    from ros_helpers import (
+        DEEP,
+        STARTUP_TIMEOUT,
+        Processes,
+        RosSession,
+        TopicLog,
+        wait_for_graph,
+        wait_for_status,
+        wait_until,
+    )
 
     in_process, simulator_parameters, controller_parameters, wrench = LOCKSTEP[name]
     ros = RosSession()
@@ -451,10 +584,20 @@ def run_lockstep(name: str, log_dir: Path, *, timeout: float = 240.0) -> Lockste
 
     try:
         recorder = ros.node("golden_recorder")
-        types = {"pose": PoseStamped, "twist": TwistStamped, "joints": JointState, "forces": Float64MultiArray,
-                 "desired": PoseStamped}  # fmt: skip
-        topics = {"pose": "platform/pose", "twist": "platform/twist", "joints": "joint_states", "forces": "leg_forces",
-                  "desired": "platform/desired_pose"}  # fmt: skip
+        types = {
+            "pose": PoseStamped,
+            "twist": TwistStamped,
+            "joints": JointState,
+            "forces": Float64MultiArray,
+            "desired": PoseStamped,
+        }
+        topics = {
+            "pose": "platform/pose",
+            "twist": "platform/twist",
+            "joints": "joint_states",
+            "forces": "leg_forces",
+            "desired": "platform/desired_pose",
+        }
         for key, topic in topics.items():
             if key != "desired" or in_process:
                 recorder.create_subscription(types[key], topic, keep(key), DEEP, raw=True)
@@ -462,17 +605,43 @@ def run_lockstep(name: str, log_dir: Path, *, timeout: float = 240.0) -> Lockste
         wrench_publisher = recorder.create_publisher(WrenchStamped, "platform/wrench", 10)
         ros.add(recorder)
         if in_process:
-            processes.start("simulator", {"mode": "lockstep", "controller": "computed_torque", "wait_for_trajectory": True,
-                                          **simulator_parameters, **controller_parameters})  # fmt: skip
-            wait_for_graph(recorder, lambda n: n.count_subscribers("platform/trajectory") and n.count_publishers("leg_forces"),
-                           "the simulator", processes)  # fmt: skip
+            processes.start(
+                "simulator",
+                {
+                    "mode": "lockstep",
+                    "controller": "computed_torque",
+                    "wait_for_trajectory": True,
+                    **simulator_parameters,
+                    **controller_parameters,
+                },
+            )
+            wait_for_graph(
+                recorder,
+                lambda n: n.count_subscribers("platform/trajectory") and n.count_publishers("leg_forces"),
+                "the simulator",
+                processes,
+            )
         else:
-            processes.start("inverse_dynamics", {"trigger": "state", "wait_for_trajectory": True, **controller_parameters})
-            processes.start("simulator", {"mode": "lockstep", "control_period": 0.001, "physics_step": 0.001,
-                                          **simulator_parameters})  # fmt: skip
-            wait_for_graph(recorder, lambda n: n.count_publishers("leg_forces") >= 1 and n.count_subscribers("leg_forces") >= 2
-                           and n.count_subscribers("platform/trajectory"), "the simulator and the controller", processes)  # fmt: skip
-        ros.wait_until(lambda: received["pose"] and received["joints"] and received["twist"], STARTUP_TIMEOUT, "the state at t = 0")
+            processes.start(
+                "inverse_dynamics", {"trigger": "state", "wait_for_trajectory": True, **controller_parameters}
+            )
+            processes.start(
+                "simulator",
+                {"mode": "lockstep", "control_period": 0.001, "physics_step": 0.001, **simulator_parameters},
+            )
+            wait_for_graph(
+                recorder,
+                lambda n: (
+                    n.count_publishers("leg_forces") >= 1
+                    and n.count_subscribers("leg_forces") >= 2
+                    and n.count_subscribers("platform/trajectory")
+                ),
+                "the simulator and the controller",
+                processes,
+            )
+        ros.wait_until(
+            lambda: received["pose"] and received["joints"] and received["twist"], STARTUP_TIMEOUT, "the state at t = 0"
+        )
         if not in_process:
             # The controller has spun for a second (its first diagnostics): it has found the simulator, so
             # its first command is not lost (the simulator would wait forever for it).
@@ -484,8 +653,13 @@ def run_lockstep(name: str, log_dir: Path, *, timeout: float = 240.0) -> Lockste
             f.x, f.y, f.z, n.x, n.y, n.z = wrench
             # Taken before the motion starts (the simulator counts it), so that it acts from the first step.
             wrench_publisher.publish(message)
-            wait_for_status(diagnostics, "simulator: state", lambda s: s.values.get("wrenches_received") == "1",
-                            timeout=STARTUP_TIMEOUT, what="the wrench taken")  # fmt: skip
+            wait_for_status(
+                diagnostics,
+                "simulator: state",
+                lambda s: s.values.get("wrenches_received") == "1",
+                timeout=STARTUP_TIMEOUT,
+                what="the wrench taken",
+            )
         processes.start("trajectory_publisher", {"trajectory": "section4"})
         stamped = ("pose", "twist", "joints", "desired") if in_process else ("pose", "twist", "joints")
 
@@ -527,7 +701,9 @@ def _decoded(received: dict[str, list[bytes]]) -> LockstepRecording:
     poses = by_stamp(received["pose"], PoseStamped, _pose_row)
     twists = by_stamp(received["twist"], TwistStamped, _twist_row)
     joints = by_stamp(received["joints"], JointState, _joints_row)
-    states = {t: np.concatenate([poses[t], twists[t], joints[t]]) for t in sorted(set(poses) & set(twists) & set(joints))}
+    states = {
+        t: np.concatenate([poses[t], twists[t], joints[t]]) for t in sorted(set(poses) & set(twists) & set(joints))
+    }
     desired = by_stamp(received["desired"], PoseStamped, _pose_row)
     forces = [np.array(_decode(data, Float64MultiArray).data, dtype=float) for data in received["forces"]]
     return LockstepRecording(states, forces, desired, sorted(resent_differ))

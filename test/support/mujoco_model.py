@@ -201,8 +201,13 @@ def build_spec(
         piston.add_site(name=f"piston_end{n}", pos=[0.0, 0.0, 0.0])
 
     for n in range(1, 7):
-        spec.add_equality(name=f"closure{n}", type=mujoco.mjtEq.mjEQ_CONNECT, objtype=mujoco.mjtObj.mjOBJ_SITE,
-                          name1=f"piston_end{n}", name2=f"B{n}")
+        spec.add_equality(
+            name=f"closure{n}",
+            type=mujoco.mjtEq.mjEQ_CONNECT,
+            objtype=mujoco.mjtObj.mjOBJ_SITE,
+            name1=f"piston_end{n}",
+            name2=f"B{n}",
+        )
     for n in range(1, 7):
         motor = spec.add_actuator(name=f"leg{n}", target=f"slide{n}", trntype=mujoco.mjtTrn.mjTRN_JOINT)
         motor.set_to_motor()  # force = ctrl (gain 1, no bias, no dynamics)
@@ -270,8 +275,19 @@ def _quaternion(rotation: np.ndarray) -> np.ndarray:
     return q
 
 
-def mechanism_state(layout: LegLayout, model_addresses: Addresses, nq: int, nv: int, platform_points,
-                    position, rotation, velocity, angular_velocity, acceleration, angular_acceleration):
+def mechanism_state(
+    layout: LegLayout,
+    model_addresses: Addresses,
+    nq: int,
+    nv: int,
+    platform_points,
+    position,
+    rotation,
+    velocity,
+    angular_velocity,
+    acceleration,
+    angular_acceleration,
+):
     """qpos, qvel, qacc of the whole mechanism for one platform state (base-frame twist and its
     derivative), by exact geometry: leg vector L = p + R B - A and its derivatives, then
     theta2 = asin(a1.s), theta1 = atan2(-a2.s, s0.s) (from s = Rot(a1, theta1) Rot(a2, theta2) s0),
@@ -293,8 +309,11 @@ def mechanism_state(layout: LegLayout, model_addresses: Addresses, nq: int, nv: 
     sdd = (Ldd - ldd[:, None] * s - 2.0 * ld[:, None] * sd) / l[:, None]
 
     def local(vectors):  # components along (a1, a2, s0)
-        return (np.sum(vectors * layout.first_axes, axis=1), np.sum(vectors * layout.second_axes, axis=1),
-                np.sum(vectors * layout.home_directions, axis=1))
+        return (
+            np.sum(vectors * layout.first_axes, axis=1),
+            np.sum(vectors * layout.second_axes, axis=1),
+            np.sum(vectors * layout.home_directions, axis=1),
+        )
 
     (x, y, z), (xd, yd, zd), (xdd, ydd, zdd) = local(s), local(sd), local(sdd)
     th2 = np.arcsin(x)
@@ -310,12 +329,12 @@ def mechanism_state(layout: LegLayout, model_addresses: Addresses, nq: int, nv: 
 
     m = model_addresses
     qpos, qvel, qacc = np.zeros(nq), np.zeros(nv), np.zeros(nv)
-    qpos[m.platform_qpos:m.platform_qpos + 3] = p
-    qpos[m.platform_qpos + 3:m.platform_qpos + 7] = _quaternion(R)
-    qvel[m.platform_dof:m.platform_dof + 3] = v
-    qvel[m.platform_dof + 3:m.platform_dof + 6] = R.T @ w  # a free joint's angular velocity is in its body frame
-    qacc[m.platform_dof:m.platform_dof + 3] = a
-    qacc[m.platform_dof + 3:m.platform_dof + 6] = R.T @ alpha  # d/dt (R^T w) = R^T w' (w x w = 0)
+    qpos[m.platform_qpos : m.platform_qpos + 3] = p
+    qpos[m.platform_qpos + 3 : m.platform_qpos + 7] = _quaternion(R)
+    qvel[m.platform_dof : m.platform_dof + 3] = v
+    qvel[m.platform_dof + 3 : m.platform_dof + 6] = R.T @ w  # a free joint's angular velocity is in its body frame
+    qacc[m.platform_dof : m.platform_dof + 3] = a
+    qacc[m.platform_dof + 3 : m.platform_dof + 6] = R.T @ alpha  # d/dt (R^T w) = R^T w' (w x w = 0)
     qpos[m.hinge_a_qpos], qpos[m.hinge_b_qpos], qpos[m.slide_qpos] = th1, th2, l - layout.home_lengths
     qvel[m.hinge_a_dof], qvel[m.hinge_b_dof], qvel[m.slide_dof] = th1d, th2d, ld
     qacc[m.hinge_a_dof], qacc[m.hinge_b_dof], qacc[m.slide_dof] = th1dd, th2dd, ldd
@@ -326,7 +345,7 @@ def _sample_arrays(sample):
     """The six arrays of a TrajectorySample as (N, ...) arrays."""
     fields = [np.asarray(x, dtype=float) for x in sample]
     n = int(np.prod(fields[0].shape[:-1])) if fields[0].ndim > 1 else 1
-    return [f.reshape((n,) + f.shape[f.ndim - (2 if k == 1 else 1):]) for k, f in enumerate(fields)]
+    return [f.reshape((n,) + f.shape[f.ndim - (2 if k == 1 else 1) :]) for k, f in enumerate(fields)]
 
 
 # -- inverse dynamics -------------------------------------------------------------------------------
@@ -367,8 +386,9 @@ def mujoco_inverse_dynamics_full(platform, model, sample, wrench=None) -> Invers
     system[adr.slide_dof, np.arange(6)] = 1.0  # B: the six slide forces
     out = InverseDynamicsResult(*(np.zeros((n, k)) for k in (6, 18)), *(np.zeros(n) for _ in range(4)))
     for k in range(n):
-        qpos, qvel, qacc = mechanism_state(layout, adr, model.nq, nv, platform.platform_points,
-                                           P[k], R[k], V[k], W[k], Acc[k], Alpha[k])
+        qpos, qvel, qacc = mechanism_state(
+            layout, adr, model.nq, nv, platform.platform_points, P[k], R[k], V[k], W[k], Acc[k], Alpha[k]
+        )
         data.qpos[:], data.qvel[:] = qpos, qvel
         if wrench is not None:
             data.xfrc_applied[adr.platform_body] = np.asarray(wrench, dtype=float)
@@ -380,10 +400,10 @@ def mujoco_inverse_dynamics_full(platform, model, sample, wrench=None) -> Invers
             gap = max(gap, float(np.max(np.abs(data.site_xpos[adr.piston_sites[i]] - point))))
             mujoco.mj_jac(model, data, jp1, None, point, adr.piston_bodies[i])
             mujoco.mj_jac(model, data, jp2, None, point, adr.platform_body)
-            Jc[3 * i:3 * i + 3] = jp1 - jp2
+            Jc[3 * i : 3 * i + 3] = jp1 - jp2
             mujoco.mj_jacDot(model, data, jp1, None, point, adr.piston_bodies[i])
             mujoco.mj_jacDot(model, data, jp2, None, point, adr.platform_body)
-            Jc_dot[3 * i:3 * i + 3] = jp1 - jp2
+            Jc_dot[3 * i : 3 * i + 3] = jp1 - jp2
         system[:, 6:] = Jc.T
         # The forces MuJoCo adds to the smooth dynamics besides the actuators': xfrc_applied mapped by
         # its Jacobian, and the passive forces (the slide joints' damping, where it is set).
@@ -440,7 +460,9 @@ class DrivenRun(NamedTuple):
 HOLDS = ("midpoint", "start", "stages")
 
 
-def driven_run(platform, trajectory, duration, timestep, force_platform=None, hold="midpoint", **model_options) -> DrivenRun:
+def driven_run(
+    platform, trajectory, duration, timestep, force_platform=None, hold="midpoint", **model_options
+) -> DrivenRun:
     """Set up a forward run driven by OUR leg forces: ``inverse_dynamics`` of ``force_platform``
     (default ``platform``) along ``trajectory``.
 
@@ -465,7 +487,9 @@ def driven_run(platform, trajectory, duration, timestep, force_platform=None, ho
         times = (np.arange(steps) + (0.5 if hold == "midpoint" else 0.0)) * timestep
     controls = np.zeros((times.size, model.nu))
     controls[:, adr.actuators] = inverse_dynamics(force_platform or platform, *trajectory(times))
-    qpos, qvel, _ = mechanism_state(leg_layout(platform), adr, model.nq, model.nv, platform.platform_points, *trajectory(0.0))
+    qpos, qvel, _ = mechanism_state(
+        leg_layout(platform), adr, model.nq, model.nv, platform.platform_points, *trajectory(0.0)
+    )
     data.qpos[:], data.qvel[:] = qpos, qvel
     data.time = 0.0
     mujoco.mj_forward(model, data)
@@ -512,7 +536,7 @@ def simulate_forward(
             if not stagewise:
                 ctrl[:] = controls[k]
             mujoco.mj_step(model, data)
-            pose[k] = qp[a:a + 7]
+            pose[k] = qp[a : a + 7]
             sites[k, 0] = xpos[adr.piston_sites]
             sites[k, 1] = xpos[adr.platform_sites]
         elapsed = time.perf_counter() - begin
@@ -633,11 +657,18 @@ def mujoco_step_benchmark(
     selected = max(reached, key=lambda r: r["timestep"]) if reached else min(rows, key=lambda r: r["position_error_m"])
     order, log_c = np.polyfit(np.log([r["timestep"] for r in rows]), np.log([r["position_error_m"] for r in rows]), 1)
     table = "\n".join(
-        ["", "    timestep s   steps   position m   orientation rad   closure m   position m (forces per stage)   mj_step us"]
+        [
+            "",
+            "    timestep s   steps   position m   orientation rad   closure m   position m (forces per stage)   mj_step us",
+        ]
         + [
             f"    {r['timestep']:10.1e} {r['steps']:7d} {r['position_error_m']:12.2e} {r['orientation_error_rad']:17.2e}"
             f" {r['closure_violation_m']:11.2e} "
-            + (f"{r['position_error_stagewise_m']:31.2e}" if r["position_error_stagewise_m"] is not None else f"{'-':>31s}")
+            + (
+                f"{r['position_error_stagewise_m']:31.2e}"
+                if r["position_error_stagewise_m"] is not None
+                else f"{'-':>31s}"
+            )
             + f" {r['mj_step_us']:12.1f}"
             for r in rows
         ]

@@ -18,11 +18,21 @@ from pathlib import Path
 TEST_DIR = Path(__file__).resolve().parent.parent
 
 # Modules whose use puts a test in the dds tier; and names that do so wherever they come from.
-STARTING_MODULES = ("rclpy", "subprocess", "multiprocessing", "dask", "distributed", "stewart_ros.ros.session",
-                    "stewart_ros.ros.node_main", "stewart_ros.demo")
+STARTING_MODULES = (
+    "rclpy",
+    "subprocess",
+    "multiprocessing",
+    "dask",
+    "distributed",
+    "stewart_ros.ros.session",
+    "stewart_ros.ros.node_main",
+    "stewart_ros.demo",
+)
 # Names that start one wherever they come from; with the package's functions that start processes
 # (a Dask cluster: a thread of its own would wait for ever on the refused worker).
-STARTING_NAMES = frozenset({"Popen", "run_command", "run_commands", "NodeProcess", "Processes", "RosSession", "open_cluster"})
+STARTING_NAMES = frozenset(
+    {"Popen", "run_command", "run_commands", "NodeProcess", "Processes", "RosSession", "open_cluster"}
+)
 
 
 class _Module:
@@ -81,8 +91,11 @@ def starts_processes(path: Path, name: str) -> bool:
     try:
         uses = module.uses.get(name, set())
         # A module of the test directory imported whole (``from support import golden``): what of it is used.
-        modules = [_local_file(module.imports[u][0] + "." + module.imports[u][1]) for u in uses
-                   if u in module.imports and module.imports[u][1] is not None]
+        modules = [
+            _local_file(module.imports[u][0] + "." + module.imports[u][1])
+            for u in uses
+            if u in module.imports and module.imports[u][1] is not None
+        ]
         if any(m is not None and any(starts_processes(m, attribute) for attribute in uses) for m in modules):
             return True
         return any(used != name and starts_processes(path, used) for used in uses)

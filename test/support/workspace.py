@@ -1,51 +1,68 @@
 """A colcon workspace for the package, as a ROS 2 user builds one: the copy of the source tree,
 colcon from this environment, and an environment free of a sourced ROS or a user's colcon setup."""
+
 import os
 import pathlib
 import shutil
 import subprocess
 import sys
 
-PACKAGE = 'stewart_ros'
+PACKAGE = "stewart_ros"
 
 # Generated or heavy things that must not be copied into the workspace.
 IGNORE = shutil.ignore_patterns(
-    '.git', '.venv', 'build', 'install', 'log', 'out', '.test_artifacts',
-    '.pytest_cache', '__pycache__', '*.egg-info', '*.pyc')
+    ".git",
+    ".venv",
+    "build",
+    "install",
+    "log",
+    "out",
+    ".test_artifacts",
+    ".pytest_cache",
+    "__pycache__",
+    "*.egg-info",
+    "*.pyc",
+)
 
 
 def colcon() -> list[str]:
     """colcon from the same environment as the running interpreter."""
-    exe = pathlib.Path(sys.executable).parent / 'colcon'
+    exe = pathlib.Path(sys.executable).parent / "colcon"
     if exe.exists():
         return [str(exe)]
-    return [sys.executable, '-c',
-            'import sys; from colcon_core.command import main; sys.exit(main())']
+    return [sys.executable, "-c", "import sys; from colcon_core.command import main; sys.exit(main())"]
 
 
 def run(cmd, *, cwd, env, timeout=120) -> subprocess.CompletedProcess:
-    proc = subprocess.run([str(c) for c in cmd], cwd=cwd, env=env, text=True,
-                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                          timeout=timeout)
-    assert proc.returncode == 0, (
-        f'{" ".join(map(str, cmd))} exited {proc.returncode}:\n{proc.stdout}')
+    proc = subprocess.run(
+        [str(c) for c in cmd],
+        cwd=cwd,
+        env=env,
+        text=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        timeout=timeout,
+    )
+    assert proc.returncode == 0, f"{' '.join(map(str, cmd))} exited {proc.returncode}:\n{proc.stdout}"
     return proc
 
 
 def clean_env(ws: pathlib.Path) -> dict:
     """The test environment without anything that could leak a sourced ROS
     workspace or a user's colcon configuration into the build."""
-    env = {k: v for k, v in os.environ.items()
-           if k not in ('AMENT_PREFIX_PATH', 'COLCON_PREFIX_PATH',
-                        'CMAKE_PREFIX_PATH', 'PYTHONPATH', 'COLCON_HOME')}
-    env['COLCON_HOME'] = str(ws / 'colcon_home')
-    env['COLCON_LOG_PATH'] = str(ws / 'log')
+    env = {
+        k: v
+        for k, v in os.environ.items()
+        if k not in ("AMENT_PREFIX_PATH", "COLCON_PREFIX_PATH", "CMAKE_PREFIX_PATH", "PYTHONPATH", "COLCON_HOME")
+    }
+    env["COLCON_HOME"] = str(ws / "colcon_home")
+    env["COLCON_LOG_PATH"] = str(ws / "log")
     return env
 
 
 def site_packages(prefix: pathlib.Path) -> pathlib.Path:
-    found = sorted(prefix.glob('lib/python3*/site-packages'))
-    assert found, f'no lib/python3*/site-packages under {prefix}'
+    found = sorted(prefix.glob("lib/python3*/site-packages"))
+    assert found, f"no lib/python3*/site-packages under {prefix}"
     return found[0]
 
 
@@ -56,18 +73,36 @@ def build_workspace(repo_root: pathlib.Path, ws: pathlib.Path) -> dict:
     package's install prefix."""
     import time
 
-    src = ws / 'src'
+    src = ws / "src"
     shutil.copytree(repo_root, src / PACKAGE, ignore=IGNORE)
     env = clean_env(ws)
     # `colcon list` lives in colcon-package-information, which is not installed; ask colcon's own
     # package identification (what `colcon list` and `colcon build` use) instead.
-    listing = run([sys.executable, '-c',
-                   'from colcon_core.package_identification import get_package_identification_extensions, identify\n'
-                   f'd = identify(get_package_identification_extensions(), {str(src / PACKAGE)!r})\n'
-                   'print(d.name, f"({d.type})")'], cwd=ws, env=env).stdout
+    listing = run(
+        [
+            sys.executable,
+            "-c",
+            "from colcon_core.package_identification import get_package_identification_extensions, identify\n"
+            f"d = identify(get_package_identification_extensions(), {str(src / PACKAGE)!r})\n"
+            'print(d.name, f"({d.type})")',
+        ],
+        cwd=ws,
+        env=env,
+    ).stdout
     started = time.monotonic()
     # The build compiles the numba kernels (setup.py's build_py).
-    build = run(colcon() + ['build', '--base-paths', src, '--build-base', ws / 'build', '--install-base', ws / 'install'],
-                cwd=ws, env=env, timeout=900).stdout
-    return {'ws': ws, 'src': src / PACKAGE, 'env': env, 'listing': listing, 'build': build,
-            'seconds': time.monotonic() - started, 'prefix': ws / 'install' / PACKAGE}
+    build = run(
+        colcon() + ["build", "--base-paths", src, "--build-base", ws / "build", "--install-base", ws / "install"],
+        cwd=ws,
+        env=env,
+        timeout=900,
+    ).stdout
+    return {
+        "ws": ws,
+        "src": src / PACKAGE,
+        "env": env,
+        "listing": listing,
+        "build": build,
+        "seconds": time.monotonic() - started,
+        "prefix": ws / "install" / PACKAGE,
+    }
