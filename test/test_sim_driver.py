@@ -179,3 +179,27 @@ def test_reset_says_whether_the_state_is_due(realtime, loop, publish):
     )
     driver = Driver(sim, realtime=realtime, control_ns=MS, physics_step_ns=MS, loop=closed)
     assert driver.reset() is publish
+
+
+def test_run_offline_commands_every_period_and_observes_each_instant_before_its_step():
+    sim = simulation()
+    asked: list[float] = []
+
+    def law(t: float, state) -> np.ndarray:
+        asked.append(t)
+        return holding_forces(PLATFORM, PLATFORM.home_position)
+
+    loop = ClosedLoop(sim, law, 2 * MS)
+    driver = Driver(sim, realtime=False, control_ns=2 * MS, physics_step_ns=MS, loop=loop)
+    seen: list[tuple[int, int]] = []
+    assert driver.run(5, lambda k: seen.append((k, sim.time_ns))) == 5
+    # Period k is observed at k control periods, after the controller's answer for that instant;
+    # the last period is observed but not stepped.
+    assert seen == [(k, 2 * MS * k) for k in range(5)]
+    assert asked == pytest.approx([2e-3 * k for k in range(5)])
+    assert sim.time_ns == 2 * MS * 4
+
+
+def test_run_offline_refuses_a_loop_it_does_not_drive():
+    with pytest.raises(ValueError, match="in-process controller"):
+        Driver(simulation(), realtime=False, control_ns=MS, physics_step_ns=MS).run(1, lambda k: None)

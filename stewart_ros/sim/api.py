@@ -30,6 +30,7 @@ from stewart_ros.model.trajectories import SampledTrajectory, TrajectorySample, 
 from stewart_ros.sim.actuators import ActuatorConfig
 from stewart_ros.sim.closed_loop import ClosedLoop, ControlLaw
 from stewart_ros.sim.controller import PATH_CHECK_STEP, Controller, ControllerConfig, Rejected, check_poses
+from stewart_ros.sim.driver import Driver
 from stewart_ros.sim.sensors import SensorConfig
 from stewart_ros.sim.simulation import Simulation, SimulationConfig
 
@@ -181,20 +182,18 @@ def simulate(
         np.empty((count, 6)),
     )
     desired = np.empty((count, SAMPLE_SIZE)) if controller is None else None
-    rows = 0
-    for k in range(count):
+
+    def observe(k: int) -> None:
         states[k] = simulation.packed_state
         lengths[k] = simulation.leg_lengths
-        loop.command()
         forces[k] = loop.forces
         applied[k] = simulation.command
-        if k < count - 1:
-            simulation.advance(loop.control_ns)
         if desired is not None:
             desired[k] = law.desired
-        rows = k + 1
-        if simulation.fault is not None:
-            break
+
+    rows = Driver(
+        simulation, realtime=False, control_ns=loop.control_ns, physics_step_ns=loop.control_ns, loop=loop
+    ).run(count, observe)
     states, forces, applied, lengths = states[:rows], forces[:rows], applied[:rows], lengths[:rows]
     state = PlatformState(*fields(states, STATE))
     # Under the loads the plant had (its wrench and friction): none, unless given.

@@ -11,6 +11,8 @@ Two pacings, each with its held-command semantics:
   ClosedLoop) the loop steps as fast as it goes, in batches of ``BATCH_S`` of wall time from a timer
   of the host, so that between batches the host serves its other callbacks.
 
+``stewart_ros.simulate`` runs the same in-process loop offline (``Driver.run``): no host, no pacing.
+
 The driver asks its host (the simulator node; a test) for timers and for publishing the state; it
 does no ROS itself. Every access to the simulation, the controller and the driver's own state holds
 ``lock`` (the host's callbacks and the realtime thread share them).
@@ -206,14 +208,32 @@ class Driver:
 
     # -- the loops -------------------------------------------------------------------------------
 
-    def _control_step(self) -> None:
+    def run(self, periods: int, observe: Callable[[int], None]) -> int:
+        """The in-process loop with no host and no pacing (``stewart_ros.simulate``): ``periods``
+        control periods as fast as they go. In period k the controller commands for the state at
+        k * control_ns, ``observe(k)`` sees the state and the command of that instant, and the
+        simulation steps to the next period (except after the last). Stops after the period in which
+        a fault occurs; returns the number of periods run."""
+        if self.loop is None or self.realtime:
+            raise ValueError("run() drives an in-process controller in lockstep")
+        for k in range(periods):
+            with self.lock:
+                self._control_step(observe=lambda: observe(k), advance=k < periods - 1)
+                if self.simulation.fault is not None:
+                    return k + 1
+        return periods
+
+    def _control_step(self, observe: Callable[[], None] | None = None, advance: bool = True) -> None:
         """One control period of the in-process loop: command, publish it, advance; lock held."""
         loop = self.loop
         assert loop is not None
         t_ns = self.simulation.time_ns
         started = time.perf_counter()
         loop.command()
-        self.simulation.advance(self.control_ns)
+        if observe is not None:
+            observe()
+        if advance:
+            self.simulation.advance(self.control_ns)
         if self.timer is not None:
             self.timer.add("compute", time.perf_counter() - started)
             self.timer.steps += 1
