@@ -78,7 +78,7 @@ def computed_torque(
     if feedback and measured is None:
         raise ValueError("feedback gains are set but there is no measured state")
     packed = pack_fields(np.empty(SAMPLE_SIZE), SAMPLE, desired)
-    state = measured.packed() if feedback else packed[:STATE_SIZE]
+    state = measured.packed() if measured is not None and feedback else packed[:STATE_SIZE]
     tau = np.empty(6)
     computed_torque_into(packed_constants(platform), no_loads(), packed, state, float(kp), float(kd), tau, np.empty(6))
     return tau

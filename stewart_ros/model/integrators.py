@@ -17,7 +17,7 @@ t + dt/2 and t + dt; the Euler schemes at t only (a zero-order hold over the ste
 
 from __future__ import annotations
 
-from typing import Callable, NamedTuple
+from typing import Any, Callable, NamedTuple
 
 import numpy as np
 
@@ -228,8 +228,13 @@ def integrate(
         raise ValueError("output_times must be a non-empty, strictly increasing 1-D array")
     if not dt > 0:
         raise ValueError(f"dt must be positive, got {dt!r}")
-    step = {"rk4": rk4_step, "semi-implicit": semi_implicit_euler_step, "paper-euler": paper_euler_step}[method]
-    state = (
+    # The paper's Euler scheme steps a state of its own (PaperEulerState), the others a PlatformState.
+    step: Callable[..., Any] = rk4_step
+    if method == "semi-implicit":
+        step = semi_implicit_euler_step
+    elif method == "paper-euler":
+        step = paper_euler_step
+    state: Any = (
         PaperEulerState.from_state(initial_state)
         if method == "paper-euler"
         else PlatformState(*(np.asarray(x, dtype=float) for x in initial_state))

@@ -71,7 +71,7 @@ try:
     HAVE_NUMBA = True
 except ImportError:  # pragma: no cover - numba is a dependency; this keeps the model usable without it
     HAVE_NUMBA = False
-    _numba_njit = None
+    _numba_njit = None  # type: ignore[assignment]
 
 
 KERNELS: list = []  # every numba dispatcher made by njit, in the order of their modules' imports
@@ -134,7 +134,8 @@ def cache_report() -> CacheReport:
     """Which kernels this process has loaded from the cache and which it compiled (numba's dispatcher
     statistics, counted per signature), and why the cache could not serve the compiled ones."""
     report = CacheReport()
-    directories, reasons = set(), {}
+    directories: set[str] = set()
+    reasons: dict[str, list[str]] = {}
     for dispatcher in KERNELS:
         stats = dispatcher.stats
         if stats.cache_hits or stats.cache_misses:

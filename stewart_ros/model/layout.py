@@ -43,18 +43,19 @@ from __future__ import annotations
 
 import functools
 import typing
-from typing import NamedTuple, TypeVar
+from typing import Any, NamedTuple, TypeVar
 
 import numpy as np
 
-_Layout = TypeVar("_Layout", bound=tuple)
+_Layout = TypeVar("_Layout")
 
 
 def _laid_out(layout: type[_Layout], **sizes: int) -> tuple[_Layout, int]:
     """The layout with its fields one after another in the order the class declares them (each of
     the given size, a scalar for 1), and its size. Written so that no offset is written by hand."""
-    if list(sizes) != list(layout._fields):
-        raise TypeError(f"{layout.__name__}: sizes for {list(sizes)}, fields {list(layout._fields)}")
+    names: tuple[str, ...] = layout._fields  # type: ignore[attr-defined]  # a NamedTuple class
+    if list(sizes) != list(names):
+        raise TypeError(f"{layout.__name__}: sizes for {list(sizes)}, fields {list(names)}")
     types = typing.get_type_hints(layout)
     offset, fields = 0, []
     for name, size in sizes.items():
@@ -63,7 +64,7 @@ def _laid_out(layout: type[_Layout], **sizes: int) -> tuple[_Layout, int]:
             raise TypeError(f"{layout.__name__}.{name}: a scalar is an int field of size 1, a vector a slice")
         fields.append(offset if scalar else slice(offset, offset + size))
         offset += size
-    return layout(*fields), offset
+    return layout(*fields), offset  # type: ignore[call-arg]
 
 
 class StateLayout(NamedTuple):
@@ -212,7 +213,7 @@ CONTROL, CONTROL_SIZE = _laid_out(
 SHAPES = {"rotation": (3, 3), "inertia": (3, 3), "base_points": (6, 3), "platform_points": (6, 3)}
 
 
-def shape(layout: tuple, name: str) -> tuple[int, ...]:
+def shape(layout: Any, name: str) -> tuple[int, ...]:
     """The shape of a field: () for a scalar, (n,) for a vector, or the matrix's (SHAPES)."""
     index = getattr(layout, name)
     if isinstance(index, int):
@@ -221,17 +222,17 @@ def shape(layout: tuple, name: str) -> tuple[int, ...]:
 
 
 @functools.lru_cache(maxsize=None)
-def _indices_and_shapes(layout: tuple) -> tuple[tuple[int | slice, tuple[int, ...]], ...]:
+def _indices_and_shapes(layout: Any) -> tuple[tuple[int | slice, tuple[int, ...]], ...]:
     return tuple((getattr(layout, name), shape(layout, name)) for name in layout._fields)
 
 
-def field(array: np.ndarray, layout: tuple, name: str) -> np.ndarray:
+def field(array: np.ndarray, layout: Any, name: str) -> np.ndarray:
     """A view of one field of packed arrays (..., SIZE), in its shape (a scalar field: shape (...))."""
     array = np.asarray(array)
     return array[..., getattr(layout, name)].reshape(array.shape[:-1] + shape(layout, name))
 
 
-def fields(array: np.ndarray, layout: tuple) -> tuple[np.ndarray, ...]:
+def fields(array: np.ndarray, layout: Any) -> tuple[np.ndarray, ...]:
     """Views of every field of packed arrays (..., SIZE), in the layout's order and shapes: e.g.
     ``PlatformState(*fields(states, STATE))``."""
     array = np.asarray(array)
@@ -239,7 +240,7 @@ def fields(array: np.ndarray, layout: tuple) -> tuple[np.ndarray, ...]:
     return tuple(array[..., index].reshape(lead + field_shape) for index, field_shape in _indices_and_shapes(layout))
 
 
-def pack_fields(out: np.ndarray, layout: tuple, values) -> np.ndarray:
+def pack_fields(out: np.ndarray, layout: Any, values) -> np.ndarray:
     """out (..., SIZE) <- every field of the layout from ``values``, an object with attributes of the
     fields' names in their shapes (e.g. a TrajectorySample for SAMPLE, a PlatformState for STATE);
     returns out."""

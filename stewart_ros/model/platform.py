@@ -23,6 +23,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import yaml
@@ -150,7 +151,7 @@ def platform_from_dict(data: dict) -> Platform:
     missing = sorted(fields - set(data))
     if missing:
         raise PlatformError(f"missing field(s): {', '.join(missing)}")
-    values = {name: _scalar(name, data[name]) for name in _SCALARS}
+    values: dict[str, Any] = {name: _scalar(name, data[name]) for name in _SCALARS}
     values.update({name: _array(name, data[name], shape) for name, shape in _ARRAYS.items()})
     values.update(_payload_fields(data.get("payload")))
     platform = Platform(**values)
@@ -207,7 +208,7 @@ def _payload_fields(payload) -> dict:
     unknown = sorted(set(payload) - set(_PAYLOAD))
     if unknown:
         raise PlatformError(f"payload: unknown key(s) {', '.join(unknown)}; expected mass, com, inertia")
-    values = {}
+    values: dict[str, Any] = {}
     if "mass" in payload:
         values["payload_mass"] = _scalar("payload.mass", payload["mass"])
     if "com" in payload:

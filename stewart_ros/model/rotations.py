@@ -126,7 +126,7 @@ def _matrix_to_quaternion_single(r: np.ndarray) -> tuple[float, float, float, fl
         q = ((m10 - m01) / s, (m02 + m20) / s, (m12 + m21) / s, 0.25 * s)
     n = math.sqrt(sum(v * v for v in q))
     sign = -1.0 if q[0] < 0 else 1.0
-    return tuple(sign * v / n for v in q)
+    return (sign * q[0] / n, sign * q[1] / n, sign * q[2] / n, sign * q[3] / n)
 
 
 def matrix_to_quaternion(rotation: np.ndarray) -> np.ndarray:

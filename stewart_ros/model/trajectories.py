@@ -8,13 +8,21 @@ Before its start a trajectory holds its first pose, after its end its last one, 
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import NamedTuple, Protocol
 
 import numpy as np
 
 from stewart_ros.model.jit import njit
 from stewart_ros.model.layout import POINT, POINT_SIZE, SAMPLE, SAMPLE_SIZE, fields
 from stewart_ros.model.rotations import exp_so3, exp_so3_times, left_jacobian_into, log_so3, log_so3_into
+
+
+class Motion(Protocol):
+    """A desired motion as the controller follows it: its sample at t s from its start."""
+
+    def sample_into(self, t: float, out: np.ndarray) -> None:
+        """Write the sample at t (s) into ``out``, a packed row of layout.SAMPLE (base frame, SI)."""
+        ...
 
 
 class TrajectorySample(NamedTuple):
@@ -133,7 +141,7 @@ def built_in_motion(name: str, home_position, duration: float = 1.0, target_posi
     home = np.asarray(home_position, dtype=float)
     if name == "quintic":
         target = home if target_position is None else np.asarray(target_position, dtype=float)
-        motion = QuinticMove(
+        motion: QuinticMove | PaperSinusoid | PaperSectionIV = QuinticMove(
             home, np.eye(3), target, np.eye(3) if target_rotation is None else target_rotation, duration
         )
         return motion, float(duration)
@@ -437,7 +445,9 @@ class SetpointEstimator:
         self._fit = None
 
     def clear(self) -> None:
-        self.times.clear(), self.positions.clear(), self.rotations.clear()
+        self.times.clear()
+        self.positions.clear()
+        self.rotations.clear()
         self._fit = None
 
     def __len__(self) -> int:

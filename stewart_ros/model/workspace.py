@@ -88,8 +88,11 @@ def constant_orientation_workspace(
         forces[chosen] = inverse_dynamics(
             platform, grid[chosen], np.broadcast_to(rotation, (chosen.size, 3, 3)), zero, zero, zero, zero
         )
+    x, y, z = axes
     return Workspace(
-        *axes,
+        x,
+        y,
+        z,
         rotation,
         reachable.reshape(shape),
         condition.reshape(shape),

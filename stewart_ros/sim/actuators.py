@@ -132,6 +132,8 @@ class Actuators:
         self._state = np.zeros(12)  # the force each exerts now, then the delayed command in effect
         self._stages = np.empty((3, 6))
         self._ring = np.zeros(2, dtype=np.int64)
+        self._line_times: np.ndarray  # (capacity,) ns, the delay line's command times
+        self._line_commands: np.ndarray  # (capacity, 6) N, its commands
         self._grow(line_capacity(int(self.params[ACTUATOR.delay_ns]), 1_000_000))
 
     @property

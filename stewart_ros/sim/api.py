@@ -181,15 +181,17 @@ def simulate(
         np.empty((count, 6)),
         np.empty((count, 6)),
     )
-    desired = np.empty((count, SAMPLE_SIZE)) if controller is None else None
+    # The desired motion is recorded for the computed-torque controller this function built.
+    computed_torque = law if controller is None and isinstance(law, Controller) else None
+    desired = np.empty((count, SAMPLE_SIZE)) if computed_torque is not None else None
 
     def observe(k: int) -> None:
         states[k] = simulation.packed_state
         lengths[k] = simulation.leg_lengths
         forces[k] = loop.forces
         applied[k] = simulation.command
-        if desired is not None:
-            desired[k] = law.desired
+        if desired is not None and computed_torque is not None:
+            desired[k] = computed_torque.desired
 
     rows = Driver(
         simulation, realtime=False, control_ns=loop.control_ns, physics_step_ns=loop.control_ns, loop=loop

@@ -141,25 +141,26 @@ class BatchRun(NamedTuple):
             return None if array is None else array[i, :n]
 
         desired = None if self.desired is None else type(self.desired)(*(x[i, :n] for x in self.desired))
+        arrays: dict[str, Any] = {
+            name: rows_of(getattr(self, name))
+            for name in (
+                "position",
+                "rotation",
+                "velocity",
+                "angular_velocity",
+                "acceleration",
+                "angular_acceleration",
+                "forces",
+                "applied",
+                "leg_lengths",
+            )
+        }
         return Run(
-            self.times[i, :n],
-            *(
-                rows_of(getattr(self, name))
-                for name in (
-                    "position",
-                    "rotation",
-                    "velocity",
-                    "angular_velocity",
-                    "acceleration",
-                    "angular_acceleration",
-                    "forces",
-                    "applied",
-                    "leg_lengths",
-                )
-            ),
-            desired,
-            self.reason[i] or None,
-            int(self.end_stop_contacts[i]),
+            times=self.times[i, :n],
+            **arrays,
+            desired=desired,
+            fault=self.reason[i] or None,
+            end_stop_contacts=int(self.end_stop_contacts[i]),
         )
 
 
@@ -225,8 +226,9 @@ def _threads(threads: int | None):
         return
     import numba
 
-    if not (isinstance(threads, int) and 1 <= threads <= numba.config.NUMBA_NUM_THREADS):
-        raise ValueError(f"threads: expected 1 to {numba.config.NUMBA_NUM_THREADS}, got {threads!r}")
+    most = numba.config.NUMBA_NUM_THREADS  # type: ignore[attr-defined]  # set at numba's import
+    if not (isinstance(threads, int) and 1 <= threads <= most):
+        raise ValueError(f"threads: expected 1 to {most}, got {threads!r}")
     before = numba.get_num_threads()
     numba.set_num_threads(threads)
     try:
@@ -393,14 +395,15 @@ def rollout(
         )
     ok = status[:, FAULT] == 0
     state_fields = dict(zip(STATE._fields, fields(states_out, STATE))) if states_out.shape[1] else {}
+    state_arrays: dict[str, Any] = {k: state_fields.get(k) if k in names else None for k in _STATE_ARRAYS}
     return Rollout(
-        np.arange(n) * every * (step_ns * 1e-9),
-        *(state_fields.get(k) if k in names else None for k in _STATE_ARRAYS),
-        lengths_out if "leg_lengths" in names else None,
-        ok,
-        np.where(ok, -1, status[:, FAILED_AT]),
-        _fault_texts(status),
-        status[:, CONTACTS].copy(),
+        times=np.arange(n) * every * (step_ns * 1e-9),
+        **state_arrays,
+        leg_lengths=lengths_out if "leg_lengths" in names else None,
+        ok=ok,
+        failed_step=np.where(ok, -1, status[:, FAILED_AT]),
+        reason=_fault_texts(status),
+        end_stop_contacts=status[:, CONTACTS].copy(),
     )
 
 
@@ -694,10 +697,10 @@ def simulate_batch(
             acceleration = np.empty((size, n, 6))
             accelerations_batch(constants, loads, states_out, applied_out, status[:, ROWS].copy(), acceleration)
     rows = status[:, ROWS].copy()
-    for b in np.flatnonzero(rows < n):  # a shorter run, or one that stopped
+    for short in np.flatnonzero(rows < n):  # a shorter run, or one that stopped
         for array in (states_out, legs_out, forces_out, applied_out, acceleration):
             if array is not None and array.shape[1]:
-                array[b, rows[b] :] = np.nan
+                array[short, rows[short] :] = np.nan
     times = np.full((size, n), np.nan)
     for b, r in enumerate(runs):
         times[b, : rows[b]] = np.arange(rows[b]) * every * (r["control_ns"] * 1e-9)
@@ -712,21 +715,24 @@ def simulate_batch(
                 picked[b, : -(-counts[b] // every)] = table[desired_index[b], : counts[b] : every]
         recorded_desired = unpack_samples(picked)
     ok = status[:, FAULT] == 0
+    state_arrays: dict[str, Any] = {k: state_fields.get(k) if k in names else None for k in _STATE_ARRAYS}
     return BatchRun(
-        times,
-        rows,
-        *(state_fields.get(k) if k in names else None for k in _STATE_ARRAYS),
-        acceleration[..., :3] if "acceleration" in names else None,
-        acceleration[..., 3:] if "angular_acceleration" in names else None,
-        forces_out if "forces" in names else None,
-        applied_out if "applied" in names else None,
-        legs_out[..., :6] if "leg_lengths" in names else None,
-        legs_out[..., 6:] if "leg_rates" in names else None,
-        recorded_desired,
-        ok,
-        np.where(ok, -1, status[:, FAILED_AT]),
-        _fault_texts(status),
-        status[:, CONTACTS].copy(),
+        times=times,
+        rows=rows,
+        **state_arrays,
+        acceleration=acceleration[..., :3] if acceleration is not None and "acceleration" in names else None,
+        angular_acceleration=acceleration[..., 3:]
+        if acceleration is not None and "angular_acceleration" in names
+        else None,
+        forces=forces_out if "forces" in names else None,
+        applied=applied_out if "applied" in names else None,
+        leg_lengths=legs_out[..., :6] if "leg_lengths" in names else None,
+        leg_rates=legs_out[..., 6:] if "leg_rates" in names else None,
+        desired=recorded_desired,
+        ok=ok,
+        failed_step=np.where(ok, -1, status[:, FAILED_AT]),
+        reason=_fault_texts(status),
+        end_stop_contacts=status[:, CONTACTS].copy(),
     )
 
 
@@ -782,6 +788,7 @@ def _closed_loop_inputs(
             packed_initial = _packed_state("initial_state", initial)
         constants = packed_constants(plant)
         _check_stroke("initial_state", constants, packed_initial, plant)
+        key: object  # what identifies the run's motion among the batch's
         if motion is None:  # the controller holds its hold pose, the start
             key, motion = (
                 ("hold", packed_initial[STATE.position].tobytes() + packed_initial[STATE.rotation].tobytes()),

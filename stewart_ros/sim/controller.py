@@ -21,7 +21,7 @@ from stewart_ros.model.jit import njit
 from stewart_ros.model.kinematics import first_pose_outside, inverse_kinematics, legs_into
 from stewart_ros.model.layout import LOADS, SAMPLE, SAMPLE_SIZE, STATE, no_loads
 from stewart_ros.model.platform import Platform, same_geometry
-from stewart_ros.model.trajectories import SampledTrajectory, SetpointEstimator, stationary
+from stewart_ros.model.trajectories import Motion, SampledTrajectory, SetpointEstimator, stationary
 
 # A trajectory's path is checked at least this finely (s of trajectory time) where its points are
 # sparser: the finest control period in use here; at most PATH_CHECK_MAX_SAMPLES poses.
@@ -164,8 +164,9 @@ class Controller:
         position = platform.home_position if hold_position is None else hold_position
         rotation = np.eye(3) if hold_rotation is None else hold_rotation
         self.hold_pose = (np.array(position, dtype=float), np.array(rotation, dtype=float))
-        self.motion, self.motion_start_ns, self.mode = stationary(*self.hold_pose), 0, "hold"
-        self.pending: tuple[SampledTrajectory, int] | None = None
+        self.motion: Motion = stationary(*self.hold_pose)
+        self.motion_start_ns, self.mode = 0, "hold"
+        self.pending: tuple[Motion, int] | None = None
         # ns on the controller's clock when the active trajectory reaches its last point, until that
         # is said (once: a user watching a run learns from it that the motion is over).
         self._completion_ns: int | None = None
@@ -206,10 +207,27 @@ class Controller:
 
     # -- desired motion ------------------------------------------------------------------------
 
-    def prepare(self, times, positions, rotations, *derivatives) -> SampledTrajectory:
+    def prepare(
+        self,
+        times,
+        positions,
+        rotations,
+        velocities=None,
+        angular_velocities=None,
+        accelerations=None,
+        angular_accelerations=None,
+    ) -> SampledTrajectory:
         """prepare_trajectory with this controller's platform and limits (may run in another thread)."""
         return prepare_trajectory(
-            self.platform, times, positions, rotations, *derivatives, max_condition=self.config.max_jacobian_condition
+            self.platform,
+            times,
+            positions,
+            rotations,
+            velocities,
+            angular_velocities,
+            accelerations,
+            angular_accelerations,
+            max_condition=self.config.max_jacobian_condition,
         )
 
     def set_trajectory(self, trajectory: SampledTrajectory, start_ns: int) -> None:
@@ -302,6 +320,7 @@ class Controller:
             f"time jumped back to {t_ns * 1e-9:.3f} s: holding the current desired pose, "
             "forgetting setpoints and measurements",
         )
+        assert self.last_time_ns is not None  # a jump back is from the last update's time
         if self.mode != "setpoint":
             self.motion.sample_into((self.last_time_ns - self.motion_start_ns) * 1e-9, self.desired)
             pose = (self.desired[SAMPLE.position].copy(), self.desired[SAMPLE.rotation].reshape(3, 3).copy())

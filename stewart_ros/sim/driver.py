@@ -181,8 +181,9 @@ class Driver:
             try:
                 clamped = self.simulation.set_command(forces)
             except CommandRejected as error:
-                outcome = CommandOutcome(rejected=f"leg_forces rejected: {error}")
-                self.simulation.last_rejection = outcome.rejected
+                reason = f"leg_forces rejected: {error}"
+                outcome = CommandOutcome(rejected=reason)
+                self.simulation.last_rejection = reason
             else:
                 outcome = CommandOutcome(clamped=clamped, publish=not self.realtime)
                 self._last_sent = time.monotonic()

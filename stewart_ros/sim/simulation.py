@@ -9,7 +9,7 @@ A node feeds commands in and advances time; so do ``stewart_ros.sim.closed_loop`
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Any, Callable
 
 import numpy as np
 
@@ -190,7 +190,7 @@ class Simulation:
         self.wrench_time_ns: int | None = None  # when it was set
         self.actuators = Actuators(self.config.actuators)
         self.sensors = None if self.config.sensors.ideal else Sensors(self.config.sensors)
-        self._measured_key = None
+        self._measured_key: tuple[int, int, int] | None = None
         self._resets = 0
         self._constants = packed_constants(platform)
         # The loads on the plant (layout.LOADS): the external wrench and the joints' friction, written in
@@ -320,6 +320,7 @@ class Simulation:
         same reading, so a lockstep run draws the same noise again)."""
         key = (self.time_ns, self.counts["steps"], self._resets)
         if self._measured_key != key:
+            assert self.sensors is not None  # measured_state reads the state itself without sensors
             self._measured = self.sensors.measure(self.time_ns, self._x, self._lengths, self._rates)
             self._measured_key = key
         return self._measured
@@ -526,7 +527,7 @@ class Simulation:
         rejected and clamped over the caller's last reporting period."""
         at_limit = [f"leg_{i + 1}" for i in np.flatnonzero(self.at_min | self.at_max)]
         condition = self.jacobian_condition()
-        values = dict(self.counts)
+        values: dict[str, Any] = dict(self.counts)
         values.update(
             sim_time=f"{self.time_ns * 1e-9:.6f}",
             stale_commands=self.stale,
