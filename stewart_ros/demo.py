@@ -395,8 +395,8 @@ def _finish_recording(files: DemoFiles, live: Path, out: Path, label: str, say: 
     """Compact the .rrd, screenshot it in the web viewer, and plot the overview of the run's bag."""
     from stewart_ros.bags.reporting import overview
     from stewart_ros.bags.store import BagError
-    from stewart_ros.rerun_logging import optimize_rrd
-    from stewart_ros.screenshot import BrowserMissing, ScreenshotError, screenshot_rrd
+    from stewart_ros.viz.recording import optimize_rrd
+    from stewart_ros.viz.screenshot import BrowserMissing, ScreenshotError, screenshot_rrd
 
     try:
         optimize_rrd(live, files.rrd)

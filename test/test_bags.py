@@ -873,7 +873,7 @@ def test_to_rrd_logs_the_run_on_the_message_stamps(real_run, tmp_path, capsys):
         "/world/desired": desired,
         "/plots/tracking_error/position": np.intersect1d(poses, desired),
         "/plots/tracking_error/orientation": np.intersect1d(poses, desired),
-        # The paths so far, logged every 10th sample (rerun_logging.PathTrail).
+        # The paths so far, logged every 10th sample (stewart_ros.viz.paths.PathTrail).
         "/world/paths/actual": poses[::10],
         "/world/paths/desired": desired[::10],
         "/plots/pose/position": poses,

@@ -1,4 +1,4 @@
-"""stewart_ros.rerun_logging: what a state looks like in Rerun, and where the stamp-less commands go."""
+"""stewart_ros.viz: what a state looks like in Rerun, and where the stamp-less commands go."""
 
 from __future__ import annotations
 
@@ -10,11 +10,12 @@ import rerun as rr
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from stewart_ros import rerun_logging
 from stewart_ros.model.kinematics import leg_lengths
 from stewart_ros.model.platform import paper_platform
 from stewart_ros.model.rotations import euler_to_matrix
-from stewart_ros.rerun_logging import CommandPlacer
+from stewart_ros.viz import batching, scene
+from stewart_ros.viz.matching import CommandPlacer
+from stewart_ros.viz.paths import PathTrail, trails
 
 MS = 1_000_000  # ns
 MAX_FORCE = 200.0
@@ -123,17 +124,17 @@ def test_a_leg_at_a_stroke_limit_is_drawn_thicker_and_labelled(recording):
         drop = min(leg_lengths(platform, low, np.eye(3))) - platform.min_leg_length
     lengths = leg_lengths(platform, low, np.eye(3))
     assert abs(lengths.min() - platform.min_leg_length) < 1e-12
-    rerun_logging.log_state(0.0, position, np.eye(3), platform=platform, recording=stream)
-    rerun_logging.log_state(0.1, low, np.eye(3), platform=platform, recording=stream)
+    batching.log_state(0.0, position, np.eye(3), platform=platform, recording=stream)
+    batching.log_state(0.1, low, np.eye(3), platform=platform, recording=stream)
     stream.flush()
     stream.disconnect()
     radii = _logged(rrd, "/world/legs", "LineStrips3D:radii")
     labels = _logged(rrd, "/world/legs", "LineStrips3D:labels")
-    assert radii[0] == pytest.approx([rerun_logging.LEG_RADIUS] * 6)
+    assert radii[0] == pytest.approx([scene.LEG_RADIUS] * 6)
     assert all("at limit" not in label for label in labels[0])
     at_limit = np.abs(lengths - platform.min_leg_length) < 1e-9
     assert at_limit.all()  # a pure drop: all six legs equally long
-    assert radii[1] == pytest.approx([rerun_logging.AT_LIMIT_RADIUS] * 6)
+    assert radii[1] == pytest.approx([scene.AT_LIMIT_RADIUS] * 6)
     assert labels[1] == [f"leg_{i} at limit" for i in range(1, 7)]
 
 
@@ -142,10 +143,8 @@ def test_pose_and_twist_series_are_in_the_documented_units(recording):
     platform = paper_platform()
     angle = np.radians(5.0)
     rotation = np.array([[1, 0, 0], [0, np.cos(angle), -np.sin(angle)], [0, np.sin(angle), np.cos(angle)]])  # about x
-    rerun_logging.log_state(
-        np.timedelta64(7, "ms"), platform.home_position, rotation, platform=platform, recording=stream
-    )
-    rerun_logging.log_twist(np.timedelta64(7, "ms"), [0.1, 0.0, 0.0], [0.0, 0.0, np.pi], recording=stream)
+    batching.log_state(np.timedelta64(7, "ms"), platform.home_position, rotation, platform=platform, recording=stream)
+    batching.log_twist(np.timedelta64(7, "ms"), [0.1, 0.0, 0.0], [0.0, 0.0, np.pi], recording=stream)
     stream.flush()
     stream.disconnect()
     assert _logged(rrd, "/plots/pose/position", "Scalars:scalars")[0] == pytest.approx(platform.home_position)
@@ -165,13 +164,13 @@ def test_forces_are_drawn_to_the_scale_of_the_forces_present_and_the_legend_says
     small = np.array([3.9, 2.5, -1.0, 0.0, 2.0, 3.0])  # largest 3.9 N: scale 5 N
     large = np.array([12.0, 2.5, -1.0, 0.0, 2.0, 3.0])  # 12 N: scale 20 N
     for k, forces in enumerate((small, small, large)):
-        rerun_logging.log_state(
+        batching.log_state(
             0.1 * k, platform.home_position, rotation, forces=forces, platform=platform, recording=stream
         )
     given = rr.RecordingStream("test_rerun_logging_given")
     given_rrd = rrd.with_name("given.rrd")
     given.save(given_rrd)
-    rerun_logging.log_state(
+    batching.log_state(
         0.0, platform.home_position, rotation, forces=large, platform=platform, recording=given, force_scale=50.0
     )
     for s in (stream, given):
@@ -201,15 +200,15 @@ def test_forces_are_drawn_to_the_scale_of_the_forces_present_and_the_legend_says
 def test_force_scale_is_a_round_number_at_or_above_the_peak():
     expected = {0.3: 0.5, 1.0: 1.0, 1.01: 2.0, 2.0: 2.0, 3.94: 5.0, 5.0: 5.0, 5.01: 10.0, 13.0: 20.0, 200.0: 200.0}
     for peak, scale in expected.items():
-        assert rerun_logging.force_scale(peak) == pytest.approx(scale), peak
-    assert rerun_logging.force_scale(0.0) > 0
+        assert scene.force_scale(peak) == pytest.approx(scale), peak
+    assert scene.force_scale(0.0) > 0
 
 
 def test_leg_lengths_are_plotted_in_mm(recording):
     stream, rrd = recording
     platform = paper_platform()
-    rerun_logging.log_state(0.0, platform.home_position, np.eye(3), platform=platform, recording=stream)
-    rerun_logging.log_leg_series(0.1, lengths=np.full(6, 0.35), recording=stream)
+    batching.log_state(0.0, platform.home_position, np.eye(3), platform=platform, recording=stream)
+    batching.log_leg_series(0.1, lengths=np.full(6, 0.35), recording=stream)
     stream.flush()
     stream.disconnect()
     lengths = _logged(rrd, "/plots/leg_lengths", "Scalars:scalars")
@@ -267,15 +266,15 @@ def test_a_batch_logs_the_rows_of_the_functions_for_one_state(tmp_path):
         streams[-1].save(rrd)
         rr.set_log_time_enabled(False, recording=streams[-1])
     single, several = streams
-    batch = rerun_logging.StateBatch(platform, recording=several)
-    paths = rerun_logging.trails()[0], rerun_logging.trails()[0]
+    batch = batching.StateBatch(platform, recording=several)
+    paths = trails()[0], trails()[0]
     for k, (t, position, rotation, lengths, forces, at_limit, linear, angular, command) in enumerate(states):
-        rerun_logging.log_state(t, position, rotation, lengths, forces, at_limit, platform=platform, recording=single)
-        rerun_logging.log_twist(t, linear, angular, desired=True, recording=single)
-        rerun_logging.log_desired(t, position + 0.001, rotation, recording=single)
-        rerun_logging.log_tracking_error(t, k * 0.1, k * 0.01, recording=single)
-        rerun_logging.log_leg_force_commands(t, command, recording=single)
-        one_batch = rerun_logging.StateBatch(recording=single)
+        batching.log_state(t, position, rotation, lengths, forces, at_limit, platform=platform, recording=single)
+        batching.log_twist(t, linear, angular, desired=True, recording=single)
+        batching.log_desired(t, position + 0.001, rotation, recording=single)
+        batching.log_tracking_error(t, k * 0.1, k * 0.01, recording=single)
+        batching.log_leg_force_commands(t, command, recording=single)
+        one_batch = batching.StateBatch(recording=single)
         paths[0].add(t, position, one_batch)
         one_batch.flush()
         batch.add_state(t, position, rotation, lengths, forces, at_limit)
@@ -306,8 +305,8 @@ def test_a_batch_logs_the_rows_of_the_functions_for_one_state(tmp_path):
 
 def test_a_path_trail_keeps_the_newest_points_and_goes_on_being_logged_when_full(recording):
     stream, rrd = recording
-    trail = rerun_logging.PathTrail("world/paths/actual", (1, 2, 3), every=4, max_points=10)
-    batch = rerun_logging.StateBatch(recording=stream)
+    trail = PathTrail("world/paths/actual", (1, 2, 3), every=4, max_points=10)
+    batch = batching.StateBatch(recording=stream)
     for k in range(37):
         trail.add(np.timedelta64(k, "ms"), [k, 0.0, 0.0], batch)
     batch.flush()

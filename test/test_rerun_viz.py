@@ -14,11 +14,12 @@ import pyarrow as pa
 import pytest
 from PIL import Image
 
-from stewart_ros import demo, rerun_logging, screenshot
+from stewart_ros import demo
 from stewart_ros.model.kinematics import leg_lengths
 from stewart_ros.model.platform import paper_platform
 from stewart_ros.model.rotations import matrix_to_euler, quaternion_to_matrix
 from stewart_ros.model.trajectories import PaperSectionIV
+from stewart_ros.viz import batching, scene, screenshot
 
 
 @pytest.fixture(scope="module")
@@ -190,7 +191,7 @@ def test_rrd_holds_the_run(demo_run):
     _, angles = data[("/plots/pose/orientation", "Scalars:scalars")]
     np.testing.assert_allclose(np.array(angles, dtype=float), np.degrees(matrix_to_euler(rotations)), atol=1e-4)
     # The actual path is the platform origin's positions so far, in order: logged live as segments
-    # (rerun_logging.PathTrail), each from the last point of the one before, which the 3D view shows
+    # (stewart_ros.viz.paths.PathTrail), each from the last point of the one before, which the 3D view shows
     # together; joined, they are the logged positions, every one once.
     strip_t, strips = data[("/world/paths/actual", "LineStrips3D:strips")]
     segments = [np.array(strip[0], dtype=float) for _, strip in sorted(zip(strip_t, strips), key=lambda ts: ts[0])]
@@ -285,7 +286,7 @@ def test_web_viewer_shows_the_whole_run(demo_run):
         assert rows >= 5, (k, box, rows)
     # The 3D view shows the mechanism at the recording's end: pixels of the six legs' colours there,
     # as the .rrd logged them (by force), run from the base plate to the platform, which the camera
-    # frames in the view's height (rerun_logging.camera). A blank view, an error overlay or a view of
+    # frames in the view's height (viz.blueprint.camera). A blank view, an error overlay or a view of
     # something else has none or few of them, or not spread so.
     box = (int(0.02 * width), int(0.08 * height), int(0.55 * width), int(0.9 * height))
     legs = _leg_pixels(image, box, _leg_colours_at_end(data))
@@ -297,7 +298,7 @@ def test_web_viewer_shows_the_whole_run(demo_run):
         legs.shape,
     )
     plate = (
-        np.abs(np.asarray(image.convert("RGB").crop(box), dtype=int) - rerun_logging.PLATFORM_COLOR).max(axis=-1)
+        np.abs(np.asarray(image.convert("RGB").crop(box), dtype=int) - scene.PLATFORM_COLOR).max(axis=-1)
         <= COLOUR_TOLERANCE
     )
     assert np.count_nonzero(plate) >= 100, np.count_nonzero(plate)  # the platform's outline
@@ -310,7 +311,7 @@ COLOUR_TOLERANCE = 30
 
 def _leg_colours_at_end(data) -> np.ndarray:
     """(6, 3) RGB of the legs as logged at the last stamp of /world/legs."""
-    times, colours = data[("/" + rerun_logging.ENTITIES["legs"], "LineStrips3D:colors")]
+    times, colours = data[("/" + scene.ENTITIES["legs"], "LineStrips3D:colors")]
     rgba = np.array(colours[int(np.argmax(times))], dtype=np.uint32)
     return np.stack([(rgba >> 24) & 255, (rgba >> 16) & 255, (rgba >> 8) & 255], axis=1).astype(int)
 
@@ -625,7 +626,7 @@ def test_the_viewer_memory_stays_flat_over_a_long_run(tmp_path, monkeypatch):
     clock = [0.0]  # s: the stream's own pace, 100 states a second
     fake_time = types.SimpleNamespace(monotonic=lambda: clock[0], sleep=time.sleep)
     monkeypatch.setattr(rerun_viz_node, "time", fake_time)
-    monkeypatch.setattr(rerun_logging, "time", fake_time)
+    monkeypatch.setattr(batching, "time", fake_time)
     platform, rss, process = paper_platform(), [], psutil.Process()
     ros = RosSession()
     try:

@@ -1,9 +1,9 @@
-"""Where the demo finds its browser tooling (stewart_ros.screenshot.browser_directory): an install
+"""Where the demo finds its browser tooling (stewart_ros.viz.screenshot.browser_directory): an install
 without it takes no screenshot and says why, which is not a failure of the run."""
 
 import pytest
 
-from stewart_ros import screenshot
+from stewart_ros.viz import screenshot
 
 
 def test_the_environment_names_a_browser_directory_first(tmp_path, monkeypatch):

@@ -16,8 +16,8 @@ from stewart_ros.bags.store import Bag, BagError, read_bag
 
 def placed_commands(bag: Bag, series: RunSeries, max_force: float) -> list[tuple[int, np.ndarray]]:
     """(stamp ns, forces) of the leg_forces commands, placed as rerun_viz places them live: where the
-    joint states show them applied (rerun_logging.CommandPlacer), in bag order."""
-    from stewart_ros.rerun_logging import CommandPlacer
+    joint states show them applied (stewart_ros.viz.matching.CommandPlacer), in bag order."""
+    from stewart_ros.viz.matching import CommandPlacer
 
     commands, joints = series.topics.get("leg_forces"), series.topics.get("joint_states")
     if commands is None or joints is None:
@@ -57,7 +57,11 @@ def to_rrd(bag_path, out, platform, say: Callable = lambda line: None) -> str:
     reports each stage."""
     import rerun as rr
 
-    from stewart_ros import rerun_logging as rl
+    from stewart_ros.viz.batching import StateBatch
+    from stewart_ros.viz.blueprint import default_blueprint
+    from stewart_ros.viz.paths import trails
+    from stewart_ros.viz.recording import optimize_rrd
+    from stewart_ros.viz.scene import force_scale, log_static_scene
 
     bag = read_bag(bag_path)
     say(f"read {len(bag.messages)} messages of {len(bag.topics)} topics")
@@ -70,23 +74,23 @@ def to_rrd(bag_path, out, platform, say: Callable = lambda line: None) -> str:
     if out.is_dir():
         raise BagError(f"{out}: is a directory; expected the path of the .rrd file to write")
     finite = series.efforts[np.all(np.isfinite(series.efforts), axis=1)] if series.efforts is not None else None
-    scale = rl.force_scale(np.abs(finite).max()) if finite is not None and finite.size else None
-    blueprint = rl.default_blueprint(platform, end_time=_end_stamp_ns(series) * 1e-9)
+    scale = force_scale(np.abs(finite).max()) if finite is not None and finite.size else None
+    blueprint = default_blueprint(platform, end_time=_end_stamp_ns(series) * 1e-9)
     logged, temporary = temporary_beside(out), temporary_beside(out)
     try:
         recording = rr.RecordingStream("stewart_ros")
         recording.save(logged, default_blueprint=blueprint)
         rr.set_log_time_enabled(False, recording=recording)  # wall time of the conversion: meaningless
-        rl.log_static_scene(platform, recording=recording)
+        log_static_scene(platform, recording=recording)
         # Sent as a chunk of columns per entity every TO_RRD_ROWS_PER_CHUNK rows, not a rr.log per
         # entity and state; bounded, as the rows of the paths so far are long ones.
-        batch = rl.StateBatch(platform, recording=recording, force_scale=scale, max_rows=TO_RRD_ROWS_PER_CHUNK)
+        batch = StateBatch(platform, recording=recording, force_scale=scale, max_rows=TO_RRD_ROWS_PER_CHUNK)
         at = lambda ns: np.timedelta64(int(ns), "ns")  # noqa: E731  (exact stamps on the timeline)
         joints = {}
         if series.joint_stamps is not None:
             joints = {int(s): k for k, s in enumerate(series.joint_stamps)}
         posed = set()
-        actual_path, desired_path = rl.trails()
+        actual_path, desired_path = trails()
         if series.pose is not None:
             for k, stamp in enumerate(series.pose.stamps):
                 actual_path.add(at(stamp), series.pose.positions[k], batch)
@@ -117,7 +121,7 @@ def to_rrd(bag_path, out, platform, say: Callable = lambda line: None) -> str:
         recording.flush()
         recording.disconnect()
         say(f"logged {logged.stat().st_size / 1e6:.1f} MB to Rerun")
-        rl.optimize_rrd(logged, temporary)
+        optimize_rrd(logged, temporary)
         say(f"compacted to {temporary.stat().st_size / 1e6:.1f} MB")
         publish_file(temporary, out)
     except BaseException:

@@ -1,5 +1,5 @@
 """The environments' rgb_array frame: the platform drawn with numpy alone (no display, no GL), in the
-look of the Rerun viewer (stewart_ros.rerun_logging): the base and the platform as hexagons through
+look of the Rerun viewer (stewart_ros.viz.scene): the base and the platform as hexagons through
 their hinges, the legs as segments coloured by their force, red in extension, blue in compression,
 grey at none (full colour at FORCE_SCALE of max_force).
 

@@ -26,12 +26,16 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from stewart_ros import rerun_logging
 from stewart_ros.ros import conversions
 from stewart_ros.ros.diagnostics import Diagnostics, matched_publishers
 from stewart_ros.ros.node_main import run
 from stewart_ros.ros.parameters import ConfigError, Param, declare_parameters, load_platform_parameter, watch_parameters
-from stewart_ros.screenshot import _free_port, _wait_for_port, rerun_executable, start_rerun_server, stop_rerun_server
+from stewart_ros.viz.batching import StateBatch
+from stewart_ros.viz.blueprint import default_blueprint
+from stewart_ros.viz.matching import CommandPlacer
+from stewart_ros.viz.paths import TRAIL_WINDOW_S, trails
+from stewart_ros.viz.scene import log_static_scene
+from stewart_ros.viz.server import free_port, rerun_executable, start_rerun_server, stop_rerun_server, wait_for_port
 
 FLUSH_TIMEOUT_S = 5.0
 FLUSH_AGE_S = 0.1  # s of wall time a logged row waits for its batch at most: a live viewer updates at ~10 Hz
@@ -176,9 +180,9 @@ class RerunVizNode(Node):
         rr.set_log_time_enabled(False, recording=self.recording)
         self._server = self._viewer = None
         self._open_output(p)
-        rerun_logging.log_static_scene(self.platform, recording=self.recording)
-        self.batch = rerun_logging.StateBatch(self.platform, recording=self.recording)
-        self.actual_path, self.desired_path = rerun_logging.trails(segments=True)
+        log_static_scene(self.platform, recording=self.recording)
+        self.batch = StateBatch(self.platform, recording=self.recording)
+        self.actual_path, self.desired_path = trails(segments=True)
         self.poses: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self.joints: dict[int, tuple[np.ndarray, np.ndarray | None]] = {}  # stamp -> lengths (6,) m, forces (6,) N
         self.desired: dict[int, tuple[np.ndarray, np.ndarray]] = {}
@@ -188,7 +192,7 @@ class RerunVizNode(Node):
         self.twists_logged: set[tuple[int, bool]] = set()  # (stamp, desired)
         # Commands and joint states come through queues of queue_depth each: one topic can lag the
         # other by that much, and a placer that kept fewer would lose the match for good.
-        self.commands = rerun_logging.CommandPlacer(self.platform.max_force, keep=max(200, p["queue_depth"]))
+        self.commands = CommandPlacer(self.platform.max_force, keep=max(200, p["queue_depth"]))
         self.last_command_ns = None  # stamp the last logged command was placed at
         self.joints_seen = -1e9
         self.last_logged_ns = None
@@ -235,7 +239,7 @@ class RerunVizNode(Node):
     # -- where the recording goes -------------------------------------------------------------------
 
     def _open_output(self, p: dict) -> None:
-        blueprint = rerun_logging.default_blueprint(trail_window=rerun_logging.TRAIL_WINDOW_S)
+        blueprint = default_blueprint(trail_window=TRAIL_WINDOW_S)
         if p["output"] == "save":
             self.recording.save(p["rrd_path"], default_blueprint=blueprint)
         elif p["output"] == "spawn":
@@ -243,9 +247,9 @@ class RerunVizNode(Node):
         elif p["output"] == "connect":
             self.recording.connect_grpc(p["url"], default_blueprint=blueprint)
         else:  # serve: the rerun CLI binds the web viewer and its gRPC proxy to loopback only
-            grpc_port = _free_port()
+            grpc_port = free_port()
             self._server = start_rerun_server(["--web-viewer-port", str(p["web_port"]), "--port", str(grpc_port)])
-            if not _wait_for_port(grpc_port, 30.0):
+            if not wait_for_port(grpc_port, 30.0):
                 raise ConfigError("parameter output serve: rerun --serve-web did not start")
             self.recording.connect_grpc(f"rerun+http://127.0.0.1:{grpc_port}/proxy", default_blueprint=blueprint)
             self.get_logger().info(
@@ -290,7 +294,7 @@ class RerunVizNode(Node):
                     f"{instead}"
                 ) from None
             deadline = time.monotonic() + SPAWN_TIMEOUT_S
-            while not _wait_for_port(port, 0.2) and self._viewer.poll() is None and time.monotonic() < deadline:
+            while not wait_for_port(port, 0.2) and self._viewer.poll() is None and time.monotonic() < deadline:
                 pass
             listened = _listening(port)
             # It listens before it opens its window: one that cannot open it exits right after.
@@ -536,7 +540,7 @@ class RerunVizNode(Node):
 
     def _on_commands(self, data: bytes, topic: str) -> None:
         """A leg_forces command has no stamp: it is logged where the simulator's joint states show it
-        applied (rerun_logging.CommandPlacer), at most max_rate."""
+        applied (stewart_ros.viz.matching.CommandPlacer), at most max_rate."""
         forces = conversions.leg_forces_from_cdr(data)
         _showable(topic, forces)
         self._log_command(self.commands.command(forces))

@@ -10,16 +10,14 @@ import http.server
 import json
 import os
 import shutil
-import signal
-import socket
 import subprocess
-import sys
 import tempfile
 import threading
-import time
 import urllib.parse
 from pathlib import Path
 from typing import NamedTuple
+
+from stewart_ros.viz.server import free_port, rerun_executable, start_rerun_server, stop_rerun_server, wait_for_port
 
 TIMELINE = "sim_time"
 BROWSER_ENV = "STEWART_ROS_BROWSER"  # a directory with screenshot.js and node_modules/playwright-core
@@ -40,7 +38,7 @@ def browser_directory() -> Path:
     from stewart_ros.resources import share_path
 
     candidates = [Path(os.environ[BROWSER_ENV])] if os.environ.get(BROWSER_ENV) else []
-    candidates.append(Path(__file__).resolve().parent.parent / "tools" / "browser")
+    candidates.append(Path(__file__).resolve().parents[2] / "tools" / "browser")
     try:
         candidates.append(share_path("browser"))
     except FileNotFoundError:
@@ -59,27 +57,6 @@ def browser_directory() -> Path:
 class Screenshot(NamedTuple):
     path: Path
     state: dict  # what the viewer reported when the screenshot was taken (see screenshot.js)
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def _wait_for_port(port: int, timeout: float) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        with socket.socket() as s:
-            if s.connect_ex(("127.0.0.1", port)) == 0:
-                return True
-        time.sleep(0.1)
-    return False
-
-
-def rerun_executable() -> str:
-    candidate = Path(sys.executable).with_name("rerun")
-    return str(candidate) if candidate.exists() else (shutil.which("rerun") or "rerun")
 
 
 def end_of_recording_ns(rrd: Path) -> int:
@@ -141,11 +118,11 @@ def screenshot_rrd(
     end_ns = end_of_recording_ns(rrd)
     rerun = rerun_executable()
     subprocess.run([rerun, "analytics", "disable"], capture_output=True, timeout=30)  # no phoning home
-    web_port, grpc_port = _free_port(), _free_port()
+    web_port, grpc_port = free_port(), free_port()
     files = _FileServer(rrd)
     server = start_rerun_server(["--web-viewer-port", str(web_port), "--port", str(grpc_port)])
     try:
-        if not _wait_for_port(web_port, 30.0):
+        if not wait_for_port(web_port, 30.0):
             raise ScreenshotError("rerun --serve-web did not start")
         url = f"http://127.0.0.1:{web_port}/?url={urllib.parse.quote(files.url, safe='')}&renderer=webgl"
         out_png = Path(out_png)
@@ -180,49 +157,3 @@ def screenshot_rrd(
     finally:
         stop_rerun_server(server)
         files.close()
-
-
-def start_rerun_server(arguments: list[str]) -> subprocess.Popen:
-    """``rerun --serve-web`` bound to 127.0.0.1, in a process group of its own: the ``rerun`` on PATH
-    is a Python wrapper that runs the viewer binary as a child, and only the group takes both down."""
-    return subprocess.Popen(
-        [rerun_executable(), "--serve-web", "--bind", "127.0.0.1", *arguments],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-        start_new_session=True,
-    )
-
-
-def stop_rerun_server(server: subprocess.Popen) -> None:
-    """SIGTERM the server's process group, and return once every process of it is gone (SIGKILL
-    after 5 s): the wrapper exits before the viewer binary it started has finished exiting."""
-    try:
-        os.killpg(server.pid, signal.SIGTERM)
-    except ProcessLookupError:
-        pass
-    deadline = time.monotonic() + 5.0
-    while time.monotonic() < deadline and (server.poll() is None or _live_group_members(server.pid)):
-        time.sleep(0.02)
-    if server.poll() is None or _live_group_members(server.pid):
-        try:
-            os.killpg(server.pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
-        server.wait()
-        deadline = time.monotonic() + 5.0
-        while time.monotonic() < deadline and _live_group_members(server.pid):
-            time.sleep(0.02)
-
-
-def _live_group_members(group: int) -> list[int]:
-    """PIDs of the processes of a process group that are not zombies (from /proc/PID/stat)."""
-    members = []
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            fields = stat.read_text().rsplit(")", 1)[1].split()
-        except (OSError, IndexError):
-            continue  # gone meanwhile
-        state, process_group = fields[0], int(fields[2])
-        if process_group == group and state not in ("Z", "X"):
-            members.append(int(stat.parent.name))
-    return members
