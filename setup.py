@@ -16,7 +16,7 @@ PACKAGE_NAME = "stewart_ros"
 # <name>` looks.  Add new nodes here, e.g.
 #     'simulator = stewart_ros.ros.simulator_node:main',
 CONSOLE_SCRIPTS = [
-    "stewart-ros = stewart_ros.cli:main",
+    "stewart-ros = stewart_ros.apps.cli:main",
     "simulator = stewart_ros.ros.simulator_node:main",
     "inverse_dynamics = stewart_ros.ros.inverse_dynamics_node:main",
     "trajectory_publisher = stewart_ros.ros.trajectory_publisher_node:main",

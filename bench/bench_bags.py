@@ -91,7 +91,7 @@ def bench_record_and_play(seconds: float) -> None:
         processes.start_node("inverse_dynamics", {}, out / "inverse_dynamics.log", env),
         processes.start_node("trajectory_publisher", {"trajectory": "section4"}, out / "trajectory.log", env),
     ]
-    record = [sys.executable, "-m", "stewart_ros.cli", "bag", "record"]
+    record = [sys.executable, "-m", "stewart_ros.apps.cli", "bag", "record"]
     try:
         for name in ("simulator", "inverse_dynamics"):
             wait_for(out / f"{name}.log", "numba kernels:")
@@ -212,7 +212,7 @@ def lockstep_rate(env: dict, out: Path, in_process: bool, recorder: bool, second
             shutil.rmtree(out / f"bag_{tag}", ignore_errors=True)
             with open(log, "w") as stream:
                 bag_process = subprocess.Popen(
-                    [sys.executable, "-m", "stewart_ros.cli", "bag", "record", "-o", str(out / f"bag_{tag}")],
+                    [sys.executable, "-m", "stewart_ros.apps.cli", "bag", "record", "-o", str(out / f"bag_{tag}")],
                     stdout=stream,
                     stderr=subprocess.STDOUT,
                     env=env,

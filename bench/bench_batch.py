@@ -317,7 +317,7 @@ def peak_rss(quick: bool, folder: Path) -> list[str]:
         spec = folder / f"rss_{runs}.yaml"
         spec.write_text(yaml.safe_dump(dict(SWEEP_SPEC, duration=0.2, random=dict(SWEEP_SPEC["random"], n=runs // 4))))
         process = subprocess.Popen(
-            [sys.executable, "-m", "stewart_ros.cli", "sweep", str(spec), "-o", str(folder / f"rss_{runs}")],
+            [sys.executable, "-m", "stewart_ros.apps.cli", "sweep", str(spec), "-o", str(folder / f"rss_{runs}")],
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
         )

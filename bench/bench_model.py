@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from stewart_ros.apps.progress import Progress
 from stewart_ros.model.dynamics import forward_acceleration, inverse_dynamics
 from stewart_ros.model.integrators import (
     PaperEulerState,
@@ -31,7 +32,6 @@ from stewart_ros.model.integrators import (
 )
 from stewart_ros.model.platform import paper_platform
 from stewart_ros.model.trajectories import PaperSectionIV
-from stewart_ros.progress import Progress
 
 # The MuJoCo model of the mechanism is test support (test/support), not part of the installed package.
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "test"))

@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from stewart_ros.demo import run_closed_loop
+from stewart_ros.apps.demo import run_closed_loop
 from stewart_ros.model.platform import default_platform_path, paper_platform
 from stewart_ros.model.rotations import rotation_angle_between
 from stewart_ros.model.trajectories import PaperSectionIV
@@ -434,7 +434,7 @@ def lockstep_speed(domain: int, sim_seconds: float) -> None:
 
 
 def lockstep_tracking(domain: int) -> None:
-    print(f"\n== 2. lockstep tracking, paper Section IV (stewart_ros.demo.run_closed_loop) ({load()})")
+    print(f"\n== 2. lockstep tracking, paper Section IV (stewart_ros.apps.demo.run_closed_loop) ({load()})")
     platform = paper_platform()
     out = OUT / "lockstep_tracking"
     feedback = run_closed_loop(

@@ -41,7 +41,7 @@ import pytest
 from stewart_ros import processes
 from stewart_ros.bags.sim_time import EXTRAPOLATION_LIMIT_NS, HOLD_LIMIT_NS, SimTimeStamper
 
-BAG = [sys.executable, "-m", "stewart_ros.cli", "bag", "record"]
+BAG = [sys.executable, "-m", "stewart_ros.apps.cli", "bag", "record"]
 STEP_NS = 1_000_000  # the simulator's physics step and control period (its defaults)
 TOLERANCE_NS = 2_000_000  # the target: 99 % of the messages, and the first ones, within 2 ms
 # The worst message may be further off only where the machine stalled a process for longer than a

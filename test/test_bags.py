@@ -35,12 +35,13 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray, String
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
-from stewart_ros import cli, processes
+from stewart_ros import processes
+from stewart_ros.apps import cli
 from stewart_ros.ros.session import Session, acknowledged
 from stewart_ros.ros.stamps import stamp_to_ns
 from stewart_ros.ros.topics import STATE_QOS, TRAJECTORY_QOS
 
-BAG = [sys.executable, "-m", "stewart_ros.cli", "bag"]
+BAG = [sys.executable, "-m", "stewart_ros.apps.cli", "bag"]
 SIM_SECONDS = 0.6  # of the Section IV motion (1 s): enough for every check, and the file stays quick
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 # Round trip (play + record again) against the original recording, after removing the constant

@@ -5,7 +5,7 @@ inverse-dynamics forces, written to a file and integrated forward from the traje
 must give the trajectory back. Bad input must fail with exit code 2, a message that says where the
 problem is, and no output (not even a half-written or temporary file, and never a clobbered one).
 
-Most runs call ``stewart_ros.cli.main`` in-process (the model's compiled kernels are then loaded
+Most runs call ``stewart_ros.apps.cli.main`` in-process (the model's compiled kernels are then loaded
 once); a few run the installed console script to check the real process: exit status, streams.
 """
 
@@ -17,7 +17,8 @@ import sys
 import numpy as np
 import pytest
 
-from stewart_ros import cli, csv_io
+from stewart_ros import csv_io
+from stewart_ros.apps import cli
 from stewart_ros.model.dynamics import inverse_dynamics
 from stewart_ros.model.kinematics import leg_lengths
 from stewart_ros.model.platform import default_platform_path, paper_platform
@@ -29,7 +30,7 @@ PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 def _console_script() -> list[str]:
     exe = pathlib.Path(sys.executable).parent / "stewart-ros"
-    return [str(exe)] if exe.exists() else [sys.executable, "-m", "stewart_ros.cli"]
+    return [str(exe)] if exe.exists() else [sys.executable, "-m", "stewart_ros.apps.cli"]
 
 
 def run_script(*args, cwd=None, timeout=120) -> subprocess.CompletedProcess:

@@ -172,7 +172,7 @@ def test_frame_names_follow_the_simulator_parameters():
 
 
 def test_stewart_ros_urdf_prints_the_description_of_a_platform_file(tmp_path, capsys):
-    from stewart_ros import cli
+    from stewart_ros.apps import cli
     from stewart_ros.model.platform import default_platform_path
 
     assert cli.main(["urdf"]) == 0

@@ -12,7 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from stewart_ros import cli, contract
+from stewart_ros import contract
+from stewart_ros.apps import cli
 from stewart_ros.ros import inverse_dynamics_node, rerun_viz_node, simulator_node, topics
 
 import reference

@@ -10,7 +10,7 @@ import pytest
 import yaml
 from scipy.spatial.transform import Rotation
 
-from stewart_ros import cli
+from stewart_ros.apps import cli
 from stewart_ros.model import geometry
 from stewart_ros.model.platform import PlatformError, load_platform, paper_platform
 

@@ -6,7 +6,7 @@ and against the invariants a designer relies on (home inside; a tighter stroke, 
 import numpy as np
 import pytest
 
-from stewart_ros import cli
+from stewart_ros.apps import cli
 from stewart_ros.model.kinematics import forward_kinematics, leg_lengths
 from stewart_ros.model.platform import paper_platform
 from stewart_ros.model.workspace import constant_orientation_workspace

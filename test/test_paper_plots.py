@@ -7,13 +7,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from stewart_ros import paper_plots, plot_style
+from stewart_ros import plot_style
+from stewart_ros.apps import paper_plots
+from stewart_ros.apps.paper import ForwardRun, PaperResults
 from stewart_ros.model.dynamics import inverse_dynamics
 from stewart_ros.model.integrators import Solution
 from stewart_ros.model.kinematics import leg_lengths
 from stewart_ros.model.platform import paper_platform
 from stewart_ros.model.trajectories import PaperSectionIV, PaperSinusoid
-from stewart_ros.paper import ForwardRun, PaperResults
 
 TIMES = np.linspace(0.0, 1.0, 201)
 # The paper's hinges (Table 1) are mirror images about the yz plane in these pairs (x -> -x).

@@ -14,7 +14,7 @@ import pyarrow as pa
 import pytest
 from PIL import Image
 
-from stewart_ros import demo
+from stewart_ros.apps import demo
 from stewart_ros.model.kinematics import leg_lengths
 from stewart_ros.model.platform import paper_platform
 from stewart_ros.model.rotations import matrix_to_euler, quaternion_to_matrix
@@ -25,7 +25,7 @@ from stewart_ros.viz import batching, scene, screenshot
 @pytest.fixture(scope="module")
 def demo_run(tmp_path_factory):
     """`stewart-ros demo --no-feedforward` in this process: its output, and what run_demo returned."""
-    from stewart_ros import cli
+    from stewart_ros.apps import cli
 
     out = tmp_path_factory.mktemp("demo")
     returned, servers = [], []

@@ -20,7 +20,7 @@ from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.parameter import Parameter
 
-from stewart_ros import cli
+from stewart_ros.apps import cli
 from stewart_ros.model.platform import paper_platform
 
 from ros_helpers import (

@@ -104,7 +104,7 @@ def test_the_command_line_writes_one_row_per_control_period(tmp_path):
         [
             sys.executable,
             "-m",
-            "stewart_ros.cli",
+            "stewart_ros.apps.cli",
             "simulate",
             str(trajectory),
             "-o",
@@ -125,7 +125,17 @@ def test_the_command_line_writes_one_row_per_control_period(tmp_path):
     z, _ = section_iv_closed_form(np.array([float(r["t"]) for r in rows]))
     assert np.abs(np.array([float(r["z"]) for r in rows]) - z).max() < 1e-5
     bad = subprocess.run(
-        [sys.executable, "-m", "stewart_ros.cli", "simulate", str(trajectory), "-o", str(out), "--control-period", "0"],
+        [
+            sys.executable,
+            "-m",
+            "stewart_ros.apps.cli",
+            "simulate",
+            str(trajectory),
+            "-o",
+            str(out),
+            "--control-period",
+            "0",
+        ],
         capture_output=True,
         text=True,
         timeout=300,

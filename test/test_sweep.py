@@ -29,7 +29,7 @@ from stewart_ros.sweep.spec import load, resolve
 import reference
 
 REPO = Path(__file__).resolve().parent.parent
-STEWART_ROS = [sys.executable, "-m", "stewart_ros.cli"]
+STEWART_ROS = [sys.executable, "-m", "stewart_ros.apps.cli"]
 
 
 def _spec(tmp_path: Path, document: dict, name: str = "spec.yaml") -> Path:
@@ -201,7 +201,7 @@ def test_an_interrupted_sweep_resumed_gives_the_uninterrupted_table(tmp_path, un
 # that chunk alone written, however fast the machine (otherwise the sweep may end before the kill).
 _STOP_AFTER_FIRST_CHUNK = """
 import os, signal, sys
-from stewart_ros import cli
+from stewart_ros.apps import cli
 from stewart_ros.sweep import engine
 written = engine.write_chunk
 def write_then_stop(*args):

@@ -207,7 +207,7 @@ class _Recorder:
                 self.taken_before_stop += 1
             if topic not in self.received:
                 self.received.add(topic)
-                # What a supervisor waits for before it stops the recorder (stewart_ros.demo).
+                # What a supervisor waits for before it stops the recorder (stewart_ros.apps.demo).
                 self.say(f"first message on {topic}")
             if self.stamper is not None:
                 source = int(info.get("source_timestamp") or 0) or time.time_ns()

@@ -26,7 +26,7 @@ STARTING_MODULES = (
     "distributed",
     "stewart_ros.ros.session",
     "stewart_ros.ros.node_main",
-    "stewart_ros.demo",
+    "stewart_ros.apps.demo",
 )
 # Names that start one wherever they come from; with the package's functions that start processes
 # (a Dask cluster: a thread of its own would wait for ever on the refused worker).

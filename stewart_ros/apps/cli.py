@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 # The model (numba, scipy) is imported where a command needs it: the ROS tools, which do not, start
-# 1.5 s sooner (stewart_ros.ros_cli).
+# 1.5 s sooner (stewart_ros.apps.ros_cli).
 
 
 def _platform(args):
@@ -135,8 +135,8 @@ def command_simulate(args) -> int:
 
 
 def command_paper(args) -> int:
-    from stewart_ros import paper, paper_plots
-    from stewart_ros.progress import Progress
+    from stewart_ros.apps import paper, paper_plots
+    from stewart_ros.apps.progress import Progress
 
     platform = _platform(args)
     out = Path(args.output)
@@ -153,8 +153,8 @@ def command_paper(args) -> int:
 
 
 def command_demo(args) -> int:
-    from stewart_ros import demo
-    from stewart_ros.progress import Progress
+    from stewart_ros.apps import demo
+    from stewart_ros.apps.progress import Progress
 
     platform = _platform(args)
     results, files = demo.run_demo(
@@ -219,7 +219,7 @@ def command_geometry(args) -> int:
 
 
 def command_platform(args) -> int:
-    from stewart_ros import platform_report
+    from stewart_ros.apps import platform_report
     from stewart_ros.model.rotations import quaternion_to_matrix
 
     platform = _platform(args)
@@ -240,7 +240,7 @@ def command_platform(args) -> int:
 
 
 def command_workspace(args) -> int:
-    from stewart_ros import workspace_report
+    from stewart_ros.apps import workspace_report
     from stewart_ros.model.workspace import constant_orientation_workspace
 
     if not (math.isfinite(args.step) and args.step > 0) or not (args.max_condition >= 1):
@@ -499,8 +499,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     workspace.set_defaults(run=command_workspace)
 
-    from stewart_ros.bag_cli import add_bag_commands
-    from stewart_ros.ros_cli import add_ros_commands
+    from stewart_ros.apps.bag_cli import add_bag_commands
+    from stewart_ros.apps.ros_cli import add_ros_commands
     from stewart_ros.sweep.cli import add_sweep_command
 
     add_bag_commands(commands)
@@ -510,7 +510,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from stewart_ros import ros_cli
+    from stewart_ros.apps import ros_cli
 
     argv = sys.argv[1:] if argv is None else argv
     try:  # stacks on demand, as the nodes have them (a hung `bag record`)

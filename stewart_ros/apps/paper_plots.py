@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 
 from stewart_ros import csv_io
+from stewart_ros.apps.paper import PaperResults, rotation_about_x
 from stewart_ros.model.platform import Platform
 from stewart_ros.model.trajectories import TrajectorySample
-from stewart_ros.paper import PaperResults, rotation_about_x
 from stewart_ros.plot_style import clip_to_floor, plot_legs, precision_floor
 
 PAPER = "Jing & Li (2022)"

@@ -117,7 +117,7 @@ COMMANDS = ("topic", "param", "service", "diagnostics")
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``stewart-ros COMMAND ...`` for these commands alone: stewart_ros.cli.main hands them here, so
+    """``stewart-ros COMMAND ...`` for these commands alone: stewart_ros.apps.cli.main hands them here, so
     that they start without the model's imports."""
     parser = argparse.ArgumentParser(prog="stewart-ros")
     add_ros_commands(parser.add_subparsers(dest="command", required=True, metavar="COMMAND"))

@@ -79,9 +79,9 @@ def command_info(args) -> int:
 
 
 def command_to_rrd(args) -> int:
+    from stewart_ros.apps.progress import Progress
     from stewart_ros.bags.rrd import to_rrd
     from stewart_ros.model.platform import default_platform_path, load_platform
-    from stewart_ros.progress import Progress
 
     platform = load_platform(args.params or default_platform_path())
     print(to_rrd(args.bag, args.output, platform, say=Progress()))

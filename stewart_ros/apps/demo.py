@@ -18,12 +18,12 @@ from typing import Callable
 
 import numpy as np
 
+from stewart_ros.apps.progress import quiet
 from stewart_ros.model.dynamics import inverse_dynamics
 from stewart_ros.model.platform import Platform
 from stewart_ros.model.rotations import rotation_angle_between
 from stewart_ros.model.trajectories import PaperSectionIV
 from stewart_ros.processes import ros_environment, start_node, start_process, stop_processes
-from stewart_ros.progress import quiet
 
 # Hz of simulation time at which the demo's rerun_viz logs states: a line per 10 ms looks smooth and
 # leaves rerun_viz most of a core's headroom beside a 1 kHz lockstep loop on two cores.
@@ -219,7 +219,7 @@ def run_closed_loop(
         if bag is not None:
             recorder_log = launch(
                 "bag_record",
-                [sys.executable, "-m", "stewart_ros.cli", "bag", "record", "-o", str(bag), "--use-sim-time"],
+                [sys.executable, "-m", "stewart_ros.apps.cli", "bag", "record", "-o", str(bag), "--use-sim-time"],
             )
         # platform/pose: this monitor and the recorder (rerun_viz takes the simulator's viewer stream).
         subscribers = 1 + (bag is not None)
