@@ -448,7 +448,8 @@ def test_states_go_to_rerun_in_batches_and_none_waits_long(tmp_path):
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
 
-    from stewart_ros.ros import conversions
+    from stewart_ros.model.integrators import PlatformState
+    from stewart_ros.ros.cdr import StateMessages
     from stewart_ros.ros.rerun_viz_node import FLUSH_AGE_S, RerunVizNode
 
     from ros_helpers import RosSession
@@ -466,12 +467,12 @@ def test_states_go_to_rerun_in_batches_and_none_waits_long(tmp_path):
             ],
         )
         on_pose = next(s for s in node.subscriptions if s.topic_name == "/platform/pose").callback
-        home = paper_platform().home_position
-        flushes = []
+        home = PlatformState(paper_platform().home_position, np.eye(3), np.zeros(3), np.zeros(3)).packed()
+        states, flushes = StateMessages("base", "platform"), []
         flush = node.batch.flush
         node.batch.flush = lambda: (flushes.append(len(node.batch)), flush())[1]
         for k in range(7):  # no joint states: a pose alone is a state
-            on_pose(conversions.pose_stamped_cdr(home, np.eye(3), (k + 1) * 10_000_000, "base"), {})
+            on_pose(states.pose(home, (k + 1) * 10_000_000), {})
         assert flushes == [3, 3] and len(node.batch) == 1
         executor = SingleThreadedExecutor(context=ros.context)
         executor.add_node(node)
@@ -618,7 +619,7 @@ def test_the_viewer_memory_stays_flat_over_a_long_run(tmp_path, monkeypatch):
     import psutil
     from rclpy.parameter import Parameter
 
-    from stewart_ros.ros import conversions, rerun_viz_node
+    from stewart_ros.ros import cdr, rerun_viz_node
     from stewart_ros.ros.rerun_viz_node import RerunVizNode
 
     from ros_helpers import RosSession
@@ -634,7 +635,7 @@ def test_the_viewer_memory_stays_flat_over_a_long_run(tmp_path, monkeypatch):
             context=ros.context, parameter_overrides=[Parameter("rrd_path", value=str(tmp_path / "long.rrd"))]
         )
         receive = {s.topic_name.lstrip("/"): s.callback for s in node.subscriptions}
-        states = conversions.StateMessages("base", "platform")
+        states = cdr.StateMessages("base", "platform")
         minutes = 6
         for k in range(minutes * 60 * 100):
             t, clock[0] = k * 10_000_000, k * 0.01
@@ -650,8 +651,8 @@ def test_the_viewer_memory_stays_flat_over_a_long_run(tmp_path, monkeypatch):
             forces = np.full(6, 3.0) + 0.1 * np.sin(phase + np.arange(6))
             receive["viewer/platform/pose"](states.pose(x, t), {})
             receive["viewer/platform/twist"](states.twist(x, t), {})
-            receive["viewer/joint_states"](conversions.joint_state_cdr(np.full(6, 0.33), np.zeros(6), forces, t), {})
-            receive["viewer/leg_force_commands"](conversions.leg_efforts_cdr(forces, t - 1_000_000), {})
+            receive["viewer/joint_states"](cdr.joint_state_cdr(np.full(6, 0.33), np.zeros(6), forces, t), {})
+            receive["viewer/leg_force_commands"](cdr.leg_efforts_cdr(forces, t - 1_000_000), {})
             receive["viewer/platform/desired_pose"](states.pose(x, t), {})
             receive["viewer/platform/desired_twist"](states.twist(x, t), {})
             if k % 10 == 0:

@@ -11,13 +11,8 @@ from rclpy.serialization import serialize_message
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
-from stewart_ros.ros.conversions import (
-    MessageError,
-    leg_forces_from_cdr,
-    leg_forces_to_array,
-    parse_trajectory,
-    trajectory_from_cdr,
-)
+from stewart_ros.ros.cdr import leg_forces_from_cdr, trajectory_from_cdr
+from stewart_ros.ros.conversions import MessageError, leg_forces_to_array, parse_trajectory
 
 floats = st.floats(allow_nan=True, allow_infinity=True, width=64)
 dimensions = st.lists(
@@ -86,21 +81,25 @@ def same_as_rclpy(message, raw: bytes) -> None:
     frame=FRAMES,
 )
 def test_serialized_pose_is_the_message(position, rotation_vector, stamp, frame):
+    from stewart_ros.model.integrators import PlatformState
     from stewart_ros.model.rotations import exp_so3
-    from stewart_ros.ros.conversions import pose_stamped, pose_stamped_cdr
+    from stewart_ros.ros.cdr import StateMessages
+    from stewart_ros.ros.conversions import pose_stamped
 
     rotation = exp_so3(np.array(rotation_vector))
-    same_as_rclpy(pose_stamped(position, rotation, stamp, frame), pose_stamped_cdr(position, rotation, stamp, frame))
+    x = PlatformState(np.array(position), rotation, np.zeros(3), np.zeros(3)).packed()
+    same_as_rclpy(pose_stamped(position, rotation, stamp, frame), StateMessages(frame, "platform").pose(x, stamp))
 
 
 @settings(max_examples=200, deadline=None)
 @given(values=st.lists(FINITE, min_size=6, max_size=6), stamp=STAMPS, frame=FRAMES)
 def test_serialized_twist_is_the_message(values, stamp, frame):
-    from stewart_ros.ros.conversions import twist_stamped, twist_stamped_cdr
+    from stewart_ros.model.integrators import PlatformState
+    from stewart_ros.ros.cdr import StateMessages
+    from stewart_ros.ros.conversions import twist_stamped
 
-    same_as_rclpy(
-        twist_stamped(values[:3], values[3:], stamp, frame), twist_stamped_cdr(values[:3], values[3:], stamp, frame)
-    )
+    x = PlatformState(np.zeros(3), np.eye(3), np.array(values[:3]), np.array(values[3:])).packed()
+    same_as_rclpy(twist_stamped(values[:3], values[3:], stamp, frame), StateMessages(frame, "platform").twist(x, stamp))
 
 
 @settings(max_examples=200, deadline=None)
@@ -109,7 +108,8 @@ def test_serialized_joint_state_and_clock_are_the_messages(values, stamp):
     from builtin_interfaces.msg import Time
     from rosgraph_msgs.msg import Clock
 
-    from stewart_ros.ros.conversions import clock_cdr, joint_state, joint_state_cdr
+    from stewart_ros.ros.cdr import clock_cdr, joint_state_cdr
+    from stewart_ros.ros.conversions import joint_state
     from stewart_ros.ros.stamps import ns_to_stamp
 
     lengths, rates, forces = values[:6], values[6:12], values[12:]
@@ -120,7 +120,7 @@ def test_serialized_joint_state_and_clock_are_the_messages(values, stamp):
 @settings(max_examples=200, deadline=None)
 @given(forces=st.lists(FINITE, min_size=6, max_size=6))
 def test_serialized_command_is_the_message_and_decodes(forces):
-    from stewart_ros.ros.conversions import leg_forces_cdr
+    from stewart_ros.ros.cdr import leg_forces_cdr
 
     raw = leg_forces_cdr(forces)
     same_as_rclpy(Float64MultiArray(data=forces), raw)
@@ -261,12 +261,14 @@ def test_an_answer_carries_the_time_of_any_stamp_it_answers(sec, nanosec):
     from geometry_msgs.msg import PoseStamped
     from rclpy.serialization import deserialize_message
 
-    from stewart_ros.ros.conversions import pose_stamped_cdr
+    from stewart_ros.model.integrators import PlatformState
+    from stewart_ros.ros.cdr import StateMessages
     from stewart_ros.ros.stamps import ns_to_stamp, stamp_to_ns
 
     ns = stamp_to_ns(Time(sec=sec, nanosec=nanosec))
     assert stamp_to_ns(ns_to_stamp(ns, Time)) == ns
-    answer = deserialize_message(pose_stamped_cdr([0.0, 0.0, 0.38], np.eye(3), ns, "base"), PoseStamped)
+    home = PlatformState(np.array([0.0, 0.0, 0.38]), np.eye(3), np.zeros(3), np.zeros(3)).packed()
+    answer = deserialize_message(StateMessages("base", "platform").pose(home, ns), PoseStamped)
     assert stamp_to_ns(answer.header.stamp) == ns
     if ns < 2**31 * 10**9:
         assert answer.header.stamp.nanosec < 10**9  # normalised wherever it can be
@@ -309,7 +311,8 @@ def test_serialized_odometry_is_the_message_with_the_twist_in_the_child_frame(
     frame, so the message carries R^T v and R^T w."""
     from scipy.spatial.transform import Rotation
 
-    from stewart_ros.ros.conversions import odometry_cdr
+    from stewart_ros.model.integrators import PlatformState
+    from stewart_ros.ros.cdr import StateMessages
 
     rotation = Rotation.from_rotvec(rotation_vector).as_matrix()
     x, y, z, w = Rotation.from_matrix(rotation).as_quat(canonical=True)
@@ -317,7 +320,8 @@ def test_serialized_odometry_is_the_message_with_the_twist_in_the_child_frame(
     message = odometry_message(
         stamp, frame, child, position, [x, y, z, w], rotation.T @ velocity, rotation.T @ angular_velocity
     )
-    raw = odometry_cdr(position, rotation, velocity, angular_velocity, stamp, frame, child)
+    state = PlatformState(np.array(position), rotation, velocity, angular_velocity).packed()
+    raw = StateMessages(frame, child).odometry(state, stamp)
     from nav_msgs.msg import Odometry
     from rclpy.serialization import deserialize_message
 
@@ -359,7 +363,8 @@ def test_odometry_decoder_agrees_with_rclpys_message(position, quaternion, twist
     off 1 by more than 1e-3)."""
     from scipy.spatial.transform import Rotation
 
-    from stewart_ros.ros.conversions import MessageError, odometry_from_cdr
+    from stewart_ros.ros.cdr import odometry_from_cdr
+    from stewart_ros.ros.conversions import MessageError
 
     raw = serialize_message(odometry_message(stamp, frame, child, position, quaternion, twist[:3], twist[3:]))
     q = np.array(quaternion, dtype=float)
@@ -394,13 +399,14 @@ def test_odometry_decoder_agrees_with_rclpys_message(position, quaternion, twist
 )
 def test_the_simulators_message_templates_are_the_messages(position, rotation_vector, twist, stamp, frame, child):
     """StateMessages (the simulator's packing for fixed frames) against rclpy reading the bytes back
-    as the messages the general functions build."""
+    as the messages the general functions build, and the Odometry built in rclpy."""
     from nav_msgs.msg import Odometry
     from rclpy.serialization import deserialize_message
     from scipy.spatial.transform import Rotation
 
     from stewart_ros.model.integrators import PlatformState
-    from stewart_ros.ros.conversions import StateMessages, odometry_cdr, pose_stamped, twist_stamped
+    from stewart_ros.ros.cdr import StateMessages
+    from stewart_ros.ros.conversions import pose_stamped, twist_stamped
 
     rotation = Rotation.from_rotvec(rotation_vector).as_matrix()
     x = PlatformState(np.array(position), rotation, np.array(twist[:3]), np.array(twist[3:])).packed()
@@ -408,7 +414,10 @@ def test_the_simulators_message_templates_are_the_messages(position, rotation_ve
     same_as_rclpy(pose_stamped(position, rotation, stamp, frame), messages.pose(x, stamp))
     same_as_rclpy(twist_stamped(twist[:3], twist[3:], stamp, frame), messages.twist(x, stamp))
     got = deserialize_message(messages.odometry(x, stamp), Odometry)
-    want = deserialize_message(odometry_cdr(position, rotation, twist[:3], twist[3:], stamp, frame, child), Odometry)
+    # The Odometry built field by field in rclpy (REP 105: the twist in the child frame).
+    quaternion = Rotation.from_matrix(rotation).as_quat(canonical=True)
+    linear, angular = rotation.T @ np.array(twist[:3]), rotation.T @ np.array(twist[3:])
+    want = odometry_message(stamp, frame, child, position, quaternion, linear, angular)
     assert (got.header, got.child_frame_id) == (want.header, want.child_frame_id)
     np.testing.assert_allclose(
         [got.pose.pose.orientation.w, got.twist.twist.linear.x, got.twist.twist.angular.z],
@@ -428,7 +437,8 @@ def test_the_simulators_message_templates_are_the_messages(position, rotation_ve
     child=FRAMES,
 )
 def test_the_fast_odometry_decoder_agrees_with_the_general_one(position, quaternion, twist, stamp, frame, child):
-    from stewart_ros.ros.conversions import MessageError, odometry_from_cdr, odometry_state_from_cdr
+    from stewart_ros.ros.cdr import odometry_from_cdr, odometry_state_from_cdr
+    from stewart_ros.ros.conversions import MessageError
 
     raw = serialize_message(odometry_message(stamp, frame, child, position, quaternion, twist[:3], twist[3:]))
     try:
@@ -464,12 +474,8 @@ def test_the_stamped_state_decoders_agree_with_the_message_path(position, quater
     from geometry_msgs.msg import PoseStamped, TwistStamped
     from rclpy.serialization import deserialize_message
 
-    from stewart_ros.ros.conversions import (
-        pose_stamped_from_cdr,
-        pose_to_arrays,
-        twist_stamped_from_cdr,
-        twist_to_arrays,
-    )
+    from stewart_ros.ros.cdr import pose_stamped_from_cdr, twist_stamped_from_cdr
+    from stewart_ros.ros.conversions import pose_to_arrays, twist_to_arrays
 
     pose = PoseStamped()
     pose.header.stamp.sec, pose.header.stamp.nanosec = divmod(stamp, 10**9)
@@ -511,7 +517,7 @@ def test_the_joint_state_decoder_agrees_with_rclpys_message(names, arrays, stamp
     from rclpy.serialization import deserialize_message
     from sensor_msgs.msg import JointState
 
-    from stewart_ros.ros.conversions import joint_state_from_cdr
+    from stewart_ros.ros.cdr import joint_state_from_cdr
 
     message = JointState(name=names, position=arrays[0], velocity=arrays[1], effort=arrays[2])
     message.header.stamp.sec, message.header.stamp.nanosec = divmod(stamp, 10**9)
@@ -530,15 +536,15 @@ def test_the_joint_state_decoder_agrees_with_rclpys_message(names, arrays, stamp
 @settings(max_examples=100, deadline=None)
 @given(values=st.lists(st.one_of(FINITE, st.sampled_from([np.nan, -np.inf])), min_size=18, max_size=18), stamp=STAMPS)
 def test_the_simulators_joint_state_is_read_by_the_direct_path_as_by_the_general_one(values, stamp):
-    from stewart_ros.ros import conversions
+    from stewart_ros.ros import cdr, conversions
 
-    raw = conversions.joint_state_cdr(values[:6], values[6:12], values[12:], stamp)
-    fast = conversions.joint_state_from_cdr(raw)
-    general = conversions.joint_state_from_cdr(raw + bytes(8))  # another length: the general path
+    raw = cdr.joint_state_cdr(values[:6], values[6:12], values[12:], stamp)
+    fast = cdr.joint_state_from_cdr(raw)
+    general = cdr.joint_state_from_cdr(raw + bytes(8))  # another length: the general path
     assert fast[:2] == general[:2] == (stamp, conversions.LEG_NAMES)
     for a, b, want in zip(fast[2:], general[2:], (values[:6], values[6:12], values[12:])):
         np.testing.assert_array_equal(a, want)
         np.testing.assert_array_equal(b, want)
     for cut in (len(raw) - 1, len(raw) - 48, 100):
         with pytest.raises(MessageError):
-            conversions.joint_state_from_cdr(raw[:cut])
+            cdr.joint_state_from_cdr(raw[:cut])

@@ -45,10 +45,10 @@ def test_the_commands_message_is_a_joint_state_of_efforts():
     from rclpy.serialization import deserialize_message
     from sensor_msgs.msg import JointState
 
-    from stewart_ros.ros import conversions
+    from stewart_ros.ros import cdr, conversions
 
     forces = [1.5, -2.0, 3.25, 0.0, 199.0, -7.0]
-    message = deserialize_message(conversions.leg_efforts_cdr(forces, 12_000_000_007), JointState)
+    message = deserialize_message(cdr.leg_efforts_cdr(forces, 12_000_000_007), JointState)
     assert (message.header.stamp.sec, message.header.stamp.nanosec, message.header.frame_id) == (12, 7, "")
     assert list(message.name) == conversions.LEG_NAMES and list(message.effort) == forces
     assert len(message.position) == 0 and len(message.velocity) == 0

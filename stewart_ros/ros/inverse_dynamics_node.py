@@ -17,7 +17,7 @@ from std_msgs.msg import Float64MultiArray
 
 from stewart_ros.model.integrators import PlatformState
 from stewart_ros.node_parameters import CONTROLLER_LIVE_PARAMETERS, CONTROLLER_PARAMETERS
-from stewart_ros.ros import conversions
+from stewart_ros.ros import cdr, conversions
 from stewart_ros.ros.diagnostics import Diagnostics, StepTimes, matched_publishers
 from stewart_ros.ros.motion_input import MotionInput, apply_controller_parameters, make_controller
 from stewart_ros.ros.node_main import run
@@ -111,7 +111,7 @@ class InverseDynamicsNode(Node):
         self._step_report = self.step_times.report()
         self._rejected_before = self._recent_rejected = 0
 
-        self.state_messages = conversions.StateMessages(p["base_frame"], "platform")
+        self.state_messages = cdr.StateMessages(p["base_frame"], "platform")
         self.force_publisher = ListenedPublisher(self, Float64MultiArray, "leg_forces")
         self.desired_pose_publisher = ListenedPublisher(self, PoseStamped, "platform/desired_pose")
         self.desired_twist_publisher = ListenedPublisher(self, TwistStamped, "platform/desired_twist")
@@ -204,7 +204,7 @@ class InverseDynamicsNode(Node):
     def on_odometry(self, data: bytes) -> None:
         started = time.perf_counter()
         try:
-            stamp, frame_id, state = conversions.odometry_state_from_cdr(data)
+            stamp, frame_id, state = cdr.odometry_state_from_cdr(data)
             if frame_id not in ("", self.params["base_frame"]):
                 raise conversions.MessageError(
                     f"odometry frame_id {frame_id!r}: the state is given in {self.params['base_frame']!r}"
@@ -298,7 +298,7 @@ class InverseDynamicsNode(Node):
             forces, desired = self.controller.forces.copy(), self.controller.desired.copy()
         # Serialized here (conversions: ~3 us against ~25 us through an rclpy message).
         encoding = time.perf_counter()
-        outgoing = [(self.force_publisher, conversions.leg_forces_cdr(forces))]
+        outgoing = [(self.force_publisher, cdr.leg_forces_cdr(forces))]
         # Monitoring topics only when someone listens.
         if self.desired_pose_publisher.subscribers:
             outgoing.append((self.desired_pose_publisher, self.state_messages.pose(desired, t_ns)))
@@ -402,7 +402,7 @@ class InverseDynamicsNode(Node):
 def warm_up() -> float:
     from stewart_ros.sim.warmup import compile_kernels
 
-    return compile_kernels(integrators=()) + conversions.warm_up_decoders()
+    return compile_kernels(integrators=()) + cdr.warm_up_decoders()
 
 
 def main(args=None) -> int:

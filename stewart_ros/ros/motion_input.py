@@ -22,7 +22,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from stewart_ros.model.platform import Platform
 from stewart_ros.node_parameters import ConfigError
-from stewart_ros.ros import conversions
+from stewart_ros.ros import cdr, conversions
 from stewart_ros.ros.stamps import stamp_to_ns
 from stewart_ros.ros.topics import STATE_QOS
 from stewart_ros.sim.controller import Controller, ControllerConfig, Rejected
@@ -159,7 +159,7 @@ class MotionInput:
 
     def _take(self, data: bytes) -> None:
         try:
-            parsed = conversions.trajectory_from_cdr(data)
+            parsed = cdr.trajectory_from_cdr(data)
             if parsed.frame_id not in ("", self.base_frame):
                 raise Rejected(f"frame_id {parsed.frame_id!r}: trajectories are given in {self.base_frame!r}")
             trajectory = self.controller.prepare(

@@ -26,7 +26,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from stewart_ros.ros import conversions
+from stewart_ros.ros import cdr, conversions
 from stewart_ros.ros.diagnostics import Diagnostics, matched_publishers
 from stewart_ros.ros.node_main import run
 from stewart_ros.ros.parameters import ConfigError, Param, declare_parameters, load_platform_parameter, watch_parameters
@@ -489,7 +489,7 @@ class RerunVizNode(Node):
         self.newest_ns[topic] = stamp
 
     def _on_pose(self, data: bytes, topic: str) -> None:
-        stamp, position, rotation = conversions.pose_stamped_from_cdr(data, topic)
+        stamp, position, rotation = cdr.pose_stamped_from_cdr(data, topic)
         _showable(f"{topic} position", position)
         self._check_time("pose", stamp)
         if not self._may_log(stamp):
@@ -498,7 +498,7 @@ class RerunVizNode(Node):
         self._log_state(stamp)
 
     def _on_joints(self, data: bytes, topic: str) -> None:
-        stamp, names, position, _, effort = conversions.joint_state_from_cdr(data)
+        stamp, names, position, _, effort = cdr.joint_state_from_cdr(data)
         if len(position) != 6 or len(effort) not in (0, 6):
             raise conversions.MessageError("expected 6 legs")
         if names not in ([], conversions.LEG_NAMES):
@@ -514,7 +514,7 @@ class RerunVizNode(Node):
             self._log_command(self.commands.joint_state(stamp, effort))
 
     def _on_desired(self, data: bytes, topic: str) -> None:
-        stamp, position, rotation = conversions.pose_stamped_from_cdr(data, topic)
+        stamp, position, rotation = cdr.pose_stamped_from_cdr(data, topic)
         _showable(f"{topic} position", position)
         if not self._may_log(stamp):
             return
@@ -522,7 +522,7 @@ class RerunVizNode(Node):
         self._log_error(stamp)
 
     def _on_twist(self, data: bytes, topic: str) -> None:
-        stamp, linear, angular = conversions.twist_stamped_from_cdr(data, topic)
+        stamp, linear, angular = cdr.twist_stamped_from_cdr(data, topic)
         _showable(topic, linear, angular)
         self._check_time("twist", stamp)
         if not self._may_log(stamp):
@@ -531,7 +531,7 @@ class RerunVizNode(Node):
         self._log_twists(stamp)
 
     def _on_desired_twist(self, data: bytes, topic: str) -> None:
-        stamp, linear, angular = conversions.twist_stamped_from_cdr(data, topic)
+        stamp, linear, angular = cdr.twist_stamped_from_cdr(data, topic)
         _showable(topic, linear, angular)
         if not self._may_log(stamp):
             return
@@ -541,13 +541,13 @@ class RerunVizNode(Node):
     def _on_commands(self, data: bytes, topic: str) -> None:
         """A leg_forces command has no stamp: it is logged where the simulator's joint states show it
         applied (stewart_ros.viz.matching.CommandPlacer), at most max_rate."""
-        forces = conversions.leg_forces_from_cdr(data)
+        forces = cdr.leg_forces_from_cdr(data)
         _showable(topic, forces)
         self._log_command(self.commands.command(forces))
 
     def _on_stamped_commands(self, data: bytes, topic: str) -> None:
         """The simulator's viewer/leg_force_commands: the command applied over the step from the stamp."""
-        stamp, names, _, _, effort = conversions.joint_state_from_cdr(data)
+        stamp, names, _, _, effort = cdr.joint_state_from_cdr(data)
         if len(effort) != 6 or names not in ([], conversions.LEG_NAMES):
             raise conversions.MessageError(f"expected the efforts of {conversions.LEG_NAMES}")
         if not np.isfinite(effort).all():

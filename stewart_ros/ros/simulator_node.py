@@ -23,7 +23,7 @@ from stewart_ros.node_parameters import (
     SIMULATOR_PARAMETERS,
     plant_config,
 )
-from stewart_ros.ros import conversions
+from stewart_ros.ros import cdr, conversions
 from stewart_ros.ros.diagnostics import Diagnostics, StepTimes, matched_publishers
 from stewart_ros.ros.inverse_dynamics_node import node_logger
 from stewart_ros.ros.motion_input import MotionInput, apply_controller_parameters, make_controller
@@ -182,7 +182,7 @@ class SimulatorNode(Node):
     def on_leg_forces(self, message: bytes) -> None:
         started = time.perf_counter()
         try:
-            forces = conversions.leg_forces_from_cdr(message)
+            forces = cdr.leg_forces_from_cdr(message)
         except conversions.MessageError as error:
             self.driver.reject(f"leg_forces rejected: {error}")
             self._rejected(f"leg_forces rejected: {error}")
@@ -338,7 +338,7 @@ def executor_for(node: SimulatorNode) -> str:
 def warm_up() -> float:
     from stewart_ros.sim.warmup import compile_kernels
 
-    return compile_kernels() + conversions.warm_up_decoders()
+    return compile_kernels() + cdr.warm_up_decoders()
 
 
 def main(args=None) -> int:

@@ -17,7 +17,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from stewart_ros.ros import conversions
+from stewart_ros.ros import cdr
 from stewart_ros.ros.topics import ListenedPublisher
 from stewart_ros.ros.viewer_stream import DesiredStream, StateStream
 from stewart_ros.sim.simulation import Simulation
@@ -35,7 +35,7 @@ class StateOutput:
         publish_clock: bool,
         controller_outputs: bool,
     ):
-        self.messages = conversions.StateMessages(base_frame, platform_frame)
+        self.messages = cdr.StateMessages(base_frame, platform_frame)
         self.odometry = ListenedPublisher(node, Odometry, "platform/odom")
         self.joint_states = ListenedPublisher(node, JointState, "joint_states")
         self.pose = ListenedPublisher(node, PoseStamped, "platform/pose")
@@ -77,7 +77,7 @@ class StateOutput:
             outgoing.append(
                 (
                     self.joint_states,
-                    conversions.joint_state_cdr(
+                    cdr.joint_state_cdr(
                         simulation.measured_leg_lengths, simulation.measured_leg_rates, simulation.applied, stamp
                     ),
                 )
@@ -98,7 +98,7 @@ class StateOutput:
         # The state of a step before its time: a timer-driven controller on sim time that wakes at the
         # tick finds the state of that tick (in lockstep the command then advances it).
         if self.clock_listened:
-            outgoing.append((self.clock, conversions.clock_cdr(stamp)))
+            outgoing.append((self.clock, cdr.clock_cdr(stamp)))
         return outgoing
 
     def _pack_truth(self, outgoing: list, simulation: Simulation) -> None:
@@ -108,9 +108,7 @@ class StateOutput:
             outgoing.append(
                 (
                     joints,
-                    conversions.joint_state_cdr(
-                        simulation.leg_lengths, simulation.leg_rates, simulation.applied, stamp
-                    ),
+                    cdr.joint_state_cdr(simulation.leg_lengths, simulation.leg_rates, simulation.applied, stamp),
                 )
             )
         for publisher, encode in ((odometry, messages.odometry), (pose, messages.pose), (twist, messages.twist)):
@@ -126,7 +124,7 @@ class StateOutput:
         """The in-process controller's command (N) and desired motion (a packed sample) of the period
         that starts at t_ns, as the inverse-dynamics node publishes them."""
         if self.forces.subscribers:
-            self.forces.publish(conversions.leg_forces_cdr(forces))
+            self.forces.publish(cdr.leg_forces_cdr(forces))
         if self.desired_pose.subscribers:
             self.desired_pose.publish(self.messages.pose(desired, t_ns))
         if self.desired_twist.subscribers:

@@ -33,7 +33,7 @@ from geometry_msgs.msg import PoseStamped, TwistStamped
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from stewart_ros.ros import conversions
+from stewart_ros.ros import cdr
 from stewart_ros.ros.topics import ListenedPublisher
 
 
@@ -74,7 +74,7 @@ class StateStream:
     def pack(
         self,
         outgoing: list,
-        messages: conversions.StateMessages,
+        messages: cdr.StateMessages,
         state: np.ndarray,
         stamp_ns: int,
         lengths: np.ndarray,
@@ -96,9 +96,9 @@ class StateStream:
         if self.twist.subscribers:
             outgoing.append((self.twist, messages.twist(state, stamp_ns)))
         if self.joints.subscribers:
-            outgoing.append((self.joints, conversions.joint_state_cdr(lengths, rates, applied, stamp_ns)))
+            outgoing.append((self.joints, cdr.joint_state_cdr(lengths, rates, applied, stamp_ns)))
         if self.commands.subscribers and step_command is not None and step_start_ns is not None:
-            outgoing.append((self.commands, conversions.leg_efforts_cdr(step_command, step_start_ns)))
+            outgoing.append((self.commands, cdr.leg_efforts_cdr(step_command, step_start_ns)))
 
 
 class DesiredStream:
@@ -112,7 +112,7 @@ class DesiredStream:
             self.twist = ListenedPublisher(node, TwistStamped, "viewer/platform/desired_twist")
             self.publishers = (self.pose, self.twist)
 
-    def pack(self, outgoing: list, messages: conversions.StateMessages, desired: np.ndarray, stamp_ns: int) -> None:
+    def pack(self, outgoing: list, messages: cdr.StateMessages, desired: np.ndarray, stamp_ns: int) -> None:
         """Append (publisher, bytes) to outgoing for a desired motion the stream carries: desired
         packed as a state (18,), in the base frame, at stamp_ns (the state the command answers)."""
         if not self.slots.take(stamp_ns) or not any(p.subscribers for p in self.publishers):

@@ -31,7 +31,7 @@ from visualization_msgs.msg import MarkerArray
 from stewart_ros.description.urdf import joint_state, robot_description
 from stewart_ros.model.layout import STATE, fields
 from stewart_ros.model.platform import Platform
-from stewart_ros.ros import conversions
+from stewart_ros.ros import cdr, conversions
 from stewart_ros.ros.markers import platform_markers
 from stewart_ros.ros.topics import BEST_EFFORT_NEWEST_QOS, ListenedPublisher, contract_publisher
 
@@ -120,7 +120,7 @@ class ViewerTopics:
 
     def _on_desired_pose(self, data: bytes) -> None:
         try:
-            _, position, rotation = conversions.pose_stamped_from_cdr(data, "desired pose")
+            _, position, rotation = cdr.pose_stamped_from_cdr(data, "desired pose")
         except conversions.MessageError:
             return  # the controller's own output: the markers show what was last valid
         self._desired_pose = (position, rotation)

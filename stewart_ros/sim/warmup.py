@@ -146,7 +146,7 @@ def main(argv: list[str]) -> int:
     argv = [a for a in argv if a != "--envs"]
     seconds = compile_kernels(platform_file=argv[0] if argv else None, envs=envs)
     try:  # the nodes' message decoders (stewart_ros.ros needs the ROS message packages)
-        from stewart_ros.ros.conversions import warm_up_decoders
+        from stewart_ros.ros.cdr import warm_up_decoders
     except ImportError as error:
         print(f"the ROS message decoders' kernel is not compiled ({error}): the nodes compile it at their first start")
     else:
