@@ -20,6 +20,7 @@ from stewart_ros.node_parameters import CONTROLLER_LIVE_PARAMETERS, CONTROLLER_P
 from stewart_ros.ros import cdr, conversions
 from stewart_ros.ros.diagnostics import Diagnostics, StepTimes, matched_publishers
 from stewart_ros.ros.motion_input import MotionInput, apply_controller_parameters, make_controller
+from stewart_ros.ros.node_logging import node_logger
 from stewart_ros.ros.node_main import run
 from stewart_ros.ros.parameters import (
     PLATFORM_PARAMETERS,
@@ -71,22 +72,6 @@ SUMMARY = (
     "platform/trajectory, platform/pose_setpoint and platform/odom (or platform/pose and platform/twist); "
     "publishes leg_forces."
 )
-
-
-def node_logger(node: Node):
-    """log(level, message) for the cores: warnings throttled (they repeat while a cause lasts)."""
-    logger = node.get_logger()
-
-    def log(level: str, message: str) -> None:
-        # One call per severity: rclpy refuses a call site that logs at different severities.
-        if level == "warning":
-            logger.warning(message, throttle_duration_sec=1.0)
-        elif level == "error":
-            logger.error(message, throttle_duration_sec=1.0)
-        else:
-            logger.info(message)
-
-    return log
 
 
 class InverseDynamicsNode(Node):

@@ -25,8 +25,8 @@ from stewart_ros.node_parameters import (
 )
 from stewart_ros.ros import cdr, conversions
 from stewart_ros.ros.diagnostics import Diagnostics, StepTimes, matched_publishers
-from stewart_ros.ros.inverse_dynamics_node import node_logger
 from stewart_ros.ros.motion_input import MotionInput, apply_controller_parameters, make_controller
+from stewart_ros.ros.node_logging import node_logger
 from stewart_ros.ros.node_main import run
 from stewart_ros.ros.parameters import (
     ConfigError,
