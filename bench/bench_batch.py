@@ -34,9 +34,10 @@ from numba import njit
 
 from stewart_ros.model.control import computed_torque_into
 from stewart_ros.model.dynamics import packed_constants
-from stewart_ros.model.integrators import PlatformState, rk4_into
+from stewart_ros.model.integrators import rk4_into
 from stewart_ros.model.layout import SAMPLE_SIZE, STATE_SIZE, no_loads
 from stewart_ros.model.platform import paper_platform
+from stewart_ros.model.state import PlatformState
 from stewart_ros.model.trajectories import PaperSectionIV, SampledTrajectory
 from stewart_ros.sim import batch as batch_module
 from stewart_ros.sim.batch import rollout, simulate_batch

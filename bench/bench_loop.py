@@ -96,8 +96,9 @@ def best_of(function, repeats: int = 2000, rounds: int = 7) -> float:
 def floor_seconds() -> tuple[float, float]:
     """(one RK4 step, one inverse-dynamics evaluation), s, on the Section IV motion at t = 0.5 s."""
     from stewart_ros.model.dynamics import inverse_dynamics
-    from stewart_ros.model.integrators import PlatformState, rk4_step
+    from stewart_ros.model.integrators import rk4_step
     from stewart_ros.model.platform import paper_platform
+    from stewart_ros.model.state import PlatformState
     from stewart_ros.model.trajectories import PaperSectionIV
 
     platform = paper_platform()

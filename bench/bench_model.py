@@ -24,13 +24,13 @@ from stewart_ros.apps.progress import Progress
 from stewart_ros.model.dynamics import forward_acceleration, inverse_dynamics
 from stewart_ros.model.integrators import (
     PaperEulerState,
-    PlatformState,
     integrate,
     paper_euler_step,
     rk4_step,
     semi_implicit_euler_step,
 )
 from stewart_ros.model.platform import paper_platform
+from stewart_ros.model.state import PlatformState
 from stewart_ros.model.trajectories import PaperSectionIV
 
 # The MuJoCo model of the mechanism is test support (test/support), not part of the installed package.

@@ -3,11 +3,22 @@
 Without ROS: ``stewart_ros.simulate(trajectory)`` runs the platform under the computed-torque
 controller (or ``controller=`` a law of your own) and returns arrays; ``stewart_ros.simulate_batch``
 runs many such runs at once, ``stewart_ros.rollout`` many platforms open loop (stewart_ros.sim.batch);
-``stewart_ros.load_platform()`` reads a platform file (the paper's by default). The model itself is in
-``stewart_ros.model``.
+``stewart_ros.load_platform()`` reads a platform file (the paper's by default), and
+``stewart_ros.PlatformState`` is a state (pose and twist, base frame) to start from. The model itself
+is in ``stewart_ros.model``.
 """
 
-__all__ = ["BatchRun", "Rollout", "Run", "load_platform", "rollout", "run_seed", "simulate", "simulate_batch"]
+__all__ = [
+    "BatchRun",
+    "PlatformState",
+    "Rollout",
+    "Run",
+    "load_platform",
+    "rollout",
+    "run_seed",
+    "simulate",
+    "simulate_batch",
+]
 
 
 def __getattr__(name: str):
@@ -21,6 +32,10 @@ def __getattr__(name: str):
         from stewart_ros.sim import batch
 
         return getattr(batch, name)
+    if name == "PlatformState":
+        from stewart_ros.model.state import PlatformState
+
+        return PlatformState
     if name == "load_platform":
         from stewart_ros.model.platform import default_platform_path, load_platform
 

@@ -437,8 +437,9 @@ def warm_numba_cache() -> None:
     checkout a node would otherwise compile them at its first physics step (~10-20 s here), inside
     a callback, where a test's signal would wait for the compiler."""
     from stewart_ros.model.dynamics import forward_acceleration
-    from stewart_ros.model.integrators import PlatformState, rk4_step
+    from stewart_ros.model.integrators import rk4_step
     from stewart_ros.model.platform import paper_platform
+    from stewart_ros.model.state import PlatformState
     from stewart_ros.model.stroke_limits import enforce_stroke_limits
 
     platform = paper_platform()

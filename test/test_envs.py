@@ -17,8 +17,8 @@ from stewart_ros.envs.options import RANDOMIZATION
 from stewart_ros.envs.single import ROW, HoldEnv, TrackEnv
 from stewart_ros.envs.spaces import OBSERVATION
 from stewart_ros.model.dynamics import inverse_dynamics
-from stewart_ros.model.integrators import PlatformState
 from stewart_ros.model.layout import SAMPLE, STATE
+from stewart_ros.model.state import PlatformState
 from stewart_ros.model.trajectories import PaperSectionIV
 
 IDS = ("stewart_ros/Track-v0", "stewart_ros/Hold-v0")

@@ -11,7 +11,7 @@ import stewart_ros
 import stewart_ros.envs  # noqa: F401  (registers the environments)
 from stewart_ros.envs.search import cross_entropy_search, episode_returns
 from stewart_ros.model.dynamics import inverse_dynamics
-from stewart_ros.model.integrators import PlatformState
+from stewart_ros.model.state import PlatformState
 
 SEEDS = [1000, 1001]
 POPULATION = 24

@@ -29,8 +29,9 @@ from stewart_ros.model.dynamics import (
     kinetic_energy,
     potential_energy,
 )
-from stewart_ros.model.integrators import PlatformState, integrate
+from stewart_ros.model.integrators import integrate
 from stewart_ros.model.platform import paper_platform
+from stewart_ros.model.state import PlatformState
 from stewart_ros.model.trajectories import PaperSectionIV, PaperSinusoid
 
 from support.thirteen_bodies import body_velocities, kinetic_energy_13, legs, potential_energy_13

@@ -12,8 +12,9 @@ from scipy.integrate import solve_ivp
 from scipy.spatial.transform import Rotation
 
 from stewart_ros.model.dynamics import forward_acceleration, inverse_dynamics
-from stewart_ros.model.integrators import PlatformState, integrate, rk4_step, semi_implicit_euler_step
+from stewart_ros.model.integrators import integrate, rk4_step, semi_implicit_euler_step
 from stewart_ros.model.platform import paper_platform
+from stewart_ros.model.state import PlatformState
 from stewart_ros.model.trajectories import PaperSectionIV, QuinticMove
 
 PLATFORM = paper_platform()

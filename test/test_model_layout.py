@@ -16,9 +16,9 @@ import pytest
 
 from stewart_ros.model import layout
 from stewart_ros.model.dynamics import packed_constants
-from stewart_ros.model.integrators import PlatformState
 from stewart_ros.model.layout import LOADS, PLATFORM, POINT, SAMPLE, STATE, fields, pack_fields, pack_loads
 from stewart_ros.model.platform import paper_platform, payload_fields
+from stewart_ros.model.state import PlatformState
 from stewart_ros.model.trajectories import PaperSectionIV, SampledTrajectory, TrajectorySample
 from stewart_ros.sim.simulation import Simulation, SimulationConfig
 

@@ -13,10 +13,10 @@ import dataclasses
 import numpy as np
 
 from stewart_ros.model.dynamics import dynamics_terms, packed_constants
-from stewart_ros.model.integrators import PlatformState
 from stewart_ros.model.kinematics import forward_kinematics, inverse_kinematics
 from stewart_ros.model.platform import paper_platform, payload_fields
 from stewart_ros.model.rotations import exp_so3
+from stewart_ros.model.state import PlatformState
 from stewart_ros.model.stroke_limits import (
     LIMITS_FREE,
     LIMITS_PROJECTED,

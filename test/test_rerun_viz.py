@@ -448,7 +448,7 @@ def test_states_go_to_rerun_in_batches_and_none_waits_long(tmp_path):
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
 
-    from stewart_ros.model.integrators import PlatformState
+    from stewart_ros.model.state import PlatformState
     from stewart_ros.ros.cdr import StateMessages
     from stewart_ros.ros.rerun_viz_node import FLUSH_AGE_S, RerunVizNode
 

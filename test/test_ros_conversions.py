@@ -81,8 +81,8 @@ def same_as_rclpy(message, raw: bytes) -> None:
     frame=FRAMES,
 )
 def test_serialized_pose_is_the_message(position, rotation_vector, stamp, frame):
-    from stewart_ros.model.integrators import PlatformState
     from stewart_ros.model.rotations import exp_so3
+    from stewart_ros.model.state import PlatformState
     from stewart_ros.ros.cdr import StateMessages
     from stewart_ros.ros.conversions import pose_stamped
 
@@ -94,7 +94,7 @@ def test_serialized_pose_is_the_message(position, rotation_vector, stamp, frame)
 @settings(max_examples=200, deadline=None)
 @given(values=st.lists(FINITE, min_size=6, max_size=6), stamp=STAMPS, frame=FRAMES)
 def test_serialized_twist_is_the_message(values, stamp, frame):
-    from stewart_ros.model.integrators import PlatformState
+    from stewart_ros.model.state import PlatformState
     from stewart_ros.ros.cdr import StateMessages
     from stewart_ros.ros.conversions import twist_stamped
 
@@ -261,7 +261,7 @@ def test_an_answer_carries_the_time_of_any_stamp_it_answers(sec, nanosec):
     from geometry_msgs.msg import PoseStamped
     from rclpy.serialization import deserialize_message
 
-    from stewart_ros.model.integrators import PlatformState
+    from stewart_ros.model.state import PlatformState
     from stewart_ros.ros.cdr import StateMessages
     from stewart_ros.ros.stamps import ns_to_stamp, stamp_to_ns
 
@@ -311,7 +311,7 @@ def test_serialized_odometry_is_the_message_with_the_twist_in_the_child_frame(
     frame, so the message carries R^T v and R^T w."""
     from scipy.spatial.transform import Rotation
 
-    from stewart_ros.model.integrators import PlatformState
+    from stewart_ros.model.state import PlatformState
     from stewart_ros.ros.cdr import StateMessages
 
     rotation = Rotation.from_rotvec(rotation_vector).as_matrix()
@@ -404,7 +404,7 @@ def test_the_simulators_message_templates_are_the_messages(position, rotation_ve
     from rclpy.serialization import deserialize_message
     from scipy.spatial.transform import Rotation
 
-    from stewart_ros.model.integrators import PlatformState
+    from stewart_ros.model.state import PlatformState
     from stewart_ros.ros.cdr import StateMessages
     from stewart_ros.ros.conversions import pose_stamped, twist_stamped
 

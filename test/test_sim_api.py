@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 import stewart_ros
-from stewart_ros.model.integrators import PlatformState
 from stewart_ros.model.platform import paper_platform
+from stewart_ros.model.state import PlatformState
 from stewart_ros.model.trajectories import PaperSectionIV, SampledTrajectory
 
 from support.statics import holding_forces

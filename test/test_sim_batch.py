@@ -18,9 +18,9 @@ import numpy as np
 import pytest
 
 from stewart_ros.model.dynamics import inverse_dynamics
-from stewart_ros.model.integrators import PlatformState
 from stewart_ros.model.layout import STATE, fields, pack_loads
 from stewart_ros.model.platform import paper_platform, payload_fields
+from stewart_ros.model.state import PlatformState
 from stewart_ros.model.trajectories import PaperSectionIV, QuinticMove, SampledTrajectory
 from stewart_ros.sim.actuators import ActuatorConfig
 from stewart_ros.sim.api import simulate

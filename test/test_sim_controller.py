@@ -13,11 +13,11 @@ import math
 import numpy as np
 import pytest
 
-from stewart_ros.model.integrators import PlatformState
 from stewart_ros.model.kinematics import leg_lengths
 from stewart_ros.model.layout import SAMPLE
 from stewart_ros.model.platform import paper_platform, payload_fields
 from stewart_ros.model.rotations import exp_so3
+from stewart_ros.model.state import PlatformState
 from stewart_ros.model.trajectories import SampledTrajectory
 from stewart_ros.sim.closed_loop import ClosedLoop
 from stewart_ros.sim.controller import (

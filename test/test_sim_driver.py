@@ -14,8 +14,8 @@ import time
 import numpy as np
 import pytest
 
-from stewart_ros.model.integrators import PlatformState
 from stewart_ros.model.platform import paper_platform
+from stewart_ros.model.state import PlatformState
 from stewart_ros.sim.closed_loop import ClosedLoop
 from stewart_ros.sim.controller import Controller, ControllerConfig
 from stewart_ros.sim.driver import BATCH_S, Driver, Pacing

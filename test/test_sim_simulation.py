@@ -11,10 +11,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from stewart_ros.model.integrators import PlatformState, rk4_step
+from stewart_ros.model.integrators import rk4_step
 from stewart_ros.model.kinematics import inverse_kinematics
 from stewart_ros.model.platform import paper_platform, payload_fields
 from stewart_ros.model.rotations import exp_so3
+from stewart_ros.model.state import PlatformState
 from stewart_ros.sim.actuators import ActuatorConfig
 from stewart_ros.sim.simulation import CommandRejected, Simulation, SimulationConfig
 

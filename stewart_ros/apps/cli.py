@@ -69,7 +69,8 @@ def command_inverse(args) -> int:
 
 def command_forward(args) -> int:
     from stewart_ros import csv_io
-    from stewart_ros.model.integrators import PlatformState, integrate, interpolated_forces
+    from stewart_ros.model.integrators import integrate, interpolated_forces
+    from stewart_ros.model.state import PlatformState
     from stewart_ros.model.trajectories import TrajectorySample
 
     platform = _platform(args)

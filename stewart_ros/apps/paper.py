@@ -16,10 +16,11 @@ import numpy as np
 
 from stewart_ros.apps.progress import quiet
 from stewart_ros.model.dynamics import inverse_dynamics
-from stewart_ros.model.integrators import PlatformState, Solution, integrate
+from stewart_ros.model.integrators import Solution, integrate
 from stewart_ros.model.kinematics import leg_lengths
 from stewart_ros.model.platform import Platform
 from stewart_ros.model.rotations import matrix_to_axis_angle, rotation_angle_between
+from stewart_ros.model.state import PlatformState
 from stewart_ros.model.trajectories import PaperSectionIV, PaperSinusoid, TrajectorySample
 
 

@@ -19,9 +19,9 @@ import numpy as np
 
 from stewart_ros.envs.spaces import OBSERVATION
 from stewart_ros.model.dynamics import inverse_dynamics
-from stewart_ros.model.integrators import PlatformState
 from stewart_ros.model.kinematics import inverse_kinematics, jacobian
 from stewart_ros.model.platform import Platform
+from stewart_ros.model.state import PlatformState
 
 K_SCALE = 4000.0  # N/m per unit of a stiffness parameter
 D_SCALE = 100.0  # N*s/m per unit of a damping parameter

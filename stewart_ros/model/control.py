@@ -15,11 +15,11 @@ from __future__ import annotations
 import numpy as np
 
 from stewart_ros.model.dynamics import inverse_dynamics_into, packed_constants, unpack_state
-from stewart_ros.model.integrators import PlatformState
 from stewart_ros.model.jit import njit
 from stewart_ros.model.layout import SAMPLE, SAMPLE_SIZE, STATE_SIZE, no_loads, pack_fields
 from stewart_ros.model.platform import Platform
 from stewart_ros.model.rotations import log_so3, log_so3_into
+from stewart_ros.model.state import PlatformState
 from stewart_ros.model.trajectories import TrajectorySample
 
 

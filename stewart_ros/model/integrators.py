@@ -23,42 +23,12 @@ import numpy as np
 
 from stewart_ros.model.dynamics import acceleration_into, forward_acceleration, packed_constants, unpack_state
 from stewart_ros.model.jit import njit
-from stewart_ros.model.layout import STATE, STATE_SIZE, no_loads
+from stewart_ros.model.layout import STATE_SIZE, no_loads
 from stewart_ros.model.platform import Platform
 from stewart_ros.model.rotations import euler_to_matrix, exp_so3_times, matrix_to_euler
+from stewart_ros.model.state import PlatformState, state_views
 
 INTEGRATORS = ("rk4", "semi-implicit", "paper-euler")
-
-
-class PlatformState(NamedTuple):
-    """Platform state: pose of the platform frame and its twist, SI units, base frame."""
-
-    position: np.ndarray  # (3,) m
-    rotation: np.ndarray  # (3, 3)
-    velocity: np.ndarray  # (3,) m/s, of the platform origin (centre of mass)
-    angular_velocity: np.ndarray  # (3,) rad/s
-
-    @classmethod
-    def at_rest(cls, position, rotation=None) -> "PlatformState":
-        return cls(
-            np.array(position, dtype=float),
-            np.eye(3) if rotation is None else np.array(rotation, dtype=float),
-            np.zeros(3),
-            np.zeros(3),
-        )
-
-    def is_finite(self) -> bool:
-        return bool(all(np.all(np.isfinite(x)) for x in self))
-
-    def packed(self) -> np.ndarray:
-        """The state as one array in the layout of layout.STATE (its fields in this order, the rotation
-        row major): what the compiled kernels take."""
-        return np.concatenate([np.ravel(x) for x in self]).astype(float)
-
-    @classmethod
-    def from_packed(cls, x: np.ndarray) -> "PlatformState":
-        """A state of its own (copies) from a packed one (layout.STATE)."""
-        return _unpacked(np.array(x, dtype=float))
 
 
 Forces = Callable[[float], np.ndarray]
@@ -132,14 +102,6 @@ def semi_implicit_euler_into(constants, loads, x, tau, h, out):
     exp_so3_times(h * w_new[0], h * w_new[1], h * w_new[2], R, R_new)
 
 
-def _unpacked(x: np.ndarray) -> PlatformState:
-    """The state (views) of a packed one (layout.STATE), written out: layout.fields costs ~2 us more a
-    call, a seventh of an RK4 step."""
-    return PlatformState(
-        x[STATE.position], x[STATE.rotation].reshape(3, 3), x[STATE.velocity], x[STATE.angular_velocity]
-    )
-
-
 # The loads of the steps below: none (never written; the kernels only read their loads).
 _NO_LOADS = no_loads()
 
@@ -150,7 +112,7 @@ def rk4_step(platform: Platform, state: PlatformState, t: float, dt: float, forc
     taus[0], taus[1], taus[2] = forces(t), forces(t + 0.5 * dt), forces(t + dt)
     out = np.empty(STATE_SIZE)
     rk4_into(packed_constants(platform), _NO_LOADS, state.packed(), taus[0], taus[1], taus[2], float(dt), out)
-    return _unpacked(out)
+    return state_views(out)
 
 
 def semi_implicit_euler_step(
@@ -161,7 +123,7 @@ def semi_implicit_euler_step(
     semi_implicit_euler_into(
         packed_constants(platform), _NO_LOADS, state.packed(), np.asarray(forces(t), dtype=float), float(dt), out
     )
-    return _unpacked(out)
+    return state_views(out)
 
 
 class PaperEulerState(NamedTuple):

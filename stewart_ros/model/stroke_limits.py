@@ -21,13 +21,13 @@ from typing import NamedTuple
 import numpy as np
 
 from stewart_ros.model.dynamics import _dynamics_terms_kernel, dynamics_terms
-from stewart_ros.model.integrators import PlatformState
 from stewart_ros.model.jit import njit
 from stewart_ros.model.kinematics import forward_kinematics, inverse_kinematics
 from stewart_ros.model.lapack import solve_into
 from stewart_ros.model.layout import LOADS_SIZE, PLATFORM, STATE
 from stewart_ros.model.platform import Platform
 from stewart_ros.model.rotations import exp_so3_into
+from stewart_ros.model.state import PlatformState
 
 
 class StrokeLimitResult(NamedTuple):

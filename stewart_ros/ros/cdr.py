@@ -10,9 +10,9 @@ import struct
 
 import numpy as np
 
-from stewart_ros.model.integrators import PlatformState
 from stewart_ros.model.jit import njit
 from stewart_ros.model.layout import STATE
+from stewart_ros.model.state import PlatformState
 from stewart_ros.model.trajectories import TrajectorySample
 from stewart_ros.ros.conversions import (
     LEG_NAMES,

@@ -15,7 +15,7 @@ from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
-from stewart_ros.model.integrators import PlatformState
+from stewart_ros.model.state import PlatformState
 from stewart_ros.node_parameters import CONTROLLER_LIVE_PARAMETERS, CONTROLLER_PARAMETERS
 from stewart_ros.ros import cdr, conversions
 from stewart_ros.ros.diagnostics import Diagnostics, StepTimes, matched_publishers

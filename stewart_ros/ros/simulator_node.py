@@ -15,8 +15,8 @@ from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from stewart_ros.model.integrators import PlatformState
 from stewart_ros.model.layout import SAMPLE
+from stewart_ros.model.state import PlatformState
 from stewart_ros.node_parameters import (
     CONTROLLER_LIVE_PARAMETERS,
     SIMULATOR_LIVE_PARAMETERS,

@@ -23,9 +23,9 @@ from typing import Callable, NamedTuple
 import numpy as np
 
 from stewart_ros.model.dynamics import forward_acceleration
-from stewart_ros.model.integrators import PlatformState
 from stewart_ros.model.layout import SAMPLE, SAMPLE_SIZE, STATE, STATE_SIZE, fields, pack_fields
 from stewart_ros.model.platform import Platform, default_platform_path, load_platform
+from stewart_ros.model.state import PlatformState
 from stewart_ros.model.trajectories import SampledTrajectory, TrajectorySample, unpack_samples
 from stewart_ros.sim.actuators import ActuatorConfig
 from stewart_ros.sim.closed_loop import ClosedLoop, ControlLaw

@@ -3,7 +3,7 @@
 
     import numpy as np
     import stewart_ros
-    from stewart_ros.model.integrators import PlatformState
+    from stewart_ros.model.state import PlatformState
     from stewart_ros.model.trajectories import PaperSectionIV
 
     platform = stewart_ros.load_platform()
@@ -30,7 +30,6 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from stewart_ros.model.dynamics import packed_constants
-from stewart_ros.model.integrators import PlatformState
 from stewart_ros.model.kinematics import legs_into
 from stewart_ros.model.layout import (
     ACTUATOR,
@@ -46,6 +45,7 @@ from stewart_ros.model.layout import (
     pack_loads,
 )
 from stewart_ros.model.platform import Platform, default_platform_path, load_platform
+from stewart_ros.model.state import PlatformState
 from stewart_ros.model.trajectories import SampledTrajectory, _sample_points_many, stationary, unpack_samples
 from stewart_ros.sim.actuators import ActuatorConfig, line_capacity, pack_actuators
 from stewart_ros.sim.api import Run, _check_motion, _duration_of, _SampledCallable

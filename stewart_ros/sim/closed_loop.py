@@ -11,7 +11,7 @@ from typing import Callable
 
 import numpy as np
 
-from stewart_ros.model.integrators import PlatformState
+from stewart_ros.model.state import PlatformState
 from stewart_ros.sim.controller import Controller
 from stewart_ros.sim.simulation import CommandRejected, Simulation
 

@@ -2,7 +2,7 @@
 stops, the command timeout policy, faults and reset, and the counters its diagnostics report.
 
 Time is integer nanoseconds of simulation time (as ROS stamps are); the state is the pose of the
-platform frame in the base frame and its twist, SI units (stewart_ros.model.integrators.PlatformState).
+platform frame in the base frame and its twist, SI units (stewart_ros.model.state.PlatformState).
 A node feeds commands in and advances time; so do ``stewart_ros.sim.closed_loop`` and the Python API.
 """
 
@@ -14,17 +14,12 @@ from typing import Any, Callable
 import numpy as np
 
 from stewart_ros.model.dynamics import packed_constants
-from stewart_ros.model.integrators import (
-    PaperEulerState,
-    PlatformState,
-    paper_euler_step,
-    rk4_into,
-    semi_implicit_euler_into,
-)
+from stewart_ros.model.integrators import PaperEulerState, paper_euler_step, rk4_into, semi_implicit_euler_into
 from stewart_ros.model.jit import njit
 from stewart_ros.model.kinematics import inverse_kinematics, jacobian, jacobian_condition, legs_into
 from stewart_ros.model.layout import LOADS_SIZE, PLATFORM, STATE, STATE_SIZE, pack_loads
 from stewart_ros.model.platform import Platform, same_geometry
+from stewart_ros.model.state import PlatformState
 from stewart_ros.model.stroke_limits import LIMITS_FAILED, LIMITS_SINGULAR, enforce_stroke_limits_into
 from stewart_ros.sim.actuators import ActuatorConfig, Actuators
 from stewart_ros.sim.sensors import SensorConfig, Sensors

@@ -25,15 +25,10 @@ def compile_kernels(
     build gives the source tree's, whose share directory is not installed yet)."""
     started = time.perf_counter()
     from stewart_ros.model.dynamics import dynamics_terms, forward_acceleration, inverse_dynamics, packed_constants
-    from stewart_ros.model.integrators import (
-        PaperEulerState,
-        PlatformState,
-        paper_euler_step,
-        rk4_step,
-        semi_implicit_euler_step,
-    )
+    from stewart_ros.model.integrators import PaperEulerState, paper_euler_step, rk4_step, semi_implicit_euler_step
     from stewart_ros.model.layout import STATE, STATE_SIZE
     from stewart_ros.model.platform import paper_platform
+    from stewart_ros.model.state import PlatformState
     from stewart_ros.model.stroke_limits import enforce_stroke_limits, enforce_stroke_limits_into
     from stewart_ros.model.trajectories import SampledTrajectory, SetpointEstimator
     from stewart_ros.sim.actuators import ActuatorConfig

@@ -156,9 +156,9 @@ def _described(values: dict) -> str:
 def replay(sweep: Sweep, run: int) -> dict:
     """Run ``run`` alone, by stewart_ros.simulate (the single-run reference, not the batch): its row."""
     from stewart_ros.model.dynamics import packed_constants
-    from stewart_ros.model.integrators import PlatformState
     from stewart_ros.model.kinematics import legs_of_states
     from stewart_ros.model.layout import STATE, STATE_SIZE, pack_fields
+    from stewart_ros.model.state import PlatformState
     from stewart_ros.sim.api import simulate
 
     values = sweep.values(run)

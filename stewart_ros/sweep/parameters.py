@@ -28,9 +28,9 @@ from typing import Any
 
 import numpy as np
 
-from stewart_ros.model.integrators import PlatformState
 from stewart_ros.model.platform import Platform, PlatformError, payload_fields, payload_from_values
 from stewart_ros.model.rotations import quaternion_to_matrix
+from stewart_ros.model.state import PlatformState
 from stewart_ros.node_parameters import SIMULATOR_PARAMETERS, ConfigError, Param, check_parameter
 from stewart_ros.sim.actuators import ActuatorConfig
 from stewart_ros.sim.sensors import SensorConfig

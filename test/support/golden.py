@@ -282,7 +282,7 @@ def plant_models() -> dict[str, np.ndarray]:
     payload, joint friction (viscous and Coulomb), actuators with delay, lag and rate limit, sensor
     noise, an external wrench in the base frame (known to the controller, feed-forward) then one in
     the platform frame that times out, and the payload swapped for another mid-run; 0.6 s."""
-    from stewart_ros.model.integrators import PlatformState
+    from stewart_ros.model.state import PlatformState
     from stewart_ros.model.trajectories import PaperSectionIV, SampledTrajectory
     from stewart_ros.sim.actuators import ActuatorConfig
     from stewart_ros.sim.closed_loop import ClosedLoop
@@ -376,13 +376,8 @@ def model_functions() -> dict[str, np.ndarray]:
         kinetic_energy,
         potential_energy,
     )
-    from stewart_ros.model.integrators import (
-        PlatformState,
-        integrate,
-        interpolated_forces,
-        rk4_step,
-        semi_implicit_euler_step,
-    )
+    from stewart_ros.model.integrators import integrate, interpolated_forces, rk4_step, semi_implicit_euler_step
+    from stewart_ros.model.state import PlatformState
     from stewart_ros.model.trajectories import PaperSectionIV, TrajectorySample
 
     platform = _loaded_platform()

@@ -586,7 +586,8 @@ def our_rk4_error(platform, trajectory, duration: float, dt: float = 1e-3) -> tu
     """Max position (m) and orientation (rad) error of OUR RK4 at ``dt`` driven by our inverse
     dynamics along ``trajectory``: the accuracy MuJoCo is asked to match."""
     from stewart_ros.model.dynamics import inverse_dynamics
-    from stewart_ros.model.integrators import PlatformState, integrate
+    from stewart_ros.model.integrators import integrate
+    from stewart_ros.model.state import PlatformState
 
     times = np.arange(int(round(duration / dt)) + 1) * dt
     start = trajectory(0.0)
