@@ -1,6 +1,6 @@
 """What `ros2 topic`, `ros2 param` and `ros2 service` do that the README and msg_docs ask of a user,
 for installations without the ros2 CLI (it is not on PyPI): the rclpy side of `stewart-ros topic`,
-`param`, `service` and `diagnostics` (stewart_ros.ros_cli parses their arguments).
+`param`, `service` and `diagnostics` (stewart_ros.apps.ros_cli parses their arguments).
 
 Each function runs in a Session (stewart_ros.ros.session) of its own, prints what it finds on
 stdout, and returns the process's exit code: 0 done, 1 it could not (nothing came in time, a call
