@@ -15,11 +15,12 @@ from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
-from stewart_ros.model.integrators import PlatformState
+from stewart_ros.model.state import PlatformState
 from stewart_ros.node_parameters import CONTROLLER_LIVE_PARAMETERS, CONTROLLER_PARAMETERS
-from stewart_ros.ros import conversions
+from stewart_ros.ros import cdr, conversions
 from stewart_ros.ros.diagnostics import Diagnostics, StepTimes, matched_publishers
 from stewart_ros.ros.motion_input import MotionInput, apply_controller_parameters, make_controller
+from stewart_ros.ros.node_logging import node_logger
 from stewart_ros.ros.node_main import run
 from stewart_ros.ros.parameters import (
     PLATFORM_PARAMETERS,
@@ -73,22 +74,6 @@ SUMMARY = (
 )
 
 
-def node_logger(node: Node):
-    """log(level, message) for the cores: warnings throttled (they repeat while a cause lasts)."""
-    logger = node.get_logger()
-
-    def log(level: str, message: str) -> None:
-        # One call per severity: rclpy refuses a call site that logs at different severities.
-        if level == "warning":
-            logger.warning(message, throttle_duration_sec=1.0)
-        elif level == "error":
-            logger.error(message, throttle_duration_sec=1.0)
-        else:
-            logger.info(message)
-
-    return log
-
-
 class InverseDynamicsNode(Node):
     def __init__(self, start: bool = True, **kwargs):
         super().__init__("inverse_dynamics", **kwargs)
@@ -111,7 +96,7 @@ class InverseDynamicsNode(Node):
         self._step_report = self.step_times.report()
         self._rejected_before = self._recent_rejected = 0
 
-        self.state_messages = conversions.StateMessages(p["base_frame"], "platform")
+        self.state_messages = cdr.StateMessages(p["base_frame"], "platform")
         self.force_publisher = ListenedPublisher(self, Float64MultiArray, "leg_forces")
         self.desired_pose_publisher = ListenedPublisher(self, PoseStamped, "platform/desired_pose")
         self.desired_twist_publisher = ListenedPublisher(self, TwistStamped, "platform/desired_twist")
@@ -204,7 +189,7 @@ class InverseDynamicsNode(Node):
     def on_odometry(self, data: bytes) -> None:
         started = time.perf_counter()
         try:
-            stamp, frame_id, state = conversions.odometry_state_from_cdr(data)
+            stamp, frame_id, state = cdr.odometry_state_from_cdr(data)
             if frame_id not in ("", self.params["base_frame"]):
                 raise conversions.MessageError(
                     f"odometry frame_id {frame_id!r}: the state is given in {self.params['base_frame']!r}"
@@ -298,7 +283,7 @@ class InverseDynamicsNode(Node):
             forces, desired = self.controller.forces.copy(), self.controller.desired.copy()
         # Serialized here (conversions: ~3 us against ~25 us through an rclpy message).
         encoding = time.perf_counter()
-        outgoing = [(self.force_publisher, conversions.leg_forces_cdr(forces))]
+        outgoing = [(self.force_publisher, cdr.leg_forces_cdr(forces))]
         # Monitoring topics only when someone listens.
         if self.desired_pose_publisher.subscribers:
             outgoing.append((self.desired_pose_publisher, self.state_messages.pose(desired, t_ns)))
@@ -402,7 +387,7 @@ class InverseDynamicsNode(Node):
 def warm_up() -> float:
     from stewart_ros.sim.warmup import compile_kernels
 
-    return compile_kernels(integrators=()) + conversions.warm_up_decoders()
+    return compile_kernels(integrators=()) + cdr.warm_up_decoders()
 
 
 def main(args=None) -> int:

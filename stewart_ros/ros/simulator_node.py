@@ -15,18 +15,18 @@ from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from stewart_ros.model.integrators import PlatformState
 from stewart_ros.model.layout import SAMPLE
+from stewart_ros.model.state import PlatformState
 from stewart_ros.node_parameters import (
     CONTROLLER_LIVE_PARAMETERS,
     SIMULATOR_LIVE_PARAMETERS,
     SIMULATOR_PARAMETERS,
     plant_config,
 )
-from stewart_ros.ros import conversions
+from stewart_ros.ros import cdr, conversions
 from stewart_ros.ros.diagnostics import Diagnostics, StepTimes, matched_publishers
-from stewart_ros.ros.inverse_dynamics_node import node_logger
 from stewart_ros.ros.motion_input import MotionInput, apply_controller_parameters, make_controller
+from stewart_ros.ros.node_logging import node_logger
 from stewart_ros.ros.node_main import run
 from stewart_ros.ros.parameters import (
     ConfigError,
@@ -182,7 +182,7 @@ class SimulatorNode(Node):
     def on_leg_forces(self, message: bytes) -> None:
         started = time.perf_counter()
         try:
-            forces = conversions.leg_forces_from_cdr(message)
+            forces = cdr.leg_forces_from_cdr(message)
         except conversions.MessageError as error:
             self.driver.reject(f"leg_forces rejected: {error}")
             self._rejected(f"leg_forces rejected: {error}")
@@ -338,7 +338,7 @@ def executor_for(node: SimulatorNode) -> str:
 def warm_up() -> float:
     from stewart_ros.sim.warmup import compile_kernels
 
-    return compile_kernels() + conversions.warm_up_decoders()
+    return compile_kernels() + cdr.warm_up_decoders()
 
 
 def main(args=None) -> int:

@@ -25,15 +25,10 @@ def compile_kernels(
     build gives the source tree's, whose share directory is not installed yet)."""
     started = time.perf_counter()
     from stewart_ros.model.dynamics import dynamics_terms, forward_acceleration, inverse_dynamics, packed_constants
-    from stewart_ros.model.integrators import (
-        PaperEulerState,
-        PlatformState,
-        paper_euler_step,
-        rk4_step,
-        semi_implicit_euler_step,
-    )
+    from stewart_ros.model.integrators import PaperEulerState, paper_euler_step, rk4_step, semi_implicit_euler_step
     from stewart_ros.model.layout import STATE, STATE_SIZE
     from stewart_ros.model.platform import paper_platform
+    from stewart_ros.model.state import PlatformState
     from stewart_ros.model.stroke_limits import enforce_stroke_limits, enforce_stroke_limits_into
     from stewart_ros.model.trajectories import SampledTrajectory, SetpointEstimator
     from stewart_ros.sim.actuators import ActuatorConfig
@@ -146,7 +141,7 @@ def main(argv: list[str]) -> int:
     argv = [a for a in argv if a != "--envs"]
     seconds = compile_kernels(platform_file=argv[0] if argv else None, envs=envs)
     try:  # the nodes' message decoders (stewart_ros.ros needs the ROS message packages)
-        from stewart_ros.ros.conversions import warm_up_decoders
+        from stewart_ros.ros.cdr import warm_up_decoders
     except ImportError as error:
         print(f"the ROS message decoders' kernel is not compiled ({error}): the nodes compile it at their first start")
     else:
