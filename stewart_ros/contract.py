@@ -1,11 +1,14 @@
 """The topic contract of msg_docs/README.md as data: every topic the nodes publish, its type, the QoS
-its publishers offer, and which nodes publish it.
+its publishers offer, and which nodes publish it (TOPICS); and every subscription the nodes make, with
+its QoS and when they make it (SUBSCRIPTIONS).
 
-This table is the one place the contract is written. The nodes' publishers take their QoS from it
-(stewart_ros.ros.topics.contract_publisher looks the topic up and checks the message type), the bag
-recorder records its ``recorded`` topics when none is named and assumes its QoS for them, and the
-tests check msg_docs/README.md's tables and the QoS the running nodes offer against it
-(test/test_contract.py).
+These tables are the one place the topics are written. The nodes' publishers and subscriptions take
+their QoS from them (stewart_ros.ros.topics.contract_publisher and contract_subscription look the
+topic up and check the message type), the bag recorder records its ``recorded`` topics when none is
+named and assumes its QoS for them, msg_docs/README.md's QoS tables are written from them
+(``python -m stewart_ros.contract_docs --write``), and the tests check msg_docs' topic table and the
+QoS the running nodes offer against them (test/test_contract.py). A node's parameters are in
+stewart_ros.node_parameters, whose NodeInterface gathers both.
 No ROS import: the bag tools read it without rclpy.
 """
 
@@ -102,3 +105,87 @@ def topic(name: str) -> Topic:
         return BY_NAME[name]
     except KeyError:
         raise KeyError(f"{name!r} is not a topic of the contract (stewart_ros.contract.TOPICS)") from None
+
+
+# -- what the nodes subscribe to ----------------------------------------------------------------------
+
+# A subscription to a stream of which only the newest sample matters (leg_forces in realtime, the state
+# for a timer-driven controller). Reliable in-order delivery would hold every later sample back behind
+# one lost packet until the writer's next heartbeat (100-300 ms with Fast DDS): longer than
+# command_timeout. Best effort takes what arrives; the next sample replaces a lost one a period later.
+# A best-effort reader matches the (reliable) publishers, so recorders still get everything.
+BEST_EFFORT_COMMANDS = Qos("best_effort", "volatile", 100)
+BEST_EFFORT_NEWEST = Qos("best_effort", "volatile", 1)
+# A controller answering each state: every state counts, but only the newest is worth answering.
+RELIABLE_NEWEST = Qos("reliable", "volatile", 1)
+# What a default-QoS publisher (`ros2 topic pub`, a user's node: reliable, volatile, depth 10) reaches.
+DEFAULT = Qos("reliable", "volatile", 10)
+
+
+@dataclass(frozen=True)
+class Subscription:
+    topic: str  # relative names resolve against the node's namespace
+    type: str  # package/msg/Name
+    qos: Qos  # what the subscription asks for
+    subscribers: tuple[str, ...]  # the nodes of this package that make it
+    # Which of a topic's subscriptions this is, in the parameters' words: when it is made ("mode:
+    # realtime"), or why a node makes two ("transient local"). Empty for a topic's only one.
+    case: str = ""
+    depth_parameter: str = ""  # the parameter that sets the depth (qos.depth is its default)
+
+
+_TRAJECTORY = "trajectory_msgs/msg/MultiDOFJointTrajectory"
+_POSE, _TWIST = "geometry_msgs/msg/PoseStamped", "geometry_msgs/msg/TwistStamped"
+_JOINTS, _FORCES = "sensor_msgs/msg/JointState", "std_msgs/msg/Float64MultiArray"
+
+SUBSCRIPTIONS = (
+    # Realtime needs the newest command; lockstep every one (each advances the simulation).
+    Subscription("leg_forces", _FORCES, BEST_EFFORT_COMMANDS, (SIMULATOR,), "mode: realtime"),
+    Subscription("leg_forces", _FORCES, STREAM, (SIMULATOR,), "mode: lockstep"),
+    Subscription("platform/wrench", "geometry_msgs/msg/WrenchStamped", DEFAULT, (SIMULATOR,)),
+    # The external controller's desired pose, drawn in platform/markers while they are subscribed.
+    Subscription("platform/desired_pose", _POSE, BEST_EFFORT_NEWEST, (SIMULATOR,), "controller: external"),
+    # The motion, for inverse_dynamics and the simulator's in-process controller. Transient local, so
+    # that a late-joining controller still gets the latest trajectory from a transient-local publisher
+    # (trajectory_publisher); beside it a volatile subscription, which is what a default-QoS publisher
+    # (`ros2 topic pub`, a planner's script) can reach. A transient-local writer matches both, so each
+    # of its messages arrives twice, once through each (stewart_ros.ros.motion_input takes it once).
+    Subscription("platform/trajectory", _TRAJECTORY, LATCHED, (CONTROLLER, SIMULATOR), "transient local"),
+    Subscription("platform/trajectory", _TRAJECTORY, DEFAULT, (CONTROLLER, SIMULATOR), "volatile"),
+    Subscription("platform/pose_setpoint", _POSE, STREAM, (CONTROLLER, SIMULATOR)),
+    # The measured state: depth 1, a controller acts on the newest state; a backlog of older ones (a
+    # loaded machine) would only make it answer late. trigger state answers each state: reliable.
+    Subscription("platform/odom", "nav_msgs/msg/Odometry", RELIABLE_NEWEST, (CONTROLLER,), "trigger: state"),
+    Subscription("platform/odom", "nav_msgs/msg/Odometry", BEST_EFFORT_NEWEST, (CONTROLLER,), "trigger: timer"),
+    Subscription("platform/pose", _POSE, RELIABLE_NEWEST, (CONTROLLER,), "trigger: state"),
+    Subscription("platform/pose", _POSE, BEST_EFFORT_NEWEST, (CONTROLLER,), "trigger: timer"),
+    Subscription("platform/twist", _TWIST, RELIABLE_NEWEST, (CONTROLLER,), "trigger: state"),
+    Subscription("platform/twist", _TWIST, BEST_EFFORT_NEWEST, (CONTROLLER,), "trigger: timer"),
+    # rerun_viz: every message it logs (a visualiser lags behind a 1 kHz loop at times; depth 100 lost
+    # 10-30 ms stretches of demo runs), from the viewers' stream or the 1 kHz topics (its source).
+    *(
+        Subscription(name, kind, Qos("reliable", "volatile", 1000), (VIEWER,), case, "queue_depth")
+        for case, prefix in (("source: viewer", "viewer/"), ("source: full", ""))
+        for name, kind in (
+            (f"{prefix}platform/pose", _POSE),
+            (f"{prefix}platform/twist", _TWIST),
+            (f"{prefix}joint_states", _JOINTS),
+            ("viewer/leg_force_commands", _JOINTS) if prefix else ("leg_forces", _FORCES),
+            (f"{prefix}platform/desired_pose", _POSE),
+            (f"{prefix}platform/desired_twist", _TWIST),
+        )
+    ),
+)
+
+
+def subscription(name: str, case: str = "") -> Subscription:
+    """The contract's entry of a subscription: its topic's name as in SUBSCRIPTIONS and, where a topic
+    has several, which one (``case``)."""
+    for entry in SUBSCRIPTIONS:
+        if entry.topic == name and entry.case == case:
+            return entry
+    cases = [entry.case for entry in SUBSCRIPTIONS if entry.topic == name]
+    raise KeyError(
+        f"{name!r} (case {case!r}) is not a subscription of the contract (stewart_ros.contract.SUBSCRIPTIONS)"
+        + (f"; its cases: {cases}" if cases else "")
+    )

@@ -38,7 +38,7 @@ def test_simulator_refuses_invalid_and_fixed_parameters(ros_context):
 
     node = SimulatorNode(context=ros_context, parameter_overrides=[Parameter("mode", value="lockstep")])
     try:
-        before = dict(node.params)
+        before = node.params
         # Who refuses, in the reason: rclpy (type, range, read_only: before the node's callback;
         # its type message does not name the parameter) or check_parameter (the rest).
         for name, value, reason in [
@@ -53,11 +53,11 @@ def test_simulator_refuses_invalid_and_fixed_parameters(ros_context):
             assert not result.successful and reason in result.reason, (name, value, result.reason)
         assert node.params == before
         assert node.set_parameters([Parameter("command_timeout", value=0.5)])[0].successful
-        assert node.params["command_timeout"] == 0.5 and node.simulation.config.command_timeout == 0.5
+        assert node.params.command_timeout == 0.5 and node.simulation.config.command_timeout == 0.5
         assert node.set_parameters([Parameter("command_timeout", value=2)])[0].successful  # an integer for a double
-        assert node.params["command_timeout"] == 2.0 and node.get_parameter("command_timeout").value == 2.0
+        assert node.params.command_timeout == 2.0 and node.get_parameter("command_timeout").value == 2.0
         assert node.set_parameters([Parameter("timeout_policy", value="hold")])[0].successful
-        assert node.params["timeout_policy"] == "hold"
+        assert node.params.timeout_policy == "hold"
     finally:
         node.stop()
         node.destroy_node()
@@ -70,11 +70,11 @@ def test_inverse_dynamics_gains_change_at_run_time_and_stay_valid(ros_context):
     try:
         assert not node.set_parameters([Parameter("kp", value=-1.0)])[0].successful
         assert not node.set_parameters([Parameter("trigger", value="timer")])[0].successful
-        assert node.params["kp"] == 2500.0 and node.controller.config.feedback
+        assert node.params.kp == 2500.0 and node.controller.config.feedback
         assert node.set_parameters([Parameter("kp", value=0.0), Parameter("kd", value=0.0)])[0].successful
         assert not node.controller.config.feedback
         assert node.set_parameters([Parameter("kp", value=400)])[0].successful  # an integer is fine
-        assert node.params["kp"] == 400.0 and node.controller.config.feedback
+        assert node.params.kp == 400.0 and node.controller.config.feedback
         assert node.get_parameter("kp").type_ == Parameter.Type.DOUBLE
     finally:
         node.stop()
@@ -107,7 +107,7 @@ def test_start_up_values_take_the_declared_types(tmp_path):
             "initial_position": (Parameter.Type.DOUBLE_ARRAY, [0.0, 0.0, 0.4]),
             "kp": (Parameter.Type.DOUBLE, 2500.0),
         }
-        assert node.params["real_time_factor"] == 2.0 and list(node.params["hold_position"]) == [0.0, 0.0, 1.0]
+        assert node.params.real_time_factor == 2.0 and list(node.params.hold_position) == [0.0, 0.0, 1.0]
         node.destroy_node()
     finally:
         context.try_shutdown()

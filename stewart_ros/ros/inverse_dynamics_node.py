@@ -16,14 +16,12 @@ from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
 from stewart_ros.model.integrators import PlatformState
-from stewart_ros.node_parameters import CONTROLLER_LIVE_PARAMETERS, CONTROLLER_PARAMETERS
+from stewart_ros.node_parameters import INVERSE_DYNAMICS, NodeParameters
 from stewart_ros.ros import conversions
 from stewart_ros.ros.diagnostics import Diagnostics, StepTimes, matched_publishers
 from stewart_ros.ros.motion_input import MotionInput, apply_controller_parameters, make_controller
 from stewart_ros.ros.node_main import run
 from stewart_ros.ros.parameters import (
-    PLATFORM_PARAMETERS,
-    Param,
     declare_parameters,
     describe_payload,
     load_platform_parameter,
@@ -31,46 +29,14 @@ from stewart_ros.ros.parameters import (
     with_payload,
 )
 from stewart_ros.ros.stamps import stamp_to_ns
-from stewart_ros.ros.topics import BEST_EFFORT_NEWEST_QOS, RELIABLE_NEWEST_QOS, ListenedPublisher
+from stewart_ros.ros.topics import ListenedPublisher, contract_subscription
 from stewart_ros.ros.viewer_stream import DesiredStream
 from stewart_ros.sim.controller import Rejected
 
-PARAMETERS = [
-    *PLATFORM_PARAMETERS,
-    Param(
-        "trigger",
-        "state",
-        "state: one command per new state stamp, at the state's own time (realtime and "
-        "lockstep, no use_sim_time needed); timer: publish at rate on the node clock (use_sim_time against a "
-        "simulator)",
-        choices=("state", "timer"),
-    ),
-    Param(
-        "state_topic",
-        "odom",
-        "odom: the measured state from platform/odom (one message a state); pose_twist: "
-        "from platform/pose and platform/twist (paired by stamp)",
-        choices=("odom", "pose_twist"),
-    ),
-    Param("rate", 1000.0, "Hz, command rate for trigger timer (node clock, sim time aware)", minimum=0.0),
-    *CONTROLLER_PARAMETERS,
-    Param("base_frame", "base", "frame id of the published desired pose and twist, and of the motion it takes"),
-    Param(
-        "viewer_stream_rate",
-        100.0,
-        "Hz of simulation time: viewer/platform/desired_pose and desired_twist (the "
-        "desired motion for rerun_viz), while subscribed; 0 = off",
-        at_least=0.0,
-    ),
-]
-
-LIVE_PARAMETERS = {"payload", *CONTROLLER_LIVE_PARAMETERS}
-
-SUMMARY = (
-    "Leg forces by inverse dynamics (paper eq. 22) with computed-torque feedback: subscribes "
-    "platform/trajectory, platform/pose_setpoint and platform/odom (or platform/pose and platform/twist); "
-    "publishes leg_forces."
-)
+# The interface is written in stewart_ros.node_parameters.INVERSE_DYNAMICS, with no ROS.
+PARAMETERS = INVERSE_DYNAMICS.parameters
+LIVE_PARAMETERS = INVERSE_DYNAMICS.live
+SUMMARY = INVERSE_DYNAMICS.summary
 
 
 def node_logger(node: Node):
@@ -92,9 +58,9 @@ def node_logger(node: Node):
 class InverseDynamicsNode(Node):
     def __init__(self, start: bool = True, **kwargs):
         super().__init__("inverse_dynamics", **kwargs)
-        p = self.params = declare_parameters(self, PARAMETERS, LIVE_PARAMETERS)
-        self.file_platform = load_platform_parameter(p["platform_file"])
-        self.platform = with_payload(self.file_platform, p["payload"])
+        p = self.params = declare_parameters(self, INVERSE_DYNAMICS)
+        self.file_platform = load_platform_parameter(p.platform_file)
+        self.platform = with_payload(self.file_platform, p.payload)
         self.controller = make_controller(self.platform, p, node_logger(self))
         self.lock = threading.Lock()  # the controller: the trajectory check's thread uses it too
         self._answering = threading.Lock()  # one answer per state stamp, from either thread
@@ -111,14 +77,14 @@ class InverseDynamicsNode(Node):
         self._step_report = self.step_times.report()
         self._rejected_before = self._recent_rejected = 0
 
-        self.state_messages = conversions.StateMessages(p["base_frame"], "platform")
+        self.state_messages = conversions.StateMessages(p.base_frame, "platform")
         self.force_publisher = ListenedPublisher(self, Float64MultiArray, "leg_forces")
         self.desired_pose_publisher = ListenedPublisher(self, PoseStamped, "platform/desired_pose")
         self.desired_twist_publisher = ListenedPublisher(self, TwistStamped, "platform/desired_twist")
-        self.desired_stream = DesiredStream(self, p["viewer_stream_rate"])
+        self.desired_stream = DesiredStream(self, p.viewer_stream_rate)
         self.motion_input = None
-        self.measuring = self.controller.config.feedback or p["trigger"] == "state"
-        watch_parameters(self, PARAMETERS, LIVE_PARAMETERS, self._apply_parameters)
+        self.measuring = self.controller.config.feedback or p.trigger == "state"
+        watch_parameters(self, lambda: self.params, self._apply_parameters)
         if start:
             self.start()
 
@@ -126,24 +92,23 @@ class InverseDynamicsNode(Node):
         """Subscribe and start the timer (once the kernels are ready)."""
         p = self.params
         self.motion_input = MotionInput(
-            self, self.controller, self.lock, self._now_ns, self._answer_state, p["base_frame"]
+            self, self.controller, self.lock, self._now_ns, self._answer_state, p.base_frame
         )
         if self.measuring:
-            # Depth 1: a controller acts on the newest state; a backlog of older ones (a loaded machine)
-            # would only make it answer late. trigger state answers each state (lockstep): reliable.
-            state_qos = RELIABLE_NEWEST_QOS if p["trigger"] == "state" else BEST_EFFORT_NEWEST_QOS
-            if p["state_topic"] == "odom":
+            # The newest state, reliable with trigger state (each is answered), else best effort.
+            case = f"trigger: {p.trigger}"
+            if p.state_topic == "odom":
                 # Raw, decoded here: rclpy's Odometry object with its two covariances costs ~40 us.
-                self.create_subscription(Odometry, "platform/odom", self.on_odometry, state_qos, raw=True)
+                contract_subscription(self, Odometry, "platform/odom", self.on_odometry, case, raw=True)
             else:
-                self.create_subscription(PoseStamped, "platform/pose", self.on_pose, state_qos)
-                self.create_subscription(TwistStamped, "platform/twist", self.on_twist, state_qos)
-        if p["trigger"] == "timer":
-            self.create_timer(1.0 / p["rate"], self.on_timer)
+                contract_subscription(self, PoseStamped, "platform/pose", self.on_pose, case)
+                contract_subscription(self, TwistStamped, "platform/twist", self.on_twist, case)
+        if p.trigger == "timer":
+            self.create_timer(1.0 / p.rate, self.on_timer)
         self.diagnostics = Diagnostics(self, "controller", self.diagnostic_status)
         feedback = self.controller.config
         self.get_logger().info(
-            f"trigger {p['trigger']}, "
+            f"trigger {p.trigger}, "
             + (
                 f"computed torque kp {feedback.kp:g}, kd {feedback.kd:g}"
                 if feedback.feedback
@@ -151,10 +116,11 @@ class InverseDynamicsNode(Node):
             )
         )
 
-    def _apply_parameters(self, changes: dict) -> None:
-        platform = with_payload(self.file_platform, changes["payload"]) if "payload" in changes else None
+    def _apply_parameters(self, new: NodeParameters, changed: frozenset[str]) -> None:
+        platform = with_payload(self.file_platform, new.payload) if "payload" in changed else None
         with self.lock:
-            apply_controller_parameters(self.controller, self.params, changes, self.measuring)
+            apply_controller_parameters(self.controller, new, changed, self.measuring)
+            self.params = new
             if platform is not None:
                 self.platform = platform
                 self.controller.set_platform(platform)
@@ -164,7 +130,7 @@ class InverseDynamicsNode(Node):
     def _now_ns(self) -> int:
         """The node's time: with trigger state, the newest state stamp (the simulation's time, also
         without use_sim_time); otherwise the node clock (sim time with use_sim_time)."""
-        if self.params["trigger"] == "state":
+        if self.params.trigger == "state":
             return self.newest_stamp_ns
         return self.get_clock().now().nanoseconds
 
@@ -205,9 +171,9 @@ class InverseDynamicsNode(Node):
         started = time.perf_counter()
         try:
             stamp, frame_id, state = conversions.odometry_state_from_cdr(data)
-            if frame_id not in ("", self.params["base_frame"]):
+            if frame_id not in ("", self.params.base_frame):
                 raise conversions.MessageError(
-                    f"odometry frame_id {frame_id!r}: the state is given in {self.params['base_frame']!r}"
+                    f"odometry frame_id {frame_id!r}: the state is given in {self.params.base_frame!r}"
                 )
             with self.lock:
                 self.controller.check_state(state)
@@ -256,7 +222,7 @@ class InverseDynamicsNode(Node):
     def _answer_state(self) -> None:
         """trigger state: one command per state stamp, once both its pose and its twist are here
         (also when a motion has just been accepted: a lockstep simulation may be waiting for it)."""
-        if self.params["trigger"] != "state":
+        if self.params.trigger != "state":
             return
         with self._answering:
             self._answer_newest_state()
@@ -269,7 +235,7 @@ class InverseDynamicsNode(Node):
         # Reliable delivery holds once matched: before that, an answer could be lost and the loop stall.
         if not self.force_publisher.subscribers:
             return
-        if self.params["wait_for_trajectory"] and not self.controller.has_motion:
+        if self.params.wait_for_trajectory and not self.controller.has_motion:
             return
         self.last_answered_ns = stamp
         self.publish_command(stamp)
@@ -340,8 +306,8 @@ class InverseDynamicsNode(Node):
             return None
         span = (now_ns - start_ns) * 1e-9
         expected = (
-            self.params["rate"]
-            if self.params["trigger"] == "timer"
+            self.params.rate
+            if self.params.trigger == "timer"
             else (1e9 / self._state_period_ns if self._state_period_ns else None)
         )
         if not expected or span < 0.5:
@@ -407,14 +373,7 @@ def warm_up() -> float:
 
 def main(args=None) -> int:
     return run(
-        InverseDynamicsNode,
-        "inverse_dynamics",
-        SUMMARY,
-        PARAMETERS,
-        args,
-        warm_up=warm_up,
-        executor="events",
-        live=LIVE_PARAMETERS,
+        InverseDynamicsNode, INVERSE_DYNAMICS.name, SUMMARY, PARAMETERS, args, warm_up=warm_up, executor="events"
     )
 
 

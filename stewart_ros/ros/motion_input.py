@@ -1,5 +1,5 @@
 """The desired motion of a Controller over topics: ``platform/trajectory`` and
-``platform/pose_setpoint``, and the controller's parameters. The inverse-dynamics node and the
+``platform/pose_setpoint``, and the Controller of a node's parameters (CONTROLLER_PARAMETERS). The inverse-dynamics node and the
 simulator's in-process controller both take their motion through this.
 
 A trajectory is decoded and checked in a worker thread (its compiled kernels release the
@@ -17,72 +17,48 @@ from typing import Callable
 import numpy as np
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from stewart_ros.model.platform import Platform
-from stewart_ros.node_parameters import ConfigError
+from stewart_ros.node_parameters import ConfigError, NodeParameters, controller_config
 from stewart_ros.ros import conversions
 from stewart_ros.ros.stamps import stamp_to_ns
-from stewart_ros.ros.topics import STATE_QOS
-from stewart_ros.sim.controller import Controller, ControllerConfig, Rejected
-
-# Transient local, so that a late-joining controller still gets the latest trajectory from a
-# transient-local publisher (trajectory_publisher); beside it a volatile subscription, which is what
-# a default-QoS publisher (`ros2 topic pub`, a planner's script) can reach. A transient-local writer
-# matches both, so each of its messages arrives twice, once through each (see _Duplicates).
-LATCHED_TRAJECTORY_QOS = QoSProfile(
-    depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
-)
-VOLATILE_TRAJECTORY_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+from stewart_ros.ros.topics import contract_subscription
+from stewart_ros.sim.controller import Controller, Rejected
 
 
-def controller_config(p: dict) -> ControllerConfig:
-    try:
-        return ControllerConfig(
-            kp=p["kp"],
-            kd=p["kd"],
-            state_timeout=p["state_timeout"],
-            max_jacobian_condition=p["max_jacobian_condition"],
-            setpoint_window=p["setpoint_window"],
-            max_state_speed=p["max_state_speed"],
-            max_state_angular_speed=p["max_state_angular_speed"],
-        )
-    except ValueError as error:
-        raise ConfigError(f"parameters {error}") from None
-
-
-def make_controller(platform: Platform, p: dict, log: Callable[[str, str], None]) -> Controller:
+def make_controller(platform: Platform, p: NodeParameters, log: Callable[[str, str], None]) -> Controller:
     """The Controller of a node's parameters (CONTROLLER_PARAMETERS); ConfigError names a bad one."""
-    position = p["hold_position"] if p["hold_position"].size else platform.home_position
+    position = np.array(p.hold_position) if p.hold_position else platform.home_position
     try:
-        rotation = conversions.quaternion_xyzw_to_matrix(p["hold_orientation"], "hold_orientation")
+        rotation = conversions.quaternion_xyzw_to_matrix(p.hold_orientation, "hold_orientation")
     except conversions.MessageError as error:
         raise ConfigError(f"parameter {error}") from None
-    if p["setpoint_window"] < 1:
-        raise ConfigError(f"parameter setpoint_window: must be at least 1, got {p['setpoint_window']}")
+    if p.setpoint_window < 1:
+        raise ConfigError(f"parameter setpoint_window: must be at least 1, got {p.setpoint_window}")
     controller = Controller(platform, controller_config(p), position, rotation, log=log)
-    _set_wrench(controller, p["feedforward_wrench"])
+    _set_wrench(controller, p.feedforward_wrench)
     return controller
 
 
-def _set_wrench(controller: Controller, wrench) -> None:
+def _set_wrench(controller: Controller, wrench: tuple[float, ...]) -> None:
     try:
-        controller.set_wrench(wrench if len(wrench) else np.zeros(6))
+        controller.set_wrench(np.array(wrench) if len(wrench) else np.zeros(6))
     except ValueError as error:
         raise ConfigError(f"parameter feedforward_wrench: {error}") from None
 
 
-def apply_controller_parameters(controller: Controller, params: dict, changes: dict, measuring: bool) -> None:
-    """A run-time change of CONTROLLER_LIVE_PARAMETERS, validated as at start-up (ConfigError)."""
-    merged = dict(params, **changes)
-    config = controller_config(merged)
+def apply_controller_parameters(
+    controller: Controller, new: NodeParameters, changed: frozenset[str], measuring: bool
+) -> None:
+    """A run-time change of the controller's live parameters, validated as at start-up (ConfigError,
+    and the controller as it was)."""
+    config = controller_config(new)
     if config.feedback and not measuring:
         raise ConfigError("parameters kp, kd: feedback was off at start-up (no state subscriptions); restart the node")
-    if "feedforward_wrench" in changes:
-        _set_wrench(controller, changes["feedforward_wrench"])
+    if "feedforward_wrench" in changed:
+        _set_wrench(controller, new.feedforward_wrench)
     controller.config = config
-    params.update(changes)
 
 
 class _Duplicates:
@@ -128,15 +104,17 @@ class MotionInput:
         self._pending, self._count_lock = 0, threading.Lock()
         self._worker = threading.Thread(target=self._work, name="trajectory check", daemon=True)
         self._worker.start()
-        for index, qos in enumerate((LATCHED_TRAJECTORY_QOS, VOLATILE_TRAJECTORY_QOS)):
-            node.create_subscription(
+        # Two subscriptions (the contract's "transient local" and "volatile"), each message taken once.
+        for index, case in enumerate(("transient local", "volatile")):
+            contract_subscription(
+                node,
                 MultiDOFJointTrajectory,
                 "platform/trajectory",
                 lambda data, index=index: self._on_trajectory(data, index),
-                qos,
+                case,
                 raw=True,
             )
-        node.create_subscription(PoseStamped, "platform/pose_setpoint", self._on_setpoint, STATE_QOS)
+        contract_subscription(node, PoseStamped, "platform/pose_setpoint", self._on_setpoint)
 
     def _on_trajectory(self, data: bytes, subscription: int) -> None:
         """Queued for the worker (which hashes it, decodes and checks it): no long work here."""

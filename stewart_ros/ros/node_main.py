@@ -11,8 +11,8 @@ import signal
 import sys
 import threading
 import time
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Callable
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -58,11 +58,11 @@ def run(
     node_factory: Callable[[], Node],
     node_name: str,
     summary: str,
-    table: list[Param],
+    table: Sequence[Param],
     argv=None,
     warm_up: Callable[[], float] | None = None,
     executor: str | Callable[[Node], str] = "single",
-    live: set[str] = frozenset(),
+    live: set[str] | None = None,
 ) -> int:
     """Parse --help, start rclpy, spin the node until SIGINT/SIGTERM and shut down cleanly.
 
@@ -70,6 +70,7 @@ def run(
     returns seconds) it is made unstarted, the warm-up runs (in a thread: SIGINT/SIGTERM still end
     the process at once while a kernel compiles), and then ``node.start()`` subscribes. ``executor``
     is the kind of executor (make_executor), or a function of the started node that picks it.
+    ``live`` overrides the table's live column in --help (for a table that is not a node's).
 
     Returns 0 on a clean shutdown, 2 when the node cannot start (bad parameter or file); exits 1 with
     every thread's stack on stderr when shutting down, up to the process's exit, takes longer than

@@ -1,10 +1,12 @@
-"""Node parameters from one table (Param rows): declared typed with full descriptors, validated at
-start-up and at run time the same way, and the ``--help`` text made from the same table."""
+"""A node's parameters from its interface (stewart_ros.node_parameters.NodeInterface): declared typed
+with full descriptors, read into the node's typed, frozen parameters object, validated at start-up
+and at run time the same way (a valid run-time change makes a new object, swapped in whole), and the
+``--help`` text made from the same table."""
 
 from __future__ import annotations
 
 import math
-from typing import Any, Callable
+from collections.abc import Callable, Iterable
 
 import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
@@ -18,7 +20,15 @@ from stewart_ros.model.platform import (
     load_platform,
     payload_from_values,
 )
-from stewart_ros.node_parameters import PLATFORM_PARAMETERS, ConfigError, Param, check_parameter, constraints
+from stewart_ros.node_parameters import (
+    PLATFORM_PARAMETERS,
+    ConfigError,
+    NodeInterface,
+    NodeParameters,
+    Param,
+    check_parameter,
+    constraints,
+)
 
 __all__ = [
     "PLATFORM_PARAMETERS",
@@ -65,23 +75,23 @@ def value_range(p: Param) -> dict:
     return {"integer_range": [IntegerRange(from_value=int(low), to_value=int(high), step=0)]}
 
 
-def parameter_descriptor(p: Param, live: bool) -> ParameterDescriptor:
+def parameter_descriptor(p: Param) -> ParameterDescriptor:
     """The full descriptor: typed (rclpy enforces the type), ranged, and read_only unless live."""
     return ParameterDescriptor(
         name=p.name,
         type=parameter_type(p).value,
         description=p.description,
         additional_constraints=constraints(p),
-        read_only=not live,
+        read_only=not p.live,
         **value_range(p),
     )
 
 
-def declare_parameters(node: Node, table: list[Param], live: set[str] = frozenset()) -> dict[str, Any]:
-    """Declare every parameter of the table, typed and read-only unless in ``live``, and return their
-    validated values."""
+def declare_parameters(node: Node, interface: NodeInterface) -> NodeParameters:
+    """Declare every parameter of the node's interface, typed and read-only unless live, and return
+    their values, checked, as the interface's parameters object."""
     values = {}
-    for p in table:
+    for p in interface.parameters:
         # Declared untyped first, to take the value --ros-args or a parameter file gives as it comes:
         # check_parameter converts what is sensible (`kp: 2500`, an integer, for a double) and names what
         # is not, where typed rclpy would refuse either with a traceback.
@@ -91,15 +101,15 @@ def declare_parameters(node: Node, table: list[Param], live: set[str] = frozense
         # Then typed, holding the converted value. A typed empty array cannot be declared directly:
         # rclpy reads [] as a byte array.
         converted = Parameter(p.name, parameter_type(p), _plain(values[p.name])).get_parameter_value()
-        node.set_descriptor(p.name, parameter_descriptor(p, p.name in live), converted)
-    types = {p.name: parameter_type(p) for p in table}
+        node.set_descriptor(p.name, parameter_descriptor(p), converted)
+    types = {p.name: parameter_type(p) for p in interface.parameters}
     # One pre-set callback per node: rclpy concatenates what several return.
     node.add_pre_set_parameters_callback(lambda parameters: [_as_declared(types, q) for q in parameters])
-    return values
+    return interface.Parameters.from_values(values)
 
 
 def _plain(value):
-    return [float(v) for v in value] if isinstance(value, np.ndarray) else value
+    return [float(v) for v in value] if isinstance(value, (np.ndarray, tuple)) else value
 
 
 def _as_declared(types: dict, parameter: Parameter) -> Parameter:
@@ -123,10 +133,16 @@ TYPE_NAMES = {
 
 
 def help_text(
-    node_name: str, summary: str, table: list[Param], live: set[str] = frozenset(), program: str | None = None
+    node_name: str,
+    summary: str,
+    table: Iterable[Param],
+    live: Iterable[str] | None = None,
+    program: str | None = None,
 ) -> str:
-    """The node's --help: ``program`` is how it was started (default: the ros2 run form)."""
+    """The node's --help: ``program`` is how it was started (default: the ros2 run form); ``live``
+    overrides the table's live column (for a table that is not a node's)."""
     program = program or f"ros2 run stewart_ros {node_name}"
+    live = {p.name for p in table if p.live} if live is None else set(live)
     lines = [f"usage: {program} [--help] [--ros-args ...]", "", summary, "", "parameters:"]
     for p in table:
         details = [
@@ -169,34 +185,28 @@ def describe_payload(platform: Platform) -> str:
     )
 
 
-def watch_parameters(node: Node, table: list[Param], live: set[str], apply: Callable[[dict], None]) -> None:
-    """Validate run-time parameter changes the same way as at start-up. A valid change of a parameter
-    in ``live`` is applied (``apply`` may still refuse it with ConfigError); any other change is
-    refused with the reason, and the node goes on as it was. (rclpy refuses a change of a read_only
-    parameter, and a wrong type or a value out of range, before this callback: declare_parameters
-    with the same ``live``.)"""
-    by_name = {p.name: p for p in table}
+def watch_parameters(
+    node: Node,
+    current: Callable[[], NodeParameters],
+    apply: Callable[[NodeParameters, frozenset[str]], None],
+) -> None:
+    """Validate run-time parameter changes the same way as at start-up: a valid change of live
+    parameters makes a new parameters object from ``current()``, which ``apply(new, changed names)``
+    swaps in whole (or refuses with ConfigError, changing nothing); any other change is refused with
+    the reason, and the node goes on as it was. (rclpy refuses a change of a read_only parameter, and
+    a wrong type or a value out of range, before this callback: declare_parameters declares them so.)"""
 
     def callback(parameters):
-        changes = {}
-        for parameter in parameters:
-            entry = by_name.get(parameter.name)
-            if entry is None:
-                continue  # use_sim_time and the like: rclpy's own
-            if parameter.name not in live:
-                return SetParametersResult(
-                    successful=False, reason=f"parameter {parameter.name}: cannot change at run time; restart the node"
-                )
-            try:
-                changes[parameter.name] = check_parameter(entry, parameter.value)
-            except ConfigError as error:
-                return SetParametersResult(successful=False, reason=str(error))
+        params = current()
+        declared = {p.name for p in params.TABLE}
+        changes = {q.name: q.value for q in parameters if q.name in declared}  # use_sim_time: rclpy's own
         try:
-            apply(changes)
+            new = params.changed(changes)
+            apply(new, frozenset(changes))
         except ConfigError as error:
             return SetParametersResult(successful=False, reason=str(error))
         if changes:
-            said = ", ".join(f"{name} {_plain(value)!r}" for name, value in changes.items())
+            said = ", ".join(f"{name} {_plain(getattr(new, name))!r}" for name in changes)
             node.get_logger().info(f"parameters changed: {said}")
         return SetParametersResult(successful=True)
 

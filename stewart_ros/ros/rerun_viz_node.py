@@ -22,23 +22,19 @@ from geometry_msgs.msg import PoseStamped, TwistStamped
 from rclpy.callback_groups import CallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from stewart_ros import rerun_logging
+from stewart_ros.node_parameters import FLUSH_AGE_S, RERUN_VIZ, SAVE_FLUSH_AGE_S, NodeParameters
 from stewart_ros.ros import conversions
 from stewart_ros.ros.diagnostics import Diagnostics, matched_publishers
 from stewart_ros.ros.node_main import run
-from stewart_ros.ros.parameters import ConfigError, Param, declare_parameters, load_platform_parameter, watch_parameters
+from stewart_ros.ros.parameters import ConfigError, declare_parameters, load_platform_parameter, watch_parameters
+from stewart_ros.ros.topics import contract_subscription
 from stewart_ros.screenshot import _free_port, _wait_for_port, rerun_executable, start_rerun_server, stop_rerun_server
 
 FLUSH_TIMEOUT_S = 5.0
-FLUSH_AGE_S = 0.1  # s of wall time a logged row waits for its batch at most: a live viewer updates at ~10 Hz
-# To a file, rows wait longer: Rerun's file writer keeps ~2 KB per chunk it wrote (the index it
-# writes at the end of the file) until the file is closed, and each send is a chunk per entity
-# (18): every 0.1 s that grew the RSS by ~7 MB a minute, every 10 s it is ~0.2 MB.
-SAVE_FLUSH_AGE_S = 10.0
 # s of wall time between two takes of every queued message (and looks at the diagnostics): each turn
 # of rclpy's executor costs ~0.3-1 ms of Python here, whatever it does.
 POLL_PERIOD_S = 0.1
@@ -56,65 +52,10 @@ PRUNE_EVERY_NS = 100_000_000  # ns of simulation time between two looks for stor
 # a finite value beyond this would be written as inf.
 SHOWABLE = 1e30
 
-PARAMETERS = [
-    Param(
-        "output",
-        "save",
-        "spawn: a native viewer (needs a display); save: an .rrd file; connect: a running viewer "
-        "at url; serve: a web viewer on 127.0.0.1 (web_port)",
-        choices=("spawn", "save", "connect", "serve"),
-    ),
-    Param("rrd_path", "stewart_ros.rrd", "file for output save"),
-    Param(
-        "url", "rerun+http://127.0.0.1:9876/proxy", "viewer for output connect; for spawn, its port is the new viewer's"
-    ),
-    Param("web_port", 9090, "port of the web viewer for output serve (127.0.0.1)", minimum=0, maximum=65535),
-    Param("platform_file", "", "platform YAML (hinge points, limits); empty = the installed paper platform"),
-    Param(
-        "source",
-        "auto",
-        "viewer: the viewers' stream (viewer/ topics, at the publishers' viewer_stream_rate); "
-        "full: the 1 kHz topics (platform/pose, joint_states, leg_forces, ...: a played-back bag, another "
-        "simulator); auto: the stream when it has a publisher, else the 1 kHz topics",
-        choices=("auto", "viewer", "full"),
-    ),
-    Param(
-        "max_rate",
-        100.0,
-        "Hz of simulation time: states logged at most this often, the first of each 1/max_rate (0 < rate)",
-        minimum=0.0,
-    ),
-    # A rr.log per entity and state costs 0.1-0.5 ms of CPU (~1 s per simulated second at 100 Hz); a
-    # chunk of columns per entity costs about as much as three rows, whatever its length.
-    Param(
-        "batch", 1000, "states sent to Rerun together at most, as a chunk of columns per entity (1 <= batch)", minimum=0
-    ),
-    Param(
-        "flush_period",
-        0.0,
-        f"s of wall time a logged state waits at most before it is sent; 0 = by output: "
-        f"{FLUSH_AGE_S:g} (a live viewer), {SAVE_FLUSH_AGE_S:g} for save",
-        at_least=0.0,
-    ),
-    Param("application_id", "stewart_ros", "Rerun application id"),
-    # A visualiser lags behind a 1 kHz loop at times (a Rerun flush, a busy machine); depth 100 lost
-    # 10-30 ms stretches of demo runs.
-    Param(
-        "queue_depth",
-        1000,
-        "messages queued per subscribed topic (reliable); what a stall of the logging "
-        "can absorb before messages are missed",
-        at_least=1,
-    ),
-]
-
-LIVE_PARAMETERS = {"max_rate", "batch", "flush_period"}
-
-SUMMARY = (
-    "Logs the state (platform/pose, platform/twist, joint_states), the commands (leg_forces) and the "
-    "desired motion (platform/desired_pose, platform/desired_twist) to Rerun (3D view and plots), from the "
-    "viewers' stream of these (viewer/...) where there is one."
-)
+# The interface is written in stewart_ros.node_parameters.RERUN_VIZ, with no ROS.
+PARAMETERS = RERUN_VIZ.parameters
+LIVE_PARAMETERS = RERUN_VIZ.live
+SUMMARY = RERUN_VIZ.summary
 
 # What the node logs, by role, from each source: (message type, topic). The state's roles come from
 # one source together (placing a leg_forces command takes every joint state's effort); the desired
@@ -168,10 +109,10 @@ def take_all(subscription) -> list[tuple]:
 class RerunVizNode(Node):
     def __init__(self, **kwargs):
         super().__init__("rerun_viz", **kwargs)
-        p = self.params = declare_parameters(self, PARAMETERS, LIVE_PARAMETERS)
-        self.platform = load_platform_parameter(p["platform_file"])
-        self.interval_ns = round(1e9 / p["max_rate"])
-        self.recording = rr.RecordingStream(p["application_id"])
+        p = self.params = declare_parameters(self, RERUN_VIZ)
+        self.platform = load_platform_parameter(p.platform_file)
+        self.interval_ns = round(1e9 / p.max_rate)
+        self.recording = rr.RecordingStream(p.application_id)
         # Only the stamps' timeline: a live run and its bag converted with `bag to-rrd` look the same.
         rr.set_log_time_enabled(False, recording=self.recording)
         self._server = self._viewer = None
@@ -188,7 +129,7 @@ class RerunVizNode(Node):
         self.twists_logged: set[tuple[int, bool]] = set()  # (stamp, desired)
         # Commands and joint states come through queues of queue_depth each: one topic can lag the
         # other by that much, and a placer that kept fewer would lose the match for good.
-        self.commands = rerun_logging.CommandPlacer(self.platform.max_force, keep=max(200, p["queue_depth"]))
+        self.commands = rerun_logging.CommandPlacer(self.platform.max_force, keep=max(200, p.queue_depth))
         self.last_command_ns = None  # stamp the last logged command was placed at
         self.joints_seen = -1e9
         self.last_logged_ns = None
@@ -216,41 +157,40 @@ class RerunVizNode(Node):
         self._heard_since: dict[tuple[str, str], float] = {}  # (group, source) -> time.monotonic()
         self._sources_checked = -1e9  # time.monotonic() of the last look, once both groups are chosen
         self._matched: dict[str, int] = {}  # matched_publishers, counted at most every SOURCE_CHECK_S
-        sources = ("viewer", "full") if p["source"] == "auto" else (p["source"],)
+        sources = ("viewer", "full") if p.source == "auto" else (p.source,)
         for source in sources:
             for role in STATE_ROLES + DESIRED_ROLES:
                 self._subscribe(source, role)
-        watch_parameters(self, PARAMETERS, LIVE_PARAMETERS, self._apply_parameters)
+        watch_parameters(self, lambda: self.params, self._apply_parameters)
         # On the steady clock, not the node's: with use_sim_time a paused /clock would hold the rows.
         self.create_timer(POLL_PERIOD_S, self.poll, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
-            f"logging to Rerun ({p['output']}), from "
+            f"logging to Rerun ({p.output}), from "
             + {
                 "auto": "the viewers' stream (viewer/...) or else the 1 kHz topics",
                 "viewer": "the viewers' stream (viewer/...)",
                 "full": "the 1 kHz topics",
-            }[p["source"]]
+            }[p.source]
         )
 
     # -- where the recording goes -------------------------------------------------------------------
 
-    def _open_output(self, p: dict) -> None:
+    def _open_output(self, p: NodeParameters) -> None:
         blueprint = rerun_logging.default_blueprint(trail_window=rerun_logging.TRAIL_WINDOW_S)
-        if p["output"] == "save":
-            self.recording.save(p["rrd_path"], default_blueprint=blueprint)
-        elif p["output"] == "spawn":
+        if p.output == "save":
+            self.recording.save(p.rrd_path, default_blueprint=blueprint)
+        elif p.output == "spawn":
             self._spawn_viewer(blueprint)
-        elif p["output"] == "connect":
-            self.recording.connect_grpc(p["url"], default_blueprint=blueprint)
+        elif p.output == "connect":
+            self.recording.connect_grpc(p.url, default_blueprint=blueprint)
         else:  # serve: the rerun CLI binds the web viewer and its gRPC proxy to loopback only
             grpc_port = _free_port()
-            self._server = start_rerun_server(["--web-viewer-port", str(p["web_port"]), "--port", str(grpc_port)])
+            self._server = start_rerun_server(["--web-viewer-port", str(p.web_port), "--port", str(grpc_port)])
             if not _wait_for_port(grpc_port, 30.0):
                 raise ConfigError("parameter output serve: rerun --serve-web did not start")
             self.recording.connect_grpc(f"rerun+http://127.0.0.1:{grpc_port}/proxy", default_blueprint=blueprint)
             self.get_logger().info(
-                f"web viewer at http://127.0.0.1:{p['web_port']}/?url=rerun%2Bhttp%3A%2F%2F"
-                f"127.0.0.1%3A{grpc_port}%2Fproxy"
+                f"web viewer at http://127.0.0.1:{p.web_port}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{grpc_port}%2Fproxy"
             )
 
     def _spawn_viewer(self, blueprint) -> None:
@@ -258,7 +198,7 @@ class RerunVizNode(Node):
         PORT` would start it), or the one already listening there; ConfigError where none can open a
         window: no display, or a viewer that exits within SPAWN_SETTLE_S of listening."""
         instead = (
-            f"use output:=serve (a web viewer at http://127.0.0.1:{self.params['web_port']} for a browser) "
+            f"use output:=serve (a web viewer at http://127.0.0.1:{self.params.web_port} for a browser) "
             f"or output:=save (an .rrd file, rrd_path, to open with rerun later)"
         )
         if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
@@ -266,10 +206,10 @@ class RerunVizNode(Node):
                 f"parameter output spawn: no display for a viewer window (DISPLAY and WAYLAND_DISPLAY "
                 f"are not set); {instead}"
             )
-        url = urllib.parse.urlsplit(self.params["url"].replace("rerun+http", "http", 1))
+        url = urllib.parse.urlsplit(self.params.url.replace("rerun+http", "http", 1))
         if url.hostname not in ("127.0.0.1", "localhost") or url.port is None:
             raise ConfigError(
-                f"parameter url {self.params['url']!r}: output spawn starts a viewer on this machine, at "
+                f"parameter url {self.params.url!r}: output spawn starts a viewer on this machine, at "
                 f"url's port (rerun+http://127.0.0.1:PORT/proxy)"
             )
         port = url.port
@@ -308,7 +248,7 @@ class RerunVizNode(Node):
                     f"parameter output spawn: the Rerun viewer {executable} {how} (no usable display "
                     f"{os.environ.get('DISPLAY') or os.environ.get('WAYLAND_DISPLAY')}?); {instead}"
                 )
-        self.recording.connect_grpc(self.params["url"], default_blueprint=blueprint)
+        self.recording.connect_grpc(self.params.url, default_blueprint=blueprint)
 
     def _viewer_gone(self) -> bool:
         """The viewer this node spawned has exited (its window closed, or it could not open one)."""
@@ -322,7 +262,6 @@ class RerunVizNode(Node):
         (MessageError: or bytes that do not decode)."""
         message_type, topic = TOPICS[source][role]
         handler = getattr(self, f"_on_{role}" if (source, role) != ("viewer", "commands") else "_on_stamped_commands")
-        qos = QoSProfile(depth=self.params["queue_depth"], reliability=ReliabilityPolicy.RELIABLE)
 
         def receive(data: bytes, info) -> None:  # two arguments: as rclpy passes the message info
             self.counts["messages_received"] += 1
@@ -333,16 +272,23 @@ class RerunVizNode(Node):
                 self._warn(f"ignored {topic}", f"{topic} ignored: {error}")
                 self.counts["messages_ignored"] += 1
 
-        self.subscribed[(source, role)] = self.create_subscription(
-            message_type, topic, receive, qos, raw=True, callback_group=self._polled
+        self.subscribed[(source, role)] = contract_subscription(
+            self,
+            message_type,
+            topic,
+            receive,
+            f"source: {source}",
+            depth=self.params.queue_depth,
+            raw=True,
+            callback_group=self._polled,
         )
 
     def _choose_sources(self) -> None:
         """Auto: take each group of roles from the viewers' stream when one of its topics has a
         publisher, else from the 1 kHz topics when one of those has; drop the other's subscriptions.
         A source whose publishers are all gone is given up, and both are subscribed again."""
-        if self.params["source"] != "auto":
-            self.source = {"state": self.params["source"], "desired": self.params["source"]}
+        if self.params.source != "auto":
+            self.source = {"state": self.params.source, "desired": self.params.source}
             return
         now = time.monotonic()
         if None not in self.source.values() and now - self._sources_checked < SOURCE_CHECK_S:
@@ -427,25 +373,25 @@ class RerunVizNode(Node):
         self._warn(
             f"missed {topic}",
             f"{topic}: {sequence - last - 1} messages missed (queue_depth "
-            f"{self.params['queue_depth']} overflowed: logging fell behind)",
+            f"{self.params.queue_depth} overflowed: logging fell behind)",
         )
 
     # -- what is logged, and when ---------------------------------------------------------------------
 
-    def _apply_parameters(self, changes: dict) -> None:
-        self.params.update(changes)
-        self.interval_ns = round(1e9 / self.params["max_rate"])
+    def _apply_parameters(self, new: NodeParameters, changed: frozenset[str]) -> None:
+        self.params = new
+        self.interval_ns = round(1e9 / new.max_rate)
 
     def _flush_age(self) -> float:
-        if self.params["flush_period"] > 0:
-            return self.params["flush_period"]
-        return SAVE_FLUSH_AGE_S if self.params["output"] == "save" else FLUSH_AGE_S
+        if self.params.flush_period > 0:
+            return self.params.flush_period
+        return SAVE_FLUSH_AGE_S if self.params.output == "save" else FLUSH_AGE_S
 
     def _flush_when_due(self) -> None:
         """Send the batch once it holds `batch` states or its oldest row has waited flush_period."""
         held_since = self.batch.held_since
         if held_since is not None and (
-            len(self.batch) >= self.params["batch"] or time.monotonic() - held_since >= self._flush_age()
+            len(self.batch) >= self.params.batch or time.monotonic() - held_since >= self._flush_age()
         ):
             self.batch.flush()
 
@@ -588,7 +534,7 @@ class RerunVizNode(Node):
         self._log_error(stamp)
         self._log_twists(stamp)
         self._prune(stamp)
-        if len(self.batch) >= self.params["batch"]:
+        if len(self.batch) >= self.params.batch:
             self.batch.flush()
 
     def _log_error(self, stamp: int) -> None:
@@ -618,11 +564,11 @@ class RerunVizNode(Node):
         last = "none" if self.last_logged_ns is None else f"{self.last_logged_ns * 1e-9:.9f}"
         values = dict(
             self.counts,
-            output=self.params["output"],
+            output=self.params.output,
             last_logged_stamp=last,
             source_state=self.source["state"] or "none",
             source_desired=self.source["desired"] or "none",
-            max_rate=f"{self.params['max_rate']:g}",
+            max_rate=f"{self.params.max_rate:g}",
         )
         if full_period or not self._matched:
             self._matched = matched_publishers(self)
@@ -667,7 +613,7 @@ def _showable(what: str, *values) -> None:
 
 
 def main(args=None) -> int:
-    return run(RerunVizNode, "rerun_viz", SUMMARY, PARAMETERS, args, live=LIVE_PARAMETERS)
+    return run(RerunVizNode, RERUN_VIZ.name, SUMMARY, PARAMETERS, args)
 
 
 if __name__ == "__main__":

@@ -17,12 +17,7 @@ from std_srvs.srv import Trigger
 
 from stewart_ros.model.integrators import PlatformState
 from stewart_ros.model.layout import SAMPLE
-from stewart_ros.node_parameters import (
-    CONTROLLER_LIVE_PARAMETERS,
-    SIMULATOR_LIVE_PARAMETERS,
-    SIMULATOR_PARAMETERS,
-    plant_config,
-)
+from stewart_ros.node_parameters import CONTROLLER_PARAMETERS, SIMULATOR, NodeParameters, plant_config
 from stewart_ros.ros import conversions
 from stewart_ros.ros.diagnostics import Diagnostics, StepTimes, matched_publishers
 from stewart_ros.ros.inverse_dynamics_node import node_logger
@@ -37,19 +32,17 @@ from stewart_ros.ros.parameters import (
     with_payload,
 )
 from stewart_ros.ros.state_output import StateOutput
-from stewart_ros.ros.topics import BEST_EFFORT_COMMAND_QOS, COMMAND_QOS
+from stewart_ros.ros.topics import contract_subscription
 from stewart_ros.ros.viewer_topics import Snapshot, ViewerTopics
 from stewart_ros.sim.closed_loop import ClosedLoop
 from stewart_ros.sim.driver import Driver, Pacing
 from stewart_ros.sim.simulation import Simulation, SimulationConfig
 
-PARAMETERS = SIMULATOR_PARAMETERS  # written in stewart_ros.node_parameters, with no ROS (the sweeps read it)
-LIVE_PARAMETERS = SIMULATOR_LIVE_PARAMETERS
-
-SUMMARY = (
-    "Simulates the Stewart platform: subscribes leg_forces (or runs the computed-torque controller itself), "
-    "publishes joint_states, platform/odom, platform/pose, platform/twist and /clock."
-)
+# The interface is written in stewart_ros.node_parameters.SIMULATOR, with no ROS (the sweeps read it).
+PARAMETERS = SIMULATOR.parameters
+LIVE_PARAMETERS = SIMULATOR.live
+SUMMARY = SIMULATOR.summary
+_CONTROLLER_NAMES = frozenset(p.name for p in CONTROLLER_PARAMETERS)
 
 
 class SimulatorNode(Node):
@@ -58,15 +51,15 @@ class SimulatorNode(Node):
 
     def __init__(self, start: bool = True, **kwargs):
         super().__init__("simulator", **kwargs)
-        p = self.params = declare_parameters(self, PARAMETERS, LIVE_PARAMETERS)
-        self.file_platform = load_platform_parameter(p["platform_file"])
-        self.platform = with_payload(self.file_platform, p["payload"])
-        position = p["initial_position"] if p["initial_position"].size else self.platform.home_position
+        p = self.params = declare_parameters(self, SIMULATOR)
+        self.file_platform = load_platform_parameter(p.platform_file)
+        self.platform = with_payload(self.file_platform, p.payload)
+        position = np.array(p.initial_position) if p.initial_position else self.platform.home_position
         try:
-            rotation = conversions.quaternion_xyzw_to_matrix(p["initial_orientation"], "initial_orientation")
+            rotation = conversions.quaternion_xyzw_to_matrix(p.initial_orientation, "initial_orientation")
         except conversions.MessageError as error:
             raise ConfigError(f"parameter {error}") from None
-        self.in_process = p["controller"] == "computed_torque"
+        self.in_process = p.controller == "computed_torque"
         log = node_logger(self)
         try:
             config = self._simulation_config(p)
@@ -76,7 +69,7 @@ class SimulatorNode(Node):
             self.simulation = Simulation(self.platform, config, PlatformState.at_rest(position, rotation), log=log)
         except ValueError as error:
             raise ConfigError(f"parameter initial_position/initial_orientation: {error}") from None
-        control_ns = round(p["control_period"] * 1e9)
+        control_ns = round(p.control_period * 1e9)
         self._recent = {"rejected": 0, "clamped": 0}
         self._rtf_window = (time.monotonic(), 0)
         self.measured_rtf = 0.0
@@ -88,12 +81,12 @@ class SimulatorNode(Node):
             self.loop = ClosedLoop(self.simulation, self.controller, control_ns)
         self.driver = Driver(
             self.simulation,
-            realtime=p["mode"] == "realtime",
+            realtime=p.mode == "realtime",
             control_ns=control_ns,
-            physics_step_ns=round(p["physics_step"] * 1e9),
+            physics_step_ns=round(p.physics_step * 1e9),
             loop=self.loop,
-            resend_period=p["lockstep_resend_period"],
-            wait_for_motion=p["wait_for_trajectory"],
+            resend_period=p.lockstep_resend_period,
+            wait_for_motion=p.wait_for_trajectory,
             pacing=self._pacing(p),
             timer=self.step_times,
         )
@@ -101,22 +94,22 @@ class SimulatorNode(Node):
 
         self.output = StateOutput(
             self,
-            p["base_frame"],
-            p["platform_frame"],
-            p["viewer_stream_rate"],
-            p["publish_clock"],
+            p.base_frame,
+            p.platform_frame,
+            p.viewer_stream_rate,
+            p.publish_clock,
             controller_outputs=self.in_process,
         )
         self.viewer_topics = ViewerTopics(
             self,
             self.platform,
-            p["base_frame"],
-            p["platform_frame"],
-            p["viewer_rate"],
+            p.base_frame,
+            p.platform_frame,
+            p.viewer_rate,
             self._snapshot,
             self._desired_pose if self.in_process else None,
         )
-        watch_parameters(self, PARAMETERS, LIVE_PARAMETERS, self._apply_parameters)
+        watch_parameters(self, lambda: self.params, self._apply_parameters)
         if start:
             self.start()
 
@@ -125,50 +118,55 @@ class SimulatorNode(Node):
         p = self.params
         if self.in_process:
             self.motion_input = MotionInput(
-                self, self.controller, self.lock, lambda: self.simulation.time_ns, lambda: None, p["base_frame"]
+                self, self.controller, self.lock, lambda: self.simulation.time_ns, lambda: None, p.base_frame
             )
         else:
             # Serialized (raw) delivery, decoded by hand: a flood of commands then costs the physics
-            # little. Realtime needs the newest command; lockstep every one (each advances the simulation).
-            command_qos = BEST_EFFORT_COMMAND_QOS if self.driver.newest_command_only else COMMAND_QOS
-            self.create_subscription(Float64MultiArray, "leg_forces", self.on_leg_forces, command_qos, raw=True)
-        # Default QoS (reliable, depth 10): what `ros2 topic pub` and a user's node offer.
-        self.create_subscription(WrenchStamped, "platform/wrench", self.on_wrench, 10)
+            # little. Realtime takes the newest command, lockstep every one (the contract's two cases).
+            case = "mode: realtime" if self.driver.newest_command_only else "mode: lockstep"
+            contract_subscription(self, Float64MultiArray, "leg_forces", self.on_leg_forces, case, raw=True)
+        contract_subscription(self, WrenchStamped, "platform/wrench", self.on_wrench)
         self.create_service(Trigger, "~/reset", self.on_reset)
         self.diagnostics = Diagnostics(self, "state", self.diagnostic_status)
         self.driver.start(self)
         self.get_logger().info(
-            f"{p['mode']} simulation, {p['integrator']} at {p['physics_step'] * 1e3:g} ms, "
+            f"{p.mode} simulation, {p.integrator} at {p.physics_step * 1e3:g} ms, "
             f"{'computed-torque controller in process' if self.in_process else 'external controller'}, "
-            f"platform {p['platform_file'] or 'paper_platform.yaml'}, {describe_payload(self.platform)}"
+            f"platform {p.platform_file or 'paper_platform.yaml'}, {describe_payload(self.platform)}"
         )
 
-    def _simulation_config(self, p: dict) -> SimulationConfig:
+    @staticmethod
+    def _simulation_config(p: NodeParameters) -> SimulationConfig:
         return SimulationConfig(
-            physics_step=p["physics_step"],
-            integrator=p["integrator"],
-            command_timeout=p["command_timeout"],
-            timeout_policy=p["timeout_policy"],
-            commands_expire=p["mode"] == "realtime",
-            force_limit_policy=p["force_limit_policy"],
-            hold_until_first_command=p["hold_until_first_command"],
-            wrench_timeout=p["wrench_timeout"],
+            physics_step=p.physics_step,
+            integrator=p.integrator,
+            command_timeout=p.command_timeout,
+            timeout_policy=p.timeout_policy,
+            commands_expire=p.mode == "realtime",
+            force_limit_policy=p.force_limit_policy,
+            hold_until_first_command=p.hold_until_first_command,
+            wrench_timeout=p.wrench_timeout,
             **plant_config(p),
         )
 
     @staticmethod
-    def _pacing(p: dict) -> Pacing:
-        return Pacing(real_time_factor=p["real_time_factor"], publish_rate=p["publish_rate"])
+    def _pacing(p: NodeParameters) -> Pacing:
+        return Pacing(real_time_factor=p.real_time_factor, publish_rate=p.publish_rate)
 
-    def _apply_parameters(self, changes: dict) -> None:
-        platform = with_payload(self.file_platform, changes["payload"]) if "payload" in changes else None
+    def _apply_parameters(self, new: NodeParameters, changed: frozenset[str]) -> None:
+        """A live change: what it makes is made first (ConfigError or ValueError change nothing), then
+        swapped in whole under the lock."""
+        platform = with_payload(self.file_platform, new.payload) if "payload" in changed else None
+        try:
+            config, pacing = self._simulation_config(new), self._pacing(new)
+        except ValueError as error:
+            raise ConfigError(f"parameters {', '.join(sorted(changed))}: {error}") from None
         with self.lock:
-            controller_changes = {k: v for k, v in changes.items() if k in CONTROLLER_LIVE_PARAMETERS}
-            if self.in_process and controller_changes:
-                apply_controller_parameters(self.controller, self.params, controller_changes, measuring=True)
-            self.params.update(changes)
-            self.simulation.config = self._simulation_config(self.params)
-            self.driver.pacing = self._pacing(self.params)
+            if self.in_process and changed & _CONTROLLER_NAMES:
+                apply_controller_parameters(self.controller, new, changed, measuring=True)
+            self.params = new
+            self.simulation.config = config
+            self.driver.pacing = pacing
             if platform is not None:
                 self.platform = platform
                 self.simulation.set_platform(platform)
@@ -202,16 +200,14 @@ class SimulatorNode(Node):
     def on_wrench(self, message: WrenchStamped) -> None:
         """An external wrench at the platform frame's origin, in the frame its header names (the base
         frame, or empty for it; or the platform frame), from the next step on."""
-        frames = {"": "base", self.params["base_frame"]: "base", self.params["platform_frame"]: "platform"}
+        p = self.params
+        frames = {"": "base", p.base_frame: "base", p.platform_frame: "platform"}
         f, n = message.wrench.force, message.wrench.torque
         frame_id = message.header.frame_id
         with self.lock:
             try:
                 if frame_id not in frames:
-                    reason = (
-                        f"frame_id {frame_id!r}: expected {self.params['base_frame']!r} or "
-                        f"{self.params['platform_frame']!r}"
-                    )
+                    reason = f"frame_id {frame_id!r}: expected {p.base_frame!r} or {p.platform_frame!r}"
                     self.simulation.reject_wrench(reason)
                     raise ValueError(reason)
                 self.simulation.set_wrench([f.x, f.y, f.z, n.x, n.y, n.z], frames[frame_id])
@@ -299,7 +295,7 @@ class SimulatorNode(Node):
                 self._recent = {"rejected": 0, "clamped": 0}
                 self._step_report = self.step_times.report()
             level, message, values = simulation.status(
-                self.params["max_jacobian_condition"], recent["rejected"], recent["clamped"]
+                self.params.max_jacobian_condition, recent["rejected"], recent["clamped"]
             )
             if self.in_process:
                 values.update(
@@ -309,8 +305,8 @@ class SimulatorNode(Node):
                     orientation_error_deg=f"{self.controller.errors[1]:.6f}",
                 )
         values = dict(
-            mode=self.params["mode"],
-            controller=self.params["controller"],
+            mode=self.params.mode,
+            controller=self.params.controller,
             real_time_factor=f"{self.measured_rtf:.4f}",
             **values,
             **self._step_report,
@@ -342,16 +338,7 @@ def warm_up() -> float:
 
 
 def main(args=None) -> int:
-    return run(
-        SimulatorNode,
-        "simulator",
-        SUMMARY,
-        PARAMETERS,
-        args,
-        warm_up=warm_up,
-        executor=executor_for,
-        live=LIVE_PARAMETERS,
-    )
+    return run(SimulatorNode, SIMULATOR.name, SUMMARY, PARAMETERS, args, warm_up=warm_up, executor=executor_for)
 
 
 if __name__ == "__main__":

@@ -1,7 +1,9 @@
-"""The publishers of the contract's topics (stewart_ros.contract), and the QoS profiles of the
-nodes' subscriptions: what each one takes and why."""
+"""The publishers and subscriptions of the contract's topics (stewart_ros.contract), with the QoS it
+gives them."""
 
 from __future__ import annotations
+
+import dataclasses
 
 from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.node import Node
@@ -26,21 +28,16 @@ def publisher_qos(topic: str) -> QoSProfile:
     return qos_profile(contract.topic(topic).qos)
 
 
-# What the state and command publishers offer (stewart_ros.contract.STREAM), for subscribers that
-# take every message.
+# Profiles of the contract's QoS, for code that subscribes outside the nodes (the demo, the tests,
+# the benchmarks): what the state and command publishers offer (stewart_ros.contract.STREAM), for
+# subscribers that take every message, and those of the nodes' subscriptions (contract.SUBSCRIPTIONS).
 STATE_QOS = qos_profile(contract.STREAM)
 COMMAND_QOS = qos_profile(contract.STREAM)
 TRAJECTORY_QOS = qos_profile(contract.LATCHED)
 CLOCK_QOS = qos_profile(contract.CLOCK)
-# A controller answering each state: every state counts, but only the newest is worth answering.
-RELIABLE_NEWEST_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
-# Subscriptions to a stream of which only the newest sample matters (leg_forces in realtime, the state
-# for a timer-driven controller). Reliable in-order delivery would hold every later sample back behind
-# one lost packet until the writer's next heartbeat (100-300 ms with Fast DDS): longer than
-# command_timeout. Best effort takes what arrives; the next sample replaces a lost one a period later.
-# A best-effort reader matches the (reliable) publishers, so recorders still get everything.
-BEST_EFFORT_COMMAND_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
-BEST_EFFORT_NEWEST_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+RELIABLE_NEWEST_QOS = qos_profile(contract.RELIABLE_NEWEST)
+BEST_EFFORT_COMMAND_QOS = qos_profile(contract.BEST_EFFORT_COMMANDS)
+BEST_EFFORT_NEWEST_QOS = qos_profile(contract.BEST_EFFORT_NEWEST)
 
 
 def type_name(message_type) -> str:
@@ -55,6 +52,21 @@ def contract_publisher(node: Node, message_type, topic: str, **kwargs):
     if type_name(message_type) != entry.type:
         raise TypeError(f"{topic}: the contract says {entry.type}, the code publishes {type_name(message_type)}")
     return node.create_publisher(message_type, topic, qos_profile(entry.qos), **kwargs)
+
+
+def contract_subscription(
+    node: Node, message_type, topic: str, callback, case: str = "", depth: int | None = None, **kwargs
+):
+    """A subscription of the contract (stewart_ros.contract.SUBSCRIPTIONS: ``case`` names which of a
+    topic's), with its QoS; ``depth`` for one whose depth is a parameter (its depth_parameter). The
+    type is checked against the contract's."""
+    entry = contract.subscription(topic, case)
+    if type_name(message_type) != entry.type:
+        raise TypeError(f"{topic}: the contract says {entry.type}, the code subscribes {type_name(message_type)}")
+    if depth is not None and not entry.depth_parameter:
+        raise ValueError(f"{topic} ({case!r}): its depth is the contract's, not a parameter")
+    qos = entry.qos if depth is None else dataclasses.replace(entry.qos, depth=depth)
+    return node.create_subscription(message_type, topic, callback, qos_profile(qos), **kwargs)
 
 
 class ListenedPublisher:

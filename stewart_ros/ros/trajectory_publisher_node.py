@@ -13,30 +13,18 @@ from rclpy.node import Node
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from stewart_ros import csv_io
-from stewart_ros.model.trajectories import BUILT_IN, SampledTrajectory, built_in_motion, sample_motion
+from stewart_ros.model.trajectories import SampledTrajectory, built_in_motion, sample_motion
+from stewart_ros.node_parameters import TRAJECTORY_PUBLISHER
 from stewart_ros.ros import conversions
 from stewart_ros.ros.node_main import NodeExit, run
-from stewart_ros.ros.parameters import ConfigError, Param, declare_parameters, load_platform_parameter
+from stewart_ros.ros.parameters import ConfigError, declare_parameters, load_platform_parameter
 from stewart_ros.ros.topics import contract_publisher
 
-PARAMETERS = [
-    Param("trajectory", "section4", "which motion", choices=(*BUILT_IN, "file")),
-    Param("file", "", "for trajectory file: a CSV (the stewart-ros CSV contract) or YAML list of points"),
-    Param("platform_file", "", "platform YAML (its home pose starts the analytic motions); empty = the paper's"),
-    Param("sample_period", 0.001, "s between trajectory points of the analytic motions", minimum=0.0),
-    Param("duration", 1.0, "s, for quintic", minimum=0.0),
-    Param("target_position", [], "m, end of the quintic move; empty = home", length=3),
-    Param("target_orientation", [0.0, 0.0, 0.0, 1.0], "quaternion x, y, z, w at the end of the quintic move", length=4),
-    Param("stamp_zero", True, "zero header stamp (start on receipt); false: stamp = now + start_delay"),
-    Param("start_delay", 0.0, "s after now when stamp_zero is false", at_least=0.0),
-    Param("base_frame", "base", "frame id"),
-    Param("exit_after_publish", False, "exit once a subscriber has had the trajectory for 2 s"),
-]
-
-# Nothing changes at run time: the trajectory is published once, at start-up.
-LIVE_PARAMETERS: set[str] = set()
-
-SUMMARY = "Publishes one desired platform motion on platform/trajectory (transient local)."
+# The interface is written in stewart_ros.node_parameters.TRAJECTORY_PUBLISHER, with no ROS: nothing
+# changes at run time, the trajectory is published once, at start-up.
+PARAMETERS = TRAJECTORY_PUBLISHER.parameters
+LIVE_PARAMETERS = TRAJECTORY_PUBLISHER.live
+SUMMARY = TRAJECTORY_PUBLISHER.summary
 
 
 def load_trajectory_file(path: str):
@@ -85,22 +73,22 @@ def load_trajectory_file(path: str):
 class TrajectoryPublisherNode(Node):
     def __init__(self, **kwargs):
         super().__init__("trajectory_publisher", **kwargs)
-        p = self.params = declare_parameters(self, PARAMETERS, LIVE_PARAMETERS)
-        platform = load_platform_parameter(p["platform_file"])
+        p = self.params = declare_parameters(self, TRAJECTORY_PUBLISHER)
+        platform = load_platform_parameter(p.platform_file)
         home = platform.home_position
-        kind = p["trajectory"]
+        kind = p.trajectory
         if kind == "file":
-            times, sample = load_trajectory_file(p["file"])
+            times, sample = load_trajectory_file(p.file)
         else:
             rotation = None
             if kind == "quintic":
                 try:
-                    rotation = conversions.quaternion_xyzw_to_matrix(p["target_orientation"], "target_orientation")
+                    rotation = conversions.quaternion_xyzw_to_matrix(p.target_orientation, "target_orientation")
                 except conversions.MessageError as error:
                     raise ConfigError(f"parameter {error}") from None
-            target = p["target_position"] if p["target_position"].size else home
-            trajectory, duration = built_in_motion(kind, home, p["duration"], target, rotation)
-            times, sample = sample_motion(trajectory, duration, p["sample_period"])
+            target = np.array(p.target_position) if p.target_position else home
+            trajectory, duration = built_in_motion(kind, home, p.duration, target, rotation)
+            times, sample = sample_motion(trajectory, duration, p.sample_period)
         self.kind, self.times_ns, self.sample = kind, np.round((times - times[0]) * 1e9).astype(np.int64), sample
         self.publisher = contract_publisher(self, MultiDOFJointTrajectory, "platform/trajectory")
         self._seen_subscriber_at = None
@@ -108,7 +96,7 @@ class TrajectoryPublisherNode(Node):
         # Stamped with "now" on simulation time, the trajectory waits for the first /clock: before it the
         # node's clock reads 0, and a motion stamped then starts in the simulation's past (a controller
         # would jump to where it should be by now).
-        if not p["stamp_zero"] and self.get_parameter("use_sim_time").value and not self.get_clock().now().nanoseconds:
+        if not p.stamp_zero and self.get_parameter("use_sim_time").value and not self.get_clock().now().nanoseconds:
             self.get_logger().info("waiting for /clock (use_sim_time) to stamp the trajectory")
             self._waiting_for_clock = self.create_timer(
                 0.01, self._publish_once_clocked, clock=Clock(clock_type=ClockType.STEADY_TIME)
@@ -123,15 +111,14 @@ class TrajectoryPublisherNode(Node):
 
     def _publish(self) -> None:
         p = self.params
-        stamp_ns = 0 if p["stamp_zero"] else self.get_clock().now().nanoseconds + round(p["start_delay"] * 1e9)
-        self.message = conversions.trajectory_message(self.times_ns, self.sample, stamp_ns, p["base_frame"])
+        stamp_ns = 0 if p.stamp_zero else self.get_clock().now().nanoseconds + round(p.start_delay * 1e9)
+        self.message = conversions.trajectory_message(self.times_ns, self.sample, stamp_ns, p.base_frame)
         self.publisher.publish(self.message)
         self.get_logger().info(
             f"published {self.kind} trajectory: {len(self.times_ns)} points over "
-            f"{self.times_ns[-1] * 1e-9:.3f} s"
-            + ("" if p["stamp_zero"] else f", starting at t = {stamp_ns * 1e-9:.3f} s")
+            f"{self.times_ns[-1] * 1e-9:.3f} s" + ("" if p.stamp_zero else f", starting at t = {stamp_ns * 1e-9:.3f} s")
         )
-        if p["exit_after_publish"]:
+        if p.exit_after_publish:
             self.create_timer(0.1, self._maybe_exit)
 
     def _maybe_exit(self) -> None:
@@ -144,7 +131,7 @@ class TrajectoryPublisherNode(Node):
 
 
 def main(args=None) -> int:
-    return run(TrajectoryPublisherNode, "trajectory_publisher", SUMMARY, PARAMETERS, args, live=LIVE_PARAMETERS)
+    return run(TrajectoryPublisherNode, TRAJECTORY_PUBLISHER.name, SUMMARY, PARAMETERS, args)
 
 
 if __name__ == "__main__":

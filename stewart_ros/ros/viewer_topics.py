@@ -33,7 +33,7 @@ from stewart_ros.model.layout import STATE, fields
 from stewart_ros.model.platform import Platform
 from stewart_ros.ros import conversions
 from stewart_ros.ros.markers import platform_markers
-from stewart_ros.ros.topics import BEST_EFFORT_NEWEST_QOS, ListenedPublisher, contract_publisher
+from stewart_ros.ros.topics import ListenedPublisher, contract_publisher, contract_subscription
 
 
 class Snapshot(NamedTuple):
@@ -111,8 +111,8 @@ class ViewerTopics:
 
     def _follow_desired_pose(self, wanted: bool) -> None:
         if wanted and self._desired_subscription is None:
-            self._desired_subscription = self.node.create_subscription(
-                PoseStamped, "platform/desired_pose", self._on_desired_pose, BEST_EFFORT_NEWEST_QOS, raw=True
+            self._desired_subscription = contract_subscription(
+                self.node, PoseStamped, "platform/desired_pose", self._on_desired_pose, "controller: external", raw=True
             )
         elif not wanted and self._desired_subscription is not None:
             self.node.destroy_subscription(self._desired_subscription)
