@@ -1,5 +1,5 @@
 # Defaults of the rerun_viz node (ros2 run stewart_ros rerun_viz --ros-args --params-file config/rerun_viz.yaml).
-# Meaning, units and choices: msg_docs/README.md, or --help. Written by python -m stewart_ros.ros.parameter_files.
+# Meaning, units and choices: msg_docs/README.md, or --help. Written by python -m stewart_ros.contract_docs --write.
 /**/rerun_viz:
   ros__parameters:
     output: "save"  # spawn: a native viewer (needs a display); save: an .rrd file; connect: a running viewer at url; serve: a web viewer on 127.0.0.1 (web_port)

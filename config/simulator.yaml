@@ -1,5 +1,5 @@
 # Defaults of the simulator node (ros2 run stewart_ros simulator --ros-args --params-file config/simulator.yaml).
-# Meaning, units and choices: msg_docs/README.md, or --help. Written by python -m stewart_ros.ros.parameter_files.
+# Meaning, units and choices: msg_docs/README.md, or --help. Written by python -m stewart_ros.contract_docs --write.
 /**/simulator:
   ros__parameters:
     platform_file: ""  # platform YAML file; empty = the installed config/paper_platform.yaml

@@ -1,5 +1,5 @@
 # Defaults of the trajectory_publisher node (ros2 run stewart_ros trajectory_publisher --ros-args --params-file config/trajectory_publisher.yaml).
-# Meaning, units and choices: msg_docs/README.md, or --help. Written by python -m stewart_ros.ros.parameter_files.
+# Meaning, units and choices: msg_docs/README.md, or --help. Written by python -m stewart_ros.contract_docs --write.
 /**/trajectory_publisher:
   ros__parameters:
     trajectory: "section4"  # which motion

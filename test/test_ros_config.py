@@ -8,8 +8,8 @@ import rclpy
 import yaml
 from rclpy.node import Node
 
+from stewart_ros.contract_docs import COMMAND, parameter_file
 from stewart_ros.ros import inverse_dynamics_node, rerun_viz_node, simulator_node, trajectory_publisher_node
-from stewart_ros.ros.parameter_files import parameter_file
 
 NODES = [
     ("simulator", simulator_node),
@@ -26,7 +26,7 @@ def test_config_file_matches_the_parameter_table(repo_root, name, module):
     assert list(document) == [f"/**/{name}"]
     parameters = document[f"/**/{name}"]["ros__parameters"]
     assert parameters == {p.name: p.default for p in module.PARAMETERS}
-    assert text == parameter_file(name), f"config/{name}.yaml is stale: python -m stewart_ros.ros.parameter_files"
+    assert text == parameter_file(name), f"config/{name}.yaml is stale: {COMMAND}"
 
 
 @pytest.mark.parametrize("name, module", NODES)
