@@ -5,9 +5,9 @@ its QoS and when they make it (SUBSCRIPTIONS).
 These tables are the one place the topics are written. The nodes' publishers and subscriptions take
 their QoS from them (stewart_ros.ros.topics.contract_publisher and contract_subscription look the
 topic up and check the message type), the bag recorder records its ``recorded`` topics when none is
-named and assumes its QoS for them, msg_docs/README.md's QoS tables are written from them
-(``python -m stewart_ros.contract_docs --write``), and the tests check msg_docs' topic table and the
-QoS the running nodes offer against them (test/test_contract.py). A node's parameters are in
+named and assumes its QoS for them, msg_docs/README.md's topic and QoS tables are written from them
+(``python -m stewart_ros.contract_docs --write``), and the tests check those tables and the QoS the
+running nodes offer against them (test/test_contract.py). A node's parameters are in
 stewart_ros.node_parameters, whose NodeInterface gathers both.
 No ROS import: the bag tools read it without rclpy.
 """
@@ -52,49 +52,337 @@ class Topic:
     # Recorded by `stewart-ros bag record` when no topic is named: not platform/odom (pose and twist
     # of the same instant again) nor what viewers draw (made again from the state by `bag play`).
     recorded: bool
+    # msg_docs' topic table: what a message carries (units, frames, stamps), who publishes it where that
+    # says more than ``publishers`` (a user's node, a mode), and who takes it.
+    content: str = ""
+    publisher_doc: str = ""
+    subscribers_doc: str = ""
 
 
 SIMULATOR, CONTROLLER, TRAJECTORY, VIEWER = "simulator", "inverse_dynamics", "trajectory_publisher", "rerun_viz"
 
 TOPICS = (
     # The simulator publishes the commands and the desired motion with `controller: computed_torque`.
-    Topic("leg_forces", "std_msgs/msg/Float64MultiArray", STREAM, (CONTROLLER, SIMULATOR), True),
-    Topic("joint_states", "sensor_msgs/msg/JointState", STREAM, (SIMULATOR,), True),
-    Topic("platform/odom", "nav_msgs/msg/Odometry", STREAM, (SIMULATOR,), False),
-    Topic("platform/pose", "geometry_msgs/msg/PoseStamped", STREAM, (SIMULATOR,), True),
-    Topic("platform/twist", "geometry_msgs/msg/TwistStamped", STREAM, (SIMULATOR,), True),
+    Topic(
+        "leg_forces",
+        "std_msgs/msg/Float64MultiArray",
+        STREAM,
+        (CONTROLLER, SIMULATOR),
+        True,
+        content=(
+            "6 leg forces, N, leg order, + = extension (ros2_control forward_command_controller convention). "
+            "`layout` empty or one dim of size 6, offset 0."
+        ),
+        publisher_doc=(
+            "`inverse_dynamics`, your controller (or the `simulator` with `controller: computed_torque`: what it "
+            "applies)"
+        ),
+        subscribers_doc="`simulator`, `rerun_viz` (`source: full`; it takes `viewer/` by default)",
+    ),
+    Topic(
+        "joint_states",
+        "sensor_msgs/msg/JointState",
+        STREAM,
+        (SIMULATOR,),
+        True,
+        content=(
+            "names `leg_1`..`leg_6`; position = leg length (m), velocity = leg rate (m/s), effort = force "
+            "applied in the last step (N), after clamping and the timeout policy (joint_state_broadcaster "
+            "convention); with an actuator model (`actuator_*`), the force the actuator exerts at the stamp, "
+            "while `leg_forces` stays what was commanded. Joint friction is not in it. Stamp = simulation time."
+        ),
+        subscribers_doc="your controller, `rerun_viz` (`source: full`; it takes `viewer/` by default)",
+    ),
+    Topic(
+        "platform/odom",
+        "nav_msgs/msg/Odometry",
+        STREAM,
+        (SIMULATOR,),
+        False,
+        content=(
+            "the state in one message: pose of `platform` (`child_frame_id`, the `platform_frame` parameter) in "
+            "`base` (`header.frame_id`), and, as REP 105 has it, the twist in `platform`: velocity of its origin "
+            "and angular velocity, both expressed in the platform frame. Covariances zero (the state is exact). "
+            "Stamp = simulation time."
+        ),
+        subscribers_doc="`inverse_dynamics` (feedback, `state_topic: odom`), your controller",
+    ),
+    Topic(
+        "platform/pose",
+        "geometry_msgs/msg/PoseStamped",
+        STREAM,
+        (SIMULATOR,),
+        True,
+        content="pose of `platform` in `base` (m, unit quaternion), stamp = simulation time",
+        subscribers_doc=(
+            "`inverse_dynamics` (`state_topic: pose_twist`), `rerun_viz` (`source: full`; it takes `viewer/` by "
+            "default)"
+        ),
+    ),
+    Topic(
+        "platform/twist",
+        "geometry_msgs/msg/TwistStamped",
+        STREAM,
+        (SIMULATOR,),
+        True,
+        content=(
+            "velocity of the platform origin (m/s) and angular velocity (rad/s), both in `base`. Same stamp as "
+            "the pose it belongs to."
+        ),
+        subscribers_doc=(
+            "`inverse_dynamics` (`state_topic: pose_twist`), `rerun_viz` (`source: full`; it takes `viewer/` by "
+            "default)"
+        ),
+    ),
     # With a sensor model (the simulator's sensor_* parameters) the state topics above carry what is
     # measured, and these the true state, for evaluation.
-    Topic("ground_truth/joint_states", "sensor_msgs/msg/JointState", STREAM, (SIMULATOR,), True),
-    Topic("ground_truth/platform/odom", "nav_msgs/msg/Odometry", STREAM, (SIMULATOR,), False),
-    Topic("ground_truth/platform/pose", "geometry_msgs/msg/PoseStamped", STREAM, (SIMULATOR,), True),
-    Topic("ground_truth/platform/twist", "geometry_msgs/msg/TwistStamped", STREAM, (SIMULATOR,), True),
-    Topic("platform/trajectory", "trajectory_msgs/msg/MultiDOFJointTrajectory", LATCHED, (TRAJECTORY,), True),
-    Topic("platform/pose_setpoint", "geometry_msgs/msg/PoseStamped", STREAM, (), True),
+    Topic(
+        "ground_truth/joint_states",
+        "sensor_msgs/msg/JointState",
+        STREAM,
+        (SIMULATOR,),
+        True,
+        content=(
+            "as `joint_states`, the true leg lengths and rates, while the simulator has a sensor model "
+            "(`sensor_*` parameters): the state topics then carry what the sensors measure. Without one the "
+            "ground-truth topics are not published (the state topics are the truth)."
+        ),
+        subscribers_doc="your evaluation, a bag",
+    ),
+    Topic(
+        "ground_truth/platform/odom",
+        "nav_msgs/msg/Odometry",
+        STREAM,
+        (SIMULATOR,),
+        False,
+        content="as `platform/odom`, the true state (see `ground_truth/joint_states`)",
+        subscribers_doc="your evaluation",
+    ),
+    Topic(
+        "ground_truth/platform/pose",
+        "geometry_msgs/msg/PoseStamped",
+        STREAM,
+        (SIMULATOR,),
+        True,
+        content="as `platform/pose`, the true pose (see `ground_truth/joint_states`)",
+        subscribers_doc="your evaluation, a bag",
+    ),
+    Topic(
+        "ground_truth/platform/twist",
+        "geometry_msgs/msg/TwistStamped",
+        STREAM,
+        (SIMULATOR,),
+        True,
+        content="as `platform/twist`, the true twist (see `ground_truth/joint_states`)",
+        subscribers_doc="your evaluation, a bag",
+    ),
+    Topic(
+        "platform/trajectory",
+        "trajectory_msgs/msg/MultiDOFJointTrajectory",
+        LATCHED,
+        (TRAJECTORY,),
+        True,
+        content=(
+            "desired motion. One joint, `platform`. Per point: `transforms[0]` is the pose of `platform` in "
+            "`base`; `velocities[0]` and `accelerations[0]` are the twist and its derivative in `base` (both "
+            "optional, but all points or none). `time_from_start` is relative to `header.stamp`, and a zero "
+            'stamp means "start once accepted": a trajectory is decoded and checked beside the control loop (a '
+            "100,000-point one takes seconds), and the current motion goes on until then. A new trajectory "
+            "replaces the active one. `header.frame_id` is empty or `base_frame`; any other frame is refused."
+        ),
+        publisher_doc="`trajectory_publisher`, your planner",
+        subscribers_doc="`inverse_dynamics` (or the `simulator` with `controller: computed_torque`)",
+    ),
+    Topic(
+        "platform/pose_setpoint",
+        "geometry_msgs/msg/PoseStamped",
+        STREAM,
+        (),
+        True,
+        content=(
+            "a stream of desired poses (recorded motion, a motion-cueing algorithm). The node estimates velocity "
+            "and acceleration from the stamps (zero stamp: time of receipt). `header.frame_id` empty or "
+            "`base_frame`."
+        ),
+        publisher_doc="your planner",
+        subscribers_doc="`inverse_dynamics` (or the `simulator` with `controller: computed_torque`)",
+    ),
     # A disturbance on the platform, from the user's node or `ros2 topic pub`; the simulator takes it.
-    Topic("platform/wrench", "geometry_msgs/msg/WrenchStamped", SHALLOW, (), True),
-    Topic("platform/desired_pose", "geometry_msgs/msg/PoseStamped", STREAM, (CONTROLLER, SIMULATOR), True),
-    Topic("platform/desired_twist", "geometry_msgs/msg/TwistStamped", STREAM, (CONTROLLER, SIMULATOR), True),
+    Topic(
+        "platform/wrench",
+        "geometry_msgs/msg/WrenchStamped",
+        SHALLOW,
+        (),
+        True,
+        content=(
+            "an external wrench on the platform: force (N) and torque (N·m) applied at the platform frame's "
+            "origin, expressed in the frame `header.frame_id` names: `base_frame` (or empty), or "
+            "`platform_frame` (it then turns with the platform). Applied from the next step, held until the next "
+            "one or for `wrench_timeout`. Not finite, or another frame: refused, counted in `wrenches_rejected`, "
+            "and the last one stays. Not under `integrator: paper-euler`."
+        ),
+        publisher_doc="your node, `ros2 topic pub`",
+        subscribers_doc="`simulator`",
+    ),
+    Topic(
+        "platform/desired_pose",
+        "geometry_msgs/msg/PoseStamped",
+        STREAM,
+        (CONTROLLER, SIMULATOR),
+        True,
+        content="what the controller is tracking, at the time of each command",
+        publisher_doc="`inverse_dynamics` (or the `simulator` with `controller: computed_torque`)",
+        subscribers_doc="monitoring, `rerun_viz` (`source: full`)",
+    ),
+    Topic(
+        "platform/desired_twist",
+        "geometry_msgs/msg/TwistStamped",
+        STREAM,
+        (CONTROLLER, SIMULATOR),
+        True,
+        content="the desired twist at the time of each command",
+        publisher_doc="`inverse_dynamics` (or the `simulator`, as above)",
+        subscribers_doc="monitoring, `rerun_viz` (`source: full`)",
+    ),
     # The viewers' stream (stewart_ros.ros.viewer_stream): the state, the commands the simulator
     # applied and the desired motion, thinned by their publishers to one stamp per 1/viewer_stream_rate
     # of simulation time. rerun_viz takes these instead of the 1 kHz topics above, which would cost it
     # ten times the messages it logs.
-    Topic("viewer/platform/pose", "geometry_msgs/msg/PoseStamped", VIEWER_STREAM, (SIMULATOR,), False),
-    Topic("viewer/platform/twist", "geometry_msgs/msg/TwistStamped", VIEWER_STREAM, (SIMULATOR,), False),
-    Topic("viewer/joint_states", "sensor_msgs/msg/JointState", VIEWER_STREAM, (SIMULATOR,), False),
-    Topic("viewer/leg_force_commands", "sensor_msgs/msg/JointState", VIEWER_STREAM, (SIMULATOR,), False),
     Topic(
-        "viewer/platform/desired_pose", "geometry_msgs/msg/PoseStamped", VIEWER_STREAM, (CONTROLLER, SIMULATOR), False
+        "viewer/platform/pose",
+        "geometry_msgs/msg/PoseStamped",
+        VIEWER_STREAM,
+        (SIMULATOR,),
+        False,
+        content=(
+            "the viewers' stream (see \"The viewers' stream\" below): the messages of `platform/pose` whose stamps "
+            "come first at or after each multiple of 1/`viewer_stream_rate` of simulation time"
+        ),
+        subscribers_doc="`rerun_viz`",
     ),
     Topic(
-        "viewer/platform/desired_twist", "geometry_msgs/msg/TwistStamped", VIEWER_STREAM, (CONTROLLER, SIMULATOR), False
+        "viewer/platform/twist",
+        "geometry_msgs/msg/TwistStamped",
+        VIEWER_STREAM,
+        (SIMULATOR,),
+        False,
+        content="as `platform/twist`, the same stamps",
+        subscribers_doc="`rerun_viz`",
     ),
-    Topic("robot_description", "std_msgs/msg/String", LATCHED, (SIMULATOR,), False),
-    Topic("description/joint_states", "sensor_msgs/msg/JointState", SHALLOW, (SIMULATOR,), False),
-    Topic("platform/markers", "visualization_msgs/msg/MarkerArray", SHALLOW, (SIMULATOR,), False),
-    Topic("/clock", "rosgraph_msgs/msg/Clock", CLOCK, (SIMULATOR,), True),
+    Topic(
+        "viewer/joint_states",
+        "sensor_msgs/msg/JointState",
+        VIEWER_STREAM,
+        (SIMULATOR,),
+        False,
+        content="as `joint_states`, the same stamps",
+        subscribers_doc="`rerun_viz`",
+    ),
+    Topic(
+        "viewer/leg_force_commands",
+        "sensor_msgs/msg/JointState",
+        VIEWER_STREAM,
+        (SIMULATOR,),
+        False,
+        content=(
+            "names `leg_1`..`leg_6`, effort only: the `leg_forces` command (N, as it came, before clamping) the "
+            "simulator applied over the physics step that starts at the stamp; sent with the state at that "
+            "step's end. None while no command is applied (held at start-up, stopped on a fault, a stale command "
+            "replaced by zero forces)."
+        ),
+        subscribers_doc="`rerun_viz`",
+    ),
+    Topic(
+        "viewer/platform/desired_pose",
+        "geometry_msgs/msg/PoseStamped",
+        VIEWER_STREAM,
+        (CONTROLLER, SIMULATOR),
+        False,
+        content="as `platform/desired_pose`, thinned the same way (the stamps of the states the controller answers)",
+        publisher_doc="`inverse_dynamics` (or the `simulator` with `controller: computed_torque`)",
+        subscribers_doc="`rerun_viz`",
+    ),
+    Topic(
+        "viewer/platform/desired_twist",
+        "geometry_msgs/msg/TwistStamped",
+        VIEWER_STREAM,
+        (CONTROLLER, SIMULATOR),
+        False,
+        content="as `platform/desired_twist`, the same stamps",
+        publisher_doc="`inverse_dynamics` (or the `simulator`, as above)",
+        subscribers_doc="`rerun_viz`",
+    ),
+    Topic(
+        "robot_description",
+        "std_msgs/msg/String",
+        LATCHED,
+        (SIMULATOR,),
+        False,
+        content=(
+            "the URDF of the platform file (`stewart_ros/description/urdf.py`: each leg a chain from `base`, "
+            "universal joint then prismatic `leg_i`; the platform on a six-joint chain from `base`), with "
+            "`base_frame` and `platform_frame` as its root and platform links. Reliable, transient local, depth "
+            "1: published once, and a viewer that starts later still gets it."
+        ),
+        subscribers_doc="RViz's RobotModel, Foxglove",
+    ),
+    Topic(
+        "description/joint_states",
+        "sensor_msgs/msg/JointState",
+        SHALLOW,
+        (SIMULATOR,),
+        False,
+        content=(
+            "every joint of that URDF's tree: `leg_1`..`leg_6` first (as in `joint_states`), then "
+            "`leg_i_universal_x`/`_y` (rad) and `platform_x`, `_y`, `_z` (m), `platform_yaw`, `_pitch`, `_roll` "
+            "(rad, R = Rz Ry Rx); velocities likewise; effort = the applied force for the legs, 0 for the "
+            "passive joints. Stamp = simulation time. At `viewer_rate` Hz of wall time, while subscribed: what "
+            "robot_state_publisher needs for `/tf` (remap its `joint_states` to this topic). Reliable, depth 10."
+        ),
+        subscribers_doc="robot_state_publisher",
+    ),
+    Topic(
+        "platform/markers",
+        "visualization_msgs/msg/MarkerArray",
+        SHALLOW,
+        (SIMULATOR,),
+        False,
+        content=(
+            "frame `base_frame`: the base and platform plates, the hinges, each leg coloured by its force (blue "
+            "pull, grey 0, red push, full at `max_force`; twice as thick at a stroke limit), force arrows, the "
+            "desired pose (the controller's `platform/desired_pose`, followed while markers are subscribed). "
+            "Namespaces and ids are listed in `stewart_ros/ros/markers.py`. Stamp = simulation time. At "
+            "`viewer_rate` Hz of wall time, while subscribed. Reliable, depth 10."
+        ),
+        subscribers_doc="RViz, Foxglove (no `/tf` needed)",
+    ),
+    Topic(
+        "/clock",
+        "rosgraph_msgs/msg/Clock",
+        CLOCK,
+        (SIMULATOR,),
+        True,
+        content=(
+            "simulation time, when the simulator owns time (`publish_clock: true`). Published after the state of "
+            "the same time, so a timer-driven controller that wakes at a tick has usually already received that "
+            "tick's state (topics are not ordered among each other: a controller that must use exactly that "
+            'state waits for it, see "Writing your own controller").'
+        ),
+        subscribers_doc="every node with `use_sim_time: true`",
+    ),
     # trajectory_publisher publishes once and is done: it has nothing to report.
-    Topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", SHALLOW, (SIMULATOR, CONTROLLER, VIEWER), True),
+    Topic(
+        "/diagnostics",
+        "diagnostic_msgs/msg/DiagnosticArray",
+        SHALLOW,
+        (SIMULATOR, CONTROLLER, VIEWER),
+        True,
+        content=(
+            "one status per node, about once a second and at once on a change of level. The key/values are "
+            "listed per node below."
+        ),
+        subscribers_doc="monitoring",
+    ),
 )
 BY_NAME = {topic.name: topic for topic in TOPICS}
 

@@ -1,6 +1,7 @@
 """The files written from the nodes' interfaces (stewart_ros.node_parameters.NodeInterface and
-stewart_ros.contract): config/<node>.yaml, and the generated sections of msg_docs/README.md (the QoS
-tables and each node's parameter table), which sit between markers in the hand-written page.
+stewart_ros.contract): config/<node>.yaml, and the generated sections of msg_docs/README.md (the topic
+table, the QoS tables and each node's parameter table), which sit between markers in the hand-written
+page.
 
     python -m stewart_ros.contract_docs           # says which files are stale (exit 1), changes nothing
     python -m stewart_ros.contract_docs --write   # writes them
@@ -144,6 +145,18 @@ def parameter_section(node: NodeInterface) -> str:
     return "\n".join(lines) + "\n\n" + live_paragraph(node)
 
 
+def topic_section() -> str:
+    """The topic table: every topic of the contract, its type, what it carries, who publishes it (the
+    row's words, or the publishers' names) and who takes it."""
+    lines = ["| topic | type | units / content | publisher | subscribers |", "|---|---|---|---|---|"]
+    for t in contract.TOPICS:
+        publishers = t.publisher_doc or ", ".join(f"`{n}`" for n in t.publishers)
+        lines.append(
+            f"| `{t.name}` | `{t.type}` | {_cell(t.content)} | {_cell(publishers)} | {_cell(t.subscribers_doc)} |"
+        )
+    return "\n".join(lines)
+
+
 def publisher_qos_section() -> str:
     lines = ["| topic | reliability | durability | depth |", "|---|---|---|---|"]
     for t in contract.TOPICS:
@@ -163,7 +176,11 @@ def subscription_qos_section() -> str:
 
 def sections() -> dict[str, str]:
     """Key -> the text between its markers."""
-    generated = {"publisher-qos": publisher_qos_section(), "subscription-qos": subscription_qos_section()}
+    generated = {
+        "topics": topic_section(),
+        "publisher-qos": publisher_qos_section(),
+        "subscription-qos": subscription_qos_section(),
+    }
     generated.update({f"parameters {node.name}": parameter_section(node) for node in NODES})
     return generated
 
