@@ -19,7 +19,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
@@ -891,6 +891,10 @@ class NodeParameters:
     It never changes: a live change makes a new one (``changed``), which the node swaps in whole."""
 
     TABLE: ClassVar[tuple[Param, ...]] = ()
+
+    if TYPE_CHECKING:  # the fields are made from the table at import: a type checker sees them as Any
+
+        def __getattr__(self, name: str) -> Any: ...
 
     @classmethod
     def from_values(cls, values: Mapping[str, Any]) -> NodeParameters:
