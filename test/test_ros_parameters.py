@@ -282,3 +282,20 @@ def test_help_says_what_is_read_only():
     assert "  physics_step (double; default: 0.001; > 0; read-only)\n" in text
     assert "  command_timeout (double; default: 0.1; > 0; changes at run time)\n" in text
     assert "  initial_position (double[]; default: []; 3 numbers, or empty; read-only)\n" in text
+
+
+def test_help_lists_the_topics_with_their_qos():
+    """--help's topic lists, against the QoS written in msg_docs/README.md (not read from the contract)."""
+    from stewart_ros.ros.parameters import help_text
+
+    text = help_text("simulator", "", simulator_node.PARAMETERS)
+    published, subscribed = text.split("\npublishes:\n", 1)[1].split("\nsubscribes:\n", 1)
+    assert "  /clock (rosgraph_msgs/msg/Clock; reliable, volatile, depth 1000)" in published.splitlines()
+    assert (
+        "  platform/wrench (geometry_msgs/msg/WrenchStamped; reliable, volatile, depth 10)" in subscribed.splitlines()
+    )
+    assert (
+        "  leg_forces (std_msgs/msg/Float64MultiArray; best_effort, volatile, depth 100; mode: realtime)"
+        in subscribed.splitlines()
+    )
+    assert "platform/wrench" not in published  # only a user's node publishes it

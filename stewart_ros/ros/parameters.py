@@ -13,6 +13,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from stewart_ros import contract
 from stewart_ros.model.platform import (
     Platform,
     PlatformError,
@@ -21,6 +22,7 @@ from stewart_ros.model.platform import (
     payload_from_values,
 )
 from stewart_ros.node_parameters import (
+    BY_NODE,
     PLATFORM_PARAMETERS,
     ConfigError,
     NodeInterface,
@@ -157,7 +159,27 @@ def help_text(
         "Set them with --ros-args -p NAME:=VALUE or --params-file FILE.yaml; a read-only one only there, at",
         "start-up. Topics, frames and units: the installed msg_docs/README.md (share/stewart_ros/msg_docs).",
     ]
+    interface = BY_NODE.get(node_name)
+    if interface is not None:
+        lines += ["", "publishes:", *map(_publication_line, interface.publications)]
+        if interface.subscriptions:
+            lines += ["subscribes:", *map(_subscription_line, interface.subscriptions)]
     return "\n".join(lines)
+
+
+def _publication_line(topic: contract.Topic) -> str:
+    """A published topic in --help: name, type and the QoS offered."""
+    qos = topic.qos
+    return f"  {topic.name} ({topic.type}; {qos.reliability}, {qos.durability}, depth {qos.depth})"
+
+
+def _subscription_line(entry: contract.Subscription) -> str:
+    """A subscription in --help: name, type, the QoS asked for and, of several, when it is made."""
+    qos, depth = entry.qos, f"depth {entry.qos.depth}"
+    if entry.depth_parameter:
+        depth = f"depth {entry.depth_parameter} ({qos.depth})"
+    case = f"; {entry.case}" if entry.case else ""
+    return f"  {entry.topic} ({entry.type}; {qos.reliability}, {qos.durability}, {depth}{case})"
 
 
 def load_platform_parameter(path: str) -> Platform:
