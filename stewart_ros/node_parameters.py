@@ -27,8 +27,9 @@ from stewart_ros import contract
 from stewart_ros.model.trajectories import BUILT_IN
 from stewart_ros.sim.actuators import ActuatorConfig
 from stewart_ros.sim.controller import ControllerConfig
+from stewart_ros.sim.driver import Pacing
 from stewart_ros.sim.sensors import SensorConfig
-from stewart_ros.sim.simulation import INTEGRATORS
+from stewart_ros.sim.simulation import INTEGRATORS, SimulationConfig
 
 
 class ConfigError(ValueError):
@@ -330,6 +331,26 @@ def plant_config(p: Any) -> dict:
         coulomb_friction=p.joint_coulomb_friction,
         coulomb_velocity=p.joint_coulomb_velocity,
     )
+
+
+def simulation_config(p: Any) -> SimulationConfig:
+    """The Simulation's config of the simulator's parameters (ValueError for values it refuses)."""
+    return SimulationConfig(
+        physics_step=p.physics_step,
+        integrator=p.integrator,
+        command_timeout=p.command_timeout,
+        timeout_policy=p.timeout_policy,
+        commands_expire=p.mode == "realtime",
+        force_limit_policy=p.force_limit_policy,
+        hold_until_first_command=p.hold_until_first_command,
+        wrench_timeout=p.wrench_timeout,
+        **plant_config(p),
+    )
+
+
+def pacing(p: Any) -> Pacing:
+    """The simulator's pacing parameters, which its driver reads every step."""
+    return Pacing(real_time_factor=p.real_time_factor, publish_rate=p.publish_rate)
 
 
 def controller_config(p: Any) -> ControllerConfig:

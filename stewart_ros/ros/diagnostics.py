@@ -11,27 +11,6 @@ from rclpy.node import Node
 
 from stewart_ros.ros.topics import contract_publisher
 
-
-class StepTimes:
-    """Where a node's per-step time goes, inside its callbacks: seconds per phase summed since the last
-    report (time.perf_counter: ~0.1 us a reading). What a profile of the loop needs beside the
-    process's CPU time, whose remainder is rclpy's executor and the middleware's take."""
-
-    def __init__(self, *phases: str):
-        self.phases = phases
-        self.totals = dict.fromkeys(phases, 0.0)
-        self.steps = 0
-
-    def add(self, phase: str, seconds: float) -> None:
-        self.totals[phase] += seconds
-
-    def report(self) -> dict:
-        """step_us_<phase>: mean microseconds per step since the last report; then starts anew."""
-        steps, totals = self.steps, self.totals
-        self.totals, self.steps = dict.fromkeys(self.phases, 0.0), 0
-        return {f"step_us_{phase}": f"{totals[phase] / steps * 1e6:.1f}" if steps else "none" for phase in self.phases}
-
-
 # Contract topics named from the root: they keep their name under a namespace.
 GLOBAL_TOPICS = ("/clock", "/diagnostics")
 

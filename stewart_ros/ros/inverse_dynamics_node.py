@@ -18,7 +18,7 @@ from std_msgs.msg import Float64MultiArray
 from stewart_ros.model.state import PlatformState
 from stewart_ros.node_parameters import INVERSE_DYNAMICS, NodeParameters
 from stewart_ros.ros import cdr, conversions
-from stewart_ros.ros.diagnostics import Diagnostics, StepTimes, matched_publishers
+from stewart_ros.ros.diagnostics import Diagnostics, matched_publishers
 from stewart_ros.ros.motion_input import MotionInput, apply_controller_parameters, make_controller
 from stewart_ros.ros.node_logging import node_logger
 from stewart_ros.ros.node_main import run
@@ -33,6 +33,7 @@ from stewart_ros.ros.stamps import stamp_to_ns
 from stewart_ros.ros.topics import ListenedPublisher, contract_subscription
 from stewart_ros.ros.viewer_stream import DesiredStream
 from stewart_ros.sim.controller import Rejected
+from stewart_ros.sim.simulator_core import StepTimes
 
 # The interface is written in stewart_ros.node_parameters.INVERSE_DYNAMICS, with no ROS.
 PARAMETERS = INVERSE_DYNAMICS.parameters

@@ -8,6 +8,7 @@ by a function call every control period, as gz_ros2_control runs controllers ins
 from __future__ import annotations
 
 import time
+from operator import attrgetter
 
 import numpy as np
 from geometry_msgs.msg import WrenchStamped
@@ -15,11 +16,10 @@ from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from stewart_ros.model.layout import SAMPLE
 from stewart_ros.model.state import PlatformState
-from stewart_ros.node_parameters import CONTROLLER_PARAMETERS, SIMULATOR, NodeParameters, plant_config
+from stewart_ros.node_parameters import CONTROLLER_PARAMETERS, SIMULATOR, NodeParameters, pacing, simulation_config
 from stewart_ros.ros import cdr, conversions
-from stewart_ros.ros.diagnostics import Diagnostics, StepTimes, matched_publishers
+from stewart_ros.ros.diagnostics import Diagnostics, matched_publishers
 from stewart_ros.ros.motion_input import MotionInput, apply_controller_parameters, make_controller
 from stewart_ros.ros.node_logging import node_logger
 from stewart_ros.ros.node_main import run
@@ -33,10 +33,8 @@ from stewart_ros.ros.parameters import (
 )
 from stewart_ros.ros.state_output import StateOutput
 from stewart_ros.ros.topics import contract_subscription
-from stewart_ros.ros.viewer_topics import Snapshot, ViewerTopics
-from stewart_ros.sim.closed_loop import ClosedLoop
-from stewart_ros.sim.driver import Driver, Pacing
-from stewart_ros.sim.simulation import Simulation, SimulationConfig
+from stewart_ros.ros.viewer_topics import ViewerTopics
+from stewart_ros.sim.simulator_core import SimulatorCore
 
 # The interface is written in stewart_ros.node_parameters.SIMULATOR, with no ROS (the sweeps read it).
 PARAMETERS = SIMULATOR.parameters
@@ -46,8 +44,8 @@ _CONTROLLER_NAMES = frozenset(p.name for p in CONTROLLER_PARAMETERS)
 
 
 class SimulatorNode(Node):
-    """The simulation over ROS: converts messages, keeps time and runs the loop of
-    stewart_ros.sim.driver (the pacing and the held-command semantics live there)."""
+    """The simulation over ROS: converts messages, keeps time and calls its core,
+    stewart_ros.sim.simulator_core (the loop, its pacing and its held-command semantics live there)."""
 
     def __init__(self, start: bool = True, **kwargs):
         super().__init__("simulator", **kwargs)
@@ -62,36 +60,28 @@ class SimulatorNode(Node):
         self.in_process = p.controller == "computed_torque"
         log = node_logger(self)
         try:
-            config = self._simulation_config(p)
+            config = simulation_config(p)
         except ValueError as error:
             raise ConfigError(f"parameters actuator_* / joint_* / sensor_*: {error}") from None
+        self.controller = make_controller(self.platform, p, log) if self.in_process else None
         try:
-            self.simulation = Simulation(self.platform, config, PlatformState.at_rest(position, rotation), log=log)
+            self.core = SimulatorCore(
+                self.platform,
+                config,
+                PlatformState.at_rest(position, rotation),
+                self.controller,
+                realtime=p.mode == "realtime",
+                control_ns=round(p.control_period * 1e9),
+                physics_step_ns=round(p.physics_step * 1e9),
+                resend_period=p.lockstep_resend_period,
+                wait_for_motion=p.wait_for_trajectory,
+                pacing=pacing(p),
+                log=log,
+            )
         except ValueError as error:
             raise ConfigError(f"parameter initial_position/initial_orientation: {error}") from None
-        control_ns = round(p.control_period * 1e9)
-        self._recent = {"rejected": 0, "clamped": 0}
-        self._rtf_window = (time.monotonic(), 0)
-        self.measured_rtf = 0.0
-        self.step_times = StepTimes("decode", "compute", "encode", "publish")
-        self._step_report = self.step_times.report()
-        self.controller = self.loop = self.motion_input = None
-        if self.in_process:
-            self.controller = make_controller(self.platform, p, log)
-            self.loop = ClosedLoop(self.simulation, self.controller, control_ns)
-        self.driver = Driver(
-            self.simulation,
-            realtime=p.mode == "realtime",
-            control_ns=control_ns,
-            physics_step_ns=round(p.physics_step * 1e9),
-            loop=self.loop,
-            resend_period=p.lockstep_resend_period,
-            wait_for_motion=p.wait_for_trajectory,
-            pacing=self._pacing(p),
-            timer=self.step_times,
-        )
-        self.lock = self.driver.lock
-
+        self.simulation, self.driver, self.lock = self.core.simulation, self.core.driver, self.core.lock
+        self.motion_input = None
         self.output = StateOutput(
             self,
             p.base_frame,
@@ -100,15 +90,9 @@ class SimulatorNode(Node):
             p.publish_clock,
             controller_outputs=self.in_process,
         )
-        self.viewer_topics = ViewerTopics(
-            self,
-            self.platform,
-            p.base_frame,
-            p.platform_frame,
-            p.viewer_rate,
-            self._snapshot,
-            self._desired_pose if self.in_process else None,
-        )
+        desired = self.core.desired_pose if self.in_process else None
+        frames = (p.base_frame, p.platform_frame)
+        self.viewer_topics = ViewerTopics(self, self.platform, *frames, p.viewer_rate, self.core.snapshot, desired)
         watch_parameters(self, lambda: self.params, self._apply_parameters)
         if start:
             self.start()
@@ -135,44 +119,21 @@ class SimulatorNode(Node):
             f"platform {p.platform_file or 'paper_platform.yaml'}, {describe_payload(self.platform)}"
         )
 
-    @staticmethod
-    def _simulation_config(p: NodeParameters) -> SimulationConfig:
-        return SimulationConfig(
-            physics_step=p.physics_step,
-            integrator=p.integrator,
-            command_timeout=p.command_timeout,
-            timeout_policy=p.timeout_policy,
-            commands_expire=p.mode == "realtime",
-            force_limit_policy=p.force_limit_policy,
-            hold_until_first_command=p.hold_until_first_command,
-            wrench_timeout=p.wrench_timeout,
-            **plant_config(p),
-        )
-
-    @staticmethod
-    def _pacing(p: NodeParameters) -> Pacing:
-        return Pacing(real_time_factor=p.real_time_factor, publish_rate=p.publish_rate)
-
     def _apply_parameters(self, new: NodeParameters, changed: frozenset[str]) -> None:
         """A live change: what it makes is made first (ConfigError or ValueError change nothing), then
         swapped in whole under the lock."""
         platform = with_payload(self.file_platform, new.payload) if "payload" in changed else None
         try:
-            config, pacing = self._simulation_config(new), self._pacing(new)
+            config = simulation_config(new)
         except ValueError as error:
             raise ConfigError(f"parameters {', '.join(sorted(changed))}: {error}") from None
         with self.lock:
-            if self.in_process and changed & _CONTROLLER_NAMES:
+            if self.controller is not None and changed & _CONTROLLER_NAMES:
                 apply_controller_parameters(self.controller, new, changed, measuring=True)
             self.params = new
-            self.simulation.config = config
-            self.driver.pacing = pacing
-            if platform is not None:
-                self.platform = platform
-                self.simulation.set_platform(platform)
-                if self.in_process:
-                    self.controller.set_platform(platform)
+            self.core.reconfigure(config, pacing(new), platform)
         if platform is not None:
+            self.platform = platform
             self.get_logger().info(f"from t = {self.simulation.time_ns * 1e-9:.3f} s: {describe_payload(platform)}")
 
     # -- commands ----------------------------------------------------------------------------
@@ -190,8 +151,7 @@ class SimulatorNode(Node):
             self._rejected(outcome.rejected)
             return
         if outcome.clamped:
-            with self.lock:
-                self._recent["clamped"] += 1
+            self.core.count("clamped")
             self.get_logger().warning(f"leg_forces clamped to +-{self.platform.max_force} N", throttle_duration_sec=1.0)
             self.diagnostics.update()
         if outcome.publish:
@@ -201,26 +161,14 @@ class SimulatorNode(Node):
         """An external wrench at the platform frame's origin, in the frame its header names (the base
         frame, or empty for it; or the platform frame), from the next step on."""
         p = self.params
-        frames = {"": "base", p.base_frame: "base", p.platform_frame: "platform"}
         f, n = message.wrench.force, message.wrench.torque
-        frame_id = message.header.frame_id
-        with self.lock:
-            try:
-                if frame_id not in frames:
-                    reason = f"frame_id {frame_id!r}: expected {p.base_frame!r} or {p.platform_frame!r}"
-                    self.simulation.reject_wrench(reason)
-                    raise ValueError(reason)
-                self.simulation.set_wrench([f.x, f.y, f.z, n.x, n.y, n.z], frames[frame_id])
-            except ValueError as error:
-                rejected = f"platform/wrench rejected: {error}"
-            else:
-                rejected = None
+        frames = {"": "base", p.base_frame: "base", p.platform_frame: "platform"}
+        rejected = self.core.set_wrench(np.array([f.x, f.y, f.z, n.x, n.y, n.z]), message.header.frame_id, frames)
         if rejected:  # counted in wrenches_rejected; the last one stays
             self.get_logger().warning(rejected, throttle_duration_sec=1.0)
 
     def _rejected(self, reason: str) -> None:
-        with self.lock:
-            self._recent["rejected"] += 1
+        self.core.count("rejected")
         self.get_logger().warning(reason, throttle_duration_sec=1.0)
         self.diagnostics.update()  # a change of level is published at once
 
@@ -241,78 +189,32 @@ class SimulatorNode(Node):
     def publish_state(self) -> bool:
         """The state's messages now; False once the context is shut down (on SIGINT/SIGTERM it may be
         before the node is told to stop, and the loop then just ends)."""
+        started = time.perf_counter()
         try:
-            self._publish_state()
+            with self.lock:
+                outgoing = self.output.pack_state(self.simulation)
+            packed = time.perf_counter()
+            self.output.send(outgoing)
         except Exception:
             if not self.context.ok():
                 return False
             raise
+        with self.lock:
+            self.core.step_times.add("encode", packed - started)
+            self.core.step_times.add("publish", time.perf_counter() - packed)
         return True
-
-    def _publish_state(self) -> None:
-        started = time.perf_counter()
-        with self.lock:
-            outgoing = self.output.pack_state(self.simulation)
-        packed = time.perf_counter()
-        self.output.send(outgoing)
-        with self.lock:
-            self.step_times.add("encode", packed - started)
-            self.step_times.add("publish", time.perf_counter() - packed)
-
-    def _snapshot(self) -> Snapshot:
-        with self.lock:
-            simulation = self.simulation
-            return Snapshot(
-                simulation.time_ns,
-                simulation.packed_state.copy(),
-                np.array(simulation.applied, dtype=float),
-                simulation.at_min | simulation.at_max,
-            )
-
-    def _desired_pose(self) -> tuple | None:
-        """The in-process controller's desired pose of its last command, or None before the first."""
-        with self.lock:
-            if not self.loop.commanded:
-                return None
-            desired = self.controller.desired
-            return desired[SAMPLE.position].copy(), desired[SAMPLE.rotation].reshape(3, 3).copy()
 
     def publish_command(self, t_ns: int) -> None:
         """The in-process controller's command and desired motion at t_ns; lock held."""
-        self.output.publish_command(self.loop.forces, self.controller.desired, t_ns)
+        loop, controller = self.core.loop, self.controller
+        assert loop is not None and controller is not None
+        self.output.publish_command(loop.forces, controller.desired, t_ns)
 
     def diagnostic_status(self, full_period: bool) -> tuple[str, str, dict]:
-        """Level, message and values; full_period: a second has passed since the last publication, so
-        the real-time factor and the recent counts are taken over it and started anew."""
-        now = time.monotonic()
-        with self.lock:
-            simulation = self.simulation
-            recent = dict(self._recent)
-            if full_period:
-                wall0, sim0 = self._rtf_window
-                self.measured_rtf = (simulation.time_ns - sim0) * 1e-9 / max(now - wall0, 1e-9)
-                self._rtf_window = (now, simulation.time_ns)
-                self._recent = {"rejected": 0, "clamped": 0}
-                self._step_report = self.step_times.report()
-            level, message, values = simulation.status(
-                self.params.max_jacobian_condition, recent["rejected"], recent["clamped"]
-            )
-            if self.in_process:
-                values.update(
-                    {f"controller_{k}": v for k, v in self.controller.counts.items()},
-                    controller_mode=self.controller.mode,
-                    position_error_mm=f"{self.controller.errors[0]:.6f}",
-                    orientation_error_deg=f"{self.controller.errors[1]:.6f}",
-                )
-        values = dict(
-            mode=self.params.mode,
-            controller=self.params.controller,
-            real_time_factor=f"{self.measured_rtf:.4f}",
-            **values,
-            **self._step_report,
-            **matched_publishers(self),
-        )
-        return level, message, values
+        """Level, message and values (SimulatorCore.status, with the node's matched publishers)."""
+        p = self.params
+        level, message, values = self.core.status(p.max_jacobian_condition, full_period)
+        return level, message, dict(mode=p.mode, controller=p.controller, **values, **matched_publishers(self))
 
     def on_reset(self, request, response):
         if self.driver.reset():
@@ -326,9 +228,8 @@ class SimulatorNode(Node):
             self.motion_input.stop()
 
 
-def executor_for(node: SimulatorNode) -> str:
-    """The executor the node's loop is served best by (stewart_ros.sim.driver.Driver.executor)."""
-    return node.driver.executor
+# The executor the node's loop is served best by (stewart_ros.sim.driver.Driver.executor).
+executor_for = attrgetter("driver.executor")
 
 
 def warm_up() -> float:

@@ -18,7 +18,7 @@ about 0.3 ms of numpy (seven RK4 steps) and four times the bytes per message, wh
 
 from __future__ import annotations
 
-from typing import Callable, NamedTuple
+from typing import Callable
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -34,17 +34,7 @@ from stewart_ros.model.platform import Platform
 from stewart_ros.ros import cdr, conversions
 from stewart_ros.ros.markers import platform_markers
 from stewart_ros.ros.topics import ListenedPublisher, contract_publisher, contract_subscription
-
-
-class Snapshot(NamedTuple):
-    """One instant of the simulation: stamp (ns of simulation time), packed state (layout.STATE:
-    position m, rotation, velocity m/s and angular velocity rad/s, all in the base frame), the applied
-    leg forces (6,) N, and which legs are at a stroke limit (6,) bool."""
-
-    stamp_ns: int
-    state: np.ndarray
-    forces: np.ndarray
-    at_limit: np.ndarray
+from stewart_ros.sim.simulator_core import Snapshot
 
 
 class ViewerTopics:
