@@ -3,7 +3,11 @@
 A grid: each metric against the first grid parameter, one line per combination of the others (with
 random samples too: their mean, and the band from the least to the greatest). Random samples alone:
 each metric's histogram, and the metric against each drawn parameter. Failed runs are counted in the
-title and left out of the panels.
+title and left out of the panels. A panel whose metric has no finite value in any run it shows
+(settling_time of runs that never settle) says so in words, not with empty axes.
+
+Each panel of a grid is titled with its metric and unit (a y-label that long would run into the
+neighbouring panel), on constrained layout with a few ticks per axis.
 """
 
 from __future__ import annotations
@@ -22,6 +26,10 @@ from stewart_ros.sweep.spec import Sweep
 
 MAX_METRICS = 9
 MAX_LINES = 8
+MAX_TICKS = 5  # per axis: the tick labels of a small panel stay apart
+NO_VALUE = "no value (all NaN)"
+# Why a metric can be NaN in every run, said in the panel that has no value to show.
+_WHY_NAN = {"settling_time": "no run settled within its duration"}
 
 
 def _numbers(column) -> np.ndarray | None:
@@ -38,7 +46,14 @@ def _label(name: str, units: dict[str, str]) -> str:
     return f"{name} ({text})" if text else name
 
 
-def write_summary(sweep: Sweep, results: Path, out: Path) -> None:
+def _metric(table, name: str) -> np.ndarray:
+    """A metric column as floats, None (a run without one) as NaN."""
+    return np.array([np.nan if v is None else float(v) for v in table.column(name).to_pylist()])
+
+
+def summary_figure(sweep: Sweep, results: Path):
+    """The matplotlib Figure of summary.png, from the table at ``results`` (for a caller to save or to
+    look into: write_summary saves it)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -62,12 +77,26 @@ def write_summary(sweep: Sweep, results: Path, out: Path) -> None:
     )
     grid_keys = [key.text for key, _ in sweep.grid]
     random_keys = [key.text for key, *_ in sweep.random]
-    with (
-        warnings.catch_warnings()
-    ):  # a metric that is NaN for every run of a group (settling_time: never) is left blank
+    # A metric that is NaN for every run of a group (settling_time: never) has no mean there: no warning.
+    with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        figure = _figure(plt, table, plotted, grid_keys, random_keys, sweep, failed, units)
+        if grid_keys:
+            figure = _grid_figure(plt, table, plotted, grid_keys, sweep, failed, units)
+            if sweep.samples > 1:
+                title += f"; each point the mean of {sweep.samples} samples, the band their range"
+        elif random_keys:
+            figure = _random_figure(plt, table, plotted, random_keys, failed, units)
+        else:
+            figure = _single_figure(plt, table, plotted, failed, units)
     figure.suptitle(title)
+    return figure
+
+
+def write_summary(sweep: Sweep, results: Path, out: Path) -> None:
+    """summary.png at ``out`` (through a temporary file and a rename) from the table at ``results``."""
+    import matplotlib.pyplot as plt
+
+    figure = summary_figure(sweep, results)
     out.parent.mkdir(parents=True, exist_ok=True)
     temporary = out.with_name(f".{out.name}.tmp.png")
     figure.savefig(temporary, dpi=110)
@@ -75,14 +104,21 @@ def write_summary(sweep: Sweep, results: Path, out: Path) -> None:
     temporary.replace(out)
 
 
-def _figure(plt, table, plotted, grid_keys, random_keys, sweep: Sweep, failed, units):
-    if grid_keys:
-        figure = _grid_figure(plt, table, plotted, grid_keys, sweep, failed, units)
-    elif random_keys:
-        figure = _random_figure(plt, table, plotted, random_keys, failed, units)
-    else:
-        figure = _single_figure(plt, table, plotted, failed, units)
-    return figure
+def _few_ticks(panel, name: str = "") -> None:
+    from matplotlib.ticker import MaxNLocator
+
+    panel.xaxis.set_major_locator(MaxNLocator(MAX_TICKS))
+    panel.yaxis.set_major_locator(MaxNLocator(MAX_TICKS, integer=name == "end_stop_contacts"))
+
+
+def _no_value(panel, name: str) -> None:
+    """The panel of a metric with no finite value: that said in words, and no axes to misread."""
+    why = _WHY_NAN.get(name, "in every run shown")
+    panel.text(
+        0.5, 0.5, f"{NO_VALUE}\n{why}", ha="center", va="center", transform=panel.transAxes, color="0.35", wrap=True
+    )
+    panel.set_xticks([])
+    panel.set_yticks([])
 
 
 def _grid_figure(plt, table, plotted, grid_keys, sweep: Sweep, failed, units):
@@ -92,13 +128,21 @@ def _grid_figure(plt, table, plotted, grid_keys, sweep: Sweep, failed, units):
     choices = list(dict.fromkeys(x_values))
     positions = {v: (v if numeric else k) for k, v in enumerate(choices)}
     groups: dict[tuple, list[int]] = {}
-    for row in range(table.num_rows):
-        groups.setdefault(tuple(_value(table.column(k)[row].as_py()) for k in others), []).append(row)
+    other_columns = [[_value(v) for v in table.column(k).to_pylist()] for k in others]
+    for row, label in enumerate(zip(*other_columns) if others else [()] * table.num_rows):
+        groups.setdefault(tuple(label), []).append(row)
     columns = min(3, max(len(plotted), 1))
     rows = max(1, math.ceil(len(plotted) / columns))
-    figure, axes = plt.subplots(rows, columns, figsize=(5.2 * columns, 3.8 * rows), squeeze=False)
+    figure, axes = plt.subplots(
+        rows, columns, figsize=(4.6 * columns, 3.4 * rows + 0.4), squeeze=False, layout="constrained"
+    )
     for panel, name in zip(axes.flat, plotted):
-        y = np.array([np.nan if v is None else float(v) for v in table.column(name).to_pylist()])
+        y = _metric(table, name)
+        panel.set_title(_label(name, units), fontsize="medium")  # the metric's name over it, not beside it
+        panel.set_xlabel(_label(first, units))
+        if not np.any(np.isfinite(y[~failed])):
+            _no_value(panel, name)
+            continue
         for n, (label, members) in enumerate(groups.items()):
             members = [m for m in members if not failed[m]]
             by_x: dict = {}
@@ -116,17 +160,15 @@ def _grid_figure(plt, table, plotted, grid_keys, sweep: Sweep, failed, units):
                     color=line.get_color(),
                     alpha=0.2,
                 )
-        panel.set_xlabel(_label(first, units))
-        panel.set_ylabel(
-            _label(name, units) + (f", mean of {sweep.samples} samples, band: their range" if sweep.samples > 1 else "")
-        )
+        _few_ticks(panel, name)
         if not numeric:
             panel.set_xticks(range(len(choices)), [str(c) for c in choices])
+        elif len(choices) <= MAX_TICKS:  # the grid's own values
+            panel.set_xticks(choices, [f"{c:g}" for c in choices])
         if others and len(groups) <= MAX_LINES:
             panel.legend(fontsize="small")
     for panel in list(axes.flat)[len(plotted) :]:
         panel.set_visible(False)
-    figure.tight_layout(rect=(0, 0, 1, 0.95))
     return figure
 
 
@@ -134,22 +176,31 @@ def _random_figure(plt, table, plotted, random_keys, failed, units):
     keys = random_keys[:3]
     columns = 1 + len(keys)
     figure, axes = plt.subplots(
-        max(len(plotted), 1), columns, figsize=(4.2 * columns, 3.2 * max(len(plotted), 1)), squeeze=False
+        max(len(plotted), 1),
+        columns,
+        figsize=(3.8 * columns, 2.9 * max(len(plotted), 1) + 0.4),
+        squeeze=False,
+        layout="constrained",
     )
     for row, name in enumerate(plotted):
-        y = np.array([np.nan if v is None else float(v) for v in table.column(name).to_pylist()])
+        y = _metric(table, name)
         good = ~failed & np.isfinite(y)
-        axes[row, 0].hist(y[good], bins=min(40, max(5, int(np.sqrt(good.sum())))), color="#4c72b0")
         axes[row, 0].set_xlabel(_label(name, units))
         axes[row, 0].set_ylabel("runs")
         for column, key in enumerate(keys, start=1):
+            axes[row, column].set_xlabel(_label(key, units))
+            axes[row, column].set_ylabel(_label(name, units))
+        if not good.any():
+            for panel in axes[row]:
+                _no_value(panel, name)
+            continue
+        axes[row, 0].hist(y[good], bins=min(40, max(5, int(np.sqrt(good.sum())))), color="#4c72b0")
+        _few_ticks(axes[row, 0])
+        for column, key in enumerate(keys, start=1):
             x = _numbers(table.column(key))
-            panel = axes[row, column]
             if x is not None:
-                panel.scatter(x[good], y[good], s=6, alpha=0.6)
-            panel.set_xlabel(_label(key, units))
-            panel.set_ylabel(_label(name, units))
-    figure.tight_layout(rect=(0, 0, 1, 0.95))
+                axes[row, column].scatter(x[good], y[good], s=6, alpha=0.6)
+            _few_ticks(axes[row, column], name)
     return figure
 
 
