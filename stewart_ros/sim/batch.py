@@ -38,6 +38,7 @@ from stewart_ros.model.layout import (
     CONTROL,
     CONTROL_SIZE,
     LOADS_SIZE,
+    PLATFORM,
     SAMPLE_SIZE,
     SENSOR,
     STATE,
@@ -447,7 +448,10 @@ class _Desired:
         kd,
     ) -> tuple:
         """(SimulationConfig, ControllerConfig, packed sensor parameters) of these values, checked as simulate
-        checks them (ValueError), once per distinct set (the runs of a sweep share a few)."""
+        checks them (ValueError). The two configs are made once per distinct set of the values but the
+        sensors (the runs of a sweep share a few), and hold the default sensors: SimulationConfig checks
+        nothing of them (SensorConfig checks itself), and a Monte Carlo draws them anew for each run, so
+        they are packed for each run (a key of their fields would cost as much as packing them)."""
         key = (
             "configs",
             physics_step,
@@ -457,10 +461,9 @@ class _Desired:
             viscous,
             coulomb,
             coulomb_velocity,
-            tuple(getattr(sensors, name) for name in _SENSOR_FIELDS),
             kp,
             kd,
-        )  # the seed is each run's own
+        )
         if key not in self.keys:
             config = SimulationConfig(
                 physics_step=physics_step,
@@ -471,10 +474,25 @@ class _Desired:
                 viscous_friction=viscous,
                 coulomb_friction=coulomb,
                 coulomb_velocity=coulomb_velocity,
-                sensors=sensors,
             )
-            self.keys[key] = (config, ControllerConfig(kp=kp, kd=kd), pack_sensors(sensors))
-        return self.keys[key]
+            self.keys[key] = (config, ControllerConfig(kp=kp, kd=kd))
+        config, controller = self.keys[key]
+        return config, controller, pack_sensors(sensors)
+
+    def check_stroke(self, constants: np.ndarray, state: np.ndarray, platform: Platform) -> None:
+        """_check_stroke of the initial state, once per geometry and state (a payload changes neither)."""
+        key = (
+            "stroke",
+            constants[PLATFORM.base_points].tobytes(),
+            constants[PLATFORM.platform_points].tobytes(),
+            platform.min_leg_length,
+            platform.max_leg_length,
+            state[STATE.position].tobytes(),
+            state[STATE.rotation].tobytes(),
+        )
+        if key not in self.checked:
+            _check_stroke("initial_state", constants, state, platform)
+            self.checked.add(key)
 
     def start(self, key, motion) -> np.ndarray:
         """The packed state where the motion starts (simulate's initial state without one given)."""
@@ -781,7 +799,7 @@ def _closed_loop_inputs(
             initial = initial or PlatformState.at_rest(plant.home_position)
             packed_initial = _packed_state("initial_state", initial)
         constants = packed_constants(plant)
-        _check_stroke("initial_state", constants, packed_initial, plant)
+        desired.check_stroke(constants, packed_initial, plant)
         if motion is None:  # the controller holds its hold pose, the start
             key, motion = (
                 ("hold", packed_initial[STATE.position].tobytes() + packed_initial[STATE.rotation].tobytes()),
@@ -799,7 +817,7 @@ def _closed_loop_inputs(
     control[CONTROL.kp], control[CONTROL.kd] = controller.kp, controller.kd
     control[CONTROL.reject_beyond_limit] = config.force_limit_policy == "reject"
     noise = None
-    if not config.sensors.ideal:
+    if not sensors.ideal:
         noise = np.random.default_rng(seed_of_run).standard_normal((count, noise_count(sensor_params)))
     return {
         "count": count,

@@ -304,18 +304,23 @@ class RunBuilder:
                 "com": np.array(self.platform.payload_com),
                 "inertia": np.array(self.platform.payload_inertia),
             }
-            touched_payload = False
+            touched_payload = set()
             for name, value in changes.items():
                 if name.startswith("payload."):
                     payload[name[len("payload.") :]] = value
-                    touched_payload = True
+                    touched_payload.add(name[len("payload.") :])
                 elif name in _PLATFORM_ARRAYS:
                     array = np.array(value, dtype=float)
                     array.setflags(write=False)  # as platform_from_dict makes them
                     fields[name] = array
                 else:
                     fields[name] = float(value)
-            if touched_payload:
+            if touched_payload == {"mass"}:  # a Monte Carlo of the mass: the platform's com and inertia stand
+                mass = float(payload["mass"])
+                if not math.isfinite(mass):
+                    raise PlatformError(f"payload.mass: must be finite, got {mass!r}")
+                fields["payload_mass"] = mass
+            elif touched_payload:
                 fields.update(payload_fields(payload["mass"], payload["com"], payload["inertia"]))
             self._platforms[key] = self.platform.replace(**fields)
         return self._platforms[key]
