@@ -242,8 +242,11 @@ def test_a_killed_sweep_resumed_gives_the_uninterrupted_table(tmp_path, uninterr
 
 def test_a_dask_cluster_that_loses_a_worker_gives_the_same_table(tmp_path, uninterrupted):
     """On a real LocalCluster of two worker processes, one killed (SIGKILL) after the first chunk: Dask
-    runs its chunk again elsewhere, and the table is the one made in this process."""
+    runs its chunk again elsewhere, the table is the one made in this process, and the worker started
+    in its place loaded the kernels as it joined."""
     distributed = pytest.importorskip("distributed")
+    from stewart_ros.sweep import workers
+
     client, close, _ = engine.open_cluster("local:2")
     try:
         pids = client.run(os.getpid)
@@ -268,6 +271,10 @@ def test_a_dask_cluster_that_loses_a_worker_gives_the_same_table(tmp_path, unint
             key for key in killed[0] if sum(1 for event in story if event[1] == key and event[3] == "processing") >= 2
         ]
         assert again and isinstance(client, distributed.Client), story
+        # The worker its nanny started again loaded the kernels as it joined, as the first two did.
+        client.wait_for_workers(2, timeout=120)
+        warmed = client.run(workers.warm_seconds)
+        assert set(warmed) - set(pids) and all(math.isfinite(seconds) for seconds in warmed.values()), warmed
     finally:
         close()
     assert _table(tmp_path / "out" / engine.RESULTS) == _table(uninterrupted / engine.RESULTS)

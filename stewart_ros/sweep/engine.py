@@ -34,9 +34,11 @@ from stewart_ros.sweep.parameters import RunBuilder, SpecError
 from stewart_ros.sweep.spec import Sweep
 
 RESULTS, CSV, SPEC, SUMMARY, CHUNKS = "results.parquet", "results.csv", "spec.yaml", "summary.png", "chunks"
-# Chunks are sized for this much work each (at least ~100 ms, so that the engine's cost per chunk is
-# small beside it), from this estimate of a closed-loop physics step: a sizing, not a promise.
-CHUNK_SECONDS = 1.0
+# Chunks are sized for this much work each, from this estimate of a closed-loop physics step: a sizing,
+# not a promise. A chunk costs about 7 ms of CPU beyond its runs (sampling and checking the motion, its
+# arrays, a Parquet file, a Dask task): 0.7 % of 1 s of work, 0.2 % of 4 s. An interruption loses at
+# most one chunk in flight per worker.
+CHUNK_SECONDS = 4.0
 STEP_SECONDS = 15e-6
 MAX_CHUNK_RUNS = 512  # and the chunk's recorded rows stay a few tens of MB
 _RECORD = ("position", "rotation", "applied", "leg_rates", "desired")
@@ -436,13 +438,19 @@ QUIET_DASK = {
     "distributed.worker.profile.enabled": False,
     "distributed.admin.tick.interval": "1s",
     "distributed.admin.system-monitor.interval": "5s",
+    "distributed.worker.memory.monitor-interval": "1s",
+    "distributed.deploy.cluster-repr-interval": "5s",
+    "distributed.client.scheduler-info-interval": "10s",
+    # It would move the broadcast sweep's replicas about; the sweep holds no other data on the cluster.
+    "distributed.scheduler.active-memory-manager.start": False,
 }
 
 
 def open_cluster(address: str):
     """(client, close, start-up seconds) of --dask ADDRESS: "local" or "local:N" starts a LocalCluster of N
     worker processes (default: one per core), one thread each; another address is an existing
-    scheduler's (tcp://HOST:PORT). The workers load the batch kernels before the first chunk."""
+    scheduler's (tcp://HOST:PORT). Every worker, those that join later too, loads the batch kernels before
+    its first chunk (stewart_ros.sweep.workers)."""
     import logging
 
     import dask
@@ -453,6 +461,8 @@ def open_cluster(address: str):
     # Dask's housekeeping costs CPU beside the kernels: its statistical profiler samples each worker's
     # task thread every 10 ms, and the event loops tick every 20 ms (together 5-7 % of a core per
     # process here, idle). A sweep's tasks are long and opaque: neither tells anything about them.
+    # With the monitors' intervals stretched too, the idle cluster of two workers and its client cost
+    # 1.4 % of a core instead of 2.5 % (all four processes and the nannies, measured here).
     with dask.config.set(QUIET_DASK):
         if address == "local" or address.startswith("local:"):
             count = address.partition(":")[2]
@@ -468,7 +478,9 @@ def open_cluster(address: str):
             client = Client(cluster)
         else:
             client = Client(address, timeout=30)
-    client.run(warm_worker)
+    from stewart_ros.sweep.workers import WarmKernels
+
+    client.register_plugin(WarmKernels())  # set up on each worker there is (waited for) and on those to come
 
     def close() -> None:
         client.close()
