@@ -8,10 +8,10 @@ prints each figure beside its peer, the ratio, the target, the date and the load
   of the mechanism (test/support/mujoco_model.py), same dt (1 ms), integrator (RK4), steps, CPU time;
 * floor: the per-run step in a batch of 256 against one run's step looped in a compiled kernel, the
   physics alone (open loop: the RK4 step; closed loop: the RK4 step and the computed torque), CPU time;
-* threads: 2 threads against 1, wall time, with the load average while it ran;
+* threads: 2 threads against 1, wall time, judged only at a load average below 0.5 (else said so);
 * the sweep's overhead (engine, inputs, metrics, writing) against its bare batch kernels, for 10^4
-  runs of Section IV (1 s), in this process and on a LocalCluster of 2 workers (its start-up apart),
-  and of 0.2 s in this process;
+  runs of Section IV of 1 s and of 0.2 s, in this process and on a LocalCluster of 2 workers (its
+  start-up apart), split into where it goes, and the cluster's CPU beside the same runs in process;
 * a sweep's peak RSS for 10^3 and 10^4 runs of 0.2 s (the command line as a process).
 """
 
@@ -44,6 +44,7 @@ from stewart_ros.sim.batch import rollout, simulate_batch
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "test"))  # the MuJoCo twin is test support
 
 TARGETS = {"peer": 6.0, "floor": 1.25, "threads": 1.6, "overhead": 0.10}
+QUIET_LOAD = 0.5  # the load average below which the thread figure is judged (two threads need both cores)
 
 
 def measured_when() -> str:
@@ -194,20 +195,27 @@ def threads(quick: bool, folder: Path) -> list[str]:
     two = best(lambda: rollout(platform, state, forces, threads=2), 3, clock=wall)
     load_after = os.getloadavg()[0]
     ratio = one / two
-    quiet = max(load_before, load_after) < 0.5
+    quiet = max(load_before, load_after) < QUIET_LOAD
+    judged = (
+        verdict(ratio >= TARGETS["threads"])
+        if quiet
+        else f"not judgeable, the machine was not quiet (load >= {QUIET_LOAD:g}): rerun when `uptime` shows less"
+    )
     return [
         f"rollout, {runs} runs x {steps} steps, wall time: 1 thread {one:.3f} s, 2 threads {two:.3f} s: {ratio:.2f}x the "
-        f"throughput (target >= {TARGETS['threads']:g}x at a load average below 0.5: {verdict(ratio >= TARGETS['threads'])}"
-        f"; the load average was {load_before:.2f} before and {load_after:.2f} after"
-        + ("" if quiet else ", so the machine was not quiet: rerun on a quiet one")
-        + ")"
+        f"throughput (target >= {TARGETS['threads']:g}x at a load average below {QUIET_LOAD:g}: {judged}; the load "
+        f"average was {load_before:.2f} before and {load_after:.2f} after)"
     ]
 
 
 def _install_kernel_clock() -> None:
     """Wrap the closed-loop kernel to add up its wall and CPU seconds (CPU of the whole process: the
-    calling thread waits in the kernel while its threads run), what the sweep's runs cost bare; kept on
-    the batch module itself (the functions here reach Dask's workers by value, the module by reference)."""
+    calling thread waits in the kernel while its threads run), what the sweep's runs cost bare, and the
+    sweep's chunks (engine.run_chunk: a chunk's inputs, its kernels and its metrics) to add up their CPU
+    seconds; kept on the modules themselves (the functions here reach Dask's workers by value, the
+    modules by reference: a task's run_chunk is the module's)."""
+    from stewart_ros.sweep import engine
+
     if not hasattr(batch_module, "_bare_closed_loop_batch"):
         batch_module._bare_closed_loop_batch = batch_module.closed_loop_batch
 
@@ -218,16 +226,43 @@ def _install_kernel_clock() -> None:
             batch_module._kernel_seconds[1] += time.process_time() - cpu_start
 
         batch_module.closed_loop_batch = timed
-    batch_module._kernel_seconds = [0.0, 0.0]
+    if not hasattr(engine, "_bare_run_chunk"):
+        engine._bare_run_chunk = engine.run_chunk
+
+        def timed_chunk(*args, **kwargs):
+            cpu_start = time.process_time()
+            try:
+                return engine._bare_run_chunk(*args, **kwargs)
+            finally:
+                batch_module._kernel_seconds[2] += time.process_time() - cpu_start
+
+        engine.run_chunk = timed_chunk
+    batch_module._kernel_seconds = [0.0, 0.0, 0.0]
 
 
-def _read_kernel_clock() -> tuple[float, float]:
-    """(wall s, CPU s) in the kernels since _install_kernel_clock."""
+def _read_kernel_clock() -> tuple[float, float, float]:
+    """(wall s, CPU s) in the kernels and CPU s in the chunks, since _install_kernel_clock."""
     return tuple(batch_module._kernel_seconds)
 
 
 def _process_cpu() -> float:
     return time.process_time()
+
+
+def _tree_cpu() -> float:
+    """CPU seconds of this process and of every process it started (a LocalCluster's nannies and
+    workers), those still running."""
+    import psutil
+
+    total = 0.0
+    me = psutil.Process()
+    for process in [me, *me.children(recursive=True)]:
+        try:
+            times = process.cpu_times()
+        except psutil.Error:  # gone meanwhile
+            continue
+        total += times.user + times.system
+    return total
 
 
 SWEEP_SPEC = {
@@ -243,69 +278,115 @@ SWEEP_SPEC = {
 }
 
 
-def _overhead_line(what: str, wall: float, kernel_wall: float, cpu: float, kernel_cpu: float, extra: str = "") -> str:
-    overhead, wall_overhead = cpu / kernel_cpu - 1.0, wall / kernel_wall - 1.0
-    return (
-        f"{what}: CPU {cpu:.1f} s{extra}, of which the batch kernels {kernel_cpu:.1f} s: overhead {100 * overhead:.1f} % "
-        f"(target <= {100 * TARGETS['overhead']:g} %: {verdict(overhead <= TARGETS['overhead'])}); wall {wall:.1f} s "
-        f"against the kernels' {kernel_wall:.1f} s: {100 * wall_overhead:+.1f} %"
-    )
+def _percent(part: float, whole: float) -> str:
+    return f"{100 * part / whole:.1f} %"
+
+
+def _sweep_in_process(sweep, folder: Path) -> dict:
+    """The sweep in this process (2 kernel threads): its CPU s, split, and its wall s."""
+    from stewart_ros.sweep import engine
+
+    _install_kernel_clock()
+    load = os.getloadavg()[0]
+    wall_start, cpu_start = time.perf_counter(), time.process_time()
+    timings = engine.run_sweep(sweep, folder)
+    wall, cpu = time.perf_counter() - wall_start, time.process_time() - cpu_start
+    kernel_wall, kernels, chunks = _read_kernel_clock()
+    return {
+        "cpu": cpu,
+        "kernels": kernels,
+        "kernel_wall": kernel_wall,
+        "inputs": chunks - kernels,  # the chunks' inputs and metrics
+        "engine": cpu - chunks,  # writing the chunks, the table and summary.png
+        "assemble": timings["assemble"],
+        "wall": wall,
+        "load": (load, os.getloadavg()[0]),
+    }
+
+
+def _sweep_on_cluster(sweep, folder: Path, client) -> dict:
+    """The sweep on the client's LocalCluster: the CPU s of every process of it (this one with the
+    scheduler, the workers and their nannies), split, and its wall s."""
+    from stewart_ros.sweep import engine
+
+    client.run(_install_kernel_clock)
+    load = os.getloadavg()[0]
+    workers_before = client.run(_process_cpu)
+    tree_before, wall_start, cpu_start = _tree_cpu(), time.perf_counter(), time.process_time()
+    timings = engine.run_sweep(sweep, folder, client=client)
+    wall, client_cpu = time.perf_counter() - wall_start, time.process_time() - cpu_start
+    tree = _tree_cpu() - tree_before
+    workers_after = client.run(_process_cpu)
+    clocks = client.run(_read_kernel_clock)
+    workers = sum(workers_after[a] - workers_before[a] for a in workers_after)
+    kernels = sum(c[1] for c in clocks.values())
+    chunks = sum(c[2] for c in clocks.values())
+    return {
+        "cpu": tree,
+        "kernels": kernels,
+        "kernel_wall": max(c[0] for c in clocks.values()),  # the workers run side by side
+        "inputs": chunks - kernels,
+        "dask": workers - chunks,  # the workers beside their tasks: Dask's task handling and housekeeping
+        "client": client_cpu,  # the scheduler, the results received, the chunks, table and summary.png written
+        "nannies": tree - client_cpu - workers,
+        "assemble": timings["assemble"],
+        "wall": wall,
+        "load": (load, os.getloadavg()[0]),
+    }
+
+
+def _overhead_verdict(overhead: float) -> str:
+    return f"overhead {100 * overhead:.1f} % (target <= {100 * TARGETS['overhead']:g} %: {verdict(overhead <= TARGETS['overhead'])})"
 
 
 def sweep_overhead(quick: bool, folder: Path) -> list[str]:
     """10^4 runs (4 gains x 2500 samples of an uncertain payload and sensor noise, the paper's Section IV,
-    1 s each) in this process and on a LocalCluster of 2 workers, and of 0.2 s each in this process (the
-    engine's cost per run is the same, the kernels' a fifth): the sweep's CPU time (every process of it:
-    for the cluster the client with its scheduler and the workers) against its kernels' CPU time, and
-    the same in wall time."""
+    1 s each), and the same of 0.2 s each (the engine's cost per run is much the same, the kernels' a
+    fifth), in this process and on a LocalCluster of 2 workers: each sweep's CPU time (every process of
+    it) against its kernels' CPU time, split into where it goes, and the cluster's beside the same runs
+    in this process (its peer). The cluster's start-up is apart."""
     from stewart_ros.sweep import engine
     from stewart_ros.sweep.spec import resolve
 
     samples = 250 if quick else 2500
-    sweep = resolve(dict(SWEEP_SPEC, random=dict(SWEEP_SPEC["random"], n=samples)), folder)
-    short = resolve(dict(SWEEP_SPEC, duration=0.2, random=dict(SWEEP_SPEC["random"], n=samples)), folder)
-    lines = []
-    for name, which in (("in_process", sweep), ("short", short)):
-        _install_kernel_clock()
-        wall_start, cpu_start = time.perf_counter(), time.process_time()
-        timings = engine.run_sweep(which, folder / name)
-        wall, cpu = time.perf_counter() - wall_start, time.process_time() - cpu_start
-        lines.append(
-            _overhead_line(
-                f"sweep of {which.runs} runs of {which.duration:g} s in this process (2 kernel threads)",
-                wall,
-                *_read_kernel_clock()[:1],
-                cpu,
-                _read_kernel_clock()[1],
-                f" (the table and summary.png {timings['assemble']:.1f} s of wall time)",
-            )
-        )
+    sweeps = [
+        resolve(dict(SWEEP_SPEC, duration=duration, random=dict(SWEEP_SPEC["random"], n=samples)), folder)
+        for duration in (1.0, 0.2)
+    ]
+    local = [_sweep_in_process(sweep, folder / f"in_process_{k}") for k, sweep in enumerate(sweeps)]
     client, close, startup = engine.open_cluster("local:2")
     try:
-        client.run(_install_kernel_clock)
-        workers_before = client.run(_process_cpu)
-        wall_start, cpu_start = time.perf_counter(), time.process_time()
-        engine.run_sweep(sweep, folder / "cluster", client=client)
-        wall, client_cpu = time.perf_counter() - wall_start, time.process_time() - cpu_start
-        workers_after = client.run(_process_cpu)
-        kernels = client.run(_read_kernel_clock)
+        cluster = [_sweep_on_cluster(sweep, folder / f"cluster_{k}", client) for k, sweep in enumerate(sweeps)]
     finally:
         close()
-    workers_cpu = sum(workers_after[a] - workers_before[a] for a in workers_after)
-    kernel_wall = max(k[0] for k in kernels.values())  # the workers run side by side
-    kernel_cpu = sum(k[1] for k in kernels.values())
-    lines.append(
-        _overhead_line(
-            f"the {sweep.runs} runs of {sweep.duration:g} s on a LocalCluster of 2 worker processes "
-            "(1 kernel thread each)",
-            wall,
-            kernel_wall,
-            client_cpu + workers_cpu,
-            kernel_cpu,
-            f" (client and scheduler {client_cpu:.1f} s, workers {workers_cpu:.1f} s) after a start-up of "
-            f"{startup:.1f} s wall (the workers loading the cached kernels)",
+    lines = []
+    for sweep, here, there in zip(sweeps, local, cluster):
+        what = f"sweep of {sweep.runs} runs of {sweep.duration:g} s"
+        for name, figures in (("in this process (2 kernel threads)", here), ("on a LocalCluster of 2 workers", there)):
+            kernels = figures["kernels"]
+            overhead = figures["cpu"] / kernels - 1.0
+            parts = [f"the chunks' inputs and metrics {_percent(figures['inputs'], kernels)}"]
+            if "dask" in figures:
+                parts += [
+                    f"Dask on the workers {_percent(figures['dask'], kernels)}",
+                    f"the client with the scheduler, the chunks, table and summary.png {_percent(figures['client'], kernels)}",
+                    f"the nannies {_percent(figures['nannies'], kernels)}",
+                ]
+            else:
+                parts.append(f"writing the chunks, table and summary.png {_percent(figures['engine'], kernels)}")
+            lines.append(
+                f"{what} {name}: CPU {figures['cpu']:.1f} s, its batch kernels {kernels:.1f} s: {_overhead_verdict(overhead)}; "
+                f"of the kernels' CPU: {', '.join(parts)} (the table and summary.png {figures['assemble']:.1f} s wall); "
+                f"wall {figures['wall']:.1f} s against the kernels' {figures['kernel_wall']:.1f} s "
+                f"({100 * (figures['wall'] / figures['kernel_wall'] - 1):+.1f} %); load average {figures['load'][0]:.2f} "
+                f"before, {figures['load'][1]:.2f} after"
+            )
+        lines.append(
+            f"{what}, the cluster beside its peer, the same runs in this process: CPU {there['cpu']:.1f} s / "
+            f"{here['cpu']:.1f} s = {there['cpu'] / here['cpu']:.3f}; kernels {there['kernels']:.1f} s / {here['kernels']:.1f} s "
+            f"= {there['kernels'] / here['kernels']:.3f}"
         )
-    )
+    lines.append(f"LocalCluster start-up (apart): {startup:.1f} s wall, the workers loading the cached kernels")
     return lines
 
 
