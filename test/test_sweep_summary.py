@@ -21,7 +21,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from stewart_ros.sweep import summary
-from stewart_ros.sweep.metrics import METRICS, columns
+from stewart_ros.sweep.metrics import columns
 from stewart_ros.sweep.spec import resolve
 
 GRID = {
@@ -31,8 +31,12 @@ GRID = {
     "random": {"n": 25, "plant.payload.mass": {"uniform": [0.0, 1.0]}},
     "seed": 3,
 }
+# Three rows of panels (a histogram and one scatter per drawn parameter), one of them all NaN.
 RANDOM_ONLY = dict(
-    GRID, grid={}, random={**GRID["random"], "sensor_position_noise": {"uniform": [0.0, 2e-6]}}, metrics=list(METRICS)
+    GRID,
+    grid={},
+    random={**GRID["random"], "sensor_position_noise": {"uniform": [0.0, 2e-6]}},
+    metrics=["max_position_error", "peak_force", "settling_time", "failed"],
 )
 
 
