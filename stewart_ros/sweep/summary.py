@@ -104,11 +104,12 @@ def write_summary(sweep: Sweep, results: Path, out: Path) -> None:
     temporary.replace(out)
 
 
-def _few_ticks(panel, name: str = "") -> None:
+def _few_ticks(panel, whole_y: bool = False) -> None:
+    """At most MAX_TICKS ticks an axis; whole numbers on y for counts."""
     from matplotlib.ticker import MaxNLocator
 
     panel.xaxis.set_major_locator(MaxNLocator(MAX_TICKS))
-    panel.yaxis.set_major_locator(MaxNLocator(MAX_TICKS, integer=name == "end_stop_contacts"))
+    panel.yaxis.set_major_locator(MaxNLocator(MAX_TICKS, integer=whole_y))
 
 
 def _no_value(panel, name: str) -> None:
@@ -160,7 +161,7 @@ def _grid_figure(plt, table, plotted, grid_keys, sweep: Sweep, failed, units):
                     color=line.get_color(),
                     alpha=0.2,
                 )
-        _few_ticks(panel, name)
+        _few_ticks(panel, whole_y=name == "end_stop_contacts")
         if not numeric:
             panel.set_xticks(range(len(choices)), [str(c) for c in choices])
         elif len(choices) <= MAX_TICKS:  # the grid's own values
@@ -195,12 +196,12 @@ def _random_figure(plt, table, plotted, random_keys, failed, units):
                 _no_value(panel, name)
             continue
         axes[row, 0].hist(y[good], bins=min(40, max(5, int(np.sqrt(good.sum())))), color="#4c72b0")
-        _few_ticks(axes[row, 0])
+        _few_ticks(axes[row, 0], whole_y=True)  # runs
         for column, key in enumerate(keys, start=1):
             x = _numbers(table.column(key))
             if x is not None:
                 axes[row, column].scatter(x[good], y[good], s=6, alpha=0.6)
-            _few_ticks(axes[row, column], name)
+            _few_ticks(axes[row, column], whole_y=name == "end_stop_contacts")
     return figure
 
 
