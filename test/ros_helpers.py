@@ -29,6 +29,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from stewart_ros.processes import NODE_MODULES, die_with_parent, kill_with_stacks, node_command, parameter_text  # noqa: F401
+from stewart_ros.ros.node_main import SHUTDOWN_WATCHDOG_S
 from stewart_ros.ros.session import Session
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
@@ -44,6 +45,9 @@ COMMANDS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)  # the 
 # a loaded 2-core machine allows this much, well below the 8 s shutdown watchdog, so that a hang or a
 # join that waits for a timeout still fails.
 PROMPT_EXIT_S = 5.0
+# s a node is given to stop after SIGINT: longer than its own shutdown watchdog (which ends it with its
+# stacks after SHUTDOWN_WATCHDOG_S), so that a slow shutdown on a loaded machine is told from a hung one.
+STOP_TIMEOUT = SHUTDOWN_WATCHDOG_S + 7.0
 STARTUP_TIMEOUT = 60.0  # s: a node process starts in ~1.5 s; a loaded 2-core machine is slow
 
 
@@ -278,7 +282,7 @@ class NodeProcess:
             return None, time.monotonic() - start
         return code, time.monotonic() - start
 
-    def stop(self, timeout: float = 5.0) -> int:
+    def stop(self, timeout: float = STOP_TIMEOUT) -> int:
         """SIGINT, then (stacks to the log and) SIGKILL after timeout; the exit code."""
         if self.popen.poll() is None:
             self.popen.send_signal(signal.SIGINT)

@@ -557,6 +557,13 @@ def test_a_live_view_of_a_realtime_loop_logs_every_state_it_promises(tmp_path):
             f"rerun_viz taking the state and the desired motion:\n{viz.describe()}",
         )
         assert viewer()["source_state"] == "viewer", viewer()
+        # The window starts once the controller commands: on a loaded machine it loads its kernels
+        # for many seconds after the viewer has found the stream.
+        wait_until(
+            lambda: (offered_commands.snapshot() and offered_desired.snapshot()) or not viz.running(),
+            STARTUP_TIMEOUT,
+            f"the controller's first command and desired pose on the viewers' stream:\n{processes.describe()}",
+        )
         start = max(logged_s(), 0.0)
         wait_until(lambda: logged_s() >= start + 3.0 or not viz.running(), 120.0, f"3 s logged:\n{viz.describe()}")
         code = viz.stop(timeout=15.0)
