@@ -211,25 +211,6 @@ def replay(sweep: Sweep, run: int) -> dict:
     return row
 
 
-def warm_worker() -> float:
-    """Load the batch kernels (from numba's cache) on a Dask worker before its first chunk: seconds."""
-    started = time.perf_counter()
-    from stewart_ros.model.trajectories import stationary
-    from stewart_ros.sim.batch import simulate_batch
-    from stewart_ros.sim.sensors import SensorConfig
-
-    simulate_batch(
-        stationary(np.array([0.0, 0.0, 0.3825]), np.eye(3)),
-        duration=0.002,
-        sensors=[SensorConfig(), SensorConfig(delay=1e-3)],
-        threads=1,
-    )
-    from stewart_ros.model.tracking import warm_tracking
-
-    warm_tracking()
-    return time.perf_counter() - started
-
-
 # -- the output folder ------------------------------------------------------------------------------------
 
 

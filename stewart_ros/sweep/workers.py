@@ -8,13 +8,35 @@ dask.distributed: the engine imports it only for a cluster.
 
 from __future__ import annotations
 
+import time
+
+import numpy as np
 from distributed.diagnostics.plugin import WorkerPlugin
 
 NAME = "stewart-ros-warm-kernels"
 
 
+def warm_worker() -> float:
+    """Load the batch kernels (from numba's cache) on a Dask worker before its first chunk: seconds."""
+    started = time.perf_counter()
+    from stewart_ros.model.trajectories import stationary
+    from stewart_ros.sim.batch import simulate_batch
+    from stewart_ros.sim.sensors import SensorConfig
+
+    simulate_batch(
+        stationary(np.array([0.0, 0.0, 0.3825]), np.eye(3)),
+        duration=0.002,
+        sensors=[SensorConfig(), SensorConfig(delay=1e-3)],
+        threads=1,
+    )
+    from stewart_ros.model.tracking import warm_tracking
+
+    warm_tracking()
+    return time.perf_counter() - started
+
+
 class WarmKernels(WorkerPlugin):
-    """Loads the batch kernels (stewart_ros.sweep.engine.warm_worker) as the worker starts; ``seconds``
+    """Loads the batch kernels (warm_worker) as the worker starts; ``seconds``
     is how long that took there."""
 
     name = NAME
@@ -23,8 +45,6 @@ class WarmKernels(WorkerPlugin):
         self.seconds = float("nan")
 
     def setup(self, worker) -> None:
-        from stewart_ros.sweep.engine import warm_worker
-
         self.seconds = warm_worker()
 
 
