@@ -13,6 +13,8 @@ every subprocess a test starts):
 
 import os
 import pathlib
+import threading
+import time
 
 import pytest
 
@@ -37,14 +39,86 @@ def repo_root() -> pathlib.Path:
     return REPO_ROOT
 
 
+COLCON_BUILD_NICENESS = 10  # the build overlapped with the tests takes the CPU they leave idle
+
+
+class _Background:
+    """A call run in a thread of its own from now on: result() waits for it, and returns what it
+    returned or raises what it raised."""
+
+    def __init__(self, function, *args, **kwargs):
+        self._outcome: dict = {}
+
+        def target():
+            try:
+                self._outcome["value"] = function(*args, **kwargs)
+            except BaseException as error:  # handed to result(), in the test that needs it
+                self._outcome["error"] = error
+
+        self._thread = threading.Thread(target=target, name=f"background {function.__name__}", daemon=True)
+        self._thread.start()
+
+    def wait(self) -> None:
+        self._thread.join()
+
+    def result(self):
+        self.wait()
+        if "error" in self._outcome:
+            raise self._outcome["error"]
+        return self._outcome["value"]
+
+    def running(self) -> bool:
+        return self._thread.is_alive()
+
+
+_COLCON_BUILD = pytest.StashKey[_Background]()
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_runtestloop(session):
+    """Start the colcon build of colcon_workspace before the first test, when a selected test uses it,
+    in the background at a lower priority: it takes 1.5-3 min of one core, and the tests before the
+    first that needs it (alphabetically, test_package_build) spend much of their time waiting on DDS
+    discovery and node processes. (A hook, not an autouse fixture: support/tiers.py would put every
+    test that has the fixture in the dds tier.)"""
+    if session.config.option.collectonly or not any(
+        "colcon_workspace" in getattr(item, "fixturenames", ()) for item in session.items
+    ):
+        return None
+    from support import workspace
+
+    ws = session.config._tmp_path_factory.mktemp("colcon_ws")  # what the tmp_path_factory fixture gives
+    session.config.stash[_COLCON_BUILD] = _Background(workspace.build_workspace, REPO_ROOT, ws, COLCON_BUILD_NICENESS)
+    return None
+
+
+def pytest_sessionfinish(session):
+    """A build still running when the run stops before a test needed it (-x, Ctrl-C) is killed."""
+    build = session.config.stash.get(_COLCON_BUILD, None)
+    if build is not None and build.running():
+        from support import workspace
+
+        workspace.cancel()
+        build.wait()
+
+
 @pytest.fixture(scope="session")
-def colcon_workspace(tmp_path_factory):
-    """stewart_ros built with colcon into a fresh workspace, once for the whole run: the packaging
-    tests and the system tests of the built executables share it (a build takes a minute or two)."""
+def colcon_workspace(pytestconfig, tmp_path_factory):
+    """stewart_ros built with colcon into a fresh workspace, once for the whole run (started in the
+    background by pytest_runtestloop, else here): the packaging tests and the system tests of the built
+    executables share it."""
     from support.workspace import build_workspace
 
-    built = build_workspace(REPO_ROOT, tmp_path_factory.mktemp("colcon_ws"))
-    print(f"\ncolcon build: {built['seconds']:.1f} s")
+    waited = time.monotonic()
+    background = pytestconfig.stash.get(_COLCON_BUILD, None)
+    if background is None:  # asked for by a test that does not name it (request.getfixturevalue)
+        built = build_workspace(REPO_ROOT, tmp_path_factory.mktemp("colcon_ws"))
+    else:
+        built = background.result()
+    print(
+        f"\ncolcon build: {built['seconds']:.1f} s (in the background: {background is not None}); "
+        f"the first test that needs it waited {time.monotonic() - waited:.1f} s for it"
+    )
     return built
 
 

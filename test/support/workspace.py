@@ -4,8 +4,10 @@ colcon from this environment, and an environment free of a sourced ROS or a user
 import os
 import pathlib
 import shutil
+import signal
 import subprocess
 import sys
+import threading
 
 PACKAGE = "stewart_ros"
 
@@ -33,18 +35,58 @@ def colcon() -> list[str]:
     return [sys.executable, "-c", "import sys; from colcon_core.command import main; sys.exit(main())"]
 
 
-def run(cmd, *, cwd, env, timeout=120) -> subprocess.CompletedProcess:
-    proc = subprocess.run(
-        [str(c) for c in cmd],
-        cwd=cwd,
-        env=env,
-        text=True,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        timeout=timeout,
-    )
-    assert proc.returncode == 0, f"{' '.join(map(str, cmd))} exited {proc.returncode}:\n{proc.stdout}"
-    return proc
+# The commands run() is running, each the leader of its process group: cancel() ends them (a build in
+# a background thread must not outlive a test run stopped early, with -x or Ctrl-C).
+_RUNNING: set[subprocess.Popen] = set()
+_RUNNING_LOCK = threading.Lock()
+
+
+def run(cmd, *, cwd, env, timeout=120, niceness: int = 0) -> subprocess.CompletedProcess:
+    """cmd to completion in a process group of its own, at ``niceness`` (inherited by its children:
+    a build overlapped with the tests takes only the CPU they leave idle); fails unless it exits 0."""
+    # nice(1), not a preexec_fn (which is unsafe while other threads run).
+    argv = (["nice", "-n", str(niceness)] if niceness else []) + [str(c) for c in cmd]
+    with _RUNNING_LOCK:
+        popen = subprocess.Popen(
+            argv,
+            cwd=cwd,
+            env=env,
+            text=True,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            process_group=0,
+        )
+        _RUNNING.add(popen)
+    try:
+        stdout, _ = popen.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        _kill_group(popen)
+        stdout, _ = popen.communicate()
+        raise AssertionError(f"{' '.join(map(str, cmd))} timed out after {timeout} s:\n{stdout}") from None
+    except BaseException:  # Ctrl-C does not reach a process group of its own
+        _kill_group(popen)
+        raise
+    finally:
+        with _RUNNING_LOCK:
+            _RUNNING.discard(popen)
+    assert popen.returncode == 0, f"{' '.join(map(str, cmd))} exited {popen.returncode}:\n{stdout}"
+    return subprocess.CompletedProcess(popen.args, popen.returncode, stdout)
+
+
+def _kill_group(popen: subprocess.Popen) -> None:
+    """SIGKILL the process group of popen (its own: started with process_group=0)."""
+    try:
+        os.killpg(popen.pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass
+
+
+def cancel() -> None:
+    """Kill every command run() is running now, with its children."""
+    with _RUNNING_LOCK:
+        running = list(_RUNNING)
+    for popen in running:
+        _kill_group(popen)
 
 
 def clean_env(ws: pathlib.Path) -> dict:
@@ -66,11 +108,11 @@ def site_packages(prefix: pathlib.Path) -> pathlib.Path:
     return found[0]
 
 
-def build_workspace(repo_root: pathlib.Path, ws: pathlib.Path) -> dict:
+def build_workspace(repo_root: pathlib.Path, ws: pathlib.Path, niceness: int = 0) -> dict:
     """The package copied into ws/src and built there with colcon (``colcon build``'s default,
     isolated layout): the workspace, the copied source, the clean environment, colcon's
     identification of the package ("<name> (<type>)"), the build's output, its seconds and the
-    package's install prefix."""
+    package's install prefix. ``niceness``: the build's (run())."""
     import time
 
     src = ws / "src"
@@ -88,6 +130,7 @@ def build_workspace(repo_root: pathlib.Path, ws: pathlib.Path) -> dict:
         ],
         cwd=ws,
         env=env,
+        niceness=niceness,
     ).stdout
     started = time.monotonic()
     # The build compiles the numba kernels (setup.py's build_py).
@@ -96,6 +139,7 @@ def build_workspace(repo_root: pathlib.Path, ws: pathlib.Path) -> dict:
         cwd=ws,
         env=env,
         timeout=900,
+        niceness=niceness,
     ).stdout
     return {
         "ws": ws,
