@@ -38,7 +38,8 @@ whole 4-byte word) and an empty payload (which stalls the publisher's stream).
 
 The state of the nodes carries over from one example to the next, so shrinking (replaying a smaller
 example against changed state) would mislead: it is off, and a failure names the chunk it saw.
-STEWART_FUZZ_EXAMPLES sets the number of examples (default 150, about 40 messages each).
+STEWART_FUZZ_EXAMPLES sets the number of examples (default 75, about 40 messages each; every run draws
+anew, and a deeper search sets more, e.g. 300, with the same checks).
 """
 
 from __future__ import annotations

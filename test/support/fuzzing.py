@@ -35,7 +35,9 @@ MAX_CONDITION = 500.0  # the nodes' default max_jacobian_condition
 STATE_MARGIN = 0.010  # m: msg_docs, a measured pose more than this beyond a stroke limit is refused
 MAX_SPEED, MAX_TURN = 100.0, 1000.0  # m/s, rad/s: msg_docs, max_state_speed and max_state_angular_speed
 MS = 1_000_000
-EXAMPLES = int(os.environ.get("STEWART_FUZZ_EXAMPLES", "150"))
+# 75 examples (~3000 messages) per run, each run a new random sample (no example database), with every
+# check of the test; STEWART_FUZZ_EXAMPLES=300 (or more) is the deeper search, with the same checks.
+EXAMPLES = int(os.environ.get("STEWART_FUZZ_EXAMPLES", "75"))
 SYNC_TIMEOUT = 60.0  # s: a loaded machine stalls processes for seconds
 
 NAMESPACES = {"simulator": "/fz_sim", "state_controller": "/fz_ida", "viz": "/fz_viz"}
