@@ -185,6 +185,7 @@ def run_closed_loop(
     """One lockstep run of the Section IV example over DDS; with rrd, rerun_viz records it to that
     file, with bag, `stewart-ros bag record` records every topic of the contract to that folder.
     say(line) reports each stage."""
+    from stewart_ros.ros.bag_recorder import progress_marks_ns
     from stewart_ros.ros.conversions import quaternion_xyzw_to_matrix
 
     out.mkdir(parents=True, exist_ok=True)
@@ -284,6 +285,13 @@ def run_closed_loop(
             # The trajectory publisher's transient-local writer reaches the recorder once discovery
             # between the two completes: seconds on a loaded machine, maybe after the run ended.
             say(f"{label}: warning: the bag recorder has not received the trajectory")
+        # The recorder can lag the run (it takes every 1 kHz topic); the loop goes on holding, so
+        # it is stopped once it has recorded past the run's end.
+        mark = next(m for m in progress_marks_ns() if m > duration * 1e9) * 1e-9
+        if bag is not None and not _wait_for_text(
+            recorder_log, f"recorded {mark:g} s of simulation time", RECORDER_MATCH_TIMEOUT
+        ):
+            say(f"{label}: warning: the bag recorder has not recorded up to t = {mark:g} s")
         say(f"{label}: stopping the nodes")
     finally:
         codes = stop_processes(processes)

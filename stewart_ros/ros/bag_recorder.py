@@ -67,6 +67,8 @@ class _Recorder:
         self.takers: list[tuple] = []  # (subscription, its callback): what take_all takes from
         self.skipped: set[str] = set()
         self.stamper = SimTimeStamper() if use_sim_time else None
+        self._marks = progress_marks_ns()  # bag times (sim time) it says it has recorded up to
+        self._next_mark = next(self._marks)
         self.started = False
         # The contract's topics are subscribed at the start, with the type and the QoS it gives them.
         known = {node.resolve_topic_name(t.name): t for t in contract.TOPICS}
@@ -197,6 +199,12 @@ class _Recorder:
             self.writer.write(connection, stamp, data)
             self.counts[topic] = self.counts.get(topic, 0) + 1
             self.total += 1
+            if self.stamper is not None and stamp >= self._next_mark:
+                # What a supervisor waits for before it stops a recorder that lags behind the run
+                # (stewart_ros.apps.demo): bag times are in order, so all before it is written.
+                self.say(f"recorded {self._next_mark * 1e-9:g} s of simulation time")
+                while stamp >= self._next_mark:
+                    self._next_mark = next(self._marks)
 
     def _callback(self, topic: str, msgtype: str):
         def on_message(data: bytes, info) -> None:
@@ -224,6 +232,15 @@ class _Recorder:
         connection = self.writer.add_connection(topic, msgtype, typestore=typestore(), offered_qos_profiles=offers)
         self.connections[topic] = connection
         return connection
+
+
+def progress_marks_ns():
+    """1, 2, 5, 10, 20, 50, ... s (in ns): a few progress lines for a run of any length."""
+    decade = 1
+    while True:
+        for step in (1, 2, 5):
+            yield step * decade * 1_000_000_000
+        decade *= 10
 
 
 def default_bag_name(now: float | None = None) -> str:
