@@ -607,17 +607,21 @@ def test_a_live_view_of_a_realtime_loop_logs_every_state_it_promises(tmp_path):
 
 
 def test_the_viewer_memory_stays_flat_over_a_long_run(tmp_path, monkeypatch):
-    """rerun_viz in this process on its defaults (output save), fed six minutes of simulation time of
-    the viewers' stream at 100 Hz through its subscriptions (the bytes the simulator and the controller
-    send), on a clock that runs with the stamps: it batches as in a live run, a chunk per entity every
-    flush_period. Its resident memory (psutil) grows by at most 3 MB from the first minute to the last,
-    the issue's bound of 5 MB from minute 1 to 10 over five minutes (bench/soak.py --viewer measures a
-    live run's ten). Rerun's file writer keeps an index of every chunk until the file is closed: sent
-    every 0.1 s, that grew by ~7 MB a minute."""
+    """rerun_viz in this process (output save), fed six minutes of simulation time of the viewers'
+    stream at 100 Hz through its subscriptions (the bytes the simulator and the controller send), on a
+    clock that runs with the stamps: it batches as in a live run, a chunk per entity every
+    flush_period, here 1 s (ten times its default's chunks, so that a cost per chunk stands out of the
+    allocators' steps). Its resident memory (psutil, each time Rerun has written what it was sent)
+    grows by at most 3 MB from the first minute to the last, the issue's bound of 5 MB from minute 1 to
+    10 over five minutes (bench/soak.py --viewer measures a live run's ten), and by at most 0.3 KB
+    per chunk written: Rerun's file writer, when it makes the footer, keeps ~2 KB of index per chunk
+    until the file is closed (6,000 chunks: +11 MB here). The chunks are counted in the .rrd, which
+    must then have its footer (rerun.chunk.RrdReader reads only such files)."""
     import types
 
     import psutil
     from rclpy.parameter import Parameter
+    from rerun.chunk import RrdReader
 
     from stewart_ros.ros import cdr, rerun_viz_node
     from stewart_ros.ros.rerun_viz_node import RerunVizNode
@@ -629,14 +633,21 @@ def test_the_viewer_memory_stays_flat_over_a_long_run(tmp_path, monkeypatch):
     monkeypatch.setattr(rerun_viz_node, "time", fake_time)
     monkeypatch.setattr(batching, "time", fake_time)
     platform, rss, process = paper_platform(), [], psutil.Process()
+    rrd = tmp_path / "long.rrd"
     ros = RosSession()
     try:
         node = RerunVizNode(
-            context=ros.context, parameter_overrides=[Parameter("rrd_path", value=str(tmp_path / "long.rrd"))]
+            context=ros.context,
+            parameter_overrides=[Parameter("rrd_path", value=str(rrd)), Parameter("flush_period", value=1.0)],
         )
         receive = {s.topic_name.lstrip("/"): s.callback for s in node.subscriptions}
         states = cdr.StateMessages("base", "platform")
         minutes = 6
+
+        def resident_mb() -> float:
+            node.recording.flush(timeout_sec=60.0)  # what Rerun's writer still has queued is not growth
+            return process.memory_info().rss / 2**20
+
         for k in range(minutes * 60 * 100):
             t, clock[0] = k * 10_000_000, k * 0.01
             phase = 2 * np.pi * k * 0.01  # a 1 Hz circle of 5 mm: every state differs
@@ -658,19 +669,23 @@ def test_the_viewer_memory_stays_flat_over_a_long_run(tmp_path, monkeypatch):
             if k % 10 == 0:
                 node.poll()  # the node's timer: sends what is due
             if k % 6000 == 0:
-                rss.append(process.memory_info().rss / 2**20)
-        rss.append(process.memory_info().rss / 2**20)
+                rss.append(resident_mb())
+        rss.append(resident_mb())
         assert node.counts["states_logged"] == minutes * 60 * 100 and node.counts["messages_ignored"] == 0
         node.stop()
         node.destroy_node()
     finally:
         ros.close()
+    chunks = [chunk for chunk in RrdReader(rrd).stream() if not chunk.is_static]
+    after_minute_1 = sum(1 for chunk in chunks if chunk.to_record_batch().column("sim_time")[0].value >= 60e9)
     growth = rss[-1] - rss[1]
     print(
         f"\nrerun_viz RSS by simulated minute (MB): {[round(v, 1) for v in rss]}; from minute 1 to {minutes}: "
-        f"{growth:+.2f} MB"
+        f"{growth:+.2f} MB, {after_minute_1} chunks written: {growth * 1024 / after_minute_1:+.3f} KB per chunk"
     )
+    assert after_minute_1 >= (minutes - 1) * 60 * 12, len(chunks)  # ~17 entities a flush, ~1.1 s apart
     assert growth <= 3.0, rss
+    assert growth * 1024 / after_minute_1 <= 0.3, rss
 
 
 # -- output spawn where there is no viewer window to open ------------------------------------------

@@ -15,6 +15,7 @@ import subprocess
 import sys
 import time
 import urllib.parse
+from pathlib import Path
 
 import numpy as np
 import rerun as rr
@@ -28,21 +29,24 @@ from std_msgs.msg import Float64MultiArray
 
 from stewart_ros.ros import cdr, conversions
 from stewart_ros.ros.diagnostics import Diagnostics, matched_publishers
-from stewart_ros.ros.node_main import run
+from stewart_ros.ros.node_main import SHUTDOWN_WATCHDOG_S, run
 from stewart_ros.ros.parameters import ConfigError, Param, declare_parameters, load_platform_parameter, watch_parameters
 from stewart_ros.viz.batching import StateBatch
 from stewart_ros.viz.blueprint import default_blueprint
 from stewart_ros.viz.matching import CommandPlacer
 from stewart_ros.viz.paths import TRAIL_WINDOW_S, trails
+from stewart_ros.viz.recording import add_footer
 from stewart_ros.viz.scene import log_static_scene
 from stewart_ros.viz.server import free_port, rerun_executable, start_rerun_server, stop_rerun_server, wait_for_port
 
 FLUSH_TIMEOUT_S = 5.0
 FLUSH_AGE_S = 0.1  # s of wall time a logged row waits for its batch at most: a live viewer updates at ~10 Hz
-# To a file, rows wait longer: Rerun's file writer keeps ~2 KB per chunk it wrote (the index it
-# writes at the end of the file) until the file is closed, and each send is a chunk per entity
-# (18): every 0.1 s that grew the RSS by ~7 MB a minute, every 10 s it is ~0.2 MB.
+# To a file, rows wait longer: each send is a chunk per entity (18), and every chunk costs the file
+# its header and an entry of the index (footer) written at the end, ~2 KB in memory when that is made
+# (stewart_ros.viz.recording.add_footer): every 0.1 s, a 10-minute run's file held 108,000 chunks.
 SAVE_FLUSH_AGE_S = 10.0
+# s before the shutdown watchdog (node_main) ends the process that the file's footer may take at most
+FOOTER_MARGIN_S = 2.0
 # s of wall time between two takes of every queued message (and looks at the diagnostics): each turn
 # of rclpy's executor costs ~0.3-1 ms of Python here, whatever it does.
 POLL_PERIOD_S = 0.1
@@ -241,7 +245,9 @@ class RerunVizNode(Node):
     def _open_output(self, p: dict) -> None:
         blueprint = default_blueprint(trail_window=TRAIL_WINDOW_S)
         if p["output"] == "save":
-            self.recording.save(p["rrd_path"], default_blueprint=blueprint)
+            # Without the footer while it runs: Rerun's writer would keep the footer's index of every
+            # chunk in memory until the file is closed (~0.2 MB a minute, without end); stop() adds it.
+            self.recording.save(p["rrd_path"], default_blueprint=blueprint, write_footer=False)
         elif p["output"] == "spawn":
             self._spawn_viewer(blueprint)
         elif p["output"] == "connect":
@@ -644,6 +650,7 @@ class RerunVizNode(Node):
     def stop(self) -> None:
         # Bounded, and under run()'s shutdown watchdog: a viewer that has gone away must not keep
         # the node from closing the file or exiting.
+        deadline = time.monotonic() + SHUTDOWN_WATCHDOG_S - FOOTER_MARGIN_S
         if self.context.ok():
             self.poll()  # what is queued: taken and logged before the end
         self.batch.flush()
@@ -653,6 +660,14 @@ class RerunVizNode(Node):
             except Exception as error:  # rerun raises when the timeout is reached
                 self.get_logger().error(f"Rerun did not take every logged state within {FLUSH_TIMEOUT_S} s: {error}")
         self.recording.disconnect()
+        if self.params["output"] == "save":
+            try:
+                add_footer(Path(self.params["rrd_path"]), timeout=max(deadline - time.monotonic(), 0.5))
+            except (RuntimeError, OSError) as error:
+                self.get_logger().error(
+                    f"{self.params['rrd_path']} has every logged state but no footer (the index of its chunks, "
+                    f"which `rerun rrd verify` asks for; `rerun rrd optimize` adds it): {error}"
+                )
         if self._server is not None:
             stop_rerun_server(self._server)
 
