@@ -796,9 +796,9 @@ TRAJECTORY_PUBLISHER_PARAMETERS = [
 
 
 FLUSH_AGE_S = 0.1  # s of wall time a logged row waits for its batch at most: a live viewer updates at ~10 Hz
-# To a file, rows wait longer: Rerun's file writer keeps ~2 KB per chunk it wrote (the index it
-# writes at the end of the file) until the file is closed, and each send is a chunk per entity
-# (18): every 0.1 s that grew the RSS by ~7 MB a minute, every 10 s it is ~0.2 MB.
+# To a file, rows wait longer: each send is a chunk per entity (18), and every chunk costs the file
+# its header and an entry of the index (footer) written at the end, ~2 KB in memory when that is made
+# (stewart_ros.viz.recording.add_footer): every 0.1 s, a 10-minute run's file held 108,000 chunks.
 SAVE_FLUSH_AGE_S = 10.0
 
 RERUN_VIZ_PARAMETERS = [
@@ -876,8 +876,8 @@ RERUN_VIZ_PARAMETERS = [
         live=True,
         doc=(
             "s of wall time a logged state waits at most before it is sent; `0` = by output: 0.1 to a viewer (it "
-            "updates at ~10 Hz), 10.0 for `save` (Rerun's file writer keeps ~2 KB of index per chunk it wrote "
-            "until the file is closed, and each send is a chunk per entity)"
+            "updates at ~10 Hz), 10.0 for `save` (each send is a chunk per entity, and each chunk costs the file "
+            "a header and an entry of its index)"
         ),
     ),
     Param("application_id", "stewart_ros", "Rerun application id", doc="Rerun application id"),
