@@ -196,7 +196,9 @@ def threads(quick: bool, folder: Path) -> list[str]:
     two = best(lambda: rollout(platform, state, forces, threads=2), 3, clock=wall)
     load_after = os.getloadavg()[0]
     ratio = one / two
-    quiet = max(load_before, load_after) < QUIET_LOAD
+    # The load the other processes put on the machine: the one average before this measurement (its own
+    # two threads, a few seconds, raise the one after by ~0.15 of their own).
+    quiet = load_before < QUIET_LOAD
     judged = (
         verdict(ratio >= TARGETS["threads"])
         if quiet
