@@ -84,17 +84,7 @@ class StateOutput:
             )
         if simulation.sensors is not None:
             self._pack_truth(outgoing, simulation)
-        self.viewer_stream.pack(
-            outgoing,
-            messages,
-            x,
-            stamp,
-            simulation.measured_leg_lengths,
-            simulation.measured_leg_rates,
-            simulation.applied,
-            simulation.step_start_ns,
-            simulation.step_command,
-        )
+        self.viewer_stream.pack(outgoing, messages, simulation)
         # The state of a step before its time: a timer-driven controller on sim time that wakes at the
         # tick finds the state of that tick (in lockstep the command then advances it).
         if self.clock_listened:

@@ -35,6 +35,7 @@ from sensor_msgs.msg import JointState
 
 from stewart_ros.ros import cdr
 from stewart_ros.ros.topics import ListenedPublisher
+from stewart_ros.sim.simulation import Simulation
 
 
 class Slots:
@@ -71,26 +72,19 @@ class StateStream:
             self.commands = ListenedPublisher(node, JointState, "viewer/leg_force_commands")
             self.publishers = (self.pose, self.twist, self.joints, self.commands)
 
-    def pack(
-        self,
-        outgoing: list,
-        messages: cdr.StateMessages,
-        state: np.ndarray,
-        stamp_ns: int,
-        lengths: np.ndarray,
-        rates: np.ndarray,
-        applied: np.ndarray,
-        step_start_ns: int | None,
-        step_command: np.ndarray | None,
-    ) -> None:
-        """Append (publisher, bytes) to outgoing for a state the stream carries: state packed (18,)
-        (stewart_ros.ros.viewer_topics.Snapshot), leg lengths (6,) m, rates (6,) m/s, the forces
-        applied over the step that ends at stamp_ns (6,) N, and that step's start (ns) and command
-        as it came (6,) N or None (Simulation.step_start_ns, step_command)."""
+    def pack(self, outgoing: list, messages: cdr.StateMessages, simulation: Simulation) -> None:
+        """Append (publisher, bytes) to outgoing for the simulation's state now if the stream carries
+        it: the measured state (base frame), leg lengths (m) and rates (m/s), the forces applied over
+        the step that ends now (N), and that step's start (ns) and command as it came (N)."""
+        stamp_ns = simulation.time_ns
         # Every stamp goes through the slots, listened to or not: a subscriber that comes mid-period
-        # gets the next period's first, not a stamp of its middle.
+        # gets the next period's first, not a stamp of its middle. What the messages need is read only
+        # for a stamp the stream sends (the loop calls this every step).
         if not self.slots.take(stamp_ns) or not any(p.subscribers for p in self.publishers):
             return
+        state, applied = simulation.measured_state, simulation.applied
+        lengths, rates = simulation.measured_leg_lengths, simulation.measured_leg_rates
+        step_start_ns, step_command = simulation.step_start_ns, simulation.step_command
         if self.pose.subscribers:
             outgoing.append((self.pose, messages.pose(state, stamp_ns)))
         if self.twist.subscribers:
