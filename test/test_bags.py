@@ -648,6 +648,31 @@ def test_played_back_bag_records_to_the_same_messages_and_timing(real_run, tmp_p
     assert durability["/platform/trajectory"] == "transient_local" and durability["/platform/pose"] == "volatile"
 
 
+def test_the_player_keeps_a_second_of_each_topic_for_a_reliable_subscriber_that_falls_behind():
+    """A played topic's depth is its densest second of playback (at least 100), so a recorder or a
+    viewer that stalls for most of a second loses nothing; transient local keeps the latest only."""
+    from rosbags.interfaces import QosDurability, QosReliability
+
+    from stewart_ros.ros.bag_qos import densest_second, playback_qos
+
+    kilohertz = np.arange(3000) * 1_000_000  # 3 s at 1 kHz
+    assert densest_second(kilohertz) == 1000
+    assert densest_second(kilohertz, rate=2.0) == 2000  # two seconds of bag time in one of playback
+    assert densest_second(kilohertz, rate=0.5) == 500
+    burst = np.sort(np.concatenate([np.arange(10) * 1_000_000_000, 5_000_000_000 + np.arange(300)]))
+    assert densest_second(burst) == 301  # the 300 at 5 s and the one of that whole second
+    assert densest_second([]) == 0
+
+    def offer(reliability, durability):
+        return type("Offer", (), {"reliability": reliability, "durability": durability})()
+
+    stream = [offer(QosReliability.RELIABLE, QosDurability.VOLATILE)]
+    latched = [offer(QosReliability.RELIABLE, QosDurability.TRANSIENT_LOCAL)]
+    assert playback_qos(stream, 1000).depth == 1000
+    assert playback_qos(stream, 3).depth == 100
+    assert playback_qos(latched, 1000).depth == 1
+
+
 def write_pose_bag(
     path: Path,
     count: int,

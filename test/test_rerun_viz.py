@@ -490,6 +490,53 @@ def test_states_go_to_rerun_in_batches_and_none_waits_long(tmp_path):
     assert data[("/world/platform", "Transform3D:translation")][0] == [(k + 1) * 10_000_000 for k in range(7)]
 
 
+def test_the_last_poses_are_logged_when_their_joint_states_never_come(tmp_path):
+    """rerun_viz (in this process, its callbacks called directly) waits for a pose's joint state while
+    they flow; when they stop (the end of a run whose last joint states were lost) it logs the poses
+    left waiting, without forces, a second of wall time later, and not before."""
+    from rclpy.parameter import Parameter
+
+    from stewart_ros.model.state import PlatformState
+    from stewart_ros.ros.cdr import StateMessages, joint_state_cdr
+    from stewart_ros.ros.rerun_viz_node import RerunVizNode
+
+    from ros_helpers import RosSession
+
+    ros, rrd = RosSession(), tmp_path / "lost_joints.rrd"
+    ms = 1_000_000
+    try:
+        node = RerunVizNode(
+            context=ros.context,
+            parameter_overrides=[Parameter("output", value="save"), Parameter("rrd_path", value=str(rrd))],
+        )
+        callbacks = {s.topic_name: s.callback for s in node.subscriptions}
+        on_pose, on_joints = callbacks["/platform/pose"], callbacks["/joint_states"]
+        home = PlatformState(paper_platform().home_position, np.eye(3), np.zeros(3), np.zeros(3)).packed()
+        states = StateMessages("base", "platform")
+        lengths, forces = np.full(6, 0.6), np.arange(1.0, 7.0)
+        for k in range(1, 46):  # 1 kHz stamps, max_rate 100 Hz: slots of 10 ms
+            on_pose(states.pose(home, k * ms), {})
+            if k <= 30:  # the joint states of 31..45 ms are lost
+                on_joints(joint_state_cdr(lengths, np.zeros(6), forces, k * ms), {})
+        node.poll()
+        assert node.last_logged_ns == 30 * ms  # 40 ms waits for its joint state while they flow
+        started = time.monotonic()
+        while node.last_logged_ns == 30 * ms and time.monotonic() - started < 5.0:
+            time.sleep(0.05)
+            node.poll()
+        waited = time.monotonic() - started
+        assert node.last_logged_ns == 40 * ms and waited >= 0.9, waited
+        node.stop()
+        node.destroy_node()
+    finally:
+        ros.close()
+    data, _ = _columns(rrd)
+    assert data[("/world/platform", "Transform3D:translation")][0] == [1 * ms, 10 * ms, 20 * ms, 30 * ms, 40 * ms]
+    forced = {t for (entity, _), (times, _) in data.items() if entity == "/world/legs/force" for t in times}
+    # The first pose came before any joint state flowed, and the one at 40 ms had none to wait for.
+    assert forced == {10 * ms, 20 * ms, 30 * ms}
+
+
 # -- the live view: what it promises, and its memory ------------------------------------------------
 
 

@@ -87,8 +87,13 @@ def test_killed_controller_zeroes_forces_reports_stale_and_a_new_one_takes_over(
     assert controller.popen.wait(10.0) == -signal.SIGKILL
 
     # Zero forces once the last command is older than command_timeout (simulation time).
-    zero_index, zero = observer.joints.find(
-        lambda m: not any(m.effort), RECOVERY_TIMEOUT, kill_joint, "zero forces after the controller died"
+    zero_index, zero = observer.find(
+        observer.joints,
+        lambda m: not any(m.effort),
+        RECOVERY_TIMEOUT,
+        kill_joint,
+        "zero forces after the controller died",
+        [simulator],
     )
     zero_wall = observer.joints.arrivals[zero_index]
     history = observer.joints.snapshot(0)[:zero_index]
@@ -137,8 +142,13 @@ def test_killed_controller_zeroes_forces_reports_stale_and_a_new_one_takes_over(
     restart_joint, restart_diag, restart_pose = len(observer.joints), len(observer.diagnostics), len(observer.poses)
     restart_wall = time.monotonic()
     replacement = processes.start("inverse_dynamics", CONTROLLER, tag="inverse_dynamics_2")
-    fresh_index, _ = observer.joints.find(
-        lambda m: any(m.effort), RECOVERY_TIMEOUT, restart_joint, "forces from the new controller"
+    fresh_index, _ = observer.find(
+        observer.joints,
+        lambda m: any(m.effort),
+        RECOVERY_TIMEOUT,
+        restart_joint,
+        "forces from the new controller",
+        [simulator, replacement],
     )
     fresh_wall = observer.joints.arrivals[fresh_index]
     status = wait_for_status(

@@ -19,11 +19,11 @@ from rosgraph_msgs.msg import Clock
 
 from stewart_ros.bags.store import BagError, read_bag
 from stewart_ros.ros.bag_common import StopSignals, init_ros, message_class
-from stewart_ros.ros.bag_qos import playback_qos
+from stewart_ros.ros.bag_qos import densest_second, playback_qos
 from stewart_ros.ros.topics import CLOCK_QOS
 
 MATCH_SETTLE = 0.5  # s played later once every topic has a subscriber (play --wait-for-subscribers)
-ACK_WAIT = 2.0  # s at most, for all topics together, for the subscribers to acknowledge the last messages
+ACK_WAIT = 10.0  # s at most, for all topics together, for the subscribers to acknowledge the last messages
 
 # Fast DDS (the rmw of the ROS 2 wheels) sends a reliable writer's heartbeat every 3 s, and readers
 # acknowledge what they got only in answer to one: waiting for the acknowledgements of the last
@@ -115,8 +115,13 @@ def play(
         try:
             with fast_heartbeats():  # the participant may be made with the first node
                 node = Node("stewart_bag_player", context=context)
+            stamps: dict[str, list[int]] = {name: [] for name in classes}
+            for topic, stamp, _ in messages:
+                stamps[topic].append(stamp)
             publishers = {
-                name: node.create_publisher(cls, name, playback_qos(bag.topics[name].offered_qos))
+                name: node.create_publisher(
+                    cls, name, playback_qos(bag.topics[name].offered_qos, densest_second(stamps[name], rate))
+                )
                 for name, cls in classes.items()
             }
             clock_publisher = None

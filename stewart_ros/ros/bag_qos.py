@@ -49,16 +49,30 @@ def subscription_qos(offers) -> object:
     )
 
 
-def playback_qos(offers):
+def playback_qos(offers, burst: int = 0):
     """What the player offers, from the recorded offers (rosbags Qos): their reliability and
     durability when all agree (rosbag2's adapt_offer_to_recorded_offers), else reliable volatile.
     Depth 1 for transient local (a late subscriber gets the latest message, as from the original
-    publisher), else 100."""
+    publisher), else ``burst`` (the most messages the topic has in a second of playback) and at least
+    100: a reliable subscriber that falls a second behind still gets every message, as from the
+    contract's publishers (a graph's offers do not carry the depth, so the bag cannot tell it)."""
     reliability, durability = ReliabilityPolicy.RELIABLE, DurabilityPolicy.VOLATILE
     if offers and len({(o.reliability, o.durability) for o in offers}) == 1:
         if offers[0].reliability == QosReliability.BEST_EFFORT:
             reliability = ReliabilityPolicy.BEST_EFFORT
         if offers[0].durability == QosDurability.TRANSIENT_LOCAL:
             durability = DurabilityPolicy.TRANSIENT_LOCAL
-    depth = 1 if durability == DurabilityPolicy.TRANSIENT_LOCAL else 100
+    depth = 1 if durability == DurabilityPolicy.TRANSIENT_LOCAL else max(100, int(burst))
     return QoSProfile(depth=depth, reliability=reliability, durability=durability)
+
+
+def densest_second(stamps_ns, rate: float = 1.0) -> int:
+    """The most of these bag times (ns, sorted) that fall in one second of playback at ``rate``
+    (``rate`` seconds of bag time)."""
+    import numpy as np
+
+    stamps = np.asarray(stamps_ns, dtype=np.int64)
+    if stamps.size == 0:
+        return 0
+    window = round(rate * 1e9)
+    return int((np.searchsorted(stamps, stamps + window, side="left") - np.arange(stamps.size)).max())

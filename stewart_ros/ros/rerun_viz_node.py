@@ -353,6 +353,7 @@ class RerunVizNode(Node):
                 if subscription is not None:
                     for data, info in take_all(subscription):
                         subscription.callback(data, info)
+        self._log_poses_left_waiting()
         self._flush_when_due()
         if self._viewer_gone() and not self._warned.get("viewer gone"):
             self._warn(
@@ -546,6 +547,15 @@ class RerunVizNode(Node):
         self._prune(stamp)
         if len(self.batch) >= self.params.batch:
             self.batch.flush()
+
+    def _log_poses_left_waiting(self) -> None:
+        """Once joint states have stopped coming (a second of wall time), the poses still waiting for
+        theirs (the last ones of a run whose final joint states were lost) are logged without them."""
+        if time.monotonic() - self.joints_seen < 1.0:
+            return
+        last = -1 if self.last_logged_ns is None else self.last_logged_ns
+        for stamp in sorted(s for s in self.poses if s > last and s not in self.logged):
+            self._log_state(stamp)
 
     def _log_error(self, stamp: int) -> None:
         """The desired pose and the tracking error at a logged stamp, once both poses are here."""

@@ -76,6 +76,24 @@ class Observer:
                 raise AssertionError(f"{error}\n{logs}") from None
             raise
 
+    def find(self, log: TopicLog, predicate, timeout: float, start: int, what: str, alive=()) -> tuple[int, object]:
+        """(index, message) of the first message of `log` from index `start` on that satisfies
+        predicate, as TopicLog.find; fails at once when one of `alive` exits, and with their logs on a
+        timeout."""
+        found: dict = {}
+
+        def check():
+            messages = log.snapshot(found.get("next", start))
+            for offset, message in enumerate(messages):
+                if predicate(message):
+                    found["hit"] = (found.get("next", start) + offset, message)
+                    return True
+            found["next"] = found.get("next", start) + len(messages)
+            return False
+
+        self.wait(check, timeout, f"{what} on {log.topic}", alive)
+        return found["hit"]
+
     def tracking_index(
         self, target, start: int, timeout: float, alive=(), tolerance: float = TRACKING, count: int = TRACKED
     ) -> int:
