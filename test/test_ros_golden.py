@@ -50,10 +50,12 @@ def test_lockstep_reproduces_the_golden_trace(name, tmp_path):
         pairs.update(_by_stamp(expected["desired_stamps"], expected["desired"], recording.desired, "desired"))
     for what in ("states", "desired"):
         if f"{what}_expected" in pairs:
-            lines = golden.differences({what: pairs[f"{what}_expected"]}, {what: pairs[f"{what}_received"]})
+            lines = golden.unexplained_differences(
+                name, {what: pairs[f"{what}_expected"]}, {what: pairs[f"{what}_received"]}, meta
+            )
             assert not lines, f"{name} (golden commit {meta['commit']}, machine {meta['machine']}): {lines}"
     commands = expected["forces"]
-    matched, last = golden.matched_in_order(recording.forces, commands)
+    matched, last = golden.matched_in_order(recording.forces, commands, golden.rows_equal(meta))
     assert last == len(commands) - 1 and matched >= 0.5 * len(commands), (
         f"{name}: leg_forces differ from the golden trace's after {matched} of {len(commands)} matched in order "
         f"(the last at {last}; {len(recording.forces)} received)"

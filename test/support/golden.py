@@ -45,7 +45,7 @@ def machine() -> str:
     """The CPU model and this Python's numpy and numba versions: what the last bits depend on."""
     import numba
 
-    model = host.processor() or host.machine()
+    model = host.machine()  # not host.processor(): it runs `uname -p`, a process (the fast tier has none)
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
             if line.startswith("model name"):
@@ -121,40 +121,54 @@ def differences(expected: dict[str, np.ndarray], actual: dict[str, np.ndarray]) 
 OTHER_MACHINE_RTOL = 1e-9
 
 
+def _close(expected: np.ndarray, actual: np.ndarray) -> bool:
+    """Within OTHER_MACHINE_RTOL, relative to the larger of 1 and the trace's largest magnitude."""
+    scale = max(1.0, float(np.nanmax(np.abs(expected), initial=0.0)))
+    return bool(np.allclose(actual, expected, rtol=OTHER_MACHINE_RTOL, atol=OTHER_MACHINE_RTOL * scale, equal_nan=True))
+
+
+def rows_equal(meta: dict) -> Callable[[np.ndarray, np.ndarray], bool]:
+    """How a received row is matched against a golden one (golden first): bit for bit on the kind of
+    machine that recorded the trace, to OTHER_MACHINE_RTOL on another."""
+    if meta.get("machine") == machine():
+        return lambda golden_row, row: np.array_equal(golden_row, row)
+    return lambda golden_row, row: golden_row.shape == row.shape and _close(golden_row, row)
+
+
+def unexplained_differences(name: str, expected: dict, actual: dict, meta: dict) -> list[str]:
+    """differences(expected, actual), less those that another kind of machine than the recorder's
+    explains (float arrays within OTHER_MACHINE_RTOL: said on stdout); empty when the trace holds."""
+    lines = differences(expected, actual)
+    here = machine()
+    if not lines or meta.get("machine") == here:
+        return lines
+    close = {
+        k
+        for k in expected
+        if k in actual
+        and expected[k].shape == actual[k].shape
+        and expected[k].dtype.kind == "f"
+        and _close(expected[k], actual[k])
+    }
+    lines = [line for line in lines if line.split(":", 1)[0] not in close]
+    if lines:
+        return lines + [f"recorded on {meta.get('machine')}, run on {here}"]
+    print(
+        f"golden trace {name}: recorded on {meta.get('machine')}, run on {here}: within "
+        f"{OTHER_MACHINE_RTOL:g} relative, not bit for bit (record it here: tools/record_golden.py)"
+    )
+    return []
+
+
 def assert_matches(name: str, actual: dict[str, np.ndarray]) -> None:
     """The trace equals the stored one, bit for bit (to OTHER_MACHINE_RTOL on another kind of
     machine than the one that recorded it); else AssertionError listing what differs."""
     expected, meta = load(name)
-    lines = differences(expected, actual)
-    if not lines:
-        return
-    here = machine()
-    if meta.get("machine") != here:
-        close = [
-            k
-            for k in expected
-            if k in actual
-            and expected[k].shape == actual[k].shape
-            and expected[k].dtype.kind == "f"
-            and np.allclose(
-                actual[k],
-                expected[k],
-                rtol=OTHER_MACHINE_RTOL,
-                atol=OTHER_MACHINE_RTOL * max(1.0, float(np.nanmax(np.abs(expected[k]), initial=0.0))),
-                equal_nan=True,
-            )
-        ]
-        lines = [line for line in lines if line.split(":", 1)[0] not in close]
-        if not lines:
-            print(
-                f"golden trace {name}: recorded on {meta.get('machine')}, run on {here}: within "
-                f"{OTHER_MACHINE_RTOL:g} relative, not bit for bit (record it here: tools/record_golden.py)"
-            )
-            return
-    where = "" if meta.get("machine") == here else f"\nrecorded on {meta.get('machine')}, run on {here}"
-    raise AssertionError(
-        f"golden trace {name} (commit {meta.get('commit')}) not reproduced:\n  " + "\n  ".join(lines) + where
-    )
+    lines = unexplained_differences(name, expected, actual, meta)
+    if lines:
+        raise AssertionError(
+            f"golden trace {name} (commit {meta.get('commit')}) not reproduced:\n  " + "\n  ".join(lines)
+        )
 
 
 # -- offline cases ------------------------------------------------------------------------------
@@ -704,15 +718,17 @@ def _decoded(received: dict[str, list[bytes]]) -> LockstepRecording:
     return LockstepRecording(states, forces, desired, sorted(resent_differ))
 
 
-def matched_in_order(received: list[np.ndarray], golden: np.ndarray) -> tuple[int, int]:
+def matched_in_order(
+    received: list[np.ndarray], golden: np.ndarray, equal: Callable[[np.ndarray, np.ndarray], bool] = np.array_equal
+) -> tuple[int, int]:
     """(rows matched, index in ``golden`` of the last one matched, -1 for none): the received rows
-    taken in order, each found bit for bit in what follows the last match in ``golden`` (a row lost
-    on the way is a gap), up to the first row found nowhere there (a difference, or a row past the
-    golden trace's end)."""
+    taken in order, each found (``equal``: bit for bit by default, see rows_equal) in what follows the
+    last match in ``golden`` (a row lost on the way is a gap), up to the first row found nowhere there
+    (a difference, or a row past the golden trace's end)."""
     matched, position = 0, 0
     last = -1
     for row in received:
-        while position < len(golden) and not np.array_equal(golden[position], row):
+        while position < len(golden) and not equal(golden[position], row):
             position += 1
         if position == len(golden):
             break
