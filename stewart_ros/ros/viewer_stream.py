@@ -44,17 +44,20 @@ class Slots:
 
     def __init__(self, rate: float):
         self.period_ns = round(1e9 / rate) if rate > 0 else None
-        self._last_slot: int | None = None
+        # The last slot taken as [start, end) ns (empty before the first), and the stamp taken in it:
+        # two comparisons a step instead of a division (the loops ask every step).
+        self._start = self._end = 0
         self._last_stamp: int | None = None
 
     def take(self, stamp_ns: int) -> bool:
         """Whether the stream carries the message of this stamp (ns); it is remembered as taken."""
+        if self._start <= stamp_ns < self._end and stamp_ns != self._last_stamp:
+            return False
         if self.period_ns is None:
             return False
-        slot = stamp_ns // self.period_ns
-        if slot == self._last_slot and stamp_ns != self._last_stamp:
-            return False
-        self._last_slot, self._last_stamp = slot, stamp_ns
+        self._start = stamp_ns // self.period_ns * self.period_ns
+        self._end = self._start + self.period_ns
+        self._last_stamp = stamp_ns
         return True
 
 
@@ -72,6 +75,13 @@ class StateStream:
             self.commands = ListenedPublisher(node, JointState, "viewer/leg_force_commands")
             self.publishers = (self.pose, self.twist, self.joints, self.commands)
 
+    def listened(self) -> bool:
+        """Whether any of the stream's topics has a subscriber."""
+        for publisher in self.publishers:
+            if publisher.subscribers:
+                return True
+        return False
+
     def pack(self, outgoing: list, messages: cdr.StateMessages, simulation: Simulation) -> None:
         """Append (publisher, bytes) to outgoing for the simulation's state now if the stream carries
         it: the measured state (base frame), leg lengths (m) and rates (m/s), the forces applied over
@@ -80,7 +90,7 @@ class StateStream:
         # Every stamp goes through the slots, listened to or not: a subscriber that comes mid-period
         # gets the next period's first, not a stamp of its middle. What the messages need is read only
         # for a stamp the stream sends (the loop calls this every step).
-        if not self.slots.take(stamp_ns) or not any(p.subscribers for p in self.publishers):
+        if not self.slots.take(stamp_ns) or not self.listened():
             return
         state, applied = simulation.measured_state, simulation.applied
         lengths, rates = simulation.measured_leg_lengths, simulation.measured_leg_rates
@@ -106,10 +116,17 @@ class DesiredStream:
             self.twist = ListenedPublisher(node, TwistStamped, "viewer/platform/desired_twist")
             self.publishers = (self.pose, self.twist)
 
+    def listened(self) -> bool:
+        """Whether any of the stream's topics has a subscriber."""
+        for publisher in self.publishers:
+            if publisher.subscribers:
+                return True
+        return False
+
     def pack(self, outgoing: list, messages: cdr.StateMessages, desired: np.ndarray, stamp_ns: int) -> None:
         """Append (publisher, bytes) to outgoing for a desired motion the stream carries: desired
         packed as a state (18,), in the base frame, at stamp_ns (the state the command answers)."""
-        if not self.slots.take(stamp_ns) or not any(p.subscribers for p in self.publishers):
+        if not self.slots.take(stamp_ns) or not self.listened():
             return
         if self.pose.subscribers:
             outgoing.append((self.pose, messages.pose(desired, stamp_ns)))

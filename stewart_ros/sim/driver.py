@@ -32,8 +32,10 @@ import numpy as np
 from stewart_ros.sim.closed_loop import ClosedLoop
 from stewart_ros.sim.simulation import CommandRejected, Simulation
 
-# s of wall time a lockstep batch of in-process control steps runs before the host's other work.
-BATCH_S = 0.005
+# s of wall time a lockstep batch of in-process control steps runs before the host's other work. Each
+# batch costs the host a turn of its executor, which looks at every timer, subscription and event
+# handler (rclpy: ~0.2 ms for the simulator's ~70): at 5 ms that was a tenth of a step's CPU.
+BATCH_S = 0.02
 # s of wall time between looks, while the in-process lockstep waits, whether it can go on.
 RESUME_CHECK_S = 0.01
 # s behind the wall clock beyond which the realtime loop drops its debt instead of racing to catch up.
@@ -128,6 +130,7 @@ class Driver:
         self._switch_interval: float | None = None
         self._host: Host | None = None
         self._batch: Timer | None = None
+        self._resume_timer: Timer | None = None  # runs only while the batches wait
         self._last_sent = time.monotonic()  # wall time of the last command taken or state re-sent
 
     # -- what the host sets up ------------------------------------------------------------------
@@ -155,7 +158,8 @@ class Driver:
         elif self.loop is not None:
             host.publish_state()
             self._batch = host.create_timer(0.0, self._run_batch)
-            host.create_timer(RESUME_CHECK_S, self._resume)
+            self._resume_timer = host.create_timer(RESUME_CHECK_S, self._resume)
+            self._resume_timer.cancel()
         else:
             host.create_timer(self.resend_period, self._resend)
             host.publish_state()
@@ -292,6 +296,8 @@ class Driver:
             if not ready:  # waiting for the first motion, or stopped on a fault until a reset
                 batch.cancel()
                 self._last_sent = 0.0  # re-send the state at once
+                assert self._resume_timer is not None
+                self._resume_timer.reset()
                 return
             if not host.publish_state() or time.monotonic() > end:
                 return
@@ -299,13 +305,15 @@ class Driver:
     def _resume(self) -> None:
         """While the batches wait: go on once ready, and meanwhile re-send the state every
         resend_period (a subscriber that joins now still sees where the platform is)."""
-        host, batch = self._host, self._batch
-        assert host is not None and batch is not None
+        host, batch, resume = self._host, self._batch, self._resume_timer
+        assert host is not None and batch is not None and resume is not None
         if not batch.is_canceled():
+            resume.cancel()
             return
         with self.lock:
             ready = self._ready()
         if ready:
+            resume.cancel()
             batch.reset()
         elif time.monotonic() - self._last_sent >= self.resend_period:
             self._last_sent = time.monotonic()
