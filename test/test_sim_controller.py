@@ -237,3 +237,21 @@ def test_a_path_through_a_singularity_between_good_points_is_refused():
         prepare_trajectory(PLATFORM, [0.0, 0.0], [HOME, HOME], np.tile(np.eye(3), (2, 1, 1)))
     accepted = prepare_trajectory(PLATFORM, [0.0, 1.0], [HOME, HOME + [0.0, 0.0, 0.01]], np.tile(np.eye(3), (2, 1, 1)))
     assert accepted.end_time == 1.0
+
+
+def test_command_rate_judges_whole_periods_from_the_first_command():
+    """A controller that waited 2 s for its first state and then gave all its commands is not behind;
+    one that gives 300 of 1000 a second is, and says the rate; time going back starts over."""
+    from stewart_ros.sim.controller import CommandRate
+
+    s = 1_000_000_000
+    rate = CommandRate()
+    assert rate.below_half(1 * s, 0, 1000.0) is None  # no state yet: no period begins
+    assert rate.below_half(int(2.2 * s), 200, 1000.0) is None  # the first period starts here
+    assert rate.below_half(int(3.2 * s), 1200, 1000.0) is None  # 1000 in 1 s
+    assert rate.below_half(int(4.2 * s), 1500, 1000.0) == pytest.approx(300.0)
+    assert rate.below_half(int(4.5 * s), 1510, 1000.0) is None  # 0.3 s: too short to judge, dropped
+    assert rate.below_half(int(5.5 * s), 2500, 1000.0) is None
+    assert rate.below_half(1 * s, 2600, 1000.0) is None  # time went back: a new start
+    assert rate.below_half(2 * s, 2700, 1000.0) == pytest.approx(100.0)
+    assert rate.below_half(3 * s, 2800, None) is None  # no rate due known (no state period yet)

@@ -32,7 +32,7 @@ from stewart_ros.ros.parameters import (
 from stewart_ros.ros.stamps import stamp_to_ns
 from stewart_ros.ros.topics import ListenedPublisher, contract_subscription
 from stewart_ros.ros.viewer_stream import DesiredStream
-from stewart_ros.sim.controller import Rejected
+from stewart_ros.sim.controller import CommandRate, Rejected
 from stewart_ros.sim.simulator_core import StepTimes
 
 # The interface is written in stewart_ros.node_parameters.INVERSE_DYNAMICS, with no ROS.
@@ -56,7 +56,7 @@ class InverseDynamicsNode(Node):
         self.last_answered_ns = -1
         self.newest_stamp_ns = 0  # of the newest measured pose taken: the time with trigger state
         self._state_period_ns = 0  # the smallest step between the stamps of consecutive states seen
-        self._period = (None, 0)  # node time and commands given at the start of the diagnostics period
+        self.command_rate = CommandRate()  # the diagnostics period's commands against those due
         self.clock_problem, self._clock_problem_wall, self._clock_reported = "", 0.0, False
         self.falling_behind, self._behind_reported = None, False
         self.step_times = StepTimes("decode", "compute", "encode", "publish")
@@ -286,20 +286,13 @@ class InverseDynamicsNode(Node):
     def _falling_behind(self, now_ns: int, commands: int) -> str | None:
         """Over the last period (node time): fewer than half the commands it should give, at the
         timer's rate or one per state (the states' own period)."""
-        start_ns, start_commands = self._period
-        self._period = (now_ns, commands)
-        if start_ns is None or now_ns < start_ns:  # the first period, or time went back: a new start
-            return None
-        span = (now_ns - start_ns) * 1e-9
         expected = (
             self.params.rate
             if self.params.trigger == "timer"
             else (1e9 / self._state_period_ns if self._state_period_ns else None)
         )
-        if not expected or span < 0.5:
-            return None
-        given = (commands - start_commands) / span
-        if given >= 0.5 * expected:
+        given = self.command_rate.below_half(now_ns, commands, expected)
+        if given is None:
             return None
         return (
             f"commands at {given:.0f} Hz of simulation time where {expected:.0f} Hz are due: this controller falls "

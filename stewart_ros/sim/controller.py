@@ -412,3 +412,28 @@ class Controller:
             self.counts[k]
             for k in ("trajectories_rejected", "setpoints_rejected", "states_rejected", "commands_withheld")
         )
+
+
+class CommandRate:
+    """Whether a controller gives the commands due, period by period of its own time (ns): fewer than
+    half of them is falling behind. The first period starts with the first command (before it the
+    controller waits for its first state or clock, which is not falling behind); time going back
+    starts over."""
+
+    def __init__(self) -> None:
+        self._start: tuple[int, int] | None = None  # node time (ns) and commands given at the period's start
+
+    def below_half(self, now_ns: int, commands: int, expected_hz: float | None) -> float | None:
+        """Close the period at now_ns with ``commands`` given so far: the rate given over it (Hz of the
+        controller's time) when below half of ``expected_hz``, else None (also for a period shorter than
+        0.5 s, which is dropped)."""
+        if commands == 0:
+            return None
+        start, self._start = self._start, (now_ns, commands)
+        if start is None or now_ns < start[0] or not expected_hz:
+            return None
+        span = (now_ns - start[0]) * 1e-9
+        if span < 0.5:
+            return None
+        given = (commands - start[1]) / span
+        return given if given < 0.5 * expected_hz else None
