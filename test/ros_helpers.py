@@ -111,19 +111,23 @@ class RosSession(Session):
 
 
 class TopicLog:
-    """Every message of one topic, with the wall time of its arrival."""
+    """Every message of one topic, with the wall time of its arrival (time.monotonic) and of its
+    sending (the middleware's source timestamp, ns of the system clock: the sender's time, which a
+    reader that lags does not shift)."""
 
     def __init__(self, node: Node, msg_type, topic: str, qos: QoSProfile = DEEP):
         self.topic = topic
         self.messages: list = []
         self.arrivals: list[float] = []
+        self.sent: list[int] = []
         self._condition = threading.Condition()
         self.subscription = node.create_subscription(msg_type, topic, self._on_message, qos)
 
-    def _on_message(self, message) -> None:
+    def _on_message(self, message, info) -> None:
         with self._condition:
             self.messages.append(message)
             self.arrivals.append(time.monotonic())
+            self.sent.append(int(info.get("source_timestamp") or 0))
             self._condition.notify_all()
 
     def __len__(self) -> int:

@@ -202,8 +202,8 @@ def test_use_sim_time_stamps_follow_the_simulation_clock(ros, processes):
 
     clock_messages = clock.snapshot()
     clock_values = np.array([stamp_ns(m.clock) for m in clock_messages])
-    clock_walls = np.array(clock.arrivals[: len(clock_values)])
-    messages, walls = desired.snapshot(start)[:300], np.array(desired.arrivals[start : start + 300])
+    clock_sent = np.array(clock.sent[: len(clock_values)])
+    messages, sent = desired.snapshot(start)[:300], np.array(desired.sent[start : start + 300])
     stamps = np.array([stamp_ns(m.header.stamp) for m in messages])
     assert stamps.max() < 3600e9, "stamps are not simulation time (which starts at 0 with the simulator)"
     assert np.all(np.diff(stamps) >= 0)
@@ -212,12 +212,15 @@ def test_use_sim_time_stamps_follow_the_simulation_clock(ros, processes):
     assert np.all(stamps % MS == 0), stamps[stamps % MS != 0][:5]
     # (Not every stamp is a /clock message seen here: /clock has depth 10, and on a loaded machine this
     # process misses stretches of the 1 kHz stream.)
-    # How far ahead of the /clock this process had seen on arrival (a lagging reader: positive).
-    index = np.searchsorted(clock_walls, walls, side="right") - 1
+    # Each stamp against the /clock the simulator had sent when the controller sent the pose (both by
+    # their source timestamps, so that this process's own lag does not count): the controller's clock
+    # behind the simulator's, negative.
+    index = np.searchsorted(clock_sent, sent, side="right") - 1
     lag = (stamps[index >= 0] - clock_values[index[index >= 0]]) * 1e-9
+    assert lag.size >= 250, f"{lag.size} of 300 desired poses sent after a /clock seen here"
     print(
-        f"use_sim_time: {len(stamps)} desired_pose stamps, all on the simulator's clock; ahead of the /clock "
-        f"seen here by median {np.median(lag) * 1e3:.1f} ms, max {np.abs(lag).max() * 1e3:.1f} ms"
+        f"use_sim_time: {len(stamps)} desired_pose stamps, all on the simulator's clock; off the /clock the "
+        f"simulator had sent by median {np.median(lag) * 1e3:.1f} ms, max {np.abs(lag).max() * 1e3:.1f} ms"
     )
     assert np.abs(lag).max() < 2.0, lag  # s of simulation time: close to the clock
 
