@@ -72,14 +72,17 @@ def contract_subscription(
 class ListenedPublisher:
     """A publisher of a topic of the contract (contract_publisher) that knows how many subscriptions
     it has, from its matched events: asking rclpy (get_subscription_count) costs ~4 us a call, and
-    the loops ask for every topic every step to skip the ones nobody listens to."""
+    the loops ask for every topic every step to skip the ones nobody listens to.
 
-    def __init__(self, node: Node, message_type, topic: str):
+    ``qos_warnings=False``: without rclpy's default handlers that log a subscription of incompatible
+    QoS or type (the subscriber's side still says so). Every handler is an entity that a
+    SingleThreadedExecutor looks at on each of its turns."""
+
+    def __init__(self, node: Node, message_type, topic: str, qos_warnings: bool = True):
         self.subscribers = 0
         self.topic = topic
-        self.publisher = contract_publisher(
-            node, message_type, topic, event_callbacks=PublisherEventCallbacks(matched=self._on_matched)
-        )
+        callbacks = PublisherEventCallbacks(matched=self._on_matched, use_default_callbacks=qos_warnings)
+        self.publisher = contract_publisher(node, message_type, topic, event_callbacks=callbacks)
         self.subscribers = self.publisher.get_subscription_count()
 
     def _on_matched(self, info) -> None:

@@ -24,6 +24,9 @@ gets it; a stamp that goes back (a reset clock, a looped bag) starts the slots o
   controller's ``platform/desired_pose`` and ``platform/desired_twist``.
 
 Each topic goes out only while it has a subscriber; with a rate of 0 the node offers none of them.
+Their publishers leave incompatible QoS to the viewer's side to report (ListenedPublisher's
+``qos_warnings``): six topics of three handlers each made a SingleThreadedExecutor's turn a fifth
+dearer for the simulator.
 """
 
 from __future__ import annotations
@@ -69,10 +72,10 @@ class StateStream:
         self.slots = Slots(rate)
         self.publishers = ()
         if rate > 0:  # else no publishers: a viewer then takes the 1 kHz topics (rerun_viz source auto)
-            self.pose = ListenedPublisher(node, PoseStamped, "viewer/platform/pose")
-            self.twist = ListenedPublisher(node, TwistStamped, "viewer/platform/twist")
-            self.joints = ListenedPublisher(node, JointState, "viewer/joint_states")
-            self.commands = ListenedPublisher(node, JointState, "viewer/leg_force_commands")
+            self.pose = ListenedPublisher(node, PoseStamped, "viewer/platform/pose", qos_warnings=False)
+            self.twist = ListenedPublisher(node, TwistStamped, "viewer/platform/twist", qos_warnings=False)
+            self.joints = ListenedPublisher(node, JointState, "viewer/joint_states", qos_warnings=False)
+            self.commands = ListenedPublisher(node, JointState, "viewer/leg_force_commands", qos_warnings=False)
             self.publishers = (self.pose, self.twist, self.joints, self.commands)
 
     def listened(self) -> bool:
@@ -112,8 +115,8 @@ class DesiredStream:
         self.slots = Slots(rate)
         self.publishers = ()
         if rate > 0:
-            self.pose = ListenedPublisher(node, PoseStamped, "viewer/platform/desired_pose")
-            self.twist = ListenedPublisher(node, TwistStamped, "viewer/platform/desired_twist")
+            self.pose = ListenedPublisher(node, PoseStamped, "viewer/platform/desired_pose", qos_warnings=False)
+            self.twist = ListenedPublisher(node, TwistStamped, "viewer/platform/desired_twist", qos_warnings=False)
             self.publishers = (self.pose, self.twist)
 
     def listened(self) -> bool:
