@@ -355,10 +355,11 @@ def viewer_soak(args) -> None:
     import datetime
 
     import psutil
+    from builtin_interfaces.msg import Time
 
     from stewart_ros.model.platform import paper_platform
     from stewart_ros.processes import start_process
-    from stewart_ros.ros.conversions import trajectory_message
+    from stewart_ros.ros.conversions import ns_to_stamp, trajectory_message
 
     minutes = 1.0 if args.quick else args.minutes
     period = 15.0 if args.quick else 60.0
@@ -381,6 +382,9 @@ def viewer_soak(args) -> None:
     )
     sample, duration = section4_out_and_back(paper_platform().home_position)
     times = np.arange(round(duration * 1000) + 1) * 1_000_000
+    # Built once, before the clock starts: its 3001 points take ~0.4 s (more the first time, which
+    # imports scipy), which would come out of each motion's MOTION_LEAD_NS; each send sets the stamp.
+    motion = trajectory_message(times, sample(times * 1e-9))
     monitor = Monitor(env)
     viz_status = "rerun_viz: logging"
     monitor.statuses[viz_status] = []
@@ -431,7 +435,8 @@ def viewer_soak(args) -> None:
                 sim = monitor.statuses[SIM_STATUS][-1]
                 sim_now = float(sim[2]["sim_time"]) + (time.monotonic() - sim[1])  # realtime: it runs on
                 t0 = round(sim_now * 1e9) // 1_000_000 * 1_000_000 + MOTION_LEAD_NS
-                monitor.publish_trajectory(trajectory_message(times, sample(times * 1e-9), stamp_ns=t0))
+                motion.header.stamp = ns_to_stamp(t0, Time)
+                monitor.publish_trajectory(motion)
                 motions.append(t0)
                 next_motion += every
             if now >= next_sample:
