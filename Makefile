@@ -29,7 +29,7 @@ $(STAMP): requirements.txt setup.py setup.cfg package.xml | $(PY)
 	  { echo "$(VENV) is not CPython 3.12 (the ROS 2 Jazzy wheels need it): rm -rf $(VENV) and run make again"; exit 1; }
 	$(PY) -m pip install -r requirements.txt
 	$(PY) -m pip install --no-deps --no-build-isolation -e .
-	$(PY) -m stewart_ros.sim.warmup --envs
+	$(PY) -m stewart_ros.apps.warmup --envs
 	touch $@
 
 # Headless Chromium (Debian's) and playwright-core for the Rerun web-viewer screenshot test.

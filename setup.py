@@ -48,7 +48,7 @@ class BuildPyWithKernels(build_py):
             print(
                 f"stewart_ros: numba kernels not compiled at build time ({', '.join(missing)} not importable "
                 "here); the nodes compile them at their first start, or run "
-                "`python -m stewart_ros.sim.warmup` once after installing",
+                "`python -m stewart_ros.apps.warmup` once after installing",
                 file=sys.stderr,
             )
             return
@@ -60,7 +60,7 @@ class BuildPyWithKernels(build_py):
             [
                 sys.executable,
                 "-m",
-                "stewart_ros.sim.warmup",
+                "stewart_ros.apps.warmup",
                 os.path.abspath(os.path.join("config", "paper_platform.yaml")),
             ],
             cwd=build_lib,

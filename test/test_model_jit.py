@@ -45,7 +45,7 @@ def test_a_kernel_is_compiled_once_with_its_reason_then_loaded(tmp_path):
     (tmp_path / "tiny_kernel.py").write_text(KERNEL)
     first = run(tmp_path)
     assert first["compiled"] == ["tiny_kernel.twice"] and first["loaded"] == []
-    assert first["reasons"] == ["no cache yet (the install did not warm it; `python -m stewart_ros.sim.warmup` does)"]
+    assert first["reasons"] == ["no cache yet (the install did not warm it; `python -m stewart_ros.apps.warmup` does)"]
     assert first["summary"].startswith("numba kernels: 0 loaded from the cache, 1 compiled, in 0.1 s (compiled: ")
     second = run(tmp_path)
     assert second["loaded"] == ["tiny_kernel.twice"] and second["compiled"] == [] and second["reasons"] == []

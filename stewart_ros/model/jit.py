@@ -172,7 +172,7 @@ def _why_not_cached(dispatcher) -> str:
         cache = dispatcher._cache._cache_file  # numba's IndexDataCacheFile (an internal of numba 0.68)
         data = _INDEXES_AT_START.get(str(cache._index_path))
         if data is None:
-            return "no cache yet (the install did not warm it; `python -m stewart_ros.sim.warmup` does)"
+            return "no cache yet (the install did not warm it; `python -m stewart_ros.apps.warmup` does)"
         stream = io.BytesIO(data)
         version = pickle.load(stream)
         data = stream.read()

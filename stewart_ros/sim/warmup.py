@@ -1,26 +1,23 @@
-"""Compile the numba kernels, or load them from their on-disk cache: ``python -m stewart_ros.sim.warmup``.
+"""Compile the numba kernels of the model and the simulation, or load them from their on-disk cache.
 
-Installing the package runs this on the built package (setup.py's build_py step, so `colcon build`,
-`pip install --no-build-isolation` and `make venv` leave a warm cache next to the installed sources);
-every node calls ``compile_kernels`` before it subscribes to anything, so that no kernel is compiled
+Every node calls ``compile_kernels`` before it subscribes to anything, so that no kernel is compiled
 (tens of seconds on a slow machine) inside a callback of a running loop, and logs what
 stewart_ros.model.jit.cache_report says: how many kernels were loaded and how many compiled, and why.
-Each signature the package calls is exercised, by running the code that calls it.
+Each signature the package calls is exercised, by running the code that calls it. The command that
+warms every kernel of the package (these, the environments' and the message decoders') is
+``python -m stewart_ros.apps.warmup``.
 """
 
 from __future__ import annotations
 
-import sys
 import time
 
 import numpy as np
 
 
-def compile_kernels(
-    integrators=("rk4", "semi-implicit", "paper-euler"), platform_file=None, envs: bool = False
-) -> float:
-    """Compile or load every kernel (of the simulation only for the given integrators; those of the
-    Gymnasium environments, stewart_ros.envs, with ``envs``); returns the seconds it took.
+def compile_kernels(integrators=("rk4", "semi-implicit", "paper-euler"), platform_file=None) -> float:
+    """Compile or load every kernel of the model and the simulation (of the simulation only for the
+    given integrators); returns the seconds it took.
     ``platform_file``: the platform YAML to run them on (default: the installed paper platform; the
     build gives the source tree's, whose share directory is not installed yet)."""
     started = time.perf_counter()
@@ -108,47 +105,4 @@ def compile_kernels(
         loop = ClosedLoop(simulation, controller, 1_000_000)
         for _ in range(3):
             loop.step()
-    if envs:
-        _compile_env_kernels(platform)
     return time.perf_counter() - started
-
-
-def _compile_env_kernels(platform) -> None:
-    """The environments' step, serial and parallel, with and without plant models (one signature each)."""
-    from stewart_ros.envs.single import HoldEnv
-    from stewart_ros.envs.vector import TrackVectorEnv
-
-    for threads in (1, None):
-        envs = TrackVectorEnv(2, duration=0.002, threads=threads, platform=platform)
-        envs.reset(seed=0)
-        envs.step(np.zeros((2, 6)))
-    env = HoldEnv(duration=0.002, platform=platform)
-    env.reset(seed=0)
-    env.step(np.zeros(6))
-
-
-def main(argv: list[str]) -> int:
-    """``python -m stewart_ros.sim.warmup [--envs] [PLATFORM.yaml]``: compile or load every kernel (with
-    --envs also those of the Gymnasium environments), say which."""
-    from stewart_ros.model.jit import HAVE_NUMBA, cache_report
-
-    if not HAVE_NUMBA:
-        print("numba is not installed: nothing to compile")
-        return 3  # what setup.py's build step tells from a failure
-    # The environments' kernels (~1-2 min to compile) only when asked (`make venv`): a package build
-    # leaves them to the first environment, as a build may not have gymnasium.
-    envs = "--envs" in argv
-    argv = [a for a in argv if a != "--envs"]
-    seconds = compile_kernels(platform_file=argv[0] if argv else None, envs=envs)
-    try:  # the nodes' message decoders (stewart_ros.ros needs the ROS message packages)
-        from stewart_ros.ros.cdr import warm_up_decoders
-    except ImportError as error:
-        print(f"the ROS message decoders' kernel is not compiled ({error}): the nodes compile it at their first start")
-    else:
-        seconds += warm_up_decoders()
-    print(cache_report().summary(seconds))
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main(sys.argv[1:]))
