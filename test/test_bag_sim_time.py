@@ -305,10 +305,13 @@ def command_oracle(messages: dict, controller: NumberedController, mode: str, qu
             if after - pose_source > quick_ns:
                 continue
             # The window assumes simulated time ran at wall speed from the pose to the command: only
-            # where the next pose after the command shows it did (a loop that lags or catches up does not).
+            # where the next pose after the command shows it did (a loop that lags or catches up does not),
+            # and that pose is one of the next two steps' (where this process missed poses, the pace over
+            # a longer interval can be right on average and wrong at the command).
             following = np.searchsorted(sources, after)
             if (
                 following >= len(sources)
+                or stamps[following] - stamp > 2 * STEP_NS
                 or abs((stamps[following] - stamp) - (sources[following] - pose_source)) > PACE_NS
             ):
                 continue
