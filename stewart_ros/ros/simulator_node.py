@@ -213,6 +213,8 @@ class SimulatorNode(Node):
     def diagnostic_status(self, full_period: bool) -> tuple[str, str, dict]:
         """Level, message and values (SimulatorCore.status, with the node's matched publishers)."""
         p = self.params
+        if full_period:
+            self.output.refresh_subscriber_counts()
         level, message, values = self.core.status(p.max_jacobian_condition, full_period)
         return level, message, dict(mode=p.mode, controller=p.controller, **values, **matched_publishers(self))
 

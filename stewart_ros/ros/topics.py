@@ -88,6 +88,11 @@ class ListenedPublisher:
     def _on_matched(self, info) -> None:
         self.subscribers = info.current_count
 
+    def refresh(self) -> None:
+        """The count from rclpy (~4 us): a host calls this now and then, so that a count that a matched
+        event did not bring up to date (a reader of a killed process replaced by a new one) is mended."""
+        self.subscribers = self.publisher.get_subscription_count()
+
     def publish(self, message) -> None:
         self.publisher.publish(message)
 
