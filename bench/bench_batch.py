@@ -192,8 +192,17 @@ def threads(quick: bool, folder: Path) -> list[str]:
     runs, steps = (64, 300) if quick else (256, 1000)
     forces = np.broadcast_to(hold, (runs, steps, 6))
     load_before = os.getloadavg()[0]
-    one = best(lambda: rollout(platform, state, forces, threads=1), 3, clock=wall)
-    two = best(lambda: rollout(platform, state, forces, threads=2), 3, clock=wall)
+
+    def one_thread():
+        return rollout(platform, state, forces, threads=1)
+
+    def two_threads():
+        return rollout(platform, state, forces, threads=2)
+
+    one_thread(), two_threads()  # compiled, cached, warm
+    # Alternated, so that a slower or faster spell of the machine falls on both alike.
+    rounds = [(wall(one_thread), wall(two_threads)) for _ in range(5)]
+    one, two = (min(times) for times in zip(*rounds))
     load_after = os.getloadavg()[0]
     ratio = one / two
     # The load the other processes put on the machine: the one average before this measurement (its own
