@@ -99,14 +99,18 @@ def test_fuzz_every_subscribed_topic(fuzz):
 
     sim, ida, *motion = fuzz.wait(totals, "the final statuses")
     # rerun_viz takes its (reliable, depth-100) bursts in its own time: wait until it has counted them all.
-    viz = fuzz.wait(
-        lambda: (
-            (v := fuzz.status(f"{NAMESPACES['viz']}/rerun_viz")) is not None
-            and int(v["messages_ignored"]) >= e.viz_ignored
-            and v
-        ),
-        "rerun_viz counting what it ignored",
-    )
+    viz_name = f"{NAMESPACES['viz']}/rerun_viz"
+    try:
+        viz = fuzz.wait(
+            lambda: (v := fuzz.status(viz_name)) is not None and int(v["messages_ignored"]) >= e.viz_ignored and v,
+            "rerun_viz counting what it ignored",
+        )
+    except AssertionError as timed_out:
+        sent = sum(n for key, n in e.sent.items() if key.endswith("(rerun_viz)"))
+        raise AssertionError(
+            f"{timed_out}: sent it {sent} messages, {e.viz_ignored} of them to be ignored; its newest status "
+            f"{fuzz.status(viz_name)}"
+        ) from None
     c = e.commands
     print(
         f"\nfuzz: {fuzz.examples} examples in {fuzz_seconds:.1f} s; messages sent: {e.sent} "
