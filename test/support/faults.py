@@ -3,6 +3,8 @@ observer that watches it."""
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
@@ -73,8 +75,24 @@ class Observer:
         except AssertionError as error:
             if "timed out" in str(error):
                 logs = "\n\n".join(p.describe() for p in alive)
-                raise AssertionError(f"{error}\n{logs}") from None
+                raise AssertionError(f"{error}\n{self.newest_statuses()}\n{logs}") from None
             raise
+
+    def newest_statuses(self, back: int = 50) -> str:
+        """The newest status of each node among the last `back` /diagnostics messages, with the wall
+        time since it came: what each node said of itself when a wait timed out."""
+        messages, arrivals = self.diagnostics.snapshot(0), list(self.diagnostics.arrivals)
+        newest: dict = {}
+        for index, array in enumerate(messages[-back:], start=max(len(messages) - back, 0)):
+            for status in array.status:
+                newest[(status.hardware_id, status.name)] = (index, status)
+        now = time.monotonic()
+        lines = []
+        for (node, name), (index, status) in sorted(newest.items()):
+            values = ", ".join(f"{kv.key}={kv.value}" for kv in status.values)
+            age = now - arrivals[index] if index < len(arrivals) else float("nan")
+            lines.append(f"  {node} [{name}], {age:.1f} s ago: {status.message!r}; {values}")
+        return "newest statuses on /diagnostics:\n" + ("\n".join(lines) or "  none")
 
     def find(self, log: TopicLog, predicate, timeout: float, start: int, what: str, alive=()) -> tuple[int, object]:
         """(index, message) of the first message of `log` from index `start` on that satisfies
