@@ -365,6 +365,27 @@ def test_in_process_lockstep_leaves_the_executor_time_for_the_other_timers(monke
     assert len(checks) >= periods / 2, f"{len(checks)} diagnostics checks in {periods:.0f} periods"
 
 
+def test_the_once_a_second_refresh_reads_the_count_of_every_publisher_of_the_node(ros, monkeypatch):
+    """The simulator publishes a topic only while its count says somebody listens; the count comes
+    from matched events, and the refresh in its once-a-second diagnostics mends one that an event left
+    wrong. Every publisher the node has (rclpy's own list, the oracle) is refreshed, but for the three
+    that publish whether or not anybody listens."""
+    from stewart_ros.ros.topics import ListenedPublisher
+
+    refreshed = []
+    refresh = ListenedPublisher.refresh
+    monkeypatch.setattr(ListenedPublisher, "refresh", lambda self: (refreshed.append(self.topic), refresh(self)))
+    simulator = make_simulator(ros, mode="lockstep", controller="computed_torque", publish_clock=True)
+    try:
+        simulator.diagnostic_status(full_period=True)
+        always_published = {"/parameter_events", "/diagnostics", "/robot_description"}
+        names = {p.topic_name for p in simulator.publishers} - always_published
+        assert sorted(simulator.resolve_topic_name(t) for t in refreshed) == sorted(names)
+    finally:
+        simulator.stop()
+        simulator.destroy_node()
+
+
 def test_diagnostics_are_published_at_once_on_a_change_of_level(ros, platform):
     """Lockstep: a rejected command turns the level to WARN. Published at once, the status counts
     the commands received until then; published by a periodic timer, it counts those of the ~1 s

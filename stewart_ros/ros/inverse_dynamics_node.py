@@ -30,7 +30,7 @@ from stewart_ros.ros.parameters import (
     with_payload,
 )
 from stewart_ros.ros.stamps import stamp_to_ns
-from stewart_ros.ros.topics import ListenedPublisher, contract_subscription
+from stewart_ros.ros.topics import ListenedPublisher, contract_subscription, refresh_subscriber_counts
 from stewart_ros.ros.viewer_stream import DesiredStream
 from stewart_ros.sim.controller import CommandRate, Rejected
 from stewart_ros.sim.simulator_core import StepTimes
@@ -302,6 +302,8 @@ class InverseDynamicsNode(Node):
         )
 
     def diagnostic_status(self, full_period: bool) -> tuple[str, str, dict]:
+        if full_period:
+            refresh_subscriber_counts(self)
         with self.lock:
             controller = self.controller
             measured = self._measured()

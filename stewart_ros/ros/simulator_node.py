@@ -32,7 +32,7 @@ from stewart_ros.ros.parameters import (
     with_payload,
 )
 from stewart_ros.ros.state_output import StateOutput
-from stewart_ros.ros.topics import contract_subscription
+from stewart_ros.ros.topics import contract_subscription, refresh_subscriber_counts
 from stewart_ros.ros.viewer_topics import ViewerTopics
 from stewart_ros.sim.simulator_core import SimulatorCore
 
@@ -214,7 +214,7 @@ class SimulatorNode(Node):
         """Level, message and values (SimulatorCore.status, with the node's matched publishers)."""
         p = self.params
         if full_period:
-            self.output.refresh_subscriber_counts()
+            refresh_subscriber_counts(self)
         level, message, values = self.core.status(p.max_jacobian_condition, full_period)
         return level, message, dict(mode=p.mode, controller=p.controller, **values, **matched_publishers(self))
 

@@ -56,17 +56,6 @@ class StateOutput:
             self.desired_twist = ListenedPublisher(node, TwistStamped, "platform/desired_twist")
             self.desired_stream = DesiredStream(node, viewer_stream_rate)
 
-    def refresh_subscriber_counts(self) -> None:
-        """Every publisher's subscriber count from rclpy (ListenedPublisher.refresh)."""
-        publishers = [self.odometry, self.joint_states, self.pose, self.twist, *self.truth]
-        publishers += [self.clock, self.forces, self.desired_pose, self.desired_twist]
-        publishers += [*self.viewer_stream.publishers]
-        if self.desired_stream is not None:
-            publishers += [*self.desired_stream.publishers]
-        for publisher in publishers:
-            if publisher is not None:
-                publisher.refresh()
-
     @property
     def clock_listened(self) -> bool:
         """Whether /clock is published and somebody subscribes to it."""

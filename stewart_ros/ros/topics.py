@@ -4,6 +4,7 @@ gives them."""
 from __future__ import annotations
 
 import dataclasses
+import weakref
 
 from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.node import Node
@@ -84,13 +85,14 @@ class ListenedPublisher:
         callbacks = PublisherEventCallbacks(matched=self._on_matched, use_default_callbacks=qos_warnings)
         self.publisher = contract_publisher(node, message_type, topic, event_callbacks=callbacks)
         self.subscribers = self.publisher.get_subscription_count()
+        _LISTENED.setdefault(node, []).append(self)
 
     def _on_matched(self, info) -> None:
         self.subscribers = info.current_count
 
     def refresh(self) -> None:
-        """The count from rclpy (~4 us): a host calls this now and then, so that a count that a matched
-        event did not bring up to date (a reader of a killed process replaced by a new one) is mended."""
+        """The count from rclpy (~4 us), mending one that a matched event did not bring up to date
+        (refresh_subscriber_counts does it for every one of a node)."""
         self.subscribers = self.publisher.get_subscription_count()
 
     def publish(self, message) -> None:
@@ -98,3 +100,15 @@ class ListenedPublisher:
 
     def get_subscription_count(self) -> int:
         return self.subscribers
+
+
+# The ListenedPublishers of each node, for refresh_subscriber_counts.
+_LISTENED: weakref.WeakKeyDictionary[Node, list[ListenedPublisher]] = weakref.WeakKeyDictionary()
+
+
+def refresh_subscriber_counts(node: Node) -> None:
+    """Every ListenedPublisher of the node takes its count from rclpy (~4 us each). A node calls this
+    now and then (its diagnostics, once a second), so that a count a matched event left wrong (a
+    reader of a killed process replaced by a new one) is mended within a second."""
+    for publisher in _LISTENED.get(node, ()):
+        publisher.refresh()

@@ -64,19 +64,10 @@ class Slots:
         return True
 
 
-class StateStream:
-    """The simulator's part: viewer/platform/pose, viewer/platform/twist, viewer/joint_states and
-    viewer/leg_force_commands."""
+class _Stream:
+    """A part of the viewers' stream: its publishers (none at a rate of 0) and their slots."""
 
-    def __init__(self, node: Node, rate: float):
-        self.slots = Slots(rate)
-        self.publishers = ()
-        if rate > 0:  # else no publishers: a viewer then takes the 1 kHz topics (rerun_viz source auto)
-            self.pose = ListenedPublisher(node, PoseStamped, "viewer/platform/pose", qos_warnings=False)
-            self.twist = ListenedPublisher(node, TwistStamped, "viewer/platform/twist", qos_warnings=False)
-            self.joints = ListenedPublisher(node, JointState, "viewer/joint_states", qos_warnings=False)
-            self.commands = ListenedPublisher(node, JointState, "viewer/leg_force_commands", qos_warnings=False)
-            self.publishers = (self.pose, self.twist, self.joints, self.commands)
+    publishers: tuple[ListenedPublisher, ...] = ()
 
     def listened(self) -> bool:
         """Whether any of the stream's topics has a subscriber."""
@@ -84,6 +75,20 @@ class StateStream:
             if publisher.subscribers:
                 return True
         return False
+
+
+class StateStream(_Stream):
+    """The simulator's part: viewer/platform/pose, viewer/platform/twist, viewer/joint_states and
+    viewer/leg_force_commands."""
+
+    def __init__(self, node: Node, rate: float):
+        self.slots = Slots(rate)
+        if rate > 0:  # else no publishers: a viewer then takes the 1 kHz topics (rerun_viz source auto)
+            self.pose = ListenedPublisher(node, PoseStamped, "viewer/platform/pose", qos_warnings=False)
+            self.twist = ListenedPublisher(node, TwistStamped, "viewer/platform/twist", qos_warnings=False)
+            self.joints = ListenedPublisher(node, JointState, "viewer/joint_states", qos_warnings=False)
+            self.commands = ListenedPublisher(node, JointState, "viewer/leg_force_commands", qos_warnings=False)
+            self.publishers = (self.pose, self.twist, self.joints, self.commands)
 
     def pack(self, outgoing: list, messages: cdr.StateMessages, simulation: Simulation) -> None:
         """Append (publisher, bytes) to outgoing for the simulation's state now if the stream carries
@@ -108,23 +113,15 @@ class StateStream:
             outgoing.append((self.commands, cdr.leg_efforts_cdr(step_command, step_start_ns)))
 
 
-class DesiredStream:
+class DesiredStream(_Stream):
     """A controller's part: viewer/platform/desired_pose and viewer/platform/desired_twist."""
 
     def __init__(self, node: Node, rate: float):
         self.slots = Slots(rate)
-        self.publishers = ()
         if rate > 0:
             self.pose = ListenedPublisher(node, PoseStamped, "viewer/platform/desired_pose", qos_warnings=False)
             self.twist = ListenedPublisher(node, TwistStamped, "viewer/platform/desired_twist", qos_warnings=False)
             self.publishers = (self.pose, self.twist)
-
-    def listened(self) -> bool:
-        """Whether any of the stream's topics has a subscriber."""
-        for publisher in self.publishers:
-            if publisher.subscribers:
-                return True
-        return False
 
     def pack(self, outgoing: list, messages: cdr.StateMessages, desired: np.ndarray, stamp_ns: int) -> None:
         """Append (publisher, bytes) to outgoing for a desired motion the stream carries: desired
