@@ -226,7 +226,16 @@ def wait_for_status(
             for status in array.status
         )
 
-    log.wait_for(match, timeout, start, what=f"diagnostics '{name}' {what}")
+    try:
+        log.wait_for(match, timeout, start, what=f"diagnostics '{name}' {what}")
+    except AssertionError as timed_out:
+        newest = {}  # by publisher: what each node called `name` said last
+        for array in log.snapshot(start):
+            for status in array.status:
+                if status.name == name:
+                    newest[status.hardware_id] = (status.message, {kv.key: kv.value for kv in status.values})
+        said = "; ".join(f"{node}: {message!r} {values}" for node, (message, values) in newest.items()) or "none"
+        raise AssertionError(f"{timed_out}; the newest of each node: {said}") from None
     return [s for s in statuses(log, name, start) if predicate(s)][0]
 
 

@@ -537,6 +537,59 @@ def test_the_last_poses_are_logged_when_their_joint_states_never_come(tmp_path):
     assert forced == {10 * ms, 20 * ms, 30 * ms}
 
 
+def test_what_is_queued_when_the_publishers_go_is_logged_before_the_source_is_given_up(tmp_path):
+    """A bag player exits as soon as rerun_viz's queue has acknowledged its last messages, before
+    rerun_viz has taken them; rerun_viz then gives up the source whose publishers are all gone. What
+    was queued must be logged first: every pose sent, up to the last. (In this process: its poll is
+    called directly, and the publisher is destroyed once the queue holds all.)"""
+    from geometry_msgs.msg import PoseStamped
+    from rclpy.duration import Duration
+    from rclpy.parameter import Parameter
+
+    from stewart_ros.model.state import PlatformState
+    from stewart_ros.ros.cdr import StateMessages
+    from stewart_ros.ros.rerun_viz_node import SOURCE_GRACE_S, RerunVizNode
+    from stewart_ros.ros.topics import STATE_QOS
+
+    from ros_helpers import RosSession
+
+    ros, rrd = RosSession(), tmp_path / "publishers_gone.rrd"
+    ms = 1_000_000
+    try:
+        node = RerunVizNode(
+            context=ros.context,
+            parameter_overrides=[Parameter("output", value="save"), Parameter("rrd_path", value=str(rrd))],
+        )
+        player = ros.node("player")
+        publisher = player.create_publisher(PoseStamped, "platform/pose", STATE_QOS)
+        poses = [s for s in node.subscriptions if s.topic_name == "/platform/pose"]
+        ros.wait_until(lambda: all(s.get_publisher_count() for s in poses), 20.0, "rerun_viz matching the player")
+        ros.wait_until(lambda: publisher.get_subscription_count() >= 1, 20.0, "the player matching rerun_viz")
+        started = time.monotonic()
+        while node.source["state"] != "full" and time.monotonic() - started < 10.0:
+            node.poll()
+            time.sleep(SOURCE_GRACE_S / 5)
+        assert node.source["state"] == "full"
+        home = PlatformState(paper_platform().home_position, np.eye(3), np.zeros(3), np.zeros(3)).packed()
+        states = StateMessages("base", "platform")
+        stamps = [k * 10 * ms for k in range(1, 31)]
+        for stamp in stamps:
+            publisher.publish(states.pose(home, stamp))
+        assert publisher.wait_for_all_acked(Duration(seconds=10.0)), "the messages in rerun_viz's queue"
+        player.destroy_publisher(publisher)
+        ros.wait_until(lambda: not any(s.get_publisher_count() for s in poses), 20.0, "the player's publisher gone")
+        node._sources_checked = -1e9  # the once-a-second look at the sources is due in this poll
+        node.poll()
+        assert node.source["state"] is None  # given up: nobody publishes the state any more
+        assert node.last_logged_ns == stamps[-1], (node.last_logged_ns, node.counts)
+        node.stop()
+        node.destroy_node()
+    finally:
+        ros.close()
+    data, _ = _columns(rrd)
+    assert data[("/world/platform", "Transform3D:translation")][0] == stamps
+
+
 # -- the live view: what it promises, and its memory ------------------------------------------------
 
 
@@ -611,7 +664,11 @@ def test_a_live_view_of_a_realtime_loop_logs_every_state_it_promises(tmp_path):
             STARTUP_TIMEOUT,
             f"the controller's first command and desired pose on the viewers' stream:\n{processes.describe()}",
         )
-        start = max(logged_s(), 0.0)
+        # And from a state it has logged: the controller may command before the viewer logs its first.
+        wait_until(
+            lambda: logged_s() >= 0.0 or not viz.running(), STARTUP_TIMEOUT, f"a state logged:\n{viz.describe()}"
+        )
+        start = logged_s()
         wait_until(lambda: logged_s() >= start + 3.0 or not viz.running(), 120.0, f"3 s logged:\n{viz.describe()}")
         code = viz.stop(timeout=15.0)
         assert code == 0, viz.describe()

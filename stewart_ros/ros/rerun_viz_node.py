@@ -344,8 +344,9 @@ class RerunVizNode(Node):
 
     def poll(self) -> None:
         """Take every queued message of the chosen sources (STATE_ROLES, then DESIRED_ROLES, each
-        role's in the order sent) and send what is due."""
-        self._choose_sources()
+        role's in the order sent) and send what is due. Taken before the sources are looked at: a
+        bag player exits once this node's queues have acknowledged its last messages, and a source
+        given up keeps its queue untaken."""
         for group, roles in (("state", STATE_ROLES), ("desired", DESIRED_ROLES)):
             source = self.source[group]
             for role in roles if source is not None else ():
@@ -353,6 +354,7 @@ class RerunVizNode(Node):
                 if subscription is not None:
                     for data, info in take_all(subscription):
                         subscription.callback(data, info)
+        self._choose_sources()
         self._log_poses_left_waiting()
         self._flush_when_due()
         if self._viewer_gone() and not self._warned.get("viewer gone"):
