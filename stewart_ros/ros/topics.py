@@ -70,6 +70,10 @@ def contract_subscription(
     return node.create_subscription(message_type, topic, callback, qos_profile(qos), **kwargs)
 
 
+# The ListenedPublishers of each node, for refresh_subscriber_counts.
+_LISTENED: weakref.WeakKeyDictionary[Node, list[ListenedPublisher]] = weakref.WeakKeyDictionary()
+
+
 class ListenedPublisher:
     """A publisher of a topic of the contract (contract_publisher) that knows how many subscriptions
     it has, from its matched events: asking rclpy (get_subscription_count) costs ~4 us a call, and
@@ -100,10 +104,6 @@ class ListenedPublisher:
 
     def get_subscription_count(self) -> int:
         return self.subscribers
-
-
-# The ListenedPublishers of each node, for refresh_subscriber_counts.
-_LISTENED: weakref.WeakKeyDictionary[Node, list[ListenedPublisher]] = weakref.WeakKeyDictionary()
 
 
 def refresh_subscriber_counts(node: Node) -> None:

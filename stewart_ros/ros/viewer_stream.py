@@ -69,6 +69,9 @@ class _Stream:
 
     publishers: tuple[ListenedPublisher, ...] = ()
 
+    def __init__(self, rate: float):
+        self.slots = Slots(rate)
+
     def listened(self) -> bool:
         """Whether any of the stream's topics has a subscriber."""
         for publisher in self.publishers:
@@ -82,7 +85,7 @@ class StateStream(_Stream):
     viewer/leg_force_commands."""
 
     def __init__(self, node: Node, rate: float):
-        self.slots = Slots(rate)
+        super().__init__(rate)
         if rate > 0:  # else no publishers: a viewer then takes the 1 kHz topics (rerun_viz source auto)
             self.pose = ListenedPublisher(node, PoseStamped, "viewer/platform/pose", qos_warnings=False)
             self.twist = ListenedPublisher(node, TwistStamped, "viewer/platform/twist", qos_warnings=False)
@@ -117,7 +120,7 @@ class DesiredStream(_Stream):
     """A controller's part: viewer/platform/desired_pose and viewer/platform/desired_twist."""
 
     def __init__(self, node: Node, rate: float):
-        self.slots = Slots(rate)
+        super().__init__(rate)
         if rate > 0:
             self.pose = ListenedPublisher(node, PoseStamped, "viewer/platform/desired_pose", qos_warnings=False)
             self.twist = ListenedPublisher(node, TwistStamped, "viewer/platform/desired_twist", qos_warnings=False)
